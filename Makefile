@@ -1,0 +1,31 @@
+# The two commands of the README: `make demo` and `make test`.
+# Each bootstraps .venv on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 12), "Python >= 3.12 is required (Drake ships no 3.11 wheels)"'
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || \
+	  (apt-get update && apt-get install -y python3-venv && $(PYTHON) -m venv $(VENV))
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/ssm-trial --scenario static_iso13855 --out results/demo
+
+test: $(STAMP)
+	DRAKE_ALLOW_NETWORK=meshcat LCM_DEFAULT_URL=memq:// $(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/ssm-bench --out results/bench.json
+
+clean:
+	rm -rf $(VENV) results

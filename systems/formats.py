@@ -1,0 +1,180 @@
+"""Fixed-size vector layouts shared by the systems' ports.
+
+Every hot-path port in the diagram is a plain vector. This module is the single
+place where their layouts are defined, so that the oracle tracker, the laser
+tracker, the LCM codecs and the SSM controller agree on them.
+
+Tracked objects (the tracker output, §2 of NISTIR 7851: "identifier, position
+vector, velocity vector, radius, and time stamp")::
+
+    [stamp, healthy, count,  object_0 (13 fields), ..., object_{K-1}]
+
+Robot circles (§4: tool, forearm, elbow and base)::
+
+    [stamp, valid,  circle_0 (x, y, vx, vy, radius), ..., circle_3]
+
+SSM command (§6: resume, slow or stop)::
+
+    [command, speed_limit, sequence, stamp, reason]
+
+All positions are metres in the robot frame R, velocities m/s, times s.
+"""
+
+import enum
+
+import numpy as np
+
+TRACK_FIELDS = (
+    "valid", "id", "x", "y", "vx", "vy", "radius", "stamp",
+    "var_x", "cov_xy", "var_y", "var_vx", "var_vy",
+)
+TRACK_HEADER = ("stamp", "healthy", "count")
+NUM_TRACK_FIELDS = len(TRACK_FIELDS)
+TRACK = {name: i for i, name in enumerate(TRACK_FIELDS)}
+
+
+def tracks_size(max_objects: int) -> int:
+    """The size of a tracked-objects vector holding up to max_objects."""
+    return len(TRACK_HEADER) + max_objects * NUM_TRACK_FIELDS
+
+
+def max_objects_of(size: int) -> int:
+    """Inverse of tracks_size()."""
+    count, remainder = divmod(size - len(TRACK_HEADER), NUM_TRACK_FIELDS)
+    if remainder or count < 0:
+        raise ValueError(f"{size} is not a tracked-objects vector size")
+    return count
+
+
+def pack_tracks(stamp: float, healthy: bool, rows: np.ndarray, max_objects: int) -> np.ndarray:
+    """Packs an (N, 13) array of valid objects into a tracked-objects vector.
+
+    Raises ValueError if N > max_objects: silently dropping a person is never
+    acceptable, so the caller must decide what to do (the trackers report
+    themselves unhealthy, which stops the robot).
+    """
+    rows = np.asarray(rows, dtype=float).reshape(-1, NUM_TRACK_FIELDS)
+    if rows.shape[0] > max_objects:
+        raise ValueError(f"{rows.shape[0]} objects exceed the port capacity {max_objects}")
+    out = np.zeros(tracks_size(max_objects))
+    out[0] = stamp
+    out[1] = 1.0 if healthy else 0.0
+    out[2] = rows.shape[0]
+    body = out[len(TRACK_HEADER):].reshape(max_objects, NUM_TRACK_FIELDS)
+    body[: rows.shape[0]] = rows
+    body[: rows.shape[0], TRACK["valid"]] = 1.0
+    return out
+
+
+def unpack_tracks(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
+    """Returns (stamp, healthy, rows) where rows holds only the valid objects."""
+    vector = np.asarray(vector, dtype=float)
+    max_objects = max_objects_of(vector.size)
+    body = vector[len(TRACK_HEADER):].reshape(max_objects, NUM_TRACK_FIELDS)
+    rows = body[body[:, TRACK["valid"]] > 0.5]
+    return float(vector[0]), bool(vector[1] > 0.5), rows
+
+
+ROBOT_CIRCLE_NAMES = ("tcp", "forearm", "elbow", "base")
+NUM_ROBOT_CIRCLES = len(ROBOT_CIRCLE_NAMES)
+CIRCLE_FIELDS = ("x", "y", "vx", "vy", "radius")
+NUM_CIRCLE_FIELDS = len(CIRCLE_FIELDS)
+ROBOT_CIRCLES_HEADER = ("stamp", "valid")
+ROBOT_CIRCLES_SIZE = len(ROBOT_CIRCLES_HEADER) + NUM_ROBOT_CIRCLES * NUM_CIRCLE_FIELDS
+
+
+def pack_robot_circles(stamp: float, valid: bool, circles: np.ndarray) -> np.ndarray:
+    """Packs a (4, 5) array of [x, y, vx, vy, radius] rows."""
+    circles = np.asarray(circles, dtype=float).reshape(NUM_ROBOT_CIRCLES, NUM_CIRCLE_FIELDS)
+    return np.concatenate(([stamp, 1.0 if valid else 0.0], circles.ravel()))
+
+
+def unpack_robot_circles(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
+    """Returns (stamp, valid, circles) with circles a (4, 5) array."""
+    vector = np.asarray(vector, dtype=float)
+    if vector.size != ROBOT_CIRCLES_SIZE:
+        raise ValueError(f"robot circles vector has size {vector.size}, not {ROBOT_CIRCLES_SIZE}")
+    circles = vector[len(ROBOT_CIRCLES_HEADER):].reshape(NUM_ROBOT_CIRCLES, NUM_CIRCLE_FIELDS)
+    return float(vector[0]), bool(vector[1] > 0.5), circles
+
+
+class Command(enum.IntEnum):
+    """The three commands of the robot SSM interface (§6)."""
+
+    RESUME = 0
+    SLOW = 1
+    STOP = 2
+
+
+class StopReason(enum.IntEnum):
+    """Why the SSM controller commands what it commands."""
+
+    NONE = 0
+    SEPARATION = 1          # some D - S < 0 (eq. 1)
+    LATCHED = 2             # separation restored, waiting for hysteresis and dwell
+    SLOW_ZONE = 3           # inside the optional slow zone
+    STALE_TRACKS = 4        # tracker output older than its limit
+    TRACKER_UNHEALTHY = 5   # tracker reports it cannot vouch for its output
+    STALE_ROBOT = 6         # robot position older than its limit
+    INVALID_INPUT = 7       # NaN, inf, or malformed input
+    INTERNAL_ERROR = 8      # an exception in the controller
+    OCCLUSION = 9           # an occluded region within reach
+    STARTUP = 10            # no data received yet
+
+
+COMMAND_FIELDS = ("command", "speed_limit", "sequence", "stamp", "reason")
+COMMAND = {name: i for i, name in enumerate(COMMAND_FIELDS)}
+COMMAND_SIZE = len(COMMAND_FIELDS)
+
+# Robot status as the robot controller reports it (§4): a timestamp, the TCP
+# pose (x, y, z, roll, pitch, yaw in the robot frame) and the joint angles
+# (rail position first). Arm configuration flags are carried by the LCM type.
+NUM_ROBOT_JOINTS = 7
+ROBOT_STATUS_SIZE = 1 + 6 + NUM_ROBOT_JOINTS
+
+
+def pack_robot_status(stamp: float, tcp_pose: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Packs [stamp, x, y, z, roll, pitch, yaw, q0..q6]."""
+    return np.concatenate(([stamp], np.asarray(tcp_pose, float).ravel(), np.asarray(q, float)))
+
+
+def unpack_robot_status(vector: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Returns (stamp, tcp_pose(6), q(7))."""
+    vector = np.asarray(vector, dtype=float)
+    if vector.size != ROBOT_STATUS_SIZE:
+        raise ValueError(f"robot status has size {vector.size}, not {ROBOT_STATUS_SIZE}")
+    return float(vector[0]), vector[1:7], vector[7:]
+
+
+# A laser scan (one scanner): [stamp, valid, range_0, ..., range_{N-1}].
+# Beam i points at angle_min + i * angle_increment in the scanner frame S
+# (x forward, counter-clockwise positive). A beam with no return within the
+# maximum range reads +inf; a dropped or invalid measurement reads NaN, which
+# every consumer must treat as "unknown", never as "free".
+SCAN_HEADER = ("stamp", "valid")
+
+
+def scan_size(num_beams: int) -> int:
+    """The size of a scan vector with num_beams beams."""
+    return len(SCAN_HEADER) + num_beams
+
+
+def pack_scan(stamp: float, valid: bool, ranges: np.ndarray) -> np.ndarray:
+    """Packs one scan."""
+    return np.concatenate(([stamp, 1.0 if valid else 0.0], np.asarray(ranges, float)))
+
+
+def unpack_scan(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
+    """Returns (stamp, valid, ranges)."""
+    vector = np.asarray(vector, dtype=float)
+    return float(vector[0]), bool(vector[1] > 0.5), vector[len(SCAN_HEADER):]
+
+
+# Ground-truth legs in the world frame W, as seen by the simulated scanners:
+# rows of [valid, x, y, radius], a fixed number of rows.
+LEG_FIELDS = ("valid", "x", "y", "radius")
+NUM_LEG_FIELDS = len(LEG_FIELDS)
+
+# Ground-truth people in W: rows of [valid, id, x, y, vx, vy].
+PERSON_FIELDS = ("valid", "id", "x", "y", "vx", "vy")
+NUM_PERSON_FIELDS = len(PERSON_FIELDS)
