@@ -1,0 +1,232 @@
+"""The ``ssm_models`` Drake package: the testbed robot and its workcell.
+
+Two models, both primitive geometry only, loadable with no network:
+
+- ``package://ssm_models/testbed_robot.urdf``: the 7-axis under-slung robot of
+  NISTIR 7851 §2, a 6-axis arm hanging from a carriage on an overhead linear
+  rail. Root link ``rail_base`` (weld it to the world); its frame is the robot
+  frame R (x along the rail, z up, origin on the floor under mid-rail).
+- ``package://ssm_models/workcell.sdf``: floor, rail columns and beam, a
+  conveyor and the two laser scanners (§3). Root link ``workcell_base`` (weld it
+  to the world at the same pose as ``rail_base``).
+
+This module also carries the pure-Python facts other code needs without a
+plant: the workcell's footprints in the scan plane, the scanner poses, the
+nominal arm posture and the names of the four robot points of §4. All values
+are SI (metres, radians) in R; tests/test_robot_models.py checks them against
+the model files.
+"""
+
+import contextlib
+import dataclasses
+import math
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+PACKAGE_NAME = "ssm_models"
+PACKAGE_DIR = Path(__file__).resolve().parent
+PACKAGE_XML = str(PACKAGE_DIR / "package.xml")
+
+ROBOT_URL = f"package://{PACKAGE_NAME}/testbed_robot.urdf"
+WORKCELL_URL = f"package://{PACKAGE_NAME}/workcell.sdf"
+ROBOT_MODEL_NAME = "testbed_robot"
+WORKCELL_MODEL_NAME = "workcell"
+ROBOT_ROOT_LINK = "rail_base"
+WORKCELL_ROOT_LINK = "workcell_base"
+
+
+def add_ssm_models(parser) -> None:
+    """Registers the ``ssm_models`` package with a pydrake ``Parser``.
+
+    Idempotent for this package; raises (from Drake) if the parser already
+    maps ``ssm_models`` to some other directory.
+    """
+    package_map = parser.package_map()
+    if (
+        package_map.Contains(PACKAGE_NAME)
+        and Path(package_map.GetPath(PACKAGE_NAME)).resolve() == PACKAGE_DIR
+    ):
+        return
+    package_map.AddPackageXml(PACKAGE_XML)
+
+
+_NETWORK_POLICY_VARIABLE = "DRAKE_ALLOW_NETWORK"
+
+
+@contextlib.contextmanager
+def package_map_declarations_allowed():
+    """Lets Drake build a default ``PackageMap`` while its networking is denied.
+
+    Every default ``PackageMap`` (hence every ``Parser``, and the parser inside
+    ``RobotDiagramBuilder``) declares the remote ``drake_models`` package. When
+    ``DRAKE_ALLOW_NETWORK`` excludes ``package_map`` (as ``make test`` does,
+    with ``meshcat``) and drake_models is not in the download cache, that
+    declaration throws, so no parser can even be constructed. Declaring a
+    remote package downloads nothing (Drake fetches only on the first
+    ``GetPath``), so inside this context ``package_map`` is added to the policy;
+    on exit the variable is restored. Remove ``drake_models`` from any map
+    built here (``make_parser`` does) so that nothing can fetch it later.
+    """
+    old = os.environ.get(_NETWORK_POLICY_VARIABLE)
+    components = [c for c in (old or "").split(":") if c and c != "none"]
+    if old is None or "package_map" in components:
+        yield
+        return
+    os.environ[_NETWORK_POLICY_VARIABLE] = ":".join([*components, "package_map"])
+    try:
+        yield
+    finally:
+        os.environ[_NETWORK_POLICY_VARIABLE] = old
+
+
+def make_parser(plant, scene_graph=None):
+    """A pydrake ``Parser`` that knows ``ssm_models`` and cannot use drake_models.
+
+    Works whatever ``DRAKE_ALLOW_NETWORK`` says, and never touches the network:
+    ``drake_models`` is removed from the parser's package map, so a
+    ``package://drake_models/...`` reference fails at once. The local
+    ``drake`` package (the toy models inside the wheel) is kept.
+    """
+    # Imported here so that the plain-data part of this module needs no pydrake.
+    from pydrake.multibody.parsing import Parser
+
+    with package_map_declarations_allowed():
+        parser = Parser(plant, scene_graph)
+    package_map = parser.package_map()
+    if package_map.Contains("drake_models"):
+        package_map.Remove("drake_models")
+    add_ssm_models(parser)
+    return parser
+
+
+# --- Robot --------------------------------------------------------------------
+
+# Joint names in the order of the plant's positions (rail first, as §4 reports).
+JOINT_NAMES = ("rail", "joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6")
+
+# The nominal posture: arm folded out towards +y with the tool pointing straight
+# down (joint_2 + joint_3 + joint_5 = 0). At rail = 0 the TCP is at about
+# (0, 0.65, 1.20), well above the scan plane. Values in m (rail) and rad.
+NOMINAL_ARM_POSITIONS = {
+    "rail": 0.0,
+    "joint_1": 0.0,
+    "joint_2": 1.378,
+    "joint_3": -1.81,
+    "joint_4": 0.0,
+    "joint_5": 0.432,
+    "joint_6": 0.0,
+}
+
+# The four points of the coarse robot model (§4), in the order of
+# systems.formats.ROBOT_CIRCLE_NAMES. "tool" and "carriage" are bodies;
+# "forearm_point" and "elbow_point" are fixed frames.
+ROBOT_FRAMES = {
+    "tcp": "tool",
+    "forearm": "forearm_point",
+    "elbow": "elbow_point",
+    "base": "carriage",
+}
+
+# --- Workcell -----------------------------------------------------------------
+
+
+class MountPose(NamedTuple):
+    """A scanner's laser centre in R and its heading (yaw of its x axis), rad."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+
+# Frame name in workcell.sdf -> laser centre. Scanner A sits at the -x column
+# facing +x, scanner B at the +x column facing -x; 5.0 m apart, at heights
+# 0.38 m and 0.42 m so that the two lasers do not interfere (§3).
+SCANNER_MOUNTS = {
+    "scanner_a_mount": MountPose(-2.5, 0.35, 0.38, 0.0),
+    "scanner_b_mount": MountPose(2.5, 0.35, 0.42, math.pi),
+}
+
+# Static obstacles listed below are those whose collision geometry spans at
+# least this height band (m), i.e. everything a scanner at 0.38-0.42 m can see.
+SCAN_BAND = (0.35, 0.45)
+
+
+@dataclasses.dataclass(frozen=True)
+class Obstacle2D:
+    """The XY footprint of a static obstacle that crosses the scan band.
+
+    ``name`` is the name of the collision geometry in workcell.sdf;
+    ``vertices`` is a convex polygon, counter-clockwise, metres in R.
+    ``z_min``/``z_max`` give the height the obstacle occupies.
+    """
+
+    name: str
+    vertices: tuple[tuple[float, float], ...]
+    z_min: float
+    z_max: float
+
+    def as_array(self) -> np.ndarray:
+        """The vertices as an (N, 2) float array."""
+        return np.array(self.vertices, dtype=float)
+
+
+def _box_footprint(
+    name: str, cx: float, cy: float, sx: float, sy: float, z_min: float, z_max: float
+) -> Obstacle2D:
+    hx, hy = sx / 2, sy / 2
+    vertices = (
+        (cx - hx, cy - hy),
+        (cx + hx, cy - hy),
+        (cx + hx, cy + hy),
+        (cx - hx, cy + hy),
+    )
+    return Obstacle2D(name, tuple((round(x, 12), round(y, 12)) for x, y in vertices), z_min, z_max)
+
+
+_CONVEYOR_Y = -1.6
+_LEG_SIZE = 0.08
+_LEG_HEIGHT = 0.75
+
+WORKCELL_OBSTACLES_2D = [
+    _box_footprint("column_a", -2.5, 0.0, 0.3, 0.3, 0.0, 3.2),
+    _box_footprint("column_b", 2.5, 0.0, 0.3, 0.3, 0.0, 3.2),
+    _box_footprint(
+        "conveyor_leg_1", -1.44, _CONVEYOR_Y - 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
+    ),
+    _box_footprint(
+        "conveyor_leg_2", 1.44, _CONVEYOR_Y - 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
+    ),
+    _box_footprint(
+        "conveyor_leg_3", 1.44, _CONVEYOR_Y + 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
+    ),
+    _box_footprint(
+        "conveyor_leg_4", -1.44, _CONVEYOR_Y + 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
+    ),
+]
+
+__all__ = [
+    "JOINT_NAMES",
+    "NOMINAL_ARM_POSITIONS",
+    "PACKAGE_DIR",
+    "PACKAGE_NAME",
+    "PACKAGE_XML",
+    "ROBOT_FRAMES",
+    "ROBOT_MODEL_NAME",
+    "ROBOT_ROOT_LINK",
+    "ROBOT_URL",
+    "SCANNER_MOUNTS",
+    "SCAN_BAND",
+    "WORKCELL_MODEL_NAME",
+    "WORKCELL_OBSTACLES_2D",
+    "WORKCELL_ROOT_LINK",
+    "WORKCELL_URL",
+    "MountPose",
+    "Obstacle2D",
+    "add_ssm_models",
+    "make_parser",
+    "package_map_declarations_allowed",
+]

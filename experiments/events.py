@@ -1,0 +1,456 @@
+"""Approach-event detection and pass/fail verdicts on SSM trial time series (NISTIR 7851 §9).
+
+The input is one trial's samples: the signed TCP velocity, the robot–human separation, the pause
+threshold S(t) (the minimum separation distance) and the contact threshold C_R + C_H. The same code
+serves simulated trials and IMS-measured data (Figs. 8–13 of the report).
+
+* An *approach event* is a maximal interval where ``distance < S`` (the report's "Issue Stop"
+  point is the first sample below S). Intervals less than ``merge_gap`` apart are merged.
+* A trial *fails* if the robot is still moving (``|v| > moving_speed``) while the distance is below
+  the contact threshold (§9: "The SSM fails if the distance falls below the contact threshold and
+  the robot is moving").
+
+Missing data (NaN) counts as a gap and never as safe:
+
+* A NaN distance sample next to a below-S sample extends the event.
+* A sample where the distance or the speed is unknown, and that is not otherwise proven safe (robot
+  known to be at rest, or distance known to be at or above contact), makes the verdict ``"fail"``
+  with ``unresolved_gap=True``.
+* ``max_closing_speed`` (for example K_H + K_R) lets a distance gap be bounded by continuity. The lower
+  bound inside the gap is ``max(d_before - c*(t - t_before), d_after - c*(t_after - t))``. When that
+  bound stays at or above contact, the gap is safe.
+
+Rows with a non-finite timestamp cannot be placed in time and are dropped.
+
+Units: SI (s, m, m/s, m/s²).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import dataclasses as dc
+import math
+from typing import Any
+
+import numpy as np
+
+PASS = "pass"
+FAIL = "fail"
+
+
+def _nan_to_none(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_nan_to_none(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+@dc.dataclass
+class ApproachEvent:
+    """One approach event. Times are absolute (same clock as ``t``) and NaN means unknown."""
+
+    index: int  # 0-based position in the trial (the report's "Event 1" is index 0)
+    t_start: float  # first sample of the event interval (may be a NaN-distance sample)
+    t_end: float  # last sample of the event interval
+    t_cross: float  # first sample with distance < S
+    t_stop_issued: float  # start of the commanded-stop run that applies to this event
+    speed_at_cross: float  # |v| just before/at the crossing (median over a short window)
+    reaction_interval: float  # t_cross -> |v| < 95 % of speed_at_cross (0 if already at rest)
+    reaction_interval_knee: float  # t_cross -> intersection of the ramp fit with speed_at_cross
+    deceleration: float  # |slope| of |v| on the 90 %..10 % ramp (NaN if not moving)
+    t_rest: float  # first |v| <= moving_speed at/after the crossing (NaN if not in the event)
+    min_distance: float
+    t_min_distance: float
+    distance_at_rest: float
+    moved_below_contact: bool
+    gap_samples: int  # samples in the event with NaN distance or NaN velocity
+    unresolved_gap: bool  # a gap where the robot may have moved below contact
+    cross_after_gap: bool  # the crossing happened inside a distance dropout
+    verdict: str
+    reason: str
+
+    @property
+    def stopped(self) -> bool:
+        return math.isfinite(self.t_rest)
+
+    def as_dict(self) -> dict[str, Any]:
+        return _nan_to_none(dc.asdict(self))
+
+
+@dc.dataclass
+class TrialVerdict:
+    """Whole-run verdict: did the robot move while closer than the contact threshold?"""
+
+    verdict: str
+    reason: str
+    n_samples: int
+    n_violation_samples: int  # distance < contact and |v| > moving_speed (both known)
+    first_violation_t: float
+    violation_duration: float  # summed sample spans (s) of the violation samples
+    n_gap_samples: int  # samples with NaN distance or velocity
+    unresolved_gap: bool
+    min_distance: float
+    min_distance_while_moving: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return _nan_to_none(dc.asdict(self))
+
+
+# ---------------------------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def _prepare(t: Any, *series: Any) -> tuple[np.ndarray, list[np.ndarray]]:
+    t = np.asarray(t, dtype=float).ravel()
+    out = []
+    for s in series:
+        a = np.asarray(s, dtype=float)
+        if a.ndim == 0:
+            a = np.full(t.shape, float(a))
+        a = a.ravel()
+        if a.shape != t.shape:
+            raise ValueError(f"series of length {a.size} does not match t of length {t.size}")
+        out.append(a)
+    keep = np.isfinite(t)
+    t = t[keep]
+    out = [a[keep] for a in out]
+    if t.size > 1 and np.any(np.diff(t) < 0):
+        raise ValueError("t must be non-decreasing")
+    return t, out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive (start, end) index pairs of the True runs of a boolean array."""
+    if mask.size == 0:
+        return []
+    m = np.concatenate([[False], mask.astype(bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def distance_lower_bound(t: Any, distance: Any, max_closing_speed: float | None) -> np.ndarray:
+    """Distance with NaN gaps replaced by the continuity lower bound, or -inf if unbounded.
+
+    Inside a gap, the distance can fall by at most ``max_closing_speed`` per second from the last
+    known value, and it must reach the next known value. With ``max_closing_speed=None`` every gap
+    sample is -inf (nothing is known).
+    """
+    t = np.asarray(t, dtype=float)
+    d = np.asarray(distance, dtype=float)
+    out = d.copy()
+    gap = ~np.isfinite(d)
+    if not gap.any():
+        return out
+    if max_closing_speed is None:
+        out[gap] = -np.inf
+        return out
+    c = float(max_closing_speed)
+    idx = np.arange(d.size)
+    finite_idx = np.where(~gap, idx, -1)
+    prev = np.maximum.accumulate(finite_idx)
+    nxt_src = np.where(~gap, idx, d.size)
+    nxt = np.minimum.accumulate(nxt_src[::-1])[::-1]
+    bound = np.full(d.size, -np.inf)
+    has_prev = prev >= 0
+    has_next = nxt < d.size
+    pi = np.clip(prev, 0, d.size - 1)
+    ni = np.clip(nxt, 0, d.size - 1)
+    lb_prev = np.where(has_prev, d[pi] - c * (t - t[pi]), -np.inf)
+    lb_next = np.where(has_next, d[ni] - c * (t[ni] - t), -np.inf)
+    bound = np.maximum(lb_prev, lb_next)
+    out[gap] = bound[gap]
+    return out
+
+
+def _level_crossing_time(t: np.ndarray, s: np.ndarray, j: int, level: float) -> float:
+    """Time |v| crossed ``level`` going down, interpolated between the finite sample before j
+    and sample j."""
+    k = j - 1
+    while k >= 0 and not np.isfinite(s[k]):
+        k -= 1
+    if k < 0 or s[k] <= s[j] or s[k] < level:
+        return float(t[j])
+    frac = (s[k] - level) / (s[k] - s[j])
+    return float(t[k] + frac * (t[j] - t[k]))
+
+
+# ---------------------------------------------------------------------------------------------
+# Events
+# ---------------------------------------------------------------------------------------------
+
+
+def detect_events(
+    t: Any,
+    tcp_velocity: Any,
+    distance: Any,
+    pause_threshold: Any,
+    contact_threshold: float,
+    *,
+    stop_issued: Any = None,
+    moving_speed: float = 0.02,
+    merge_gap: float = 0.5,
+    issue_window: float = 0.1,
+    speed_window: float = 0.05,
+    max_closing_speed: float | None = None,
+) -> list[ApproachEvent]:
+    """Finds approach events and grades each one.
+
+    Args:
+      t: sample times (s), non-decreasing.
+      tcp_velocity: signed TCP velocity (m/s). The speed used is ``|v|``.
+      distance: the robot–human separation (m).
+      pause_threshold: S(t) (m), scalar or per-sample.
+      contact_threshold: C_R + C_H (m).
+      stop_issued: optional per-sample commanded-stop flag. ``t_stop_issued`` is the start of the
+        first run of True that overlaps ``[t_cross - issue_window, t_end]``.
+      moving_speed: |v| above this counts as moving (m/s).
+      merge_gap: intervals whose edges are less than this apart (s) are one event.
+      speed_window: speed_at_cross is the median |v| over ``[t_cross - speed_window, t_cross]``.
+      max_closing_speed: optional bound (m/s) used to bridge distance dropouts (module docstring).
+    """
+    extra = [] if stop_issued is None else [np.asarray(stop_issued, dtype=float)]
+    t, (v, d, S, *rest) = _prepare(t, tcp_velocity, distance, pause_threshold, *extra)
+    if t.size == 0:
+        return []
+    # NaN in the stop flag means "unknown", which is never read as "issued".
+    stop = (np.nan_to_num(rest[0], nan=0.0) > 0.5) if rest else None
+
+    speed = np.abs(v)
+    known = np.isfinite(d) & np.isfinite(S)
+    below = known & (d < S)
+    candidate = below | ~known
+    runs = [(a, b) for a, b in _runs(candidate) if below[a : b + 1].any()]
+    merged: list[list[int]] = []
+    for a, b in runs:
+        if merged and t[a] - t[merged[-1][1]] < merge_gap:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+
+    d_lb = distance_lower_bound(t, d, max_closing_speed)
+    events = []
+    for k, (a, b) in enumerate(merged):
+        events.append(
+            _grade_event(
+                k, a, b, t, speed, d, d_lb, below, stop, contact_threshold,
+                moving_speed, issue_window, speed_window,
+            )
+        )  # fmt: skip
+    return events
+
+
+def _grade_event(
+    k: int,
+    a: int,
+    b: int,
+    t: np.ndarray,
+    speed: np.ndarray,
+    d: np.ndarray,
+    d_lb: np.ndarray,
+    below: np.ndarray,
+    stop: np.ndarray | None,
+    contact: float,
+    moving_speed: float,
+    issue_window: float,
+    speed_window: float,
+) -> ApproachEvent:
+    nan = math.nan
+    sl = slice(a, b + 1)
+    i_cross = a + int(np.argmax(below[sl]))
+    t_cross = float(t[i_cross])
+
+    # Commanded stop.
+    t_issue = nan
+    if stop is not None:
+        for s0, s1 in _runs(stop):
+            if t[s1] >= t_cross - issue_window and t[s0] <= t[b]:
+                t_issue = float(t[s0])
+                break
+
+    # Speed at the crossing: median over a short window ending at the crossing.
+    win = (t >= t_cross - speed_window) & (np.arange(t.size) <= i_cross) & np.isfinite(speed)
+    if win.any():
+        v0 = float(np.median(speed[win]))
+    else:
+        after = np.flatnonzero(np.isfinite(speed[i_cross : b + 1]))
+        v0 = float(speed[i_cross + after[0]]) if after.size else nan
+
+    seg_idx = np.arange(i_cross, b + 1)
+    s_seg = speed[seg_idx]
+    fin = np.isfinite(s_seg)
+
+    reaction = nan
+    knee = nan
+    decel = nan
+    if math.isfinite(v0) and v0 <= moving_speed:
+        reaction = 0.0
+    elif math.isfinite(v0):
+        # First sample below 95 % that is confirmed by the next finite sample (noise rejection).
+        lvl = 0.95 * v0
+        fidx = seg_idx[fin]
+        fs = s_seg[fin]
+        i_react = None
+        for m in range(fs.size):
+            if fs[m] < lvl and (m + 1 == fs.size or fs[m + 1] < lvl):
+                i_react = int(fidx[m])
+                break
+        if i_react is not None:
+            reaction = _level_crossing_time(t, speed, i_react, lvl) - t_cross
+            decel, knee_t = _ramp_fit(t, speed, i_react, b, v0)
+            if math.isfinite(knee_t):
+                knee = knee_t - t_cross
+
+    # Rest.
+    rest_rel = np.flatnonzero(fin & (s_seg <= moving_speed))
+    i_rest = int(seg_idx[rest_rel[0]]) if rest_rel.size else None
+    t_rest = float(t[i_rest]) if i_rest is not None else nan
+    d_rest = float(d[i_rest]) if i_rest is not None else nan
+
+    # Distances over the whole event.
+    d_ev = d[sl]
+    if np.isfinite(d_ev).any():
+        j = a + int(np.nanargmin(d_ev))
+        dmin, t_dmin = float(d[j]), float(t[j])
+    else:
+        dmin, t_dmin = nan, nan
+
+    s_ev = speed[sl]
+    moving = np.isfinite(s_ev) & (s_ev > moving_speed)
+    at_rest = np.isfinite(s_ev) & (s_ev <= moving_speed)
+    below_contact = np.isfinite(d_ev) & (d_ev < contact)
+    moved_below = bool((moving & below_contact).any())
+    gaps = ~np.isfinite(d_ev) | ~np.isfinite(s_ev)
+    safe = at_rest | (d_lb[sl] >= contact)
+    unresolved = bool((gaps & ~safe).any())
+
+    if moved_below:
+        verdict, reason = FAIL, "robot moving below the contact threshold"
+    elif unresolved:
+        verdict, reason = FAIL, "data gap: robot may have been moving below the contact threshold"
+    else:
+        verdict, reason = PASS, ""
+    return ApproachEvent(
+        index=k,
+        t_start=float(t[a]),
+        t_end=float(t[b]),
+        t_cross=t_cross,
+        t_stop_issued=t_issue,
+        speed_at_cross=v0,
+        reaction_interval=reaction,
+        reaction_interval_knee=knee,
+        deceleration=decel,
+        t_rest=t_rest,
+        min_distance=dmin,
+        t_min_distance=t_dmin,
+        distance_at_rest=d_rest,
+        moved_below_contact=moved_below,
+        gap_samples=int(gaps.sum()),
+        unresolved_gap=unresolved,
+        cross_after_gap=bool(i_cross > a and not np.isfinite(d[i_cross - 1])),
+        verdict=verdict,
+        reason=reason,
+    )
+
+
+def _ramp_fit(
+    t: np.ndarray, speed: np.ndarray, i_react: int, b: int, v0: float
+) -> tuple[float, float]:
+    """Deceleration (|slope| of |v|) on the 90 %..10 % part of the ramp, and the knee time where the
+    fitted line meets v0. Both NaN if the ramp is not in the event."""
+    idx = np.arange(i_react, b + 1)
+    s = speed[idx]
+    fin = np.isfinite(s)
+    hit10 = np.flatnonzero(fin & (s <= 0.1 * v0))
+    end = int(idx[hit10[0]]) if hit10.size else b
+    # Ramp samples between the reaction point and the 10 % crossing, within the 90..10 % band.
+    r = np.arange(i_react, end + 1)
+    rs = speed[r]
+    band = np.isfinite(rs) & (rs <= 0.9 * v0) & (rs >= 0.1 * v0)
+    if band.sum() >= 3:
+        tt, ss = t[r][band], rs[band]
+        A = np.column_stack([np.ones_like(tt), tt - tt[0]])
+        (alpha, beta), *_ = np.linalg.lstsq(A, ss, rcond=None)
+        if beta >= 0:
+            return math.nan, math.nan
+        knee = float(tt[0] + (v0 - alpha) / beta)
+        return float(-beta), knee
+    # Too few samples (fast stop or coarse sampling): use the interpolated 90 % and 10 % crossings.
+    hit90 = np.flatnonzero(fin & (s <= 0.9 * v0))
+    if not (hit90.size and hit10.size):
+        return math.nan, math.nan
+    t90 = _level_crossing_time(t, speed, int(idx[hit90[0]]), 0.9 * v0)
+    t10 = _level_crossing_time(t, speed, int(idx[hit10[0]]), 0.1 * v0)
+    if t10 <= t90:
+        return math.nan, math.nan
+    dec = 0.8 * v0 / (t10 - t90)
+    return float(dec), float(t90 - 0.1 * v0 / dec)
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole-trial verdict
+# ---------------------------------------------------------------------------------------------
+
+
+def trial_verdict(
+    t: Any,
+    tcp_velocity: Any,
+    distance: Any,
+    contact_threshold: float,
+    moving_speed: float = 0.02,
+    *,
+    max_closing_speed: float | None = None,
+) -> TrialVerdict:
+    """Pass/fail over the whole run (§9), with dropouts treated as gaps (never as safe).
+
+    An empty run fails ("no data"): nothing shows the robot stopped in time.
+    """
+    t, (v, d) = _prepare(t, tcp_velocity, distance)
+    nan = math.nan
+    n = t.size
+    if n == 0:
+        return TrialVerdict(FAIL, "no data", 0, 0, nan, 0.0, 0, True, nan, nan)
+    speed = np.abs(v)
+    moving = np.isfinite(speed) & (speed > moving_speed)
+    at_rest = np.isfinite(speed) & (speed <= moving_speed)
+    below = np.isfinite(d) & (d < contact_threshold)
+    viol = moving & below
+    gaps = ~np.isfinite(d) | ~np.isfinite(speed)
+    d_lb = distance_lower_bound(t, d, max_closing_speed)
+    unresolved = bool((gaps & ~(at_rest | (d_lb >= contact_threshold))).any())
+    span = np.diff(t, append=t[-1]) if n > 1 else np.zeros(1)
+    finite_d = np.isfinite(d)
+    dmin = float(np.min(d[finite_d])) if finite_d.any() else nan
+    mv = finite_d & moving
+    dmin_mv = float(np.min(d[mv])) if mv.any() else nan
+    if viol.any():
+        verdict, reason = FAIL, "robot moving below the contact threshold"
+    elif unresolved:
+        verdict, reason = FAIL, "data gap: robot may have been moving below the contact threshold"
+    else:
+        verdict, reason = PASS, ""
+    first = float(t[np.argmax(viol)]) if viol.any() else nan
+    return TrialVerdict(
+        verdict=verdict,
+        reason=reason,
+        n_samples=n,
+        n_violation_samples=int(viol.sum()),
+        first_violation_t=first,
+        violation_duration=float(span[viol].sum()),
+        n_gap_samples=int(gaps.sum()),
+        unresolved_gap=unresolved,
+        min_distance=dmin,
+        min_distance_while_moving=dmin_mv,
+    )
+
+
+def events_as_dicts(events: Sequence[ApproachEvent]) -> list[dict[str, Any]]:
+    """JSON-ready list (NaN -> None)."""
+    return [e.as_dict() for e in events]

@@ -1,0 +1,822 @@
+"""Robot reaction time, deceleration and sensor detection time (NISTIR 7851, Appendix B).
+
+Appendix B estimates three SSM parameters from where the robot comes to rest after a stop signal:
+
+* Robot parameters, from a beam-break sensor (detection time ~0). With the speed ratio ``i = V/V100``
+  the rest position along the path is quadratic in ``i``::
+
+      P_s,i = c0 - c1*i - c2*i**2,   c1 = V100*t_r,   c2 = V100**2/(2a)
+
+  so ``t_r = c1/V100`` and ``a = V100**2/(2*c2)``.
+* Sensor detection time, from the same test with the SSM sensor. The difference of rest positions
+  (SSM sensor minus beam break) is linear in the robot speed and its slope is ``t_d``.
+* One-sided confidence bounds by the appendix's rule ``CI = f(c + CI_c) - f(c)``. ``CI_c`` is the
+  coefficient's standard error times a Student-t quantile with the regression's degrees of freedom.
+  The bound is added to ``c1`` (t_r) and to the slope (t_d), which gives the largest times. It is also
+  added to ``c2``, which gives the smallest deceleration.
+
+Units: the code works in SI units (m, s). The coefficients ``c1`` and ``c2`` are in metres per unit
+*fraction* ``i``. Table 2 of the report prints them in millimetres per *percent*
+(``c1 = 2.26 mm/%`` means 226 mm per unit ratio; ``c2 = 0.04 mm/%²`` means 400 mm). That is the only
+way ``t_r = c1/V100`` gives 0.113 s and ``a = V100²/2c2`` gives 5000 mm/s² from the printed values.
+:func:`reproduce_table2` works out which regression conventions reproduce which printed numbers and
+reports how far off each one is.
+
+``fit_robot_parameters`` and ``fit_detection_time`` are pure and unit-agnostic beyond SI. They are meant
+for simulated stop tests as well as for Table 1. The lead adds the simulated experiment as another
+``--mode``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses as dc
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+TABLE1_CSV = Path(__file__).resolve().parent / "data" / "nistir7851_table1.csv"
+
+# Table 2 of NISTIR 7851 as printed (report units: mm, mm/s, %, s).
+PRINTED_TABLE2: dict[str, float] = {
+    "c0_mm": 628.2,
+    "c1_mm_per_pct": 2.26,
+    "c2_mm_per_pct2": 0.04,
+    "v100_mm_s": 2000.0,
+    "t_d_s": 0.251,
+    "t_d_ci_s": 0.018,
+    "t_r_s": 0.113,
+    "t_r_ci_s": 0.019,
+    "a_mm_s2": 5000.0,
+    "a_ci_mm_s2": -450.0,
+    "confidence": 0.999,
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Regression primitives
+# ---------------------------------------------------------------------------------------------
+
+
+@dc.dataclass(frozen=True)
+class PolyRegression:
+    """Ordinary least squares ``y = sum_k coef[k] * x**k`` with classical standard errors."""
+
+    coef: tuple[float, ...]
+    stderr: tuple[float, ...]
+    dof: int
+    n: int
+    residual_std: float
+
+    def predict(self, x: Any) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return sum(c * x**k for k, c in enumerate(self.coef))
+
+
+def poly_regression(x: Any, y: Any, degree: int, *, intercept: bool = True) -> PolyRegression:
+    """Fits a polynomial by least squares and returns coefficients in increasing powers.
+
+    Rows where x or y is NaN are dropped. With ``intercept=False`` the constant term is fixed at 0
+    (its standard error is reported as 0). Standard errors are ``sqrt(diag(s² (XᵀX)⁻¹))`` with
+    ``s² = RSS/(n - p)``.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    y = np.asarray(y, dtype=float).ravel()
+    if x.shape != y.shape:
+        raise ValueError(f"x and y differ in length: {x.shape} vs {y.shape}")
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    powers = list(range(0 if intercept else 1, degree + 1))
+    p = len(powers)
+    n = x.size
+    if n <= p:
+        raise ValueError(f"need more than {p} finite points for a degree-{degree} fit, got {n}")
+    X = np.column_stack([x**k for k in powers])
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ beta
+    dof = n - p
+    s2 = float(resid @ resid) / dof
+    cov = s2 * np.linalg.pinv(X.T @ X)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    coef = np.zeros(degree + 1)
+    stderr = np.zeros(degree + 1)
+    coef[powers] = beta
+    stderr[powers] = se
+    return PolyRegression(
+        coef=tuple(float(c) for c in coef),
+        stderr=tuple(float(s) for s in stderr),
+        dof=dof,
+        n=n,
+        residual_std=math.sqrt(s2),
+    )
+
+
+def t_quantile(confidence: float, dof: int, sided: str = "one") -> float:
+    """The Student-t multiplier for a confidence bound.
+
+    ``sided="one"``: ``t.ppf(confidence, dof)``, the one-sided bound Appendix B asks for.
+    ``sided="two"``: ``t.ppf(1 - (1-confidence)/2, dof)``, the half-width of a two-sided interval.
+    Spreadsheet regression tools report this one when they are asked for a "99.9 % confidence level".
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if sided == "one":
+        q = confidence
+    elif sided == "two":
+        q = 1.0 - (1.0 - confidence) / 2.0
+    else:
+        raise ValueError(f"sided must be 'one' or 'two', got {sided!r}")
+    return float(stats.t.ppf(q, dof))
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameter fits
+# ---------------------------------------------------------------------------------------------
+
+
+@dc.dataclass(frozen=True)
+class RobotReactionFit:
+    """Robot reaction time and deceleration from a quadratic fit of stop position versus speed ratio.
+
+    The fitted model is ``y = intercept + direction*(c1*i + c2*i**2)``, with ``i = V/V100``, positions
+    in metres, and ``c1``, ``c2`` the report's (positive) coefficients. ``direction`` is -1 when the
+    positions follow the report's P_s convention (the rest position moves back as speed rises). It is
+    +1 for Table 1's normalised positions, which grow with speed.
+    """
+
+    v100: float  # m/s
+    intercept: float  # m, in the data's own coordinate
+    c1: float  # m per unit ratio  (= V100 * t_r)
+    c2: float  # m per unit ratio² (= V100² / 2a)
+    intercept_se: float
+    c1_se: float
+    c2_se: float
+    direction: int
+    n: int
+    dof: int
+    residual_std: float  # m
+    confidence: float
+    sided: str
+    t_multiplier: float
+    reaction_time: float  # s
+    reaction_time_ci: float  # s, added (upper bound = t_r + ci)
+    deceleration: float  # m/s²
+    deceleration_ci: float  # m/s², negative (lower bound = a + ci)
+
+    @property
+    def c1_ci(self) -> float:
+        return self.t_multiplier * self.c1_se
+
+    @property
+    def c2_ci(self) -> float:
+        return self.t_multiplier * self.c2_se
+
+    @property
+    def reaction_time_upper(self) -> float:
+        return self.reaction_time + self.reaction_time_ci
+
+    @property
+    def deceleration_lower(self) -> float:
+        return self.deceleration + self.deceleration_ci
+
+    def stopping_distance(self, speed: Any) -> np.ndarray:
+        """The fitted robot stopping distance ``V*t_r + V²/2a`` (m) at speed(s) V (m/s)."""
+        i = np.asarray(speed, dtype=float) / self.v100
+        return self.c1 * i + self.c2 * i**2
+
+    def predict(self, ratio: Any) -> np.ndarray:
+        """The fitted stop position (data coordinate, m) at speed ratio(s) ``i``."""
+        i = np.asarray(ratio, dtype=float)
+        return self.intercept + self.direction * (self.c1 * i + self.c2 * i**2)
+
+    def coefficients_report_units(self) -> dict[str, float]:
+        """c1 in mm/% and c2 in mm/%², the units of the report's Table 2."""
+        return {"c1_mm_per_pct": self.c1 * 1e3 / 100.0, "c2_mm_per_pct2": self.c2 * 1e3 / 1e4}
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dc.asdict(self)
+        d.update(
+            c1_ci=self.c1_ci,
+            c2_ci=self.c2_ci,
+            reaction_time_upper=self.reaction_time_upper,
+            deceleration_lower=self.deceleration_lower,
+        )
+        d.update(self.coefficients_report_units())
+        return _json_clean(d)
+
+
+@dc.dataclass(frozen=True)
+class DetectionFit:
+    """Sensor detection time: the slope of a linear fit of the (sensor - beam-break) stop position
+    difference versus robot speed."""
+
+    detection_time: float  # s (slope)
+    detection_time_ci: float  # s, added (upper bound = t_d + ci)
+    intercept: float  # m (difference of the event positions)
+    detection_time_se: float
+    intercept_se: float
+    n: int
+    dof: int
+    residual_std: float  # m
+    confidence: float
+    sided: str
+    t_multiplier: float
+
+    @property
+    def detection_time_upper(self) -> float:
+        return self.detection_time + self.detection_time_ci
+
+    def predict(self, speed: Any) -> np.ndarray:
+        return self.intercept + self.detection_time * np.asarray(speed, dtype=float)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dc.asdict(self)
+        d["detection_time_upper"] = self.detection_time_upper
+        return _json_clean(d)
+
+
+def fit_robot_parameters(
+    speeds_mps_or_ratio: Any,
+    stop_positions_m: Any,
+    v100: float,
+    *,
+    speed_unit: str = "mps",
+    confidence: float = 0.999,
+    sided: str = "one",
+    intercept: bool = True,
+) -> RobotReactionFit:
+    """Fits ``t_r`` and ``a`` from beam-break (zero detection time) stop positions.
+
+    Args:
+      speeds_mps_or_ratio: the commanded speeds. ``speed_unit`` says whether they are in m/s
+        (``"mps"``, divided by ``v100``), are the ratio ``i`` (``"ratio"``, 0..1) or are percentages
+        (``"percent"``, 0..100). Percent input is divided by 100, so the fit and the parameters are the
+        same as for ratio input.
+      stop_positions_m: the rest positions along the path (m). Any constant offset is allowed. Either
+        sign convention works (see :class:`RobotReactionFit`), and NaN rows are dropped.
+      v100: the full (100 %) speed in m/s, measured separately.
+      confidence, sided: the coefficient confidence bound (default: one-sided 0.999, as in App. B).
+      intercept: fit the constant term (default). Set it to False only if the positions are known to
+        be 0 at zero speed.
+    """
+    if not v100 > 0:
+        raise ValueError(f"v100 must be positive, got {v100}")
+    x = np.asarray(speeds_mps_or_ratio, dtype=float)
+    if speed_unit == "mps":
+        ratio = x / v100
+    elif speed_unit == "ratio":
+        ratio = x
+    elif speed_unit == "percent":
+        ratio = x / 100.0
+    else:
+        raise ValueError(f"speed_unit must be 'mps', 'ratio' or 'percent', got {speed_unit!r}")
+    reg = poly_regression(ratio, stop_positions_m, 2, intercept=intercept)
+    b0, b1, b2 = reg.coef
+    # Pick the sign convention from the fitted stopping distance at full speed.
+    direction = 1 if (b1 + b2) >= 0 else -1
+    c1, c2 = direction * b1, direction * b2
+    tm = t_quantile(confidence, reg.dof, sided)
+    ci1, ci2 = tm * reg.stderr[1], tm * reg.stderr[2]
+
+    def f_tr(c: float) -> float:
+        return c / v100
+
+    def f_a(c: float) -> float:
+        return v100**2 / (2.0 * c) if c > 0 else math.inf
+
+    t_r = f_tr(c1)
+    a = f_a(c2)
+    return RobotReactionFit(
+        v100=float(v100),
+        intercept=b0,
+        c1=c1,
+        c2=c2,
+        intercept_se=reg.stderr[0],
+        c1_se=reg.stderr[1],
+        c2_se=reg.stderr[2],
+        direction=direction,
+        n=reg.n,
+        dof=reg.dof,
+        residual_std=reg.residual_std,
+        confidence=confidence,
+        sided=sided,
+        t_multiplier=tm,
+        reaction_time=t_r,
+        reaction_time_ci=f_tr(c1 + ci1) - t_r,
+        deceleration=a,
+        deceleration_ci=f_a(c2 + ci2) - a,
+    )
+
+
+def fit_detection_time(
+    speeds: Any,
+    sensor_minus_beam_m: Any,
+    *,
+    confidence: float = 0.999,
+    sided: str = "one",
+) -> DetectionFit:
+    """Fits ``t_d`` as the slope of ``P_T,s - P_R,s = t_d*V + (P_T,e - P_R,e)`` (App. B).
+
+    Args:
+      speeds: robot speeds in m/s.
+      sensor_minus_beam_m: rest position with the SSM sensor minus rest position with the beam break
+        at the same speed (m). NaN rows are dropped.
+    """
+    reg = poly_regression(speeds, sensor_minus_beam_m, 1)
+    tm = t_quantile(confidence, reg.dof, sided)
+    slope = reg.coef[1]
+    ci = tm * reg.stderr[1]  # f(c) = c, so f(c + CI) - f(c) = CI
+    return DetectionFit(
+        detection_time=slope,
+        detection_time_ci=ci,
+        intercept=reg.coef[0],
+        detection_time_se=reg.stderr[1],
+        intercept_se=reg.stderr[0],
+        n=reg.n,
+        dof=reg.dof,
+        residual_std=reg.residual_std,
+        confidence=confidence,
+        sided=sided,
+        t_multiplier=tm,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Table 1 / Table 2
+# ---------------------------------------------------------------------------------------------
+
+
+@dc.dataclass(frozen=True)
+class Table1:
+    """NISTIR 7851 Table 1, converted to SI on load. NaN marks the cells the report leaves empty."""
+
+    speed_mps: np.ndarray
+    speed_pct: np.ndarray  # as printed (integer percent, rounded: 37.5 -> 38, ...)
+    beam_break_m: np.ndarray
+    sensor_m: np.ndarray
+
+
+def load_table1(path: str | Path | None = None) -> Table1:
+    path = Path(path) if path is not None else TABLE1_CSV
+    cols: dict[str, list[float]] = {}
+    with path.open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            for k, val in row.items():
+                cols.setdefault(k, []).append(float(val) if val.strip() else math.nan)
+    arr = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    return Table1(
+        speed_mps=arr["speed_mm_s"] * 1e-3,
+        speed_pct=arr["speed_pct"],
+        beam_break_m=arr["beam_break_stop_position_mm"] * 1e-3,
+        sensor_m=arr["sensor_stop_position_mm"] * 1e-3,
+    )
+
+
+def _robot_variant(
+    name: str, description: str, fit: RobotReactionFit, report_c0_mm: float | None = None
+) -> dict[str, Any]:
+    cu = fit.coefficients_report_units()
+    return {
+        "name": name,
+        "description": description,
+        "c0_mm": report_c0_mm,
+        "c1_mm_per_pct": cu["c1_mm_per_pct"],
+        "c2_mm_per_pct2": cu["c2_mm_per_pct2"],
+        "t_r_s": fit.reaction_time,
+        "t_r_ci_s": fit.reaction_time_ci,
+        "a_mm_s2": fit.deceleration * 1e3,
+        "a_ci_mm_s2": fit.deceleration_ci * 1e3,
+        "dof": fit.dof,
+        "t_multiplier": fit.t_multiplier,
+        "confidence": fit.confidence,
+        "sided": fit.sided,
+        "fit": fit.as_dict(),
+    }
+
+
+def _detection_variant(name: str, description: str, fit: DetectionFit) -> dict[str, Any]:
+    return {
+        "name": name,
+        "description": description,
+        "t_d_s": fit.detection_time,
+        "t_d_ci_s": fit.detection_time_ci,
+        "dof": fit.dof,
+        "t_multiplier": fit.t_multiplier,
+        "confidence": fit.confidence,
+        "sided": fit.sided,
+        "fit": fit.as_dict(),
+    }
+
+
+def reproduce_table2(
+    path: str | Path | None = None, *, confidence: float = 0.999, sided: str = "one"
+) -> dict[str, Any]:
+    """Recomputes Table 2 from Table 1 under several conventions and compares with the print.
+
+    ``primary`` is the convention the report describes: regressor = the printed Speed (%) column, all
+    12 rows, one-sided ``confidence`` bound; for t_d the Table 1 sensor column is read as the
+    P_T,s - P_R,s difference (see ``notes``). ``*_variants`` list the alternatives, and
+    ``comparison`` gives, for each Table 2 entry, the printed value, the primary value, their
+    difference and the likely cause.
+    """
+    tb = load_table1(path)
+    v100 = 2.0  # m/s: Table 2's V100 (also Table 1's 100 % row)
+    bb = tb.beam_break_m
+
+    # The report's sign convention for the quadratic (P_s,i = c0 - c1 i - c2 i²). Table 1 is
+    # normalised so that the zero-speed stop is 0 and positions grow with speed. Putting the origin
+    # at the measured full-speed stop (P_s,100 = 0) gives P = y_100 - y. Only c0 depends on this choice.
+    y100 = float(bb[np.nanargmax(tb.speed_pct)])
+    p_report = y100 - bb
+
+    def robot(ratio_kind: str, conf: float, sd: str) -> tuple[RobotReactionFit, float]:
+        if ratio_kind == "pct":
+            x, unit = tb.speed_pct, "percent"
+        else:
+            x, unit = tb.speed_mps, "mps"
+        fit = fit_robot_parameters(x, p_report, v100, speed_unit=unit, confidence=conf, sided=sd)
+        return fit, fit.intercept * 1e3
+
+    prim, prim_c0 = robot("pct", confidence, sided)
+    variants = [
+        _robot_variant(
+            "pct_column",
+            f"regressor = printed Speed (%) column / 100, all 12 rows, {sided}-sided {confidence}",
+            prim,
+            prim_c0,
+        )
+    ]
+    for kind, conf, sd, desc in (
+        ("exact", confidence, sided, "regressor = Speed (mm/s) / V100 (exact 0.375, 0.625, 0.875)"),
+        ("exact", confidence, "two", "exact ratio, two-sided interval (t at 1-(1-p)/2)"),
+        ("pct", confidence, "two", "printed % column, two-sided interval"),
+    ):
+        f, c0 = robot(kind, conf, sd)
+        variants.append(
+            _robot_variant(
+                f"{'exact_ratio' if kind == 'exact' else 'pct_column'}_{sd}_sided",
+                f"{desc}, {sd}-sided {conf}",
+                f,
+                c0,
+            )
+        )
+    # t_r and a computed from the printed (rounded) coefficients.
+    p = PRINTED_TABLE2
+    printed_coef = {
+        "name": "printed_coefficients",
+        "description": "t_r = 100*c1/V100 and a = V100²/(2*1e4*c2) from the printed c1, c2 (mm, %)",
+        "t_r_s": p["c1_mm_per_pct"] * 100.0 / p["v100_mm_s"],
+        "a_mm_s2": p["v100_mm_s"] ** 2 / (2.0 * p["c2_mm_per_pct2"] * 1e4),
+    }
+
+    # Detection time. Read literally (sensor column minus beam-break column), Table 1 has no
+    # detection-time signal at all. The sensor column by itself is the linear one, with slope ~t_d.
+    ok = np.isfinite(tb.sensor_m)
+    det_col = fit_detection_time(
+        tb.speed_mps[ok], tb.sensor_m[ok], confidence=confidence, sided=sided
+    )
+    det_col2 = fit_detection_time(
+        tb.speed_mps[ok], tb.sensor_m[ok], confidence=confidence, sided="two"
+    )
+    det_lit = fit_detection_time(
+        tb.speed_mps[ok], tb.sensor_m[ok] - bb[ok], confidence=confidence, sided=sided
+    )
+    det_variants = [
+        _detection_variant(
+            "sensor_column_as_difference",
+            "Table 1 sensor column read as P_T,s - P_R,s (normalised), 10 rows, linear with intercept",
+            det_col,
+        ),
+        _detection_variant("sensor_column_two_sided", "as above, two-sided interval", det_col2),
+        _detection_variant(
+            "literal_sensor_minus_beam",
+            "sensor column minus beam-break column at the same speed (10 rows)",
+            det_lit,
+        ),
+    ]
+    # The check that settles the reading: if the sensor column were the total rest position with the
+    # SSM sensor, it would be V*(t_d + t_r) + V²/2a.
+    v_chk = 1.5
+    total_pred_mm = 1e3 * (v_chk * (p["t_d_s"] + p["t_r_s"]) + v_chk**2 / (2 * p["a_mm_s2"] * 1e-3))
+    diff_pred_mm = 1e3 * v_chk * p["t_d_s"]
+    sensor_at_chk = float(tb.sensor_m[np.isclose(tb.speed_mps, v_chk)][0] * 1e3)
+
+    prim_v = variants[0]
+    exact2 = next(v for v in variants if v["name"] == "exact_ratio_two_sided")
+
+    def row(param: str, printed: float, computed: float, unit: str, why: str) -> dict[str, Any]:
+        return {
+            "parameter": param,
+            "printed": printed,
+            "computed": computed,
+            "difference": computed - printed,
+            "relative": (computed - printed) / printed if printed else math.nan,
+            "unit": unit,
+            "why": why,
+        }
+
+    comparison = [
+        row(
+            "c0",
+            p["c0_mm"],
+            prim_c0,
+            "mm",
+            "c0 carries no parameter; it depends on the origin of the raw (unpublished) positions. "
+            "Table 1 is normalised; here the origin is the measured full-speed stop (P_s,100 = 0). "
+            "The printed c's give c0 - c1 - c2 = P_s,100 = 2.2 mm, so the report's origin differs.",
+        ),
+        row(
+            "c1",
+            p["c1_mm_per_pct"],
+            prim_v["c1_mm_per_pct"],
+            "mm/%",
+            "No Table 1 convention gives exactly 2.26. The printed Speed (%) column gives 2.28 and "
+            "the exact ratio gives 2.35. The report probably fitted the raw repeated stops, not the "
+            "averaged and normalised Table 1; the gap is well inside the 1-sigma error of c1.",
+        ),
+        row(
+            "c2",
+            p["c2_mm_per_pct2"],
+            prim_v["c2_mm_per_pct2"],
+            "mm/%²",
+            "Printed to one significant figure (0.04 means 0.035..0.045); consistent.",
+        ),
+        row(
+            "t_r",
+            p["t_r_s"],
+            prim_v["t_r_s"],
+            "s",
+            "Table 2's t_r is exactly 100*c1/V100 with the printed c1 = 2.26. The gap is the c1 gap.",
+        ),
+        row(
+            "t_r CI",
+            p["t_r_ci_s"],
+            prim_v["t_r_ci_s"],
+            "s",
+            "One-sided 0.999 with the printed-% regressor is wider. The printed +0.019 s comes out "
+            f"exactly ({exact2['t_r_ci_s']:+.4f} s) with the exact speed ratio and a two-sided 99.9% "
+            "interval (t at 0.9995), the 'confidence level' a spreadsheet regression reports.",
+        ),
+        row(
+            "a",
+            p["a_mm_s2"],
+            prim_v["a_mm_s2"],
+            "mm/s²",
+            "Table 2's a is exactly V100²/(2*1e4*c2) with the printed, rounded c2 = 0.04.",
+        ),
+        row(
+            "a CI",
+            p["a_ci_mm_s2"],
+            prim_v["a_ci_mm_s2"],
+            "mm/s²",
+            f"The exact ratio with a two-sided 99.9% interval gives {exact2['a_ci_mm_s2']:+.1f} mm/s², "
+            "which matches the print. The one-sided 0.999 bound on the printed-% fit is wider.",
+        ),
+        row(
+            "t_d",
+            p["t_d_s"],
+            det_col.detection_time,
+            "s",
+            "Reproduced (0.2505 s rounds to 0.251) by reading the sensor column as the difference "
+            "P_T,s - P_R,s; sensor minus beam-break taken literally gives "
+            f"{det_lit.detection_time:+.4f} s.",
+        ),
+        row(
+            "t_d CI",
+            p["t_d_ci_s"],
+            det_col.detection_time_ci,
+            "s",
+            "Not reproducible from Table 1's 10 averaged rows under any standard quantile (the slope's "
+            f"standard error is {det_col.detection_time_se:.4f} s, and +0.018 s would need a "
+            "multiplier of about 1.2). The print probably came from the individual repetitions "
+            "(more points, smaller standard error). Ours is conservative (wider).",
+        ),
+    ]
+
+    notes = [
+        (
+            "Regressor: the speed ratio i (a fraction) and the position in metres internally. The report "
+            "prints c1 and c2 in mm per percent (c1 = V100*t_r/100 mm/%, c2 = V100²/(2a)/1e4 mm/%²). "
+            "With i as a fraction in mm, c1 = 226 and c2 = 400, which the printed t_r and a imply."
+        ),
+        (
+            "The Speed (%) column is printed rounded (37.5 -> 38, 62.5 -> 63, 87.5 -> 88). The printed "
+            "column is closer to the printed c1 (2.28 vs 2.26) than the exact ratio (2.35), so it is the "
+            "primary convention. The exact ratio is what reproduces the printed CIs."
+        ),
+        (
+            "Rows: all 12 rows, including the '1 mm/s, 0 %, 0.0' origin row, for the robot fit. The 10 "
+            "rows with a sensor value are used for t_d (the report could not collect sensor data at "
+            "1750 and 2000 mm/s)."
+        ),
+        (
+            "Sensor column reading: at 1.5 m/s the total rest position with the SSM sensor would be "
+            f"V(t_d+t_r)+V²/2a = {total_pred_mm:.0f} mm under Table 2, and t_d*V alone is "
+            f"{diff_pred_mm:.0f} mm. Table 1 shows {sensor_at_chk:.1f} mm, so the column is the "
+            "difference P_T,s - P_R,s (normalised), not the total."
+        ),
+        (
+            "Confidence bounds follow App. B: CI = f(c + CI_c) - f(c), with CI_c = SE * t.ppf(q, dof). "
+            "It is added to c1 and to the slope, and added to c2 (which lowers a)."
+        ),
+    ]
+    return {
+        "printed": dict(PRINTED_TABLE2),
+        "v100_mps": v100,
+        "confidence": confidence,
+        "sided": sided,
+        "primary": {
+            "c0_mm": prim_c0,
+            "c1_mm_per_pct": prim_v["c1_mm_per_pct"],
+            "c2_mm_per_pct2": prim_v["c2_mm_per_pct2"],
+            "t_r_s": prim.reaction_time,
+            "t_r_ci_s": prim.reaction_time_ci,
+            "a_mps2": prim.deceleration,
+            "a_ci_mps2": prim.deceleration_ci,
+            "t_d_s": det_col.detection_time,
+            "t_d_ci_s": det_col.detection_time_ci,
+        },
+        "robot_variants": [printed_coef, *variants],
+        "detection_variants": det_variants,
+        "comparison": comparison,
+        "notes": notes,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+# ---------------------------------------------------------------------------------------------
+
+
+def _json_clean(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _json_clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _fmt(x: Any, nd: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}g}" if isinstance(x, float) else str(x)
+
+
+def comparison_table(result: dict[str, Any]) -> str:
+    """A plain-text table of printed vs computed Table 2 values."""
+    lines = [f"{'parameter':<8} {'printed':>10} {'computed':>11} {'diff':>10} {'rel':>8}  unit"]
+    for r in result["comparison"]:
+        lines.append(
+            f"{r['parameter']:<8} {r['printed']:>10.4g} {r['computed']:>11.4g} "
+            f"{r['difference']:>+10.3g} {100 * r['relative']:>+7.1f}%  {r['unit']}"
+        )
+    return "\n".join(lines)
+
+
+def markdown_report(result: dict[str, Any]) -> str:
+    out = ["# NISTIR 7851 Table 2 reproduction", ""]
+    out += [
+        "| parameter | printed | computed | difference | unit | likely why |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in result["comparison"]:
+        out.append(
+            f"| {r['parameter']} | {_fmt(r['printed'])} | {_fmt(r['computed'])} | "
+            f"{r['difference']:+.3g} | {r['unit']} | {r['why']} |"
+        )
+    out += ["", "## Robot-parameter variants", ""]
+    out += ["| variant | c1 (mm/%) | c2 (mm/%²) | t_r (s) | +CI (s) | a (mm/s²) | CI (mm/s²) |"]
+    out += ["|---|---|---|---|---|---|---|"]
+    for v in result["robot_variants"]:
+        out.append(
+            f"| {v['name']} | {_fmt(v.get('c1_mm_per_pct'))} | {_fmt(v.get('c2_mm_per_pct2'))} | "
+            f"{_fmt(v.get('t_r_s'))} | {_fmt(v.get('t_r_ci_s'))} | {_fmt(v.get('a_mm_s2'))} | "
+            f"{_fmt(v.get('a_ci_mm_s2'))} |"
+        )
+    out += [
+        "",
+        "## Detection-time variants",
+        "",
+        "| variant | t_d (s) | +CI (s) |",
+        "|---|---|---|",
+    ]
+    for v in result["detection_variants"]:
+        out.append(f"| {v['name']} | {_fmt(v['t_d_s'])} | {_fmt(v['t_d_ci_s'])} |")
+    out += ["", "## Notes", ""] + [f"- {n}" for n in result["notes"]]
+    return "\n".join(out) + "\n"
+
+
+def plot_fits(result: dict[str, Any], path: str | Path, table1: str | Path | None = None) -> None:
+    """Draws Table 1 with the fitted quadratic (beam break) and line (sensor) to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tb = load_table1(table1)
+    prim = next(v for v in result["robot_variants"] if v["name"] == "pct_column")
+    fit = prim["fit"]
+    det = result["detection_variants"][0]["fit"]
+    p = result["printed"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    i = np.linspace(0.0, 1.0, 200)
+    ax1.plot(tb.speed_pct, tb.beam_break_m * 1e3, "ko", label="Table 1 beam break")
+    # The fit is in the report's convention P = y_100 - y; map it back to Table 1's coordinate.
+    y100 = float(tb.beam_break_m[np.nanargmax(tb.speed_pct)])
+    y_fit = y100 - (fit["intercept"] - (fit["c1"] * i + fit["c2"] * i**2))
+    ax1.plot(
+        100 * i,
+        1e3 * y_fit,
+        "b-",
+        label=f"fit: t_r={fit['reaction_time']:.3f} s, a={fit['deceleration']:.2f} m/s²",
+    )
+    ax1.plot(
+        100 * i,
+        100 * p["c1_mm_per_pct"] * i + 1e4 * p["c2_mm_per_pct2"] * i**2,
+        "r--",
+        label="printed c1, c2",
+    )
+    ax1.set_xlabel("speed (% of V100)")
+    ax1.set_ylabel("stop position past zero-speed stop (mm)")
+    ax1.set_title("Robot parameters (beam break)")
+    ax1.grid(True, alpha=0.4)
+    ax1.legend(fontsize=8)
+    ok = np.isfinite(tb.sensor_m)
+    v = np.linspace(0.0, float(np.nanmax(tb.speed_mps[ok])), 50)
+    ax2.plot(tb.speed_mps[ok] * 1e3, tb.sensor_m[ok] * 1e3, "ks", label="Table 1 sensor column")
+    ax2.plot(
+        v * 1e3,
+        1e3 * (det["intercept"] + det["detection_time"] * v),
+        "b-",
+        label=f"fit: t_d={det['detection_time']:.3f} s (+{det['detection_time_ci']:.3f})",
+    )
+    ax2.set_xlabel("speed (mm/s)")
+    ax2.set_ylabel("sensor - beam-break stop position (mm)")
+    ax2.set_title("Sensor detection time")
+    ax2.grid(True, alpha=0.4)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
+    result = reproduce_table2(args.table1_csv, confidence=args.confidence, sided=args.sided)
+    print(
+        "NISTIR 7851 Table 2: printed vs recomputed from Table 1 "
+        f"({args.sided}-sided {args.confidence}; regressor = printed Speed (%) column)"
+    )
+    print(comparison_table(result))
+    for r in result["comparison"]:
+        print(f"  {r['parameter']}: {r['why']}")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table2.json").write_text(json.dumps(_json_clean(result), indent=2) + "\n")
+        (out / "table2.md").write_text(markdown_report(result))
+        plot_fits(result, out / "reaction_time.png", args.table1_csv)
+        print(f"wrote {out / 'table2.json'}, {out / 'table2.md'}, {out / 'reaction_time.png'}")
+    return result
+
+
+# Modes of the command line. The simulated stop experiment (App. B part b) registers here.
+MODES = {"table1": _run_table1}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="ssm-reaction-time",
+        description="NISTIR 7851 Appendix B: robot reaction time, deceleration, detection time.",
+    )
+    ap.add_argument(
+        "--mode",
+        choices=sorted(MODES),
+        default="table1",
+        help="table1 (default): reproduce Table 2 from the report's Table 1",
+    )
+    ap.add_argument("--table1-csv", default=None, help="Table 1 CSV (default: the bundled copy)")
+    ap.add_argument("--confidence", type=float, default=0.999)
+    ap.add_argument("--sided", choices=["one", "two"], default="one")
+    ap.add_argument(
+        "--out", default=None, help="directory for table2.json, table2.md, reaction_time.png"
+    )
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    MODES[args.mode](args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

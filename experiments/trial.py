@@ -1,0 +1,263 @@
+"""ssm-trial: run one SSM validation trial (NISTIR 7851 §7, §9) and judge it.
+
+Writes into --out: summary.json, timeseries.csv (100 Hz), trial.png (Figs. 8-9
+style) and recording.html (a replayable Meshcat recording).
+
+The judgement uses simulation ground truth (the robot's true TCP and the
+people's true positions). The IMS-based analysis of `ssm-validate` never does.
+"""
+
+import argparse
+import dataclasses as dc
+import json
+import logging
+import math
+from pathlib import Path
+import time
+
+import numpy as np
+
+from experiments.events import detect_events, trial_verdict
+from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
+from ssm_diagram.scenario import Scenario, load_scenario
+from ssm_diagram.timing import timing_budget
+from systems.formats import Command, StopReason
+from systems.people import PERSON
+from systems.ssm_controller import separation_distance
+
+LIMITING_S = 3  # index of S in the controller's limiting_pair output
+
+
+@dc.dataclass
+class TrialResult:
+    """What a trial produced."""
+
+    summary: dict
+    series: dict
+    out_dir: Path | None = None
+
+
+def pause_threshold_static(scenario: Scenario) -> float:
+    """Eq. (1) with the static speeds: the report's 2.15 m for the §9 trial."""
+    ssm = scenario.ssm
+    return float(separation_distance(ssm.human_speed, ssm.robot_speed, ssm))
+
+
+def contact_threshold(scenario: Scenario) -> float:
+    """C_R + C_H (1.15 m in §9)."""
+    return scenario.ssm.human_margin + scenario.ssm.robot_margin
+
+
+def _log_arrays(ssm: SsmDiagram, context) -> dict:
+    arrays = {}
+    for key, logger in ssm.loggers.items():
+        log = logger.FindLog(context)
+        arrays[key] = (log.sample_times().copy(), log.data().T.copy())
+    n = min(len(t) for t, _ in arrays.values())
+    t = arrays["robot_state"][0][:n]
+    return {"t": t, **{key: data[:n] for key, (_, data) in arrays.items()}}
+
+
+def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
+    """Ground-truth time series of the trial: TCP, people, distance, S, command."""
+    t = logs["t"]
+    kinematics = ssm.kinematics
+    nq = kinematics.num_positions
+    points = np.empty((t.size, 4, 3))
+    velocities = np.empty((t.size, 4, 3))
+    for i, x in enumerate(logs["robot_state"]):
+        points[i] = kinematics.point_positions(x[:nq])
+        velocities[i] = kinematics.point_velocities(x[:nq], x[nq:])
+    people = logs["people"].reshape(t.size, -1, len(PERSON))
+    valid = people[:, :, PERSON["valid"]] > 0.5
+    p_people = people[:, :, [PERSON["x"], PERSON["y"]]]
+    # Centre distances, every person against every robot point (XY).
+    delta = p_people[:, :, None, :] - points[:, None, :, :2]
+    distances = np.linalg.norm(delta, axis=-1)
+    distances[~valid] = np.inf
+    distance = distances.min(axis=(1, 2)) if distances.size else np.full(t.size, np.inf)
+    tcp_distance = distances[:, :, 0].min(axis=1) if distances.size else np.full(t.size, np.inf)
+    command = logs["command"][:, 0].astype(int)
+    reason = logs["command"][:, 4].astype(int)
+    if scenario.ssm.mode == "static":
+        pause = np.full(t.size, pause_threshold_static(scenario))
+    else:
+        pause = logs["limiting_pair"][:, LIMITING_S].copy()
+        pause[(pause <= 0) | (pause > 1e6)] = np.nan
+    return {
+        "t": t,
+        "tcp_x": points[:, 0, 0], "tcp_y": points[:, 0, 1], "tcp_z": points[:, 0, 2],
+        "tcp_vx": velocities[:, 0, 0], "tcp_vy": velocities[:, 0, 1],
+        # Signed along the rail, as in Figs. 8-13.
+        "tcp_velocity": velocities[:, 0, 0],
+        "tcp_speed": np.linalg.norm(velocities[:, 0, :], axis=1),
+        "human_x": p_people[:, 0, 0] if p_people.shape[1] else np.full(t.size, np.nan),
+        "human_y": p_people[:, 0, 1] if p_people.shape[1] else np.full(t.size, np.nan),
+        "distance": distance,
+        "tcp_distance": tcp_distance,
+        "pause_threshold": pause,
+        "command": command,
+        "reason": reason,
+        "lamp_red": logs["lamps"][:, 0],
+        "paused": logs["interface_status"][:, 0],
+    }
+
+
+def count_stops(command: np.ndarray, reason: np.ndarray) -> int:
+    """Transitions into STOP, not counting the start-up stop."""
+    stopped = command == int(Command.STOP)
+    entries = np.flatnonzero(stopped[1:] & ~stopped[:-1]) + 1
+    return int(sum(1 for i in entries if reason[i] != int(StopReason.STARTUP)))
+
+
+def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
+    """The trial's summary.json content."""
+    t = series["t"]
+    contact = contact_threshold(scenario)
+    speed = np.abs(series["tcp_velocity"])
+    stop_issued = series["command"] == int(Command.STOP)
+    events = detect_events(
+        t, series["tcp_velocity"], series["distance"], series["pause_threshold"], contact,
+        stop_issued=stop_issued, moving_speed=scenario.verdict.moving_speed,
+        merge_gap=scenario.verdict.merge_gap)
+    verdict = trial_verdict(t, series["tcp_velocity"], series["distance"], contact,
+                            scenario.verdict.moving_speed)
+    ssm = scenario.ssm
+    finite = series["distance"][np.isfinite(series["distance"])]
+    budget = timing_budget(scenario)
+    faults = sorted({StopReason(r).name for r in np.unique(series["reason"])
+                     if r not in (StopReason.NONE, StopReason.SEPARATION, StopReason.LATCHED,
+                                  StopReason.SLOW_ZONE, StopReason.STARTUP)})
+    return {
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "mode": ssm.mode,
+        "parameters": {
+            "K_H_mps": ssm.human_speed, "K_R_mps": ssm.robot_speed, "T_R_s": ssm.reaction_time,
+            "A_mps2": ssm.deceleration, "C_H_m": ssm.human_margin, "C_R_m": ssm.robot_margin,
+            "Z_d_m": ssm.sensor_uncertainty, "Z_r_m": ssm.robot_uncertainty,
+            "stopping_model": ssm.stopping_model, "brake_speed": ssm.brake_speed,
+            "programmed_speed_mps": scenario.interface.programmed_speed,
+            "robot_stop_deceleration_mps2": scenario.interface.stop_deceleration,
+        },
+        "pause_threshold_m": pause_threshold_static(scenario),
+        "contact_threshold_m": contact,
+        "stops": count_stops(series["command"], series["reason"]),
+        "min_separation_m": float(finite.min()) if finite.size else None,
+        "max_tcp_speed_mps": float(speed.max()) if speed.size else 0.0,
+        "events": [event.as_dict() for event in events],
+        "verdict": "pass" if verdict else "fail",
+        "fault_reasons_seen": faults,
+        "stop_issued_fraction": float(stop_issued.mean()) if stop_issued.size else 0.0,
+        "timing_budget": budget,
+        "sim_seconds": float(t[-1]) if t.size else 0.0,
+        "wall_seconds": wall_seconds,
+        "realtime_factor": (float(t[-1]) / wall_seconds) if t.size and wall_seconds > 0 else None,
+    }
+
+
+def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None,
+              out_dir: Path | None = None) -> TrialResult:
+    """Builds, simulates and judges one trial; writes the outputs if out_dir is given."""
+    ssm = make_ssm_diagram(scenario, meshcat)
+    simulator = ssm.create_simulator()
+    if ssm.meshcat_visualizer is not None:
+        ssm.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
+    end = scenario.duration if duration is None else duration
+    for warning in timing_budget(scenario)["warnings"]:
+        logging.warning("timing: %s", warning)
+    start = time.perf_counter()
+    simulator.AdvanceTo(end)
+    wall = time.perf_counter() - start
+    series = analyse(scenario, ssm, _log_arrays(ssm, simulator.get_context()))
+    summary = summarise(scenario, series, wall)
+    result = TrialResult(summary=summary, series=series, out_dir=out_dir)
+    if out_dir is not None:
+        write_outputs(result, scenario, ssm)
+    return result
+
+
+def write_outputs(result: TrialResult, scenario: Scenario, ssm: SsmDiagram) -> None:
+    """summary.json, timeseries.csv, trial.png and (with Meshcat) recording.html."""
+    out = Path(result.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(_jsonable(result.summary), indent=2) + "\n")
+    keys = list(result.series)
+    table = np.column_stack([np.asarray(result.series[k], float) for k in keys])
+    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(keys), comments="",
+               fmt="%.6g")
+    from experiments.plots import plot_trial
+
+    plot_trial(result.series, result.summary, out / "trial.png")
+    if ssm.meshcat_visualizer is not None:
+        ssm.meshcat_visualizer.StopRecording()
+        ssm.meshcat_visualizer.PublishRecording()
+        (out / "recording.html").write_text(ssm.meshcat.StaticHtml())
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return None if not math.isfinite(value) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def main(argv=None) -> int:
+    """Console entry point."""
+    parser = argparse.ArgumentParser(prog="ssm-trial", description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="static_iso13855",
+                        help="a shipped scenario name or a YAML file")
+    parser.add_argument("--set", dest="overrides", default=None,
+                        help="YAML text applied on top of the scenario, e.g. '{duration: 10}'")
+    parser.add_argument("--out", type=Path, default=Path("results/trial"))
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="keep the Meshcat server open after the run (Ctrl-C to quit)")
+    parser.add_argument("--no-recording", action="store_true",
+                        help="skip Meshcat and recording.html (fastest)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    scenario = load_scenario(args.scenario, args.overrides)
+    meshcat = None
+    if not args.no_recording or args.meshcat:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=7000 if args.meshcat else 0))
+        if args.meshcat:
+            print(f"Meshcat: open {meshcat.web_url()} in a browser")
+    result = run_trial(scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out)
+    s = result.summary
+    print(f"scenario {s['scenario']} ({s['mode']}): verdict {s['verdict'].upper()}")
+    print(f"  pause threshold S = {s['pause_threshold_m']:.3f} m, contact threshold "
+          f"{s['contact_threshold_m']:.3f} m, min separation {s['min_separation_m']:.3f} m")
+    print(f"  {len(s['events'])} approach events, {s['stops']} stops; "
+          f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s")
+    for event in s["events"]:
+        print(f"  event {event['index']}: crossed S at {event['t_cross']:.2f} s, "
+              f"stop issued {_fmt(event['t_stop_issued'])} s, at rest {_fmt(event['t_rest'])} s, "
+              f"min distance {event['min_distance']:.3f} m: {event['verdict']}")
+    for warning in s["timing_budget"]["warnings"]:
+        print(f"  WARNING: {warning}")
+    print(f"outputs in {args.out.resolve()}")
+    if args.meshcat:
+        print("Meshcat is still serving; press Ctrl-C to quit.")
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return 0 if s["verdict"] == "pass" else 1
+
+
+def _fmt(value) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else (
+        f"{value:.2f}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

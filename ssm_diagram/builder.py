@@ -1,0 +1,209 @@
+"""The one builder of the SSM diagram.
+
+Modelled on Drake's ``examples/hardware_sim`` and manipulation's ``station.py``:
+one scenario, one builder, devices chosen by YAML tag. The SSM core (robot
+circles, controller) is wired identically whatever the devices are; only the
+sources of tracked objects and robot status, and the sink of the command,
+change. Transport latencies are explicit delay lines (see ssm_diagram/timing.py).
+"""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+)
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
+
+from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
+from ssm_diagram.scenario import Scenario
+from systems.oracle_tracker import OracleTracker, OracleTrackerSystem
+from systems.people import People
+from systems.robot_circles import RobotCircles
+from systems.robot_interface import RobotInterface
+from systems.robot_kinematics import RobotKinematics
+from systems.robot_status import RobotStatusReporter
+from systems.ssm_controller import SsmController
+from systems.ssm_visualizer import SsmVisualizer
+
+# The signals every trial logs, by port path "system.port".
+LOGGED_PORTS = {
+    "robot_state": ("plant", "testbed_robot_state"),
+    "people": ("people", "people"),
+    "command": ("ssm_controller", "command"),
+    "limiting_pair": ("ssm_controller", "limiting_pair"),
+    "interface_status": ("robot_interface", "status"),
+    "lamps": ("robot_interface", "lamps"),
+}
+
+
+@dc.dataclass
+class SsmDiagram:
+    """The built diagram with the handles the experiments need."""
+
+    diagram: Diagram
+    scenario: Scenario
+    loggers: dict
+    delays: list
+    kinematics: RobotKinematics
+    visualizer: object | None = None
+    meshcat: Meshcat | None = None
+    meshcat_visualizer: MeshcatVisualizer | None = None
+
+    def create_simulator(self) -> Simulator:
+        """A simulator whose context has the delay lines primed and the robot at its start."""
+        simulator = Simulator(self.diagram)
+        context = simulator.get_mutable_context()
+        prime_delays(self, context)
+        set_initial_robot_state(self, context)
+        simulator.Initialize()
+        return simulator
+
+
+def add_delay(builder: DiagramBuilder, port: OutputPort, latency: float, resolution: float,
+              name: str, delays: list) -> OutputPort:
+    """Adds a transport delay of `latency` seconds after `port` (none if it rounds to 0)."""
+    steps = int(round(latency / resolution))
+    if steps == 0:
+        return port
+    delay = builder.AddNamedSystem(name, DiscreteTimeDelay(resolution, steps, port.size()))
+    builder.Connect(port, delay.get_input_port())
+    delays.append((delay, port))
+    return delay.get_output_port()
+
+
+def prime_delays(ssm: SsmDiagram, context) -> None:
+    """Fills each delay line with its source's initial value (not zeros).
+
+    A zero vector would read as a fresh report at time 0; the sources' initial
+    values carry stamps that every consumer treats as stale.
+    """
+    for delay, source in ssm.delays:
+        source_context = source.get_system().GetMyContextFromRoot(context)
+        initial = source.Eval(source_context)
+        delay_context = delay.GetMyMutableContextFromRoot(context)
+        state = delay_context.get_mutable_discrete_state_vector()
+        state.SetFromVector(np.tile(initial, state.size() // initial.size))
+
+
+def set_initial_robot_state(ssm: SsmDiagram, context) -> None:
+    """Puts the plant at the interface's initial desired state."""
+    diagram = ssm.diagram
+    plant = diagram.GetSubsystemByName("plant")
+    interface = diagram.GetSubsystemByName("robot_interface")
+    x0 = interface.GetOutputPort("desired_state").Eval(interface.GetMyContextFromRoot(context))
+    robot = plant.GetModelInstanceByName("testbed_robot")
+    plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), robot, x0)
+
+
+def _exclude_all_collisions(plant, scene_graph) -> None:
+    # Nothing in these trials touches; contact would only cost time.
+    bodies = [plant.get_body(index)
+              for instance in range(plant.num_model_instances())
+              for index in plant.GetBodyIndices(ModelInstanceIndex(instance))]
+    geometries = plant.CollectRegisteredGeometries(bodies)
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(geometries))
+
+
+def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmDiagram:
+    """Builds the SSM diagram for a scenario (simulated devices)."""
+    scenario.validate()
+    builder = DiagramBuilder()
+    delays = []
+    resolution = scenario.delay_resolution
+
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=scenario.plant_time_step), builder)
+    robot = add_robot(plant)
+    add_workcell(plant)
+    plant.Finalize()
+    _exclude_all_collisions(plant, scene_graph)
+
+    controller_plant = make_robot_plant()
+    kinematics = RobotKinematics(make_robot_plant())
+    gains = scenario.robot
+    nv = controller_plant.num_velocities()
+    controller = builder.AddNamedSystem("robot_controller", InverseDynamicsController(
+        controller_plant, kp=np.full(nv, gains.kp), ki=np.full(nv, gains.ki),
+        kd=np.full(nv, gains.kd), has_reference_acceleration=False))
+    robot_state = plant.get_state_output_port(robot)
+    builder.Connect(robot_state, controller.get_input_port_estimated_state())
+    builder.Connect(controller.get_output_port_control(),
+                    plant.get_applied_generalized_force_input_port())
+
+    interface = builder.AddNamedSystem("robot_interface", RobotInterface(scenario.interface))
+    builder.Connect(interface.GetOutputPort("desired_state"),
+                    controller.get_input_port_desired_state())
+
+    # Robot position reporting (§4) and the robot-tracking task.
+    reporter = builder.AddNamedSystem(
+        "robot_status_reporter", RobotStatusReporter(kinematics, gains.status_rate_hz))
+    builder.Connect(robot_state, reporter.get_input_port())
+    status = add_delay(builder, reporter.get_output_port(), gains.status_latency, resolution,
+                       "robot_status_link", delays)
+    circles = builder.AddNamedSystem(
+        "robot_circles", RobotCircles(kinematics, scenario.robot_tracking, with_exact=True))
+    builder.Connect(status, circles.GetInputPort("robot_status"))
+    builder.Connect(robot_state, circles.GetInputPort("robot_state"))
+
+    # People and the human tracker.
+    people = builder.AddNamedSystem(
+        "people", People(scenario.people, max_people=max(1, len(scenario.people))))
+    tracker_config = scenario.tracker
+    if isinstance(tracker_config, OracleTracker):
+        tracker = builder.AddNamedSystem(
+            "tracker", OracleTrackerSystem(tracker_config, people.max_people))
+        builder.Connect(people.GetOutputPort("people"), tracker.get_input_port())
+        tracks = add_delay(builder, tracker.GetOutputPort("tracked_objects"),
+                           tracker_config.latency, resolution, "tracker_link", delays)
+    else:
+        raise ValueError(f"scenario.tracker: unsupported tracker {type(tracker_config).__name__}")
+    max_objects = tracker_config.max_objects
+
+    # The SSM controller and the command link.
+    ssm = builder.AddNamedSystem("ssm_controller", SsmController(scenario.ssm, max_objects))
+    builder.Connect(tracks, ssm.GetInputPort("tracked_objects"))
+    builder.Connect(circles.GetOutputPort("robot_circles"), ssm.GetInputPort("robot_circles"))
+    command = add_delay(builder, ssm.GetOutputPort("command"), scenario.command_link_latency,
+                        resolution, "command_link", delays)
+    builder.Connect(command, interface.GetInputPort("ssm_command"))
+
+    loggers = {}
+    period = 1.0 / scenario.log_rate_hz
+    for key, (system_name, port_name) in LOGGED_PORTS.items():
+        system = plant if system_name == "plant" else builder.GetSubsystemByName(system_name)
+        port = system.GetOutputPort(port_name)
+        loggers[key] = LogVectorOutput(port, builder, period)
+        loggers[key].set_name(f"log_{key}")
+
+    visualizer = meshcat_visualizer = None
+    if meshcat is not None:
+        meshcat_visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(
+                role=Role.kIllustration,
+                publish_period=1.0 / scenario.visualization.publish_rate_hz))
+        visualizer = builder.AddNamedSystem("ssm_visualizer", SsmVisualizer(
+            meshcat, scenario, max_objects, people.max_people))
+        builder.Connect(people.GetOutputPort("legs"), visualizer.GetInputPort("legs"))
+        builder.Connect(tracks, visualizer.GetInputPort("tracked_objects"))
+        builder.Connect(circles.GetOutputPort("robot_circles"),
+                        visualizer.GetInputPort("robot_circles"))
+        builder.Connect(ssm.GetOutputPort("command"), visualizer.GetInputPort("command"))
+        builder.Connect(ssm.GetOutputPort("radii"), visualizer.GetInputPort("radii"))
+        builder.Connect(interface.GetOutputPort("lamps"), visualizer.GetInputPort("lamps"))
+
+    diagram = builder.Build()
+    diagram.set_name("ssm_diagram")
+    return SsmDiagram(diagram=diagram, scenario=scenario, loggers=loggers, delays=delays,
+                      kinematics=kinematics, visualizer=visualizer, meshcat=meshcat,
+                      meshcat_visualizer=meshcat_visualizer)

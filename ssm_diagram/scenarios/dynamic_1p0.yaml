@@ -1,0 +1,13 @@
+# NISTIR 7851 §9 dynamic trial at a robot speed of 1.0 m/s: eq. (1) with the
+# measured human and robot speeds. As in the report's dynamic equation, the
+# brake terms (T_B, B) use the programmed 0.5 m/s (brake_speed: programmed);
+# see docs/architecture.md and ssm-validate for what that does at 2.0 m/s.
+name: dynamic_1p0
+description: "NISTIR 7851 §9 dynamic trial, robot at 1.0 m/s"
+ssm:
+  robot_margin_in_separation: false  # §9 prints S = 2.15 m, i.e. C = C_H
+  mode: dynamic
+  robot_speed: 0.5
+  brake_speed: programmed
+interface:
+  programmed_speed: 1.0

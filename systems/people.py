@@ -1,0 +1,195 @@
+"""Ground-truth people: the NIST mannequin on its rolling platform, and walkers.
+
+Each person follows a waypoint path with a trapezoidal speed profile per
+segment and optional dwells. The mannequin (§7) is a rigid platform with two
+fixed legs that does not walk; a walker's legs swing through a gait cycle.
+Positions are in the world frame W.
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.formats import LEG_FIELDS, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON_FIELDS
+
+LEG = {name: i for i, name in enumerate(LEG_FIELDS)}
+PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}
+
+
+@dc.dataclass
+class PersonConfig:
+    """One person in the cell.
+
+    Segment k runs from waypoints[k] to waypoints[k + 1] with cruise speed
+    speeds[k]; the person then dwells dwells[k] seconds at waypoints[k + 1].
+    The whole path is traversed `repeat` times (forward, then the same list
+    again from its first waypoint, which should therefore close the loop).
+    """
+
+    id: int = 1
+    kind: str = "mannequin"  # "mannequin" or "walker"
+    start_time: float = 0.0
+    waypoints: list[list[float]] = dc.field(default_factory=lambda: [[0.0, 4.0], [0.0, 1.0]])
+    speeds: list[float] = dc.field(default_factory=lambda: [1.0])
+    dwells: list[float] = dc.field(default_factory=lambda: [0.0])
+    acceleration: float = 2.0
+    repeat: int = 1
+    leg_radius: float = 0.06
+    leg_spacing: float = 0.3  # lateral distance between leg centres
+    stride_length: float = 0.7  # walker: distance covered per step
+
+    def validate(self, where: str = "person") -> None:
+        """Raises ValueError naming the offending field."""
+        if self.kind not in ("mannequin", "walker"):
+            raise ValueError(f"{where}.kind: must be 'mannequin' or 'walker', not {self.kind!r}")
+        if len(self.waypoints) < 1 or any(len(w) != 2 for w in self.waypoints):
+            raise ValueError(f"{where}.waypoints: need at least one [x, y] pair")
+        segments = len(self.waypoints) - 1
+        if len(self.speeds) != segments:
+            raise ValueError(f"{where}.speeds: need {segments} values, one per segment")
+        if len(self.dwells) != segments:
+            raise ValueError(f"{where}.dwells: need {segments} values, one per segment")
+        if any(not 0.0 < s <= 3.0 for s in self.speeds):
+            raise ValueError(f"{where}.speeds: each must be in (0, 3] m/s")
+        if any(d < 0 for d in self.dwells):
+            raise ValueError(f"{where}.dwells: must be >= 0")
+        for name in ("acceleration", "leg_radius", "stride_length"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{where}.{name}: must be > 0")
+        if self.leg_spacing < 0 or self.start_time < 0 or self.repeat < 1:
+            raise ValueError(f"{where}: leg_spacing and start_time must be >= 0, repeat >= 1")
+
+
+class PathTrajectory:
+    """A piecewise trapezoidal motion along a polyline, evaluated analytically."""
+
+    def __init__(self, config: PersonConfig):
+        self._segments = []  # (t_start, p_start, unit, length, v_cruise, accel, t_move, dwell)
+        waypoints = [np.asarray(w, float) for w in config.waypoints]
+        t = config.start_time
+        distance = 0.0
+        self._cum_distance = []
+        for _ in range(config.repeat):
+            for k in range(len(waypoints) - 1):
+                p0, p1 = waypoints[k], waypoints[k + 1]
+                delta = p1 - p0
+                length = float(np.linalg.norm(delta))
+                unit = delta / length if length > 0 else np.array([1.0, 0.0])
+                v, a = config.speeds[k], config.acceleration
+                if length >= v * v / a:
+                    t_move = length / v + v / a
+                else:
+                    v = math.sqrt(length * a)
+                    t_move = 2 * v / a
+                self._segments.append((t, p0, unit, length, v, a, t_move, config.dwells[k]))
+                self._cum_distance.append(distance)
+                distance += length
+                t += t_move + config.dwells[k]
+        self._start = np.asarray(waypoints[0], float)
+        self._end = waypoints[-1]
+        self._t_end = t
+        self._total_distance = distance
+        self.heading0 = self._segments[0][2] if self._segments else np.array([1.0, 0.0])
+
+    @property
+    def end_time(self) -> float:
+        """When the path has been completed."""
+        return self._t_end
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """Returns (p, v, distance travelled, heading unit vector) at time t."""
+        if not self._segments or t <= self._segments[0][0]:
+            return self._start.copy(), np.zeros(2), 0.0, self.heading0
+        for index, (t0, p0, unit, length, v, a, t_move, dwell) in enumerate(self._segments):
+            if t >= t0 + t_move + dwell and index + 1 < len(self._segments):
+                continue
+            tau = min(max(t - t0, 0.0), t_move)
+            t_acc = v / a
+            if tau < t_acc:
+                s, speed = 0.5 * a * tau * tau, a * tau
+            elif tau <= t_move - t_acc:
+                s, speed = 0.5 * v * t_acc + v * (tau - t_acc), v
+            else:
+                remaining = t_move - tau
+                s, speed = length - 0.5 * a * remaining * remaining, a * remaining
+            if t - t0 > t_move:
+                s, speed = length, 0.0
+            return p0 + s * unit, speed * unit, self._cum_distance[index] + s, unit
+        return self._end.copy(), np.zeros(2), self._total_distance, self._segments[-1][2]
+
+
+def leg_positions(config: PersonConfig, p: np.ndarray, distance: float, heading: np.ndarray):
+    """Centres of the two legs, (2, 2), for a person at p facing `heading`."""
+    lateral = np.array([-heading[1], heading[0]]) * (config.leg_spacing / 2)
+    if config.kind == "walker":
+        # Each step advances one stride; the legs swing in antiphase fore and aft.
+        phase = math.pi * distance / config.stride_length
+        swing = 0.5 * config.stride_length * 0.5 * math.sin(phase) * heading
+    else:
+        swing = np.zeros(2)
+    return np.array([p + lateral + swing, p - lateral - swing])
+
+
+class People(LeafSystem):
+    """Ground-truth people and their legs, as functions of time.
+
+    .. pydrake_system::
+
+        name: People
+        output_ports:
+        - people
+        - legs
+
+    ``people`` holds max_people rows of [valid, id, x, y, vx, vy] in W;
+    ``legs`` holds 2 * max_people rows of [valid, x, y, radius] in W.
+    """
+
+    def __init__(self, configs: list[PersonConfig], max_people: int | None = None):
+        super().__init__()
+        self._configs = list(configs)
+        self._max_people = max_people if max_people is not None else max(1, len(configs))
+        if len(configs) > self._max_people:
+            raise ValueError(f"{len(configs)} people exceed max_people={self._max_people}")
+        self._paths = [PathTrajectory(c) for c in self._configs]
+        time_only = {self.time_ticket()}
+        self.DeclareVectorOutputPort(
+            "people", self._max_people * NUM_PERSON_FIELDS, self._CalcPeople,
+            prerequisites_of_calc=time_only)
+        self.DeclareVectorOutputPort(
+            "legs", 2 * self._max_people * NUM_LEG_FIELDS, self._CalcLegs,
+            prerequisites_of_calc=time_only)
+
+    @property
+    def max_people(self) -> int:
+        """Rows of the people port."""
+        return self._max_people
+
+    def end_time(self) -> float:
+        """When the last person completes its path."""
+        return max((p.end_time for p in self._paths), default=0.0)
+
+    def people_at(self, t: float) -> np.ndarray:
+        """The people rows at time t."""
+        rows = np.zeros((self._max_people, NUM_PERSON_FIELDS))
+        for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
+            p, v, _, _ = path.evaluate(t)
+            rows[i] = [1.0, config.id, p[0], p[1], v[0], v[1]]
+        return rows
+
+    def legs_at(self, t: float) -> np.ndarray:
+        """The leg rows at time t."""
+        rows = np.zeros((2 * self._max_people, NUM_LEG_FIELDS))
+        for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
+            p, _, distance, heading = path.evaluate(t)
+            heading = path.heading0 if config.kind == "mannequin" else heading
+            for j, leg in enumerate(leg_positions(config, p, distance, heading)):
+                rows[2 * i + j] = [1.0, leg[0], leg[1], config.leg_radius]
+        return rows
+
+    def _CalcPeople(self, context, output):
+        output.SetFromVector(self.people_at(context.get_time()).ravel())
+
+    def _CalcLegs(self, context, output):
+        output.SetFromVector(self.legs_at(context.get_time()).ravel())

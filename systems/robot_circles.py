@@ -1,0 +1,139 @@
+"""The robot-tracking task of §4: four robot circles from reported positions.
+
+The robot reports timestamped joint angles and TCP pose. The external robot
+tracking task computes velocities from consecutive timestamped positions and
+builds the coarse model of four XY circles: tool (TCP), forearm, elbow and
+base on the rail. The same system serves hardware, whose reports arrive over
+LCM in the same vector layout. In simulation it can also output the exact
+kinematic circle velocities for comparison.
+"""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.formats import (
+    NUM_ROBOT_CIRCLES,
+    ROBOT_CIRCLES_SIZE,
+    ROBOT_STATUS_SIZE,
+    pack_robot_circles,
+    unpack_robot_status,
+)
+from systems.robot_kinematics import RobotKinematics
+
+
+@dc.dataclass
+class RobotTrackingParams:
+    """The robot-tracking task's settings.
+
+    radii: the circle radius of each robot point (tcp, forearm, elbow, base);
+    the SSM controller's C_R is applied on top, so these are for display and
+    for the tracked-object format. max_gap: reports further apart than this give
+    no velocity, and the circles are marked invalid (which stops the robot).
+    """
+
+    poll_rate_hz: float = 100.0
+    radii: list[float] = dc.field(default_factory=lambda: [0.25, 0.25, 0.25, 0.25])
+    max_gap: float = 0.1
+
+    def validate(self, where: str = "robot_tracking") -> None:
+        """Raises ValueError naming the offending field."""
+        if self.poll_rate_hz <= 0:
+            raise ValueError(f"{where}.poll_rate_hz: must be > 0")
+        if len(self.radii) != NUM_ROBOT_CIRCLES or any(r < 0 for r in self.radii):
+            raise ValueError(f"{where}.radii: need {NUM_ROBOT_CIRCLES} values >= 0")
+        if self.max_gap <= 0:
+            raise ValueError(f"{where}.max_gap: must be > 0")
+
+
+class CircleVelocityEstimator:
+    """Velocities of the robot points by differencing timestamped positions."""
+
+    def __init__(self, kinematics: RobotKinematics, params: RobotTrackingParams):
+        self._kinematics = kinematics
+        self._params = params
+
+    def positions(self, status: np.ndarray) -> np.ndarray:
+        """(4, 2) XY of the four points: the TCP from the reported pose, the rest by FK."""
+        _, tcp_pose, q = unpack_robot_status(status)
+        xy = self._kinematics.point_positions(q)[:, :2]
+        xy[0] = tcp_pose[:2]
+        return xy
+
+    def update(self, status: np.ndarray, previous_stamp: float,
+               previous_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (circles vector, xy) for a new report following a previous one."""
+        stamp = float(status[0])
+        xy = self.positions(status)
+        dt = stamp - previous_stamp
+        valid = bool(np.isfinite(previous_stamp) and 0.0 < dt <= self._params.max_gap
+                     and np.all(np.isfinite(xy)))
+        velocity = (xy - previous_xy) / dt if valid else np.zeros_like(xy)
+        circles = np.column_stack((xy, velocity, self._params.radii))
+        return pack_robot_circles(stamp, valid, circles), xy
+
+
+class RobotCircles(LeafSystem):
+    """Builds the four robot circles from robot-status reports.
+
+    .. pydrake_system::
+
+        name: RobotCircles
+        input_ports:
+        - robot_status
+        - robot_state (optional)
+        output_ports:
+        - robot_circles
+        - robot_circles_exact
+
+    ``robot_circles`` is a state output updated at poll_rate_hz whenever a new
+    report has arrived; its stamp is the report's stamp, so the controller sees
+    the data's true age. ``robot_circles_exact`` (declared only when
+    with_exact=True) uses the exact kinematic velocities of ``robot_state``.
+    """
+
+    def __init__(self, kinematics: RobotKinematics, params: RobotTrackingParams,
+                 with_exact: bool = False):
+        super().__init__()
+        params.validate()
+        self._estimator = CircleVelocityEstimator(kinematics, params)
+        self._kinematics = kinematics
+        self._params = params
+        self._status_port = self.DeclareVectorInputPort("robot_status", ROBOT_STATUS_SIZE)
+        initial = np.zeros(ROBOT_CIRCLES_SIZE)
+        initial[0] = -np.inf
+        self._circles = self.DeclareDiscreteState(BasicVector(initial))
+        # The previous report: [stamp, x0, y0, ..., x3, y3].
+        previous = np.zeros(1 + 2 * NUM_ROBOT_CIRCLES)
+        previous[0] = -np.inf
+        self._previous = self.DeclareDiscreteState(BasicVector(previous))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.poll_rate_hz, 0.0, self._Update)
+        self.DeclareStateOutputPort("robot_circles", self._circles)
+        if with_exact:
+            nq = kinematics.num_positions
+            self._robot_state = self.DeclareVectorInputPort("robot_state", 2 * nq)
+            self.DeclareVectorOutputPort(
+                "robot_circles_exact", ROBOT_CIRCLES_SIZE, self._CalcExact,
+                prerequisites_of_calc={self._robot_state.ticket()})
+
+    def _Update(self, context, discrete_state):
+        status = self._status_port.Eval(context)
+        previous = context.get_discrete_state(self._previous).get_value()
+        stamp = float(status[0])
+        if not np.isfinite(stamp) or stamp <= previous[0]:
+            return  # nothing new: the circles keep their (ageing) stamp
+        circles, xy = self._estimator.update(status, previous[0],
+                                             previous[1:].reshape(NUM_ROBOT_CIRCLES, 2))
+        discrete_state.get_mutable_vector(self._circles).SetFromVector(circles)
+        discrete_state.get_mutable_vector(self._previous).SetFromVector(
+            np.concatenate(([stamp], xy.ravel())))
+
+    def _CalcExact(self, context, output):
+        x = self._robot_state.Eval(context)
+        nq = self._kinematics.num_positions
+        q, v = x[:nq], x[nq:]
+        xy = self._kinematics.point_positions(q)[:, :2]
+        velocity = self._kinematics.point_velocities(q, v)[:, :2]
+        circles = np.column_stack((xy, velocity, self._params.radii))
+        output.SetFromVector(pack_robot_circles(context.get_time(), True, circles))

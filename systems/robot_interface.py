@@ -1,0 +1,643 @@
+"""The robot SSM interface of NISTIR 7851 §6, with the robot's automatic motion task.
+
+The robot is a 7-axis under-slung arm on a rail. Joint 0 is the prismatic rail (m) and joints 1-6
+are the arm (rad). For the validation trials (§7, §9) the arm holds a fixed nominal posture and
+only the rail moves back and forth between ``rail_min`` and ``rail_max`` (about 2 m), so the TCP
+speed equals the rail speed.
+
+Two pieces live here:
+
+* :class:`RobotInterfaceCore`, a plain Python class (no Drake) holding the motion task and the SSM
+  control task. A hardware emulator can reuse it. Its whole state can be exported and imported as
+  a flat float vector (:data:`CORE_STATE_FIELDS`).
+* :class:`RobotInterface`, a Drake LeafSystem that wraps the core over discrete state.
+
+Interpretation of §6
+--------------------
+*Command sources.* The SSM communications task writes the socket command
+``[command, speed_limit, sequence, stamp, reason]`` (``formats.COMMAND``, with ``formats.Command``
+RESUME=0 / SLOW=1 / STOP=2). §6 says there are "three pairs of digital input lines (six lines
+total)". We read pair k (k = 1, 2, 3) as (stop_k, slow_k), so the digital-input vector is
+ordered ``[stop_1, slow_1, stop_2, slow_2, stop_3, slow_3]``. A line is asserted when its value is
+> 0.5. A non-finite value also counts as asserted: an unknown line fails safe.
+
+*Mask.* ``input_mask`` follows §6's "binary mask that allows the system to ignore individual
+signals". A set bit means the source is ignored. Bit 0 is the socket command and bits 1..6 are the
+digital-input lines in the order above (bit i+1 is line i). Masking the socket means SSM is no
+longer in control, so the core logs a warning once, when it is built.
+
+*Arbitration at each poll* (the SSM control task polls every ``poll_period``):
+
+1. STOP if any unmasked stop source is present:
+   * a socket STOP;
+   * a stale socket command, whose stamp differs from the poll time by more than
+     ``command_deadman`` (0 disables this check; a stamp in the future beyond the deadman also
+     counts);
+   * an invalid socket command: a non-finite field, an unknown command code, or a SLOW with a
+     negative limit;
+   * any asserted stop line.
+2. Otherwise SLOW if any unmasked slow source is present: a socket SLOW, with its speed_limit, or
+   an asserted slow line, with ``di_slow_speed_limit``. The smallest limit wins and sets the general
+   override to ``min(1, limit / programmed_speed)``. This follows §6, "override = speed
+   limit/commanded speed": the commanded speed is the motion task's ``programmed_speed``.
+3. Otherwise RUN, with an override of 1.0.
+
+The override is recomputed at every poll, even while paused, so a release resumes at the speed
+the current slow sources allow.
+
+*Latching.* A STOP pauses the motion task. This is a protective stop and it stays latched. The
+core records the newest socket sequence number seen while any stop source was asserted. Only a
+fresh, valid socket RESUME or SLOW whose sequence is strictly newer than that number releases
+the pause, and only when no stop source is asserted at that poll. So a repeated, stale or
+out-of-date RESUME never releases it (compare the motoman_driver bug in REFERENCES §5). If the
+socket is masked, the pause is released as soon as no unmasked stop line is asserted. A
+controller whose sequence numbers restart from zero therefore keeps the robot stopped until
+:meth:`RobotInterfaceCore.reset`. That is the fail-safe direction.
+
+*Stop dynamics* (Fig. 2's respond and stop phases, Fig. 9, App. B). Let t_p be the poll at which
+the pause is latched. During the respond phase [t_p, t_p + respond_delay) the motion task keeps
+running as programmed, which at cruise means constant speed. At t_p + respond_delay the speed
+ramps linearly to zero at ``stop_deceleration`` (the stop phase, T_B = v / stop_deceleration).
+On release the robot accelerates at ``acceleration`` back to programmed_speed x override, in the
+same direction of travel. Reversals at the rail ends use ``acceleration`` on a trapezoidal (or
+triangular) profile with an online braking-distance cap, so the rail never passes an end. Speed
+changes caused by an override change also slew at ``acceleration``. Slow, run and release take
+effect at the poll that sees them; only the pause has a respond phase. The motion task starts
+unpaused at ``start_position``, heading towards ``rail_max``, or towards ``rail_min`` if it starts
+at ``rail_max``.
+
+Timing
+------
+The core integrates the motion in sub-steps of at most ``update_period``. It splits a sub-step
+exactly at the start of the ramp, so the profile does not depend on the caller's step size. A poll
+runs at the first ``step()`` call at or after each multiple of ``poll_period``. In
+:class:`RobotInterface` there is a single periodic discrete update every ``update_period``. It
+polls whenever a multiple of ``poll_period`` is due, which is every third tick with the defaults
+(a tick counter in effect). The worst-case delay from a command change to the start of the ramp
+is therefore ``poll_period + respond_delay``. If poll_period is not a multiple of update_period,
+add up to one update_period. The robot state a tick computes is the robot at that tick's time. It
+is held on the state output ports until the next tick, so outputs lag the continuous-time
+profile by less than one update_period. :func:`timing_budget` returns these numbers.
+
+Status vector (:data:`STATUS_FIELDS`)::
+
+    [paused, override, rail_position, rail_velocity, arbitration_state,
+     asserted_sources_bitmask, stop_issue_time]
+
+* ``paused``: 1 while the pause is latched, through the respond, stopping and stopped phases.
+* ``override``: the general override set at the last poll, in [0, 1].
+* ``rail_position`` and ``rail_velocity``: in m and m/s. The velocity is signed.
+* ``arbitration_state``: an :class:`ArbitrationState` value.
+* ``asserted_sources_bitmask``: the unmasked sources found asserted at the last poll, as
+  :class:`Source` bits.
+* ``stop_issue_time``: the poll time at which the current pause was latched, or NaN while not
+  paused.
+"""
+
+import copy
+import dataclasses
+import enum
+import logging
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from systems import formats
+
+_logger = logging.getLogger(__name__)
+
+NUM_DIGITAL_INPUTS = 6
+DIGITAL_INPUT_NAMES = ("stop_1", "slow_1", "stop_2", "slow_2", "stop_3", "slow_3")
+NUM_ARM_JOINTS = formats.NUM_ROBOT_JOINTS - 1
+DESIRED_STATE_SIZE = 2 * formats.NUM_ROBOT_JOINTS
+LAMP_NAMES = ("red", "yellow", "green")
+NUM_LAMPS = len(LAMP_NAMES)
+
+STATUS_FIELDS = (
+    "paused", "override", "rail_position", "rail_velocity", "arbitration_state",
+    "asserted_sources_bitmask", "stop_issue_time",
+)
+STATUS = {name: i for i, name in enumerate(STATUS_FIELDS)}
+STATUS_SIZE = len(STATUS_FIELDS)
+
+# The core's exported state, one float per field.
+CORE_STATE_FIELDS = (
+    "time",             # time of the last step (NaN before the first)
+    "position",         # rail position (m)
+    "speed",            # rail speed magnitude (m/s), >= 0
+    "direction",        # +1 towards rail_max, -1 towards rail_min
+    "paused",           # 1 while the protective stop is latched
+    "stop_issue_time",  # poll time at which the pause was latched (NaN if none)
+    "pause_sequence",   # newest sequence seen while a stop source was asserted (-inf if none)
+    "last_sequence",    # newest finite socket sequence ever seen (-inf if none)
+    "override",         # general override set at the last poll
+    "slow_active",      # 1 if a slow source was asserted at the last poll
+    "next_poll_index",  # the next poll is due at next_poll_index * poll_period
+    "asserted_sources", # Source bitmask of the last poll
+)
+CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
+CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
+
+_TIME_EPS = 1e-9
+_POSITION_EPS = 1e-9
+
+
+class ArbitrationState(enum.IntEnum):
+    """What the SSM control task is doing."""
+
+    RUN = 0         # no source asserted, override 1
+    SLOW = 1        # a slow source is asserted, override = min(1, limit / programmed_speed)
+    RESPONDING = 2  # pause latched, still processing the command (constant speed)
+    STOPPING = 3    # pause latched, ramping down at stop_deceleration
+    STOPPED = 4     # pause latched, at rest
+
+
+class Source(enum.IntFlag):
+    """Bits of asserted_sources_bitmask. Only unmasked sources are reported."""
+
+    SOCKET_STOP = 1 << 0
+    SOCKET_SLOW = 1 << 1
+    SOCKET_STALE = 1 << 2
+    SOCKET_INVALID = 1 << 3
+    DI_STOP_1 = 1 << 4
+    DI_SLOW_1 = 1 << 5
+    DI_STOP_2 = 1 << 6
+    DI_SLOW_2 = 1 << 7
+    DI_STOP_3 = 1 << 8
+    DI_SLOW_3 = 1 << 9
+
+
+STOP_SOURCES = (
+    Source.SOCKET_STOP | Source.SOCKET_STALE | Source.SOCKET_INVALID
+    | Source.DI_STOP_1 | Source.DI_STOP_2 | Source.DI_STOP_3
+)
+SOCKET_MASK_BIT = 1 << 0
+
+
+def digital_input_mask_bit(line: int) -> int:
+    """The input_mask bit that ignores digital-input line `line` (0..5)."""
+    return 1 << (line + 1)
+
+
+def _digital_input_source(line: int) -> Source:
+    return Source(1 << (4 + line))
+
+
+@dataclasses.dataclass
+class RobotInterfaceParams:
+    """Parameters of the robot SSM interface and its motion task (SI units)."""
+
+    rail_min: float = -1.0
+    rail_max: float = 1.0
+    programmed_speed: float = 0.5       # m/s, the motion task's commanded speed
+    acceleration: float = 2.0           # m/s², normal accel/decel (reversals, resume, override)
+    stop_deceleration: float = 5.0      # m/s², the protective-stop ramp A
+    respond_delay: float = 0.1          # s, command processing before the ramp starts
+    poll_period: float = 0.012          # s, SSM control task polling period
+    update_period: float = 0.004        # s, motion interpolation period
+    command_deadman: float = 0.5        # s, max socket command age (0 disables)
+    di_slow_speed_limit: float = 0.25   # m/s, speed limit of an asserted slow line
+    input_mask: int = 0                 # bit 0 socket, bits 1..6 the digital-input lines
+    nominal_arm_positions: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0] * NUM_ARM_JOINTS)
+    start_position: float = 0.0         # m, initial rail position
+
+    def validate(self) -> None:
+        """Raises ValueError, naming the field, if a parameter is unusable."""
+        floats = (
+            "rail_min", "rail_max", "programmed_speed", "acceleration", "stop_deceleration",
+            "respond_delay", "poll_period", "update_period", "command_deadman",
+            "di_slow_speed_limit", "start_position",
+        )
+        for name in floats:
+            value = getattr(self, name)
+            finite = (not isinstance(value, bool) and isinstance(value, int | float)
+                      and math.isfinite(value))
+            if not finite:
+                raise ValueError(
+                    f"RobotInterfaceParams.{name} must be a finite number, got {value!r}")
+        if not self.rail_max > self.rail_min:
+            raise ValueError(
+                f"RobotInterfaceParams.rail_max ({self.rail_max}) must exceed "
+                f"rail_min ({self.rail_min})")
+        if not self.rail_min <= self.start_position <= self.rail_max:
+            raise ValueError(
+                f"RobotInterfaceParams.start_position ({self.start_position}) must lie in "
+                f"[rail_min, rail_max] = [{self.rail_min}, {self.rail_max}]")
+        for name in ("programmed_speed", "acceleration", "stop_deceleration", "poll_period",
+                     "update_period"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(
+                    f"RobotInterfaceParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("respond_delay", "command_deadman", "di_slow_speed_limit"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(
+                    f"RobotInterfaceParams.{name} must be >= 0, got {getattr(self, name)}")
+        if self.poll_period < self.update_period - _TIME_EPS:
+            raise ValueError(
+                f"RobotInterfaceParams.poll_period ({self.poll_period}) must be >= "
+                f"update_period ({self.update_period}): polls happen on update ticks")
+        if (isinstance(self.input_mask, bool) or not isinstance(self.input_mask, int)
+                or not 0 <= self.input_mask < (1 << (NUM_DIGITAL_INPUTS + 1))):
+            raise ValueError(
+                f"RobotInterfaceParams.input_mask must be an int in [0, 127], "
+                f"got {self.input_mask!r}")
+        arm = np.asarray(self.nominal_arm_positions, dtype=float)
+        if arm.shape != (NUM_ARM_JOINTS,) or not np.all(np.isfinite(arm)):
+            raise ValueError(
+                f"RobotInterfaceParams.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
+                f"values, got {self.nominal_arm_positions!r}")
+
+
+def timing_budget(params: RobotInterfaceParams, speed: float | None = None) -> dict:
+    """The interface's contributions to the SSM timing (Fig. 2, eq. 1).
+
+    Returns a dict of seconds and metres:
+      * poll_period: worst-case wait until the SSM control task sees a command (part of T_R);
+      * respond_delay: command processing before the ramp (the "respond phase", part of T_R);
+      * reaction_time: their sum, the worst-case command-to-ramp latency;
+      * speed: the speed used below (defaults to programmed_speed);
+      * stop_time: the stop phase T_B = speed / stop_deceleration;
+      * stop_distance: B = speed² / (2 stop_deceleration);
+      * reaction_distance: speed * reaction_time, travelled at constant speed before the ramp.
+    """
+    params.validate()
+    v = params.programmed_speed if speed is None else float(speed)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"speed must be finite and >= 0, got {speed!r}")
+    reaction = params.poll_period + params.respond_delay
+    return {
+        "poll_period": params.poll_period,
+        "respond_delay": params.respond_delay,
+        "reaction_time": reaction,
+        "speed": v,
+        "stop_time": v / params.stop_deceleration,
+        "stop_distance": v * v / (2.0 * params.stop_deceleration),
+        "reaction_distance": v * reaction,
+    }
+
+
+def _approach(s: float, target: float, rate: float, dt: float) -> tuple[float, float]:
+    """Slews speed s towards target at `rate` over dt; returns (new speed, distance)."""
+    if s == target:
+        return s, s * dt
+    tau = min(dt, abs(target - s) / rate)
+    s1 = target if tau < dt else s + math.copysign(rate * dt, target - s)
+    return s1, 0.5 * (s + s1) * tau + s1 * (dt - tau)
+
+
+def _braking_cap(s: float, d: float, a: float, dt: float) -> float:
+    """The largest end-of-step speed that can still stop within d at deceleration a.
+
+    Assumes the speed changes linearly from s over dt, then brakes at a:
+    d - (s + s1) dt / 2 >= s1² / (2a).
+    """
+    slack = 2.0 * d - s * dt
+    if slack <= 0.0:
+        return 0.0
+    return a * (math.sqrt(0.25 * dt * dt + slack / a) - 0.5 * dt)
+
+
+class RobotInterfaceCore:
+    """The motion task and the SSM control task, with no Drake dependency.
+
+    Call :meth:`step` with a non-decreasing time. It advances the rail to that time using the
+    mode in effect, then polls the commands if a poll is due. A poll's decision therefore
+    affects the motion after t.
+    """
+
+    def __init__(self, params: RobotInterfaceParams):
+        params.validate()
+        self._params = copy.deepcopy(params)
+        self._arm = np.asarray(self._params.nominal_arm_positions, dtype=float).copy()
+        if self._params.input_mask & SOCKET_MASK_BIT:
+            _logger.warning(
+                "robot SSM interface: the socket command is masked (input_mask=%d); the SSM "
+                "controller is NOT in control of this robot", self._params.input_mask)
+        self.reset()
+
+    # ----------------------------------------------------------------- state import/export
+    def reset(self) -> None:
+        """Returns to the initial state: unpaused, at rest at start_position."""
+        p = self._params
+        self._time = math.nan
+        self._position = float(p.start_position)
+        self._speed = 0.0
+        self._direction = -1.0 if p.start_position >= p.rail_max else 1.0
+        self._paused = False
+        self._stop_issue_time = math.nan
+        self._pause_sequence = -math.inf
+        self._last_sequence = -math.inf
+        self._override = 1.0
+        self._slow_active = False
+        self._next_poll_index = 0.0
+        self._asserted = 0
+
+    def export_state(self) -> np.ndarray:
+        """The whole state as a flat float vector laid out as CORE_STATE_FIELDS."""
+        return np.array([
+            self._time, self._position, self._speed, self._direction,
+            1.0 if self._paused else 0.0, self._stop_issue_time, self._pause_sequence,
+            self._last_sequence, self._override, 1.0 if self._slow_active else 0.0,
+            self._next_poll_index, float(self._asserted),
+        ])
+
+    def import_state(self, x: np.ndarray) -> None:
+        """Restores a vector produced by export_state()."""
+        x = np.asarray(x, dtype=float).ravel()
+        if x.size != CORE_STATE_SIZE:
+            raise ValueError(f"core state has size {x.size}, not {CORE_STATE_SIZE}")
+        (self._time, self._position, self._speed, self._direction, paused,
+         self._stop_issue_time, self._pause_sequence, self._last_sequence, self._override,
+         slow, self._next_poll_index, asserted) = (float(v) for v in x)
+        self._paused = paused > 0.5
+        self._slow_active = slow > 0.5
+        self._asserted = int(asserted)
+        self._direction = 1.0 if self._direction >= 0.0 else -1.0
+
+    # -------------------------------------------------------------------------- accessors
+    @property
+    def params(self) -> RobotInterfaceParams:
+        return copy.deepcopy(self._params)
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+    @property
+    def position(self) -> float:
+        return self._position
+
+    @property
+    def velocity(self) -> float:
+        """Signed rail velocity (m/s)."""
+        return self._direction * self._speed
+
+    @property
+    def override(self) -> float:
+        return self._override
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    @property
+    def stop_issue_time(self) -> float:
+        return self._stop_issue_time
+
+    @property
+    def asserted_sources(self) -> Source:
+        return Source(self._asserted)
+
+    @property
+    def ramp_start_time(self) -> float:
+        """When the stop ramp starts (or started), NaN while not paused."""
+        if not self._paused:
+            return math.nan
+        return self._stop_issue_time + self._params.respond_delay
+
+    @property
+    def state(self) -> ArbitrationState:
+        if self._paused:
+            if not self._time >= self.ramp_start_time - _TIME_EPS:
+                return ArbitrationState.RESPONDING
+            return ArbitrationState.STOPPING if self._speed > 0.0 else ArbitrationState.STOPPED
+        return ArbitrationState.SLOW if self._slow_active else ArbitrationState.RUN
+
+    def lamps(self) -> np.ndarray:
+        """[red, yellow, green], exactly one lit: red while paused, yellow while slow."""
+        if self._paused:
+            return np.array([1.0, 0.0, 0.0])
+        if self._slow_active:
+            return np.array([0.0, 1.0, 0.0])
+        return np.array([0.0, 0.0, 1.0])
+
+    def status(self) -> np.ndarray:
+        """The status vector laid out as STATUS_FIELDS."""
+        return np.array([
+            1.0 if self._paused else 0.0, self._override, self._position, self.velocity,
+            float(self.state), float(self._asserted), self._stop_issue_time,
+        ])
+
+    def desired_state(self) -> np.ndarray:
+        """[q(7), v(7)]: rail from the motion task, arm at the nominal posture, at rest."""
+        out = np.zeros(DESIRED_STATE_SIZE)
+        out[0] = self._position
+        out[1:formats.NUM_ROBOT_JOINTS] = self._arm
+        out[formats.NUM_ROBOT_JOINTS] = self.velocity
+        return out
+
+    # ------------------------------------------------------------------------------ step
+    def step(self, t: float, socket_command_vector, digital_inputs=None) -> tuple[float, float]:
+        """Advances the robot to time t, then polls if due; returns (rail_position, velocity).
+
+        socket_command_vector is a formats.COMMAND vector. It may be None only if the socket is
+        masked. digital_inputs holds the six lines; None means all zero.
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"step time must be finite, got {t}")
+        first = math.isnan(self._time)
+        if first:
+            self._time = t
+        if t < self._time - _TIME_EPS:
+            raise ValueError(f"step time {t} is before the last step {self._time}")
+        self._advance_to(t)
+        if first or t >= self._next_poll_index * self._params.poll_period - _TIME_EPS:
+            self._poll(t, socket_command_vector, digital_inputs)
+            self._next_poll_index = math.floor(t / self._params.poll_period + _TIME_EPS) + 1.0
+        return self._position, self.velocity
+
+    def _advance_to(self, t: float) -> None:
+        p = self._params
+        t_cur = self._time
+        while t - t_cur > _TIME_EPS:
+            seg_end = min(t, t_cur + p.update_period)
+            ramp = False
+            if self._paused:
+                t_ramp = self.ramp_start_time
+                if t_cur >= t_ramp - _TIME_EPS:
+                    ramp = True
+                elif seg_end > t_ramp + _TIME_EPS:
+                    seg_end = t_ramp
+            self._move(seg_end - t_cur, ramp)
+            t_cur = seg_end
+        self._time = max(self._time, t)
+
+    def _move(self, dt: float, ramp: bool) -> None:
+        p = self._params
+        end = p.rail_max if self._direction > 0.0 else p.rail_min
+        d = max(0.0, (end - self._position) * self._direction)
+        if ramp:
+            target, rate = 0.0, p.stop_deceleration
+        else:
+            target, rate = p.programmed_speed * self._override, p.acceleration
+        s0 = self._speed
+        s1, dist = _approach(s0, target, rate, dt)
+        cap = _braking_cap(s0, d, p.acceleration, dt)
+        if s1 > cap:
+            s1 = cap
+            dist = 0.5 * (s0 + s1) * dt
+        if d - dist <= _POSITION_EPS:
+            # At the end of the rail: the cap guarantees the robot arrives at rest. Reverse.
+            self._position = end
+            self._speed = 0.0
+            self._direction = -self._direction
+            return
+        self._position += self._direction * dist
+        self._speed = max(0.0, s1)
+
+    def _poll(self, t: float, command, digital_inputs) -> None:
+        p = self._params
+        asserted = 0
+        limits: list[float] = []
+        socket_masked = bool(p.input_mask & SOCKET_MASK_BIT)
+        release_ok = False       # a fresh, valid RESUME/SLOW is present
+        sequence = math.nan
+
+        if not socket_masked:
+            if command is None:
+                raise ValueError("the socket command is unmasked but no command was given")
+            c = np.asarray(command, dtype=float).ravel()
+            if c.size != formats.COMMAND_SIZE:
+                raise ValueError(
+                    f"socket command has size {c.size}, not {formats.COMMAND_SIZE}")
+            code = c[formats.COMMAND["command"]]
+            limit = c[formats.COMMAND["speed_limit"]]
+            seq = c[formats.COMMAND["sequence"]]
+            stamp = c[formats.COMMAND["stamp"]]
+            if math.isfinite(seq):
+                sequence = float(seq)
+                self._last_sequence = max(self._last_sequence, sequence)
+            if not np.all(np.isfinite(c)):
+                asserted |= Source.SOCKET_INVALID
+            elif p.command_deadman > 0.0 and abs(t - stamp) > p.command_deadman:
+                asserted |= Source.SOCKET_STALE
+            elif code == formats.Command.STOP:
+                asserted |= Source.SOCKET_STOP
+            elif code == formats.Command.SLOW:
+                if limit >= 0.0:
+                    asserted |= Source.SOCKET_SLOW
+                    limits.append(float(limit))
+                    release_ok = True
+                else:
+                    asserted |= Source.SOCKET_INVALID
+            elif code == formats.Command.RESUME:
+                release_ok = True
+            else:
+                asserted |= Source.SOCKET_INVALID
+
+        if digital_inputs is None:
+            lines = np.zeros(NUM_DIGITAL_INPUTS)
+        else:
+            lines = np.asarray(digital_inputs, dtype=float).ravel()
+            if lines.size != NUM_DIGITAL_INPUTS:
+                raise ValueError(
+                    f"digital inputs have size {lines.size}, not {NUM_DIGITAL_INPUTS}")
+        for line in range(NUM_DIGITAL_INPUTS):
+            if p.input_mask & digital_input_mask_bit(line):
+                continue
+            value = lines[line]
+            if not math.isfinite(value) or value > 0.5:
+                asserted |= _digital_input_source(line)
+                if line % 2 == 1:
+                    limits.append(p.di_slow_speed_limit)
+
+        stop = bool(asserted & STOP_SOURCES)
+        self._asserted = int(asserted)
+        self._slow_active = bool(limits)
+        if limits:
+            self._override = min(1.0, min(limits) / p.programmed_speed)
+        else:
+            self._override = 1.0
+
+        if stop:
+            if not self._paused:
+                self._paused = True
+                self._stop_issue_time = t
+            self._pause_sequence = max(self._pause_sequence, self._last_sequence)
+        elif self._paused and (socket_masked or (release_ok and sequence > self._pause_sequence)):
+            self._paused = False
+            self._stop_issue_time = math.nan
+
+
+class RobotInterface(LeafSystem):
+    """The robot SSM interface (§6) and the rail motion task as a discrete-time system.
+
+    .. pydrake_system::
+
+        name: RobotInterface
+        input_ports:
+        - ssm_command
+        - digital_inputs
+        output_ports:
+        - desired_state
+        - lamps
+        - status
+
+    * ``ssm_command`` (formats.COMMAND_SIZE): the socket command ``[command, speed_limit,
+      sequence, stamp, reason]``. It must be connected unless bit 0 of input_mask is set.
+    * ``digital_inputs`` (6): ``[stop_1, slow_1, stop_2, slow_2, stop_3, slow_3]``. Optional;
+      unconnected reads as all zero.
+    * ``desired_state`` (14): ``[q(7), v(7)]``. The rail comes from the motion task; the arm is
+      held at nominal_arm_positions with zero velocity.
+    * ``lamps`` (3): ``[red, yellow, green]``, each 0 or 1.
+    * ``status`` (7): STATUS_FIELDS, see the module docstring.
+
+    Every output is a state output port over discrete state. One periodic discrete update every
+    ``update_period`` (offset 0) steps the :class:`RobotInterfaceCore`. The core polls the
+    inputs on the ticks at which a multiple of ``poll_period`` is due. There is no direct
+    feedthrough. The worst-case delay from a command to the start of the ramp is poll_period +
+    respond_delay.
+    """
+
+    def __init__(self, params: RobotInterfaceParams | None = None):
+        super().__init__()
+        params = RobotInterfaceParams() if params is None else copy.deepcopy(params)
+        params.validate()
+        self._params = params
+        self._core = RobotInterfaceCore(params)
+        self._socket_masked = bool(params.input_mask & SOCKET_MASK_BIT)
+
+        self._command_port = self.DeclareVectorInputPort("ssm_command", formats.COMMAND_SIZE)
+        self._di_port = self.DeclareVectorInputPort("digital_inputs", NUM_DIGITAL_INPUTS)
+
+        self._core_index = self.DeclareDiscreteState(BasicVector(self._core.export_state()))
+        self._desired_index = self.DeclareDiscreteState(
+            BasicVector(self._core.desired_state()))
+        self._lamps_index = self.DeclareDiscreteState(BasicVector(self._core.lamps()))
+        self._status_index = self.DeclareDiscreteState(BasicVector(self._core.status()))
+
+        self.DeclareStateOutputPort("desired_state", self._desired_index)
+        self.DeclareStateOutputPort("lamps", self._lamps_index)
+        self.DeclareStateOutputPort("status", self._status_index)
+
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=params.update_period, offset_sec=0.0, update=self._update)
+
+    def params(self) -> RobotInterfaceParams:
+        return copy.deepcopy(self._params)
+
+    def core_state_index(self):
+        """The discrete state group holding the core's exported state."""
+        return self._core_index
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        core = self._core
+        core.import_state(context.get_discrete_state(self._core_index).get_value())
+        if self._command_port.HasValue(context):
+            command = self._command_port.Eval(context)
+        elif self._socket_masked:
+            command = None
+        else:
+            raise RuntimeError(
+                "RobotInterface: the ssm_command input port is not connected "
+                "(mask the socket command with input_mask bit 0 to run without SSM)")
+        di = self._di_port.Eval(context) if self._di_port.HasValue(context) else None
+        core.step(context.get_time(), command, di)
+        discrete_state.get_mutable_vector(self._core_index).SetFromVector(core.export_state())
+        discrete_state.get_mutable_vector(self._desired_index).SetFromVector(
+            core.desired_state())
+        discrete_state.get_mutable_vector(self._lamps_index).SetFromVector(core.lamps())
+        discrete_state.get_mutable_vector(self._status_index).SetFromVector(core.status())

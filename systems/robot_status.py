@@ -1,0 +1,48 @@
+"""The robot controller's position-reporting task (§4), simulated.
+
+A task on the robot controller samples the robot's joint angles and TCP pose,
+timestamps them, and sends them out of a socket (53 Hz in App. C). This system
+is that task; transport latency is added by the diagram builder.
+"""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.formats import ROBOT_STATUS_SIZE, pack_robot_status
+from systems.robot_kinematics import RobotKinematics
+
+
+class RobotStatusReporter(LeafSystem):
+    """Samples the robot state into timestamped robot-status vectors.
+
+    .. pydrake_system::
+
+        name: RobotStatusReporter
+        input_ports:
+        - robot_state
+        output_ports:
+        - robot_status
+
+    ``robot_status`` is [stamp, x, y, z, roll, pitch, yaw, q0..q6] (formats.py),
+    a state output updated every 1 / rate_hz seconds. Before the first sample
+    its stamp is -inf, which every consumer treats as stale.
+    """
+
+    def __init__(self, kinematics: RobotKinematics, rate_hz: float):
+        super().__init__()
+        if rate_hz <= 0:
+            raise ValueError("robot status rate_hz must be > 0")
+        self._kinematics = kinematics
+        nq = kinematics.num_positions
+        self._nq = nq
+        self._state_port = self.DeclareVectorInputPort("robot_state", 2 * nq)
+        initial = np.zeros(ROBOT_STATUS_SIZE)
+        initial[0] = -np.inf
+        self._status = self.DeclareDiscreteState(BasicVector(initial))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._Update)
+        self.DeclareStateOutputPort("robot_status", self._status)
+
+    def _Update(self, context, discrete_state):
+        q = self._state_port.Eval(context)[: self._nq]
+        status = pack_robot_status(context.get_time(), self._kinematics.tcp_pose(q), q)
+        discrete_state.get_mutable_vector(self._status).SetFromVector(status)

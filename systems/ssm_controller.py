@@ -1,0 +1,699 @@
+"""The speed-and-separation-monitoring (SSM) controller of NISTIR 7851 §5.
+
+Equation (1) of the report, with its brake model::
+
+    S = K_H (T_R + T_B) + K_R T_R + B + C,   B = K_R² / 2A,  T_B = K_R / A,  C = C_H + C_R
+
+is computed here in the generalised ISO/TS 15066 form::
+
+    S_p = S_h + S_r + S_s + C + Z_d + Z_r
+    S_h = K_H (T_R + T_B),  S_r = K_R T_R,  S_s = B (brake model) or K_R T_s (linear model)
+
+Equation (1) is the brake model with Z_d = Z_r = 0. The module has three layers:
+
+* pure, vectorised numpy functions (`separation_distance`, `brake_terms`, `circle_radii`,
+  `contact_quantities`);
+* `SsmControllerCore`, a plain class that turns one tracker vector and one robot-circles vector
+  (layouts in `systems.formats`) into an `SsmDecision`, with the stop latch held explicitly in a
+  `LatchState` that can be round-tripped through a vector;
+* `SsmController`, a thin Drake LeafSystem that runs the core in a periodic discrete update and
+  keeps the latch and the whole decision in discrete state.
+
+A note on the §9 figure of 2.15 m: the report's printed arithmetic adds only 0.9 m for C, although
+eq. (1) defines C = C_H + C_R = 1.15 m. With C = C_H + C_R the §9 static parameters give
+S = 2.40 m (the sum of the §5 outer radii); 2.15 m is what they give with C_R = 0.
+
+Distances are centre-to-centre distances between a tracked object's centre and a robot circle's
+centre; the circles' `radius` fields are not used (C_H and C_R are the allowances for body size and
+position uncertainty, as in the report).
+
+Port sentinel convention (the LeafSystem's output ports only; the core and the pure functions use
+real inf and NaN): every value written to a port is finite. +inf is written as +SENTINEL (1e9),
+and -inf or NaN ("unknown") as -SENTINEL, so that a margin that cannot be computed reads as
+violated. `from_port()` maps them back.
+"""
+
+import dataclasses
+import logging
+import math
+import time
+import typing
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems import formats
+from systems.formats import Command, StopReason
+
+_logger = logging.getLogger(__name__)
+
+SENTINEL = 1e9
+"""Port stand-in for +inf (as +SENTINEL) and for -inf/NaN, i.e. unknown (as -SENTINEL)."""
+
+MODES = ("static", "dynamic")
+STOPPING_MODELS = ("brake", "linear")
+BRAKE_SPEEDS = ("measured", "programmed")
+
+# Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
+_TIME_EPSILON = 1e-9
+
+
+@dataclasses.dataclass
+class SsmControllerParams:
+    """Parameters of the SSM controller. Defaults are the NISTIR 7851 §9 static trial.
+
+    All values are SI (m, s, m/s, m/s²).
+    """
+
+    mode: str = "static"
+    """"static": fixed speeds human_speed and robot_speed; "dynamic": measured speeds."""
+    human_speed: float = 2.0
+    """K_H in static mode (ISO 13855 worst case)."""
+    robot_speed: float = 0.5
+    """K_R in static mode: the programmed robot speed."""
+    reaction_time: float = 0.41
+    """T_R: time to detect a human and issue a stop (including robot position latency)."""
+    deceleration: float = 5.0
+    """A: worst-case deceleration, brake model."""
+    human_margin: float = 0.9
+    """C_H: region around the human."""
+    robot_margin: float = 0.25
+    """C_R: region around each robot circle."""
+    robot_margin_in_separation: bool = True
+    """Whether C = C_H + C_R in S (eq. 1 as written, the safe default), or C = C_H only, which
+    is the sum NISTIR 7851 §9 prints: 2.15 m. With C = C_H + C_R the §9 values give 2.40 m.
+    C_R always enters the contact threshold C_R + C_H."""
+    sensor_uncertainty: float = 0.0
+    """Z_d: position uncertainty of the human sensing."""
+    robot_uncertainty: float = 0.0
+    """Z_r: position uncertainty of the robot."""
+    stopping_model: str = "brake"
+    """"brake": S_s = K_R²/2A, T_B = K_R/A; "linear": S_s = K_R T_s, T_B = T_s."""
+    stopping_time: float = 0.0
+    """T_s, used by the "linear" stopping model (must then be > 0)."""
+    brake_speed: str = "measured"
+    """Dynamic mode: whether the brake terms use the "measured" or the "programmed" robot speed."""
+    human_speed_floor: float = 0.0
+    """Dynamic mode: lower bound on the measured human speed."""
+    resume_hysteresis: float = 0.1
+    """After a stop, every margin must be at least this before the dwell starts."""
+    resume_dwell: float = 1.0
+    """After a stop, margins must stay clear (and no fault) this long before RESUME."""
+    slow_margin: float = 0.0
+    """0 disables the slow zone; else SLOW whenever not stopping and some margin < slow_margin."""
+    slow_speed_limit: float = 0.25
+    """Speed limit sent with SLOW."""
+    period: float = 0.02
+    """Controller period."""
+    track_timeout: float = 0.25
+    """Tracker output older than this stops the robot (STALE_TRACKS)."""
+    robot_timeout: float = 0.25
+    """Robot circles older than this stop the robot (STALE_ROBOT)."""
+
+    def validate(self) -> "SsmControllerParams":
+        """Raises ValueError naming the first bad field; returns self."""
+        choices = {"mode": MODES, "stopping_model": STOPPING_MODELS, "brake_speed": BRAKE_SPEEDS}
+        for name, allowed in choices.items():
+            value = getattr(self, name)
+            if not isinstance(value, str) or value not in allowed:
+                raise ValueError(f"SsmControllerParams.{name} = {value!r} is not one of {allowed}")
+        positive = ("human_speed", "deceleration", "period", "track_timeout", "robot_timeout")
+        for field in dataclasses.fields(self):
+            if field.name in choices or field.type in (bool, "bool"):
+                continue
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(  # noqa: TRY004 - a config error, reported like the others
+                    f"SsmControllerParams.{field.name} = {value!r} is not a number")
+            if not math.isfinite(value):
+                raise ValueError(f"SsmControllerParams.{field.name} = {value!r} is not finite")
+            if field.name in positive:
+                if value <= 0:
+                    raise ValueError(f"SsmControllerParams.{field.name} = {value!r} must be > 0")
+            elif value < 0:
+                raise ValueError(f"SsmControllerParams.{field.name} = {value!r} must be >= 0")
+        if self.stopping_model == "linear" and self.stopping_time <= 0:
+            raise ValueError(
+                "SsmControllerParams.stopping_time must be > 0 with the linear stopping model "
+                "(0 would assume the robot stops instantly)"
+            )
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure functions. Every argument broadcasts like numpy; scalars give 0-d arrays.
+
+
+def brake_terms(K_R, params: SsmControllerParams) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (T_B, S_s) for a robot stopping from speed K_R.
+
+    brake model: T_B = K_R / A, S_s = B = K_R² / 2A; linear model: T_B = T_s, S_s = K_R T_s.
+    """
+    K_R = np.asarray(K_R, dtype=float)
+    if params.stopping_model == "brake":
+        return K_R / params.deceleration, K_R**2 / (2.0 * params.deceleration)
+    return np.full_like(K_R, params.stopping_time), K_R * params.stopping_time
+
+
+def _brake_speed(K_R, params: SsmControllerParams) -> np.ndarray:
+    """The robot speed the brake terms use: K_R, except dynamic mode with brake_speed "programmed"
+    (NISTIR §9's dynamic equation), which uses the programmed robot_speed."""
+    K_R = np.asarray(K_R, dtype=float)
+    if params.mode == "dynamic" and params.brake_speed == "programmed":
+        return np.full_like(K_R, params.robot_speed)
+    return K_R
+
+
+class Radii(typing.NamedTuple):
+    """The §5 display circles (robot outer + human outer = S for the same pair)."""
+
+    robot_inner: np.ndarray
+    robot_outer: np.ndarray
+    human_inner: np.ndarray
+    human_outer: np.ndarray
+
+
+def circle_radii(K_H, K_R, params: SsmControllerParams) -> Radii:
+    """§5 circle radii for human speed K_H and robot speed K_R (broadcast together).
+
+    robot inner C_R, robot outer K_R T_R + S_s + C_R + Z_r; human inner C_H, human outer
+    K_H (T_R + T_B) + C_H + Z_d. The human outer radius depends on T_B, i.e. on the robot speed.
+    """
+    K_H, K_R = np.broadcast_arrays(np.asarray(K_H, float), np.asarray(K_R, float))
+    T_B, S_s = brake_terms(_brake_speed(K_R, params), params)
+    p = params
+    return Radii(
+        robot_inner=np.full_like(K_R, p.robot_margin),
+        robot_outer=K_R * p.reaction_time + S_s + robot_separation_margin(p) + p.robot_uncertainty,
+        human_inner=np.full_like(K_H, p.human_margin),
+        human_outer=K_H * (p.reaction_time + T_B) + p.human_margin + p.sensor_uncertainty,
+    )
+
+
+def robot_separation_margin(params: SsmControllerParams) -> float:
+    """The robot's share of C in S: C_R, or 0 when robot_margin_in_separation is off."""
+    return params.robot_margin if params.robot_margin_in_separation else 0.0
+
+
+def separation_distance(K_H, K_R, params: SsmControllerParams) -> np.ndarray:
+    """The protective separation distance S_p = S_h + S_r + S_s + C + Z_d + Z_r.
+
+    K_H and K_R broadcast together. The brake terms use K_R, or the programmed robot speed in
+    dynamic mode with brake_speed "programmed".
+    """
+    radii = circle_radii(K_H, K_R, params)
+    return radii.robot_outer + radii.human_outer
+
+
+class ContactQuantities(typing.NamedTuple):
+    """Appendix D quantities for each human/robot pair."""
+
+    closing_speed: np.ndarray
+    time_to_contact: np.ndarray
+    distance_to_contact: np.ndarray
+    robot_at_contact: np.ndarray  # (..., 2)
+
+
+def contact_quantities(p_h, v_h, p_r, v_r) -> ContactQuantities:
+    """NISTIR Appendix D time to contact; every argument is (..., 2) and they broadcast.
+
+    p = p_h - p_r (robot to human), v = v_h - v_r. The closing speed is v_c = -v·p̂, so it is
+    positive when the two approach each other and negative when they separate. The time to
+    contact is t = |p| / v_c (inf when v_c <= 0), the distance to contact t·v_c (inf when t is
+    inf), and the robot position at contact p_r + t·v_r (NaN when t is inf). Coincident centres
+    (|p| = 0) are in contact now: v_c = 0, t = 0, distance 0, robot at p_r.
+    """
+    arrays = (np.asarray(a, dtype=float) for a in (p_h, v_h, p_r, v_r))
+    p_h, v_h, p_r, v_r = np.broadcast_arrays(*arrays)
+    p = p_h - p_r
+    v = v_h - v_r
+    norm_p = np.linalg.norm(p, axis=-1)
+    coincident = norm_p == 0.0
+    safe_norm = np.where(coincident, 1.0, norm_p)
+    closing = np.where(coincident, 0.0, -np.sum(v * p, axis=-1) / safe_norm)
+    approaching = closing > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(approaching, norm_p / np.where(approaching, closing, 1.0), np.inf)
+    t = np.where(coincident, 0.0, t)
+    finite = np.isfinite(t)
+    distance = np.where(finite, np.where(finite, t, 0.0) * closing, np.inf)
+    robot_at = np.where(finite[..., None], p_r + np.where(finite, t, 0.0)[..., None] * v_r, np.nan)
+    return ContactQuantities(closing, t, distance, robot_at)
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller core.
+
+
+@dataclasses.dataclass
+class LatchState:
+    """The controller's memory: whether a stop is latched, and since when all is clear.
+
+    clear_since is NaN while the release conditions do not hold.
+    """
+
+    latched: bool = True
+    clear_since: float = math.nan
+
+    SIZE: typing.ClassVar[int] = 3
+
+    def to_vector(self) -> np.ndarray:
+        """[latched, clearing, clear_since] with no NaN in it."""
+        clearing = math.isfinite(self.clear_since)
+        since = self.clear_since if clearing else 0.0
+        return np.array([float(self.latched), float(clearing), since])
+
+    @classmethod
+    def from_vector(cls, vector) -> "LatchState":
+        vector = np.asarray(vector, dtype=float)
+        if vector.shape != (cls.SIZE,) or not np.all(np.isfinite(vector)):
+            # Unreadable memory: latch (fail safe).
+            return cls()
+        latched = bool(vector[0] > 0.5)
+        return cls(latched, float(vector[2]) if vector[1] > 0.5 else math.nan)
+
+
+class LimitingPair(typing.NamedTuple):
+    """The pair with the smallest margin (indices -1 and NaN values when there is none)."""
+
+    human_slot: int
+    circle: int
+    distance: float
+    separation: float
+    margin: float
+    human_id: float
+
+    def to_vector(self) -> np.ndarray:
+        return np.array([self.human_slot, self.circle, self.distance, self.separation,
+                         self.margin, self.human_id], dtype=float)
+
+
+NO_LIMITING_PAIR = LimitingPair(-1, -1, math.nan, math.nan, math.nan, -1.0)
+LIMITING_PAIR_SIZE = len(LimitingPair._fields)
+CONTACT_FIELDS = ("closing_speed", "time_to_contact", "distance_to_contact", "robot_x", "robot_y")
+NUM_CONTACT_FIELDS = len(CONTACT_FIELDS)
+
+
+@dataclasses.dataclass
+class SsmDecision:
+    """One period's output. Arrays are (K, 4): human slot × robot circle."""
+
+    command: Command
+    speed_limit: float
+    reason: StopReason
+    margins: np.ndarray      # D - S; +inf for empty slots; NaN where unknown (invalid input)
+    distances: np.ndarray    # D; NaN for empty slots
+    separations: np.ndarray  # S; NaN for empty slots
+    limiting: LimitingPair
+    radii: Radii             # robot (4,), human (K,); empty human slots have radius 0
+    contact: ContactQuantities  # (K, 4) and (K, 4, 2); empty slots: NaN, inf, inf, NaN
+
+    def contact_array(self) -> np.ndarray:
+        """(K, 4, 5): closing speed, time to contact, distance to contact, robot x, robot y."""
+        c = self.contact
+        return np.concatenate(
+            [np.stack([c.closing_speed, c.time_to_contact, c.distance_to_contact], axis=-1),
+             c.robot_at_contact], axis=-1)
+
+
+class _Geometry(typing.NamedTuple):
+    margins: np.ndarray
+    distances: np.ndarray
+    separations: np.ndarray
+    limiting: LimitingPair
+    radii: Radii
+    contact: ContactQuantities
+
+
+class _RateLimitedLog:
+    """Logs an error at most once per interval (wall clock), counting what it suppressed."""
+
+    def __init__(self, interval: float = 5.0):
+        self._interval = interval
+        self._last = -math.inf
+        self._suppressed = 0
+
+    def error(self, message: str, *args, exc: BaseException | None = None) -> None:
+        now = time.monotonic()
+        if now - self._last < self._interval:
+            self._suppressed += 1
+            return
+        suffix = f" ({self._suppressed} similar messages suppressed)" if self._suppressed else ""
+        _logger.error(message + suffix, *args, exc_info=exc)
+        self._last = now
+        self._suppressed = 0
+
+
+class SsmControllerCore:
+    """The SSM decision logic without Drake.
+
+    `evaluate()` is a pure function of (time, inputs, latch state); `step()` wraps it and keeps the
+    latch state in `self.latch`. Inputs are the `systems.formats` tracked-objects vector (for
+    max_objects humans) and robot-circles vector, or None for "nothing received yet".
+    """
+
+    def __init__(self, params: SsmControllerParams, max_objects: int):
+        self.params = dataclasses.replace(params).validate()
+        if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
+            raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
+        self.max_objects = int(max_objects)
+        self.latch = LatchState()
+        self._log = _RateLimitedLog()
+
+    # -- latch state -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the startup state: latched, nothing clear."""
+        self.latch = LatchState()
+
+    def to_state(self) -> np.ndarray:
+        return self.latch.to_vector()
+
+    def from_state(self, vector) -> None:
+        self.latch = LatchState.from_vector(vector)
+
+    def step(self, t: float, tracks_vector, robot_circles_vector) -> SsmDecision:
+        """One period, updating self.latch."""
+        decision, self.latch = self.evaluate(t, tracks_vector, robot_circles_vector, self.latch)
+        return decision
+
+    # -- the decision ------------------------------------------------------------------------
+    def evaluate(self, t: float, tracks_vector, robot_circles_vector,
+                 latch: LatchState) -> tuple[SsmDecision, LatchState]:
+        """Returns (decision, next latch state). Never raises: any exception is STOP
+        INTERNAL_ERROR (and latches)."""
+        try:
+            fault, geometry = self._assess(t, tracks_vector, robot_circles_vector)
+            return self._decide(float(t), fault, geometry, latch)
+        except Exception as exc:  # noqa: BLE001 - never fail open
+            self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
+            return self.fault_decision(StopReason.INTERNAL_ERROR), LatchState()
+
+    def fault_decision(self, reason: StopReason) -> SsmDecision:
+        """STOP with the given reason and no geometry."""
+        return self._make_decision(Command.STOP, reason, self._unknown_geometry())
+
+    def _unknown_geometry(self) -> _Geometry:
+        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
+        nan = np.full((K, n), np.nan)
+        return _Geometry(
+            margins=nan.copy(), distances=nan.copy(), separations=nan.copy(),
+            limiting=NO_LIMITING_PAIR,
+            radii=Radii(np.full(n, np.nan), np.full(n, np.nan),
+                        np.full(K, np.nan), np.full(K, np.nan)),
+            contact=ContactQuantities(nan.copy(), nan.copy(), nan.copy(),
+                                      np.full((K, n, 2), np.nan)),
+        )
+
+    def _assess(self, t, tracks_vector, robot_vector) -> tuple[StopReason | None, _Geometry]:
+        """Returns (fault reason or None, geometry). The fail-safe checks come first."""
+        p = self.params
+        K = self.max_objects
+        unknown = self._unknown_geometry()
+        if not math.isfinite(float(t)):
+            return StopReason.INVALID_INPUT, unknown
+        if tracks_vector is None or robot_vector is None:
+            return StopReason.STARTUP, unknown
+        tracks = np.asarray(tracks_vector, dtype=float)
+        robot = np.asarray(robot_vector, dtype=float)
+        if (tracks.shape != (formats.tracks_size(K),)
+                or robot.shape != (formats.ROBOT_CIRCLES_SIZE,)):
+            return StopReason.INVALID_INPUT, unknown
+        # An all-zero vector is what a hold or a default context holds before any message.
+        if not np.any(tracks) or not np.any(robot):
+            return StopReason.STARTUP, unknown
+
+        header = tracks[: len(formats.TRACK_HEADER)]
+        body = tracks[len(formats.TRACK_HEADER):].reshape(K, formats.NUM_TRACK_FIELDS)
+        F = formats.TRACK
+        if not np.all(np.isfinite(header)) or not np.all(np.isfinite(body[:, F["valid"]])):
+            return StopReason.INVALID_INPUT, unknown
+        valid = body[:, F["valid"]] > 0.5
+        used = body[valid][:, [F["id"], F["x"], F["y"], F["vx"], F["vy"]]]
+        count = header[formats.TRACK_HEADER.index("count")]
+        if not np.all(np.isfinite(used)) or count != np.count_nonzero(valid):
+            return StopReason.INVALID_INPUT, unknown
+        robot_stamp, robot_valid = robot[0], robot[1]
+        circles = robot[len(formats.ROBOT_CIRCLES_HEADER):].reshape(
+            formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS)
+        if not (math.isfinite(robot_stamp) and math.isfinite(robot_valid)):
+            return StopReason.INVALID_INPUT, unknown
+        if robot_valid > 0.5 and not np.all(np.isfinite(circles)):
+            return StopReason.INVALID_INPUT, unknown
+
+        fault = None
+        track_stamp = header[formats.TRACK_HEADER.index("stamp")]
+        healthy = header[formats.TRACK_HEADER.index("healthy")] > 0.5
+        if t - track_stamp > p.track_timeout + _TIME_EPSILON:
+            fault = StopReason.STALE_TRACKS
+        elif not healthy:
+            fault = StopReason.TRACKER_UNHEALTHY
+        elif robot_valid <= 0.5 or t - robot_stamp > p.robot_timeout + _TIME_EPSILON:
+            fault = StopReason.STALE_ROBOT
+        if not np.all(np.isfinite(circles)):
+            return fault or StopReason.INVALID_INPUT, unknown
+        return fault, self._geometry(body, valid, circles)
+
+    def _geometry(self, body: np.ndarray, valid: np.ndarray, circles: np.ndarray) -> _Geometry:
+        """Margins, radii and contact quantities for every human slot × robot circle."""
+        p = self.params
+        F = formats.TRACK
+        mask = valid[:, None]
+        p_h = np.where(mask, body[:, [F["x"], F["y"]]], 0.0)       # (K, 2)
+        v_h = np.where(mask, body[:, [F["vx"], F["vy"]]], 0.0)
+        p_r = circles[:, 0:2]                                       # (4, 2)
+        v_r = circles[:, 2:4]
+        if p.mode == "static":
+            K_H = np.full(self.max_objects, p.human_speed)
+            K_R = np.full(formats.NUM_ROBOT_CIRCLES, p.robot_speed)
+        else:
+            K_H = np.maximum(np.linalg.norm(v_h, axis=1), p.human_speed_floor)
+            K_R = np.linalg.norm(v_r, axis=1)
+
+        distances = np.linalg.norm(p_h[:, None, :] - p_r[None, :, :], axis=-1)   # (K, 4)
+        separations = separation_distance(K_H[:, None], K_R[None, :], p)
+        margins = distances - separations
+        margins[~valid] = np.inf
+        distances[~valid] = np.nan
+        separations[~valid] = np.nan
+
+        # Display radii: the human outer radius takes the largest brake time over the circles, so
+        # robot outer + human outer = S for the circle with the largest T_B and >= S otherwise.
+        pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
+        human_outer = np.where(valid, pair_radii.human_outer.max(axis=1, initial=-np.inf), 0.0)
+        radii = Radii(
+            robot_inner=np.full(formats.NUM_ROBOT_CIRCLES, p.robot_margin),
+            robot_outer=K_R * p.reaction_time + brake_terms(_brake_speed(K_R, p), p)[1]
+            + robot_separation_margin(p) + p.robot_uncertainty,
+            human_inner=np.where(valid, p.human_margin, 0.0),
+            human_outer=human_outer,
+        )
+
+        contact = contact_quantities(p_h[:, None, :], v_h[:, None, :],
+                                     p_r[None, :, :], v_r[None, :, :])
+        contact = ContactQuantities(
+            closing_speed=np.where(mask, contact.closing_speed, np.nan),
+            time_to_contact=np.where(mask, contact.time_to_contact, np.inf),
+            distance_to_contact=np.where(mask, contact.distance_to_contact, np.inf),
+            robot_at_contact=np.where(mask[..., None], contact.robot_at_contact, np.nan),
+        )
+
+        limiting = NO_LIMITING_PAIR
+        if np.any(valid):
+            # NaN would make argmin pick it, which is the conservative choice.
+            slot, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
+            limiting = LimitingPair(
+                int(slot), int(circle), float(distances[slot, circle]),
+                float(separations[slot, circle]), float(margins[slot, circle]),
+                float(body[slot, F["id"]]))
+        return _Geometry(margins, distances, separations, limiting, radii, contact)
+
+    def _decide(self, t: float, fault: StopReason | None, geometry: _Geometry,
+                latch: LatchState) -> tuple[SsmDecision, LatchState]:
+        p = self.params
+        margins = geometry.margins
+        # Written so that NaN counts as a violation and never as clear.
+        violated = bool(np.any(~(margins >= 0.0)))
+        if fault is not None or violated:
+            reason = fault if fault is not None else StopReason.SEPARATION
+            return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
+        if latch.latched:
+            if not np.all(margins >= p.resume_hysteresis):
+                return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                        LatchState(True, math.nan))
+            clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
+            if t - clear_since < p.resume_dwell - _TIME_EPSILON:
+                return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                        LatchState(True, clear_since))
+        released = LatchState(False, math.nan)
+        if p.slow_margin > 0.0 and bool(np.any(margins < p.slow_margin)):
+            return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
+        return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
+
+    def _make_decision(self, command: Command, reason: StopReason,
+                       geometry: _Geometry) -> SsmDecision:
+        p = self.params
+        # Static mode is only valid while the robot stays within robot_speed.
+        unlimited = p.robot_speed if p.mode == "static" else math.inf
+        if command == Command.STOP:
+            speed_limit = 0.0
+        elif command == Command.SLOW:
+            speed_limit = min(p.slow_speed_limit, unlimited)
+        else:
+            speed_limit = unlimited
+        return SsmDecision(command, speed_limit, reason, geometry.margins, geometry.distances,
+                           geometry.separations, geometry.limiting, geometry.radii,
+                           geometry.contact)
+
+
+# ---------------------------------------------------------------------------------------------
+# The Drake system.
+
+
+def to_port(values) -> np.ndarray:
+    """Flattens values for a port: +inf → +SENTINEL, -inf and NaN → -SENTINEL."""
+    return np.nan_to_num(np.asarray(values, dtype=float).ravel(), nan=-SENTINEL,
+                         posinf=SENTINEL, neginf=-SENTINEL)
+
+
+def from_port(values) -> np.ndarray:
+    """Inverse of to_port(): >= SENTINEL → inf, <= -SENTINEL → NaN (unknown)."""
+    values = np.array(values, dtype=float)
+    values[values >= SENTINEL] = np.inf
+    values[values <= -SENTINEL] = np.nan
+    return values
+
+
+def radii_size(max_objects: int) -> int:
+    return 2 * formats.NUM_ROBOT_CIRCLES + 2 * max_objects
+
+
+def margins_size(max_objects: int) -> int:
+    return max_objects * formats.NUM_ROBOT_CIRCLES
+
+
+def contact_size(max_objects: int) -> int:
+    return max_objects * formats.NUM_ROBOT_CIRCLES * NUM_CONTACT_FIELDS
+
+
+class SsmController(LeafSystem):
+    """The SSM controller of NISTIR 7851 §5 as a periodic discrete system.
+
+    .. pydrake_system::
+
+        name: SsmController
+        input_ports:
+        - tracked_objects
+        - robot_circles
+        output_ports:
+        - command
+        - margins
+        - limiting_pair
+        - radii
+        - contact
+
+    Inputs: ``tracked_objects`` (formats.tracks_size(K)) and ``robot_circles``
+    (formats.ROBOT_CIRCLES_SIZE). An unconnected (or unfixed) input reads as "no data yet".
+
+    Outputs, all state output ports (no direct feedthrough), written once per ``params.period``:
+
+    - ``command`` (5): formats.COMMAND layout [command, speed_limit, sequence, stamp, reason];
+      sequence counts updates, stamp is the context time of the update.
+    - ``margins`` (4K): D - S, human-major (slot i, circle j at 4i + j).
+    - ``limiting_pair`` (6): [human slot, circle, D, S, margin, human id]; -1 indices when none.
+    - ``radii`` (8 + 2K): 4 robot inner, 4 robot outer, K human inner, K human outer.
+    - ``contact`` (20K): per pair (human-major) closing speed, time to contact, distance to
+      contact, robot x and robot y at contact.
+
+    Port values are finite: +inf is written as +SENTINEL (1e9), -inf and NaN (unknown) as
+    -SENTINEL; see to_port()/from_port(). Before the first update the command is STOP/STARTUP.
+    """
+
+    def __init__(self, params: SsmControllerParams, max_objects: int):
+        """
+        Args:
+            params: controller parameters (validated; a ValueError names a bad field).
+            max_objects: K, the capacity of the tracked-objects input.
+        """
+        super().__init__()
+        self._core = SsmControllerCore(params, max_objects)
+        self._log = _RateLimitedLog()
+        K = self._core.max_objects
+        self._tracks_port = self.DeclareVectorInputPort("tracked_objects", formats.tracks_size(K))
+        self._robot_port = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)
+
+        startup = self._core.fault_decision(StopReason.STARTUP)
+        def declare(vector):
+            return self.DeclareDiscreteState(BasicVector(vector))
+
+        self._latch_index = declare(LatchState().to_vector())
+        self._command_index = declare(self._command_vector(startup, 0, 0.0))
+        self._margins_index = declare(to_port(startup.margins))
+        self._limiting_index = declare(to_port(startup.limiting.to_vector()))
+        self._radii_index = declare(self._radii_vector(startup))
+        self._contact_index = declare(to_port(startup.contact_array()))
+
+        self.DeclareStateOutputPort("command", self._command_index)
+        self.DeclareStateOutputPort("margins", self._margins_index)
+        self.DeclareStateOutputPort("limiting_pair", self._limiting_index)
+        self.DeclareStateOutputPort("radii", self._radii_index)
+        self.DeclareStateOutputPort("contact", self._contact_index)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._core.params.period, offset_sec=0.0, update=self._update)
+
+    @property
+    def params(self) -> SsmControllerParams:
+        return self._core.params
+
+    @property
+    def max_objects(self) -> int:
+        return self._core.max_objects
+
+    def get_latch_state(self, context) -> LatchState:
+        """The latch state held in this system's context."""
+        return LatchState.from_vector(context.get_discrete_state(self._latch_index).value())
+
+    @staticmethod
+    def _command_vector(decision: SsmDecision, sequence: float, stamp: float) -> np.ndarray:
+        out = np.zeros(formats.COMMAND_SIZE)
+        out[formats.COMMAND["command"]] = int(decision.command)
+        out[formats.COMMAND["speed_limit"]] = decision.speed_limit
+        out[formats.COMMAND["sequence"]] = sequence
+        out[formats.COMMAND["stamp"]] = stamp
+        out[formats.COMMAND["reason"]] = int(decision.reason)
+        return to_port(out)
+
+    @staticmethod
+    def _radii_vector(decision: SsmDecision) -> np.ndarray:
+        r = decision.radii
+        return to_port(np.concatenate([r.robot_inner, r.robot_outer, r.human_inner, r.human_outer]))
+
+    def _read(self, port, context):
+        return port.Eval(context) if port.HasValue(context) else None
+
+    def _update(self, context, discrete_state) -> None:
+        t = context.get_time()
+        previous = context.get_discrete_state(self._command_index).value()
+        sequence = float(previous[formats.COMMAND["sequence"]]) + 1.0
+        try:
+            latch = self.get_latch_state(context)
+            tracks = self._read(self._tracks_port, context)
+            robot = self._read(self._robot_port, context)
+            decision, latch = self._core.evaluate(t, tracks, robot, latch)
+            self._write(discrete_state, decision, latch, sequence, t)
+        except Exception as exc:  # noqa: BLE001 - never fail open
+            self._log.error("SsmController update failed at t=%s; commanding STOP", t, exc=exc)
+            decision = self._core.fault_decision(StopReason.INTERNAL_ERROR)
+            self._write(discrete_state, decision, LatchState(), sequence, t)
+
+    def _write(self, discrete_state, decision: SsmDecision, latch: LatchState,
+               sequence: float, t: float) -> None:
+        def put(index, vector):
+            discrete_state.get_mutable_vector(index).SetFromVector(vector)
+
+        # Command last: if anything before it fails, the handler overwrites with a STOP.
+        put(self._latch_index, latch.to_vector())
+        put(self._margins_index, to_port(decision.margins))
+        put(self._limiting_index, to_port(decision.limiting.to_vector()))
+        put(self._radii_index, self._radii_vector(decision))
+        put(self._contact_index, to_port(decision.contact_array()))
+        put(self._command_index, self._command_vector(decision, sequence, t))
