@@ -20,7 +20,8 @@ Missing data (NaN) counts as a gap and never as safe:
   bound inside the gap is ``max(d_before - c*(t - t_before), d_after - c*(t_after - t))``. When that
   bound stays at or above contact, the gap is safe.
 
-Rows with a non-finite timestamp cannot be placed in time and are dropped.
+Rows with a non-finite timestamp cannot be placed in time and are dropped. A distance of +inf
+("nobody in view") is known and far, and becomes ``FAR_DISTANCE``. Other non-finite values are gaps.
 
 Units: SI (s, m, m/s, m/s²).
 """
@@ -34,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+FAR_DISTANCE = 1e9  # m: what a distance of +inf (no person in view) is replaced by
 PASS = "pass"
 FAIL = "fail"
 
@@ -120,6 +122,14 @@ def _prepare(t: Any, *series: Any) -> tuple[np.ndarray, list[np.ndarray]]:
     keep = np.isfinite(t)
     t = t[keep]
     out = [a[keep] for a in out]
+    # Series 0 is the velocity and series 1 the distance: a non-finite velocity is unknown (NaN).
+    # A distance of +inf means "nobody in view", which is known and far, so it becomes FAR_DISTANCE.
+    # A distance of -inf is garbage and is treated as unknown.
+    if out:
+        out[0] = np.where(np.isfinite(out[0]), out[0], np.nan)
+    if len(out) > 1:
+        d = out[1]
+        out[1] = np.where(np.isposinf(d), FAR_DISTANCE, np.where(np.isneginf(d), np.nan, d))
     if t.size > 1 and np.any(np.diff(t) < 0):
         raise ValueError("t must be non-decreasing")
     return t, out
@@ -158,7 +168,6 @@ def distance_lower_bound(t: Any, distance: Any, max_closing_speed: float | None)
     prev = np.maximum.accumulate(finite_idx)
     nxt_src = np.where(~gap, idx, d.size)
     nxt = np.minimum.accumulate(nxt_src[::-1])[::-1]
-    bound = np.full(d.size, -np.inf)
     has_prev = prev >= 0
     has_next = nxt < d.size
     pi = np.clip(prev, 0, d.size - 1)
@@ -224,7 +233,7 @@ def detect_events(
     stop = (np.nan_to_num(rest[0], nan=0.0) > 0.5) if rest else None
 
     speed = np.abs(v)
-    known = np.isfinite(d) & np.isfinite(S)
+    known = np.isfinite(d) & ~np.isnan(S)
     below = known & (d < S)
     candidate = below | ~known
     runs = [(a, b) for a, b in _runs(candidate) if below[a : b + 1].any()]

@@ -15,6 +15,8 @@ import math
 from pathlib import Path
 import time
 
+LOGGER = logging.getLogger("ssm-trial")
+
 import numpy as np
 
 from experiments.events import detect_events, trial_verdict
@@ -26,6 +28,7 @@ from systems.people import PERSON
 from systems.ssm_controller import separation_distance
 
 LIMITING_S = 3  # index of S in the controller's limiting_pair output
+NO_PERSON_DISTANCE = 1000.0  # m
 
 
 @dc.dataclass
@@ -75,7 +78,9 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
     delta = p_people[:, :, None, :] - points[:, None, :, :2]
     distances = np.linalg.norm(delta, axis=-1)
     distances[~valid] = np.inf
+    # An empty cell reads as a far-away person (1 km), not as missing data.
     distance = distances.min(axis=(1, 2)) if distances.size else np.full(t.size, np.inf)
+    distance = np.minimum(distance, NO_PERSON_DISTANCE)
     tcp_distance = distances[:, :, 0].min(axis=1) if distances.size else np.full(t.size, np.inf)
     command = logs["command"][:, 0].astype(int)
     reason = logs["command"][:, 4].astype(int)
@@ -146,7 +151,8 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         "min_separation_m": float(finite.min()) if finite.size else None,
         "max_tcp_speed_mps": float(speed.max()) if speed.size else 0.0,
         "events": [event.as_dict() for event in events],
-        "verdict": "pass" if verdict else "fail",
+        "verdict": verdict.verdict,
+        "verdict_detail": verdict.as_dict(),
         "fault_reasons_seen": faults,
         "stop_issued_fraction": float(stop_issued.mean()) if stop_issued.size else 0.0,
         "timing_budget": budget,
@@ -165,7 +171,7 @@ def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None
         ssm.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
     end = scenario.duration if duration is None else duration
     for warning in timing_budget(scenario)["warnings"]:
-        logging.warning("timing: %s", warning)
+        LOGGER.warning("timing: %s", warning)
     start = time.perf_counter()
     simulator.AdvanceTo(end)
     wall = time.perf_counter() - start

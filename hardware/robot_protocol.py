@@ -52,8 +52,11 @@ _LAMP = {
 }
 
 
-def _inverse(mapping: dict) -> dict:
-    return {value: key for key, value in mapping.items()}
+def _token(mapping: dict, value: int, what: str) -> str:
+    for token, candidate in mapping.items():
+        if candidate == value:
+            return token
+    raise ValueError(f"unknown {what} {value!r}")
 
 
 class AckReason(enum.StrEnum):
@@ -163,6 +166,8 @@ def _fields(message: Message) -> list[str]:
             raise ValueError("speed_override is a fraction in [0, 1]")
         if not message.joint_position:
             raise ValueError("a position report carries the joint positions")
+        if not message.applied_speed_limit >= 0.0:
+            raise ValueError("applied_speed_limit must be >= 0")
         if message.joint_velocity and len(message.joint_velocity) != len(message.joint_position):
             raise ValueError("joint_velocity must be empty or one per joint")
         return [
@@ -171,13 +176,13 @@ def _fields(message: Message) -> list[str]:
             _int(message.controller_utime),
             *(_float(v) for v in message.tcp_xyz),
             *(_float(v) for v in message.tcp_rpy),
-            _inverse(_SHOULDER)[message.shoulder],
-            _inverse(_ELBOW)[message.elbow],
-            _inverse(_WRIST)[message.wrist],
+            _token(_SHOULDER, message.shoulder, "shoulder"),
+            _token(_ELBOW, message.elbow, "elbow"),
+            _token(_WRIST, message.wrist, "wrist"),
             _list(message.turns, lambda v: _int(v, -99, 99)),
             _list(message.joint_position, _float),
             _list(message.joint_velocity, _float),
-            _inverse(_LAMP)[message.lamp],
+            _token(_LAMP, message.lamp, "lamp"),
             "1" if message.paused else "0",
             _float(message.speed_override),
             Command(message.active_command).name,
@@ -204,6 +209,8 @@ def _fields(message: Message) -> list[str]:
     if isinstance(message, CommandAck):
         if not 0.0 <= message.speed_override <= 1.0:
             raise ValueError("speed_override is a fraction in [0, 1]")
+        if bool(message.accepted) != (message.reason == AckReason.OK):
+            raise ValueError("ACCEPT goes with OK and REJECT with a reason")
         return [
             "ACK",
             _int(message.sequence),
@@ -255,6 +262,13 @@ def _parse_float(token: str, what: str, *, allow_inf: bool = False) -> float:
     return value
 
 
+def _parse_nonnegative(token: str, what: str) -> float:
+    value = _parse_float(token, what, allow_inf=True)
+    if value < 0.0:
+        raise _MalformedError(f"{what}: negative")
+    return value
+
+
 def _parse_int(token: str, what: str, low: int = 0, high: int = (1 << 63) - 1) -> int:
     if not _INT.fullmatch(token):
         raise _MalformedError(f"{what}: {token[:16]!r} is not an integer")
@@ -288,7 +302,7 @@ def _expect(fields: list[str], count: int, kind: str) -> None:
 
 
 def _decode_pos(f: list[str]) -> PositionReport:
-    _expect(f, 21, "POS")
+    _expect(f, 22, "POS")
     override = _parse_float(f[16], "speed override")
     if not 0.0 <= override <= 1.0:
         raise _MalformedError("speed override outside [0, 1]")
@@ -298,11 +312,13 @@ def _decode_pos(f: list[str]) -> PositionReport:
         raise _MalformedError("no joint positions")
     if velocities and len(velocities) != len(joints):
         raise _MalformedError("joint velocities do not match the joints")
-    for token, what in ((f[19 - 1], "digital inputs"), (f[19], "input mask")):
-        if not _HEX2.fullmatch(token) or int(token, 16) > 0x3F:
-            raise _MalformedError(f"{what}: {token[:8]!r} is not 6 bits of hex")
     if f[15] not in ("0", "1"):
         raise _MalformedError("paused is 0 or 1")
+    bits = []
+    for token, what in ((f[19], "digital inputs"), (f[20], "input mask")):
+        if not _HEX2.fullmatch(token) or int(token, 16) > 0x3F:
+            raise _MalformedError(f"{what}: {token[:8]!r} is not 6 bits of hex")
+        bits.append(int(token, 16))
     return PositionReport(
         sequence=_parse_int(f[0], "sequence"),
         controller_utime=_parse_int(f[1], "controller time"),
@@ -318,12 +334,10 @@ def _decode_pos(f: list[str]) -> PositionReport:
         paused=f[15] == "1",
         speed_override=override,
         active_command=_parse_enum(f[17], _COMMANDS, "active command"),
-        applied_speed_limit=_parse_float(f[18 - 0], "applied speed limit", allow_inf=True)
-        if False
-        else _parse_float(f[18 - 0 - 0], "applied speed limit", allow_inf=True),
-        digital_inputs=int(f[18 + 0], 16) if False else int(f[19 - 1 + 0], 16),
-        input_mask=int(f[19], 16),
-        last_command_sequence=_parse_int(f[20], "last command sequence", -1),
+        applied_speed_limit=_parse_nonnegative(f[18], "applied speed limit"),
+        digital_inputs=bits[0],
+        input_mask=bits[1],
+        last_command_sequence=_parse_int(f[21], "last command sequence", -1),
     )
 
 
@@ -335,9 +349,7 @@ def _decode_cmd(f: list[str]) -> RobotCommand:
     if reason_code not in {int(r) for r in StopReason}:
         raise _MalformedError(f"unknown reason {reason_code}")
     command = _parse_enum(f[3], _COMMANDS, "command")
-    speed_limit = _parse_float(f[4], "speed limit", allow_inf=True)
-    if speed_limit < 0.0:
-        raise _MalformedError("negative speed limit")
+    speed_limit = _parse_nonnegative(f[4], "speed limit")
     return RobotCommand(
         sequence=_parse_int(f[0], "sequence"),
         sender_utime=_parse_int(f[1], "sender time"),
@@ -356,11 +368,14 @@ def _decode_ack(f: list[str]) -> CommandAck:
     override = _parse_float(f[5], "speed override")
     if not 0.0 <= override <= 1.0:
         raise _MalformedError("speed override outside [0, 1]")
+    reason = _parse_enum(f[3], {r.value: r for r in AckReason}, "ACK reason")
+    if (f[2] == "ACCEPT") != (reason == AckReason.OK):
+        raise _MalformedError("ACCEPT goes with OK and REJECT with a reason")
     return CommandAck(
         sequence=_parse_int(f[0], "sequence"),
         controller_utime=_parse_int(f[1], "controller time"),
         accepted=f[2] == "ACCEPT",
-        reason=_parse_enum(f[3], {r.value: r for r in AckReason}, "ACK reason"),
+        reason=reason,
         active_command=_parse_enum(f[4], _COMMANDS, "active command"),
         speed_override=override,
     )

@@ -72,7 +72,7 @@ class SsmDiagram:
 def add_delay(builder: DiagramBuilder, port: OutputPort, latency: float, resolution: float,
               name: str, delays: list) -> OutputPort:
     """Adds a transport delay of `latency` seconds after `port` (none if it rounds to 0)."""
-    steps = int(round(latency / resolution))
+    steps = round(latency / resolution)
     if steps == 0:
         return port
     delay = builder.AddNamedSystem(name, DiscreteTimeDelay(resolution, steps, port.size()))
@@ -124,13 +124,13 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmD
 
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.plant_time_step), builder)
-    robot = add_robot(plant)
-    add_workcell(plant)
+    robot = add_robot(plant, scenario.robot.model_url)
+    add_workcell(plant, scenario.workcell_url)
     plant.Finalize()
     _exclude_all_collisions(plant, scene_graph)
 
-    controller_plant = make_robot_plant()
-    kinematics = RobotKinematics(make_robot_plant())
+    controller_plant = make_robot_plant(scenario.robot.model_url)
+    kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
     gains = scenario.robot
     nv = controller_plant.num_velocities()
     controller = builder.AddNamedSystem("robot_controller", InverseDynamicsController(
@@ -167,7 +167,7 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmD
         tracks = add_delay(builder, tracker.GetOutputPort("tracked_objects"),
                            tracker_config.latency, resolution, "tracker_link", delays)
     else:
-        raise ValueError(f"scenario.tracker: unsupported tracker {type(tracker_config).__name__}")
+        raise TypeError(f"scenario.tracker: unsupported tracker {type(tracker_config).__name__}")
     max_objects = tracker_config.max_objects
 
     # The SSM controller and the command link.

@@ -6,16 +6,17 @@ then from override text, on top of the embedded defaults (which are NISTIR 7851
 ``tracker: !OracleTracker {...}``.
 """
 
-# ruff: noqa: RUF009  (dataclass defaults are deep-copied by yaml_load_typed)
+
 
 import dataclasses as dc
 import math
 from pathlib import Path
+import types
+import typing
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load_data, yaml_load_typed
 
 import robot_models
-
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
@@ -34,10 +35,11 @@ class SimRobot:
     controller's that tracks the interface's desired state.
     """
 
+    model_url: str = robot_models.ROBOT_URL
     status_rate_hz: float = 53.0
     status_latency: float = 0.02
-    kp: float = 400.0
-    kd: float = 40.0
+    kp: float = 6400.0
+    kd: float = 160.0
     ki: float = 0.0
 
     def validate(self, where: str = "robot") -> None:
@@ -47,6 +49,28 @@ class SimRobot:
         for name in ("status_latency", "kp", "kd", "ki"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{where}.{name}: must be >= 0")
+        check_model_url(self.model_url, f"{where}.model_url")
+
+
+def check_model_url(url: str, where: str) -> Path:
+    """The file a model URL names; raises ValueError naming the field if it does not exist.
+
+    Only our own package and plain files are accepted: drake_models would be
+    downloaded from the internet at run time.
+    """
+    prefix = f"package://{robot_models.PACKAGE_NAME}/"
+    if url.startswith(prefix):
+        path = robot_models.PACKAGE_DIR / url[len(prefix):]
+    elif url.startswith("file://"):
+        path = Path(url[len("file://"):])
+    elif "://" in url:
+        raise ValueError(f"{where}: {url!r} is not in package {robot_models.PACKAGE_NAME} "
+                         "(only local models are allowed; nothing is downloaded)")
+    else:
+        path = Path(url)
+    if not path.is_file():
+        raise ValueError(f"{where}: model {url!r} not found (looked for {path})")
+    return path
 
 
 def _static_trial_people() -> list[PersonConfig]:
@@ -103,9 +127,10 @@ class Scenario:
     name: str = "static_iso13855"
     description: str = "NISTIR 7851 §9 static ISO 13855 trial (K_H = 2.0 m/s, S = 2.15 m)"
     duration: float = 50.0
-    plant_time_step: float = 0.001
+    workcell_url: str = robot_models.WORKCELL_URL
+    plant_time_step: float = 0.002
     # Transport delays are realised as discrete delay lines at this resolution.
-    delay_resolution: float = 0.001
+    delay_resolution: float = 0.002
     command_link_latency: float = 0.02
     log_rate_hz: float = 100.0
     robot: SimRobot = dc.field(default_factory=SimRobot)
@@ -126,6 +151,7 @@ class Scenario:
                 raise ValueError(f"scenario.{name}: must be > 0")
         if self.command_link_latency < 0:
             raise ValueError("scenario.command_link_latency: must be >= 0")
+        check_model_url(self.workcell_url, "scenario.workcell_url")
         for name in ("robot", "robot_tracking", "interface", "ssm", "tracker", "verdict",
                      "visualization"):
             _validate_field(getattr(self, name), f"scenario.{name}")
@@ -166,15 +192,44 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
+def check_fields(data, schema, where: str = "scenario") -> None:
+    """Raises ValueError naming the full path of the first key the schema does not know."""
+    if isinstance(data, dict) and dc.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        for key, value in data.items():
+            if key == "_tag":
+                continue
+            if key not in hints:
+                known = ", ".join(sorted(hints))
+                raise ValueError(f"{where}.{key}: unknown field (known: {known})")
+            check_fields(value, hints[key], f"{where}.{key}")
+        return
+    origin = typing.get_origin(schema)
+    args = typing.get_args(schema)
+    if origin in (types.UnionType, typing.Union) and isinstance(data, dict):
+        tag = data.get("_tag", "")
+        for member in args:
+            if getattr(member, "__name__", None) == tag.lstrip("!"):
+                check_fields(data, member, where)
+                return
+        names = ", ".join(f"!{getattr(m, '__name__', m)}" for m in args)
+        raise ValueError(f"{where}: needs one of the tags {names}, not {tag or 'no tag'!r}")
+    if origin is list and isinstance(data, list) and args:
+        for index, item in enumerate(data):
+            check_fields(item, args[0], f"{where}[{index}]")
+
+
 def load_scenario(name_or_file: str | None = None, overrides: str | None = None) -> Scenario:
     """Loads the defaults, then a scenario file, then YAML override text; validates."""
     scenario = Scenario()
     try:
         if name_or_file is not None:
             path = resolve_scenario_path(name_or_file)
+            check_fields(yaml_load_data(path.read_text()), Scenario)
             scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=scenario,
                                        retain_map_defaults=True)
         if overrides:
+            check_fields(yaml_load_data(overrides), Scenario)
             scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario,
                                        retain_map_defaults=True)
     except RuntimeError as error:

@@ -99,21 +99,47 @@ def fit_rigid_2d(P, Q, weights=None) -> Pose2d:
     return Pose2d(float(t[0]), float(t[1]), yaw)
 
 
+def _target_normals(target: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarray:
+    """Unit normals of the target points from the PCA of their k neighbours."""
+    k = min(k, target.shape[0])
+    _, idx = tree.query(target, k=k)
+    neighbours = target[idx.reshape(target.shape[0], -1)]
+    centred = neighbours - neighbours.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred)
+    _, vectors = np.linalg.eigh(cov)
+    return vectors[:, :, 0]           # the eigenvector of the smallest eigenvalue
+
+
+def _point_to_line_step(moved: np.ndarray, matched: np.ndarray, normals: np.ndarray) -> Pose2d:
+    """The small motion minimising sum (n . (R p + t - q))^2, linearised in yaw."""
+    lever = normals[:, 1] * moved[:, 0] - normals[:, 0] * moved[:, 1]   # n . (J p)
+    A = np.column_stack((normals, lever))
+    b = -np.einsum("ij,ij->i", normals, moved - matched)
+    # A tiny ridge keeps directions the lines do not constrain from drifting.
+    step = np.linalg.solve(A.T @ A + 1e-9 * np.eye(3), A.T @ b)
+    # Apply as a rotation about the origin followed by the translation.
+    return Pose2d(float(step[0]), float(step[1]), float(step[2]))
+
+
 def icp_2d(source_points, target_points, initial: Pose2d | None = None,
            max_iterations: int = 50, max_correspondence_distance: float = 0.1, *,
            trim_fraction: float = 1.0, tolerance: float = 1e-9,
-           target_tree: cKDTree | None = None) -> tuple[Pose2d, float, int]:
-    """Point-to-point ICP: the X with target ~ X.transform(source).
+           target_tree: cKDTree | None = None,
+           method: str = "point_to_point") -> tuple[Pose2d, float, int]:
+    """ICP: the X with target ~ X.transform(source).
 
     Each iteration pairs every transformed source point with its nearest
     target point (scipy cKDTree), keeps pairs closer than
     max_correspondence_distance (outlier threshold), then, if trim_fraction
-    < 1, only that fraction of the closest pairs (trimmed ICP), and applies
-    the fit_rigid_2d update. It stops after max_iterations or when the update
-    moves less than tolerance (m, and rad).
+    < 1, only that fraction of the closest pairs (trimmed ICP), and updates X
+    by fit_rigid_2d on the pairs ("point_to_point") or by a linearised
+    point-to-line step using target normals from local PCA
+    ("point_to_line", which converges faster on walls and does not stall
+    where sampled lines slide along each other). It stops after
+    max_iterations or when the update moves less than tolerance (m, rad).
 
-    Returns (X, rms_residual, n_inliers) evaluated at the final X with the
-    same threshold and trimming; (X, inf, 0) if fewer than 2 pairs remain.
+    Returns (X, rms_residual, n_inliers): the point-to-point distances of
+    the kept pairs at the final X; (X, inf, n) if fewer than 2 pairs remain.
     """
     source = np.asarray(source_points, dtype=float).reshape(-1, 2)
     target = np.asarray(target_points, dtype=float).reshape(-1, 2)
@@ -121,10 +147,13 @@ def icp_2d(source_points, target_points, initial: Pose2d | None = None,
         raise ValueError(f"trim_fraction={trim_fraction} must be in (0, 1]")
     if max_correspondence_distance <= 0.0:
         raise ValueError("max_correspondence_distance must be > 0")
+    if method not in ("point_to_point", "point_to_line"):
+        raise ValueError(f"unknown ICP method {method!r}")
     X = Pose2d() if initial is None else Pose2d(initial.x, initial.y, initial.yaw)
     if source.shape[0] == 0 or target.shape[0] == 0:
         return X, math.inf, 0
     tree = cKDTree(target) if target_tree is None else target_tree
+    normals = _target_normals(target, tree) if method == "point_to_line" else None
 
     def pairs(X):
         moved = X.transform(source)
@@ -137,11 +166,14 @@ def icp_2d(source_points, target_points, initial: Pose2d | None = None,
 
     for _ in range(max_iterations):
         moved, _, idx, keep = pairs(X)
-        if keep.size < 2:
+        if keep.size < (3 if normals is not None else 2):
             break
         try:
-            step = fit_rigid_2d(moved[keep], target[idx[keep]])
-        except ValueError:
+            if normals is None:
+                step = fit_rigid_2d(moved[keep], target[idx[keep]])
+            else:
+                step = _point_to_line_step(moved[keep], target[idx[keep]], normals[idx[keep]])
+        except (ValueError, np.linalg.LinAlgError):
             break
         X = step.compose(X)
         if math.hypot(step.x, step.y) < tolerance and abs(step.yaw) < tolerance:

@@ -93,6 +93,6 @@ class OracleTrackerSystem(LeafSystem):
 
     def _Update(self, context, discrete_state):
         t = context.get_time()
-        index = int(round(t * self._config.rate_hz))
+        index = round(t * self._config.rate_hz)
         tracks = oracle_tracks(t, self._people.Eval(context), self._X_RW, self._config, index)
         discrete_state.get_mutable_vector(self._state).SetFromVector(tracks)
