@@ -94,7 +94,7 @@ class ClearMot:
             self._last[g] = h
             self._first_matched.setdefault(g, frame)
             result[g] = h
-            self.distance_sum += distance[i, j]
+            self.distance_sum += float(distance[i, j])
             self.position_sq_sum += distance[i, j] ** 2
             if gt_vel is not None and hyp_vel is not None:
                 dv = np.asarray(gt_vel, float).reshape(-1, 2)[i] - \
@@ -125,7 +125,7 @@ class ClearMot:
             "id_switches": self.id_switches,
             "mota": (1.0 - (self.misses + self.false_positives + self.id_switches) / self.num_gt
                      if self.num_gt else math.nan),
-            "motp": self.distance_sum / self.num_matches if self.num_matches else math.nan,
+            "motp": float(self.distance_sum / self.num_matches) if self.num_matches else math.nan,
             "position_rmse": (math.sqrt(self.position_sq_sum / self.num_matches)
                               if self.num_matches else math.nan),
             "velocity_rmse": (math.sqrt(self.velocity_sq_sum / self.velocity_count)

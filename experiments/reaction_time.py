@@ -558,9 +558,10 @@ def reproduce_table2(
             p["t_r_ci_s"],
             prim_v["t_r_ci_s"],
             "s",
-            "One-sided 0.999 with the printed-% regressor is wider. The printed +0.019 s comes out "
-            f"exactly ({exact2['t_r_ci_s']:+.4f} s) with the exact speed ratio and a two-sided 99.9% "
-            "interval (t at 0.9995), the 'confidence level' a spreadsheet regression reports.",
+            f"The {sided}-sided {confidence} bound on the printed-% fit is wider. With the exact "
+            f"speed ratio and a two-sided {confidence} interval, {exact2['t_r_ci_s']:+.4f} s comes "
+            "out (t at 1-(1-p)/2, the 'confidence level' a spreadsheet regression reports). At "
+            "p = 0.999 that is the printed +0.019 s.",
         ),
         row(
             "a",
@@ -574,8 +575,9 @@ def reproduce_table2(
             p["a_ci_mm_s2"],
             prim_v["a_ci_mm_s2"],
             "mm/s²",
-            f"The exact ratio with a two-sided 99.9% interval gives {exact2['a_ci_mm_s2']:+.1f} mm/s², "
-            "which matches the print. The one-sided 0.999 bound on the printed-% fit is wider.",
+            f"The exact ratio with a two-sided {confidence} interval gives "
+            f"{exact2['a_ci_mm_s2']:+.1f} mm/s² (the printed -450 at p = 0.999). The {sided}-sided "
+            f"{confidence} bound on the printed-% fit is wider.",
         ),
         row(
             "t_d",

@@ -16,8 +16,9 @@ Conventions:
       diagram_time = producer_time + clock_offset
 
   The offset is applied in integer µs (``round(clock_offset * 1e6)``) before
-  the one conversion to float, so a round trip is exact to the µs even for
-  utimes since the Unix epoch.
+  the one conversion to float, so a round trip is exact to the µs while the
+  diagram stamp is below 2**51 µs (~71 years; float64 resolution), even when
+  the producer counts µs since the Unix epoch.
 * **Encoding** (vector → message) is for data this process produced; a
   malformed vector is a programming error and raises ``ValueError``.
 * **Validation** (``validate_*``) is for data that arrived from outside. It

@@ -21,10 +21,12 @@ read for this module: the LMS500 Product Family operating instructions
 request"), the LMS4000 and LMS4400/LMS4500 operating instructions (Annex 12,
 "Telegram structure: Data stream from sRA LMDscandata/sSN LMDscandata", and
 "LMDscandata - reserved values"), and the LMS1104C operating instructions
-(tables "sRN LMDscandata" and "sEN LMDscandata"). The values produced by the
-encoder are representative of those listings (the LMS1xx/5xx family shares
-the structure); they are not captured from a device, and device-specific
-details (e.g. which optional blocks a given firmware emits) may differ.
+(tables "sRN LMDscandata" and "sEN LMDscandata"). The LMS500 and LMS4000
+listings agree on this structure; the LMS1xx telegram listing that the
+LMS1104C instructions refer to (no. 8014631) was not read. The values the
+encoder produces are representative of those listings, not captured from a
+device, and device-specific details (e.g. which optional blocks a firmware
+emits) may differ.
 
 Fields implemented (in telegram order)
 --------------------------------------

@@ -24,6 +24,7 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
+from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
 from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
 from ssm_diagram.scenario import Scenario
 from systems.oracle_tracker import OracleTracker, OracleTrackerSystem
@@ -166,6 +167,12 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmD
         builder.Connect(people.GetOutputPort("people"), tracker.get_input_port())
         tracks = add_delay(builder, tracker.GetOutputPort("tracked_objects"),
                            tracker_config.latency, resolution, "tracker_link", delays)
+    elif isinstance(tracker_config, LaserTracker):
+        laser = add_laser_tracking(
+            builder, tracker_config, people.GetOutputPort("legs"),
+            lambda port, latency, name: add_delay(builder, port, latency, resolution, name,
+                                                  delays))
+        tracks = laser["tracked_objects"]
     else:
         raise TypeError(f"scenario.tracker: unsupported tracker {type(tracker_config).__name__}")
     max_objects = tracker_config.max_objects

@@ -17,6 +17,7 @@ import typing
 from pydrake.common.yaml import yaml_load_data, yaml_load_typed
 
 import robot_models
+from ssm_diagram.laser_tracking import LaserTracker
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
@@ -137,7 +138,7 @@ class Scenario:
     robot_tracking: RobotTrackingParams = dc.field(default_factory=RobotTrackingParams)
     interface: RobotInterfaceParams = dc.field(default_factory=_nominal_interface)
     ssm: SsmControllerParams = dc.field(default_factory=_section9_ssm)
-    tracker: OracleTracker = dc.field(default_factory=OracleTracker)
+    tracker: OracleTracker | LaserTracker = dc.field(default_factory=OracleTracker)
     people: list[PersonConfig] = dc.field(default_factory=_static_trial_people)
     verdict: Verdict = dc.field(default_factory=Verdict)
     visualization: Visualization = dc.field(default_factory=Visualization)

@@ -126,7 +126,7 @@ class HumanTrackerParams:
     pair_memory: float = 0.5               # s a two-leg hit keeps person_radius
 
     # Kalman filter (e).
-    acceleration_variance: float = 2.0     # m²/s³, white-acceleration spectral density
+    acceleration_variance: float = 1.0     # m²/s³, white-acceleration spectral density
     measurement_std: float = 0.05          # m, two-leg person measurement
     single_leg_measurement_std: float = 0.15   # m, one-leg person measurement
     initial_velocity_std: float = 1.5      # m/s
@@ -694,7 +694,7 @@ class LaserPersonTracker:
 
     def start_background(self, memory: TrackerMemory | None = None) -> None:
         """Starts a new background recording; clears all tracks and any fault."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         for background in memory.backgrounds.values():
             background.start()
         self.clear_tracks(memory)
@@ -702,7 +702,7 @@ class LaserPersonTracker:
 
     def clear_tracks(self, memory: TrackerMemory | None = None) -> None:
         """The explicit command that clears every track, held ones included."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         memory.tracks = TrackTable()
         memory.table_full = False
         memory.legs = np.empty((0, 2))
@@ -718,7 +718,7 @@ class LaserPersonTracker:
         are processed in stamp order, and those within scan_fusion_window of
         each other are fused.
         """
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         params = self.params
         fresh = []
         for name, status in memory.status.items():
@@ -762,7 +762,7 @@ class LaserPersonTracker:
 
     def detect(self, group, memory: TrackerMemory | None = None) -> Detections:
         """Legs and people of a group of (stamp, name, ranges) scans, in R."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         params = self.params
         points = {}
         leg_sets = []
@@ -884,7 +884,7 @@ class LaserPersonTracker:
 
     def health(self, memory: TrackerMemory | None = None) -> list[str]:
         """Why the tracker is unhealthy; empty when healthy."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         params = self.params
         reasons = []
         if memory.faulted:
@@ -917,7 +917,7 @@ class LaserPersonTracker:
     def track_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
         """Confirmed tracks as (K, 13) rows of formats.TRACK_FIELDS, nearest the
         protected region's centre first."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         params = self.params
         table = memory.tracks
         index = np.flatnonzero(table.confirmed)
@@ -949,17 +949,20 @@ class LaserPersonTracker:
 
     def tracked_objects(self, memory: TrackerMemory | None = None) -> np.ndarray:
         """The tracked_objects vector (formats.pack_tracks layout)."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         rows = self.track_rows(memory)
         reasons = self.health(memory)
         max_objects = self.params.max_objects
-        stamp = memory.time if math.isfinite(memory.time) else max(
-            [s.last_stamp for s in memory.status.values() if s.received], default=0.0)
+        # The header stamp is the newest scan received (the rows carry the stamp
+        # their estimates are predicted to), so it keeps advancing while the
+        # tracker is recording or a scanner is failing.
+        stamp = max([s.last_stamp for s in memory.status.values() if s.received],
+                    default=memory.time if math.isfinite(memory.time) else 0.0)
         return formats.pack_tracks(stamp, not reasons, rows[:max_objects], max_objects)
 
     def foreground_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
         """(sum of beams, 3) rows [valid, x, y] of the latest foreground points."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         capacity = sum(cfg.num_beams for cfg in self.scanners.values())
         out = np.zeros((capacity, 3))
         points = np.vstack([memory.foreground[name] for name in self.scanners])
@@ -969,7 +972,7 @@ class LaserPersonTracker:
 
     def leg_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
         """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated)."""
-        memory = memory or self.memory
+        memory = self.memory if memory is None else memory
         out = np.zeros((self.params.max_leg_clusters, 3))
         legs = memory.legs[:self.params.max_leg_clusters]
         out[:legs.shape[0], 0] = 1.0
@@ -1093,16 +1096,19 @@ class HumanTracker(LeafSystem):
             tracks = tracker.tracked_objects(memory)
         except Exception:
             _logger.exception("HumanTracker output failed; reporting unhealthy")
-            tracks = formats.pack_tracks(memory.time if math.isfinite(memory.time) else 0.0,
-                                         False, np.empty((0, formats.NUM_TRACK_FIELDS)),
+            tracks = formats.pack_tracks(0.0, False, np.empty((0, formats.NUM_TRACK_FIELDS)),
                                          self._params.max_objects)
         state.get_mutable_discrete_state(self._tracks_index).set_value(tracks)
-        for name, index in self._background_index.items():
-            state.get_mutable_discrete_state(index).set_value(memory.backgrounds[name].ranges)
-        state.get_mutable_discrete_state(self._foreground_index).set_value(
-            tracker.foreground_rows(memory).ravel())
-        state.get_mutable_discrete_state(self._legs_index).set_value(
-            tracker.leg_rows(memory).ravel())
+        try:   # visualisation outputs only
+            for name, index in self._background_index.items():
+                state.get_mutable_discrete_state(index).set_value(
+                    memory.backgrounds[name].ranges)
+            state.get_mutable_discrete_state(self._foreground_index).set_value(
+                tracker.foreground_rows(memory).ravel())
+            state.get_mutable_discrete_state(self._legs_index).set_value(
+                tracker.leg_rows(memory).ravel())
+        except Exception:
+            _logger.exception("HumanTracker visualisation outputs failed")
 
 
 # ---------------------------------------------------------------------------

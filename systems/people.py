@@ -30,7 +30,11 @@ class PersonConfig:
 
     id: int = 1
     kind: str = "mannequin"  # "mannequin" or "walker"
+    # The person enters the cell at the first waypoint at start_time and is
+    # absent before it (so that a background can be recorded with nobody in
+    # it); with leave_at_end, it is absent again after its path ends.
     start_time: float = 0.0
+    leave_at_end: bool = False
     waypoints: list[list[float]] = dc.field(default_factory=lambda: [[0.0, 4.0], [0.0, 1.0]])
     speeds: list[float] = dc.field(default_factory=lambda: [1.0])
     dwells: list[float] = dc.field(default_factory=lambda: [0.0])
@@ -46,6 +50,8 @@ class PersonConfig:
             raise ValueError(f"{where}.kind: must be 'mannequin' or 'walker', not {self.kind!r}")
         if len(self.waypoints) < 1 or any(len(w) != 2 for w in self.waypoints):
             raise ValueError(f"{where}.waypoints: need at least one [x, y] pair")
+        if not all(math.isfinite(c) for w in self.waypoints for c in w):
+            raise ValueError(f"{where}.waypoints: coordinates must be finite")
         segments = len(self.waypoints) - 1
         if len(self.speeds) != segments:
             raise ValueError(f"{where}.speeds: need {segments} values, one per segment")
@@ -53,13 +59,16 @@ class PersonConfig:
             raise ValueError(f"{where}.dwells: need {segments} values, one per segment")
         if any(not 0.0 < s <= 3.0 for s in self.speeds):
             raise ValueError(f"{where}.speeds: each must be in (0, 3] m/s")
-        if any(d < 0 for d in self.dwells):
-            raise ValueError(f"{where}.dwells: must be >= 0")
+        if any(not 0.0 <= d < math.inf for d in self.dwells):
+            raise ValueError(f"{where}.dwells: must be finite and >= 0")
         for name in ("acceleration", "leg_radius", "stride_length"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{where}.{name}: must be > 0")
-        if self.leg_spacing < 0 or self.start_time < 0 or self.repeat < 1:
-            raise ValueError(f"{where}: leg_spacing and start_time must be >= 0, repeat >= 1")
+            if not 0.0 < getattr(self, name) < math.inf:
+                raise ValueError(f"{where}.{name}: must be finite and > 0")
+        for name in ("leg_spacing", "start_time"):
+            if not 0.0 <= getattr(self, name) < math.inf:
+                raise ValueError(f"{where}.{name}: must be finite and >= 0")
+        if self.repeat < 1:
+            raise ValueError(f"{where}.repeat: must be >= 1")
 
 
 class PathTrajectory:
@@ -174,14 +183,23 @@ class People(LeafSystem):
         """The people rows at time t."""
         rows = np.zeros((self._max_people, NUM_PERSON_FIELDS))
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
-            p, v, _, _ = path.evaluate(t)
-            rows[i] = [1.0, config.id, p[0], p[1], v[0], v[1]]
+            if self._present(config, path, t):
+                p, v, _, _ = path.evaluate(t)
+                rows[i] = [1.0, config.id, p[0], p[1], v[0], v[1]]
         return rows
+
+    @staticmethod
+    def _present(config: PersonConfig, path: PathTrajectory, t: float) -> bool:
+        if t < config.start_time:
+            return False
+        return not (config.leave_at_end and t > path.end_time)
 
     def legs_at(self, t: float) -> np.ndarray:
         """The leg rows at time t."""
         rows = np.zeros((2 * self._max_people, NUM_LEG_FIELDS))
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
+            if not self._present(config, path, t):
+                continue
             p, _, distance, heading = path.evaluate(t)
             heading = path.heading0 if config.kind == "mannequin" else heading
             for j, leg in enumerate(leg_positions(config, p, distance, heading)):

@@ -1,0 +1,139 @@
+"""Scenario config and diagram wiring of the laser human-tracking pipeline (§3).
+
+Two simulated scanners see the people's legs and the workcell; their scans
+travel over a link with the scanner's transmission latency to the tracker,
+whose output reaches the SSM controller after its processing latency. The
+tracker maps scanner S's points into the robot frame with
+X_RS = X_RT * X_TS: the scanner-to-scanner registration X_TS (into the tracker
+frame T) and the tracker-to-robot calibration X_RT, both in the format that
+``experiments/calibrate.py`` writes.
+"""
+
+# ruff: noqa: RUF009
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.primitives import ConstantVectorSource
+
+import robot_models
+from ssm_diagram.timing import TimingStage
+from systems.geometry2d import Pose2d
+from systems.human_tracker import HumanTracker, HumanTrackerParams
+from systems.laser_scanner import LaserScanner, LaserScannerParams, beam_angles
+
+
+def _default_scanners() -> dict[str, LaserScannerParams]:
+    scanners = {}
+    for name, frame in (("a", "scanner_a_mount"), ("b", "scanner_b_mount")):
+        mount = robot_models.SCANNER_MOUNTS[frame]
+        scanners[name] = LaserScannerParams(
+            name=name, mount_x=mount.x, mount_y=mount.y, mount_z=mount.z, mount_yaw=mount.yaw,
+            seed=1 if name == "a" else 2)
+    return scanners
+
+
+def _default_registration() -> dict[str, Pose2d]:
+    # A perfect calibration: the tracker frame is the robot frame and each
+    # scanner is where the workcell model puts it.
+    return {name: Pose2d(p.mount_x, p.mount_y, p.mount_yaw)
+            for name, p in _default_scanners().items()}
+
+
+@dc.dataclass
+class LaserTracker:
+    """Scenario tag !LaserTracker: two scanners and the tracker of §3.
+
+    registration: X_TS per scanner (tracker frame T), e.g. from
+    ``ssm-calibrate scanners``; tracker_to_robot: X_RT from
+    ``ssm-calibrate robot``. record_background_at: when the background is
+    recorded (the cell must be empty then; people enter later).
+    """
+
+    tracker: HumanTrackerParams = dc.field(default_factory=HumanTrackerParams)
+    scanners: dict[str, LaserScannerParams] = dc.field(default_factory=_default_scanners)
+    registration: dict[str, Pose2d] = dc.field(default_factory=_default_registration)
+    tracker_to_robot: Pose2d = dc.field(default_factory=Pose2d)
+    record_background_at: float = 0.0
+
+    @property
+    def max_objects(self) -> int:
+        """Capacity of the tracked-objects port."""
+        return self.tracker.max_objects
+
+    def validate(self, where: str = "tracker") -> None:
+        """Raises ValueError naming the offending field."""
+        if not self.scanners:
+            raise ValueError(f"{where}.scanners: at least one scanner is needed")
+        for name, params in self.scanners.items():
+            try:
+                params.validate()
+            except ValueError as error:
+                raise ValueError(f"{where}.scanners.{name}: {error}") from None
+            if name not in self.registration:
+                raise ValueError(f"{where}.registration.{name}: missing for scanner {name}")
+        extra = set(self.registration) - set(self.scanners)
+        if extra:
+            raise ValueError(f"{where}.registration: unknown scanners {sorted(extra)}")
+        try:
+            self.tracker.validate()
+        except ValueError as error:
+            raise ValueError(f"{where}.tracker: {error}") from None
+        if self.record_background_at < 0:
+            raise ValueError(f"{where}.record_background_at: must be >= 0")
+
+    def X_RS(self, name: str) -> Pose2d:
+        """Where the tracker believes scanner `name` is, in the robot frame."""
+        return self.tracker_to_robot.compose(self.registration[name])
+
+    def timing_stages(self) -> list[TimingStage]:
+        """The human path of Fig. 2 for this tracker (worst case over the scanners)."""
+        slowest = max(self.scanners.values(),
+                      key=lambda p: 1.0 / p.rate_hz + p.transmission_latency)
+        return [
+            TimingStage("scan period", 1.0 / slowest.rate_hz, "human", "period"),
+            TimingStage("scan transmission", slowest.transmission_latency, "human", "latency"),
+            TimingStage("tracker tick", self.tracker.scan_period, "human", "period"),
+            TimingStage("tracking processing", self.tracker.processing_latency, "human",
+                        "latency"),
+        ]
+
+
+def add_laser_tracking(builder, config: LaserTracker, legs_port, add_delay) -> dict:
+    """Adds the scanners and the tracker; returns their named output ports.
+
+    add_delay(port, latency, name) inserts a transport delay.
+    """
+    polygons = [np.asarray(o.vertices, float) for o in robot_models.WORKCELL_OBSTACLES_2D]
+    max_legs = legs_port.size() // 4
+    scanner_configs = {name: (config.X_RS(name), beam_angles(params))
+                       for name, params in config.scanners.items()}
+    tracker = builder.AddNamedSystem(
+        "tracker", HumanTracker(scanner_configs, config.tracker,
+                                update_period=config.tracker.scan_period))
+    scans = {}
+    for name, params in config.scanners.items():
+        scanner = builder.AddNamedSystem(f"laser_scanner_{name}",
+                                         LaserScanner(params, max_legs, polygons))
+        builder.Connect(legs_port, scanner.GetInputPort("legs"))
+        scan = add_delay(scanner.GetOutputPort("scan"), params.transmission_latency,
+                         f"scan_link_{name}")
+        builder.Connect(scan, tracker.GetInputPort(f"scan_{name}"))
+        scans[name] = scan
+    record = builder.AddNamedSystem("record_background", _StepSource(
+        config.record_background_at))
+    builder.Connect(record.get_output_port(), tracker.GetInputPort("record_background"))
+    tracks = add_delay(tracker.GetOutputPort("tracked_objects"),
+                       config.tracker.processing_latency, "tracker_link")
+    return {"tracked_objects": tracks, "scans": scans, "tracker": tracker}
+
+
+def _StepSource(at: float):
+    """A counter that reads 0 before `at` and 1 from then on (one background recording)."""
+    if at <= 0:
+        return ConstantVectorSource(np.ones(1))
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        [0.0, at, at + 1.0], np.array([[0.0, 1.0, 1.0]])))

@@ -1,0 +1,52 @@
+"""Shared fixtures: the robot kinematics and one finished full-length static trial.
+
+The full §9 static trial (50 simulated seconds) is the most expensive thing the
+tests do, so it runs once per session, with its outputs written to a temporary
+directory, and every trial test reads the same result.
+"""
+
+import dataclasses as dc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import robot_models
+from ssm_diagram.models import make_robot_plant
+from ssm_diagram.scenario import Scenario, load_scenario
+from systems.robot_kinematics import RobotKinematics
+
+
+@pytest.fixture(scope="session")
+def kinematics() -> RobotKinematics:
+    """Kinematics of a robot-only plant."""
+    return RobotKinematics(make_robot_plant())
+
+
+@pytest.fixture(scope="session")
+def nominal_q() -> np.ndarray:
+    """The nominal posture at rail = 0, in the plant's joint order."""
+    return np.array([robot_models.NOMINAL_ARM_POSITIONS[name]
+                     for name in robot_models.JOINT_NAMES])
+
+
+@dc.dataclass
+class FinishedTrial:
+    """A trial that has run, with the scenario it ran and its output directory."""
+
+    scenario: Scenario
+    summary: dict
+    series: dict
+    out_dir: Path
+
+
+@pytest.fixture(scope="session")
+def static_trial(tmp_path_factory) -> FinishedTrial:
+    """The shipped static_iso13855 trial at its default duration, outputs written."""
+    from experiments.trial import run_trial
+
+    scenario = load_scenario("static_iso13855")
+    out_dir = tmp_path_factory.mktemp("static_trial")
+    result = run_trial(scenario, out_dir=out_dir)
+    return FinishedTrial(scenario=scenario, summary=result.summary, series=result.series,
+                         out_dir=out_dir)
