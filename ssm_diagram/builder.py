@@ -59,6 +59,7 @@ class SsmDiagram:
     visualizer: object | None = None
     meshcat: Meshcat | None = None
     meshcat_visualizer: MeshcatVisualizer | None = None
+    extra: object = None
 
     def create_simulator(self) -> Simulator:
         """A simulator whose context has the delay lines primed and the robot at its start."""
@@ -116,8 +117,15 @@ def _exclude_all_collisions(plant, scene_graph) -> None:
         CollisionFilterDeclaration().ExcludeWithin(geometries))
 
 
-def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmDiagram:
-    """Builds the SSM diagram for a scenario (simulated devices)."""
+def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
+                     prebuild_callback=None) -> SsmDiagram:
+    """Builds the SSM diagram for a scenario (simulated devices).
+
+    prebuild_callback(builder, ports) may add systems (an independent
+    measurement system, a beam-break sensor, extra loggers) before the diagram
+    is built; ``ports`` maps names to the main output ports and systems. What it
+    returns is kept in SsmDiagram.extra.
+    """
     scenario.validate()
     builder = DiagramBuilder()
     delays = []
@@ -209,8 +217,18 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> SsmD
         builder.Connect(ssm.GetOutputPort("radii"), visualizer.GetInputPort("radii"))
         builder.Connect(interface.GetOutputPort("lamps"), visualizer.GetInputPort("lamps"))
 
+    extra = None
+    if prebuild_callback is not None:
+        extra = prebuild_callback(builder, {
+            "plant": plant, "robot_instance": robot, "kinematics": kinematics,
+            "robot_state": robot_state, "people": people.GetOutputPort("people"),
+            "legs": people.GetOutputPort("legs"), "tracked_objects": tracks,
+            "robot_circles": circles.GetOutputPort("robot_circles"),
+            "command": ssm.GetOutputPort("command"), "delivered_command": command,
+            "interface": interface, "ssm_controller": ssm})
+
     diagram = builder.Build()
     diagram.set_name("ssm_diagram")
     return SsmDiagram(diagram=diagram, scenario=scenario, loggers=loggers, delays=delays,
                       kinematics=kinematics, visualizer=visualizer, meshcat=meshcat,
-                      meshcat_visualizer=meshcat_visualizer)
+                      meshcat_visualizer=meshcat_visualizer, extra=extra)

@@ -9,7 +9,6 @@ frame T) and the tracker-to-robot calibration X_RT, both in the format that
 ``experiments/calibrate.py`` writes.
 """
 
-# ruff: noqa: RUF009
 
 import dataclasses as dc
 
