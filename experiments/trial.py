@@ -130,7 +130,10 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
     ssm = scenario.ssm
     finite = series["distance"][np.isfinite(series["distance"])]
     budget = timing_budget(scenario)
-    faults = sorted({StopReason(r).name for r in np.unique(series["reason"])
+    # Faults after the start-up phase (before the first RESUME, missing data is expected).
+    resumed = np.flatnonzero(series["command"] == int(Command.RESUME))
+    after = series["reason"][resumed[0]:] if resumed.size else series["reason"][:0]
+    faults = sorted({StopReason(r).name for r in np.unique(after)
                      if r not in (StopReason.NONE, StopReason.SEPARATION, StopReason.LATCHED,
                                   StopReason.SLOW_ZONE, StopReason.STARTUP)})
     return {

@@ -156,7 +156,8 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
 
     # Robot position reporting (§4) and the robot-tracking task.
     reporter = builder.AddNamedSystem(
-        "robot_status_reporter", RobotStatusReporter(kinematics, gains.status_rate_hz))
+        "robot_status_reporter",
+        RobotStatusReporter(kinematics, gains.status_rate_hz, scenario.plant_time_step))
     builder.Connect(robot_state, reporter.get_input_port())
     status = add_delay(builder, reporter.get_output_port(), gains.status_latency, resolution,
                        "robot_status_link", delays)

@@ -103,8 +103,10 @@ class Verdict:
 
     def validate(self, where: str = "verdict") -> None:
         """Raises ValueError naming the offending field."""
-        if self.moving_speed <= 0 or self.merge_gap < 0:
-            raise ValueError(f"{where}: moving_speed must be > 0 and merge_gap >= 0")
+        if not self.moving_speed > 0:
+            raise ValueError(f"{where}.moving_speed: must be > 0")
+        if not self.merge_gap >= 0:
+            raise ValueError(f"{where}.merge_gap: must be >= 0")
 
 
 @dc.dataclass
@@ -205,6 +207,12 @@ def check_fields(data, schema, where: str = "scenario") -> None:
                 raise ValueError(f"{where}.{key}: unknown field (known: {known})")
             check_fields(value, hints[key], f"{where}.{key}")
         return
+    if schema in (float, int) and (isinstance(data, bool) or not isinstance(data, int | float)):
+        raise ValueError(f"{where}: expected a number, not {data!r}")
+    if schema is bool and not isinstance(data, bool):
+        raise ValueError(f"{where}: expected true or false, not {data!r}")
+    if schema is str and not isinstance(data, str):
+        raise ValueError(f"{where}: expected a string, not {data!r}")
     origin = typing.get_origin(schema)
     args = typing.get_args(schema)
     if origin in (types.UnionType, typing.Union) and isinstance(data, dict):
@@ -233,7 +241,11 @@ def load_scenario(name_or_file: str | None = None, overrides: str | None = None)
             check_fields(yaml_load_data(overrides), Scenario)
             scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario,
                                        retain_map_defaults=True)
-    except RuntimeError as error:
+    except (RuntimeError, TypeError, ValueError) as error:
+        if str(error).startswith("scenario."):
+            raise
+        # yaml_load_typed names the type but not always the field; our own
+        # check_fields has already named unknown keys with their full path.
         raise ValueError(f"scenario {name_or_file or '(defaults)'}: {error}") from None
     scenario.validate()
     return scenario

@@ -44,6 +44,13 @@ def timing_stages(scenario) -> list[TimingStage]:
     stages.append(TimingStage("interface poll", scenario.interface.poll_period, "common", "period"))
     stages.append(TimingStage("interface respond phase", scenario.interface.respond_delay,
                               "common", "latency"))
+    # Each transport delay is a delay line sampled every delay_resolution,
+    # which can add up to one sample to its latency.
+    links = {"human": sum(1 for s in stages if s.path == "human" and s.kind == "latency"),
+             "robot": 1, "common": 1}
+    for path, count in links.items():
+        stages.append(TimingStage(f"delay-line sampling ({path} path)",
+                                  count * scenario.delay_resolution, path, "period"))
     return stages
 
 

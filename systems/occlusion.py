@@ -128,14 +128,13 @@ All positions are metres in the robot frame R, angles radians.
 """
 
 import dataclasses as dc
+import itertools
 import math
 import statistics
 import time
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from systems.formats import scan_size, unpack_scan
@@ -306,8 +305,8 @@ def polygon_area(polygon) -> float:
     p = np.asarray(polygon, dtype=float).reshape(-1, 2)
     if p.shape[0] < 3:
         return 0.0
-    q = np.roll(p, -1, axis=0)
-    return 0.5 * float(np.sum(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]))
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0])
 
 
 def points_in_polygon(points, polygon) -> np.ndarray:
@@ -318,7 +317,7 @@ def points_in_polygon(points, polygon) -> np.ndarray:
         return np.zeros(pts.shape[0], dtype=bool)
     x, y = pts[:, :1], pts[:, 1:]
     ax, ay = poly[:, 0], poly[:, 1]
-    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    bx, by = np.r_[ax[1:], ax[:1]], np.r_[ay[1:], ay[:1]]
     straddle = (ay > y) != (by > y)
     dy = by - ay
     xint = ax + (y - ay) * (bx - ax) / np.where(dy == 0, 1.0, dy)
@@ -335,20 +334,29 @@ def _point_segment_distance(p, a, b):
     return np.hypot(*np.moveaxis(p - closest, -1, 0))
 
 
+def _point_segment_distance2(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    len2 = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / np.where(len2 > 0, len2, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    return np.hypot(px - ax - t * dx, py - ay - t * dy)
+
+
 def _segments_touch(a1, a2, b1, b2, eps) -> np.ndarray:
     """(n, m) bool: segment a_i and segment b_j cross or come within eps."""
-    a1, a2 = a1[:, None, :], a2[:, None, :]
-    b1, b2 = b1[None, :, :], b2[None, :, :]
-    da, db = a2 - a1, b2 - b1
-    o1 = _cross(*np.moveaxis(da, -1, 0), *np.moveaxis(b1 - a1, -1, 0))
-    o2 = _cross(*np.moveaxis(da, -1, 0), *np.moveaxis(b2 - a1, -1, 0))
-    o3 = _cross(*np.moveaxis(db, -1, 0), *np.moveaxis(a1 - b1, -1, 0))
-    o4 = _cross(*np.moveaxis(db, -1, 0), *np.moveaxis(a2 - b1, -1, 0))
+    ax1, ay1, ax2, ay2 = a1[:, None, 0], a1[:, None, 1], a2[:, None, 0], a2[:, None, 1]
+    bx1, by1, bx2, by2 = b1[None, :, 0], b1[None, :, 1], b2[None, :, 0], b2[None, :, 1]
+    dax, day = ax2 - ax1, ay2 - ay1
+    dbx, dby = bx2 - bx1, by2 - by1
+    o1 = _cross(dax, day, bx1 - ax1, by1 - ay1)
+    o2 = _cross(dax, day, bx2 - ax1, by2 - ay1)
+    o3 = _cross(dbx, dby, ax1 - bx1, ay1 - by1)
+    o4 = _cross(dbx, dby, ax2 - bx1, ay2 - by1)
     proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-    near = ((_point_segment_distance(b1, a1, a2) <= eps)
-            | (_point_segment_distance(b2, a1, a2) <= eps)
-            | (_point_segment_distance(a1, b1, b2) <= eps)
-            | (_point_segment_distance(a2, b1, b2) <= eps))
+    near = ((_point_segment_distance2(bx1, by1, ax1, ay1, ax2, ay2) <= eps)
+            | (_point_segment_distance2(bx2, by2, ax1, ay1, ax2, ay2) <= eps)
+            | (_point_segment_distance2(ax1, ay1, bx1, by1, bx2, by2) <= eps)
+            | (_point_segment_distance2(ax2, ay2, bx1, by1, bx2, by2) <= eps))
     return proper | near
 
 
@@ -446,7 +454,7 @@ def find_polygons_by_walking(nodes, edges) -> list[tuple[int, ...]]:
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     if edges.shape[0] == 0:
         return []
-    org, dst, nxt = _next_half_edges(nodes, edges)
+    org, _, nxt = _next_half_edges(nodes, edges)
     found = []
     for first in range(org.size):
         ring, h = [], first
@@ -465,20 +473,52 @@ def find_polygons_by_walking(nodes, edges) -> list[tuple[int, ...]]:
 # Building the combined graph.
 
 
-def _union_find_labels(n, pairs):
-    parent = list(range(n))
+def _label_components(n, a, b):
+    """Connected-component labels (the smallest member) of n items joined by pairs."""
+    lab = np.arange(n)
+    if a.size == 0:
+        return lab
+    while True:
+        la, lb = lab[a], lab[b]
+        differ = la != lb
+        if not np.any(differ):
+            return lab
+        la, lb = la[differ], lb[differ]
+        low = np.minimum(la, lb)
+        np.minimum.at(lab, la, low)
+        np.minimum.at(lab, lb, low)
+        while True:
+            jumped = lab[lab]
+            if np.array_equal(jumped, lab):
+                break
+            lab = jumped
 
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
 
-    for i, j in pairs:
-        ri, rj = root(int(i)), root(int(j))
-        if ri != rj:
-            parent[max(ri, rj)] = min(ri, rj)
-    return np.array([root(i) for i in range(n)], dtype=np.int64)
+def _unique_rows_first(rows):
+    """Indices of the first occurrence of each distinct row, in original order."""
+    order = np.lexsort(rows.T[::-1])
+    srt = rows[order]
+    new = np.r_[True, np.any(srt[1:] != srt[:-1], axis=1)]
+    return np.sort(order[new])
+
+
+def _candidate_pairs(lo, hi):
+    """Index pairs i < j whose boxes [lo, hi] overlap (sweep over x)."""
+    num = lo.shape[0]
+    order = np.argsort(lo[:, 0], kind="stable")
+    xlo = lo[order, 0]
+    end = np.searchsorted(xlo, hi[order, 0], side="right")
+    count = np.maximum(end - np.arange(num) - 1, 0)
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    first = np.repeat(np.arange(num), count)
+    offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    second = first + 1 + offset
+    i, j = order[first], order[second]
+    ok = (lo[i, 1] <= hi[j, 1]) & (lo[j, 1] <= hi[i, 1])
+    i, j = i[ok], j[ok]
+    return np.minimum(i, j), np.maximum(i, j)
 
 
 def _node_segments(segments, eps):
@@ -494,18 +534,34 @@ def _node_segments(segments, eps):
     # Drop exact duplicates (either direction), keeping first-appearance order.
     swap = (seg[:, 0] > seg[:, 2]) | ((seg[:, 0] == seg[:, 2]) & (seg[:, 1] > seg[:, 3]))
     canon = np.where(swap[:, None], seg[:, [2, 3, 0, 1]], seg)
-    _, first = np.unique(canon, axis=0, return_index=True)
-    seg = seg[np.sort(first)]
+    seg = seg[_unique_rows_first(canon)]
     num = seg.shape[0]
     p, q = seg[:, :2], seg[:, 2:]
     d = q - p
     length = np.hypot(d[:, 0], d[:, 1])
-    lo = np.minimum(p, q) - eps
-    hi = np.maximum(p, q) + eps
-    overlap = ((lo[:, None, 0] <= hi[None, :, 0]) & (lo[None, :, 0] <= hi[:, None, 0])
-               & (lo[:, None, 1] <= hi[None, :, 1]) & (lo[None, :, 1] <= hi[:, None, 1]))
-    i, j = np.nonzero(np.triu(overlap, 1))
+    i, j = _candidate_pairs(np.minimum(p, q) - eps, np.maximum(p, q) + eps)
     split_seg, split_t, split_xy = [], [], []
+    if i.size:
+        # Cheap rejection: one segment strictly and clearly on one side of the
+        # other, or two segments that share an end point and are not collinear.
+        px, py, qx, qy = p[:, 0], p[:, 1], q[:, 0], q[:, 1]
+        dx, dy = d[:, 0], d[:, 1]
+        pix, piy, pjx, pjy = px[i], py[i], px[j], py[j]
+        qix, qiy, qjx, qjy = qx[i], qy[i], qx[j], qy[j]
+        dix, diy, djx, djy = dx[i], dy[i], dx[j], dy[j]
+        e1, e2 = eps * length[i], eps * length[j]
+        c1 = dix * (pjy - piy) - diy * (pjx - pix)
+        c2 = dix * (qjy - piy) - diy * (qjx - pix)
+        c3 = djx * (piy - pjy) - djy * (pix - pjx)
+        c4 = djx * (qiy - pjy) - djy * (qix - pjx)
+        apart = (((c1 > e1) & (c2 > e1)) | ((c1 < -e1) & (c2 < -e1))
+                 | ((c3 > e2) & (c4 > e2)) | ((c3 < -e2) & (c4 < -e2)))
+        shared = (((pix == pjx) & (piy == pjy)) | ((pix == qjx) & (piy == qjy))
+                  | ((qix == pjx) & (qiy == pjy)) | ((qix == qjx) & (qiy == qjy)))
+        collinear = ((np.abs(c1) <= e1) & (np.abs(c2) <= e1)) | (
+            (np.abs(c3) <= e2) & (np.abs(c4) <= e2))
+        near = ~apart & ~(shared & ~collinear)
+        i, j = i[near], j[near]
     if i.size:
         p1, d1, l1 = p[i], d[i], length[i]
         p2, d2, l2 = p[j], d[j], length[j]
@@ -527,31 +583,36 @@ def _node_segments(segments, eps):
                 (p2, i, p1, d1, l1), (p2 + d2, i, p1, d1, l1),
                 (p1, j, p2, d2, l2), (p1 + d1, j, p2, d2, l2)):
             rel = ends - base
-            tt = np.sum(rel * dirn, axis=1) / (ln * ln)
             dist = np.abs(_cross(dirn[:, 0], dirn[:, 1], rel[:, 0], rel[:, 1])) / ln
-            hit = (dist <= eps) & (tt * ln > eps) & ((1 - tt) * ln > eps)
+            close = np.flatnonzero(dist <= eps)
+            if close.size == 0:
+                continue
+            tt = np.sum(rel[close] * dirn[close], axis=1) / (ln[close] * ln[close])
+            lc = ln[close]
+            hit = (tt * lc > eps) & ((1 - tt) * lc > eps)
             if np.any(hit):
-                split_seg.append(on[hit])
+                split_seg.append(on[close[hit]])
                 split_t.append(tt[hit])
-                split_xy.append(ends[hit])
-    ent_seg = np.concatenate([np.arange(num), np.arange(num)] + split_seg)
-    ent_t = np.concatenate([np.zeros(num), np.ones(num)] + split_t)
-    ent_xy = np.concatenate([p, q] + split_xy)
-    # Rank for node numbering: own end points in order, then intersections.
+                split_xy.append(ends[close[hit]])
+    ent_seg = np.concatenate([np.arange(num), np.arange(num), *split_seg])
+    ent_t = np.concatenate([np.zeros(num), np.ones(num), *split_t])
+    ent_xy = np.concatenate([p, q, *split_xy])
+    # Rank for node numbering: own end points in segment order, then intersections.
     ent_rank = np.concatenate([2 * np.arange(num), 2 * np.arange(num) + 1,
-                               2 * num + np.arange(ent_seg.size - 2 * num)])
+                               np.arange(2 * num, ent_seg.size)])
     # Merge coincident points exactly, then within eps.
     cplx = np.ascontiguousarray(ent_xy).view(np.complex128).reshape(-1)
     uniq, inverse = np.unique(cplx, return_inverse=True)
     inverse = inverse.reshape(-1)
     uxy = np.column_stack([uniq.real, uniq.imag])
     pairs = cKDTree(uxy).query_pairs(eps, output_type="ndarray")
-    label = _union_find_labels(uxy.shape[0], pairs) if len(pairs) else np.arange(uxy.shape[0])
+    label = _label_components(uxy.shape[0], pairs[:, 0], pairs[:, 1])
     cluster = label[inverse]
     # Node number of a cluster: the lowest rank among its entries.
-    best = np.full(uxy.shape[0], np.iinfo(np.int64).max)
+    big = np.iinfo(np.int64).max
+    best = np.full(uxy.shape[0], big)
     np.minimum.at(best, cluster, ent_rank)
-    used = np.flatnonzero(best < np.iinfo(np.int64).max)
+    used = np.flatnonzero(best < big)
     used = used[np.argsort(best[used])]
     node_of_cluster = np.full(uxy.shape[0], -1)
     node_of_cluster[used] = np.arange(used.size)
@@ -564,12 +625,12 @@ def _node_segments(segments, eps):
     a = ent_node[order[:-1][same]]
     b = ent_node[order[1:][same]]
     keep = a != b
-    pairs = np.column_stack([np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])])
-    if pairs.shape[0] == 0:
+    lo_id, hi_id = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
+    if lo_id.size == 0:
         return nodes[:0], np.zeros((0, 2), dtype=np.int64)
-    _, first = np.unique(pairs, axis=0, return_index=True)
-    edges = pairs[np.sort(first)]
-    return _compress(nodes, edges)
+    _, first = np.unique(lo_id * (used.size + 1) + hi_id, return_index=True)
+    first = np.sort(first)
+    return _compress(nodes, np.column_stack([lo_id[first], hi_id[first]]))
 
 
 def _compress(nodes, edges):
@@ -580,15 +641,6 @@ def _compress(nodes, edges):
         return nodes, edges
     new = np.cumsum(used) - 1
     return nodes[used], new[edges]
-
-
-def _components(num_nodes, edges):
-    if edges.shape[0] == 0:
-        return 0, np.zeros(num_nodes, dtype=np.int64)
-    graph = coo_matrix((np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])),
-                       shape=(num_nodes, num_nodes))
-    count, labels = connected_components(graph, directed=False)
-    return int(count), labels
 
 
 def _bridge(nodes, edges, labels, count, eps):
@@ -602,15 +654,14 @@ def _bridge(nodes, edges, labels, count, eps):
     """
     x, y = nodes[:, 0], nodes[:, 1]
     order = np.lexsort((y, x))
-    _, first = np.unique(labels[order], return_index=True)
-    leftmost = order[first]
+    comps, first = np.unique(labels[order], return_index=True)
     ea, eb = edges[:, 0], edges[:, 1]
     xa, ya, xb, yb = x[ea], y[ea], x[eb], y[eb]
     ecomp = labels[ea]
     ylo, yhi = np.minimum(ya, yb), np.maximum(ya, yb)
     cuts, bridges = [], []
-    for comp in range(count):
-        v = int(leftmost[comp])
+    for comp, v in zip(comps, order[first], strict=True):
+        v = int(v)
         vx, vy = x[v], y[v]
         best_x, target = -np.inf, None
         cand = np.flatnonzero((ecomp != comp) & (ylo <= vy) & (vy <= yhi) & (ya != yb))
@@ -648,7 +699,7 @@ def _bridge(nodes, edges, labels, count, eps):
     for e, items in by_edge.items():
         a, b = int(ea[e]), int(eb[e])
         dvec = nodes[b] - nodes[a]
-        items.sort(key=lambda it: float(np.dot(it[0] - nodes[a], dvec)))
+        items.sort(key=lambda it, a=a, dvec=dvec: float(np.dot(it[0] - nodes[a], dvec)))
         chain, last_point = [a], None
         for point, v in items:
             if last_point is not None and np.hypot(*(point - last_point)) <= eps:
@@ -660,7 +711,7 @@ def _bridge(nodes, edges, labels, count, eps):
             next_id += 1
             last_point = point
         chain.append(b)
-        for u, w in zip(chain[:-1], chain[1:], strict=True):
+        for u, w in itertools.pairwise(chain):
             out_edges.append((u, w))
             parent.append(e)
         replaced[e] = True
@@ -682,46 +733,73 @@ class _Faces:
     nodes: np.ndarray
     edges: np.ndarray
     parent: np.ndarray      # per edge: the input edge it comes from, -1 for bridges
-    org: np.ndarray
-    dst: np.ndarray
-    nxt: np.ndarray
-    face: np.ndarray        # per half-edge: the face on its left
-    cycles: list            # per face: its half-edges in walk order
+    org: np.ndarray         # per half-edge: tail node
+    dst: np.ndarray         # per half-edge: head node
+    nxt: np.ndarray         # per half-edge: the next half-edge of the walk
+    face: np.ndarray        # per half-edge: the polygon (face) on its left
+    first: np.ndarray       # per face: its lowest half-edge
     area: np.ndarray        # per face: signed area
+
+    def cycle(self, f) -> list[int]:
+        """The half-edges of face f in walk order."""
+        h0 = int(self.first[f])
+        out, h = [h0], int(self.nxt[h0])
+        while h != h0:
+            out.append(h)
+            h = int(self.nxt[h])
+        return out
+
+
+def _walk(nodes, edges, parent=None) -> _Faces:
+    """All polygons of the smallest-angle walk, each found once.
+
+    Every directed edge lies on exactly one polygon; polygon labels come from
+    pointer jumping along the walk (each half-edge takes the lowest index on
+    its cycle), which is the appendix's normalise-and-deduplicate step done
+    on half-edge numbers.
+    """
+    parent = np.arange(edges.shape[0]) if parent is None else parent
+    org, dst, nxt = _next_half_edges(nodes, edges)
+    lab = np.arange(org.size)
+    jump = nxt.copy()
+    span = 1
+    while span < org.size:
+        lab = np.minimum(lab, lab[jump])
+        jump = jump[jump]
+        span *= 2
+    first, face = np.unique(lab, return_inverse=True)
+    po, pd = nodes[org], nodes[dst]
+    area = 0.5 * np.bincount(face, weights=po[:, 0] * pd[:, 1] - po[:, 1] * pd[:, 0],
+                             minlength=first.size)
+    return _Faces(nodes, edges, parent, org, dst, nxt, face.reshape(-1), first, area)
+
+
+def _face_components(fc: _Faces):
+    """(count, label per node) of the connected parts, via the faces."""
+    num_faces = fc.first.size
+    lab = _label_components(num_faces, fc.face[0::2], fc.face[1::2])
+    roots, comp_of_face = np.unique(lab, return_inverse=True)
+    node_comp = np.empty(fc.nodes.shape[0], dtype=np.int64)
+    node_comp[fc.org] = comp_of_face.reshape(-1)[fc.face]
+    return roots.size, node_comp
 
 
 def _planar_faces(nodes, edges, eps) -> _Faces:
     """Bridges nested parts, walks all faces and checks Euler's formula."""
-    count, labels = _components(nodes.shape[0], edges)
-    parent = np.arange(edges.shape[0])
-    if count > 1:
-        nodes, edges, parent = _bridge(nodes, edges, labels, count, eps)
-        count, labels = _components(nodes.shape[0], edges)
     if edges.shape[0] == 0:
         empty = np.zeros(0, dtype=np.int64)
-        return _Faces(nodes, edges, parent, empty, empty, empty, empty, [], np.zeros(0))
-    org, dst, nxt = _next_half_edges(nodes, edges)
-    nxt_list = nxt.tolist()
-    face = [-1] * org.size
-    cycles = []
-    for h0 in range(org.size):
-        if face[h0] >= 0:
-            continue
-        f, h, cycle = len(cycles), h0, []
-        while face[h] < 0:
-            face[h] = f
-            cycle.append(h)
-            h = nxt_list[h]
-        if h != h0:
-            raise _GeometryError("a polygon walk did not close")
-        cycles.append(cycle)
-    face = np.array(face, dtype=np.int64)
-    po, pd = nodes[org], nodes[dst]
-    area = 0.5 * np.bincount(face, weights=po[:, 0] * pd[:, 1] - po[:, 1] * pd[:, 0],
-                             minlength=len(cycles))
-    if nodes.shape[0] - edges.shape[0] + len(cycles) != 2 * count:
+        return _Faces(nodes, edges, empty, empty, empty, empty, empty, empty, np.zeros(0))
+    fc = _walk(nodes, edges)
+    count, node_comp = _face_components(fc)
+    if nodes.shape[0] - edges.shape[0] + fc.first.size != 2 * count:
         raise _GeometryError("the combined graph is not planar (Euler check)")
-    return _Faces(nodes, edges, parent, org, dst, nxt, face, cycles, area)
+    if count > 1:
+        nodes, edges, parent = _bridge(nodes, edges, node_comp, count, eps)
+        fc = _walk(nodes, edges, parent)
+        count, _ = _face_components(fc)
+        if nodes.shape[0] - edges.shape[0] + fc.first.size != 2 * count:
+            raise _GeometryError("the bridged graph is not planar (Euler check)")
+    return fc
 
 
 # --------------------------------------------------------------------------
@@ -757,7 +835,7 @@ def _scanline_point(ring, min_dist):
 
 def _interior_points(fc: _Faces, faces, min_dist):
     """Interior points for the given faces; returns (points (F, 2), found (F,))."""
-    num_faces = len(fc.cycles)
+    num_faces = fc.first.size
     points = np.zeros((num_faces, 2))
     found = np.zeros(num_faces, dtype=bool)
     todo = np.zeros(num_faces, dtype=bool)
@@ -771,6 +849,9 @@ def _interior_points(fc: _Faces, faces, min_dist):
     score = np.where(turn > 0, turn, -np.inf)
     order = np.lexsort((-score, face))
     start = np.searchsorted(face[order], np.arange(num_faces + 1))
+    dy = v[:, 1] - u[:, 1]
+    dy = np.where(dy == 0, 1.0, dy)
+    hes = np.arange(face.size)
     for attempt in range(3):
         pick = start[:-1] + attempt
         ok = todo & (pick < start[1:])
@@ -779,20 +860,23 @@ def _interior_points(fc: _Faces, faces, min_dist):
         chosen = order[np.minimum(pick, order.size - 1)]
         ok &= np.isfinite(score[chosen])
         cand = centroid[chosen]
-        c = cand[face]
-        straddle = (u[:, 1] > c[:, 1]) != (v[:, 1] > c[:, 1])
-        dy = v[:, 1] - u[:, 1]
-        xint = u[:, 0] + (c[:, 1] - u[:, 1]) * (v[:, 0] - u[:, 0]) / np.where(dy == 0, 1.0, dy)
-        crossings = np.bincount(face, weights=straddle & (c[:, 0] < xint), minlength=num_faces)
-        dist = _point_segment_distance(c, u, v)
+        if attempt:
+            hes = hes[todo[face[hes]]]
+        hf = face[hes]
+        c = cand[hf]
+        uu, vv = u[hes], v[hes]
+        straddle = (uu[:, 1] > c[:, 1]) != (vv[:, 1] > c[:, 1])
+        xint = uu[:, 0] + (c[:, 1] - uu[:, 1]) * (vv[:, 0] - uu[:, 0]) / dy[hes]
+        crossings = np.bincount(hf, weights=straddle & (c[:, 0] < xint), minlength=num_faces)
+        dist = _point_segment_distance2(c[:, 0], c[:, 1], uu[:, 0], uu[:, 1], vv[:, 0], vv[:, 1])
         dmin = np.full(num_faces, np.inf)
-        np.minimum.at(dmin, face, dist)
+        np.minimum.at(dmin, hf, dist)
         good = ok & (crossings % 2 == 1) & (dmin > min_dist)
         points[good] = cand[good]
         found |= good
         todo &= ~good
     for f in np.flatnonzero(todo):
-        ring = nodes[org[fc.cycles[f]]]
+        ring = nodes[org[fc.cycle(f)]]
         point = _scanline_point(ring, min_dist)
         if point is not None and points_in_polygon(point[None, :], ring)[0]:
             points[f] = point
@@ -811,7 +895,7 @@ class _Ring:
     r: np.ndarray           # ranges of the kept nodes (0 = at the sensor)
     q: np.ndarray           # kept node positions relative to the origin
     kept: np.ndarray        # bool per beam
-    r_beams: np.ndarray     # the ring's range at every beam's bearing
+    r_beams: np.ndarray | None = None   # the ring's range at every beam's bearing
 
     def vertices(self) -> np.ndarray:
         """The closed ring: sensor, kept nodes in beam order (sensor implied last)."""
@@ -819,7 +903,7 @@ class _Ring:
 
     def segments(self) -> np.ndarray:
         v = self.vertices()
-        w = np.roll(v, -1, axis=0)
+        w = np.vstack([v[1:], v[:1]])
         keep = np.any(v != w, axis=1)
         return np.hstack([v[keep], w[keep]])
 
@@ -890,7 +974,7 @@ def _polyline_ranges(u, idx, qk, rk):
     return rho
 
 
-def _chord_ok(i, j, theta, r, q, u, outside, pabs, ctx, outside_count):
+def _chord_ok(i, j, theta, r, q, u, pabs, ctx, outside_count):
     """-1 when beams i..j may be replaced by the chord i-j, else the index to keep."""
     if theta[j] - theta[i] > ctx.max_span:
         return (i + j) // 2
@@ -913,8 +997,54 @@ def _chord_ok(i, j, theta, r, q, u, outside, pabs, ctx, outside_count):
     return i + 1 + int(np.argmax(worst))
 
 
+def _locally_removable(theta, r, q, u, origin, ctx, k):
+    """For beams k (not first or last): may each go while both neighbours stay?
+
+    The same rules as _chord_ok, for the chord (k - 1, k + 1).
+    """
+    if k.size == 0:
+        return np.zeros(0, dtype=bool)
+    a, b = q[k - 1], q[k + 1]
+    d = b - a
+    uk = u[k]
+    den = _cross(uk[:, 0], uk[:, 1], d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = _cross(a[:, 0], a[:, 1], d[:, 0], d[:, 1]) / np.where(den > 0, den, np.nan)
+    dev = r[k] - rho
+    ok = (dev >= -ctx.eps) & (dev <= ctx.tol)
+    # Outside the protected polygon: the triangle must not touch it.
+    rest = np.flatnonzero(~ok & np.isfinite(dev))
+    if rest.size:
+        kk = k[rest]
+        pa, pb, pc = origin + q[kk - 1], origin + q[kk], origin + q[kk + 1]
+        inside_p = points_in_polygon(np.vstack([pa, pb, pc]), ctx.poly)
+        out_all = ~inside_p.reshape(3, -1).any(axis=0)
+        sel = np.flatnonzero(out_all)
+        if sel.size:
+            pa, pb, pc = pa[sel], pb[sel], pc[sel]
+            poly, nxt = ctx.poly, ctx.poly_next
+            touch = (np.any(_segments_touch(pa, pb, poly, nxt, ctx.eps), axis=1)
+                     | np.any(_segments_touch(pb, pc, poly, nxt, ctx.eps), axis=1)
+                     | np.any(_segments_touch(pc, pa, poly, nxt, ctx.eps), axis=1))
+            s1 = _cross((pb - pa)[:, None, 0], (pb - pa)[:, None, 1],
+                        poly[None, :, 0] - pa[:, None, 0], poly[None, :, 1] - pa[:, None, 1])
+            s2 = _cross((pc - pb)[:, None, 0], (pc - pb)[:, None, 1],
+                        poly[None, :, 0] - pb[:, None, 0], poly[None, :, 1] - pb[:, None, 1])
+            s3 = _cross((pa - pc)[:, None, 0], (pa - pc)[:, None, 1],
+                        poly[None, :, 0] - pc[:, None, 0], poly[None, :, 1] - pc[:, None, 1])
+            inside = np.any(((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0)),
+                            axis=1)
+            ok[rest[sel]] = ~touch & ~inside
+    return (ok & (theta[k + 1] - theta[k - 1] <= ctx.max_span)
+            & (r[k - 1] > 0) & (r[k + 1] > 0) & (r[k] > 0))
+
+
 def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
-    """Keeps the nodes of one scan that the reduction rules cannot drop."""
+    """Keeps the nodes of one scan that the reduction rules cannot drop.
+
+    on_background marks beams known to lie exactly on the background ring:
+    runs of them between kept nodes are dropped without a test.
+    """
     n = r.size
     keep = np.zeros(n, dtype=bool) if forced is None else forced.copy()
     keep[0] = keep[-1] = True
@@ -924,24 +1054,40 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
         after = np.r_[zero[1:], False]
         keep |= zero & ~before          # one node at the sensor per unknown run
         keep |= ~zero & (before | after)
-    out = keep.copy()
     idx = np.flatnonzero(keep)
-    pieces = [(int(a), int(b)) for a, b in zip(idx[:-1], idx[1:], strict=True)
-              if b - a > 1 and not zero[a + 1]]
+    a, b = idx[:-1], idx[1:]
+    long_piece = (b - a > 1) & ~zero[np.minimum(a + 1, n - 1)]
     if on_background is not None:
-        pieces = [(a, b) for a, b in pieces if not np.all(on_background[a + 1:b])]
-    if not pieces:
-        return out
+        off = np.r_[0, np.cumsum(~on_background)]
+        long_piece &= (off[b] - off[a + 1]) > 0
+    if not np.any(long_piece):
+        return keep
+    a, b = a[long_piece], b[long_piece]
+    if on_background is not None:
+        # A current scan: one vectorised pass over the runs that differ from the
+        # background (people are short runs): drop a set of non-adjacent nodes,
+        # each only if its two neighbours, which stay, allow it.
+        # (Between two kept nodes the beams all differ or all match.)
+        inner = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(inner, a + 1, 1)
+        np.add.at(inner, b, -1)
+        interior = np.cumsum(inner[:-1]) > 0
+        cand = interior & ~keep
+        idx = np.flatnonzero(cand)
+        cand[idx] = _locally_removable(theta, r, q, u, origin, ctx, idx)
+        even = cand & (np.arange(n) % 2 == 0)
+        odd = cand & ~even & ~np.r_[False, even[:-1]] & ~np.r_[even[1:], False]
+        return (keep | interior) & ~(even | odd)
+    out = keep.copy()
     pabs = origin + q
-    outside = ~points_in_polygon(pabs, ctx.poly)
-    outside_count = np.r_[0, np.cumsum(outside)]
-    for a, b in pieces:
-        stack = [(a, b)]
+    outside_count = np.r_[0, np.cumsum(~points_in_polygon(pabs, ctx.poly))]
+    for start, stop in zip(a.tolist(), b.tolist(), strict=True):
+        stack = [(start, stop)]
         while stack:
             i, j = stack.pop()
             if j - i < 2:
                 continue
-            m = _chord_ok(i, j, theta, r, q, u, outside, pabs, ctx, outside_count)
+            m = _chord_ok(i, j, theta, r, q, u, pabs, ctx, outside_count)
             if m >= 0:
                 out[m] = True
                 stack.append((i, m))
@@ -949,11 +1095,12 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
     return out
 
 
-def _make_ring(origin, theta, u, r, kept) -> _Ring:
+def _make_ring(origin, theta, u, r, kept, with_ranges=True) -> _Ring:
     idx = np.flatnonzero(kept)
-    q = r[:, None] * u
-    qk, rk = q[idx], r[idx]
-    return _Ring(origin, theta[idx], rk, qk, kept, _polyline_ranges(u, idx, qk, rk))
+    qk = r[idx, None] * u[idx]
+    rk = r[idx]
+    r_beams = _polyline_ranges(u, idx, qk, rk) if with_ranges else None
+    return _Ring(origin, theta[idx], rk, qk, kept, r_beams)
 
 
 class OcclusionCache:
@@ -974,22 +1121,23 @@ class OcclusionCache:
 
 
 _DEFAULT_CACHE = OcclusionCache()
+_VALIDATED: set[str] = set()
 
 
 def _rings_for(view: ScannerView, background: ScannerView, ctx: _Ctx, cache, flags):
-    u = np.column_stack([np.cos(view.angles), np.sin(view.angles)])
-    r_box = _box_exit(view.origin, u, ctx.lo, ctx.hi)
     key = (background.ranges.tobytes(), view.angles.tobytes(), view.origin.tobytes(),
            view.max_range, ctx.lo.tobytes(), ctx.hi.tobytes(), ctx.poly.tobytes(),
            ctx.tol, ctx.eps, ctx.max_span)
 
     def build_background():
+        u = np.column_stack([np.cos(view.angles), np.sin(view.angles)])
+        r_box = _box_exit(view.origin, u, ctx.lo, ctx.hi)
         r_bg, unknown = _effective_ranges(background.ranges, view.max_range, r_box, ctx.eps)
         q = r_bg[:, None] * u
         kept = _reduce(view.angles, r_bg, q, u, view.origin, ctx)
-        return _make_ring(view.origin, view.angles, u, r_bg, kept), unknown
+        return _make_ring(view.origin, view.angles, u, r_bg, kept), unknown, u, r_box
 
-    bg, bg_unknown = cache.get(key, build_background)
+    bg, bg_unknown, u, r_box = cache.get(key, build_background)
     if bg_unknown:
         flags.add("unknown_background_beams")
     r_now, unknown = _effective_ranges(view.ranges, view.max_range, r_box, ctx.eps)
@@ -1004,7 +1152,7 @@ def _rings_for(view: ScannerView, background: ScannerView, ctx: _Ctx, cache, fla
     forced = bg.kept | (same & neighbour)
     q = r_cur[:, None] * u
     kept = _reduce(view.angles, r_cur, q, u, view.origin, ctx, forced, same)
-    return _make_ring(view.origin, view.angles, u, r_cur, kept), bg
+    return _make_ring(view.origin, view.angles, u, r_cur, kept, with_ranges=False), bg
 
 
 # --------------------------------------------------------------------------
@@ -1015,37 +1163,40 @@ def _fallback(poly, area_p, reason, flags=()) -> OcclusionResult:
     return OcclusionResult(
         static=[], dynamic=[poly.copy()], static_areas=[], dynamic_areas=[area_p],
         static_area=0.0, dynamic_area=area_p, protected_area=area_p, fallback=True,
-        flags=tuple(sorted(set(flags))) + (f"fallback: {reason}",))
+        flags=(*sorted(set(flags)), f"fallback: {reason}"))
 
 
 def _ring_output(fc: _Faces, f, eps):
-    ring_nodes = fc.org[fc.cycles[f]]
-    k = len(ring_nodes)
-    ids = ring_nodes.tolist()
-    low = min(ids)
-    starts = [s for s in range(k) if ids[s] == low]
-    s0 = min(starts, key=lambda s: ids[s:] + ids[:s])
-    ring = fc.nodes[np.roll(ring_nodes, -s0)]
+    """Face f as a ring starting at its minimum node number, straight vertices removed."""
+    ids = fc.org[fc.cycle(f)]
+    starts = np.flatnonzero(ids == ids.min())
+    s0 = int(starts[0])
+    if starts.size > 1:
+        s0 = int(min(starts, key=lambda s: ids[s:].tolist() + ids[:s].tolist()))
+    ids = np.r_[ids[s0:], ids[:s0]]
+    ring = fc.nodes[ids]
     if ring.shape[0] > 3:
-        prev, nxt = np.roll(ring, 1, axis=0), np.roll(ring, -1, axis=0)
-        d1, d2 = ring - prev, nxt - ring
-        turn = _cross(d1[:, 0], d1[:, 1], d2[:, 0], d2[:, 1])
-        scale = np.hypot(d1[:, 0], d1[:, 1]) + np.hypot(d2[:, 0], d2[:, 1])
-        straight = (np.abs(turn) <= eps * scale) & (np.sum(d1 * d2, axis=1) > 0)
-        if np.count_nonzero(~straight) >= 3:
+        prev_i = np.r_[ids.size - 1, 0:ids.size - 1]
+        next_i = np.r_[1:ids.size, 0]
+        d1, d2 = ring - ring[prev_i], ring[next_i] - ring
+        turn = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+        scale = np.abs(d1).sum(axis=1) + np.abs(d2).sum(axis=1)
+        straight = (np.abs(turn) <= eps * scale) & ((d1 * d2).sum(axis=1) > 0)
+        if ring.shape[0] - np.count_nonzero(straight) >= 3:
             ring = ring[~straight]
     return ring
 
 
-def _classify_and_dissolve(fc: _Faces, cur_rings, bg_rings, ctx, flags):
+def _label_faces(fc: _Faces, cur_rings, bg_rings, ctx, flags):
+    """Label per face (visible, STATIC or DYNAMIC), and the area check."""
     eps = ctx.eps
-    num_faces = len(fc.cycles)
+    num_faces = fc.first.size
     area_eps = 100.0 * eps * eps
     bounded = np.flatnonzero(fc.area > area_eps)
     points, found = _interior_points(fc, bounded, 4.0 * eps)
     cls = np.full(num_faces, _VISIBLE, dtype=np.int64)
-    inside = np.zeros(num_faces, dtype=bool)
     labelled = np.flatnonzero(found)
+    area_in = 0.0
     if labelled.size:
         pts = points[labelled]
         in_p = points_in_polygon(pts, ctx.poly)
@@ -1057,19 +1208,18 @@ def _classify_and_dissolve(fc: _Faces, cur_rings, bg_rings, ctx, flags):
             vis_now |= ring.sees(pts)
         c = np.where(~vis_bg, STATIC, np.where(~vis_now, DYNAMIC, _VISIBLE))
         cls[labelled] = np.where(in_p, c, _VISIBLE)
-        inside[labelled] = in_p
-    area_in = float(np.sum(fc.area[inside]))
+        area_in = float(np.sum(fc.area[labelled[in_p]]))
     area_p = polygon_area(ctx.poly)
-    unlabelled = np.setdiff1d(bounded, labelled)
-    if area_in < area_p - 1e-7 * area_p - 1e3 * eps * eps:
-        missing = float(np.sum(fc.area[unlabelled]))
-        if area_in + missing < area_p - 1e-7 * area_p - 1e3 * eps * eps:
-            raise _GeometryError("faces inside the protected polygon do not cover it")
-    if area_in > area_p + 1e-7 * area_p + 1e3 * eps * eps:
-        raise _GeometryError("faces inside the protected polygon exceed its area")
+    slack = 1e-7 * area_p + 1e3 * eps * eps
+    unlabelled = np.zeros(num_faces, dtype=bool)
+    unlabelled[bounded] = True
+    unlabelled[labelled] = False
+    if area_in > area_p + slack or (
+            area_in + float(np.sum(fc.area[unlabelled])) < area_p - slack):
+        raise _GeometryError("faces inside the protected polygon do not tile it")
     # Degenerate faces (no checked interior point) take a neighbour's label.
-    tiny = np.setdiff1d(np.arange(num_faces), labelled)
-    tiny = tiny[fc.area[tiny] > -area_eps]
+    tiny = ~found & (fc.area > -area_eps)
+    tiny = np.flatnonzero(tiny)
     if tiny.size:
         flags.add("degenerate_faces")
         known = np.zeros(num_faces, dtype=bool)
@@ -1081,48 +1231,78 @@ def _classify_and_dissolve(fc: _Faces, cur_rings, bg_rings, ctx, flags):
             if pending.size == 0:
                 break
             for f in pending:
-                hs = np.asarray(fc.cycles[f])
+                hs = np.flatnonzero(fc.face == f)
                 nb = fc.face[hs ^ 1]
                 good = known[nb] & (nb != f)
                 if np.any(good):
                     k = int(np.argmax(np.where(good, he_len[hs], -1.0)))
                     cls[f] = cls[nb[k]]
                     known[f] = True
-    # Dissolve: keep only edges between different labels, then walk again.
-    left = cls[fc.face[0::2]]
-    right = cls[fc.face[1::2]]
-    keep = left != right
-    if not np.any(keep):
-        return [], []
-    edges = fc.edges[keep]
-    left, right = left[keep], right[keep]
-    nodes, edges2 = _compress(fc.nodes, edges)
-    out = _planar_faces(nodes, edges2, eps)
-    par = out.parent
-    he_cls = np.full(out.org.size, -1, dtype=np.int64)
-    real = par >= 0
-    he_cls[0::2][real] = left[par[real]]
-    he_cls[1::2][real] = right[par[real]]
-    num_out = len(out.cycles)
-    hi = np.full(num_out, -1, dtype=np.int64)
-    np.maximum.at(hi, out.face, he_cls)
-    lo = np.full(num_out, 99, dtype=np.int64)
-    np.minimum.at(lo, out.face, np.where(he_cls >= 0, he_cls, 99))
+    return cls
+
+
+def _dissolve(fc: _Faces, cls, ctx, flags):
+    """Merges adjacent faces of one label; returns [(ring, area)] per label."""
+    eps = ctx.eps
+    area_eps = 100.0 * eps * eps
+    num_faces = fc.first.size
+    f_left, f_right = fc.face[0::2], fc.face[1::2]
+    removed = cls[f_left] == cls[f_right]
+    region = _label_components(num_faces, f_left[removed], f_right[removed])
+    keep = np.flatnonzero(~removed)
     static, dynamic = [], []
+    if keep.size == 0:
+        return static, dynamic
+    nodes, edges = _compress(fc.nodes, fc.edges[keep])
+    out = _walk(nodes, edges)
+    # The merged region on the left of every half-edge of the new walk.
+    he_region = np.empty(out.org.size, dtype=np.int64)
+    he_region[0::2] = region[f_left[keep]]
+    he_region[1::2] = region[f_right[keep]]
+    num_out = out.first.size
+    face_region = he_region[out.first]
+    lo = np.full(num_out, np.iinfo(np.int64).max)
+    np.minimum.at(lo, out.face, he_region)
+    if np.any(lo != face_region):
+        raise _GeometryError("a merged polygon borders two regions")
+    region_area = np.bincount(region, weights=fc.area * (fc.area > area_eps), minlength=num_faces)
+    walk_area = np.bincount(face_region, weights=out.area, minlength=num_faces)
+    wanted = np.flatnonzero((cls[np.arange(num_faces)] != _VISIBLE)
+                            & (region == np.arange(num_faces)))
     dropped = False
-    for f in np.flatnonzero(out.area > area_eps):
-        if hi[f] != lo[f]:
-            raise _GeometryError("a merged region has mixed labels")
-        if hi[f] not in (STATIC, DYNAMIC):
+    for reg in wanted:
+        cycles = np.flatnonzero(face_region == reg)
+        if cycles.size == 0:
             continue
-        if out.area[f] < ctx.params.min_region_area:
+        area = float(walk_area[reg])
+        if abs(area - region_area[reg]) > 1e-6 * max(1.0, abs(region_area[reg])):
+            raise _GeometryError("a merged region's boundary does not match its faces")
+        if area <= area_eps:
+            continue
+        if area < ctx.params.min_region_area:
             dropped = True
             continue
-        ring = _ring_output(out, f, eps)
-        (static if hi[f] == STATIC else dynamic).append((ring, float(out.area[f])))
+        outer = cycles[out.area[cycles] > 0]
+        if outer.size != 1:
+            raise _GeometryError("a merged region without exactly one outer boundary")
+        if cycles.size == 1:
+            ring = _ring_output(out, int(outer[0]), eps)
+        else:
+            ring = _keyhole(out, cycles, eps)
+        (static if cls[reg] == STATIC else dynamic).append((ring, area))
     if dropped:
         flags.add("small_regions_dropped")
     return static, dynamic
+
+
+def _keyhole(out: _Faces, cycles, eps):
+    """One ring for a region with holes: its boundary cycles joined by bridges."""
+    hes = np.concatenate([np.asarray(out.cycle(int(c))) for c in cycles])
+    edge_ids = np.unique(hes // 2)
+    nodes, edges = _compress(out.nodes, out.edges[edge_ids])
+    fc = _planar_faces(nodes, edges, eps)
+    best = int(np.argmax(fc.area))
+    return _ring_output(fc, best, eps)
 
 
 def _compute(views, backgrounds, params, poly, cache, eps, flags) -> OcclusionResult:
@@ -1136,7 +1316,8 @@ def _compute(views, backgrounds, params, poly, cache, eps, flags) -> OcclusionRe
     segments.append(np.hstack([poly, np.roll(poly, -1, axis=0)]))
     nodes, edges = _node_segments(np.vstack(segments), eps)
     fc = _planar_faces(nodes, edges, eps)
-    static, dynamic = _classify_and_dissolve(fc, cur_rings, bg_rings, ctx, flags)
+    cls = _label_faces(fc, cur_rings, bg_rings, ctx, flags)
+    static, dynamic = _dissolve(fc, cls, ctx, flags)
     area_p = polygon_area(poly)
     return OcclusionResult(
         static=[s[0] for s in static], dynamic=[d[0] for d in dynamic],
@@ -1144,7 +1325,7 @@ def _compute(views, backgrounds, params, poly, cache, eps, flags) -> OcclusionRe
         static_area=float(sum(s[1] for s in static)),
         dynamic_area=float(sum(d[1] for d in dynamic)),
         protected_area=area_p, fallback=False, flags=tuple(sorted(flags)),
-        num_nodes=int(fc.nodes.shape[0]), num_faces=len(fc.cycles))
+        num_nodes=int(fc.nodes.shape[0]), num_faces=int(fc.first.size))
 
 
 def compute_occlusion(views, background_views=None, params: OcclusionParams | None = None,
@@ -1159,7 +1340,12 @@ def compute_occlusion(views, background_views=None, params: OcclusionParams | No
     docstring for the conservative fallback).
     """
     params = params if params is not None else OcclusionParams()
-    params.validate()
+    key = repr(params)
+    if key not in _VALIDATED:
+        params.validate()
+        if len(_VALIDATED) > 64:
+            _VALIDATED.clear()
+        _VALIDATED.add(key)
     poly = params.polygon()
     area_p = polygon_area(poly)
     views = list(views)
@@ -1171,8 +1357,9 @@ def compute_occlusion(views, background_views=None, params: OcclusionParams | No
         if len(backgrounds) != len(views):
             raise ValueError(f"{len(views)} views but {len(backgrounds)} background views")
         for v, b in zip(views, backgrounds, strict=True):
-            if (b.angles.shape != v.angles.shape or not np.allclose(b.angles, v.angles)
-                    or not np.allclose(b.origin, v.origin)):
+            if b.angles.shape != v.angles.shape or not (
+                    (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))
+                    and (np.array_equal(b.origin, v.origin) or np.allclose(b.origin, v.origin))):
                 raise ValueError("a background view must share its scanner's origin and angles")
     if not params.enabled:
         return OcclusionResult(protected_area=area_p, flags=("disabled",))
@@ -1323,17 +1510,24 @@ def _remove_reflex_vertices(poly, max_vertices, eps):
         o4 = _cross(de[None, :, 0], de[None, :, 1], b[:, None, 0] - e1[None, :, 0],
                     b[:, None, 1] - e1[None, :, 1])
         blocked |= np.any((o1 * o2 < 0) & (o3 * o4 < 0), axis=1)
+        # A straight vertex or a zero-width spike goes without changing the region.
+        blocked &= np.abs(turn[cand]) > eps * np.maximum(scale[cand], eps)
         ok = cand[~blocked]
         if ok.size == 0:
             break
         added = -turn[ok]
+        # Straight vertices first; then a few of the smallest additions per round.
+        flat = np.abs(turn[ok]) <= eps * np.maximum(scale[ok], eps)
+        if np.any(flat):
+            ok, added = ok[flat], added[flat]
+        limit = n - max_vertices if np.any(flat) else max(1, (n - max_vertices) // 4)
         chosen, taken = [], np.zeros(n, dtype=bool)
         for k in ok[np.argsort(added)]:
             if taken[k] or taken[(k - 1) % n] or taken[(k + 1) % n]:
                 continue
             chosen.append(k)
             taken[k] = True
-            if len(chosen) >= n - max_vertices:
+            if len(chosen) >= limit:
                 break
         mask = np.ones(n, dtype=bool)
         mask[chosen] = False
@@ -1460,10 +1654,10 @@ def unpack_occlusion_regions(vector, max_vertices: int):
     regions = []
     for row in body:
         if row[0] > 0.5:
-            n = int(round(row[2]))
+            n = round(float(row[2]))
             if not 0 < n <= max_vertices:
                 raise ValueError(f"region with {n} vertices")
-            regions.append((int(round(row[1])), row[3:3 + 2 * n].reshape(n, 2).copy()))
+            regions.append((round(float(row[1])), row[3:3 + 2 * n].reshape(n, 2).copy()))
     return float(vector[0]), bool(vector[1] > 0.5), regions
 
 
@@ -1599,7 +1793,7 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
     heading = rng.uniform(0, 2 * math.pi, 3)
     cache = OcclusionCache()
     times, flags = [], set()
-    for k in range(iterations + 1):
+    for _ in range(iterations + 1):
         people += 0.03 * np.column_stack([np.cos(heading), np.sin(heading)])
         heading += rng.normal(0, 0.2, 3)
         people = np.clip(people, [-2.8, -1.8], [2.8, 1.8])
@@ -1619,7 +1813,7 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
     warm = sorted(times[1:])
     return {
         "median_ms": statistics.median(warm),
-        "p99_ms": warm[min(len(warm) - 1, int(math.ceil(0.99 * len(warm))) - 1)],
+        "p99_ms": warm[min(len(warm) - 1, math.ceil(0.99 * len(warm)) - 1)],
         "max_ms": warm[-1],
         "cold_ms": times[0],
         "iterations": iterations,

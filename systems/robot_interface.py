@@ -63,7 +63,8 @@ same direction of travel. Reversals at the rail ends use ``acceleration`` on a t
 triangular) profile with an online braking-distance cap, so the rail never passes an end. Speed
 changes caused by an override change also slew at ``acceleration``. Slow, run and release take
 effect at the poll that sees them; only the pause has a respond phase. The motion task starts
-unpaused at ``start_position``, heading towards ``rail_max``, or towards ``rail_min`` if it starts
+paused (a latched start-up stop: it never moves before its first RESUME) at ``start_position``,
+heading towards ``rail_max``, or towards ``rail_min`` if it starts
 at ``rail_max``.
 
 Timing
@@ -319,14 +320,18 @@ class RobotInterfaceCore:
 
     # ----------------------------------------------------------------- state import/export
     def reset(self) -> None:
-        """Returns to the initial state: unpaused, at rest at start_position."""
+        """Returns to the initial state: paused (start-up stop), at rest at start_position.
+
+        A robot that has not yet received a RESUME must not move (fail safe), so the
+        pause is latched from power-up; its stop_issue_time is -inf.
+        """
         p = self._params
         self._time = math.nan
         self._position = float(p.start_position)
         self._speed = 0.0
         self._direction = -1.0 if p.start_position >= p.rail_max else 1.0
-        self._paused = False
-        self._stop_issue_time = math.nan
+        self._paused = True
+        self._stop_issue_time = -math.inf
         self._pause_sequence = -math.inf
         self._last_sequence = -math.inf
         self._override = 1.0

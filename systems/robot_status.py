@@ -5,6 +5,8 @@ timestamps them, and sends them out of a socket (53 Hz in App. C). This system
 is that task; transport latency is added by the diagram builder.
 """
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -28,11 +30,15 @@ class RobotStatusReporter(LeafSystem):
     its stamp is -inf, which every consumer treats as stale.
     """
 
-    def __init__(self, kinematics: RobotKinematics, rate_hz: float):
+    def __init__(self, kinematics: RobotKinematics, rate_hz: float,
+                 state_period: float = 0.0):
+        """state_period: the discrete plant's time step; the reported stamp is then the
+        time of the plant state sampled (the last plant step), not the event time."""
         super().__init__()
         if rate_hz <= 0:
             raise ValueError("robot status rate_hz must be > 0")
         self._kinematics = kinematics
+        self._state_period = float(state_period)
         nq = kinematics.num_positions
         self._nq = nq
         self._state_port = self.DeclareVectorInputPort("robot_state", 2 * nq)
@@ -44,5 +50,8 @@ class RobotStatusReporter(LeafSystem):
 
     def _Update(self, context, discrete_state):
         q = self._state_port.Eval(context)[: self._nq]
-        status = pack_robot_status(context.get_time(), self._kinematics.tcp_pose(q), q)
+        t = context.get_time()
+        if self._state_period > 0:
+            t = math.floor(t / self._state_period + 1e-9) * self._state_period
+        status = pack_robot_status(t, self._kinematics.tcp_pose(q), q)
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)

@@ -90,9 +90,9 @@ def test_capacity_overflow_raises():
 
 
 @pytest.mark.parametrize(("changes", "field"), [
-    (dict(rate_hz=0.0), "rate_hz"), (dict(latency=-0.01), "latency"),
-    (dict(radius=-1.0), "radius"), (dict(position_noise=-0.1), "position_noise"),
-    (dict(max_objects=0), "max_objects"),
+    ({"rate_hz": 0.0}, "rate_hz"), ({"latency": -0.01}, "latency"),
+    ({"radius": -1.0}, "radius"), ({"position_noise": -0.1}, "position_noise"),
+    ({"max_objects": 0}, "max_objects"),
 ])
 def test_validate_names_the_field(changes, field):
     with pytest.raises(ValueError, match=rf"^scenario\.tracker\.{field}:"):

@@ -11,8 +11,8 @@ from systems.people import LEG, PERSON, PathTrajectory, People, PersonConfig, le
 
 
 def _straight(**kwargs) -> PersonConfig:
-    defaults = dict(waypoints=[[0.0, 0.0], [3.0, 0.0]], speeds=[1.0], dwells=[1.0],
-                    acceleration=2.0, start_time=1.0)
+    defaults = {"waypoints": [[0.0, 0.0], [3.0, 0.0]], "speeds": [1.0], "dwells": [1.0],
+                    "acceleration": 2.0, "start_time": 1.0}
     defaults.update(kwargs)
     return PersonConfig(**defaults)
 
@@ -134,7 +134,7 @@ def test_leg_positions_are_lateral_to_heading():
 
 
 def test_people_system_outputs_follow_context_time():
-    a = _straight(id=7)
+    a = _straight(id=7)  # enters at t = 1
     b = PersonConfig(id=3, kind="walker", waypoints=[[0.0, 4.0], [0.0, 1.0]], speeds=[1.0],
                      dwells=[0.0], start_time=0.0)
     system = People([a, b], max_people=3)
@@ -145,23 +145,39 @@ def test_people_system_outputs_follow_context_time():
     people_port, legs_port = system.GetOutputPort("people"), system.GetOutputPort("legs")
     assert people_port.size() == 3 * NUM_PERSON_FIELDS
     assert legs_port.size() == 6 * NUM_LEG_FIELDS
-    for t in (0.0, 1.25, 3.0, 10.0):
+    for t in (0.0, 1.0, 1.25, 3.0, 10.0):
         context.SetTime(t)
         rows = people_port.Eval(context).reshape(3, NUM_PERSON_FIELDS)
-        for row, config in zip(rows[:2], (a, b), strict=True):
+        legs = legs_port.Eval(context).reshape(6, NUM_LEG_FIELDS)
+        for i, (row, config) in enumerate(zip(rows[:2], (a, b), strict=True)):
+            if t < config.start_time:  # not in the cell yet: an invalid slot, no legs
+                np.testing.assert_array_equal(row, 0.0)
+                np.testing.assert_array_equal(legs[2 * i: 2 * i + 2], 0.0)
+                continue
             p, v, _, _ = PathTrajectory(config).evaluate(t)
             assert row[PERSON["valid"]] == 1.0
             assert row[PERSON["id"]] == config.id
             np.testing.assert_allclose(row[[PERSON["x"], PERSON["y"]]], p, atol=1e-12)
             np.testing.assert_allclose(row[[PERSON["vx"], PERSON["vy"]]], v, atol=1e-12)
+            np.testing.assert_array_equal(legs[2 * i: 2 * i + 2, LEG["valid"]], 1.0)
         np.testing.assert_array_equal(rows[2], 0.0)  # unused slot: invalid
-        legs = legs_port.Eval(context).reshape(6, NUM_LEG_FIELDS)
+        np.testing.assert_allclose(rows, system.people_at(t), atol=1e-12)
         np.testing.assert_allclose(legs, system.legs_at(t), atol=1e-12)
         np.testing.assert_array_equal(legs[4:], 0.0)
+    assert rows[0, PERSON["valid"]] == 1.0  # after its path, a stays (leave_at_end is off)
     context.SetTime(1.25)
     x_a = people_port.Eval(context)[PERSON["x"]]
     context.SetTime(3.0)
     assert people_port.Eval(context)[PERSON["x"]] != x_a  # the cache follows time
+
+
+def test_leave_at_end():
+    config = _straight(leave_at_end=True)
+    system = People([config])
+    end = PathTrajectory(config).end_time
+    assert system.people_at(end)[0, PERSON["valid"]] == 1.0
+    np.testing.assert_array_equal(system.people_at(end + 0.01), 0.0)
+    np.testing.assert_array_equal(system.legs_at(end + 0.01), 0.0)
 
 
 def test_people_system_capacity():
@@ -170,23 +186,23 @@ def test_people_system_capacity():
 
 
 @pytest.mark.parametrize(("changes", "field"), [
-    (dict(kind="robot"), "kind"),
-    (dict(waypoints=[]), "waypoints"),
-    (dict(waypoints=[[0.0, 1.0, 2.0], [0.0, 0.0]]), "waypoints"),
-    (dict(waypoints=[[0.0, math.nan], [0.0, 0.0]]), "waypoints"),
-    (dict(speeds=[1.0, 1.0]), "speeds"),
-    (dict(dwells=[]), "dwells"),
-    (dict(speeds=[0.0]), "speeds"),
-    (dict(speeds=[3.5]), "speeds"),
-    (dict(dwells=[-1.0]), "dwells"),
-    (dict(acceleration=0.0), "acceleration"),
-    (dict(acceleration=math.nan), "acceleration"),
-    (dict(leg_radius=-0.1), "leg_radius"),
-    (dict(stride_length=0.0), "stride_length"),
-    (dict(leg_spacing=-0.1), "leg_spacing"),
-    (dict(start_time=-1.0), "start_time"),
-    (dict(start_time=math.inf), "start_time"),
-    (dict(repeat=0), "repeat"),
+    ({"kind": "robot"}, "kind"),
+    ({"waypoints": []}, "waypoints"),
+    ({"waypoints": [[0.0, 1.0, 2.0], [0.0, 0.0]]}, "waypoints"),
+    ({"waypoints": [[0.0, math.nan], [0.0, 0.0]]}, "waypoints"),
+    ({"speeds": [1.0, 1.0]}, "speeds"),
+    ({"dwells": []}, "dwells"),
+    ({"speeds": [0.0]}, "speeds"),
+    ({"speeds": [3.5]}, "speeds"),
+    ({"dwells": [-1.0]}, "dwells"),
+    ({"acceleration": 0.0}, "acceleration"),
+    ({"acceleration": math.nan}, "acceleration"),
+    ({"leg_radius": -0.1}, "leg_radius"),
+    ({"stride_length": 0.0}, "stride_length"),
+    ({"leg_spacing": -0.1}, "leg_spacing"),
+    ({"start_time": -1.0}, "start_time"),
+    ({"start_time": math.inf}, "start_time"),
+    ({"repeat": 0}, "repeat"),
 ])
 def test_validate_names_the_field(changes, field):
     config = dc.replace(PersonConfig(), **changes)

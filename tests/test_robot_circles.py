@@ -1,12 +1,13 @@
 """Tests of systems/robot_kinematics.py and systems/robot_circles.py (§4's robot circles)."""
 
 import dataclasses as dc
+import itertools
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 import pytest
 
 from ssm_diagram.builder import make_ssm_diagram
@@ -120,8 +121,8 @@ def test_non_finite_positions_are_invalid(kinematics, nominal_q):
 
 
 @pytest.mark.parametrize(("changes", "field"), [
-    (dict(poll_rate_hz=0.0), "poll_rate_hz"), (dict(radii=[0.25] * 3), "radii"),
-    (dict(radii=[0.25, -0.1, 0.25, 0.25]), "radii"), (dict(max_gap=0.0), "max_gap"),
+    ({"poll_rate_hz": 0.0}, "poll_rate_hz"), ({"radii": [0.25] * 3}, "radii"),
+    ({"radii": [0.25, -0.1, 0.25, 0.25]}, "radii"), ({"max_gap": 0.0}, "max_gap"),
 ])
 def test_params_validate_names_the_field(changes, field):
     with pytest.raises(ValueError, match=rf"^scenario\.robot_tracking\.{field}:"):
@@ -256,7 +257,10 @@ def test_full_diagram_fd_tcp_velocity_tracks_exact_after_the_report_delay():
             reports[stamp] = (t, valid, vx)
     stamps = sorted(reports)
     T = 1.0 / scenario.robot.status_rate_hz
-    np.testing.assert_allclose(np.diff(stamps), T, atol=1e-9)
+    # The reporter stamps each report with the time of the plant step it sampled: a multiple
+    # of h, within one step of the 53 Hz sample time.
+    np.testing.assert_allclose(np.diff(stamps), T, atol=h + 1e-9)
+    np.testing.assert_allclose(np.array(stamps) / h, np.round(np.array(stamps) / h), atol=1e-6)
     # A report reaches the circles after the status link: the delay line samples it within
     # one delay_resolution, and the next poll picks it up (observed on our grid of step h).
     latency = np.array([reports[s][0] - s for s in stamps])
@@ -266,7 +270,7 @@ def test_full_diagram_fd_tcp_velocity_tracks_exact_after_the_report_delay():
     assert np.all(latency <= link + scenario.delay_resolution + poll + h + 1e-9)
 
     aligned_errors, naive_errors = [], []
-    for previous, stamp in zip(stamps[:-1], stamps[1:], strict=True):
+    for previous, stamp in itertools.pairwise(stamps):
         t_seen, valid, fd_vx = reports[stamp]
         assert valid
         window = (times >= previous - 2 * h) & (times <= stamp + 2 * h)

@@ -329,13 +329,15 @@ def test_masking_each_line_ignores_only_it(line):
     (command(C.SLOW, speed_limit=0.4), lines(), ArbitrationState.SLOW, 0.8),
     (command(C.SLOW, speed_limit=0.4), lines(1), ArbitrationState.SLOW, 0.5),
     (command(C.SLOW, speed_limit=0.1), lines(3), ArbitrationState.SLOW, 0.2),
-    (command(C.SLOW, speed_limit=0.4), lines(0), ArbitrationState.RESPONDING, 0.8),
-    (command(C.STOP), lines(5), ArbitrationState.RESPONDING, 0.5),
-    (command(C.RESUME), lines(1, 4), ArbitrationState.RESPONDING, 0.5),
+    (command(C.SLOW, speed_limit=0.4, sequence=2), lines(0), ArbitrationState.RESPONDING, 0.8),
+    (command(C.STOP, sequence=2), lines(5), ArbitrationState.RESPONDING, 0.5),
+    (command(C.RESUME, sequence=2), lines(1, 4), ArbitrationState.RESPONDING, 0.5),
 ])
 def test_precedence_stop_over_slow_over_run(cmd, di, expected, override):
     core = RobotInterfaceCore(RobotInterfaceParams(command_deadman=0.0))
-    core.step(0.0, cmd, di)
+    # Release the start-up stop first, then present the case at the next poll.
+    core.step(0.0, command(C.RESUME, sequence=1), lines())
+    core.step(0.012, cmd, di)
     assert core.state == expected
     assert core.override == pytest.approx(override)
     lamp = {ArbitrationState.RUN: [0, 0, 1], ArbitrationState.SLOW: [0, 1, 0]}.get(
@@ -436,9 +438,11 @@ def test_leaf_system_ports():
     x = system.GetOutputPort("desired_state").Eval(context)
     np.testing.assert_array_equal(x[:7], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
     np.testing.assert_array_equal(x[7:], np.zeros(7))
-    np.testing.assert_array_equal(system.GetOutputPort("lamps").Eval(context), [0, 0, 1])
+    # Paused from power-up until the first RESUME: red.
+    np.testing.assert_array_equal(system.GetOutputPort("lamps").Eval(context), [1, 0, 0])
     status = system.GetOutputPort("status").Eval(context)
-    assert status[STATUS["override"]] == 1.0 and math.isnan(status[STATUS["stop_issue_time"]])
+    assert status[STATUS["override"]] == 1.0 and status[STATUS["stop_issue_time"]] == -math.inf
+    assert status[STATUS["paused"]] == 1.0
 
 
 def test_leaf_system_reproduces_core_profile():
@@ -516,3 +520,15 @@ def test_leaf_system_requires_command_unless_masked():
     system, simulator, context = make_system(input_mask=1)
     simulator.AdvanceTo(1.0)
     assert system.GetOutputPort("status").Eval(context)[STATUS["paused"]] == 0.0
+
+
+def test_never_moves_before_first_resume():
+    # Fail safe from power-up: with the socket stream saying STOP (the SSM
+    # controller's start-up state), the rail stays put; the first RESUME releases it.
+    core = RobotInterfaceCore(RobotInterfaceParams())
+    for k in range(50):
+        core.step(0.004 * k, command(C.STOP, sequence=k, stamp=0.004 * k), lines())
+    assert core.paused and core.velocity == 0.0 and core.position == 0.0
+    for k in range(50, 100):
+        core.step(0.004 * k, command(C.RESUME, sequence=k, stamp=0.004 * k), lines())
+    assert not core.paused and core.velocity > 0.0

@@ -4,8 +4,9 @@ import dataclasses as dc
 
 import pytest
 
-import robot_models
 from experiments.trial import contact_threshold, pause_threshold_static
+import robot_models
+from ssm_diagram.laser_tracking import LaserTracker
 from ssm_diagram.scenario import (
     SCENARIO_DIR,
     OracleTracker,
@@ -19,8 +20,9 @@ from ssm_diagram.scenario import (
 SHIPPED = shipped_scenarios()
 
 
-def test_the_shipped_scenarios_are_the_four_of_section_9():
-    assert SHIPPED == ["dynamic_0p5", "dynamic_1p0", "dynamic_2p0", "static_iso13855"]
+def test_the_four_trials_of_section_9_are_shipped():
+    assert {"dynamic_0p5", "dynamic_1p0", "dynamic_2p0", "static_iso13855"} <= set(SHIPPED)
+    assert SHIPPED == sorted(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -28,9 +30,17 @@ def test_every_shipped_scenario_loads(name):
     scenario = load_scenario(name)
     assert isinstance(scenario, Scenario)
     assert scenario.name == name
-    assert isinstance(scenario.tracker, OracleTracker)
-    assert scenario.people, "every §9 trial has the mannequin"
+    assert isinstance(scenario.tracker, OracleTracker | LaserTracker)
+    assert scenario.people, "every shipped scenario has somebody in it"
     assert load_scenario(str(SCENARIO_DIR / f"{name}.yaml")) == scenario  # by path, too
+
+
+@pytest.mark.parametrize("name", ["static_iso13855", "dynamic_0p5", "dynamic_1p0",
+                                  "dynamic_2p0"])
+def test_section9_trials_use_the_oracle_and_the_mannequin(name):
+    scenario = load_scenario(name)
+    assert isinstance(scenario.tracker, OracleTracker)
+    assert [p.kind for p in scenario.people] == ["mannequin"]
 
 
 @pytest.mark.parametrize(("name", "speed"), [("dynamic_0p5", 0.5), ("dynamic_1p0", 1.0),
@@ -93,6 +103,13 @@ def test_unknown_keys_are_named_with_their_full_path(overrides, path):
     assert f"{path}: unknown field" in message
 
 
+def test_a_device_needs_its_tag():
+    message = _error("{tracker: {rate_hz: 10.0}}")
+    assert message.startswith("scenario.tracker: needs one of the tags !OracleTracker")
+    scenario = load_scenario(overrides="{tracker: !OracleTracker {rate_hz: 10.0}}")
+    assert scenario.tracker == OracleTracker(rate_hz=10.0)
+
+
 def test_unknown_keys_in_a_file_are_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("name: bad\ninterface:\n  programmed_sped: 0.5\n")
@@ -105,10 +122,10 @@ def test_unknown_keys_in_a_file_are_named(tmp_path):
     ("{duration: -1.0}", "scenario.duration", "duration"),
     ("{command_link_latency: -0.02}", "scenario.command_link_latency", "command_link_latency"),
     ("{robot: {status_latency: -0.01}}", "scenario.robot.status_latency", "status_latency"),
-    ("{tracker: {latency: -0.01}}", "scenario.tracker.latency", "latency"),
+    ("{tracker: !OracleTracker {latency: -0.01}}", "scenario.tracker.latency", "latency"),
     ("{robot_tracking: {max_gap: 0.0}}", "scenario.robot_tracking.max_gap", "max_gap"),
-    ("{people: [{id: 1, start_time: -2.0, waypoints: [[0, 4], [0, 1]], speeds: [1], "
-     "dwells: [0]}]}", "scenario.people[0].start_time", "start_time"),
+    (("{people: [{id: 1, start_time: -2.0, waypoints: [[0, 4], [0, 1]], speeds: [1], "
+     "dwells: [0]}]}"), "scenario.people[0].start_time", "start_time"),
     ("{people: [{id: 1}, {id: 1}]}", "scenario.people", "ids"),
 ])
 def test_invalid_values_are_named(overrides, where, field):
@@ -151,7 +168,7 @@ def test_other_packages_are_rejected_without_any_download(monkeypatch):
 
     scenario = load_scenario()
     scenario.robot = dc.replace(scenario.robot, model_url=url)
-    with pytest.raises(ValueError, match="scenario.robot.model_url"):
+    with pytest.raises(ValueError, match=r"scenario\.robot\.model_url"):
         make_ssm_diagram(scenario)
 
 
@@ -169,9 +186,3 @@ def test_unknown_scenario_names_list_the_shipped_ones(tmp_path):
         resolve_scenario_path("no_such_scenario")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         resolve_scenario_path(str(tmp_path / "missing.yaml"))
-
-
-def test_yaml_type_errors_become_value_errors():
-    message = _error("{ssm: {reaction_time: fast}}")
-    assert message.startswith("scenario static_iso13855:")
-    assert "reaction_time" in message

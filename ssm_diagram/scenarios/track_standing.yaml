@@ -1,0 +1,16 @@
+# Laser-tracker evaluation (ssm-track-eval): a walker comes in from the west
+# along y = 1.2 m, stands still at (-0.8, 1.2) (inside the protected region)
+# for 30 s, then walks out the way it came. §3: a person standing still must
+# never become background.
+name: track_standing
+description: "Laser tracker: a person walks in, stands still for 30 s, walks out"
+duration: 39.0
+tracker: !LaserTracker {}
+people:
+  - id: 1
+    kind: walker
+    start_time: 0.5
+    leave_at_end: true
+    waypoints: [[-3.5, 1.2], [-0.8, 1.2], [-3.5, 1.2]]
+    speeds: [1.0, 1.0]
+    dwells: [30.0, 0.0]
