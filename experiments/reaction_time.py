@@ -33,6 +33,7 @@ import argparse
 import csv
 import dataclasses as dc
 import json
+import logging
 import math
 from pathlib import Path
 from typing import Any
@@ -790,8 +791,322 @@ def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-# Modes of the command line. The simulated stop experiment (App. B part b) registers here.
-MODES = {"table1": _run_table1}
+# ---------------------------------------------------------------------------------------------
+# Simulated App. B experiment (--mode sim): Method steps 1-13 in the Drake diagram
+# ---------------------------------------------------------------------------------------------
+
+SIM_SPEEDS_PCT = (5.0, 10.0, 15.0, 20.0, 25.0, 37.5, 50.0, 62.5, 75.0, 87.5, 100.0)
+SIM_V100 = 2.0  # m/s: App. B's V100, also the rail joint's velocity limit
+SIM_RAIL = (-2.1, 2.1)  # m: the rail's full 4.2 m travel
+SIM_PLANE_X = 0.0  # m: where the beam crosses the rail (the sensor stand)
+SIM_PHASE_WINDOW = 0.06  # s: random event phase, the common period of the 12 ms and 20 ms tasks
+SIM_BASE_SCENARIO = "static_iso13855"
+
+
+@dc.dataclass(frozen=True)
+class StopRun:
+    """One stop test: the commanded speed and where the robot came to rest (its own report)."""
+
+    sensor: str  # "beam" (beam-break on a digital input) or "ssm" (the SSM sensor chain)
+    speed: float  # m/s
+    rep: int
+    start_position: float  # m (rail)
+    stop_position: float  # m (rail), from the robot's own position log
+    stop_issue_time: float  # s, when the interface latched the pause (diagnostic)
+    sim_seconds: float
+
+
+def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
+                       base: str = SIM_BASE_SCENARIO, plane: float = SIM_PLANE_X,
+                       overrides: str | None = None):
+    """The scenario of one stop test (App. B Method steps 1-5, 10-11).
+
+    The robot runs along the full rail from start_position at ``speed``. With ``sensor="beam"``
+    the socket command is masked (input_mask bit 0) and nobody is in the cell: only the beam on
+    stop_1 can stop the robot. With ``sensor="ssm"`` a stationary intruder stands on the rail line
+    at the static pause threshold S from the stand, so the SSM chain trips when the robot (its
+    base circle) reaches the plane. The static mode keeps the trigger distance independent of the
+    speed, as App. B requires (constant event positions). The resume dwell after start-up is
+    shortened so that the robot starts sooner; it plays no part in the stop.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    from ssm_diagram.scenario import Scenario, load_scenario
+    from systems.ssm_controller import separation_distance
+
+    scenario = load_scenario(base, overrides)
+    interface = {"rail_min": SIM_RAIL[0], "rail_max": SIM_RAIL[1], "programmed_speed": speed,
+                 "start_position": start_position}
+    data: dict[str, Any] = {"interface": interface, "ssm": {
+        "mode": "static", "resume_dwell": 0.2, "resume_hysteresis": 0.02}}
+    if sensor == "beam":
+        interface["input_mask"] = 1
+        data["people"] = []
+    elif sensor == "ssm":
+        trigger = float(separation_distance(scenario.ssm.human_speed, scenario.ssm.robot_speed,
+                                            scenario.ssm))
+        data["people"] = [{"id": 1, "kind": "mannequin", "start_time": 0.0,
+                           "waypoints": [[plane + trigger, 0.0]], "speeds": [], "dwells": []}]
+    else:
+        raise ValueError(f"sensor must be 'beam' or 'ssm', got {sensor!r}")
+    merged = yaml_load_typed(schema=Scenario, data=json.dumps(data), defaults=scenario,
+                             retain_map_defaults=True)
+    merged.name = f"stop_test_{sensor}_{speed:.3f}"
+    merged.validate()
+    return merged
+
+
+def run_stop_test(speed: float, sensor: str, start_position: float, *,
+                  plane: float = SIM_PLANE_X, overrides: str | None = None,
+                  settle: float = 0.15, max_time: float = 8.0) -> StopRun:
+    """Runs the robot past the sensor and records where it comes to rest (Method step 6)."""
+    from ssm_diagram.builder import make_ssm_diagram
+    from systems.beam_break import BeamBreakConfig, add_beam_break
+    from systems.ims import ROBOT_LOG, RobotLogConfig, RobotLogSystem
+    from systems.robot_interface import STATUS, ArbitrationState
+
+    scenario = stop_test_scenario(speed, start_position, sensor, plane=plane, overrides=overrides)
+
+    def callback(builder, ports):
+        log = builder.AddNamedSystem("robot_log", RobotLogSystem(
+            RobotLogConfig(position_noise=0.0), ports["kinematics"]))
+        builder.Connect(ports["robot_state"], log.GetInputPort("robot_state"))
+        beam = None
+        if sensor == "beam":
+            beam = add_beam_break(builder, ports["robot_state"], ports["interface"],
+                                  ports["kinematics"], BeamBreakConfig(offset=plane))
+        return {"robot_log": log, "beam": beam, "interface": ports["interface"]}
+
+    ssm = make_ssm_diagram(scenario, prebuild_callback=callback)
+    simulator = ssm.create_simulator()
+    context = simulator.get_mutable_context()
+    interface = ssm.extra["interface"]
+    log = ssm.extra["robot_log"]
+    t = 0.0
+    while True:
+        t += 0.05
+        simulator.AdvanceTo(t)
+        status = interface.GetOutputPort("status").Eval(interface.GetMyContextFromRoot(context))
+        stopped = (status[STATUS["arbitration_state"]] == ArbitrationState.STOPPED
+                   and status[STATUS["rail_position"]] > plane)
+        if stopped or t > max_time:
+            break
+    if not stopped:
+        raise RuntimeError(f"stop test ({sensor}, {speed} m/s) did not stop within {max_time} s")
+    simulator.AdvanceTo(t + settle)
+    record = log.GetOutputPort("robot_log_record").Eval(log.GetMyContextFromRoot(context))
+    return StopRun(sensor=sensor, speed=float(speed), rep=-1, start_position=start_position,
+                   stop_position=float(record[ROBOT_LOG["rail"]]),
+                   stop_issue_time=float(status[STATUS["stop_issue_time"]]),
+                   sim_seconds=float(context.get_time()))
+
+
+def configured_timing(overrides: str | None = None, *, base: str = SIM_BASE_SCENARIO,
+                      beam_response: float = 0.0003) -> dict[str, Any]:
+    """What the simulation is configured to do, for comparison with the fits.
+
+    t_r (beam-break chain): the beam's response, the interface's poll wait and its respond
+    phase. The mean takes half a poll period (the event phase is random); the worst case is the
+    interface's ``timing_budget`` (poll period + respond delay). a: the interface's
+    stop_deceleration. t_d (SSM sensor chain minus the beam chain): for a stationary intruder only
+    the robot-position path and the controller/command stages of ``ssm_diagram.timing`` count
+    (the intruder's position does not change while it is late). Periodic stages contribute half
+    their period on average and all of it in the worst case, and each transport delay line adds
+    half a delay-line tick on average (its sampling).
+    """
+    from ssm_diagram.scenario import load_scenario
+    from ssm_diagram.timing import timing_stages
+    from systems.robot_interface import timing_budget as interface_budget
+
+    scenario = load_scenario(base, overrides)
+    iface = interface_budget(scenario.interface)
+    p = scenario.interface
+    stages = [s for s in timing_stages(scenario)
+              if s.path == "robot" or s.name in ("SSM controller period", "command link")]
+    tick = scenario.delay_resolution
+    lines = [s for s in stages if s.kind == "latency" and s.seconds > 0]
+    t_d_mean = sum(s.seconds if s.kind == "latency" else 0.5 * s.seconds for s in stages) + (
+        0.5 * tick * len(lines))
+    t_d_worst = sum(s.seconds for s in stages) + tick * len(lines)
+    return {
+        "t_r_mean_s": p.respond_delay + 0.5 * p.poll_period + beam_response,
+        "t_r_worst_s": iface["reaction_time"] + beam_response,
+        "interface_timing_budget": iface,
+        "a_mps2": p.stop_deceleration,
+        "t_d_mean_s": t_d_mean,
+        "t_d_worst_s": t_d_worst,
+        "t_d_stages": [dc.asdict(s) for s in stages],
+        "acceleration_mps2": p.acceleration,
+    }
+
+
+def _approach_distance(speed: float, acceleration: float) -> float:
+    # Reach full speed, then cruise a little before the sensor.
+    return speed * speed / (2.0 * acceleration) + max(0.08, 0.1 * speed)
+
+
+def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 0,
+                       sensors=("beam", "ssm"), confidence: float = 0.999, sided: str = "one",
+                       overrides: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """App. B Method steps 1-13 in simulation; returns the runs, the fits and the checks.
+
+    Each repetition starts a random distance (up to SIM_PHASE_WINDOW of travel) further back, so
+    the event falls at a random phase of the periodic tasks and the regression has residual
+    variance, as repeated real runs do.
+    """
+    from tqdm import tqdm
+
+    configured = configured_timing(overrides)
+    acceleration = configured["acceleration_mps2"]
+    rng = np.random.default_rng(seed)
+    jobs = [(sensor, pct, rep) for sensor in sensors for pct in speeds_pct for rep in range(reps)]
+    runs: list[StopRun] = []
+    # The interface warns, rightly, every time the socket is masked; here that is the point.
+    interface_logger = logging.getLogger("systems.robot_interface")
+    level = interface_logger.level
+    interface_logger.setLevel(logging.ERROR)
+    try:
+        for sensor, pct, rep in tqdm(jobs, desc="App. B stop tests", unit="run",
+                                     disable=not progress):
+            v = pct / 100.0 * SIM_V100
+            start = SIM_PLANE_X - _approach_distance(v, acceleration) - rng.uniform(
+                0.0, SIM_PHASE_WINDOW) * v
+            run = run_stop_test(v, sensor, start, overrides=overrides)
+            runs.append(dc.replace(run, rep=rep))
+    finally:
+        interface_logger.setLevel(level)
+    result: dict[str, Any] = {"configured": configured, "v100_mps": SIM_V100,
+                              "speeds_pct": list(speeds_pct), "reps": reps, "seed": seed,
+                              "runs": [dc.asdict(r) for r in runs]}
+    beam = [r for r in runs if r.sensor == "beam"]
+    if beam:
+        fit = fit_robot_parameters([r.speed for r in beam], [r.stop_position for r in beam],
+                                   SIM_V100, confidence=confidence, sided=sided)
+        result["robot_fit"] = fit.as_dict()
+        result["checks"] = {
+            "t_r": _check(fit.reaction_time, fit.reaction_time_ci, configured["t_r_mean_s"]),
+            "a": _check(fit.deceleration, fit.deceleration_ci, configured["a_mps2"]),
+        }
+        result["checks"]["t_r"]["worst_case_s"] = configured["t_r_worst_s"]
+        result["checks"]["t_r"]["worst_case_below_upper_bound"] = bool(
+            configured["t_r_worst_s"] <= fit.reaction_time_upper)
+    ssm_runs = [r for r in runs if r.sensor == "ssm"]
+    if beam and ssm_runs:
+        mean_beam = {}
+        for r in beam:
+            mean_beam.setdefault(r.speed, []).append(r.stop_position)
+        diffs = [(r.speed, r.stop_position - float(np.mean(mean_beam[r.speed])))
+                 for r in ssm_runs if r.speed in mean_beam]
+        det = fit_detection_time([d[0] for d in diffs], [d[1] for d in diffs],
+                                 confidence=confidence, sided=sided)
+        result["detection_fit"] = det.as_dict()
+        result["checks"]["t_d"] = _check(det.detection_time, det.detection_time_ci,
+                                         configured["t_d_mean_s"])
+        result["checks"]["t_d"]["worst_case_s"] = configured["t_d_worst_s"]
+    result["sim_seconds"] = float(sum(r.sim_seconds for r in runs))
+    return _json_clean(result)
+
+
+def _check(fitted: float, ci: float, configured: float) -> dict[str, Any]:
+    return {"fitted": fitted, "ci": ci, "configured": configured,
+            "error": fitted - configured, "within_ci": bool(abs(fitted - configured) <= abs(ci))}
+
+
+def sim_markdown(result: dict[str, Any]) -> str:
+    """A Markdown report of the simulated App. B experiment."""
+    c = result["configured"]
+    out = ["# Simulated NISTIR 7851 App. B stop tests", "",
+           (f"Speeds {', '.join(f'{p:g}' for p in result['speeds_pct'])} % of V100 = "
+           f"{result['v100_mps']} m/s, {result['reps']} repetitions each (random event phase), "
+           f"seed {result['seed']}; {len(result['runs'])} runs, "
+           f"{result['sim_seconds']:.1f} s simulated."), "",
+           ("| parameter | fitted | one-sided CI | configured (mean) | configured (worst) | "
+           "within CI |"), "|---|---|---|---|---|---|"]
+    names = {"t_r": ("t_r (s)", "t_r_worst_s"), "a": ("a (m/s²)", None),
+             "t_d": ("t_d (s)", "t_d_worst_s")}
+    for key, chk in result.get("checks", {}).items():
+        label, worst = names[key]
+        out.append(f"| {label} | {chk['fitted']:.4f} | {chk['ci']:+.4f} | "
+                   f"{chk['configured']:.4f} | {_fmt(c[worst]) if worst else '-'} | "
+                   f"{'yes' if chk['within_ci'] else 'NO'} |")
+    out += ["", ("Configured t_r = interface respond delay + poll wait + beam response "
+            f"(0.3 ms); the interface's timing_budget gives the worst case "
+            f"{c['interface_timing_budget']['reaction_time']:.4f} s without the beam. "
+            "Configured t_d = the robot-position path and the controller and command stages of "
+            "ssm_diagram.timing (half periods on average)."), "",
+            "## Detection stages", "", "| stage | s | kind |", "|---|---|---|"]
+    out += [f"| {s['name']} | {s['seconds']:.4f} | {s['kind']} |" for s in c["t_d_stages"]]
+    out += ["", "## Runs", "", "| sensor | speed (m/s) | rep | start (m) | stop (m) |",
+            "|---|---|---|---|---|"]
+    out += [f"| {r['sensor']} | {r['speed']:.3f} | {r['rep']} | {r['start_position']:.4f} | "
+            f"{r['stop_position']:.4f} |" for r in result["runs"]]
+    return "\n".join(out) + "\n"
+
+
+def plot_sim(result: dict[str, Any], path: str | Path) -> None:
+    """Stop positions with the fitted quadratic (beam) and line (SSM minus beam)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = result["runs"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    beam = [r for r in runs if r["sensor"] == "beam"]
+    if "robot_fit" in result:
+        f = result["robot_fit"]
+        i = np.linspace(0.0, 1.0, 200)
+        ax1.plot([100 * r["speed"] / result["v100_mps"] for r in beam],
+                 [1e3 * r["stop_position"] for r in beam], "ko", ms=4, label="beam-break stops")
+        ax1.plot(100 * i, 1e3 * (f["intercept"] + f["direction"] * (f["c1"] * i + f["c2"] * i**2)),
+                 "b-", label=f"fit: t_r={f['reaction_time']:.4f} s, "
+                 f"a={f['deceleration']:.2f} m/s²")
+    ax1.set_xlabel("speed (% of V100)")
+    ax1.set_ylabel("rest position on the rail (mm)")
+    ax1.set_title("Robot parameters (beam break)")
+    ax1.grid(True, alpha=0.4)
+    ax1.legend(fontsize=8)
+    if "detection_fit" in result:
+        d = result["detection_fit"]
+        means: dict[float, list[float]] = {}
+        for r in beam:
+            means.setdefault(r["speed"], []).append(r["stop_position"])
+        ssm = [r for r in runs if r["sensor"] == "ssm" and r["speed"] in means]
+        v = np.array([r["speed"] for r in ssm])
+        diff = np.array([r["stop_position"] - np.mean(means[r["speed"]]) for r in ssm])
+        ax2.plot(1e3 * v, 1e3 * diff, "ks", ms=4, label="SSM stop - mean beam stop")
+        vv = np.linspace(0.0, result["v100_mps"], 50)
+        ax2.plot(1e3 * vv, 1e3 * (d["intercept"] + d["detection_time"] * vv), "b-",
+                 label=f"fit: t_d={d['detection_time']:.4f} s "
+                 f"(+{d['detection_time_ci']:.4f})")
+    ax2.set_xlabel("speed (mm/s)")
+    ax2.set_ylabel("difference of rest positions (mm)")
+    ax2.set_title("Sensor detection time (SSM chain)")
+    ax2.grid(True, alpha=0.4)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _run_sim(args: argparse.Namespace) -> dict[str, Any]:
+    speeds = SIM_SPEEDS_PCT if not args.speeds else tuple(
+        float(s) for s in args.speeds.split(","))
+    result = run_sim_experiment(speeds, args.reps, seed=args.seed, confidence=args.confidence,
+                                sided=args.sided, overrides=args.overrides)
+    print(sim_markdown(result).split("## Detection stages")[0])
+    out = Path(args.out or "results/reaction_time_sim")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "reaction_time_sim.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "reaction_time_sim.md").write_text(sim_markdown(result))
+    plot_sim(result, out / "reaction_time_sim.png")
+    print(f"wrote {out / 'reaction_time_sim.json'}, {out / 'reaction_time_sim.md'}, "
+          f"{out / 'reaction_time_sim.png'}")
+    return result
+
+
+# Modes of the command line.
+MODES = {"table1": _run_table1, "sim": _run_sim}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -803,14 +1118,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--mode",
         choices=sorted(MODES),
         default="table1",
-        help="table1 (default): reproduce Table 2 from the report's Table 1",
+        help="table1 (default): reproduce Table 2 from the report's Table 1; sim: run the "
+        "App. B stop tests in the simulated testbed and fit them",
     )
     ap.add_argument("--table1-csv", default=None, help="Table 1 CSV (default: the bundled copy)")
     ap.add_argument("--confidence", type=float, default=0.999)
     ap.add_argument("--sided", choices=["one", "two"], default="one")
     ap.add_argument(
-        "--out", default=None, help="directory for table2.json, table2.md, reaction_time.png"
+        "--out", default=None, help="directory for table2.json, table2.md, reaction_time.png "
+        "(sim: reaction_time_sim.*, default results/reaction_time_sim)"
     )
+    ap.add_argument("--speeds", default=None,
+                    help="sim: comma-separated speeds in %% of V100 (default: Table 1's)")
+    ap.add_argument("--reps", type=int, default=3, help="sim: repetitions per speed")
+    ap.add_argument("--seed", type=int, default=0, help="sim: event-phase seed")
+    ap.add_argument("--set", dest="overrides", default=None,
+                    help="sim: YAML overrides of the base scenario, e.g. "
+                    "'{interface: {respond_delay: 0.2}}'")
     return ap
 
 

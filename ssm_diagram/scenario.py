@@ -131,9 +131,9 @@ class Scenario:
     description: str = "NISTIR 7851 §9 static ISO 13855 trial (K_H = 2.0 m/s, S = 2.15 m)"
     duration: float = 50.0
     workcell_url: str = robot_models.WORKCELL_URL
-    plant_time_step: float = 0.002
+    plant_time_step: float = 0.004
     # Transport delays are realised as discrete delay lines at this resolution.
-    delay_resolution: float = 0.002
+    delay_resolution: float = 0.004
     command_link_latency: float = 0.02
     log_rate_hz: float = 100.0
     robot: SimRobot = dc.field(default_factory=SimRobot)

@@ -223,21 +223,22 @@ def contact_quantities(p_h, v_h, p_r, v_r) -> ContactQuantities:
     inf), and the robot position at contact p_r + t·v_r (NaN when t is inf). Coincident centres
     (|p| = 0) are in contact now: v_c = 0, t = 0, distance 0, robot at p_r.
     """
-    arrays = (np.asarray(a, dtype=float) for a in (p_h, v_h, p_r, v_r))
-    p_h, v_h, p_r, v_r = np.broadcast_arrays(*arrays)
+    p_h, v_h, p_r, v_r = (np.asarray(a, dtype=float) for a in (p_h, v_h, p_r, v_r))
     p = p_h - p_r
     v = v_h - v_r
-    norm_p = np.linalg.norm(p, axis=-1)
+    norm_p = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2)
     coincident = norm_p == 0.0
     safe_norm = np.where(coincident, 1.0, norm_p)
-    closing = np.where(coincident, 0.0, -np.sum(v * p, axis=-1) / safe_norm)
+    closing = np.where(coincident, 0.0, -(v[..., 0] * p[..., 0] + v[..., 1] * p[..., 1])
+                       / safe_norm)
     approaching = closing > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(approaching, norm_p / np.where(approaching, closing, 1.0), np.inf)
-    t = np.where(coincident, 0.0, t)
+    t = np.full(closing.shape, np.inf)
+    np.divide(norm_p, closing, out=t, where=approaching)
+    t[coincident] = 0.0
     finite = np.isfinite(t)
-    distance = np.where(finite, np.where(finite, t, 0.0) * closing, np.inf)
-    robot_at = np.where(finite[..., None], p_r + np.where(finite, t, 0.0)[..., None] * v_r, np.nan)
+    t_finite = np.where(finite, t, 0.0)
+    distance = np.where(finite, t_finite * closing, np.inf)
+    robot_at = np.where(finite[..., None], p_r + t_finite[..., None] * v_r, np.nan)
     return ContactQuantities(closing, t, distance, robot_at)
 
 
@@ -358,6 +359,7 @@ class SsmControllerCore:
             raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
         self.max_objects = int(max_objects)
         self.latch = LatchState()
+        self._unknown = self._unknown_geometry()  # read-only template for faults
         self._log = _RateLimitedLog()
 
     # -- latch state -------------------------------------------------------------------------
@@ -408,7 +410,7 @@ class SsmControllerCore:
         """Returns (fault reason or None, geometry). The fail-safe checks come first."""
         p = self.params
         K = self.max_objects
-        unknown = self._unknown_geometry()
+        unknown = self._unknown
         if not math.isfinite(float(t)):
             return StopReason.INVALID_INPUT, unknown
         if tracks_vector is None or robot_vector is None:
@@ -466,11 +468,13 @@ class SsmControllerCore:
             K_H = np.full(self.max_objects, p.human_speed)
             K_R = np.full(formats.NUM_ROBOT_CIRCLES, p.robot_speed)
         else:
-            K_H = np.maximum(np.linalg.norm(v_h, axis=1), p.human_speed_floor)
-            K_R = np.linalg.norm(v_r, axis=1)
+            K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
+            K_R = np.sqrt(v_r[:, 0] ** 2 + v_r[:, 1] ** 2)
 
-        distances = np.linalg.norm(p_h[:, None, :] - p_r[None, :, :], axis=-1)   # (K, 4)
-        separations = separation_distance(K_H[:, None], K_R[None, :], p)
+        delta = p_h[:, None, :] - p_r[None, :, :]
+        distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)   # (K, 4)
+        pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
+        separations = pair_radii.robot_outer + pair_radii.human_outer
         margins = distances - separations
         margins[~valid] = np.inf
         distances[~valid] = np.nan
@@ -478,12 +482,11 @@ class SsmControllerCore:
 
         # Display radii: the human outer radius takes the largest brake time over the circles, so
         # robot outer + human outer = S for the circle with the largest T_B and >= S otherwise.
-        pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
         human_outer = np.where(valid, pair_radii.human_outer.max(axis=1, initial=-np.inf), 0.0)
         radii = Radii(
             robot_inner=np.full(formats.NUM_ROBOT_CIRCLES, p.robot_margin),
-            robot_outer=K_R * p.reaction_time + brake_terms(_brake_speed(K_R, p), p)[1]
-            + robot_separation_margin(p) + p.robot_uncertainty,
+            robot_outer=pair_radii.robot_outer[0] if self.max_objects else np.full(
+                formats.NUM_ROBOT_CIRCLES, np.nan),
             human_inner=np.where(valid, p.human_margin, 0.0),
             human_outer=human_outer,
         )

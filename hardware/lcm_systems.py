@@ -1,0 +1,666 @@
+"""Codec LeafSystems between the LCM bus and the SSM port vectors.
+
+Drake's pattern (``IiwaCommandReceiver``, ``IiwaStatusSender``): a codec
+system does no transport. Each one sits beside an ``LcmSubscriberSystem`` or
+``LcmPublisherSystem`` and converts between the bus message and the
+fixed-size vectors of :mod:`systems.formats`, with :mod:`hardware.codecs`
+doing the conversions and the validation.
+
+Receivers (:class:`ScanReceiver`, :class:`RobotStatusReceiver`)
+-----------------------------------------------------------------
+* The subscriber must be built with :class:`SafeSerializer`. Drake's stock
+  ``PySerializer`` raises inside the LCM handler on bytes that do not decode
+  (``ValueError: Decode error``), and that exception aborts
+  ``Simulator.AdvanceTo``: one garbage datagram would kill the SSM process.
+  :class:`SafeSerializer` never raises. It wraps every delivery in a
+  :class:`Received` envelope that numbers the deliveries and carries either
+  the decoded message or the reason it could not be decoded.
+* A receiver polls its input every ``poll_period``. A new envelope is
+  accepted only if it decoded, passes ``codecs.validate_*``, comes from the
+  configured device, is in sequence (``codecs.SequenceGuard``: replays and
+  reordered messages are refused), and its stamp is neither in the future
+  (more than ``max_future`` after the diagram time) nor older than the last
+  accepted stamp. Everything else is rejected and counted, never raised.
+* Stamps are mapped to diagram time with the ``clock_offset`` numeric
+  parameter (``diagram_time = utime / 1e6 + clock_offset``, see
+  :mod:`hardware.codecs`). The data keeps the stamp it was measured at, so
+  its consumers see its true age: when no acceptable message arrives the
+  stamp grows old, the receiver's watchdog flags it stale after
+  ``timeout``, and the consumers' own timeouts stop the robot (RobotCircles
+  keeps the old stamp, so the SSM controller stops with STALE_ROBOT; the
+  tracker declares itself unhealthy after its scanner_timeout, and its
+  output stamp ages into STALE_TRACKS). Nothing here ever manufactures a
+  fresh stamp for old data.
+* A simulator lagging behind the wall clock makes live data look as if it
+  came from the future; rejecting it (``max_future``) turns a lagging SSM
+  process into stale data, i.e. a stop, instead of into data that looks
+  fresher than it is.
+
+Health vector of a receiver (:data:`RECEIVER_HEALTH_FIELDS`)::
+
+    [stale, messages, accepted, undecodable, invalid, replayed, out_of_order,
+     future, stamp]
+
+Counts are cumulative since start-up; ``stamp`` is the diagram time of the
+newest accepted message (-inf before the first).
+
+Senders (:class:`CommandSender`, :class:`StatusSender`, :class:`TracksSender`)
+-----------------------------------------------------------------------------
+Direct-feedthrough systems from port vectors to an lcm message on an abstract
+output port, for an ``LcmPublisherSystem`` that publishes once per producer
+tick. Sequences are ``sequence_base`` plus the producer's tick count, so a
+restarted SSM process (a larger base, e.g. the wall clock in ns at start)
+stays strictly increasing for the robot bridge's SequenceGuard. A sender
+never raises: a malformed command vector is sent as STOP with
+INTERNAL_ERROR.
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.lcm import SerializerInterface
+
+from hardware import codecs
+from hardware.lcmtypes.generated import ssm_lcm
+from systems import formats
+from systems.formats import Command, StopReason
+
+RECEIVER_HEALTH_FIELDS = (
+    "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
+    "future", "stamp",
+)
+HEALTH = {name: i for i, name in enumerate(RECEIVER_HEALTH_FIELDS)}
+RECEIVER_HEALTH_SIZE = len(RECEIVER_HEALTH_FIELDS)
+
+CONTROLLER_STATE_FIELDS = ("paused", "speed_override", "lamp")
+CONTROLLER_STATE_SIZE = len(CONTROLLER_STATE_FIELDS)
+
+MAX_MESSAGE_BYTES = 4 * 1024 * 1024
+
+# Receiver memory (discrete state): the last envelope count seen, and the
+# SequenceGuard's last sequence split in two exact 32-bit halves (float64
+# state cannot hold an int64 exactly).
+_MEMORY_FIELDS = ("last_count", "has_sequence", "sequence_hi", "sequence_lo")
+_MEMORY = {name: i for i, name in enumerate(_MEMORY_FIELDS)}
+
+
+def rejected_count(health: np.ndarray) -> int:
+    """Messages refused for their content (undecodable, invalid, from the future)."""
+    h = np.asarray(health, dtype=float)
+    return int(h[HEALTH["undecodable"]] + h[HEALTH["invalid"]] + h[HEALTH["future"]])
+
+
+def out_of_sequence_count(health: np.ndarray) -> int:
+    """Messages refused for their sequence (replayed or reordered)."""
+    h = np.asarray(health, dtype=float)
+    return int(h[HEALTH["replayed"]] + h[HEALTH["out_of_order"]])
+
+
+# --------------------------------------------------------------------------
+# Transport: a serializer that never raises.
+
+
+@dc.dataclass(frozen=True)
+class Received:
+    """One delivery from the bus, as a receiver sees it.
+
+    count numbers the deliveries of one subscriber (0: nothing yet), so a
+    receiver can tell a new delivery from the one it already handled even
+    when the bytes are identical (a replay). message is the decoded lcm
+    message, or None with error saying why it could not be decoded.
+    """
+
+    count: int = 0
+    message: object = None
+    error: str = ""
+    size: int = 0
+
+
+class SafeSerializer(SerializerInterface):
+    """A PySerializer that never raises on received bytes (see the module doc)."""
+
+    def __init__(self, lcm_type, *, max_bytes: int = MAX_MESSAGE_BYTES):
+        SerializerInterface.__init__(self)
+        self._lcm_type = lcm_type
+        self._max_bytes = int(max_bytes)
+        self._count = 0
+
+    def __repr__(self):
+        return f"SafeSerializer({self._lcm_type.__name__})"
+
+    def CreateDefaultValue(self):
+        return AbstractValue.Make(Received())
+
+    def Deserialize(self, buffer, abstract_value):
+        self._count += 1
+        try:
+            data = bytes(buffer)
+            if len(data) > self._max_bytes:
+                raise ValueError(f"{len(data)} bytes exceed {self._max_bytes}")
+            value = Received(self._count, self._lcm_type.decode(data), "", len(data))
+        except BaseException as error:  # noqa: BLE001 - a datagram must never abort the SSM
+            if isinstance(error, KeyboardInterrupt | SystemExit):
+                raise
+            value = Received(self._count, None, f"{type(error).__name__}: {error}"[:200],
+                             len(buffer) if hasattr(buffer, "__len__") else 0)
+        abstract_value.set_value(value)
+
+    def Serialize(self, abstract_value):
+        value = abstract_value.get_value()
+        message = value.message if isinstance(value, Received) else value
+        return message.encode()
+
+
+# --------------------------------------------------------------------------
+# The clock offset, a numeric parameter of every codec system.
+
+
+class _Clocked:
+    """Mixin: a 1-element numeric parameter holding clock_offset [s]."""
+
+    def _declare_clock(self, clock_offset: float) -> None:
+        self._clock_index = self.DeclareNumericParameter(BasicVector([float(clock_offset)]))
+
+    def clock_offset(self, context) -> float:
+        """diagram_time = producer_time + clock_offset, in this context."""
+        return float(context.get_numeric_parameter(self._clock_index).GetAtIndex(0))
+
+    def set_clock_offset(self, context, clock_offset: float) -> None:
+        """Sets the offset in this system's context (see hardware/codecs.py)."""
+        if not math.isfinite(clock_offset):
+            raise ValueError(f"clock_offset must be finite, not {clock_offset}")
+        context.get_mutable_numeric_parameter(self._clock_index).SetAtIndex(
+            0, float(clock_offset))
+
+
+def _split(sequence: int) -> tuple[float, float]:
+    return float(sequence >> 32), float(sequence & 0xFFFFFFFF)
+
+
+def _join(hi: float, lo: float) -> int:
+    return (int(hi) << 32) | int(lo)
+
+
+# --------------------------------------------------------------------------
+# Receivers.
+
+
+class _Receiver(LeafSystem, _Clocked):
+    """Shared machinery of the receivers (see the module doc)."""
+
+    def __init__(self, *, data_name: str, initial_data: np.ndarray, timeout: float,
+                 max_future: float, poll_period: float, clock_offset: float):
+        LeafSystem.__init__(self)
+        for name, value in (("timeout", timeout), ("poll_period", poll_period)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, not {value}")
+        if not (math.isfinite(max_future) and max_future >= 0):
+            raise ValueError(f"max_future must be finite and >= 0, not {max_future}")
+        self._timeout = float(timeout)
+        self._max_future = float(max_future)
+        self._poll_period = float(poll_period)
+        self._declare_clock(clock_offset)
+        self._message_port = self.DeclareAbstractInputPort(
+            "lcm_message", AbstractValue.Make(Received()))
+        self._initial_data = np.asarray(initial_data, dtype=float).copy()
+        self._data_index = self.DeclareDiscreteState(BasicVector(self._initial_data))
+        health = np.zeros(RECEIVER_HEALTH_SIZE)
+        health[HEALTH["stale"]] = 1.0
+        health[HEALTH["stamp"]] = -math.inf
+        self._health_index = self.DeclareDiscreteState(BasicVector(health))
+        self._memory_index = self.DeclareDiscreteState(BasicVector(np.zeros(len(_MEMORY_FIELDS))))
+        self.DeclareStateOutputPort(data_name, self._data_index)
+        self.DeclareStateOutputPort("health", self._health_index)
+        self._extra_outputs()
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._poll_period, offset_sec=0.0, update=self._update)
+
+    # Subclass hooks ---------------------------------------------------------
+    def _extra_outputs(self) -> None:
+        pass
+
+    def _validate(self, msg) -> str | None:
+        raise NotImplementedError
+
+    def _decode(self, msg, clock_offset: float) -> tuple[np.ndarray, dict]:
+        """(data vector whose element 0 is the stamp, {extra state index: vector})."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------------
+    @property
+    def timeout(self) -> float:
+        return self._timeout
+
+    @property
+    def poll_period(self) -> float:
+        return self._poll_period
+
+    def get_health(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._health_index).get_value().copy()
+
+    def _update(self, context, discrete_state) -> None:
+        t = context.get_time()
+        health = context.get_discrete_state(self._health_index).get_value().copy()
+        memory = context.get_discrete_state(self._memory_index).get_value().copy()
+        try:
+            received = (self._message_port.Eval(context) if self._message_port.HasValue(context)
+                        else Received())
+            if isinstance(received, Received) and received.count != memory[_MEMORY["last_count"]]:
+                memory[_MEMORY["last_count"]] = received.count
+                health[HEALTH["messages"]] += 1
+                self._handle(t, context, received, health, memory, discrete_state)
+        except Exception:  # noqa: BLE001 - never crash, never fail open
+            health[HEALTH["invalid"]] += 1
+        stamp = health[HEALTH["stamp"]]
+        stale = not (math.isfinite(stamp) and t - stamp <= self._timeout + 1e-9)
+        health[HEALTH["stale"]] = 1.0 if stale else 0.0
+        discrete_state.get_mutable_vector(self._health_index).SetFromVector(health)
+        discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory)
+
+    def _handle(self, t, context, received: Received, health, memory, discrete_state) -> None:
+        msg = received.message
+        if msg is None:
+            health[HEALTH["undecodable"]] += 1
+            return
+        if self._validate(msg) is not None:
+            health[HEALTH["invalid"]] += 1
+            return
+        guard = codecs.SequenceGuard()
+        if memory[_MEMORY["has_sequence"]] > 0.5:
+            guard.last = _join(memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]])
+        offset = self.clock_offset(context)
+        data, extra = self._decode(msg, offset)
+        stamp = float(data[0])
+        if not math.isfinite(stamp):
+            health[HEALTH["invalid"]] += 1
+            return
+        if stamp > t + self._max_future:
+            health[HEALTH["future"]] += 1
+            return
+        if guard.check(msg.sequence) is not None:
+            health[HEALTH["replayed"]] += guard.replayed
+            health[HEALTH["out_of_order"]] += guard.out_of_order + guard.jumps
+            health[HEALTH["invalid"]] += guard.invalid
+            return
+        if stamp < health[HEALTH["stamp"]]:
+            # In sequence but measured before the data already accepted.
+            health[HEALTH["out_of_order"]] += 1
+            return
+        memory[_MEMORY["has_sequence"]] = 1.0
+        memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]] = _split(guard.last)
+        health[HEALTH["accepted"]] += 1
+        health[HEALTH["stamp"]] = stamp
+        discrete_state.get_mutable_vector(self._data_index).SetFromVector(data)
+        for index, vector in extra.items():
+            discrete_state.get_mutable_vector(index).SetFromVector(vector)
+
+
+class ScanReceiver(_Receiver):
+    """laser_scan_t → scan vector, for one configured scanner.
+
+    .. pydrake_system::
+
+        name: ScanReceiver
+        input_ports:
+        - lcm_message
+        output_ports:
+        - scan
+        - health
+
+    ``lcm_message`` is a :class:`Received` from an LcmSubscriberSystem built
+    with :class:`SafeSerializer` (laser_scan_t). ``scan`` is
+    formats.scan_size(N): [stamp (diagram s), valid, ranges...]; before the
+    first accepted scan it reads stamp -inf, valid 0, NaN ranges. A scan
+    whose name, beam count, angles or range limits differ from ``metadata``
+    is rejected (``codecs.validate_scan``). ``health``: see the module doc.
+    """
+
+    def __init__(self, metadata: codecs.ScanMetadata, *, timeout: float, max_future: float = 0.05,
+                 poll_period: float = 0.002, clock_offset: float = 0.0,
+                 angle_tolerance: float = 1e-5):
+        self._metadata = metadata
+        self._angle_tolerance = float(angle_tolerance)
+        initial = formats.pack_scan(-math.inf, False, np.full(metadata.num_beams, np.nan))
+        super().__init__(data_name="scan", initial_data=initial, timeout=timeout,
+                         max_future=max_future, poll_period=poll_period,
+                         clock_offset=clock_offset)
+
+    @property
+    def metadata(self) -> codecs.ScanMetadata:
+        return self._metadata
+
+    def _validate(self, msg) -> str | None:
+        if not isinstance(msg, ssm_lcm.laser_scan_t):
+            return "not a laser_scan_t"
+        reason = codecs.validate_scan(msg, self._metadata, angle_tolerance=self._angle_tolerance)
+        if reason is None and msg.scanner != self._metadata.scanner:
+            return f"scanner {msg.scanner!r} is not {self._metadata.scanner!r}"
+        return reason
+
+    def _decode(self, msg, clock_offset):
+        return codecs.scan_msg_to_vector(msg, clock_offset=clock_offset), {}
+
+
+class RobotStatusReceiver(_Receiver):
+    """robot_status_t → robot status vector.
+
+    .. pydrake_system::
+
+        name: RobotStatusReceiver
+        input_ports:
+        - lcm_message
+        output_ports:
+        - robot_status
+        - health
+        - controller_state
+
+    ``robot_status`` is [stamp (diagram s), x, y, z, roll, pitch, yaw, q0..q6]
+    (formats.py), -inf stamp before the first accepted report. Velocities are
+    not taken from the message: RobotCircles differentiates the timestamped
+    positions (§4). ``controller_state`` is [paused, speed_override, lamp] as
+    the controller reported them (for displays and logs only).
+    """
+
+    def __init__(self, *, timeout: float, num_joints: int = formats.NUM_ROBOT_JOINTS,
+                 max_future: float = 0.05, poll_period: float = 0.002,
+                 clock_offset: float = 0.0):
+        self._num_joints = int(num_joints)
+        initial = np.zeros(formats.ROBOT_STATUS_SIZE)
+        initial[0] = -math.inf
+        super().__init__(data_name="robot_status", initial_data=initial, timeout=timeout,
+                         max_future=max_future, poll_period=poll_period,
+                         clock_offset=clock_offset)
+
+    def _extra_outputs(self) -> None:
+        self._controller_index = self.DeclareDiscreteState(
+            BasicVector([1.0, 0.0, float(ssm_lcm.robot_status_t.LAMP_OFF)]))
+        self.DeclareStateOutputPort("controller_state", self._controller_index)
+
+    def _validate(self, msg) -> str | None:
+        if not isinstance(msg, ssm_lcm.robot_status_t):
+            return "not a robot_status_t"
+        return codecs.validate_robot_status(msg, num_joints=self._num_joints)
+
+    def _decode(self, msg, clock_offset):
+        vector = codecs.robot_status_msg_to_vector(msg, clock_offset=clock_offset)
+        controller = np.array([1.0 if msg.paused else 0.0, msg.speed_override, msg.lamp],
+                              dtype=float)
+        return vector, {self._controller_index: controller}
+
+
+# --------------------------------------------------------------------------
+# Senders.
+
+
+def _stop_message(sender_id: str, sequence: int, utime: int, reason: StopReason):
+    msg = ssm_lcm.ssm_command_t()
+    msg.utime = max(0, int(utime))
+    msg.sequence = int(sequence)
+    msg.sender_id = sender_id
+    msg.command = int(Command.STOP)
+    msg.speed_limit = 0.0
+    msg.reason = int(reason)
+    return msg
+
+
+def _port_value(value: float) -> float:
+    """Undoes the SSM controller's port sentinels (+1e9 → inf, -1e9 → NaN)."""
+    from systems.ssm_controller import from_port
+
+    return float(from_port([value])[0])
+
+
+class CommandSender(LeafSystem, _Clocked):
+    """Command vector → ssm_command_t.
+
+    .. pydrake_system::
+
+        name: CommandSender
+        input_ports:
+        - command
+        output_ports:
+        - ssm_command
+
+    ``command`` is formats.COMMAND [command, speed_limit, sequence, stamp,
+    reason] (the SSM controller's state output, with its port sentinels).
+    The message's sequence is ``sequence_base`` + the vector's sequence and
+    its utime the stamp on the sender clock (``clock_offset``). A vector
+    that cannot be encoded, or an unconnected input, gives STOP with
+    INTERNAL_ERROR (STARTUP when unconnected).
+    """
+
+    def __init__(self, sender_id: str, *, sequence_base: int = 0, clock_offset: float = 0.0):
+        LeafSystem.__init__(self)
+        if not sender_id:
+            raise ValueError("sender_id must not be empty")
+        if sequence_base < 0:
+            raise ValueError("sequence_base must be >= 0")
+        self._sender_id = sender_id
+        self._sequence_base = int(sequence_base)
+        self._declare_clock(clock_offset)
+        self._command_port = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
+        self.DeclareAbstractOutputPort(
+            "ssm_command", lambda: AbstractValue.Make(ssm_lcm.ssm_command_t()), self._calc,
+            prerequisites_of_calc={self._command_port.ticket(), self.all_parameters_ticket()})
+
+    @property
+    def sender_id(self) -> str:
+        return self._sender_id
+
+    def message(self, context) -> ssm_lcm.ssm_command_t:
+        """The message for the command in this context."""
+        offset = self.clock_offset(context)
+        fallback_utime = codecs.seconds_to_utime(context.get_time(), clock_offset=offset)
+        if not self._command_port.HasValue(context):
+            return _stop_message(self._sender_id, self._sequence_base, fallback_utime,
+                                 StopReason.STARTUP)
+        vector = np.array(self._command_port.Eval(context), dtype=float)
+        sequence = vector[formats.COMMAND["sequence"]]
+        seq = self._sequence_base + (int(sequence) if math.isfinite(sequence) and sequence >= 0
+                                     else 0)
+        try:
+            vector[formats.COMMAND["speed_limit"]] = _port_value(
+                vector[formats.COMMAND["speed_limit"]])
+            vector[formats.COMMAND["sequence"]] = 0.0
+            msg = codecs.command_vector_to_msg(vector, sender_id=self._sender_id,
+                                               clock_offset=offset)
+            msg.sequence = seq
+            return msg
+        except (ValueError, OverflowError):
+            return _stop_message(self._sender_id, seq, fallback_utime, StopReason.INTERNAL_ERROR)
+
+    def _calc(self, context, output) -> None:
+        output.set_value(self.message(context))
+
+
+class StatusSender(LeafSystem, _Clocked):
+    """The SSM controller's outputs and the receivers' health → ssm_status_t.
+
+    .. pydrake_system::
+
+        name: StatusSender
+        input_ports:
+        - command
+        - limiting_pair
+        - tracked_objects
+        - robot_circles
+        - robot_health
+        - scan_health_<name> (one per LCM scanner)
+        output_ports:
+        - ssm_status
+
+    Rejection counts: rejected_scans / rejected_robot_status are the
+    receivers' undecodable + invalid + future counts; rejected_out_of_sequence
+    sums the replayed and reordered messages of every receiver. The stale
+    flags are the receivers' watchdogs (robot_stale also when the
+    controller's reason is STALE_ROBOT); tracks_stale compares the tracker
+    output's stamp with the controller's track_timeout.
+    """
+
+    def __init__(self, ssm_params, max_objects: int, scanners: list[str], *, sender_id: str,
+                 sequence_base: int = 0, clock_offset: float = 0.0):
+        LeafSystem.__init__(self)
+        self._params = ssm_params
+        self._sender_id = sender_id
+        self._sequence_base = int(sequence_base)
+        self._declare_clock(clock_offset)
+        self._command = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
+        from systems.ssm_controller import LIMITING_PAIR_SIZE
+
+        self._limiting = self.DeclareVectorInputPort("limiting_pair", LIMITING_PAIR_SIZE)
+        self._tracks = self.DeclareVectorInputPort("tracked_objects",
+                                                   formats.tracks_size(max_objects))
+        self._circles = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)
+        self._robot_health = self.DeclareVectorInputPort("robot_health", RECEIVER_HEALTH_SIZE)
+        self._scan_health = [self.DeclareVectorInputPort(f"scan_health_{name}",
+                                                         RECEIVER_HEALTH_SIZE)
+                             for name in scanners]
+        self.DeclareAbstractOutputPort(
+            "ssm_status", lambda: AbstractValue.Make(ssm_lcm.ssm_status_t()), self._calc)
+
+    def _read(self, port, context, _size=None):
+        return np.asarray(port.Eval(context), float) if port.HasValue(context) else None
+
+    def status(self, context) -> codecs.SsmStatus:
+        t = context.get_time()
+        command = self._read(self._command, context, formats.COMMAND_SIZE)
+        if command is None:
+            command = np.array([Command.STOP, 0.0, 0.0, t, StopReason.STARTUP], float)
+        command = command.copy()
+        command[formats.COMMAND["speed_limit"]] = _port_value(
+            command[formats.COMMAND["speed_limit"]])
+        fields = {}
+        limiting = self._read(self._limiting, context, 6)
+        if limiting is not None and limiting[1] >= 0:
+            def known(value, unknown):
+                value = _port_value(value)
+                return unknown if math.isnan(value) else value
+
+            human_id = _port_value(limiting[5])
+            fields["limiting_object_id"] = (int(human_id) if math.isfinite(human_id)
+                                            and human_id >= 0 else -1)
+            fields["limiting_robot_circle"] = int(limiting[1])
+            # Unknown geometry (a fault) reads as violated: D -inf, S +inf, D - S -inf.
+            fields["separation_distance"] = known(limiting[2], -math.inf)
+            fields["protective_distance"] = known(limiting[3], math.inf)
+            fields["min_margin"] = known(limiting[4], -math.inf)
+        tracks = self._read(self._tracks, context, None)
+        if tracks is not None:
+            stamp, healthy, rows = formats.unpack_tracks(tracks)
+            fields["num_objects"] = int(rows.shape[0])
+            fields["tracker_unhealthy"] = not healthy
+            fields["tracks_stale"] = not (t - stamp <= self._params.track_timeout + 1e-9)
+        else:
+            fields["tracker_unhealthy"] = True
+            fields["tracks_stale"] = True
+        circles = self._read(self._circles, context, None)
+        p = self._params
+        if p.mode == "static":
+            fields["robot_speed"] = float(p.robot_speed)
+        elif circles is not None:
+            _, _, c = formats.unpack_robot_circles(circles)
+            speeds = np.hypot(c[:, 2], c[:, 3])
+            index = fields.get("limiting_robot_circle", -1)
+            value = speeds[index] if index >= 0 else speeds.max()
+            fields["robot_speed"] = float(value) if math.isfinite(value) else 0.0
+        robot = self._read(self._robot_health, context, None)
+        reason = int(command[formats.COMMAND["reason"]])
+        fields["robot_stale"] = bool(robot is None or robot[HEALTH["stale"]] > 0.5
+                                     or reason == StopReason.STALE_ROBOT)
+        fields["rejected_robot_status"] = rejected_count(robot) if robot is not None else 0
+        scans = [self._read(port, context, None) for port in self._scan_health]
+        scans = [h for h in scans if h is not None]
+        fields["rejected_scans"] = sum(rejected_count(h) for h in scans)
+        fields["scanner_stale"] = bool(any(h[HEALTH["stale"]] > 0.5 for h in scans))
+        fields["rejected_out_of_sequence"] = (
+            (out_of_sequence_count(robot) if robot is not None else 0)
+            + sum(out_of_sequence_count(h) for h in scans))
+        try:
+            status = codecs.SsmStatus.from_command_vector(command, **fields)
+        except ValueError:
+            status = codecs.SsmStatus(stamp=t, reason=int(StopReason.INTERNAL_ERROR), **fields)
+        status.latched = status.command == int(Command.STOP)
+        return status
+
+    def message(self, context) -> ssm_lcm.ssm_status_t:
+        offset = self.clock_offset(context)
+        status = self.status(context)
+        command = self._read(self._command, context, None)
+        tick = int(command[formats.COMMAND["sequence"]]) if command is not None and math.isfinite(
+            command[formats.COMMAND["sequence"]]) else 0
+        if not math.isfinite(status.stamp):
+            status.stamp = context.get_time()
+        return codecs.status_to_msg(status, sender_id=self._sender_id,
+                                    sequence=self._sequence_base + max(tick, 0),
+                                    clock_offset=offset)
+
+    def _calc(self, context, output) -> None:
+        try:
+            output.set_value(self.message(context))
+        except Exception:  # noqa: BLE001 - a display message must never stop the SSM
+            msg = ssm_lcm.ssm_status_t()
+            msg.sender_id = self._sender_id
+            msg.command = int(Command.STOP)
+            msg.reason = int(StopReason.INTERNAL_ERROR)
+            output.set_value(msg)
+
+
+class TracksSender(LeafSystem, _Clocked):
+    """Tracked-objects vector → tracked_objects_t (for displays and logs).
+
+    .. pydrake_system::
+
+        name: TracksSender
+        input_ports:
+        - tracked_objects
+        output_ports:
+        - tracked_objects_msg
+
+    The sequence is sequence_base + round((t - offset) / period), i.e. the
+    publisher's tick number, which must therefore publish with that period
+    and offset.
+    """
+
+    def __init__(self, max_objects: int, *, period: float, offset: float = 0.0,
+                 tracker: str = "tracker", sequence_base: int = 0, clock_offset: float = 0.0):
+        LeafSystem.__init__(self)
+        self._period, self._offset = float(period), float(offset)
+        self._tracker = tracker
+        self._sequence_base = int(sequence_base)
+        self._max_objects = int(max_objects)
+        self._declare_clock(clock_offset)
+        self._tracks = self.DeclareVectorInputPort("tracked_objects",
+                                                   formats.tracks_size(max_objects))
+        self.DeclareAbstractOutputPort(
+            "tracked_objects_msg", lambda: AbstractValue.Make(ssm_lcm.tracked_objects_t()),
+            self._calc)
+
+    def _calc(self, context, output) -> None:
+        tick = max(0, round((context.get_time() - self._offset) / self._period))
+        sequence = self._sequence_base + tick
+        offset = self.clock_offset(context)
+        try:
+            msg = codecs.tracks_vector_to_msg(self._tracks.Eval(context), sequence=sequence,
+                                              clock_offset=offset, tracker=self._tracker)
+        except Exception:  # noqa: BLE001 - display only; say "unhealthy" instead
+            msg = ssm_lcm.tracked_objects_t()
+            msg.utime = max(0, codecs.seconds_to_utime(context.get_time(), clock_offset=offset))
+            msg.sequence = sequence
+            msg.tracker = self._tracker
+            msg.healthy = False
+            msg.num_objects, msg.objects = 0, []
+        output.set_value(msg)
+
+
+def clocked_systems(diagram) -> list:
+    """Every codec system (anything with a clock_offset parameter) in a diagram."""
+    return [s for s in diagram.GetSystems() if isinstance(s, _Clocked)]
+
+
+def set_clock_offsets(diagram, root_context, clock_offset: float) -> None:
+    """Sets clock_offset in every codec system of the diagram."""
+    for system in clocked_systems(diagram):
+        system.set_clock_offset(system.GetMyMutableContextFromRoot(root_context), clock_offset)
