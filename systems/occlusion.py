@@ -300,6 +300,29 @@ def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
+def _shift_right(mask, fill):
+    """mask moved one place later (out[i] = mask[i - 1]), fill at the start."""
+    out = np.empty_like(mask)
+    out[0] = fill
+    out[1:] = mask[:-1]
+    return out
+
+
+def _shift_left(mask, fill):
+    """mask moved one place earlier (out[i] = mask[i + 1]), fill at the end."""
+    out = np.empty_like(mask)
+    out[-1] = fill
+    out[:-1] = mask[1:]
+    return out
+
+
+def _cumsum0(values):
+    """[0, cumsum(values)...] (length n + 1)."""
+    out = np.zeros(values.size + 1, dtype=np.int64)
+    np.cumsum(values, out=out[1:])
+    return out
+
+
 def polygon_area(polygon) -> float:
     """The signed (counter-clockwise positive) shoelace area."""
     p = np.asarray(polygon, dtype=float).reshape(-1, 2)
@@ -317,7 +340,7 @@ def points_in_polygon(points, polygon) -> np.ndarray:
         return np.zeros(pts.shape[0], dtype=bool)
     x, y = pts[:, :1], pts[:, 1:]
     ax, ay = poly[:, 0], poly[:, 1]
-    bx, by = np.r_[ax[1:], ax[:1]], np.r_[ay[1:], ay[:1]]
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
     straddle = (ay > y) != (by > y)
     dy = by - ay
     xint = ax + (y - ay) * (bx - ax) / np.where(dy == 0, 1.0, dy)
@@ -498,7 +521,8 @@ def _unique_rows_first(rows):
     """Indices of the first occurrence of each distinct row, in original order."""
     order = np.lexsort(rows.T[::-1])
     srt = rows[order]
-    new = np.r_[True, np.any(srt[1:] != srt[:-1], axis=1)]
+    new = np.ones(srt.shape[0], dtype=bool)
+    new[1:] = np.any(srt[1:] != srt[:-1], axis=1)
     return np.sort(order[new])
 
 
@@ -1050,15 +1074,15 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
     keep[0] = keep[-1] = True
     zero = r <= 0
     if np.any(zero):
-        before = np.r_[False, zero[:-1]]
-        after = np.r_[zero[1:], False]
+        before = _shift_right(zero, False)
+        after = _shift_left(zero, False)
         keep |= zero & ~before          # one node at the sensor per unknown run
         keep |= ~zero & (before | after)
     idx = np.flatnonzero(keep)
     a, b = idx[:-1], idx[1:]
     long_piece = (b - a > 1) & ~zero[np.minimum(a + 1, n - 1)]
     if on_background is not None:
-        off = np.r_[0, np.cumsum(~on_background)]
+        off = _cumsum0(~on_background)
         long_piece &= (off[b] - off[a + 1]) > 0
     if not np.any(long_piece):
         return keep
@@ -1076,11 +1100,11 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
         idx = np.flatnonzero(cand)
         cand[idx] = _locally_removable(theta, r, q, u, origin, ctx, idx)
         even = cand & (np.arange(n) % 2 == 0)
-        odd = cand & ~even & ~np.r_[False, even[:-1]] & ~np.r_[even[1:], False]
+        odd = cand & ~even & ~_shift_right(even, False) & ~_shift_left(even, False)
         return (keep | interior) & ~(even | odd)
     out = keep.copy()
     pabs = origin + q
-    outside_count = np.r_[0, np.cumsum(~points_in_polygon(pabs, ctx.poly))]
+    outside_count = _cumsum0(~points_in_polygon(pabs, ctx.poly))
     for start, stop in zip(a.tolist(), b.tolist(), strict=True):
         stack = [(start, stop)]
         while stack:
@@ -1148,7 +1172,7 @@ def _rings_for(view: ScannerView, background: ScannerView, ctx: _Ctx, cache, fla
     same = r_cur >= r_bg - ctx.tol
     r_cur[same] = r_bg[same]
     differs = ~same
-    neighbour = np.r_[False, differs[:-1]] | np.r_[differs[1:], False]
+    neighbour = _shift_right(differs, False) | _shift_left(differs, False)
     forced = bg.kept | (same & neighbour)
     q = r_cur[:, None] * u
     kept = _reduce(view.angles, r_cur, q, u, view.origin, ctx, forced, same)
@@ -1173,12 +1197,17 @@ def _ring_output(fc: _Faces, f, eps):
     s0 = int(starts[0])
     if starts.size > 1:
         s0 = int(min(starts, key=lambda s: ids[s:].tolist() + ids[:s].tolist()))
-    ids = np.r_[ids[s0:], ids[:s0]]
+    if s0:
+        ids = np.concatenate((ids[s0:], ids[:s0]))
     ring = fc.nodes[ids]
     if ring.shape[0] > 3:
-        prev_i = np.r_[ids.size - 1, 0:ids.size - 1]
-        next_i = np.r_[1:ids.size, 0]
-        d1, d2 = ring - ring[prev_i], ring[next_i] - ring
+        edge = np.empty_like(ring)
+        edge[1:] = ring[1:] - ring[:-1]
+        edge[0] = ring[0] - ring[-1]
+        d1 = edge
+        d2 = np.empty_like(ring)
+        d2[:-1] = edge[1:]
+        d2[-1] = edge[0]
         turn = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
         scale = np.abs(d1).sum(axis=1) + np.abs(d2).sum(axis=1)
         straight = (np.abs(turn) <= eps * scale) & ((d1 * d2).sum(axis=1) > 0)

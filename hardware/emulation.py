@@ -1,0 +1,254 @@
+"""Device models shared by the emulators, the in-process loopback and the tests.
+
+No sockets and no clocks here: every function takes the time it should use.
+
+* :class:`CommandGate`: the robot controller's acceptance rules for CMD
+  frames (hardware/PROTOCOL.md): configured sender only, strictly increasing
+  sequences (SequenceGuard), plausible SLOW limits, a rejected frame that
+  claims STOP still stops, and a deadman: no accepted command within
+  min(hold time, deadman) of the last one stops the robot.
+* :class:`EmulatedRobot`: NISTIR 7851's robot SSM interface and motion task
+  (``systems.robot_interface.RobotInterfaceCore``: pause/resume latch,
+  speed override, lamps, digital inputs with a mask) plus the forward
+  kinematics that turn its rail position into a §4 position report.
+* :class:`EmulatedScene`: the scan plane of the workcell
+  (``robot_models.WORKCELL_OBSTACLES_2D``, the walls of the room) and the
+  emulated people's legs (``systems.people``); the robot is above the scan
+  plane and is not in it. :meth:`EmulatedScene.scan` is one noisy scan of a
+  configured scanner (``systems.laser_scanner.simulate_scan``).
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+
+import robot_models
+from hardware import codecs
+from hardware.lcmtypes.generated import ssm_lcm
+from hardware.robot_protocol import AckReason, CommandAck, PositionReport, RobotCommand
+from systems import formats
+from systems.formats import Command, StopReason
+
+# The room around the cell: four wall segments (open polylines, so a scanner
+# inside the room is not "inside an obstacle"). Every beam then returns, as in
+# a real lab, and a raw 0 from the scanner can safely mean "unknown".
+DEFAULT_ROOM = (-4.0, 4.0, -4.0, 4.0)
+
+
+def room_walls(room=DEFAULT_ROOM) -> list[np.ndarray]:
+    x0, x1, y0, y1 = room
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    return [np.array([corners[i], corners[(i + 1) % 4]], dtype=float) for i in range(4)]
+
+
+# --------------------------------------------------------------------------
+# The robot controller's command acceptance.
+
+
+@dc.dataclass
+class GateDecision:
+    accepted: bool
+    reason: AckReason
+
+
+class CommandGate:
+    """Which CMD the robot acts on, and when it must stop regardless.
+
+    Times are controller seconds. ``vector(now)`` is the socket command for
+    RobotInterfaceCore: the last accepted command stamped ``now`` while it is
+    valid, otherwise a STOP carrying the last accepted sequence (so that the
+    core's latch releases only on a newer accepted RESUME or SLOW).
+    """
+
+    def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0):
+        if deadman <= 0:
+            raise ValueError("deadman must be > 0")
+        self.sender_id = sender_id
+        self.deadman = float(deadman)
+        self.max_speed_limit = float(max_speed_limit)
+        self.reset()
+        self.accepted = 0
+        self.rejected: dict[str, int] = {}
+
+    def reset(self) -> None:
+        """A new connection: forget the sequence and stop (PROTOCOL.md, Transport)."""
+        self.guard = codecs.SequenceGuard()
+        self.command: RobotCommand | None = None
+        self.accepted_at = -math.inf
+        self.forced_stop = True
+        self.stop_reason = StopReason.STARTUP
+
+    @property
+    def last_sequence(self) -> int:
+        return -1 if self.command is None else self.command.sequence
+
+    def offer(self, command: RobotCommand, now: float) -> GateDecision:
+        """Applies the acceptance rules to one well-formed CMD."""
+        reason = None
+        if command.sender_id != self.sender_id:
+            reason = AckReason.SENDER
+        else:
+            before = self.guard.replayed
+            if self.guard.check(command.sequence) is not None:
+                reason = AckReason.REPLAY if self.guard.replayed > before else AckReason.ORDER
+            elif command.command == Command.SLOW and not (
+                    0.0 <= command.speed_limit <= self.max_speed_limit):
+                reason = AckReason.LIMIT
+        if reason is not None:
+            self.rejected[reason.value] = self.rejected.get(reason.value, 0) + 1
+            if command.command == Command.STOP:
+                # Stopping is always safe: a refused STOP still stops.
+                self.forced_stop = True
+                self.stop_reason = StopReason.INVALID_INPUT
+            return GateDecision(False, reason)
+        self.command = command
+        self.accepted_at = now
+        self.forced_stop = False
+        self.accepted += 1
+        return GateDecision(True, AckReason.OK)
+
+    def expired(self, now: float) -> bool:
+        if self.command is None:
+            return True
+        hold = min(self.command.hold_us / 1e6, self.deadman)
+        return now - self.accepted_at > hold
+
+    def vector(self, now: float) -> np.ndarray:
+        out = np.zeros(formats.COMMAND_SIZE)
+        C = formats.COMMAND
+        out[C["stamp"]] = now
+        out[C["sequence"]] = float(self.last_sequence)
+        if self.forced_stop or self.expired(now):
+            out[C["command"]] = Command.STOP
+            out[C["speed_limit"]] = 0.0
+            out[C["reason"]] = self.stop_reason if self.forced_stop else StopReason.INTERNAL_ERROR
+            return out
+        command = self.command
+        out[C["command"]] = int(command.command)
+        limit = command.speed_limit
+        out[C["speed_limit"]] = limit if math.isfinite(limit) else 1e9
+        out[C["reason"]] = int(command.reason)
+        return out
+
+
+# --------------------------------------------------------------------------
+# The robot.
+
+
+def _lamp(lamps: np.ndarray) -> int:
+    red, yellow, green = (bool(v > 0.5) for v in lamps)
+    t = ssm_lcm.robot_status_t
+    return t.LAMP_RED if red else t.LAMP_YELLOW if yellow else t.LAMP_GREEN if green else (
+        t.LAMP_OFF)
+
+
+class EmulatedRobot:
+    """The robot controller: interface core, command gate and kinematics."""
+
+    def __init__(self, interface_params, *, sender_id: str = "ssm", deadman: float = 0.25,
+                 model_url: str = robot_models.ROBOT_URL, kinematics=None):
+        from systems.robot_interface import RobotInterfaceCore
+
+        self.core = RobotInterfaceCore(interface_params)
+        self.params = self.core.params
+        self.gate = CommandGate(sender_id, deadman=deadman)
+        if kinematics is None:
+            from ssm_diagram.models import make_robot_plant
+            from systems.robot_kinematics import RobotKinematics
+
+            kinematics = RobotKinematics(make_robot_plant(model_url))
+        self.kinematics = kinematics
+        self.digital_inputs = np.zeros(6)
+        self.time = math.nan
+        self.sequence = 0
+
+    def receive(self, command: RobotCommand, now: float) -> CommandAck:
+        """A CMD arrived at controller time `now`; returns the ACK to send."""
+        decision = self.gate.offer(command, now)
+        return CommandAck(sequence=command.sequence, controller_utime=round(now * 1e6),
+                          accepted=decision.accepted, reason=decision.reason,
+                          active_command=self.active_command(),
+                          speed_override=self.core.override)
+
+    def step(self, now: float) -> None:
+        """Advances the motion and polls the commands (RobotInterfaceCore.step)."""
+        self.core.step(now, self.gate.vector(now), self.digital_inputs)
+        self.time = now
+
+    def active_command(self) -> Command:
+        if self.core.paused:
+            return Command.STOP
+        from systems.robot_interface import ArbitrationState
+
+        return Command.SLOW if self.core.state == ArbitrationState.SLOW else Command.RESUME
+
+    def q(self) -> np.ndarray:
+        return self.core.desired_state()[:formats.NUM_ROBOT_JOINTS]
+
+    def report(self, now: float) -> PositionReport:
+        """The §4 position report sampled at `now` (call step() first)."""
+        from systems.robot_interface import SOCKET_MASK_BIT
+
+        q = self.q()
+        pose = self.kinematics.tcp_pose(q)
+        velocity = np.zeros(formats.NUM_ROBOT_JOINTS)
+        velocity[0] = self.core.velocity
+        active = self.active_command()
+        override = float(min(1.0, max(0.0, self.core.override)))
+        limit = 0.0 if active == Command.STOP else (
+            self.params.programmed_speed * override if active == Command.SLOW else math.inf)
+        mask = (~(self.params.input_mask >> 1)) & 0x3F
+        if self.params.input_mask & SOCKET_MASK_BIT:
+            mask &= 0x3F
+        lines = sum(1 << i for i, v in enumerate(self.digital_inputs)
+                    if not math.isfinite(v) or v > 0.5)
+        report = PositionReport(
+            sequence=self.sequence, controller_utime=max(0, round(now * 1e6)),
+            tcp_xyz=tuple(float(v) for v in pose[:3]), tcp_rpy=tuple(float(v) for v in pose[3:]),
+            turns=(0, 0, 0), joint_position=tuple(float(v) for v in q),
+            joint_velocity=tuple(float(v) for v in velocity), lamp=_lamp(self.core.lamps()),
+            paused=self.core.paused, speed_override=override, active_command=active,
+            applied_speed_limit=limit, digital_inputs=lines, input_mask=mask,
+            last_command_sequence=self.gate.last_sequence)
+        self.sequence += 1
+        return report
+
+
+# --------------------------------------------------------------------------
+# The scan plane.
+
+
+class EmulatedScene:
+    """Static obstacles, walls and emulated people, in the world frame W = R."""
+
+    def __init__(self, people=(), *, room=DEFAULT_ROOM, obstacles=None):
+        from systems.laser_scanner import pack_polygons
+        from systems.people import People
+
+        if obstacles is None:
+            obstacles = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]
+        walls = room_walls(room) if room is not None else []
+        self._polygons = pack_polygons(list(obstacles) + walls)
+        self._people = People(list(people), max_people=max(1, len(people)))
+
+    @property
+    def max_people(self) -> int:
+        return self._people.max_people
+
+    def people_at(self, t: float) -> np.ndarray:
+        """Rows [valid, id, x, y, vx, vy] (systems.people layout); t is scene time."""
+        return self._people.people_at(t)
+
+    def legs_at(self, t: float) -> np.ndarray:
+        """(M, 3) leg circles [x, y, radius] present at scene time t."""
+        rows = self._people.legs_at(t)
+        rows = rows[rows[:, 0] > 0.5]
+        return rows[:, 1:4].copy()
+
+    def scan(self, params, t: float, index: int) -> np.ndarray:
+        """Scan number `index` of scanner `params` at scene time t (N ranges in S)."""
+        from systems.laser_scanner import scan_rng, simulate_scan
+
+        return simulate_scan(params, self.legs_at(t), self._polygons,
+                             scan_rng(params.seed, index))
