@@ -138,11 +138,8 @@ class TrackEvaluator:
             if ins and not self._inside_before.get(pid, False):
                 self._entries[pid] = self._entries.get(pid, 0) + 1
             keys.append(pid * _ENTRY_KEY + self._entries.get(pid, 0))
+        # Absent people are not in the dict, i.e. outside.
         self._inside_before = dict(zip(ids.tolist(), inside.tolist(), strict=True))
-        present = set(ids.tolist())
-        for pid in list(self._inside_before):
-            if pid not in present:
-                self._inside_before[pid] = False
         hyp_ids = hyp_rows[:, T["id"]].astype(int)
         hyp_xy = hyp_rows[:, [T["x"], T["y"]]]
         hyp_v = hyp_rows[:, [T["vx"], T["vy"]]]
@@ -333,7 +330,12 @@ def jsonable(value):
 
 
 def write_frames(frames: list[FrameRecord], path: Path) -> None:
-    """One row per (frame, ground-truth person or hypothesis)."""
+    """One row per (frame, ground-truth person or hypothesis).
+
+    For a ground-truth row, key is id * 100 + entry and match is the matched
+    track id, -1 for a miss, -2 outside the monitored region (don't care). For
+    a hypothesis row, key is the track id and match is match, fp or dont_care.
+    """
     lines = ["t,stamp,healthy,kind,key,x,y,vx,vy,match"]
     for f in frames:
         for key, x, y, vx, vy, h in f.gt:

@@ -188,8 +188,6 @@ class EmulatedRobot:
 
     def report(self, now: float) -> PositionReport:
         """The §4 position report sampled at `now` (call step() first)."""
-        from systems.robot_interface import SOCKET_MASK_BIT
-
         q = self.q()
         pose = self.kinematics.tcp_pose(q)
         velocity = np.zeros(formats.NUM_ROBOT_JOINTS)
@@ -198,9 +196,8 @@ class EmulatedRobot:
         override = float(min(1.0, max(0.0, self.core.override)))
         limit = 0.0 if active == Command.STOP else (
             self.params.programmed_speed * override if active == Command.SLOW else math.inf)
+        # PROTOCOL.md field 21: 1 = the line is honoured (the core's mask: 1 = ignored).
         mask = (~(self.params.input_mask >> 1)) & 0x3F
-        if self.params.input_mask & SOCKET_MASK_BIT:
-            mask &= 0x3F
         lines = sum(1 << i for i, v in enumerate(self.digital_inputs)
                     if not math.isfinite(v) or v > 0.5)
         report = PositionReport(

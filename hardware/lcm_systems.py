@@ -122,11 +122,12 @@ class Received:
 class SafeSerializer(SerializerInterface):
     """A PySerializer that never raises on received bytes (see the module doc)."""
 
-    def __init__(self, lcm_type, *, max_bytes: int = MAX_MESSAGE_BYTES):
+    def __init__(self, lcm_type, *, max_bytes: int = MAX_MESSAGE_BYTES, on_receive=None):
         SerializerInterface.__init__(self)
         self._lcm_type = lcm_type
         self._max_bytes = int(max_bytes)
         self._count = 0
+        self._on_receive = on_receive
 
     def __repr__(self):
         return f"SafeSerializer({self._lcm_type.__name__})"
@@ -147,11 +148,44 @@ class SafeSerializer(SerializerInterface):
             value = Received(self._count, None, f"{type(error).__name__}: {error}"[:200],
                              len(buffer) if hasattr(buffer, "__len__") else 0)
         abstract_value.set_value(value)
+        if self._on_receive is not None:
+            self._on_receive(value)
 
     def Serialize(self, abstract_value):
         value = abstract_value.get_value()
         message = value.message if isinstance(value, Received) else value
         return message.encode()
+
+
+class LcmTap:
+    """Collects every message of one channel of a DrakeLcm, safely.
+
+    Warning: a Python handler given to ``DrakeLcm.Subscribe`` is called by
+    the LCM pump without the GIL when the pump runs inside
+    ``Simulator.AdvanceTo`` (LcmInterfaceSystem), which crashes the
+    interpreter. A tap instead owns a stand-alone LcmSubscriberSystem whose
+    SafeSerializer (called through Drake's GIL-safe trampoline) appends each
+    delivery to ``received`` (a list of :class:`Received`).
+    """
+
+    def __init__(self, lcm, channel: str, lcm_type):
+        from pydrake.systems.lcm import LcmSubscriberSystem
+
+        self.channel = channel
+        self.received: list[Received] = []
+        self._serializer = SafeSerializer(lcm_type, on_receive=self.received.append)
+        self._subscriber = LcmSubscriberSystem(channel, self._serializer, lcm)
+
+    def messages(self) -> list:
+        """The decoded messages so far (undecodable deliveries are skipped)."""
+        return [r.message for r in self.received if r.message is not None]
+
+    def take(self) -> list:
+        """The decoded messages received since the last take()."""
+        out = [r.message for r in self.received[getattr(self, "_taken", 0):]
+               if r.message is not None]
+        self._taken = len(self.received)
+        return out
 
 
 # --------------------------------------------------------------------------

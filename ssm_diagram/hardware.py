@@ -270,7 +270,6 @@ class SsmHardwareDiagram:
         start time.
         """
         simulator = Simulator(self.diagram)
-        simulator.set_publish_every_time_step(False)
         simulator.set_target_realtime_rate(realtime_rate)
         context = simulator.get_mutable_context()
         if self.delays:

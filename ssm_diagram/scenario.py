@@ -135,7 +135,7 @@ class Scenario:
     # Transport delays are realised as discrete delay lines at this resolution.
     delay_resolution: float = 0.004
     command_link_latency: float = 0.02
-    log_rate_hz: float = 125.0
+    log_rate_hz: float = 100.0
     robot: SimRobot = dc.field(default_factory=SimRobot)
     robot_tracking: RobotTrackingParams = dc.field(default_factory=RobotTrackingParams)
     interface: RobotInterfaceParams = dc.field(default_factory=_nominal_interface)

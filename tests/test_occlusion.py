@@ -341,6 +341,45 @@ def test_degenerate_inputs_do_not_raise_and_agree_with_the_grid():
     assert_matches_grid(result, views, None, notch, rel=0.05)
 
 
+def test_visible_islands_make_keyhole_regions():
+    params = OcclusionParams(protected_polygon=[[0, 0], [6, 0], [6, 4], [0, 4]],
+                             range_merge_tolerance=0.0)
+    beams = np.linspace(-math.pi, math.pi, 721)[:-1]
+    short = [ScannerView((3.0, 2.0), beams, np.full(beams.size, np.inf), 1.0),
+             ScannerView((1.0, 1.0), beams, np.full(beams.size, np.inf), 0.5)]
+    result = compute_occlusion(short, short, params)
+    assert result.ok and len(result.static) == 1
+    assert result.static_area == pytest.approx(24.0 - 1.25 * math.pi, rel=1e-3)
+    assert polygon_area(result.static[0]) == pytest.approx(result.static_area, rel=1e-9)
+    assert in_any(result.static, [(0.1, 0.1), (5.9, 3.9), (3.0, 0.5), (1.0, 1.6)]).all()
+    assert not in_any(result.static, [(3.5, 2.0), (3.0, 2.9), (1.0, 1.2)]).any()
+    assert_matches_grid(result, short, short, params, rel=0.01)
+
+
+def test_random_scenes_agree_with_the_grid():
+    rng = np.random.default_rng(2024)
+    for _ in range(25):
+        center = rng.uniform(-1, 1, 2)
+        angles = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(3, 8))))
+        radii = rng.uniform(1.5, 3.5, angles.size)
+        poly = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]) + center
+        params = OcclusionParams(protected_polygon=poly.tolist())
+        static = [tuple(rng.uniform([-3, -3, 0.05], [3, 3, 0.4])) for _ in range(2)]
+        people = [tuple(rng.uniform([-3, -3, 0.05], [3, 3, 0.3])) for _ in range(3)]
+        walls = [((-6, -6), (6, -6)), ((6, -6), (6, 6)), ((6, 6), (-6, 6))]
+        views, backgrounds = [], []
+        for _ in range(int(rng.integers(1, 4))):
+            origin, yaw = rng.uniform(-4, 4, 2), rng.uniform(-math.pi, math.pi)
+            beams = np.radians(np.linspace(-135, 135, 541))
+            backgrounds.append(view(origin, yaw, static, walls, beams=beams, max_range=8.0))
+            views.append(view(origin, yaw, static + people, walls, beams=beams, max_range=8.0))
+        result = compute_occlusion(views, backgrounds, params)
+        assert result.ok, result.flags
+        grid = grid_occlusion(views, backgrounds, params, resolution=0.02)
+        assert result.static_area == pytest.approx(grid.static_area, rel=0.06, abs=0.1)
+        assert result.dynamic_area == pytest.approx(grid.dynamic_area, rel=0.06, abs=0.1)
+
+
 def test_geometry_failure_falls_back_to_everything_occluded(monkeypatch):
     params = OcclusionParams(protected_polygon=RECT)
     views = [view((0.0, 0.0), 0.0, [(3.0, 0.0, 0.2)])]
@@ -592,6 +631,6 @@ def test_occlusion_detector_without_background_reports_dynamic():
 
 def test_benchmark_reports_figures():
     figures = benchmark_occlusion(iterations=5)
-    assert set(figures) >= {"median_ms", "p99_ms", "cold_ms"}
+    assert set(figures) >= {"median_ms", "p99_ms", "cold_ms", "cpu_median_ms"}
     assert figures["median_ms"] > 0 and figures["p99_ms"] >= figures["median_ms"]
     assert not any(f.startswith("fallback") for f in figures["flags"])
