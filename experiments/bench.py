@@ -77,8 +77,8 @@ def run(quick: bool = False) -> dict:
                     "occlusion_median_ms": 5.0},
     }
     report["realtime_factor"] = [
+        realtime_factor("static_iso13855_oracle", None, duration),
         realtime_factor("static_iso13855", None, duration),
-        realtime_factor("static_iso13855", "{tracker: !LaserTracker {}}", duration),
     ]
     report["ssm_controller_step"] = [controller_step_cost(n) for n in (1, 5, 20)]
     from systems.human_tracker import benchmark_tracker

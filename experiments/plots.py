@@ -16,18 +16,19 @@ def _trace(ax, series, summary, window=None):
     ax.set_xlabel("time (s)")
     ax.set_ylabel("TCP velocity (m/s)", color="b")
     ax2 = ax.twinx()
-    ax2.plot(t[mask], series["distance"][mask], "r:", lw=1.5, label="Distance (m)")
+    distance = np.where(series["distance"] >= 999.0, np.nan, series["distance"])  # nobody there
+    ax2.plot(t[mask], distance[mask], "r:", lw=1.5, label="Distance (m)")
     ax2.plot(t[mask], series["pause_threshold"][mask], "m--", label="Pause threshold (m)")
     ax2.axhline(summary["contact_threshold_m"], color="k", ls="-.",
                 label=f"Contact threshold {summary['contact_threshold_m']:.2f} m")
     ax2.set_ylabel("distance (m)", color="r")
-    finite = series["distance"][mask]
+    finite = distance[mask]
     finite = finite[np.isfinite(finite)]
     top = max(float(finite.max()) if finite.size else 5.0, summary["pause_threshold_m"]) * 1.1
     ax2.set_ylim(0, min(top, 8.0))
     stopped = series["command"][mask] == 2
     ax.fill_between(t[mask], 0, 1, where=stopped, transform=ax.get_xaxis_transform(),
-                    color="red", alpha=0.08, label="stop commanded")
+                    color="red", alpha=0.08, label="stop commanded (incl. start-up)")
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax2.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=7)
@@ -48,15 +49,15 @@ def plot_trial(series: dict, summary: dict, path) -> None:
         window = (event["t_cross"] - 1.0, rest + 1.0)
         ax2 = _trace(bottom, series, summary, window)
         bottom.axvline(event["t_cross"], color="g", ls="--")
-        bottom.annotate("distance < S", (event["t_cross"], 0.02), xycoords=("data", "axes fraction"),
+        bottom.annotate(" distance < S", (event["t_cross"], 0.02), xycoords=("data", "axes fraction"),
                         fontsize=8, color="g")
         if event["t_stop_issued"] is not None and not math.isnan(event["t_stop_issued"]):
             bottom.axvline(event["t_stop_issued"], color="r", ls="--")
-            bottom.annotate("Issue stop", (event["t_stop_issued"], 0.92),
+            bottom.annotate(" Issue stop", (event["t_stop_issued"], 0.92),
                             xycoords=("data", "axes fraction"), fontsize=8, color="r")
         if event["t_rest"] is not None:
             bottom.axvline(event["t_rest"], color="k", ls="--")
-            bottom.annotate("at rest", (event["t_rest"], 0.02), xycoords=("data", "axes fraction"),
+            bottom.annotate(" at rest", (event["t_rest"], 0.02), xycoords=("data", "axes fraction"),
                             fontsize=8)
         ax2.set_title(f"Close-up of event 1: reaction interval "
                       f"{_num(event.get('reaction_interval'))} s, deceleration "

@@ -832,6 +832,7 @@ def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
     from pydrake.common.yaml import yaml_load_typed
 
     from ssm_diagram.scenario import Scenario, load_scenario
+    from systems.oracle_tracker import OracleTracker
     from systems.ssm_controller import separation_distance
 
     scenario = load_scenario(base, overrides)
@@ -851,6 +852,10 @@ def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
         raise ValueError(f"sensor must be 'beam' or 'ssm', got {sensor!r}")
     merged = yaml_load_typed(schema=Scenario, data=json.dumps(data), defaults=scenario,
                              retain_map_defaults=True)
+    # The oracle tracker: a laser tracker (like leg_tracker) only starts a track once a person
+    # has walked, and App. B's intruder stands still. Its rate and latency do not enter t_d for
+    # a stationary intruder (its reported position is right however late it is).
+    merged.tracker = OracleTracker()
     merged.name = f"stop_test_{sensor}_{speed:.3f}"
     merged.validate()
     return merged
@@ -910,24 +915,19 @@ def configured_timing(overrides: str | None = None, *, base: str = SIM_BASE_SCEN
     interface's ``timing_budget`` (poll period + respond delay). a: the interface's
     stop_deceleration. t_d (SSM sensor chain minus the beam chain): for a stationary intruder only
     the robot-position path and the controller/command stages of ``ssm_diagram.timing`` count
-    (the intruder's position does not change while it is late). Periodic stages contribute half
-    their period on average and all of it in the worst case, and each transport delay line adds
-    half a delay-line tick on average (its sampling).
+    (the intruder's position does not change while it is late), with their delay-line sampling.
+    Periodic stages contribute half their period on average and all of it in the worst case.
     """
-    from ssm_diagram.scenario import load_scenario
     from ssm_diagram.timing import timing_stages
     from systems.robot_interface import timing_budget as interface_budget
 
-    scenario = load_scenario(base, overrides)
+    scenario = stop_test_scenario(1.0, 0.0, "ssm", base=base, overrides=overrides)
     iface = interface_budget(scenario.interface)
     p = scenario.interface
-    stages = [s for s in timing_stages(scenario)
-              if s.path == "robot" or s.name in ("SSM controller period", "command link")]
-    tick = scenario.delay_resolution
-    lines = [s for s in stages if s.kind == "latency" and s.seconds > 0]
-    t_d_mean = sum(s.seconds if s.kind == "latency" else 0.5 * s.seconds for s in stages) + (
-        0.5 * tick * len(lines))
-    t_d_worst = sum(s.seconds for s in stages) + tick * len(lines)
+    detection = ("SSM controller period", "command link", "delay-line sampling (common path)")
+    stages = [s for s in timing_stages(scenario) if s.path == "robot" or s.name in detection]
+    t_d_mean = sum(s.seconds if s.kind == "latency" else 0.5 * s.seconds for s in stages)
+    t_d_worst = sum(s.seconds for s in stages)
     return {
         "t_r_mean_s": p.respond_delay + 0.5 * p.poll_period + beam_response,
         "t_r_worst_s": iface["reaction_time"] + beam_response,

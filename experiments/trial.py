@@ -169,17 +169,17 @@ def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None
               out_dir: Path | None = None) -> TrialResult:
     """Builds, simulates and judges one trial; writes the outputs if out_dir is given."""
     ssm = make_ssm_diagram(scenario, meshcat)
-    simulator = ssm.create_simulator()
-    if ssm.meshcat_visualizer is not None:
-        ssm.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
+    simulator = ssm.create_simulator(record=True)
     end = scenario.duration if duration is None else duration
-    for warning in timing_budget(scenario)["warnings"]:
-        LOGGER.warning("timing: %s", warning)
+    warnings = ssm.warnings()
+    for warning in warnings:
+        LOGGER.warning("%s", warning)
     start = time.perf_counter()
     simulator.AdvanceTo(end)
     wall = time.perf_counter() - start
     series = analyse(scenario, ssm, _log_arrays(ssm, simulator.get_context()))
     summary = summarise(scenario, series, wall)
+    summary["warnings"] = warnings
     result = TrialResult(summary=summary, series=series, out_dir=out_dir)
     if out_dir is not None:
         write_outputs(result, scenario, ssm)
@@ -250,7 +250,7 @@ def main(argv=None) -> int:
         print(f"  event {event['index']}: crossed S at {event['t_cross']:.2f} s, "
               f"stop issued {_fmt(event['t_stop_issued'])} s, at rest {_fmt(event['t_rest'])} s, "
               f"min distance {event['min_distance']:.3f} m: {event['verdict']}")
-    for warning in s["timing_budget"]["warnings"]:
+    for warning in s["warnings"]:
         print(f"  WARNING: {warning}")
     print(f"outputs in {args.out.resolve()}")
     if args.meshcat:

@@ -31,7 +31,6 @@ explains the 2.0 m/s outcome with the timing budget and the eq. (1) terms), per 
 (Fig. 16 style), <row>_logs.npz (the raw logs the analysis read) and calibration_overhead.png.
 """
 
-from __future__ import annotations
 
 import argparse
 import copy
@@ -41,7 +40,6 @@ import logging
 import math
 from pathlib import Path
 import time
-from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -109,11 +107,11 @@ class CalibrationSession:
 
 def _manual_frame() -> RigidPose:
     # Read off with a tape measure and a protractor: a few cm and about a degree off.
-    return RigidPose(xyz=[0.38, 2.02, 0.0], rpy=[0.0, 0.0, 0.72])
+    return RigidPose(xyz=[0.37, 2.04, 0.0], rpy=[0.0, 0.0, 0.705])
 
 
 def _manual_target() -> RigidPose:
-    return RigidPose(xyz=[0.0, 0.0, 0.12], rpy=[0.0, 0.0, 0.0])
+    return RigidPose(xyz=[0.02, -0.02, 0.12], rpy=[0.0, 0.0, 0.0])
 
 
 @dc.dataclass
@@ -192,7 +190,7 @@ class TrialLogs:
         np.savez_compressed(path, **dc.asdict(self))
 
     @classmethod
-    def load(cls, path: str | Path) -> TrialLogs:
+    def load(cls, path: str | Path) -> "TrialLogs":
         with np.load(path) as data:
             return cls(**{f.name: data[f.name] for f in dc.fields(cls)})
 
@@ -341,7 +339,7 @@ def _mean_pose(T: np.ndarray) -> np.ndarray:
 
 def _static_windows(t: np.ndarray, xyz: np.ndarray, tol: float, min_dwell: float):
     """(t0, t1) spans where the reported position stays within tol over ~0.2 s."""
-    half = max(1, int(round(0.1 / np.median(np.diff(t)))))
+    half = max(1, round(0.1 / np.median(np.diff(t))))
     n = t.size
     static = np.zeros(n, bool)
     for k in range(half, n - half):
@@ -425,7 +423,7 @@ def _resample_poses(t_src, T, t_dst) -> np.ndarray:
 def _derivative(t: np.ndarray, x: np.ndarray, window: float, polyorder: int) -> np.ndarray:
     """Savitzky-Golay derivative on a uniform grid, run by run between NaN gaps."""
     dt = float(np.median(np.diff(t)))
-    n = max(polyorder + 2, int(round(window / dt)) | 1)
+    n = max(polyorder + 2, round(window / dt) | 1)
     x = np.asarray(x, float)
     out = np.full(x.shape, np.nan)
     finite = np.all(np.isfinite(x.reshape(x.shape[0], -1)), axis=1)
@@ -443,7 +441,7 @@ def _velocity_noise(x: np.ndarray, t: np.ndarray, window: float, polyorder: int)
     sigma_p = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if (
         d2.size) else math.nan
     dt = float(np.median(np.diff(t)))
-    n = max(polyorder + 2, int(round(window / dt)) | 1)
+    n = max(polyorder + 2, round(window / dt) | 1)
     impulse = np.zeros(4 * n + 1)
     impulse[2 * n] = 1.0
     gain = float(np.linalg.norm(savgol_filter(impulse, n, polyorder, deriv=1, delta=dt)))
@@ -483,10 +481,21 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     # Registration IMS -> robot.
     A = pose_matrices(robot[:, 2:5], robot[:, 5:8])
     robot_target = np.einsum("nij,j->ni", A, cal["X"][:, 3])[:, :3]
-    lag, _ = _refine_lag(t_i, ia.apply_transform(cal["Z"], g_I[:, :3]), t_r, robot_target,
-                         settings.lag_search)
+    # The residual lag is only observable while the robot moves.
+    rail = robot[:, ROBOT_LOG["rail"]]
+    lag = 0.0
+    if np.ptp(rail) > 0.2:
+        lag, _ = _refine_lag(t_i, ia.apply_transform(cal["Z"], g_I[:, :3]), t_r, robot_target,
+                             settings.lag_search)
     t_r = t_r + lag
     tc = ia.common_timebase(t_i, t_r, settings.rate_hz)
+    # The trial runs from the first to the last sight of the mannequin target: before it enters
+    # (and after it leaves) there is no approach to judge, and a missing target there is not a
+    # dropout.
+    seen = t_i[np.all(np.isfinite(m_I), axis=1)]
+    if seen.size < 2:
+        raise ValueError(f"{scenario.name}: the IMS never saw the mannequin target")
+    tc = tc[(tc >= seen[0]) & (tc <= seen[-1])]
     g_raw = ia.resample(t_i, g_I[:, :3], tc)
     m_raw = ia.resample(t_i, m_I, tc)
     r_target = ia.resample(t_r, robot_target, tc)
@@ -544,10 +553,17 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
                            merge_gap=verdict_cfg.merge_gap, max_closing_speed=max_closing)
     verdict = trial_verdict(t, tcp_velocity, distance, contact, moving,
                             max_closing_speed=max_closing)
-    event_rows = [_event_row(e, t, tcp_velocity, distance, pause, human_speed, contact, moving)
-                  for e in events]
+    event_rows = _group_events(
+        [_event_row(e, t, tcp_velocity, distance, pause, human_speed, contact, moving)
+         for e in events], t, tcp_velocity, moving)
+    violations = classify_violations(t, tcp_velocity, distance, contact, moving)
     summary = {
         "scenario": scenario.name, "mode": ssm.mode, "contact_threshold_m": contact,
+        "violations": violations,
+        "overshoots": sum(v["kind"] == OVERSHOOT for v in violations),
+        "restarts_inside_contact": sum(v["kind"] == RESTART for v in violations),
+        "max_overshoot_speed_mps": max(
+            [v["max_speed"] for v in violations if v["kind"] == OVERSHOOT], default=0.0),
         "pause_threshold_static_m": float(separation_distance(ssm.human_speed, ssm.robot_speed,
                                                               ssm)),
         "verdict": verdict.verdict, "verdict_detail": verdict.as_dict(),
@@ -609,6 +625,74 @@ def _event_row(event, t, v, d, S, k_h, contact, moving) -> dict:
         "time_at_rest": (event.t_rest - event.t_cross) if math.isfinite(event.t_rest) else None,
     })
     return row
+
+
+OVERSHOOT = "not stopped before contact"
+RESTART = "restarted inside contact"
+
+
+def classify_violations(t, v, d, contact: float, moving: float) -> list[dict]:
+    """The runs where the robot moves below the contact threshold, and why.
+
+    A run is an *overshoot* (NIST's 2.0 m/s failure) when the robot has not been at rest since
+    the distance last came down through the contact threshold, and a *restart* when the robot
+    was at rest inside the threshold and then moved again (a resume while too close).
+    """
+    speed = np.abs(np.asarray(v, float))
+    d = np.asarray(d, float)
+    at_rest = np.isfinite(speed) & (speed <= moving)
+    inside = np.isfinite(d) & (d < contact)
+    viol = np.isfinite(speed) & (speed > moving) & inside
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], viol.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        before = np.arange(a)
+        entry = before[~inside[:a]]
+        entry = int(entry[-1]) if entry.size else -1
+        rests = before[at_rest[:a] & inside[:a]]
+        rest = int(rests[-1]) if rests.size else -1
+        out.append({"t_start": float(t[a]), "t_end": float(t[b - 1]),
+                    "kind": RESTART if rest > entry else OVERSHOOT,
+                    "max_speed": float(np.max(speed[a:b])), "min_distance": float(np.min(d[a:b]))})
+    return out
+
+
+def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
+    """Joins an S crossing to the previous event when the robot never moved in between.
+
+    With dynamic speeds S shrinks once the robot is at rest and grows again when the mannequin
+    turns back (its speed, not its closing speed, enters eq. (1)), so one approach can cross S
+    twice while the robot stays stopped. Such re-crossings belong to the same approach event.
+    """
+    grouped: list[dict] = []
+    for row in rows:
+        if grouped and grouped[-1]["t_rest"] is not None:
+            prev = grouped[-1]
+            span = (t >= prev["t_rest"]) & (t <= row["t_cross"])
+            speeds = np.abs(v[span])
+            if speeds.size and np.all(np.isfinite(speeds) & (speeds <= moving)):
+                prev["t_end"] = row["t_end"]
+                prev["recrossings"] = prev.get("recrossings", 0) + 1
+                if row["min_distance"] is not None and (
+                        prev["min_distance"] is None or row["min_distance"] < prev["min_distance"]):
+                    prev["min_distance"] = row["min_distance"]
+                    prev["t_min_distance"] = row["t_min_distance"]
+                if prev["t_contact"] is None and row["t_contact"] is not None:
+                    prev["t_contact"] = row["t_contact"]
+                    prev["speed_at_contact"] = row["speed_at_contact"]
+                    prev["moving_at_contact"] = row["moving_at_contact"]
+                for key in ("moved_below_contact", "unresolved_gap"):
+                    prev[key] = bool(prev[key] or row[key])
+                prev["gap_samples"] += row["gap_samples"]
+                if row["verdict"] != "pass":
+                    prev["verdict"], prev["reason"] = row["verdict"], row["reason"]
+                prev["stopped_before_contact"] = bool(
+                    prev["stopped_before_contact"] and not prev["moved_below_contact"])
+                continue
+        grouped.append({**row, "recrossings": 0})
+    for index, row in enumerate(grouped):
+        row["index"] = index
+    return grouped
 
 
 # ---------------------------------------------------------------------------------------------
@@ -700,35 +784,57 @@ class Row:
     trial: str
     overrides: str | None = None
     mannequin_speed: float | None = None
+    tr_model: bool = False  # set T_R to this scenario's modelled pipeline latency (Fig. 2)
     note: str = ""
 
 
-def default_rows(trials, extras: bool, t_r_model: float | None) -> list[Row]:
+NIST_LATENCY = ("tracker: !OracleTracker {latency: 0.23}, robot: {status_latency: 0.2}",
+                "track_timeout: 0.5, robot_timeout: 0.5")
+
+
+def default_rows(trials, extras: bool) -> list[Row]:
+    """The shipped trials, then (with extras) the dynamic_2p0 parameter changes."""
     rows = [Row(name, name) for name in trials]
     if not extras or "dynamic_2p0" not in trials:
         return rows
-    tr = f"{t_r_model:.3f}" if t_r_model else "0.204"
-    nist = "{tracker: !OracleTracker {latency: 0.23}, robot: {status_latency: 0.2}"
+    slow, timeouts = NIST_LATENCY
     rows += [
         Row("2p0_brake_measured", "dynamic_2p0", "{ssm: {brake_speed: measured}}",
             note="B and T_B from the measured robot speed"),
-        Row("2p0_TR_model", "dynamic_2p0", f"{{ssm: {{reaction_time: {tr}}}}}",
-            note="T_R = the modelled pipeline latency (brake terms still at 0.5 m/s)"),
-        Row("2p0_TR_model_brake_measured", "dynamic_2p0",
-            f"{{ssm: {{brake_speed: measured, reaction_time: {tr}}}}}",
-            note="eq. (1) with the Fig. 2 timing model and the measured robot speed"),
-        Row("2p0_nist_latency", "dynamic_2p0", nist + "}",
-            note="pipeline slowed to NIST's T_R (modelled T_R ~ 0.41 s)"),
+        Row("2p0_TR_model", "dynamic_2p0", None, tr_model=True,
+            note="T_R = the modelled pipeline latency, brake terms still at 0.5 m/s"),
+        Row("2p0_TR_model_brake_measured", "dynamic_2p0", "{ssm: {brake_speed: measured}}",
+            tr_model=True, note="T_R = modelled latency and B, T_B from the measured speed"),
+        Row("2p0_nist_latency", "dynamic_2p0", f"{{{slow}, ssm: {{{timeouts}}}}}",
+            note="pipeline slowed to NIST's (modelled T_R = 0.417 s, T_R used 0.41 s)"),
         Row("2p0_nist_latency_brake_measured", "dynamic_2p0",
-            nist + ", ssm: {brake_speed: measured}}",
-            note="NIST-like latency, brake terms from the measured speed"),
+            f"{{{slow}, ssm: {{{timeouts}, brake_speed: measured}}}}",
+            note="NIST-like latency, B and T_B from the measured speed"),
+        Row("2p0_nist_latency_TR_model_brake_measured", "dynamic_2p0",
+            f"{{{slow}, ssm: {{{timeouts}, brake_speed: measured}}}}", tr_model=True,
+            note="NIST-like latency, T_R = modelled latency, B and T_B measured"),
         Row("2p0_mannequin_2p0", "dynamic_2p0", None, 2.0,
-            note="mannequin pushed at 2.0 m/s (the ISO 13855 speed)"),
+            note="mannequin pushed at 2.0 m/s (ISO 13855's K_H)"),
         Row("2p0_mannequin_2p0_brake_measured", "dynamic_2p0",
             "{ssm: {brake_speed: measured}}", 2.0,
-            note="mannequin at 2.0 m/s, brake terms from the measured speed"),
+            note="mannequin at 2.0 m/s, B and T_B from the measured speed"),
+        Row("2p0_resume_guard", "dynamic_2p0", "{ssm: {resume_hysteresis: 0.35}}",
+            note="resume only once D >= S + 0.35 m (S at rest + 0.35 > C_R + C_H)"),
     ]
     return rows
+
+
+def row_scenario(row: Row, events: int | None, overrides: str | None = None):
+    """The scenario of a campaign row."""
+    from ssm_diagram.timing import timing_budget
+
+    merged = _merge_overrides(row.overrides, overrides) if overrides else row.overrides
+    scenario = trial_scenario(row.trial, merged, events, row.mannequin_speed)
+    if row.tr_model:
+        t_r = math.ceil(1000.0 * timing_budget(scenario)["T_R_model_s"]) / 1000.0
+        scenario.ssm.reaction_time = t_r
+        scenario.validate()
+    return scenario
 
 
 def eq1_terms(ssm, K_H: float, K_R: float, *, T_R: float | None = None,
@@ -787,10 +893,7 @@ def run_campaign(rows: list[Row], config: ValidateConfig, out: Path, *, events: 
     results = []
     for index, row in enumerate(tqdm(rows, desc="ssm-validate trials", unit="trial",
                                      disable=not progress)):
-        merged = row.overrides
-        if overrides:
-            merged = _merge_overrides(row.overrides, overrides)
-        scenario = trial_scenario(row.trial, merged, events, row.mannequin_speed)
+        scenario = row_scenario(row, events, overrides)
         trial_config = copy.deepcopy(config)
         trial_config.ims.seed = config.ims.seed + index
         recorded = record_trial(scenario, trial_config, duration=duration,
@@ -868,30 +971,36 @@ def _agg(values, fn=np.mean, nd=3) -> str:
 
 def campaign_markdown(campaign: dict) -> str:
     out = ["# §9 campaign, IMS-measured", "",
-           "| row | mode | robot speed (m/s) | brake speed | T_R used (s) | events | verdict | "
-           "min distance (m) | reaction interval (s) | deceleration (m/s²) | "
-           "max |v| at contact (m/s) | stopped before contact | ground-truth verdict |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           ("| row | mode | robot speed (m/s) | brake speed | T_R used / modelled (s) | events | "
+           "verdict | min distance (m) | reaction interval (s) | deceleration (m/s²) | "
+           "stopped before contact | overshoots (max speed, m/s) | restarts inside contact | "
+           "ground-truth verdict |"),
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in campaign["rows"]:
         s = r["summary"]
         ev = s["events"]
         stopped = sum(e["stopped_before_contact"] for e in ev)
-        at_contact = [e["speed_at_contact"] for e in ev if e["speed_at_contact"] is not None]
         out.append(
             f"| {r['row']['label']} | {s['mode']} | {r['programmed_speed_mps']:.1f} | "
-            f"{r['brake_speed']} | {r['T_R_used_s']:.3f} | {len(ev)} | "
+            f"{r['brake_speed']} | {r['T_R_used_s']:.3f} / "
+            f"{r['timing_budget']['T_R_model_s']:.3f} | {len(ev)} | "
             f"**{s['verdict'].upper()}** | {s['min_distance_m']:.3f} | "
             f"{_agg([e['reaction_interval'] for e in ev])} | "
-            f"{_agg([e['deceleration'] for e in ev], nd=2)} | "
-            f"{(max(at_contact) if at_contact else 0.0):.3f} | {stopped}/{len(ev)} | "
-            f"{r['ground_truth_check']['verdict']} |")
-    out += ["", "Reaction interval and deceleration: mean over the events (NaN where the robot "
-            "was already slow). Ground truth is the simulator's own verdict (ssm-trial, min over "
-            "all robot points), shown only as a cross-check; the IMS analysis never reads it.",
+            f"{_agg([e['deceleration'] for e in ev], nd=2)} | {stopped}/{len(ev)} | "
+            f"{s['overshoots']} ({s['max_overshoot_speed_mps']:.2f}) | "
+            f"{s['restarts_inside_contact']} | {r['ground_truth_check']['verdict']} |")
+    out += ["", ("Distances are gripper target to mannequin target (XY), as in §9. Reaction "
+            "interval (S crossing to 95 % of the speed) and deceleration are means over the events "
+            "where they exist. *Overshoot*: the robot was still moving when the distance reached "
+            "the contact threshold C_R + C_H (NIST's 2.0 m/s failure). *Restart*: the robot, at "
+            "rest inside the contact threshold, moved again (dynamic S at rest is below the "
+            "contact threshold when C = C_H, as §9 prints it). Ground truth is the simulator's own "
+            "verdict (ssm-trial: min over all four robot points, not just the gripper), shown "
+            "only as a cross-check; the IMS analysis never reads it."),
             "", "## Events", "",
-            "| row | event | t cross (s) | K_H at cross (m/s) | |v| at cross (m/s) | S at cross (m) "
+            ("| row | event | t cross (s) | K_H at cross (m/s) | speed at cross (m/s) | S at cross (m) "
             "| reaction (s) | decel (m/s²) | time to rest (s) | min distance (m) | "
-            "|v| at contact (m/s) | stopped before contact | verdict |",
+            "speed at contact (m/s) | stopped before contact | verdict |"),
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in campaign["rows"]:
         for e in r["summary"]["events"]:
@@ -902,18 +1011,25 @@ def campaign_markdown(campaign: dict) -> str:
                 f"{_num(e['deceleration'], 2)} | {_num(e['time_at_rest'])} | "
                 f"{_num(e['min_distance'])} | {_num(e['speed_at_contact'])} | "
                 f"{'yes' if e['stopped_before_contact'] else 'NO'} | {e['verdict']} |")
+    out += ["", "## Violations (robot moving below the contact threshold)", "",
+            "| row | from (s) | to (s) | kind | max speed (m/s) | min distance (m) |",
+            "|---|---|---|---|---|---|"]
+    for r in campaign["rows"]:
+        for v in r["summary"]["violations"]:
+            out.append(f"| {r['row']['label']} | {v['t_start']:.2f} | {v['t_end']:.2f} | "
+                       f"{v['kind']} | {v['max_speed']:.3f} | {v['min_distance']:.3f} |")
     return "\n".join(out) + "\n"
 
 
 def summary_markdown(campaign: dict) -> str:
     rows = campaign["rows"]
     out = ["# ssm-validate: NISTIR 7851 §9 campaign from the IMS logs", "",
-           f"{len(rows)} trials in {campaign['wall_seconds']:.0f} s wall. The analysis read only "
+           (f"{len(rows)} trials in {campaign['wall_seconds']:.0f} s wall. The analysis read only "
            "the IMS log, the robot's own log and the scenario's SSM parameters "
-           "(`analyse_trial(logs, scenario, settings)`; the logs are the `*_logs.npz` files).",
+           "(`analyse_trial(logs, scenario, settings)`; the logs are the `*_logs.npz` files)."),
            "", campaign_markdown(campaign).split("\n## Events")[0].split("\n", 2)[2], "",
-           "Full per-event table: [campaign.md](campaign.md); data: "
-           "[campaign.json](campaign.json).", "", "## Plots", ""]
+           ("Full per-event table: [campaign.md](campaign.md); data: "
+           "[campaign.json](campaign.json)."), "", "## Plots", ""]
     for r in rows:
         label = r["row"]["label"]
         note = f" ({r['row']['note']})" if r["row"]["note"] else ""
@@ -928,9 +1044,9 @@ def summary_markdown(campaign: dict) -> str:
             f"{100 * cal['translation_residual_m']:.1f} cm. Calibration-session residuals: " +
             ", ".join(f"{k} mean {100 * v['mean']:.1f} / max {100 * v['max']:.1f} cm"
                       for k, v in cal["residuals"].items()) + ".", "",
-            "| row | hand-eye mean / max (cm) | rigid XY track fit mean / max (cm) | "
+            ("| row | hand-eye mean / max (cm) | rigid XY track fit mean / max (cm) | "
             "manual overlay mean / max (cm) | robot-log lag (ms) | IMS drift (ppm) | swaps "
-            "repaired | gripper dropouts bridged |", "|---|---|---|---|---|---|---|---|"]
+            "repaired | gripper dropouts bridged |"), "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         reg = r["summary"]["registration"]
         res = reg["residuals"]
@@ -942,80 +1058,102 @@ def summary_markdown(campaign: dict) -> str:
             f"{r['summary']['clocks']['ims']['drift_ppm']:.1f} | "
             f"{r['summary']['samples']['swaps_repaired']} | "
             f"{r['summary']['samples']['bridged_from_robot_log']} |")
-    out += ["", "The §9 trial holds the wrist still, so AX = ZB cannot be solved from the trial "
+    out += ["", ("The §9 trial holds the wrist still, so AX = ZB cannot be solved from the trial "
             "itself (every R_A is equal); the calibration session shows the IMS eight wrist "
             "orientations first. The rigid XY track fit absorbs the TCP→target offset; the "
             "manual overlay is the hand-entered frame in the analysis settings. The residual "
             "is dominated by the IMS's smooth error field (max error ~5 cm, App. C: 5.3 cm). "
             "The robot-log lag is the difference of the two links' mean latencies, which an "
-            "epoch offset cannot separate from the epoch.", ""]
+            "epoch offset cannot separate from the epoch."), ""]
     out += _explain_section(rows)
     return "\n".join(out) + "\n"
 
 
+def _row_outcome(r: dict) -> str:
+    s = r["summary"]
+    ev = s["events"]
+    return (f"{s['verdict'].upper()}: {sum(e['stopped_before_contact'] for e in ev)}/{len(ev)} "
+            f"events stopped before contact, {s['overshoots']} overshoot(s) (max "
+            f"{s['max_overshoot_speed_mps']:.2f} m/s), {s['restarts_inside_contact']} restart(s) "
+            f"inside contact, min distance {s['min_distance_m']:.3f} m")
+
+
 def _explain_section(rows) -> list[str]:
-    base = next((r for r in rows if r["row"]["label"] == "dynamic_2p0"), None)
+    by_label = {r["row"]["label"]: r for r in rows}
+    base = by_label.get("dynamic_2p0")
     if base is None or base["explain"] is None:
         return []
     ex = base["explain"]
     b = base["timing_budget"]
-    s = base["summary"]
+    cols = list(ex["columns"].values())
+    used, needed, nist_needed = cols[0]["S"], cols[3]["S"], cols[4]["S"]
+    margin_back = (ex["K_H"] + ex["K_R"]) * b["T_R_margin_s"]
+    shortfall = cols[1]["S"] - cols[0]["S"]
     out = ["## Why 2.0 m/s does (or does not) stop before contact", "",
-           f"NISTIR's robot was not fully stopped at 2.0 m/s (§9, Fig. 13). Ours: verdict "
-           f"**{s['verdict'].upper()}**, min distance {s['min_distance_m']:.3f} m "
-           f"(contact {s['contact_threshold_m']:.2f} m), "
-           f"{sum(e['stopped_before_contact'] for e in s['events'])}/{len(s['events'])} events "
-           "stopped before contact.", "",
-           f"Timing budget (ssm_diagram.timing, Fig. 2): human path {b['human_path_s']:.3f} s, "
-           f"robot path {b['robot_path_s']:.3f} s, common path {b['common_path_s']:.3f} s, so "
-           f"T_R,model = {b['T_R_model_s']:.3f} s against T_R = {b['T_R_used_s']:.2f} s used "
-           f"(margin {b['T_R_margin_s']:+.3f} s); T_B,model = {b['T_B_model_s']:.2f} s at "
-           f"2.0 m/s against T_B = {b['T_B_used_s']:.2f} s used (brake_speed programmed: "
-           "0.5 m/s, as the report's dynamic equation).", "",
-           f"Eq. (1) at K_H = {ex['K_H']:.2f} m/s (the fastest IMS-measured mannequin speed at "
-           f"an S crossing) and K_R = {ex['K_R']:.1f} m/s:", "",
+           ("NISTIR's robot was not fully stopped at 2.0 m/s (§9, Fig. 13). Ours, as shipped: "
+           f"{_row_outcome(base)}."), "",
+           (f"**Timing budget** (ssm_diagram.timing, Fig. 2): human path {b['human_path_s']:.3f} "
+           f"s, robot path {b['robot_path_s']:.3f} s, common path {b['common_path_s']:.3f} s, so "
+           f"T_R,model = {b['T_R_model_s']:.3f} s against T_R = {b['T_R_used_s']:.2f} s in eq. "
+           f"(1) (margin {b['T_R_margin_s']:+.3f} s); T_B,model = {b['T_B_model_s']:.2f} s at "
+           f"2.0 m/s against T_B = {b['T_B_used_s']:.2f} s in eq. (1), because dynamic_2p0 uses "
+           "brake_speed programmed (B and T_B at K_R = 0.5 m/s, the report's dynamic equation)."),
+           "", (f"**Eq. (1)** at K_H = {ex['K_H']:.2f} m/s (the fastest IMS-measured mannequin "
+           f"speed at an S crossing) and K_R = {ex['K_R']:.1f} m/s:"), "",
            "| term (m) | " + " | ".join(ex["columns"]) + " |",
            "|---|" + "---|" * len(ex["columns"])]
     for term in ("K_H (T_R + T_B)", "K_R T_R", "B", "C", "S", "T_R", "T_B"):
         out.append(f"| {term} | " + " | ".join(f"{c[term]:.3f}" for c in ex["columns"].values())
                    + " |")
-    cols = list(ex["columns"].values())
-    used, needed, nist = cols[0]["S"], cols[3]["S"], cols[4]["S"]
-    out += ["", f"As run, S = {used:.3f} m; the robot actually needs {needed:.3f} m "
-            f"({needed - used:+.3f} m). Using the programmed 0.5 m/s in the brake terms "
-            f"under-counts B by {cols[1]['B'] - cols[0]['B']:.3f} m and K_H·T_B by "
-            f"{cols[1]['K_H (T_R + T_B)'] - cols[0]['K_H (T_R + T_B)']:.3f} m, but our T_R of "
-            f"0.41 s is {b['T_R_margin_s']:.3f} s longer than our pipeline, which gives back "
-            f"(K_H + K_R)·{b['T_R_margin_s']:.3f} = "
-            f"{(ex['K_H'] + ex['K_R']) * b['T_R_margin_s']:.3f} m. NIST's chain was measured at "
-            f"t_d + t_r = {ex['T_R_nist']:.3f} s (App. B), i.e. almost no margin: with it the "
-            f"robot needs {nist:.3f} m ({nist - used:+.3f} m against S as run), which is "
-            "NIST's overshoot at 2.0 m/s.", "",
-            "Two further reasons the simulated robot is not at 2.0 m/s when it matters: it "
-            "reverses on a 2 m rail at 2 m/s² (a triangular profile that peaks at 2.0 m/s only "
-            "mid-rail), and the SSM stops on the closest robot circle (the elbow, 0.33 m nearer "
-            "the mannequin's path than the TCP), earlier than the gripper-target distance that "
-            "§9 and this table plot.", "", "### The parameter changes", "",
-            "| row | change | verdict | min distance (m) | max |v| at contact (m/s) | "
-            "stopped before contact |", "|---|---|---|---|---|---|"]
+    out += ["", (f"The programmed brake speed under-counts S by {shortfall:.3f} m at 2.0 m/s "
+            f"(B by {cols[1]['B'] - cols[0]['B']:.3f} m, K_H·T_B by "
+            f"{cols[1]['K_H (T_R + T_B)'] - cols[0]['K_H (T_R + T_B)']:.3f} m). Our pipeline is "
+            f"{b['T_R_margin_s']:.3f} s faster than the 0.41 s eq. (1) assumes, which gives back "
+            f"(K_H + K_R)·{b['T_R_margin_s']:.3f} = {margin_back:.3f} m: the robot needs "
+            f"{needed:.3f} m and gets S = {used:.3f} m ({used - needed:+.3f} m). NIST's chain "
+            f"took t_d + t_r = {ex['T_R_nist']:.3f} s (App. B), nearly all of its 0.41 s, so "
+            f"nothing paid for the brake shortfall: the robot needed {nist_needed:.3f} m "
+            f"({used - nist_needed:+.3f} m against S), which is NIST's overshoot."), ""]
+    if "2p0_nist_latency" in by_label:
+        nl = by_label["2p0_nist_latency"]
+        out += [(f"Slowing our pipeline to NIST's (row 2p0_nist_latency, T_R,model = "
+                f"{nl['timing_budget']['T_R_model_s']:.3f} s) reproduces the mechanism: "
+                f"{_row_outcome(nl)}."), ""]
+    out += [("Two geometric effects hide part of the shortfall in the shipped trial: the robot "
+            "reverses on a 2 m rail at 2 m/s², a triangular profile that reaches 2.0 m/s only "
+            "mid-rail (see the speeds at the S crossings), and the controller stops on the "
+            "closest robot circle, which in our nominal posture is the elbow (y = 0.99 m, the "
+            "TCP is at y = 0.65 m), so it stops earlier than the gripper-target distance plotted "
+            "here suggests (many IMS reaction intervals are 0: the robot is already slowing when "
+            "the gripper distance crosses S)."), "", "### The parameter changes", "",
+            "| row | change | T_R used / modelled (s) | outcome |", "|---|---|---|---|"]
     for r in rows:
         if r["row"]["trial"] != "dynamic_2p0":
             continue
-        ev = r["summary"]["events"]
-        at_contact = [e["speed_at_contact"] for e in ev if e["speed_at_contact"] is not None]
         out.append(f"| {r['row']['label']} | {r['row']['note'] or 'as shipped'} | "
-                   f"{r['summary']['verdict'].upper()} | {r['summary']['min_distance_m']:.3f} | "
-                   f"{(max(at_contact) if at_contact else 0.0):.3f} | "
-                   f"{sum(e['stopped_before_contact'] for e in ev)}/{len(ev)} |")
-    out += ["", "### Mannequin speed", "",
-            "K_H multiplies T_R + T_B, so the T_B shortfall of the programmed brake speed grows "
-            "with the mannequin's speed while the T_R margin grows with K_H + K_R. The shipped "
-            "scenario pushes the mannequin at 1.0 m/s; the rows with the mannequin at 2.0 m/s "
-            "(ISO 13855's K_H) show what the §9 protocol can miss. Proposed scenario change "
-            "(not applied):", "", "```diff", "--- ssm_diagram/scenarios/dynamic_2p0.yaml",
-            "+++ ssm_diagram/scenarios/dynamic_2p0.yaml", " interface:",
-            "   programmed_speed: 2.0", "+people:", "+  - {id: 1, kind: mannequin, start_time: "
-            "2.0, waypoints: [[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]],",
+                   f"{r['T_R_used_s']:.3f} / {r['timing_budget']['T_R_model_s']:.3f} | "
+                   f"{_row_outcome(r)} |")
+    out += ["", "### Restarts inside the contact threshold", "",
+            ("In dynamic mode with C = C_H (the §9 print), S at rest is K_H (T_R + T_B) + C_H, "
+            "below C_R + C_H = 1.15 m once the mannequin stands still, so the controller can "
+            "resume (after resume_hysteresis 0.1 m and the 1 s dwell) while the robot is inside "
+            "the contact threshold; the robot then moves below contact, which §9 counts as a "
+            "failure. The ground-truth column sees this more often than the IMS because the "
+            "elbow is closer to the mannequin than the gripper target. Row 2p0_resume_guard "
+            "(resume_hysteresis 0.35 m) shows the fix; the cleaner one is to require "
+            "D >= max(S, C_R + C_H) + hysteresis before a resume (SsmControllerCore._decide)."),
+            "", "### Mannequin speed", ""]
+    for label in ("2p0_mannequin_2p0", "2p0_mannequin_2p0_brake_measured"):
+        if label in by_label:
+            out.append(f"- {label}: {_row_outcome(by_label[label])}.")
+    out += ["", ("K_H multiplies T_R + T_B: the programmed brake speed's T_B shortfall (0.3 s at "
+            "2.0 m/s) costs K_H·0.3 m, so it doubles when the mannequin is pushed at the ISO "
+            "13855 speed, while the shipped §9 scenario pushes it at 1.0 m/s. Proposed scenario "
+            "change (not applied):"), "", "```diff", "--- ssm_diagram/scenarios/dynamic_2p0.yaml",
+            "+++ ssm_diagram/scenarios/dynamic_2p0.yaml", "@@", " interface:",
+            "   programmed_speed: 2.0", "+people:",
+            "+  - {id: 1, kind: mannequin, start_time: 2.0,",
+            "+     waypoints: [[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]],",
             "+     speeds: [2.0, 1.0], dwells: [1.5, 2.0], acceleration: 3.0, repeat: 4}",
             "```", ""]
     return out
@@ -1038,13 +1176,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     config = load_validate_config(args.config)
     trials = [t.strip() for t in args.trials.split(",") if t.strip()]
-    t_r_model = None
-    if "dynamic_2p0" in trials:
-        from ssm_diagram.scenario import load_scenario
-        from ssm_diagram.timing import timing_budget
-
-        t_r_model = timing_budget(load_scenario("dynamic_2p0"))["T_R_model_s"]
-    rows = default_rows(trials, not args.no_extras, t_r_model)
+    rows = default_rows(trials, not args.no_extras)
     campaign = run_campaign(rows, config, args.out, events=args.events, duration=args.duration,
                             overrides=args.overrides)
     print(campaign_markdown(campaign).split("\n## Events")[0])

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
 from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
 from ssm_diagram.scenario import Scenario
+from ssm_diagram.timing import coverage_warnings, timing_budget
 from systems.oracle_tracker import OracleTracker, OracleTrackerSystem
 from systems.people import People
 from systems.robot_circles import RobotCircles
@@ -35,6 +36,7 @@ from systems.robot_kinematics import RobotKinematics
 from systems.robot_status import RobotStatusReporter
 from systems.ssm_controller import SsmController
 from systems.ssm_visualizer import SsmVisualizer
+from systems.tracking_visualizer import add_tracking_visualizer
 
 # The signals every trial logs, by port path "system.port".
 LOGGED_PORTS = {
@@ -61,12 +63,35 @@ class SsmDiagram:
     meshcat_visualizer: MeshcatVisualizer | None = None
     extra: object = None
 
-    def create_simulator(self) -> Simulator:
-        """A simulator whose context has the delay lines primed and the robot at its start."""
+    def robot_extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the robot circle centres over the rail travel."""
+        p = self.scenario.interface
+        points = []
+        for rail in (p.rail_min, p.rail_max):
+            q = np.concatenate(([rail], p.nominal_arm_positions))
+            points.append(self.kinematics.point_positions(q)[:, :2])
+        xy = np.vstack(points)
+        return (float(xy[:, 0].min()), float(xy[:, 0].max()), float(xy[:, 1].min()),
+                float(xy[:, 1].max()))
+
+    def warnings(self) -> list[str]:
+        """Timing and coverage warnings for this diagram's scenario."""
+        return (timing_budget(self.scenario)["warnings"]
+                + coverage_warnings(self.scenario, self.robot_extent()))
+
+    def create_simulator(self, *, record: bool = False) -> Simulator:
+        """A simulator whose context has the delay lines primed and the robot at its start.
+
+        With record=True (and Meshcat), the Meshcat recording starts before the
+        simulator's initialization publish, so the recording has the t = 0 frame.
+        """
         simulator = Simulator(self.diagram)
         context = simulator.get_mutable_context()
         prime_delays(self, context)
         set_initial_robot_state(self, context)
+        if record and self.meshcat_visualizer is not None:
+            self.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
+            self.visualizer.forget_sent_values()
         simulator.Initialize()
         return simulator
 
@@ -170,6 +195,7 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     people = builder.AddNamedSystem(
         "people", People(scenario.people, max_people=max(1, len(scenario.people))))
     tracker_config = scenario.tracker
+    laser = None
     if isinstance(tracker_config, OracleTracker):
         tracker = builder.AddNamedSystem(
             "tracker", OracleTrackerSystem(tracker_config, people.max_people))
@@ -217,6 +243,8 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         builder.Connect(ssm.GetOutputPort("command"), visualizer.GetInputPort("command"))
         builder.Connect(ssm.GetOutputPort("radii"), visualizer.GetInputPort("radii"))
         builder.Connect(interface.GetOutputPort("lamps"), visualizer.GetInputPort("lamps"))
+        if laser is not None:
+            add_tracking_visualizer(builder, meshcat, tracker_config, laser)
 
     extra = None
     if prebuild_callback is not None:

@@ -29,7 +29,6 @@ them with one clock offset, set by :meth:`SsmHardwareDiagram.create_simulator`
 to ``t0 - time.time()`` for a live run, or to ``-log_start`` by ssm-replay.
 """
 
-# ruff: noqa: RUF009
 
 from __future__ import annotations
 
@@ -41,7 +40,7 @@ import typing
 import numpy as np
 from pydrake.lcm import DrakeLcmParams
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import (
     ApplyLcmBusConfig,
     LcmInterfaceSystem,
@@ -51,7 +50,6 @@ from pydrake.systems.lcm import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-import robot_models
 from hardware import codecs
 from hardware.lcm_systems import (
     CommandSender,
@@ -63,6 +61,7 @@ from hardware.lcm_systems import (
     set_clock_offsets,
 )
 from hardware.lcmtypes.generated import ssm_lcm
+import robot_models
 
 if typing.TYPE_CHECKING:
     from ssm_diagram.scenario import Scenario
@@ -505,7 +504,8 @@ def _hardware_schema():
     LcmRobot``, ``lcm_buses`` and ``LaserTracker.scans``, this returns the
     real Scenario unchanged.
     """
-    from ssm_diagram import laser_tracking, scenario as scenario_module
+    from ssm_diagram import laser_tracking
+    from ssm_diagram import scenario as scenario_module
 
     Scenario = scenario_module.Scenario
     hints = typing.get_type_hints(Scenario)

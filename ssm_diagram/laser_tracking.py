@@ -39,6 +39,16 @@ def _default_registration() -> dict[str, Pose2d]:
             for name, p in _default_scanners().items()}
 
 
+def _cell_tracker_params() -> HumanTrackerParams:
+    # The monitored region must reach at least S beyond everything the robot
+    # can reach, or a person is first seen already inside S (see
+    # ssm_diagram.timing.coverage_warnings). The robot's circles span about
+    # x in [-1.0, 1.0] (rail travel of the §9 trials) and y in [0, 1.0]; with
+    # S = 2.15 m that is x in [-3.2, 3.2], y in [-2.2, 3.2].
+    return HumanTrackerParams(monitored_region=[-4.5, 4.5, -4.0, 4.5],
+                              protected_region=[-3.5, 3.5, -3.0, 3.5])
+
+
 @dc.dataclass
 class LaserTracker:
     """Scenario tag !LaserTracker: two scanners and the tracker of §3.
@@ -49,7 +59,7 @@ class LaserTracker:
     recorded (the cell must be empty then; people enter later).
     """
 
-    tracker: HumanTrackerParams = dc.field(default_factory=HumanTrackerParams)
+    tracker: HumanTrackerParams = dc.field(default_factory=_cell_tracker_params)
     scanners: dict[str, LaserScannerParams] = dc.field(default_factory=_default_scanners)
     registration: dict[str, Pose2d] = dc.field(default_factory=_default_registration)
     tracker_to_robot: Pose2d = dc.field(default_factory=Pose2d)

@@ -140,7 +140,7 @@ class Scenario:
     robot_tracking: RobotTrackingParams = dc.field(default_factory=RobotTrackingParams)
     interface: RobotInterfaceParams = dc.field(default_factory=_nominal_interface)
     ssm: SsmControllerParams = dc.field(default_factory=_section9_ssm)
-    tracker: OracleTracker | LaserTracker = dc.field(default_factory=OracleTracker)
+    tracker: OracleTracker | LaserTracker = dc.field(default_factory=LaserTracker)
     people: list[PersonConfig] = dc.field(default_factory=_static_trial_people)
     verdict: Verdict = dc.field(default_factory=Verdict)
     visualization: Visualization = dc.field(default_factory=Visualization)

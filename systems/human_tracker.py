@@ -127,9 +127,9 @@ class HumanTrackerParams:
 
     # Kalman filter (e).
     acceleration_variance: float = 1.0     # m²/s³, white-acceleration spectral density
-    measurement_std: float = 0.05          # m, two-leg person measurement
+    measurement_std: float = 0.03          # m, two-leg person measurement
     single_leg_measurement_std: float = 0.15   # m, one-leg person measurement
-    initial_velocity_std: float = 1.5      # m/s
+    initial_velocity_std: float = 2.0      # m/s (= K_H, the ISO 13855 worst case)
     max_position_std: float = 2.0          # m; covariance cap for coasting tracks
 
     # Association (d).

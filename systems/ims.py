@@ -14,7 +14,7 @@ logs alone, as §9 and App. C do:
   ``gripper_target`` from the TCP frame (the X of AX = ZB).
 * **Error**: a smooth, spatially correlated Gaussian error field (the calibration error of the
   camera network; per-axis standard deviation ``bias_std``, correlation length
-  ``bias_length_scale``) plus white Gaussian jitter ``noise_std`` per axis and ``rotation_noise_deg``
+  ``bias_length_scale``, drawn from ``bias_seed``) plus white Gaussian jitter ``noise_std`` per axis and ``rotation_noise_deg``
   on the gripper target's orientation. The defaults give a maximum error of about 5 cm (App. C:
   5.3 cm) while the jitter stays small enough to differentiate positions into velocities.
 * **Dropouts** (§8: "the target will tend to drop out"): a target outside ``coverage_polygon``
@@ -48,7 +48,6 @@ Nothing here is read by the analysis except through those logs. The sources are 
 robot state and the people port (ground truth), which is what a real IMS looks at.
 """
 
-from __future__ import annotations
 
 import bisect
 import dataclasses as dc
@@ -139,7 +138,8 @@ class ImsConfig:
     dropout_rate_hz: float = 0.0
     dropout_duration: list[float] = dc.field(default_factory=lambda: [0.05, 0.3])
     swap_episodes: list[list[float]] = dc.field(default_factory=list)
-    seed: int = 0
+    seed: int = 0  # jitter, dropouts and receive times
+    bias_seed: int = 0  # the error field: a property of the camera set-up, kept across trials
 
     def validate(self, where: str = "ims") -> None:
         """Raises ValueError naming the offending field."""
@@ -286,7 +286,7 @@ class ImsCore:
         self.X_RI = config.ims_frame.transform()
         self.X_IR = self.X_RI.inverse()
         self.X_TG = config.gripper_target.transform()
-        rng = np.random.default_rng([config.seed, 7])
+        rng = np.random.default_rng([config.bias_seed, 7])
         self._k = rng.normal(0.0, 1.0 / config.bias_length_scale, (_BIAS_MODES, 3))
         self._phase = rng.uniform(0.0, 2.0 * math.pi, _BIAS_MODES)
         self._amp = rng.normal(0.0, config.bias_std * math.sqrt(2.0 / _BIAS_MODES),

@@ -1194,6 +1194,37 @@ def _fallback(poly, area_p, reason, flags=()) -> OcclusionResult:
         flags=(*sorted(set(flags)), f"fallback: {reason}"))
 
 
+def _drop_straight_vertices(ring, eps):
+    """Removes vertices within eps of the chord between their neighbours.
+
+    Each pass drops only non-adjacent vertices, so that every removal is
+    checked against neighbours that stay; passes repeat until none is left.
+    """
+    while ring.shape[0] > 3:
+        prev = np.empty_like(ring)
+        prev[1:], prev[0] = ring[:-1], ring[-1]
+        nxt = np.empty_like(ring)
+        nxt[:-1], nxt[-1] = ring[1:], ring[0]
+        w = nxt - prev
+        span = np.hypot(w[:, 0], w[:, 1])
+        rel = ring - prev
+        dist = np.abs(w[:, 0] * rel[:, 1] - w[:, 1] * rel[:, 0]) / np.where(span > 0, span, 1.0)
+        ahead = (rel * w).sum(axis=1)
+        straight = (span > 0) & (dist <= eps) & (ahead > 0) & (ahead < span * span)
+        if not np.any(straight):
+            break
+        index = np.flatnonzero(straight)
+        pick = index[np.r_[True, np.diff(index) > 1]] if index.size > 1 else index
+        if pick.size > 1 and pick[0] == 0 and pick[-1] == ring.shape[0] - 1:
+            pick = pick[:-1]
+        if ring.shape[0] - pick.size < 3:
+            break
+        keep = np.ones(ring.shape[0], dtype=bool)
+        keep[pick] = False
+        ring = ring[keep]
+    return ring
+
+
 def _ring_output(fc: _Faces, f, eps):
     """Face f as a ring starting at its minimum node number, straight vertices removed."""
     ids = fc.org[fc.cycle(f)]
@@ -1203,21 +1234,7 @@ def _ring_output(fc: _Faces, f, eps):
         s0 = int(min(starts, key=lambda s: ids[s:].tolist() + ids[:s].tolist()))
     if s0:
         ids = np.concatenate((ids[s0:], ids[:s0]))
-    ring = fc.nodes[ids]
-    if ring.shape[0] > 3:
-        edge = np.empty_like(ring)
-        edge[1:] = ring[1:] - ring[:-1]
-        edge[0] = ring[0] - ring[-1]
-        d1 = edge
-        d2 = np.empty_like(ring)
-        d2[:-1] = edge[1:]
-        d2[-1] = edge[0]
-        turn = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-        scale = np.abs(d1).sum(axis=1) + np.abs(d2).sum(axis=1)
-        straight = (np.abs(turn) <= eps * scale) & ((d1 * d2).sum(axis=1) > 0)
-        if ring.shape[0] - np.count_nonzero(straight) >= 3:
-            ring = ring[~straight]
-    return ring
+    return _drop_straight_vertices(fc.nodes[ids], eps)
 
 
 def _label_faces(fc: _Faces, cur_rings, bg_rings, ctx, flags):
@@ -1321,27 +1338,38 @@ def _dissolve(fc: _Faces, cls, ctx, flags):
         if cycles.size == 1:
             ring = _ring_output(out, int(outer[0]), eps)
         else:
-            ring = _keyhole(out, cycles, eps)
+            ring = _keyhole(out, cycles, int(outer[0]), eps)
         (static if cls[reg] == STATIC else dynamic).append((ring, area))
     if dropped:
         flags.add("small_regions_dropped")
     return static, dynamic
 
 
-def _keyhole(out: _Faces, cycles, eps):
-    """One ring for a region with holes: its boundary cycles joined by bridges."""
+def _keyhole(out: _Faces, cycles, outer, eps):
+    """One ring for a region with holes: its boundary cycles joined by bridges.
+
+    The region is the face, after bridging, on the left of a half-edge of its
+    outer boundary (not simply the largest face: a hole can be larger).
+    """
     hes = np.concatenate([np.asarray(out.cycle(int(c))) for c in cycles])
     edge_ids = np.unique(hes // 2)
     nodes, edges = _compress(out.nodes, out.edges[edge_ids])
     fc = _planar_faces(nodes, edges, eps)
-    best = int(np.argmax(fc.area))
-    return _ring_output(fc, best, eps)
+    h = int(out.first[outer])
+    sub_edge = int(np.searchsorted(edge_ids, h // 2))
+    new_edge = int(np.flatnonzero(fc.parent == sub_edge)[0])
+    face = int(fc.face[2 * new_edge + (h % 2)])
+    if abs(fc.area[face] - float(np.sum(out.area[cycles]))) > 1e-6 * max(1.0, fc.area[face]):
+        raise _GeometryError("a keyhole ring does not match its region")
+    return _ring_output(fc, face, eps)
 
 
 def _compute(views, backgrounds, params, poly, cache, eps, flags) -> OcclusionResult:
     ctx = _Ctx(params, poly, [v.origin for v in views], eps)
     cur_rings, bg_rings = [], []
     for view, background in zip(views, backgrounds, strict=True):
+        if view.angles.size == 0:
+            continue
         cur, bg = _rings_for(view, background, ctx, cache, flags)
         cur_rings.append(cur)
         bg_rings.append(bg)
@@ -1420,6 +1448,8 @@ def points_visible(views, points) -> np.ndarray:
     visible = np.zeros(pts.shape[0], dtype=bool)
     for view in views:
         ang = view.angles
+        if ang.size == 0:
+            continue
         rel = pts - view.origin
         dist = np.hypot(rel[:, 0], rel[:, 1])
         phi = np.arctan2(rel[:, 1], rel[:, 0])
@@ -1618,7 +1648,7 @@ def simplify_conservative(polygon, max_vertices: int, eps: float = 1e-8) -> np.n
     if ring.shape[0] <= max_vertices:
         return ring
     reduced = _remove_reflex_vertices(ring, max_vertices, eps)
-    if reduced is not None and reduced.shape[0] <= max_vertices:
+    if reduced is not None and reduced.shape[0] <= max_vertices and _contains(reduced, ring, eps):
         return reduced
     hull = convex_hull(ring)
     if hull.shape[0] <= max_vertices:

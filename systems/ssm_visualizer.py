@@ -67,27 +67,36 @@ class SsmVisualizer(LeafSystem):
         self._last = {}  # path -> last value sent, to send only changes
         self._create_objects()
 
+    def forget_sent_values(self) -> None:
+        """Makes the next publish send everything (call when a recording starts)."""
+        self._last.clear()
+
     def _create_objects(self) -> None:
         mc = self._meshcat
         mc.Delete(ROOT)
-        disc = Cylinder(1.0, 0.01)
+        mc.SetProperty("/Axes", "visible", False)
+        mc.SetCameraPose(np.array([5.5, 7.5, 5.0]), np.array([0.0, 1.0, 0.6]))
+        disc = Cylinder(1.0, 0.004)
         for i in range(self._max_legs):
             mc.SetObject(f"{ROOT}/legs/{i}", Cylinder(1.0, 0.8), Rgba(0.45, 0.3, 0.2, 1.0))
-        groups = [("robot", NUM_ROBOT_CIRCLES, 0.02), ("humans", self._max_objects, 0.03)]
+        # Distinct heights (no z-fighting); each outer disc above its inner one, translucent,
+        # so that the command colour shows even when an outer radius is below the inner one
+        # (the robot's, when S uses C = C_H only).
+        groups = [("robot", NUM_ROBOT_CIRCLES, 0.05), ("humans", self._max_objects, 0.08)]
         for group, count, z in groups:
             for i in range(count):
                 base = f"{ROOT}/{group}/{i}"
-                mc.SetObject(f"{base}/inner/disc", disc, Rgba(0.2, 0.3, 0.9, 0.6))
-                mc.SetTransform(f"{base}/inner/disc", RigidTransform([0, 0, z + 0.01]))
+                mc.SetObject(f"{base}/inner/disc", disc, Rgba(0.2, 0.3, 0.9, 0.5))
+                mc.SetTransform(f"{base}/inner/disc", RigidTransform([0, 0, z]))
                 for command, color in STATE_COLORS.items():
                     path = f"{base}/outer/disc/{command.name.lower()}"
                     mc.SetObject(path, disc, color)
-                    mc.SetTransform(path, RigidTransform([0, 0, z]))
+                    mc.SetTransform(path, RigidTransform([0, 0, z + 0.015]))
                 mc.SetProperty(base, "visible", False)
         for i, color in enumerate(LAMP_COLORS):
             path = f"{ROOT}/lamp/{i}"
             mc.SetObject(path, Sphere(0.08), color)
-            mc.SetTransform(path, RigidTransform([-2.5, 0.3, 2.6 - 0.2 * i]))
+            mc.SetTransform(path, RigidTransform([-2.5, 0.23, 2.6 - 0.2 * i]))
 
     def _set(self, path: str, prop: str, value, t: float) -> None:
         key = (path, prop)

@@ -40,13 +40,23 @@ class FinishedTrial:
     out_dir: Path
 
 
-@pytest.fixture(scope="session")
-def static_trial(tmp_path_factory) -> FinishedTrial:
-    """The shipped static_iso13855 trial at its default duration, outputs written."""
+def _finished(name: str, tmp_path_factory) -> FinishedTrial:
     from experiments.trial import run_trial
 
-    scenario = load_scenario("static_iso13855")
-    out_dir = tmp_path_factory.mktemp("static_trial")
+    scenario = load_scenario(name)
+    out_dir = tmp_path_factory.mktemp(name)
     result = run_trial(scenario, out_dir=out_dir)
     return FinishedTrial(scenario=scenario, summary=result.summary, series=result.series,
                          out_dir=out_dir)
+
+
+@pytest.fixture(scope="session")
+def static_trial(tmp_path_factory) -> FinishedTrial:
+    """The §9 static trial through the oracle tracker (the SSM chain apart from perception)."""
+    return _finished("static_iso13855_oracle", tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def laser_static_trial(tmp_path_factory) -> FinishedTrial:
+    """The shipped static_iso13855 trial (laser tracker), as `make demo` runs it."""
+    return _finished("static_iso13855", tmp_path_factory)

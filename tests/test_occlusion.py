@@ -160,6 +160,7 @@ def test_two_scanners_facing_each_other_column_is_static_only_where_neither_sees
     assert in_any(result.static, [(3.0, 0.3), (3.0, 0.58), (2.8, 0.3), (3.2, 0.3)]).all()
     # ...while behind the column from one scanner but seen by the other is not.
     assert not in_any(result.static, [(4.5, 0.3), (1.5, 0.3), (5.0, 0.45), (1.0, 0.2)]).any()
+    assert_no_straight_vertices(result.static[0])
 
 
 def test_person_behind_another_from_one_scanner_but_seen_by_the_other_is_not_occluded():
@@ -238,6 +239,14 @@ def test_all_nan_scanner_counts_its_coverage_as_unknown():
     result = compute_occlusion(lone, [view((0.0, 0.0), 0.0)], params)
     assert result.ok
     assert result.dynamic_area == pytest.approx(20.0, rel=1e-9)
+    assert len(result.dynamic) == 1 and result.dynamic[0].shape == (4, 2)   # no straight vertices
+    # A scanner inside the protected area: what it alone saw is now unknown, and the
+    # merged regions carry no straight vertices (its sensor node lies on an edge).
+    inner = [view((3.0, 0.0), 0.0, ranges=np.full(BEAMS.size, np.nan))]
+    result = compute_occlusion(inner, [view((3.0, 0.0), 0.0)], params)
+    assert result.ok and len(result.static) == len(result.dynamic) == 1
+    assert result.static[0].shape == result.dynamic[0].shape == (4, 2)
+    assert result.static_area == pytest.approx(10.0) and result.dynamic_area == pytest.approx(10.0)
     # A few dropped beams: the sectors next to them count as unknown, never visible.
     ranges = cast((0.0, 0.0), BEAMS)
     ranges[[100, 101, 250]] = np.nan
@@ -295,6 +304,43 @@ def test_reduction_only_adds_occlusion():
     assert not np.any(in_any(exact.static, pts) & ~in_any(reduced.static, pts))
 
 
+def test_current_scan_reduction_only_adds_occlusion():
+    walls = [((-1, -3), (7, -3)), ((7, -3), (7, 3)), ((7, 3), (-1, 3))]
+    people = [(2.0, 1.0, 0.06), (2.2, 0.75, 0.06), (3.5, -0.7, 0.25), (4.5, 0.5, 0.1)]
+    background = [view((0.0, 0.0), 0.0, (), walls), view((6.0, -1.0), 2.8, (), walls)]
+    views = [view((0.0, 0.0), 0.0, people, walls), view((6.0, -1.0), 2.8, people, walls)]
+    results = [compute_occlusion(views, background, OcclusionParams(
+        protected_polygon=RECT, range_merge_tolerance=tol)) for tol in (0.0, 0.05)]
+    exact, reduced = results
+    assert exact.ok and reduced.ok
+    assert reduced.num_nodes < exact.num_nodes
+    rng = np.random.default_rng(1)
+    pts = np.vstack([np.array(c[:2]) + rng.uniform(-c[2] - 0.1, c[2] + 0.1, (20000, 2))
+                     for c in people])
+    assert not np.any(in_any(exact.dynamic, pts) & ~in_any(reduced.dynamic, pts))
+    assert exact.dynamic_area <= reduced.dynamic_area + 1e-9
+
+
+def test_person_close_to_a_wall_is_still_dynamic():
+    params = OcclusionParams(protected_polygon=RECT)
+    wall = [((4.0, -3.0), (4.0, 3.0))]
+    person = (3.75, 0.0, 0.15)      # 10 cm in front of the wall
+    background = [view((0.0, 0.0), 0.0, (), wall)]
+    views = [view((0.0, 0.0), 0.0, [person], wall)]
+    result = compute_occlusion(views, background, params)
+    assert result.ok and len(result.dynamic) == 1
+    assert in_any(result.dynamic, [person[:2], (3.95, 0.0), (3.8, 0.1)]).all()
+    assert_matches_grid(result, views, background, params, rel=0.1, abs_tol=0.01)
+
+
+def assert_no_straight_vertices(polygon):
+    prev, nxt = np.roll(polygon, 1, axis=0), np.roll(polygon, -1, axis=0)
+    d1, d2 = polygon - prev, nxt - polygon
+    turn = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    straight = (np.abs(turn) < 1e-9) & (np.sum(d1 * d2, axis=1) > 0)
+    assert not np.any(straight)
+
+
 def test_degenerate_inputs_do_not_raise_and_agree_with_the_grid():
     params = OcclusionParams(protected_polygon=RECT)
     person = [(3.0, 0.0, 0.2)]
@@ -313,6 +359,7 @@ def test_degenerate_inputs_do_not_raise_and_agree_with_the_grid():
         "rays_through_corners": [view((0.0, 0.0), 0.0, person, wall, beams=np.unique(np.r_[
             BEAMS, [math.atan2(y, x) for x, y in RECT]]))],
         "single_beam": [view((0.0, 0.0), 0.0, beams=np.array([0.0]))],
+        "no_beams": [view((0.0, 0.0), 0.0, beams=np.zeros(0))],
         "far_away_looking_away": [view((20.0, 20.0), math.pi / 4)],
     }
     for name, views in cases.items():
@@ -354,6 +401,17 @@ def test_visible_islands_make_keyhole_regions():
     assert in_any(result.static, [(0.1, 0.1), (5.9, 3.9), (3.0, 0.5), (1.0, 1.6)]).all()
     assert not in_any(result.static, [(3.5, 2.0), (3.0, 2.9), (1.0, 1.2)]).any()
     assert_matches_grid(result, short, short, params, rel=0.01)
+    # A thin region around a large hole: the ring must be the region, not the hole.
+    narrow = OcclusionParams(protected_polygon=[[1, 0], [5, 0], [5, 4], [1, 4]],
+                             range_merge_tolerance=0.0)
+    wide = [ScannerView((3.0, 2.0), beams, np.full(beams.size, np.inf), 1.9)]
+    result = compute_occlusion(wide, wide, narrow)
+    assert len(result.static) == 1
+    wedge = 0.5 * (2 * math.pi - (beams[-1] - beams[0])) * 1.9 ** 2   # between last and first
+    assert polygon_area(result.static[0]) == pytest.approx(16.0 - math.pi * 1.9 ** 2 + wedge,
+                                                           rel=1e-4)
+    assert not in_any(result.static, [(3.0, 2.0), (4.5, 2.0)]).any()
+    assert in_any(result.static, [(1.1, 0.1), (4.9, 3.9)]).all()
 
 
 def test_random_scenes_agree_with_the_grid():
@@ -549,6 +607,13 @@ def test_more_regions_than_slots_are_merged_never_dropped():
         assert holders, "a region was dropped"
         # Merging never turns a dynamic region into a static one.
         assert kind == STATIC or any(k == DYNAMIC for k, _ in holders)
+    # Forced to mix kinds, the merged region is dynamic.
+    mixed = [squares[1], squares[0]]
+    assert [k for k, _ in mixed] == [STATIC, DYNAMIC]
+    for pair in (mixed, mixed[::-1], squares[:3]):
+        (kind, merged), = fit_regions(pair, 1, 8)
+        assert kind == DYNAMIC
+        assert all(contained(merged, s, rng, samples=200) for _, s in pair)
     vector = pack_occlusion_regions(1.0, True, squares, 4, 8)
     _, _, regions = unpack_occlusion_regions(vector, 8)
     assert len(regions) == 4 and all(p.shape[0] <= 8 for _, p in regions)

@@ -10,7 +10,7 @@ from ssm_diagram.timing import TimingStage, timing_budget, timing_stages
 
 
 def _scenario(overrides: str | None = None):
-    return load_scenario("static_iso13855", overrides)
+    return load_scenario("static_iso13855_oracle", overrides)
 
 
 def test_stages_of_the_default_scenario():

@@ -35,10 +35,12 @@ def _event_slice(t, event):
 # --- The full static trial ------------------------------------------------------------------
 
 
-def test_static_trial_passes_with_four_stops(static_trial):
+@pytest.mark.parametrize("trial_fixture", ["static_trial", "laser_static_trial"])
+def test_static_trial_passes_with_four_stops(trial_fixture, request):
+    static_trial = request.getfixturevalue(trial_fixture)
     summary = static_trial.summary
     assert SUMMARY_KEYS <= set(summary)
-    assert summary["scenario"] == "static_iso13855"
+    assert summary["scenario"] == static_trial.scenario.name
     assert summary["mode"] == "static"
     assert summary["verdict"] == "pass", summary["verdict_detail"]
     assert summary["pause_threshold_m"] == pytest.approx(2.15)
@@ -87,7 +89,9 @@ def test_static_trial_stops_are_issued_promptly(static_trial):
         assert series["reason"][i] == StopReason.SEPARATION
 
 
-def test_static_trial_robot_is_at_rest_before_contact(static_trial):
+@pytest.mark.parametrize("trial_fixture", ["static_trial", "laser_static_trial"])
+def test_static_trial_robot_is_at_rest_before_contact(trial_fixture, request):
+    static_trial = request.getfixturevalue(trial_fixture)
     scenario, series = static_trial.scenario, static_trial.series
     t, distance = series["t"], series["distance"]
     speed = np.abs(series["tcp_velocity"])
@@ -137,7 +141,9 @@ def test_static_trial_stop_profile_is_fig9_shaped(static_trial):
             ramp_start - event["t_cross"] + interface.poll_period + 0.03)
 
 
-def test_static_trial_outputs(static_trial):
+@pytest.mark.parametrize("trial_fixture", ["static_trial", "laser_static_trial"])
+def test_static_trial_outputs(trial_fixture, request):
+    static_trial = request.getfixturevalue(trial_fixture)
     out = static_trial.out_dir
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "pass"
