@@ -813,7 +813,13 @@ class StopRun:
     start_position: float  # m (rail)
     stop_position: float  # m (rail), from the robot's own position log
     stop_issue_time: float  # s, when the interface latched the pause (diagnostic)
+    event_time: float  # s, when the robot passed the event position (diagnostic, from the plant)
     sim_seconds: float
+
+    @property
+    def issue_delay(self) -> float:
+        """Event to latched pause, read from the simulation's internals (not used by the fits)."""
+        return self.stop_issue_time - self.event_time
 
 
 def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
@@ -865,6 +871,8 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
                   plane: float = SIM_PLANE_X, overrides: str | None = None,
                   settle: float = 0.15, max_time: float = 8.0) -> StopRun:
     """Runs the robot past the sensor and records where it comes to rest (Method step 6)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
     from ssm_diagram.builder import make_ssm_diagram
     from systems.beam_break import BeamBreakConfig, add_beam_break
     from systems.ims import ROBOT_LOG, RobotLogConfig, RobotLogSystem
@@ -880,7 +888,9 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
         if sensor == "beam":
             beam = add_beam_break(builder, ports["robot_state"], ports["interface"],
                                   ports["kinematics"], BeamBreakConfig(offset=plane))
-        return {"robot_log": log, "beam": beam, "interface": ports["interface"]}
+        state_log = LogVectorOutput(ports["robot_state"], builder, scenario.plant_time_step)
+        return {"robot_log": log, "beam": beam, "interface": ports["interface"],
+                "state_log": state_log}
 
     ssm = make_ssm_diagram(scenario, prebuild_callback=callback)
     simulator = ssm.create_simulator()
@@ -900,10 +910,17 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
         raise RuntimeError(f"stop test ({sensor}, {speed} m/s) did not stop within {max_time} s")
     simulator.AdvanceTo(t + settle)
     record = log.GetOutputPort("robot_log_record").Eval(log.GetMyContextFromRoot(context))
+    # When the plant's rail passed the event position (the plane; for the SSM run the base
+    # circle is then exactly S from the intruder).
+    states = ssm.extra["state_log"].FindLog(context)
+    t_log, rail = states.sample_times(), states.data()[0]
+    k = int(np.flatnonzero(rail > plane)[0])
+    event = float(t_log[k - 1] + (plane - rail[k - 1]) / (rail[k] - rail[k - 1])
+                  * (t_log[k] - t_log[k - 1]))
     return StopRun(sensor=sensor, speed=float(speed), rep=-1, start_position=start_position,
                    stop_position=float(record[ROBOT_LOG["rail"]]),
                    stop_issue_time=float(status[STATUS["stop_issue_time"]]),
-                   sim_seconds=float(context.get_time()))
+                   event_time=event, sim_seconds=float(context.get_time()))
 
 
 def configured_timing(overrides: str | None = None, *, base: str = SIM_BASE_SCENARIO,
@@ -933,6 +950,7 @@ def configured_timing(overrides: str | None = None, *, base: str = SIM_BASE_SCEN
         "t_r_worst_s": iface["reaction_time"] + beam_response,
         "interface_timing_budget": iface,
         "a_mps2": p.stop_deceleration,
+        "respond_delay_s": p.respond_delay,
         "t_d_mean_s": t_d_mean,
         "t_d_worst_s": t_d_worst,
         "t_d_stages": [dc.asdict(s) for s in stages],
@@ -1000,9 +1018,21 @@ def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 
         det = fit_detection_time([d[0] for d in diffs], [d[1] for d in diffs],
                                  confidence=confidence, sided=sided)
         result["detection_fit"] = det.as_dict()
-        result["checks"]["t_d"] = _check(det.detection_time, det.detection_time_ci,
-                                         configured["t_d_mean_s"])
-        result["checks"]["t_d"]["worst_case_s"] = configured["t_d_worst_s"]
+        # The simulation's own t_d: the mean event-to-pause delay of the SSM chain minus that
+        # of the beam, read from the diagram's internals (the fit never sees these).
+        observed = float(np.mean([r.issue_delay for r in ssm_runs])
+                         - np.mean([r.issue_delay for r in beam]))
+        result["observed"] = {
+            "beam_issue_delay_mean_s": float(np.mean([r.issue_delay for r in beam])),
+            "ssm_issue_delay_mean_s": float(np.mean([r.issue_delay for r in ssm_runs])),
+            "t_d_s": observed,
+            "t_r_s": float(np.mean([r.issue_delay for r in beam])) + configured["respond_delay_s"]}
+        chk = _check(det.detection_time, det.detection_time_ci, observed)
+        chk.update({
+            "model_mean_s": configured["t_d_mean_s"], "worst_case_s": configured["t_d_worst_s"],
+            "within_model_range": bool(configured["t_d_mean_s"] - abs(det.detection_time_ci)
+                                       <= det.detection_time <= configured["t_d_worst_s"])})
+        result["checks"]["t_d"] = chk
     result["sim_seconds"] = float(sum(r.sim_seconds for r in runs))
     return _json_clean(result)
 
@@ -1029,6 +1059,19 @@ def sim_markdown(result: dict[str, Any]) -> str:
         out.append(f"| {label} | {chk['fitted']:.4f} | {chk['ci']:+.4f} | "
                    f"{chk['configured']:.4f} | {_fmt(c[worst]) if worst else '-'} | "
                    f"{'yes' if chk['within_ci'] else 'NO'} |")
+    if "t_d" in result.get("checks", {}):
+        chk = result["checks"]["t_d"]
+        out += ["", (f"t_d: the 'configured (mean)' column is the simulation's own detection "
+                     f"delay (mean event-to-pause delay of the SSM chain minus the beam's, read "
+                     f"from the diagram, {chk['configured']:.4f} s). The timing model's "
+                     f"half-period mean is {chk['model_mean_s']:.4f} s and its worst case "
+                     f"{chk['worst_case_s']:.4f} s; the fit lies "
+                     f"{'inside' if chk['within_model_range'] else 'OUTSIDE'} that range. It "
+                     "sits above the half-period mean because the periodic tasks all start at "
+                     "t = 0 and their periods are commensurate: when a consumer ticks at the "
+                     "same instant as its producer it reads the producer's previous value "
+                     "(the 20 ms controller always sees the 10 ms robot circles from one poll "
+                     "earlier), so several stages wait a full period, not half of one.")]
     out += ["", ("Configured t_r = interface respond delay + poll wait + beam response "
             f"(0.3 ms); the interface's timing_budget gives the worst case "
             f"{c['interface_timing_budget']['reaction_time']:.4f} s without the beam. "

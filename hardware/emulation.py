@@ -58,7 +58,8 @@ class CommandGate:
     Times are controller seconds. ``vector(now)`` is the socket command for
     RobotInterfaceCore: the last accepted command stamped ``now`` while it is
     valid, otherwise a STOP carrying the last accepted sequence (so that the
-    core's latch releases only on a newer accepted RESUME or SLOW).
+    core's latch releases only on a newer accepted RESUME or SLOW). The
+    sequence the core sees is the count of accepted commands.
     """
 
     def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0):
@@ -118,7 +119,10 @@ class CommandGate:
         out = np.zeros(formats.COMMAND_SIZE)
         C = formats.COMMAND
         out[C["stamp"]] = now
-        out[C["sequence"]] = float(self.last_sequence)
+        # The core keeps sequences in float64: give it the (small, exact)
+        # number of accepted commands, which grows exactly when a new one is
+        # accepted, not the sender's 64-bit sequence.
+        out[C["sequence"]] = float(self.accepted)
         if self.forced_stop or self.expired(now):
             out[C["command"]] = Command.STOP
             out[C["speed_limit"]] = 0.0

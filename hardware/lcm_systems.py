@@ -8,13 +8,14 @@ doing the conversions and the validation.
 
 Receivers (:class:`ScanReceiver`, :class:`RobotStatusReceiver`)
 -----------------------------------------------------------------
-* The subscriber must be built with :class:`SafeSerializer`. Drake's stock
-  ``PySerializer`` raises inside the LCM handler on bytes that do not decode
-  (``ValueError: Decode error``), and that exception aborts
+* The subscriber must be built with :class:`SafeSerializer`. With Drake's
+  stock ``PySerializer``, bytes that do not decode raise ``ValueError:
+  Decode error`` in the subscriber's update event, and that aborts
   ``Simulator.AdvanceTo``: one garbage datagram would kill the SSM process.
-  :class:`SafeSerializer` never raises. It wraps every delivery in a
-  :class:`Received` envelope that numbers the deliveries and carries either
-  the decoded message or the reason it could not be decoded.
+  :class:`SafeSerializer` never raises. It wraps every message the
+  subscriber takes in a :class:`Received` envelope that numbers them and
+  carries either the decoded message or the reason it could not be decoded.
+  (The subscriber keeps only the newest message between two of its updates.)
 * A receiver polls its input every ``poll_period``. A new envelope is
   accepted only if it decoded, passes ``codecs.validate_*``, comes from the
   configured device, is in sequence (``codecs.SequenceGuard``: replays and
@@ -122,12 +123,11 @@ class Received:
 class SafeSerializer(SerializerInterface):
     """A PySerializer that never raises on received bytes (see the module doc)."""
 
-    def __init__(self, lcm_type, *, max_bytes: int = MAX_MESSAGE_BYTES, on_receive=None):
+    def __init__(self, lcm_type, *, max_bytes: int = MAX_MESSAGE_BYTES):
         SerializerInterface.__init__(self)
         self._lcm_type = lcm_type
         self._max_bytes = int(max_bytes)
         self._count = 0
-        self._on_receive = on_receive
 
     def __repr__(self):
         return f"SafeSerializer({self._lcm_type.__name__})"
@@ -148,8 +148,6 @@ class SafeSerializer(SerializerInterface):
             value = Received(self._count, None, f"{type(error).__name__}: {error}"[:200],
                              len(buffer) if hasattr(buffer, "__len__") else 0)
         abstract_value.set_value(value)
-        if self._on_receive is not None:
-            self._on_receive(value)
 
     def Serialize(self, abstract_value):
         value = abstract_value.get_value()
@@ -158,34 +156,37 @@ class SafeSerializer(SerializerInterface):
 
 
 class LcmTap:
-    """Collects every message of one channel of a DrakeLcm, safely.
+    """Reads one channel of a DrakeLcm from Python, outside any diagram.
 
     Warning: a Python handler given to ``DrakeLcm.Subscribe`` is called by
     the LCM pump without the GIL when the pump runs inside
     ``Simulator.AdvanceTo`` (LcmInterfaceSystem), which crashes the
-    interpreter. A tap instead owns a stand-alone LcmSubscriberSystem whose
-    SafeSerializer (called through Drake's GIL-safe trampoline) appends each
-    delivery to ``received`` (a list of :class:`Received`).
+    interpreter (pydrake 1.58). A tap instead owns a stand-alone
+    LcmSubscriberSystem (whose C++ handler only copies bytes) and polls it
+    with ``WaitForMessage``; :meth:`take` returns the newest message that
+    arrived since the previous call (an earlier one in between is counted in
+    ``missed``), so poll at least as often as messages arrive.
     """
 
     def __init__(self, lcm, channel: str, lcm_type):
         from pydrake.systems.lcm import LcmSubscriberSystem
 
         self.channel = channel
-        self.received: list[Received] = []
-        self._serializer = SafeSerializer(lcm_type, on_receive=self.received.append)
+        self._serializer = SafeSerializer(lcm_type)
         self._subscriber = LcmSubscriberSystem(channel, self._serializer, lcm)
-
-    def messages(self) -> list:
-        """The decoded messages so far (undecodable deliveries are skipped)."""
-        return [r.message for r in self.received if r.message is not None]
+        self._value = self._serializer.CreateDefaultValue()
+        self._count = 0
+        self.missed = 0
 
     def take(self) -> list:
-        """The decoded messages received since the last take()."""
-        out = [r.message for r in self.received[getattr(self, "_taken", 0):]
-               if r.message is not None]
-        self._taken = len(self.received)
-        return out
+        """[newest decoded message] if one arrived since the last call, else []."""
+        count = self._subscriber.WaitForMessage(self._count, self._value, 1e-6)
+        if count <= self._count:
+            return []
+        self.missed += count - self._count - 1
+        self._count = count
+        message = self._value.get_value().message
+        return [] if message is None else [message]
 
 
 # --------------------------------------------------------------------------

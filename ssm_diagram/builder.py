@@ -20,9 +20,9 @@ from pydrake.geometry import (
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
+from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, MatrixGain, Multiplexer
 
 from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
 from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
@@ -62,6 +62,9 @@ class SsmDiagram:
     meshcat: Meshcat | None = None
     meshcat_visualizer: MeshcatVisualizer | None = None
     extra: object = None
+    # Systems that reference plants outside the diagram (the servo's inverse
+    # dynamics) need those plants kept alive as long as the diagram.
+    keep_alive: tuple = ()
 
     def robot_extent(self) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the robot circle centres over the rail travel."""
@@ -132,6 +135,32 @@ def set_initial_robot_state(ssm: SsmDiagram, context) -> None:
     plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), robot, x0)
 
 
+def add_servo(builder: DiagramBuilder, controller_plant, scenario: Scenario,
+              robot_state: OutputPort, generalized_force_input):
+    """The robot's joint servo: computed-torque PD, stateless, all in C++.
+
+    desired vdot = w^2 (q_d - q) + 2 zeta w (v_d - v), turned into joint forces by
+    inverse dynamics of the robot-only plant. Unlike Drake's
+    InverseDynamicsController it has no integral state, so the diagram has no
+    continuous state and the simulator never integrates. Returns the
+    desired-state input port ([q_d, v_d]).
+    """
+    n = controller_plant.num_positions()
+    w, zeta = scenario.robot.servo_bandwidth, scenario.robot.servo_damping
+    kp, kd = w * w * np.eye(n), 2.0 * zeta * w * np.eye(n)
+    stack = builder.AddNamedSystem("servo_error_input", Multiplexer([2 * n, 2 * n]))
+    # [x_d; x] -> Kp (q_d - q) + Kd (v_d - v)
+    gain = builder.AddNamedSystem("servo_pd", MatrixGain(np.hstack((kp, kd, -kp, -kd))))
+    dynamics = builder.AddNamedSystem("servo_inverse_dynamics", InverseDynamics(
+        controller_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
+    builder.Connect(robot_state, stack.get_input_port(1))
+    builder.Connect(stack.get_output_port(), gain.get_input_port())
+    builder.Connect(gain.get_output_port(), dynamics.get_input_port_desired_acceleration())
+    builder.Connect(robot_state, dynamics.get_input_port_estimated_state())
+    builder.Connect(dynamics.get_output_port_generalized_force(), generalized_force_input)
+    return stack.get_input_port(0)
+
+
 def _exclude_all_collisions(plant, scene_graph) -> None:
     # Nothing in these trials touches; contact would only cost time.
     bodies = [plant.get_body(index)
@@ -166,18 +195,12 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     controller_plant = make_robot_plant(scenario.robot.model_url)
     kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
     gains = scenario.robot
-    nv = controller_plant.num_velocities()
-    controller = builder.AddNamedSystem("robot_controller", InverseDynamicsController(
-        controller_plant, kp=np.full(nv, gains.kp), ki=np.full(nv, gains.ki),
-        kd=np.full(nv, gains.kd), has_reference_acceleration=False))
     robot_state = plant.get_state_output_port(robot)
-    builder.Connect(robot_state, controller.get_input_port_estimated_state())
-    builder.Connect(controller.get_output_port_control(),
-                    plant.get_applied_generalized_force_input_port())
+    desired_state = add_servo(builder, controller_plant, scenario, robot_state,
+                              plant.get_applied_generalized_force_input_port())
 
     interface = builder.AddNamedSystem("robot_interface", RobotInterface(scenario.interface))
-    builder.Connect(interface.GetOutputPort("desired_state"),
-                    controller.get_input_port_desired_state())
+    builder.Connect(interface.GetOutputPort("desired_state"), desired_state)
 
     # Robot position reporting (§4) and the robot-tracking task.
     reporter = builder.AddNamedSystem(
@@ -260,4 +283,5 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     diagram.set_name("ssm_diagram")
     return SsmDiagram(diagram=diagram, scenario=scenario, loggers=loggers, delays=delays,
                       kinematics=kinematics, visualizer=visualizer, meshcat=meshcat,
-                      meshcat_visualizer=meshcat_visualizer, extra=extra)
+                      meshcat_visualizer=meshcat_visualizer, extra=extra,
+                      keep_alive=(controller_plant,))

@@ -32,24 +32,26 @@ class SimRobot:
     """Scenario tag !SimRobot: the MultibodyPlant robot with a simulated controller.
 
     status_rate_hz and status_latency model §4's position reports (53 Hz in
-    App. C) and their TCP/IP link; the gains are the inverse-dynamics
-    controller's that tracks the interface's desired state.
+    App. C) and their TCP/IP link. The joint servo is computed-torque PD
+    (inverse dynamics of the robot) with bandwidth servo_bandwidth (rad/s) and
+    damping ratio servo_damping on every joint.
     """
 
     model_url: str = robot_models.ROBOT_URL
     status_rate_hz: float = 53.0
     status_latency: float = 0.02
-    kp: float = 6400.0
-    kd: float = 160.0
-    ki: float = 0.0
+    servo_bandwidth: float = 80.0
+    servo_damping: float = 1.0
 
     def validate(self, where: str = "robot") -> None:
         """Raises ValueError naming the offending field."""
         if self.status_rate_hz <= 0:
             raise ValueError(f"{where}.status_rate_hz: must be > 0")
-        for name in ("status_latency", "kp", "kd", "ki"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{where}.{name}: must be >= 0")
+        if self.status_latency < 0:
+            raise ValueError(f"{where}.status_latency: must be >= 0")
+        for name in ("servo_bandwidth", "servo_damping"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{where}.{name}: must be > 0")
         check_model_url(self.model_url, f"{where}.model_url")
 
 

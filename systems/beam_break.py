@@ -17,7 +17,6 @@ reads it, so there is no sampling delay beyond the plant's own time step. The TC
 plane after the stop, so the line stays asserted; the interface latches the pause anyway (§6).
 """
 
-
 import dataclasses as dc
 import math
 

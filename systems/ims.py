@@ -14,8 +14,8 @@ logs alone, as §9 and App. C do:
   ``gripper_target`` from the TCP frame (the X of AX = ZB).
 * **Error**: a smooth, spatially correlated Gaussian error field (the calibration error of the
   camera network; per-axis standard deviation ``bias_std``, correlation length
-  ``bias_length_scale``, drawn from ``bias_seed``) plus white Gaussian jitter ``noise_std`` per axis and ``rotation_noise_deg``
-  on the gripper target's orientation. The defaults give a maximum error of about 5 cm (App. C:
+  ``bias_length_scale``, drawn from ``bias_seed``) plus white Gaussian jitter ``noise_std`` per
+  axis and ``rotation_noise_deg`` on the gripper target's orientation. The defaults give a maximum error of about 5 cm (App. C:
   5.3 cm) while the jitter stays small enough to differentiate positions into velocities.
 * **Dropouts** (§8: "the target will tend to drop out"): a target outside ``coverage_polygon``
   (XY in R; empty = everywhere) is not seen, and random dropout bursts (Poisson with rate
@@ -47,7 +47,6 @@ returns the finite, de-duplicated rows.
 Nothing here is read by the analysis except through those logs. The sources are the plant's
 robot state and the people port (ground truth), which is what a real IMS looks at.
 """
-
 
 import bisect
 import dataclasses as dc

@@ -19,7 +19,9 @@ Algorithm (``compute_occlusion``), per scanner and then combined:
      protected area, and short rays keep the combined graph small.
    - ``NaN``, ``-inf``, zero and negative ranges are unknown: the node is put at
      the sensor itself (range 0). Both beam sectors next to such a beam then
-     have no area, so everything behind an unknown beam counts as occluded.
+     have no area, so everything behind an unknown beam counts as occluded
+     (up to one beam spacing more than nearest-beam sampling would say: the
+     ring cannot tell where between two beams the unknown part ends).
      ``valid = 0`` scans are all-unknown. A return beyond ``max_range`` reads
      as ``max_range``.
 

@@ -24,6 +24,11 @@ def test_reduced_speed_set_recovers_t_r_a_and_t_d_within_ci():
     checks = result["checks"]
     for key in ("t_r", "a", "t_d"):
         assert checks[key]["within_ci"], (key, checks[key])
+    # t_d is checked against the simulation's own chain delay and lies in the timing model's
+    # range (half-period mean .. worst case).
+    assert checks["t_d"]["configured"] == result["observed"]["t_d_s"]
+    assert checks["t_d"]["within_model_range"]
+    assert abs(result["observed"]["t_r_s"] - checks["t_r"]["configured"]) < 0.006
     assert abs(checks["t_r"]["fitted"] - 0.1063) < 0.01
     assert abs(checks["a"]["fitted"] - 5.0) < 0.3
     # The random event phase gives the regression residual variance.

@@ -1,0 +1,71 @@
+"""Clock helpers for the bridges: device clock → host clock, and session sequences.
+
+Every device stamps its data on its own clock with an unknown epoch (NISTIR
+7851 App. C). The bridges re-stamp onto the host's real-time clock (µs since
+the Unix epoch, the clock lcm-logger stamps its events with) so that every
+message on the bus shares one clock. The mapping is the minimum observed
+(receipt − device) offset over a sliding window: the device time plus the
+smallest link delay seen. A stamp so mapped is never later than its receipt,
+and data delayed beyond the usual shows up as older, which the SSM's
+watchdogs see. A constant link latency cannot be observed without a
+synchronised clock; it belongs in the timing budget.
+"""
+
+import collections
+import time
+
+
+def host_utime() -> int:
+    """The host's real-time clock in µs since the Unix epoch."""
+    return time.time_ns() // 1000
+
+
+def session_base() -> int:
+    """A sequence base that grows between restarts: the wall clock in ns.
+
+    A sender numbers its messages session_base() + 0, 1, 2, ...; a restarted
+    sender starts above anything it sent before (at less than 10⁹ messages/s),
+    so receivers' SequenceGuards keep accepting it without a reset, and the
+    sequences stay within int64 until the year 2262.
+    """
+    return time.time_ns()
+
+
+class Unwrapper:
+    """Extends a wrapping counter (e.g. SICK's uint32 µs) to a monotonic int."""
+
+    def __init__(self, bits: int):
+        self.modulus = 1 << bits
+        self.last: int | None = None
+        self.turns = 0
+
+    def __call__(self, value: int) -> int:
+        value = int(value) % self.modulus
+        if self.last is not None and value < self.last and self.last - value > self.modulus // 2:
+            self.turns += 1
+        self.last = value
+        return self.turns * self.modulus + value
+
+    def reset(self) -> None:
+        self.last, self.turns = None, 0
+
+
+class ClockMapper:
+    """device µs → host µs with a sliding-window minimum offset."""
+
+    def __init__(self, window: int = 256):
+        if window < 1:
+            raise ValueError("window must be >= 1")
+        self._offsets: collections.deque = collections.deque(maxlen=window)
+
+    def reset(self) -> None:
+        self._offsets.clear()
+
+    def map(self, device_us: int, receipt_host_us: int) -> int:
+        """The host time of a device stamp received at receipt_host_us."""
+        self._offsets.append(int(receipt_host_us) - int(device_us))
+        return int(device_us) + min(self._offsets)
+
+    @property
+    def offset_us(self) -> int | None:
+        return min(self._offsets) if self._offsets else None
