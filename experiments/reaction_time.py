@@ -910,12 +910,18 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
         raise RuntimeError(f"stop test ({sensor}, {speed} m/s) did not stop within {max_time} s")
     simulator.AdvanceTo(t + settle)
     record = log.GetOutputPort("robot_log_record").Eval(log.GetMyContextFromRoot(context))
-    # When the plant's rail passed the event position (the plane; for the SSM run the base
-    # circle is then exactly S from the intruder).
+    # When the robot passed the event position in the plant: the TCP (the reflector) for the
+    # beam, the base circle (the rail) for the SSM run, whose base circle is then exactly S from
+    # the intruder.
     states = ssm.extra["state_log"].FindLog(context)
-    t_log, rail = states.sample_times(), states.data()[0]
-    k = int(np.flatnonzero(rail > plane)[0])
-    event = float(t_log[k - 1] + (plane - rail[k - 1]) / (rail[k] - rail[k - 1])
+    t_log, x_log = states.sample_times(), states.data().T
+    if sensor == "beam":
+        nq = ssm.kinematics.num_positions
+        along = np.array([ssm.kinematics.point_positions(x[:nq])[0, 0] for x in x_log])
+    else:
+        along = x_log[:, 0]
+    k = int(np.flatnonzero(along > plane)[0])
+    event = float(t_log[k - 1] + (plane - along[k - 1]) / (along[k] - along[k - 1])
                   * (t_log[k] - t_log[k - 1]))
     return StopRun(sensor=sensor, speed=float(speed), rep=-1, start_position=start_position,
                    stop_position=float(record[ROBOT_LOG["rail"]]),

@@ -236,8 +236,14 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     max_objects = tracker_config.max_objects
 
     # The SSM controller and the command link.
-    ssm = builder.AddNamedSystem("ssm_controller", SsmController(scenario.ssm, max_objects))
+    # Occluded regions (App. A), when the tracker provides them (laser tracking).
+    occlusion = laser.get("occlusion_regions") if laser is not None else None
+    ssm = builder.AddNamedSystem("ssm_controller", SsmController(
+        scenario.ssm, max_objects,
+        occlusion_regions_size=occlusion.size() if occlusion is not None else 0))
     builder.Connect(tracks, ssm.GetInputPort("tracked_objects"))
+    if occlusion is not None:
+        builder.Connect(occlusion, ssm.GetInputPort("occlusion_regions"))
     builder.Connect(circles.GetOutputPort("robot_circles"), ssm.GetInputPort("robot_circles"))
     command = add_delay(builder, ssm.GetOutputPort("command"), scenario.command_link_latency,
                         resolution, "command_link", delays)

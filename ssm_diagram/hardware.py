@@ -30,8 +30,6 @@ to ``t0 - time.time()`` for a live run, or to ``-log_start`` by ssm-replay.
 """
 
 
-from __future__ import annotations
-
 import dataclasses as dc
 import math
 import time
@@ -242,7 +240,7 @@ class SsmHardwareDiagram:
     """The built LCM diagram, with the same handles as builder.SsmDiagram."""
 
     diagram: Diagram
-    scenario: Scenario
+    scenario: "Scenario"
     loggers: dict
     delays: list
     kinematics: object
@@ -286,7 +284,7 @@ def _resolve_sequence_base(value: int) -> int:
     return time.time_ns() if value < 0 else int(value)
 
 
-def make_ssm_hardware_diagram(scenario: Scenario, meshcat=None, lcm=None, *,
+def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
                               with_loggers: bool = True,
                               prebuild_callback=None) -> SsmHardwareDiagram:
     """Builds the SSM diagram whose robot (and scanners) are on LCM.

@@ -611,13 +611,18 @@ class SsmController(LeafSystem):
     -SENTINEL; see to_port()/from_port(). Before the first update the command is STOP/STARTUP.
     """
 
-    def __init__(self, params: SsmControllerParams, max_objects: int):
+    def __init__(self, params: SsmControllerParams, max_objects: int,
+                 occlusion_regions_size: int = 0):
         """
         Args:
             params: controller parameters (validated; a ValueError names a bad field).
             max_objects: K, the capacity of the tracked-objects input.
+            occlusion_regions_size: size of the occlusion_regions input
+                (systems/occlusion.py format); 0 declares no such input.
         """
         super().__init__()
+        if occlusion_regions_size:
+            raise ValueError("occlusion_regions input: not supported by this controller yet")
         self._core = SsmControllerCore(params, max_objects)
         self._log = _RateLimitedLog()
         K = self._core.max_objects

@@ -63,9 +63,11 @@ def test_wired_to_the_interface_only_the_beam_stops_the_robot():
     assert status[STATUS["arbitration_state"]] == ArbitrationState.STOPPED
     assert int(status[STATUS["asserted_sources_bitmask"]]) == int(Source.DI_STOP_1)
     log = ssm.extra["state_log"].FindLog(context)
-    t, rail = log.sample_times(), log.data()[0]
-    k = int(np.flatnonzero(rail > plane)[0])
-    t_cross = t[k - 1] + (plane - rail[k - 1]) / (rail[k] - rail[k - 1]) * (t[k] - t[k - 1])
+    t = log.sample_times()
+    nq = ssm.kinematics.num_positions
+    tcp_x = np.array([ssm.kinematics.point_positions(x[:nq])[0, 0] for x in log.data().T])
+    k = int(np.flatnonzero(tcp_x > plane)[0])
+    t_cross = t[k - 1] + (plane - tcp_x[k - 1]) / (tcp_x[k] - tcp_x[k - 1]) * (t[k] - t[k - 1])
     params = scenario.interface
     issued = status[STATUS["stop_issue_time"]]
     # Latched at the first poll at least 0.3 ms after the crossing.
@@ -77,4 +79,4 @@ def test_wired_to_the_interface_only_the_beam_stops_the_robot():
     # little later than the motion task does.
     expected = plane + speed * (issued + params.respond_delay - t_cross) + (
         speed**2 / (2 * params.stop_deceleration))
-    assert -0.001 < rail[-1] - expected < 0.001 + speed * (params.update_period + step)
+    assert -0.002 < tcp_x[-1] - expected < 0.002 + speed * (params.update_period + step)

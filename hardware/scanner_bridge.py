@@ -1,0 +1,245 @@
+"""Scanner bridge: SICK CoLa-A LMDscandata over TCP → laser_scan_t on LCM.
+
+For each configured scanner the bridge connects to the device, starts
+continuous output (``sEN LMDscandata 1``) and re-publishes every scan
+telegram (cola_a.TelegramStream) as a laser_scan_t:
+
+* ``utime``: the device's uint32 µs counter, unwrapped and mapped onto the
+  host clock (hardware/clocks.py); ``sequence``: a session sequence;
+* ``valid``: the device status is OK (a device error is published as an
+  invalid scan, which makes the tracker unhealthy: it stops the robot);
+* ranges in m from DIST1; a raw 0 ("no return, too close, too far or too
+  dark") is NaN (unknown) unless ``--zero-as-free``; returns outside
+  [range_min, range_max] are NaN below and +inf above;
+* angles from the telegram (SICK 90° ahead → the scanner frame S); range
+  limits and the scanner name from the configuration.
+
+Telegrams whose scan counter does not advance (replays, reordering; uint16
+serial arithmetic) or that are malformed are dropped and counted, never
+raised. The bridge reconnects (and resets its guards) when a link drops.
+
+    python -m hardware.scanner_bridge --scanner a=127.0.0.1:PORT --scanner b=127.0.0.1:PORT
+"""
+
+import argparse
+import dataclasses as dc
+import json
+import logging
+import math
+import os
+import selectors
+import signal
+import socket
+import sys
+import time
+
+import numpy as np
+
+from hardware import cola_a, codecs
+from hardware.clocks import ClockMapper, Unwrapper, host_utime, session_base
+from hardware.lcmtypes.generated import ssm_lcm
+
+LOGGER = logging.getLogger("scanner-bridge")
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+@dc.dataclass
+class ScannerLink:
+    """One scanner: where it is and what its messages must say."""
+
+    name: str
+    address: tuple[str, int]
+    channel: str = ""
+    scanner_id: str = ""
+    range_min: float = 0.05
+    range_max: float = 30.0
+    zero_as_free: bool = False
+
+    def __post_init__(self):
+        self.channel = self.channel or f"SSM_SCAN_{self.name.upper()}"
+        self.scanner_id = self.scanner_id or f"scanner_{self.name}"
+
+
+class _Link:
+    def __init__(self, config: ScannerLink):
+        self.config = config
+        self.sock: socket.socket | None = None
+        self.stream = cola_a.TelegramStream()
+        self.guard = codecs.SequenceGuard(modulus=65536)
+        self.unwrap = Unwrapper(32)
+        self.clock = ClockMapper()
+        self.base = session_base()
+        self.count = 0
+        self.next_connect = 0.0
+        self.stats = {"connects": 0, "telegrams": 0, "published": 0, "rejected": 0,
+                      "out_of_sequence": 0, "device_errors": 0}
+
+
+class ScannerBridge:
+    def __init__(self, links: list[ScannerLink], lcm, *, reconnect: float = 0.2,
+                 clock=time.monotonic, on_published=None):
+        self.lcm = lcm
+        self.links = {link.name: _Link(link) for link in links}
+        self.reconnect = reconnect
+        self._clock = clock
+        self._on_published = on_published
+
+    def connect(self, link: _Link) -> None:
+        now = self._clock()
+        if link.sock is not None or now < link.next_connect:
+            return
+        link.next_connect = now + self.reconnect
+        try:
+            sock = socket.create_connection(link.config.address, timeout=1.0)
+        except OSError:
+            return
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.sendall(cola_a.request_continuous(True))
+        sock.setblocking(False)
+        link.sock = sock
+        link.stream = cola_a.TelegramStream()
+        link.guard.reset()
+        link.unwrap.reset()
+        link.clock.reset()
+        link.stats["connects"] += 1
+        LOGGER.info("scanner %s connected", link.config.name)
+
+    def disconnect(self, link: _Link) -> None:
+        if link.sock is not None:
+            link.sock.close()
+        link.sock = None
+        LOGGER.warning("scanner %s link down", link.config.name)
+
+    def receive(self, link: _Link) -> None:
+        try:
+            data = link.sock.recv(1 << 20)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self.disconnect(link)
+            return
+        receipt = host_utime()
+        for item in link.stream.feed(data):
+            if isinstance(item, cola_a.ScanTelegram):
+                link.stats["telegrams"] += 1
+                self._publish(link, item, receipt)
+            elif isinstance(item, cola_a.Rejected):
+                link.stats["rejected"] += 1
+
+    def message(self, link: _Link, telegram: cola_a.ScanTelegram, receipt_us: int):
+        """The laser_scan_t for one telegram, or None (counted) if unusable."""
+        config = link.config
+        try:
+            channel = telegram.channel("DIST1")
+            if channel is None or not channel.data:
+                raise ValueError("no DIST1 channel")
+            ranges = telegram.ranges_m("DIST1", zero_as=math.inf if config.zero_as_free
+                                       else math.nan)
+            angles = telegram.angles_rad("DIST1")
+        except ValueError:
+            link.stats["rejected"] += 1
+            return None
+        if link.guard.check(telegram.scan_counter) is not None:
+            link.stats["out_of_sequence"] += 1
+            return None
+        ranges = np.where(np.isfinite(ranges) & (ranges < config.range_min), np.nan, ranges)
+        ranges = np.where(np.isfinite(ranges) & (ranges > config.range_max), np.inf, ranges)
+        device_us = link.unwrap(telegram.time_since_startup_us)
+        msg = ssm_lcm.laser_scan_t()
+        msg.utime = link.clock.map(device_us, receipt_us)
+        msg.sequence = link.base + link.count
+        link.count += 1
+        msg.scanner = config.scanner_id
+        msg.valid = telegram.device_ok
+        if not telegram.device_ok:
+            link.stats["device_errors"] += 1
+        msg.angle_min = float(angles[0])
+        msg.angle_increment = math.radians(channel.angular_step / cola_a.ANGLE_UNITS_PER_DEGREE)
+        msg.scan_time = 1.0 / telegram.scan_frequency_hz if telegram.scan_frequency > 0 else 0.0
+        msg.range_min, msg.range_max = config.range_min, config.range_max
+        msg.num_ranges = int(ranges.size)
+        msg.ranges = ranges.astype(np.float32).tolist()
+        msg.num_intensities, msg.intensities = 0, []
+        if codecs.validate_scan(msg) is not None:
+            link.stats["rejected"] += 1
+            return None
+        return msg
+
+    def _publish(self, link, telegram, receipt_us):
+        msg = self.message(link, telegram, receipt_us)
+        if msg is None:
+            return
+        self.lcm.publish(link.config.channel, msg.encode())
+        link.stats["published"] += 1
+        if self._on_published is not None:
+            self._on_published(link.config.name, msg)
+
+    def run(self, duration: float = math.inf, stop=lambda: False) -> None:
+        selector = selectors.DefaultSelector()
+        registered = {}
+        end = self._clock() + duration
+        while self._clock() < end and not stop():
+            for name, link in self.links.items():
+                self.connect(link)
+                if registered.get(name) is not link.sock:
+                    old = registered.get(name)
+                    if old is not None:
+                        try:
+                            selector.unregister(old)
+                        except (KeyError, ValueError):
+                            pass
+                    if link.sock is not None:
+                        selector.register(link.sock, selectors.EVENT_READ, link)
+                    registered[name] = link.sock
+            timeout = min(0.05, max(0.0, end - self._clock()))
+            if not selector.get_map():
+                time.sleep(timeout)
+                continue
+            for key, _ in selector.select(timeout):
+                if key.data.sock is not None:
+                    self.receive(key.data)
+        selector.close()
+        for link in self.links.values():
+            if link.sock is not None:
+                link.sock.close()
+
+    def stats(self) -> dict:
+        return {name: link.stats for name, link in self.links.items()}
+
+
+def parse_scanner(text: str, **defaults) -> ScannerLink:
+    """'a=127.0.0.1:2112' → ScannerLink."""
+    name, _, address = text.partition("=")
+    host, _, port = address.rpartition(":")
+    return ScannerLink(name=name, address=(host or "127.0.0.1", int(port)), **defaults)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="scanner-bridge", description=__doc__.splitlines()[0])
+    parser.add_argument("--scanner", action="append", required=True,
+                        help="NAME=HOST:PORT (repeatable)")
+    parser.add_argument("--range-min", type=float, default=0.05)
+    parser.add_argument("--range-max", type=float, default=30.0)
+    parser.add_argument("--zero-as-free", action="store_true",
+                        help="read a raw 0 as 'no return' (+inf) instead of unknown (NaN)")
+    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
+    parser.add_argument("--duration", type=float, default=math.inf)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
+    import lcm
+
+    links = [parse_scanner(s, range_min=args.range_min, range_max=args.range_max,
+                           zero_as_free=args.zero_as_free) for s in args.scanner]
+    bridge = ScannerBridge(links, lcm.LCM(args.lcm_url))
+    stopping = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stopping.append(True))
+    bridge.run(args.duration, stop=lambda: bool(stopping))
+    print(json.dumps({"scanner_bridge": bridge.stats()}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+# A full local hardware run on loopback (hardware/README.md): the robot and
+# the two scanners are emulators behind their TCP bridges, the SSM side runs
+# the same tracker, robot circles and controller as the simulation, and every
+# message crosses LCM. Scene times (people's start_time) count from the epoch
+# the launcher sets once the SSM has recorded its background and released
+# the robot.
+name: loopback
+description: "Emulated robot and scanners over TCP bridges and LCM (static ISO 13855 SSM)"
+duration: 20.0
+lcm_buses:
+  default:
+    lcm_url: "udpm://239.255.76.67:7667?ttl=0"
+robot: !LcmRobot {}
+tracker: !LaserTracker
+  scans: !LcmScans {}
+ssm:
+  robot_margin_in_separation: false  # §9's S = 2.15 m
+people:
+  - id: 1
+    kind: mannequin
+    start_time: 1.0
+    waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]]
+    speeds: [1.5, 1.5]
+    dwells: [1.5, 0.0]
+    acceleration: 2.0
