@@ -1025,7 +1025,9 @@ def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 
                                  confidence=confidence, sided=sided)
         result["detection_fit"] = det.as_dict()
         # The simulation's own t_d: the mean event-to-pause delay of the SSM chain minus that
-        # of the beam, read from the diagram's internals (the fit never sees these).
+        # of the beam, read from the diagram's internals (the fit never sees these). The event
+        # times come from a state logger at the plant step, which may be one step off against
+        # what the interface's update reads; the difference cancels that.
         observed = float(np.mean([r.issue_delay for r in ssm_runs])
                          - np.mean([r.issue_delay for r in beam]))
         result["observed"] = {

@@ -279,7 +279,13 @@ def record_trial(scenario, config: ValidateConfig, *, duration: float | None = N
     context = simulator.get_context()
     ims_rows, robot_rows = ssm.extra.records(context)
     # Ground truth, for the cross-check column only.
-    truth = summarise(scenario, analyse(scenario, ssm, _log_arrays(ssm, context)), wall)
+    series = analyse(scenario, ssm, _log_arrays(ssm, context))
+    truth = summarise(scenario, series, wall)
+    kinds = classify_violations(series["t"], series["tcp_velocity"], series["distance"],
+                                scenario.ssm.human_margin + scenario.ssm.robot_margin,
+                                scenario.verdict.moving_speed)
+    truth["overshoots"] = sum(k["kind"] == OVERSHOOT for k in kinds)
+    truth["restarts_inside_contact"] = sum(k["kind"] == RESTART for k in kinds)
     logs = TrialLogs(ims=ims_rows, robot=robot_rows, calibration_ims=calibration[0],
                      calibration_robot=calibration[1])
     return RecordedTrial(logs=logs, ground_truth_summary=truth, wall_seconds=wall)
@@ -615,6 +621,9 @@ def _event_row(event, t, v, d, S, k_h, contact, moving) -> dict:
     t_contact = float(t[i0 + below[0]]) if below.size else math.nan
     speed_contact = float(abs(v[i0 + below[0]])) if below.size else math.nan
     stopped = (not below.size) or (math.isfinite(event.t_rest) and event.t_rest <= t_contact)
+    if not (math.isfinite(event.speed_at_cross) and event.speed_at_cross >= MIN_RAMP_SPEED):
+        # Too little of the ramp is left after the crossing for a deceleration fit.
+        row["deceleration"] = None
     row.update({
         "pause_threshold_at_cross": float(S[ic]) if ic < S.size else None,
         "mannequin_speed_at_cross": float(k_h[ic]) if ic < k_h.size else None,
@@ -627,6 +636,7 @@ def _event_row(event, t, v, d, S, k_h, contact, moving) -> dict:
     return row
 
 
+MIN_RAMP_SPEED = 0.2  # m/s: below this at the S crossing, no deceleration is reported
 OVERSHOOT = "not stopped before contact"
 RESTART = "restarted inside contact"
 
@@ -657,41 +667,60 @@ def classify_violations(t, v, d, contact: float, moving: float) -> list[dict]:
     return out
 
 
-def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
-    """Joins an S crossing to the previous event when the robot never moved in between.
+def _same_approach(prev: dict, row: dict, t, speed, moving: float) -> bool:
+    """Whether an S crossing continues the previous event's stop rather than starting anew."""
+    if prev["t_rest"] is not None:
+        # Re-crossing while the robot stays at rest after the previous stop.
+        span = speed[(t >= prev["t_rest"]) & (t <= row["t_cross"])]
+        return bool(span.size) and bool(np.all(np.isfinite(span) & (span <= moving)))
+    # The previous event ended while the robot was still braking: the same stop if the robot
+    # only slowed down in between and the gap is short.
+    span = speed[(t >= prev["t_end"]) & (t <= row["t_cross"])]
+    v0 = prev["speed_at_cross"] or 0.0
+    return (row["t_cross"] - prev["t_end"] < 1.0 and bool(span.size)
+            and bool(np.all(np.isfinite(span) & (span <= v0 + moving)))
+            and bool(np.all(np.diff(span) <= moving)))
 
-    With dynamic speeds S shrinks once the robot is at rest and grows again when the mannequin
-    turns back (its speed, not its closing speed, enters eq. (1)), so one approach can cross S
-    twice while the robot stays stopped. Such re-crossings belong to the same approach event.
+
+def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
+    """Joins an S crossing to the previous event when it belongs to the same stop.
+
+    With dynamic speeds S shrinks as the robot slows and grows again when the mannequin turns
+    back (its speed, not its closing speed, enters eq. (1)), so one approach can cross S several
+    times while the robot brakes or stays stopped. Such re-crossings belong to the same event.
     """
+    speed = np.abs(np.asarray(v, float))
     grouped: list[dict] = []
     for row in rows:
-        if grouped and grouped[-1]["t_rest"] is not None:
+        if grouped and _same_approach(grouped[-1], row, t, speed, moving):
             prev = grouped[-1]
-            span = (t >= prev["t_rest"]) & (t <= row["t_cross"])
-            speeds = np.abs(v[span])
-            if speeds.size and np.all(np.isfinite(speeds) & (speeds <= moving)):
-                prev["t_end"] = row["t_end"]
-                prev["recrossings"] = prev.get("recrossings", 0) + 1
-                if row["min_distance"] is not None and (
-                        prev["min_distance"] is None or row["min_distance"] < prev["min_distance"]):
-                    prev["min_distance"] = row["min_distance"]
-                    prev["t_min_distance"] = row["t_min_distance"]
-                if prev["t_contact"] is None and row["t_contact"] is not None:
-                    prev["t_contact"] = row["t_contact"]
-                    prev["speed_at_contact"] = row["speed_at_contact"]
-                    prev["moving_at_contact"] = row["moving_at_contact"]
-                for key in ("moved_below_contact", "unresolved_gap"):
-                    prev[key] = bool(prev[key] or row[key])
-                prev["gap_samples"] += row["gap_samples"]
-                if row["verdict"] != "pass":
-                    prev["verdict"], prev["reason"] = row["verdict"], row["reason"]
-                prev["stopped_before_contact"] = bool(
-                    prev["stopped_before_contact"] and not prev["moved_below_contact"])
-                continue
+            prev["t_end"] = row["t_end"]
+            prev["recrossings"] += 1
+            if prev["t_rest"] is None and row["t_rest"] is not None:
+                prev["t_rest"] = row["t_rest"]
+                prev["distance_at_rest"] = row["distance_at_rest"]
+            if row["min_distance"] is not None and (
+                    prev["min_distance"] is None or row["min_distance"] < prev["min_distance"]):
+                prev["min_distance"] = row["min_distance"]
+                prev["t_min_distance"] = row["t_min_distance"]
+            if prev["t_contact"] is None and row["t_contact"] is not None:
+                prev["t_contact"] = row["t_contact"]
+                prev["speed_at_contact"] = row["speed_at_contact"]
+                prev["moving_at_contact"] = row["moving_at_contact"]
+            for key in ("moved_below_contact", "unresolved_gap"):
+                prev[key] = bool(prev[key] or row[key])
+            prev["gap_samples"] += row["gap_samples"]
+            if row["verdict"] != "pass":
+                prev["verdict"], prev["reason"] = row["verdict"], row["reason"]
+            continue
         grouped.append({**row, "recrossings": 0})
     for index, row in enumerate(grouped):
         row["index"] = index
+        if row["t_rest"] is not None:
+            row["time_at_rest"] = row["t_rest"] - row["t_cross"]
+        row["stopped_before_contact"] = bool(not row["moved_below_contact"] and (
+            row["t_contact"] is None
+            or (row["t_rest"] is not None and row["t_rest"] <= row["t_contact"])))
     return grouped
 
 
@@ -737,7 +766,11 @@ def plot_trial_ims(series: dict, summary: dict, path: Path, title: str) -> None:
                   f"min distance {summary['min_distance_m']:.2f} m")
     events = summary["events"]
     if events:
-        worst = min(events, key=lambda e: e["min_distance"] if e["min_distance"] is not None
+        # The close-up: the closest event among those with a stop from speed (Figs. 9, 11, 13),
+        # else the closest.
+        fast = [e for e in events if (e["speed_at_cross"] or 0.0) >= MIN_RAMP_SPEED
+                and e["t_rest"] is not None] or events
+        worst = min(fast, key=lambda e: e["min_distance"] if e["min_distance"] is not None
                     else math.inf)
         rest = worst["t_rest"] if worst["t_rest"] is not None else worst["t_cross"] + 2.0
         ax2 = trace(bottom, (worst["t_cross"] - 1.0, rest + 1.0))
@@ -753,7 +786,7 @@ def plot_trial_ims(series: dict, summary: dict, path: Path, title: str) -> None:
             bottom.axvline(worst["t_rest"], color="k", ls="--")
             bottom.annotate("at rest", (worst["t_rest"], 0.02),
                             xycoords=("data", "axes fraction"), fontsize=8)
-        ax2.set_title(f"Close-up of event {worst['index'] + 1} (closest): reaction interval "
+        ax2.set_title(f"Close-up of event {worst['index'] + 1}: reaction interval "
                       f"{_num(worst['reaction_interval'])} s, deceleration "
                       f"{_num(worst['deceleration'])} m/s², "
                       f"{'stopped' if worst['stopped_before_contact'] else 'NOT stopped'} "
@@ -921,7 +954,9 @@ def run_campaign(rows: list[Row], config: ValidateConfig, out: Path, *, events: 
             "mannequin_speeds": scenario.people[0].speeds if scenario.people else [],
             "ground_truth_check": {"verdict": truth["verdict"],
                                    "min_separation_m": truth["min_separation_m"],
-                                   "events": len(truth["events"])},
+                                   "events": len(truth["events"]),
+                                   "overshoots": truth["overshoots"],
+                                   "restarts_inside_contact": truth["restarts_inside_contact"]},
             "sim_wall_seconds": recorded.wall_seconds,
             "explain": explain_2p0(scenario, s, timing_budget(scenario))
             if scenario.interface.programmed_speed >= 2.0 else None,
@@ -969,6 +1004,13 @@ def _agg(values, fn=np.mean, nd=3) -> str:
     return f"{fn(v):.{nd}f}" if v else "n/a"
 
 
+def _truth_cell(g: dict) -> str:
+    if "overshoots" not in g:
+        return g["verdict"]
+    return (f"{g['verdict']} ({g['overshoots']} overshoots, {g['restarts_inside_contact']} "
+            f"restarts; min {g['min_separation_m']:.2f} m)")
+
+
 def campaign_markdown(campaign: dict) -> str:
     out = ["# §9 campaign, IMS-measured", "",
            ("| row | mode | robot speed (m/s) | brake speed | T_R used / modelled (s) | events | "
@@ -988,7 +1030,7 @@ def campaign_markdown(campaign: dict) -> str:
             f"{_agg([e['reaction_interval'] for e in ev])} | "
             f"{_agg([e['deceleration'] for e in ev], nd=2)} | {stopped}/{len(ev)} | "
             f"{s['overshoots']} ({s['max_overshoot_speed_mps']:.2f}) | "
-            f"{s['restarts_inside_contact']} | {r['ground_truth_check']['verdict']} |")
+            f"{s['restarts_inside_contact']} | {_truth_cell(r['ground_truth_check'])} |")
     out += ["", ("Distances are gripper target to mannequin target (XY), as in §9. Reaction "
             "interval (S crossing to 95 % of the speed) and deceleration are means over the events "
             "where they exist. *Overshoot*: the robot was still moving when the distance reached "
@@ -1117,8 +1159,9 @@ def _explain_section(rows) -> list[str]:
     if "2p0_nist_latency" in by_label:
         nl = by_label["2p0_nist_latency"]
         out += [(f"Slowing our pipeline to NIST's (row 2p0_nist_latency, T_R,model = "
-                f"{nl['timing_budget']['T_R_model_s']:.3f} s) reproduces the mechanism: "
-                f"{_row_outcome(nl)}."), ""]
+                f"{nl['timing_budget']['T_R_model_s']:.3f} s) gives, by the IMS: "
+                f"{_row_outcome(nl)}; by the ground truth (all four robot points): "
+                f"{_truth_cell(nl['ground_truth_check'])}."), ""]
     out += [("Two geometric effects hide part of the shortfall in the shipped trial: the robot "
             "reverses on a 2 m rail at 2 m/s², a triangular profile that reaches 2.0 m/s only "
             "mid-rail (see the speeds at the S crossings), and the controller stops on the "
@@ -1126,23 +1169,28 @@ def _explain_section(rows) -> list[str]:
             "TCP is at y = 0.65 m), so it stops earlier than the gripper-target distance plotted "
             "here suggests (many IMS reaction intervals are 0: the robot is already slowing when "
             "the gripper distance crosses S)."), "", "### The parameter changes", "",
-            "| row | change | T_R used / modelled (s) | outcome |", "|---|---|---|---|"]
+            "| row | change | T_R used / modelled (s) | IMS outcome | ground truth |",
+            "|---|---|---|---|---|"]
     for r in rows:
         if r["row"]["trial"] != "dynamic_2p0":
             continue
         out.append(f"| {r['row']['label']} | {r['row']['note'] or 'as shipped'} | "
                    f"{r['T_R_used_s']:.3f} / {r['timing_budget']['T_R_model_s']:.3f} | "
-                   f"{_row_outcome(r)} |")
+                   f"{_row_outcome(r)} | {_truth_cell(r['ground_truth_check'])} |")
     out += ["", "### Restarts inside the contact threshold", "",
             ("In dynamic mode with C = C_H (the §9 print), S at rest is K_H (T_R + T_B) + C_H, "
             "below C_R + C_H = 1.15 m once the mannequin stands still, so the controller can "
             "resume (after resume_hysteresis 0.1 m and the 1 s dwell) while the robot is inside "
             "the contact threshold; the robot then moves below contact, which §9 counts as a "
             "failure. The ground-truth column sees this more often than the IMS because the "
-            "elbow is closer to the mannequin than the gripper target. Row 2p0_resume_guard "
-            "(resume_hysteresis 0.35 m) shows the fix; the cleaner one is to require "
-            "D >= max(S, C_R + C_H) + hysteresis before a resume (SsmControllerCore._decide)."),
-            "", "### Mannequin speed", ""]
+            "elbow is closer to the mannequin than the gripper target. A fix is to require "
+            "D >= max(S, C_R + C_H) + hysteresis before a resume (SsmControllerCore._decide); "
+            "row 2p0_resume_guard approximates it with resume_hysteresis 0.35 m.")]
+    if "2p0_resume_guard" in by_label:
+        g = by_label["2p0_resume_guard"]
+        out += ["", (f"2p0_resume_guard: {_row_outcome(g)}; ground truth "
+                f"{_truth_cell(g['ground_truth_check'])}.")]
+    out += ["", "### Mannequin speed", ""]
     for label in ("2p0_mannequin_2p0", "2p0_mannequin_2p0_brake_measured"):
         if label in by_label:
             out.append(f"- {label}: {_row_outcome(by_label[label])}.")

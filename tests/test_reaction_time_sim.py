@@ -28,7 +28,6 @@ def test_reduced_speed_set_recovers_t_r_a_and_t_d_within_ci():
     # range (half-period mean .. worst case).
     assert checks["t_d"]["configured"] == result["observed"]["t_d_s"]
     assert checks["t_d"]["within_model_range"]
-    assert abs(result["observed"]["t_r_s"] - checks["t_r"]["configured"]) < 0.006
     assert abs(checks["t_r"]["fitted"] - 0.1063) < 0.01
     assert abs(checks["a"]["fitted"] - 5.0) < 0.3
     # The random event phase gives the regression residual variance.

@@ -1,0 +1,319 @@
+"""A full local hardware run on loopback: emulators + bridges + SSM side + lcm-logger.
+
+What it starts, each as its own process, all on 127.0.0.1 and one LCM bus:
+
+1. ``lcm-logger`` recording every channel into ``OUT/run.lcmlog``;
+2. ``hardware.robot_emulator`` (the robot controller, SSM1 over TCP) and
+   ``hardware.scanner_emulator`` (the two SICK scanners, CoLa-A over TCP,
+   plus the emulated IMS truth on ``IMS_PEOPLE``);
+3. ``hardware.robot_bridge`` and ``hardware.scanner_bridge`` (TCP ↔ LCM);
+4. ``hardware.ssm_side`` (``ssm-hardware``: tracker, robot circles, SSM
+   controller in real time).
+
+The cell stays empty until the SSM has recorded its background and released
+the robot; then the launcher writes the scene epoch and the emulated person
+starts walking (the scenario's people, times from the epoch). The launcher
+listens on the bus and prints what happens: the robot pausing when the
+person approaches and resuming when the cell is clear. At the end it stops
+everything (SIGTERM, by process id) and runs ``ssm-replay`` on the log:
+``OUT/replay`` (the replayed SSM) and ``OUT/live`` (the live commands) hold
+trial outputs (summary.json, timeseries.csv, trial.png), ``OUT/run.json``
+the timeline, the processes' counters and the comparison.
+
+LCM uses udpm with ttl=0. By default the launcher re-runs itself in a
+private network namespace (``unshare -n``; root or user namespaces needed)
+with only ``lo``, so no datagram can leave; ``--host-network`` runs on the
+host's network instead (still ttl=0).
+
+    python -m experiments.hardware_run --scenario loopback --out results/hardware
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from hardware import netns
+
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+class Processes:
+    """The child processes, started and stopped by id (never by name)."""
+
+    def __init__(self, log_dir: Path, env: dict):
+        self.log_dir = log_dir
+        self.env = env
+        self.children: dict[str, subprocess.Popen] = {}
+        self._files = {}
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+        out = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in stop_all
+        self._files[name] = out
+        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=self.env,
+                                   start_new_session=True)
+        self.children[name] = process
+        return process
+
+    def check(self) -> None:
+        for name, process in self.children.items():
+            if process.poll() is not None:
+                raise RuntimeError(f"{name} exited early with {process.returncode}; see "
+                                   f"{self.log_dir / (name + '.log')}")
+
+    def stop_all(self, timeout: float = 10.0) -> dict:
+        for process in reversed(list(self.children.values())):
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        for process in self.children.values():
+            try:
+                process.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(5.0)
+        for out in self._files.values():
+            out.close()
+        results = {}
+        for name in self.children:
+            text = (self.log_dir / f"{name}.log").read_text(errors="replace")
+            for line in reversed(text.splitlines()):
+                if line.startswith("{"):
+                    try:
+                        results[name] = json.loads(line)
+                    except json.JSONDecodeError:
+                        pass
+                    break
+        return results
+
+
+def _wait_for_file(path: Path, processes: Processes, timeout: float) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        processes.check()
+        if path.exists():
+            try:
+                return json.loads(path.read_text())
+            except json.JSONDecodeError:
+                pass
+        time.sleep(0.05)
+    raise TimeoutError(f"{path} did not appear within {timeout} s")
+
+
+class Monitor:
+    """Listens to the bus: SSM status, robot reports and IMS people, for the timeline."""
+
+    def __init__(self, lcm_url: str, scenario):
+        import lcm
+
+        from hardware.lcmtypes.generated import ssm_lcm
+
+        self.lcm = lcm.LCM(lcm_url)
+        self.types = ssm_lcm
+        self.status = None
+        self.robot = None
+        self.people = None
+        self.events: list[dict] = []
+        self.epoch = None
+        robot = scenario.robot
+        self.lcm.subscribe(robot.ssm_status_channel, self._on_status)
+        self.lcm.subscribe(robot.status_channel, self._on_robot)
+        self.lcm.subscribe("IMS_PEOPLE", self._on_people)
+        self._paused = None
+        self._command = None
+
+    def _scene_time(self):
+        return None if self.epoch is None else round(time.time() - self.epoch, 3)
+
+    def _distance(self):
+        if self.robot is None or self.people is None or not self.people.objects:
+            return None
+        x, y = self.robot.tcp_xyz[0], self.robot.tcp_xyz[1]
+        return round(min(math.hypot(o.x - x, o.y - y) for o in self.people.objects), 3)
+
+    def _on_status(self, _channel, data):
+        try:
+            self.status = self.types.ssm_status_t.decode(data)
+        except Exception:  # noqa: BLE001
+            return
+        from systems.formats import Command, StopReason
+
+        key = (self.status.command, self.status.reason)
+        if key != self._command:
+            self._command = key
+            self.events.append({"scene_t": self._scene_time(), "what": "ssm",
+                                "command": Command(self.status.command).name,
+                                "reason": StopReason(self.status.reason).name,
+                                "tcp_distance_m": self._distance()})
+
+    def _on_robot(self, _channel, data):
+        try:
+            self.robot = self.types.robot_status_t.decode(data)
+        except Exception:  # noqa: BLE001
+            return
+        if self.robot.paused != self._paused:
+            self._paused = self.robot.paused
+            self.events.append({"scene_t": self._scene_time(), "what": "robot",
+                                "state": "PAUSED" if self.robot.paused else "RUNNING",
+                                "rail_m": round(self.robot.joint_position[0], 3),
+                                "tcp_distance_m": self._distance()})
+
+    def _on_people(self, _channel, data):
+        try:
+            people = self.types.tracked_objects_t.decode(data)
+        except Exception:  # noqa: BLE001 - garbage on the bus: keep the last good frame
+            return
+        self.people = people
+
+    def spin(self, seconds: float, until=None) -> bool:
+        """Handles messages for up to `seconds`; True as soon as until() holds."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.lcm.handle_timeout(20)
+            if until is not None and until():
+                return True
+        return False
+
+
+def _common(args) -> list[str]:
+    out = ["--scenario", args.scenario]
+    if args.overrides:
+        out += ["--set", args.overrides]
+    return out
+
+
+def run(args) -> dict:
+    from ssm_diagram.hardware import load_hardware_scenario
+    from systems.formats import Command
+    from systems.people import People
+
+    scenario = load_hardware_scenario(args.scenario, args.overrides)
+    out = Path(args.out).resolve()
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    for stale in ("ports_robot.json", "ports_scanners.json", "epoch.txt"):
+        (out / stale).unlink(missing_ok=True)
+    url = args.lcm_url
+    env = netns.child_environment(url)
+    py = [sys.executable, "-m"]
+    processes = Processes(logs, env)
+    monitor = Monitor(url, scenario)
+    log_path = out / "run.lcmlog"
+    logger = shutil.which("lcm-logger", path=str(Path(sys.executable).parent)) or shutil.which(
+        "lcm-logger")
+    if logger is None:
+        raise RuntimeError("lcm-logger not found (pip install lcm)")
+    result = {"scenario": scenario.name, "lcm_url": url, "private_netns": netns.in_private_netns()}
+    try:
+        processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
+        processes.start("robot_emulator", [*py, "hardware.robot_emulator", *_common(args),
+                                            "--port-file", str(out / "ports_robot.json")])
+        processes.start("scanner_emulator", [
+            *py, "hardware.scanner_emulator", *_common(args), "--port-file",
+            str(out / "ports_scanners.json"), "--epoch-file", str(out / "epoch.txt"),
+            "--ims-channel", "IMS_PEOPLE", "--lcm-url", url])
+        robot_port = _wait_for_file(out / "ports_robot.json", processes, args.startup_timeout)
+        scanner_ports = _wait_for_file(out / "ports_scanners.json", processes,
+                                       args.startup_timeout)
+        robot = scenario.robot
+        processes.start("robot_bridge", [
+            *py, "hardware.robot_bridge", "--robot", f"127.0.0.1:{robot_port['robot']}",
+            "--lcm-url", url, "--status-channel", robot.status_channel,
+            "--command-channel", robot.command_channel, "--sender-id", robot.sender_id])
+        params = next(iter(scenario.tracker.scanners.values()))
+        source = scenario.tracker.scans
+        scanner_args = []
+        for name, port in scanner_ports.items():
+            scanner_args += ["--scanner", f"{name}=127.0.0.1:{port}"]
+            if source.channel(name) != f"SSM_SCAN_{name.upper()}":
+                raise ValueError("hardware_run uses the default scan channels")
+        processes.start("scanner_bridge", [
+            *py, "hardware.scanner_bridge", *scanner_args, "--lcm-url", url,
+            "--range-min", str(params.min_range), "--range-max", str(params.max_range)])
+        processes.start("ssm_hardware", [*py, "hardware.ssm_side", *_common(args)])
+        started = time.monotonic()
+
+        def released():
+            processes.check()
+            s = monitor.status
+            return s is not None and s.command == Command.RESUME and not s.tracker_unhealthy
+
+        if not monitor.spin(args.startup_timeout, until=released):
+            raise TimeoutError("the SSM did not release the robot "
+                               f"within {args.startup_timeout} s")
+        result["ssm_ready_after_s"] = round(time.monotonic() - started, 3)
+        monitor.epoch = time.time()
+        (out / "epoch.txt").write_text(f"{monitor.epoch:.6f}\n")
+        scene = People(scenario.people, max_people=max(1, len(scenario.people))).end_time()
+        length = min(args.duration or math.inf,
+                     scene + scenario.ssm.resume_dwell + args.settle, scenario.duration)
+        result["scene_seconds"] = round(length, 3)
+        deadline = time.monotonic() + length
+        while time.monotonic() < deadline:
+            processes.check()
+            monitor.spin(min(0.5, max(0.0, deadline - time.monotonic())))
+    finally:
+        result["processes"] = processes.stop_all()
+    result["timeline"] = monitor.events
+    if args.replay:
+        from experiments.replay import replay
+
+        replayed = replay(log_path, scenario, out_dir=out, live=True)
+        result["comparison"] = replayed.comparison
+        result["replay_summary"] = {k: replayed.summary[k] for k in (
+            "verdict", "stops", "min_separation_m", "fault_reasons_seen")}
+    (out / "run.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="hardware_run", description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="loopback")
+    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
+    parser.add_argument("--out", type=Path, default=Path("results/hardware"))
+    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL,
+                        help="udpm URL (keep ttl=0); the default is LCM's, written out")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="scene seconds after the person starts (default: path + settle)")
+    parser.add_argument("--settle", type=float, default=3.0,
+                        help="seconds after the people's paths end (track deletion, resume)")
+    parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--no-replay", dest="replay", action="store_false")
+    parser.add_argument("--host-network", action="store_true",
+                        help="do not enter a private network namespace")
+    args = parser.parse_args(argv)
+    if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
+        parser.error("--lcm-url must keep ttl=0")
+    if not args.host_network and not netns.in_private_netns():
+        if os.environ.get(netns.MARKER):
+            parser.error("inside the namespace, but interfaces other than lo are visible")
+        ok, why = netns.unshare_available()
+        if not ok:
+            parser.error(f"cannot enter a private network namespace ({why}); "
+                         "use --host-network to run on the host (ttl=0)")
+        return netns.reexec_in_private_netns([
+            "-m", "experiments.hardware_run", *(argv if argv is not None else sys.argv[1:])])
+    result = run(args)
+    print(f"hardware run of {result['scenario']} (private netns: {result['private_netns']}); "
+          f"SSM ready after {result.get('ssm_ready_after_s')} s")
+    for event in result["timeline"]:
+        if event["what"] == "robot":
+            print(f"  scene t={event['scene_t']}: robot {event['state']} at rail "
+                  f"{event['rail_m']} m, person {event['tcp_distance_m']} m from the TCP")
+        else:
+            print(f"  scene t={event['scene_t']}: SSM {event['command']} ({event['reason']})")
+    if "comparison" in result:
+        print(f"  live vs replay: {json.dumps(result['comparison'])}")
+    print(f"outputs in {Path(args.out).resolve()}")
+    ok = result.get("comparison", {}).get("same_verdict", True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
