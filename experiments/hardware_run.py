@@ -44,6 +44,22 @@ from hardware import netns
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
+def signal_group(process: subprocess.Popen, signum: int) -> None:
+    """Signals the process group a child of ours leads (by its id)."""
+    try:
+        os.killpg(process.pid, signum)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def group_alive(process: subprocess.Popen) -> bool:
+    try:
+        os.killpg(process.pid, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
+
+
 class Processes:
     """The child processes, started and stopped by id (never by name)."""
 
@@ -68,16 +84,25 @@ class Processes:
                                    f"{self.log_dir / (name + '.log')}")
 
     def stop_all(self, timeout: float = 10.0) -> dict:
+        # Each child leads its own process group (start_new_session); signal the
+        # group, because some entry points (the venv's lcm-logger) are wrappers
+        # that run the real program as a child of their own.
         for process in reversed(list(self.children.values())):
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
+            signal_group(process, signal.SIGTERM)
         deadline = time.monotonic() + timeout
         for process in self.children.values():
             try:
                 process.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                process.kill()
+                signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
+        for process in self.children.values():
+            # Let what is left in a group we created finish (the logger flushes).
+            for _ in range(40):
+                if not group_alive(process):
+                    break
+                time.sleep(0.05)
+            signal_group(process, signal.SIGKILL)
         for out in self._files.values():
             out.close()
         results = {}

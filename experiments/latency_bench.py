@@ -35,6 +35,7 @@ import os
 from pathlib import Path
 import random
 import selectors
+import signal
 import socket
 import subprocess
 import sys
@@ -256,14 +257,15 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
             period = 1.0 / params.rate_hz
             bench.spin(time.monotonic() + period * (1.0 + bench.rng.random()))
     finally:
+        from experiments.hardware_run import signal_group
+
         for process, _ in children.values():
-            if process.poll() is None:
-                process.terminate()
+            signal_group(process, signal.SIGTERM)
         for process, out in children.values():
             try:
                 process.wait(10.0)
             except subprocess.TimeoutExpired:
-                process.kill()
+                signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
             out.close()
     config = {"scenario": scenario_name, "tracker_tick_s": scenario.tracker.tracker.scan_period,

@@ -135,7 +135,8 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
     after = series["reason"][resumed[0]:] if resumed.size else series["reason"][:0]
     faults = sorted({StopReason(r).name for r in np.unique(after)
                      if r not in (StopReason.NONE, StopReason.SEPARATION, StopReason.LATCHED,
-                                  StopReason.SLOW_ZONE, StopReason.STARTUP)})
+                                  StopReason.SLOW_ZONE, StopReason.STARTUP,
+                                  StopReason.OCCLUSION)})
     return {
         "scenario": scenario.name,
         "description": scenario.description,

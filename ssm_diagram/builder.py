@@ -28,6 +28,7 @@ from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
 from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.timing import coverage_warnings, timing_budget
+from systems.occlusion_visualizer import add_occlusion_visualizer
 from systems.oracle_tracker import OracleTracker, OracleTrackerSystem
 from systems.people import People
 from systems.robot_circles import RobotCircles
@@ -240,7 +241,9 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     occlusion = laser.get("occlusion_regions") if laser is not None else None
     ssm = builder.AddNamedSystem("ssm_controller", SsmController(
         scenario.ssm, max_objects,
-        occlusion_regions_size=occlusion.size() if occlusion is not None else 0))
+        occlusion_regions_size=occlusion.size() if occlusion is not None else 0,
+        occlusion_max_vertices=(tracker_config.occlusion.max_vertices
+                                if occlusion is not None else None)))
     builder.Connect(tracks, ssm.GetInputPort("tracked_objects"))
     if occlusion is not None:
         builder.Connect(occlusion, ssm.GetInputPort("occlusion_regions"))
@@ -274,6 +277,7 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         builder.Connect(interface.GetOutputPort("lamps"), visualizer.GetInputPort("lamps"))
         if laser is not None:
             add_tracking_visualizer(builder, meshcat, tracker_config, laser)
+            add_occlusion_visualizer(builder, meshcat, tracker_config, laser)
 
     extra = None
     if prebuild_callback is not None:

@@ -36,7 +36,7 @@ import time
 import typing
 
 import numpy as np
-from pydrake.lcm import DrakeLcmParams
+from pydrake.lcm import DrakeLcm, DrakeLcmParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import (
@@ -73,13 +73,38 @@ DEFAULT_BUS = "default"
 # so publishing at the controller's own tick would send the previous command.
 PUBLISH_DELAY = 1e-4
 
-LcmBuses = dict[str, DrakeLcmParams]
-"""Scenario field ``lcm_buses``: bus name → DrakeLcmParams (as in hardware_sim)."""
+@dc.dataclass
+class LcmBusParams:
+    """One LCM bus of ``scenario.lcm_buses`` (the fields of DrakeLcmParams).
+
+    A dataclass rather than DrakeLcmParams itself, so that scenarios compare
+    equal field by field (DrakeLcmParams has no ``==``). ``memq://null``
+    opts the bus out of LCM (nothing is pumped: inputs go stale, the robot
+    stays stopped).
+    """
+
+    lcm_url: str = DEFAULT_LCM_URL
+    channel_suffix: str = ""
+    defer_initialization: bool = False
+
+    def to_drake(self) -> DrakeLcmParams:
+        return DrakeLcmParams(lcm_url=self.lcm_url, channel_suffix=self.channel_suffix,
+                              defer_initialization=self.defer_initialization)
+
+
+LcmBuses = dict[str, LcmBusParams]
+"""Scenario field ``lcm_buses``: bus name → LcmBusParams (as in hardware_sim)."""
 
 
 def default_lcm_buses() -> LcmBuses:
     """One bus, ``default``, on LCM's default multicast group with ttl=0."""
-    return {DEFAULT_BUS: DrakeLcmParams(lcm_url=DEFAULT_LCM_URL)}
+    return {DEFAULT_BUS: LcmBusParams()}
+
+
+def drake_lcm_buses(buses) -> dict[str, DrakeLcmParams]:
+    """scenario.lcm_buses as ApplyLcmBusConfig wants them."""
+    return {name: p.to_drake() if isinstance(p, LcmBusParams) else p
+            for name, p in buses.items()}
 
 
 def scan_channel(name: str) -> str:
@@ -116,7 +141,8 @@ class LcmRobot:
     status_latency: float = 0.005
     status_timeout: float = 0.0
     max_future: float = 0.05
-    poll_period: float = 0.002
+    poll_period: float = 0.005
+    display_period: float = 0.05
     sequence_base: int = -1
 
     def validate(self, where: str = "robot") -> None:
@@ -129,7 +155,7 @@ class LcmRobot:
                 raise ValueError(f"{where}.{name}: must not be empty")
         if self.status_rate_hz <= 0 or not math.isfinite(self.status_rate_hz):
             raise ValueError(f"{where}.status_rate_hz: must be finite and > 0")
-        for name in ("status_latency", "status_timeout", "max_future"):
+        for name in ("status_latency", "status_timeout", "max_future", "display_period"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{where}.{name}: must be finite and >= 0")
@@ -250,8 +276,13 @@ class SsmHardwareDiagram:
     extra: object = None
     lcm_buses: object = None
     lcm: object = None
+    bus_interfaces: dict = dc.field(default_factory=dict)
     scanners: list = dc.field(default_factory=list)
     sequence_base: int = 0
+
+    def bus(self, name: str):
+        """The DrakeLcmInterface of a bus the diagram uses (e.g. to publish into it)."""
+        return self.bus_interfaces[name]
 
     def set_clock_offset(self, context, clock_offset: float) -> None:
         """diagram_time = host_utime / 1e6 + clock_offset, in every codec system."""
@@ -321,18 +352,31 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
 
     builder = DiagramBuilder()
     delays: list = []
+    used_buses = {}
     if lcm is not None:
         interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
         buses = None
 
-        def bus(_name):
-            return interface
+        def bus(name):
+            return used_buses.setdefault(name, interface)
     else:
-        buses = ApplyLcmBusConfig(getattr(scenario, "lcm_buses", None) or default_lcm_buses(),
-                                  builder)
+        buses = ApplyLcmBusConfig(
+            drake_lcm_buses(getattr(scenario, "lcm_buses", None) or default_lcm_buses()),
+            builder)
+        unpumped = {}
 
         def bus(name):
-            return buses.Find("scenario", name)
+            # Not buses.Find(): in pydrake 1.58 it returns the DrakeLcmInterface
+            # base pointer typed as the LcmInterfaceSystem that owns it, without
+            # the multiple-inheritance adjustment, and the first use segfaults.
+            system_name = f"LcmInterfaceSystem(bus_name={name})"
+            if builder.HasSubsystemNamed(system_name):
+                return used_buses.setdefault(name, builder.GetSubsystemByName(system_name))
+            if name not in buses.GetAllBusNames():
+                raise ValueError(f"scenario.lcm_buses: no bus named {name!r}")
+            # An opted-out bus (memq://null) is never pumped: nothing arrives,
+            # every input goes stale and the robot is kept stopped.
+            return used_buses.setdefault(name, unpumped.setdefault(name, DrakeLcm("memq://")))
 
     sequence_base = _resolve_sequence_base(robot.sequence_base)
     ssm_params = scenario.ssm
@@ -426,14 +470,17 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
     for name in scanners:
         builder.Connect(builder.GetSubsystemByName(f"scan_receiver_{name}").GetOutputPort(
             "health"), status_tx.GetInputPort(f"scan_health_{name}"))
+    # Displays publish at most every display_period, on controller ticks.
+    display_period = period * max(1, round(robot.display_period / period))
     if robot.ssm_status_channel:
         status_pub = builder.AddNamedSystem("ssm_status_publisher", LcmPublisherSystem(
             channel=robot.ssm_status_channel, serializer=PySerializer(ssm_lcm.ssm_status_t),
-            lcm=robot_lcm, publish_period=period, publish_offset=PUBLISH_DELAY))
+            lcm=robot_lcm, publish_period=display_period, publish_offset=PUBLISH_DELAY))
         builder.Connect(status_tx.get_output_port(), status_pub.get_input_port())
     if robot.tracks_channel:
-        tracks_period = getattr(getattr(tracker_config, "tracker", None), "scan_period",
-                                None) or 1.0 / getattr(tracker_config, "rate_hz", 1.0 / period)
+        tick = getattr(getattr(tracker_config, "tracker", None), "scan_period", None) or (
+            1.0 / getattr(tracker_config, "rate_hz", 1.0 / period))
+        tracks_period = tick * max(1, round(robot.display_period / tick))
         tracks_tx = builder.AddNamedSystem("tracks_sender", TracksSender(
             max_objects, period=tracks_period, offset=PUBLISH_DELAY,
             sequence_base=sequence_base))
@@ -488,7 +535,8 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
     return SsmHardwareDiagram(
         diagram=diagram, scenario=scenario, loggers=loggers, delays=delays,
         kinematics=kinematics, visualizer=visualizer, meshcat=meshcat, extra=extra,
-        lcm_buses=buses, lcm=lcm, scanners=scanners, sequence_base=sequence_base)
+        lcm_buses=buses, lcm=lcm, bus_interfaces=used_buses, scanners=scanners,
+        sequence_base=sequence_base)
 
 
 # --------------------------------------------------------------------------
@@ -524,7 +572,7 @@ def _hardware_schema():
         robot: scenario_module.SimRobot | LcmRobot = dc.field(
             default_factory=scenario_module.SimRobot)
         tracker: OracleTracker | LaserTracker = dc.field(default_factory=OracleTracker)
-        lcm_buses: dict[str, DrakeLcmParams] = dc.field(default_factory=default_lcm_buses)
+        lcm_buses: dict[str, LcmBusParams] = dc.field(default_factory=default_lcm_buses)
 
     HardwareScenario.__name__ = "Scenario"
     return HardwareScenario
@@ -538,7 +586,8 @@ def load_hardware_scenario(name_or_file: str | None = None, overrides: str | Non
 
     schema = _hardware_schema()
     if schema is scenario_module.Scenario:
-        return scenario_module.load_scenario(name_or_file, overrides)
+        path = None if name_or_file is None else str(resolve_hardware_scenario(name_or_file))
+        return scenario_module.load_scenario(path, overrides)
     scenario = schema()
     try:
         if name_or_file is not None:

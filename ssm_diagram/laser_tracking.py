@@ -7,6 +7,12 @@ tracker maps scanner S's points into the robot frame with
 X_RS = X_RT * X_TS: the scanner-to-scanner registration X_TS (into the tracker
 frame T) and the tracker-to-robot calibration X_RT, both in the format that
 ``experiments/calibrate.py`` writes.
+
+The occlusion detector (NISTIR 7851 Appendix A, systems/occlusion.py) runs
+beside the tracker: it reads the same delayed scans and the tracker's recorded
+background, ticks with the tracker, and its occluded regions reach the SSM
+controller over a link with the same processing latency, so regions and tracks
+of one tick arrive together (the controller's ownership rule compares them).
 """
 
 
@@ -20,6 +26,7 @@ from ssm_diagram.timing import TimingStage
 from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker, HumanTrackerParams
 from systems.laser_scanner import LaserScanner, LaserScannerParams, beam_angles
+from systems.occlusion import OcclusionDetector, OcclusionParams
 
 
 def _default_scanners() -> dict[str, LaserScannerParams]:
@@ -49,6 +56,18 @@ def _cell_tracker_params() -> HumanTrackerParams:
                               protected_region=[-3.5, 3.5, -3.0, 3.5])
 
 
+# The cell's protected polygon for occlusion detection, x_min, x_max, y_min, y_max in R.
+CELL_OCCLUSION_BOX = (-2.25, 2.25, -1.25, 3.5)
+
+
+def _box(x_min, x_max, y_min, y_max) -> list[list[float]]:
+    return [[x_min, y_min], [x_max, y_min], [x_max, y_max], [x_min, y_max]]
+
+
+def _cell_occlusion_params() -> OcclusionParams:
+    return OcclusionParams(protected_polygon=_box(*CELL_OCCLUSION_BOX))
+
+
 @dc.dataclass
 class LaserTracker:
     """Scenario tag !LaserTracker: two scanners and the tracker of §3.
@@ -57,6 +76,31 @@ class LaserTracker:
     ``ssm-calibrate scanners``; tracker_to_robot: X_RT from
     ``ssm-calibrate robot``. record_background_at: when the background is
     recorded (the cell must be empty then; people enter later).
+
+    occlusion: the occluded-region detector of Appendix A (``enabled: false``
+    leaves it out of the diagram and the SSM controller without an
+    occlusion input). Its default protected polygon is the §9 cell between
+    the columns and in front of the conveyor, x in [-2.25, 2.25], y in
+    [-1.25, 3.5] (CELL_OCCLUSION_BOX): the conveyor side (y < -1.3) is a
+    physical barrier, and the rail columns (inner faces at x = ±2.35) are
+    the cell's guarded boundary; what lies beyond them is outside the SSM's
+    protected area. With this polygon the cell has no static blind spot
+    inside: each column hides a wedge south of it from its own scanner, but
+    the other scanner sees that wedge, and the conveyor legs' shadows lie
+    south of y = -1.3 (tests/test_occlusion_ssm.py checks it on the exact
+    background and on recorded, noisy ones). The x limits stop 10 cm short
+    of the column faces: in front of column B's west face only scanner A
+    sees (column B hides it from scanner B), and there the recorded, noisy
+    background, shortened by up to range_merge_tolerance by the detector's
+    conservative node reduction, leaves static slivers of 20-30 cm² within
+    ~3 cm of the face (likewise at column A). With the edge at the faces
+    (x = ±2.35) they appear with every recorded background, and the SSM
+    would keep every robot circle S away from them; at ±2.32 they are gone
+    already. Nobody fits in the 10 cm strip between, which scanner A sees
+    (a leg is 12 cm across).
+    occlusion_latency: extra latency (s) of the occlusion output beyond the
+    tracker's processing latency (0: the detector runs beside the tracker and
+    finishes within it; see ssm-bench for its compute time).
     """
 
     tracker: HumanTrackerParams = dc.field(default_factory=_cell_tracker_params)
@@ -64,6 +108,8 @@ class LaserTracker:
     registration: dict[str, Pose2d] = dc.field(default_factory=_default_registration)
     tracker_to_robot: Pose2d = dc.field(default_factory=Pose2d)
     record_background_at: float = 0.0
+    occlusion: OcclusionParams = dc.field(default_factory=_cell_occlusion_params)
+    occlusion_latency: float = 0.0
 
     @property
     def max_objects(self) -> int:
@@ -90,6 +136,12 @@ class LaserTracker:
             raise ValueError(f"{where}.tracker: {error}") from None
         if self.record_background_at < 0:
             raise ValueError(f"{where}.record_background_at: must be >= 0")
+        try:
+            self.occlusion.validate()
+        except ValueError as error:
+            raise ValueError(f"{where}.occlusion: {error}") from None
+        if not self.occlusion_latency >= 0:
+            raise ValueError(f"{where}.occlusion_latency: must be >= 0")
 
     def X_RS(self, name: str) -> Pose2d:
         """Where the tracker believes scanner `name` is, in the robot frame."""
@@ -105,13 +157,19 @@ class LaserTracker:
             TimingStage("tracker tick", self.tracker.scan_period, "human", "period"),
             TimingStage("tracking processing", self.tracker.processing_latency, "human",
                         "latency"),
-        ]
+        ] + ([TimingStage("occlusion processing beyond tracking", self.occlusion_latency,
+                          "human", "latency")]
+             if self.occlusion.enabled and self.occlusion_latency > 0 else [])
 
 
 def add_laser_tracking(builder, config: LaserTracker, legs_port, add_delay) -> dict:
-    """Adds the scanners and the tracker; returns their named output ports.
+    """Adds the scanners, the tracker and the occlusion detector; returns their ports.
 
-    add_delay(port, latency, name) inserts a transport delay.
+    add_delay(port, latency, name) inserts a transport delay. The dict has
+    "tracked_objects" (delayed), "scans" (name → the delayed scan the tracker
+    reads), "tracker" (the HumanTracker) and, when config.occlusion.enabled,
+    "occlusion_regions" (the detector's output after the tracker's
+    processing latency plus occlusion_latency) and "occlusion_detector".
     """
     polygons = [np.asarray(o.vertices, float) for o in robot_models.WORKCELL_OBSTACLES_2D]
     max_legs = legs_port.size() // 4
@@ -134,7 +192,21 @@ def add_laser_tracking(builder, config: LaserTracker, legs_port, add_delay) -> d
     builder.Connect(record.get_output_port(), tracker.GetInputPort("record_background"))
     tracks = add_delay(tracker.GetOutputPort("tracked_objects"),
                        config.tracker.processing_latency, "tracker_link")
-    return {"tracked_objects": tracks, "scans": scans, "tracker": tracker}
+    ports = {"tracked_objects": tracks, "scans": scans, "tracker": tracker}
+    if config.occlusion.enabled:
+        detector = builder.AddNamedSystem("occlusion_detector", OcclusionDetector(
+            {name: (config.X_RS(name), beam_angles(params), params.max_range)
+             for name, params in config.scanners.items()},
+            config.occlusion, period=config.tracker.scan_period))
+        for name in config.scanners:
+            builder.Connect(scans[name], detector.GetInputPort(f"scan_{name}"))
+            builder.Connect(tracker.GetOutputPort(f"background_ranges_{name}"),
+                            detector.GetInputPort(f"background_ranges_{name}"))
+        ports["occlusion_detector"] = detector
+        ports["occlusion_regions"] = add_delay(
+            detector.GetOutputPort("occlusion_regions"),
+            config.tracker.processing_latency + config.occlusion_latency, "occlusion_link")
+    return ports
 
 
 def _StepSource(at: float):

@@ -27,6 +27,39 @@ Distances are centre-to-centre distances between a tracked object's centre and a
 centre; the circles' `radius` fields are not used (C_H and C_R are the allowances for body size and
 position uncertainty, as in the report).
 
+Occlusion-aware SSM (NISTIR 7851 §3 and Appendix A: the report detects the regions its scanners
+cannot see but has "not yet designed an interface to pass this information to the SSM
+controller"). With an ``occlusion_regions`` input (systems/occlusion.py format) and
+``occlusion_aware`` on, every occluded region that counts is a *virtual human*:
+
+* It stands at the region's point nearest each robot circle (distance 0 when the circle centre is
+  inside the region) and moves toward that circle at K_H = ``human_speed`` (the static worst case,
+  whatever the mode: nobody can measure the speed of what nobody sees). Its S per circle is
+  `separation_distance(human_speed, K_R)` with the circle's K_R of the mode (static: robot_speed;
+  dynamic: the measured circle speed), and its margin is distance - S.
+* Static (background) and dynamic regions both count, and so do the regions of a header with
+  valid = 0 (the detector's fallback packs the whole protected area as one dynamic region).
+* Ownership rule: a *dynamic* region whose vertices all lie within (track radius +
+  ``occlusion_owner_margin``) of a confirmed track's centre is that person's own shadow (the gap
+  between their legs, the slivers behind each leg) and is not a second person; it does not count.
+  A person hidden behind another makes a region that reaches outside the first person's circle,
+  so it still counts (and a region only partly inside a circle counts whole). Static regions
+  never belong to anybody.
+* A negative virtual margin stops the robot with reason OCCLUSION, unless a real margin is also
+  negative (then SEPARATION). The stop latches like every stop, and the release needs the virtual
+  margins >= resume_hysteresis as well; the slow zone looks at them too.
+* Faults of the occlusion input: no input yet or an all-zero vector (a primed delay line) is
+  STARTUP; a malformed vector (size, NaN, counts, vertex counts, kinds) is INVALID_INPUT; a stamp
+  older than ``track_timeout`` is STALE_TRACKS (the regions come from the same scans as the
+  tracks, over the same link, and are as stale as stale tracks would be); valid = 0 with no region
+  at all (no trustworthy result and nothing to go by) is OCCLUSION. Faulted virtual margins are
+  unknown (NaN).
+* ``occlusion_aware`` off ignores the input entirely, as NISTIR 7851 did (its stamp included).
+
+The virtual humans appear in the ``occlusion_margins`` port (region slot × circle) and, when one of
+them limits, in ``limiting_pair`` with human slot max_objects + region slot and human id
+VIRTUAL_STATIC_ID (-2) or VIRTUAL_DYNAMIC_ID (-3).
+
 Port sentinel convention (the LeafSystem's output ports only; the core and the pure functions use
 real inf and NaN): every value written to a port is finite. +inf is written as +SENTINEL (1e9),
 and -inf or NaN ("unknown") as -SENTINEL, so that a margin that cannot be computed reads as
@@ -44,6 +77,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
 from systems.formats import Command, StopReason
+from systems.occlusion import DYNAMIC, REGION_HEADER, REGIONS_HEADER, STATIC
+
+VIRTUAL_STATIC_ID = -2.0
+"""limiting_pair human id of a virtual human in a static occluded region."""
+VIRTUAL_DYNAMIC_ID = -3.0
+"""limiting_pair human id of a virtual human in a dynamic occluded region."""
 
 _logger = logging.getLogger(__name__)
 
@@ -109,6 +148,18 @@ class SsmControllerParams:
     """Tracker output older than this stops the robot (STALE_TRACKS)."""
     robot_timeout: float = 0.25
     """Robot circles older than this stop the robot (STALE_ROBOT)."""
+    contact_floor: bool = True
+    """Never take S below the contact threshold C_H + C_R. In dynamic mode with C = C_H (the
+    §9 arithmetic), S of a pair at rest is C_H = 0.9 m < 1.15 m, so without this floor the
+    robot may resume while a person is inside the contact threshold, which §7 defines as a
+    failure. False reproduces that behaviour."""
+    occlusion_aware: bool = True
+    """With an occlusion_regions input: occluded regions are virtual humans (module docstring).
+    False ignores that input (NISTIR 7851 as built)."""
+    occlusion_owner_margin: float = 0.06
+    """A dynamic occluded region within (track radius + this) of a track's centre is that
+    person's own shadow. The tracker's leg radius: its person radius covers the leg centres and
+    one leg radius, and a leg's own shadow slivers reach about one more."""
 
     def validate(self) -> "SsmControllerParams":
         """Raises ValueError naming the first bad field; returns self."""
@@ -117,6 +168,11 @@ class SsmControllerParams:
             value = getattr(self, name)
             if not isinstance(value, str) or value not in allowed:
                 raise ValueError(f"SsmControllerParams.{name} = {value!r} is not one of {allowed}")
+        for field in dataclasses.fields(self):
+            if field.type in (bool, "bool") and not isinstance(getattr(self, field.name), bool):
+                raise ValueError(
+                    f"SsmControllerParams.{field.name} = {getattr(self, field.name)!r} is not a "
+                    "bool")
         positive = ("human_speed", "deceleration", "period", "track_timeout", "robot_timeout")
         for field in dataclasses.fields(self):
             if field.name in choices or field.type in (bool, "bool"):
@@ -188,6 +244,13 @@ def circle_radii(K_H, K_R, params: SsmControllerParams) -> Radii:
         human_inner=np.full_like(K_H, p.human_margin),
         human_outer=K_H * (p.reaction_time + T_B) + p.human_margin + p.sensor_uncertainty,
     )
+
+
+def apply_contact_floor(separations, params: SsmControllerParams) -> np.ndarray:
+    """S, raised to the contact threshold C_H + C_R when params.contact_floor is set."""
+    if not params.contact_floor:
+        return np.asarray(separations, dtype=float)
+    return np.maximum(separations, params.human_margin + params.robot_margin)
 
 
 def robot_separation_margin(params: SsmControllerParams) -> float:
@@ -297,7 +360,8 @@ NUM_CONTACT_FIELDS = len(CONTACT_FIELDS)
 
 @dataclasses.dataclass
 class SsmDecision:
-    """One period's output. Arrays are (K, 4): human slot × robot circle."""
+    """One period's output. Arrays are (K, 4): human slot × robot circle; the occlusion arrays
+    are (R, 4): occlusion region slot × robot circle (R = 0 without an occlusion input)."""
 
     command: Command
     speed_limit: float
@@ -308,6 +372,12 @@ class SsmDecision:
     limiting: LimitingPair
     radii: Radii             # robot (4,), human (K,); empty human slots have radius 0
     contact: ContactQuantities  # (K, 4) and (K, 4, 2); empty slots: NaN, inf, inf, NaN
+    occlusion: "OcclusionAssessment | None" = None
+
+    @property
+    def occlusion_margins(self) -> np.ndarray:
+        """(R, 4) virtual-human margins: +inf for empty, owned or ignored regions, NaN unknown."""
+        return self.occlusion.margins if self.occlusion is not None else np.zeros((0, 4))
 
     def contact_array(self) -> np.ndarray:
         """(K, 4, 5): closing speed, time to contact, distance to contact, robot x, robot y."""
@@ -317,6 +387,53 @@ class SsmDecision:
              c.robot_at_contact], axis=-1)
 
 
+class OcclusionLayout(typing.NamedTuple):
+    """The capacity of an occlusion_regions vector (systems/occlusion.py)."""
+
+    max_regions: int
+    max_vertices: int
+
+    @property
+    def size(self) -> int:
+        return len(REGIONS_HEADER) + self.max_regions * (len(REGION_HEADER)
+                                                         + 2 * self.max_vertices)
+
+    @classmethod
+    def from_size(cls, size: int, max_vertices: int | None = None) -> "OcclusionLayout":
+        """The layout of a vector of this size; max_vertices is inferred when it is None and
+        only one max_vertices >= 4 fits the size (raises ValueError otherwise)."""
+        body = int(size) - len(REGIONS_HEADER)
+        if max_vertices is not None:
+            stride = len(REGION_HEADER) + 2 * int(max_vertices)
+            if int(max_vertices) < 1 or body < stride or body % stride:
+                raise ValueError(f"occlusion_regions size {size} does not fit "
+                                 f"max_vertices={max_vertices}")
+            return cls(body // stride, int(max_vertices))
+        fits = [(body // stride, (stride - len(REGION_HEADER)) // 2)
+                for stride in range(len(REGION_HEADER) + 8, body + 1, 2)
+                if body % stride == 0]
+        if len(fits) != 1:
+            raise ValueError(f"occlusion_regions size {size}: cannot infer max_vertices "
+                             f"({len(fits)} layouts fit); pass occlusion_max_vertices")
+        return cls(*fits[0])
+
+
+class OcclusionAssessment(typing.NamedTuple):
+    """The virtual humans of one period, region slot × robot circle.
+
+    margins: (R, 4) distance - S; +inf for empty slots, regions owned by a track and when the
+    input is ignored; NaN when the input is faulted. distances: (R, 4), NaN where the margin is
+    not finite by construction. separations: (4,) S of a virtual human per circle. kinds: (R,)
+    STATIC / DYNAMIC for valid slots, 0 for empty ones. owner: (R,) the owning track's id, or -1.
+    """
+
+    margins: np.ndarray
+    distances: np.ndarray
+    separations: np.ndarray
+    kinds: np.ndarray
+    owner: np.ndarray
+
+
 class _Geometry(typing.NamedTuple):
     margins: np.ndarray
     distances: np.ndarray
@@ -324,6 +441,7 @@ class _Geometry(typing.NamedTuple):
     limiting: LimitingPair
     radii: Radii
     contact: ContactQuantities
+    occlusion: OcclusionAssessment | None = None
 
 
 class _RateLimitedLog:
@@ -345,22 +463,76 @@ class _RateLimitedLog:
         self._suppressed = 0
 
 
+def region_circle_distances(polygons: np.ndarray, counts: np.ndarray,
+                            points: np.ndarray) -> np.ndarray:
+    """Distances (R, M) from M points to R polygons, 0 for a point inside or on a polygon.
+
+    polygons: (R, V, 2) vertices, the first counts[r] of row r used (closed implicitly; a
+    keyhole ring's doubled bridge edge is harmless); rows with counts 0 give +inf. points:
+    (M, 2). Inside is the even-odd rule over the used edges; a polygon of 1 or 2 vertices is a
+    point or a segment. Vectorised over regions × vertices × points.
+    """
+    polygons = np.asarray(polygons, dtype=float)
+    counts = np.asarray(counts, dtype=int)
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    R, V = polygons.shape[:2]
+    idx = np.arange(V)
+    used = idx[None, :] < counts[:, None]                                   # (R, V)
+    nxt = np.where(idx[None, :] + 1 < counts[:, None], idx[None, :] + 1, 0)   # (R, V)
+    a = polygons                                                              # (R, V, 2)
+    b = np.take_along_axis(polygons, nxt[..., None], axis=1)
+    ab = b - a
+    ap = points[None, None, :, :] - a[:, :, None, :]                          # (R, V, M, 2)
+    length2 = ab[..., 0] ** 2 + ab[..., 1] ** 2                               # (R, V)
+    safe = np.where(length2 > 0.0, length2, 1.0)
+    s = (ap[..., 0] * ab[:, :, None, 0] + ap[..., 1] * ab[:, :, None, 1]) / safe[:, :, None]
+    s = np.clip(np.where(length2[:, :, None] > 0.0, s, 0.0), 0.0, 1.0)
+    dx = ap[..., 0] - s * ab[:, :, None, 0]
+    dy = ap[..., 1] - s * ab[:, :, None, 1]
+    edge = np.sqrt(dx * dx + dy * dy)
+    edge = np.where(used[:, :, None], edge, np.inf)
+    nearest = edge.min(axis=1) if V else np.full((R, points.shape[0]), np.inf)   # (R, M)
+    # Even-odd crossings of the ray from each point towards +x.
+    ay, by = a[:, :, None, 1], b[:, :, None, 1]
+    py = points[None, None, :, 1]
+    straddle = (ay > py) != (by > py)
+    dy_ab = np.where(straddle, by - ay, 1.0)
+    x_cross = a[:, :, None, 0] + (py - ay) * (b[:, :, None, 0] - a[:, :, None, 0]) / dy_ab
+    crossing = straddle & (points[None, None, :, 0] < x_cross) & used[:, :, None]
+    inside = (np.count_nonzero(crossing, axis=1) % 2 == 1) & (counts[:, None] >= 3)
+    return np.where(inside, 0.0, nearest)
+
+
 class SsmControllerCore:
     """The SSM decision logic without Drake.
 
     `evaluate()` is a pure function of (time, inputs, latch state); `step()` wraps it and keeps the
     latch state in `self.latch`. Inputs are the `systems.formats` tracked-objects vector (for
-    max_objects humans) and robot-circles vector, or None for "nothing received yet".
+    max_objects humans), the robot-circles vector and, with an `occlusion` layout, the
+    occlusion-regions vector (systems/occlusion.py), each None for "nothing received yet".
     """
 
-    def __init__(self, params: SsmControllerParams, max_objects: int):
+    def __init__(self, params: SsmControllerParams, max_objects: int,
+                 occlusion: OcclusionLayout | tuple[int, int] | None = None):
+        """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
+        a controller without one."""
         self.params = dataclasses.replace(params).validate()
         if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
             raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
         self.max_objects = int(max_objects)
+        if occlusion is not None:
+            occlusion = OcclusionLayout(int(occlusion[0]), int(occlusion[1]))
+            if occlusion.max_regions < 1 or occlusion.max_vertices < 1:
+                raise ValueError(f"occlusion layout {tuple(occlusion)} must be positive")
+        self.occlusion = occlusion
         self.latch = LatchState()
         self._unknown = self._unknown_geometry()  # read-only template for faults
         self._log = _RateLimitedLog()
+
+    @property
+    def max_regions(self) -> int:
+        """R, the number of occlusion region slots (0 without an occlusion input)."""
+        return self.occlusion.max_regions if self.occlusion is not None else 0
 
     # -- latch state -------------------------------------------------------------------------
     def reset(self) -> None:
@@ -373,18 +545,22 @@ class SsmControllerCore:
     def from_state(self, vector) -> None:
         self.latch = LatchState.from_vector(vector)
 
-    def step(self, t: float, tracks_vector, robot_circles_vector) -> SsmDecision:
+    def step(self, t: float, tracks_vector, robot_circles_vector,
+             occlusion_vector=None) -> SsmDecision:
         """One period, updating self.latch."""
-        decision, self.latch = self.evaluate(t, tracks_vector, robot_circles_vector, self.latch)
+        decision, self.latch = self.evaluate(t, tracks_vector, robot_circles_vector, self.latch,
+                                             occlusion_vector)
         return decision
 
     # -- the decision ------------------------------------------------------------------------
     def evaluate(self, t: float, tracks_vector, robot_circles_vector,
-                 latch: LatchState) -> tuple[SsmDecision, LatchState]:
+                 latch: LatchState, occlusion_vector=None) -> tuple[SsmDecision, LatchState]:
         """Returns (decision, next latch state). Never raises: any exception is STOP
         INTERNAL_ERROR (and latches)."""
         try:
             fault, geometry = self._assess(t, tracks_vector, robot_circles_vector)
+            fault, geometry = self._assess_occlusion(t, fault, geometry, tracks_vector,
+                                                     robot_circles_vector, occlusion_vector)
             return self._decide(float(t), fault, geometry, latch)
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
@@ -393,6 +569,12 @@ class SsmControllerCore:
     def fault_decision(self, reason: StopReason) -> SsmDecision:
         """STOP with the given reason and no geometry."""
         return self._make_decision(Command.STOP, reason, self._unknown_geometry())
+
+    def _unknown_occlusion(self, value: float = math.nan) -> OcclusionAssessment:
+        R, n = self.max_regions, formats.NUM_ROBOT_CIRCLES
+        return OcclusionAssessment(
+            margins=np.full((R, n), value), distances=np.full((R, n), np.nan),
+            separations=np.full(n, np.nan), kinds=np.zeros(R), owner=np.full(R, -1.0))
 
     def _unknown_geometry(self) -> _Geometry:
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
@@ -404,6 +586,7 @@ class SsmControllerCore:
                         np.full(K, np.nan), np.full(K, np.nan)),
             contact=ContactQuantities(nan.copy(), nan.copy(), nan.copy(),
                                       np.full((K, n, 2), np.nan)),
+            occlusion=self._unknown_occlusion(),
         )
 
     def _assess(self, t, tracks_vector, robot_vector) -> tuple[StopReason | None, _Geometry]:
@@ -455,6 +638,13 @@ class SsmControllerCore:
             return fault or StopReason.INVALID_INPUT, unknown
         return fault, self._geometry(body, valid, circles)
 
+    def _robot_speeds(self, circles: np.ndarray) -> np.ndarray:
+        """K_R per robot circle (4,): robot_speed in static mode, else the measured speed."""
+        p = self.params
+        if p.mode == "static":
+            return np.full(formats.NUM_ROBOT_CIRCLES, p.robot_speed)
+        return np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2)
+
     def _geometry(self, body: np.ndarray, valid: np.ndarray, circles: np.ndarray) -> _Geometry:
         """Margins, radii and contact quantities for every human slot × robot circle."""
         p = self.params
@@ -464,17 +654,16 @@ class SsmControllerCore:
         v_h = np.where(mask, body[:, [F["vx"], F["vy"]]], 0.0)
         p_r = circles[:, 0:2]                                       # (4, 2)
         v_r = circles[:, 2:4]
+        K_R = self._robot_speeds(circles)
         if p.mode == "static":
             K_H = np.full(self.max_objects, p.human_speed)
-            K_R = np.full(formats.NUM_ROBOT_CIRCLES, p.robot_speed)
         else:
             K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
-            K_R = np.sqrt(v_r[:, 0] ** 2 + v_r[:, 1] ** 2)
 
         delta = p_h[:, None, :] - p_r[None, :, :]
         distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)   # (K, 4)
         pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
-        separations = pair_radii.robot_outer + pair_radii.human_outer
+        separations = apply_contact_floor(pair_radii.robot_outer + pair_radii.human_outer, p)
         margins = distances - separations
         margins[~valid] = np.inf
         distances[~valid] = np.nan
@@ -510,17 +699,155 @@ class SsmControllerCore:
                 float(body[slot, F["id"]]))
         return _Geometry(margins, distances, separations, limiting, radii, contact)
 
+    # -- occlusion ---------------------------------------------------------------------------
+    def _assess_occlusion(self, t, fault, geometry: _Geometry, tracks_vector, robot_vector,
+                          occlusion_vector) -> tuple[StopReason | None, _Geometry]:
+        """Adds the virtual humans of the occlusion input to the geometry (module docstring).
+
+        Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
+        input's own; the limiting pair is re-chosen over real and virtual humans.
+        """
+        if self.occlusion is None:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion(np.inf))
+        if not self.params.occlusion_aware:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion(np.inf))
+        circles = None
+        if robot_vector is not None:
+            robot = np.asarray(robot_vector, dtype=float)
+            if robot.shape == (formats.ROBOT_CIRCLES_SIZE,):
+                circles = robot[len(formats.ROBOT_CIRCLES_HEADER):].reshape(
+                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS)
+        if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
+            # Without robot circles nothing can be measured (the fault is already set).
+            return fault, geometry._replace(occlusion=self._unknown_occlusion())
+        occ_fault, parsed = self._parse_occlusion(float(t), occlusion_vector)
+        fault = fault or occ_fault
+        if parsed is None:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion())
+        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry)
+        if occ_fault is not None:
+            # Stale or untrustworthy: the margins are unknown, whatever the regions say.
+            assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
+        geometry = geometry._replace(occlusion=assessment)
+        return fault, geometry._replace(limiting=self._limiting(geometry))
+
+    def _parse_occlusion(self, t: float, vector):
+        """(fault or None, (kinds, counts, polygons) or None) for an occlusion_regions vector."""
+        layout = self.occlusion
+        if vector is None:
+            return StopReason.STARTUP, None
+        vector = np.asarray(vector, dtype=float)
+        if vector.shape != (layout.size,):
+            return StopReason.INVALID_INPUT, None
+        if not np.any(vector):
+            return StopReason.STARTUP, None
+        if not np.all(np.isfinite(vector)):
+            return StopReason.INVALID_INPUT, None
+        stamp, header_valid, count = vector[: len(REGIONS_HEADER)]
+        body = vector[len(REGIONS_HEADER):].reshape(
+            layout.max_regions, len(REGION_HEADER) + 2 * layout.max_vertices)
+        used = body[:, 0] > 0.5
+        kinds = np.where(used, np.round(body[:, 1]), 0.0)
+        counts = np.where(used, np.round(body[:, 2]), 0.0).astype(int)
+        if (count != np.count_nonzero(used)
+                or np.any(used & ~np.isin(kinds, (STATIC, DYNAMIC)))
+                or np.any(used & ((counts < 1) | (counts > layout.max_vertices)))):
+            return StopReason.INVALID_INPUT, None
+        polygons = body[:, len(REGION_HEADER):].reshape(layout.max_regions,
+                                                        layout.max_vertices, 2)
+        fault = None
+        if t - stamp > self.params.track_timeout + _TIME_EPSILON:
+            fault = StopReason.STALE_TRACKS
+        elif header_valid <= 0.5 and not np.any(used):
+            fault = StopReason.OCCLUSION  # no trustworthy result and no region to go by
+        return fault, (kinds, counts, polygons)
+
+    def _virtual_humans(self, parsed, circles: np.ndarray, tracks_vector,
+                        geometry: _Geometry) -> OcclusionAssessment:
+        """Margins of the virtual humans, regions × circles, with the ownership rule."""
+        p = self.params
+        kinds, counts, polygons = parsed
+        used = kinds > 0
+        distances = region_circle_distances(polygons, counts, circles[:, :2])   # (R, 4)
+        owner = self._owners(kinds, counts, polygons, tracks_vector, geometry)
+        counted = used & (owner < 0)
+        separations = apply_contact_floor(
+            separation_distance(p.human_speed, self._robot_speeds(circles), p), p)
+        margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
+        distances = np.where(counted[:, None], distances, np.nan)
+        return OcclusionAssessment(margins, distances, np.asarray(separations, dtype=float),
+                                   kinds.astype(float), owner)
+
+    def _owners(self, kinds, counts, polygons, tracks_vector, geometry: _Geometry) -> np.ndarray:
+        """(R,) the id of the track whose circle holds each dynamic region entirely, or -1."""
+        R = kinds.shape[0]
+        owner = np.full(R, -1.0)
+        if geometry is self._unknown or tracks_vector is None:
+            return owner  # no usable tracks: nobody owns anything
+        K = self.max_objects
+        body = np.asarray(tracks_vector, dtype=float)[len(formats.TRACK_HEADER):].reshape(
+            K, formats.NUM_TRACK_FIELDS)
+        F = formats.TRACK
+        valid = body[:, F["valid"]] > 0.5
+        if not np.any(valid) or not np.any(kinds == DYNAMIC):
+            return owner
+        centres = body[valid][:, [F["x"], F["y"]]]                        # (k, 2)
+        reach = body[valid][:, F["radius"]] + self.params.occlusion_owner_margin   # (k,)
+        V = polygons.shape[1]
+        vertex_used = np.arange(V)[None, :] < counts[:, None]              # (R, V)
+        delta = polygons[:, :, None, :] - centres[None, None, :, :]         # (R, V, k, 2)
+        near = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) <= reach[None, None, :]
+        # NaN radii compare False: such a track owns nothing (conservative).
+        inside = np.all(near | ~vertex_used[:, :, None], axis=1)            # (R, k)
+        inside &= (kinds == DYNAMIC)[:, None] & (counts > 0)[:, None]
+        has = inside.any(axis=1)
+        ids = body[valid][:, F["id"]]
+        owner[has] = ids[np.argmax(inside[has], axis=1)]
+        return owner
+
+    def _limiting(self, geometry: _Geometry) -> LimitingPair:
+        """The limiting pair over real and virtual humans.
+
+        The pair follows the stop cause: with a negative (or unknown) real margin, the real
+        pair; else with a negative virtual margin, the virtual one; else the smaller margin.
+        A virtual pair has human slot max_objects + region slot and a VIRTUAL_*_ID.
+        """
+        real = geometry.limiting
+        occ = geometry.occlusion
+        if occ is None or occ.margins.size == 0 or not np.any(~(occ.margins == np.inf)):
+            return real
+        margins = occ.margins
+        region, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
+        virtual = LimitingPair(
+            self.max_objects + int(region), int(circle), float(occ.distances[region, circle]),
+            float(occ.separations[circle]), float(margins[region, circle]),
+            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID)
+        if np.any(~(geometry.margins >= 0.0)):
+            return real
+        if not virtual.margin >= 0.0:  # negative or NaN
+            return virtual
+        if real.human_slot < 0 or virtual.margin < real.margin:
+            return virtual
+        return real
+
     def _decide(self, t: float, fault: StopReason | None, geometry: _Geometry,
                 latch: LatchState) -> tuple[SsmDecision, LatchState]:
         p = self.params
         margins = geometry.margins
+        virtual = (geometry.occlusion.margins if geometry.occlusion is not None
+                   else np.zeros((0, formats.NUM_ROBOT_CIRCLES)))
         # Written so that NaN counts as a violation and never as clear.
         violated = bool(np.any(~(margins >= 0.0)))
-        if fault is not None or violated:
-            reason = fault if fault is not None else StopReason.SEPARATION
+        occluded = bool(np.any(~(virtual >= 0.0)))
+        if fault is not None or violated or occluded:
+            if fault is not None:
+                reason = fault
+            else:
+                reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
             return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
         if latch.latched:
-            if not np.all(margins >= p.resume_hysteresis):
+            if not (np.all(margins >= p.resume_hysteresis)
+                    and np.all(virtual >= p.resume_hysteresis)):
                 return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
                         LatchState(True, math.nan))
             clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
@@ -528,7 +855,8 @@ class SsmControllerCore:
                 return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
                         LatchState(True, clear_since))
         released = LatchState(False, math.nan)
-        if p.slow_margin > 0.0 and bool(np.any(margins < p.slow_margin)):
+        if p.slow_margin > 0.0 and (bool(np.any(margins < p.slow_margin))
+                                    or bool(np.any(virtual < p.slow_margin))):
             return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
         return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
 
@@ -543,9 +871,11 @@ class SsmControllerCore:
             speed_limit = min(p.slow_speed_limit, unlimited)
         else:
             speed_limit = unlimited
+        occlusion = geometry.occlusion if geometry.occlusion is not None else (
+            self._unknown_occlusion())
         return SsmDecision(command, speed_limit, reason, geometry.margins, geometry.distances,
                            geometry.separations, geometry.limiting, geometry.radii,
-                           geometry.contact)
+                           geometry.contact, occlusion)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -587,15 +917,19 @@ class SsmController(LeafSystem):
         input_ports:
         - tracked_objects
         - robot_circles
+        - occlusion_regions (only with occlusion_regions_size > 0)
         output_ports:
         - command
         - margins
         - limiting_pair
         - radii
         - contact
+        - occlusion_margins
 
     Inputs: ``tracked_objects`` (formats.tracks_size(K)) and ``robot_circles``
-    (formats.ROBOT_CIRCLES_SIZE). An unconnected (or unfixed) input reads as "no data yet".
+    (formats.ROBOT_CIRCLES_SIZE); ``occlusion_regions`` (systems/occlusion.py format, R regions
+    of up to V vertices) when declared. An unconnected (or unfixed) input reads as "no data yet",
+    which stops the robot (STARTUP), so a declared but unwired occlusion input never runs it.
 
     Outputs, all state output ports (no direct feedthrough), written once per ``params.period``:
 
@@ -606,28 +940,39 @@ class SsmController(LeafSystem):
     - ``radii`` (8 + 2K): 4 robot inner, 4 robot outer, K human inner, K human outer.
     - ``contact`` (20K): per pair (human-major) closing speed, time to contact, distance to
       contact, robot x and robot y at contact.
+    - ``occlusion_margins`` (4R, R = 0 without the occlusion input): the virtual humans' margins
+      distance - S, region-major (region slot r, circle j at 4r + j); +inf (+SENTINEL) for empty
+      slots, regions owned by a track, or occlusion_aware off; -SENTINEL when unknown (a fault).
+      When a virtual human limits, ``limiting_pair`` holds human slot K + r and human id
+      VIRTUAL_STATIC_ID (-2) or VIRTUAL_DYNAMIC_ID (-3), and a stop it causes has reason
+      OCCLUSION.
 
     Port values are finite: +inf is written as +SENTINEL (1e9), -inf and NaN (unknown) as
     -SENTINEL; see to_port()/from_port(). Before the first update the command is STOP/STARTUP.
     """
 
     def __init__(self, params: SsmControllerParams, max_objects: int,
-                 occlusion_regions_size: int = 0):
+                 occlusion_regions_size: int = 0, occlusion_max_vertices: int | None = None):
         """
         Args:
             params: controller parameters (validated; a ValueError names a bad field).
             max_objects: K, the capacity of the tracked-objects input.
             occlusion_regions_size: size of the occlusion_regions input
                 (systems/occlusion.py format); 0 declares no such input.
+            occlusion_max_vertices: V of that input (OcclusionParams.max_vertices); None
+                infers it from the size, which works when only one V fits (the defaults do)
+                and raises ValueError otherwise.
         """
         super().__init__()
-        if occlusion_regions_size:
-            raise ValueError("occlusion_regions input: not supported by this controller yet")
-        self._core = SsmControllerCore(params, max_objects)
+        layout = (OcclusionLayout.from_size(occlusion_regions_size, occlusion_max_vertices)
+                  if occlusion_regions_size else None)
+        self._core = SsmControllerCore(params, max_objects, layout)
         self._log = _RateLimitedLog()
         K = self._core.max_objects
         self._tracks_port = self.DeclareVectorInputPort("tracked_objects", formats.tracks_size(K))
         self._robot_port = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)
+        self._occlusion_port = (self.DeclareVectorInputPort("occlusion_regions", layout.size)
+                                if layout is not None else None)
 
         startup = self._core.fault_decision(StopReason.STARTUP)
         def declare(vector):
@@ -639,12 +984,14 @@ class SsmController(LeafSystem):
         self._limiting_index = declare(to_port(startup.limiting.to_vector()))
         self._radii_index = declare(self._radii_vector(startup))
         self._contact_index = declare(to_port(startup.contact_array()))
+        self._occlusion_index = declare(to_port(startup.occlusion_margins))
 
         self.DeclareStateOutputPort("command", self._command_index)
         self.DeclareStateOutputPort("margins", self._margins_index)
         self.DeclareStateOutputPort("limiting_pair", self._limiting_index)
         self.DeclareStateOutputPort("radii", self._radii_index)
         self.DeclareStateOutputPort("contact", self._contact_index)
+        self.DeclareStateOutputPort("occlusion_margins", self._occlusion_index)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._core.params.period, offset_sec=0.0, update=self._update)
 
@@ -655,6 +1002,11 @@ class SsmController(LeafSystem):
     @property
     def max_objects(self) -> int:
         return self._core.max_objects
+
+    @property
+    def occlusion_layout(self) -> OcclusionLayout | None:
+        """(max_regions, max_vertices) of the occlusion_regions input, or None."""
+        return self._core.occlusion
 
     def get_latch_state(self, context) -> LatchState:
         """The latch state held in this system's context."""
@@ -686,7 +1038,9 @@ class SsmController(LeafSystem):
             latch = self.get_latch_state(context)
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
-            decision, latch = self._core.evaluate(t, tracks, robot, latch)
+            occlusion = (self._read(self._occlusion_port, context)
+                         if self._occlusion_port is not None else None)
+            decision, latch = self._core.evaluate(t, tracks, robot, latch, occlusion)
             self._write(discrete_state, decision, latch, sequence, t)
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SsmController update failed at t=%s; commanding STOP", t, exc=exc)
@@ -704,4 +1058,5 @@ class SsmController(LeafSystem):
         put(self._limiting_index, to_port(decision.limiting.to_vector()))
         put(self._radii_index, self._radii_vector(decision))
         put(self._contact_index, to_port(decision.contact_array()))
+        put(self._occlusion_index, to_port(decision.occlusion_margins))
         put(self._command_index, self._command_vector(decision, sequence, t))
