@@ -8,7 +8,11 @@
 name: track_walker_crossing
 description: "Laser tracker: one walker crossing the cell along y = 1.0 m at 1.2 m/s"
 duration: 7.5
-tracker: !LaserTracker {}
+# People appear and vanish at |x| = 3.5 m, so the tracker regions are the
+# 6 m square these paths were designed for (a person who vanishes inside the
+# monitored region leaves a coasting track: false positives for up to 1 s).
+tracker: !LaserTracker
+  tracker: {monitored_region: [-3.0, 3.0, -3.0, 3.0], protected_region: [-2.0, 2.0, -2.0, 2.0]}
 people:
   - id: 1
     kind: walker
