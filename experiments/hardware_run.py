@@ -147,7 +147,9 @@ class Monitor:
         self.events: list[dict] = []
         self.epoch = None
         robot = scenario.robot
+        self._sender = robot.sender_id
         self.lcm.subscribe(robot.ssm_status_channel, self._on_status)
+        self.lcm.subscribe(robot.command_channel, self._on_command)
         self.lcm.subscribe(robot.status_channel, self._on_robot)
         self.lcm.subscribe("IMS_PEOPLE", self._on_people)
         self._paused = None
@@ -167,14 +169,24 @@ class Monitor:
             self.status = self.types.ssm_status_t.decode(data)
         except Exception:  # noqa: BLE001
             return
+
+    def _on_command(self, _channel, data):
+        # The commands themselves (every controller tick), not the 20 Hz status,
+        # so that the timeline orders the SSM's decisions and the robot's reactions.
+        try:
+            command = self.types.ssm_command_t.decode(data)
+        except Exception:  # noqa: BLE001
+            return
         from systems.formats import Command, StopReason
 
-        key = (self.status.command, self.status.reason)
+        if command.sender_id != self._sender:
+            return
+        key = (command.command, command.reason)
         if key != self._command:
             self._command = key
             self.events.append({"scene_t": self._scene_time(), "what": "ssm",
-                                "command": Command(self.status.command).name,
-                                "reason": StopReason(self.status.reason).name,
+                                "command": Command(command.command).name,
+                                "reason": StopReason(command.reason).name,
                                 "tcp_distance_m": self._distance()})
 
     def _on_robot(self, _channel, data):

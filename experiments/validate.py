@@ -821,7 +821,7 @@ class Row:
     note: str = ""
 
 
-NIST_LATENCY = ("tracker: !OracleTracker {latency: 0.23}, robot: {status_latency: 0.2}",
+NIST_LATENCY = ("tracker: !OracleTracker {latency: 0.23}, robot: !SimRobot {status_latency: 0.2}",
                 "track_timeout: 0.5, robot_timeout: 0.5")
 
 

@@ -23,10 +23,10 @@ import math
 
 import numpy as np
 
-import robot_models
 from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_protocol import AckReason, CommandAck, PositionReport, RobotCommand
+import robot_models
 from systems import formats
 from systems.formats import Command, StopReason
 

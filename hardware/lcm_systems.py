@@ -16,8 +16,10 @@ Receivers (:class:`ScanReceiver`, :class:`RobotStatusReceiver`)
   subscriber takes in a :class:`Received` envelope that numbers them and
   carries either the decoded message or the reason it could not be decoded.
   (The subscriber keeps only the newest message between two of its updates.)
-* A receiver polls its input every ``poll_period``. A new envelope is
-  accepted only if it decoded, passes ``codecs.validate_*``, comes from the
+* A receiver polls its input every ``poll_period`` (counters, watchdog,
+  sequence memory); its data output passes a new acceptable message through
+  as soon as the subscriber holds it, so the poll adds no latency. A new
+  envelope is accepted only if it decoded, passes ``codecs.validate_*``, comes from the
   configured device, is in sequence (``codecs.SequenceGuard``: replays and
   reordered messages are refused), and its stamp is neither in the future
   (more than ``max_future`` after the diagram time) nor older than the last
@@ -119,6 +121,16 @@ class Received:
     error: str = ""
     size: int = 0
 
+    # Drake clones a Value[object] with copy.deepcopy on every context copy and
+    # abstract-state update; a scan is 361 floats in Python lists, and those
+    # copies cost more than the SSM itself. An envelope is immutable and no
+    # consumer mutates its message, so a copy may share it.
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
 
 class SafeSerializer(SerializerInterface):
     """A PySerializer that never raises on received bytes (see the module doc)."""
@@ -142,7 +154,7 @@ class SafeSerializer(SerializerInterface):
             if len(data) > self._max_bytes:
                 raise ValueError(f"{len(data)} bytes exceed {self._max_bytes}")
             value = Received(self._count, self._lcm_type.decode(data), "", len(data))
-        except BaseException as error:  # noqa: BLE001 - a datagram must never abort the SSM
+        except BaseException as error:
             if isinstance(error, KeyboardInterrupt | SystemExit):
                 raise
             value = Received(self._count, None, f"{type(error).__name__}: {error}"[:200],
@@ -247,7 +259,13 @@ class _Receiver(LeafSystem, _Clocked):
         health[HEALTH["stamp"]] = -math.inf
         self._health_index = self.DeclareDiscreteState(BasicVector(health))
         self._memory_index = self.DeclareDiscreteState(BasicVector(np.zeros(len(_MEMORY_FIELDS))))
-        self.DeclareStateOutputPort(data_name, self._data_index)
+        # The data output passes a new acceptable message through at once (the
+        # same judgement the next poll will commit), so the poll period adds no
+        # latency; the health, the counters and the watchdog are updated at polls.
+        self.DeclareVectorOutputPort(
+            data_name, self._initial_data.size, self._calc_data,
+            prerequisites_of_calc={self._message_port.ticket(), self.xd_ticket(),
+                                   self.time_ticket(), self.all_parameters_ticket()})
         self.DeclareStateOutputPort("health", self._health_index)
         self._extra_outputs()
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -276,17 +294,28 @@ class _Receiver(LeafSystem, _Clocked):
     def get_health(self, context) -> np.ndarray:
         return context.get_discrete_state(self._health_index).get_value().copy()
 
+    def _new_message(self, context, memory) -> Received | None:
+        received = (self._message_port.Eval(context) if self._message_port.HasValue(context)
+                    else Received())
+        if isinstance(received, Received) and received.count != memory[_MEMORY["last_count"]]:
+            return received
+        return None
+
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
         health = context.get_discrete_state(self._health_index).get_value().copy()
         memory = context.get_discrete_state(self._memory_index).get_value().copy()
         try:
-            received = (self._message_port.Eval(context) if self._message_port.HasValue(context)
-                        else Received())
-            if isinstance(received, Received) and received.count != memory[_MEMORY["last_count"]]:
+            received = self._new_message(context, memory)
+            if received is not None:
                 memory[_MEMORY["last_count"]] = received.count
                 health[HEALTH["messages"]] += 1
-                self._handle(t, context, received, health, memory, discrete_state)
+                accepted = self._judge(t, self.clock_offset(context), received, health, memory)
+                if accepted is not None:
+                    data, extra = accepted
+                    discrete_state.get_mutable_vector(self._data_index).SetFromVector(data)
+                    for index, vector in extra.items():
+                        discrete_state.get_mutable_vector(index).SetFromVector(vector)
         except Exception:  # noqa: BLE001 - never crash, never fail open
             health[HEALTH["invalid"]] += 1
         stamp = health[HEALTH["stamp"]]
@@ -295,42 +324,59 @@ class _Receiver(LeafSystem, _Clocked):
         discrete_state.get_mutable_vector(self._health_index).SetFromVector(health)
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory)
 
-    def _handle(self, t, context, received: Received, health, memory, discrete_state) -> None:
+    def _calc_data(self, context, output) -> None:
+        output.SetFromVector(self._fresh_data(context))
+
+    def _fresh_data(self, context) -> np.ndarray:
+        """A new acceptable message's data, else the last accepted data."""
+        data = context.get_discrete_state(self._data_index).get_value()
+        try:
+            memory = context.get_discrete_state(self._memory_index).get_value().copy()
+            received = self._new_message(context, memory)
+            if received is None:
+                return data
+            health = context.get_discrete_state(self._health_index).get_value().copy()
+            accepted = self._judge(context.get_time(), self.clock_offset(context), received,
+                                   health, memory)
+        except Exception:  # noqa: BLE001 - the next poll counts it; keep the accepted data
+            return data
+        return data if accepted is None else accepted[0]
+
+    def _judge(self, t, offset, received: Received, health, memory):
+        """(data, extra) if the message is accepted, else None; updates the counters
+        and the sequence memory in `health` and `memory` (copies)."""
         msg = received.message
         if msg is None:
             health[HEALTH["undecodable"]] += 1
-            return
+            return None
         if self._validate(msg) is not None:
             health[HEALTH["invalid"]] += 1
-            return
+            return None
         guard = codecs.SequenceGuard()
         if memory[_MEMORY["has_sequence"]] > 0.5:
             guard.last = _join(memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]])
-        offset = self.clock_offset(context)
         data, extra = self._decode(msg, offset)
         stamp = float(data[0])
         if not math.isfinite(stamp):
             health[HEALTH["invalid"]] += 1
-            return
+            return None
         if stamp > t + self._max_future:
             health[HEALTH["future"]] += 1
-            return
+            return None
         if guard.check(msg.sequence) is not None:
             health[HEALTH["replayed"]] += guard.replayed
             health[HEALTH["out_of_order"]] += guard.out_of_order + guard.jumps
             health[HEALTH["invalid"]] += guard.invalid
-            return
+            return None
         if stamp < health[HEALTH["stamp"]]:
             # In sequence but measured before the data already accepted.
             health[HEALTH["out_of_order"]] += 1
-            return
+            return None
         memory[_MEMORY["has_sequence"]] = 1.0
         memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]] = _split(guard.last)
         health[HEALTH["accepted"]] += 1
         health[HEALTH["stamp"]] = stamp
-        discrete_state.get_mutable_vector(self._data_index).SetFromVector(data)
-        for index, vector in extra.items():
-            discrete_state.get_mutable_vector(index).SetFromVector(vector)
+        return data, extra
 
 
 class ScanReceiver(_Receiver):

@@ -55,7 +55,8 @@ class Loopback:
 
     def __init__(self, ssm, simulator, lcm, *, people=None, robot_rate_hz=None,
                  robot_deadman: float = 0.25, scene: EmulatedScene | None = None,
-                 command_hold: float = 0.2):
+                 command_hold: float = 0.2, ims_rate_hz: float = 0.0,
+                 ims_channel: str = "IMS_PEOPLE"):
         from ssm_diagram.hardware import scan_metadata, scan_source_of
 
         scenario = ssm.scenario
@@ -81,6 +82,12 @@ class Loopback:
         self._filters = []
         self._next = {"robot": 0.0, **{f"scan_{n}": 0.0 for n in self._scanners},
                       "robot_step": 0.0}
+        self._ims_period = 1.0 / ims_rate_hz if ims_rate_hz > 0 else None
+        self._ims_channel = ims_channel
+        if self._ims_period is not None:
+            self._next["ims"] = 0.0
+        # Everything that crossed the bus, as (utime, channel, bytes): an lcm log.
+        self.recorded: list[tuple[int, str, bytes]] = []
         self._counts = {key: 0 for key in self._next}
         self.commands: list[ssm_lcm.ssm_command_t] = []
         self.statuses: list[ssm_lcm.ssm_status_t] = []
@@ -128,6 +135,8 @@ class Loopback:
             self.statuses.extend(self._status_tap.take())
         for msg in self._command_tap.take():
             self.commands.append(msg)
+            self.recorded.append((round(t * 1e6), self.robot_config.command_channel,
+                                  msg.encode()))
             command = RobotCommand(
                 sequence=int(msg.sequence), sender_utime=int(msg.utime),
                 sender_id=msg.sender_id, command=Command(msg.command),
@@ -138,6 +147,9 @@ class Loopback:
     # -------------------------------------------------------------- devices
     def _produce(self, key: str, t: float) -> None:
         if key == "robot_step":
+            return
+        if key == "ims":
+            self._publish_ims(t)
             return
         if key == "robot":
             report = self.robot.report(t)
@@ -155,7 +167,26 @@ class Loopback:
                                         sequence=index, clock_offset=0.0)
         self._emit(Outgoing(channel, msg.encode(), t, key, msg))
 
+    def _publish_ims(self, t: float) -> None:
+        from systems import formats
+        from systems.people import PERSON
+
+        rows = []
+        for person in self.scene.people_at(t):
+            if person[PERSON["valid"]] > 0.5:
+                row = np.zeros(formats.NUM_TRACK_FIELDS)
+                row[[formats.TRACK[k] for k in ("id", "x", "y", "vx", "vy")]] = person[1:6]
+                row[formats.TRACK["radius"]], row[formats.TRACK["stamp"]] = 0.3, t
+                rows.append(row)
+        vector = formats.pack_tracks(t, True, np.array(rows).reshape(-1, formats.NUM_TRACK_FIELDS),
+                                     max(1, len(rows)))
+        msg = codecs.tracks_vector_to_msg(vector, sequence=self._counts["ims"],
+                                          clock_offset=0.0, tracker="ims_emulator")
+        self._emit(Outgoing(self._ims_channel, msg.encode(), t, "ims", msg))
+
     def _period(self, key: str) -> float:
+        if key == "ims":
+            return self._ims_period
         if key == "robot":
             return self._robot_period
         if key == "robot_step":
@@ -189,6 +220,7 @@ class Loopback:
             while self._queue and self._queue[0][0] <= t:
                 _, _, item = heapq.heappop(self._queue)
                 self.lcm.Publish(channel=item.channel, buffer=item.data)
+                self.recorded.append((round(t * 1e6), item.channel, item.data))
             for key, due in self._next.items():
                 if due > t:
                     continue
@@ -207,6 +239,17 @@ class Loopback:
             raise RuntimeError("Loopback.run: event limit reached")
 
     # -------------------------------------------------------------- results
+    def write_log(self, path) -> None:
+        """Writes what crossed the bus as an lcm-logger file (for ssm-replay)."""
+        import lcm
+
+        log = lcm.EventLog(str(path), "w", overwrite=True)
+        try:
+            for utime, channel, data in sorted(self.recorded, key=lambda r: r[0]):
+                log.write_event(utime, channel, data)
+        finally:
+            log.close()
+
     def series(self) -> dict:
         """The samples as arrays: t, rail_position, rail_velocity, paused, command, reason."""
         fields = [f.name for f in dc.fields(Sample)]

@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from hardware import cola_a, codecs
+from hardware import codecs, cola_a
 from hardware.clocks import ClockMapper, Unwrapper, host_utime, session_base
 from hardware.lcmtypes.generated import ssm_lcm
 

@@ -182,6 +182,10 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     returns is kept in SsmDiagram.extra.
     """
     scenario.validate()
+    from ssm_diagram.hardware import make_ssm_hardware_diagram, uses_lcm
+
+    if uses_lcm(scenario):  # !LcmRobot / !LcmScans: the devices are on LCM
+        return make_ssm_hardware_diagram(scenario, meshcat, prebuild_callback=prebuild_callback)
     builder = DiagramBuilder()
     delays = []
     resolution = scenario.delay_resolution

@@ -540,69 +540,15 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
 
 
 # --------------------------------------------------------------------------
-# Loading hardware scenarios before (and after) scenario.py knows the tags.
-
-
-def _hardware_schema():
-    """Scenario and LaserTracker with the hardware tags, if scenario.py lacks them.
-
-    Once the lead's scenario.py / laser_tracking.py carry ``robot: SimRobot |
-    LcmRobot``, ``lcm_buses`` and ``LaserTracker.scans``, this returns the
-    real Scenario unchanged.
-    """
-    from ssm_diagram import laser_tracking
-    from ssm_diagram import scenario as scenario_module
-
-    Scenario = scenario_module.Scenario
-    hints = typing.get_type_hints(Scenario)
-    tracker_hints = typing.get_type_hints(laser_tracking.LaserTracker)
-    if "lcm_buses" in hints and LcmRobot in typing.get_args(hints["robot"]) and (
-            "scans" in tracker_hints):
-        return Scenario
-
-    @dc.dataclass
-    class LaserTracker(laser_tracking.LaserTracker):
-        scans: SimScans | LcmScans = dc.field(default_factory=SimScans)
-
-    LaserTracker.__qualname__ = "LaserTracker"
-    from systems.oracle_tracker import OracleTracker
-
-    @dc.dataclass
-    class HardwareScenario(Scenario):
-        robot: scenario_module.SimRobot | LcmRobot = dc.field(
-            default_factory=scenario_module.SimRobot)
-        tracker: OracleTracker | LaserTracker = dc.field(default_factory=OracleTracker)
-        lcm_buses: dict[str, LcmBusParams] = dc.field(default_factory=default_lcm_buses)
-
-    HardwareScenario.__name__ = "Scenario"
-    return HardwareScenario
+# Loading hardware scenarios.
 
 
 def load_hardware_scenario(name_or_file: str | None = None, overrides: str | None = None):
-    """load_scenario() that also understands !LcmRobot, !LcmScans and lcm_buses."""
-    from pydrake.common.yaml import yaml_load_data, yaml_load_typed
-
+    """load_scenario() that also finds the scenarios under hardware/scenarios/."""
     from ssm_diagram import scenario as scenario_module
 
-    schema = _hardware_schema()
-    if schema is scenario_module.Scenario:
-        path = None if name_or_file is None else str(resolve_hardware_scenario(name_or_file))
-        return scenario_module.load_scenario(path, overrides)
-    scenario = schema()
-    try:
-        if name_or_file is not None:
-            path = resolve_hardware_scenario(name_or_file)
-            scenario_module.check_fields(yaml_load_data(path.read_text()), schema)
-            scenario = yaml_load_typed(schema=schema, filename=str(path), defaults=scenario,
-                                       retain_map_defaults=True)
-        if overrides:
-            scenario_module.check_fields(yaml_load_data(overrides), schema)
-            scenario = yaml_load_typed(schema=schema, data=overrides, defaults=scenario,
-                                       retain_map_defaults=True)
-    except RuntimeError as error:
-        raise ValueError(f"scenario {name_or_file or '(defaults)'}: {error}") from None
-    scenario.validate()
-    return scenario
+    path = None if name_or_file is None else str(resolve_hardware_scenario(name_or_file))
+    return scenario_module.load_scenario(path, overrides)
 
 
 def resolve_hardware_scenario(name_or_file: str):

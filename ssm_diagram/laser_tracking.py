@@ -22,6 +22,7 @@ import numpy as np
 from pydrake.systems.primitives import ConstantVectorSource
 
 import robot_models
+from ssm_diagram.hardware import LcmScans, SimScans
 from ssm_diagram.timing import TimingStage
 from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker, HumanTrackerParams
@@ -108,6 +109,7 @@ class LaserTracker:
     registration: dict[str, Pose2d] = dc.field(default_factory=_default_registration)
     tracker_to_robot: Pose2d = dc.field(default_factory=Pose2d)
     record_background_at: float = 0.0
+    scans: SimScans | LcmScans = dc.field(default_factory=SimScans)
     occlusion: OcclusionParams = dc.field(default_factory=_cell_occlusion_params)
     occlusion_latency: float = 0.0
 

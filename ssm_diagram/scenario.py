@@ -17,6 +17,7 @@ import typing
 from pydrake.common.yaml import yaml_load_data, yaml_load_typed
 
 import robot_models
+from ssm_diagram.hardware import LcmBusParams, LcmRobot, default_lcm_buses
 from ssm_diagram.laser_tracking import LaserTracker
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
@@ -138,7 +139,8 @@ class Scenario:
     delay_resolution: float = 0.004
     command_link_latency: float = 0.02
     log_rate_hz: float = 100.0
-    robot: SimRobot = dc.field(default_factory=SimRobot)
+    robot: SimRobot | LcmRobot = dc.field(default_factory=SimRobot)
+    lcm_buses: dict[str, LcmBusParams] = dc.field(default_factory=default_lcm_buses)
     robot_tracking: RobotTrackingParams = dc.field(default_factory=RobotTrackingParams)
     interface: RobotInterfaceParams = dc.field(default_factory=_nominal_interface)
     ssm: SsmControllerParams = dc.field(default_factory=_section9_ssm)

@@ -98,7 +98,7 @@ def _assert_stops(loopback: Loopback, scenario, limit: float, reasons, *, resume
 
 def _run(filters, kind, reasons, *, resumes=True, silence=None):
     scenario = _scenario()
-    ssm, loopback = _loopback(scenario)
+    _, loopback = _loopback(scenario)
     for function in filters:
         loopback.add_filter(function)
     if silence is not None:
@@ -120,11 +120,14 @@ def test_builds_with_the_sim_subsystem_names():
     assert not ssm.diagram.HasSubsystemNamed("plant")
 
 
-def test_person_approach_pauses_and_clearing_resumes():
+def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
     person = PersonConfig(id=1, start_time=1.0, waypoints=[[0.0, 3.4], [0.0, 1.7], [0.0, 3.4]],
                           speeds=[2.0, 2.0], dwells=[0.2, 0.0], acceleration=3.0)
     scenario = _scenario([person])
-    _, loopback = _loopback(scenario)
+    lcm = DrakeLcm("memq://")
+    ssm = make_ssm_hardware_diagram(scenario, lcm=lcm, with_loggers=False)
+    loopback = Loopback(ssm, ssm.create_simulator(realtime_rate=0.0, clock_offset=0.0), lcm,
+                        ims_rate_hz=100.0)
     loopback.run(5.0)
     s = loopback.series()
     stops = np.flatnonzero((s["command"][1:] == Command.STOP) & (s["command"][:-1] != 2)) + 1
@@ -133,6 +136,18 @@ def test_person_approach_pauses_and_clearing_resumes():
     status = loopback.statuses[-1]
     assert status.rejected_scans == status.rejected_robot_status == 0
     assert status.rejected_out_of_sequence == 0 and not status.scanner_stale
+    # ssm-replay of what crossed the bus: the same stops, deterministically.
+    from experiments.replay import replay
+
+    log = tmp_path / "loopback.lcmlog"
+    loopback.write_log(log)
+    first = replay(log, scenario, live=True)
+    second = replay(log, scenario)
+    assert first.summary["verdict"] == "pass" and first.summary["replay"]["distance_source"] == "ims"
+    assert first.comparison["same_verdict"] and first.comparison["replay_stops"] == 1
+    assert first.comparison["command_agreement"] > 0.99
+    for key, values in first.series.items():
+        np.testing.assert_array_equal(values, second.series[key], err_msg=key)
 
 
 def test_stale_scanner_stops():
@@ -216,14 +231,18 @@ def test_reordered_robot_status_is_dropped_without_a_stop():
     held = []
 
     def swap(item):
-        if item.kind != "robot" or not _during_fault(item):
+        if item.kind != "robot":
+            return [(item.produced, item)]
+        if not _during_fault(item):
             return [(item.produced, item)] + [(item.produced, held.pop()) for _ in held[:1]]
         if not held:
             held.append(item)
             return []
         first = held.pop()
-        # k+1, then k 5 ms later (the subscriber keeps only the newest of a burst).
-        return [(item.produced, item), (item.produced + 0.005, first)]
+        # k+1, then k 12 ms later: more than a receiver poll apart (a subscriber
+        # keeps only the newest message of a burst, so a closer pair would
+        # simply lose k+1).
+        return [(item.produced, item), (item.produced + 0.012, first)]
 
     scenario = _scenario()
     _, loopback = _loopback(scenario)

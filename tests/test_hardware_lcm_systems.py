@@ -282,3 +282,20 @@ def test_lcm_tap_reads_a_channel_pumped_inside_advance_to():
     simulator.AdvanceTo(0.01)       # the diagram's LcmInterfaceSystem pumps the bus
     (got,) = tap.take()
     assert got.sequence == 3 and tap.take() == []
+
+
+def test_receiver_passes_a_new_message_through_before_its_poll():
+    receiver = ScanReceiver(META, timeout=0.2, poll_period=0.002)
+    driver = _Driver(receiver)
+    driver.deliver(_scan_msg(0.1, 1), 0.1)
+    driver.simulator.AdvanceTo(0.1031)              # between two polls
+    driver.port.FixValue(driver.context, AbstractValue.Make(
+        Received(driver.count + 1, _scan_msg(0.103, 2), "", 0)))
+    stamp = formats.unpack_scan(driver.output("scan"))[0]
+    assert stamp == pytest.approx(0.103, abs=1e-6)   # visible at once ...
+    assert driver.health()["accepted"] == 1          # ... and committed at the next poll
+    driver.simulator.AdvanceTo(0.1045)
+    assert driver.health()["accepted"] == 2
+    driver.port.FixValue(driver.context, AbstractValue.Make(
+        Received(driver.count + 2, _scan_msg(0.104, 2), "", 0)))   # a replay: not passed
+    assert formats.unpack_scan(driver.output("scan"))[0] == pytest.approx(0.103, abs=1e-6)

@@ -94,7 +94,7 @@ def _error(overrides: str, name: str | None = "static_iso13855") -> str:
 @pytest.mark.parametrize(("overrides", "path"), [
     ("{durations: 3}", "scenario.durations"),
     ("{ssm: {reaction_tme: 0.4}}", "scenario.ssm.reaction_tme"),
-    ("{robot: {status_rate: 10}}", "scenario.robot.status_rate"),
+    ("{robot: !SimRobot {status_rate: 10}}", "scenario.robot.status_rate"),
     ("{people: [{id: 1, waypoints: [[0, 4], [0, 1]], speeds: [1], dwells: [0], hight: 2}]}",
      "scenario.people[0].hight"),
     ("{people: [{id: 1}, {id: 2, knd: walker}]}", "scenario.people[1].knd"),
@@ -122,7 +122,7 @@ def test_unknown_keys_in_a_file_are_named(tmp_path):
     ("{interface: {respond_delay: -0.05}}", "scenario.interface", "respond_delay"),
     ("{duration: -1.0}", "scenario.duration", "duration"),
     ("{command_link_latency: -0.02}", "scenario.command_link_latency", "command_link_latency"),
-    ("{robot: {status_latency: -0.01}}", "scenario.robot.status_latency", "status_latency"),
+    ("{robot: !SimRobot {status_latency: -0.01}}", "scenario.robot.status_latency", "status_latency"),
     ("{tracker: !OracleTracker {latency: -0.01}}", "scenario.tracker.latency", "latency"),
     ("{robot_tracking: {max_gap: 0.0}}", "scenario.robot_tracking.max_gap", "max_gap"),
     (("{people: [{id: 1, start_time: -2.0, waypoints: [[0, 4], [0, 1]], speeds: [1], "
@@ -140,7 +140,7 @@ def test_non_finite_duration_is_rejected():
 
 
 @pytest.mark.parametrize(("overrides", "where"), [
-    ("{robot: {model_url: 'package://ssm_models/no_such_robot.urdf'}}",
+    ("{robot: !SimRobot {model_url: 'package://ssm_models/no_such_robot.urdf'}}",
      "scenario.robot.model_url"),
     ("{workcell_url: 'package://ssm_models/no_such_cell.sdf'}", "scenario.workcell_url"),
     ("{workcell_url: '/nonexistent/workcell.sdf'}", "scenario.workcell_url"),
@@ -156,7 +156,7 @@ def test_other_packages_are_rejected_without_any_download(monkeypatch):
     # network error (a RuntimeError) rather than our ValueError naming the field.
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")
     url = "package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf"
-    for overrides, where in ((f"{{robot: {{model_url: '{url}'}}}}", "scenario.robot.model_url"),
+    for overrides, where in ((f"{{robot: !SimRobot {{model_url: '{url}'}}}}", "scenario.robot.model_url"),
                              (f"{{workcell_url: '{url}'}}", "scenario.workcell_url")):
         message = _error(overrides)
         assert message.startswith(where), message
@@ -178,7 +178,7 @@ def test_local_model_urls_resolve():
     assert check_model_url(robot_models.ROBOT_URL, "x") == robot_file
     assert check_model_url(f"file://{robot_file}", "x") == robot_file
     assert check_model_url(str(robot_file), "x") == robot_file
-    scenario = load_scenario(overrides=f"{{robot: {{model_url: 'file://{robot_file}'}}}}")
+    scenario = load_scenario(overrides=f"{{robot: !SimRobot {{model_url: 'file://{robot_file}'}}}}")
     assert scenario.robot.model_url == f"file://{robot_file}"
 
 

@@ -50,7 +50,7 @@ def test_budget_sums_the_stages_and_takes_the_slower_path():
 
 
 def test_a_slow_robot_path_sets_t_r():
-    scenario = _scenario("{robot: {status_rate_hz: 10.0, status_latency: 0.05}}")
+    scenario = _scenario("{robot: !SimRobot {status_rate_hz: 10.0, status_latency: 0.05}}")
     budget = timing_budget(scenario)
     robot = 0.1 + 0.05 + 0.01 + scenario.delay_resolution
     assert budget["robot_path_s"] == pytest.approx(robot)

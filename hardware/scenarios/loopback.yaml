@@ -13,6 +13,12 @@ lcm_buses:
 robot: !LcmRobot {}
 tracker: !LaserTracker
   scans: !LcmScans {}
+  tracker:
+    # Real scanners are not synchronised with the SSM's clock: a tracker that
+    # ticks only at the scan rate can find two scans of one scanner between
+    # two ticks (and process only the newer one). Tick at 100 Hz; the tracker
+    # counts a silent scanner in ticks of scan_period, so it stays a time.
+    scan_period: 0.01
 ssm:
   robot_margin_in_separation: false  # §9's S = 2.15 m
 people:

@@ -1,0 +1,116 @@
+"""ssm-hardware: run the SSM side of a hardware scenario in real time.
+
+Builds ``make_ssm_hardware_diagram`` for a scenario whose robot is !LcmRobot
+(and whose tracker reads !LcmScans), maps the host clock onto the diagram
+clock, and advances the diagram paced to the wall clock
+(target_realtime_rate 1.0) until --duration or SIGINT/SIGTERM. On the way
+out it publishes one explicit STOP. It prints one JSON line with its
+counters at the end.
+
+    ssm-hardware --scenario loopback
+    ssm-hardware --scenario loopback --set '{lcm_buses: {default: {lcm_url: "udpm://239.255.76.67:7667?ttl=0"}}}'
+"""
+
+import argparse
+import json
+import logging
+import math
+import signal
+import sys
+import time
+
+LOGGER = logging.getLogger("ssm-hardware")
+
+
+def final_stop(ssm, context) -> None:
+    """Publishes one STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
+    from systems.formats import Command, StopReason
+
+    sender = ssm.diagram.GetSubsystemByName("command_sender")
+    msg = sender.message(sender.GetMyContextFromRoot(context))
+    msg.sequence += 1_000_000   # above every tick of this session
+    msg.command, msg.speed_limit = int(Command.STOP), 0.0
+    msg.reason = int(StopReason.INTERNAL_ERROR)
+    msg.utime = time.time_ns() // 1000
+    robot = ssm.scenario.robot
+    if ssm.lcm is not None:
+        lcm = ssm.lcm
+    else:
+        # The bus's own DrakeLcm is not reachable from Python (LcmInterfaceSystem
+        # does not bind Publish); a second instance on the same URL is the same bus.
+        from pydrake.lcm import DrakeLcm
+
+        from ssm_diagram.hardware import default_lcm_buses, drake_lcm_buses
+
+        buses = getattr(ssm.scenario, "lcm_buses", None) or default_lcm_buses()
+        params = drake_lcm_buses(buses)[robot.lcm_bus]
+        if params.lcm_url == "memq://null":
+            return
+        lcm = DrakeLcm(params)
+    lcm.Publish(channel=robot.command_channel, buffer=msg.encode())
+
+
+def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: False,
+        chunk: float = 0.05, on_ready=None) -> dict:
+    """Runs the SSM side; returns counters (also what main() prints)."""
+    from hardware.lcm_systems import HEALTH
+    from ssm_diagram.hardware import make_ssm_hardware_diagram
+
+    ssm = make_ssm_hardware_diagram(scenario, meshcat, with_loggers=False)
+    simulator = ssm.create_simulator(realtime_rate=1.0)
+    context = simulator.get_context()
+    if on_ready is not None:
+        on_ready(ssm, simulator)
+    start = time.perf_counter()
+    lag_warned = 0.0
+    try:
+        while context.get_time() < duration and not stop():
+            simulator.AdvanceTo(min(duration, context.get_time() + chunk))
+            lag = (time.perf_counter() - start) - context.get_time()
+            if lag > 0.05 and lag > lag_warned + 0.05:
+                LOGGER.warning("the SSM side is %.3f s behind the wall clock", lag)
+                lag_warned = lag
+    finally:
+        final_stop(ssm, context)
+    out = {"sim_seconds": context.get_time(), "wall_seconds": time.perf_counter() - start,
+           "realtime_rate": simulator.get_actual_realtime_rate()}
+    names = ["robot_status_receiver"] + [f"scan_receiver_{n}" for n in ssm.scanners]
+    for name in names:
+        system = ssm.diagram.GetSubsystemByName(name)
+        health = system.get_health(system.GetMyContextFromRoot(context))
+        out[name] = {field: float(health[i]) for field, i in HEALTH.items()}
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="ssm-hardware", description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="loopback",
+                        help="scenario name (hardware/scenarios or shipped) or YAML file")
+    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
+    parser.add_argument("--duration", type=float, default=math.inf, help="seconds (default: run)")
+    parser.add_argument("--meshcat", action="store_true", help="show the SSM circles in Meshcat")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
+    from ssm_diagram.hardware import LcmRobot, load_hardware_scenario
+
+    scenario = load_hardware_scenario(args.scenario, args.overrides)
+    if not isinstance(scenario.robot, LcmRobot):
+        parser.error(f"scenario {scenario.name}: robot must be !LcmRobot for ssm-hardware")
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=7000))
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    stopping = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stopping.append(True))
+    LOGGER.info("SSM side of %s running", scenario.name)
+    result = run(scenario, duration=args.duration, meshcat=meshcat,
+                 stop=lambda: bool(stopping))
+    print(json.dumps({"ssm_hardware": result}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

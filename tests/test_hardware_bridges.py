@@ -1,0 +1,234 @@
+"""Emulators and bridges: the robot gate in simulated time, then TCP on 127.0.0.1 with memq LCM.
+
+The TCP tests run an emulator and a bridge in threads for at most a few
+seconds each (every loop has a duration); LCM is one in-process memq://
+instance shared by the bridge and the test.
+"""
+
+import math
+import socket
+import threading
+import time
+
+import lcm
+import numpy as np
+import pytest
+
+from hardware import cola_a
+from hardware.clocks import ClockMapper, Unwrapper
+from hardware.emulation import CommandGate, EmulatedRobot, EmulatedScene
+from hardware.lcmtypes.generated import ssm_lcm
+from hardware.robot_bridge import RobotBridge, RobotBridgeConfig
+from hardware.robot_emulator import RobotEmulator, parse_di_schedule
+from hardware.robot_protocol import AckReason, RobotCommand
+from hardware.scanner_bridge import ScannerBridge, ScannerLink
+from hardware.scanner_emulator import ScannerEmulator
+from ssm_diagram.hardware import LcmScans, scan_metadata
+from ssm_diagram.laser_tracking import LaserTracker
+from ssm_diagram.scenario import load_scenario
+from systems.formats import Command, StopReason
+
+
+@pytest.fixture(scope="module")
+def interface_params():
+    return load_scenario("static_iso13855").interface
+
+
+def _cmd(sequence, command=Command.RESUME, sender="ssm", limit=math.inf, hold_us=200_000):
+    return RobotCommand(sequence=sequence, sender_utime=0, sender_id=sender, command=command,
+                        speed_limit=limit, reason=StopReason.NONE, hold_us=hold_us)
+
+
+# --------------------------------------------------------------------------
+# The robot controller's rules, in simulated time.
+
+
+def test_gate_rules():
+    gate = CommandGate("ssm", deadman=0.25)
+    assert gate.vector(0.0)[0] == Command.STOP                      # nothing accepted yet
+    assert gate.offer(_cmd(5), 0.0).accepted
+    assert gate.vector(0.1)[0] == Command.RESUME
+    assert gate.offer(_cmd(5), 0.1).reason == AckReason.REPLAY
+    assert gate.offer(_cmd(4), 0.1).reason == AckReason.ORDER
+    assert gate.offer(_cmd(6, sender="x"), 0.1).reason == AckReason.SENDER
+    assert gate.offer(_cmd(7, Command.SLOW, limit=50.0), 0.1).reason == AckReason.LIMIT
+    assert gate.vector(0.15)[0] == Command.RESUME                   # refusals change nothing
+    assert gate.offer(_cmd(3, Command.STOP, sender="x"), 0.16).reason == AckReason.SENDER
+    assert gate.vector(0.17)[0] == Command.STOP                     # a refused STOP stops
+    assert gate.offer(_cmd(8), 0.2).accepted
+    assert gate.vector(0.39)[0] == Command.RESUME
+    assert gate.vector(0.41)[0] == Command.STOP                     # hold time (0.2 s) elapsed
+    sequences = {gate.vector(0.1)[2], gate.vector(0.5)[2]}
+    assert sequences == {2.0}                                       # accepted count, exact
+
+
+def test_emulated_robot_deadman_stops_within_the_bound(interface_params):
+    robot = EmulatedRobot(interface_params, deadman=0.25)
+    t, sequence = 0.0, 0
+    while t < 1.0:                                  # commanded RESUME at 50 Hz
+        robot.receive(_cmd(sequence), t)
+        sequence += 1
+        for _ in range(5):
+            robot.step(t)
+            t += 0.004
+    assert abs(robot.core.velocity) > 0.4
+    silent_from = t
+    rest = None
+    while t < 2.0:
+        robot.step(t)
+        if rest is None and robot.core.velocity == 0.0:
+            rest = t
+        t += 0.004
+    p = interface_params
+    bound = 0.2 + p.poll_period + p.respond_delay + p.programmed_speed / p.stop_deceleration
+    assert rest is not None and rest - silent_from <= bound + 0.01
+    report = robot.report(t)
+    assert report.paused and report.lamp == ssm_lcm.robot_status_t.LAMP_RED
+    assert report.active_command == Command.STOP and report.input_mask == 0x3F
+    robot.receive(_cmd(sequence), t)                # a fresh RESUME releases the latch
+    for _ in range(10):
+        t += 0.004
+        robot.step(t)
+    assert not robot.core.paused
+
+
+def test_digital_inputs_and_mask(interface_params):
+    robot = EmulatedRobot(interface_params)
+    robot.receive(_cmd(0), 0.0)
+    robot.digital_inputs[:] = [1, 0, 0, 0, 0, 0]    # stop_1
+    robot.step(0.0)
+    assert robot.core.paused and robot.report(0.0).digital_inputs == 0b000001
+    assert parse_di_schedule("2.0=01,1.0=3F") == [(1.0, 0x3F), (2.0, 0x01)]
+
+
+def test_clock_helpers():
+    unwrap = Unwrapper(32)
+    assert [unwrap(v) for v in (10, 2**32 - 5, 3, 7)] == [10, 2**32 - 5, 2**32 + 3, 2**32 + 7]
+    mapper = ClockMapper(window=3)
+    assert mapper.map(100, 1_000_150) == 1_000_150
+    assert mapper.map(200, 1_000_210) == 1_000_210        # a faster delivery lowers the offset
+    assert mapper.map(300, 1_000_500) == 1_000_310        # a late one shows as late
+
+
+# --------------------------------------------------------------------------
+# Over TCP (127.0.0.1) with an in-process LCM.
+
+
+def _publish_commands(bus, until, *, sequence=100, sender="ssm", command=Command.RESUME,
+                      utime_offset_us=0):
+    while time.monotonic() < until:
+        msg = ssm_lcm.ssm_command_t()
+        msg.utime = time.time_ns() // 1000 + utime_offset_us
+        msg.sequence, msg.sender_id, msg.command = sequence, sender, int(command)
+        msg.speed_limit, msg.reason = (math.inf if command == Command.RESUME else 0.0), 0
+        bus.publish("SSM_COMMAND", msg.encode())
+        sequence += 1
+        time.sleep(0.02)
+    return sequence
+
+
+def test_robot_emulator_and_bridge(interface_params):
+    robot = EmulatedRobot(interface_params)
+    emulator = RobotEmulator(robot, port=0)
+    bus = lcm.LCM("memq://")
+    reports = []
+    bus.subscribe("SSM_ROBOT_STATUS",
+                  lambda _c, d: reports.append(ssm_lcm.robot_status_t.decode(d)))
+    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port)), bus)
+    threads = [threading.Thread(target=emulator.run, args=(3.0,)),
+               threading.Thread(target=bridge.run, args=(2.9,))]
+    for thread in threads:
+        thread.start()
+    start = time.monotonic()
+    sequence = _publish_commands(bus, start + 1.2)
+    moving = abs(robot.core.velocity)
+    # Forged, replayed and stale commands: refused by the bridge.
+    _publish_commands(bus, start + 1.5, sequence=sequence, sender="intruder")
+    _publish_commands(bus, start + 1.7, sequence=5)
+    _publish_commands(bus, start + 1.9, sequence=10**9, utime_offset_us=-500_000)
+    for thread in threads:
+        thread.join(5.0)
+    assert moving > 0.3
+    assert bridge.rejections.get("invalid", 0) >= 10          # wrong sender
+    assert bridge.rejections.get("sequence", 0) >= 5           # replayed sequence
+    assert bridge.rejections.get("expired", 0) >= 5            # 0.5 s old
+    assert emulator.stats["cmd_rejected"] == 0                 # nothing bad was forwarded
+    assert reports and reports[-1].paused                      # silent SSM ⇒ STOP
+    assert all(r.num_joints == 7 for r in reports)
+    stamps = np.array([r.utime for r in reports])
+    assert np.all(np.diff(stamps) > 0) and abs(stamps[-1] / 1e6 - time.time()) < 2.0
+
+
+def test_scanner_emulator_and_bridge():
+    tracker = LaserTracker()
+    emulator = ScannerEmulator(EmulatedScene([]), tracker.scanners, epoch=time.time())
+    bus = lcm.LCM("memq://")
+    scans = {name: [] for name in tracker.scanners}
+    for name in tracker.scanners:
+        bus.subscribe(f"SSM_SCAN_{name.upper()}",
+                      lambda _c, d, n=name: scans[n].append(ssm_lcm.laser_scan_t.decode(d)))
+    links = [ScannerLink(name, ("127.0.0.1", s.port)) for name, s in emulator.scanners.items()]
+    bridge = ScannerBridge(links, bus)
+    threads = [threading.Thread(target=emulator.run, args=(1.3,)),
+               threading.Thread(target=bridge.run, args=(1.2,))]
+    for thread in threads:
+        thread.start()
+    deadline = time.monotonic() + 1.5
+    while time.monotonic() < deadline:
+        bus.handle_timeout(20)
+    for thread in threads:
+        thread.join(5.0)
+    from hardware import codecs
+
+    for name, messages in scans.items():
+        assert len(messages) >= 25, name
+        metadata = scan_metadata(name, tracker.scanners[name], LcmScans())
+        assert all(codecs.validate_scan(m, metadata) is None for m in messages)
+        ranges = np.array(messages[-1].ranges)
+        assert np.isnan(ranges).mean() < 0.05       # the room's walls answer every beam
+
+
+def test_scanner_bridge_survives_a_hostile_scanner():
+    """Garbage, a replayed counter, a device error and a malformed telegram, then good data."""
+    from systems.laser_scanner import beam_angles
+
+    params = LaserTracker().scanners["a"]
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    ranges = EmulatedScene([]).scan(params, 0.0, 0)
+
+    def telegram(counter, **kw):
+        return cola_a.encode_scan(cola_a.scan_from_ranges(
+            ranges, angle_min=float(beam_angles(params)[0]),
+            angle_increment=math.radians(params.resolution_deg), scan_counter=counter,
+            time_since_startup_us=1000 * counter, **kw))
+
+    def hostile():
+        server.settimeout(2.0)
+        client, _ = server.accept()
+        client.recv(1024)                                        # sEN LMDscandata 1
+        for data in (b"\x00\xff junk \x03", telegram(1), telegram(1),          # replay
+                     telegram(0), telegram(2, device_error=True),              # order, error
+                     b"\x02sSN LMDscandata 1 2 3\x03", b"\x02" + b"A" * 2000,  # malformed
+                     telegram(3), telegram(4)):
+            client.sendall(data)
+            time.sleep(0.01)
+        time.sleep(0.3)
+        client.close()
+        server.close()
+
+    bus = lcm.LCM("memq://")
+    got = []
+    bus.subscribe("SSM_SCAN_A", lambda _c, d: got.append(ssm_lcm.laser_scan_t.decode(d)))
+    bridge = ScannerBridge([ScannerLink("a", ("127.0.0.1", port))], bus, reconnect=5.0)
+    thread = threading.Thread(target=hostile)
+    thread.start()
+    bridge.run(0.8)
+    thread.join(5.0)
+    bus.handle_timeout(10)
+    while bus.handle_timeout(0) > 0:
+        pass
+    stats = bridge.stats()["a"]
+    assert [m.valid for m in got] == [True, False, True, True]
+    assert stats["out_of_sequence"] == 2 and stats["rejected"] >= 2
+    assert stats["device_errors"] == 1

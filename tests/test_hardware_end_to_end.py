@@ -1,0 +1,83 @@
+"""Multi-process runs on real LCM (udpm, ttl=0) inside a private network namespace.
+
+* experiments/hardware_run.py: emulators + bridges + ssm-hardware + lcm-logger;
+  the emulated robot pauses when the emulated person approaches and resumes
+  when the cell is clear, and ssm-replay of the log gives the same verdict and
+  the same stops as the live run.
+* experiments/latency_bench.py: returns its figures (no timing asserts).
+
+Both need ``unshare -n`` (root or user namespaces); they are skipped, with the
+reason unshare gave, where it is not permitted.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+
+from hardware import netns
+
+OK, WHY = netns.unshare_available()
+needs_netns = pytest.mark.skipif(not OK, reason=f"private network namespace unavailable: {WHY}")
+
+# A quick approach: in at 2 m/s to 1.6 m from the rail, 0.5 s there, out again.
+PERSON = ("{people: [{id: 1, kind: mannequin, start_time: 0.5, "
+          "waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]], speeds: [2.0, 2.0], "
+          "dwells: [0.5, 0.0], acceleration: 3.0}]}")
+
+
+@needs_netns
+def test_full_local_run_pauses_resumes_and_replays(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    result = subprocess.run(
+        [sys.executable, "-m", "experiments.hardware_run", "--out", str(out), "--set", PERSON,
+         "--settle", "2.5", "--startup-timeout", "45"],
+        capture_output=True, text=True, timeout=150, env=env, check=False)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    run = json.loads((out / "run.json").read_text())
+    assert run["private_netns"]
+    timeline = run["timeline"]
+    kinds = [(e["what"], e.get("state") or e.get("command")) for e in timeline]
+    # The stop for the person comes after the scene started, with the robot running ...
+    stop = next(i for i, e in enumerate(timeline)
+                if e["scene_t"] is not None and e.get("reason") == "SEPARATION")
+    robot_before = [k for k in kinds[:stop] if k[0] == "robot"]
+    assert robot_before[-1] == ("robot", "RUNNING"), kinds
+    # ... then the robot pauses (with the person still beyond the contact threshold) ...
+    pause = next(i for i in range(stop, len(kinds)) if kinds[i] == ("robot", "PAUSED"))
+    assert timeline[pause]["tcp_distance_m"] > run_contact_threshold()
+    # ... and runs again once the cell is clear.
+    assert ("robot", "RUNNING") in kinds[pause:] and ("ssm", "RESUME") in kinds[pause:]
+    comparison = run["comparison"]
+    assert comparison["same_verdict"] and comparison["replay_verdict"] == "pass"
+    assert comparison["live_stops"] == comparison["replay_stops"] == 1
+    assert comparison["command_agreement"] > 0.95
+    for name in ("replay", "live"):
+        summary = json.loads((out / name / "summary.json").read_text())
+        assert summary["verdict"] == "pass" and (out / name / "timeseries.csv").exists()
+    processes = run["processes"]
+    assert processes["robot_bridge"]["rejections"] == {}
+    ssm = processes["ssm_hardware"]["ssm_hardware"]
+    assert ssm["robot_status_receiver"]["invalid"] == 0
+    assert ssm["scan_receiver_a"]["accepted"] > 100
+
+
+def run_contact_threshold() -> float:
+    from ssm_diagram.hardware import load_hardware_scenario
+
+    ssm = load_hardware_scenario("loopback").ssm
+    return ssm.human_margin + ssm.robot_margin
+
+
+@needs_netns
+def test_latency_bench_returns_figures(tmp_path):
+    from experiments.latency_bench import measure_latency
+
+    figures = measure_latency(8, log_dir=str(tmp_path), startup_timeout=45.0)
+    assert figures["samples"] + figures["timeouts"] == 8 and figures["samples"] >= 6
+    for key in ("median_ms", "p99_ms", "min_ms", "max_ms"):
+        assert math.isfinite(figures[key]) and figures[key] > 0
