@@ -239,8 +239,13 @@ class _Receiver(LeafSystem, _Clocked):
     """Shared machinery of the receivers (see the module doc)."""
 
     def __init__(self, *, data_name: str, initial_data: np.ndarray, timeout: float,
-                 max_future: float, poll_period: float, clock_offset: float):
+                 max_future: float, poll_period: float, clock_offset: float,
+                 validate, decode):
+        """validate(msg) -> reason or None; decode(msg, clock_offset) -> (data vector
+        whose element 0 is the stamp, {extra state index: vector})."""
         LeafSystem.__init__(self)
+        self._validate_message = validate
+        self._decode_message = decode
         for name, value in (("timeout", timeout), ("poll_period", poll_period)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, not {value}")
@@ -274,13 +279,6 @@ class _Receiver(LeafSystem, _Clocked):
     # Subclass hooks ---------------------------------------------------------
     def _extra_outputs(self) -> None:
         pass
-
-    def _validate(self, msg) -> str | None:
-        raise NotImplementedError
-
-    def _decode(self, msg, clock_offset: float) -> tuple[np.ndarray, dict]:
-        """(data vector whose element 0 is the stamp, {extra state index: vector})."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------------
     @property
@@ -349,13 +347,13 @@ class _Receiver(LeafSystem, _Clocked):
         if msg is None:
             health[HEALTH["undecodable"]] += 1
             return None
-        if self._validate(msg) is not None:
+        if self._validate_message(msg) is not None:
             health[HEALTH["invalid"]] += 1
             return None
         guard = codecs.SequenceGuard()
         if memory[_MEMORY["has_sequence"]] > 0.5:
             guard.last = _join(memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]])
-        data, extra = self._decode(msg, offset)
+        data, extra = self._decode_message(msg, offset)
         stamp = float(data[0])
         if not math.isfinite(stamp):
             health[HEALTH["invalid"]] += 1
@@ -407,7 +405,8 @@ class ScanReceiver(_Receiver):
         initial = formats.pack_scan(-math.inf, False, np.full(metadata.num_beams, np.nan))
         super().__init__(data_name="scan", initial_data=initial, timeout=timeout,
                          max_future=max_future, poll_period=poll_period,
-                         clock_offset=clock_offset)
+                         clock_offset=clock_offset, validate=self._validate,
+                         decode=self._decode)
 
     @property
     def metadata(self) -> codecs.ScanMetadata:
@@ -453,7 +452,8 @@ class RobotStatusReceiver(_Receiver):
         initial[0] = -math.inf
         super().__init__(data_name="robot_status", initial_data=initial, timeout=timeout,
                          max_future=max_future, poll_period=poll_period,
-                         clock_offset=clock_offset)
+                         clock_offset=clock_offset, validate=self._validate,
+                         decode=self._decode)
 
     def _extra_outputs(self) -> None:
         self._controller_index = self.DeclareDiscreteState(
