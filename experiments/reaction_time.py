@@ -844,23 +844,29 @@ def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
     scenario = load_scenario(base, overrides)
     interface = {"rail_min": SIM_RAIL[0], "rail_max": SIM_RAIL[1], "programmed_speed": speed,
                  "start_position": start_position}
-    data: dict[str, Any] = {"interface": interface, "ssm": {
-        "mode": "static", "resume_dwell": 0.2, "resume_hysteresis": 0.02}}
+    # Static K_R must cover the fastest run (the controller stops a robot faster than
+    # its K_R), and one K_R for all runs keeps the trigger distance, and so the event
+    # position, the same at every speed, as the appendix requires.
+    ssm = {"mode": "static", "resume_dwell": 0.2, "resume_hysteresis": 0.02,
+           "robot_speed": max(speed, SIM_V100)}
+    data: dict[str, Any] = {"interface": interface, "ssm": ssm}
     if sensor == "beam":
         interface["input_mask"] = 1
         data["people"] = []
     elif sensor == "ssm":
-        trigger = float(separation_distance(scenario.ssm.human_speed, scenario.ssm.robot_speed,
-                                            scenario.ssm))
+        static = yaml_load_typed(schema=Scenario, data=json.dumps({"ssm": ssm}),
+                                 defaults=scenario, retain_map_defaults=True).ssm
+        trigger = float(separation_distance(static.human_speed, static.robot_speed, static))
         data["people"] = [{"id": 1, "kind": "mannequin", "start_time": 0.0,
                            "waypoints": [[plane + trigger, 0.0]], "speeds": [], "dwells": []}]
     else:
         raise ValueError(f"sensor must be 'beam' or 'ssm', got {sensor!r}")
     merged = yaml_load_typed(schema=Scenario, data=json.dumps(data), defaults=scenario,
                              retain_map_defaults=True)
-    # The oracle tracker: a laser tracker (like leg_tracker) only starts a track once a person
-    # has walked, and App. B's intruder stands still. Its rate and latency do not enter t_d for
-    # a stationary intruder (its reported position is right however late it is).
+    # The oracle tracker: App. B's intruder stands in the cell from t = 0, while a laser
+    # tracker records its background, so it would become background (§3). The oracle's rate
+    # and latency do not enter t_d for a stationary intruder (its position is right however
+    # late it is reported).
     merged.tracker = OracleTracker()
     merged.name = f"stop_test_{sensor}_{speed:.3f}"
     merged.validate()

@@ -120,6 +120,7 @@ class StopReason(enum.IntEnum):
     INTERNAL_ERROR = 8      # an exception in the controller
     OCCLUSION = 9           # an occluded region within reach
     STARTUP = 10            # no data received yet
+    OVERSPEED = 11          # static mode: the robot moves faster than the K_R assumed
 
 
 COMMAND_FIELDS = ("command", "speed_limit", "sequence", "stamp", "reason")

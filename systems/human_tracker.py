@@ -735,7 +735,8 @@ class LaserPersonTracker:
             status.received = True
             status.ticks_since_new = 0
             status.valid = bool(valid)
-            status.dropout_fraction = float(np.isnan(ranges).mean()) if valid else 1.0
+            status.dropout_fraction = (
+                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0)
             if valid:
                 fresh.append((float(stamp), name, ranges))
         fresh.sort(key=lambda item: item[0])
@@ -882,6 +883,16 @@ class LaserPersonTracker:
 
     # Outputs. -----------------------------------------------------------
 
+    def _unknown_beams(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> np.ndarray:
+        """Beams that tell nothing: NaN, and, where the background has a return, no return
+        (inf) or a return nearer than min_range (a person only ever shortens a beam)."""
+        unknown = np.isnan(ranges)
+        background = memory.backgrounds[name]
+        if background.ready:
+            lost = ~np.isfinite(ranges) | (ranges < self.params.min_range)
+            unknown |= lost & np.isfinite(background.ranges)
+        return unknown
+
     def health(self, memory: TrackerMemory | None = None) -> list[str]:
         """Why the tracker is unhealthy; empty when healthy."""
         memory = self.memory if memory is None else memory
@@ -907,6 +918,11 @@ class LaserPersonTracker:
                 reasons.append(f"{name}: {status.dropout_fraction:.0%} dropouts")
             if status.ticks_since_new * params.scan_period > params.scanner_timeout:
                 reasons.append(f"{name}: silent for {status.ticks_since_new} ticks")
+            newest = max(s.last_stamp for s in memory.status.values() if s.received)
+            if newest - status.last_stamp > params.scanner_timeout:
+                # Its scans still arrive, but late: the tracks' stamp (the newest
+                # scanner's) would hide that this scanner's view is old.
+                reasons.append(f"{name}: {newest - status.last_stamp:.2f} s behind")
         confirmed = int(np.count_nonzero(memory.tracks.confirmed))
         if confirmed > params.max_objects:
             reasons.append(f"{confirmed} people exceed max_objects={params.max_objects}")

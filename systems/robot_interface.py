@@ -141,6 +141,7 @@ CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
 CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
 
 _TIME_EPS = 1e-9
+MAX_FUTURE_STAMP = 0.05  # s; a command stamped further ahead than this is refused
 _POSITION_EPS = 1e-9
 
 
@@ -515,9 +516,11 @@ class RobotInterfaceCore:
             if math.isfinite(seq):
                 sequence = float(seq)
                 self._last_sequence = max(self._last_sequence, sequence)
-            if not np.all(np.isfinite(c)):
+            if not np.all(np.isfinite(c)) or not np.any(c) or stamp - t > MAX_FUTURE_STAMP:
+                # NaN, an all-zero vector (what a line holds before any message) or a
+                # stamp from the future (it would never go stale) is no command.
                 asserted |= Source.SOCKET_INVALID
-            elif p.command_deadman > 0.0 and abs(t - stamp) > p.command_deadman:
+            elif p.command_deadman > 0.0 and t - stamp > p.command_deadman:
                 asserted |= Source.SOCKET_STALE
             elif code == formats.Command.STOP:
                 asserted |= Source.SOCKET_STOP
@@ -530,6 +533,9 @@ class RobotInterfaceCore:
                     asserted |= Source.SOCKET_INVALID
             elif code == formats.Command.RESUME:
                 release_ok = True
+                if 0.0 < limit < p.programmed_speed:
+                    # RESUME carries the speed the SSM assumed (static K_R): keep to it.
+                    limits.append(float(limit))
             else:
                 asserted |= Source.SOCKET_INVALID
 

@@ -144,6 +144,8 @@ class SsmControllerParams:
     """Speed limit sent with SLOW."""
     period: float = 0.02
     """Controller period."""
+    max_future_stamp: float = 0.05
+    """Inputs stamped further than this ahead of the controller's clock are refused."""
     track_timeout: float = 0.25
     """Tracker output older than this stops the robot (STALE_TRACKS)."""
     robot_timeout: float = 0.25
@@ -156,6 +158,9 @@ class SsmControllerParams:
     occlusion_aware: bool = True
     """With an occlusion_regions input: occluded regions are virtual humans (module docstring).
     False ignores that input (NISTIR 7851 as built)."""
+    occlusion_owner_max_radius: float = 0.36
+    """The largest track radius that can own a region (a two-leg person's radius); larger
+    (coasting, one-leg) radii are capped to it."""
     occlusion_owner_margin: float = 0.06
     """A dynamic occluded region within (track radius + this) of a track's centre is that
     person's own shadow. The tracker's leg radius: its person radius covers the leg centres and
@@ -628,12 +633,19 @@ class SsmControllerCore:
         fault = None
         track_stamp = header[formats.TRACK_HEADER.index("stamp")]
         healthy = header[formats.TRACK_HEADER.index("healthy")] > 0.5
+        if track_stamp - t > p.max_future_stamp or robot_stamp - t > p.max_future_stamp:
+            # Data from the future never ages, so it could never go stale: refuse it.
+            return StopReason.INVALID_INPUT, unknown
         if t - track_stamp > p.track_timeout + _TIME_EPSILON:
             fault = StopReason.STALE_TRACKS
         elif not healthy:
             fault = StopReason.TRACKER_UNHEALTHY
         elif robot_valid <= 0.5 or t - robot_stamp > p.robot_timeout + _TIME_EPSILON:
             fault = StopReason.STALE_ROBOT
+        elif p.mode == "static" and np.any(
+                np.hypot(circles[:, 2], circles[:, 3]) > p.robot_speed * 1.1 + 0.02):
+            # Static S holds only while the robot stays within robot_speed (K_R).
+            fault = StopReason.OVERSPEED
         if not np.all(np.isfinite(circles)):
             return fault or StopReason.INVALID_INPUT, unknown
         return fault, self._geometry(body, valid, circles)
@@ -792,7 +804,10 @@ class SsmControllerCore:
         if not np.any(valid) or not np.any(kinds == DYNAMIC):
             return owner
         centres = body[valid][:, [F["x"], F["y"]]]                        # (k, 2)
-        reach = body[valid][:, F["radius"]] + self.params.occlusion_owner_margin   # (k,)
+        # A coasting or one-leg track's radius grows with its uncertainty; it must not
+        # grow into owning (and so hiding) a shadow that could hold another person.
+        radius = np.minimum(body[valid][:, F["radius"]], self.params.occlusion_owner_max_radius)
+        reach = radius + self.params.occlusion_owner_margin                       # (k,)
         V = polygons.shape[1]
         vertex_used = np.arange(V)[None, :] < counts[:, None]              # (R, V)
         delta = polygons[:, :, None, :] - centres[None, None, :, :]         # (R, V, k, 2)

@@ -749,3 +749,26 @@ def test_benchmark_tracker_reports_figures():
         assert math.isfinite(result[key]) and result[key] > 0
     assert result["num_people"] == 2
     assert result["mean_confirmed"] == pytest.approx(2.0, abs=0.2)
+
+
+def test_a_scanner_that_returns_nothing_or_lags_is_unhealthy():
+    # All-inf scans where the background has returns, and scans that keep arriving but
+    # stamped far behind the other scanner's, both make the tracker unhealthy.
+    tracker = LaserPersonTracker(SCANNERS, HumanTrackerParams(background_frames=2))
+    rng = np.random.default_rng(0)
+    room = {name: render(pose, STATIC, rng) for name, (pose, _) in SCANNERS.items()}
+    tracker.start_background()
+    t = 0.0
+    for _ in range(4):
+        t += T
+        tracker.process({name: (t, True, r) for name, r in room.items()})
+    assert tracker.health() == []
+    t += T
+    tracker.process({"a": (t, True, np.full_like(room["a"], np.inf)), "b": (t, True, room["b"])})
+    assert any("dropouts" in reason for reason in tracker.health())
+    lagging = t - 1.0
+    for _ in range(20):
+        t += T
+        lagging += T
+        tracker.process({"a": (t, True, room["a"]), "b": (lagging, True, room["b"])})
+    assert any("behind" in reason for reason in tracker.health())

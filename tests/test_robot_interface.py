@@ -28,7 +28,7 @@ C = formats.Command
 DT = RobotInterfaceParams().update_period
 
 
-def command(code=C.RESUME, speed_limit=0.0, sequence=0, stamp=0.0, reason=0):
+def command(code=C.RESUME, speed_limit=0.0, sequence=1, stamp=0.0, reason=0):
     out = np.zeros(formats.COMMAND_SIZE)
     out[formats.COMMAND["command"]] = code
     out[formats.COMMAND["speed_limit"]] = speed_limit
@@ -54,7 +54,7 @@ def run(core, t0, t1, cmd_of_t, di_of_t=None, dt=DT):
     return np.array(rows)
 
 
-def fresh(code=C.RESUME, speed_limit=0.0, sequence=0):
+def fresh(code=C.RESUME, speed_limit=0.0, sequence=1):
     """A command source that re-stamps its command at every call (a live controller)."""
     return lambda t: command(code, speed_limit, sequence, stamp=t)
 
@@ -532,3 +532,21 @@ def test_never_moves_before_first_resume():
     for k in range(50, 100):
         core.step(0.004 * k, command(C.RESUME, sequence=k, stamp=0.004 * k), lines())
     assert not core.paused and core.velocity > 0.0
+
+
+def test_all_zero_and_future_commands_never_release():
+    # An all-zero vector (a delay line before any message) and a command stamped in the
+    # future (it would never age past the deadman) are not commands.
+    for bad in (np.zeros(formats.COMMAND_SIZE), command(C.RESUME, sequence=5, stamp=10.0)):
+        core = RobotInterfaceCore(RobotInterfaceParams())
+        for k in range(100):
+            core.step(0.004 * k, bad, lines())
+        assert core.paused and core.position == 0.0
+
+
+def test_resume_speed_limit_caps_the_speed():
+    # In static mode the SSM sends RESUME with the K_R it assumed; the robot keeps to it.
+    core = RobotInterfaceCore(RobotInterfaceParams(programmed_speed=1.0))
+    run(core, 0.0, 1.5, fresh(C.RESUME, speed_limit=0.4))
+    assert core.override == pytest.approx(0.4)
+    assert abs(core.velocity) == pytest.approx(0.4, abs=1e-9)

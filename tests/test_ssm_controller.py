@@ -758,10 +758,15 @@ def test_a_persons_own_leg_gap_is_not_a_second_person():
     np.testing.assert_allclose(d.occlusion_margins[0], 1.40 - 1.35)
     d = core.step(0.0, person_tracks(0.0), robot(0.0), occlusion(0.0, [wide_gap]))
     assert d.occlusion.owner[0] == 7.0
-    # The single-leg radius of a track (0.66 m) owns more.
-    d = strict.step(0.0, person_tracks(0.0, radius=0.66), robot(0.0),
-                    occlusion(0.0, [wide_gap]))
-    assert d.occlusion.owner[0] == 7.0
+    # A one-leg (0.66 m) or coasting track's grown radius owns no more than a two-leg
+    # person's: otherwise a lost person's own track would hide the shadow they walk in.
+    for radius in (0.66, 2.66):
+        d = strict.step(0.0, person_tracks(0.0, radius=radius), robot(0.0),
+                        occlusion(0.0, [wide_gap]))
+        assert d.occlusion.owner[0] == -1
+        d = core.step(0.0, person_tracks(0.0, radius=radius), robot(0.0),
+                      occlusion(0.0, [shadow]))
+        assert d.reason == StopReason.OCCLUSION
     # Static regions belong to nobody, even inside a person's circle.
     d = core.step(0.0, person_tracks(0.0), robot(0.0), occlusion(0.0, [(STATIC, gap[1])]))
     assert d.occlusion.owner[0] == -1
@@ -908,3 +913,30 @@ def test_contact_floor_keeps_the_robot_stopped_inside_the_contact_threshold():
             decision = core.step(t, formats.pack_tracks(t, True, rows, 1),
                                  formats.pack_robot_circles(t, True, circles))
         assert decision.command == expected
+
+
+
+def test_future_stamps_are_refused():
+    # Data stamped ahead of the controller's clock would never go stale.
+    core = SsmControllerCore(SsmControllerParams(), 1)
+    rows = np.zeros((0, formats.NUM_TRACK_FIELDS))
+    circles = np.zeros((4, 5))
+    for tracks_stamp, robot_stamp in ((100.0, 1.0), (1.0, 100.0)):
+        d = core.step(1.0, formats.pack_tracks(tracks_stamp, True, rows, 1),
+                      formats.pack_robot_circles(robot_stamp, True, circles))
+        assert d.command == Command.STOP and d.reason == StopReason.INVALID_INPUT
+
+
+def test_static_mode_stops_a_robot_faster_than_its_k_r():
+    # Static S assumes the robot never exceeds robot_speed; a measured 3 m/s breaks that.
+    core = SsmControllerCore(SsmControllerParams(resume_dwell=0.0), 1)
+    rows = np.zeros((0, formats.NUM_TRACK_FIELDS))
+    for speed, expected in ((0.5, StopReason.NONE), (3.0, StopReason.OVERSPEED)):
+        circles = np.zeros((4, 5))
+        circles[:, 2] = speed
+        core.reset()
+        for k in range(3):
+            t = 0.02 * k
+            d = core.step(t, formats.pack_tracks(t, True, rows, 1),
+                          formats.pack_robot_circles(t, True, circles))
+        assert d.reason == expected

@@ -34,6 +34,7 @@ class ssm_command_t(object):
     REASON_INTERNAL_ERROR = 8
     REASON_OCCLUSION = 9
     REASON_STARTUP = 10
+    REASON_OVERSPEED = 11
 
     def __init__(self):
         self.utime = 0
