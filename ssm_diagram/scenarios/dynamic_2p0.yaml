@@ -11,3 +11,7 @@ ssm:
   brake_speed: programmed
 interface:
   programmed_speed: 2.0
+# At 2.0 m/s, S reaches 2.76 m: the tracker must hold tracks that far beyond
+# the robot (see the coverage warning in ssm_diagram/timing.py).
+tracker: !LaserTracker
+  tracker: {monitored_region: [-4.5, 4.5, -4.0, 4.5], protected_region: [-4.0, 4.0, -3.0, 4.0]}
