@@ -67,7 +67,6 @@ class AckReason(enum.StrEnum):
     ORDER = "ORDER"            # sequence older than the last accepted
     SENDER = "SENDER"          # not the configured sender
     LIMIT = "LIMIT"            # speed limit not acceptable
-    EXPIRED = "EXPIRED"        # hold time elapsed before it arrived
 
 
 # --------------------------------------------------------------------------
