@@ -351,7 +351,11 @@ class _Receiver(LeafSystem, _Clocked):
             health[HEALTH["invalid"]] += 1
             return None
         guard = codecs.SequenceGuard()
-        if memory[_MEMORY["has_sequence"]] > 0.5:
+        # Once the stream has been stale for its timeout, the sequence memory is dropped:
+        # a sender that restarted (or one forged jump) must not lock the stream out for
+        # good. Replays stay refused by the stamp check below.
+        stale_stream = t - health[HEALTH["stamp"]] > self._timeout
+        if memory[_MEMORY["has_sequence"]] > 0.5 and not stale_stream:
             guard.last = _join(memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]])
         data, extra = self._decode_message(msg, offset)
         stamp = float(data[0])

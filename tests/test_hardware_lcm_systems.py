@@ -299,3 +299,20 @@ def test_receiver_passes_a_new_message_through_before_its_poll():
     driver.port.FixValue(driver.context, AbstractValue.Make(
         Received(driver.count + 2, _scan_msg(0.104, 2), "", 0)))   # a replay: not passed
     assert formats.unpack_scan(driver.output("scan"))[0] == pytest.approx(0.103, abs=1e-6)
+
+
+def test_a_forged_sequence_jump_does_not_lock_the_stream_out_for_good():
+    # One message with a huge sequence makes the real stream "out of order"; it goes
+    # stale (the controller stops), and after its timeout the sequence memory is dropped
+    # so the real sender is accepted again. Replays stay refused by their stamps.
+    driver = _Driver(RobotStatusReceiver(timeout=0.25))
+    driver.deliver(_robot_msg(0.10, 5), 0.10)
+    driver.deliver(_robot_msg(0.11, 2**62), 0.11)          # forged
+    driver.deliver(_robot_msg(0.12, 6), 0.12)
+    assert driver.health()["out_of_order"] >= 1
+    driver.simulator.AdvanceTo(0.40)
+    assert driver.health()["stale"] == 1
+    driver.deliver(_robot_msg(0.05, 7), 0.41)              # older than accepted data
+    assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.11)
+    driver.deliver(_robot_msg(0.42, 8), 0.42)
+    assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.42)
