@@ -34,9 +34,18 @@ import math
 from pathlib import Path
 import time
 
+import lcm
 import numpy as np
+from pydrake.lcm import DrakeLcm
 
+from experiments.trial import TrialResult, pause_threshold_static, summarise, write_outputs
+from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.lcm_devices import PUBLISH_DELAY
+from ssm_diagram.scenario import LaserTracker, LcmScans, load_scenario
+from systems import formats
+from systems.formats import Command, StopReason
 
 LOGGER = logging.getLogger("ssm-replay")
 IMS_CHANNEL = "IMS_PEOPLE"
@@ -52,8 +61,6 @@ class LogEvent:
 
 def read_log(path) -> list[LogEvent]:
     """Every event of an LCM log file, in file order."""
-    import lcm
-
     log = lcm.EventLog(str(path), "r")
     try:
         return [LogEvent(int(e.timestamp), e.channel, bytes(e.data)) for e in log]
@@ -87,8 +94,6 @@ class ReplayResult:
 
 def live_start(scenario, events: list[LogEvent]) -> int | None:
     """When the live SSM started (µs): its first command, less its publish delay."""
-    from ssm_diagram.hardware import PUBLISH_DELAY
-
     for event in events:
         if event.channel == scenario.robot.command_channel:
             msg = _decode(ssm_lcm.ssm_command_t, event.data)
@@ -103,20 +108,16 @@ def replay_events(scenario, events: list[LogEvent], *, t0: int | None = None):
     Diagram time 0 is t0 (µs, default the first event); inputs logged before
     t0 are not fed (the live SSM was not running yet).
     """
-    from pydrake.lcm import DrakeLcm
-
-    from ssm_diagram.hardware import make_ssm_hardware_diagram, scan_source_of
-
     if not events:
         raise ValueError("the log is empty")
     robot = scenario.robot
     inputs = {robot.status_channel}
-    source = scan_source_of(scenario.tracker)
-    if source is not None and hasattr(source, "channel"):
-        inputs |= {source.channel(name) for name in scenario.tracker.scanners}
+    tracker = scenario.tracker
+    if isinstance(tracker, LaserTracker) and isinstance(tracker.scans, LcmScans):
+        inputs |= {tracker.scans.channel(name) for name in tracker.scanners}
     t0 = events[0].utime if t0 is None else int(t0)
     lcm = DrakeLcm("memq://")
-    ssm = make_ssm_hardware_diagram(scenario, lcm=lcm, with_loggers=True)
+    ssm = make_ssm_diagram(scenario, lcm=lcm, with_loggers=True)
     simulator = ssm.create_simulator(realtime_rate=0.0, clock_offset=-t0 / 1e6)
     context = simulator.get_context()
     for event in events:
@@ -148,8 +149,6 @@ def _hold(t_grid, t_samples, values):
 
 def motion_series(scenario, kinematics, events, t0_us, t_grid) -> dict:
     """Robot points, TCP velocity, lamps from the logged robot reports (diagram time)."""
-    from hardware import codecs
-
     reports = _decode_all(events, scenario.robot.status_channel, ssm_lcm.robot_status_t)
     reports = [(u, m) for u, m in reports if codecs.validate_robot_status(m) is None]
     stamps = np.array([m.utime for _, m in reports], dtype=float)
@@ -211,8 +210,6 @@ def people_series(events, t0_us, t_grid, max_people: int = 8) -> dict | None:
 
 def tracker_people(ssm, simulator, t_grid) -> dict:
     """People from the replayed tracker's output (when the log has no IMS)."""
-    from systems import formats
-
     t, data = _log(ssm, simulator, "tracked_objects")
     max_objects = formats.max_objects_of(data.shape[1])
     positions = np.full((t.size, max_objects, 2), np.nan)
@@ -253,8 +250,6 @@ def build_series(scenario, motion, people, command, reason, pause, t_grid) -> di
 
 def live_commands(scenario, events, t0_us, t_grid):
     """The live SSM's commands from the log (held from the logger's receipt times)."""
-    from systems.formats import Command, StopReason
-
     commands = _decode_all(events, scenario.robot.command_channel, ssm_lcm.ssm_command_t)
     commands = [(u, m) for u, m in commands if m.sender_id == scenario.robot.sender_id]
     if not commands:
@@ -270,8 +265,6 @@ def live_commands(scenario, events, t0_us, t_grid):
 
 def compare(live: dict, replay: dict, live_series: dict, replay_series: dict) -> dict:
     """How the replayed commands agree with the live ones."""
-    from systems.formats import Command
-
     a, b = live_series["command"], replay_series["command"]
     t = replay_series["t"]
 
@@ -294,8 +287,6 @@ def compare(live: dict, replay: dict, live_series: dict, replay_series: dict) ->
 def replay(log_path, scenario, *, out_dir=None, live: bool = False,
            events: list[LogEvent] | None = None) -> ReplayResult:
     """Replays a log through the SSM and judges it (see the module doc)."""
-    from experiments.trial import TrialResult, pause_threshold_static, summarise, write_outputs
-
     events = read_log(log_path) if events is None else events
     start = time.perf_counter()
     # Start where the live SSM started, so that it records its background
@@ -362,9 +353,7 @@ def main(argv=None) -> int:
                         help="also judge the live commands and compare them with the replay")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    from ssm_diagram.hardware import load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
+    scenario = load_scenario(args.scenario, args.overrides)
     result = replay(args.log, scenario, out_dir=args.out, live=args.live)
     s = result.summary
     print(f"replay of {args.log}: verdict {s['verdict'].upper()}, {s['stops']} stops, "

@@ -70,6 +70,7 @@ from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
 from systems.formats import Command, StopReason
+from systems.occlusion import DYNAMIC, STATIC, unpack_occlusion_regions
 
 RECEIVER_HEALTH_FIELDS = (
     "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
@@ -737,6 +738,86 @@ class TracksSender(LeafSystem, _Clocked):
             msg.tracker = self._tracker
             msg.healthy = False
             msg.num_objects, msg.objects = 0, []
+        output.set_value(msg)
+
+
+class LampsFromController(LeafSystem):
+    """The robot controller's reported lamp → [red, yellow, green] for the displays.
+
+    .. pydrake_system::
+
+        name: LampsFromController
+        input_ports:
+        - controller_state
+        output_ports:
+        - lamps
+
+    ``controller_state`` is RobotStatusReceiver's [paused, override, lamp],
+    with lamp one of robot_status_t.LAMP_*; ``lamps`` has 1 for the lit lamp.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._input = self.DeclareVectorInputPort("controller_state", 3)
+        self.DeclareVectorOutputPort("lamps", 3, self._calc,
+                                     prerequisites_of_calc={self._input.ticket()})
+
+    def _calc(self, context, output) -> None:
+        lamp = int(self._input.Eval(context)[2])
+        t = ssm_lcm.robot_status_t
+        output.SetFromVector([float(lamp == t.LAMP_RED), float(lamp == t.LAMP_YELLOW),
+                              float(lamp == t.LAMP_GREEN)])
+
+
+class OcclusionSender(LeafSystem, _Clocked):
+    """Occluded-regions vector → occlusion_regions_t (for displays, logs and replays).
+
+    .. pydrake_system::
+
+        name: OcclusionSender
+        input_ports:
+        - occlusion_regions
+        output_ports:
+        - occlusion_regions_msg
+
+    ``occlusion_regions`` is the occlusion detector's output (layout in
+    systems.formats). Each valid region becomes one occlusion_region_t
+    (kind STATIC or DYNAMIC, occluder_id -1). A result the detector marked
+    not trustworthy carries its fallback region (the whole protected area),
+    so the message never shows less than the controller acts on. The
+    sequence is sequence_base + round((t - offset) / period), the
+    publisher's tick number. A vector that cannot be encoded is sent with
+    no regions and utime of the send time.
+    """
+
+    def __init__(self, regions_size: int, max_vertices: int, *, period: float,
+                 offset: float = 0.0, sequence_base: int = 0, clock_offset: float = 0.0):
+        LeafSystem.__init__(self)
+        self._period, self._offset = float(period), float(offset)
+        self._max_vertices = int(max_vertices)
+        self._sequence_base = int(sequence_base)
+        self._declare_clock(clock_offset)
+        self._regions = self.DeclareVectorInputPort("occlusion_regions", regions_size)
+        self.DeclareAbstractOutputPort(
+            "occlusion_regions_msg", lambda: AbstractValue.Make(ssm_lcm.occlusion_regions_t()),
+            self._calc)
+
+    def _calc(self, context, output) -> None:
+        tick = max(0, round((context.get_time() - self._offset) / self._period))
+        sequence = self._sequence_base + tick
+        offset = self.clock_offset(context)
+        kinds = {STATIC: ssm_lcm.occlusion_region_t.KIND_STATIC,
+                 DYNAMIC: ssm_lcm.occlusion_region_t.KIND_DYNAMIC}
+        try:
+            stamp, _, regions = unpack_occlusion_regions(
+                self._regions.Eval(context), self._max_vertices)
+            msg = codecs.occlusions_to_msg(
+                [codecs.OcclusionRegion(kind=kinds[kind], vertices=polygon)
+                 for kind, polygon in regions],
+                stamp=max(stamp, 0.0), sequence=sequence, clock_offset=offset)
+        except Exception:  # noqa: BLE001 - display only; an empty message instead
+            msg = codecs.occlusions_to_msg([], stamp=context.get_time(), sequence=sequence,
+                                           clock_offset=offset)
         output.set_value(msg)
 
 

@@ -1,71 +1,127 @@
-"""The one builder of the SSM diagram.
+"""The one builder of the SSM diagram: ``make_ssm_diagram(scenario, meshcat)``.
 
-Modelled on Drake's ``examples/hardware_sim`` and manipulation's ``station.py``:
-one scenario, one builder, devices chosen by YAML tag. The SSM core (robot
-circles, controller) is wired identically whatever the devices are; only the
-sources of tracked objects and robot status, and the sink of the command,
-change. Transport latencies are explicit delay lines (see ssm_diagram/timing.py).
+Modelled on Drake's ``examples/hardware_sim`` and manipulation's
+``MakeHardwareStation``: one scenario, one SSM core built once
+(ssm_diagram/ssm_core.py), and the devices chosen per device by YAML tag:
+
+* ``robot: !SimRobot`` → ssm_diagram/sim_devices.py (plant, servo, robot
+  interface, position reports); ``!LcmRobot`` → ssm_diagram/lcm_devices.py;
+* ``tracker: !OracleTracker`` → simulated people; ``!LaserTracker`` with
+  ``scans: !SimScans`` → simulated people and scanners, ``!LcmScans`` → the
+  scan receivers.
+
+Both sides hand the core the same named ports and take its command. The
+built diagram exports its main signals under the names of ``EXPORTED_PORTS``
+("system.port"), whichever devices it has; ``SsmDiagram.port(name)`` reads
+them.
 """
 
 import dataclasses as dc
+import time
 
 import numpy as np
-from pydrake.geometry import (
-    CollisionFilterDeclaration,
-    Meshcat,
-    MeshcatVisualizer,
-    MeshcatVisualizerParams,
-    Role,
-)
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, MatrixGain, Multiplexer
 
-from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
-from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
+from hardware.lcm_systems import set_clock_offsets
+from ssm_diagram.lcm_devices import (
+    LcmBuses,
+    add_lcm_outputs,
+    add_lcm_robot,
+    add_lcm_scanners,
+    sequence_base_of,
+)
+from ssm_diagram.links import DelayLines
+from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import Scenario
+from ssm_diagram.scenario_devices import LaserTracker, LcmScans, SimRobot, uses_lcm
+from ssm_diagram.sim_devices import (
+    RobotDevice,
+    SimRobotDevice,
+    add_people,
+    add_sim_robot,
+    add_sim_scanners,
+)
+from ssm_diagram.ssm_core import CoreInputs, SsmCore, add_displays, add_loggers, add_ssm_core
 from ssm_diagram.timing import coverage_warnings, timing_budget
-from systems.occlusion_visualizer import add_occlusion_visualizer
-from systems.oracle_tracker import OracleTracker, OracleTrackerSystem
-from systems.people import People
-from systems.robot_circles import RobotCircles
-from systems.robot_interface import RobotInterface
 from systems.robot_kinematics import RobotKinematics
-from systems.robot_status import RobotStatusReporter
-from systems.ssm_controller import SsmController
-from systems.ssm_visualizer import SsmVisualizer
-from systems.tracking_visualizer import add_tracking_visualizer
 
-# The signals every trial logs, by port path "system.port".
-LOGGED_PORTS = {
-    "robot_state": ("plant", "testbed_robot_state"),
-    "people": ("people", "people"),
-    "command": ("ssm_controller", "command"),
-    "limiting_pair": ("ssm_controller", "limiting_pair"),
-    "interface_status": ("robot_interface", "status"),
-    "lamps": ("robot_interface", "lamps"),
+EXPORTED_PORTS = {
+    # Core, on both sides.
+    "tracker.tracked_objects": "tracked objects as the controller reads them",
+    "robot_circles.robot_circles": "the four robot circles (§4)",
+    "ssm_controller.command": "the SSM command (formats.COMMAND)",
+    "ssm_controller.limiting_pair": "the limiting human-circle pair and its S",
+    "ssm_controller.margins": "distance - S per human and circle",
+    "ssm_controller.radii": "the §5 outer radii per circle",
+    "occlusion_detector.occlusion_regions": "occluded regions as the controller reads them "
+                                            "(laser tracker with occlusion)",
+    "robot.robot_status": "the robot's position reports as the core reads them",
+    "robot.lamps": "[red, yellow, green]",
+    # Simulation only.
+    "plant.robot_state": "the robot's true state [q, v]",
+    "people.people": "the people ground truth in W",
+    "people.legs": "the legs ground truth in W",
+    "robot_interface.status": "the robot SSM interface's status (§6)",
+    "robot_circles.robot_circles_exact": "the circles from the true state",
+    # LCM robot only.
+    "robot.controller_state": "the robot controller's [paused, override, lamp]",
+    "robot.health": "the robot-status receiver's health",
 }
+"""Name → meaning of every port the diagram may export (present where its device is)."""
+
+# What every trial logs, by logger key.
+CORE_LOGGED = {"command": "command", "limiting_pair": "limiting_pair"}
 
 
 @dc.dataclass
 class SsmDiagram:
-    """The built diagram with the handles the experiments need."""
+    """The built diagram with the handles the experiments need.
+
+    ports: the exported ports' names (EXPORTED_PORTS) that this diagram has.
+    systems: the main systems by subsystem name (core, devices).
+    """
 
     diagram: Diagram
     scenario: Scenario
     loggers: dict
-    delays: list
+    delays: DelayLines
     kinematics: RobotKinematics
+    ports: tuple[str, ...] = ()
+    systems: dict = dc.field(default_factory=dict)
     visualizer: object | None = None
     meshcat: Meshcat | None = None
     meshcat_visualizer: MeshcatVisualizer | None = None
     extra: object = None
+    bus_interfaces: dict = dc.field(default_factory=dict)
+    lcm_buses: object = None
+    scanners: list = dc.field(default_factory=list)
+    sequence_base: int = 0
     # Systems that reference plants outside the diagram (the servo's inverse
     # dynamics) need those plants kept alive as long as the diagram.
     keep_alive: tuple = ()
+
+    @property
+    def on_lcm(self) -> bool:
+        """Whether any device is on LCM (the diagram then runs against the wall clock)."""
+        return uses_lcm(self.scenario)
+
+    def port(self, name: str) -> OutputPort:
+        """An exported output port by its EXPORTED_PORTS name."""
+        return self.diagram.GetOutputPort(name)
+
+    def system(self, name: str):
+        """A main system (see ``systems``) by subsystem name."""
+        return self.systems[name]
+
+    def bus(self, name: str):
+        """The DrakeLcmInterface of a bus the diagram uses (e.g. to publish into it)."""
+        return self.bus_interfaces[name]
+
+    def set_clock_offset(self, context, clock_offset: float) -> None:
+        """diagram_time = host_utime / 1e6 + clock_offset, in every codec system."""
+        set_clock_offsets(self.diagram, context, clock_offset)
 
     def robot_extent(self) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the robot circle centres over the rail travel."""
@@ -83,16 +139,29 @@ class SsmDiagram:
         return (timing_budget(self.scenario)["warnings"]
                 + coverage_warnings(self.scenario, self.robot_extent()))
 
-    def create_simulator(self, *, record: bool = False) -> Simulator:
+    def create_simulator(self, *, record: bool = False, realtime_rate: float | None = None,
+                         clock_offset: float | None = None) -> Simulator:
         """A simulator whose context has the delay lines primed and the robot at its start.
 
-        With record=True (and Meshcat), the Meshcat recording starts before the
-        simulator's initialization publish, so the recording has the t = 0 frame.
+        realtime_rate: None paces a diagram with LCM devices to the wall clock
+        (1.0) and runs a simulated one as fast as possible (0). clock_offset
+        (LCM devices): None maps the host clock so that now is the diagram's
+        start time. With record=True (and Meshcat), the Meshcat recording
+        starts before the simulator's initialization publish, so the
+        recording has the t = 0 frame.
         """
         simulator = Simulator(self.diagram)
+        if realtime_rate is None:
+            realtime_rate = 1.0 if self.on_lcm else 0.0
+        simulator.set_target_realtime_rate(realtime_rate)
         context = simulator.get_mutable_context()
-        prime_delays(self, context)
-        set_initial_robot_state(self, context)
+        self.delays.prime(context)
+        if "plant" in self.systems:
+            set_initial_robot_state(self, context)
+        if self.on_lcm:
+            if clock_offset is None:
+                clock_offset = context.get_time() - time.time()
+            self.set_clock_offset(context, clock_offset)
         if record and self.meshcat_visualizer is not None:
             self.meshcat_visualizer.StartRecording(set_transforms_while_recording=True)
             self.visualizer.forget_sent_values()
@@ -100,202 +169,147 @@ class SsmDiagram:
         return simulator
 
 
-def add_delay(builder: DiagramBuilder, port: OutputPort, latency: float, resolution: float,
-              name: str, delays: list) -> OutputPort:
-    """Adds a transport delay of `latency` seconds after `port` (none if it rounds to 0)."""
-    steps = round(latency / resolution)
-    if steps == 0:
-        return port
-    delay = builder.AddNamedSystem(name, DiscreteTimeDelay(resolution, steps, port.size()))
-    builder.Connect(port, delay.get_input_port())
-    delays.append((delay, port))
-    return delay.get_output_port()
-
-
-def prime_delays(ssm: SsmDiagram, context) -> None:
-    """Fills each delay line with its source's initial value (not zeros).
-
-    A zero vector would read as a fresh report at time 0; the sources' initial
-    values carry stamps that every consumer treats as stale.
-    """
-    for delay, source in ssm.delays:
-        source_context = source.get_system().GetMyContextFromRoot(context)
-        initial = source.Eval(source_context)
-        delay_context = delay.GetMyMutableContextFromRoot(context)
-        state = delay_context.get_mutable_discrete_state_vector()
-        state.SetFromVector(np.tile(initial, state.size() // initial.size))
-
-
 def set_initial_robot_state(ssm: SsmDiagram, context) -> None:
     """Puts the plant at the interface's initial desired state."""
-    diagram = ssm.diagram
-    plant = diagram.GetSubsystemByName("plant")
-    interface = diagram.GetSubsystemByName("robot_interface")
+    plant = ssm.systems["plant"]
+    interface = ssm.systems["robot_interface"]
     x0 = interface.GetOutputPort("desired_state").Eval(interface.GetMyContextFromRoot(context))
     robot = plant.GetModelInstanceByName("testbed_robot")
     plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), robot, x0)
 
 
-def add_servo(builder: DiagramBuilder, controller_plant, scenario: Scenario,
-              robot_state: OutputPort, generalized_force_input):
-    """The robot's joint servo: computed-torque PD, stateless, all in C++.
-
-    desired vdot = w^2 (q_d - q) + 2 zeta w (v_d - v), turned into joint forces by
-    inverse dynamics of the robot-only plant. Unlike Drake's
-    InverseDynamicsController it has no integral state, so the diagram has no
-    continuous state and the simulator never integrates. Returns the
-    desired-state input port ([q_d, v_d]).
-    """
-    n = controller_plant.num_positions()
-    w, zeta = scenario.robot.servo_bandwidth, scenario.robot.servo_damping
-    kp, kd = w * w * np.eye(n), 2.0 * zeta * w * np.eye(n)
-    stack = builder.AddNamedSystem("servo_error_input", Multiplexer([2 * n, 2 * n]))
-    # [x_d; x] -> Kp (q_d - q) + Kd (v_d - v)
-    gain = builder.AddNamedSystem("servo_pd", MatrixGain(np.hstack((kp, kd, -kp, -kd))))
-    dynamics = builder.AddNamedSystem("servo_inverse_dynamics", InverseDynamics(
-        controller_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
-    builder.Connect(robot_state, stack.get_input_port(1))
-    builder.Connect(stack.get_output_port(), gain.get_input_port())
-    builder.Connect(gain.get_output_port(), dynamics.get_input_port_desired_acceleration())
-    builder.Connect(robot_state, dynamics.get_input_port_estimated_state())
-    builder.Connect(dynamics.get_output_port_generalized_force(), generalized_force_input)
-    return stack.get_input_port(0)
+def _export(builder: DiagramBuilder, ports: dict[str, OutputPort]) -> tuple[str, ...]:
+    for name, port in ports.items():
+        assert name in EXPORTED_PORTS, name
+        builder.ExportOutput(port, name)
+    return tuple(ports)
 
 
-def _exclude_all_collisions(plant, scene_graph) -> None:
-    # Nothing in these trials touches; contact would only cost time.
-    bodies = [plant.get_body(index)
-              for instance in range(plant.num_model_instances())
-              for index in plant.GetBodyIndices(ModelInstanceIndex(instance))]
-    geometries = plant.CollectRegisteredGeometries(bodies)
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(geometries))
+def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=None,
+                     with_loggers: bool = True, prebuild_callback=None) -> SsmDiagram:
+    """Builds the SSM diagram for a scenario, with its devices chosen by tag.
 
-
-def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
-                     prebuild_callback=None) -> SsmDiagram:
-    """Builds the SSM diagram for a scenario (simulated devices).
-
-    prebuild_callback(builder, ports) may add systems (an independent
-    measurement system, a beam-break sensor, extra loggers) before the diagram
-    is built; ``ports`` maps names to the main output ports and systems. What it
-    returns is kept in SsmDiagram.extra.
+    Args:
+        scenario: the validated scenario.
+        meshcat: optional; adds the robot (simulated), the §5 circles, lamps,
+            legs, scans and occluded regions.
+        lcm: optional DrakeLcmInterface used for every LCM bus instead of
+            ApplyLcmBusConfig(scenario.lcm_buses) (``memq://`` in tests, replays).
+        with_loggers: add the loggers (memory grows with the run; a live
+            hardware run records the bus with lcm-logger instead).
+        prebuild_callback: callback(builder, ports) may add systems (an
+            independent measurement system, a beam-break sensor, extra
+            loggers) before the diagram is built; ``ports`` maps names to the
+            main ports and systems (absent devices give None). What it returns
+            is kept in SsmDiagram.extra.
     """
     scenario.validate()
-    from ssm_diagram.hardware import make_ssm_hardware_diagram, uses_lcm
-
-    if uses_lcm(scenario):  # !LcmRobot / !LcmScans: the devices are on LCM
-        return make_ssm_hardware_diagram(scenario, meshcat, prebuild_callback=prebuild_callback)
     builder = DiagramBuilder()
-    delays = []
-    resolution = scenario.delay_resolution
-
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=scenario.plant_time_step), builder)
-    robot = add_robot(plant, scenario.robot.model_url)
-    add_workcell(plant, scenario.workcell_url)
-    plant.Finalize()
-    _exclude_all_collisions(plant, scene_graph)
-
-    controller_plant = make_robot_plant(scenario.robot.model_url)
+    links = DelayLines(builder, scenario.delay_resolution)
     kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
-    gains = scenario.robot
-    robot_state = plant.get_state_output_port(robot)
-    desired_state = add_servo(builder, controller_plant, scenario, robot_state,
-                              plant.get_applied_generalized_force_input_port())
+    buses = LcmBuses(builder, scenario, lcm) if uses_lcm(scenario) else None
+    sequence_base = 0
 
-    interface = builder.AddNamedSystem("robot_interface", RobotInterface(scenario.interface))
-    builder.Connect(interface.GetOutputPort("desired_state"), desired_state)
-
-    # Robot position reporting (§4) and the robot-tracking task.
-    reporter = builder.AddNamedSystem(
-        "robot_status_reporter",
-        RobotStatusReporter(kinematics, gains.status_rate_hz, scenario.plant_time_step))
-    builder.Connect(robot_state, reporter.get_input_port())
-    status = add_delay(builder, reporter.get_output_port(), gains.status_latency, resolution,
-                       "robot_status_link", delays)
-    circles = builder.AddNamedSystem(
-        "robot_circles", RobotCircles(kinematics, scenario.robot_tracking, with_exact=True))
-    builder.Connect(status, circles.GetInputPort("robot_status"))
-    builder.Connect(robot_state, circles.GetInputPort("robot_state"))
-
-    # People and the human tracker.
-    people = builder.AddNamedSystem(
-        "people", People(scenario.people, max_people=max(1, len(scenario.people))))
-    tracker_config = scenario.tracker
-    laser = None
-    if isinstance(tracker_config, OracleTracker):
-        tracker = builder.AddNamedSystem(
-            "tracker", OracleTrackerSystem(tracker_config, people.max_people))
-        builder.Connect(people.GetOutputPort("people"), tracker.get_input_port())
-        tracks = add_delay(builder, tracker.GetOutputPort("tracked_objects"),
-                           tracker_config.latency, resolution, "tracker_link", delays)
-    elif isinstance(tracker_config, LaserTracker):
-        laser = add_laser_tracking(
-            builder, tracker_config, people.GetOutputPort("legs"),
-            lambda port, latency, name: add_delay(builder, port, latency, resolution, name,
-                                                  delays))
-        tracks = laser["tracked_objects"]
+    # The robot device.
+    if isinstance(scenario.robot, SimRobot):
+        robot: RobotDevice = add_sim_robot(builder, scenario, kinematics, links)
     else:
-        raise TypeError(f"scenario.tracker: unsupported tracker {type(tracker_config).__name__}")
-    max_objects = tracker_config.max_objects
+        sequence_base = sequence_base_of(scenario.robot)
+        robot = add_lcm_robot(builder, scenario, buses, sequence_base)
 
-    # The SSM controller and the command link.
-    # Occluded regions (App. A), when the tracker provides them (laser tracking).
-    occlusion = laser.get("occlusion_regions") if laser is not None else None
-    ssm = builder.AddNamedSystem("ssm_controller", SsmController(
-        scenario.ssm, max_objects,
-        occlusion_regions_size=occlusion.size() if occlusion is not None else 0,
-        occlusion_max_vertices=(tracker_config.occlusion.max_vertices
-                                if occlusion is not None else None)))
-    builder.Connect(tracks, ssm.GetInputPort("tracked_objects"))
-    if occlusion is not None:
-        builder.Connect(occlusion, ssm.GetInputPort("occlusion_regions"))
-    builder.Connect(circles.GetOutputPort("robot_circles"), ssm.GetInputPort("robot_circles"))
-    command = add_delay(builder, ssm.GetOutputPort("command"), scenario.command_link_latency,
-                        resolution, "command_link", delays)
-    builder.Connect(command, interface.GetInputPort("ssm_command"))
+    # The human sensing devices.
+    tracker = scenario.tracker
+    lcm_scans = isinstance(tracker, LaserTracker) and isinstance(tracker.scans, LcmScans)
+    people = None if lcm_scans else add_people(builder, scenario)
+    scans, scan_health = {}, {}
+    if lcm_scans:
+        scans, scan_health = add_lcm_scanners(builder, tracker, buses)
+    elif isinstance(tracker, LaserTracker):
+        scans = add_sim_scanners(builder, tracker, people.GetOutputPort("legs"), links)
 
-    loggers = {}
-    period = 1.0 / scenario.log_rate_hz
-    for key, (system_name, port_name) in LOGGED_PORTS.items():
-        system = plant if system_name == "plant" else builder.GetSubsystemByName(system_name)
-        port = system.GetOutputPort(port_name)
-        loggers[key] = LogVectorOutput(port, builder, period)
-        loggers[key].set_name(f"log_{key}")
+    # The SSM core, once, and its command into the robot.
+    core: SsmCore = add_ssm_core(builder, scenario, kinematics, CoreInputs(
+        robot_status=robot.robot_status, robot_state=robot.robot_state, scans=scans,
+        people=people.GetOutputPort("people") if people is not None else None,
+        max_people=people.max_people if people is not None else 1,
+        simulated_sensing=not lcm_scans), links)
+    delivered = links.add(core.command, robot.command_latency, "command_link")
+    builder.Connect(delivered, robot.command)
+    if buses is not None and not isinstance(scenario.robot, SimRobot):
+        add_lcm_outputs(builder, scenario, core, robot, scan_health, buses, sequence_base)
+
+    # Named ports: exported, logged, displayed.
+    named = {
+        "tracker.tracked_objects": core.ports["tracked_objects"],
+        "robot_circles.robot_circles": core.ports["robot_circles"],
+        "ssm_controller.command": core.ports["command"],
+        "ssm_controller.limiting_pair": core.ports["limiting_pair"],
+        "ssm_controller.margins": core.ports["margins"],
+        "ssm_controller.radii": core.ports["radii"],
+        "robot.robot_status": robot.robot_status,
+        "robot.lamps": robot.lamps,
+    }
+    if "occlusion_regions" in core.ports:
+        named["occlusion_detector.occlusion_regions"] = core.ports["occlusion_regions"]
+    logged = {"command": core.ports["command"], "limiting_pair": core.ports["limiting_pair"],
+              **robot.logged}
+    if isinstance(robot, SimRobotDevice):
+        named["plant.robot_state"] = robot.robot_state
+        named["robot_interface.status"] = robot.logged["interface_status"]
+        named["robot_circles.robot_circles_exact"] = core.ports["robot_circles_exact"]
+    else:
+        named["robot.controller_state"] = robot.logged["controller_state"]
+        named["robot.health"] = robot.logged["robot_health"]
+        logged.update(robot_status=robot.robot_status,
+                      robot_circles=core.ports["robot_circles"],
+                      tracked_objects=core.ports["tracked_objects"])
+        logged.update({f"scan_health_{name}": port for name, port in scan_health.items()})
+    if people is not None:
+        named["people.people"] = people.GetOutputPort("people")
+        named["people.legs"] = people.GetOutputPort("legs")
+        logged["people"] = people.GetOutputPort("people")
+    loggers = add_loggers(builder, logged, 1.0 / scenario.log_rate_hz) if with_loggers else {}
 
     visualizer = meshcat_visualizer = None
     if meshcat is not None:
-        meshcat_visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(
-                role=Role.kIllustration,
-                publish_period=1.0 / scenario.visualization.publish_rate_hz))
-        visualizer = builder.AddNamedSystem("ssm_visualizer", SsmVisualizer(
-            meshcat, scenario, max_objects, people.max_people))
-        builder.Connect(people.GetOutputPort("legs"), visualizer.GetInputPort("legs"))
-        builder.Connect(tracks, visualizer.GetInputPort("tracked_objects"))
-        builder.Connect(circles.GetOutputPort("robot_circles"),
-                        visualizer.GetInputPort("robot_circles"))
-        builder.Connect(ssm.GetOutputPort("command"), visualizer.GetInputPort("command"))
-        builder.Connect(ssm.GetOutputPort("radii"), visualizer.GetInputPort("radii"))
-        builder.Connect(interface.GetOutputPort("lamps"), visualizer.GetInputPort("lamps"))
-        if laser is not None:
-            add_tracking_visualizer(builder, meshcat, tracker_config, laser)
-            add_occlusion_visualizer(builder, meshcat, tracker_config, laser)
+        if isinstance(robot, SimRobotDevice):
+            meshcat_visualizer = MeshcatVisualizer.AddToBuilder(
+                builder, robot.scene_graph, meshcat, MeshcatVisualizerParams(
+                    role=Role.kIllustration,
+                    publish_period=1.0 / scenario.visualization.publish_rate_hz))
+        visualizer = add_displays(
+            builder, meshcat, scenario, core, legs=named.get("people.legs"),
+            lamps=robot.lamps, max_people=people.max_people if people is not None else 1)
 
+    systems = {"tracker": core.tracker, "robot_circles": core.robot_circles,
+               "ssm_controller": core.ssm_controller, **robot.systems}
+    if core.occlusion_detector is not None:
+        systems["occlusion_detector"] = core.occlusion_detector
+    if people is not None:
+        systems["people"] = people
     extra = None
     if prebuild_callback is not None:
+        sim = robot if isinstance(robot, SimRobotDevice) else None
         extra = prebuild_callback(builder, {
-            "plant": plant, "robot_instance": robot, "kinematics": kinematics,
-            "robot_state": robot_state, "people": people.GetOutputPort("people"),
-            "legs": people.GetOutputPort("legs"), "tracked_objects": tracks,
-            "robot_circles": circles.GetOutputPort("robot_circles"),
-            "command": ssm.GetOutputPort("command"), "delivered_command": command,
-            "interface": interface, "ssm_controller": ssm})
+            "kinematics": kinematics, "tracked_objects": core.ports["tracked_objects"],
+            "robot_status": robot.robot_status,
+            "robot_circles": core.ports["robot_circles"],
+            "command": core.ports["command"], "delivered_command": delivered,
+            "ssm_controller": core.ssm_controller,
+            "people": named.get("people.people"), "legs": named.get("people.legs"),
+            "plant": sim.plant if sim else None,
+            "robot_instance": sim.robot_instance if sim else None,
+            "robot_state": robot.robot_state,
+            "interface": robot.systems.get("robot_interface")})
 
+    exported = _export(builder, named)
     diagram = builder.Build()
     diagram.set_name("ssm_diagram")
-    return SsmDiagram(diagram=diagram, scenario=scenario, loggers=loggers, delays=delays,
-                      kinematics=kinematics, visualizer=visualizer, meshcat=meshcat,
-                      meshcat_visualizer=meshcat_visualizer, extra=extra,
-                      keep_alive=(controller_plant,))
+    return SsmDiagram(
+        diagram=diagram, scenario=scenario, loggers=loggers, delays=links,
+        kinematics=kinematics, ports=exported, systems=systems, visualizer=visualizer,
+        meshcat=meshcat, meshcat_visualizer=meshcat_visualizer, extra=extra,
+        bus_interfaces=buses.used if buses is not None else {},
+        lcm_buses=buses.applied if buses is not None else None,
+        scanners=list(scan_health), sequence_base=sequence_base,
+        keep_alive=getattr(robot, "keep_alive", ()))

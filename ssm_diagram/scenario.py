@@ -1,12 +1,11 @@
-"""The scenario: one dataclass family describing a whole SSM run.
+"""The scenario: one dataclass tree describing a whole SSM run.
 
 A scenario is loaded with ``pydrake.common.yaml.yaml_load_typed`` from a file,
 then from override text, on top of the embedded defaults (which are NISTIR 7851
-§9's static ISO 13855 trial). Devices are chosen per device by YAML tag, e.g.
-``tracker: !OracleTracker {...}``.
+§9's static ISO 13855 trial). Devices are chosen per device by YAML tag
+(ssm_diagram/scenario_devices.py), e.g. ``tracker: !OracleTracker {...}``.
+This module and scenario_devices.py are data only: they import no builder.
 """
-
-
 
 import dataclasses as dc
 import math
@@ -17,64 +16,34 @@ import typing
 from pydrake.common.yaml import yaml_load_data, yaml_load_typed
 
 import robot_models
-from ssm_diagram.hardware import LcmBusParams, LcmRobot, default_lcm_buses
-from ssm_diagram.laser_tracking import LaserTracker
+from ssm_diagram.scenario_devices import (
+    CELL_OCCLUSION_BOX,
+    LaserTracker,
+    LcmBusParams,
+    LcmRobot,
+    LcmScans,
+    SimRobot,
+    SimScans,
+    check_model_url,
+    default_lcm_buses,
+)
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
 from systems.robot_interface import RobotInterfaceParams
 from systems.ssm_controller import SsmControllerParams
 
+__all__ = [
+    "CELL_OCCLUSION_BOX", "SCENARIO_DIRS", "LaserTracker", "LcmBusParams", "LcmRobot",
+    "LcmScans", "OracleTracker", "Scenario", "SimRobot", "SimScans", "Verdict",
+    "Visualization", "check_fields", "load_scenario", "resolve_scenario_path",
+    "shipped_scenarios",
+]
+
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-
-
-@dc.dataclass
-class SimRobot:
-    """Scenario tag !SimRobot: the MultibodyPlant robot with a simulated controller.
-
-    status_rate_hz and status_latency model §4's position reports (53 Hz in
-    App. C) and their TCP/IP link. The joint servo is computed-torque PD
-    (inverse dynamics of the robot) with bandwidth servo_bandwidth (rad/s) and
-    damping ratio servo_damping on every joint.
-    """
-
-    model_url: str = robot_models.ROBOT_URL
-    status_rate_hz: float = 53.0
-    status_latency: float = 0.02
-    servo_bandwidth: float = 80.0
-    servo_damping: float = 1.0
-
-    def validate(self, where: str = "robot") -> None:
-        """Raises ValueError naming the offending field."""
-        if self.status_rate_hz <= 0:
-            raise ValueError(f"{where}.status_rate_hz: must be > 0")
-        if self.status_latency < 0:
-            raise ValueError(f"{where}.status_latency: must be >= 0")
-        for name in ("servo_bandwidth", "servo_damping"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{where}.{name}: must be > 0")
-        check_model_url(self.model_url, f"{where}.model_url")
-
-
-def check_model_url(url: str, where: str) -> Path:
-    """The file a model URL names; raises ValueError naming the field if it does not exist.
-
-    Only our own package and plain files are accepted: drake_models would be
-    downloaded from the internet at run time.
-    """
-    prefix = f"package://{robot_models.PACKAGE_NAME}/"
-    if url.startswith(prefix):
-        path = robot_models.PACKAGE_DIR / url[len(prefix):]
-    elif url.startswith("file://"):
-        path = Path(url[len("file://"):])
-    elif "://" in url:
-        raise ValueError(f"{where}: {url!r} is not in package {robot_models.PACKAGE_NAME} "
-                         "(only local models are allowed; nothing is downloaded)")
-    else:
-        path = Path(url)
-    if not path.is_file():
-        raise ValueError(f"{where}: model {url!r} not found (looked for {path})")
-    return path
+HARDWARE_SCENARIO_DIR = Path(__file__).resolve().parents[1] / "hardware" / "scenarios"
+SCENARIO_DIRS = (SCENARIO_DIR, HARDWARE_SCENARIO_DIR)
+"""Where shipped scenario names are looked up, in order: simulated, then hardware."""
 
 
 def _static_trial_people() -> list[PersonConfig]:
@@ -149,54 +118,59 @@ class Scenario:
     verdict: Verdict = dc.field(default_factory=Verdict)
     visualization: Visualization = dc.field(default_factory=Visualization)
 
-    def validate(self) -> None:
+    def validate(self, where: str = "scenario") -> None:
         """Raises ValueError naming the offending field (e.g. ``scenario.ssm.reaction_time``)."""
         if not (self.duration >= 0 and math.isfinite(self.duration)):
-            raise ValueError("scenario.duration: must be finite and >= 0")
+            raise ValueError(f"{where}.duration: must be finite and >= 0")
         for name in ("plant_time_step", "delay_resolution", "log_rate_hz"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"scenario.{name}: must be > 0")
-        if self.command_link_latency < 0:
-            raise ValueError("scenario.command_link_latency: must be >= 0")
-        check_model_url(self.workcell_url, "scenario.workcell_url")
-        for name in ("robot", "robot_tracking", "interface", "ssm", "tracker", "verdict",
-                     "visualization"):
-            _validate_field(getattr(self, name), f"scenario.{name}")
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{where}.{name}: must be > 0")
+        if not self.command_link_latency >= 0:
+            raise ValueError(f"{where}.command_link_latency: must be >= 0")
+        check_model_url(self.workcell_url, f"{where}.workcell_url")
+        self.robot.validate(f"{where}.robot")
+        self.robot_tracking.validate(f"{where}.robot_tracking")
+        _nested(self.interface, f"{where}.interface")
+        _nested(self.ssm, f"{where}.ssm")
+        self.tracker.validate(f"{where}.tracker")
+        self.verdict.validate(f"{where}.verdict")
+        self.visualization.validate(f"{where}.visualization")
+        for name, bus in self.lcm_buses.items():
+            bus.validate(f"{where}.lcm_buses.{name}")
         ids = [p.id for p in self.people]
         if len(set(ids)) != len(ids):
-            raise ValueError("scenario.people: ids must be unique")
+            raise ValueError(f"{where}.people: ids must be unique")
         for index, person in enumerate(self.people):
-            person.validate(f"scenario.people[{index}]")
+            person.validate(f"{where}.people[{index}]")
 
 
-def _validate_field(value, where: str) -> None:
+def _nested(params, where: str) -> None:
     try:
-        value.validate(where)
-    except TypeError:
-        # Parameter classes whose validate() takes no location prefix.
-        try:
-            value.validate()
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from None
+        params.validate()
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
 
 
 def resolve_scenario_path(name_or_file: str) -> Path:
-    """A shipped scenario name (``static_iso13855``) or a path to a YAML file."""
+    """A shipped scenario name (``static_iso13855``, ``loopback``) or a path to a YAML file."""
     path = Path(name_or_file)
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.exists():
             raise FileNotFoundError(f"scenario file {path} does not exist")
         return path
-    shipped = SCENARIO_DIR / f"{name_or_file}.yaml"
-    if not shipped.exists():
-        names = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml")))
-        raise FileNotFoundError(f"no scenario named {name_or_file!r}; shipped: {names}")
-    return shipped
+    for folder in SCENARIO_DIRS:
+        shipped = folder / f"{name_or_file}.yaml"
+        if shipped.exists():
+            return shipped
+    raise FileNotFoundError(
+        f"no scenario named {name_or_file!r}; shipped: "
+        f"{', '.join(shipped_scenarios(hardware=True))}")
 
 
-def shipped_scenarios() -> list[str]:
-    """Names of the scenario files that ship with the project."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+def shipped_scenarios(*, hardware: bool = False) -> list[str]:
+    """Names of the shipped simulated scenarios (with hardware=True, the hardware ones too)."""
+    folders = SCENARIO_DIRS if hardware else (SCENARIO_DIR,)
+    return sorted({p.stem for folder in folders for p in folder.glob("*.yaml")})
 
 
 def check_fields(data, schema, where: str = "scenario") -> None:
@@ -230,6 +204,9 @@ def check_fields(data, schema, where: str = "scenario") -> None:
     if origin is list and isinstance(data, list) and args:
         for index, item in enumerate(data):
             check_fields(item, args[0], f"{where}[{index}]")
+    if origin is dict and isinstance(data, dict) and len(args) == 2:
+        for key, item in data.items():
+            check_fields(item, args[1], f"{where}.{key}")
 
 
 def load_scenario(name_or_file: str | None = None, overrides: str | None = None) -> Scenario:

@@ -17,6 +17,10 @@ describe the ramp only. We therefore book the respond phase under T_R.
 
 import dataclasses as dc
 
+from ssm_diagram.scenario_devices import LaserTracker
+from systems.oracle_tracker import OracleTracker
+from systems.ssm_controller import separation_distance
+
 
 @dc.dataclass
 class TimingStage:
@@ -54,12 +58,26 @@ def timing_stages(scenario) -> list[TimingStage]:
     return stages
 
 
-def tracker_stages(tracker) -> list[TimingStage]:
+def tracker_stages(tracker: OracleTracker | LaserTracker) -> list[TimingStage]:
     """The human-path stages for a tracker config."""
-    stages = tracker.timing_stages() if hasattr(tracker, "timing_stages") else [
-        TimingStage("scan period", 1.0 / tracker.rate_hz, "human", "period"),
-        TimingStage("scan transmission and tracking", tracker.latency, "human", "latency"),
+    if isinstance(tracker, OracleTracker):
+        return [
+            TimingStage("scan period", 1.0 / tracker.rate_hz, "human", "period"),
+            TimingStage("scan transmission and tracking", tracker.latency, "human", "latency"),
+        ]
+    # The laser tracker: the worst case over its scanners.
+    slowest = max(tracker.scanners.values(),
+                  key=lambda p: 1.0 / p.rate_hz + p.transmission_latency)
+    stages = [
+        TimingStage("scan period", 1.0 / slowest.rate_hz, "human", "period"),
+        TimingStage("scan transmission", slowest.transmission_latency, "human", "latency"),
+        TimingStage("tracker tick", tracker.tracker.scan_period, "human", "period"),
+        TimingStage("tracking processing", tracker.tracker.processing_latency, "human",
+                    "latency"),
     ]
+    if tracker.occlusion.enabled and tracker.occlusion_latency > 0:
+        stages.append(TimingStage("occlusion processing beyond tracking",
+                                  tracker.occlusion_latency, "human", "latency"))
     return stages
 
 
@@ -111,11 +129,9 @@ def coverage_warnings(scenario, robot_extent: tuple[float, float, float, float])
     already in S) away from every robot circle; a tracker that only starts
     tracking inside S reacts late by construction.
     """
-    tracker = getattr(scenario.tracker, "tracker", None)
-    if tracker is None:
+    if not isinstance(scenario.tracker, LaserTracker):
         return []
-    from systems.ssm_controller import separation_distance
-
+    tracker = scenario.tracker.tracker
     ssm = scenario.ssm
     reach = float(separation_distance(ssm.human_speed, max(ssm.robot_speed,
                                       scenario.interface.programmed_speed), ssm))

@@ -1,0 +1,211 @@
+"""The LCM device side: a real robot controller and real laser scanners on the bus.
+
+* ``LcmBuses``: the scenario's buses (``ApplyLcmBusConfig``), or one given
+  ``DrakeLcmInterface`` for every bus (``memq://`` in tests and replays).
+* ``add_lcm_robot`` (``robot: !LcmRobot``): ``LcmSubscriberSystem``
+  (robot_status_t) → ``RobotStatusReceiver`` → the robot status the core
+  reads; the core's command → ``CommandSender`` → ``LcmPublisherSystem``
+  (ssm_command_t); the lamp from the reported controller state.
+* ``add_lcm_scanners`` (``scans: !LcmScans``): per scanner an
+  ``LcmSubscriberSystem`` (laser_scan_t) → ``ScanReceiver`` → the scan the
+  core's tracker and occlusion detector read.
+* ``add_lcm_outputs``: the SSM's own displays on the bus, ssm_status_t,
+  tracked_objects_t and occlusion_regions_t.
+
+The codec systems are in hardware/lcm_systems.py; their watchdogs and
+rejection rules are documented there. Clocks: message stamps are µs on the
+host's real-time clock; the diagram maps them with one clock offset (see
+``SsmDiagram.create_simulator``).
+"""
+
+import math
+import time
+
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.lcm import (
+    ApplyLcmBusConfig,
+    LcmInterfaceSystem,
+    LcmPublisherSystem,
+    LcmSubscriberSystem,
+    PySerializer,
+)
+
+from hardware import codecs
+from hardware.lcm_systems import (
+    CommandSender,
+    LampsFromController,
+    OcclusionSender,
+    RobotStatusReceiver,
+    SafeSerializer,
+    ScanReceiver,
+    StatusSender,
+    TracksSender,
+)
+from hardware.lcmtypes.generated import ssm_lcm
+from ssm_diagram.scenario import Scenario
+from ssm_diagram.scenario_devices import LaserTracker, LcmRobot, LcmScans, drake_lcm_buses
+from ssm_diagram.sim_devices import RobotDevice
+from ssm_diagram.ssm_core import SsmCore
+from systems.laser_scanner import LaserScannerParams, beam_angles
+
+# How long after a producer tick its message is published. Drake publishes a
+# periodic event with the state from before the updates due at the same time,
+# so publishing at the controller's own tick would send the previous command.
+PUBLISH_DELAY = 1e-4
+
+
+class LcmBuses:
+    """The scenario's LCM buses, by name, as the systems of one diagram use them."""
+
+    def __init__(self, builder: DiagramBuilder, scenario: Scenario, lcm=None):
+        self._builder = builder
+        self._used: dict[str, object] = {}
+        self._lcm = lcm
+        self.applied = None
+        if lcm is not None:
+            self._shared = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+        else:
+            self.applied = ApplyLcmBusConfig(drake_lcm_buses(scenario.lcm_buses), builder)
+        self._unpumped: dict[str, DrakeLcm] = {}
+
+    @property
+    def used(self) -> dict[str, object]:
+        """Bus name → the DrakeLcmInterface the diagram uses for it."""
+        return dict(self._used)
+
+    def __call__(self, name: str):
+        """The DrakeLcmInterface of bus `name`; raises ValueError for an unknown bus."""
+        if name in self._used:
+            return self._used[name]
+        if self._lcm is not None:
+            return self._used.setdefault(name, self._shared)
+        # Not buses.Find(): in pydrake 1.58 it returns the DrakeLcmInterface
+        # base pointer typed as the LcmInterfaceSystem that owns it, without
+        # the multiple-inheritance adjustment, and the first use segfaults.
+        system_name = f"LcmInterfaceSystem(bus_name={name})"
+        if self._builder.HasSubsystemNamed(system_name):
+            return self._used.setdefault(name, self._builder.GetSubsystemByName(system_name))
+        if name not in self.applied.GetAllBusNames():
+            raise ValueError(f"scenario.lcm_buses: no bus named {name!r}")
+        # An opted-out bus (memq://null) is never pumped: nothing arrives,
+        # every input goes stale and the robot is kept stopped.
+        return self._used.setdefault(
+            name, self._unpumped.setdefault(name, DrakeLcm("memq://")))
+
+
+def sequence_base_of(robot: LcmRobot) -> int:
+    """The command sequence base: the wall clock in ns for -1, so a restart keeps increasing."""
+    return time.time_ns() if robot.sequence_base < 0 else int(robot.sequence_base)
+
+
+def scan_metadata(name: str, params: LaserScannerParams,
+                  source: LcmScans) -> codecs.ScanMetadata:
+    """What a laser_scan_t from scanner `name` must declare."""
+    angles = beam_angles(params)
+    return codecs.ScanMetadata(
+        scanner=source.scanner_id(name), angle_min=float(angles[0]),
+        angle_increment=math.radians(params.resolution_deg), num_beams=params.num_beams(),
+        range_min=params.min_range, range_max=params.max_range,
+        scan_time=1.0 / params.rate_hz)
+
+
+def add_lcm_robot(builder: DiagramBuilder, scenario: Scenario, buses: LcmBuses,
+                  sequence_base: int) -> RobotDevice:
+    """The robot status receiver, the command sender and publisher, and the lamp."""
+    robot = scenario.robot
+    bus = buses(robot.lcm_bus)
+    subscriber = builder.AddNamedSystem("robot_status_subscriber", LcmSubscriberSystem(
+        robot.status_channel, SafeSerializer(ssm_lcm.robot_status_t), bus))
+    receiver = builder.AddNamedSystem("robot_status_receiver", RobotStatusReceiver(
+        timeout=robot.status_timeout or scenario.ssm.robot_timeout,
+        max_future=robot.max_future, poll_period=robot.poll_period))
+    builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("lcm_message"))
+    sender = builder.AddNamedSystem("command_sender", CommandSender(
+        robot.sender_id, sequence_base=sequence_base))
+    publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem(
+        channel=robot.command_channel, serializer=PySerializer(ssm_lcm.ssm_command_t),
+        lcm=bus, publish_period=scenario.ssm.period, publish_offset=PUBLISH_DELAY))
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    lamps = builder.AddNamedSystem("lamps", LampsFromController())
+    builder.Connect(receiver.GetOutputPort("controller_state"), lamps.get_input_port())
+    return RobotDevice(
+        robot_status=receiver.GetOutputPort("robot_status"),
+        command=sender.GetInputPort("command"), lamps=lamps.get_output_port(),
+        logged={"controller_state": receiver.GetOutputPort("controller_state"),
+                "robot_health": receiver.GetOutputPort("health")},
+        systems={"robot_status_receiver": receiver, "command_sender": sender})
+
+
+def add_lcm_scanners(builder: DiagramBuilder, config: LaserTracker,
+                     buses: LcmBuses) -> tuple[dict[str, OutputPort], dict[str, OutputPort]]:
+    """Per scanner, the subscriber and the receiver; returns (scans, receiver health)."""
+    source = config.scans
+    timeout = source.timeout or config.tracker.scanner_timeout
+    bus = buses(source.lcm_bus)
+    scans, health = {}, {}
+    for name, params in config.scanners.items():
+        subscriber = builder.AddNamedSystem(f"scan_subscriber_{name}", LcmSubscriberSystem(
+            source.channel(name), SafeSerializer(ssm_lcm.laser_scan_t), bus))
+        receiver = builder.AddNamedSystem(f"scan_receiver_{name}", ScanReceiver(
+            scan_metadata(name, params, source), timeout=timeout,
+            max_future=source.max_future, poll_period=source.poll_period))
+        builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("lcm_message"))
+        scans[name] = receiver.GetOutputPort("scan")
+        health[name] = receiver.GetOutputPort("health")
+    return scans, health
+
+
+def _display_period(period: float, wanted: float) -> float:
+    return period * max(1, round(wanted / period))
+
+
+def add_lcm_outputs(builder: DiagramBuilder, scenario: Scenario, core: SsmCore,
+                    robot_device: RobotDevice, scan_health: dict[str, OutputPort],
+                    buses: LcmBuses, sequence_base: int) -> None:
+    """ssm_status_t, tracked_objects_t and occlusion_regions_t on the robot's bus."""
+    robot = scenario.robot
+    bus = buses(robot.lcm_bus)
+    ssm = scenario.ssm
+    tracks = core.ports["tracked_objects"]
+    status = builder.AddNamedSystem("status_sender", StatusSender(
+        ssm, scenario.tracker.max_objects, list(scan_health), sender_id=robot.sender_id,
+        sequence_base=sequence_base))
+    builder.Connect(core.ports["command"], status.GetInputPort("command"))
+    builder.Connect(core.ports["limiting_pair"], status.GetInputPort("limiting_pair"))
+    builder.Connect(tracks, status.GetInputPort("tracked_objects"))
+    builder.Connect(core.ports["robot_circles"], status.GetInputPort("robot_circles"))
+    builder.Connect(robot_device.logged["robot_health"], status.GetInputPort("robot_health"))
+    for name, port in scan_health.items():
+        builder.Connect(port, status.GetInputPort(f"scan_health_{name}"))
+    # Displays publish at most every display_period, on the producers' ticks.
+    if robot.ssm_status_channel:
+        publisher = builder.AddNamedSystem("ssm_status_publisher", LcmPublisherSystem(
+            channel=robot.ssm_status_channel, serializer=PySerializer(ssm_lcm.ssm_status_t),
+            lcm=bus, publish_period=_display_period(ssm.period, robot.display_period),
+            publish_offset=PUBLISH_DELAY))
+        builder.Connect(status.get_output_port(), publisher.get_input_port())
+    tracker = scenario.tracker
+    tick = (tracker.tracker.scan_period if isinstance(tracker, LaserTracker)
+            else 1.0 / tracker.rate_hz)
+    period = _display_period(tick, robot.display_period)
+    if robot.tracks_channel:
+        sender = builder.AddNamedSystem("tracks_sender", TracksSender(
+            tracker.max_objects, period=period, offset=PUBLISH_DELAY,
+            sequence_base=sequence_base))
+        builder.Connect(tracks, sender.GetInputPort("tracked_objects"))
+        publisher = builder.AddNamedSystem("tracks_publisher", LcmPublisherSystem(
+            channel=robot.tracks_channel, serializer=PySerializer(ssm_lcm.tracked_objects_t),
+            lcm=bus, publish_period=period, publish_offset=PUBLISH_DELAY))
+        builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    regions = core.ports.get("occlusion_regions")
+    if robot.occlusion_channel and regions is not None:
+        sender = builder.AddNamedSystem("occlusion_sender", OcclusionSender(
+            regions.size(), tracker.occlusion.max_vertices, period=period,
+            offset=PUBLISH_DELAY, sequence_base=sequence_base))
+        builder.Connect(regions, sender.GetInputPort("occlusion_regions"))
+        publisher = builder.AddNamedSystem("occlusion_publisher", LcmPublisherSystem(
+            channel=robot.occlusion_channel,
+            serializer=PySerializer(ssm_lcm.occlusion_regions_t), lcm=bus,
+            publish_period=period, publish_offset=PUBLISH_DELAY))
+        builder.Connect(sender.get_output_port(), publisher.get_input_port())
