@@ -226,7 +226,7 @@ def _common(args) -> list[str]:
 
 
 def run(args) -> dict:
-    from ssm_diagram.hardware import load_hardware_scenario
+    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
     from systems.formats import Command
     from systems.people import People
 

@@ -205,7 +205,7 @@ def _summary(latencies: list[float], timeouts: int, mode: str, config: dict) -> 
 
 def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | None,
                 lcm_url: str, log_dir: Path, startup_timeout: float) -> dict:
-    from ssm_diagram.hardware import load_hardware_scenario
+    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
     from systems.formats import Command
 
     scenario = load_hardware_scenario(scenario_name, overrides)

@@ -55,7 +55,7 @@ from scipy.optimize import linear_sum_assignment
 
 from experiments.clear_mot import ClearMot
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.laser_tracking import LaserTracker
+from ssm_diagram.scenario import LaserTracker
 from ssm_diagram.scenario import Scenario, load_scenario
 from systems import formats
 from systems.people import PERSON
@@ -232,9 +232,9 @@ def evaluate(scenario: Scenario, duration: float | None = None, threshold: float
     end = scenario.duration if duration is None else float(duration)
     wall0 = time.perf_counter()
     ssm = make_ssm_diagram(scenario, meshcat)
-    diagram = ssm.diagram
-    tracker = diagram.GetSubsystemByName("tracker")
-    people = diagram.GetSubsystemByName("people")
+    # The tracker's own output (before its processing-latency line) and the truth.
+    tracker = ssm.system("tracker")
+    people = ssm.system("people")
     simulator = ssm.create_simulator()
     context = simulator.get_context()
     tracker_context = tracker.GetMyContextFromRoot(context)

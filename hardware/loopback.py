@@ -57,7 +57,7 @@ class Loopback:
                  robot_deadman: float = 0.25, scene: EmulatedScene | None = None,
                  command_hold: float = 0.2, ims_rate_hz: float = 0.0,
                  ims_channel: str = "IMS_PEOPLE"):
-        from ssm_diagram.hardware import scan_metadata, scan_source_of
+        from ssm_diagram.lcm_devices import scan_metadata
 
         scenario = ssm.scenario
         self.ssm = ssm
@@ -71,7 +71,7 @@ class Loopback:
         rate = robot_rate_hz or self.robot_config.status_rate_hz
         self._robot_period = 1.0 / rate
         tracker = scenario.tracker
-        source = scan_source_of(tracker)
+        source = tracker.scans
         self._scanners = {}
         for name in ssm.scanners:
             params = tracker.scanners[name]

@@ -271,7 +271,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=math.inf)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.hardware import load_hardware_scenario
+    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
 
     scenario = load_hardware_scenario(args.scenario, args.overrides)
     tracker = scenario.tracker

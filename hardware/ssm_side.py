@@ -40,7 +40,7 @@ def final_stop(ssm, context) -> None:
         # does not bind Publish); a second instance on the same URL is the same bus.
         from pydrake.lcm import DrakeLcm
 
-        from ssm_diagram.hardware import default_lcm_buses, drake_lcm_buses
+        from ssm_diagram.scenario_devices import default_lcm_buses, drake_lcm_buses
 
         buses = getattr(ssm.scenario, "lcm_buses", None) or default_lcm_buses()
         params = drake_lcm_buses(buses)[robot.lcm_bus]
@@ -54,7 +54,7 @@ def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: Fals
         chunk: float = 0.05, on_ready=None) -> dict:
     """Runs the SSM side; returns counters (also what main() prints)."""
     from hardware.lcm_systems import HEALTH
-    from ssm_diagram.hardware import make_ssm_hardware_diagram
+    from ssm_diagram.builder import make_ssm_diagram as make_ssm_hardware_diagram
 
     ssm = make_ssm_hardware_diagram(scenario, meshcat, with_loggers=False)
     simulator = ssm.create_simulator(realtime_rate=1.0)
@@ -91,7 +91,8 @@ def main(argv=None) -> int:
     parser.add_argument("--meshcat", action="store_true", help="show the SSM circles in Meshcat")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.hardware import LcmRobot, load_hardware_scenario
+    from ssm_diagram.scenario import LcmRobot
+    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
 
     scenario = load_hardware_scenario(args.scenario, args.overrides)
     if not isinstance(scenario.robot, LcmRobot):

@@ -95,6 +95,7 @@ class SsmDiagram:
     meshcat_visualizer: MeshcatVisualizer | None = None
     extra: object = None
     bus_interfaces: dict = dc.field(default_factory=dict)
+    lcm: object = None
     lcm_buses: object = None
     scanners: list = dc.field(default_factory=list)
     sequence_base: int = 0
@@ -310,6 +311,6 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
         kinematics=kinematics, ports=exported, systems=systems, visualizer=visualizer,
         meshcat=meshcat, meshcat_visualizer=meshcat_visualizer, extra=extra,
         bus_interfaces=buses.used if buses is not None else {},
-        lcm_buses=buses.applied if buses is not None else None,
+        lcm=lcm, lcm_buses=buses.applied if buses is not None else None,
         scanners=list(scan_health), sequence_base=sequence_base,
         keep_alive=getattr(robot, "keep_alive", ()))

@@ -7,7 +7,7 @@ reports, the command link) is a ``DiscreteTimeDelay`` sampled every
 """
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import DiscreteTimeDelay
 
 
@@ -18,6 +18,7 @@ class DelayLines:
         self._builder = builder
         self.resolution = resolution
         self._lines: list[tuple[DiscreteTimeDelay, OutputPort]] = []
+        self._latencies: dict[str, float] = {}
 
     def __len__(self) -> int:
         return len(self._lines)
@@ -34,11 +35,12 @@ class DelayLines:
             name, DiscreteTimeDelay(self.resolution, steps, port.size()))
         self._builder.Connect(port, delay.get_input_port())
         self._lines.append((delay, port))
+        self._latencies[name] = steps * self.resolution
         return delay.get_output_port()
 
-    def add_into(self, port: OutputPort, latency: float, name: str, sink: InputPort) -> None:
-        """Connects `port` to `sink` through a delay of `latency` seconds."""
-        self._builder.Connect(self.add(port, latency, name), sink)
+    def latencies(self) -> dict[str, float]:
+        """Line name → its realised latency (s)."""
+        return dict(self._latencies)
 
     def prime(self, root_context) -> None:
         """Fills each line with its source's initial value."""

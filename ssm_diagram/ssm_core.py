@@ -97,18 +97,26 @@ def _step_source(at: float) -> LeafSystem:
         [0.0, at, at + 1.0], np.array([[0.0, 1.0, 1.0]])))
 
 
-def _add_laser_tracker(builder: DiagramBuilder, config: LaserTracker, inputs: CoreInputs,
-                       links: DelayLines) -> tuple[LeafSystem, LeafSystem | None, dict]:
-    missing = set(config.scanners) - set(inputs.scans)
+def add_laser_tracker(builder: DiagramBuilder, config: LaserTracker,
+                      scans: dict[str, OutputPort], links: DelayLines, *,
+                      simulated_sensing: bool = True
+                      ) -> tuple[LeafSystem, LeafSystem | None, dict[str, OutputPort]]:
+    """The laser tracker, its background recording and the occlusion detector on `scans`.
+
+    Returns (tracker, detector or None, ports) with ports "tracked_objects"
+    and, with occlusion enabled, "occlusion_regions", each after the
+    tracker's processing latency when the sensing is simulated.
+    """
+    missing = set(config.scanners) - set(scans)
     if missing:
         raise ValueError(f"scenario.tracker.scanners: no scan source for {sorted(missing)}")
-    latency = config.tracker.processing_latency if inputs.simulated_sensing else 0.0
+    latency = config.tracker.processing_latency if simulated_sensing else 0.0
     tracker = builder.AddNamedSystem("tracker", HumanTracker(
         {name: (config.X_RS(name), beam_angles(params))
          for name, params in config.scanners.items()},
         config.tracker, update_period=config.tracker.scan_period))
     for name in config.scanners:
-        builder.Connect(inputs.scans[name], tracker.GetInputPort(f"scan_{name}"))
+        builder.Connect(scans[name], tracker.GetInputPort(f"scan_{name}"))
     record = builder.AddNamedSystem("record_background",
                                     _step_source(config.record_background_at))
     builder.Connect(record.get_output_port(), tracker.GetInputPort("record_background"))
@@ -121,12 +129,12 @@ def _add_laser_tracker(builder: DiagramBuilder, config: LaserTracker, inputs: Co
              for name, params in config.scanners.items()},
             config.occlusion, period=config.tracker.scan_period))
         for name in config.scanners:
-            builder.Connect(inputs.scans[name], detector.GetInputPort(f"scan_{name}"))
+            builder.Connect(scans[name], detector.GetInputPort(f"scan_{name}"))
             builder.Connect(tracker.GetOutputPort(f"background_ranges_{name}"),
                             detector.GetInputPort(f"background_ranges_{name}"))
         # Regions and tracks of one tick arrive together (the controller's
         # ownership rule compares them).
-        extra = config.occlusion_latency if inputs.simulated_sensing else 0.0
+        extra = config.occlusion_latency if simulated_sensing else 0.0
         ports["occlusion_regions"] = links.add(detector.GetOutputPort("occlusion_regions"),
                                                latency + extra, "occlusion_link")
     return tracker, detector, ports
@@ -137,7 +145,8 @@ def add_ssm_core(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotK
     """Adds the tracker, occlusion detector, robot circles and SSM controller; returns them."""
     config = scenario.tracker
     if isinstance(config, LaserTracker):
-        tracker, detector, ports = _add_laser_tracker(builder, config, inputs, links)
+        tracker, detector, ports = add_laser_tracker(
+            builder, config, inputs.scans, links, simulated_sensing=inputs.simulated_sensing)
     elif isinstance(config, OracleTracker):
         if inputs.people is None:
             raise ValueError("scenario.tracker: !OracleTracker needs simulated people")

@@ -23,9 +23,8 @@ from hardware.robot_emulator import RobotEmulator, parse_di_schedule
 from hardware.robot_protocol import AckReason, RobotCommand
 from hardware.scanner_bridge import ScannerBridge, ScannerLink
 from hardware.scanner_emulator import ScannerEmulator
-from ssm_diagram.hardware import LcmScans, scan_metadata
-from ssm_diagram.laser_tracking import LaserTracker
-from ssm_diagram.scenario import load_scenario
+from ssm_diagram.lcm_devices import scan_metadata
+from ssm_diagram.scenario import LaserTracker, LcmScans, load_scenario
 from systems.formats import Command, StopReason
 
 

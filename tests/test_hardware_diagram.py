@@ -20,15 +20,9 @@ import pytest
 from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.loopback import Loopback, Outgoing
-from ssm_diagram.hardware import (
-    LcmRobot,
-    LcmScans,
-    SsmHardwareDiagram,
-    make_ssm_hardware_diagram,
-    uses_lcm,
-)
-from ssm_diagram.laser_tracking import LaserTracker
-from ssm_diagram.scenario import load_scenario
+from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
+from ssm_diagram.scenario import LaserTracker, LcmRobot, LcmScans, load_scenario
+from ssm_diagram.scenario_devices import uses_lcm
 from systems.formats import Command, StopReason
 from systems.people import PersonConfig
 
@@ -50,7 +44,7 @@ def _scenario(people=()):
 
 def _loopback(scenario):
     lcm = DrakeLcm("memq://")
-    ssm = make_ssm_hardware_diagram(scenario, lcm=lcm, with_loggers=False)
+    ssm = make_ssm_diagram(scenario, lcm=lcm, with_loggers=False)
     simulator = ssm.create_simulator(realtime_rate=0.0, clock_offset=0.0)
     return ssm, Loopback(ssm, simulator, lcm)
 
@@ -112,8 +106,8 @@ def _run(filters, kind, reasons, *, resumes=True, silence=None):
 def test_builds_with_the_sim_subsystem_names():
     scenario = _scenario()
     assert uses_lcm(scenario)
-    ssm = make_ssm_hardware_diagram(scenario, lcm=DrakeLcm("memq://"))
-    assert isinstance(ssm, SsmHardwareDiagram)
+    ssm = make_ssm_diagram(scenario, lcm=DrakeLcm("memq://"))
+    assert isinstance(ssm, SsmDiagram)
     for name in ("tracker", "robot_circles", "ssm_controller", "robot_status_receiver",
                  "scan_receiver_a", "scan_receiver_b", "command_sender", "command_publisher"):
         assert ssm.diagram.HasSubsystemNamed(name), name
@@ -125,7 +119,7 @@ def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
                           speeds=[2.0, 2.0], dwells=[0.2, 0.0], acceleration=3.0)
     scenario = _scenario([person])
     lcm = DrakeLcm("memq://")
-    ssm = make_ssm_hardware_diagram(scenario, lcm=lcm, with_loggers=False)
+    ssm = make_ssm_diagram(scenario, lcm=lcm, with_loggers=False)
     loopback = Loopback(ssm, ssm.create_simulator(realtime_rate=0.0, clock_offset=0.0), lcm,
                         ims_rate_hz=100.0)
     loopback.run(5.0)

@@ -18,6 +18,8 @@ import sys
 
 import pytest
 
+from ssm_diagram.scenario import load_scenario
+
 from hardware import netns
 
 OK, WHY = netns.unshare_available()
@@ -67,9 +69,7 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
 
 
 def run_contact_threshold() -> float:
-    from ssm_diagram.hardware import load_hardware_scenario
-
-    ssm = load_hardware_scenario("loopback").ssm
+    ssm = load_scenario("loopback").ssm
     return ssm.human_margin + ssm.robot_margin
 
 

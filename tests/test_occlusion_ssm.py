@@ -18,9 +18,10 @@ import pytest
 from experiments import trial
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.laser_tracking import CELL_OCCLUSION_BOX, LaserTracker, add_laser_tracking
+from ssm_diagram.scenario import CELL_OCCLUSION_BOX, LaserTracker
 from ssm_diagram.scenario import load_scenario
-from ssm_diagram.timing import timing_budget
+from tests.laser_pipeline import add_laser_pipeline
+from ssm_diagram.timing import timing_budget, tracker_stages
 from systems.formats import Command, StopReason
 from systems.human_tracker import LaserPersonTracker
 from systems.laser_scanner import beam_angles, cast_rays, scan_rng, simulate_scan
@@ -153,25 +154,22 @@ def test_hidden_walker_is_never_seen_and_stays_in_column_b_static_shadow():
 
 
 def test_laser_tracking_adds_the_detector_beside_the_tracker():
-    delays = []
+    delays = {}
 
     def run(config):
         builder = DiagramBuilder()
         people = builder.AddNamedSystem("people", People([]))
+        laser, links = add_laser_pipeline(builder, config, people.GetOutputPort("legs"),
+                                          resolution=0.001)
         delays.clear()
-
-        def add_delay(port, latency, name):
-            delays.append((name, latency))
-            return port
-
-        return builder, add_laser_tracking(builder, config, people.GetOutputPort("legs"),
-                                           add_delay)
+        delays.update(links.latencies())
+        return builder, laser
 
     config = LaserTracker()
     builder, laser = run(config)
     assert {"tracked_objects", "scans", "tracker", "occlusion_regions",
             "occlusion_detector"} <= set(laser)
-    assert dict(delays)["occlusion_link"] == config.tracker.processing_latency
+    assert delays["occlusion_link"] == pytest.approx(config.tracker.processing_latency)
     detector = laser["occlusion_detector"]
     assert laser["occlusion_regions"].size() == detector.GetOutputPort(
         "occlusion_regions").size()
@@ -185,11 +183,11 @@ def test_laser_tracking_adds_the_detector_beside_the_tracker():
     off = LaserTracker(occlusion=OcclusionParams(enabled=False))
     _, laser = run(off)
     assert "occlusion_regions" not in laser and "occlusion_detector" not in laser
-    assert len(off.timing_stages()) == len(config.timing_stages())
+    assert len(tracker_stages(off)) == len(tracker_stages(config))
     late = LaserTracker(occlusion_latency=0.01)
     _, laser = run(late)
-    assert dict(delays)["occlusion_link"] == pytest.approx(0.015)
-    assert late.timing_stages()[-1].seconds == 0.01
+    assert delays["occlusion_link"] == pytest.approx(0.015)
+    assert tracker_stages(late)[-1].seconds == 0.01
     scenario = load_scenario("static_iso13855")
     base = timing_budget(scenario)["human_path_s"]
     scenario.tracker = late
@@ -300,8 +298,7 @@ def test_add_occlusion_visualizer_publishes_in_a_simulation(meshcat):
     people = builder.AddNamedSystem("people", People([]))
     config = LaserTracker(occlusion=OcclusionParams(
         protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]]))
-    laser = add_laser_tracking(builder, config, people.GetOutputPort("legs"),
-                               lambda port, latency, name: port)
+    laser, _ = add_laser_pipeline(builder, config, people.GetOutputPort("legs"))
     vis = add_occlusion_visualizer(builder, meshcat, config, laser)
     assert vis is not None
     simulator = Simulator(builder.Build())
@@ -312,6 +309,5 @@ def test_add_occlusion_visualizer_publishes_in_a_simulation(meshcat):
     off = LaserTracker(occlusion=OcclusionParams(enabled=False))
     builder = DiagramBuilder()
     people = builder.AddNamedSystem("people", People([]))
-    laser = add_laser_tracking(builder, off, people.GetOutputPort("legs"),
-                               lambda port, latency, name: port)
+    laser, _ = add_laser_pipeline(builder, off, people.GetOutputPort("legs"))
     assert add_occlusion_visualizer(builder, meshcat, off, laser) is None

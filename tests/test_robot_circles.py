@@ -236,10 +236,9 @@ def test_full_diagram_fd_tcp_velocity_tracks_exact_after_the_report_delay():
     scenario = load_scenario("static_iso13855", "{duration: 3.0}")
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
-    circles = ssm.diagram.GetSubsystemByName("robot_circles")
-    context = circles.GetMyContextFromRoot(simulator.get_context())
-    fd_port = circles.GetOutputPort("robot_circles")
-    exact_port = circles.GetOutputPort("robot_circles_exact")
+    context = simulator.get_context()
+    fd_port = ssm.port("robot_circles.robot_circles")
+    exact_port = ssm.port("robot_circles.robot_circles_exact")
     h = scenario.plant_time_step
     times, exact_vx, fd_records = [], [], []
     for t in np.arange(0.0, scenario.duration + h / 2, h):

@@ -6,7 +6,7 @@ import pytest
 
 from experiments.trial import contact_threshold, pause_threshold_static
 import robot_models
-from ssm_diagram.laser_tracking import LaserTracker
+from ssm_diagram.scenario import LaserTracker
 from ssm_diagram.scenario import (
     SCENARIO_DIR,
     OracleTracker,

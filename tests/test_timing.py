@@ -1,11 +1,10 @@
 """Tests of ssm_diagram/timing.py: the Fig. 2 timing model of a scenario."""
 
 import dataclasses as dc
-import types
 
 import pytest
 
-from ssm_diagram.scenario import load_scenario
+from ssm_diagram.scenario import LaserTracker, load_scenario
 from ssm_diagram.timing import TimingStage, timing_budget, timing_stages
 
 
@@ -66,13 +65,16 @@ def test_a_slow_human_path_sets_t_r():
     assert budget["T_R_model_s"] == pytest.approx(human + budget["common_path_s"])
 
 
-def test_a_tracker_may_bring_its_own_stages():
+def test_a_slow_laser_tracker_lengthens_the_human_path():
     scenario = _scenario()
-    custom = types.SimpleNamespace(timing_stages=lambda: [
-        TimingStage("a", 0.3, "human", "period"), TimingStage("b", 0.2, "human", "latency")])
-    scenario = dc.replace(scenario, tracker=custom)
+    tracker = LaserTracker()
+    for params in tracker.scanners.values():
+        params.rate_hz, params.transmission_latency = 5.0, 0.1
+    tracker.tracker.scan_period, tracker.tracker.processing_latency = 0.2, 0.05
+    scenario = dc.replace(scenario, tracker=tracker)
     budget = timing_budget(scenario)
-    human = 0.5 + scenario.delay_resolution  # its one latency stage is one delay line
+    # Two latency stages (transmission, processing), so two delay lines.
+    human = 0.2 + 0.1 + 0.2 + 0.05 + 2 * scenario.delay_resolution
     assert budget["human_path_s"] == pytest.approx(human)
     assert budget["T_R_model_s"] == pytest.approx(human + budget["common_path_s"])
     assert budget["T_R_margin_s"] < 0

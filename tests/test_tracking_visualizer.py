@@ -6,7 +6,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 import pytest
 
-from ssm_diagram.laser_tracking import LaserTracker, add_laser_tracking
+from ssm_diagram.scenario import LaserTracker
+from tests.laser_pipeline import add_laser_pipeline
 from systems import formats
 from systems.laser_scanner import beam_angles
 from systems.people import People, PersonConfig
@@ -45,8 +46,7 @@ def test_short_simulation_publishes(meshcat):
         id=1, kind="walker", start_time=0.5, waypoints=[[-1.5, 1.0], [1.5, 1.0]],
         speeds=[1.0], dwells=[0.0])]))
     config = LaserTracker()
-    laser = add_laser_tracking(builder, config, people.GetOutputPort("legs"),
-                               lambda port, latency, name: port)
+    laser, _ = add_laser_pipeline(builder, config, people.GetOutputPort("legs"))
     vis = add_tracking_visualizer(builder, meshcat, config, laser)
     diagram = builder.Build()
     simulator = Simulator(diagram)

@@ -1,0 +1,21 @@
+"""Test helper: the simulated scanners and the laser tracker without a robot."""
+
+from ssm_diagram.links import DelayLines
+from ssm_diagram.sim_devices import add_sim_scanners
+from ssm_diagram.ssm_core import add_laser_tracker
+
+
+def add_laser_pipeline(builder, config, legs, resolution: float = 0.004):
+    """Scanners → tracker (+ occlusion detector); returns (laser dict, delay lines).
+
+    The dict has what the tracking and occlusion visualizers take: "tracker",
+    "scans", "tracked_objects" and, with occlusion, "occlusion_detector" and
+    "occlusion_regions".
+    """
+    links = DelayLines(builder, resolution)
+    scans = add_sim_scanners(builder, config, legs, links)
+    tracker, detector, ports = add_laser_tracker(builder, config, scans, links)
+    laser = {"tracker": tracker, "scans": scans, **ports}
+    if detector is not None:
+        laser["occlusion_detector"] = detector
+    return laser, links
