@@ -20,11 +20,11 @@ These are the same two steps as experiments a user runs:
 Frames: A, B the scanner frames; T the tracker frame, anchored to scanner a's
 configured mount (X_TA := the configured X_WA, so T = W if a is mounted as
 configured); R the robot frame. Results go out as YAML in the scenario
-config format (keys ``scanners.<name>.registration`` = X_TS and
+config format (the LaserTracker's ``registration.<name>`` = X_TS and
 ``tracker_to_robot`` = X_RT, {x, y, yaw} in m and rad) plus a JSON report.
 
-Until the lead wires these to scenarios, ``main`` runs both on a built-in
-synthetic cell simulated by systems.laser_scanner with a known truth.
+``main`` runs both on a built-in synthetic cell simulated by
+systems.laser_scanner with a known truth.
 """
 
 import argparse
@@ -496,18 +496,21 @@ def detect_tube(scans: dict, params: dict, X_TS: dict, backgrounds: dict,
 # Output.
 
 def calibration_yaml(scanners: dict | None = None, tracker_to_robot: Pose2d | None = None) -> str:
-    """The scenario-config snippet.
+    """The calibration as scenario YAML, loadable as an override (``--set``) or merged in.
 
     scanners maps a scanner name to its registration X_TS; the output is
-    ``scanners: {name: {registration: {x, y, yaw}}}`` and
-    ``tracker_to_robot: {x, y, yaw}`` (m, rad).
+    ``tracker: !LaserTracker {registration: {name: {x, y, yaw}},
+    tracker_to_robot: {x, y, yaw}}`` (m, rad): exactly the keys of the
+    scenario's LaserTracker, so ``load_scenario(name, text)`` reads them back.
     """
     data = {}
     if scanners:
-        data["scanners"] = {name: {"registration": pose_dict(X)} for name, X in scanners.items()}
+        data["registration"] = {name: pose_dict(X) for name, X in scanners.items()}
     if tracker_to_robot is not None:
         data["tracker_to_robot"] = pose_dict(tracker_to_robot)
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=False) if data else "{}\n"
+    indented = "".join(f"  {line}\n" for line in body.splitlines())
+    return f"tracker: !LaserTracker\n{indented}"
 
 
 # ---------------------------------------------------------------------------

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 
 from experiments import calibrate
 from experiments.calibrate import (
@@ -16,6 +15,7 @@ from experiments.calibrate import (
     register_scanners,
     register_tracker_to_robot,
 )
+from ssm_diagram.scenario import load_scenario
 from systems.geometry2d import Pose2d, wrap_angle
 from systems.laser_scanner import LaserScannerParams
 
@@ -158,25 +158,37 @@ def test_synthetic_tube_calibration_end_to_end():
     assert len(result.residuals) == 4 and max(result.residuals) < 0.01
 
 
-def test_yaml_snippet_keys():
-    text = calibration_yaml(scanners={"a": Pose2d(-2.5, 0.35, 0.0), "b": Pose2d(2.5, 0.3, 3.1)},
-                            tracker_to_robot=Pose2d(0.1, -0.2, 4.0))
-    data = yaml.safe_load(text)
-    assert set(data) == {"scanners", "tracker_to_robot"}
-    assert data["scanners"]["b"]["registration"] == {"x": 2.5, "y": 0.3, "yaw": 3.1}
-    assert set(data["scanners"]["a"]["registration"]) == {"x", "y", "yaw"}
-    assert data["tracker_to_robot"]["yaw"] == pytest.approx(4.0 - 2 * math.pi)   # wrapped
+def test_yaml_snippet_round_trips_through_the_scenario_loader():
+    X_TA, X_TB = Pose2d(-2.5, 0.35, 0.0), Pose2d(2.5, 0.3, 3.1)
+    X_RT = Pose2d(0.1, -0.2, 4.0)
+    text = calibration_yaml(scanners={"a": X_TA, "b": X_TB}, tracker_to_robot=X_RT)
+    scenario = load_scenario("static_iso13855", text)
+    tracker = scenario.tracker
+    for name, X in (("a", X_TA), ("b", X_TB)):
+        got = tracker.registration[name]
+        assert (got.x, got.y, got.yaw) == pytest.approx((X.x, X.y, X.yaw))
+    got = tracker.tracker_to_robot
+    assert (got.x, got.y) == pytest.approx((0.1, -0.2))
+    assert got.yaw == pytest.approx(4.0 - 2 * math.pi)   # wrapped
+    # Only the calibration changed: the rest of the tracker keeps the scenario's values.
+    default = load_scenario("static_iso13855").tracker
+    assert tracker.scanners == default.scanners and tracker.tracker == default.tracker
+    # The robot calibration alone leaves the scanner registration as it was.
+    only_robot = load_scenario("static_iso13855", calibration_yaml(tracker_to_robot=X_RT))
+    assert only_robot.tracker.registration == default.registration
 
 
 @pytest.mark.parametrize("command", ["scanners", "robot"])
 def test_main_writes_yaml_and_json(tmp_path, capsys, command):
     assert calibrate.main([command, "--out", str(tmp_path), "--frames", "20"]) == 0
     stem = f"calibration_{command}"
-    data = yaml.safe_load((tmp_path / f"{stem}.yaml").read_text())
+    scenario = load_scenario("static_iso13855", (tmp_path / f"{stem}.yaml").read_text())
     report = json.loads((tmp_path / f"{stem}.json").read_text())
-    assert set(data["scanners"]) == {"a", "b"}
+    assert set(scenario.tracker.registration) == {"a", "b"}
     assert "error" in report
     if command == "robot":
-        assert set(data["tracker_to_robot"]) == {"x", "y", "yaw"}
-        assert len(report["X_RT"]["residuals"]) == 4
+        X_RT = report["X_RT"]
+        assert len(X_RT["residuals"]) == 4
+        loaded = scenario.tracker.tracker_to_robot
+        assert {"x": loaded.x, "y": loaded.y, "yaw": loaded.yaw} == pytest.approx(X_RT["X"])
     assert "truth" in capsys.readouterr().out
