@@ -300,6 +300,11 @@ class LaserTracker:
     occlusion_latency: extra latency (s) of the occlusion output beyond the
     tracker's processing latency (0: the detector runs beside the tracker and
     finishes within it; see ssm-bench for its compute time).
+    occlusion_period: the detector's tick (s); 0 means the tracker's tick.
+    With real, unsynchronised scanners the tracker ticks faster than the
+    scans so that it misses none; the detector only needs a fresh picture
+    each scan period, and a slower tick adds its difference to the human
+    path of the timing budget.
     """
 
     tracker: HumanTrackerParams = dc.field(default_factory=_cell_tracker_params)
@@ -310,6 +315,7 @@ class LaserTracker:
     scans: SimScans | LcmScans = dc.field(default_factory=SimScans)
     occlusion: OcclusionParams = dc.field(default_factory=_cell_occlusion_params)
     occlusion_latency: float = 0.0
+    occlusion_period: float = 0.0
 
     @property
     def max_objects(self) -> int:
@@ -332,6 +338,11 @@ class LaserTracker:
         self.scans.validate(f"{where}.scans")
         _nested(self.occlusion, f"{where}.occlusion")
         _finite_at_least(self.occlusion_latency, 0.0, f"{where}.occlusion_latency")
+        _finite_at_least(self.occlusion_period, 0.0, f"{where}.occlusion_period")
+
+    def occlusion_tick(self) -> float:
+        """The occlusion detector's update period (s)."""
+        return self.occlusion_period or self.tracker.scan_period
 
     def X_RS(self, name: str) -> Pose2d:
         """Where the tracker believes scanner `name` is, in the robot frame."""

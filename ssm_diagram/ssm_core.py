@@ -127,7 +127,7 @@ def add_laser_tracker(builder: DiagramBuilder, config: LaserTracker,
         detector = builder.AddNamedSystem("occlusion_detector", OcclusionDetector(
             {name: (config.X_RS(name), beam_angles(params), params.max_range)
              for name, params in config.scanners.items()},
-            config.occlusion, period=config.tracker.scan_period))
+            config.occlusion, period=config.occlusion_tick()))
         for name in config.scanners:
             builder.Connect(scans[name], detector.GetInputPort(f"scan_{name}"))
             builder.Connect(tracker.GetOutputPort(f"background_ranges_{name}"),

@@ -75,9 +75,14 @@ def tracker_stages(tracker: OracleTracker | LaserTracker) -> list[TimingStage]:
         TimingStage("tracking processing", tracker.tracker.processing_latency, "human",
                     "latency"),
     ]
-    if tracker.occlusion.enabled and tracker.occlusion_latency > 0:
-        stages.append(TimingStage("occlusion processing beyond tracking",
-                                  tracker.occlusion_latency, "human", "latency"))
+    if tracker.occlusion.enabled:
+        slower = tracker.occlusion_tick() - tracker.tracker.scan_period
+        if slower > 0:
+            stages.append(TimingStage("occlusion tick beyond tracker tick", slower, "human",
+                                      "period"))
+        if tracker.occlusion_latency > 0:
+            stages.append(TimingStage("occlusion processing beyond tracking",
+                                      tracker.occlusion_latency, "human", "latency"))
     return stages
 
 

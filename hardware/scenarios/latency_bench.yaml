@@ -20,6 +20,8 @@ tracker: !LaserTracker
     # region, so that the tracker may drop the track once the person is gone
     # (a track inside the protected region is held until an explicit clear).
     protected_region: [-2.0, 2.0, -2.0, 2.0]
+  # The occlusion detector refreshes once per scan period (26.7 ms).
+  occlusion_period: 0.0266667
 ssm:
   robot_margin_in_separation: false
   resume_dwell: 0.0

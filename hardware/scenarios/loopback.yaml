@@ -19,6 +19,9 @@ tracker: !LaserTracker
     # two ticks (and process only the newer one). Tick at 100 Hz; the tracker
     # counts a silent scanner in ticks of scan_period, so it stays a time.
     scan_period: 0.01
+  # The occlusion detector needs a fresh picture once per scan period (26.7 ms
+  # at 37.5 Hz), not every tracker tick; the timing budget books the difference.
+  occlusion_period: 0.0266667
 ssm:
   robot_margin_in_separation: false  # §9's S = 2.15 m
 people:
