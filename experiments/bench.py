@@ -5,24 +5,33 @@
 - the SSM controller's per-step cost for 1, 5 and 20 humans;
 - the laser tracker's compute per scan (2 scanners x 361 beams) for 1, 5 and
   10 people, and the scanner ray casting per scan;
-- the occlusion computation per scan, when that module is present.
+- the occlusion computation per scan (2 scanners x 361 beams, 3 people).
 
-Targets (from the issues) are printed next to the figures; nothing here
-asserts: benchmarks measure, tests check behaviour.
+Targets are printed next to the figures; nothing here asserts: benchmarks
+measure, tests check behaviour.
 """
 
 import argparse
 import json
+import math
 from pathlib import Path
 import platform
 import statistics
 import time
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
 
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
 from systems import formats
+from systems.geometry2d import Pose2d
+from systems.human_tracker import HumanTracker, HumanTrackerParams, LaserPersonTracker
+from systems.laser_scanner import benchmark_raycast
+from systems.occlusion_compute import compute_occlusion
+from systems.occlusion_rings import OcclusionCache
+from systems.occlusion_types import OcclusionParams, ScannerView
+from systems.polygon2d import cross2
 from systems.ssm_controller import SsmControllerCore, SsmControllerParams
 
 
@@ -66,6 +75,196 @@ def controller_step_cost(num_humans: int, steps: int = 2000, mode: str = "dynami
             "p99_us": float(np.percentile(samples, 99))}
 
 
+# The laser tracker: one tick (LaserPersonTracker) and one HumanTracker step.
+
+
+def _lms291_angles() -> np.ndarray:
+    return np.deg2rad(-90.0 + 0.5 * np.arange(361))
+
+
+def _render(X_RS: Pose2d, angles: np.ndarray, circles: np.ndarray, max_range: float,
+            noise: float, rng: np.random.Generator) -> np.ndarray:
+    """Ranges of a 2D scanner against circles (n, 3) [x, y, radius] in R."""
+    u = X_RS.rotate(np.column_stack((np.cos(angles), np.sin(angles))))
+    d = circles[None, :, :2] - X_RS.translation()
+    along = u @ d[0].T                                          # (beams, circles)
+    disc = along ** 2 - (np.sum(d[0] * d[0], axis=-1) - circles[:, 2] ** 2)[None, :]
+    hit = np.where(disc >= 0, along - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+    hit = np.where(hit > 0, hit, np.inf)
+    ranges = hit.min(axis=1)
+    ranges = ranges + rng.normal(0.0, noise, ranges.shape)
+    ranges[ranges > max_range] = np.inf
+    return ranges
+
+
+def benchmark_tracker(num_people: int, num_ticks: int = 400, seed: int = 0,
+                      params: HumanTrackerParams | None = None) -> dict:
+    """Times one tracker tick (two scanners × 361 beams) with num_people walkers.
+
+    The cell is the §3 layout: two LMS291-like scanners 5 m apart facing each
+    other, two 0.3 m columns and four thin conveyor legs, with a wall box.
+    Returns {"median_ms", "p99_ms", "max_ms", "num_people", "num_ticks",
+    "mean_confirmed", "system_median_ms", "system_p99_ms"}. The tracker-only
+    figures time LaserPersonTracker.process. The system figures time one
+    periodic step of the HumanTracker LeafSystem in a Simulator (which
+    includes the state copies).
+    """
+    params = params or HumanTrackerParams(max_objects=max(10, num_people))
+    rng = np.random.default_rng(seed)
+    angles = _lms291_angles()
+    scanners = {"a": (Pose2d(-2.5, 0.0, 0.0), angles), "b": (Pose2d(2.5, 0.0, math.pi), angles)}
+    static = np.array([[-1.2, 2.2, 0.15], [1.2, -2.2, 0.15],
+                       [0.8, 1.6, 0.02], [1.6, 1.6, 0.02], [0.8, 2.0, 0.02], [1.6, 2.0, 0.02]])
+    # Walls as big circles far away would distort nothing; a box of walls is
+    # approximated by four large circles so every beam has a finite return.
+    walls = np.array([[0.0, 1e3 + 3.5, 1e3], [0.0, -1e3 - 3.5, 1e3],
+                      [1e3 + 4.5, 0.0, 1e3], [-1e3 - 4.5, 0.0, 1e3]])
+    T = params.scan_period
+    phase = {"a": 0.0, "b": 0.37 * T}
+    # The walkers follow one another round an ellipse (perimeter ≈ 10 m), evenly
+    # spaced so that they never overlap, at 1.2 m/s.
+    offsets = np.arange(num_people) / max(num_people, 1)
+
+    def people_at(t):
+        phase_angle = 2 * math.pi * (offsets + 1.2 * t / 10.1)
+        p = np.column_stack((1.8 * np.cos(phase_angle), 1.4 * np.sin(phase_angle)))
+        forward = np.column_stack((-1.8 * np.sin(phase_angle), 1.4 * np.cos(phase_angle)))
+        forward /= np.hypot(forward[:, 0], forward[:, 1])[:, None]
+        lateral = np.column_stack((-forward[:, 1], forward[:, 0]))
+        swing = 0.15 * np.sin(2 * math.pi * t + phase_angle)[:, None]
+        legs = np.vstack((p + 0.1 * lateral + swing * forward, p - 0.1 * lateral - swing * forward))
+        return np.column_stack((legs, np.full(legs.shape[0], 0.06)))
+
+    def scans_at(tick, with_people):
+        out = {}
+        for name, (X_RS, beam_angles) in scanners.items():
+            t = tick * T + phase[name]
+            scene = np.vstack((static, walls) + ((people_at(t),) if with_people else ()))
+            out[name] = (t, True, _render(X_RS, beam_angles, scene, params.max_range, 0.01, rng))
+        return out
+
+    tracker = LaserPersonTracker(scanners, params)
+    tracker.start_background()
+    tick = 0
+    while any(bg.recording for bg in tracker.memory.backgrounds.values()):
+        tracker.process(scans_at(tick, False))
+        tick += 1
+    inputs = [scans_at(tick + k, True) for k in range(num_ticks)]
+    elapsed, confirmed = [], []
+    for scans in inputs:
+        t0 = time.perf_counter()
+        tracker.process(scans)
+        elapsed.append(time.perf_counter() - t0)
+        confirmed.append(np.count_nonzero(tracker.memory.tracks.confirmed))
+
+    system = HumanTracker(scanners, params)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("record_background").FixValue(context, [1.0])
+    simulator = Simulator(system, context)
+    system_elapsed = []
+    for k in range(params.background_frames + 2 + min(num_ticks, 200)):
+        scans = scans_at(k, k > params.background_frames + 1)
+        for name, (stamp, valid, ranges) in scans.items():
+            system.GetInputPort(f"scan_{name}").FixValue(
+                context, formats.pack_scan(stamp, valid, ranges))
+        t0 = time.perf_counter()
+        simulator.AdvanceTo(k * T + 0.5 * T)
+        system_elapsed.append(time.perf_counter() - t0)
+    system_ms = 1e3 * np.array(system_elapsed[params.background_frames + 2:])
+    ms = 1e3 * np.array(elapsed)
+    return {
+        "num_people": int(num_people),
+        "num_ticks": int(num_ticks),
+        "median_ms": float(np.median(ms)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "mean_confirmed": float(np.mean(confirmed)),
+        "system_median_ms": float(np.median(system_ms)) if system_ms.size else math.nan,
+        "system_p99_ms": float(np.percentile(system_ms, 99)) if system_ms.size else math.nan,
+    }
+
+
+# The occlusion computation (NISTIR 7851 Appendix A).
+
+
+def _cast(origin, angles, circles, walls, max_range):
+    """Nearest hits of rays from origin against circles (x, y, r) and segments."""
+    u = np.column_stack([np.cos(angles), np.sin(angles)])
+    best = np.full(angles.size, np.inf)
+    for cx, cy, cr in circles:
+        w = np.array([cx, cy]) - origin
+        b = u @ w
+        disc = b * b - (w @ w - cr * cr)
+        t = b - np.sqrt(np.maximum(disc, 0.0))
+        best = np.where((disc >= 0) & (t > 0), np.minimum(best, t), best)
+    for (x1, y1), (x2, y2) in walls:
+        a, d = np.array([x1, y1]) - origin, np.array([x2 - x1, y2 - y1])
+        den = cross2(u[:, 0], u[:, 1], d[0], d[1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = cross2(a[0], a[1], d[0], d[1]) / den
+            s = cross2(a[0], a[1], u[:, 0], u[:, 1]) / den
+        hit = (np.abs(den) > 1e-12) & (t > 0) & (s >= 0) & (s <= 1)
+        best = np.where(hit, np.minimum(best, t), best)
+    return np.where(best <= max_range, best, np.inf)
+
+
+def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
+    """Times compute_occlusion on two 361-beam scanners with three people.
+
+    The scene is a 10 m x 8 m room with two columns (the background) around a
+    6 m x 4 m protected area, scanners at two opposite corners, and three
+    people (two legs each) walking at random, with 1 cm range noise. Returns
+    wall-clock milliseconds per scan (median, p99, max, and the cold first
+    call, before the background is cached) and the median CPU time, which is
+    less disturbed by other processes.
+    """
+    rng = np.random.default_rng(seed)
+    params = OcclusionParams(protected_polygon=[[-3, -2], [3, -2], [3, 2], [-3, 2]])
+    walls = [((-5, -4), (5, -4)), ((5, -4), (5, 4)), ((5, 4), (-5, 4)), ((-5, 4), (-5, -4))]
+    columns = [(1.0, 0.5, 0.15), (-1.5, -0.8, 0.15)]
+    scanners = [(np.array([-3.3, -2.3]), math.radians(45.0)),
+                (np.array([3.3, 2.3]), math.radians(225.0))]
+    beams = np.radians(np.linspace(-90.0, 90.0, 361))
+    backgrounds = []
+    for origin, yaw in scanners:
+        ranges = _cast(origin, yaw + beams, columns, walls, 30.0)
+        backgrounds.append(ScannerView(origin, yaw + beams, ranges, 30.0))
+    people = rng.uniform([-2.5, -1.5], [2.5, 1.5], (3, 2))
+    heading = rng.uniform(0, 2 * math.pi, 3)
+    cache = OcclusionCache()
+    times, cpu, nodes, flags = [], [], [], set()
+    for _ in range(iterations + 1):
+        people += 0.03 * np.column_stack([np.cos(heading), np.sin(heading)])
+        heading += rng.normal(0, 0.2, 3)
+        people = np.clip(people, [-2.8, -1.8], [2.8, 1.8])
+        legs = []
+        for (px, py), h in zip(people, heading, strict=True):
+            side = 0.12 * np.array([-math.sin(h), math.cos(h)])
+            legs += [(px + side[0], py + side[1], 0.06), (px - side[0], py - side[1], 0.06)]
+        views = []
+        for origin, yaw in scanners:
+            ranges = _cast(origin, yaw + beams, columns + legs, walls, 30.0)
+            ranges = ranges + rng.normal(0, 0.01, ranges.size)
+            views.append(ScannerView(origin, yaw + beams, ranges, 30.0))
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = compute_occlusion(views, backgrounds, params, cache=cache)
+        times.append(1e3 * (time.perf_counter() - t0))
+        cpu.append(1e3 * (time.process_time() - c0))
+        flags.update(result.flags)
+        nodes.append(result.num_nodes)
+    warm = sorted(times[1:])
+    return {
+        "median_ms": statistics.median(warm),
+        "p99_ms": warm[min(len(warm) - 1, math.ceil(0.99 * len(warm)) - 1)],
+        "max_ms": warm[-1],
+        "cold_ms": times[0],
+        "cpu_median_ms": statistics.median(cpu[1:]),
+        "median_nodes": statistics.median(nodes[1:]),
+        "iterations": iterations,
+        "flags": sorted(flags),
+    }
+
+
 def run(quick: bool = False) -> dict:
     """All figures."""
     duration = 10.0 if quick else 50.0
@@ -81,17 +280,9 @@ def run(quick: bool = False) -> dict:
         realtime_factor("static_iso13855", None, duration),
     ]
     report["ssm_controller_step"] = [controller_step_cost(n) for n in (1, 5, 20)]
-    from systems.human_tracker import benchmark_tracker
-    from systems.laser_scanner import benchmark_raycast
-
     report["tracker_per_scan"] = [{"people": n, **benchmark_tracker(n)} for n in (1, 5, 10)]
     report["raycast_per_scan"] = benchmark_raycast()
-    try:
-        from systems.occlusion import benchmark_occlusion
-    except ImportError:
-        pass
-    else:
-        report["occlusion_per_scan"] = benchmark_occlusion()
+    report["occlusion_per_scan"] = benchmark_occlusion()
     return report
 
 

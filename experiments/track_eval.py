@@ -58,7 +58,7 @@ from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.laser_tracking import LaserTracker
 from ssm_diagram.scenario import Scenario, load_scenario
 from systems import formats
-from systems.people import PERSON
+from systems.formats import PERSON
 
 ALL_SCENARIOS = (
     "track_walker_crossing",

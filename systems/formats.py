@@ -179,3 +179,85 @@ NUM_LEG_FIELDS = len(LEG_FIELDS)
 # Ground-truth people in W: rows of [valid, id, x, y, vx, vy].
 PERSON_FIELDS = ("valid", "id", "x", "y", "vx", "vy")
 NUM_PERSON_FIELDS = len(PERSON_FIELDS)
+
+
+# --------------------------------------------------------------------------
+# Occlusion regions and ground-truth people.
+#
+# The occlusion_regions port (OcclusionDetector -> SsmController, NISTIR 7851
+# Appendix A)::
+#
+#     [stamp, valid, count,
+#      region_0: valid, kind (1 static, 2 dynamic), n_vertices,
+#                x_0, y_0, ..., x_{V-1}, y_{V-1},
+#      ...
+#      region_{R-1}]
+#
+# R = max_regions and V = max_vertices, so the size is 3 + R (3 + 2 V). Each
+# region is a counter-clockwise polygon in R. valid = 0 in the header means no
+# trustworthy result: the detector is disabled, there has been no update yet, or
+# the algorithm fell back (the conservative regions are still packed). The
+# detector fits larger or more numerous regions to the port conservatively
+# (systems/occlusion_port.py: pack_occlusion_regions), never dropping one.
+
+STATIC = 1     # region kind: occluded by the static background
+DYNAMIC = 2    # region kind: visible in the background, occluded now
+REGIONS_HEADER = ("stamp", "valid", "count")
+REGION_HEADER = ("valid", "kind", "n_vertices")
+
+
+def occlusion_regions_size(max_regions: int, max_vertices: int) -> int:
+    """The size of an occlusion_regions vector."""
+    return len(REGIONS_HEADER) + max_regions * (len(REGION_HEADER) + 2 * max_vertices)
+
+
+def pack_fitted_occlusion_regions(stamp: float, valid: bool, regions, max_regions: int,
+                                  max_vertices: int) -> np.ndarray:
+    """Packs [(kind, polygon)] that already fit the port.
+
+    Raises ValueError for more than max_regions regions or a polygon with more
+    than max_vertices vertices: nothing is dropped silently (fit them first).
+    """
+    regions = [(int(kind), np.asarray(poly, dtype=float).reshape(-1, 2))
+               for kind, poly in regions]
+    if len(regions) > max_regions:
+        raise ValueError(f"{len(regions)} regions exceed the port capacity {max_regions}")
+    out = np.zeros(occlusion_regions_size(max_regions, max_vertices))
+    out[0] = stamp
+    out[1] = 1.0 if valid else 0.0
+    out[2] = len(regions)
+    stride = len(REGION_HEADER) + 2 * max_vertices
+    body = out[len(REGIONS_HEADER):].reshape(max_regions, stride)
+    for row, (kind, poly) in zip(body, regions, strict=False):
+        if not 0 < poly.shape[0] <= max_vertices:
+            raise ValueError(f"a region with {poly.shape[0]} vertices does not fit "
+                             f"max_vertices={max_vertices}")
+        row[0] = 1.0
+        row[1] = kind
+        row[2] = poly.shape[0]
+        row[3:3 + 2 * poly.shape[0]] = poly.ravel()
+    return out
+
+
+def unpack_occlusion_regions(vector, max_vertices: int):
+    """Returns (stamp, valid, [(kind, polygon)]) with only the valid regions."""
+    vector = np.asarray(vector, dtype=float).reshape(-1)
+    stride = len(REGION_HEADER) + 2 * max_vertices
+    count, remainder = divmod(vector.size - len(REGIONS_HEADER), stride)
+    if remainder or count < 1:
+        raise ValueError(f"{vector.size} is not an occlusion_regions size for "
+                         f"max_vertices={max_vertices}")
+    body = vector[len(REGIONS_HEADER):].reshape(count, stride)
+    regions = []
+    for row in body:
+        if row[0] > 0.5:
+            n = round(float(row[2]))
+            if not 0 < n <= max_vertices:
+                raise ValueError(f"region with {n} vertices")
+            regions.append((round(float(row[1])), row[3:3 + 2 * n].reshape(n, 2).copy()))
+    return float(vector[0]), bool(vector[1] > 0.5), regions
+
+
+# Column indices of the ground-truth rows above (systems/people.py outputs).
+LEG = {name: i for i, name in enumerate(LEG_FIELDS)}
+PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}

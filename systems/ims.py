@@ -57,8 +57,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from systems.formats import NUM_PERSON_FIELDS
-from systems.people import PERSON
+from systems.formats import NUM_PERSON_FIELDS, PERSON
 
 IMS_TARGET_FIELDS = ("valid", "x", "y", "z", "roll", "pitch", "yaw")
 IMS_FIELDS = ("stamp", "receive", *(f"g_{f}" for f in IMS_TARGET_FIELDS),

@@ -27,7 +27,7 @@ from pydrake.geometry import Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from systems.occlusion import DYNAMIC, STATIC, occlusion_regions_size, unpack_occlusion_regions
+from systems.formats import DYNAMIC, STATIC, occlusion_regions_size, unpack_occlusion_regions
 
 ROOT = "/occlusion"
 STATIC_YELLOW = Rgba(1.0, 0.85, 0.0, 0.45)
@@ -51,7 +51,7 @@ def _in_triangle(p, a, b, c, eps: float) -> bool:
 def triangulate(polygon: np.ndarray, eps: float = 1e-12) -> np.ndarray:
     """Triangles (M, 3) of vertex indices covering a counter-clockwise simple polygon.
 
-    Ear clipping; it also handles the keyhole rings of systems/occlusion.py
+    Ear clipping; it also handles the keyhole rings of systems/occlusion_compute.py
     (vertices repeated along a doubled bridge edge), because a vertex that
     coincides with a triangle corner never blocks that ear. A clockwise ring
     is reversed first. If no ear is found (a degenerate ring), the rest is
@@ -96,7 +96,7 @@ def triangulate(polygon: np.ndarray, eps: float = 1e-12) -> np.ndarray:
 
 
 class OcclusionVisualizer(LeafSystem):
-    """Draws the occlusion_regions port (systems/occlusion.py format) in Meshcat.
+    """Draws the occlusion_regions port (systems/formats.py layout) in Meshcat.
 
     .. pydrake_system::
 

@@ -11,9 +11,15 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.formats import NUM_PERSON_FIELDS, NUM_TRACK_FIELDS, TRACK, pack_tracks, tracks_size
+from systems.formats import (
+    NUM_PERSON_FIELDS,
+    NUM_TRACK_FIELDS,
+    PERSON,
+    TRACK,
+    pack_tracks,
+    tracks_size,
+)
 from systems.geometry2d import Pose2d
-from systems.people import PERSON
 
 
 @dc.dataclass

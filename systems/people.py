@@ -12,10 +12,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.formats import LEG_FIELDS, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON_FIELDS
+from systems.formats import LEG, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON
 
-LEG = {name: i for i, name in enumerate(LEG_FIELDS)}
-PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}
+__all__ = ["LEG", "PERSON", "PathTrajectory", "People", "PersonConfig", "leg_positions"]
 
 
 @dc.dataclass

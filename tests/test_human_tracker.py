@@ -18,20 +18,16 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 import pytest
 
+from experiments.bench import benchmark_tracker
 from experiments.clear_mot import ClearMot, scans_to_first_confirmed
 from systems import formats
 from systems.geometry2d import Pose2d
-from systems.human_tracker import (
-    BackgroundModel,
-    Detections,
-    HumanTracker,
-    HumanTrackerParams,
-    LaserPersonTracker,
-    benchmark_tracker,
-    cluster_legs,
-    cv_predict,
-    pair_legs,
-)
+from systems.human_tracker import HumanTracker
+from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_legs import cluster_legs, pair_legs
+from systems.human_tracker_params import HumanTrackerParams
+from systems.human_tracker_pipeline import Detections, LaserPersonTracker
+from systems.human_tracker_tracks import cv_predict
 
 T = 1.0 / 37.5
 ANGLES = np.deg2rad(-90.0 + 0.5 * np.arange(361))

@@ -3,33 +3,45 @@
 import math
 
 import numpy as np
+from occlusion_oracles import grid_occlusion
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 import pytest
 from scipy.integrate import quad
 
-from systems import occlusion as occ
-from systems.formats import pack_scan
-from systems.occlusion import (
+from experiments.bench import benchmark_occlusion
+from systems import occlusion_compute
+from systems.formats import (
     DYNAMIC,
     STATIC,
-    OcclusionDetector,
-    OcclusionParams,
-    ScannerView,
-    benchmark_occlusion,
-    compute_occlusion,
-    convex_hull,
-    find_polygons_by_walking,
-    fit_regions,
-    grid_occlusion,
-    normalize_polygon,
     occlusion_regions_size,
+    pack_fitted_occlusion_regions,
+    pack_scan,
+    unpack_occlusion_regions,
+)
+from systems.occlusion import OcclusionDetector
+from systems.occlusion_compute import compute_occlusion
+from systems.occlusion_port import (
+    fit_regions,
     pack_occlusion_regions,
+    pack_occlusion_result,
+    simplify_conservative,
+)
+from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
+from systems.occlusion_types import OcclusionParams, ScannerView
+from systems.planar_graph import (
+    GeometryError,
+    find_polygons_by_walking,
+    node_segments,
+    normalize_polygon,
+    planar_faces,
+    unique_polygons,
+)
+from systems.polygon2d import (
+    convex_hull,
+    point_segment_distance,
     points_in_polygon,
     polygon_area,
-    simplify_conservative,
-    unique_polygons,
-    unpack_occlusion_regions,
 )
 
 BEAMS = np.radians(np.linspace(-90.0, 90.0, 361))   # SICK LMS 291, 0.5°
@@ -443,19 +455,19 @@ def test_geometry_failure_falls_back_to_everything_occluded(monkeypatch):
     views = [view((0.0, 0.0), 0.0, [(3.0, 0.0, 0.2)])]
 
     def broken(*args, **kwargs):
-        raise occ._GeometryError("injected")
+        raise GeometryError("injected")
 
-    monkeypatch.setattr(occ, "_planar_faces", broken)
+    monkeypatch.setattr(occlusion_compute, "planar_faces", broken)
     result = compute_occlusion(views, None, params)
     assert result.fallback and not result.ok
     assert "retried" in result.flags
     assert any(f.startswith("fallback:") and "injected" in f for f in result.flags)
     assert result.static == [] and len(result.dynamic) == 1
     assert result.dynamic_area == pytest.approx(20.0)
-    monkeypatch.setattr(occ, "_planar_faces", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(occlusion_compute, "planar_faces", lambda *a, **k: 1 / 0)
     result = compute_occlusion(views, None, params)
     assert result.fallback and "ZeroDivisionError" in result.flags[-1]
-    vector = occ.pack_occlusion_result(1.0, result, params)
+    vector = pack_occlusion_result(1.0, result, params)
     _, valid, regions = unpack_occlusion_regions(vector, params.max_vertices)
     assert not valid and len(regions) == 1 and regions[0][0] == DYNAMIC
 
@@ -519,12 +531,12 @@ def test_smallest_angle_walk_finds_each_face_once():
     # On a real combined graph the fast walk finds the same polygons as the appendix's.
     params = OcclusionParams(protected_polygon=RECT)
     views = [view((0.0, 0.0), 0.0, [(3.0, 0.3, 0.3)]), view((6.0, 0.0), math.pi, [(2.0, 1.0, 0.2)])]
-    ctx = occ._Ctx(params, params.polygon(), [v.origin for v in views], params.epsilon)
-    rings = [occ._rings_for(v, v, ctx, occ.OcclusionCache(), set())[0] for v in views]
+    ctx = RingContext(params, params.polygon(), [v.origin for v in views], params.epsilon)
+    rings = [rings_for(v, v, ctx, OcclusionCache(), set())[0] for v in views]
     segments = np.vstack([r.segments() for r in rings]
                          + [np.hstack([params.polygon(), np.roll(params.polygon(), -1, 0)])])
-    nodes, edges = occ._node_segments(segments, params.epsilon)
-    fc = occ._planar_faces(nodes, edges, params.epsilon)
+    nodes, edges = node_segments(segments, params.epsilon)
+    fc = planar_faces(nodes, edges, params.epsilon)
     fast = {normalize_polygon(fc.org[fc.cycle(f)]) for f in range(fc.first.size)}
     slow = find_polygons_by_walking(fc.nodes, fc.edges)
     assert len(slow) == len(set(slow)) == fc.first.size
@@ -554,6 +566,24 @@ def test_pack_unpack_round_trip():
         unpack_occlusion_regions(np.zeros(10), 6)
 
 
+def test_layout_packer_refuses_what_does_not_fit_and_the_fitting_packer_fits_it():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    regions = [(STATIC, square), (DYNAMIC, square + 2.0), (DYNAMIC, square + 4.0)]
+    np.testing.assert_array_equal(pack_fitted_occlusion_regions(1.0, True, regions, 3, 4),
+                                  pack_occlusion_regions(1.0, True, regions, 3, 4))
+    with pytest.raises(ValueError, match="capacity"):
+        pack_fitted_occlusion_regions(1.0, True, regions, 2, 4)
+    octagon = np.column_stack([np.cos(np.arange(8) * math.pi / 4),
+                               np.sin(np.arange(8) * math.pi / 4)])
+    with pytest.raises(ValueError, match="max_vertices"):
+        pack_fitted_occlusion_regions(1.0, True, [(STATIC, octagon)], 2, 6)
+    # The fitting packer keeps every region, each containing its input.
+    _, _, fitted = unpack_occlusion_regions(
+        pack_occlusion_regions(1.0, True, [*regions, (STATIC, octagon)], 2, 6), 6)
+    assert len(fitted) == 2 and all(p.shape[0] <= 6 for _, p in fitted)
+    assert any(points_in_polygon(octagon * 0.999, p).all() for _, p in fitted)
+
+
 def star_polygon(rng, n):
     a = np.sort(rng.uniform(0, 2 * math.pi, n))
     r = rng.uniform(0.3, 1.0, n)
@@ -570,7 +600,7 @@ def contained(outer, inner_poly, rng, samples=4000):
     rest = pts[~inside]
     if rest.size == 0:
         return True
-    d = np.min(occ._point_segment_distance(rest[:, None, :], a[None], b[None]), axis=1)
+    d = np.min(point_segment_distance(rest[:, None, :], a[None], b[None]), axis=1)
     return bool(np.all(d < 1e-9))
 
 
@@ -625,7 +655,7 @@ def test_real_result_packs_conservatively():
     views = [view((0.0, 0.0), 0.0, people)]
     result = compute_occlusion(views, None, params)
     assert len(result.dynamic) == 3
-    vector = occ.pack_occlusion_result(3.0, result, params)
+    vector = pack_occlusion_result(3.0, result, params)
     stamp, valid, regions = unpack_occlusion_regions(vector, 6)
     assert stamp == 3.0 and valid and len(regions) == 2
     rng = np.random.default_rng(0)

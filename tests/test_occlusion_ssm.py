@@ -21,19 +21,12 @@ from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.laser_tracking import CELL_OCCLUSION_BOX, LaserTracker, add_laser_tracking
 from ssm_diagram.scenario import load_scenario
 from ssm_diagram.timing import timing_budget
-from systems.formats import Command, StopReason
-from systems.human_tracker import LaserPersonTracker
+from systems.formats import DYNAMIC, STATIC, Command, StopReason
+from systems.human_tracker_pipeline import LaserPersonTracker
 from systems.laser_scanner import beam_angles, cast_rays, scan_rng, simulate_scan
-from systems.occlusion import (
-    DYNAMIC,
-    STATIC,
-    OcclusionParams,
-    ScannerView,
-    compute_occlusion,
-    pack_occlusion_regions,
-    points_in_polygon,
-    polygon_area,
-)
+from systems.occlusion_compute import compute_occlusion
+from systems.occlusion_port import pack_occlusion_regions
+from systems.occlusion_types import OcclusionParams, ScannerView
 from systems.occlusion_visualizer import (
     ROOT,
     OcclusionVisualizer,
@@ -41,6 +34,7 @@ from systems.occlusion_visualizer import (
     triangulate,
 )
 from systems.people import People
+from systems.polygon2d import points_in_polygon, polygon_area
 from systems.ssm_controller import VIRTUAL_STATIC_ID
 
 OBSTACLES = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]

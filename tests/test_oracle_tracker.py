@@ -8,10 +8,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 import pytest
 
-from systems.formats import NUM_PERSON_FIELDS, TRACK, tracks_size, unpack_tracks
+from systems.formats import NUM_PERSON_FIELDS, PERSON, TRACK, tracks_size, unpack_tracks
 from systems.geometry2d import Pose2d
 from systems.oracle_tracker import OracleTracker, OracleTrackerSystem, oracle_tracks
-from systems.people import PERSON, People, PersonConfig
+from systems.people import People, PersonConfig
 
 X_RW = Pose2d(0.5, -1.0, math.pi / 2)  # W is R turned by +90 degrees and shifted
 

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from systems.formats import NUM_LEG_FIELDS, NUM_PERSON_FIELDS
-from systems.people import LEG, PERSON, PathTrajectory, People, PersonConfig, leg_positions
+from systems.formats import LEG, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON
+from systems.people import PathTrajectory, People, PersonConfig, leg_positions
 
 
 def _straight(**kwargs) -> PersonConfig:

@@ -1,0 +1,112 @@
+"""The tracker's static background per scanner (NISTIR 7851 §3 (b)).
+
+Recorded only on an explicit command and never learnt into, so a person
+standing still stays foreground for ever.
+"""
+
+import copy
+import warnings
+
+import numpy as np
+
+from systems.human_tracker_params import HumanTrackerParams
+
+
+class BackgroundModel:
+    """The static background of one scanner: one robust range per beam.
+
+    ``start()`` clears the model and begins recording. ``add(ranges)`` feeds one
+    scan; after ``frames`` scans the model is built:
+
+    - A beam whose non-NaN samples are finite less than ``min_return_fraction``
+      of the time has background +inf: it mostly sees nothing.
+    - Otherwise the background is the ``quantile`` of its finite samples, and
+      σ is the beam's robust (MAD) spread.
+    - A beam that was NaN in more than half the frames is *unknown*. Its
+      background is +inf, so every return in it counts as foreground, which is
+      stop-safe. If more than ``max_unknown_fraction`` of the beams are unknown,
+      the recording has *failed* and the tracker stays unhealthy.
+
+    ``foreground(ranges)`` is True where range < background − threshold, with
+    threshold = margin + min(sigma_gain·σ, sigma_margin_max). NaN (unknown)
+    and +inf (no return) are never foreground.
+    """
+
+    def __init__(self, num_beams: int, params: HumanTrackerParams):
+        self.num_beams = int(num_beams)
+        self.frames = int(params.background_frames)
+        self.quantile = float(params.background_quantile)
+        self.min_return_fraction = float(params.background_min_return_fraction)
+        self.margin = float(params.background_margin)
+        self.sigma_gain = float(params.background_sigma_gain)
+        self.sigma_margin_max = float(params.background_sigma_margin_max)
+        self.max_unknown_fraction = float(params.background_max_unknown_fraction)
+        self.ranges = np.full(self.num_beams, np.inf)
+        self.sigma = np.zeros(self.num_beams)
+        self.threshold = np.full(self.num_beams, np.inf)   # ranges − margin − k·σ
+        self.unknown_fraction = 0.0
+        self.ready = False
+        self.failed = False
+        self.recording = False
+        self._buffer = None
+        self._count = 0
+
+    def start(self) -> None:
+        """Forgets the model and starts a new recording."""
+        self.ranges = np.full(self.num_beams, np.inf)
+        self.sigma = np.zeros(self.num_beams)
+        self.threshold = np.full(self.num_beams, np.inf)
+        self.ready = False
+        self.failed = False
+        self.recording = True
+        self._buffer = np.empty((self.frames, self.num_beams))
+        self._count = 0
+
+    def add(self, ranges: np.ndarray) -> bool:
+        """Adds one recorded scan; returns True when the model has just been built."""
+        if not self.recording:
+            return False
+        ranges = np.asarray(ranges, dtype=float)
+        if ranges.shape != (self.num_beams,):
+            raise ValueError(f"scan has {ranges.size} beams, expected {self.num_beams}")
+        self._buffer[self._count] = ranges
+        self._count += 1
+        if self._count < self.frames:
+            return False
+        self._build(self._buffer)
+        self._buffer = None
+        self.recording = False
+        return True
+
+    def _build(self, frames: np.ndarray) -> None:
+        known = ~np.isnan(frames)
+        finite = np.isfinite(frames)
+        n_known = known.sum(axis=0)
+        n_finite = finite.sum(axis=0)
+        unknown = n_known * 2 < frames.shape[0]
+        returns = ~unknown & (n_finite > 0) & (n_finite >= self.min_return_fraction * n_known)
+        values = np.where(finite, frames, np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN columns
+            low = np.nanquantile(values, self.quantile, axis=0, method="nearest")
+            median = np.nanmedian(values, axis=0)
+            sigma = 1.4826 * np.nanmedian(np.abs(values - median), axis=0)
+        self.ranges = np.where(returns, low, np.inf)
+        self.sigma = np.where(returns, np.nan_to_num(sigma), 0.0)
+        extra = np.minimum(self.sigma_gain * self.sigma, self.sigma_margin_max)
+        self.threshold = self.ranges - self.margin - extra
+        self.unknown_fraction = float(unknown.mean())
+        self.failed = self.unknown_fraction > self.max_unknown_fraction
+        self.ready = not self.failed
+
+    def foreground(self, ranges: np.ndarray) -> np.ndarray:
+        """The beams whose return is nearer than the background (NaN/inf never are)."""
+        return np.asarray(ranges, dtype=float) < self.threshold
+
+    def __deepcopy__(self, memo):
+        other = copy.copy(self)
+        other.ranges = self.ranges.copy()
+        other.sigma = self.sigma.copy()
+        other.threshold = self.threshold.copy()
+        other._buffer = None if self._buffer is None else self._buffer.copy()
+        return other

@@ -1,0 +1,449 @@
+"""Laser-scanner human tracker pipeline (NISTIR 7851 §3), plain numpy.
+
+``LaserPersonTracker`` runs the pipeline of §3; the HumanTracker LeafSystem
+(systems/human_tracker.py) calls it. Its tunables are HumanTrackerParams
+(systems/human_tracker_params.py). The steps:
+
+(a) **Registration.** Each scanner S has a pose X_RS in the robot frame R. Every
+    range is turned into a point in R. All outputs are in R.
+(b) **Background** (systems/human_tracker_background.py).
+    :class:`BackgroundModel` records ``background_frames``
+    scans per scanner and keeps one robust range per beam. That range is a low
+    quantile of the finite returns, or +inf when the beam mostly sees nothing.
+    A return is foreground only if it is nearer than the background by
+    ``background_margin + min(k·σ, background_sigma_margin_max)``. Beams that
+    hit the background are never processed. The background is re-recorded only
+    on an explicit command. Nothing ever learns into it, so a person standing
+    still stays foreground for ever (§3: "This eliminates the problem where
+    someone stands still ... and eventually is considered background").
+(c) **Legs and people** (systems/human_tracker_legs.py). Foreground beams of
+    one scanner are clustered in angular order. A cluster breaks at a jump distance, or at any beam between
+    that is known not to be foreground. NaN beams are unknown and do not break
+    a cluster. Each leg centre is the cluster centroid pushed away from the
+    scanner by ``leg_center_offset``, because a scanner sees the front surface
+    of a leg. Legs seen by scanners whose scans are fused (stamps within
+    ``scan_fusion_window``) are merged in R. Legs are then paired into people by
+    an exact maximum-weight matching within ``pairing_distance``. A person may
+    have one visible leg.
+(d) **Association.** The Mahalanobis gate uses the innovation covariance S,
+    together with a maximum Euclidean gate. A globally optimal assignment
+    (``scipy.optimize.linear_sum_assignment``) then minimises d² + ln det S.
+(e) **Filtering** (systems/human_tracker_tracks.py). Each track has a
+    constant-velocity Kalman filter with state [x, y, vx, vy]. Its process noise is continuous white acceleration of
+    spectral density ``acceleration_variance``; its measurement variances are
+    ``measurement_std²`` for a leg pair and ``single_leg_measurement_std²`` for
+    one leg. The scanners are not synchronised, so every scan is processed in
+    stamp order and the tracks are predicted to that scan's own stamp.
+(f) **Track management.** The rules are:
+
+    - A new track is tentative. It becomes confirmed after ``confirm_hits``
+      hits. Only confirmed tracks are output.
+    - A tentative track that gets no hit for ``tentative_timeout`` is deleted.
+    - A confirmed track with no hit for ``coast_after`` is *coasting*. It keeps
+      predicting, at constant velocity for ``coast_cv_time``. After that its
+      velocity decays to zero with time constant ``velocity_decay_time``, while
+      its covariance keeps growing (the position std is capped at
+      ``max_position_std``). Its output radius grows by the position std.
+    - **Stop-safe deletion rule.** A confirmed track is deleted only if it is
+      *not held*, and only when (i) its position has left the monitored region
+      (the cell boundary), or (ii) it has had no hit for ``coast_timeout``.
+      A track is *held* while its last measured position, or its current
+      position, lies in the protected region. A held track is never deleted by
+      the tracker. It stays at rest where it was lost, with a growing radius,
+      and the SSM keeps the robot stopped. Only an explicit command clears it:
+      re-recording the background (or ``LaserPersonTracker.clear_tracks``).
+      Losing a person near the robot must never fail open (REFERENCES.md §5).
+
+**Health** (``healthy = 0`` makes the SSM stop the robot). The tracker is
+unhealthy while any of these holds:
+
+- no background exists, or one is being recorded, or the last recording failed
+  because too many of its beams were dropouts;
+- any scanner has not delivered a scan yet, its last scan was flagged invalid,
+  more than ``max_dropout_fraction`` of its beams were NaN, or it has been
+  silent for ``scanner_timeout``;
+- there are more confirmed people than ``max_objects``, or the track table is
+  full (nobody is ever dropped silently);
+- an exception was raised while processing. That fault is latched until the
+  next background recording.
+"""
+
+import copy
+import dataclasses as dc
+import math
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from systems import formats
+from systems.geometry2d import Pose2d
+from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_legs import (
+    BIG_COST,
+    ScannerConfig,
+    cluster_legs,
+    merge_legs,
+    pair_legs,
+)
+from systems.human_tracker_params import HumanTrackerParams, in_region
+from systems.human_tracker_tracks import TrackTable, cv_predict, kalman_update, max_eigenvalue_2x2
+
+
+@dc.dataclass
+class ScannerStatus:
+    """What the tracker last heard from one scanner."""
+
+    last_stamp: float = -math.inf
+    received: bool = False
+    valid: bool = False
+    dropout_fraction: float = 1.0
+    ticks_since_new: int = 0
+
+
+class TrackerMemory:
+    """All mutable tracker state (background, tracks, scanner status).
+
+    Small and cheap to deep-copy, so that it can live in one Drake abstract
+    state and contexts can be cloned meaningfully.
+    """
+
+    def __init__(self, scanners: dict[str, ScannerConfig], params: HumanTrackerParams):
+        self.backgrounds = {name: BackgroundModel(cfg.num_beams, params)
+                            for name, cfg in scanners.items()}
+        self.status = {name: ScannerStatus() for name in scanners}
+        self.tracks = TrackTable()
+        self.next_id = 1
+        self.time = -math.inf          # stamp the tracks are predicted to
+        self.record_counter = 0.0      # last value of the record_background input
+        self.table_full = False
+        self.faulted = False
+        self.fault_count = 0
+        self.foreground = {name: np.empty((0, 2)) for name in scanners}
+        self.legs = np.empty((0, 2))
+
+    def __deepcopy__(self, memo):
+        other = TrackerMemory.__new__(TrackerMemory)
+        other.__dict__.update(self.__dict__)
+        other.backgrounds = {k: copy.deepcopy(v) for k, v in self.backgrounds.items()}
+        other.status = {k: dc.replace(v) for k, v in self.status.items()}
+        other.tracks = copy.deepcopy(self.tracks)
+        other.foreground = {k: v.copy() for k, v in self.foreground.items()}
+        other.legs = self.legs.copy()
+        return other
+
+
+@dc.dataclass
+class Detections:
+    """What one fused group of scans yields, all in R."""
+
+    stamp: float
+    points: dict[str, np.ndarray]
+    legs: np.ndarray                  # (m, 2)
+    people: np.ndarray                # (p, 2) person measurements
+    pair: np.ndarray                  # (p,) True for two-leg people
+
+
+class LaserPersonTracker:
+    """The §3 pipeline (plain numpy). One call of process() is one tracker tick.
+
+    The mutable state is a TrackerMemory. By default the tracker owns one
+    (``self.memory``); the LeafSystem passes its own from the context instead.
+    """
+
+    def __init__(self, scanners: dict[str, tuple[Pose2d, np.ndarray]],
+                 params: HumanTrackerParams | None = None):
+        self.params = (params or HumanTrackerParams()).validate()
+        if not scanners:
+            raise ValueError("at least one scanner is needed")
+        self.scanners = {
+            name: ScannerConfig(name, X_RS, np.asarray(angles, dtype=float).ravel())
+            for name, (X_RS, angles) in scanners.items()
+        }
+        self.memory = self.new_memory()
+
+    def new_memory(self) -> TrackerMemory:
+        return TrackerMemory(self.scanners, self.params)
+
+    # Commands. ----------------------------------------------------------
+
+    def start_background(self, memory: TrackerMemory | None = None) -> None:
+        """Starts a new background recording; clears all tracks and any fault."""
+        memory = self.memory if memory is None else memory
+        for background in memory.backgrounds.values():
+            background.start()
+        self.clear_tracks(memory)
+        memory.faulted = False
+
+    def clear_tracks(self, memory: TrackerMemory | None = None) -> None:
+        """The explicit command that clears every track, held ones included."""
+        memory = self.memory if memory is None else memory
+        memory.tracks = TrackTable()
+        memory.table_full = False
+        memory.legs = np.empty((0, 2))
+
+    # One tick. ----------------------------------------------------------
+
+    def process(self, scans: dict[str, tuple[float, bool, np.ndarray]],
+                memory: TrackerMemory | None = None) -> None:
+        """One tracker tick. scans maps scanner name → (stamp, valid, ranges).
+
+        A scan is processed only if its stamp is newer than that scanner's last
+        one; scanners missing from scans count as silent this tick. New scans
+        are processed in stamp order, and those within scan_fusion_window of
+        each other are fused.
+        """
+        memory = self.memory if memory is None else memory
+        params = self.params
+        fresh = []
+        for name, status in memory.status.items():
+            scan = scans.get(name)
+            if scan is None or not scan[0] > status.last_stamp:
+                status.ticks_since_new += 1
+                continue
+            stamp, valid, ranges = scan
+            ranges = np.asarray(ranges, dtype=float)
+            if ranges.shape != (self.scanners[name].num_beams,):
+                raise ValueError(f"scan_{name} has {ranges.size} beams, expected "
+                                 f"{self.scanners[name].num_beams}")
+            status.last_stamp = float(stamp)
+            status.received = True
+            status.ticks_since_new = 0
+            status.valid = bool(valid)
+            status.dropout_fraction = (
+                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0)
+            if valid:
+                fresh.append((float(stamp), name, ranges))
+        fresh.sort(key=lambda item: item[0])
+        group = []
+        for item in fresh:
+            if group and item[0] - group[0][0] > params.scan_fusion_window:
+                self._process_group(memory, group)
+                group = []
+            group.append(item)
+        if group:
+            self._process_group(memory, group)
+
+    def _process_group(self, memory: TrackerMemory, group) -> None:
+        if any(bg.recording for bg in memory.backgrounds.values()):
+            for _, name, ranges in group:
+                memory.backgrounds[name].add(ranges)
+            return
+        if not all(bg.ready for bg in memory.backgrounds.values()):
+            return
+        detections = self.detect(group, memory)
+        memory.foreground.update(detections.points)
+        memory.legs = detections.legs
+        self._track(memory, detections)
+
+    def detect(self, group, memory: TrackerMemory | None = None) -> Detections:
+        """Legs and people of a group of (stamp, name, ranges) scans, in R."""
+        memory = self.memory if memory is None else memory
+        params = self.params
+        points = {}
+        leg_sets = []
+        for _, name, ranges in group:
+            config = self.scanners[name]
+            foreground = memory.backgrounds[name].foreground(ranges)
+            foreground &= (ranges >= params.min_range) & (ranges <= params.max_range)
+            points[name], centres, counts = cluster_legs(config, ranges, foreground, params)
+            leg_sets.append((centres, counts))
+        legs, _ = merge_legs(leg_sets, params.leg_merge_distance)
+        pairs = pair_legs(legs, params.pairing_distance)
+        people = np.empty((len(pairs), 2))
+        pair = np.zeros(len(pairs), dtype=bool)
+        for k, (i, j) in enumerate(pairs):
+            if j < 0:
+                people[k] = legs[i]
+            else:
+                people[k] = 0.5 * (legs[i] + legs[j])
+                pair[k] = True
+        near = in_region(params.monitored_region, people, params.region_margin)
+        return Detections(max(item[0] for item in group), points, legs, people[near], pair[near])
+
+    def _track(self, memory: TrackerMemory, detections: Detections) -> None:
+        params = self.params
+        table = memory.tracks
+        stamp = max(detections.stamp, memory.time)   # never predict backwards
+        if math.isfinite(memory.time):
+            cv_predict(table, memory.time, stamp, params)
+        memory.time = stamp
+        Z = detections.people
+        variance = np.where(detections.pair, params.measurement_std ** 2,
+                            params.single_leg_measurement_std ** 2)
+        matched_tracks, matched_meas = self._associate(table, Z, variance)
+        if matched_tracks.size:
+            kalman_update(table, matched_tracks, Z[matched_meas], variance[matched_meas])
+            table.hits[matched_tracks] += 1
+            table.last_hit[matched_tracks] = stamp
+            table.last_hit_xy[matched_tracks] = table.x[matched_tracks, :2]
+            table.last_pair[matched_tracks] = np.where(
+                detections.pair[matched_meas], stamp, table.last_pair[matched_tracks])
+        # New tentative tracks from unmatched measurements inside the cell.
+        new = np.ones(Z.shape[0], dtype=bool)
+        new[matched_meas] = False
+        new &= in_region(params.monitored_region, Z)
+        if np.any(new) and len(table):
+            gap = np.hypot(Z[:, None, 0] - table.x[None, :, 0], Z[:, None, 1] - table.x[None, :, 1])
+            new &= np.all(gap > params.new_track_exclusion, axis=1)
+        new_index = np.flatnonzero(new)
+        memory.table_full = False
+        room = params.max_tracks - len(table)
+        if new_index.size > room:
+            memory.table_full = True
+            new_index = new_index[:max(room, 0)]
+        if new_index.size:
+            n = new_index.size
+            x = np.zeros((n, 4))
+            x[:, :2] = Z[new_index]
+            P = np.zeros((n, 4, 4))
+            P[:, 0, 0] = P[:, 1, 1] = variance[new_index]
+            P[:, 2, 2] = P[:, 3, 3] = params.initial_velocity_std ** 2
+            ids = np.arange(memory.next_id, memory.next_id + n, dtype=np.int64)
+            memory.next_id += n
+            table.append(x, P, ids, stamp, detections.pair[new_index])
+        # Confirmation and the stop-safe deletion rule (module docstring, (f)).
+        table.confirmed |= table.hits >= params.confirm_hits
+        silent = stamp - table.last_hit
+        held = (in_region(params.protected_region, table.last_hit_xy)
+                | in_region(params.protected_region, table.x[:, :2]))
+        left = ~in_region(params.monitored_region, table.x[:, :2])
+        delete = np.where(table.confirmed,
+                          ~held & (left | (silent > params.coast_timeout)),
+                          silent > params.tentative_timeout)
+        if np.any(delete):
+            table.keep(~delete)
+
+    def _associate(self, table: TrackTable, Z: np.ndarray, variance: np.ndarray):
+        params = self.params
+        if len(table) == 0 or Z.shape[0] == 0:
+            return np.empty(0, dtype=int), np.empty(0, dtype=int)
+        P = table.P
+        a = P[:, None, 0, 0] + variance[None, :]
+        b = np.broadcast_to(P[:, None, 0, 1], a.shape)
+        c = P[:, None, 1, 1] + variance[None, :]
+        det = a * c - b * b
+        nu_x = Z[None, :, 0] - table.x[:, None, 0]
+        nu_y = Z[None, :, 1] - table.x[:, None, 1]
+        d2 = (c * nu_x * nu_x - 2.0 * b * nu_x * nu_y + a * nu_y * nu_y) / det
+        sigma = np.sqrt(max_eigenvalue_2x2(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]))
+        gate = np.clip(params.gate_sigma * sigma, params.gate_distance, params.reacquire_distance)
+        valid = (d2 <= params.gate_chi2) & (np.hypot(nu_x, nu_y) <= gate[:, None])
+        if not np.any(valid):
+            return np.empty(0, dtype=int), np.empty(0, dtype=int)
+        cost = np.where(valid, d2 + np.log(det), BIG_COST)
+        rows, cols = linear_sum_assignment(cost)
+        ok = valid[rows, cols]
+        return rows[ok], cols[ok]
+
+
+    def _unknown_beams(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> np.ndarray:
+        """Beams that tell nothing: NaN, and, where the background has a return, no return
+        (inf) or a return nearer than min_range (a person only ever shortens a beam)."""
+        unknown = np.isnan(ranges)
+        background = memory.backgrounds[name]
+        if background.ready:
+            lost = ~np.isfinite(ranges) | (ranges < self.params.min_range)
+            unknown |= lost & np.isfinite(background.ranges)
+        return unknown
+
+    def health(self, memory: TrackerMemory | None = None) -> list[str]:
+        """Why the tracker is unhealthy; empty when healthy."""
+        memory = self.memory if memory is None else memory
+        params = self.params
+        reasons = []
+        if memory.faulted:
+            reasons.append("fault (latched until the background is re-recorded)")
+        for name, background in memory.backgrounds.items():
+            if background.recording:
+                reasons.append(f"{name}: recording background")
+            elif background.failed:
+                reasons.append(f"{name}: background recording failed "
+                               f"({background.unknown_fraction:.0%} unknown beams)")
+            elif not background.ready:
+                reasons.append(f"{name}: no background")
+        for name, status in memory.status.items():
+            if not status.received:
+                reasons.append(f"{name}: no scan yet")
+                continue
+            if not status.valid:
+                reasons.append(f"{name}: scan flagged invalid")
+            elif status.dropout_fraction > params.max_dropout_fraction:
+                reasons.append(f"{name}: {status.dropout_fraction:.0%} dropouts")
+            if status.ticks_since_new * params.scan_period > params.scanner_timeout:
+                reasons.append(f"{name}: silent for {status.ticks_since_new} ticks")
+            newest = max(s.last_stamp for s in memory.status.values() if s.received)
+            if newest - status.last_stamp > params.scanner_timeout:
+                # Its scans still arrive, but late: the tracks' stamp (the newest
+                # scanner's) would hide that this scanner's view is old.
+                reasons.append(f"{name}: {newest - status.last_stamp:.2f} s behind")
+        confirmed = int(np.count_nonzero(memory.tracks.confirmed))
+        if confirmed > params.max_objects:
+            reasons.append(f"{confirmed} people exceed max_objects={params.max_objects}")
+        if memory.table_full:
+            reasons.append(f"track table full (max_tracks={params.max_tracks})")
+        return reasons
+
+    def track_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
+        """Confirmed tracks as (K, 13) rows of formats.TRACK_FIELDS, nearest the
+        protected region's centre first."""
+        memory = self.memory if memory is None else memory
+        params = self.params
+        table = memory.tracks
+        index = np.flatnonzero(table.confirmed)
+        rows = np.zeros((index.size, formats.NUM_TRACK_FIELDS))
+        if index.size == 0:
+            return rows
+        x, P = table.x[index], table.P[index]
+        stamp = memory.time
+        sigma = np.sqrt(max_eigenvalue_2x2(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]))
+        radius = np.where(stamp - table.last_pair[index] <= params.pair_memory,
+                          params.person_radius, params.single_leg_radius)
+        radius = radius + np.where(stamp - table.last_hit[index] > params.coast_after, sigma, 0.0)
+        T = formats.TRACK
+        rows[:, T["valid"]] = 1.0
+        rows[:, T["id"]] = table.ids[index]
+        rows[:, T["x"]], rows[:, T["y"]] = x[:, 0], x[:, 1]
+        rows[:, T["vx"]], rows[:, T["vy"]] = x[:, 2], x[:, 3]
+        rows[:, T["radius"]] = radius
+        rows[:, T["stamp"]] = stamp
+        rows[:, T["var_x"]] = P[:, 0, 0]
+        rows[:, T["cov_xy"]] = P[:, 0, 1]
+        rows[:, T["var_y"]] = P[:, 1, 1]
+        rows[:, T["var_vx"]] = P[:, 2, 2]
+        rows[:, T["var_vy"]] = P[:, 3, 3]
+        region = params.protected_region
+        centre = np.array([0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])])
+        order = np.argsort(np.hypot(x[:, 0] - centre[0], x[:, 1] - centre[1]), kind="stable")
+        return rows[order]
+
+    def tracked_objects(self, memory: TrackerMemory | None = None) -> np.ndarray:
+        """The tracked_objects vector (formats.pack_tracks layout)."""
+        memory = self.memory if memory is None else memory
+        rows = self.track_rows(memory)
+        reasons = self.health(memory)
+        max_objects = self.params.max_objects
+        # The header stamp is the newest scan received (the rows carry the stamp
+        # their estimates are predicted to), so it keeps advancing while the
+        # tracker is recording or a scanner is failing.
+        stamp = max([s.last_stamp for s in memory.status.values() if s.received],
+                    default=memory.time if math.isfinite(memory.time) else 0.0)
+        return formats.pack_tracks(stamp, not reasons, rows[:max_objects], max_objects)
+
+    def foreground_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
+        """(sum of beams, 3) rows [valid, x, y] of the latest foreground points."""
+        memory = self.memory if memory is None else memory
+        capacity = sum(cfg.num_beams for cfg in self.scanners.values())
+        out = np.zeros((capacity, 3))
+        points = np.vstack([memory.foreground[name] for name in self.scanners])
+        out[:points.shape[0], 0] = 1.0
+        out[:points.shape[0], 1:] = points
+        return out
+
+    def leg_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
+        """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated)."""
+        memory = self.memory if memory is None else memory
+        out = np.zeros((self.params.max_leg_clusters, 3))
+        legs = memory.legs[:self.params.max_leg_clusters]
+        out[:legs.shape[0], 0] = 1.0
+        out[:legs.shape[0], 1:] = legs
+        return out
