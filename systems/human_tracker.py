@@ -31,7 +31,7 @@ _logger = logging.getLogger(__name__)
 
 
 class HumanTracker(LeafSystem):
-    """The laser human tracker of NISTIR 7851 §3 (see the module docstring).
+    """The laser human tracker of NISTIR 7851 §3 (systems/human_tracker_pipeline.py).
 
     .. pydrake_system::
 

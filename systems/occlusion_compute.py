@@ -1,9 +1,12 @@
-"""Occluded-region detection (NISTIR 7851 Appendix A), made robust, and its LeafSystem.
+"""Occluded-region detection (NISTIR 7851 Appendix A), made robust: compute_occlusion.
 
 NISTIR 7851 §3 (Fig. 4) reports regions occluded by static objects (computed
 from the background ranges) apart from regions occluded by moving objects
 (computed from the current ranges). Appendix A gives the algorithm; this module
-follows it step by step and adds what a safety function needs around it.
+follows it step by step and adds what a safety function needs around it. Steps
+1 and 2 are in systems/occlusion_rings.py, steps 3 and 4 in
+systems/planar_graph.py, labels and output here. The OcclusionDetector LeafSystem
+(systems/occlusion.py) calls ``compute_occlusion`` on every tick.
 
 Algorithm (``compute_occlusion``), per scanner and then combined:
 

@@ -45,6 +45,8 @@ def _cumsum0(values):
 
 @dc.dataclass
 class ScanRing:
+    """The reduced ring of one scan: the sensor, then the kept nodes in beam order."""
+
     origin: np.ndarray
     theta: np.ndarray       # bearings of the kept nodes (increasing)
     r: np.ndarray           # ranges of the kept nodes (0 = at the sensor)
@@ -79,6 +81,8 @@ class ScanRing:
 
 
 class RingContext:
+    """What the reduction rules need: tolerances, the protected polygon, the working box."""
+
     def __init__(self, params: OcclusionParams, poly: np.ndarray, origins, eps: float):
         self.params = params
         self.eps = eps
@@ -278,6 +282,12 @@ class OcclusionCache:
 
 
 def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cache, flags):
+    """(current ring, background ring) of one scanner; flags collects unknown beams.
+
+    The background ring is built once per background (cached in cache); the
+    current ranges are taken relative to it (module docstring of
+    systems/occlusion_compute.py, step 2).
+    """
     key = (background.ranges.tobytes(), view.angles.tobytes(), view.origin.tobytes(),
            view.max_range, ctx.lo.tobytes(), ctx.hi.tobytes(), ctx.poly.tobytes(),
            ctx.tol, ctx.eps, ctx.max_span)

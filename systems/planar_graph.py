@@ -366,6 +366,8 @@ def _bridge(nodes, edges, labels, count, eps):
 
 @dc.dataclass
 class Faces:
+    """A planar graph with its half-edges and the faces of the smallest-angle walk."""
+
     nodes: np.ndarray
     edges: np.ndarray
     parent: np.ndarray      # per edge: the input edge it comes from, -1 for bridges

@@ -9,6 +9,7 @@ import numpy as np
 
 
 def cross2(ax, ay, bx, by):
+    """The z component of (ax, ay) x (bx, by), broadcast."""
     return ax * by - ay * bx
 
 
@@ -47,6 +48,7 @@ def point_segment_distance(p, a, b):
 
 
 def point_segment_distance_xy(px, py, ax, ay, bx, by):
+    """point_segment_distance with the coordinates as separate arrays."""
     dx, dy = bx - ax, by - ay
     len2 = dx * dx + dy * dy
     t = ((px - ax) * dx + (py - ay) * dy) / np.where(len2 > 0, len2, 1.0)
@@ -73,6 +75,7 @@ def segments_touch(a1, a2, b1, b2, eps) -> np.ndarray:
 
 
 def is_simple_polygon(poly, eps) -> bool:
+    """No edge shorter than eps and no two non-adjacent edges within eps."""
     n = poly.shape[0]
     a, b = poly, np.roll(poly, -1, axis=0)
     if np.any(np.hypot(*(b - a).T) <= eps):

@@ -39,6 +39,7 @@ from pydrake.systems.framework import LeafSystem
 
 from systems import formats
 from systems.geometry2d import Pose2d
+from systems.laser_scanner import beam_angles
 
 ROOT = "/tracking"
 SCAN_GREY = Rgba(0.55, 0.55, 0.55, 1.0)
@@ -303,8 +304,6 @@ def add_tracking_visualizer(builder, meshcat: Meshcat, config, laser: dict,
     tracked_objects ← the tracker's own outputs (the tracked objects before
     the tracker_link delay, so tracks and legs of one tick are shown together).
     """
-    from systems.laser_scanner import beam_angles
-
     tracker = laser["tracker"]
     scanners = {name: (config.X_RS(name), beam_angles(params))
                 for name, params in config.scanners.items()}
