@@ -25,11 +25,9 @@ import robot_models
 from ssm_diagram.hardware import LcmScans, SimScans
 from ssm_diagram.timing import TimingStage
 from systems.geometry2d import Pose2d
-from systems.human_tracker import HumanTracker
-from systems.human_tracker_params import HumanTrackerParams
+from systems.human_tracker import HumanTracker, HumanTrackerParams
 from systems.laser_scanner import LaserScanner, LaserScannerParams, beam_angles
-from systems.occlusion import OcclusionDetector
-from systems.occlusion_types import OcclusionParams
+from systems.occlusion import OcclusionDetector, OcclusionParams
 
 
 def _default_scanners() -> dict[str, LaserScannerParams]:

@@ -15,6 +15,7 @@ def max_eigenvalue_2x2(a, b, c):
     half_trace = 0.5 * (a + c)
     return half_trace + np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
 
+
 class TrackTable:
     """Struct-of-arrays table of tracks (cheap to deep-copy)."""
 

@@ -1,4 +1,5 @@
-"""Tests of systems/human_tracker.py against a small synthetic 2D laser world.
+"""Tests of the laser human tracker (systems/human_tracker*.py) in a small synthetic
+2D laser world.
 
 The world is the §3 cell in the robot frame R: two LMS291-like scanners
 (180°, 0.5°, 361 beams, 37.5 Hz) about 5 m apart facing each other, with
