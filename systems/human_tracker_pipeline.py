@@ -17,9 +17,9 @@
     still stays foreground for ever (§3: "This eliminates the problem where
     someone stands still ... and eventually is considered background").
 (c) **Legs and people** (systems/human_tracker_legs.py). Foreground beams of
-    one scanner are clustered in angular order. A cluster breaks at a jump distance, or at any beam between
-    that is known not to be foreground. NaN beams are unknown and do not break
-    a cluster. Each leg centre is the cluster centroid pushed away from the
+    one scanner are clustered in angular order. A cluster breaks at a jump
+    distance, or at any beam between that is known not to be foreground. NaN
+    beams are unknown and do not break a cluster. Each leg centre is the cluster centroid pushed away from the
     scanner by ``leg_center_offset``, because a scanner sees the front surface
     of a leg. Legs seen by scanners whose scans are fused (stamps within
     ``scan_fusion_window``) are merged in R. Legs are then paired into people by
@@ -29,8 +29,9 @@
     together with a maximum Euclidean gate. A globally optimal assignment
     (``scipy.optimize.linear_sum_assignment``) then minimises d² + ln det S.
 (e) **Filtering** (systems/human_tracker_tracks.py). Each track has a
-    constant-velocity Kalman filter with state [x, y, vx, vy]. Its process noise is continuous white acceleration of
-    spectral density ``acceleration_variance``; its measurement variances are
+    constant-velocity Kalman filter with state [x, y, vx, vy]. Its process
+    noise is continuous white acceleration of spectral density
+    ``acceleration_variance``; its measurement variances are
     ``measurement_std²`` for a leg pair and ``single_leg_measurement_std²`` for
     one leg. The scanners are not synchronised, so every scan is processed in
     stamp order and the tracks are predicted to that scan's own stamp.
