@@ -7,24 +7,24 @@
 (a) **Registration.** Each scanner S has a pose X_RS in the robot frame R. Every
     range is turned into a point in R. All outputs are in R.
 (b) **Background** (systems/human_tracker_background.py).
-    :class:`BackgroundModel` records ``background_frames``
-    scans per scanner and keeps one robust range per beam. That range is a low
-    quantile of the finite returns, or +inf when the beam mostly sees nothing.
-    A return is foreground only if it is nearer than the background by
-    ``background_margin + min(k·σ, background_sigma_margin_max)``. Beams that
-    hit the background are never processed. The background is re-recorded only
-    on an explicit command. Nothing ever learns into it, so a person standing
-    still stays foreground for ever (§3: "This eliminates the problem where
-    someone stands still ... and eventually is considered background").
-(c) **Legs and people** (systems/human_tracker_legs.py). Foreground beams of
-    one scanner are clustered in angular order. A cluster breaks at a jump
-    distance, or at any beam between that is known not to be foreground. NaN
-    beams are unknown and do not break a cluster. Each leg centre is the cluster centroid pushed away from the
-    scanner by ``leg_center_offset``, because a scanner sees the front surface
-    of a leg. Legs seen by scanners whose scans are fused (stamps within
-    ``scan_fusion_window``) are merged in R. Legs are then paired into people by
-    an exact maximum-weight matching within ``pairing_distance``. A person may
-    have one visible leg.
+    :class:`BackgroundModel` records ``background_frames`` scans per scanner and
+    keeps one robust range per beam. That range is a low quantile of the finite
+    returns, or +inf when the beam mostly sees nothing. A return is foreground
+    only if it is nearer than the background by ``background_margin + min(k·σ,
+    background_sigma_margin_max)``. Beams that hit the background are never
+    processed. The background is re-recorded only on an explicit command.
+    Nothing ever learns into it, so a person standing still stays foreground for
+    ever (§3: "This eliminates the problem where someone stands still ... and
+    eventually is considered background").
+(c) **Legs and people** (systems/human_tracker_legs.py). Foreground beams of one
+    scanner are clustered in angular order. A cluster breaks at a jump distance,
+    or at any beam between that is known not to be foreground. NaN beams are
+    unknown and do not break a cluster. Each leg centre is the cluster centroid
+    pushed away from the scanner by ``leg_center_offset``, because a scanner
+    sees the front surface of a leg. Legs seen by scanners whose scans are fused
+    (stamps within ``scan_fusion_window``) are merged in R. Legs are then paired
+    into people by an exact maximum-weight matching within ``pairing_distance``.
+    A person may have one visible leg.
 (d) **Association.** The Mahalanobis gate uses the innovation covariance S,
     together with a maximum Euclidean gate. A globally optimal assignment
     (``scipy.optimize.linear_sum_assignment``) then minimises d² + ln det S.
