@@ -69,8 +69,7 @@ from pydrake.systems.lcm import SerializerInterface
 from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
-from systems.formats import Command, StopReason
-from systems.occlusion import DYNAMIC, STATIC, unpack_occlusion_regions
+from systems.formats import DYNAMIC, STATIC, Command, StopReason, unpack_occlusion_regions
 
 RECEIVER_HEALTH_FIELDS = (
     "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",

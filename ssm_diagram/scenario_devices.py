@@ -19,9 +19,9 @@ from pydrake.lcm import DrakeLcmParams
 
 import robot_models
 from systems.geometry2d import Pose2d
-from systems.human_tracker import HumanTrackerParams
+from systems.human_tracker_params import HumanTrackerParams
 from systems.laser_scanner import LaserScannerParams
-from systems.occlusion import OcclusionParams
+from systems.occlusion_types import OcclusionParams
 from systems.oracle_tracker import OracleTracker
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"

@@ -1,4 +1,4 @@
-"""Issue 4: occlusion detection (Appendix A) wired into the SSM diagram, end to end.
+"""Occlusion detection (Appendix A) wired into the SSM diagram, end to end.
 
 The cell's default protected polygon has no static blind spot; the
 hidden_approach geometry really hides the walker (ray casting); the laser
@@ -18,23 +18,14 @@ import pytest
 from experiments import trial
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.scenario import CELL_OCCLUSION_BOX, LaserTracker
-from ssm_diagram.scenario import load_scenario
-from tests.laser_pipeline import add_laser_pipeline
+from ssm_diagram.scenario import CELL_OCCLUSION_BOX, LaserTracker, load_scenario
 from ssm_diagram.timing import timing_budget, tracker_stages
-from systems.formats import Command, StopReason
-from systems.human_tracker import LaserPersonTracker
+from systems.formats import DYNAMIC, STATIC, Command, StopReason
+from systems.human_tracker_pipeline import LaserPersonTracker
 from systems.laser_scanner import beam_angles, cast_rays, scan_rng, simulate_scan
-from systems.occlusion import (
-    DYNAMIC,
-    STATIC,
-    OcclusionParams,
-    ScannerView,
-    compute_occlusion,
-    pack_occlusion_regions,
-    points_in_polygon,
-    polygon_area,
-)
+from systems.occlusion_compute import compute_occlusion
+from systems.occlusion_port import pack_occlusion_regions
+from systems.occlusion_types import OcclusionParams, ScannerView
 from systems.occlusion_visualizer import (
     ROOT,
     OcclusionVisualizer,
@@ -42,7 +33,9 @@ from systems.occlusion_visualizer import (
     triangulate,
 )
 from systems.people import People
+from systems.polygon2d import points_in_polygon, polygon_area
 from systems.ssm_controller import VIRTUAL_STATIC_ID
+from tests.laser_pipeline import add_laser_pipeline
 
 OBSTACLES = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]
 NO_CIRCLES = np.zeros((0, 3))
