@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 import yaml
 
 from systems.geometry2d import Pose2d, fit_circle, fit_rigid_2d, icp_2d, scan_to_points, wrap_angle
-from systems.laser_scanner import LaserScannerParams, beam_angles, simulate_scan
+from systems.laser_scanner import LaserScannerParams, beam_angles, scan_rng, simulate_scan
 
 
 class CalibrationError(ValueError):
@@ -552,8 +552,6 @@ def synthetic_scanners(noise: float = 0.01) -> dict:
 def simulate_frames(params: LaserScannerParams, circles, polygons, frames: int,
                     first_index: int = 0) -> np.ndarray:
     """(frames, N) scans with the per-scan rng of the LaserScanner system."""
-    from systems.laser_scanner import scan_rng
-
     return np.array([simulate_scan(params, circles, polygons,
                                    scan_rng(params.seed, first_index + k))
                      for k in range(frames)])

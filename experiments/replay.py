@@ -40,6 +40,7 @@ from pydrake.lcm import DrakeLcm
 
 from experiments.trial import TrialResult, pause_threshold_static, summarise, write_outputs
 from hardware import codecs
+from hardware.lcm_systems import HEALTH
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import PUBLISH_DELAY
@@ -318,8 +319,6 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
     health = {}
     for key in ssm.loggers:
         if key == "robot_health" or key.startswith("scan_health_"):
-            from hardware.lcm_systems import HEALTH
-
             final = ssm.loggers[key].FindLog(simulator.get_context()).data()[:, -1]
             health[key] = {name: float(final[i]) for name, i in HEALTH.items()}
     summary["replay"] = {

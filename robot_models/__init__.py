@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
 
 PACKAGE_NAME = "ssm_models"
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -90,9 +91,6 @@ def make_parser(plant, scene_graph=None):
     ``package://drake_models/...`` reference fails at once. The local
     ``drake`` package (the toy models inside the wheel) is kept.
     """
-    # Imported here so that the plain-data part of this module needs no pydrake.
-    from pydrake.multibody.parsing import Parser
-
     with package_map_declarations_allowed():
         parser = Parser(plant, scene_graph)
     package_map = parser.package_map()

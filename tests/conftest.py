@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from experiments.trial import run_trial
 import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import Scenario, load_scenario
@@ -41,8 +42,6 @@ class FinishedTrial:
 
 
 def _finished(name: str, tmp_path_factory) -> FinishedTrial:
-    from experiments.trial import run_trial
-
     scenario = load_scenario(name)
     out_dir = tmp_path_factory.mktemp(name)
     result = run_trial(scenario, out_dir=out_dir)

@@ -6,9 +6,10 @@ import pytest
 
 from experiments.trial import contact_threshold, pause_threshold_static
 import robot_models
-from ssm_diagram.scenario import LaserTracker
+from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import (
     SCENARIO_DIR,
+    LaserTracker,
     OracleTracker,
     Scenario,
     check_model_url,
@@ -165,8 +166,6 @@ def test_other_packages_are_rejected_without_any_download(monkeypatch):
     with pytest.raises(ValueError, match="not in package"):
         check_model_url("https://example.com/robot.urdf", "x")
     # The builder validates first, so it refuses the scenario before parsing anything.
-    from ssm_diagram.builder import make_ssm_diagram
-
     scenario = load_scenario()
     scenario.robot = dc.replace(scenario.robot, model_url=url)
     with pytest.raises(ValueError, match=r"scenario\.robot\.model_url"):
