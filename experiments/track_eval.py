@@ -55,8 +55,7 @@ from scipy.optimize import linear_sum_assignment
 
 from experiments.clear_mot import ClearMot
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.scenario import LaserTracker
-from ssm_diagram.scenario import Scenario, load_scenario
+from ssm_diagram.scenario import LaserTracker, Scenario, load_scenario
 from systems import formats
 from systems.formats import PERSON
 

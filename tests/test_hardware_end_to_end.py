@@ -18,9 +18,8 @@ import sys
 
 import pytest
 
-from ssm_diagram.scenario import load_scenario
-
 from hardware import netns
+from ssm_diagram.scenario import load_scenario
 
 OK, WHY = netns.unshare_available()
 needs_netns = pytest.mark.skipif(not OK, reason=f"private network namespace unavailable: {WHY}")

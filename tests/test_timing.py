@@ -5,7 +5,7 @@ import dataclasses as dc
 import pytest
 
 from ssm_diagram.scenario import LaserTracker, load_scenario
-from ssm_diagram.timing import TimingStage, timing_budget, timing_stages
+from ssm_diagram.timing import timing_budget, timing_stages
 
 
 def _scenario(overrides: str | None = None):

@@ -10,8 +10,7 @@ import pytest
 
 from experiments import track_eval
 from experiments.track_eval import ALL_SCENARIOS, TrackEvaluator, evaluate
-from ssm_diagram.scenario import LaserTracker
-from ssm_diagram.scenario import SCENARIO_DIR, load_scenario
+from ssm_diagram.scenario import SCENARIO_DIR, LaserTracker, load_scenario
 from systems import formats
 from systems.people import People
 

@@ -7,11 +7,11 @@ from pydrake.systems.framework import DiagramBuilder
 import pytest
 
 from ssm_diagram.scenario import LaserTracker
-from tests.laser_pipeline import add_laser_pipeline
 from systems import formats
 from systems.laser_scanner import beam_angles
 from systems.people import People, PersonConfig
 from systems.tracking_visualizer import ROOT, TrackingVisualizer, add_tracking_visualizer
+from tests.laser_pipeline import add_laser_pipeline
 
 
 @pytest.fixture(scope="module")
