@@ -39,7 +39,7 @@ def test_every_shipped_scenario_loads(name):
 @pytest.mark.parametrize("name", ["static_iso13855", "dynamic_0p5", "dynamic_1p0",
                                   "dynamic_2p0"])
 def test_section9_trials_use_the_laser_tracker_and_the_mannequin(name):
-    # Issue 3: the §9 trials run through the laser pipeline by default, as at NIST.
+    # The §9 trials run through the laser pipeline by default, as at NIST.
     scenario = load_scenario(name)
     assert isinstance(scenario.tracker, LaserTracker)
     assert [p.kind for p in scenario.people] == ["mannequin"]

@@ -1,4 +1,4 @@
-# Issue 4: a person hidden behind a rail column must not reach the robot
+# A person hidden behind a rail column must not reach the robot
 # unseen (NISTIR 7851 §3, Fig. 4 and Appendix A: occluded regions are
 # detected, here they are passed to the SSM controller).
 #
@@ -31,7 +31,7 @@
 # the same cell with occlusion_aware off: the robot runs past the hidden
 # person, verdict fail.
 name: hidden_approach
-description: "Issue 4: a walker hidden behind column B; occlusion-aware SSM"
+description: "A walker hidden behind column B; occlusion-aware SSM"
 duration: 8.0
 interface:
   rail_max: 2.0

@@ -3,7 +3,7 @@
 # to rail_max = 2.0 m and past the person hidden behind column B, 0.85 m from
 # its base circle, inside the 1.15 m contact threshold: verdict fail.
 name: hidden_approach_unaware
-description: "Issue 4: a walker hidden behind column B; SSM without occlusion awareness"
+description: "A walker hidden behind column B; SSM without occlusion awareness"
 duration: 8.0
 ssm:
   occlusion_aware: false
