@@ -57,13 +57,6 @@ def _finite_at_least(value: float, low: float, where: str, strict: bool = False)
         raise ValueError(f"{where}: must be finite and {'>' if strict else '>='} {low:g}")
 
 
-def _nested(params, where: str) -> None:
-    try:
-        params.validate()
-    except ValueError as error:
-        raise ValueError(f"{where}: {error}") from None
-
-
 # ---------------------------------------------------------------------------
 # LCM buses.
 
@@ -327,16 +320,16 @@ class LaserTracker:
         if not self.scanners:
             raise ValueError(f"{where}.scanners: at least one scanner is needed")
         for name, params in self.scanners.items():
-            _nested(params, f"{where}.scanners.{name}")
+            params.validate(f"{where}.scanners.{name}")
             if name not in self.registration:
                 raise ValueError(f"{where}.registration.{name}: missing for scanner {name}")
         extra = set(self.registration) - set(self.scanners)
         if extra:
             raise ValueError(f"{where}.registration: unknown scanners {sorted(extra)}")
-        _nested(self.tracker, f"{where}.tracker")
+        self.tracker.validate(f"{where}.tracker")
         _finite_at_least(self.record_background_at, 0.0, f"{where}.record_background_at")
         self.scans.validate(f"{where}.scans")
-        _nested(self.occlusion, f"{where}.occlusion")
+        self.occlusion.validate(f"{where}.occlusion")
         _finite_at_least(self.occlusion_latency, 0.0, f"{where}.occlusion_latency")
         _finite_at_least(self.occlusion_period, 0.0, f"{where}.occlusion_period")
 

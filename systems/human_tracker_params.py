@@ -82,8 +82,8 @@ class HumanTrackerParams:
     max_leg_clusters: int = 40             # leg_clusters port capacity (visualisation)
     processing_latency: float = 0.005      # s; carried for the timing budget, not applied
 
-    def validate(self) -> "HumanTrackerParams":
-        """Raises ValueError naming every bad field; returns self."""
+    def validate(self, where: str = "tracker") -> "HumanTrackerParams":
+        """Raises ValueError naming every bad field under `where`; returns self."""
         bad = []
 
         def check(name, ok):
@@ -133,7 +133,7 @@ class HumanTrackerParams:
             bad.append(f"protected_region={self.protected_region!r} (not inside "
                        f"monitored_region={self.monitored_region!r})")
         if bad:
-            raise ValueError("invalid HumanTrackerParams: " + ", ".join(bad))
+            raise ValueError(f"{where}: " + ", ".join(bad))
         return self
 
 

@@ -92,8 +92,8 @@ class LaserScannerParams:
         """The scan period 1 / rate_hz (s)."""
         return 1.0 / self.rate_hz
 
-    def validate(self) -> "LaserScannerParams":
-        """Raises ValueError naming every bad field; returns self if all good."""
+    def validate(self, where: str = "scanner") -> "LaserScannerParams":
+        """Raises ValueError naming every bad field under `where`; returns self if all good."""
         bad = []
 
         def check(ok, field, why):
@@ -126,7 +126,7 @@ class LaserScannerParams:
               "seed", "must be an integer >= 0")
         check(isinstance(self.name, str) and len(self.name) > 0, "name", "must be a non-empty str")
         if bad:
-            raise ValueError("invalid LaserScannerParams: " + "; ".join(bad))
+            raise ValueError(f"{where}: " + "; ".join(bad))
         return self
 
 

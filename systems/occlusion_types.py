@@ -47,11 +47,11 @@ class OcclusionParams:
     box_margin: float = 0.5
     max_merge_span_deg: float = 45.0
 
-    def validate(self) -> "OcclusionParams":
-        """Raises ValueError naming the first bad field; returns self."""
+    def validate(self, where: str = "occlusion") -> "OcclusionParams":
+        """Raises ValueError naming the first bad field under `where`; returns self."""
         def check(ok, field, why):
             if not ok:
-                raise ValueError(f"OcclusionParams.{field}: {why}")
+                raise ValueError(f"{where}.{field}: {why}")
 
         poly = np.asarray(self.protected_polygon, dtype=float)
         check(poly.ndim == 2 and poly.shape[1] == 2 and poly.shape[0] >= 3,
