@@ -313,4 +313,4 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
         bus_interfaces=buses.used if buses is not None else {},
         lcm=lcm, lcm_buses=buses.applied if buses is not None else None,
         scanners=list(scan_health), sequence_base=sequence_base,
-        keep_alive=getattr(robot, "keep_alive", ()))
+        keep_alive=robot.keep_alive if isinstance(robot, SimRobotDevice) else ())
