@@ -1,75 +1,270 @@
-"""Plots in the style of NISTIR 7851 Figs. 8-13."""
+"""Plots in the style of NISTIR 7851: the trials (Figs. 8-13), the overhead XY view (Fig. 16) and
+the Appendix B stop-test fits."""
 
 import math
+from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.ticker import MultipleLocator
 import numpy as np
 
+from experiments.formatting import num
+from experiments.reaction_time_table2 import load_table1
+from experiments.validate_analysis import MIN_RAMP_SPEED
 
-def _trace(ax, series, summary, window=None):
-    t = series["t"]
-    mask = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
-    ax.plot(t[mask], series["tcp_velocity"][mask], "b-", label="TCP velocity (m/s)")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("TCP velocity (m/s)", color="b")
-    ax2 = ax.twinx()
-    distance = np.where(series["distance"] >= 999.0, np.nan, series["distance"])  # nobody there
-    ax2.plot(t[mask], distance[mask], "r:", lw=1.5, label="Distance (m)")
-    ax2.plot(t[mask], series["pause_threshold"][mask], "m--", label="Pause threshold (m)")
-    ax2.axhline(summary["contact_threshold_m"], color="k", ls="-.",
-                label=f"Contact threshold {summary['contact_threshold_m']:.2f} m")
-    ax2.set_ylabel("distance (m)", color="r")
-    finite = distance[mask]
-    finite = finite[np.isfinite(finite)]
-    top = max(float(finite.max()) if finite.size else 5.0, summary["pause_threshold_m"]) * 1.1
-    ax2.set_ylim(0, min(top, 8.0))
-    stopped = series["command"][mask] == 2
-    ax.fill_between(t[mask], 0, 1, where=stopped, transform=ax.get_xaxis_transform(),
-                    color="red", alpha=0.08, label="stop commanded (incl. start-up)")
-    lines = ax.get_legend_handles_labels()
-    lines2 = ax2.get_legend_handles_labels()
-    ax2.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=7)
-    return ax2
+NOBODY_DISTANCE = 999.0  # m: ssm-trial's distance series holds at least this when nobody is there
+
+# Fig. 16's colours as App. C's text gives them (the printed caption swaps cyan and purple).
+FIG16_COLOURS = {
+    "robot": "green",
+    "ims_raw": "red",
+    "hand_eye": "cyan",
+    "manual": "purple",
+}
 
 
-def plot_trial(series: dict, summary: dict, path) -> None:
-    """The whole trial (Fig. 8) above a close-up of the first event (Fig. 9)."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 8))
-    _trace(top, series, summary)
-    top.set_title(f"{summary['scenario']} ({summary['mode']}): verdict "
-                  f"{summary['verdict'].upper()}, min separation "
-                  f"{summary['min_separation_m']:.2f} m")
-    events = summary["events"]
-    if events:
-        event = events[0]
-        rest = event["t_rest"] if event["t_rest"] is not None else event["t_cross"] + 2.0
-        window = (event["t_cross"] - 1.0, rest + 1.0)
-        ax2 = _trace(bottom, series, summary, window)
-        bottom.axvline(event["t_cross"], color="g", ls="--")
-        bottom.annotate(" distance < S", (event["t_cross"], 0.02), xycoords=("data", "axes fraction"),
-                        fontsize=8, color="g")
-        if event["t_stop_issued"] is not None and not math.isnan(event["t_stop_issued"]):
-            bottom.axvline(event["t_stop_issued"], color="r", ls="--")
-            bottom.annotate(" Issue stop", (event["t_stop_issued"], 0.92),
-                            xycoords=("data", "axes fraction"), fontsize=8, color="r")
-        if event["t_rest"] is not None:
-            bottom.axvline(event["t_rest"], color="k", ls="--")
-            bottom.annotate(" at rest", (event["t_rest"], 0.02), xycoords=("data", "axes fraction"),
-                            fontsize=8)
-        ax2.set_title(f"Close-up of event 1: reaction interval "
-                      f"{_num(event.get('reaction_interval'))} s, deceleration "
-                      f"{_num(event.get('deceleration'))} m/s^2")
-    else:
-        bottom.text(0.5, 0.5, "no approach events", ha="center", transform=bottom.transAxes)
+def _save(fig, path, dpi: int) -> None:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
 
-def _num(value) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    return f"{value:.3f}"
+# ---------------------------------------------------------------------------------------------
+# Trials (Figs. 8-13)
+# ---------------------------------------------------------------------------------------------
+
+
+def _trace(ax, t, velocity, distance, pause, contact: float, window=None, *,
+           xlabel: str = "time (s)", stopped=None):
+    """The signed TCP velocity (left axis) over the distance, the pause threshold and the
+    contact threshold (right axis); ``stopped`` shades where a stop was commanded."""
+    mask = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
+    ax.plot(t[mask], velocity[mask], "b-", lw=1.2, label="TCP velocity (m/s)")
+    ax.axhline(0.0, color="b", lw=0.5, alpha=0.4)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("TCP velocity (m/s)", color="b")
+    ax2 = ax.twinx()
+    ax2.plot(t[mask], distance[mask], "r:", lw=1.5, label="Distance (m)")
+    ax2.plot(t[mask], pause[mask], "m--", lw=1.0, label="Pause threshold (m)")
+    ax2.axhline(contact, color="k", ls="-.", lw=1.0, label=f"Contact threshold ({contact:.2f} m)")
+    ax2.set_ylabel("distance (m)", color="r")
+    finite = distance[mask][np.isfinite(distance[mask])]
+    shown = pause[mask][np.isfinite(pause[mask])]
+    top = max(float(finite.max()) if finite.size else 5.0,
+              float(shown.max()) if shown.size else 0.0, contact)
+    ax2.set_ylim(0.0, min(1.1 * top, 8.0))
+    if stopped is not None:
+        ax.fill_between(t[mask], 0, 1, where=stopped[mask], transform=ax.get_xaxis_transform(),
+                        color="red", alpha=0.08, label="stop commanded (incl. start-up)")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax2.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=7)
+    return ax2
+
+
+def _trial_figure(path, t, velocity, distance, pause, contact: float, *, title: str,
+                  event: dict | None, marks, closeup_title: str, xlabel: str = "time (s)",
+                  stopped=None) -> None:
+    """The whole trial above a close-up of one event, with ``marks`` (time, text, colour, line
+    style, height as a fraction of the axes) drawn on the close-up."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 8))
+    _trace(top, t, velocity, distance, pause, contact, xlabel=xlabel, stopped=stopped)
+    top.set_title(title)
+    if event is None:
+        bottom.text(0.5, 0.5, "no approach events", ha="center", transform=bottom.transAxes)
+    else:
+        rest = event["t_rest"] if event["t_rest"] is not None else event["t_cross"] + 2.0
+        ax2 = _trace(bottom, t, velocity, distance, pause, contact,
+                     (event["t_cross"] - 1.0, rest + 1.0), xlabel=xlabel, stopped=stopped)
+        for when, text, colour, style, height in marks:
+            if when is None or not math.isfinite(when):
+                continue
+            bottom.axvline(when, color=colour, ls=style)
+            bottom.annotate(text, (when, height), xycoords=("data", "axes fraction"), fontsize=8,
+                            color=colour)
+        ax2.set_title(closeup_title)
+    _save(fig, path, dpi=110)
+
+
+def plot_trial(series: dict, summary: dict, path) -> None:
+    """An ssm-trial run from ground truth: the whole trial (Fig. 8) above a close-up of the first
+    event (Fig. 9)."""
+    distance = np.where(series["distance"] >= NOBODY_DISTANCE, np.nan, series["distance"])
+    event = summary["events"][0] if summary["events"] else None
+    marks = []
+    closeup = ""
+    if event is not None:
+        marks = [(event["t_cross"], " distance < S", "g", "--", 0.02),
+                 (event["t_stop_issued"], " Issue stop", "r", "--", 0.92),
+                 (event["t_rest"], " at rest", "k", "--", 0.02)]
+        closeup = (f"Close-up of event 1: reaction interval {num(event.get('reaction_interval'))} "
+                   f"s, deceleration {num(event.get('deceleration'))} m/s^2")
+    _trial_figure(
+        path, series["t"], series["tcp_velocity"], distance, series["pause_threshold"],
+        summary["contact_threshold_m"], stopped=series["command"] == 2, event=event, marks=marks,
+        title=(f"{summary['scenario']} ({summary['mode']}): verdict "
+               f"{summary['verdict'].upper()}, min separation "
+               f"{summary['min_separation_m']:.2f} m"),
+        closeup_title=closeup)
+
+
+def plot_trial_ims(series: dict, summary: dict, path: Path, title: str) -> None:
+    """An ssm-validate trial as the IMS measured it (Figs. 8-13): the whole trial, then a
+    close-up of the closest event among those with a stop from speed (else the closest)."""
+    events = summary["events"]
+    event = None
+    marks = []
+    closeup = ""
+    if events:
+        fast = [e for e in events if (e["speed_at_cross"] or 0.0) >= MIN_RAMP_SPEED
+                and e["t_rest"] is not None] or events
+        event = min(fast, key=lambda e: e["min_distance"] if e["min_distance"] is not None
+                    else math.inf)
+        marks = [(event["t_cross"], "Issue stop (distance < S)", "g", "--", 0.94),
+                 (event["t_rest"], "at rest", "k", "--", 0.02)]
+        if event["t_contact"] is not None:
+            marks.append((event["t_contact"],
+                          f"contact threshold, |v| = {event['speed_at_contact']:.2f} m/s",
+                          "k", ":", 0.86))
+        closeup = (f"Close-up of event {event['index'] + 1}: reaction interval "
+                   f"{num(event['reaction_interval'])} s, deceleration "
+                   f"{num(event['deceleration'])} m/s², "
+                   f"{'stopped' if event['stopped_before_contact'] else 'NOT stopped'} "
+                   "before contact")
+    _trial_figure(
+        path, series["t"], series["tcp_velocity"], series["distance"], series["pause_threshold"],
+        summary["contact_threshold_m"], xlabel="time (s, common clock)", event=event,
+        marks=marks, closeup_title=closeup,
+        title=(f"{title}: IMS-measured, verdict {summary['verdict'].upper()}, "
+               f"min distance {summary['min_distance_m']:.2f} m"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Overhead XY (Fig. 16)
+# ---------------------------------------------------------------------------------------------
+
+
+def plot_overhead_xy(
+    path: str | Path,
+    robot_xy: Any,
+    ims_raw_xy: Any | None = None,
+    ims_hand_eye_xy: Any | None = None,
+    ims_manual_xy: Any | None = None,
+    *,
+    title: str = "Overhead XY (0.5 m grid)",
+    grid: float = 0.5,
+) -> Path:
+    """Fig. 16-style overhead plot on a ``grid``-metre grid, saved as PNG. Returns the path.
+
+    Colours follow App. C's text: green = robot, red = IMS raw, cyan = hand-eye, purple =
+    manual overlay.
+    """
+    series = [
+        ("robot", robot_xy, "robot"),
+        ("ims_raw", ims_raw_xy, "IMS original"),
+        ("hand_eye", ims_hand_eye_xy, "IMS → robot (hand-eye)"),
+        ("manual", ims_manual_xy, "IMS → robot (manual overlay)"),
+    ]
+    fig, ax = plt.subplots(figsize=(7, 7))
+    for key, xy, label in series:
+        if xy is None:
+            continue
+        xy = np.asarray(xy, dtype=float)
+        lw = 3.0 if key == "robot" else 1.0  # drawn first and wide so the overlays don't hide it
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=FIG16_COLOURS[key], lw=lw, label=label)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.xaxis.set_major_locator(MultipleLocator(grid))
+    ax.yaxis.set_major_locator(MultipleLocator(grid))
+    ax.grid(True, alpha=0.5)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="best")
+    path = Path(path)
+    _save(fig, path, dpi=110)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Appendix B stop-test fits
+# ---------------------------------------------------------------------------------------------
+
+
+def _stop_fit_figure():
+    """The two App. B panels: robot parameters (beam break) and sensor detection time."""
+    return plt.subplots(1, 2, figsize=(11, 4.2))
+
+
+def _finish_panel(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize=8)
+
+
+def plot_fits(result: dict[str, Any], path: str | Path, table1: str | Path | None = None) -> None:
+    """Table 1 with the fitted quadratic (beam break) and line (sensor), as a PNG."""
+    tb = load_table1(table1)
+    prim = next(v for v in result["robot_variants"] if v["name"] == "pct_column")
+    fit = prim["fit"]
+    det = result["detection_variants"][0]["fit"]
+    p = result["printed"]
+    fig, (ax1, ax2) = _stop_fit_figure()
+    i = np.linspace(0.0, 1.0, 200)
+    ax1.plot(tb.speed_pct, tb.beam_break_m * 1e3, "ko", label="Table 1 beam break")
+    # The fit is in the report's convention P = y_100 - y; map it back to Table 1's coordinate.
+    y100 = float(tb.beam_break_m[np.nanargmax(tb.speed_pct)])
+    y_fit = y100 - (fit["intercept"] - (fit["c1"] * i + fit["c2"] * i**2))
+    ax1.plot(100 * i, 1e3 * y_fit, "b-",
+             label=f"fit: t_r={fit['reaction_time']:.3f} s, a={fit['deceleration']:.2f} m/s²")
+    ax1.plot(100 * i, 100 * p["c1_mm_per_pct"] * i + 1e4 * p["c2_mm_per_pct2"] * i**2, "r--",
+             label="printed c1, c2")
+    _finish_panel(ax1, "speed (% of V100)", "stop position past zero-speed stop (mm)",
+                  "Robot parameters (beam break)")
+    ok = np.isfinite(tb.sensor_m)
+    v = np.linspace(0.0, float(np.nanmax(tb.speed_mps[ok])), 50)
+    ax2.plot(tb.speed_mps[ok] * 1e3, tb.sensor_m[ok] * 1e3, "ks", label="Table 1 sensor column")
+    ax2.plot(v * 1e3, 1e3 * (det["intercept"] + det["detection_time"] * v), "b-",
+             label=f"fit: t_d={det['detection_time']:.3f} s (+{det['detection_time_ci']:.3f})")
+    _finish_panel(ax2, "speed (mm/s)", "sensor - beam-break stop position (mm)",
+                  "Sensor detection time")
+    _save(fig, path, dpi=120)
+
+
+def plot_sim(result: dict[str, Any], path: str | Path) -> None:
+    """The simulated stop tests: rest positions with the fitted quadratic (beam) and line (SSM
+    minus beam), as a PNG."""
+    runs = result["runs"]
+    fig, (ax1, ax2) = _stop_fit_figure()
+    beam = [r for r in runs if r["sensor"] == "beam"]
+    if "robot_fit" in result:
+        f = result["robot_fit"]
+        i = np.linspace(0.0, 1.0, 200)
+        ax1.plot([100 * r["speed"] / result["v100_mps"] for r in beam],
+                 [1e3 * r["stop_position"] for r in beam], "ko", ms=4, label="beam-break stops")
+        ax1.plot(100 * i, 1e3 * (f["intercept"] + f["direction"] * (f["c1"] * i + f["c2"] * i**2)),
+                 "b-", label=f"fit: t_r={f['reaction_time']:.4f} s, "
+                 f"a={f['deceleration']:.2f} m/s²")
+    _finish_panel(ax1, "speed (% of V100)", "rest position on the rail (mm)",
+                  "Robot parameters (beam break)")
+    if "detection_fit" in result:
+        d = result["detection_fit"]
+        means: dict[float, list[float]] = {}
+        for r in beam:
+            means.setdefault(r["speed"], []).append(r["stop_position"])
+        ssm = [r for r in runs if r["sensor"] == "ssm" and r["speed"] in means]
+        v = np.array([r["speed"] for r in ssm])
+        diff = np.array([r["stop_position"] - np.mean(means[r["speed"]]) for r in ssm])
+        ax2.plot(1e3 * v, 1e3 * diff, "ks", ms=4, label="SSM stop - mean beam stop")
+        vv = np.linspace(0.0, result["v100_mps"], 50)
+        ax2.plot(1e3 * vv, 1e3 * (d["intercept"] + d["detection_time"] * vv), "b-",
+                 label=f"fit: t_d={d['detection_time']:.4f} s "
+                 f"(+{d['detection_time_ci']:.4f})")
+    _finish_panel(ax2, "speed (mm/s)", "difference of rest positions (mm)",
+                  "Sensor detection time (SSM chain)")
+    _save(fig, path, dpi=120)

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from experiments import ims_analysis as ims
+from experiments.ims_demo import box_zigzag_path, run_demo, simulate_ims_robot_logs
+from experiments.plots import FIG16_COLOURS, plot_overhead_xy
 
 
 def rot_err_deg(R_est, R_true):
@@ -73,7 +75,7 @@ def test_common_timebase():
 
 
 def test_alignment_of_simulated_logs_matches_truth():
-    logs = ims.simulate_ims_robot_logs(seed=1, n_dropouts=2)
+    logs = simulate_ims_robot_logs(seed=1, n_dropouts=2)
     # Different, unknown epochs.
     assert abs(logs.robot_epoch - logs.ims_epoch) > 100.0
     # App. C rates and durations.
@@ -145,7 +147,7 @@ def test_hand_eye_noisy_recovers_X_and_Z(method, seed):
 
 
 def test_hand_eye_with_nan_pose_and_simulated_wrist_motion():
-    logs = ims.simulate_ims_robot_logs(
+    logs = simulate_ims_robot_logs(
         seed=4, orientation_spread_deg=45.0, n_dropouts=1, ims_noise=0.001, ims_rot_noise_deg=0.1
     )
     # Pair robot and IMS samples less than 1 ms apart on the true clock. Over 1 ms the target moves
@@ -239,7 +241,7 @@ def test_registration_residuals():
 
 
 def test_detect_target_swaps_recovers_labels():
-    logs = ims.simulate_ims_robot_logs(seed=2, swap_interval=(12.0, 13.0), n_dropouts=2)
+    logs = simulate_ims_robot_logs(seed=2, swap_interval=(12.0, 13.0), n_dropouts=2)
     assert logs.swapped.sum() > 50
     a, b, mask = ims.detect_target_swaps(logs.ims_target, logs.ims_other)
     np.testing.assert_array_equal(mask, logs.swapped)
@@ -264,16 +266,16 @@ def test_detect_target_swaps_single_visible_target():
 
 
 def test_plot_overhead_xy(tmp_path):
-    xy = ims.box_zigzag_path()
-    out = ims.plot_overhead_xy(tmp_path / "fig16.png", xy, xy + 1.0, xy + 0.01, xy - 0.01)
+    xy = box_zigzag_path()
+    out = plot_overhead_xy(tmp_path / "fig16.png", xy, xy + 1.0, xy + 0.01, xy - 0.01)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert ims.FIG16_COLOURS == {
+    assert FIG16_COLOURS == {
         "robot": "green", "ims_raw": "red", "hand_eye": "cyan", "manual": "purple",
     }  # fmt: skip
 
 
 def test_demo_pipeline(tmp_path):
-    res = ims.run_demo(tmp_path)
+    res = run_demo(tmp_path)
     assert (tmp_path / "ims_overhead_xy.png").exists()
     assert res["swaps_flagged"] == res["swaps_true"] > 0
     # Registered track agrees with the robot to well within the IMS's 5.3 cm maximum error.

@@ -1,6 +1,7 @@
 """NISTIR 7851 Appendix B: Table 1 data, Table 2 reproduction, and the parameter fits.
 
-Tolerances for the Table 2 reproduction (see experiments/reaction_time.py for the reasoning):
+Tolerances for the Table 2 reproduction (see experiments/reaction_time_table2.py for the
+reasoning):
 
 * t_d: must round to the printed 0.251 s. It is reproduced exactly.
 * t_r: within 0.002 s of 0.113 s. The printed c1 = 2.26 mm/% cannot be reached from Table 1's
@@ -21,11 +22,13 @@ import pytest
 from scipy import stats
 
 from experiments import reaction_time as rt
+from experiments.reaction_time_fits import fit_detection_time, fit_robot_parameters, t_quantile
+from experiments.reaction_time_table2 import load_table1, reproduce_table2
 
 
 @pytest.fixture(scope="module")
 def table2():
-    return rt.reproduce_table2()
+    return reproduce_table2()
 
 
 def _variant(result, name):
@@ -36,7 +39,7 @@ def _variant(result, name):
 
 
 def test_table1_matches_the_printed_table():
-    tb = rt.load_table1()
+    tb = load_table1()
     assert tb.speed_mps.size == 12
     # The first row as printed: 1 mm/s, 0 %, 0.0, 0.0.
     assert tb.speed_mps[0] == pytest.approx(0.001)
@@ -134,14 +137,14 @@ def test_fit_robot_parameters_noiseless(sign):
     v100 = 2.0
     v = np.linspace(0.1, 2.0, 12)
     y = _stop_positions(v, 0.113, 5.0, offset=0.3, sign=sign)
-    fit = rt.fit_robot_parameters(v, y, v100)
+    fit = fit_robot_parameters(v, y, v100)
     assert fit.direction == (1 if sign > 0 else -1)
     assert fit.reaction_time == pytest.approx(0.113, abs=1e-9)
     assert fit.deceleration == pytest.approx(5.0, rel=1e-9)
     assert fit.reaction_time_ci == pytest.approx(0.0, abs=1e-6)
     # Ratio and percent input give the same parameters.
     for unit, x in (("ratio", v / v100), ("percent", 100 * v / v100)):
-        f2 = rt.fit_robot_parameters(x, y, v100, speed_unit=unit)
+        f2 = fit_robot_parameters(x, y, v100, speed_unit=unit)
         assert f2.reaction_time == pytest.approx(fit.reaction_time, abs=1e-9)
         assert f2.deceleration == pytest.approx(fit.deceleration, rel=1e-9)
     np.testing.assert_allclose(fit.stopping_distance(v), v * 0.113 + v**2 / 10.0, atol=1e-9)
@@ -153,7 +156,7 @@ def test_fit_robot_parameters_noisy_within_ci():
     v100 = 2.0
     v = np.repeat(np.linspace(0.1, 2.0, 10), 3)
     y = _stop_positions(v, 0.2, 4.0) + rng.normal(0, 0.003, v.size)
-    fit = rt.fit_robot_parameters(v, y, v100)
+    fit = fit_robot_parameters(v, y, v100)
     assert fit.dof == v.size - 3
     assert fit.reaction_time_ci > 0 and fit.deceleration_ci < 0
     assert abs(fit.reaction_time - 0.2) < fit.reaction_time_ci
@@ -177,11 +180,11 @@ def test_one_sided_bounds_have_their_coverage():
     trials = 400
     for _ in range(trials):
         y = _stop_positions(v, 0.15, 5.0) + rng.normal(0, 0.01, v.size)
-        f = rt.fit_robot_parameters(v, y, 2.0, confidence=0.99)
+        f = fit_robot_parameters(v, y, 2.0, confidence=0.99)
         t_hits += f.reaction_time_upper >= 0.15
         a_hits += f.deceleration_lower <= 5.0
         yd = 0.25 * v + 0.02 + rng.normal(0, 0.01, v.size)
-        g = rt.fit_detection_time(v, yd, confidence=0.99)
+        g = fit_detection_time(v, yd, confidence=0.99)
         d_hits += g.detection_time_upper >= 0.25
     for hits in (t_hits, a_hits, d_hits):
         assert 0.975 <= hits / trials <= 1.0
@@ -189,23 +192,23 @@ def test_one_sided_bounds_have_their_coverage():
     low = 0
     for _ in range(200):
         y = _stop_positions(v, 0.15, 5.0) + rng.normal(0, 0.01, v.size)
-        low += rt.fit_robot_parameters(v, y, 2.0, confidence=0.5).reaction_time_upper >= 0.15
+        low += fit_robot_parameters(v, y, 2.0, confidence=0.5).reaction_time_upper >= 0.15
     assert 0.35 < low / 200 < 0.65
 
 
 def test_fit_detection_time_noiseless_and_noisy():
     v = np.linspace(0.1, 1.5, 10)
-    fit = rt.fit_detection_time(v, 0.251 * v - 0.02)
+    fit = fit_detection_time(v, 0.251 * v - 0.02)
     assert fit.detection_time == pytest.approx(0.251, abs=1e-12)
     assert fit.intercept == pytest.approx(-0.02, abs=1e-12)
     rng = np.random.default_rng(11)
     y = 0.251 * v + 0.01 + rng.normal(0, 0.005, v.size)
     y[3] = np.nan  # a missing row is dropped
-    nf = rt.fit_detection_time(v, y)
+    nf = fit_detection_time(v, y)
     assert nf.n == 9 and nf.dof == 7
     assert abs(nf.detection_time - 0.251) < nf.detection_time_ci
     assert nf.t_multiplier == pytest.approx(stats.t.ppf(0.999, 7))
-    two = rt.fit_detection_time(v, y, sided="two")
+    two = fit_detection_time(v, y, sided="two")
     assert two.detection_time_ci > nf.detection_time_ci
 
 
@@ -214,17 +217,17 @@ def test_fit_detection_from_simulated_total_stops():
     v = np.linspace(0.2, 1.6, 8)
     beam = _stop_positions(v, 0.113, 5.0)
     total = _stop_positions(v, 0.113, 5.0, t_d=0.251) + 0.004
-    fit = rt.fit_detection_time(v, total - beam)
+    fit = fit_detection_time(v, total - beam)
     assert fit.detection_time == pytest.approx(0.251, abs=1e-9)
 
 
 def test_bad_input_raises():
     with pytest.raises(ValueError):
-        rt.fit_robot_parameters([0.1, 0.2, 0.3], [0.0, 0.01, 0.02], 2.0)  # no dof left
+        fit_robot_parameters([0.1, 0.2, 0.3], [0.0, 0.01, 0.02], 2.0)  # no dof left
     with pytest.raises(ValueError):
-        rt.fit_robot_parameters([0.1, 0.2, 0.3, 0.4], [0, 1, 2, 3], 2.0, speed_unit="furlongs")
+        fit_robot_parameters([0.1, 0.2, 0.3, 0.4], [0, 1, 2, 3], 2.0, speed_unit="furlongs")
     with pytest.raises(ValueError):
-        rt.fit_detection_time([0.1, 0.2], [0.0, 0.1, 0.2])
+        fit_detection_time([0.1, 0.2], [0.0, 0.1, 0.2])
     with pytest.raises(ValueError):
-        rt.t_quantile(1.5, 3)
-    assert math.isclose(rt.t_quantile(0.999, 9, "one"), stats.t.ppf(0.999, 9))
+        t_quantile(1.5, 3)
+    assert math.isclose(t_quantile(0.999, 9, "one"), stats.t.ppf(0.999, 9))

@@ -2,12 +2,9 @@
 
 import json
 
-from experiments.reaction_time import (
-    configured_timing,
-    main,
-    run_sim_experiment,
-    sim_markdown,
-)
+from experiments.reaction_time import main
+from experiments.reaction_time_report import sim_markdown
+from experiments.reaction_time_sim import configured_timing, run_sim_experiment
 
 
 def test_configured_timing_matches_the_interface_budget():

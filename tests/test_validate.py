@@ -8,7 +8,14 @@ import math
 import numpy as np
 import pytest
 
-import experiments.validate as V  # noqa: N812
+from experiments.plots import plot_trial_ims
+from experiments.validate_analysis import TrialLogs, analyse_trial
+from experiments.validate_campaign import Row, eq1_terms
+from experiments.validate_config import AnalysisSettings, load_validate_config
+from experiments.validate_recording import record_trial, trial_scenario
+from experiments.validate_report import campaign_markdown, summary_markdown
+from ssm_diagram.scenario import load_scenario
+from ssm_diagram.timing import timing_budget
 from systems.ims import ImsConfig
 
 EVENT_KEYS = {"t_cross", "reaction_interval", "deceleration", "t_rest", "min_distance",
@@ -17,24 +24,24 @@ EVENT_KEYS = {"t_cross", "reaction_interval", "deceleration", "t_rest", "min_dis
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    config = V.load_validate_config()
-    scenario = V.trial_scenario("static_iso13855", events=1)
-    trial = V.record_trial(scenario, config)
+    config = load_validate_config()
+    scenario = trial_scenario("static_iso13855", events=1)
+    trial = record_trial(scenario, config)
     path = tmp_path_factory.mktemp("validate") / "logs.npz"
     trial.logs.save(path)
-    analysis = V.analyse_trial(V.TrialLogs.load(path), scenario, config.analysis)
+    analysis = analyse_trial(TrialLogs.load(path), scenario, config.analysis)
     return scenario, config, trial, analysis, path
 
 
 def test_analysis_reads_only_logs_scenario_and_settings():
-    assert list(inspect.signature(V.analyse_trial).parameters) == ["logs", "scenario", "settings"]
-    assert {f.name for f in dc.fields(V.TrialLogs)} == {
+    assert list(inspect.signature(analyse_trial).parameters) == ["logs", "scenario", "settings"]
+    assert {f.name for f in dc.fields(TrialLogs)} == {
         "ims", "robot", "calibration_ims", "calibration_robot"}
     # The settings carry the hand-entered overlay, never the device model (true frame, epochs).
-    types = {f.type for f in dc.fields(V.AnalysisSettings)}
+    types = {f.type for f in dc.fields(AnalysisSettings)}
     assert not any("ImsConfig" in str(t) or "RobotLogConfig" in str(t) for t in types)
     assert not {"ims_frame", "gripper_target", "clock_epoch"} & {
-        f.name for f in dc.fields(V.AnalysisSettings)}
+        f.name for f in dc.fields(AnalysisSettings)}
 
 
 def test_short_trial_produces_the_table(recorded):
@@ -75,7 +82,7 @@ def test_analysis_is_independent_of_ground_truth_in_the_scenario(recorded):
     fake.interface.programmed_speed = 1.7
     fake.interface.stop_deceleration = 1.0
     fake.robot.status_latency = 0.3
-    again = V.analyse_trial(V.TrialLogs.load(path), fake, config.analysis)
+    again = analyse_trial(TrialLogs.load(path), fake, config.analysis)
     a, b = analysis["summary"], again["summary"]
     assert a["events"] == b["events"] and a["verdict"] == b["verdict"]
     np.testing.assert_array_equal(analysis["series"]["distance"], again["series"]["distance"])
@@ -83,34 +90,30 @@ def test_analysis_is_independent_of_ground_truth_in_the_scenario(recorded):
 
 def test_tables_and_plots(recorded, tmp_path):
     scenario, _, _, analysis, _ = recorded
-    from ssm_diagram.timing import timing_budget
-
     s = analysis["summary"]
-    row = {"row": dc.asdict(V.Row("static_iso13855", "static_iso13855")), "summary": s,
+    row = {"row": dc.asdict(Row("static_iso13855", "static_iso13855")), "summary": s,
            "timing_budget": timing_budget(scenario), "programmed_speed_mps": 0.5,
            "brake_speed": "measured", "T_R_used_s": 0.41, "mannequin_speeds": [1.0, 1.0],
            "ground_truth_check": {"verdict": "pass", "min_separation_m": 0.8, "events": 1},
            "sim_wall_seconds": 1.0, "explain": None}
     campaign = {"rows": [row], "wall_seconds": 1.0}
-    table = V.campaign_markdown(campaign)
+    table = campaign_markdown(campaign)
     for header in ("verdict", "min distance (m)", "reaction interval (s)",
                    "deceleration (m/s²)", "stopped before contact"):
         assert header in table
     assert "| static_iso13855 | static |" in table
-    assert "[trial](static_iso13855_trial.png)" in V.summary_markdown(campaign)
-    V.plot_trial_ims(analysis["series"], s, tmp_path / "t.png", "static")
+    assert "[trial](static_iso13855_trial.png)" in summary_markdown(campaign)
+    plot_trial_ims(analysis["series"], s, tmp_path / "t.png", "static")
     assert (tmp_path / "t.png").stat().st_size > 10000
 
 
 def test_eq1_terms_reproduce_section9():
-    from ssm_diagram.scenario import load_scenario
-
     ssm = load_scenario("static_iso13855").ssm
-    terms = V.eq1_terms(ssm, 2.0, 0.5)
+    terms = eq1_terms(ssm, 2.0, 0.5)
     assert terms["S"] == pytest.approx(2.15)
     dyn = load_scenario("dynamic_2p0").ssm
-    programmed = V.eq1_terms(dyn, 1.0, 2.0)
-    measured = V.eq1_terms(dyn, 1.0, 2.0, brake_speed="measured")
+    programmed = eq1_terms(dyn, 1.0, 2.0)
+    measured = eq1_terms(dyn, 1.0, 2.0, brake_speed="measured")
     assert programmed["B"] == pytest.approx(0.025) and measured["B"] == pytest.approx(0.4)
     assert measured["S"] - programmed["S"] == pytest.approx(0.375 + 1.0 * 0.3)
 
@@ -118,9 +121,9 @@ def test_eq1_terms_reproduce_section9():
 def test_config_yaml(tmp_path):
     path = tmp_path / "v.yaml"
     path.write_text("ims: {dropout_rate_hz: 0.5}\nanalysis: {registration: manual}\n")
-    config = V.load_validate_config(path)
+    config = load_validate_config(path)
     assert config.ims.dropout_rate_hz == 0.5 and config.analysis.registration == "manual"
     assert isinstance(config.ims, ImsConfig) and math.isfinite(config.ims.ntp_epoch)
     path.write_text("analysis: {registration: magic}\n")
     with pytest.raises(ValueError, match="registration"):
-        V.load_validate_config(path)
+        load_validate_config(path)

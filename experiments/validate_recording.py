@@ -1,0 +1,106 @@
+"""The simulated side of ssm-validate: a calibration session and a §9 trial, recorded by the IMS.
+
+Each trial is simulated with the independent measurement system (systems/ims.py) and the robot's
+own position log added to the diagram, after a short calibration session in which the robot
+shows the IMS a set of wrist orientations. What comes out is a :class:`TrialLogs` for the
+analysis and, kept apart, the simulator's ground-truth summary for a cross-check column.
+"""
+
+import dataclasses as dc
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from experiments.trial import _log_arrays, analyse, summarise
+from experiments.validate_analysis import OVERSHOOT, RESTART, TrialLogs, classify_violations
+from experiments.validate_config import ValidateConfig
+import robot_models
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.models import make_robot_plant
+from ssm_diagram.scenario import load_scenario
+from systems.ims import add_ims, ims_callback
+from systems.people import PathTrajectory
+from systems.robot_kinematics import RobotKinematics
+
+
+def record_calibration(config: ValidateConfig, model_url: str | None = None):
+    """Simulates the calibration session: the robot visits the poses (a kinematic trajectory)
+    in front of the IMS. Returns (IMS rows, robot-log rows)."""
+    cal = config.calibration
+    kinematics = RobotKinematics(make_robot_plant(model_url or robot_models.ROBOT_URL))
+    times, knots = [], []
+    t = 0.0
+    for pose in cal.poses:
+        for _ in range(2):
+            times.append(t)
+            knots.append(pose)
+            t += cal.dwell if len(times) % 2 else cal.move
+    times.append(t)
+    knots.append(cal.poses[0])
+    traj = PiecewisePolynomial.FirstOrderHold(np.array(times), np.array(knots).T)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+    person = builder.AddSystem(ConstantVectorSource(
+        [1.0, config.ims.person_id, cal.mannequin_xy[0], cal.mannequin_xy[1], 0.0, 0.0]))
+    handles = add_ims(builder, source.get_output_port(), person.get_output_port(), kinematics,
+                      1, config.ims, config.robot_log, session_start=cal.session_start)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(times[-1])
+    return handles.records(simulator.get_context())
+
+
+@dc.dataclass
+class RecordedTrial:
+    """A simulated trial: the logs for the analysis and, kept apart, the ground-truth summary
+    of ssm-trial (for a cross-check column only; the analysis never sees it)."""
+
+    logs: TrialLogs
+    ground_truth_summary: dict
+    wall_seconds: float
+
+
+def trial_scenario(name: str, overrides: str | None = None, events: int | None = None,
+                   mannequin_speed: float | None = None):
+    """Loads a campaign scenario; optionally sets the number of approach events (the mannequin's
+    repeat count, with the duration fitted to it) and the mannequin's approach speed."""
+    scenario = load_scenario(name, overrides)
+    if scenario.people and (events is not None or mannequin_speed is not None):
+        person = scenario.people[0]
+        if events is not None:
+            person.repeat = int(events)
+        if mannequin_speed is not None:
+            person.speeds = [float(mannequin_speed), *person.speeds[1:]]
+        scenario.duration = PathTrajectory(person).end_time + 1.0
+        scenario.validate()
+    return scenario
+
+
+def record_trial(scenario, config: ValidateConfig, *, duration: float | None = None,
+                 calibration=None) -> RecordedTrial:
+    """Simulates one trial with the IMS and the robot log in the diagram."""
+    if calibration is None:
+        calibration = record_calibration(config, scenario.robot.model_url)
+    ssm = make_ssm_diagram(scenario, prebuild_callback=ims_callback(config.ims,
+                                                                    config.robot_log))
+    simulator = ssm.create_simulator()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration if duration is None else duration)
+    wall = time.perf_counter() - start
+    context = simulator.get_context()
+    ims_rows, robot_rows = ssm.extra.records(context)
+    # Ground truth, for the cross-check column only.
+    series = analyse(scenario, ssm, _log_arrays(ssm, context))
+    truth = summarise(scenario, series, wall)
+    kinds = classify_violations(series["t"], series["tcp_velocity"], series["distance"],
+                                scenario.ssm.human_margin + scenario.ssm.robot_margin,
+                                scenario.verdict.moving_speed)
+    truth["overshoots"] = sum(k["kind"] == OVERSHOOT for k in kinds)
+    truth["restarts_inside_contact"] = sum(k["kind"] == RESTART for k in kinds)
+    logs = TrialLogs(ims=ims_rows, robot=robot_rows, calibration_ims=calibration[0],
+                     calibration_robot=calibration[1])
+    return RecordedTrial(logs=logs, ground_truth_summary=truth, wall_seconds=wall)
