@@ -16,11 +16,11 @@ from typing import Any
 from experiments.formatting import jsonable
 from experiments.plots import plot_fits, plot_sim
 from experiments.reaction_time_report import comparison_table, markdown_report, sim_markdown
-from experiments.reaction_time_sim import SIM_SPEEDS_PCT, run_sim_experiment, stop_test_scenario
+from experiments.reaction_time_sim import SIM_SPEEDS_PCT, run_sim_experiment
 from experiments.reaction_time_table2 import reproduce_table2
 
 # stop_test_scenario is also read from here by callers that build one stop test.
-__all__ = ["build_parser", "main", "stop_test_scenario"]
+__all__ = ["build_parser", "main"]
 
 
 def _run_table1(args: argparse.Namespace) -> dict[str, Any]:

@@ -14,13 +14,12 @@ import argparse
 import logging
 from pathlib import Path
 
-from experiments.validate_analysis import clock_map
 from experiments.validate_campaign import DEFAULT_TRIALS, default_rows, run_campaign
 from experiments.validate_config import load_validate_config
 from experiments.validate_report import campaign_markdown
 
 # clock_map is also read from here by callers of the App. C clock fit.
-__all__ = ["clock_map", "main"]
+__all__ = ["main"]
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@ import numpy as np
 from pydrake.systems.primitives import LogVectorOutput
 import pytest
 
-from experiments.reaction_time import stop_test_scenario
+from experiments.reaction_time_sim import stop_test_scenario
 from ssm_diagram.builder import make_ssm_diagram
 from systems.beam_break import BeamBreakConfig, BeamBreakSensor, add_beam_break, beam_asserted
 from systems.robot_interface import STATUS, ArbitrationState, Source

@@ -13,7 +13,7 @@ from pydrake.trajectories import PiecewisePolynomial
 import pytest
 
 from experiments import ims_analysis as ia
-from experiments.validate import clock_map
+from experiments.validate_analysis import clock_map
 from systems.ims import (
     IMS,
     ImsConfig,
