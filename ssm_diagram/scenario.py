@@ -14,6 +14,7 @@ import types
 import typing
 
 from pydrake.common.yaml import yaml_load_data, yaml_load_typed
+import yaml
 
 import robot_models
 from ssm_diagram.scenario_devices import (
@@ -44,6 +45,11 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 HARDWARE_SCENARIO_DIR = Path(__file__).resolve().parents[1] / "hardware" / "scenarios"
 SCENARIO_DIRS = (SCENARIO_DIR, HARDWARE_SCENARIO_DIR)
 """Where shipped scenario names are looked up, in order: simulated, then hardware."""
+
+MAX_DOCUMENT_BYTES = 1 << 20
+"""A scenario document (file or override text) larger than this is refused unread."""
+MAX_DOCUMENT_NODES = 100_000
+"""A document with more YAML nodes than this once its aliases are expanded is refused."""
 
 
 def _static_trial_people() -> list[PersonConfig]:
@@ -173,6 +179,46 @@ def shipped_scenarios(*, hardware: bool = False) -> list[str]:
     return sorted({p.stem for folder in folders for p in folder.glob("*.yaml")})
 
 
+def quoted(value, limit: int = 60) -> str:
+    """repr(value), cut to `limit` characters: error messages never quote a whole document."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def check_document(text: str, where: str) -> None:
+    """Refuses a YAML document that is too big, malformed, or an alias bomb, before expanding it.
+
+    The aliases are counted on the composed node graph, where each anchored
+    node exists once, so the check itself never expands anything.
+    """
+    if len(text.encode()) > MAX_DOCUMENT_BYTES:
+        raise ValueError(f"{where}: document larger than {MAX_DOCUMENT_BYTES} bytes")
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ValueError(f"{where}: not valid YAML: {problem}{at}") from None
+    sizes: dict[int, int] = {}
+
+    def expanded(node) -> int:
+        key = id(node)
+        if key not in sizes:
+            sizes[key] = MAX_DOCUMENT_NODES + 1   # a cycle counts as too big
+            children = 0
+            if isinstance(node, yaml.SequenceNode):
+                children = sum(expanded(child) for child in node.value)
+            elif isinstance(node, yaml.MappingNode):
+                children = sum(expanded(k) + expanded(v) for k, v in node.value)
+            sizes[key] = min(1 + children, MAX_DOCUMENT_NODES + 1)
+        return sizes[key]
+
+    if root is not None and expanded(root) > MAX_DOCUMENT_NODES:
+        raise ValueError(f"{where}: more than {MAX_DOCUMENT_NODES} YAML nodes once its "
+                         "aliases are expanded")
+
+
 def check_fields(data, schema, where: str = "scenario") -> None:
     """Raises ValueError naming the full path of the first key the schema does not know."""
     if isinstance(data, dict) and dc.is_dataclass(schema):
@@ -185,12 +231,15 @@ def check_fields(data, schema, where: str = "scenario") -> None:
                 raise ValueError(f"{where}.{key}: unknown field (known: {known})")
             check_fields(value, hints[key], f"{where}.{key}")
         return
+    if dc.is_dataclass(schema):
+        raise ValueError(f"{where}: expected a mapping of {schema.__name__} fields, "
+                         f"not {quoted(data)}")
     if schema in (float, int) and (isinstance(data, bool) or not isinstance(data, int | float)):
-        raise ValueError(f"{where}: expected a number, not {data!r}")
+        raise ValueError(f"{where}: expected a number, not {quoted(data)}")
     if schema is bool and not isinstance(data, bool):
-        raise ValueError(f"{where}: expected true or false, not {data!r}")
+        raise ValueError(f"{where}: expected true or false, not {quoted(data)}")
     if schema is str and not isinstance(data, str):
-        raise ValueError(f"{where}: expected a string, not {data!r}")
+        raise ValueError(f"{where}: expected a string, not {quoted(data)}")
     origin = typing.get_origin(schema)
     args = typing.get_args(schema)
     if origin in (types.UnionType, typing.Union) and isinstance(data, dict):
@@ -201,6 +250,12 @@ def check_fields(data, schema, where: str = "scenario") -> None:
                 return
         names = ", ".join(f"!{getattr(m, '__name__', m)}" for m in args)
         raise ValueError(f"{where}: needs one of the tags {names}, not {tag or 'no tag'!r}")
+    if origin in (types.UnionType, typing.Union) and all(dc.is_dataclass(m) for m in args):
+        raise ValueError(f"{where}: expected a tagged mapping, not {quoted(data)}")
+    if origin is list and not isinstance(data, list):
+        raise ValueError(f"{where}: expected a list, not {quoted(data)}")
+    if origin is dict and not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping, not {quoted(data)}")
     if origin is list and isinstance(data, list) and args:
         for index, item in enumerate(data):
             check_fields(item, args[0], f"{where}[{index}]")
@@ -210,23 +265,39 @@ def check_fields(data, schema, where: str = "scenario") -> None:
 
 
 def load_scenario(name_or_file: str | None = None, overrides: str | None = None) -> Scenario:
-    """Loads the defaults, then a scenario file, then YAML override text; validates."""
+    """Loads the defaults, then a scenario file, then YAML override text; validates.
+
+    Raises ValueError naming the field (``scenario.ssm.reaction_tme: unknown
+    field``) for any bad document, and FileNotFoundError for a scenario that
+    does not exist.
+    """
     scenario = Scenario()
+    source = "(defaults)"
     try:
         if name_or_file is not None:
             path = resolve_scenario_path(name_or_file)
-            check_fields(yaml_load_data(path.read_text()), Scenario)
-            scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=scenario,
+            source = str(path)
+            text = path.read_text()
+            check_document(text, f"scenario file {path}")
+            check_fields(yaml_load_data(text), Scenario)
+            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario,
                                        retain_map_defaults=True)
         if overrides:
-            check_fields(yaml_load_data(overrides), Scenario)
+            source = "overrides"
+            check_document(overrides, "overrides")
+            data = yaml_load_data(overrides)
+            if not isinstance(data, dict):
+                raise ValueError(f"overrides: expected a YAML mapping, not {quoted(data)}")
+            check_fields(data, Scenario)
             scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario,
                                        retain_map_defaults=True)
     except (RuntimeError, TypeError, ValueError) as error:
-        if str(error).startswith("scenario."):
-            raise
+        message = str(error)
+        if message.startswith(("scenario", "overrides")):
+            raise ValueError(message) from None
         # yaml_load_typed names the type but not always the field; our own
         # check_fields has already named unknown keys with their full path.
-        raise ValueError(f"scenario {name_or_file or '(defaults)'}: {error}") from None
+        first = message.splitlines()[0] if message else type(error).__name__
+        raise ValueError(f"scenario {source}: {first[:300]}") from None
     scenario.validate()
     return scenario

@@ -2,7 +2,10 @@
 
 import dataclasses as dc
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
+import yaml
 
 from experiments.trial import contact_threshold, pause_threshold_static
 import robot_models
@@ -186,3 +189,69 @@ def test_unknown_scenario_names_list_the_shipped_ones(tmp_path):
         resolve_scenario_path("no_such_scenario")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         resolve_scenario_path(str(tmp_path / "missing.yaml"))
+
+
+# --- Hostile documents ------------------------------------------------------------------------
+
+
+def _alias_bomb(levels: int = 9, width: int = 9) -> str:
+    text = "a0: &a0 [" + ", ".join(['"x"'] * width) + "]\n"
+    for level in range(1, levels):
+        text += f"a{level}: &a{level} [" + ", ".join([f"*a{level - 1}"] * width) + "]\n"
+    return text
+
+
+def test_an_alias_bomb_is_refused_before_it_is_expanded():
+    bomb = _alias_bomb()
+    assert len(bomb) < 600
+    with pytest.raises(ValueError, match="aliases are expanded") as error:
+        load_scenario(None, bomb)
+    assert len(str(error.value)) < 200
+
+
+def test_an_oversized_document_is_refused_unread(tmp_path):
+    path = tmp_path / "big.yaml"
+    path.write_text("# " + "x" * (2 << 20) + "\n")
+    with pytest.raises(ValueError, match="larger than"):
+        load_scenario(str(path))
+
+
+@pytest.mark.parametrize(("text", "where"), [
+    ("[1, 2", "overrides: not valid YAML"),
+    ("5", "overrides: expected a YAML mapping"),
+    ("{ssm: 5}", "scenario.ssm: expected a mapping of SsmControllerParams"),
+    ("{tracker: 5}", "scenario.tracker: expected a tagged mapping"),
+    ("{people: 3}", "scenario.people: expected a list"),
+    ("{lcm_buses: 1}", "scenario.lcm_buses: expected a mapping"),
+    ("{tracker: !LaserTracker {registration: {a: {x: 1, yw: 0}}}}",
+     "scenario.tracker.registration.a.yw: unknown field"),
+])
+def test_malformed_overrides_name_the_field(text, where):
+    with pytest.raises(ValueError) as error:
+        load_scenario(None, text)
+    assert str(error.value).startswith(where), str(error.value)
+
+
+def test_error_messages_quote_values_short():
+    with pytest.raises(ValueError) as error:
+        load_scenario(None, "{ssm: {reaction_time: '" + "9" * 5000 + "'}}")
+    assert len(str(error.value)) < 200 and "..." in str(error.value)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.recursive(
+    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=3)
+    | st.dictionaries(st.sampled_from(["ssm", "tracker", "people", "robot", "interface",
+                                       "mode", "reaction_time", "duration", "x", "_tag"]),
+                      children, max_size=3),
+    max_leaves=12))
+def test_any_override_document_is_accepted_or_refused_with_a_value_error(data):
+    # Whatever the document, the loader either gives a valid scenario or one ValueError.
+    text = yaml.safe_dump({"ssm": data} if not isinstance(data, dict) else data)
+    try:
+        scenario = load_scenario(None, text)
+    except ValueError as error:
+        assert str(error)
+        return
+    scenario.validate()
