@@ -54,6 +54,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from experiments.clear_mot import ClearMot
+from experiments.formatting import jsonable
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import LaserTracker, Scenario, load_scenario
 from systems import formats
@@ -315,19 +316,6 @@ def _meets(value, op, target) -> bool:
     return value >= target if op == ">=" else value <= target
 
 
-def jsonable(value):
-    """Replaces non-finite floats by None, numpy scalars by Python ones."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items() if not str(k).startswith("_")}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer | np.bool_):
-        return value.item()
-    return value
-
-
 def write_frames(frames: list[FrameRecord], path: Path) -> None:
     """One row per (frame, ground-truth person or hypothesis).
 
@@ -420,12 +408,12 @@ def main(argv=None) -> int:
         if args.out is not None:
             args.out.mkdir(parents=True, exist_ok=True)
             (args.out / "track_eval_all.json").write_text(
-                json.dumps(jsonable(results), indent=2) + "\n")
+                json.dumps(jsonable(results, drop_private=True), indent=2) + "\n")
             (args.out / "track_eval_table.md").write_text(table)
         print(table)
         return 0 if all(r["all_targets_met"] for r in results) else 1
     result = run_one(args.scenario, args.overrides, args.duration, args.out)
-    text = json.dumps(jsonable(result), indent=2)
+    text = json.dumps(jsonable(result, drop_private=True), indent=2)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "track_eval.json").write_text(text + "\n")
