@@ -628,6 +628,7 @@ def command_vector_to_msg(
     msg.command = command
     msg.speed_limit = speed_limit
     msg.reason = reason
+    msg.mac = bytes(32)  # unsigned; hardware.auth.sign() fills it
     return msg
 
 
@@ -668,6 +669,8 @@ def validate_command(
         return "negative speed_limit"
     if msg.command == formats.Command.SLOW and not msg.speed_limit <= max_speed_limit:
         return f"SLOW with speed_limit {msg.speed_limit} above {max_speed_limit} m/s"
+    if not isinstance(msg.mac, bytes | bytearray) or len(msg.mac) != 32:
+        return "malformed mac"
     return None
 
 

@@ -4,9 +4,10 @@ No sockets and no clocks here: every function takes the time it should use.
 
 * :class:`CommandGate`: the robot controller's acceptance rules for CMD
   frames (hardware/PROTOCOL.md): configured sender only, strictly increasing
-  sequences (SequenceGuard), plausible SLOW limits, a rejected frame that
-  claims STOP still stops, and a deadman: no accepted command within
-  min(hold time, deadman) of the last one stops the robot.
+  sequences with a bounded gap per connection (SequenceGuard), plausible SLOW
+  limits, a frame that claims STOP stops (accepted or not) and holds for its
+  hold time, and a deadman: no accepted command within min(hold time,
+  deadman) of the last one stops the robot.
 * :class:`EmulatedRobot`: NISTIR 7851's robot SSM interface and motion task
   (``systems.robot_interface.RobotInterfaceCore``: pause/resume latch,
   speed override, lamps, digital inputs with a mask) plus the forward
@@ -29,6 +30,9 @@ from hardware.robot_protocol import AckReason, CommandAck, PositionReport, Robot
 import robot_models
 from systems import formats
 from systems.formats import Command, StopReason
+from systems.laser_scanner import pack_polygons, scan_rng, simulate_scan
+from systems.people import People
+from systems.robot_interface import ArbitrationState, RobotInterfaceCore
 
 # The room around the cell: four wall segments (open polylines, so a scanner
 # inside the room is not "inside an obstacle"). Every beam then returns, as in
@@ -46,6 +50,9 @@ def room_walls(room=DEFAULT_ROOM) -> list[np.ndarray]:
 # The robot controller's command acceptance.
 
 
+_EVERYONE = object()   # a stop hold that no connection owns
+
+
 @dc.dataclass
 class GateDecision:
     accepted: bool
@@ -60,49 +67,95 @@ class CommandGate:
     valid, otherwise a STOP carrying the last accepted sequence (so that the
     core's latch releases only on a newer accepted RESUME or SLOW). The
     sequence the core sees is the count of accepted commands.
+
+    Each connection (``stream``) has its own sequence guard with a bounded
+    gap, so a second client can neither replay into nor lock out the
+    bridge's stream. Stop wins: any frame that claims STOP, accepted or not,
+    stops and holds for its hold time; inside that window a RESUME or SLOW is
+    refused (HOLD) unless it comes, in sequence, from the one connection that
+    sent the accepted STOPs of the window (the bridge applies the hold to the
+    SSM's own stream before it forwards a RESUME).
     """
 
-    def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0):
+    def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0,
+                 max_gap: int = 1000):
         if deadman <= 0:
             raise ValueError("deadman must be > 0")
         self.sender_id = sender_id
         self.deadman = float(deadman)
         self.max_speed_limit = float(max_speed_limit)
+        self.max_gap = int(max_gap)
+        self.guards: dict[object, codecs.SequenceGuard] = {}
+        self.command: RobotCommand | None = None
+        self._stream = None
         self.reset()
         self.accepted = 0
         self.rejected: dict[str, int] = {}
 
-    def reset(self) -> None:
-        """A new connection: forget the sequence and stop (PROTOCOL.md, Transport)."""
-        self.guard = codecs.SequenceGuard()
+    def reset(self, stream=None) -> None:
+        """A connection ended (PROTOCOL.md, Transport): forget its sequence and stop.
+
+        ``stream=None`` forgets every connection.
+        """
+        if stream is None:
+            self.guards.clear()
+        else:
+            self.guards.pop(stream, None)
+            if self.command is not None and stream != self._stream:
+                return   # not the connection the robot obeys: nothing changes
+        self._stream = stream
+        self.guard = self._guard(stream)
         self.command: RobotCommand | None = None
         self.accepted_at = -math.inf
         self.forced_stop = True
         self.stop_reason = StopReason.STARTUP
+        self.stop_until = -math.inf
+        self._stop_owner = _EVERYONE
+
+    def _guard(self, stream) -> codecs.SequenceGuard:
+        if stream not in self.guards:
+            self.guards[stream] = codecs.SequenceGuard(max_gap=self.max_gap)
+        return self.guards[stream]
 
     @property
     def last_sequence(self) -> int:
         return -1 if self.command is None else self.command.sequence
 
-    def offer(self, command: RobotCommand, now: float) -> GateDecision:
-        """Applies the acceptance rules to one well-formed CMD."""
+    def offer(self, command: RobotCommand, now: float, stream=None) -> GateDecision:
+        """Applies the acceptance rules to one well-formed CMD from connection `stream`."""
         reason = None
+        guard = self._guard(stream)
+        stop_until, stop_owner = self.stop_until, self._stop_owner
+        if command.command == Command.STOP:
+            self.stop_until = max(self.stop_until, now + command.hold_us / 1e6)
         if command.sender_id != self.sender_id:
             reason = AckReason.SENDER
         else:
-            before = self.guard.replayed
-            if self.guard.check(command.sequence) is not None:
-                reason = AckReason.REPLAY if self.guard.replayed > before else AckReason.ORDER
+            before = guard.replayed
+            if guard.check(command.sequence) is not None:
+                reason = AckReason.REPLAY if guard.replayed > before else AckReason.ORDER
             elif command.command == Command.SLOW and not (
                     0.0 <= command.speed_limit <= self.max_speed_limit):
                 reason = AckReason.LIMIT
+            elif command.command != Command.STOP and now < stop_until and (
+                    stop_owner is _EVERYONE or stop_owner != stream):
+                # A STOP from another connection, or a refused STOP, still holds.
+                # The connection that sent an accepted STOP may follow it with a
+                # newer RESUME: its bridge has applied the hold already.
+                reason = AckReason.HOLD
         if reason is not None:
             self.rejected[reason.value] = self.rejected.get(reason.value, 0) + 1
             if command.command == Command.STOP:
-                # Stopping is always safe: a refused STOP still stops.
+                # Stopping is always safe: a refused STOP still stops, and holds
+                # against every connection.
                 self.forced_stop = True
                 self.stop_reason = StopReason.INVALID_INPUT
+                self._stop_owner = _EVERYONE
             return GateDecision(False, reason)
+        if command.command == Command.STOP and (stop_owner == stream or now >= stop_until):
+            self._stop_owner = stream
+        self.guard = guard
+        self._stream = stream
         self.command = command
         self.accepted_at = now
         self.forced_stop = False
@@ -150,26 +203,20 @@ def _lamp(lamps: np.ndarray) -> int:
 class EmulatedRobot:
     """The robot controller: interface core, command gate and kinematics."""
 
-    def __init__(self, interface_params, *, sender_id: str = "ssm", deadman: float = 0.25,
-                 model_url: str = robot_models.ROBOT_URL, kinematics=None):
-        from systems.robot_interface import RobotInterfaceCore
-
+    def __init__(self, interface_params, kinematics, *, sender_id: str = "ssm",
+                 deadman: float = 0.25):
+        """kinematics: a systems.robot_kinematics.RobotKinematics of the robot model."""
         self.core = RobotInterfaceCore(interface_params)
         self.params = self.core.params
         self.gate = CommandGate(sender_id, deadman=deadman)
-        if kinematics is None:
-            from ssm_diagram.models import make_robot_plant
-            from systems.robot_kinematics import RobotKinematics
-
-            kinematics = RobotKinematics(make_robot_plant(model_url))
         self.kinematics = kinematics
         self.digital_inputs = np.zeros(6)
         self.time = math.nan
         self.sequence = 0
 
-    def receive(self, command: RobotCommand, now: float) -> CommandAck:
-        """A CMD arrived at controller time `now`; returns the ACK to send."""
-        decision = self.gate.offer(command, now)
+    def receive(self, command: RobotCommand, now: float, stream=None) -> CommandAck:
+        """A CMD arrived at controller time `now` on connection `stream`; returns the ACK."""
+        decision = self.gate.offer(command, now, stream)
         return CommandAck(sequence=command.sequence, controller_utime=round(now * 1e6),
                           accepted=decision.accepted, reason=decision.reason,
                           active_command=self.active_command(),
@@ -183,8 +230,6 @@ class EmulatedRobot:
     def active_command(self) -> Command:
         if self.core.paused:
             return Command.STOP
-        from systems.robot_interface import ArbitrationState
-
         return Command.SLOW if self.core.state == ArbitrationState.SLOW else Command.RESUME
 
     def q(self) -> np.ndarray:
@@ -224,9 +269,6 @@ class EmulatedScene:
     """Static obstacles, walls and emulated people, in the world frame W = R."""
 
     def __init__(self, people=(), *, room=DEFAULT_ROOM, obstacles=None):
-        from systems.laser_scanner import pack_polygons
-        from systems.people import People
-
         if obstacles is None:
             obstacles = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]
         walls = room_walls(room) if room is not None else []
@@ -249,7 +291,5 @@ class EmulatedScene:
 
     def scan(self, params, t: float, index: int) -> np.ndarray:
         """Scan number `index` of scanner `params` at scene time t (N ranges in S)."""
-        from systems.laser_scanner import scan_rng, simulate_scan
-
         return simulate_scan(params, self.legs_at(t), self._polygons,
                              scan_rng(params.seed, index))

@@ -39,13 +39,21 @@ Receivers (:class:`ScanReceiver`, :class:`RobotStatusReceiver`)
   process into stale data, i.e. a stop, instead of into data that looks
   fresher than it is.
 
-Health vector of a receiver (:data:`RECEIVER_HEALTH_FIELDS`)::
+Health vector of a receiver (``formats.RECEIVER_HEALTH_FIELDS``)::
 
     [stale, messages, accepted, undecodable, invalid, replayed, out_of_order,
-     future, stamp]
+     future, stamp, lost, lossy]
 
 Counts are cumulative since start-up; ``stamp`` is the diagram time of the
 newest accepted message (-inf before the first).
+
+Counted losses: the subscriber keeps only the newest message between two of
+its updates, and :class:`SafeSerializer` numbers every delivery, so a gap in
+the numbers is a message overwritten before the receiver saw it (``lost``).
+Losses are also kept in a window that decays with the receiver's timeout;
+while more than ``max_loss_fraction`` of the recent deliveries were lost the
+receiver is ``lossy``: it keeps its last data (whose stamp then ages into the
+consumers' timeouts, a stop) and reports itself stale.
 
 Senders (:class:`CommandSender`, :class:`StatusSender`, :class:`TracksSender`)
 -----------------------------------------------------------------------------
@@ -64,19 +72,17 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.lcm import SerializerInterface
+from pydrake.systems.lcm import LcmSubscriberSystem, SerializerInterface
 
-from hardware import codecs
+from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
 from systems.formats import Command, StopReason
+from systems.ssm_controller import LIMITING_PAIR_SIZE, from_port
 
-RECEIVER_HEALTH_FIELDS = (
-    "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
-    "future", "stamp",
-)
-HEALTH = {name: i for i, name in enumerate(RECEIVER_HEALTH_FIELDS)}
-RECEIVER_HEALTH_SIZE = len(RECEIVER_HEALTH_FIELDS)
+RECEIVER_HEALTH_FIELDS = formats.RECEIVER_HEALTH_FIELDS
+HEALTH = formats.RECEIVER_HEALTH
+RECEIVER_HEALTH_SIZE = formats.RECEIVER_HEALTH_SIZE
 
 CONTROLLER_STATE_FIELDS = ("paused", "speed_override", "lamp")
 CONTROLLER_STATE_SIZE = len(CONTROLLER_STATE_FIELDS)
@@ -86,7 +92,9 @@ MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 # Receiver memory (discrete state): the last envelope count seen, and the
 # SequenceGuard's last sequence split in two exact 32-bit halves (float64
 # state cannot hold an int64 exactly).
-_MEMORY_FIELDS = ("last_count", "has_sequence", "sequence_hi", "sequence_lo")
+# recent_lost / recent_total: the loss window (decayed at every poll).
+_MEMORY_FIELDS = ("last_count", "has_sequence", "sequence_hi", "sequence_lo",
+                  "recent_lost", "recent_total")
 _MEMORY = {name: i for i, name in enumerate(_MEMORY_FIELDS)}
 
 
@@ -181,8 +189,6 @@ class LcmTap:
     """
 
     def __init__(self, lcm, channel: str, lcm_type):
-        from pydrake.systems.lcm import LcmSubscriberSystem
-
         self.channel = channel
         self._serializer = SafeSerializer(lcm_type)
         self._subscriber = LcmSubscriberSystem(channel, self._serializer, lcm)
@@ -240,7 +246,7 @@ class _Receiver(LeafSystem, _Clocked):
 
     def __init__(self, *, data_name: str, initial_data: np.ndarray, timeout: float,
                  max_future: float, poll_period: float, clock_offset: float,
-                 validate, decode):
+                 validate, decode, max_loss_fraction: float = 0.25):
         """validate(msg) -> reason or None; decode(msg, clock_offset) -> (data vector
         whose element 0 is the stamp, {extra state index: vector})."""
         LeafSystem.__init__(self)
@@ -251,7 +257,11 @@ class _Receiver(LeafSystem, _Clocked):
                 raise ValueError(f"{name} must be finite and > 0, not {value}")
         if not (math.isfinite(max_future) and max_future >= 0):
             raise ValueError(f"max_future must be finite and >= 0, not {max_future}")
+        if not 0.0 <= max_loss_fraction < 1.0:
+            raise ValueError(f"max_loss_fraction must be in [0, 1), not {max_loss_fraction}")
+        self._max_loss_fraction = float(max_loss_fraction)
         self._timeout = float(timeout)
+        self._loss_decay = math.exp(-float(poll_period) / float(timeout))
         self._max_future = float(max_future)
         self._poll_period = float(poll_period)
         self._declare_clock(clock_offset)
@@ -303,24 +313,36 @@ class _Receiver(LeafSystem, _Clocked):
         t = context.get_time()
         health = context.get_discrete_state(self._health_index).get_value().copy()
         memory = context.get_discrete_state(self._memory_index).get_value().copy()
+        memory[_MEMORY["recent_lost"]] *= self._loss_decay
+        memory[_MEMORY["recent_total"]] *= self._loss_decay
         try:
             received = self._new_message(context, memory)
             if received is not None:
+                lost = max(0, int(received.count - memory[_MEMORY["last_count"]]) - 1)
                 memory[_MEMORY["last_count"]] = received.count
                 health[HEALTH["messages"]] += 1
+                health[HEALTH["lost"]] += lost
+                memory[_MEMORY["recent_lost"]] += lost
+                memory[_MEMORY["recent_total"]] += lost + 1
+                health[HEALTH["lossy"]] = 1.0 if self._lossy(memory) else 0.0
                 accepted = self._judge(t, self.clock_offset(context), received, health, memory)
-                if accepted is not None:
+                if accepted is not None and health[HEALTH["lossy"]] < 0.5:
                     data, extra = accepted
                     discrete_state.get_mutable_vector(self._data_index).SetFromVector(data)
                     for index, vector in extra.items():
                         discrete_state.get_mutable_vector(index).SetFromVector(vector)
         except Exception:  # noqa: BLE001 - never crash, never fail open
             health[HEALTH["invalid"]] += 1
+        health[HEALTH["lossy"]] = 1.0 if self._lossy(memory) else 0.0
         stamp = health[HEALTH["stamp"]]
         stale = not (math.isfinite(stamp) and t - stamp <= self._timeout + 1e-9)
-        health[HEALTH["stale"]] = 1.0 if stale else 0.0
+        health[HEALTH["stale"]] = 1.0 if stale or health[HEALTH["lossy"]] > 0.5 else 0.0
         discrete_state.get_mutable_vector(self._health_index).SetFromVector(health)
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(memory)
+
+    def _lossy(self, memory) -> bool:
+        lost, total = memory[_MEMORY["recent_lost"]], memory[_MEMORY["recent_total"]]
+        return bool(lost >= 2.0 and lost > self._max_loss_fraction * total)
 
     def _calc_data(self, context, output) -> None:
         output.SetFromVector(self._fresh_data(context))
@@ -332,6 +354,11 @@ class _Receiver(LeafSystem, _Clocked):
             memory = context.get_discrete_state(self._memory_index).get_value().copy()
             received = self._new_message(context, memory)
             if received is None:
+                return data
+            lost = max(0, int(received.count - memory[_MEMORY["last_count"]]) - 1)
+            memory[_MEMORY["recent_lost"]] += lost
+            memory[_MEMORY["recent_total"]] += lost + 1
+            if self._lossy(memory):
                 return data
             health = context.get_discrete_state(self._health_index).get_value().copy()
             accepted = self._judge(context.get_time(), self.clock_offset(context), received,
@@ -403,14 +430,14 @@ class ScanReceiver(_Receiver):
 
     def __init__(self, metadata: codecs.ScanMetadata, *, timeout: float, max_future: float = 0.05,
                  poll_period: float = 0.002, clock_offset: float = 0.0,
-                 angle_tolerance: float = 1e-5):
+                 angle_tolerance: float = 1e-5, max_loss_fraction: float = 0.25):
         self._metadata = metadata
         self._angle_tolerance = float(angle_tolerance)
         initial = formats.pack_scan(-math.inf, False, np.full(metadata.num_beams, np.nan))
         super().__init__(data_name="scan", initial_data=initial, timeout=timeout,
                          max_future=max_future, poll_period=poll_period,
                          clock_offset=clock_offset, validate=self._validate,
-                         decode=self._decode)
+                         decode=self._decode, max_loss_fraction=max_loss_fraction)
 
     @property
     def metadata(self) -> codecs.ScanMetadata:
@@ -450,14 +477,14 @@ class RobotStatusReceiver(_Receiver):
 
     def __init__(self, *, timeout: float, num_joints: int = formats.NUM_ROBOT_JOINTS,
                  max_future: float = 0.05, poll_period: float = 0.002,
-                 clock_offset: float = 0.0):
+                 clock_offset: float = 0.0, max_loss_fraction: float = 0.25):
         self._num_joints = int(num_joints)
         initial = np.zeros(formats.ROBOT_STATUS_SIZE)
         initial[0] = -math.inf
         super().__init__(data_name="robot_status", initial_data=initial, timeout=timeout,
                          max_future=max_future, poll_period=poll_period,
                          clock_offset=clock_offset, validate=self._validate,
-                         decode=self._decode)
+                         decode=self._decode, max_loss_fraction=max_loss_fraction)
 
     def _extra_outputs(self) -> None:
         self._controller_index = self.DeclareDiscreteState(
@@ -488,13 +515,12 @@ def _stop_message(sender_id: str, sequence: int, utime: int, reason: StopReason)
     msg.command = int(Command.STOP)
     msg.speed_limit = 0.0
     msg.reason = int(reason)
+    msg.mac = auth.NO_MAC
     return msg
 
 
 def _port_value(value: float) -> float:
     """Undoes the SSM controller's port sentinels (+1e9 → inf, -1e9 → NaN)."""
-    from systems.ssm_controller import from_port
-
     return float(from_port([value])[0])
 
 
@@ -514,16 +540,22 @@ class CommandSender(LeafSystem, _Clocked):
     The message's sequence is ``sequence_base`` + the vector's sequence and
     its utime the stamp on the sender clock (``clock_offset``). A vector
     that cannot be encoded, or an unconnected input, gives STOP with
-    INTERNAL_ERROR (STARTUP when unconnected).
+    INTERNAL_ERROR (STARTUP when unconnected). Every message carries the
+    HMAC-SHA256 of its fields under ``key`` (``hardware/auth.py``); without a
+    key (an explicit, unauthenticated run) the MAC is all zero.
     """
 
-    def __init__(self, sender_id: str, *, sequence_base: int = 0, clock_offset: float = 0.0):
+    def __init__(self, sender_id: str, *, sequence_base: int = 0, clock_offset: float = 0.0,
+                 key: bytes | None = None):
         LeafSystem.__init__(self)
         if not sender_id:
             raise ValueError("sender_id must not be empty")
         if sequence_base < 0:
             raise ValueError("sequence_base must be >= 0")
+        if key is not None and len(key) != auth.KEY_SIZE:
+            raise ValueError(f"the key has {len(key)} bytes, not {auth.KEY_SIZE}")
         self._sender_id = sender_id
+        self._key = None if key is None else bytes(key)
         self._sequence_base = int(sequence_base)
         self._declare_clock(clock_offset)
         self._command_port = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
@@ -535,8 +567,19 @@ class CommandSender(LeafSystem, _Clocked):
     def sender_id(self) -> str:
         return self._sender_id
 
+    @property
+    def authenticated(self) -> bool:
+        return self._key is not None
+
     def message(self, context) -> ssm_lcm.ssm_command_t:
-        """The message for the command in this context."""
+        """The signed message for the command in this context."""
+        return auth.sign(self._key, self._message(context))
+
+    def sign(self, msg: ssm_lcm.ssm_command_t) -> ssm_lcm.ssm_command_t:
+        """Signs a message this sender made and then changed (e.g. a final STOP)."""
+        return auth.sign(self._key, msg)
+
+    def _message(self, context) -> ssm_lcm.ssm_command_t:
         offset = self.clock_offset(context)
         fallback_utime = codecs.seconds_to_utime(context.get_time(), clock_offset=offset)
         if not self._command_port.HasValue(context):
@@ -593,8 +636,6 @@ class StatusSender(LeafSystem, _Clocked):
         self._sequence_base = int(sequence_base)
         self._declare_clock(clock_offset)
         self._command = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
-        from systems.ssm_controller import LIMITING_PAIR_SIZE
-
         self._limiting = self.DeclareVectorInputPort("limiting_pair", LIMITING_PAIR_SIZE)
         self._tracks = self.DeclareVectorInputPort("tracked_objects",
                                                    formats.tracks_size(max_objects))
@@ -738,6 +779,37 @@ class TracksSender(LeafSystem, _Clocked):
             msg.healthy = False
             msg.num_objects, msg.objects = 0, []
         output.set_value(msg)
+
+
+class LampsFromController(LeafSystem):
+    """The controller state a robot reports → the three stack lamps of the visualizer.
+
+    .. pydrake_system::
+
+        name: LampsFromController
+        input_ports:
+        - controller_state
+        output_ports:
+        - lamps
+
+    ``controller_state`` is [paused, speed_override, lamp]
+    (RobotStatusReceiver, lamp a robot_status_t.LAMP_* code); ``lamps`` is
+    [red, yellow, green], 1 for the lit lamp (all 0 for LAMP_OFF or an
+    unknown code).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._input = self.DeclareVectorInputPort("controller_state", CONTROLLER_STATE_SIZE)
+        self.DeclareVectorOutputPort("lamps", 3, self._calc,
+                                     prerequisites_of_calc={self._input.ticket()})
+
+    def _calc(self, context, output):
+        value = float(self._input.Eval(context)[CONTROLLER_STATE_FIELDS.index("lamp")])
+        lamp = int(value) if math.isfinite(value) else -1
+        t = ssm_lcm.robot_status_t
+        output.SetFromVector([float(lamp == t.LAMP_RED), float(lamp == t.LAMP_YELLOW),
+                              float(lamp == t.LAMP_GREEN)])
 
 
 def clocked_systems(diagram) -> list:

@@ -4,16 +4,22 @@
   time stamp is mapped onto the host clock (hardware/clocks.py); the
   sequence is a session sequence (wall-clock ns at start + count), so it
   stays increasing across bridge restarts.
-* ssm_command_t on ``--command-channel`` → CMD frames out. A command is
-  accepted only from ``--sender-id``, in strictly increasing sequence
-  (SequenceGuard), valid (codecs.validate_command) and not older than
-  ``--max-command-age`` on the host clock. A refused message that claims to
-  be a STOP is still forwarded as STOP (stopping is always safe).
+* ssm_command_t on ``--command-channel`` → CMD frames out, through
+  :class:`hardware.command_filter.CommandFilter`: HMAC-SHA256 with the key in
+  ``--key-file`` (``--no-auth`` runs without one, with a warning), the
+  configured ``--sender-id``, a bounded sequence gap that is forgotten after
+  ``--command-timeout`` of silence, a stamp at most ``--max-command-age``
+  old, and stop-wins: any STOP claim stops and holds for the CMD hold time,
+  and only a newer RESUME after that releases. A RESUME or SLOW carries the
+  SSM's speed cap to the robot.
 * CMD is sent when the command changes and refreshed every
   ``--refresh`` while the SSM is heard. When no acceptable ssm_command_t has
   arrived for ``--command-timeout``, the bridge sends STOP (INTERNAL_ERROR)
   instead of repeating the last command: a silent SSM fails safe, and the
   robot's own deadman (hold time) covers a silent bridge.
+* The send buffer is bounded (``max_outbox`` bytes): a robot that stops
+  reading is disconnected (counted in ``outbox_overflows``), and its own
+  deadman and the disconnect stop it.
 * CMD sequences restart at 0 on each TCP connection (PROTOCOL.md:
   "After a reconnect both sides reset their sequence guards"), and the
   bridge reconnects every ``--reconnect`` seconds while the link is down.
@@ -21,7 +27,8 @@
 The TCP connection goes to 127.0.0.1 unless --robot says otherwise (the
 launcher and the tests use loopback only).
 
-    python -m hardware.robot_bridge --robot 127.0.0.1:PORT --lcm-url 'udpm://239.255.76.67:7667?ttl=0'
+    python -m hardware.robot_bridge --robot 127.0.0.1:PORT --key-file KEY \
+        --lcm-url 'udpm://239.255.76.67:7667?ttl=0'
 """
 
 import argparse
@@ -36,9 +43,9 @@ import socket
 import sys
 import time
 
-from hardware import codecs, robot_protocol
+from hardware import auth, codecs, robot_protocol
 from hardware.clocks import ClockMapper, host_utime, session_base
-from hardware.lcmtypes.generated import ssm_lcm
+from hardware.command_filter import CommandFilter, Current, FilterConfig
 from systems.formats import Command, StopReason
 
 LOGGER = logging.getLogger("robot-bridge")
@@ -57,16 +64,16 @@ class RobotBridgeConfig:
     max_command_age: float = 0.1
     max_command_future: float = 0.05
     reconnect: float = 0.2
+    key: bytes | None = None        # None: unauthenticated (explicit and warned)
+    max_gap: int = 10_000
+    max_outbox: int = 64 * 1024     # bytes queued for a robot that does not read
 
-
-@dc.dataclass
-class _Current:
-    command: Command = Command.STOP
-    speed_limit: float = 0.0
-    reason: StopReason = StopReason.STARTUP
-
-    def key(self):
-        return (int(self.command), self.speed_limit, int(self.reason))
+    def filter_config(self) -> FilterConfig:
+        return FilterConfig(
+            sender_id=self.sender_id, key=self.key, max_age=self.max_command_age,
+            max_future=self.max_command_future, stop_hold=self.hold_us / 1e6,
+            max_gap=self.max_gap, stale_after=self.command_timeout,
+            silence_timeout=self.command_timeout)
 
 
 class RobotBridge:
@@ -84,9 +91,7 @@ class RobotBridge:
         self._status_base = session_base()
         self._status_count = 0
         self._cmd_sequence = 0
-        self.guard = codecs.SequenceGuard()
-        self.current = _Current()
-        self._heard_at = -math.inf           # last accepted ssm_command_t (monotonic s)
+        self.filter = CommandFilter(config.filter_config())
         self._sent_key = None
         self._sent_at = -math.inf
         self._next_connect = 0.0
@@ -95,9 +100,29 @@ class RobotBridge:
                       "frames_rejected": 0, "commands_received": 0, "commands_accepted": 0,
                       "commands_rejected": 0, "stop_forwarded_from_rejected": 0,
                       "cmd_sent": 0, "ack_accepted": 0, "ack_rejected": 0,
-                      "ssm_silent_stops": 0}
-        self.rejections: dict[str, int] = {}
+                      "ssm_silent_stops": 0, "unauthenticated": 0, "resume_held": 0,
+                      "sequence_resets": 0, "outbox_overflows": 0, "max_outbox_bytes": 0}
         self._subscription = lcm.subscribe(config.command_channel, self._on_command)
+
+    @property
+    def current(self) -> Current:
+        return self.filter.current
+
+    @property
+    def rejections(self) -> dict[str, int]:
+        return self.filter.rejections
+
+    def _sync_stats(self) -> None:
+        f = self.filter.stats
+        self.stats.update(
+            commands_received=f["received"], commands_accepted=f["accepted"],
+            commands_rejected=f["rejected"], stop_forwarded_from_rejected=f["stop_from_rejected"],
+            unauthenticated=f["unauthenticated"], resume_held=f["held"],
+            sequence_resets=f["sequence_resets"], ssm_silent_stops=f["silent_stops"])
+
+    @property
+    def outbox_bytes(self) -> int:
+        return len(self._outbox)
 
     # ---------------------------------------------------------------- TCP
     def connect(self) -> None:
@@ -157,17 +182,29 @@ class RobotBridge:
         self.lcm.publish(self.config.status_channel, msg.encode())
         self.stats["status_published"] += 1
 
-    def _send_cmd(self, current: _Current) -> None:
+    def _send_cmd(self, current: Current) -> None:
         if self.sock is None:
             return
-        limit = (math.inf if current.command == Command.RESUME else
-                 0.0 if current.command == Command.STOP else current.speed_limit)
+        # RESUME and SLOW carry the SSM's speed cap (inf when it sets none).
+        limit = 0.0 if current.command == Command.STOP else current.speed_limit
+        if not limit >= 0.0:
+            current, limit = Current(Command.STOP, 0.0, StopReason.INVALID_INPUT), 0.0
         frame = robot_protocol.encode(robot_protocol.RobotCommand(
             sequence=self._cmd_sequence, sender_utime=host_utime(),
             sender_id=self.config.sender_id, command=current.command, speed_limit=limit,
             reason=current.reason, hold_us=self.config.hold_us))
         self._cmd_sequence += 1
+        if len(self._outbox) + len(frame) > self.config.max_outbox:
+            # The robot stopped reading: drop the link. Its deadman and the
+            # disconnect stop it; the bridge reconnects later.
+            self.stats["outbox_overflows"] += 1
+            LOGGER.error("the robot does not read (%d bytes queued): dropping the link",
+                         len(self._outbox))
+            self.filter.reset()
+            self.disconnect()
+            return
         self._outbox += frame
+        self.stats["max_outbox_bytes"] = max(self.stats["max_outbox_bytes"], len(self._outbox))
         try:
             sent = self.sock.send(self._outbox)
             del self._outbox[:sent]
@@ -183,54 +220,22 @@ class RobotBridge:
             self._on_cmd_sent(current, frame)
 
     # ---------------------------------------------------------------- LCM
-    def _reject(self, why: str, msg) -> None:
-        self.stats["commands_rejected"] += 1
-        key = why.split(" ")[0]
-        self.rejections[key] = self.rejections.get(key, 0) + 1
-        if msg is not None and getattr(msg, "command", None) == Command.STOP:
-            self.stats["stop_forwarded_from_rejected"] += 1
-            self.current = _Current(Command.STOP, 0.0, StopReason.INVALID_INPUT)
-            self._send_cmd(self.current)
-
     def _on_command(self, _channel, data) -> None:
-        self.stats["commands_received"] += 1
-        try:
-            msg = ssm_lcm.ssm_command_t.decode(data)
-        except Exception:  # noqa: BLE001 - garbage on the bus
-            self._reject("undecodable", None)
-            return
-        reason = codecs.validate_command(msg, expected_sender=self.config.sender_id)
-        if reason is not None:
-            self._reject(f"invalid {reason}", msg)
-            return
-        age = (host_utime() - msg.utime) / 1e6
-        if age > self.config.max_command_age:
-            self._reject("expired", msg)
-            return
-        if age < -self.config.max_command_future:
-            self._reject("future", msg)
-            return
-        if self.guard.check(msg.sequence) is not None:
-            self._reject("sequence", msg)
-            return
-        self.stats["commands_accepted"] += 1
-        self._heard_at = self._clock()
-        self.current = _Current(Command(msg.command), float(msg.speed_limit),
-                                StopReason(msg.reason))
-        if self.current.key() != self._sent_key:
-            self._send_cmd(self.current)
+        current = self.filter.offer(data, now=self._clock(), host_us=host_utime())
+        self._sync_stats()
+        if current.key() != self._sent_key:
+            self._send_cmd(current)
 
     # ---------------------------------------------------------------- loop
     def duty(self) -> float:
         """Refresh / silent-SSM handling; returns seconds until the next duty."""
         now = self._clock()
-        if now - self._heard_at > self.config.command_timeout and (
-                self.current.command != Command.STOP
-                or self.current.reason != StopReason.INTERNAL_ERROR):
-            if math.isfinite(self._heard_at):
-                self.stats["ssm_silent_stops"] += 1
-                LOGGER.warning("no SSM command for %.3f s: sending STOP", now - self._heard_at)
-            self.current = _Current(Command.STOP, 0.0, StopReason.INTERNAL_ERROR)
+        silent = self.stats["ssm_silent_stops"]
+        self.filter.current_at(now)
+        self._sync_stats()
+        if self.stats["ssm_silent_stops"] > silent:
+            LOGGER.warning("no acceptable SSM command for %.3f s: sending STOP",
+                           self.config.command_timeout)
         if self.sock is not None and (self.current.key() != self._sent_key
                                       or now - self._sent_at >= self.config.refresh):
             self._send_cmd(self.current)
@@ -260,9 +265,10 @@ class RobotBridge:
                     self.receive()
         selector.close()
         if self.sock is not None:
-            self.current = _Current(Command.STOP, 0.0, StopReason.INTERNAL_ERROR)
-            self._send_cmd(self.current)
-            self.sock.close()
+            self.filter.reset()
+            self._send_cmd(Current(Command.STOP, 0.0, StopReason.INTERNAL_ERROR))
+            if self.sock is not None:
+                self.sock.close()
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -277,6 +283,10 @@ def main(argv=None) -> int:
     parser.add_argument("--status-channel", default="SSM_ROBOT_STATUS")
     parser.add_argument("--command-channel", default="SSM_COMMAND")
     parser.add_argument("--sender-id", default="ssm")
+    parser.add_argument("--key-file", default=None,
+                        help="HMAC key of ssm_command_t (python -m hardware.auth generate FILE)")
+    parser.add_argument("--no-auth", action="store_true",
+                        help="accept unauthenticated commands (any local process can send them)")
     parser.add_argument("--hold", type=float, default=0.2, help="CMD hold time [s]")
     parser.add_argument("--refresh", type=float, default=0.05, help="[s]")
     parser.add_argument("--command-timeout", type=float, default=0.1, help="[s]")
@@ -284,9 +294,20 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=math.inf)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
+    if args.no_auth == bool(args.key_file):
+        parser.error("give --key-file KEY, or --no-auth to run without authentication")
+    key = None
+    if args.key_file:
+        try:
+            key = auth.load_key(args.key_file)
+        except auth.KeyFileError as error:
+            parser.error(str(error))
+    else:
+        LOGGER.warning("running WITHOUT command authentication (--no-auth): any local "
+                       "process can command the robot")
     import lcm
 
-    config = RobotBridgeConfig(
+    config = RobotBridgeConfig(key=key, 
         robot_address=parse_address(args.robot), status_channel=args.status_channel,
         command_channel=args.command_channel, sender_id=args.sender_id,
         hold_us=round(args.hold * 1e6), refresh=args.refresh,
@@ -296,6 +317,7 @@ def main(argv=None) -> int:
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stopping.append(True))
     bridge.run(args.duration, stop=lambda: bool(stopping))
+    bridge._sync_stats()
     print(json.dumps({"robot_bridge": bridge.stats, "rejections": bridge.rejections}),
           flush=True)
     return 0

@@ -9,22 +9,20 @@ accepted by :class:`hardware.emulation.CommandGate`: configured sender only,
 strictly increasing sequences, and a deadman (no accepted CMD within
 min(hold time, --deadman) ⇒ STOP). Each CMD is answered with an ACK.
 
-One bridge connection at a time, on 127.0.0.1 only. The controller clock is
-this process's monotonic clock since start (its own epoch, App. C). A
-disconnect resets the command gate: the robot stops until a new connection
-sends a RESUME.
+A few connections at a time (``max_clients``), on 127.0.0.1 only, each
+closed after ``idle_timeout`` without a well-formed frame. The controller
+clock is this process's monotonic clock since start (its own epoch, App. C).
+A disconnect of the commanding client resets the command gate: the robot
+stops until a connection sends a new RESUME.
 
-    python -m hardware.robot_emulator --scenario loopback --port 0 --port-file ports.json
+The process that loads a scenario and serves it is
+``python -m experiments.device_emulators robot --scenario loopback``.
 """
 
-import argparse
-import json
 import logging
 import math
 import selectors
-import signal
 import socket
-import sys
 import time
 
 from hardware import robot_protocol
@@ -52,26 +50,57 @@ def parse_di_schedule(text: str | None) -> list[tuple[float, int]]:
     return sorted(out)
 
 
+class _Client:
+    """One TCP connection to the emulated controller."""
+
+    def __init__(self, sock: socket.socket, now: float):
+        self.sock = sock
+        self.parser = robot_protocol.FrameParser()
+        self.outbox = bytearray()
+        self.connected_at = now
+        self.heard_at = now          # last well-formed frame
+        self.commanded = False       # has sent a well-formed CMD (then it gets POS)
+
+
 class RobotEmulator:
-    """The emulator's state machine; run() drives it from sockets and the clock."""
+    """The emulator's state machine; run() drives it from sockets and the clock.
+
+    Up to ``max_clients`` connections at once. A connection that sends no
+    well-formed frame for ``idle_timeout`` is closed, and a new connection
+    beyond the limit closes the one that has been quiet longest, so idle or
+    flooding connections cannot close out the bridge. Each connection has its
+    own sequence guard in the command gate (stop-wins applies across all of
+    them), and POS reports go to every connection that has sent a CMD.
+    """
 
     def __init__(self, robot: EmulatedRobot, *, rate_hz: float = 53.0, port: int = 0,
-                 di_schedule=(), clock=time.monotonic):
+                 di_schedule=(), clock=time.monotonic, max_clients: int = 4,
+                 idle_timeout: float = 2.0, max_outbox: int = 1 << 20):
+        if max_clients < 1 or not idle_timeout > 0:
+            raise ValueError("max_clients must be >= 1 and idle_timeout > 0")
         self.robot = robot
         self.period = 1.0 / rate_hz
         self._clock = clock
         self._start = clock()
         self._di_schedule = list(di_schedule)
+        self.max_clients = int(max_clients)
+        self.idle_timeout = float(idle_timeout)
+        self.max_outbox = int(max_outbox)
         self.server = socket.create_server((LOCALHOST, port))
         self.server.setblocking(False)
         self.port = self.server.getsockname()[1]
-        self.client: socket.socket | None = None
-        self.parser = robot_protocol.FrameParser()
+        self.clients: dict[socket.socket, _Client] = {}
         self.stats = {"connections": 0, "pos_sent": 0, "cmd_received": 0, "cmd_accepted": 0,
-                      "cmd_rejected": 0, "frames_rejected": 0}
+                      "cmd_rejected": 0, "frames_rejected": 0, "idle_closed": 0,
+                      "evicted": 0, "outbox_overflows": 0}
         self._next_report = 0.0
         self._next_step = 0.0
-        self._outbox = bytearray()
+
+    @property
+    def client(self) -> socket.socket | None:
+        """The most recently heard connection that commands the robot, if any."""
+        commanding = [c for c in self.clients.values() if c.commanded]
+        return max(commanding, key=lambda c: c.heard_at).sock if commanding else None
 
     def now(self) -> float:
         """Controller time [s]."""
@@ -84,73 +113,96 @@ class RobotEmulator:
 
     def accept(self) -> None:
         try:
-            client, _ = self.server.accept()
-        except BlockingIOError:
+            sock, _ = self.server.accept()
+        except (BlockingIOError, InterruptedError):
             return
-        if self.client is not None:
-            client.close()   # one bridge at a time
-            return
-        client.setblocking(False)
-        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.client = client
-        self.parser = robot_protocol.FrameParser()
-        self.robot.gate.reset()
-        self._outbox.clear()
+        now = self.now()
+        if len(self.clients) >= self.max_clients:
+            quietest = min(self.clients.values(), key=lambda c: c.heard_at)
+            self.stats["evicted"] += 1
+            self.drop_client(quietest.sock)
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.clients[sock] = _Client(sock, now)
         self.stats["connections"] += 1
-        LOGGER.info("bridge connected")
+        LOGGER.info("client connected (%d open)", len(self.clients))
 
-    def drop_client(self) -> None:
-        if self.client is not None:
-            self.client.close()
-        self.client = None
-        self.robot.gate.reset()   # a silent link fails safe
-        LOGGER.info("bridge disconnected; robot stops")
+    def drop_client(self, sock: socket.socket | None = None) -> None:
+        """Closes one connection (the commanding one by default), or every one."""
+        sock = self.client if sock is None else sock
+        client = self.clients.pop(sock, None) if sock is not None else None
+        if client is None:
+            return
+        client.sock.close()
+        if client.commanded:
+            self.robot.gate.reset(id(client))   # a silent link fails safe
+            LOGGER.info("commanding client disconnected; robot stops")
 
-    def receive(self) -> None:
+    def receive(self, sock: socket.socket) -> None:
+        client = self.clients.get(sock)
+        if client is None:
+            return
         try:
-            data = self.client.recv(65536)
+            data = sock.recv(65536)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
             data = b""
         if not data:
-            self.drop_client()
+            self.drop_client(sock)
             return
         now = self.now()
-        for message in self.parser.feed(data):
+        for message in client.parser.feed(data):
             if isinstance(message, robot_protocol.RobotCommand):
+                client.heard_at = now
+                client.commanded = True
                 self.stats["cmd_received"] += 1
-                ack = self.robot.receive(message, now)
+                ack = self.robot.receive(message, now, id(client))
                 self.stats["cmd_accepted" if ack.accepted else "cmd_rejected"] += 1
-                self._send(robot_protocol.encode(ack))
+                self._send(client, robot_protocol.encode(ack))
             else:
                 self.stats["frames_rejected"] += 1
+            if sock not in self.clients:
+                return
 
-    def _send(self, data: bytes) -> None:
-        if self.client is None:
+    def _send(self, client: _Client, data: bytes) -> None:
+        if client.sock not in self.clients:
             return
-        self._outbox += data
+        if len(client.outbox) + len(data) > self.max_outbox:
+            self.stats["outbox_overflows"] += 1
+            self.drop_client(client.sock)   # the client stopped reading
+            return
+        client.outbox += data
         try:
-            sent = self.client.send(self._outbox)
-            del self._outbox[:sent]
+            sent = client.sock.send(client.outbox)
+            del client.outbox[:sent]
         except (BlockingIOError, InterruptedError):
             pass
         except OSError:
-            self.drop_client()
-        if len(self._outbox) > 1 << 20:
-            self.drop_client()   # the bridge stopped reading
+            self.drop_client(client.sock)
+
+    def _close_idle(self, now: float) -> None:
+        for client in list(self.clients.values()):
+            if now - client.heard_at > self.idle_timeout:
+                self.stats["idle_closed"] += 1
+                LOGGER.info("closing a client idle for %.1f s", now - client.heard_at)
+                self.drop_client(client.sock)
 
     def tick(self) -> float:
         """Steps the robot and sends a report when due; returns seconds to the next duty."""
         now = self.now()
         self._apply_di(now)
+        self._close_idle(now)
         if now >= self._next_step:
             self.robot.step(now)
             self._next_step = now + self.robot.params.update_period
         if now >= self._next_report:
             self.robot.step(now)
-            if self.client is not None:
-                self._send(robot_protocol.encode(self.robot.report(now)))
+            receivers = [c for c in self.clients.values() if c.commanded]
+            if receivers:
+                frame = robot_protocol.encode(self.robot.report(now))
+                for client in receivers:
+                    self._send(client, frame)
                 self.stats["pos_sent"] += 1
             self._next_report += self.period
             if self._next_report < now:
@@ -159,62 +211,28 @@ class RobotEmulator:
 
     def run(self, duration: float = math.inf, stop=lambda: False) -> None:
         selector = selectors.DefaultSelector()
-        selector.register(self.server, selectors.EVENT_READ, "server")
+        selector.register(self.server, selectors.EVENT_READ, None)
         end = self.now() + duration
-        registered = None
+        registered: set = set()
         while self.now() < end and not stop():
-            if self.client is not registered:
-                if registered is not None:
-                    selector.unregister(registered)
-                if self.client is not None:
-                    selector.register(self.client, selectors.EVENT_READ, "client")
-                registered = self.client
+            current = set(self.clients)
+            for sock in registered - current:
+                try:
+                    selector.unregister(sock)
+                except (KeyError, ValueError):
+                    pass
+            for sock in current - registered:
+                selector.register(sock, selectors.EVENT_READ, sock)
+            registered = current
             timeout = min(self.tick(), 0.05, max(0.0, end - self.now()))
             for key, _ in selector.select(timeout):
-                if key.data == "server":
+                if key.data is None:
                     self.accept()
-                elif self.client is not None:
-                    self.receive()
+                else:
+                    self.receive(key.data)
         selector.close()
-        if self.client is not None:
-            self.client.close()
+        for sock in list(self.clients):
+            self.drop_client(sock)
         self.server.close()
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="robot-emulator", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="loopback",
-                        help="scenario name or YAML (its interface: section is the robot)")
-    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
-    parser.add_argument("--port", type=int, default=0, help="TCP port on 127.0.0.1 (0: any)")
-    parser.add_argument("--port-file", default=None, help="write {\"robot\": port} here")
-    parser.add_argument("--rate", type=float, default=53.0, help="POS rate [Hz]")
-    parser.add_argument("--deadman", type=float, default=0.25, help="[s]")
-    parser.add_argument("--sender-id", default=None, help="accepted CMD sender (scenario's)")
-    parser.add_argument("--di-schedule", default=None,
-                        help="digital inputs over time, e.g. '5.0=01,6.0=00' (hex, 6 bits)")
-    parser.add_argument("--duration", type=float, default=math.inf)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.hardware import load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
-    sender = args.sender_id or getattr(scenario.robot, "sender_id", "ssm")
-    robot = EmulatedRobot(scenario.interface, sender_id=sender, deadman=args.deadman,
-                          model_url=scenario.robot.model_url)
-    emulator = RobotEmulator(robot, rate_hz=args.rate, port=args.port,
-                             di_schedule=parse_di_schedule(args.di_schedule))
-    if args.port_file:
-        with open(args.port_file, "w") as f:
-            json.dump({"robot": emulator.port}, f)
-    LOGGER.info("listening on %s:%d", LOCALHOST, emulator.port)
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stopping.append(True))
-    emulator.run(args.duration, stop=lambda: bool(stopping))
-    print(json.dumps({"robot_emulator": emulator.stats}), flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -67,6 +67,7 @@ class AckReason(enum.StrEnum):
     ORDER = "ORDER"            # sequence older than the last accepted
     SENDER = "SENDER"          # not the configured sender
     LIMIT = "LIMIT"            # speed limit not acceptable
+    HOLD = "HOLD"              # a RESUME or SLOW while a STOP still holds
 
 
 # --------------------------------------------------------------------------
@@ -546,4 +547,5 @@ def command_to_msg(command: RobotCommand) -> ssm_lcm.ssm_command_t:
     msg.command = int(command.command)
     msg.speed_limit = command.speed_limit
     msg.reason = int(command.reason)
+    msg.mac = bytes(32)  # a CMD carries no MAC (the TCP link is point to point)
     return msg

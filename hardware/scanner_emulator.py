@@ -18,31 +18,28 @@ independent measurement system: it publishes the true people as
 tracked_objects_t on LCM at --ims-rate (for judging a run, never used by the
 SSM).
 
-    python -m hardware.scanner_emulator --scenario loopback --scanner a --scanner b \
-        --port-file ports.json --epoch-file epoch.txt
+The process that loads a scenario and serves its scanners is
+``python -m experiments.device_emulators scanner --scenario loopback``.
 """
 
-import argparse
-import json
 import logging
 import math
-import os
 from pathlib import Path
 import selectors
-import signal
 import socket
-import sys
 import time
 
 import numpy as np
 
-from hardware import cola_a
+from hardware import codecs, cola_a
 from hardware.clocks import host_utime, session_base
 from hardware.emulation import EmulatedScene
+from systems import formats
+from systems.laser_scanner import beam_angles
+from systems.people import PERSON
 
 LOGGER = logging.getLogger("scanner-emulator")
 LOCALHOST = "127.0.0.1"
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 class _EmulatedScanner:
@@ -96,8 +93,6 @@ class ScannerEmulator:
         return -math.inf if self.epoch is None else time.time() - self.epoch
 
     def telegram(self, scanner: _EmulatedScanner, command_type: str = "sSN") -> bytes:
-        from systems.laser_scanner import beam_angles
-
         params = scanner.params
         t = self.scene_time()
         ranges = self.scene.scan(params, t if math.isfinite(t) else -1e9, scanner.index)
@@ -173,10 +168,6 @@ class ScannerEmulator:
                 self._send(scanner, self.telegram(scanner, "sRA"))
 
     def _publish_ims(self):
-        from hardware import codecs
-        from systems import formats
-        from systems.people import PERSON
-
         t = self.scene_time()
         people = self.scene.people_at(t if math.isfinite(t) else -1e9)
         rows = []
@@ -250,58 +241,3 @@ class ScannerEmulator:
         for scanner in self.scanners.values():
             self._drop(scanner)
             scanner.server.close()
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="scanner-emulator",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="loopback")
-    parser.add_argument("--set", dest="overrides", default=None)
-    parser.add_argument("--scanner", action="append", default=None,
-                        help="scanner name from the scenario's tracker (repeatable; all if none)")
-    parser.add_argument("--port", action="append", default=[],
-                        help="NAME=PORT on 127.0.0.1 (default: any free port)")
-    parser.add_argument("--port-file", default=None, help="write {name: port} here")
-    parser.add_argument("--epoch", type=float, default=None, help="scene epoch (Unix time)")
-    parser.add_argument("--epoch-file", default=None, help="file that will hold the epoch")
-    parser.add_argument("--no-walls", action="store_true", help="no room walls")
-    parser.add_argument("--ims-channel", default=None, help="publish true people here")
-    parser.add_argument("--ims-rate", type=float, default=100.0)
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
-    parser.add_argument("--duration", type=float, default=math.inf)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.hardware import load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
-    tracker = scenario.tracker
-    names = args.scanner or list(tracker.scanners)
-    scanners = {name: tracker.scanners[name] for name in names}
-    ports = {}
-    for item in args.port:
-        name, _, port = item.partition("=")
-        ports[name] = int(port)
-    scene = EmulatedScene(scenario.people, room=None if args.no_walls else (-4.0, 4.0, -4.0, 4.0))
-    ims = None
-    if args.ims_channel:
-        import lcm
-
-        ims = (args.ims_channel, lcm.LCM(args.lcm_url))
-    emulator = ScannerEmulator(scene, scanners, ports=ports, epoch=args.epoch,
-                               epoch_file=args.epoch_file, ims=ims, ims_rate=args.ims_rate)
-    if args.port_file:
-        with open(args.port_file, "w") as f:
-            json.dump({name: s.port for name, s in emulator.scanners.items()}, f)
-    for name, s in emulator.scanners.items():
-        LOGGER.info("scanner %s on %s:%d", name, LOCALHOST, s.port)
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stopping.append(True))
-    emulator.run(args.duration, stop=lambda: bool(stopping))
-    print(json.dumps({"scanner_emulator": {n: s.stats for n, s in emulator.scanners.items()}}),
-          flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -31,6 +31,7 @@ to ``t0 - time.time()`` for a live run, or to ``-log_start`` by ssm-replay.
 
 
 import dataclasses as dc
+import logging
 import math
 import time
 import typing
@@ -38,7 +39,7 @@ import typing
 import numpy as np
 from pydrake.lcm import DrakeLcm, DrakeLcmParams
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import (
     ApplyLcmBusConfig,
     LcmInterfaceSystem,
@@ -49,8 +50,10 @@ from pydrake.systems.lcm import (
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from hardware import codecs
+from hardware import auth
 from hardware.lcm_systems import (
     CommandSender,
+    LampsFromController,
     RobotStatusReceiver,
     SafeSerializer,
     ScanReceiver,
@@ -64,6 +67,7 @@ import robot_models
 if typing.TYPE_CHECKING:
     from ssm_diagram.scenario import Scenario
 
+LOGGER = logging.getLogger("ssm-hardware")
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 """LCM's own default, written out: ttl=0 keeps every datagram on this host."""
 
@@ -127,7 +131,9 @@ class LcmRobot:
     robot_timeout. A report stamped more than max_future after the diagram
     time is refused. sequence_base: -1 means the wall clock in ns when the
     diagram is built, so a restarted SSM keeps its command sequences
-    increasing.
+    increasing. key_file names the HMAC key that signs every ssm_command_t
+    (hardware/auth.py; ``python -m hardware.auth generate FILE``);
+    ``authenticate: false`` sends unsigned commands instead (warned).
     """
 
     model_url: str = robot_models.ROBOT_URL
@@ -144,6 +150,16 @@ class LcmRobot:
     poll_period: float = 0.005
     display_period: float = 0.05
     sequence_base: int = -1
+    key_file: str = ""
+    authenticate: bool = True
+
+    def command_key(self) -> bytes | None:
+        """The command key (None when unauthenticated); raises ValueError if unusable."""
+        if not self.authenticate:
+            LOGGER.warning("ssm_command_t is sent WITHOUT authentication (authenticate: "
+                           "false): any local process can command the robot")
+            return None
+        return auth.load_key(self.key_file)
 
     def validate(self, where: str = "robot") -> None:
         """Raises ValueError naming the offending field."""
@@ -163,6 +179,9 @@ class LcmRobot:
             raise ValueError(f"{where}.poll_period: must be finite and > 0")
         if self.sequence_base < -1:
             raise ValueError(f"{where}.sequence_base: must be >= 0, or -1 for the wall clock")
+        if self.authenticate and not self.key_file:
+            raise ValueError(f"{where}.key_file: name the command key file (python -m "
+                             "hardware.auth generate FILE), or set authenticate: false")
 
 
 @dc.dataclass
@@ -233,20 +252,7 @@ def scan_metadata(name: str, params, source: LcmScans) -> codecs.ScanMetadata:
         scan_time=1.0 / params.rate_hz)
 
 
-class _LampsFromController(LeafSystem):
-    """[paused, override, lamp] → [red, yellow, green] for the visualizer."""
-
-    def __init__(self):
-        super().__init__()
-        self._input = self.DeclareVectorInputPort("controller_state", 3)
-        self.DeclareVectorOutputPort("lamps", 3, self._calc,
-                                     prerequisites_of_calc={self._input.ticket()})
-
-    def _calc(self, context, output):
-        lamp = int(self._input.Eval(context)[2])
-        t = ssm_lcm.robot_status_t
-        output.SetFromVector([float(lamp == t.LAMP_RED), float(lamp == t.LAMP_YELLOW),
-                              float(lamp == t.LAMP_GREEN)])
+_LampsFromController = LampsFromController  # moved to hardware.lcm_systems
 
 
 # Signals a hardware run logs (system, port); the sim's LOGGED_PORTS need the plant.
@@ -450,8 +456,12 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
     builder.Connect(tracks, ssm.GetInputPort("tracked_objects"))
     builder.Connect(circles.GetOutputPort("robot_circles"), ssm.GetInputPort("robot_circles"))
     period = ssm_params.period
+    try:
+        key = robot.command_key()
+    except ValueError as error:
+        raise ValueError(f"scenario.robot.key_file: {error}") from None
     sender = builder.AddNamedSystem("command_sender", CommandSender(
-        robot.sender_id, sequence_base=sequence_base))
+        robot.sender_id, sequence_base=sequence_base, key=key))
     builder.Connect(ssm.GetOutputPort("command"), sender.GetInputPort("command"))
     command_pub = builder.AddNamedSystem("command_publisher", LcmPublisherSystem(
         channel=robot.command_channel, serializer=PySerializer(ssm_lcm.ssm_command_t),
@@ -511,7 +521,7 @@ def make_ssm_hardware_diagram(scenario: "Scenario", meshcat=None, lcm=None, *,
         if legs is None:
             legs = builder.AddNamedSystem("no_legs", ConstantVectorSource(
                 np.zeros(visualizer.GetInputPort("legs").size()))).get_output_port()
-        lamps = builder.AddNamedSystem("lamps", _LampsFromController())
+        lamps = builder.AddNamedSystem("lamps", LampsFromController())
         builder.Connect(status_rx.GetOutputPort("controller_state"), lamps.get_input_port())
         builder.Connect(legs, visualizer.GetInputPort("legs"))
         builder.Connect(tracks, visualizer.GetInputPort("tracked_objects"))

@@ -179,3 +179,21 @@ NUM_LEG_FIELDS = len(LEG_FIELDS)
 # Ground-truth people in W: rows of [valid, id, x, y, vx, vy].
 PERSON_FIELDS = ("valid", "id", "x", "y", "vx", "vy")
 NUM_PERSON_FIELDS = len(PERSON_FIELDS)
+
+
+# --------------------------------------------------------------------------
+# LCM receiver health (hardware/lcm_systems.py ScanReceiver, RobotStatusReceiver).
+# Counts are cumulative since start-up. "messages" counts the deliveries a
+# receiver judged; "lost" those overwritten in the subscriber before a poll
+# could judge them. "lossy" is 1 while more than the allowed fraction of the
+# recent deliveries was lost (the receiver then holds its last data, so the
+# consumers' timeouts stop the robot), and "stale" is 1 while the newest
+# accepted message is older than the receiver's timeout, or while lossy.
+# "stamp" is the diagram time of the newest accepted message (-inf before
+# the first).
+RECEIVER_HEALTH_FIELDS = (
+    "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
+    "future", "stamp", "lost", "lossy",
+)
+RECEIVER_HEALTH = {name: i for i, name in enumerate(RECEIVER_HEALTH_FIELDS)}
+RECEIVER_HEALTH_SIZE = len(RECEIVER_HEALTH_FIELDS)

@@ -14,7 +14,7 @@ import lcm
 import numpy as np
 import pytest
 
-from hardware import cola_a
+from hardware import auth, cola_a
 from hardware.clocks import ClockMapper, Unwrapper
 from hardware.emulation import CommandGate, EmulatedRobot, EmulatedScene
 from hardware.lcmtypes.generated import ssm_lcm
@@ -23,15 +23,26 @@ from hardware.robot_emulator import RobotEmulator, parse_di_schedule
 from hardware.robot_protocol import AckReason, RobotCommand
 from hardware.scanner_bridge import ScannerBridge, ScannerLink
 from hardware.scanner_emulator import ScannerEmulator
+import robot_models
 from ssm_diagram.hardware import LcmScans, scan_metadata
 from ssm_diagram.laser_tracking import LaserTracker
+from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
+from systems.robot_kinematics import RobotKinematics
+
+
+KEY = bytes(range(32))
 
 
 @pytest.fixture(scope="module")
 def interface_params():
     return load_scenario("static_iso13855").interface
+
+
+@pytest.fixture(scope="module")
+def kinematics():
+    return RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
 
 
 def _cmd(sequence, command=Command.RESUME, sender="ssm", limit=math.inf, hold_us=200_000):
@@ -55,15 +66,16 @@ def test_gate_rules():
     assert gate.vector(0.15)[0] == Command.RESUME                   # refusals change nothing
     assert gate.offer(_cmd(3, Command.STOP, sender="x"), 0.16).reason == AckReason.SENDER
     assert gate.vector(0.17)[0] == Command.STOP                     # a refused STOP stops
-    assert gate.offer(_cmd(8), 0.2).accepted
-    assert gate.vector(0.39)[0] == Command.RESUME
-    assert gate.vector(0.41)[0] == Command.STOP                     # hold time (0.2 s) elapsed
+    assert gate.offer(_cmd(8), 0.2).reason == AckReason.HOLD        # ... and holds 0.2 s
+    assert gate.offer(_cmd(9), 0.37).accepted
+    assert gate.vector(0.56)[0] == Command.RESUME
+    assert gate.vector(0.58)[0] == Command.STOP                     # hold time (0.2 s) elapsed
     sequences = {gate.vector(0.1)[2], gate.vector(0.5)[2]}
     assert sequences == {2.0}                                       # accepted count, exact
 
 
-def test_emulated_robot_deadman_stops_within_the_bound(interface_params):
-    robot = EmulatedRobot(interface_params, deadman=0.25)
+def test_emulated_robot_deadman_stops_within_the_bound(interface_params, kinematics):
+    robot = EmulatedRobot(interface_params, kinematics, deadman=0.25)
     t, sequence = 0.0, 0
     while t < 1.0:                                  # commanded RESUME at 50 Hz
         robot.receive(_cmd(sequence), t)
@@ -92,8 +104,8 @@ def test_emulated_robot_deadman_stops_within_the_bound(interface_params):
     assert not robot.core.paused
 
 
-def test_digital_inputs_and_mask(interface_params):
-    robot = EmulatedRobot(interface_params)
+def test_digital_inputs_and_mask(interface_params, kinematics):
+    robot = EmulatedRobot(interface_params, kinematics)
     robot.receive(_cmd(0), 0.0)
     robot.digital_inputs[:] = [1, 0, 0, 0, 0, 0]    # stop_1
     robot.step(0.0)
@@ -114,27 +126,34 @@ def test_clock_helpers():
 # Over TCP (127.0.0.1) with an in-process LCM.
 
 
-def _publish_commands(bus, until, *, sequence=100, sender="ssm", command=Command.RESUME,
-                      utime_offset_us=0):
+def _command(sequence, *, sender="ssm", command=Command.RESUME, utime_offset_us=0,
+             key=KEY, limit=None):
+    msg = ssm_lcm.ssm_command_t()
+    msg.utime = time.time_ns() // 1000 + utime_offset_us
+    msg.sequence, msg.sender_id, msg.command = sequence, sender, int(command)
+    if limit is None:
+        limit = math.inf if command == Command.RESUME else 0.0
+    msg.speed_limit, msg.reason = limit, 0
+    return auth.sign(key, msg)
+
+
+def _publish_commands(bus, until, *, sequence=100, period=0.02, **kw):
     while time.monotonic() < until:
-        msg = ssm_lcm.ssm_command_t()
-        msg.utime = time.time_ns() // 1000 + utime_offset_us
-        msg.sequence, msg.sender_id, msg.command = sequence, sender, int(command)
-        msg.speed_limit, msg.reason = (math.inf if command == Command.RESUME else 0.0), 0
-        bus.publish("SSM_COMMAND", msg.encode())
+        bus.publish("SSM_COMMAND", _command(sequence, **kw).encode())
         sequence += 1
-        time.sleep(0.02)
+        time.sleep(period)
     return sequence
 
 
-def test_robot_emulator_and_bridge(interface_params):
-    robot = EmulatedRobot(interface_params)
+def test_robot_emulator_and_bridge(interface_params, kinematics):
+    robot = EmulatedRobot(interface_params, kinematics)
     emulator = RobotEmulator(robot, port=0)
     bus = lcm.LCM("memq://")
     reports = []
     bus.subscribe("SSM_ROBOT_STATUS",
                   lambda _c, d: reports.append(ssm_lcm.robot_status_t.decode(d)))
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port)), bus)
+    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
+                         bus)
     threads = [threading.Thread(target=emulator.run, args=(3.0,)),
                threading.Thread(target=bridge.run, args=(2.9,))]
     for thread in threads:
@@ -142,9 +161,12 @@ def test_robot_emulator_and_bridge(interface_params):
     start = time.monotonic()
     sequence = _publish_commands(bus, start + 1.2)
     moving = abs(robot.core.velocity)
-    # Forged, replayed and stale commands: refused by the bridge.
+    # Replayed, forged and stale commands: refused by the bridge. (A sequence is
+    # remembered while the stream is live, i.e. for command_timeout after the
+    # last accepted command; captured bytes replayed later fail the age check.)
+    _publish_commands(bus, start + 1.27, sequence=5, period=0.01)
     _publish_commands(bus, start + 1.5, sequence=sequence, sender="intruder")
-    _publish_commands(bus, start + 1.7, sequence=5)
+    _publish_commands(bus, start + 1.7, sequence=sequence, key=bytes(32))
     _publish_commands(bus, start + 1.9, sequence=10**9, utime_offset_us=-500_000)
     for thread in threads:
         thread.join(5.0)
@@ -152,6 +174,7 @@ def test_robot_emulator_and_bridge(interface_params):
     assert bridge.rejections.get("invalid", 0) >= 10          # wrong sender
     assert bridge.rejections.get("sequence", 0) >= 5           # replayed sequence
     assert bridge.rejections.get("expired", 0) >= 5            # 0.5 s old
+    assert bridge.rejections.get("unauthenticated", 0) >= 5    # signed with another key
     assert emulator.stats["cmd_rejected"] == 0                 # nothing bad was forwarded
     assert reports and reports[-1].paused                      # silent SSM ⇒ STOP
     assert all(r.num_joints == 7 for r in reports)

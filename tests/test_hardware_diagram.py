@@ -1,4 +1,4 @@
-"""The LCM hardware diagram on memq://, closed through emulated devices (hardware/loopback.py).
+"""The LCM hardware diagram on memq://, closed through emulated devices (experiments/loopback.py).
 
 Each fault case runs the robot at speed, injects a fault on the bus at T_FAULT
 for FAULT_DURATION, and asserts that
@@ -17,9 +17,9 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 import pytest
 
-from hardware import codecs
+from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
-from hardware.loopback import Loopback, Outgoing
+from experiments.loopback import Loopback, Outgoing
 from ssm_diagram.hardware import (
     LcmRobot,
     LcmScans,
@@ -38,9 +38,24 @@ T_END = 2.9
 MOVING = 0.02
 
 
+@pytest.fixture(scope="module")
+def key_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("keys") / "ssm_command.key"
+    auth.generate_key(path)
+    return str(path)
+
+
+_KEY_FILE = []
+
+
+@pytest.fixture(autouse=True)
+def _command_key(key_file):
+    _KEY_FILE[:] = [key_file]
+
+
 def _scenario(people=()):
     scenario = load_scenario("static_iso13855")
-    scenario.robot = LcmRobot(sequence_base=0)
+    scenario.robot = LcmRobot(sequence_base=0, key_file=_KEY_FILE[0])
     scenario.tracker = LaserTracker()
     scenario.tracker.scans = LcmScans()
     scenario.ssm.resume_dwell = 0.3
@@ -259,20 +274,20 @@ def test_injected_commands_from_another_sender_are_ignored_by_the_robot():
     loopback.run(T_FAULT)
     forged = ssm_lcm.ssm_command_t()
     forged.utime, forged.sender_id, forged.command = 0, "intruder", int(Command.RESUME)
-    forged.speed_limit, forged.reason = math.inf, 0
+    forged.speed_limit, forged.reason, forged.mac = math.inf, 0, bytes(32)
     gate = loopback.robot.gate
     before = gate.accepted
     for k in range(5):
         forged.sequence = 10**15 + k
         loopback.inject(scenario.robot.command_channel, forged.encode(), T_FAULT + 0.01 * k)
     loopback.run(T_FAULT + 0.2)
-    assert gate.rejected.get("SENDER", 0) == 5
+    assert loopback.filter.stats["unauthenticated"] == 5
     assert gate.accepted > before          # the real SSM's commands still flow
 
 
 @pytest.mark.parametrize("value", [-2, 0])
 def test_lcm_robot_validation(value):
-    LcmRobot(sequence_base=value + 2).validate()
+    LcmRobot(sequence_base=value + 2, key_file="k").validate()
     with pytest.raises(ValueError, match="poll_period"):
-        LcmRobot(poll_period=value).validate()
+        LcmRobot(poll_period=value, key_file="k").validate()
     assert codecs.SequenceGuard().check(0) is None

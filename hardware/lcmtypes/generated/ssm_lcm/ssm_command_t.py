@@ -13,11 +13,11 @@ class ssm_command_t(object):
     Layout of the matching port vector: systems/formats.py COMMAND_FIELDS.
     """
 
-    __slots__ = ["utime", "sequence", "sender_id", "command", "speed_limit", "reason"]
+    __slots__ = ["utime", "sequence", "sender_id", "command", "speed_limit", "reason", "mac"]
 
-    __typenames__ = ["int64_t", "int64_t", "string", "int8_t", "double", "int8_t"]
+    __typenames__ = ["int64_t", "int64_t", "string", "int8_t", "double", "int8_t", "byte"]
 
-    __dimensions__ = [None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, None, None, None, [32]]
 
     RESUME = 0
     SLOW = 1
@@ -65,6 +65,14 @@ class ssm_command_t(object):
 
         self.reason = 0
         """ LCM Type: int8_t """
+        self.mac = b""
+        """
+        REASON_*
+        HMAC-SHA256 over every field above (hardware/auth.py), with the key
+        named by the scenario; all zero when the sender runs unauthenticated.
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -79,6 +87,7 @@ class ssm_command_t(object):
         buf.write(__sender_id_encoded)
         buf.write(b"\0")
         buf.write(struct.pack(">bdb", self.command, self.speed_limit, self.reason))
+        buf.write(bytearray(self.mac[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -97,12 +106,13 @@ class ssm_command_t(object):
         __sender_id_len = struct.unpack('>I', buf.read(4))[0]
         self.sender_id = buf.read(__sender_id_len)[:-1].decode('utf-8', 'replace')
         self.command, self.speed_limit, self.reason = struct.unpack(">bdb", buf.read(10))
+        self.mac = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if ssm_command_t in parents: return 0
-        tmphash = (0x73cbdf6a5beecde7) & 0xffffffffffffffff
+        tmphash = (0xdda4910abb1fbdb1) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -19,29 +19,37 @@ import signal
 import sys
 import time
 
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.lcm import DrakeLcm
+
+from hardware.lcm_systems import HEALTH
+from ssm_diagram.hardware import (
+    LcmRobot,
+    default_lcm_buses,
+    drake_lcm_buses,
+    load_hardware_scenario,
+    make_ssm_hardware_diagram,
+)
+from systems.formats import Command, StopReason
+
 LOGGER = logging.getLogger("ssm-hardware")
 
 
 def final_stop(ssm, context) -> None:
-    """Publishes one STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
-    from systems.formats import Command, StopReason
-
+    """Publishes one signed STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
     sender = ssm.diagram.GetSubsystemByName("command_sender")
     msg = sender.message(sender.GetMyContextFromRoot(context))
     msg.sequence += 1_000_000   # above every tick of this session
     msg.command, msg.speed_limit = int(Command.STOP), 0.0
     msg.reason = int(StopReason.INTERNAL_ERROR)
     msg.utime = time.time_ns() // 1000
+    sender.sign(msg)
     robot = ssm.scenario.robot
     if ssm.lcm is not None:
         lcm = ssm.lcm
     else:
         # The bus's own DrakeLcm is not reachable from Python (LcmInterfaceSystem
         # does not bind Publish); a second instance on the same URL is the same bus.
-        from pydrake.lcm import DrakeLcm
-
-        from ssm_diagram.hardware import default_lcm_buses, drake_lcm_buses
-
         buses = getattr(ssm.scenario, "lcm_buses", None) or default_lcm_buses()
         params = drake_lcm_buses(buses)[robot.lcm_bus]
         if params.lcm_url == "memq://null":
@@ -53,9 +61,6 @@ def final_stop(ssm, context) -> None:
 def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: False,
         chunk: float = 0.05, on_ready=None) -> dict:
     """Runs the SSM side; returns counters (also what main() prints)."""
-    from hardware.lcm_systems import HEALTH
-    from ssm_diagram.hardware import make_ssm_hardware_diagram
-
     ssm = make_ssm_hardware_diagram(scenario, meshcat, with_loggers=False)
     simulator = ssm.create_simulator(realtime_rate=1.0)
     context = simulator.get_context()
@@ -91,15 +96,19 @@ def main(argv=None) -> int:
     parser.add_argument("--meshcat", action="store_true", help="show the SSM circles in Meshcat")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.hardware import LcmRobot, load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
+    try:
+        scenario = load_hardware_scenario(args.scenario, args.overrides)
+    except (OSError, ValueError) as error:
+        parser.error(str(error))
     if not isinstance(scenario.robot, LcmRobot):
         parser.error(f"scenario {scenario.name}: robot must be !LcmRobot for ssm-hardware")
+    try:
+        scenario.robot.validate("robot")
+        scenario.robot.command_key()
+    except ValueError as error:
+        parser.error(str(error))
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
         meshcat = Meshcat(MeshcatParams(host="localhost", port=7000))
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     stopping = []

@@ -3,7 +3,10 @@
 :class:`Loopback` plays the part of the bridges and their devices for a
 hardware diagram built on a ``DrakeLcm("memq://")``: it publishes
 robot_status_t at the robot's report rate from an :class:`EmulatedRobot`
-driven by the ssm_command_t the diagram publishes, and laser_scan_t for each
+driven by the ssm_command_t the diagram publishes (through the robot
+bridge's own :class:`hardware.command_filter.CommandFilter`, with the
+scenario's command key, so authentication, sequence rules and stop-wins
+apply as on hardware), and laser_scan_t for each
 scanner from an :class:`EmulatedScene`, with the diagram clock as the host
 clock (clock offset 0). Every message goes through a delivery queue, so a
 test can drop, delay, reorder, replay or corrupt it (:meth:`Loopback.add_filter`)
@@ -17,14 +20,19 @@ import heapq
 import itertools
 import math
 
+import lcm
 import numpy as np
 
 from hardware import codecs
+from hardware.command_filter import CommandFilter, FilterConfig
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.lcm_systems import LcmTap
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_protocol import RobotCommand, report_to_status_msg
-from systems.formats import Command, StopReason
+from ssm_diagram.hardware import scan_metadata, scan_source_of
+from systems import formats
+from systems.formats import Command
+from systems.people import PERSON
 
 
 @dc.dataclass
@@ -56,16 +64,21 @@ class Loopback:
     def __init__(self, ssm, simulator, lcm, *, people=None, robot_rate_hz=None,
                  robot_deadman: float = 0.25, scene: EmulatedScene | None = None,
                  command_hold: float = 0.2, ims_rate_hz: float = 0.0,
-                 ims_channel: str = "IMS_PEOPLE"):
-        from ssm_diagram.hardware import scan_metadata, scan_source_of
-
+                 ims_channel: str = "IMS_PEOPLE", key: bytes | None | str = "scenario"):
+        """key: the command key the robot side verifies with; "scenario" reads the
+        scenario's key file (None when the scenario runs unauthenticated)."""
         scenario = ssm.scenario
         self.ssm = ssm
         self.simulator = simulator
         self.lcm = lcm
         self.robot_config = scenario.robot
-        self.robot = EmulatedRobot(scenario.interface, sender_id=self.robot_config.sender_id,
-                                   deadman=robot_deadman, kinematics=ssm.kinematics)
+        self.robot = EmulatedRobot(scenario.interface, ssm.kinematics,
+                                   sender_id=self.robot_config.sender_id, deadman=robot_deadman)
+        if isinstance(key, str):
+            key = self.robot_config.command_key()
+        self.filter = CommandFilter(FilterConfig(
+            sender_id=self.robot_config.sender_id, key=key, stop_hold=command_hold))
+        self._cmd_sequence = 0
         self.scene = scene or EmulatedScene(scenario.people if people is None else people)
         self.command_hold_us = round(command_hold * 1e6)
         rate = robot_rate_hz or self.robot_config.status_rate_hz
@@ -135,14 +148,21 @@ class Loopback:
             self.statuses.extend(self._status_tap.take())
         for msg in self._command_tap.take():
             self.commands.append(msg)
-            self.recorded.append((round(t * 1e6), self.robot_config.command_channel,
-                                  msg.encode()))
-            command = RobotCommand(
-                sequence=int(msg.sequence), sender_utime=int(msg.utime),
-                sender_id=msg.sender_id, command=Command(msg.command),
-                speed_limit=float(msg.speed_limit), reason=StopReason(msg.reason),
-                hold_us=self.command_hold_us)
-            self.robot.receive(command, t)
+            data = msg.encode()
+            self.recorded.append((round(t * 1e6), self.robot_config.command_channel, data))
+            self.filter.offer(data, now=t, host_us=round(t * 1e6))
+            self._forward(t)
+
+    def _forward(self, t: float) -> None:
+        """What the robot bridge sends: the filter's current command as a CMD."""
+        current = self.filter.current_at(t)
+        command = RobotCommand(
+            sequence=self._cmd_sequence, sender_utime=max(0, round(t * 1e6)),
+            sender_id=self.robot_config.sender_id, command=current.command,
+            speed_limit=current.speed_limit if current.command != Command.STOP else 0.0,
+            reason=current.reason, hold_us=self.command_hold_us)
+        self._cmd_sequence += 1
+        self.robot.receive(command, t)
 
     # -------------------------------------------------------------- devices
     def _produce(self, key: str, t: float) -> None:
@@ -160,17 +180,12 @@ class Loopback:
         name = key[len("scan_"):]
         params, metadata, channel = self._scanners[name]
         index = self._counts[key]
-        from systems import formats
-
         ranges = self.scene.scan(params, t, index)
         msg = codecs.scan_vector_to_msg(formats.pack_scan(t, True, ranges), metadata,
                                         sequence=index, clock_offset=0.0)
         self._emit(Outgoing(channel, msg.encode(), t, key, msg))
 
     def _publish_ims(self, t: float) -> None:
-        from systems import formats
-        from systems.people import PERSON
-
         rows = []
         for person in self.scene.people_at(t):
             if person[PERSON["valid"]] > 0.5:
@@ -241,8 +256,6 @@ class Loopback:
     # -------------------------------------------------------------- results
     def write_log(self, path) -> None:
         """Writes what crossed the bus as an lcm-logger file (for ssm-replay)."""
-        import lcm
-
         log = lcm.EventLog(str(path), "w", overwrite=True)
         try:
             for utime, channel, data in sorted(self.recorded, key=lambda r: r[0]):
