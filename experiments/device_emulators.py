@@ -3,9 +3,9 @@
 ``robot`` serves ``hardware.robot_emulator.RobotEmulator`` (SSM1 over TCP)
 for the scenario's robot interface and model. ``scanner`` serves
 ``hardware.scanner_emulator.ScannerEmulator`` (SICK CoLa-A over TCP) for the
-scenario's LaserTracker scanners, or ``hardware.lms2xx_emulator`` (the
-LMS 291's binary LMS2xx protocol) when the scanners are tagged
-``!Lms2xxScans``... see hardware/README.md. Both print one JSON line of
+scenario's LaserTracker scanners, speaking the protocol of the scenario's
+scan device tag (``!ColaADevice`` or ``!Lms2xxDevice``, the LMS 291's binary
+LMS2xx telegrams) in its configured unit. Both print one JSON line of
 counters at the end and stop on SIGINT/SIGTERM or after --duration.
 
     python -m experiments.device_emulators robot --scenario loopback --port-file ports.json
@@ -73,7 +73,7 @@ def run_scanner(args, scenario) -> int:
     ims = (args.ims_channel, lcm.LCM(args.lcm_url)) if args.ims_channel else None
     emulator = ScannerEmulator(scene, scanners, ports=ports, epoch=args.epoch,
                                epoch_file=args.epoch_file, ims=ims, ims_rate=args.ims_rate,
-                               protocol=args.protocol)
+                               protocol=args.protocol, unit_mm=args.unit_mm)
     if args.port_file:
         with open(args.port_file, "w") as f:
             json.dump({name: s.port for name, s in emulator.scanners.items()}, f)
@@ -125,9 +125,11 @@ def main(argv=None) -> int:
         scenario = load_hardware_scenario(args.scenario, args.overrides)
         if args.device == "robot":
             return run_robot(args, scenario)
+        device = getattr(getattr(scenario.tracker, "scans", None), "device", None)
         if args.protocol is None:
-            args.protocol = getattr(getattr(scenario.tracker, "scans", None), "protocol",
-                                    "cola_a")
+            args.protocol = device.protocol if device is not None else "cola_a"
+        args.unit_mm = (device.unit_mm if device is not None
+                        and device.protocol == args.protocol else None)
         return run_scanner(args, scenario)
     except (OSError, ValueError, KeyError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -3,12 +3,18 @@
 What it starts, each as its own process, all on 127.0.0.1 and one LCM bus:
 
 1. ``lcm-logger`` recording every channel into ``OUT/run.lcmlog``;
-2. ``hardware.robot_emulator`` (the robot controller, SSM1 over TCP) and
-   ``hardware.scanner_emulator`` (the two SICK scanners, CoLa-A over TCP,
-   plus the emulated IMS truth on ``IMS_PEOPLE``);
+2. ``experiments.device_emulators robot`` (the robot controller, SSM1 over
+   TCP) and ``experiments.device_emulators scanner`` (the two SICK scanners,
+   CoLa-A or LMS2xx over TCP as the scenario's scan device says, plus the
+   emulated IMS truth on ``IMS_PEOPLE``);
 3. ``hardware.robot_bridge`` and ``hardware.scanner_bridge`` (TCP ↔ LCM);
-4. ``hardware.ssm_side`` (``ssm-hardware``: tracker, robot circles, SSM
+4. ``experiments.ssm_side`` (``ssm-hardware``: tracker, robot circles, SSM
    controller in real time).
+
+Commands are authenticated: the scenario's ``robot.key_file`` is generated
+(mode 0600) if it does not exist yet, and the SSM side and the robot bridge
+both read it. A scenario with ``authenticate: false`` runs unauthenticated,
+and every process says so.
 
 The cell stays empty until the SSM has recorded its background and released
 the robot; then the launcher writes the scene epoch and the emulated person
@@ -39,9 +45,29 @@ import subprocess
 import sys
 import time
 
-from hardware import netns
+from hardware import auth, netns
 
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def command_auth_args(robot) -> list[str]:
+    """The robot bridge's authentication arguments for a scenario's !LcmRobot.
+
+    Generates the key file (mode 0600) if the scenario names one that does
+    not exist yet (``hardware.auth.ensure_key``).
+    """
+    if not robot.authenticate:
+        return ["--no-auth"]
+    auth.ensure_key(robot.key_file)
+    return ["--key-file", str(robot.key_file)]
+
+
+def scanner_bridge_args(scenario) -> list[str]:
+    """The scanner bridge's device arguments: range limits, protocol and unit."""
+    params = next(iter(scenario.tracker.scanners.values()))
+    device = scenario.tracker.scans.device
+    return ["--range-min", str(params.min_range), "--range-max", str(params.max_range),
+            "--protocol", device.protocol, "--unit-mm", repr(float(device.unit_mm))]
 
 
 def signal_group(process: subprocess.Popen, signum: int) -> None:
@@ -231,6 +257,7 @@ def run(args) -> dict:
     from systems.people import People
 
     scenario = load_hardware_scenario(args.scenario, args.overrides)
+    bridge_auth = command_auth_args(scenario.robot)
     out = Path(args.out).resolve()
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -249,10 +276,11 @@ def run(args) -> dict:
     result = {"scenario": scenario.name, "lcm_url": url, "private_netns": netns.in_private_netns()}
     try:
         processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
-        processes.start("robot_emulator", [*py, "hardware.robot_emulator", *_common(args),
+        processes.start("robot_emulator", [*py, "experiments.device_emulators", "robot",
+                                            *_common(args),
                                             "--port-file", str(out / "ports_robot.json")])
         processes.start("scanner_emulator", [
-            *py, "hardware.scanner_emulator", *_common(args), "--port-file",
+            *py, "experiments.device_emulators", "scanner", *_common(args), "--port-file",
             str(out / "ports_scanners.json"), "--epoch-file", str(out / "epoch.txt"),
             "--ims-channel", "IMS_PEOPLE", "--lcm-url", url])
         robot_port = _wait_for_file(out / "ports_robot.json", processes, args.startup_timeout)
@@ -262,8 +290,8 @@ def run(args) -> dict:
         processes.start("robot_bridge", [
             *py, "hardware.robot_bridge", "--robot", f"127.0.0.1:{robot_port['robot']}",
             "--lcm-url", url, "--status-channel", robot.status_channel,
-            "--command-channel", robot.command_channel, "--sender-id", robot.sender_id])
-        params = next(iter(scenario.tracker.scanners.values()))
+            "--command-channel", robot.command_channel, "--sender-id", robot.sender_id,
+            *bridge_auth])
         source = scenario.tracker.scans
         scanner_args = []
         for name, port in scanner_ports.items():
@@ -272,8 +300,8 @@ def run(args) -> dict:
                 raise ValueError("hardware_run uses the default scan channels")
         processes.start("scanner_bridge", [
             *py, "hardware.scanner_bridge", *scanner_args, "--lcm-url", url,
-            "--range-min", str(params.min_range), "--range-max", str(params.max_range)])
-        processes.start("ssm_hardware", [*py, "hardware.ssm_side", *_common(args)])
+            *scanner_bridge_args(scenario)])
+        processes.start("ssm_hardware", [*py, "experiments.ssm_side", *_common(args)])
         started = time.monotonic()
 
         def released():

@@ -3,8 +3,9 @@
 The benchmark process plays the devices: two SICK scanners (CoLa-A over TCP,
 scans of the empty cell from ``hardware.emulation.EmulatedScene``) and the
 robot controller (SSM1 over TCP, ``EmulatedRobot``). Between them run the
-real ``hardware.scanner_bridge``, ``hardware.ssm_side`` (``ssm-hardware``)
-and ``hardware.robot_bridge`` processes on one LCM bus. A sample:
+real ``hardware.scanner_bridge``, ``experiments.ssm_side`` (``ssm-hardware``)
+and ``hardware.robot_bridge`` processes on one LCM bus, with the scenario's
+command authentication (HMAC-SHA256, ``robot.key_file``). A sample:
 
 1. wait until the robot bridge sends RESUME;
 2. at scanner a's next scan slot, send a telegram in which a person stands
@@ -69,7 +70,9 @@ class Bench:
 
     def __init__(self, scenario, *, mode: str = "person", seed: int = 0):
         from hardware.emulation import EmulatedRobot, EmulatedScene
+        from ssm_diagram.models import make_robot_plant
         from systems.people import PersonConfig
+        from systems.robot_kinematics import RobotKinematics
 
         if mode not in ("person", "fault"):
             raise ValueError("mode is 'person' or 'fault'")
@@ -83,7 +86,9 @@ class Bench:
         for name, params in scenario.tracker.scanners.items():
             self.scanners[name] = _Scanner(name, params, empty_scene.scan(params, 0.0, 0),
                                            person_scene.scan(params, 0.0, 0))
-        self.robot = EmulatedRobot(scenario.interface, sender_id=scenario.robot.sender_id)
+        kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+        self.robot = EmulatedRobot(scenario.interface, kinematics,
+                                   sender_id=scenario.robot.sender_id)
         self.robot_server = socket.create_server(("127.0.0.1", 0))
         self.robot_port = self.robot_server.getsockname()[1]
         self.robot_client = None
@@ -205,25 +210,28 @@ def _summary(latencies: list[float], timeouts: int, mode: str, config: dict) -> 
 
 def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | None,
                 lcm_url: str, log_dir: Path, startup_timeout: float) -> dict:
+    from experiments.hardware_run import command_auth_args, scanner_bridge_args
     from ssm_diagram.hardware import load_hardware_scenario
     from systems.formats import Command
 
     scenario = load_hardware_scenario(scenario_name, overrides)
+    bridge_auth = command_auth_args(scenario.robot)
     bench = Bench(scenario, mode=mode)
     env = netns.child_environment(lcm_url)
     py = [sys.executable, "-m"]
     common = ["--scenario", scenario_name, *(["--set", overrides] if overrides else [])]
     params = next(iter(scenario.tracker.scanners.values()))
+    if scenario.tracker.scans.device.protocol != "cola_a":
+        raise ValueError("the latency bench plays CoLa-A scanners")
     scanners = [arg for n, s in bench.scanners.items()
                 for arg in ("--scanner", f"{n}=127.0.0.1:{s.port}")]
     argvs = {
         "scanner_bridge": [*py, "hardware.scanner_bridge", "--lcm-url", lcm_url,
-                           "--range-min", str(params.min_range),
-                           "--range-max", str(params.max_range), *scanners],
+                           *scanner_bridge_args(scenario), *scanners],
         "robot_bridge": [*py, "hardware.robot_bridge", "--lcm-url", lcm_url,
                          "--robot", f"127.0.0.1:{bench.robot_port}",
-                         "--sender-id", scenario.robot.sender_id],
-        "ssm_hardware": [*py, "hardware.ssm_side", *common],
+                         "--sender-id", scenario.robot.sender_id, *bridge_auth],
+        "ssm_hardware": [*py, "experiments.ssm_side", *common],
     }
     children = {}
     try:
@@ -268,7 +276,8 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
                 signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
             out.close()
-    config = {"scenario": scenario_name, "tracker_tick_s": scenario.tracker.tracker.scan_period,
+    config = {"scenario": scenario_name, "authenticated": scenario.robot.authenticate,
+              "tracker_tick_s": scenario.tracker.tracker.scan_period,
               "controller_period_s": scenario.ssm.period,
               "receiver_poll_s": scenario.tracker.scans.poll_period}
     return _summary(latencies, timeouts, mode, config)

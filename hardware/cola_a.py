@@ -50,15 +50,28 @@ measurement frequency                 uint32, 100 Hz (LMS4000 example 21C0h)
 number of encoders, then per encoder  uint16; position uint32, speed uint16
 number of 16-bit channels, then each  uint16; see "channel" below
 number of 8-bit channels, then each   uint16; see "channel" below
-position, name, comment               each a flag that must be 0 (the
-                                      optional blocks are not implemented)
+position info                         flag 0, or 1 + X, Y, Z position and
+                                      X, Y, Z rotation (6 × real), type of
+                                      rotation (uint8, 0–3), "transmits the
+                                      name" (uint8, 0/1)
+device name                           flag 0, or 1 + string
+comment                               flag 0, or 1 + string
 time info                             flag 0, or 1 + year uint16, month,
                                       day, hour, minute, second uint8, µs
                                       uint32
-event info                            flag that must be 0
+event info                            flag 0, or 1 + type (string, e.g.
+                                      ``FDIN``), encoder position uint32,
+                                      time of the event uint32 µs, angle of
+                                      the event int32 (1/10000°)
 ====================================  =====================================
 
-A channel is: content (``DIST1``…``DIST5``, ``RSSI1``…, ``REFL1``, ``ANGL1``),
+A string is its length (uint, hex like every number) and then exactly that
+many printable characters, which may include spaces: a real scanner's
+default name block is ``1 B not defined``. Strings are limited to
+``MAX_STRING`` characters.
+
+A channel is: content (``DIST1``…``DIST5``, ``RSSI1``…``RSSI5``, ``REFL1``,
+``ANGL1``; 16-bit channels and 8-bit channels may carry any of them),
 scale factor and offset (IEEE-754 single precision as hex), start angle
 (int32, 1/10000°, two's complement hex when negative), angular step (uint16,
 1/10000°), number of data (uint16), then the data (uint16, or uint8 in an
@@ -92,6 +105,8 @@ SCAN_COMMAND_TYPES = ("sSN", "sRA")
 ANGLE_UNITS_PER_DEGREE = 10_000
 MAX_CHANNELS = 8
 MAX_ENCODERS = 3
+MAX_STRING = 128
+DEFAULT_DEVICE_NAME = "not defined"
 
 _HEX = re.compile(r"[0-9A-Fa-f]{1,8}")
 _SIGNED_DECIMAL = re.compile(r"[+-][0-9]{1,10}")
@@ -136,6 +151,30 @@ class TimeInfo:
 
 
 @dc.dataclass(frozen=True)
+class PositionInfo:
+    """The optional position block: the device's pose as configured on it."""
+
+    x: float
+    y: float
+    z: float
+    x_rotation: float
+    y_rotation: float
+    z_rotation: float
+    rotation_type: int = 0    # 0 none, 1 pitch, 2 roll, 3 free
+    transmits_name: int = 0
+
+
+@dc.dataclass(frozen=True)
+class EventInfo:
+    """The optional event block (e.g. an encoder or digital-input event)."""
+
+    event_type: str           # e.g. "FDIN"
+    encoder_position: int
+    time_us: int
+    angle: int                # 1/10000°
+
+
+@dc.dataclass(frozen=True)
 class ScanTelegram:
     """A parsed ``sSN``/``sRA LMDscandata`` telegram."""
 
@@ -156,7 +195,11 @@ class ScanTelegram:
     encoders: tuple[Encoder, ...] = ()
     channels_16bit: tuple[Channel, ...] = ()
     channels_8bit: tuple[Channel, ...] = ()
+    position: PositionInfo | None = None
+    device_name: str | None = None
+    comment: str | None = None
     time_info: TimeInfo | None = None
+    event: EventInfo | None = None
 
     @property
     def device_ok(self) -> bool:
@@ -267,6 +310,15 @@ def answer_continuous(start: bool = True) -> bytes:
     return frame(f"sEA {SCAN_COMMAND} {1 if start else 0}")
 
 
+def _string_fields(text: str) -> list[str]:
+    raw = text.encode("ascii")
+    if not 0 < len(raw) <= MAX_STRING or any(not 0x20 <= b <= 0x7E for b in raw):
+        raise ValueError(f"strings are 1 to {MAX_STRING} printable characters")
+    if raw.startswith(b" ") or raw.endswith(b" "):
+        raise ValueError("a string must not start or end with a space")
+    return [format(len(raw), "X"), text]
+
+
 def _channel_fields(channel: Channel, bits: int) -> list[str]:
     if not _CHANNEL_CONTENT.fullmatch(channel.content):
         raise ValueError(f"unknown channel content {channel.content!r}")
@@ -314,10 +366,18 @@ def encode_scan(telegram: ScanTelegram) -> bytes:
         fields += _channel_fields(channel, 16)
     fields.append(_hex(len(telegram.channels_8bit), 16))
     for channel in telegram.channels_8bit:
-        if not channel.content.startswith(("RSSI", "REFL")):
-            raise ValueError("8-bit channels carry remission only")
         fields += _channel_fields(channel, 8)
-    fields += ["0", "0", "0"]  # position, name, comment: not implemented
+    if telegram.position is None:
+        fields.append("0")
+    else:
+        p = telegram.position
+        if p.rotation_type not in range(4) or p.transmits_name not in (0, 1):
+            raise ValueError("rotation type is 0..3 and transmits_name 0 or 1")
+        fields += ["1", *(_hex_float(v) for v in (p.x, p.y, p.z, p.x_rotation, p.y_rotation,
+                                                  p.z_rotation)),
+                   _hex(p.rotation_type, 8), _hex(p.transmits_name, 8)]
+    for text in (telegram.device_name, telegram.comment):
+        fields += ["0"] if text is None else ["1", *_string_fields(text)]
     if telegram.time_info is None:
         fields.append("0")
     else:
@@ -328,7 +388,12 @@ def encode_scan(telegram: ScanTelegram) -> bytes:
             *(_hex(v, 8) for v in (t.month, t.day, t.hour, t.minute, t.second)),
             _hex(t.microsecond, 32),
         ]
-    fields.append("0")  # event info
+    if telegram.event is None:
+        fields.append("0")
+    else:
+        e = telegram.event
+        fields += ["1", *_string_fields(e.event_type), _hex(e.encoder_position, 32),
+                   _hex(e.time_us, 32), _hex_int32(e.angle)]
     return frame(" ".join(fields))
 
 
@@ -369,11 +434,17 @@ def scan_from_ranges(
     device_error: bool = False,
     forward_angle_deg: float = 90.0,
     time_info: TimeInfo | None = None,
+    device_name: str | None = DEFAULT_DEVICE_NAME,
+    position: PositionInfo | None = None,
+    comment: str | None = None,
+    event: EventInfo | None = None,
 ) -> ScanTelegram:
     """Builds a ScanTelegram from ranges in metres and scanner metadata.
 
     angle_min/angle_increment [rad] are in the scanner frame S (see the
     module doc); counters wrap to uint16 and times to uint32 as on a device.
+    By default the telegram carries the device-name block with a device's
+    factory name, as LMS1xx and TiM scanners send it out of the box.
     """
     ranges_m = np.asarray(ranges_m, dtype=float).ravel()
     start = round((math.degrees(angle_min) + forward_angle_deg) * ANGLE_UNITS_PER_DEGREE)
@@ -415,7 +486,11 @@ def scan_from_ranges(
         measurement_frequency=round(shots_per_second / 100.0),
         channels_16bit=tuple(channels_16),
         channels_8bit=tuple(channels_8),
+        position=position,
+        device_name=device_name,
+        comment=comment,
         time_info=time_info,
+        event=event,
     )
 
 
@@ -424,19 +499,49 @@ def scan_from_ranges(
 
 
 class _Tokens:
-    def __init__(self, tokens: list[str]):
-        self._tokens = tokens
+    """Space-separated fields of a telegram body, read left to right.
+
+    Strings are length-prefixed and may contain spaces, so the body is read
+    character by character rather than split once.
+    """
+
+    def __init__(self, text: str):
+        self._text = text
         self._next = 0
 
     def done(self) -> bool:
-        return self._next == len(self._tokens)
+        return self._next == len(self._text)
+
+    def _end_field(self, end: int, what: str) -> None:
+        if end < len(self._text):
+            if self._text[end] != " ":
+                raise _MalformedError(f"{what}: no space after the field")
+            end += 1
+            if end == len(self._text):
+                raise _MalformedError("trailing space")
+        self._next = end
 
     def take(self, what: str) -> str:
-        if self._next >= len(self._tokens):
+        if self._next >= len(self._text):
             raise _MalformedError(f"telegram ends before {what}")
-        token = self._tokens[self._next]
-        self._next += 1
+        end = self._text.find(" ", self._next)
+        end = len(self._text) if end < 0 else end
+        token = self._text[self._next:end]
+        if not token:
+            raise _MalformedError(f"{what}: empty field (double space)")
+        self._end_field(end, what)
         return token
+
+    def string(self, what: str) -> str:
+        length = self.uint(16, f"{what} length")
+        if not 0 < length <= MAX_STRING:
+            raise _MalformedError(f"{what}: length {length} outside 1..{MAX_STRING}")
+        end = self._next + length
+        if end > len(self._text):
+            raise _MalformedError(f"telegram ends inside {what}")
+        text = self._text[self._next:end]
+        self._end_field(end, what)
+        return text
 
     def uint(self, bits: int, what: str) -> int:
         token = self.take(what)
@@ -481,8 +586,6 @@ def _parse_channel(tokens: _Tokens, bits: int, max_data: int) -> Channel:
     content = tokens.take("channel content")
     if not _CHANNEL_CONTENT.fullmatch(content):
         raise _MalformedError(f"unknown channel content {content[:16]!r}")
-    if bits == 8 and not content.startswith(("RSSI", "REFL")):
-        raise _MalformedError(f"{content} in an 8-bit channel")
     scale = tokens.real(f"{content} scale factor")
     if not scale > 0.0:
         raise _MalformedError(f"{content}: scale factor {scale} is not positive")
@@ -529,9 +632,17 @@ def _parse_scan(tokens: _Tokens, command_type: str, max_data: int) -> ScanTelegr
         if count > MAX_CHANNELS:
             raise _MalformedError(f"{count} {bits}-bit channels")
         channels[bits] = tuple(_parse_channel(tokens, bits, max_data) for _ in range(count))
-    for block in ("position", "name", "comment"):
-        if tokens.flag(f"{block} flag"):
-            raise _MalformedError(f"optional {block} block not implemented")
+    position = None
+    if tokens.flag("position flag"):
+        values = [tokens.real(f"position {name}") for name in
+                  ("x", "y", "z", "x rotation", "y rotation", "z rotation")]
+        rotation_type = tokens.uint(8, "type of rotation")
+        transmits_name = tokens.uint(8, "transmits the name")
+        if rotation_type > 3 or transmits_name > 1:
+            raise _MalformedError("unknown rotation type or name flag in the position block")
+        position = PositionInfo(*values, rotation_type, transmits_name)
+    device_name = tokens.string("device name") if tokens.flag("name flag") else None
+    comment = tokens.string("comment") if tokens.flag("comment flag") else None
     time_info = None
     if tokens.flag("time info flag"):
         time_info = TimeInfo(
@@ -552,8 +663,10 @@ def _parse_scan(tokens: _Tokens, command_type: str, max_data: int) -> ScanTelegr
             and time_info.microsecond < 1_000_000
         ):
             raise _MalformedError("impossible time info")
+    event = None
     if tokens.flag("event info flag"):
-        raise _MalformedError("optional event info block not implemented")
+        event = EventInfo(tokens.string("event type"), tokens.uint(32, "event encoder position"),
+                          tokens.uint(32, "event time"), tokens.int32("event angle"))
     if not tokens.done():
         raise _MalformedError("unexpected fields after the event info")
     return ScanTelegram(
@@ -574,7 +687,11 @@ def _parse_scan(tokens: _Tokens, command_type: str, max_data: int) -> ScanTelegr
         encoders=encoders,
         channels_16bit=channels[16],
         channels_8bit=channels[8],
+        position=position,
+        device_name=device_name,
+        comment=comment,
         time_info=time_info,
+        event=event,
     )
 
 
@@ -585,17 +702,21 @@ def parse_body(body: bytes, *, max_data: int = 10_000) -> ScanTelegram | Telegra
         return Rejected("non-printable byte in telegram", snippet)
     if not body:
         return Rejected("empty telegram", snippet)
-    parts = body.decode("ascii").split(" ")
+    text = body.decode("ascii")
+    parts = text.split(" ", 2)
+    if len(parts) >= 2 and parts[1] == SCAN_COMMAND and parts[0] in SCAN_COMMAND_TYPES:
+        if len(parts) < 3 or not parts[2]:
+            return Rejected("scan telegram without fields", snippet)
+        try:
+            return _parse_scan(_Tokens(parts[2]), parts[0], max_data)
+        except _MalformedError as error:
+            return Rejected(str(error), snippet)
+    parts = text.split(" ")
     if any(not part for part in parts):
         return Rejected("empty field (leading, trailing or double space)", snippet)
     if len(parts) < 2:
         return Rejected("telegram without a command", snippet)
     command_type, command = parts[0], parts[1]
-    if command == SCAN_COMMAND and command_type in SCAN_COMMAND_TYPES:
-        try:
-            return _parse_scan(_Tokens(parts[2:]), command_type, max_data)
-        except _MalformedError as error:
-            return Rejected(str(error), snippet)
     if not re.fullmatch(r"s[A-Z]{2}", command_type):
         return Rejected(f"unknown command type {command_type[:8]!r}", snippet)
     return Telegram(command_type, command, tuple(parts[2:]))

@@ -67,6 +67,7 @@ class RobotBridgeConfig:
     key: bytes | None = None        # None: unauthenticated (explicit and warned)
     max_gap: int = 10_000
     max_outbox: int = 64 * 1024     # bytes queued for a robot that does not read
+    send_buffer: int = 0            # SO_SNDBUF of the robot socket (0: the system's)
 
     def filter_config(self) -> FilterConfig:
         return FilterConfig(
@@ -136,6 +137,8 @@ class RobotBridge:
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if self.config.send_buffer > 0:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.config.send_buffer)
         self.sock = sock
         self.parser = robot_protocol.FrameParser()
         self.clock_map.reset()

@@ -67,8 +67,9 @@ class RobotEmulator:
 
     Up to ``max_clients`` connections at once. A connection that sends no
     well-formed frame for ``idle_timeout`` is closed, and a new connection
-    beyond the limit closes the one that has been quiet longest, so idle or
-    flooding connections cannot close out the bridge. Each connection has its
+    beyond the limit closes the oldest connection that has never sent a
+    well-formed CMD (or, if every one has, the one quiet for longest), so idle
+    or flooding connections cannot close out the bridge. Each connection has its
     own sequence guard in the command gate (stop-wins applies across all of
     them), and POS reports go to every connection that has sent a CMD.
     """
@@ -118,9 +119,13 @@ class RobotEmulator:
             return
         now = self.now()
         if len(self.clients) >= self.max_clients:
-            quietest = min(self.clients.values(), key=lambda c: c.heard_at)
+            # Make room: a connection that never sent a well-formed CMD goes first
+            # (the oldest of them), else the one quiet for longest.
+            victim = min(self.clients.values(),
+                         key=lambda c: (c.commanded, c.heard_at if c.commanded
+                                        else c.connected_at))
             self.stats["evicted"] += 1
-            self.drop_client(quietest.sock)
+            self.drop_client(victim.sock)
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.clients[sock] = _Client(sock, now)

@@ -1,8 +1,10 @@
-"""Scanner bridge: SICK CoLa-A LMDscandata over TCP → laser_scan_t on LCM.
+"""Scanner bridge: SICK CoLa-A LMDscandata or LMS2xx binary over TCP → laser_scan_t on LCM.
 
 For each configured scanner the bridge connects to the device, starts
-continuous output (``sEN LMDscandata 1``) and re-publishes every scan
-telegram (cola_a.TelegramStream) as a laser_scan_t:
+continuous output (CoLa-A ``sEN LMDscandata 1``; LMS2xx ``0x20 0x24``) and
+re-publishes every scan telegram (``cola_a.TelegramStream`` or
+``lms2xx.TelegramStream``, chosen by ``--protocol``, i.e. the scenario's
+``!ColaADevice`` / ``!Lms2xxDevice`` tag) as a laser_scan_t:
 
 * ``utime``: the device's uint32 µs counter, unwrapped and mapped onto the
   host clock (hardware/clocks.py); ``sequence``: a session sequence;
@@ -12,7 +14,18 @@ telegram (cola_a.TelegramStream) as a laser_scan_t:
   dark") is NaN (unknown) unless ``--zero-as-free``; returns outside
   [range_min, range_max] are NaN below and +inf above;
 * angles from the telegram (SICK 90° ahead → the scanner frame S); range
-  limits and the scanner name from the configuration.
+  limits and the scanner name from the configuration. An LMS2xx telegram
+  carries no angles: its number of values fixes them (181, 361 or 721 values
+  over 180°; 101, 201 or 401 over 100°, centred ahead), and any other count
+  is rejected. It carries no counter or device clock either: its stamp is the
+  receipt time;
+* checked units: every DIST channel's scale factor must equal the
+  configured ``--unit-mm`` and its offset must be 0 (CoLa-A), and an LMS2xx
+  telegram's unit bits must say ``--unit-mm``; anything else is rejected and
+  counted in ``bad_unit`` (a wrong unit would scale every range);
+* bounded buffers: a link whose parser holds more than its telegram limit is
+  resynchronised by the parser; a link that floods the bridge with rejected
+  telegrams is still read at most ``1 MiB`` per wake-up.
 
 Telegrams whose scan counter does not advance (replays, reordering; uint16
 serial arithmetic) or that are malformed are dropped and counted, never
@@ -35,7 +48,7 @@ import time
 
 import numpy as np
 
-from hardware import codecs, cola_a
+from hardware import codecs, cola_a, lms2xx
 from hardware.clocks import ClockMapper, Unwrapper, host_utime, session_base
 from hardware.lcmtypes.generated import ssm_lcm
 
@@ -54,17 +67,35 @@ class ScannerLink:
     range_min: float = 0.05
     range_max: float = 30.0
     zero_as_free: bool = False
+    protocol: str = "cola_a"         # or "lms2xx"
+    unit_mm: float = 1.0             # the configured distance unit
 
     def __post_init__(self):
         self.channel = self.channel or f"SSM_SCAN_{self.name.upper()}"
         self.scanner_id = self.scanner_id or f"scanner_{self.name}"
+        if self.protocol not in ("cola_a", "lms2xx"):
+            raise ValueError(f"unknown scanner protocol {self.protocol!r}")
+        if not (math.isfinite(self.unit_mm) and self.unit_mm > 0):
+            raise ValueError(f"unit_mm must be finite and > 0, not {self.unit_mm}")
+
+    def new_stream(self):
+        return cola_a.TelegramStream() if self.protocol == "cola_a" else lms2xx.TelegramStream()
+
+    def start_request(self) -> bytes:
+        return (cola_a.request_continuous(True) if self.protocol == "cola_a"
+                else lms2xx.request_continuous(True))
+
+
+# LMS2xx: number of values → (angular range, resolution) in degrees.
+LMS2XX_GEOMETRY = {181: (180.0, 1.0), 361: (180.0, 0.5), 721: (180.0, 0.25),
+                   101: (100.0, 1.0), 201: (100.0, 0.5), 401: (100.0, 0.25)}
 
 
 class _Link:
     def __init__(self, config: ScannerLink):
         self.config = config
         self.sock: socket.socket | None = None
-        self.stream = cola_a.TelegramStream()
+        self.stream = config.new_stream()
         self.guard = codecs.SequenceGuard(modulus=65536)
         self.unwrap = Unwrapper(32)
         self.clock = ClockMapper()
@@ -72,7 +103,7 @@ class _Link:
         self.count = 0
         self.next_connect = 0.0
         self.stats = {"connects": 0, "telegrams": 0, "published": 0, "rejected": 0,
-                      "out_of_sequence": 0, "device_errors": 0}
+                      "out_of_sequence": 0, "device_errors": 0, "bad_unit": 0}
 
 
 class ScannerBridge:
@@ -94,10 +125,14 @@ class ScannerBridge:
         except OSError:
             return
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.sendall(cola_a.request_continuous(True))
+        try:
+            sock.sendall(link.config.start_request())
+        except OSError:
+            sock.close()
+            return
         sock.setblocking(False)
         link.sock = sock
-        link.stream = cola_a.TelegramStream()
+        link.stream = link.config.new_stream()
         link.guard.reset()
         link.unwrap.reset()
         link.clock.reset()
@@ -122,14 +157,16 @@ class ScannerBridge:
             return
         receipt = host_utime()
         for item in link.stream.feed(data):
-            if isinstance(item, cola_a.ScanTelegram):
+            if isinstance(item, cola_a.ScanTelegram | lms2xx.ScanTelegram):
                 link.stats["telegrams"] += 1
                 self._publish(link, item, receipt)
-            elif isinstance(item, cola_a.Rejected):
+            elif isinstance(item, cola_a.Rejected | lms2xx.Rejected):
                 link.stats["rejected"] += 1
 
-    def message(self, link: _Link, telegram: cola_a.ScanTelegram, receipt_us: int):
+    def message(self, link: _Link, telegram, receipt_us: int):
         """The laser_scan_t for one telegram, or None (counted) if unusable."""
+        if isinstance(telegram, lms2xx.ScanTelegram):
+            return self._lms2xx_message(link, telegram, receipt_us)
         config = link.config
         try:
             channel = telegram.channel("DIST1")
@@ -141,23 +178,53 @@ class ScannerBridge:
         except ValueError:
             link.stats["rejected"] += 1
             return None
+        if channel.scale != config.unit_mm or channel.offset != 0.0:
+            link.stats["bad_unit"] += 1
+            link.stats["rejected"] += 1
+            return None
         if link.guard.check(telegram.scan_counter) is not None:
             link.stats["out_of_sequence"] += 1
             return None
+        device_us = link.unwrap(telegram.time_since_startup_us)
+        utime = link.clock.map(device_us, receipt_us)
+        scan_time = 1.0 / telegram.scan_frequency_hz if telegram.scan_frequency > 0 else 0.0
+        increment = math.radians(channel.angular_step / cola_a.ANGLE_UNITS_PER_DEGREE)
+        return self._finish(link, ranges, float(angles[0]), increment, scan_time, utime,
+                            telegram.device_ok)
+
+    def _lms2xx_message(self, link: _Link, telegram: lms2xx.ScanTelegram, receipt_us: int):
+        config = link.config
+        if telegram.unit_mm != config.unit_mm:
+            link.stats["bad_unit"] += 1
+            link.stats["rejected"] += 1
+            return None
+        geometry = LMS2XX_GEOMETRY.get(len(telegram.values))
+        if geometry is None or telegram.partial:
+            link.stats["rejected"] += 1
+            return None
+        span, resolution = geometry
+        ranges = telegram.ranges_m()
+        if config.zero_as_free:
+            ranges = np.where(np.isnan(ranges), math.inf, ranges)
+        return self._finish(link, ranges, -math.radians(span / 2.0), math.radians(resolution),
+                            0.0, receipt_us, telegram.device_ok)
+
+    def _finish(self, link: _Link, ranges, angle_min, angle_increment, scan_time, utime,
+                device_ok):
+        config = link.config
         ranges = np.where(np.isfinite(ranges) & (ranges < config.range_min), np.nan, ranges)
         ranges = np.where(np.isfinite(ranges) & (ranges > config.range_max), np.inf, ranges)
-        device_us = link.unwrap(telegram.time_since_startup_us)
         msg = ssm_lcm.laser_scan_t()
-        msg.utime = link.clock.map(device_us, receipt_us)
+        msg.utime = utime
         msg.sequence = link.base + link.count
         link.count += 1
         msg.scanner = config.scanner_id
-        msg.valid = telegram.device_ok
-        if not telegram.device_ok:
+        msg.valid = device_ok
+        if not device_ok:
             link.stats["device_errors"] += 1
-        msg.angle_min = float(angles[0])
-        msg.angle_increment = math.radians(channel.angular_step / cola_a.ANGLE_UNITS_PER_DEGREE)
-        msg.scan_time = 1.0 / telegram.scan_frequency_hz if telegram.scan_frequency > 0 else 0.0
+        msg.angle_min = angle_min
+        msg.angle_increment = angle_increment
+        msg.scan_time = scan_time
         msg.range_min, msg.range_max = config.range_min, config.range_max
         msg.num_ranges = int(ranges.size)
         msg.ranges = ranges.astype(np.float32).tolist()
@@ -224,14 +291,24 @@ def main(argv=None) -> int:
     parser.add_argument("--range-max", type=float, default=30.0)
     parser.add_argument("--zero-as-free", action="store_true",
                         help="read a raw 0 as 'no return' (+inf) instead of unknown (NaN)")
+    parser.add_argument("--protocol", choices=("cola_a", "lms2xx"), default="cola_a",
+                        help="the scanners' wire protocol (the scenario's device tag)")
+    parser.add_argument("--unit-mm", type=float, default=None,
+                        help="the configured distance unit (CoLa-A 1.0, LMS2xx 10.0)")
     parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
     parser.add_argument("--duration", type=float, default=math.inf)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     import lcm
 
-    links = [parse_scanner(s, range_min=args.range_min, range_max=args.range_max,
-                           zero_as_free=args.zero_as_free) for s in args.scanner]
+    unit = args.unit_mm if args.unit_mm is not None else (
+        1.0 if args.protocol == "cola_a" else 10.0)
+    try:
+        links = [parse_scanner(s, range_min=args.range_min, range_max=args.range_max,
+                               zero_as_free=args.zero_as_free, protocol=args.protocol,
+                               unit_mm=unit) for s in args.scanner]
+    except ValueError as error:
+        parser.error(str(error))
     bridge = ScannerBridge(links, lcm.LCM(args.lcm_url))
     stopping = []
     for signum in (signal.SIGINT, signal.SIGTERM):

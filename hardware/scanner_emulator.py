@@ -1,9 +1,13 @@
-"""Laser scanner emulator: SICK CoLa-A LMDscandata over TCP, from a simulated scene.
+"""Laser scanner emulator: SICK CoLa-A LMDscandata or LMS2xx binary over TCP, from a simulated scene.
 
-Each emulated scanner listens on its own 127.0.0.1 port. A client sends
-``sEN LMDscandata 1`` (answered ``sEA LMDscandata 1``) and then receives an
-``sSN LMDscandata`` telegram per scan at the scanner's rate, or polls one
-scan with ``sRN LMDscandata`` (answered ``sRA``). Scan k is
+Each emulated scanner listens on its own 127.0.0.1 port. With
+``protocol="cola_a"`` a client sends ``sEN LMDscandata 1`` (answered
+``sEA LMDscandata 1``) and then receives an ``sSN LMDscandata`` telegram per
+scan at the scanner's rate, or polls one scan with ``sRN LMDscandata``
+(answered ``sRA``); each telegram carries the device-name block a factory
+LMS1xx/TiM sends. With ``protocol="lms2xx"`` (the LMS 291) a client sends
+``0x20 0x24`` (answered with an ACK byte and an A0 telegram) and then
+receives a B0 telegram per scan, or polls one with ``0x30 0x01``. Scan k is
 ``EmulatedScene.scan`` of the scenario's LaserScannerParams (its true mount
 pose, beams, noise seeded by (seed, k)) against the workcell obstacles, the
 room walls and the emulated people's legs; the robot is above the scan plane
@@ -31,7 +35,7 @@ import time
 
 import numpy as np
 
-from hardware import codecs, cola_a
+from hardware import codecs, cola_a, lms2xx
 from hardware.clocks import host_utime, session_base
 from hardware.emulation import EmulatedScene
 from systems import formats
@@ -43,14 +47,15 @@ LOCALHOST = "127.0.0.1"
 
 
 class _EmulatedScanner:
-    def __init__(self, name, params, port, start):
+    def __init__(self, name, params, port, start, protocol):
         self.name = name
         self.params = params
+        self.protocol = protocol
         self.server = socket.create_server((LOCALHOST, port))
         self.server.setblocking(False)
         self.port = self.server.getsockname()[1]
         self.client: socket.socket | None = None
-        self.stream = cola_a.TelegramStream()
+        self.stream = self.new_stream()
         self.streaming = False
         self.index = 0
         self.next_scan = start
@@ -58,13 +63,23 @@ class _EmulatedScanner:
         self.angles = None
         self.stats = {"scans": 0, "sent": 0, "requests": 0, "rejected": 0}
 
+    def new_stream(self):
+        return (cola_a.TelegramStream() if self.protocol == "cola_a"
+                else lms2xx.TelegramStream())
+
 
 class ScannerEmulator:
     """Serves one or more emulated scanners; run() drives them."""
 
     def __init__(self, scene: EmulatedScene, scanners: dict, *, ports: dict | None = None,
                  epoch: float | None = None, epoch_file: str | None = None,
-                 ims=None, ims_rate: float = 100.0, clock=time.monotonic):
+                 ims=None, ims_rate: float = 100.0, clock=time.monotonic,
+                 protocol: str = "cola_a", unit_mm: float | None = None):
+        if protocol not in ("cola_a", "lms2xx"):
+            raise ValueError(f"unknown scanner protocol {protocol!r}")
+        self.protocol = protocol
+        self.unit_mm = float(unit_mm if unit_mm is not None else
+                             1.0 if protocol == "cola_a" else 10.0)
         self.scene = scene
         self._clock = clock
         self._start = clock()
@@ -76,7 +91,8 @@ class ScannerEmulator:
         self._ims_base = session_base()
         self._ims_count = 0
         ports = ports or {}
-        self.scanners = {name: _EmulatedScanner(name, params, ports.get(name, 0), self._start)
+        self.scanners = {name: _EmulatedScanner(name, params, ports.get(name, 0), self._start,
+                                                protocol)
                          for name, params in scanners.items()}
 
     def device_us(self) -> int:
@@ -96,12 +112,16 @@ class ScannerEmulator:
         params = scanner.params
         t = self.scene_time()
         ranges = self.scene.scan(params, t if math.isfinite(t) else -1e9, scanner.index)
+        if self.protocol == "lms2xx":
+            scanner.index += 1
+            scanner.stats["scans"] += 1
+            return lms2xx.encode_scan(lms2xx.scan_from_ranges(ranges, unit_mm=self.unit_mm))
         angles = beam_angles(params)
         now = self.device_us()
         telegram = cola_a.scan_from_ranges(
             ranges, angle_min=float(angles[0]), angle_increment=math.radians(params.resolution_deg),
             scan_counter=scanner.index, time_since_startup_us=now,
-            scan_frequency_hz=params.rate_hz, command_type=command_type)
+            scan_frequency_hz=params.rate_hz, command_type=command_type, scale=self.unit_mm)
         scanner.index += 1
         scanner.stats["scans"] += 1
         return cola_a.encode_scan(telegram)
@@ -117,7 +137,7 @@ class ScannerEmulator:
         client.setblocking(False)
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         scanner.client = client
-        scanner.stream = cola_a.TelegramStream()
+        scanner.stream = scanner.new_stream()
         scanner.streaming = False
         scanner.outbox.clear()
         LOGGER.info("scanner %s: client connected", scanner.name)
@@ -154,7 +174,10 @@ class ScannerEmulator:
             self._drop(scanner)
             return
         for item in scanner.stream.feed(data):
-            if isinstance(item, cola_a.Rejected):
+            if isinstance(item, lms2xx.Telegram | lms2xx.ScanTelegram):
+                self._lms2xx_request(scanner, item)
+                continue
+            if isinstance(item, cola_a.Rejected | lms2xx.Rejected):
                 scanner.stats["rejected"] += 1
                 continue
             if not isinstance(item, cola_a.Telegram) or item.command != cola_a.SCAN_COMMAND:
@@ -166,6 +189,20 @@ class ScannerEmulator:
                 self._send(scanner, cola_a.answer_continuous(scanner.streaming))
             elif item.command_type == "sRN":
                 self._send(scanner, self.telegram(scanner, "sRA"))
+
+    def _lms2xx_request(self, scanner, item) -> None:
+        if not isinstance(item, lms2xx.Telegram) or item.address & 0x80:
+            scanner.stats["rejected"] += 1
+            return
+        scanner.stats["requests"] += 1
+        if item.command == lms2xx.CMD_MODE and item.data[:1] in (
+                bytes([lms2xx.MODE_CONTINUOUS_ALL]), bytes([lms2xx.MODE_STOP_CONTINUOUS])):
+            scanner.streaming = item.data[0] == lms2xx.MODE_CONTINUOUS_ALL
+            self._send(scanner, bytes([lms2xx.ACK]) + lms2xx.answer_mode(True))
+        elif item.command == lms2xx.CMD_REQUEST_VALUES:
+            self._send(scanner, bytes([lms2xx.ACK]) + self.telegram(scanner))
+        else:
+            self._send(scanner, bytes([lms2xx.NAK]))
 
     def _publish_ims(self):
         t = self.scene_time()

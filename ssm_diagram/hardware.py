@@ -62,6 +62,7 @@ from hardware.lcm_systems import (
     set_clock_offsets,
 )
 from hardware.lcmtypes.generated import ssm_lcm
+from hardware.scanner_devices import ColaADevice, Lms2xxDevice
 import robot_models
 
 if typing.TYPE_CHECKING:
@@ -199,7 +200,9 @@ class LcmScans:
     channels / scanner_ids map a scanner name to its channel and to the
     laser_scan_t.scanner it must carry; missing names use
     ``SSM_SCAN_<NAME>`` and ``scanner_<name>``. timeout is the receivers'
-    watchdog; 0 means the tracker's scanner_timeout.
+    watchdog; 0 means the tracker's scanner_timeout. device is the scanners'
+    wire protocol and unit behind the scanner bridge (hardware/scanner_devices.py:
+    !ColaADevice, the default, or !Lms2xxDevice for the LMS 291).
     """
 
     lcm_bus: str = DEFAULT_BUS
@@ -208,6 +211,7 @@ class LcmScans:
     timeout: float = 0.0
     max_future: float = 0.05
     poll_period: float = 0.002
+    device: ColaADevice | Lms2xxDevice = dc.field(default_factory=ColaADevice)
 
     def channel(self, name: str) -> str:
         return self.channels.get(name, scan_channel(name))
@@ -218,6 +222,7 @@ class LcmScans:
     def validate(self, where: str = "scans") -> None:
         if not self.lcm_bus:
             raise ValueError(f"{where}.lcm_bus: must not be empty")
+        self.device.validate(f"{where}.device")
         for name in ("timeout", "max_future"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):

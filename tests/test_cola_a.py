@@ -188,7 +188,7 @@ def test_encoder_refuses_unrepresentable_telegrams(change):
 
 
 def _body(telegram=None) -> str:
-    return cola_a.encode_scan(telegram or _telegram(n=3))[1:-1].decode()
+    return cola_a.encode_scan(telegram or _telegram(n=3, device_name=None))[1:-1].decode()
 
 
 def _replace_field(body: str, index: int, value: str) -> str:
