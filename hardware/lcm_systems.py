@@ -48,9 +48,15 @@ Counts are cumulative since start-up; ``stamp`` is the diagram time of the
 newest accepted message (-inf before the first).
 
 Counted losses: the subscriber keeps only the newest message between two of
-its updates, and :class:`SafeSerializer` numbers every delivery, so a gap in
-the numbers is a message overwritten before the receiver saw it (``lost``).
-Losses are also kept in a window that decays with the receiver's timeout;
+its updates (it deserialises only that one), so deliveries cannot be counted
+at the subscriber. Every publisher of the hardware path numbers its messages
+consecutively (sequence = session base + count), so the gap between two
+accepted sequences is the number of messages lost on the way: overwritten
+before a poll, or dropped by the transport (``lost``). A gap of more than
+``MAX_SEQUENCE_GAP`` is a jump, rejected and counted (out_of_order), never
+adopted, and the sequence memory is dropped once the stream is stale, so a
+forged jump cannot lock a stream out. Losses are also kept in a window that
+decays with the receiver's timeout;
 while more than ``max_loss_fraction`` of the recent deliveries were lost the
 receiver is ``lossy``: it keeps its last data (whose stamp then ages into the
 consumers' timeouts, a stop) and reports itself stale.
@@ -88,13 +94,16 @@ CONTROLLER_STATE_FIELDS = ("paused", "speed_override", "lamp")
 CONTROLLER_STATE_SIZE = len(CONTROLLER_STATE_FIELDS)
 
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
+MAX_SEQUENCE_GAP = 1000
 
 # Receiver memory (discrete state): the last envelope count seen, and the
 # SequenceGuard's last sequence split in two exact 32-bit halves (float64
 # state cannot hold an int64 exactly).
 # recent_lost / recent_total: the loss window (decayed at every poll).
+# rejected_since: messages judged and refused since the last accepted one (they
+# were delivered, so they are not part of the next sequence gap's losses).
 _MEMORY_FIELDS = ("last_count", "has_sequence", "sequence_hi", "sequence_lo",
-                  "recent_lost", "recent_total")
+                  "recent_lost", "recent_total", "rejected_since")
 _MEMORY = {name: i for i, name in enumerate(_MEMORY_FIELDS)}
 
 
@@ -318,15 +327,10 @@ class _Receiver(LeafSystem, _Clocked):
         try:
             received = self._new_message(context, memory)
             if received is not None:
-                lost = max(0, int(received.count - memory[_MEMORY["last_count"]]) - 1)
                 memory[_MEMORY["last_count"]] = received.count
                 health[HEALTH["messages"]] += 1
-                health[HEALTH["lost"]] += lost
-                memory[_MEMORY["recent_lost"]] += lost
-                memory[_MEMORY["recent_total"]] += lost + 1
-                health[HEALTH["lossy"]] = 1.0 if self._lossy(memory) else 0.0
                 accepted = self._judge(t, self.clock_offset(context), received, health, memory)
-                if accepted is not None and health[HEALTH["lossy"]] < 0.5:
+                if accepted is not None and not self._lossy(memory):
                     data, extra = accepted
                     discrete_state.get_mutable_vector(self._data_index).SetFromVector(data)
                     for index, vector in extra.items():
@@ -355,21 +359,22 @@ class _Receiver(LeafSystem, _Clocked):
             received = self._new_message(context, memory)
             if received is None:
                 return data
-            lost = max(0, int(received.count - memory[_MEMORY["last_count"]]) - 1)
-            memory[_MEMORY["recent_lost"]] += lost
-            memory[_MEMORY["recent_total"]] += lost + 1
-            if self._lossy(memory):
-                return data
             health = context.get_discrete_state(self._health_index).get_value().copy()
             accepted = self._judge(context.get_time(), self.clock_offset(context), received,
                                    health, memory)
         except Exception:  # noqa: BLE001 - the next poll counts it; keep the accepted data
             return data
-        return data if accepted is None else accepted[0]
+        return data if accepted is None or self._lossy(memory) else accepted[0]
 
     def _judge(self, t, offset, received: Received, health, memory):
         """(data, extra) if the message is accepted, else None; updates the counters
         and the sequence memory in `health` and `memory` (copies)."""
+        result = self._judge_message(t, offset, received, health, memory)
+        if result is None:
+            memory[_MEMORY["rejected_since"]] += 1
+        return result
+
+    def _judge_message(self, t, offset, received: Received, health, memory):
         msg = received.message
         if msg is None:
             health[HEALTH["undecodable"]] += 1
@@ -377,7 +382,7 @@ class _Receiver(LeafSystem, _Clocked):
         if self._validate_message(msg) is not None:
             health[HEALTH["invalid"]] += 1
             return None
-        guard = codecs.SequenceGuard()
+        guard = codecs.SequenceGuard(max_gap=MAX_SEQUENCE_GAP)
         # Once the stream has been stale for its timeout, the sequence memory is dropped:
         # a sender that restarted (or one forged jump) must not lock the stream out for
         # good. Replays stay refused by the stamp check below.
@@ -403,6 +408,11 @@ class _Receiver(LeafSystem, _Clocked):
             return None
         memory[_MEMORY["has_sequence"]] = 1.0
         memory[_MEMORY["sequence_hi"]], memory[_MEMORY["sequence_lo"]] = _split(guard.last)
+        lost = max(0, guard.missed - int(memory[_MEMORY["rejected_since"]]))
+        memory[_MEMORY["rejected_since"]] = 0.0
+        health[HEALTH["lost"]] += lost
+        memory[_MEMORY["recent_lost"]] += lost
+        memory[_MEMORY["recent_total"]] += lost + 1
         health[HEALTH["accepted"]] += 1
         health[HEALTH["stamp"]] = stamp
         return data, extra

@@ -178,10 +178,10 @@ class RobotBridge:
         msg = robot_protocol.report_to_status_msg(report)
         msg.utime = self.clock_map.map(report.controller_utime, receipt_us)
         msg.sequence = self._status_base + self._status_count
-        self._status_count += 1
         if codecs.validate_robot_status(msg) is not None:
             self.stats["frames_rejected"] += 1
             return
+        self._status_count += 1   # consecutive: a receiver counts gaps as losses
         self.lcm.publish(self.config.status_channel, msg.encode())
         self.stats["status_published"] += 1
 

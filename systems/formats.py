@@ -184,8 +184,9 @@ NUM_PERSON_FIELDS = len(PERSON_FIELDS)
 # --------------------------------------------------------------------------
 # LCM receiver health (hardware/lcm_systems.py ScanReceiver, RobotStatusReceiver).
 # Counts are cumulative since start-up. "messages" counts the deliveries a
-# receiver judged; "lost" those overwritten in the subscriber before a poll
-# could judge them. "lossy" is 1 while more than the allowed fraction of the
+# receiver judged; "lost" the messages that never reached it (the gaps in the
+# publisher's consecutive sequence: overwritten in the subscriber before a
+# poll, or dropped on the way). "lossy" is 1 while more than the allowed fraction of the
 # recent deliveries was lost (the receiver then holds its last data, so the
 # consumers' timeouts stop the robot), and "stale" is 1 while the newest
 # accepted message is older than the receiver's timeout, or while lossy.

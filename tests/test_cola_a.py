@@ -404,3 +404,106 @@ def test_mutated_telegrams_never_raise():
             if isinstance(result, cola_a.ScanTelegram):
                 assert len(result.channels_16bit) <= cola_a.MAX_CHANNELS
     assert "Rejected" in kinds and "ScanTelegram" in kinds
+
+
+# --------------------------------------------------------------------------
+# The optional blocks of the LMDscandata listing, in telegrams written by hand
+# field by field from SICK's telegram listing (not produced by encode_scan).
+
+_HEAD = ("1 1 89A27F 0 0 343 347 1DAE2D3 1DAF9C4 0 0 7 0 0 1388 168 0 "
+         "1 DIST1 3F800000 00000000 AAE60 1388 5 2E4 2E6 2F0 2F7 2FB ")
+# A factory LMS1xx/TiM: no position, the name block with its default name, no
+# comment, no time, no event.
+REAL_TRAILER = "0 0 1 B not defined 0 0 0"
+EVERY_BLOCK = ("1 RSSI1 3F800000 00000000 AAE60 1388 5 F0 F1 F2 F3 F4 "
+               "1 3F800000 40000000 0 0 0 3FC90FDB 1 0 "      # position (x 1, y 2, yaw π/2)
+               "1 9 LMS 511 a "                                # name with spaces
+               "1 14 comment, with spaces "                    # comment (20 characters)
+               "1 7E9 C 11 17 3B 3A F423F "                    # time 2025-12-17 23:59:58.999999
+               "1 4 FDIN 1A2B 1DAE2D0 FFFFC950")               # event at -1.4°
+
+
+@pytest.mark.parametrize("command_type", ["sSN", "sRA"])
+def test_real_trailer_with_the_name_block_is_accepted(command_type):
+    body = f"{command_type} LMDscandata {_HEAD}{REAL_TRAILER}"
+    telegram = cola_a.decode(STX + body.encode() + ETX)
+    assert isinstance(telegram, cola_a.ScanTelegram), telegram
+    assert telegram.command_type == command_type and telegram.device_name == "not defined"
+    assert telegram.channel("DIST1").data == (0x2E4, 0x2E6, 0x2F0, 0x2F7, 0x2FB)
+    assert telegram.position is None and telegram.comment is None and telegram.event is None
+
+
+def test_telegram_with_every_optional_block():
+    body = f"sSN LMDscandata {_HEAD}{EVERY_BLOCK}"
+    telegram = cola_a.decode(STX + body.encode() + ETX)
+    assert isinstance(telegram, cola_a.ScanTelegram), telegram
+    assert telegram.channels_8bit[0].content == "RSSI1"
+    p = telegram.position
+    assert (p.x, p.y, p.z_rotation, p.rotation_type) == (1.0, 2.0, pytest.approx(math.pi / 2), 1)
+    assert telegram.device_name == "LMS 511 a" and telegram.comment == "comment, with spaces"
+    assert telegram.time_info == cola_a.TimeInfo(2025, 12, 17, 23, 59, 58, 999_999)
+    event = telegram.event
+    assert event.event_type == "FDIN" and event.encoder_position == 0x1A2B
+    assert event.angle == -14_000
+    # The encoder writes the same blocks back.
+    assert cola_a.decode(cola_a.encode_scan(telegram)) == telegram
+
+
+def test_eight_bit_distance_channels_and_five_echoes():
+    channels = " ".join(f"DIST{k} 3F800000 0 AAE60 1388 2 {k}0 {k}1" for k in range(1, 6))
+    body = (f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 0 5 {channels} "
+            "0 0 0 0 0")
+    telegram = cola_a.decode(STX + body.encode() + ETX)
+    assert isinstance(telegram, cola_a.ScanTelegram), telegram
+    assert [c.content for c in telegram.channels_8bit] == [f"DIST{k}" for k in range(1, 6)]
+    assert telegram.ranges_m("DIST3").tolist() == [0.048, 0.049]
+    too_wide = body.replace("DIST1 3F800000 0 AAE60 1388 2 10 11", "DIST1 3F800000 0 AAE60 1388 2 100 11")
+    assert "uint8" in cola_a.decode(STX + too_wide.encode() + ETX).reason
+
+
+@pytest.mark.parametrize("trailer, reason", [
+    ("0 0 1 C not defined 0 0 0", "no space"),            # length one too long
+    ("0 0 1 0 x 0 0 0", "length"),                        # empty string
+    ("0 0 1 FFF x 0 0 0", "length"),                      # beyond MAX_STRING
+    ("0 0 1 B not defined", "ends before"),               # blocks missing
+    ("0 1 3F800000 0 0 0 0 0 7 0 0 0 0 0", "rotation"),     # unknown rotation type
+    ("0 0 0 0 0 1 4 FDIN 1 2", "ends before"),            # event without its angle
+    ("0 0 0 0 0 1 4 FDIN 1 2 3 4", "unexpected"),         # one field too many
+])
+def test_malformed_optional_blocks_are_rejected(trailer, reason):
+    body = f"sSN LMDscandata {_HEAD}{trailer}"
+    result = cola_a.decode(STX + body.encode() + ETX)
+    assert isinstance(result, cola_a.Rejected) and reason in result.reason, result
+
+
+def test_emulated_telegrams_carry_the_factory_name_block():
+    data = cola_a.encode_scan(_telegram(n=5))
+    assert data.endswith(b" 0 1 B not defined 0 0 0" + ETX)
+    assert cola_a.decode(data).device_name == "not defined"
+
+
+# --------------------------------------------------------------------------
+# Checked units in the scanner bridge.
+
+
+@pytest.mark.parametrize("scale_hex, offset_hex, accepted", [
+    ("3F800000", "0", True),          # 1.0: mm, as configured
+    ("40000000", "0", False),         # 2.0: every range doubled
+    ("4F800000", "0", False),         # 2^32: every range +inf
+    ("3F800000", "42C80000", False),  # offset of 100 mm
+])
+def test_bridge_rejects_a_scale_factor_that_is_not_the_configured_unit(
+        scale_hex, offset_hex, accepted):
+    from hardware.scanner_bridge import ScannerBridge, ScannerLink
+
+    bridge = ScannerBridge([ScannerLink("a", ("127.0.0.1", 1), unit_mm=1.0)], lcm=None)
+    link = bridge.links["a"]
+    body = (f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 1 "
+            f"DIST1 {scale_hex} {offset_hex} AAE60 1388 3 3E8 7D0 BB8 0 0 0 0 0 0")
+    telegram = cola_a.decode(STX + body.encode() + ETX)
+    msg = bridge.message(link, telegram, 1_000_000)
+    assert (msg is not None) == accepted
+    if accepted:
+        assert msg.ranges == pytest.approx([1.0, 2.0, 3.0])
+    else:
+        assert link.stats["bad_unit"] == 1 and link.stats["rejected"] == 1

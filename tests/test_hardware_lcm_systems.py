@@ -301,18 +301,81 @@ def test_receiver_passes_a_new_message_through_before_its_poll():
     assert formats.unpack_scan(driver.output("scan"))[0] == pytest.approx(0.103, abs=1e-6)
 
 
-def test_a_forged_sequence_jump_does_not_lock_the_stream_out_for_good():
-    # One message with a huge sequence makes the real stream "out of order"; it goes
-    # stale (the controller stops), and after its timeout the sequence memory is dropped
-    # so the real sender is accepted again. Replays stay refused by their stamps.
+def test_a_forged_sequence_jump_does_not_lock_the_stream_out():
+    # One message with a huge sequence is a jump: rejected and counted, never adopted,
+    # so the real stream goes on. After a stale period the sequence memory is dropped
+    # (a restarted sender is accepted again); replays stay refused by their stamps.
     driver = _Driver(RobotStatusReceiver(timeout=0.25))
     driver.deliver(_robot_msg(0.10, 5), 0.10)
     driver.deliver(_robot_msg(0.11, 2**62), 0.11)          # forged
+    assert driver.health()["out_of_order"] == 1
     driver.deliver(_robot_msg(0.12, 6), 0.12)
-    assert driver.health()["out_of_order"] >= 1
+    assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.12)
+    assert driver.health()["lost"] == 0                    # the forged one was delivered
     driver.simulator.AdvanceTo(0.40)
     assert driver.health()["stale"] == 1
-    driver.deliver(_robot_msg(0.05, 7), 0.41)              # older than accepted data
-    assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.11)
-    driver.deliver(_robot_msg(0.42, 8), 0.42)
+    driver.deliver(_robot_msg(0.05, 10**9), 0.41)          # restarted, but older data
+    assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.12)
+    driver.deliver(_robot_msg(0.42, 10**9 + 1), 0.42)
     assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.42)
+
+
+# --------------------------------------------------------------------------
+# Counted losses: messages overwritten in the subscriber before a poll.
+
+
+def _bus_receiver(timeout=0.2):
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    interface = builder.AddSystem(LcmInterfaceSystem(lcm))
+    sub = builder.AddSystem(LcmSubscriberSystem("SCAN", SafeSerializer(ssm_lcm.laser_scan_t),
+                                                interface))
+    rx = builder.AddSystem(ScanReceiver(META, timeout=timeout, poll_period=0.002))
+    builder.Connect(sub.get_output_port(), rx.GetInputPort("lcm_message"))
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    rx.set_clock_offset(rx.GetMyMutableContextFromRoot(context), OFFSET)
+    simulator.Initialize()
+    return lcm, rx, simulator, context
+
+
+def test_burst_losses_are_counted_and_make_the_receiver_lossy():
+    lcm, rx, simulator, context = _bus_receiver()
+    rx_context = rx.GetMyContextFromRoot(context)
+    published, sequence, t = 0, 1, 0.0
+    # 40 scans one per poll, then 100 bursts of 3 between two polls, then calm again.
+    plan = [1] * 40 + [3] * 100 + [1] * 200
+    stamps_during_bursts = []
+    for k, burst in enumerate(plan):
+        for _ in range(burst):
+            lcm.Publish(channel="SCAN", buffer=_scan_msg(t, sequence).encode())
+            sequence += 1
+            published += 1
+        t += 0.005
+        simulator.AdvanceTo(t)
+        health = rx.get_health(rx_context)
+        if 60 <= k < 140:
+            stamps_during_bursts.append(rx.GetOutputPort("scan").Eval(rx_context)[0])
+            assert health[HEALTH["lossy"]] == 1.0 and health[HEALTH["stale"]] == 1.0
+    health = rx.get_health(rx_context)
+    assert health[HEALTH["messages"]] + health[HEALTH["lost"]] == published
+    assert health[HEALTH["lost"]] == 200                      # 2 of every burst of 3
+    # While lossy the receiver holds its data: the stamp ages (a stop), never jumps.
+    assert len(set(stamps_during_bursts)) == 1
+    assert health[HEALTH["lossy"]] == 0.0 and health[HEALTH["stale"]] == 0.0   # recovered
+    assert rx.GetOutputPort("scan").Eval(rx_context)[0] == pytest.approx(t - 0.005, abs=1e-6)
+
+
+def test_occasional_losses_are_counted_but_tolerated():
+    lcm, rx, simulator, context = _bus_receiver()
+    rx_context = rx.GetMyContextFromRoot(context)
+    t, sequence = 0.0, 1
+    for k in range(200):
+        for _ in range(2 if k % 20 == 0 else 1):
+            lcm.Publish(channel="SCAN", buffer=_scan_msg(t, sequence).encode())
+            sequence += 1
+        t += 0.005
+        simulator.AdvanceTo(t)
+        assert rx.get_health(rx_context)[HEALTH["lossy"]] == 0.0
+    # The very first burst loses the stream's first message: no gap to see yet.
+    assert rx.get_health(rx_context)[HEALTH["lost"]] == 9
