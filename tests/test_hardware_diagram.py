@@ -291,3 +291,67 @@ def test_lcm_robot_validation(value):
     with pytest.raises(ValueError, match="poll_period"):
         LcmRobot(poll_period=value, key_file="k").validate()
     assert codecs.SequenceGuard().check(0) is None
+
+
+@pytest.mark.parametrize("authenticated", [True, False])
+def test_spoofed_resumes_never_release_a_stopped_robot(authenticated):
+    """The scanners fall silent (the SSM stops); meanwhile a local process publishes
+    RESUME as sender 'ssm' every 5 ms: once with a jump (2^62 + k), once with the real
+    stream's next sequence. With authentication it is refused outright; without it,
+    stop-wins and the bounded sequence gap still keep the robot stopped."""
+    scenario = _scenario()
+    if not authenticated:
+        scenario.robot.authenticate, scenario.robot.key_file = False, ""
+    _, loopback = _loopback(scenario)
+    loopback.run(T_FAULT)
+    for name in ("scan_a", "scan_b"):
+        loopback.silence(name, T_FAULT + FAULT_DURATION)
+    channel = scenario.robot.command_channel
+    t, k = T_FAULT, 0
+    while t < T_FAULT + FAULT_DURATION:
+        t += 0.005
+        loopback.run(t)
+        real = loopback.commands[-1].sequence
+        for sequence in ((1 << 62) + k, real + 1):
+            forged = ssm_lcm.ssm_command_t()
+            forged.utime, forged.sequence, forged.sender_id = round(t * 1e6), sequence, "ssm"
+            forged.command, forged.speed_limit, forged.reason = int(Command.RESUME), math.inf, 0
+            auth.sign(bytes(range(32)) if authenticated else None, forged)
+            loopback.inject(channel, forged.encode(), t)
+        k += 1
+    loopback.run(T_END)
+    s = loopback.series()
+    limit = _limits(scenario, "scan") + 0.3        # + respond and stop phases
+    held = (s["t"] > T_FAULT + limit) & (s["t"] < T_FAULT + FAULT_DURATION)
+    assert held.sum() > 50
+    assert np.all(s["paused"][held] > 0.5) and np.all(s["rail_velocity"][held] == 0.0)
+    # (The loopback's tap reads the newest command of each instant, so it sees a
+    # part of the 2 x 180 forgeries.)
+    stats = loopback.filter.stats
+    if authenticated:
+        assert stats["unauthenticated"] >= 100
+    else:
+        assert stats["held"] + loopback.filter.rejections.get("sequence", 0) >= 100
+    assert loopback.robot.gate.rejected.get("HOLD", 0) == 0   # the bridge held them back
+
+
+def test_unauthenticated_runs_are_explicit_and_warned(caplog):
+    scenario = _scenario()
+    scenario.robot.key_file = ""
+    with pytest.raises(ValueError, match="key_file"):
+        make_ssm_hardware_diagram(scenario, lcm=DrakeLcm("memq://"), with_loggers=False)
+    scenario.robot.authenticate = False
+    with caplog.at_level("WARNING"):
+        ssm = make_ssm_hardware_diagram(scenario, lcm=DrakeLcm("memq://"), with_loggers=False)
+    assert "WITHOUT authentication" in caplog.text
+    sender = ssm.diagram.GetSubsystemByName("command_sender")
+    assert not sender.authenticated
+
+
+def test_commands_on_the_bus_are_signed(tmp_path):
+    scenario = _scenario()
+    _, loopback = _loopback(scenario)
+    loopback.run(0.5)
+    key = auth.load_key(scenario.robot.key_file)
+    assert loopback.commands and all(auth.verify(key, m) for m in loopback.commands)
+    assert loopback.filter.stats["unauthenticated"] == 0
