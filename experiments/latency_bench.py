@@ -209,7 +209,8 @@ def _summary(latencies: list[float], timeouts: int, mode: str, config: dict) -> 
 
 
 def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | None,
-                lcm_url: str, log_dir: Path, startup_timeout: float) -> dict:
+                lcm_url: str, log_dir: Path, startup_timeout: float,
+                stop_timeout: float = 1.0) -> dict:
     from experiments.hardware_run import command_auth_args, scanner_bridge_args
     from ssm_diagram.hardware import load_hardware_scenario
     from systems.formats import Command
@@ -252,12 +253,13 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
             sent = bench.spin(time.monotonic() + 1.0, trigger=mode)
             if sent is None:
                 raise RuntimeError("the scanner bridge is not streaming")
-            received = bench.wait_command(stop_code, sent, 1.0)
+            received = bench.wait_command(stop_code, sent, stop_timeout)
             if received is None:
                 timeouts += 1
             else:
                 latencies.append(received - sent)
-            if bench.wait_command(int(Command.RESUME), time.monotonic(), 3.0) is None:
+            if bench.wait_command(int(Command.RESUME), time.monotonic(),
+                                  max(3.0, stop_timeout)) is None:
                 from systems.formats import StopReason
 
                 last = [(Command(c).name, StopReason(r).name) for _, c, r in bench.commands[-3:]]
@@ -286,25 +288,27 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
 def measure_latency(samples: int = 50, *, mode: str = "person",
                     scenario: str = "latency_bench", overrides: str | None = None,
                     lcm_url: str = DEFAULT_LCM_URL, startup_timeout: float = 60.0,
-                    log_dir: str | None = None) -> dict:
+                    log_dir: str | None = None, stop_timeout: float = 1.0) -> dict:
     """Median and p99 (ms) from scan telegram into the scanner bridge to CMD out of the robot bridge.
 
     Runs inside a private network namespace (re-running itself there with
     ``unshare -n`` if needed). Returns a dict of figures; raises if the
-    pipeline never starts.
+    pipeline never starts. A trigger whose STOP takes longer than
+    stop_timeout counts as a timeout.
     """
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="latency_bench_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if netns.in_private_netns():
         return _run_inside(samples, mode, scenario, overrides, lcm_url, log_dir,
-                           startup_timeout)
+                           startup_timeout, stop_timeout)
     ok, why = netns.unshare_available()
     if not ok:
         raise RuntimeError(f"cannot enter a private network namespace: {why}")
     result = log_dir / "result.json"
     argv = ["-m", "experiments.latency_bench", "--samples", str(samples), "--mode", mode,
             "--scenario", scenario, "--lcm-url", lcm_url, "--out", str(result),
-            "--log-dir", str(log_dir), "--startup-timeout", str(startup_timeout)]
+            "--log-dir", str(log_dir), "--startup-timeout", str(startup_timeout),
+            "--stop-timeout", str(stop_timeout)]
     if overrides:
         argv += ["--set", overrides]
     code = netns.reexec_in_private_netns(argv)
@@ -323,12 +327,15 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the figures (JSON) here")
     parser.add_argument("--log-dir", default=None)
     parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--stop-timeout", type=float, default=1.0,
+                        help="a STOP later than this after its trigger is a timeout [s]")
     args = parser.parse_args(argv)
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         parser.error("--lcm-url must keep ttl=0")
     figures = measure_latency(args.samples, mode=args.mode, scenario=args.scenario,
                               overrides=args.overrides, lcm_url=args.lcm_url,
-                              startup_timeout=args.startup_timeout, log_dir=args.log_dir)
+                              startup_timeout=args.startup_timeout, log_dir=args.log_dir,
+                              stop_timeout=args.stop_timeout)
     text = json.dumps(figures, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
