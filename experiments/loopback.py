@@ -64,7 +64,7 @@ class Loopback:
     def __init__(self, ssm, simulator, lcm, *, people=None, robot_rate_hz=None,
                  robot_deadman: float = 0.25, scene: EmulatedScene | None = None,
                  command_hold: float = 0.2, ims_rate_hz: float = 0.0,
-                 ims_channel: str = "IMS_PEOPLE", key: bytes | None | str = "scenario"):
+                 ims_channel: str = "IMS_PEOPLE", key: bytes | str | None = "scenario"):
         """key: the command key the robot side verifies with; "scenario" reads the
         scenario's key file (None when the scenario runs unauthenticated)."""
         scenario = ssm.scenario

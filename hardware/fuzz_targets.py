@@ -170,7 +170,7 @@ def _device_stream(protocol: str, unit_mm: float, data: bytes) -> str:
                 outcomes.append("accepted")
             elif isinstance(item, cola_a.Rejected | lms2xx.Rejected):
                 outcomes.append("rejected: " + item.reason.split(" ")[0])
-        assert stream.buffered <= getattr(stream, "max_telegram_bytes") + 1
+        assert stream.buffered <= stream.max_telegram_bytes + 1
     if "accepted" in outcomes:
         return "accepted"
     return outcomes[0] if outcomes else "rejected: incomplete"

@@ -43,6 +43,8 @@ import socket
 import sys
 import time
 
+import lcm
+
 from hardware import auth, codecs, robot_protocol
 from hardware.clocks import ClockMapper, host_utime, session_base
 from hardware.command_filter import CommandFilter, Current, FilterConfig
@@ -308,8 +310,6 @@ def main(argv=None) -> int:
     else:
         LOGGER.warning("running WITHOUT command authentication (--no-auth): any local "
                        "process can command the robot")
-    import lcm
-
     config = RobotBridgeConfig(key=key, 
         robot_address=parse_address(args.robot), status_channel=args.status_channel,
         command_channel=args.command_channel, sender_id=args.sender_id,

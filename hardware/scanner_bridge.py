@@ -46,6 +46,7 @@ import socket
 import sys
 import time
 
+import lcm
 import numpy as np
 
 from hardware import codecs, cola_a, lms2xx
@@ -299,8 +300,6 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=math.inf)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    import lcm
-
     unit = args.unit_mm if args.unit_mm is not None else (
         1.0 if args.protocol == "cola_a" else 10.0)
     try:

@@ -49,8 +49,7 @@ from pydrake.systems.lcm import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from hardware import codecs
-from hardware import auth
+from hardware import auth, codecs
 from hardware.lcm_systems import (
     CommandSender,
     LampsFromController,

@@ -18,7 +18,6 @@ from hypothesis import strategies as st
 import lcm
 import pytest
 
-import robot_models
 from hardware import auth
 from hardware.command_filter import CommandFilter, FilterConfig
 from hardware.emulation import CommandGate, EmulatedRobot
@@ -26,6 +25,7 @@ from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_bridge import RobotBridge, RobotBridgeConfig
 from hardware.robot_emulator import RobotEmulator
 from hardware.robot_protocol import AckReason, FrameParser, RobotCommand, encode
+import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
@@ -277,7 +277,7 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
             break
     sequence = _publish(bus, start + 2.0, sequence)
     moving_after = abs(robot.core.velocity)
-    for sock in flood + [idle]:
+    for sock in [*flood, idle]:
         sock.close()
     bridge_thread.join(5.0)
     thread.join(5.0)

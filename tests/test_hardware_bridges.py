@@ -31,7 +31,6 @@ from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
 from systems.robot_kinematics import RobotKinematics
 
-
 KEY = bytes(range(32))
 
 

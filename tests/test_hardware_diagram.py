@@ -17,9 +17,9 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 import pytest
 
+from experiments.loopback import Loopback, Outgoing
 from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
-from experiments.loopback import Loopback, Outgoing
 from ssm_diagram.hardware import (
     LcmRobot,
     LcmScans,

@@ -379,3 +379,16 @@ def test_occasional_losses_are_counted_but_tolerated():
         assert rx.get_health(rx_context)[HEALTH["lossy"]] == 0.0
     # The very first burst loses the stream's first message: no gap to see yet.
     assert rx.get_health(rx_context)[HEALTH["lost"]] == 9
+
+
+def test_lamps_from_controller():
+    from hardware.lcm_systems import LampsFromController
+
+    lamps = LampsFromController()
+    context = lamps.CreateDefaultContext()
+    t = ssm_lcm.robot_status_t
+    for code, expected in ((t.LAMP_RED, [1, 0, 0]), (t.LAMP_YELLOW, [0, 1, 0]),
+                           (t.LAMP_GREEN, [0, 0, 1]), (t.LAMP_OFF, [0, 0, 0]),
+                           (math.nan, [0, 0, 0])):
+        lamps.get_input_port().FixValue(context, [1.0, 0.5, code])
+        assert lamps.get_output_port().Eval(context).tolist() == expected
