@@ -21,12 +21,13 @@ read for this module: the LMS500 Product Family operating instructions
 request"), the LMS4000 and LMS4400/LMS4500 operating instructions (Annex 12,
 "Telegram structure: Data stream from sRA LMDscandata/sSN LMDscandata", and
 "LMDscandata - reserved values"), and the LMS1104C operating instructions
-(tables "sRN LMDscandata" and "sEN LMDscandata"). The LMS500 and LMS4000
-listings agree on this structure; the LMS1xx telegram listing that the
-LMS1104C instructions refer to (no. 8014631) was not read. The values the
-encoder produces are representative of those listings, not captured from a
-device, and device-specific details (e.g. which optional blocks a firmware
-emits) may differ.
+(tables "sRN LMDscandata" and "sEN LMDscandata"). The optional blocks at
+the end of the answer (position, device name, comment, time stamp, event)
+follow the layout of SICK's LMS1xx/LMS5xx telegram listing, as the open
+SICK drivers read it; the factory trailer of an LMS1xx/TiM (``... 0 1 B not
+defined 0 0 0``) is one such telegram. The values the encoder produces are
+representative of those listings, not captured from a device. Whatever
+does not parse exactly is rejected with a reason, never guessed at.
 
 Fields implemented (in telegram order)
 --------------------------------------

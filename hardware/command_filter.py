@@ -24,7 +24,9 @@ Stop wins:
 * Any message that claims STOP, accepted or not, stops (``current`` becomes
   STOP) and opens a hold window of ``stop_hold``: stopping is always safe.
 * An accepted RESUME or SLOW releases only if no STOP claim arrived within
-  ``stop_hold`` and its stamp is newer than the newest authenticated STOP.
+  ``stop_hold`` and its stamp is newer than the newest authenticated STOP
+  (accepted or not; a stamp is taken at most ``max_future`` ahead of the
+  host clock). Without a key, only accepted STOPs count as authenticated.
   Otherwise it is counted in ``held`` and the STOP stays.
 * With no accepted message for ``silence_timeout`` the current command is
   STOP (INTERNAL_ERROR): a silent SSM fails safe.
@@ -87,15 +89,28 @@ class CommandFilter:
         self._accepted_at = -math.inf
         self.current = Current(Command.STOP, 0.0, StopReason.STARTUP)
 
-    def _reject(self, why: str, msg, now: float) -> Current:
+    def _reject(self, why: str, msg, now: float, *, host_us: int | None = None) -> Current:
+        """Counts a refusal; a STOP claim still stops. host_us is given for a message
+        that passed authentication: its stamp then also bounds later releases."""
         self.stats["rejected"] += 1
         key = why.split(" ")[0]
         self.rejections[key] = self.rejections.get(key, 0) + 1
         if msg is not None and getattr(msg, "command", None) == Command.STOP:
             self.stats["stop_from_rejected"] += 1
             self._stop_claim_at = now
+            if host_us is not None:
+                self._note_stop_utime(msg, host_us)
             self.current = Current(Command.STOP, 0.0, StopReason.INVALID_INPUT)
         return self.current
+
+    def _note_stop_utime(self, msg, host_us: int) -> None:
+        try:
+            utime = int(msg.utime)
+        except (TypeError, ValueError, OverflowError):
+            return
+        # Never beyond what a fresh message may claim: a bad stamp cannot hold for ever.
+        limit = host_us + round(self.config.max_future * 1e6)
+        self._stop_utime = max(self._stop_utime, min(utime, limit))
 
     def offer(self, data: bytes, *, now: float, host_us: int) -> Current:
         """One datagram from the command channel; returns the current command."""
@@ -120,24 +135,25 @@ class CommandFilter:
             reason = codecs.validate_command(msg, expected_sender=config.sender_id)
         except Exception:  # noqa: BLE001 - a message with fields of the wrong type
             reason = "malformed fields"
+        authentic = host_us if config.key is not None else None
         if reason is not None:
-            return self._reject(f"invalid {reason}", msg, now)
+            return self._reject(f"invalid {reason}", msg, now, host_us=authentic)
         age = (host_us - msg.utime) / 1e6
         if age > config.max_age:
-            return self._reject("expired", msg, now)
+            return self._reject("expired", msg, now, host_us=authentic)
         if age < -config.max_future:
-            return self._reject("future", msg, now)
+            return self._reject("future", msg, now, host_us=authentic)
         if now - self._accepted_at > config.stale_after and self.guard.last is not None:
             self.guard.reset()
             self.stats["sequence_resets"] += 1
         if self.guard.check(msg.sequence) is not None:
-            return self._reject("sequence", msg, now)
+            return self._reject("sequence", msg, now, host_us=authentic)
         self.stats["accepted"] += 1
         self._accepted_at = now
         command = Command(msg.command)
         if command == Command.STOP:
             self._stop_claim_at = now
-            self._stop_utime = max(self._stop_utime, int(msg.utime))
+            self._note_stop_utime(msg, host_us)
             self.current = Current(Command.STOP, 0.0, StopReason(msg.reason))
             return self.current
         if now - self._stop_claim_at < config.stop_hold or msg.utime <= self._stop_utime:
