@@ -21,7 +21,7 @@ def _imports(tree):
 @pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(HARDWARE)))
 def test_hardware_imports_no_scenario_layer_and_nothing_locally(path):
     tree = ast.parse(path.read_text())
-    for node, names in _imports(tree):
+    for _node, names in _imports(tree):
         for name in names:
             assert not name.startswith(("ssm_diagram", "experiments")), (path, name)
     top_level = {id(node) for node in tree.body}
