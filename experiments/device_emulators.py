@@ -23,6 +23,7 @@ import sys
 
 import lcm
 
+from hardware import auth
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.robot_emulator import LOCALHOST, RobotEmulator, parse_di_schedule
 from hardware.scanner_emulator import ScannerEmulator
@@ -43,8 +44,13 @@ def _stop_flag() -> list:
 def run_robot(args, scenario) -> int:
     sender = args.sender_id or getattr(scenario.robot, "sender_id", "ssm")
     kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+    if args.no_auth:
+        key = None
+        LOGGER.warning("the robot accepts CMD frames WITHOUT authentication (--no-auth)")
+    else:
+        key = auth.load_key(args.key_file or scenario.robot.key_file)
     robot = EmulatedRobot(scenario.interface, kinematics, sender_id=sender,
-                          deadman=args.deadman)
+                          deadman=args.deadman, key=key)
     emulator = RobotEmulator(robot, rate_hz=args.rate, port=args.port,
                              di_schedule=parse_di_schedule(args.di_schedule),
                              max_clients=args.max_clients, idle_timeout=args.idle_timeout)
@@ -102,6 +108,10 @@ def main(argv=None) -> int:
     robot.add_argument("--rate", type=float, default=53.0, help="POS rate [Hz]")
     robot.add_argument("--deadman", type=float, default=0.25, help="[s]")
     robot.add_argument("--sender-id", default=None, help="accepted CMD sender (scenario's)")
+    robot.add_argument("--key-file", default=None,
+                       help="CMD frames must carry its MAC (default: the scenario's key file)")
+    robot.add_argument("--no-auth", action="store_true",
+                       help="accept unsigned CMD frames from any local process")
     robot.add_argument("--max-clients", type=int, default=4)
     robot.add_argument("--idle-timeout", type=float, default=2.0, help="[s]")
     robot.add_argument("--di-schedule", default=None,

@@ -277,7 +277,7 @@ def run(args) -> dict:
     try:
         processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
         processes.start("robot_emulator", [*py, "experiments.device_emulators", "robot",
-                                            *_common(args),
+                                            *_common(args), *bridge_auth,
                                             "--port-file", str(out / "ports_robot.json")])
         processes.start("scanner_emulator", [
             *py, "experiments.device_emulators", "scanner", *_common(args), "--port-file",

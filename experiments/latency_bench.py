@@ -88,7 +88,8 @@ class Bench:
                                            person_scene.scan(params, 0.0, 0))
         kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
         self.robot = EmulatedRobot(scenario.interface, kinematics,
-                                   sender_id=scenario.robot.sender_id)
+                                   sender_id=scenario.robot.sender_id,
+                                   key=scenario.robot.command_key())
         self.robot_server = socket.create_server(("127.0.0.1", 0))
         self.robot_port = self.robot_server.getsockname()[1]
         self.robot_client = None

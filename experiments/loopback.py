@@ -28,7 +28,7 @@ from hardware.command_filter import CommandFilter, FilterConfig
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.lcm_systems import LcmTap
 from hardware.lcmtypes.generated import ssm_lcm
-from hardware.robot_protocol import RobotCommand, report_to_status_msg
+from hardware.robot_protocol import RobotCommand, report_to_status_msg, sign_command
 from ssm_diagram.hardware import scan_metadata, scan_source_of
 from systems import formats
 from systems.formats import Command
@@ -72,10 +72,11 @@ class Loopback:
         self.simulator = simulator
         self.lcm = lcm
         self.robot_config = scenario.robot
-        self.robot = EmulatedRobot(scenario.interface, ssm.kinematics,
-                                   sender_id=self.robot_config.sender_id, deadman=robot_deadman)
         if isinstance(key, str):
             key = self.robot_config.command_key()
+        self.robot = EmulatedRobot(scenario.interface, ssm.kinematics,
+                                   sender_id=self.robot_config.sender_id, deadman=robot_deadman,
+                                   key=key)
         self.filter = CommandFilter(FilterConfig(
             sender_id=self.robot_config.sender_id, key=key, stop_hold=command_hold))
         self._cmd_sequence = 0
@@ -162,7 +163,7 @@ class Loopback:
             speed_limit=current.speed_limit if current.command != Command.STOP else 0.0,
             reason=current.reason, hold_us=self.command_hold_us)
         self._cmd_sequence += 1
-        self.robot.receive(command, t)
+        self.robot.receive(sign_command(self.filter.config.key, command), t)
 
     # -------------------------------------------------------------- devices
     def _produce(self, key: str, t: float) -> None:

@@ -4,7 +4,8 @@ No sockets and no clocks here: every function takes the time it should use.
 
 * :class:`CommandGate`: the robot controller's acceptance rules for CMD
   frames (hardware/PROTOCOL.md): configured sender only, strictly increasing
-  sequences with a bounded gap per connection (SequenceGuard), plausible SLOW
+  sequences with a bounded gap per connection (SequenceGuard), a valid MAC
+  when the controller has a key, plausible SLOW
   limits, a frame that claims STOP stops (accepted or not) and holds for its
   hold time, and a deadman: no accepted command within min(hold time,
   deadman) of the last one stops the robot.
@@ -26,7 +27,13 @@ import numpy as np
 
 from hardware import codecs
 from hardware.lcmtypes.generated import ssm_lcm
-from hardware.robot_protocol import AckReason, CommandAck, PositionReport, RobotCommand
+from hardware.robot_protocol import (
+    AckReason,
+    CommandAck,
+    PositionReport,
+    RobotCommand,
+    command_authentic,
+)
 import robot_models
 from systems import formats
 from systems.formats import Command, StopReason
@@ -78,13 +85,14 @@ class CommandGate:
     """
 
     def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0,
-                 max_gap: int = 1000):
+                 max_gap: int = 1000, key: bytes | None = None):
         if deadman <= 0:
             raise ValueError("deadman must be > 0")
         self.sender_id = sender_id
         self.deadman = float(deadman)
         self.max_speed_limit = float(max_speed_limit)
         self.max_gap = int(max_gap)
+        self.key = key
         self.guards: dict[object, codecs.SequenceGuard] = {}
         self.command: RobotCommand | None = None
         self._stream = None
@@ -128,7 +136,9 @@ class CommandGate:
         stop_until, stop_owner = self.stop_until, self._stop_owner
         if command.command == Command.STOP:
             self.stop_until = max(self.stop_until, now + command.hold_us / 1e6)
-        if command.sender_id != self.sender_id:
+        if self.key is not None and not command_authentic(self.key, command):
+            reason = AckReason.AUTH
+        elif command.sender_id != self.sender_id:
             reason = AckReason.SENDER
         else:
             before = guard.replayed
@@ -204,11 +214,12 @@ class EmulatedRobot:
     """The robot controller: interface core, command gate and kinematics."""
 
     def __init__(self, interface_params, kinematics, *, sender_id: str = "ssm",
-                 deadman: float = 0.25):
-        """kinematics: a systems.robot_kinematics.RobotKinematics of the robot model."""
+                 deadman: float = 0.25, key: bytes | None = None):
+        """kinematics: a systems.robot_kinematics.RobotKinematics of the robot model;
+        key: CMD frames must carry its MAC (None: unsigned frames are accepted)."""
         self.core = RobotInterfaceCore(interface_params)
         self.params = self.core.params
-        self.gate = CommandGate(sender_id, deadman=deadman)
+        self.gate = CommandGate(sender_id, deadman=deadman, key=key)
         self.kinematics = kinematics
         self.digital_inputs = np.zeros(6)
         self.time = math.nan

@@ -200,6 +200,10 @@ def robot_frames(data: bytes) -> str:
         elif isinstance(message, robot_protocol.RobotCommand):
             assert message.speed_limit >= 0.0 and not math.isnan(message.speed_limit)
             assert 1 <= message.hold_us <= 60_000_000
+            # A keyed controller acts only on a CMD whose MAC verifies.
+            if not robot_protocol.command_authentic(FUZZ_KEY, message):
+                outcomes.append("rejected: unauthenticated")
+                continue
         elif isinstance(message, robot_protocol.CommandAck):
             assert 0.0 <= message.speed_override <= 1.0
         outcomes.append("accepted")
@@ -267,8 +271,8 @@ def seeds() -> dict[str, list[bytes]]:
         comment="seed", event=cola_a.EventInfo("FDIN", 1, 2, -3),
         position=cola_a.PositionInfo(1.0, 2.0, 0.0, 0.0, 0.0, 1.5)))
     lms = lms2xx.encode_scan(lms2xx.scan_from_ranges(np.linspace(0.5, 8.0, 181), unit_mm=10.0))
-    cmd = robot_protocol.encode(robot_protocol.RobotCommand(
-        sequence=1, sender_utime=2, sender_id="ssm", command=Command.SLOW, speed_limit=0.25))
+    cmd = robot_protocol.encode(robot_protocol.sign_command(FUZZ_KEY, robot_protocol.RobotCommand(
+        sequence=1, sender_utime=2, sender_id="ssm", command=Command.SLOW, speed_limit=0.25)))
     ack = robot_protocol.encode(robot_protocol.CommandAck(
         sequence=1, controller_utime=3, accepted=True, reason=robot_protocol.AckReason.OK,
         active_command=Command.RESUME, speed_override=1.0))

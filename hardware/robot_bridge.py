@@ -11,7 +11,9 @@
   ``--command-timeout`` of silence, a stamp at most ``--max-command-age``
   old, and stop-wins: any STOP claim stops and holds for the CMD hold time,
   and only a newer RESUME after that releases. A RESUME or SLOW carries the
-  SSM's speed cap to the robot.
+  SSM's speed cap to the robot. Every CMD carries the HMAC of its fields
+  under the same key (PROTOCOL.md), so the controller can refuse a CMD from
+  any other local process.
 * CMD is sent when the command changes and refreshed every
   ``--refresh`` while the SSM is heard. When no acceptable ssm_command_t has
   arrived for ``--command-timeout``, the bridge sends STOP (INTERNAL_ERROR)
@@ -194,10 +196,11 @@ class RobotBridge:
         limit = 0.0 if current.command == Command.STOP else current.speed_limit
         if not limit >= 0.0:
             current, limit = Current(Command.STOP, 0.0, StopReason.INVALID_INPUT), 0.0
-        frame = robot_protocol.encode(robot_protocol.RobotCommand(
-            sequence=self._cmd_sequence, sender_utime=host_utime(),
-            sender_id=self.config.sender_id, command=current.command, speed_limit=limit,
-            reason=current.reason, hold_us=self.config.hold_us))
+        frame = robot_protocol.encode(robot_protocol.sign_command(
+            self.config.key, robot_protocol.RobotCommand(
+                sequence=self._cmd_sequence, sender_utime=host_utime(),
+                sender_id=self.config.sender_id, command=current.command, speed_limit=limit,
+                reason=current.reason, hold_us=self.config.hold_us)))
         self._cmd_sequence += 1
         if len(self._outbox) + len(frame) > self.config.max_outbox:
             # The robot stopped reading: drop the link. Its deadman and the

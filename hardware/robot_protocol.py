@@ -22,6 +22,8 @@ zlib.crc32) covers the bytes between ``$`` and ``*``. SI units throughout.
 
 import dataclasses as dc
 import enum
+import hashlib
+import hmac
 import math
 import re
 import zlib
@@ -38,6 +40,8 @@ MAX_LIST = 32
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?")
 _INT = re.compile(r"[+-]?[0-9]{1,19}")
 _HEX8 = re.compile(r"[0-9A-F]{8}")
+_HEX64 = re.compile(r"[0-9A-F]{64}")
+CMD_MAC_DOMAIN = b"SSM1-CMD/hmac-sha256/v1\x00"
 _HEX2 = re.compile(r"[0-9A-F]{2}")
 SENDER_ID = re.compile(r"[A-Za-z0-9_.-]{1,32}")
 
@@ -66,6 +70,7 @@ class AckReason(enum.StrEnum):
     REPLAY = "REPLAY"          # sequence already seen
     ORDER = "ORDER"            # sequence older than the last accepted
     SENDER = "SENDER"          # not the configured sender
+    AUTH = "AUTH"              # no MAC, or one that does not verify
     LIMIT = "LIMIT"            # speed limit not acceptable
     HOLD = "HOLD"              # a RESUME or SLOW while a STOP still holds
 
@@ -109,6 +114,7 @@ class RobotCommand:
     speed_limit: float                         # m/s; inf for RESUME, 0 for STOP
     reason: StopReason = StopReason.NONE
     hold_us: int = 500_000                     # stop unless renewed within this
+    mac: str = ""                              # HMAC-SHA256 (64 hex digits) or "" if unsigned
 
 
 @dc.dataclass(frozen=True)
@@ -205,6 +211,7 @@ def _fields(message: Message) -> list[str]:
             _float(message.speed_limit, allow_inf=True),
             _int(int(StopReason(message.reason)), 0, 99),
             _int(message.hold_us, 1, 60_000_000),
+            *([message.mac] if _checked_mac(message.mac) else []),
         ]
     if isinstance(message, CommandAck):
         if not 0.0 <= message.speed_override <= 1.0:
@@ -221,6 +228,32 @@ def _fields(message: Message) -> list[str]:
             _float(message.speed_override),
         ]
     raise TypeError(f"cannot encode {type(message).__name__}")
+
+
+def _checked_mac(mac: str) -> bool:
+    if mac and not _HEX64.fullmatch(mac):
+        raise ValueError("a CMD MAC is 64 upper-case hex digits")
+    return bool(mac)
+
+
+def command_mac(key: bytes, command: RobotCommand) -> str:
+    """HMAC-SHA256 of a CMD's seven fields (the frame body without the MAC)."""
+    unsigned = dc.replace(command, mac="")
+    body = ",".join([VERSION, *_fields(unsigned)]).encode("ascii")
+    return hmac.new(key, CMD_MAC_DOMAIN + body, hashlib.sha256).hexdigest().upper()
+
+
+def sign_command(key: bytes | None, command: RobotCommand) -> RobotCommand:
+    """The CMD with its MAC (unchanged, unsigned, without a key)."""
+    return command if key is None else dc.replace(command, mac=command_mac(key, command))
+
+
+def command_authentic(key: bytes, command: RobotCommand) -> bool:
+    """Whether the CMD carries the MAC of its fields under key. Never raises."""
+    try:
+        return bool(command.mac) and hmac.compare_digest(command.mac, command_mac(key, command))
+    except (ValueError, TypeError):
+        return False
 
 
 def _checked_bits(value: int) -> int:
@@ -342,7 +375,11 @@ def _decode_pos(f: list[str]) -> PositionReport:
 
 
 def _decode_cmd(f: list[str]) -> RobotCommand:
-    _expect(f, 7, "CMD")
+    if len(f) == 8:
+        if not _HEX64.fullmatch(f[7]):
+            raise _MalformedError("MAC: not 64 upper-case hex digits")
+    else:
+        _expect(f, 7, "CMD")
     if not SENDER_ID.fullmatch(f[2]):
         raise _MalformedError("bad sender id")
     reason_code = _parse_int(f[5], "reason", 0, 99)
@@ -358,6 +395,7 @@ def _decode_cmd(f: list[str]) -> RobotCommand:
         speed_limit=speed_limit,
         reason=StopReason(reason_code),
         hold_us=_parse_int(f[6], "hold time", 1, 60_000_000),
+        mac=f[7] if len(f) == 8 else "",
     )
 
 

@@ -5,9 +5,11 @@
 * the lock-out packet (sequence 2^63 - 1);
 * a robot that stops reading (bounded bridge outbox);
 * idle and flooding clients of the robot controller's server;
+* unsigned CMD frames to a keyed robot controller;
 * the speed cap of a RESUME reaches the robot.
 """
 
+import dataclasses as dc
 import math
 import socket
 import threading
@@ -24,7 +26,7 @@ from hardware.emulation import CommandGate, EmulatedRobot
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_bridge import RobotBridge, RobotBridgeConfig
 from hardware.robot_emulator import RobotEmulator
-from hardware.robot_protocol import AckReason, FrameParser, RobotCommand, encode
+from hardware.robot_protocol import AckReason, FrameParser, RobotCommand, encode, sign_command
 import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
@@ -320,3 +322,39 @@ def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
     thread.join(5.0)
     assert resumed and not any(resumed)
     assert robot.gate.rejected.get("HOLD", 0) > 10
+
+
+def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot_parts):
+    """The bridge signs its CMD frames; once it has gone, a local process connects and
+    sends well-formed, in-sequence RESUMEs (unsigned, or signed with another key)."""
+    interface, kinematics = robot_parts
+    robot = EmulatedRobot(interface, kinematics, key=KEY)
+    emulator = RobotEmulator(robot, port=0)
+    thread = threading.Thread(target=emulator.run, args=(2.2,))
+    thread.start()
+    bus = lcm.LCM("memq://")
+    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
+                         bus)
+    bridge_thread = threading.Thread(target=bridge.run, args=(0.8,))
+    bridge_thread.start()
+    _publish(bus, time.monotonic() + 0.7, 100)
+    bridge_thread.join(5.0)
+    moving = abs(robot.core.velocity)
+    intruder = _connect(emulator.port)
+    forged_key = bytes(32)
+    end, seq, running = time.monotonic() + 1.0, 0, []
+    while time.monotonic() < end:
+        unsigned = RobotCommand(sequence=seq, sender_utime=0, sender_id="ssm",
+                                command=Command.RESUME, speed_limit=math.inf,
+                                reason=StopReason.NONE, hold_us=200_000)
+        intruder.sendall(encode(unsigned))
+        intruder.sendall(encode(sign_command(forged_key, dc.replace(unsigned, sequence=seq + 1))))
+        seq += 2
+        time.sleep(0.02)
+        if time.monotonic() > end - 0.5:
+            running.append(not robot.core.paused)
+    intruder.close()
+    thread.join(5.0)
+    assert moving > 0.3                                   # the bridge's signed CMDs worked
+    assert running and not any(running)                   # nothing released it afterwards
+    assert robot.gate.rejected.get("AUTH", 0) >= 50

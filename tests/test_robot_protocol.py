@@ -168,7 +168,8 @@ MALFORMED = {
     "version": _reframe(_body_of(_command()).replace("SSM1", "SSM2")),
     "unknown type": _reframe(_body_of(_command()).replace("CMD", "FOO")),
     "too few fields": _reframe(_body_of(_command()).rsplit(",", 1)[0]),
-    "too many fields": _reframe(_body_of(_command()) + ",1"),
+    "too many fields": _reframe(_body_of(_command()) + ",1,2"),
+    "malformed MAC": _reframe(_body_of(_command()) + ",1"),
     "empty field": _with_field(_command(), 5, ""),
     "nan speed": _with_field(_command(), 6, "nan"),
     "inf where not allowed": _with_field(_report(), 4, "inf"),
@@ -208,6 +209,7 @@ EXPECTED_REASON = {
     "unknown type": "type",
     "too few fields": "fields",
     "too many fields": "fields",
+    "malformed MAC": "MAC",
     "empty field": "empty",
     "nan speed": "speed limit",
     "inf where not allowed": "TCP position",
@@ -419,3 +421,18 @@ def test_controller_side_acceptance_with_sequence_guard():
         (2, rp.AckReason.ORDER),
         (4, rp.AckReason.SENDER),
     ]
+
+
+def test_signed_commands_round_trip_and_tampering_is_detected():
+    key, other = bytes(range(32)), bytes(32)
+    signed = rp.sign_command(key, _command())
+    assert len(signed.mac) == 64 and rp.command_authentic(key, signed)
+    decoded = rp.decode_frame(rp.encode(signed))
+    assert decoded == signed and rp.command_authentic(key, decoded)
+    assert not rp.command_authentic(other, decoded)
+    assert not rp.command_authentic(key, _command())            # unsigned
+    for change in ({"command": Command.RESUME if signed.command != Command.RESUME
+                    else Command.STOP}, {"sequence": signed.sequence + 1},
+                   {"speed_limit": 9.0}, {"hold_us": signed.hold_us + 1},
+                   {"sender_id": "other"}, {"sender_utime": signed.sender_utime + 1}):
+        assert not rp.command_authentic(key, dc.replace(decoded, **change)), change
