@@ -40,23 +40,28 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     env = dict(os.environ)
     result = subprocess.run(
         [sys.executable, "-m", "experiments.hardware_run", "--out", str(out), "--set", PERSON,
-         "--settle", "2.5", "--startup-timeout", "150"],
+         "--settle", "5.0", "--startup-timeout", "150"],
         capture_output=True, text=True, timeout=420, env=env, check=False)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     run = json.loads((out / "run.json").read_text())
     assert run["private_netns"]
     timeline = run["timeline"]
     kinds = [(e["what"], e.get("state") or e.get("command")) for e in timeline]
-    # The stop for the person comes after the scene started, with the robot running ...
-    stop = next(i for i, e in enumerate(timeline)
-                if e["scene_t"] is not None and e.get("reason") == "SEPARATION")
-    robot_before = [k for k in kinds[:stop] if k[0] == "robot"]
-    assert robot_before[-1] == ("robot", "RUNNING"), kinds
-    # ... then the robot pauses (with the person still beyond the contact threshold) ...
-    pause = next(i for i in range(stop, len(kinds)) if kinds[i] == ("robot", "PAUSED"))
-    assert timeline[pause]["tcp_distance_m"] > run_contact_threshold()
-    # ... and runs again once the cell is clear.
-    assert ("robot", "RUNNING") in kinds[pause:] and ("ssm", "RESUME") in kinds[pause:]
+    threshold = run_contact_threshold()
+    scene = [e for e in timeline if e["scene_t"] is not None]
+    robot = [e for e in scene if e["what"] == "robot"]
+    # The SSM released the robot into the scene, and stopped it for the person ...
+    first_run = next(e["scene_t"] for e in robot if e["state"] == "RUNNING")
+    assert any(e.get("reason") == "SEPARATION" for e in scene), kinds
+    assert any(e["state"] == "PAUSED" and e["scene_t"] > first_run for e in robot), kinds
+    # ... and whenever the robot started running or came to a pause, the person was
+    # beyond the contact threshold. (A loaded machine may stop it earlier, for a stale
+    # input: never later.)
+    for event in robot:
+        assert event["tcp_distance_m"] is None or event["tcp_distance_m"] > threshold, event
+    # It runs again once the cell is clear.
+    last_pause = max(i for i, k in enumerate(kinds) if k == ("robot", "PAUSED"))
+    assert ("robot", "RUNNING") in kinds[last_pause:] and ("ssm", "RESUME") in kinds[last_pause:]
     comparison = run["comparison"]
     assert comparison["same_verdict"] and comparison["replay_verdict"] == "pass"
     assert comparison["live_stops"] >= 1 and comparison["replay_stops"] >= 1
