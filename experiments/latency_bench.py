@@ -3,8 +3,9 @@
 The benchmark process plays the devices: two SICK scanners (CoLa-A over TCP,
 scans of the empty cell from ``hardware.emulation.EmulatedScene``) and the
 robot controller (SSM1 over TCP, ``EmulatedRobot``). Between them run the
-real ``hardware.scanner_bridge``, ``hardware.ssm_side`` (``ssm-hardware``)
-and ``hardware.robot_bridge`` processes on one LCM bus. A sample:
+real ``hardware.scanner_bridge``, ``experiments.ssm_side`` (``ssm-hardware``)
+and ``hardware.robot_bridge`` processes on one LCM bus, with the scenario's
+command authentication (HMAC-SHA256, ``robot.key_file``). A sample:
 
 1. wait until the robot bridge sends RESUME;
 2. at scanner a's next scan slot, send a telegram in which a person stands
@@ -44,9 +45,17 @@ import time
 
 import numpy as np
 
-from hardware import cola_a, netns, robot_protocol
+from experiments.hardware_run import command_auth_args, scanner_bridge_args, signal_group
+from hardware import DEFAULT_LCM_URL, cola_a, netns, robot_protocol
+from hardware.emulation import EmulatedRobot, EmulatedScene
+from ssm_diagram.lcm_devices import command_key
+from ssm_diagram.models import make_robot_plant
+from ssm_diagram.scenario import load_scenario
+from systems.formats import Command, StopReason
+from systems.laser_scanner import beam_angles
+from systems.people import PersonConfig
+from systems.robot_kinematics import RobotKinematics
 
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 PERSON_XY = (0.0, 2.5)
 
 
@@ -68,8 +77,6 @@ class Bench:
     """The benchmark's devices and its sample loop (one thread, one selector)."""
 
     def __init__(self, scenario, *, mode: str = "person", seed: int = 0):
-        from hardware.emulation import EmulatedRobot, EmulatedScene
-        from systems.people import PersonConfig
 
         if mode not in ("person", "fault"):
             raise ValueError("mode is 'person' or 'fault'")
@@ -83,7 +90,10 @@ class Bench:
         for name, params in scenario.tracker.scanners.items():
             self.scanners[name] = _Scanner(name, params, empty_scene.scan(params, 0.0, 0),
                                            person_scene.scan(params, 0.0, 0))
-        self.robot = EmulatedRobot(scenario.interface, sender_id=scenario.robot.sender_id)
+        kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+        self.robot = EmulatedRobot(scenario.interface, kinematics,
+                                   sender_id=scenario.robot.sender_id,
+                                   key=command_key(scenario.robot))
         self.robot_server = socket.create_server(("127.0.0.1", 0))
         self.robot_port = self.robot_server.getsockname()[1]
         self.robot_client = None
@@ -101,7 +111,6 @@ class Bench:
         return time.monotonic() - self.start
 
     def _telegram(self, scanner, kind: str) -> bytes:
-        from systems.laser_scanner import beam_angles
 
         params = scanner.params
         ranges = scanner.ranges["person" if kind == "person" else "empty"]
@@ -204,26 +213,26 @@ def _summary(latencies: list[float], timeouts: int, mode: str, config: dict) -> 
 
 
 def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | None,
-                lcm_url: str, log_dir: Path, startup_timeout: float) -> dict:
-    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
-    from systems.formats import Command
-
-    scenario = load_hardware_scenario(scenario_name, overrides)
+                lcm_url: str, log_dir: Path, startup_timeout: float,
+                stop_timeout: float = 1.0) -> dict:
+    scenario = load_scenario(scenario_name, overrides)
+    bridge_auth = command_auth_args(scenario.robot)
     bench = Bench(scenario, mode=mode)
     env = netns.child_environment(lcm_url)
     py = [sys.executable, "-m"]
     common = ["--scenario", scenario_name, *(["--set", overrides] if overrides else [])]
     params = next(iter(scenario.tracker.scanners.values()))
+    if scenario.tracker.scans.device.protocol != "cola_a":
+        raise ValueError("the latency bench plays CoLa-A scanners")
     scanners = [arg for n, s in bench.scanners.items()
                 for arg in ("--scanner", f"{n}=127.0.0.1:{s.port}")]
     argvs = {
         "scanner_bridge": [*py, "hardware.scanner_bridge", "--lcm-url", lcm_url,
-                           "--range-min", str(params.min_range),
-                           "--range-max", str(params.max_range), *scanners],
+                           *scanner_bridge_args(scenario), *scanners],
         "robot_bridge": [*py, "hardware.robot_bridge", "--lcm-url", lcm_url,
                          "--robot", f"127.0.0.1:{bench.robot_port}",
-                         "--sender-id", scenario.robot.sender_id],
-        "ssm_hardware": [*py, "hardware.ssm_side", *common],
+                         "--sender-id", scenario.robot.sender_id, *bridge_auth],
+        "ssm_hardware": [*py, "experiments.ssm_side", *common],
     }
     children = {}
     try:
@@ -244,20 +253,19 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
             sent = bench.spin(time.monotonic() + 1.0, trigger=mode)
             if sent is None:
                 raise RuntimeError("the scanner bridge is not streaming")
-            received = bench.wait_command(stop_code, sent, 1.0)
+            received = bench.wait_command(stop_code, sent, stop_timeout)
             if received is None:
                 timeouts += 1
             else:
                 latencies.append(received - sent)
-            if bench.wait_command(int(Command.RESUME), time.monotonic(), 3.0) is None:
-                from systems.formats import StopReason
+            if bench.wait_command(int(Command.RESUME), time.monotonic(),
+                                  max(3.0, stop_timeout)) is None:
 
                 last = [(Command(c).name, StopReason(r).name) for _, c, r in bench.commands[-3:]]
                 raise TimeoutError(f"the SSM did not resume after a sample (last CMD {last})")
             period = 1.0 / params.rate_hz
             bench.spin(time.monotonic() + period * (1.0 + bench.rng.random()))
     finally:
-        from experiments.hardware_run import signal_group
 
         for process, _ in children.values():
             signal_group(process, signal.SIGTERM)
@@ -268,7 +276,8 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
                 signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
             out.close()
-    config = {"scenario": scenario_name, "tracker_tick_s": scenario.tracker.tracker.scan_period,
+    config = {"scenario": scenario_name, "authenticated": scenario.robot.authenticate,
+              "tracker_tick_s": scenario.tracker.tracker.scan_period,
               "controller_period_s": scenario.ssm.period,
               "receiver_poll_s": scenario.tracker.scans.poll_period}
     return _summary(latencies, timeouts, mode, config)
@@ -277,25 +286,27 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
 def measure_latency(samples: int = 50, *, mode: str = "person",
                     scenario: str = "latency_bench", overrides: str | None = None,
                     lcm_url: str = DEFAULT_LCM_URL, startup_timeout: float = 60.0,
-                    log_dir: str | None = None) -> dict:
+                    log_dir: str | None = None, stop_timeout: float = 1.0) -> dict:
     """Median and p99 (ms) from scan telegram into the scanner bridge to CMD out of the robot bridge.
 
     Runs inside a private network namespace (re-running itself there with
     ``unshare -n`` if needed). Returns a dict of figures; raises if the
-    pipeline never starts.
+    pipeline never starts. A trigger whose STOP takes longer than
+    stop_timeout counts as a timeout.
     """
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="latency_bench_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if netns.in_private_netns():
         return _run_inside(samples, mode, scenario, overrides, lcm_url, log_dir,
-                           startup_timeout)
+                           startup_timeout, stop_timeout)
     ok, why = netns.unshare_available()
     if not ok:
         raise RuntimeError(f"cannot enter a private network namespace: {why}")
     result = log_dir / "result.json"
     argv = ["-m", "experiments.latency_bench", "--samples", str(samples), "--mode", mode,
             "--scenario", scenario, "--lcm-url", lcm_url, "--out", str(result),
-            "--log-dir", str(log_dir), "--startup-timeout", str(startup_timeout)]
+            "--log-dir", str(log_dir), "--startup-timeout", str(startup_timeout),
+            "--stop-timeout", str(stop_timeout)]
     if overrides:
         argv += ["--set", overrides]
     code = netns.reexec_in_private_netns(argv)
@@ -314,12 +325,15 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the figures (JSON) here")
     parser.add_argument("--log-dir", default=None)
     parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--stop-timeout", type=float, default=1.0,
+                        help="a STOP later than this after its trigger is a timeout [s]")
     args = parser.parse_args(argv)
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         parser.error("--lcm-url must keep ttl=0")
     figures = measure_latency(args.samples, mode=args.mode, scenario=args.scenario,
                               overrides=args.overrides, lcm_url=args.lcm_url,
-                              startup_timeout=args.startup_timeout, log_dir=args.log_dir)
+                              startup_timeout=args.startup_timeout, log_dir=args.log_dir,
+                              stop_timeout=args.stop_timeout)
     text = json.dumps(figures, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

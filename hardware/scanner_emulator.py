@@ -1,9 +1,13 @@
-"""Laser scanner emulator: SICK CoLa-A LMDscandata over TCP, from a simulated scene.
+"""Laser scanner emulator: SICK CoLa-A LMDscandata or LMS2xx binary over TCP, from a simulated scene.
 
-Each emulated scanner listens on its own 127.0.0.1 port. A client sends
-``sEN LMDscandata 1`` (answered ``sEA LMDscandata 1``) and then receives an
-``sSN LMDscandata`` telegram per scan at the scanner's rate, or polls one
-scan with ``sRN LMDscandata`` (answered ``sRA``). Scan k is
+Each emulated scanner listens on its own 127.0.0.1 port. With
+``protocol="cola_a"`` a client sends ``sEN LMDscandata 1`` (answered
+``sEA LMDscandata 1``) and then receives an ``sSN LMDscandata`` telegram per
+scan at the scanner's rate, or polls one scan with ``sRN LMDscandata``
+(answered ``sRA``); each telegram carries the device-name block a factory
+LMS1xx/TiM sends. With ``protocol="lms2xx"`` (the LMS 291) a client sends
+``0x20 0x24`` (answered with an ACK byte and an A0 telegram) and then
+receives a B0 telegram per scan, or polls one with ``0x30 0x01``. Scan k is
 ``EmulatedScene.scan`` of the scenario's LaserScannerParams (its true mount
 pose, beams, noise seeded by (seed, k)) against the workcell obstacles, the
 room walls and the emulated people's legs; the robot is above the scan plane
@@ -18,42 +22,40 @@ independent measurement system: it publishes the true people as
 tracked_objects_t on LCM at --ims-rate (for judging a run, never used by the
 SSM).
 
-    python -m hardware.scanner_emulator --scenario loopback --scanner a --scanner b \
-        --port-file ports.json --epoch-file epoch.txt
+The process that loads a scenario and serves its scanners is
+``python -m experiments.device_emulators scanner --scenario loopback``.
 """
 
-import argparse
-import json
 import logging
 import math
-import os
 from pathlib import Path
 import selectors
-import signal
 import socket
-import sys
 import time
 
 import numpy as np
 
-from hardware import cola_a
+from hardware import codecs, cola_a, lms2xx
 from hardware.clocks import host_utime, session_base
 from hardware.emulation import EmulatedScene
+from systems import formats
+from systems.laser_scanner import beam_angles
+from systems.people import PERSON
 
 LOGGER = logging.getLogger("scanner-emulator")
 LOCALHOST = "127.0.0.1"
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 class _EmulatedScanner:
-    def __init__(self, name, params, port, start):
+    def __init__(self, name, params, port, start, protocol):
         self.name = name
         self.params = params
+        self.protocol = protocol
         self.server = socket.create_server((LOCALHOST, port))
         self.server.setblocking(False)
         self.port = self.server.getsockname()[1]
         self.client: socket.socket | None = None
-        self.stream = cola_a.TelegramStream()
+        self.stream = self.new_stream()
         self.streaming = False
         self.index = 0
         self.next_scan = start
@@ -61,13 +63,23 @@ class _EmulatedScanner:
         self.angles = None
         self.stats = {"scans": 0, "sent": 0, "requests": 0, "rejected": 0}
 
+    def new_stream(self):
+        return (cola_a.TelegramStream() if self.protocol == "cola_a"
+                else lms2xx.TelegramStream())
+
 
 class ScannerEmulator:
     """Serves one or more emulated scanners; run() drives them."""
 
     def __init__(self, scene: EmulatedScene, scanners: dict, *, ports: dict | None = None,
                  epoch: float | None = None, epoch_file: str | None = None,
-                 ims=None, ims_rate: float = 100.0, clock=time.monotonic):
+                 ims=None, ims_rate: float = 100.0, clock=time.monotonic,
+                 protocol: str = "cola_a", unit_mm: float | None = None):
+        if protocol not in ("cola_a", "lms2xx"):
+            raise ValueError(f"unknown scanner protocol {protocol!r}")
+        self.protocol = protocol
+        self.unit_mm = float(unit_mm if unit_mm is not None else
+                             1.0 if protocol == "cola_a" else 10.0)
         self.scene = scene
         self._clock = clock
         self._start = clock()
@@ -79,7 +91,8 @@ class ScannerEmulator:
         self._ims_base = session_base()
         self._ims_count = 0
         ports = ports or {}
-        self.scanners = {name: _EmulatedScanner(name, params, ports.get(name, 0), self._start)
+        self.scanners = {name: _EmulatedScanner(name, params, ports.get(name, 0), self._start,
+                                                protocol)
                          for name, params in scanners.items()}
 
     def device_us(self) -> int:
@@ -96,17 +109,19 @@ class ScannerEmulator:
         return -math.inf if self.epoch is None else time.time() - self.epoch
 
     def telegram(self, scanner: _EmulatedScanner, command_type: str = "sSN") -> bytes:
-        from systems.laser_scanner import beam_angles
-
         params = scanner.params
         t = self.scene_time()
         ranges = self.scene.scan(params, t if math.isfinite(t) else -1e9, scanner.index)
+        if self.protocol == "lms2xx":
+            scanner.index += 1
+            scanner.stats["scans"] += 1
+            return lms2xx.encode_scan(lms2xx.scan_from_ranges(ranges, unit_mm=self.unit_mm))
         angles = beam_angles(params)
         now = self.device_us()
         telegram = cola_a.scan_from_ranges(
             ranges, angle_min=float(angles[0]), angle_increment=math.radians(params.resolution_deg),
             scan_counter=scanner.index, time_since_startup_us=now,
-            scan_frequency_hz=params.rate_hz, command_type=command_type)
+            scan_frequency_hz=params.rate_hz, command_type=command_type, scale=self.unit_mm)
         scanner.index += 1
         scanner.stats["scans"] += 1
         return cola_a.encode_scan(telegram)
@@ -122,7 +137,7 @@ class ScannerEmulator:
         client.setblocking(False)
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         scanner.client = client
-        scanner.stream = cola_a.TelegramStream()
+        scanner.stream = scanner.new_stream()
         scanner.streaming = False
         scanner.outbox.clear()
         LOGGER.info("scanner %s: client connected", scanner.name)
@@ -159,7 +174,10 @@ class ScannerEmulator:
             self._drop(scanner)
             return
         for item in scanner.stream.feed(data):
-            if isinstance(item, cola_a.Rejected):
+            if isinstance(item, lms2xx.Telegram | lms2xx.ScanTelegram):
+                self._lms2xx_request(scanner, item)
+                continue
+            if isinstance(item, cola_a.Rejected | lms2xx.Rejected):
                 scanner.stats["rejected"] += 1
                 continue
             if not isinstance(item, cola_a.Telegram) or item.command != cola_a.SCAN_COMMAND:
@@ -172,11 +190,21 @@ class ScannerEmulator:
             elif item.command_type == "sRN":
                 self._send(scanner, self.telegram(scanner, "sRA"))
 
-    def _publish_ims(self):
-        from hardware import codecs
-        from systems import formats
-        from systems.people import PERSON
+    def _lms2xx_request(self, scanner, item) -> None:
+        if not isinstance(item, lms2xx.Telegram) or item.address & 0x80:
+            scanner.stats["rejected"] += 1
+            return
+        scanner.stats["requests"] += 1
+        if item.command == lms2xx.CMD_MODE and item.data[:1] in (
+                bytes([lms2xx.MODE_CONTINUOUS_ALL]), bytes([lms2xx.MODE_STOP_CONTINUOUS])):
+            scanner.streaming = item.data[0] == lms2xx.MODE_CONTINUOUS_ALL
+            self._send(scanner, bytes([lms2xx.ACK]) + lms2xx.answer_mode(True))
+        elif item.command == lms2xx.CMD_REQUEST_VALUES:
+            self._send(scanner, bytes([lms2xx.ACK]) + self.telegram(scanner))
+        else:
+            self._send(scanner, bytes([lms2xx.NAK]))
 
+    def _publish_ims(self):
         t = self.scene_time()
         people = self.scene.people_at(t if math.isfinite(t) else -1e9)
         rows = []
@@ -250,58 +278,3 @@ class ScannerEmulator:
         for scanner in self.scanners.values():
             self._drop(scanner)
             scanner.server.close()
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="scanner-emulator",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="loopback")
-    parser.add_argument("--set", dest="overrides", default=None)
-    parser.add_argument("--scanner", action="append", default=None,
-                        help="scanner name from the scenario's tracker (repeatable; all if none)")
-    parser.add_argument("--port", action="append", default=[],
-                        help="NAME=PORT on 127.0.0.1 (default: any free port)")
-    parser.add_argument("--port-file", default=None, help="write {name: port} here")
-    parser.add_argument("--epoch", type=float, default=None, help="scene epoch (Unix time)")
-    parser.add_argument("--epoch-file", default=None, help="file that will hold the epoch")
-    parser.add_argument("--no-walls", action="store_true", help="no room walls")
-    parser.add_argument("--ims-channel", default=None, help="publish true people here")
-    parser.add_argument("--ims-rate", type=float, default=100.0)
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
-    parser.add_argument("--duration", type=float, default=math.inf)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
-    tracker = scenario.tracker
-    names = args.scanner or list(tracker.scanners)
-    scanners = {name: tracker.scanners[name] for name in names}
-    ports = {}
-    for item in args.port:
-        name, _, port = item.partition("=")
-        ports[name] = int(port)
-    scene = EmulatedScene(scenario.people, room=None if args.no_walls else (-4.0, 4.0, -4.0, 4.0))
-    ims = None
-    if args.ims_channel:
-        import lcm
-
-        ims = (args.ims_channel, lcm.LCM(args.lcm_url))
-    emulator = ScannerEmulator(scene, scanners, ports=ports, epoch=args.epoch,
-                               epoch_file=args.epoch_file, ims=ims, ims_rate=args.ims_rate)
-    if args.port_file:
-        with open(args.port_file, "w") as f:
-            json.dump({name: s.port for name, s in emulator.scanners.items()}, f)
-    for name, s in emulator.scanners.items():
-        LOGGER.info("scanner %s on %s:%d", name, LOCALHOST, s.port)
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stopping.append(True))
-    emulator.run(args.duration, stop=lambda: bool(stopping))
-    print(json.dumps({"scanner_emulator": {n: s.stats for n, s in emulator.scanners.items()}}),
-          flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

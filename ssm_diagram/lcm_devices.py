@@ -18,6 +18,7 @@ host's real-time clock; the diagram maps them with one clock offset (see
 ``SsmDiagram.create_simulator``).
 """
 
+import logging
 import math
 import time
 
@@ -31,7 +32,7 @@ from pydrake.systems.lcm import (
     PySerializer,
 )
 
-from hardware import codecs
+from hardware import auth, codecs
 from hardware.lcm_systems import (
     CommandSender,
     LampsFromController,
@@ -48,6 +49,8 @@ from ssm_diagram.scenario_devices import LaserTracker, LcmRobot, LcmScans, drake
 from ssm_diagram.sim_devices import RobotDevice
 from ssm_diagram.ssm_core import SsmCore
 from systems.laser_scanner import LaserScannerParams, beam_angles
+
+LOGGER = logging.getLogger("ssm-hardware")
 
 # How long after a producer tick its message is published. Drake publishes a
 # periodic event with the state from before the updates due at the same time,
@@ -110,6 +113,21 @@ def scan_metadata(name: str, params: LaserScannerParams,
         scan_time=1.0 / params.rate_hz)
 
 
+def command_key(robot: LcmRobot) -> bytes | None:
+    """The key that signs the commands (None, warned, with ``authenticate: false``).
+
+    Raises ValueError naming ``scenario.robot.key_file`` when the key is unusable.
+    """
+    if not robot.authenticate:
+        LOGGER.warning("ssm_command_t is sent WITHOUT authentication (authenticate: false): "
+                       "any local process can command the robot")
+        return None
+    try:
+        return auth.load_key(robot.key_file)
+    except ValueError as error:
+        raise ValueError(f"scenario.robot.key_file: {error}") from None
+
+
 def add_lcm_robot(builder: DiagramBuilder, scenario: Scenario, buses: LcmBuses,
                   sequence_base: int) -> RobotDevice:
     """The robot status receiver, the command sender and publisher, and the lamp."""
@@ -122,7 +140,7 @@ def add_lcm_robot(builder: DiagramBuilder, scenario: Scenario, buses: LcmBuses,
         max_future=robot.max_future, poll_period=robot.poll_period))
     builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("lcm_message"))
     sender = builder.AddNamedSystem("command_sender", CommandSender(
-        robot.sender_id, sequence_base=sequence_base))
+        robot.sender_id, sequence_base=sequence_base, key=command_key(robot)))
     publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem(
         channel=robot.command_channel, serializer=PySerializer(ssm_lcm.ssm_command_t),
         lcm=bus, publish_period=scenario.ssm.period, publish_offset=PUBLISH_DELAY))

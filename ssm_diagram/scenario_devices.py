@@ -17,15 +17,14 @@ from pathlib import Path
 
 from pydrake.lcm import DrakeLcmParams
 
+from hardware import DEFAULT_LCM_URL
+from hardware.scanner_devices import ColaADevice, Lms2xxDevice
 import robot_models
 from systems.geometry2d import Pose2d
 from systems.human_tracker_params import HumanTrackerParams
 from systems.laser_scanner import LaserScannerParams
 from systems.occlusion_types import OcclusionParams
 from systems.oracle_tracker import OracleTracker
-
-DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
-"""LCM's own default, written out: ttl=0 keeps every datagram on this host."""
 
 DEFAULT_BUS = "default"
 
@@ -135,7 +134,9 @@ class LcmRobot:
     time is refused. sequence_base: -1 means the wall clock in ns when the
     diagram is built, so a restarted SSM keeps its command sequences
     increasing. occlusion_channel carries the occluded regions (empty: not
-    published).
+    published). key_file names the HMAC key that signs every ssm_command_t
+    (hardware/auth.py; ``python -m hardware.auth generate FILE``);
+    ``authenticate: false`` sends unsigned commands instead (warned).
     """
 
     model_url: str = robot_models.ROBOT_URL
@@ -153,6 +154,8 @@ class LcmRobot:
     poll_period: float = 0.005
     display_period: float = 0.05
     sequence_base: int = -1
+    key_file: str = ""
+    authenticate: bool = True
 
     def validate(self, where: str = "robot") -> None:
         """Raises ValueError naming the offending field."""
@@ -166,6 +169,9 @@ class LcmRobot:
         _finite_at_least(self.poll_period, 0.0, f"{where}.poll_period", strict=True)
         if self.sequence_base < -1:
             raise ValueError(f"{where}.sequence_base: must be >= 0, or -1 for the wall clock")
+        if self.authenticate and not self.key_file:
+            raise ValueError(f"{where}.key_file: name the command key file (python -m "
+                             "hardware.auth generate FILE), or set authenticate: false")
 
 
 # ---------------------------------------------------------------------------
@@ -197,7 +203,9 @@ class LcmScans:
     channels / scanner_ids map a scanner name to its channel and to the
     laser_scan_t.scanner it must carry; missing names use
     ``SSM_SCAN_<NAME>`` and ``scanner_<name>``. timeout is the receivers'
-    watchdog; 0 means the tracker's scanner_timeout.
+    watchdog; 0 means the tracker's scanner_timeout. device is the scanners'
+    wire protocol and unit behind the scanner bridge (hardware/scanner_devices.py:
+    !ColaADevice, the default, or !Lms2xxDevice for the LMS 291).
     """
 
     lcm_bus: str = DEFAULT_BUS
@@ -206,6 +214,7 @@ class LcmScans:
     timeout: float = 0.0
     max_future: float = 0.05
     poll_period: float = 0.002
+    device: ColaADevice | Lms2xxDevice = dc.field(default_factory=ColaADevice)
 
     def channel(self, name: str) -> str:
         return self.channels.get(name, scan_channel(name))
@@ -217,6 +226,7 @@ class LcmScans:
         """Raises ValueError naming the offending field."""
         if not self.lcm_bus:
             raise ValueError(f"{where}.lcm_bus: must not be empty")
+        self.device.validate(f"{where}.device")
         for name in ("timeout", "max_future"):
             _finite_at_least(getattr(self, name), 0.0, f"{where}.{name}")
         _finite_at_least(self.poll_period, 0.0, f"{where}.poll_period", strict=True)

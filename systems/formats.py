@@ -261,3 +261,22 @@ def unpack_occlusion_regions(vector, max_vertices: int):
 # Column indices of the ground-truth rows above (systems/people.py outputs).
 LEG = {name: i for i, name in enumerate(LEG_FIELDS)}
 PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}
+
+
+# --------------------------------------------------------------------------
+# LCM receiver health (hardware/lcm_systems.py ScanReceiver, RobotStatusReceiver).
+# Counts are cumulative since start-up. "messages" counts the deliveries a
+# receiver judged; "lost" the messages that never reached it (the gaps in the
+# publisher's consecutive sequence: overwritten in the subscriber before a
+# poll, or dropped on the way). "lossy" is 1 while more than the allowed fraction of the
+# recent deliveries was lost (the receiver then holds its last data, so the
+# consumers' timeouts stop the robot), and "stale" is 1 while the newest
+# accepted message is older than the receiver's timeout, or while lossy.
+# "stamp" is the diagram time of the newest accepted message (-inf before
+# the first).
+RECEIVER_HEALTH_FIELDS = (
+    "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
+    "future", "stamp", "lost", "lossy",
+)
+RECEIVER_HEALTH = {name: i for i, name in enumerate(RECEIVER_HEALTH_FIELDS)}
+RECEIVER_HEALTH_SIZE = len(RECEIVER_HEALTH_FIELDS)

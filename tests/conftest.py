@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from experiments.trial import run_trial
+from hardware import auth
 import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import Scenario, load_scenario
@@ -39,6 +40,14 @@ class FinishedTrial:
     summary: dict
     series: dict
     out_dir: Path
+
+
+@pytest.fixture(scope="session")
+def command_key_file(tmp_path_factory) -> str:
+    """A fresh command key (hardware/auth.py) for diagrams with an LCM robot."""
+    path = tmp_path_factory.mktemp("keys") / "ssm_command.key"
+    auth.generate_key(path)
+    return str(path)
 
 
 def _finished(name: str, tmp_path_factory) -> FinishedTrial:

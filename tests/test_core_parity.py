@@ -36,18 +36,18 @@ def _core(ssm) -> dict:
             for name in CORE_SYSTEMS if diagram.HasSubsystemNamed(name)}
 
 
-def _on_lcm(scenario):
-    hardware = dc.replace(scenario, robot=LcmRobot(sequence_base=0))
+def _on_lcm(scenario, key_file):
+    hardware = dc.replace(scenario, robot=LcmRobot(sequence_base=0, key_file=key_file))
     hardware.tracker = dc.replace(scenario.tracker, scans=LcmScans())
     return hardware
 
 
 @pytest.mark.parametrize("name", ["static_iso13855", "hidden_approach", "dynamic_1p0"])
-def test_sim_and_lcm_sides_build_the_same_core(name):
+def test_sim_and_lcm_sides_build_the_same_core(name, command_key_file):
     sim_scenario = load_scenario(name)
     assert isinstance(sim_scenario.tracker.scans, SimScans)
     sim = make_ssm_diagram(sim_scenario)
-    hardware = make_ssm_diagram(_on_lcm(sim_scenario), lcm=DrakeLcm("memq://"),
+    hardware = make_ssm_diagram(_on_lcm(sim_scenario, command_key_file), lcm=DrakeLcm("memq://"),
                                 with_loggers=False)
     sim_core, hw_core = _core(sim), _core(hardware)
     assert set(sim_core) == set(CORE_SYSTEMS)   # occlusion on in these scenarios
@@ -70,8 +70,9 @@ def test_sim_and_lcm_sides_build_the_same_core(name):
     assert core_names & set(sim.ports) == core_names & set(hardware.ports)
 
 
-def test_shipped_hardware_scenario_has_occlusion_aware_ssm():
+def test_shipped_hardware_scenario_has_occlusion_aware_ssm(command_key_file):
     scenario = load_scenario("loopback")
+    scenario.robot.key_file = command_key_file
     assert scenario.ssm.occlusion_aware and scenario.tracker.occlusion.enabled
     ssm = make_ssm_diagram(scenario, lcm=DrakeLcm("memq://"), with_loggers=False)
     assert set(_core(ssm)) == set(CORE_SYSTEMS)
@@ -80,11 +81,11 @@ def test_shipped_hardware_scenario_has_occlusion_aware_ssm():
     assert ssm.diagram.HasSubsystemNamed("occlusion_publisher")
 
 
-def test_occlusion_disabled_is_the_same_on_both_sides():
+def test_occlusion_disabled_is_the_same_on_both_sides(command_key_file):
     scenario = load_scenario("static_iso13855",
                              "{tracker: !LaserTracker {occlusion: {enabled: false}}}")
     sim = make_ssm_diagram(scenario)
-    hardware = make_ssm_diagram(_on_lcm(scenario), lcm=DrakeLcm("memq://"),
+    hardware = make_ssm_diagram(_on_lcm(scenario, command_key_file), lcm=DrakeLcm("memq://"),
                                 with_loggers=False)
     assert _core(sim) == _core(hardware)
     assert "occlusion_detector" not in _core(sim)

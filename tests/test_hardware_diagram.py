@@ -1,4 +1,4 @@
-"""The LCM hardware diagram on memq://, closed through emulated devices (hardware/loopback.py).
+"""The LCM hardware diagram on memq://, closed through emulated devices (experiments/loopback.py).
 
 Each fault case runs the robot at speed, injects a fault on the bus at T_FAULT
 for FAULT_DURATION, and asserts that
@@ -17,10 +17,9 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 import pytest
 
-from experiments.replay import replay
-from hardware import codecs
+from experiments.loopback import Loopback, Outgoing
+from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
-from hardware.loopback import Loopback, Outgoing
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
 from ssm_diagram.scenario import LaserTracker, LcmRobot, LcmScans, load_scenario
 from ssm_diagram.scenario_devices import uses_lcm
@@ -33,9 +32,24 @@ T_END = 2.9
 MOVING = 0.02
 
 
+@pytest.fixture(scope="module")
+def key_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("keys") / "ssm_command.key"
+    auth.generate_key(path)
+    return str(path)
+
+
+_KEY_FILE = []
+
+
+@pytest.fixture(autouse=True)
+def _command_key(key_file):
+    _KEY_FILE[:] = [key_file]
+
+
 def _scenario(people=()):
     scenario = load_scenario("static_iso13855")
-    scenario.robot = LcmRobot(sequence_base=0)
+    scenario.robot = LcmRobot(sequence_base=0, key_file=_KEY_FILE[0])
     scenario.tracker = LaserTracker()
     scenario.tracker.scans = LcmScans()
     scenario.ssm.resume_dwell = 0.3
@@ -132,6 +146,8 @@ def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
     assert status.rejected_scans == status.rejected_robot_status == 0
     assert status.rejected_out_of_sequence == 0 and not status.scanner_stale
     # ssm-replay of what crossed the bus: the same stops, deterministically.
+    from experiments.replay import replay
+
     log = tmp_path / "loopback.lcmlog"
     loopback.write_log(log)
     first = replay(log, scenario, live=True)
@@ -252,20 +268,84 @@ def test_injected_commands_from_another_sender_are_ignored_by_the_robot():
     loopback.run(T_FAULT)
     forged = ssm_lcm.ssm_command_t()
     forged.utime, forged.sender_id, forged.command = 0, "intruder", int(Command.RESUME)
-    forged.speed_limit, forged.reason = math.inf, 0
+    forged.speed_limit, forged.reason, forged.mac = math.inf, 0, bytes(32)
     gate = loopback.robot.gate
     before = gate.accepted
     for k in range(5):
         forged.sequence = 10**15 + k
         loopback.inject(scenario.robot.command_channel, forged.encode(), T_FAULT + 0.01 * k)
     loopback.run(T_FAULT + 0.2)
-    assert gate.rejected.get("SENDER", 0) == 5
+    assert loopback.filter.stats["unauthenticated"] == 5
     assert gate.accepted > before          # the real SSM's commands still flow
 
 
 @pytest.mark.parametrize("value", [-2, 0])
 def test_lcm_robot_validation(value):
-    LcmRobot(sequence_base=value + 2).validate()
+    LcmRobot(sequence_base=value + 2, key_file="k").validate()
     with pytest.raises(ValueError, match="poll_period"):
-        LcmRobot(poll_period=value).validate()
+        LcmRobot(poll_period=value, key_file="k").validate()
     assert codecs.SequenceGuard().check(0) is None
+
+
+@pytest.mark.parametrize("authenticated", [True, False])
+def test_spoofed_resumes_never_release_a_stopped_robot(authenticated):
+    """The scanners fall silent (the SSM stops); meanwhile a local process publishes
+    RESUME as sender 'ssm' every 5 ms: once with a jump (2^62 + k), once with the real
+    stream's next sequence. With authentication it is refused outright; without it,
+    stop-wins and the bounded sequence gap still keep the robot stopped."""
+    scenario = _scenario()
+    if not authenticated:
+        scenario.robot.authenticate, scenario.robot.key_file = False, ""
+    _, loopback = _loopback(scenario)
+    loopback.run(T_FAULT)
+    for name in ("scan_a", "scan_b"):
+        loopback.silence(name, T_FAULT + FAULT_DURATION)
+    channel = scenario.robot.command_channel
+    t, k = T_FAULT, 0
+    while t < T_FAULT + FAULT_DURATION:
+        t += 0.005
+        loopback.run(t)
+        real = loopback.commands[-1].sequence
+        for sequence in ((1 << 62) + k, real + 1):
+            forged = ssm_lcm.ssm_command_t()
+            forged.utime, forged.sequence, forged.sender_id = round(t * 1e6), sequence, "ssm"
+            forged.command, forged.speed_limit, forged.reason = int(Command.RESUME), math.inf, 0
+            auth.sign(bytes(range(32)) if authenticated else None, forged)
+            loopback.inject(channel, forged.encode(), t)
+        k += 1
+    loopback.run(T_END)
+    s = loopback.series()
+    limit = _limits(scenario, "scan") + 0.3        # + respond and stop phases
+    held = (s["t"] > T_FAULT + limit) & (s["t"] < T_FAULT + FAULT_DURATION)
+    assert held.sum() > 50
+    assert np.all(s["paused"][held] > 0.5) and np.all(s["rail_velocity"][held] == 0.0)
+    # (The loopback's tap reads the newest command of each instant, so it sees a
+    # part of the 2 x 180 forgeries.)
+    stats = loopback.filter.stats
+    if authenticated:
+        assert stats["unauthenticated"] >= 100
+    else:
+        assert stats["held"] + loopback.filter.rejections.get("sequence", 0) >= 100
+    assert loopback.robot.gate.rejected.get("HOLD", 0) == 0   # the bridge held them back
+
+
+def test_unauthenticated_runs_are_explicit_and_warned(caplog):
+    scenario = _scenario()
+    scenario.robot.key_file = ""
+    with pytest.raises(ValueError, match="key_file"):
+        make_ssm_diagram(scenario, lcm=DrakeLcm("memq://"), with_loggers=False)
+    scenario.robot.authenticate = False
+    with caplog.at_level("WARNING"):
+        ssm = make_ssm_diagram(scenario, lcm=DrakeLcm("memq://"), with_loggers=False)
+    assert "WITHOUT authentication" in caplog.text
+    sender = ssm.system("command_sender")
+    assert not sender.authenticated
+
+
+def test_commands_on_the_bus_are_signed(tmp_path):
+    scenario = _scenario()
+    _, loopback = _loopback(scenario)
+    loopback.run(0.5)
+    key = auth.load_key(scenario.robot.key_file)
+    assert loopback.commands and all(auth.verify(key, m) for m in loopback.commands)
+    assert loopback.filter.stats["unauthenticated"] == 0

@@ -13,7 +13,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.lcm import DrakeLcm
 
-from hardware.loopback import Loopback
+from experiments.loopback import Loopback
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import LcmRobot, LcmScans, load_scenario
 from systems.formats import Command, StopReason
@@ -22,9 +22,9 @@ RUN_S = 6.0
 MOVING = 0.02  # m/s
 
 
-def _run(aware: bool):
+def _run(aware: bool, key_file: str):
     scenario = load_scenario("hidden_approach", f"{{ssm: {{occlusion_aware: {str(aware).lower()}}}}}")
-    scenario = dc.replace(scenario, robot=LcmRobot(sequence_base=0))
+    scenario = dc.replace(scenario, robot=LcmRobot(sequence_base=0, key_file=key_file))
     scenario.tracker = dc.replace(scenario.tracker, scans=LcmScans())
     lcm = DrakeLcm("memq://")
     ssm = make_ssm_diagram(scenario, lcm=lcm, with_loggers=False)
@@ -40,8 +40,8 @@ def _hidden_distance(scenario, rail):
     return np.hypot(x - rail, y)
 
 
-def test_hidden_approach_over_lcm_stops_for_the_blind_spot():
-    scenario, s = _run(aware=True)
+def test_hidden_approach_over_lcm_stops_for_the_blind_spot(command_key_file):
+    scenario, s = _run(aware=True, key_file=command_key_file)
     stops = np.flatnonzero((s["command"][1:] == Command.STOP)
                            & (s["command"][:-1] != Command.STOP)) + 1
     reasons = [int(s["reason"][i]) for i in stops]
@@ -53,8 +53,8 @@ def test_hidden_approach_over_lcm_stops_for_the_blind_spot():
     assert _hidden_distance(scenario, s["rail_position"][moving]).min() > contact
 
 
-def test_hidden_approach_over_lcm_unaware_runs_into_the_person():
-    scenario, s = _run(aware=False)
+def test_hidden_approach_over_lcm_unaware_runs_into_the_person(command_key_file):
+    scenario, s = _run(aware=False, key_file=command_key_file)
     assert not np.any(s["reason"] == StopReason.OCCLUSION)
     contact = scenario.ssm.human_margin + scenario.ssm.robot_margin
     moving = np.abs(s["rail_velocity"]) > MOVING

@@ -1,6 +1,6 @@
 """ssm-hardware: run the SSM side of a hardware scenario in real time.
 
-Builds ``make_ssm_hardware_diagram`` for a scenario whose robot is !LcmRobot
+Builds ``make_ssm_diagram`` for a scenario whose robot is !LcmRobot
 (and whose tracker reads !LcmScans), maps the host clock onto the diagram
 clock, and advances the diagram paced to the wall clock
 (target_realtime_rate 1.0) until --duration or SIGINT/SIGTERM. On the way
@@ -19,31 +19,35 @@ import signal
 import sys
 import time
 
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.lcm import DrakeLcm
+
+from hardware.lcm_systems import HEALTH
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.lcm_devices import command_key
+from ssm_diagram.scenario import LcmRobot, load_scenario
+from ssm_diagram.scenario_devices import drake_lcm_buses
+from systems.formats import Command, StopReason
+
 LOGGER = logging.getLogger("ssm-hardware")
 
 
 def final_stop(ssm, context) -> None:
-    """Publishes one STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
-    from systems.formats import Command, StopReason
-
-    sender = ssm.diagram.GetSubsystemByName("command_sender")
+    """Publishes one signed STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
+    sender = ssm.system("command_sender")
     msg = sender.message(sender.GetMyContextFromRoot(context))
     msg.sequence += 1_000_000   # above every tick of this session
     msg.command, msg.speed_limit = int(Command.STOP), 0.0
     msg.reason = int(StopReason.INTERNAL_ERROR)
     msg.utime = time.time_ns() // 1000
+    sender.sign(msg)
     robot = ssm.scenario.robot
     if ssm.lcm is not None:
         lcm = ssm.lcm
     else:
         # The bus's own DrakeLcm is not reachable from Python (LcmInterfaceSystem
         # does not bind Publish); a second instance on the same URL is the same bus.
-        from pydrake.lcm import DrakeLcm
-
-        from ssm_diagram.scenario_devices import default_lcm_buses, drake_lcm_buses
-
-        buses = getattr(ssm.scenario, "lcm_buses", None) or default_lcm_buses()
-        params = drake_lcm_buses(buses)[robot.lcm_bus]
+        params = drake_lcm_buses(ssm.scenario.lcm_buses)[robot.lcm_bus]
         if params.lcm_url == "memq://null":
             return
         lcm = DrakeLcm(params)
@@ -53,10 +57,7 @@ def final_stop(ssm, context) -> None:
 def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: False,
         chunk: float = 0.05, on_ready=None) -> dict:
     """Runs the SSM side; returns counters (also what main() prints)."""
-    from hardware.lcm_systems import HEALTH
-    from ssm_diagram.builder import make_ssm_diagram as make_ssm_hardware_diagram
-
-    ssm = make_ssm_hardware_diagram(scenario, meshcat, with_loggers=False)
+    ssm = make_ssm_diagram(scenario, meshcat, with_loggers=False)
     simulator = ssm.create_simulator(realtime_rate=1.0)
     context = simulator.get_context()
     if on_ready is not None:
@@ -76,7 +77,7 @@ def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: Fals
            "realtime_rate": simulator.get_actual_realtime_rate()}
     names = ["robot_status_receiver"] + [f"scan_receiver_{n}" for n in ssm.scanners]
     for name in names:
-        system = ssm.diagram.GetSubsystemByName(name)
+        system = ssm.diagram.GetSubsystemByName(name)  # the receivers, named by lcm_devices
         health = system.get_health(system.GetMyContextFromRoot(context))
         out[name] = {field: float(health[i]) for field, i in HEALTH.items()}
     return out
@@ -91,16 +92,19 @@ def main(argv=None) -> int:
     parser.add_argument("--meshcat", action="store_true", help="show the SSM circles in Meshcat")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    from ssm_diagram.scenario import LcmRobot
-    from ssm_diagram.scenario import load_scenario as load_hardware_scenario
-
-    scenario = load_hardware_scenario(args.scenario, args.overrides)
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+    except (OSError, ValueError) as error:
+        parser.error(str(error))
     if not isinstance(scenario.robot, LcmRobot):
         parser.error(f"scenario {scenario.name}: robot must be !LcmRobot for ssm-hardware")
+    try:
+        scenario.robot.validate("robot")
+        command_key(scenario.robot)
+    except ValueError as error:
+        parser.error(str(error))
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
         meshcat = Meshcat(MeshcatParams(host="localhost", port=7000))
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     stopping = []
