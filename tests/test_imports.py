@@ -2,7 +2,7 @@
 
 experiments → ssm_diagram → systems, hardware; hardware may use systems (the
 port layouts); systems and robot_models use neither. Function-local imports
-of project modules are not allowed: they hide cycles.
+are not allowed (they hide cycles), except of an optional dependency.
 """
 
 import ast
@@ -91,9 +91,27 @@ def test_imports_run_one_way(module):
     assert not wrong, f"{module} imports against the layering: {wrong}"
 
 
-def test_no_function_local_imports_of_project_modules():
-    hidden = sorted({f"{MODULES[m].relative_to(ROOT)}:{line} imports {target}"
-                     for m, imports in GRAPH.items() for target, top, line in imports if not top})
+# Function-local imports allowed because the dependency is optional there.
+OPTIONAL_LOCAL_IMPORTS = {("hardware.lcmtypes.generate", "lcm")}
+
+
+def _local_imports(path: Path) -> list[tuple[str, int]]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = []
+    for function in ast.walk(tree):
+        if isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
+            for node in ast.walk(function):
+                if isinstance(node, ast.Import):
+                    found += [(alias.name, node.lineno) for alias in node.names]
+                elif isinstance(node, ast.ImportFrom):
+                    found.append((node.module or ".", node.lineno))
+    return found
+
+
+def test_no_function_local_imports():
+    hidden = sorted(f"{MODULES[m].relative_to(ROOT)}:{line} imports {name}"
+                    for m in MODULES for name, line in _local_imports(MODULES[m])
+                    if (m, name) not in OPTIONAL_LOCAL_IMPORTS)
     assert not hidden, "\n".join(hidden)
 
 
