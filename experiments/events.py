@@ -6,6 +6,12 @@ serves simulated trials and IMS-measured data (Figs. 8–13 of the report).
 
 * An *approach event* is a maximal interval where ``distance < S`` (the report's "Issue Stop"
   point is the first sample below S). Intervals less than ``merge_gap`` apart are merged.
+* An event whose stop run began before the crossing (more than ``issue_window`` earlier: a stop
+  held over from the previous event, or from start-up) reports ``stop_held_over`` and the start of
+  that run in ``t_stop_held_since``; its ``t_stop_issued`` is NaN, since no stop was issued for it.
+* An event whose crossing falls during a rail-end reversal (the signed velocity changes sign, or
+  the robot speeds up, between the crossing and rest) has no stop response to fit: it is
+  ``measurable = False`` with a ``note``, and its reaction interval, knee and deceleration are NaN.
 * A trial *fails* if the robot is still moving (``|v| > moving_speed``) while the distance is below
   the contact threshold (§9: "The SSM fails if the distance falls below the contact threshold and
   the robot is moving").
@@ -60,7 +66,7 @@ class ApproachEvent:
     t_start: float  # first sample of the event interval (may be a NaN-distance sample)
     t_end: float  # last sample of the event interval
     t_cross: float  # first sample with distance < S
-    t_stop_issued: float  # start of the commanded-stop run that applies to this event
+    t_stop_issued: float  # start of the commanded-stop run issued for this event (NaN if held)
     speed_at_cross: float  # |v| just before/at the crossing (median over a short window)
     reaction_interval: float  # t_cross -> |v| < 95 % of speed_at_cross (0 if already at rest)
     reaction_interval_knee: float  # t_cross -> intersection of the ramp fit with speed_at_cross
@@ -75,6 +81,10 @@ class ApproachEvent:
     cross_after_gap: bool  # the crossing happened inside a distance dropout
     verdict: str
     reason: str
+    stop_held_over: bool = False  # the stop began before the crossing (previous event, start-up)
+    t_stop_held_since: float = math.nan  # start of that held-over stop run
+    measurable: bool = True  # False: no stop response to fit (crossing during a reversal)
+    note: str = ""
 
     @property
     def stopped(self) -> bool:
@@ -249,7 +259,7 @@ def detect_events(
     for k, (a, b) in enumerate(merged):
         events.append(
             _grade_event(
-                k, a, b, t, speed, d, d_lb, below, stop, contact_threshold,
+                k, a, b, t, v, speed, d, d_lb, below, stop, contact_threshold,
                 moving_speed, issue_window, speed_window,
             )
         )  # fmt: skip
@@ -261,6 +271,7 @@ def _grade_event(
     a: int,
     b: int,
     t: np.ndarray,
+    v: np.ndarray,
     speed: np.ndarray,
     d: np.ndarray,
     d_lb: np.ndarray,
@@ -278,10 +289,14 @@ def _grade_event(
 
     # Commanded stop.
     t_issue = nan
+    held_since = nan
     if stop is not None:
         for s0, s1 in _runs(stop):
             if t[s1] >= t_cross - issue_window and t[s0] <= t[b]:
-                t_issue = float(t[s0])
+                if t[s0] < t_cross - issue_window:
+                    held_since = float(t[s0])  # still stopped from before this event
+                else:
+                    t_issue = float(t[s0])
                 break
 
     # Speed at the crossing: median over a short window ending at the crossing.
@@ -322,6 +337,11 @@ def _grade_event(
     i_rest = int(seg_idx[rest_rel[0]]) if rest_rel.size else None
     t_rest = float(t[i_rest]) if i_rest is not None else nan
     d_rest = float(d[i_rest]) if i_rest is not None else nan
+
+    note = _reversal_note(t, v, speed, i_cross, b if i_rest is None else i_rest, b, v0,
+                          moving_speed, speed_window)
+    if note:
+        reaction = knee = decel = nan
 
     # Distances over the whole event.
     d_ev = d[sl]
@@ -366,7 +386,36 @@ def _grade_event(
         cross_after_gap=bool(i_cross > a and not np.isfinite(d[i_cross - 1])),
         verdict=verdict,
         reason=reason,
+        stop_held_over=math.isfinite(held_since),
+        t_stop_held_since=held_since,
+        measurable=not note,
+        note=note,
     )
+
+
+def _reversal_note(t: np.ndarray, v: np.ndarray, speed: np.ndarray, i_cross: int, i_rest: int,
+                   b: int, v0: float, moving_speed: float, speed_window: float,
+                   reversal_window: float = 0.25) -> str:
+    """Why the stop response of an event cannot be measured, or "".
+
+    A crossing during a rail-end reversal: the signed velocity takes both signs while moving
+    between speed_window before the crossing and reversal_window after the first rest sample (a
+    reversal passes through rest for a sample or two; a stop holds), or the speed rises clearly
+    above its value at the crossing before rest. Either way the speed profile is the motion
+    task's, not a stop's.
+    """
+    start = int(np.searchsorted(t, t[i_cross] - speed_window))
+    end = min(b, int(np.searchsorted(t, t[i_rest] + reversal_window, side="right")) - 1)
+    vs, ss = v[start : end + 1], speed[start : end + 1]
+    moving = np.isfinite(vs) & (ss > moving_speed)
+    if (vs[moving] > 0).any() and (vs[moving] < 0).any():
+        return "not measurable: the crossing falls during a rail-end reversal"
+    before_rest = speed[i_cross : i_rest + 1]
+    before_rest = before_rest[np.isfinite(before_rest)]
+    if (math.isfinite(v0) and before_rest.size
+            and before_rest.max() > v0 + max(0.05, 0.1 * v0)):
+        return "not measurable: the robot speeds up after the crossing (rail-end reversal)"
+    return ""
 
 
 def _ramp_fit(

@@ -18,13 +18,19 @@ def _trace(ax, series, summary, window=None):
     ax2 = ax.twinx()
     distance = np.where(series["distance"] >= 999.0, np.nan, series["distance"])  # nobody there
     ax2.plot(t[mask], distance[mask], "r:", lw=1.5, label="Distance (m)")
-    ax2.plot(t[mask], series["pause_threshold"][mask], "m--", label="Pause threshold (m)")
+    static = summary.get("pause_threshold_m")
+    label = (f"Pause threshold S = {static:.2f} m" if static is not None
+             else "S(t) of the controller (m)")
+    ax2.plot(t[mask], series["pause_threshold"][mask], "m--", label=label)
     ax2.axhline(summary["contact_threshold_m"], color="k", ls="-.",
                 label=f"Contact threshold {summary['contact_threshold_m']:.2f} m")
     ax2.set_ylabel("distance (m)", color="r")
     finite = distance[mask]
     finite = finite[np.isfinite(finite)]
-    top = max(float(finite.max()) if finite.size else 5.0, summary["pause_threshold_m"]) * 1.1
+    pause = series["pause_threshold"][mask]
+    pause = pause[np.isfinite(pause)]
+    top = max(float(finite.max()) if finite.size else 5.0,
+              float(pause.max()) if pause.size else 0.0) * 1.1
     ax2.set_ylim(0, min(top, 8.0))
     stopped = series["command"][mask] == 2
     ax.fill_between(t[mask], 0, 1, where=stopped, transform=ax.get_xaxis_transform(),

@@ -23,11 +23,11 @@ from experiments.events import detect_events, trial_verdict
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
 from ssm_diagram.scenario import Scenario, load_scenario
 from ssm_diagram.timing import timing_budget
-from systems.formats import Command, StopReason
+from systems.formats import LIMITING_PAIR, Command, StopReason
 from systems.people import PERSON
-from systems.ssm_controller import separation_distance
+from systems.separation import separation_distance
 
-LIMITING_S = 3  # index of S in the controller's limiting_pair output
+LIMITING_S = LIMITING_PAIR["separation"]  # index of S in the controller's limiting_pair output
 NO_PERSON_DISTANCE = 1000.0  # m
 
 
@@ -41,7 +41,10 @@ class TrialResult:
 
 
 def pause_threshold_static(scenario: Scenario) -> float:
-    """Eq. (1) with the static speeds: the report's 2.15 m for the §9 trial."""
+    """Eq. (1) with the static speeds K_H, K_R: the report's 2.15 m for the §9 trial.
+
+    This is the pause threshold of a static-mode run only. A dynamic run's S changes with the
+    measured speeds; its S(t) is the controller's (the limiting pair's S)."""
     ssm = scenario.ssm
     return float(separation_distance(ssm.human_speed, ssm.robot_speed, ssm))
 
@@ -84,11 +87,15 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
     tcp_distance = distances[:, :, 0].min(axis=1) if distances.size else np.full(t.size, np.inf)
     command = logs["command"][:, 0].astype(int)
     reason = logs["command"][:, 4].astype(int)
+    # The controller's S(t): the S of its limiting pair (NaN with nobody in view or on a fault).
+    controller_s = logs["limiting_pair"][:, LIMITING_S].copy()
+    controller_s[(controller_s <= 0) | (controller_s > 1e6)] = np.nan
     if scenario.ssm.mode == "static":
         pause = np.full(t.size, pause_threshold_static(scenario))
     else:
-        pause = logs["limiting_pair"][:, LIMITING_S].copy()
-        pause[(pause <= 0) | (pause > 1e6)] = np.nan
+        pause = controller_s
+    # The fastest robot point: the verdict counts any robot circle moving, not only the TCP.
+    robot_speed = np.linalg.norm(velocities[:, :, :2], axis=-1).max(axis=1)
     return {
         "t": t,
         "tcp_x": points[:, 0, 0], "tcp_y": points[:, 0, 1], "tcp_z": points[:, 0, 2],
@@ -96,11 +103,13 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
         # Signed along the rail, as in Figs. 8-13.
         "tcp_velocity": velocities[:, 0, 0],
         "tcp_speed": np.linalg.norm(velocities[:, 0, :], axis=1),
+        "robot_speed": np.maximum(robot_speed, np.abs(velocities[:, 0, 0])),
         "human_x": p_people[:, 0, 0] if p_people.shape[1] else np.full(t.size, np.nan),
         "human_y": p_people[:, 0, 1] if p_people.shape[1] else np.full(t.size, np.nan),
         "distance": distance,
         "tcp_distance": tcp_distance,
         "pause_threshold": pause,
+        "controller_separation": controller_s,
         "command": command,
         "reason": reason,
         "lamp_red": logs["lamps"][:, 0],
@@ -125,7 +134,8 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         t, series["tcp_velocity"], series["distance"], series["pause_threshold"], contact,
         stop_issued=stop_issued, moving_speed=scenario.verdict.moving_speed,
         merge_gap=scenario.verdict.merge_gap)
-    verdict = trial_verdict(t, series["tcp_velocity"], series["distance"], contact,
+    # Moving = any robot point faster than moving_speed (the TCP's signed velocity included).
+    verdict = trial_verdict(t, series["robot_speed"], series["distance"], contact,
                             scenario.verdict.moving_speed)
     ssm = scenario.ssm
     finite = series["distance"][np.isfinite(series["distance"])]
@@ -149,12 +159,12 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
             "programmed_speed_mps": scenario.interface.programmed_speed,
             "robot_stop_deceleration_mps2": scenario.interface.stop_deceleration,
         },
-        "pause_threshold_m": pause_threshold_static(scenario),
+        **separation_summary(scenario, series),
         "contact_threshold_m": contact,
         "stops": count_stops(series["command"], series["reason"]),
         "min_separation_m": float(finite.min()) if finite.size else None,
         "max_tcp_speed_mps": float(speed.max()) if speed.size else 0.0,
-        "events": [event.as_dict() for event in events],
+        "events": [_event_dict(event, series) for event in events],
         "verdict": verdict.verdict,
         "verdict_detail": verdict.as_dict(),
         "fault_reasons_seen": faults,
@@ -164,6 +174,50 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         "wall_seconds": wall_seconds,
         "realtime_factor": (float(t[-1]) / wall_seconds) if t.size and wall_seconds > 0 else None,
     }
+
+
+def separation_summary(scenario: Scenario, series: dict) -> dict:
+    """What summary.json says about S.
+
+    static_separation_m is eq. (1) with the static speeds (2.15 m in §9). It is the pause
+    threshold of a static run (pause_threshold_m); a dynamic run has none (pause_threshold_m is
+    null) and reports the controller's S(t) over the run instead."""
+    S = series["controller_separation"]
+    known = S[np.isfinite(S)]
+    static = pause_threshold_static(scenario)
+    return {
+        "pause_threshold_m": static if scenario.ssm.mode == "static" else None,
+        "static_separation_m": static,
+        "separation_m": {
+            "min": float(known.min()) if known.size else None,
+            "max": float(known.max()) if known.size else None,
+            "what": "the controller's S(t), the limiting pair's S (eq. (1) with the contact "
+                    "floor, at the reachable robot speed in dynamic mode)",
+        },
+    }
+
+
+def _event_dict(event, series: dict) -> dict:
+    """An event's summary entry, with the controller's S at its stop (or its crossing)."""
+    out = event.as_dict()
+    t = series["t"]
+    when = event.t_stop_issued if math.isfinite(event.t_stop_issued) else event.t_cross
+    i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1) if t.size else 0
+    S = series["controller_separation"][i] if t.size else math.nan
+    out["separation_at_stop_m"] = float(S) if math.isfinite(S) else None
+    return out
+
+
+def describe_separation(summary: dict) -> str:
+    """The console's S line: the static pause threshold, or a dynamic run's S(t) range."""
+    if summary["pause_threshold_m"] is not None:
+        return f"pause threshold S = {summary['pause_threshold_m']:.3f} m"
+    S = summary["separation_m"]
+    if S["min"] is None:
+        return (f"dynamic S(t): never evaluated (static eq. (1) would give "
+                f"{summary['static_separation_m']:.3f} m)")
+    return (f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give "
+            f"{summary['static_separation_m']:.3f} m)")
 
 
 def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None,
@@ -243,14 +297,20 @@ def main(argv=None) -> int:
     result = run_trial(scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out)
     s = result.summary
     print(f"scenario {s['scenario']} ({s['mode']}): verdict {s['verdict'].upper()}")
-    print(f"  pause threshold S = {s['pause_threshold_m']:.3f} m, contact threshold "
+    print(f"  {describe_separation(s)}, contact threshold "
           f"{s['contact_threshold_m']:.3f} m, min separation {s['min_separation_m']:.3f} m")
     print(f"  {len(s['events'])} approach events, {s['stops']} stops; "
           f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s")
     for event in s["events"]:
-        print(f"  event {event['index']}: crossed S at {event['t_cross']:.2f} s, "
-              f"stop issued {_fmt(event['t_stop_issued'])} s, at rest {_fmt(event['t_rest'])} s, "
-              f"min distance {event['min_distance']:.3f} m: {event['verdict']}")
+        if event["stop_held_over"]:
+            stop = f"stop held over since {_fmt(event['t_stop_held_since'])} s"
+        else:
+            stop = f"stop issued {_fmt(event['t_stop_issued'])} s"
+        S = event["separation_at_stop_m"]
+        note = f" ({event['note']})" if event["note"] else ""
+        print(f"  event {event['index']}: crossed S at {event['t_cross']:.2f} s, {stop}"
+              f"{'' if S is None else f' (S = {S:.3f} m)'}, at rest {_fmt(event['t_rest'])} s, "
+              f"min distance {event['min_distance']:.3f} m: {event['verdict']}{note}")
     for warning in s["warnings"]:
         print(f"  WARNING: {warning}")
     print(f"outputs in {args.out.resolve()}")

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.robot_interface import DIGITAL_INPUT_NAMES, NUM_DIGITAL_INPUTS
+from systems.formats import DIGITAL_INPUT_NAMES, NUM_DIGITAL_INPUTS
 
 BEAM_STATE_FIELDS = ("asserted", "signed_distance", "rate")
 

@@ -179,3 +179,19 @@ NUM_LEG_FIELDS = len(LEG_FIELDS)
 # Ground-truth people in W: rows of [valid, id, x, y, vx, vy].
 PERSON_FIELDS = ("valid", "id", "x", "y", "vx", "vy")
 NUM_PERSON_FIELDS = len(PERSON_FIELDS)
+
+
+# ---------------------------------------------------------------------------------------------
+# SSM controller diagnostics and the robot interface's digital inputs.
+
+# The controller's limiting_pair output: the human/robot-circle pair with the smallest margin
+# D - S. human_slot and circle are -1 when there is none; a virtual human (occluded region) has
+# human_slot max_objects + region slot and a negative human_id.
+LIMITING_PAIR_FIELDS = ("human_slot", "circle", "distance", "separation", "margin", "human_id")
+LIMITING_PAIR = {name: i for i, name in enumerate(LIMITING_PAIR_FIELDS)}
+LIMITING_PAIR_SIZE = len(LIMITING_PAIR_FIELDS)
+
+# The robot interface's digital inputs (§6: "three pairs of digital input lines"), pair k being
+# (stop_k, slow_k). A line is asserted above 0.5; a non-finite value counts as asserted.
+DIGITAL_INPUT_NAMES = ("stop_1", "slow_1", "stop_2", "slow_2", "stop_3", "slow_3")
+NUM_DIGITAL_INPUTS = len(DIGITAL_INPUT_NAMES)

@@ -108,8 +108,8 @@ from systems import formats
 
 _logger = logging.getLogger(__name__)
 
-NUM_DIGITAL_INPUTS = 6
-DIGITAL_INPUT_NAMES = ("stop_1", "slow_1", "stop_2", "slow_2", "stop_3", "slow_3")
+NUM_DIGITAL_INPUTS = formats.NUM_DIGITAL_INPUTS
+DIGITAL_INPUT_NAMES = formats.DIGITAL_INPUT_NAMES
 NUM_ARM_JOINTS = formats.NUM_ROBOT_JOINTS - 1
 DESIRED_STATE_SIZE = 2 * formats.NUM_ROBOT_JOINTS
 LAMP_NAMES = ("red", "yellow", "green")

@@ -135,7 +135,7 @@ def dynamic_margins(params, humans, circles):
     return core.step(0.0, tracks(0.0, humans), robot(0.0, circles))
 
 
-def test_dynamic_mode_uses_measured_speeds_per_circle():
+def test_dynamic_mode_uses_reachable_speeds_per_circle():
     params = SsmControllerParams(mode="dynamic")
     circles = np.zeros((4, 5))
     circles[:, 0] = [0.0, 0.0, 0.0, 0.0]
@@ -145,7 +145,8 @@ def test_dynamic_mode_uses_measured_speeds_per_circle():
     decision = dynamic_margins(params, humans, circles)
     S_tcp = 1.0 * 0.61 + 1.0 * 0.41 + 0.1 + 1.15
     S_forearm = 1.0 * 0.51 + 0.5 * 0.41 + 0.025 + 1.15
-    S_still = 1.0 * 0.41 + 1.15
+    # A circle at rest can reach the 0.5 m/s cap (robot_speed) within T_R + T_B at 2 m/s².
+    S_still = 1.0 * 0.51 + 0.5 * 0.41 + 0.025 + 1.15
     np.testing.assert_allclose(decision.separations[0], [S_tcp, S_forearm, S_still, S_still])
     np.testing.assert_allclose(decision.margins[0], 4.0 - decision.separations[0])
     assert decision.limiting.circle == 0
@@ -153,16 +154,18 @@ def test_dynamic_mode_uses_measured_speeds_per_circle():
     programmed = dataclasses.replace(params, brake_speed="programmed")
     decision = dynamic_margins(programmed, humans, circles)
     S_tcp = 1.0 * 0.51 + 1.0 * 0.41 + 0.025 + 1.15
-    S_still = 1.0 * 0.51 + 0.025 + 1.15  # brake terms stay at 0.5 m/s even at rest
+    # Brake terms at the programmed 0.5 m/s, like the reachable speed of a circle at rest.
+    S_still = S_forearm
     np.testing.assert_allclose(decision.separations[0], [S_tcp, S_forearm, S_still, S_still])
 
 
 def test_dynamic_mode_human_speed_floor():
     params = SsmControllerParams(mode="dynamic", human_speed_floor=0.3)
     decision = dynamic_margins(params, [(1.0, 4.0, 0.0, 0.0, 0.0)], None)
-    np.testing.assert_allclose(decision.separations[0], 0.3 * 0.41 + 1.15)
+    # The robot is at rest, and can reach 0.5 m/s within T_R + T_B.
+    np.testing.assert_allclose(decision.separations[0], 0.3 * 0.51 + 0.23 + 1.15)
     decision = dynamic_margins(params, [(1.0, 4.0, 0.0, 1.2, 1.6)], None)
-    np.testing.assert_allclose(decision.separations[0], 2.0 * 0.41 + 1.15)
+    np.testing.assert_allclose(decision.separations[0], 2.0 * 0.51 + 0.23 + 1.15)
 
 
 def test_static_mode_ignores_measured_speeds():
@@ -694,10 +697,11 @@ def test_virtual_human_separation_uses_the_static_human_speed_and_the_mode_robot
     # A real human at rest 10 m away: its S uses its measured (zero) speed.
     d = core.step(0.0, tracks(0.0, [human_at(10.0)]), robot(0.0, circles),
                   occlusion(0.0, [(STATIC, square(6.0, 0.0, 1.0))]))
-    expected = separation_distance(params.human_speed, np.array([1.0, 0.0, 0.0, 0.0]), params)
+    # Circles at rest can reach the 0.5 m/s cap within T_R + T_B; the tcp is already faster.
+    expected = separation_distance(params.human_speed, np.array([1.0, 0.5, 0.5, 0.5]), params)
     np.testing.assert_allclose(d.occlusion.separations, expected)
     np.testing.assert_allclose(d.occlusion_margins[0], 5.0 - expected)
-    np.testing.assert_allclose(d.separations[0, 1], 0.0 * 0.41 + 1.15)
+    np.testing.assert_allclose(d.separations[0, 1], 0.0 * 0.51 + 0.5 * 0.41 + 0.025 + 1.15)
 
 
 def test_separation_wins_over_occlusion_and_both_hold_the_latch():
@@ -895,15 +899,16 @@ def test_system_occlusion_ports_and_limiting_pair():
 
 
 def test_contact_floor_keeps_the_robot_stopped_inside_the_contact_threshold():
-    # Dynamic mode with the §9 arithmetic (C = C_H): a person standing still 1.0 m from a
-    # robot circle at rest has S = C_H (+ the programmed brake distance) < 1.0 m, so
-    # without the floor the controller would let the robot move inside C_H + C_R = 1.15 m.
+    # Dynamic mode with the §9 arithmetic (C = C_H): a person standing still 1.2 m from a
+    # robot circle that can reach 0.5 m/s has eq. (1) S = K_R T_R + B + C_H = 1.13 m, so
+    # without the floor the robot would move on and stop inside C_H + C_R = 1.15 m. The floor
+    # is C_H + C_R + K_R T_R + B = 1.38 m.
     params = SsmControllerParams(mode="dynamic", robot_margin_in_separation=False,
                                  brake_speed="programmed", resume_dwell=0.0,
                                  resume_hysteresis=0.0)
     rows = np.zeros((1, formats.NUM_TRACK_FIELDS))
     rows[0, formats.TRACK["id"]] = 1
-    rows[0, formats.TRACK["y"]] = 1.0
+    rows[0, formats.TRACK["y"]] = 1.2
     circles = np.zeros((4, 5))
     for floor, expected in ((True, formats.Command.STOP), (False, formats.Command.RESUME)):
         core = SsmControllerCore(dataclasses.replace(params, contact_floor=floor), 1)

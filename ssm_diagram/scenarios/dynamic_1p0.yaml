@@ -9,5 +9,6 @@ ssm:
   mode: dynamic
   robot_speed: 0.5
   brake_speed: programmed
+  max_robot_speed: 1.0  # the RESUME cap: the programmed speed below
 interface:
   programmed_speed: 1.0

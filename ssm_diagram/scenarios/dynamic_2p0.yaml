@@ -9,6 +9,7 @@ ssm:
   mode: dynamic
   robot_speed: 0.5
   brake_speed: programmed
+  max_robot_speed: 2.0  # the RESUME cap: the programmed speed below
 interface:
   programmed_speed: 2.0
 # At 2.0 m/s, S reaches 2.76 m: the tracker must hold tracks that far beyond

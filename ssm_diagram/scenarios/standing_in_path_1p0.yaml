@@ -1,0 +1,23 @@
+# Regression (dynamic mode, robot at 1.0 m/s): a person walks along the rail axis into the
+# robot's path, stands in it for 15 s and walks out again. The robot must come to rest
+# outside the contact threshold C_H + C_R and must not resume toward the standing person:
+# the contact floor holds S at C_H + C_R + the robot's stopping distance.
+name: standing_in_path_1p0
+description: "Regression: a person stands in the robot's path for 15 s (dynamic, 1.0 m/s)"
+duration: 25.0
+ssm:
+  robot_margin_in_separation: false  # the §9 arithmetic, C = C_H
+  mode: dynamic
+  robot_speed: 0.5
+  brake_speed: programmed
+  max_robot_speed: 1.0
+interface:
+  programmed_speed: 1.0
+
+people:
+  - id: 1
+    kind: walker
+    start_time: 1.0
+    waypoints: [[5.0, 0.8], [1.6, 0.8], [5.0, 0.8]]
+    speeds: [1.0, 1.0]
+    dwells: [15.0, 0.0]
