@@ -197,7 +197,8 @@ def contact_quantities(p_h, v_h, p_r, v_r) -> ContactQuantities:
                        / safe_norm)
     approaching = closing > 0.0
     t = np.full(closing.shape, np.inf)
-    np.divide(norm_p, closing, out=t, where=approaching)
+    with np.errstate(over="ignore"):  # a vanishing closing speed: contact never (inf)
+        np.divide(norm_p, closing, out=t, where=approaching)
     t[coincident] = 0.0
     finite = np.isfinite(t)
     t_finite = np.where(finite, t, 0.0)
