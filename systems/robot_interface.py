@@ -37,8 +37,11 @@ longer in control, so the core logs a warning once, when it is built.
      negative limit;
    * any asserted stop line.
 2. Otherwise SLOW if any unmasked slow source is present: a socket SLOW, with its speed_limit, or
-   an asserted slow line, with ``di_slow_speed_limit``. The smallest limit wins and sets the general
-   override to ``min(1, limit / programmed_speed)``. This follows §6, "override = speed
+   an asserted slow line, with ``di_slow_speed_limit``. A socket RESUME carries a speed cap too:
+   the speed the SSM controller's S assumed (its ``speed_cap``); a cap in (0, programmed_speed)
+   limits the speed like a SLOW limit (state SLOW, yellow lamp), 0 or a cap at or above
+   programmed_speed means none, and a negative one makes the command invalid. The smallest limit
+   wins and sets the general override to ``min(1, limit / programmed_speed)``. This follows §6, "override = speed
    limit/commanded speed": the commanded speed is the motion task's ``programmed_speed``.
 3. Otherwise RUN, with an override of 1.0.
 
@@ -532,10 +535,13 @@ class RobotInterfaceCore:
                 else:
                     asserted |= Source.SOCKET_INVALID
             elif code == formats.Command.RESUME:
-                release_ok = True
-                if 0.0 < limit < p.programmed_speed:
-                    # RESUME carries the speed the SSM assumed (static K_R): keep to it.
-                    limits.append(float(limit))
+                if limit < 0.0:
+                    asserted |= Source.SOCKET_INVALID
+                else:
+                    release_ok = True
+                    if 0.0 < limit < p.programmed_speed:
+                        # RESUME carries the speed cap every S of the SSM assumed: keep to it.
+                        limits.append(float(limit))
             else:
                 asserted |= Source.SOCKET_INVALID
 

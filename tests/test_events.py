@@ -212,3 +212,61 @@ def test_all_nan_distance_trial_fails():
     assert tv.n_gap_samples == t.size
     # NaN distances do not make an event on their own (no sample is known to be below S).
     assert detect_events(t, v, d, S, CONTACT) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# Held-over stops and rail-end reversals
+
+
+def test_a_stop_held_over_from_the_previous_event_is_reported_as_such():
+    # Two approaches; the robot stops for the first and stays stopped through the second.
+    t = np.arange(0, 10.0, DT)
+    d = np.full(t.size, 4.0)
+    d[(t >= 2.0) & (t < 3.0)] = 1.8
+    d[(t >= 5.0) & (t < 6.0)] = 1.8
+    v = np.where(t < 2.2, V0, 0.0)
+    stop = t >= 2.02
+    first, second = detect_events(t, v, d, S, CONTACT, stop_issued=stop)
+    assert not first.stop_held_over and first.t_stop_issued == pytest.approx(2.02)
+    assert second.stop_held_over
+    assert second.t_stop_held_since == pytest.approx(2.02)
+    assert math.isnan(second.t_stop_issued)  # no stop was issued for it
+    assert second.as_dict()["t_stop_issued"] is None
+    # A fresh stop for the second event is not held over.
+    stop2 = stop & ~((t >= 3.5) & (t < 5.0))
+    _, again = detect_events(t, v, d, S, CONTACT, stop_issued=stop2)
+    assert not again.stop_held_over and again.t_stop_issued == pytest.approx(5.0)
+
+
+def reversal_trace(t_cross, accel=2.0, v0=V0, t_turn=3.0, T=6.0):
+    """The robot turns at a rail end at t_turn (v0 -> -v0 at accel), and the distance drops
+    below S at t_cross; no stop at all."""
+    t = np.arange(round(T / DT)) * DT
+    v = np.clip(v0 - accel * (t - (t_turn - v0 / accel)), -v0, v0)
+    d = np.where(t >= t_cross, 1.9, 3.0)
+    d[t >= t_cross + 1.0] = 3.0
+    return t, v, d
+
+
+@pytest.mark.parametrize("t_cross", [2.9, 3.05, 3.2])
+def test_a_crossing_during_a_rail_end_reversal_is_not_measurable(t_cross):
+    t, v, d = reversal_trace(t_cross)
+    (e,) = detect_events(t, v, d, S, CONTACT)
+    assert not e.measurable
+    assert "not measurable" in e.note
+    for name in ("reaction_interval", "reaction_interval_knee", "deceleration"):
+        assert math.isnan(getattr(e, name))
+    assert e.as_dict()["measurable"] is False
+
+
+def test_a_stop_from_cruise_stays_measurable():
+    t, v, d = fig9_trace()
+    (e,) = detect_events(t, v, d, S, CONTACT, stop_issued=t >= 2.02)
+    assert e.measurable and e.note == ""
+    # The robot resting through the rest of the event and then moving off the other way
+    # (a later resume) is not a reversal.
+    v2 = v.copy()
+    v2[t > 4.5] = -V0
+    d2 = np.where(t > 4.4, 4.0, d)
+    (e2,) = detect_events(t, v2, d2, S, CONTACT, stop_issued=t >= 2.02)
+    assert e2.measurable

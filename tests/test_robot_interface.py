@@ -550,3 +550,28 @@ def test_resume_speed_limit_caps_the_speed():
     run(core, 0.0, 1.5, fresh(C.RESUME, speed_limit=0.4))
     assert core.override == pytest.approx(0.4)
     assert abs(core.velocity) == pytest.approx(0.4, abs=1e-9)
+
+
+def test_resume_cap_holds_until_a_larger_cap_then_speeds_up_at_the_acceleration_limit():
+    # The SSM's S covers the speed reachable under the cap each RESUME carries; the robot
+    # keeps to the cap, and a larger cap is reached no faster than `acceleration`.
+    params = RobotInterfaceParams(programmed_speed=2.0, rail_min=-5.0, rail_max=5.0)
+    core = RobotInterfaceCore(params)
+    run(core, 0.0, 2.0, fresh(C.RESUME, speed_limit=0.5, sequence=1))
+    assert abs(core.velocity) == pytest.approx(0.5, abs=1e-9)
+    log = run(core, 2.0, 3.5, fresh(C.RESUME, speed_limit=2.0, sequence=2))
+    speeds = np.abs(log[:, 2])
+    times = log[:, 0]
+    assert np.all(np.diff(speeds) <= params.acceleration * np.diff(times) + 1e-9)
+    assert speeds.max() <= 2.0 + 1e-9
+    assert speeds[-1] == pytest.approx(2.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("cap", [-0.1, -math.inf])
+def test_resume_with_a_negative_cap_is_invalid_and_stops(cap):
+    core = RobotInterfaceCore(RobotInterfaceParams())
+    run(core, 0.0, 1.0, fresh(C.RESUME, sequence=1))
+    assert not core.paused
+    run(core, 1.0, 1.1, fresh(C.RESUME, speed_limit=cap, sequence=2))
+    assert core.paused
+    assert core.asserted_sources & Source.SOCKET_INVALID

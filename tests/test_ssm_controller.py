@@ -945,3 +945,54 @@ def test_static_mode_stops_a_robot_faster_than_its_k_r():
             d = core.step(t, formats.pack_tracks(t, True, rows, 1),
                           formats.pack_robot_circles(t, True, circles))
         assert d.reason == expected
+
+
+@pytest.mark.parametrize(("mode", "cap"), [("static", 0.5), ("dynamic", 2.0)])
+def test_every_command_carries_the_speed_cap_its_separation_assumed(mode, cap):
+    params = SsmControllerParams(mode=mode, max_robot_speed=2.0, slow_margin=0.5,
+                                 resume_dwell=0.0)
+    core = SsmControllerCore(params, 1)
+    rows = np.zeros((1, formats.NUM_TRACK_FIELDS))
+    rows[0, formats.TRACK["id"]] = 1
+    circles = np.zeros((4, 5))
+    for y, expected, limit in ((20.0, Command.RESUME, cap), (1.0, Command.STOP, 0.0)):
+        rows[0, formats.TRACK["y"]] = y
+        for k in range(3):
+            t = 0.02 * k
+            rows[0, formats.TRACK["stamp"]] = t
+            d = core.step(t, formats.pack_tracks(t, True, rows, 1),
+                          formats.pack_robot_circles(t, True, circles))
+        assert d.command == expected
+        assert d.speed_limit == limit
+    # SLOW carries the slow limit, never more than the cap.
+    slow = dataclasses.replace(params, slow_margin=100.0, slow_speed_limit=3.0)
+    d = SsmControllerCore(slow, 1).evaluate(
+        0.0, formats.pack_tracks(0.0, True, _row_at(rows, 20.0), 1),
+        formats.pack_robot_circles(0.0, True, circles), LatchState(False))[0]
+    assert d.command == Command.SLOW and d.speed_limit == cap
+
+
+def _row_at(rows, y):
+    out = rows.copy()
+    out[0, formats.TRACK["y"]] = y
+    out[0, formats.TRACK["stamp"]] = 0.0
+    return out
+
+
+def test_a_robot_at_rest_does_not_resume_toward_a_person_inside_its_reachable_speed_s():
+    """The resume hole: at rest, the measured speed is 0, but within T_R + T_B the robot can be
+    at 1.62 m/s (2 m/s² from rest, cap 2.0 m/s). S must cover that speed."""
+    params = SsmControllerParams(mode="dynamic", robot_margin_in_separation=False,
+                                 brake_speed="programmed", max_robot_speed=2.0,
+                                 resume_dwell=0.0, resume_hysteresis=0.0)
+    reach = 2.0 * (0.41 + 2.0 / 5.0)
+    floor = 1.15 + reach * 0.41 + reach**2 / 10.0
+    core = SsmControllerCore(params, 1)
+    circles = np.zeros((4, 5))
+    for distance, expected in ((floor - 0.01, Command.STOP), (floor + 0.01, Command.RESUME)):
+        rows = _row_at(np.zeros((1, formats.NUM_TRACK_FIELDS)), distance)
+        rows[0, formats.TRACK["id"]] = 1
+        d, _ = core.evaluate(0.0, formats.pack_tracks(0.0, True, rows, 1),
+                             formats.pack_robot_circles(0.0, True, circles), LatchState(True, 0.0))
+        assert d.command == expected, (distance, d.separations)
+    assert float(d.separations[0, 0]) == pytest.approx(floor)

@@ -4,7 +4,7 @@
 # the contact floor holds S at C_H + C_R + the robot's stopping distance.
 name: standing_in_path_1p0
 description: "Regression: a person stands in the robot's path for 15 s (dynamic, 1.0 m/s)"
-duration: 25.0
+duration: 26.0
 ssm:
   robot_margin_in_separation: false  # the §9 arithmetic, C = C_H
   mode: dynamic
@@ -17,7 +17,7 @@ interface:
 people:
   - id: 1
     kind: walker
-    start_time: 1.0
+    start_time: 2.0
     waypoints: [[5.0, 0.8], [1.6, 0.8], [5.0, 0.8]]
     speeds: [1.0, 1.0]
     dwells: [15.0, 0.0]
