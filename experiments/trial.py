@@ -134,9 +134,10 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         t, series["tcp_velocity"], series["distance"], series["pause_threshold"], contact,
         stop_issued=stop_issued, moving_speed=scenario.verdict.moving_speed,
         merge_gap=scenario.verdict.merge_gap)
-    # Moving = any robot point faster than moving_speed (the TCP's signed velocity included).
-    verdict = trial_verdict(t, series["robot_speed"], series["distance"], contact,
-                            scenario.verdict.moving_speed)
+    # Moving = any robot point faster than moving_speed (the TCP's signed velocity included);
+    # a series with the TCP alone (a replayed log) is judged on the TCP.
+    verdict = trial_verdict(t, series.get("robot_speed", series["tcp_velocity"]),
+                            series["distance"], contact, scenario.verdict.moving_speed)
     ssm = scenario.ssm
     finite = series["distance"][np.isfinite(series["distance"])]
     budget = timing_budget(scenario)
@@ -182,7 +183,7 @@ def separation_summary(scenario: Scenario, series: dict) -> dict:
     static_separation_m is eq. (1) with the static speeds (2.15 m in §9). It is the pause
     threshold of a static run (pause_threshold_m); a dynamic run has none (pause_threshold_m is
     null) and reports the controller's S(t) over the run instead."""
-    S = series["controller_separation"]
+    S = np.asarray(series.get("controller_separation", series["pause_threshold"]), float)
     known = S[np.isfinite(S)]
     static = pause_threshold_static(scenario)
     return {
@@ -203,7 +204,8 @@ def _event_dict(event, series: dict) -> dict:
     t = series["t"]
     when = event.t_stop_issued if math.isfinite(event.t_stop_issued) else event.t_cross
     i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1) if t.size else 0
-    S = series["controller_separation"][i] if t.size else math.nan
+    S_t = series.get("controller_separation", series["pause_threshold"])
+    S = float(np.asarray(S_t, float)[i]) if t.size else math.nan
     out["separation_at_stop_m"] = float(S) if math.isfinite(S) else None
     return out
 

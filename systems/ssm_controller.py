@@ -36,16 +36,17 @@ violated. `from_port()` maps them back.
 """
 
 import dataclasses
-import logging
 import math
-import time
-import typing
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
-from systems.formats import LIMITING_PAIR_SIZE, Command, StopReason
+from systems.formats import (  # noqa: F401 - LIMITING_PAIR_SIZE re-exported
+    LIMITING_PAIR_SIZE,
+    Command,
+    StopReason,
+)
 from systems.occlusion import STATIC
 from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
     ContactQuantities,
@@ -61,6 +62,22 @@ from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of
     separation_distance,
     speed_cap,
     stopping_distance,
+)
+from systems.ssm_decision import (  # noqa: F401 - re-exported with the controller
+    CONTACT_FIELDS,
+    NO_LIMITING_PAIR,
+    NUM_CONTACT_FIELDS,
+    SENTINEL,
+    Geometry,
+    LatchState,
+    LimitingPair,
+    RateLimitedLog,
+    SsmDecision,
+    contact_size,
+    from_port,
+    margins_size,
+    radii_size,
+    to_port,
 )
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
@@ -78,125 +95,12 @@ from systems.virtual_humans import (
     region_owners,
 )
 
-_logger = logging.getLogger(__name__)
-
-SENTINEL = 1e9
-"""Port stand-in for +inf (as +SENTINEL) and for -inf/NaN, i.e. unknown (as -SENTINEL)."""
-
 # Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
 _TIME_EPSILON = 1e-9
 
 
 # ---------------------------------------------------------------------------------------------
 # The controller core.
-
-
-@dataclasses.dataclass
-class LatchState:
-    """The controller's memory: whether a stop is latched, and since when all is clear.
-
-    clear_since is NaN while the release conditions do not hold.
-    """
-
-    latched: bool = True
-    clear_since: float = math.nan
-
-    SIZE: typing.ClassVar[int] = 3
-
-    def to_vector(self) -> np.ndarray:
-        """[latched, clearing, clear_since] with no NaN in it."""
-        clearing = math.isfinite(self.clear_since)
-        since = self.clear_since if clearing else 0.0
-        return np.array([float(self.latched), float(clearing), since])
-
-    @classmethod
-    def from_vector(cls, vector) -> "LatchState":
-        vector = np.asarray(vector, dtype=float)
-        if vector.shape != (cls.SIZE,) or not np.all(np.isfinite(vector)):
-            # Unreadable memory: latch (fail safe).
-            return cls()
-        latched = bool(vector[0] > 0.5)
-        return cls(latched, float(vector[2]) if vector[1] > 0.5 else math.nan)
-
-
-class LimitingPair(typing.NamedTuple):
-    """The pair with the smallest margin (indices -1 and NaN values when there is none)."""
-
-    human_slot: int
-    circle: int
-    distance: float
-    separation: float
-    margin: float
-    human_id: float
-
-    def to_vector(self) -> np.ndarray:
-        return np.array([self.human_slot, self.circle, self.distance, self.separation,
-                         self.margin, self.human_id], dtype=float)
-
-
-NO_LIMITING_PAIR = LimitingPair(-1, -1, math.nan, math.nan, math.nan, -1.0)
-assert len(LimitingPair._fields) == LIMITING_PAIR_SIZE  # formats.LIMITING_PAIR_FIELDS
-CONTACT_FIELDS = ("closing_speed", "time_to_contact", "distance_to_contact", "robot_x", "robot_y")
-NUM_CONTACT_FIELDS = len(CONTACT_FIELDS)
-
-
-@dataclasses.dataclass
-class SsmDecision:
-    """One period's output. Arrays are (K, 4): human slot × robot circle; the occlusion arrays
-    are (R, 4): occlusion region slot × robot circle (R = 0 without an occlusion input)."""
-
-    command: Command
-    speed_limit: float
-    reason: StopReason
-    margins: np.ndarray      # D - S; +inf for empty slots; NaN where unknown (invalid input)
-    distances: np.ndarray    # D; NaN for empty slots
-    separations: np.ndarray  # S; NaN for empty slots
-    limiting: LimitingPair
-    radii: Radii             # robot (4,), human (K,); empty human slots have radius 0
-    contact: ContactQuantities  # (K, 4) and (K, 4, 2); empty slots: NaN, inf, inf, NaN
-    occlusion: "OcclusionAssessment | None" = None
-
-    @property
-    def occlusion_margins(self) -> np.ndarray:
-        """(R, 4) virtual-human margins: +inf for empty, owned or ignored regions, NaN unknown."""
-        return self.occlusion.margins if self.occlusion is not None else np.zeros((0, 4))
-
-    def contact_array(self) -> np.ndarray:
-        """(K, 4, 5): closing speed, time to contact, distance to contact, robot x, robot y."""
-        c = self.contact
-        return np.concatenate(
-            [np.stack([c.closing_speed, c.time_to_contact, c.distance_to_contact], axis=-1),
-             c.robot_at_contact], axis=-1)
-
-
-
-class _Geometry(typing.NamedTuple):
-    margins: np.ndarray
-    distances: np.ndarray
-    separations: np.ndarray
-    limiting: LimitingPair
-    radii: Radii
-    contact: ContactQuantities
-    occlusion: OcclusionAssessment | None = None
-
-
-class _RateLimitedLog:
-    """Logs an error at most once per interval (wall clock), counting what it suppressed."""
-
-    def __init__(self, interval: float = 5.0):
-        self._interval = interval
-        self._last = -math.inf
-        self._suppressed = 0
-
-    def error(self, message: str, *args, exc: BaseException | None = None) -> None:
-        now = time.monotonic()
-        if now - self._last < self._interval:
-            self._suppressed += 1
-            return
-        suffix = f" ({self._suppressed} similar messages suppressed)" if self._suppressed else ""
-        _logger.error(message + suffix, *args, exc_info=exc)
-        self._last = now
-        self._suppressed = 0
 
 
 class SsmControllerCore:
@@ -223,7 +127,7 @@ class SsmControllerCore:
         self.occlusion = occlusion
         self.latch = LatchState()
         self._unknown = self._unknown_geometry()  # read-only template for faults
-        self._log = _RateLimitedLog()
+        self._log = RateLimitedLog()
 
     @property
     def max_regions(self) -> int:
@@ -272,10 +176,10 @@ class SsmControllerCore:
             margins=np.full((R, n), value), distances=np.full((R, n), np.nan),
             separations=np.full(n, np.nan), kinds=np.zeros(R), owner=np.full(R, -1.0))
 
-    def _unknown_geometry(self) -> _Geometry:
+    def _unknown_geometry(self) -> Geometry:
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
         nan = np.full((K, n), np.nan)
-        return _Geometry(
+        return Geometry(
             margins=nan.copy(), distances=nan.copy(), separations=nan.copy(),
             limiting=NO_LIMITING_PAIR,
             radii=Radii(np.full(n, np.nan), np.full(n, np.nan),
@@ -285,7 +189,7 @@ class SsmControllerCore:
             occlusion=self._unknown_occlusion(),
         )
 
-    def _assess(self, t, tracks_vector, robot_vector) -> tuple[StopReason | None, _Geometry]:
+    def _assess(self, t, tracks_vector, robot_vector) -> tuple[StopReason | None, Geometry]:
         """Returns (fault reason or None, geometry). The fail-safe checks come first."""
         p = self.params
         K = self.max_objects
@@ -346,7 +250,7 @@ class SsmControllerCore:
         circle can reach within T_R + T_B from its measured speed, under the RESUME cap."""
         return reachable_speed(np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2), self.params)
 
-    def _geometry(self, body: np.ndarray, valid: np.ndarray, circles: np.ndarray) -> _Geometry:
+    def _geometry(self, body: np.ndarray, valid: np.ndarray, circles: np.ndarray) -> Geometry:
         """Margins, radii and contact quantities for every human slot × robot circle."""
         p = self.params
         F = formats.TRACK
@@ -399,11 +303,11 @@ class SsmControllerCore:
                 int(slot), int(circle), float(distances[slot, circle]),
                 float(separations[slot, circle]), float(margins[slot, circle]),
                 float(body[slot, F["id"]]))
-        return _Geometry(margins, distances, separations, limiting, radii, contact)
+        return Geometry(margins, distances, separations, limiting, radii, contact)
 
     # -- occlusion ---------------------------------------------------------------------------
-    def _assess_occlusion(self, t, fault, geometry: _Geometry, tracks_vector, robot_vector,
-                          occlusion_vector) -> tuple[StopReason | None, _Geometry]:
+    def _assess_occlusion(self, t, fault, geometry: Geometry, tracks_vector, robot_vector,
+                          occlusion_vector) -> tuple[StopReason | None, Geometry]:
         """Adds the virtual humans of the occlusion input to the geometry (module docstring).
 
         Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
@@ -435,7 +339,7 @@ class SsmControllerCore:
         return fault, geometry._replace(limiting=self._limiting(geometry))
 
     def _virtual_humans(self, parsed, circles: np.ndarray, tracks_vector,
-                        geometry: _Geometry) -> OcclusionAssessment:
+                        geometry: Geometry) -> OcclusionAssessment:
         """Margins of the virtual humans, regions × circles, with the ownership rule."""
         p = self.params
         kinds, counts, polygons = parsed
@@ -452,7 +356,7 @@ class SsmControllerCore:
         return OcclusionAssessment(margins, distances, np.asarray(separations, dtype=float),
                                    kinds.astype(float), owner)
 
-    def _limiting(self, geometry: _Geometry) -> LimitingPair:
+    def _limiting(self, geometry: Geometry) -> LimitingPair:
         """The limiting pair over real and virtual humans.
 
         The pair follows the stop cause: with a negative (or unknown) real margin, the real
@@ -477,7 +381,7 @@ class SsmControllerCore:
             return virtual
         return real
 
-    def _decide(self, t: float, fault: StopReason | None, geometry: _Geometry,
+    def _decide(self, t: float, fault: StopReason | None, geometry: Geometry,
                 latch: LatchState) -> tuple[SsmDecision, LatchState]:
         p = self.params
         margins = geometry.margins
@@ -508,7 +412,7 @@ class SsmControllerCore:
         return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
 
     def _make_decision(self, command: Command, reason: StopReason,
-                       geometry: _Geometry) -> SsmDecision:
+                       geometry: Geometry) -> SsmDecision:
         p = self.params
         # Every S assumed the robot stays within the cap, so every command carries it.
         unlimited = speed_cap(p)
@@ -523,36 +427,6 @@ class SsmControllerCore:
         return SsmDecision(command, speed_limit, reason, geometry.margins, geometry.distances,
                            geometry.separations, geometry.limiting, geometry.radii,
                            geometry.contact, occlusion)
-
-
-# ---------------------------------------------------------------------------------------------
-# The Drake system.
-
-
-def to_port(values) -> np.ndarray:
-    """Flattens values for a port: +inf → +SENTINEL, -inf and NaN → -SENTINEL."""
-    return np.nan_to_num(np.asarray(values, dtype=float).ravel(), nan=-SENTINEL,
-                         posinf=SENTINEL, neginf=-SENTINEL)
-
-
-def from_port(values) -> np.ndarray:
-    """Inverse of to_port(): >= SENTINEL → inf, <= -SENTINEL → NaN (unknown)."""
-    values = np.array(values, dtype=float)
-    values[values >= SENTINEL] = np.inf
-    values[values <= -SENTINEL] = np.nan
-    return values
-
-
-def radii_size(max_objects: int) -> int:
-    return 2 * formats.NUM_ROBOT_CIRCLES + 2 * max_objects
-
-
-def margins_size(max_objects: int) -> int:
-    return max_objects * formats.NUM_ROBOT_CIRCLES
-
-
-def contact_size(max_objects: int) -> int:
-    return max_objects * formats.NUM_ROBOT_CIRCLES * NUM_CONTACT_FIELDS
 
 
 class SsmController(LeafSystem):
@@ -614,7 +488,7 @@ class SsmController(LeafSystem):
         layout = (OcclusionLayout.from_size(occlusion_regions_size, occlusion_max_vertices)
                   if occlusion_regions_size else None)
         self._core = SsmControllerCore(params, max_objects, layout)
-        self._log = _RateLimitedLog()
+        self._log = RateLimitedLog()
         K = self._core.max_objects
         self._tracks_port = self.DeclareVectorInputPort("tracked_objects", formats.tracks_size(K))
         self._robot_port = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)

@@ -1,0 +1,163 @@
+"""The SSM controller's decision types and the port encoding of its outputs.
+
+`LatchState` is the controller's memory (round-tripped through a vector), `LimitingPair` the
+pair with the smallest margin (formats.LIMITING_PAIR_FIELDS), `SsmDecision` one period's output
+and `Geometry` the per-pair quantities a decision is made from.
+
+Port sentinel convention (the LeafSystem's output ports only; the core and the pure functions use
+real inf and NaN): every value written to a port is finite. +inf is written as +SENTINEL (1e9),
+and -inf or NaN ("unknown") as -SENTINEL, so that a margin that cannot be computed reads as
+violated. `from_port()` maps them back.
+"""
+
+import dataclasses
+import logging
+import math
+import time
+import typing
+
+import numpy as np
+
+from systems import formats
+from systems.formats import LIMITING_PAIR_SIZE, Command, StopReason
+from systems.separation import ContactQuantities, Radii
+from systems.virtual_humans import OcclusionAssessment
+
+_logger = logging.getLogger("systems.ssm_controller")
+
+SENTINEL = 1e9
+"""Port stand-in for +inf (as +SENTINEL) and for -inf/NaN, i.e. unknown (as -SENTINEL)."""
+
+
+@dataclasses.dataclass
+class LatchState:
+    """The controller's memory: whether a stop is latched, and since when all is clear.
+
+    clear_since is NaN while the release conditions do not hold.
+    """
+
+    latched: bool = True
+    clear_since: float = math.nan
+
+    SIZE: typing.ClassVar[int] = 3
+
+    def to_vector(self) -> np.ndarray:
+        """[latched, clearing, clear_since] with no NaN in it."""
+        clearing = math.isfinite(self.clear_since)
+        since = self.clear_since if clearing else 0.0
+        return np.array([float(self.latched), float(clearing), since])
+
+    @classmethod
+    def from_vector(cls, vector) -> "LatchState":
+        vector = np.asarray(vector, dtype=float)
+        if vector.shape != (cls.SIZE,) or not np.all(np.isfinite(vector)):
+            # Unreadable memory: latch (fail safe).
+            return cls()
+        latched = bool(vector[0] > 0.5)
+        return cls(latched, float(vector[2]) if vector[1] > 0.5 else math.nan)
+
+
+class LimitingPair(typing.NamedTuple):
+    """The pair with the smallest margin (indices -1 and NaN values when there is none)."""
+
+    human_slot: int
+    circle: int
+    distance: float
+    separation: float
+    margin: float
+    human_id: float
+
+    def to_vector(self) -> np.ndarray:
+        return np.array([self.human_slot, self.circle, self.distance, self.separation,
+                         self.margin, self.human_id], dtype=float)
+
+
+NO_LIMITING_PAIR = LimitingPair(-1, -1, math.nan, math.nan, math.nan, -1.0)
+assert len(LimitingPair._fields) == LIMITING_PAIR_SIZE  # formats.LIMITING_PAIR_FIELDS
+CONTACT_FIELDS = ("closing_speed", "time_to_contact", "distance_to_contact", "robot_x", "robot_y")
+NUM_CONTACT_FIELDS = len(CONTACT_FIELDS)
+
+
+@dataclasses.dataclass
+class SsmDecision:
+    """One period's output. Arrays are (K, 4): human slot × robot circle; the occlusion arrays
+    are (R, 4): occlusion region slot × robot circle (R = 0 without an occlusion input)."""
+
+    command: Command
+    speed_limit: float
+    reason: StopReason
+    margins: np.ndarray      # D - S; +inf for empty slots; NaN where unknown (invalid input)
+    distances: np.ndarray    # D; NaN for empty slots
+    separations: np.ndarray  # S; NaN for empty slots
+    limiting: LimitingPair
+    radii: Radii             # robot (4,), human (K,); empty human slots have radius 0
+    contact: ContactQuantities  # (K, 4) and (K, 4, 2); empty slots: NaN, inf, inf, NaN
+    occlusion: "OcclusionAssessment | None" = None
+
+    @property
+    def occlusion_margins(self) -> np.ndarray:
+        """(R, 4) virtual-human margins: +inf for empty, owned or ignored regions, NaN unknown."""
+        return self.occlusion.margins if self.occlusion is not None else np.zeros((0, 4))
+
+    def contact_array(self) -> np.ndarray:
+        """(K, 4, 5): closing speed, time to contact, distance to contact, robot x, robot y."""
+        c = self.contact
+        return np.concatenate(
+            [np.stack([c.closing_speed, c.time_to_contact, c.distance_to_contact], axis=-1),
+             c.robot_at_contact], axis=-1)
+
+
+
+class Geometry(typing.NamedTuple):
+    margins: np.ndarray
+    distances: np.ndarray
+    separations: np.ndarray
+    limiting: LimitingPair
+    radii: Radii
+    contact: ContactQuantities
+    occlusion: OcclusionAssessment | None = None
+
+
+class RateLimitedLog:
+    """Logs an error at most once per interval (wall clock), counting what it suppressed."""
+
+    def __init__(self, interval: float = 5.0):
+        self._interval = interval
+        self._last = -math.inf
+        self._suppressed = 0
+
+    def error(self, message: str, *args, exc: BaseException | None = None) -> None:
+        now = time.monotonic()
+        if now - self._last < self._interval:
+            self._suppressed += 1
+            return
+        suffix = f" ({self._suppressed} similar messages suppressed)" if self._suppressed else ""
+        _logger.error(message + suffix, *args, exc_info=exc)
+        self._last = now
+        self._suppressed = 0
+
+
+def to_port(values) -> np.ndarray:
+    """Flattens values for a port: +inf → +SENTINEL, -inf and NaN → -SENTINEL."""
+    return np.nan_to_num(np.asarray(values, dtype=float).ravel(), nan=-SENTINEL,
+                         posinf=SENTINEL, neginf=-SENTINEL)
+
+
+def from_port(values) -> np.ndarray:
+    """Inverse of to_port(): >= SENTINEL → inf, <= -SENTINEL → NaN (unknown)."""
+    values = np.array(values, dtype=float)
+    values[values >= SENTINEL] = np.inf
+    values[values <= -SENTINEL] = np.nan
+    return values
+
+
+def radii_size(max_objects: int) -> int:
+    return 2 * formats.NUM_ROBOT_CIRCLES + 2 * max_objects
+
+
+def margins_size(max_objects: int) -> int:
+    return max_objects * formats.NUM_ROBOT_CIRCLES
+
+
+def contact_size(max_objects: int) -> int:
+    return max_objects * formats.NUM_ROBOT_CIRCLES * NUM_CONTACT_FIELDS
