@@ -256,3 +256,47 @@ def test_cli_exit_code_follows_the_verdict(tmp_path):
                        "--set", overrides])
     assert code == 1
     assert json.loads((tmp_path / "summary.json").read_text())["verdict"] == "fail"
+
+
+def test_static_summary_reports_the_static_and_the_controller_separation(static_trial):
+    summary = static_trial.summary
+    assert summary["static_separation_m"] == pytest.approx(2.15)
+    # The static S is above the contact floor (1.38 m), so the controller's S(t) is 2.15 m.
+    assert summary["separation_m"]["min"] == pytest.approx(2.15)
+    assert summary["separation_m"]["max"] == pytest.approx(2.15)
+    for event in summary["events"]:
+        assert event["separation_at_stop_m"] == pytest.approx(2.15)
+        assert not event["stop_held_over"] and event["measurable"]
+    # Any robot point moving counts: the series has the fastest point's speed.
+    series = static_trial.series
+    assert np.all(series["robot_speed"] >= np.abs(series["tcp_velocity"]) - 1e-12)
+
+
+def test_dynamic_cli_reports_s_of_t_and_no_static_pause_threshold(tmp_path, capsys):
+    code = trial.main(["--no-recording", "--scenario", "dynamic_0p5", "--duration", "3",
+                       "--out", str(tmp_path), "--set", "{tracker: !OracleTracker {}}"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "pause threshold" not in printed
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    S = summary["separation_m"]
+    assert (f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give "
+            "2.150 m)") in printed
+    assert summary["pause_threshold_m"] is None
+    assert summary["static_separation_m"] == pytest.approx(2.15)
+    # The mannequin walks in at 1 m/s from t = 2 s: S is at least the contact floor (1.38 m)
+    # and at most eq. (1) for it, 1.64 m.
+    assert 1.38 - 1e-9 <= S["min"] <= S["max"] <= 1.64 + 1e-6
+    assert (tmp_path / "trial.png").stat().st_size > 0
+
+
+def test_describe_separation():
+    static = {"pause_threshold_m": 2.15, "static_separation_m": 2.15,
+              "separation_m": {"min": 2.15, "max": 2.15}}
+    assert trial.describe_separation(static) == "pause threshold S = 2.150 m"
+    dynamic = {"pause_threshold_m": None, "static_separation_m": 2.15,
+               "separation_m": {"min": 1.38, "max": 2.4}}
+    assert trial.describe_separation(dynamic).startswith("dynamic S(t) 1.380..2.400 m")
+    nobody = {"pause_threshold_m": None, "static_separation_m": 2.15,
+              "separation_m": {"min": None, "max": None}}
+    assert "never evaluated" in trial.describe_separation(nobody)
