@@ -3,9 +3,9 @@
 A person stands in the robot's path (dynamic mode at 0.5, 1.0 and 2.0 m/s, and static), and a
 person approaches the robot cruising at 2.0 m/s head-on and stands (the resume case, dynamic and
 static). In none of them may any robot point move (faster than 0.02 m/s) while the distance is
-below the contact threshold C_H + C_R. The oracle runs cover each scenario's whole duration;
-the laser runs, the slowest in the suite, stop once the person has stood long enough for a
-resume to be tried (resume_dwell is 1 s).
+below the contact threshold C_H + C_R. To fit the suite's time budget the runs stop once the
+person has stood in front of the robot for several seconds (resume_dwell is 1 s, so a resume
+would have been tried); `ssm-trial --scenario NAME` runs the whole 26 s.
 """
 
 import math
@@ -21,7 +21,8 @@ STANDING = ["standing_in_path_0p5", "standing_in_path_1p0", "standing_in_path_2p
 HEAD_ON = ["head_on_resume_2p0", "head_on_resume_static"]
 ORACLE = "{tracker: !OracleTracker {}}"
 # Long enough for the approach, the stop and several seconds of standing in front of the robot.
-LASER_DURATION = {name: 11.0 for name in STANDING} | {name: 9.0 for name in HEAD_ON}
+LASER_DURATION = {name: 12.0 for name in STANDING} | {name: 9.0 for name in HEAD_ON}
+ORACLE_DURATION = {name: 14.0 for name in STANDING} | {name: 12.0 for name in HEAD_ON}
 
 
 def assert_no_contact_violation(summary: dict, series: dict) -> None:
@@ -44,7 +45,7 @@ def test_the_regression_scenarios_are_shipped():
 @pytest.mark.parametrize("name", STANDING + HEAD_ON)
 def test_regression_scenario_with_the_oracle_tracker(name):
     scenario = load_scenario(name, ORACLE)
-    result = run_trial(scenario)
+    result = run_trial(scenario, duration=ORACLE_DURATION[name])
     summary, series = result.summary, result.series
     assert_no_contact_violation(summary, series)
     # The person comes close enough that the robot must stop for them.
@@ -63,6 +64,8 @@ def test_regression_scenario_with_the_oracle_tracker(name):
     else:
         assert summary["pause_threshold_m"] == pytest.approx(
             2.15 if scenario.ssm.robot_speed == 0.5 else 3.74)
+    if name == "head_on_resume_2p0":
+        assert_stays_stopped_in_front_of_the_standing_person(series)
 
 
 @pytest.mark.parametrize("name", STANDING + HEAD_ON)
@@ -74,13 +77,11 @@ def test_regression_scenario_with_the_laser_tracker(name):
     assert result.summary["stops"] >= 1
 
 
-def test_head_on_resume_stays_stopped_in_front_of_the_standing_person():
+def assert_stays_stopped_in_front_of_the_standing_person(series):
     """The resume case: at rest in front of the standing person, the separation at the speed
     the robot can reach (1.62 m/s from rest) is violated, so it must not resume toward them."""
-    result = run_trial(load_scenario("head_on_resume_2p0", ORACLE), duration=14.0)
-    series = result.series
     t, x = series["t"], series["tcp_x"]
-    person_standing = (t > 3.5) & (t < 14.0)
+    person_standing = (t > 3.5) & (t < 17.0)
     stopped = series["command"] == 2
     first_stop = int(np.argmax(stopped & (t > 2.0)))
     rest = person_standing & (t > t[first_stop] + 1.0)
