@@ -455,6 +455,8 @@ class SsmController(LeafSystem):
     Outputs, all state output ports (no direct feedthrough), written once per ``params.period``:
 
     - ``command`` (5): formats.COMMAND layout [command, speed_limit, sequence, stamp, reason];
+      speed_limit is the cap every S assumed (speed_cap: robot_speed in static mode,
+      max_robot_speed in dynamic mode; min(slow_speed_limit, cap) with SLOW; 0 with STOP);
       sequence counts updates, stamp is the context time of the update.
     - ``margins`` (4K): D - S, human-major (slot i, circle j at 4i + j).
     - ``limiting_pair`` (6): [human slot, circle, D, S, margin, human id]; -1 indices when none.
