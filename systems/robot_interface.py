@@ -99,7 +99,6 @@ Status vector (:data:`STATUS_FIELDS`)::
 """
 
 import copy
-import dataclasses
 import enum
 import logging
 import math
@@ -108,12 +107,16 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from systems import formats
+from systems.robot_interface_params import (  # noqa: F401 - re-exported with the interface
+    NUM_ARM_JOINTS,
+    RobotInterfaceParams,
+    timing_budget,
+)
 
 _logger = logging.getLogger(__name__)
 
 NUM_DIGITAL_INPUTS = formats.NUM_DIGITAL_INPUTS
 DIGITAL_INPUT_NAMES = formats.DIGITAL_INPUT_NAMES
-NUM_ARM_JOINTS = formats.NUM_ROBOT_JOINTS - 1
 DESIRED_STATE_SIZE = 2 * formats.NUM_ROBOT_JOINTS
 LAMP_NAMES = ("red", "yellow", "green")
 NUM_LAMPS = len(LAMP_NAMES)
@@ -187,100 +190,6 @@ def digital_input_mask_bit(line: int) -> int:
 
 def _digital_input_source(line: int) -> Source:
     return Source(1 << (4 + line))
-
-
-@dataclasses.dataclass
-class RobotInterfaceParams:
-    """Parameters of the robot SSM interface and its motion task (SI units)."""
-
-    rail_min: float = -1.0
-    rail_max: float = 1.0
-    programmed_speed: float = 0.5       # m/s, the motion task's commanded speed
-    acceleration: float = 2.0           # m/s², normal accel/decel (reversals, resume, override)
-    stop_deceleration: float = 5.0      # m/s², the protective-stop ramp A
-    respond_delay: float = 0.1          # s, command processing before the ramp starts
-    poll_period: float = 0.012          # s, SSM control task polling period
-    update_period: float = 0.004        # s, motion interpolation period
-    command_deadman: float = 0.5        # s, max socket command age (0 disables)
-    di_slow_speed_limit: float = 0.25   # m/s, speed limit of an asserted slow line
-    input_mask: int = 0                 # bit 0 socket, bits 1..6 the digital-input lines
-    nominal_arm_positions: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0] * NUM_ARM_JOINTS)
-    start_position: float = 0.0         # m, initial rail position
-
-    def validate(self) -> None:
-        """Raises ValueError, naming the field, if a parameter is unusable."""
-        floats = (
-            "rail_min", "rail_max", "programmed_speed", "acceleration", "stop_deceleration",
-            "respond_delay", "poll_period", "update_period", "command_deadman",
-            "di_slow_speed_limit", "start_position",
-        )
-        for name in floats:
-            value = getattr(self, name)
-            finite = (not isinstance(value, bool) and isinstance(value, int | float)
-                      and math.isfinite(value))
-            if not finite:
-                raise ValueError(
-                    f"RobotInterfaceParams.{name} must be a finite number, got {value!r}")
-        if not self.rail_max > self.rail_min:
-            raise ValueError(
-                f"RobotInterfaceParams.rail_max ({self.rail_max}) must exceed "
-                f"rail_min ({self.rail_min})")
-        if not self.rail_min <= self.start_position <= self.rail_max:
-            raise ValueError(
-                f"RobotInterfaceParams.start_position ({self.start_position}) must lie in "
-                f"[rail_min, rail_max] = [{self.rail_min}, {self.rail_max}]")
-        for name in ("programmed_speed", "acceleration", "stop_deceleration", "poll_period",
-                     "update_period"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(
-                    f"RobotInterfaceParams.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("respond_delay", "command_deadman", "di_slow_speed_limit"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(
-                    f"RobotInterfaceParams.{name} must be >= 0, got {getattr(self, name)}")
-        if self.poll_period < self.update_period - _TIME_EPS:
-            raise ValueError(
-                f"RobotInterfaceParams.poll_period ({self.poll_period}) must be >= "
-                f"update_period ({self.update_period}): polls happen on update ticks")
-        if (isinstance(self.input_mask, bool) or not isinstance(self.input_mask, int)
-                or not 0 <= self.input_mask < (1 << (NUM_DIGITAL_INPUTS + 1))):
-            raise ValueError(
-                f"RobotInterfaceParams.input_mask must be an int in [0, 127], "
-                f"got {self.input_mask!r}")
-        arm = np.asarray(self.nominal_arm_positions, dtype=float)
-        if arm.shape != (NUM_ARM_JOINTS,) or not np.all(np.isfinite(arm)):
-            raise ValueError(
-                f"RobotInterfaceParams.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
-                f"values, got {self.nominal_arm_positions!r}")
-
-
-def timing_budget(params: RobotInterfaceParams, speed: float | None = None) -> dict:
-    """The interface's contributions to the SSM timing (Fig. 2, eq. 1).
-
-    Returns a dict of seconds and metres:
-      * poll_period: worst-case wait until the SSM control task sees a command (part of T_R);
-      * respond_delay: command processing before the ramp (the "respond phase", part of T_R);
-      * reaction_time: their sum, the worst-case command-to-ramp latency;
-      * speed: the speed used below (defaults to programmed_speed);
-      * stop_time: the stop phase T_B = speed / stop_deceleration;
-      * stop_distance: B = speed² / (2 stop_deceleration);
-      * reaction_distance: speed * reaction_time, travelled at constant speed before the ramp.
-    """
-    params.validate()
-    v = params.programmed_speed if speed is None else float(speed)
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"speed must be finite and >= 0, got {speed!r}")
-    reaction = params.poll_period + params.respond_delay
-    return {
-        "poll_period": params.poll_period,
-        "respond_delay": params.respond_delay,
-        "reaction_time": reaction,
-        "speed": v,
-        "stop_time": v / params.stop_deceleration,
-        "stop_distance": v * v / (2.0 * params.stop_deceleration),
-        "reaction_distance": v * reaction,
-    }
 
 
 def _approach(s: float, target: float, rate: float, dt: float) -> tuple[float, float]:
