@@ -21,7 +21,7 @@ STANDING = ["standing_in_path_0p5", "standing_in_path_1p0", "standing_in_path_2p
 HEAD_ON = ["head_on_resume_2p0", "head_on_resume_static"]
 ORACLE = "{tracker: !OracleTracker {}}"
 # Long enough for the approach, the stop and several seconds of standing in front of the robot.
-LASER_DURATION = {name: 12.0 for name in STANDING} | {name: 9.0 for name in HEAD_ON}
+LASER_DURATION = {name: 12.0 for name in STANDING} | {name: 7.0 for name in HEAD_ON}
 ORACLE_DURATION = {name: 14.0 for name in STANDING} | {name: 12.0 for name in HEAD_ON}
 
 
