@@ -38,10 +38,17 @@ def _save(fig, path, dpi: int) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
+def pause_label(summary: dict) -> str:
+    """The S line's legend: the static pause threshold, or the controller's S(t) when dynamic."""
+    static = summary.get("pause_threshold_m")
+    return (f"Pause threshold S = {static:.2f} m" if static is not None
+            else "S(t) of the controller (m)")
+
+
 def _trace(ax, t, velocity, distance, pause, contact: float, window=None, *,
-           xlabel: str = "time (s)", stopped=None):
-    """The signed TCP velocity (left axis) over the distance, the pause threshold and the
-    contact threshold (right axis); ``stopped`` shades where a stop was commanded."""
+           xlabel: str = "time (s)", stopped=None, pause_title: str = "Pause threshold (m)"):
+    """The signed TCP velocity (left axis) over the distance, the pause threshold (or S(t)) and
+    the contact threshold (right axis); ``stopped`` shades where a stop was commanded."""
     mask = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
     ax.plot(t[mask], velocity[mask], "b-", lw=1.2, label="TCP velocity (m/s)")
     ax.axhline(0.0, color="b", lw=0.5, alpha=0.4)
@@ -49,7 +56,7 @@ def _trace(ax, t, velocity, distance, pause, contact: float, window=None, *,
     ax.set_ylabel("TCP velocity (m/s)", color="b")
     ax2 = ax.twinx()
     ax2.plot(t[mask], distance[mask], "r:", lw=1.5, label="Distance (m)")
-    ax2.plot(t[mask], pause[mask], "m--", lw=1.0, label="Pause threshold (m)")
+    ax2.plot(t[mask], pause[mask], "m--", lw=1.0, label=pause_title)
     ax2.axhline(contact, color="k", ls="-.", lw=1.0, label=f"Contact threshold ({contact:.2f} m)")
     ax2.set_ylabel("distance (m)", color="r")
     finite = distance[mask][np.isfinite(distance[mask])]
@@ -68,18 +75,20 @@ def _trace(ax, t, velocity, distance, pause, contact: float, window=None, *,
 
 def _trial_figure(path, t, velocity, distance, pause, contact: float, *, title: str,
                   event: dict | None, marks, closeup_title: str, xlabel: str = "time (s)",
-                  stopped=None) -> None:
+                  stopped=None, pause_title: str = "Pause threshold (m)") -> None:
     """The whole trial above a close-up of one event, with ``marks`` (time, text, colour, line
     style, height as a fraction of the axes) drawn on the close-up."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 8))
-    _trace(top, t, velocity, distance, pause, contact, xlabel=xlabel, stopped=stopped)
+    _trace(top, t, velocity, distance, pause, contact, xlabel=xlabel, stopped=stopped,
+           pause_title=pause_title)
     top.set_title(title)
     if event is None:
         bottom.text(0.5, 0.5, "no approach events", ha="center", transform=bottom.transAxes)
     else:
         rest = event["t_rest"] if event["t_rest"] is not None else event["t_cross"] + 2.0
         ax2 = _trace(bottom, t, velocity, distance, pause, contact,
-                     (event["t_cross"] - 1.0, rest + 1.0), xlabel=xlabel, stopped=stopped)
+                     (event["t_cross"] - 1.0, rest + 1.0), xlabel=xlabel, stopped=stopped,
+                     pause_title=pause_title)
         for when, text, colour, style, height in marks:
             if when is None or not math.isfinite(when):
                 continue
@@ -106,6 +115,7 @@ def plot_trial(series: dict, summary: dict, path) -> None:
     _trial_figure(
         path, series["t"], series["tcp_velocity"], distance, series["pause_threshold"],
         summary["contact_threshold_m"], stopped=series["command"] == 2, event=event, marks=marks,
+        pause_title=pause_label(summary),
         title=(f"{summary['scenario']} ({summary['mode']}): verdict "
                f"{summary['verdict'].upper()}, min separation "
                f"{summary['min_separation_m']:.2f} m"),
