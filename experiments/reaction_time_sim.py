@@ -28,7 +28,7 @@ from systems.ims import ROBOT_LOG, RobotLogConfig, RobotLogSystem
 from systems.oracle_tracker import OracleTracker
 from systems.robot_interface import STATUS, ArbitrationState
 from systems.robot_interface import timing_budget as interface_budget
-from systems.ssm_controller import separation_distance
+from systems.separation import separation_distance
 
 SIM_SPEEDS_PCT = (5.0, 10.0, 15.0, 20.0, 25.0, 37.5, 50.0, 62.5, 75.0, 87.5, 100.0)
 SIM_V100 = 2.0  # m/s: App. B's V100, also the rail joint's velocity limit

@@ -18,8 +18,11 @@ import time
 LOGGER = logging.getLogger("ssm-trial")
 
 import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
 
 from experiments.events import detect_events, trial_verdict
+from experiments.formatting import jsonable
+from experiments.plots import plot_trial
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
 from ssm_diagram.scenario import Scenario, load_scenario
 from ssm_diagram.timing import timing_budget
@@ -247,30 +250,17 @@ def write_outputs(result: TrialResult, scenario: Scenario, ssm: SsmDiagram) -> N
     """summary.json, timeseries.csv, trial.png and (with Meshcat) recording.html."""
     out = Path(result.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(_jsonable(result.summary), indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(jsonable(result.summary), indent=2) + "\n")
     keys = list(result.series)
     table = np.column_stack([np.asarray(result.series[k], float) for k in keys])
     np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(keys), comments="",
                fmt="%.6g")
-    from experiments.plots import plot_trial
 
     plot_trial(result.series, result.summary, out / "trial.png")
     if ssm.meshcat_visualizer is not None:
         ssm.meshcat_visualizer.StopRecording()
         ssm.meshcat_visualizer.PublishRecording()
         (out / "recording.html").write_text(ssm.meshcat.StaticHtml())
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return None if not math.isfinite(value) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def main(argv=None) -> int:
@@ -291,7 +281,6 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario, args.overrides)
     meshcat = None
     if not args.no_recording or args.meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
 
         meshcat = Meshcat(MeshcatParams(host="localhost", port=7000 if args.meshcat else 0))
         if args.meshcat:

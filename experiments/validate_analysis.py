@@ -34,7 +34,7 @@ from experiments import ims_analysis as ia
 from experiments.events import detect_events, trial_verdict
 from experiments.validate_config import AnalysisSettings
 from systems.ims import GRIPPER, IMS, MANNEQUIN, ROBOT_LOG
-from systems.ssm_controller import separation_distance
+from systems.separation import separation_distance
 
 MIN_RAMP_SPEED = 0.2  # m/s: below this at the S crossing, no deceleration is reported
 OVERSHOOT = "not stopped before contact"

@@ -83,8 +83,15 @@ from pydrake.systems.lcm import LcmSubscriberSystem, SerializerInterface
 from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
-from systems.formats import DYNAMIC, STATIC, Command, StopReason, unpack_occlusion_regions
-from systems.ssm_controller import LIMITING_PAIR_SIZE, from_port
+from systems.formats import (
+    DYNAMIC,
+    LIMITING_PAIR_SIZE,
+    STATIC,
+    Command,
+    StopReason,
+    unpack_occlusion_regions,
+)
+from systems.ssm_decision import from_port
 
 RECEIVER_HEALTH_FIELDS = formats.RECEIVER_HEALTH_FIELDS
 HEALTH = formats.RECEIVER_HEALTH

@@ -32,7 +32,7 @@ from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
 from systems.robot_interface import RobotInterfaceParams
-from systems.ssm_controller import SsmControllerParams
+from systems.ssm_params import SsmControllerParams
 
 __all__ = [
     "CELL_OCCLUSION_BOX", "SCENARIO_DIRS", "LaserTracker", "LcmBusParams", "LcmRobot",
@@ -143,6 +143,12 @@ class Scenario:
         self.visualization.validate(f"{where}.visualization")
         for name, bus in self.lcm_buses.items():
             bus.validate(f"{where}.lcm_buses.{name}")
+        if self.ssm.robot_acceleration < self.interface.acceleration:
+            # The reachable speed of eq. (1) would underestimate how fast the robot gets.
+            raise ValueError(
+                f"{where}.ssm.robot_acceleration: {self.ssm.robot_acceleration:g} m/s^2 is "
+                f"below the robot's acceleration ({where}.interface.acceleration = "
+                f"{self.interface.acceleration:g} m/s^2)")
         ids = [p.id for p in self.people]
         if len(set(ids)) != len(ids):
             raise ValueError(f"{where}.people: ids must be unique")

@@ -19,7 +19,7 @@ import dataclasses as dc
 
 from ssm_diagram.scenario_devices import LaserTracker
 from systems.oracle_tracker import OracleTracker
-from systems.ssm_controller import separation_distance
+from systems.separation import protective_separation, speed_cap
 
 
 @dc.dataclass
@@ -107,6 +107,11 @@ def timing_budget(scenario) -> dict:
         warnings.append(
             f"A used in eq. (1) ({ssm.deceleration:.2f} m/s^2) exceeds the robot's protective-"
             f"stop deceleration ({scenario.interface.stop_deceleration:.2f} m/s^2)")
+    if ssm.mode == "dynamic" and speed_cap(ssm) < speed:
+        warnings.append(
+            f"the SSM's speed cap ({speed_cap(ssm):.2f} m/s: ssm.max_robot_speed, or "
+            f"ssm.robot_speed when 0) is below the programmed speed ({speed:.2f} m/s); "
+            "the robot is held to the cap")
     if ssm.mode == "static" and ssm.robot_speed < speed:
         warnings.append(
             f"static K_R ({ssm.robot_speed:.2f} m/s) is below the programmed speed "
@@ -138,8 +143,8 @@ def coverage_warnings(scenario, robot_extent: tuple[float, float, float, float])
         return []
     tracker = scenario.tracker.tracker
     ssm = scenario.ssm
-    reach = float(separation_distance(ssm.human_speed, max(ssm.robot_speed,
-                                      scenario.interface.programmed_speed), ssm))
+    reach = float(protective_separation(
+        ssm.human_speed, max(ssm.robot_speed, scenario.interface.programmed_speed), ssm))
     x0, x1, y0, y1 = robot_extent
     needed = [x0 - reach, x1 + reach, y0 - reach, y1 + reach]
     warnings = []

@@ -51,9 +51,11 @@ the current slow sources allow.
 *Latching.* A STOP pauses the motion task. This is a protective stop and it stays latched. The
 core records the newest socket sequence number seen while any stop source was asserted. Only a
 fresh, valid socket RESUME or SLOW whose sequence is strictly newer than that number releases
-the pause, and only when no stop source is asserted at that poll. So a repeated, stale or
-out-of-date RESUME never releases it (compare the motoman_driver bug in REFERENCES §5). If the
-socket is masked, the pause is released as soon as no unmasked stop line is asserted. A
+the pause, and only when no stop source is asserted at that poll and none was for
+``stop_hold`` seconds before it (stop wins: a RESUME, spoofed or not, cannot override a STOP
+that is still fresh). So a repeated, stale or out-of-date RESUME never releases it (compare
+the motoman_driver bug in REFERENCES §5). If the socket is masked, the pause is released once
+no unmasked stop line has been asserted for ``stop_hold``. A
 controller whose sequence numbers restart from zero therefore keeps the robot stopped until
 :meth:`RobotInterfaceCore.reset`. That is the fail-safe direction.
 
@@ -142,6 +144,7 @@ CORE_STATE_FIELDS = (
     "slow_active",      # 1 if a slow source was asserted at the last poll
     "next_poll_index",  # the next poll is due at next_poll_index * poll_period
     "asserted_sources", # Source bitmask of the last poll
+    "last_stop_time",   # poll time at which a stop source was last asserted (-inf if none)
 )
 CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
 CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
@@ -251,6 +254,7 @@ class RobotInterfaceCore:
         self._slow_active = False
         self._next_poll_index = 0.0
         self._asserted = 0
+        self._last_stop_time = -math.inf
 
     def export_state(self) -> np.ndarray:
         """The whole state as a flat float vector laid out as CORE_STATE_FIELDS."""
@@ -258,7 +262,7 @@ class RobotInterfaceCore:
             self._time, self._position, self._speed, self._direction,
             1.0 if self._paused else 0.0, self._stop_issue_time, self._pause_sequence,
             self._last_sequence, self._override, 1.0 if self._slow_active else 0.0,
-            self._next_poll_index, float(self._asserted),
+            self._next_poll_index, float(self._asserted), self._last_stop_time,
         ])
 
     def import_state(self, x: np.ndarray) -> None:
@@ -268,7 +272,7 @@ class RobotInterfaceCore:
             raise ValueError(f"core state has size {x.size}, not {CORE_STATE_SIZE}")
         (self._time, self._position, self._speed, self._direction, paused,
          self._stop_issue_time, self._pause_sequence, self._last_sequence, self._override,
-         slow, self._next_poll_index, asserted) = (float(v) for v in x)
+         slow, self._next_poll_index, asserted, self._last_stop_time) = (float(v) for v in x)
         self._paused = paused > 0.5
         self._slow_active = slow > 0.5
         self._asserted = int(asserted)
@@ -483,7 +487,10 @@ class RobotInterfaceCore:
                 self._paused = True
                 self._stop_issue_time = t
             self._pause_sequence = max(self._pause_sequence, self._last_sequence)
-        elif self._paused and (socket_masked or (release_ok and sequence > self._pause_sequence)):
+            self._last_stop_time = t
+        elif (self._paused and t - self._last_stop_time >= p.stop_hold - _TIME_EPS
+              and (socket_masked or (release_ok and sequence > self._pause_sequence))):
+            # Stop wins: a release needs no stop for stop_hold, and a RESUME newer than it.
             self._paused = False
             self._stop_issue_time = math.nan
 

@@ -24,17 +24,18 @@ class RobotInterfaceParams:
     poll_period: float = 0.012          # s, SSM control task polling period
     update_period: float = 0.004        # s, motion interpolation period
     command_deadman: float = 0.5        # s, max socket command age (0 disables)
+    stop_hold: float = 0.2              # s, a STOP holds the pause at least this long
     di_slow_speed_limit: float = 0.25   # m/s, speed limit of an asserted slow line
     input_mask: int = 0                 # bit 0 socket, bits 1..6 the digital-input lines
     nominal_arm_positions: list[float] = dataclasses.field(
         default_factory=lambda: [0.0] * NUM_ARM_JOINTS)
     start_position: float = 0.0         # m, initial rail position
 
-    def validate(self) -> None:
-        """Raises ValueError, naming the field, if a parameter is unusable."""
+    def validate(self, where: str = "interface") -> None:
+        """Raises ValueError, naming the field under `where`, if a parameter is unusable."""
         floats = (
             "rail_min", "rail_max", "programmed_speed", "acceleration", "stop_deceleration",
-            "respond_delay", "poll_period", "update_period", "command_deadman",
+            "respond_delay", "poll_period", "update_period", "command_deadman", "stop_hold",
             "di_slow_speed_limit", "start_position",
         )
         for name in floats:
@@ -43,37 +44,37 @@ class RobotInterfaceParams:
                       and math.isfinite(value))
             if not finite:
                 raise ValueError(
-                    f"RobotInterfaceParams.{name} must be a finite number, got {value!r}")
+                    f"{where}.{name} must be a finite number, got {value!r}")
         if not self.rail_max > self.rail_min:
             raise ValueError(
-                f"RobotInterfaceParams.rail_max ({self.rail_max}) must exceed "
+                f"{where}.rail_max ({self.rail_max}) must exceed "
                 f"rail_min ({self.rail_min})")
         if not self.rail_min <= self.start_position <= self.rail_max:
             raise ValueError(
-                f"RobotInterfaceParams.start_position ({self.start_position}) must lie in "
+                f"{where}.start_position ({self.start_position}) must lie in "
                 f"[rail_min, rail_max] = [{self.rail_min}, {self.rail_max}]")
         for name in ("programmed_speed", "acceleration", "stop_deceleration", "poll_period",
                      "update_period"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(
-                    f"RobotInterfaceParams.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("respond_delay", "command_deadman", "di_slow_speed_limit"):
+                    f"{where}.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("respond_delay", "command_deadman", "stop_hold", "di_slow_speed_limit"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(
-                    f"RobotInterfaceParams.{name} must be >= 0, got {getattr(self, name)}")
+                    f"{where}.{name} must be >= 0, got {getattr(self, name)}")
         if self.poll_period < self.update_period - _TIME_EPS:
             raise ValueError(
-                f"RobotInterfaceParams.poll_period ({self.poll_period}) must be >= "
+                f"{where}.poll_period ({self.poll_period}) must be >= "
                 f"update_period ({self.update_period}): polls happen on update ticks")
         if (isinstance(self.input_mask, bool) or not isinstance(self.input_mask, int)
                 or not 0 <= self.input_mask < (1 << (formats.NUM_DIGITAL_INPUTS + 1))):
             raise ValueError(
-                f"RobotInterfaceParams.input_mask must be an int in [0, 127], "
+                f"{where}.input_mask must be an int in [0, 127], "
                 f"got {self.input_mask!r}")
         arm = np.asarray(self.nominal_arm_positions, dtype=float)
         if arm.shape != (NUM_ARM_JOINTS,) or not np.all(np.isfinite(arm)):
             raise ValueError(
-                f"RobotInterfaceParams.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
+                f"{where}.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
                 f"values, got {self.nominal_arm_positions!r}")
 
 

@@ -44,10 +44,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from systems import formats
 from systems.formats import (  # noqa: F401 - LIMITING_PAIR_SIZE re-exported
     LIMITING_PAIR_SIZE,
+    STATIC,
     Command,
     StopReason,
 )
-from systems.occlusion import STATIC
 from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
     ContactQuantities,
     Radii,

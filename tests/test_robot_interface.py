@@ -286,6 +286,8 @@ def test_stop_released_by_line_when_socket_masked():
     run(core, 0.0, 0.5, lambda t: None, lambda t: lines(0))
     assert core.paused
     run(core, 0.5, 0.6, lambda t: None, lambda t: lines())
+    assert core.paused   # the stop holds for stop_hold after the line clears
+    run(core, 0.6, 0.75, lambda t: None, lambda t: lines())
     assert not core.paused
 
 
@@ -529,7 +531,7 @@ def test_never_moves_before_first_resume():
     for k in range(50):
         core.step(0.004 * k, command(C.STOP, sequence=k, stamp=0.004 * k), lines())
     assert core.paused and core.velocity == 0.0 and core.position == 0.0
-    for k in range(50, 100):
+    for k in range(50, 150):   # the release waits stop_hold after the last STOP
         core.step(0.004 * k, command(C.RESUME, sequence=k, stamp=0.004 * k), lines())
     assert not core.paused and core.velocity > 0.0
 
@@ -575,3 +577,50 @@ def test_resume_with_a_negative_cap_is_invalid_and_stops(cap):
     run(core, 1.0, 1.1, fresh(C.RESUME, speed_limit=cap, sequence=2))
     assert core.paused
     assert core.asserted_sources & Source.SOCKET_INVALID
+
+
+# --- Stop wins ---------------------------------------------------------------------------------
+
+
+def _alternating(stop_every: int, resume_sequence_offset: float = 0.0):
+    """A socket stream of STOPs from the SSM with RESUMEs slipped in between (a spoofer)."""
+    def source(t):
+        k = round(t / DT)
+        if k % stop_every == 0:
+            return command(C.STOP, 0.0, sequence=k, stamp=t)
+        return command(C.RESUME, 0.5, sequence=k + resume_sequence_offset, stamp=t)
+    return source
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e6, 2.0 ** 62])
+def test_a_resume_never_overrides_a_stop_that_is_still_fresh(offset):
+    # A STOP every 40 ms (the SSM at its rate) and newer RESUMEs in between: the robot
+    # stays stopped for the whole run, whatever sequence the RESUMEs claim.
+    core = RobotInterfaceCore(RobotInterfaceParams())
+    run(core, 0.0, 0.5, fresh(C.RESUME))
+    assert not core.paused
+    rows = run(core, 0.5, 3.0, _alternating(10, offset))
+    after_stop = rows[rows[:, 0] > 0.5 + 0.2]
+    assert core.paused and np.all(after_stop[:, 3] != 0.0)
+    assert np.abs(rows[rows[:, 0] > 1.0, 2]).max() == 0.0   # at rest, and stays at rest
+
+
+def test_the_release_waits_stop_hold_after_the_last_stop():
+    params = RobotInterfaceParams(stop_hold=0.2)
+    core = RobotInterfaceCore(params)
+    run(core, 0.0, 0.5, fresh(C.RESUME, sequence=1))
+    run(core, 0.5, 1.0, fresh(C.STOP, sequence=2))
+    assert core.paused
+    rows = run(core, 1.0, 1.6, fresh(C.RESUME, sequence=3))
+    assert not core.paused
+    # Still paused until stop_hold after the last STOP poll (just before t = 1.0 s).
+    paused = rows[rows[:, 3] == rows[0, 3], 0]
+    assert paused.max() >= 1.0 + params.stop_hold - params.poll_period - DT
+
+
+def test_stop_hold_zero_releases_on_the_first_newer_resume():
+    core = RobotInterfaceCore(RobotInterfaceParams(stop_hold=0.0))
+    run(core, 0.0, 0.5, fresh(C.RESUME, sequence=1))
+    run(core, 0.5, 1.0, fresh(C.STOP, sequence=2))
+    run(core, 1.0, 1.0 + 2 * RobotInterfaceParams().poll_period, fresh(C.RESUME, sequence=3))
+    assert not core.paused
