@@ -136,8 +136,8 @@ class Scenario:
         check_model_url(self.workcell_url, f"{where}.workcell_url")
         self.robot.validate(f"{where}.robot")
         self.robot_tracking.validate(f"{where}.robot_tracking")
-        _nested(self.interface, f"{where}.interface")
-        _nested(self.ssm, f"{where}.ssm")
+        self.interface.validate(f"{where}.interface")
+        self.ssm.validate(f"{where}.ssm")
         self.tracker.validate(f"{where}.tracker")
         self.verdict.validate(f"{where}.verdict")
         self.visualization.validate(f"{where}.visualization")
@@ -154,13 +154,6 @@ class Scenario:
             raise ValueError(f"{where}.people: ids must be unique")
         for index, person in enumerate(self.people):
             person.validate(f"{where}.people[{index}]")
-
-
-def _nested(params, where: str) -> None:
-    try:
-        params.validate()
-    except ValueError as error:
-        raise ValueError(f"{where}: {error}") from None
 
 
 def resolve_scenario_path(name_or_file: str) -> Path:

@@ -91,17 +91,17 @@ class SsmControllerParams:
     person's own shadow. The tracker's leg radius: its person radius covers the leg centres and
     one leg radius, and a leg's own shadow slivers reach about one more."""
 
-    def validate(self) -> "SsmControllerParams":
-        """Raises ValueError naming the first bad field; returns self."""
+    def validate(self, where: str = "ssm") -> "SsmControllerParams":
+        """Raises ValueError naming the first bad field under `where`; returns self."""
         choices = {"mode": MODES, "stopping_model": STOPPING_MODELS, "brake_speed": BRAKE_SPEEDS}
         for name, allowed in choices.items():
             value = getattr(self, name)
             if not isinstance(value, str) or value not in allowed:
-                raise ValueError(f"SsmControllerParams.{name} = {value!r} is not one of {allowed}")
+                raise ValueError(f"{where}.{name} = {value!r} is not one of {allowed}")
         for field in dataclasses.fields(self):
             if field.type in (bool, "bool") and not isinstance(getattr(self, field.name), bool):
                 raise ValueError(
-                    f"SsmControllerParams.{field.name} = {getattr(self, field.name)!r} is not a "
+                    f"{where}.{field.name} = {getattr(self, field.name)!r} is not a "
                     "bool")
         positive = ("human_speed", "deceleration", "period", "track_timeout", "robot_timeout",
                     "robot_acceleration")
@@ -111,17 +111,17 @@ class SsmControllerParams:
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(  # noqa: TRY004 - a config error, reported like the others
-                    f"SsmControllerParams.{field.name} = {value!r} is not a number")
+                    f"{where}.{field.name} = {value!r} is not a number")
             if not math.isfinite(value):
-                raise ValueError(f"SsmControllerParams.{field.name} = {value!r} is not finite")
+                raise ValueError(f"{where}.{field.name} = {value!r} is not finite")
             if field.name in positive:
                 if value <= 0:
-                    raise ValueError(f"SsmControllerParams.{field.name} = {value!r} must be > 0")
+                    raise ValueError(f"{where}.{field.name} = {value!r} must be > 0")
             elif value < 0:
-                raise ValueError(f"SsmControllerParams.{field.name} = {value!r} must be >= 0")
+                raise ValueError(f"{where}.{field.name} = {value!r} must be >= 0")
         if self.stopping_model == "linear" and self.stopping_time <= 0:
             raise ValueError(
-                "SsmControllerParams.stopping_time must be > 0 with the linear stopping model "
+                f"{where}.stopping_time must be > 0 with the linear stopping model "
                 "(0 would assume the robot stops instantly)"
             )
         return self
