@@ -164,10 +164,11 @@ def motion_series(scenario, kinematics, events, t0_us, t_grid) -> dict:
     for i, (_, msg) in enumerate(reports):
         points[i] = kinematics.point_positions(np.asarray(msg.joint_position, float))
         points[i, 0] = msg.tcp_xyz
-    velocity = np.full((n, 2), np.nan)
+    # XY velocity of every robot point (TCP first) between reports.
+    velocity = np.full((n, 4, 2), np.nan)
     if n >= 2:
         dt = np.diff(stamps)
-        step = np.diff(points[:, 0, :2], axis=0) / dt[:, None]
+        step = np.diff(points[:, :, :2], axis=0) / dt[:, None, None]
         good = dt <= MAX_REPORT_GAP
         step[~good] = np.nan
         # Central differences inside, one-sided at the ends.
@@ -176,14 +177,16 @@ def motion_series(scenario, kinematics, events, t0_us, t_grid) -> dict:
     lamp = np.array([m.lamp for _, m in reports], dtype=float)
     paused = np.array([float(m.paused) for _, m in reports])
     held_points = _hold(t_grid, stamps, points.reshape(n, -1)).reshape(t_grid.size, 4, 3)
-    held_velocity = _hold(t_grid, stamps, velocity)
+    held_velocity = _hold(t_grid, stamps, velocity.reshape(n, -1)).reshape(t_grid.size, 4, 2)
     # A grid time more than MAX_REPORT_GAP after its report is unknown.
     age = t_grid - _hold(t_grid, stamps, stamps)
     stale = ~(age <= MAX_REPORT_GAP)
     held_points[stale] = np.nan
     held_velocity[stale] = np.nan
     return {
-        "points": held_points, "tcp_velocity_xy": held_velocity,
+        "points": held_points, "tcp_velocity_xy": held_velocity[:, 0],
+        # The fastest robot point: the verdict counts any robot circle moving.
+        "robot_speed": np.linalg.norm(held_velocity, axis=-1).max(axis=1),
         "lamp_red": (_hold(t_grid, stamps, lamp) == ssm_lcm.robot_status_t.LAMP_RED).astype(float),
         "paused": _hold(t_grid, stamps, paused),
         "span": (stamps[0], stamps[-1]) if n else (math.nan, math.nan),
@@ -244,6 +247,7 @@ def build_series(scenario, motion, people, command, reason, pause, t_grid) -> di
         "human_x": p[:, 0, 0] if p.shape[1] else np.full(t_grid.size, np.nan),
         "human_y": p[:, 0, 1] if p.shape[1] else np.full(t_grid.size, np.nan),
         "distance": distance, "tcp_distance": tcp_distance, "pause_threshold": pause,
+        "robot_speed": np.fmax(motion["robot_speed"], np.abs(v[:, 0])),
         "command": command, "reason": reason,
         "lamp_red": motion["lamp_red"], "paused": motion["paused"],
     }
@@ -304,17 +308,20 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
     lo = max(motion["span"][0], people["span"][0])
     hi = min(motion["span"][1], people["span"][1])
     window = (t_log >= lo) & (t_log <= hi)
+    # The controller's S(t): the S of its limiting pair (NaN with nobody in view or on a fault).
+    controller_s = limiting[:, formats.LIMITING_PAIR["separation"]].copy()
+    controller_s[(controller_s <= 0) | (controller_s > 1e6)] = np.nan
     if scenario.ssm.mode == "static":
         pause = np.full(t_log.size, pause_threshold_static(scenario))
     else:
-        pause = limiting[:, 3].copy()
-        pause[(pause <= 0) | (pause > 1e6)] = np.nan
+        pause = controller_s
 
     def cut(series):
         return {k: np.asarray(v)[window] for k, v in series.items()}
 
     series = cut(build_series(scenario, motion, people, commands[:, 0].astype(int),
                               commands[:, 4].astype(int), pause, t_log))
+    series["controller_separation"] = controller_s[window]
     summary = summarise(scenario, series, wall)
     health = {}
     for key in ssm.loggers:

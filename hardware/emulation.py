@@ -217,7 +217,9 @@ class EmulatedRobot:
                  deadman: float = 0.25, key: bytes | None = None):
         """kinematics: a systems.robot_kinematics.RobotKinematics of the robot model;
         key: CMD frames must carry its MAC (None: unsigned frames are accepted)."""
-        self.core = RobotInterfaceCore(interface_params)
+        # The command gate holds every STOP for its hold time (stop wins, across
+        # connections), so the interface core behind it does not hold it again.
+        self.core = RobotInterfaceCore(dc.replace(interface_params, stop_hold=0.0))
         self.params = self.core.params
         self.gate = CommandGate(sender_id, deadman=deadman, key=key)
         self.kinematics = kinematics
