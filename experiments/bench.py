@@ -5,7 +5,12 @@
 - the SSM controller's per-step cost for 1, 5 and 20 humans;
 - the laser tracker's compute per scan (2 scanners x 361 beams) for 1, 5 and
   10 people, and the scanner ray casting per scan;
-- the occlusion computation per scan (2 scanners x 361 beams, 3 people).
+- the occlusion computation per scan (2 scanners x 361 beams, 3 people);
+- the floor (experiments/bench_floor.py): for the oracle and the laser
+  trial, the CPU seconds per simulated second of the full diagram and of its
+  all-C++ skeleton (same plant, servo, delay lines and loggers, constant
+  sources instead of the Python systems), their ratio, and the thread CPU
+  per callback of every Python system.
 
 Targets are printed next to the figures; nothing here asserts: benchmarks
 measure, tests check behaviour.
@@ -17,11 +22,13 @@ import math
 from pathlib import Path
 import platform
 import statistics
+import sys
 import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from experiments.bench_floor import per_system_cost, trial_cost
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
 from systems import formats
@@ -265,25 +272,59 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
     }
 
 
-def run(quick: bool = False) -> dict:
-    """All figures."""
+TRIALS = ("static_iso13855_oracle", "static_iso13855")
+SECTIONS = ("floor", "per_system_cpu", "realtime_factor", "ssm_controller_step",
+            "tracker_per_scan", "raycast_per_scan", "occlusion_per_scan")
+
+
+def run(quick: bool = False, sections=SECTIONS) -> dict:
+    """The figures of the chosen sections (all by default)."""
     duration = 10.0 if quick else 50.0
     report = {
         "machine": {"python": platform.python_version(), "processor": platform.processor(),
                     "machine": platform.machine()},
         "targets": {"realtime_factor_static_oracle": 50, "realtime_factor_laser": 20,
-                    "tracker_median_ms": 2.0, "tracker_p99_ms": 5.0,
-                    "occlusion_median_ms": 5.0},
+                    "oracle_ratio_to_skeleton": 2.0, "laser_ratio_to_skeleton": 5.0,
+                    "tracker_median_ms_10_people": 0.3, "tracker_p99_ms": 5.0,
+                    "occlusion_median_ms": 0.5},
     }
-    report["realtime_factor"] = [
-        realtime_factor("static_iso13855_oracle", None, duration),
-        realtime_factor("static_iso13855", None, duration),
-    ]
-    report["ssm_controller_step"] = [controller_step_cost(n) for n in (1, 5, 20)]
-    report["tracker_per_scan"] = [{"people": n, **benchmark_tracker(n)} for n in (1, 5, 10)]
-    report["raycast_per_scan"] = benchmark_raycast()
-    report["occlusion_per_scan"] = benchmark_occlusion()
+    figures = {
+        "floor": lambda: [trial_cost(name, duration) for name in TRIALS],
+        "per_system_cpu": lambda: [per_system_cost(name, duration) for name in TRIALS],
+        "realtime_factor": lambda: [realtime_factor(name, None, duration) for name in TRIALS],
+        "ssm_controller_step": lambda: [controller_step_cost(n) for n in (1, 5, 20)],
+        "tracker_per_scan": lambda: [{"people": n, **benchmark_tracker(n)} for n in (1, 5, 10)],
+        "raycast_per_scan": benchmark_raycast,
+        "occlusion_per_scan": benchmark_occlusion,
+    }
+    for name in sections:
+        report[name] = figures[name]()
     return report
+
+
+def summary(report: dict) -> list[str]:
+    """A short table of the headline figures (ratios to the skeleton floor first)."""
+    lines = []
+    for row in report.get("floor", []):
+        lines.append(f"{row['scenario']:<24} CPU/sim-s {row['cpu_per_sim_s']:.4f}  "
+                     f"skeleton {row['skeleton_cpu_per_sim_s']:.4f}  "
+                     f"ratio {row['ratio_to_skeleton']:.2f}  RTF {row['realtime_factor']:.1f}")
+    for trial in report.get("per_system_cpu", []):
+        floor = {r["scenario"]: r["skeleton_cpu_per_sim_s"] for r in report.get("floor", [])}
+        base = floor.get(trial["scenario"])
+        for name, row in trial["systems"].items():
+            rel = f"  {row['cpu_per_sim_s'] / base:5.2f} x floor" if base else ""
+            lines.append(f"  {trial['scenario']:<24} {name:<22} "
+                         f"{row['cpu_us_per_call']:9.1f} us/call{rel}")
+    for row in report.get("tracker_per_scan", []):
+        lines.append(f"tracker {row['people']:2d} people: median {row['median_ms']:.3f} ms")
+    if "occlusion_per_scan" in report:
+        occ = report["occlusion_per_scan"]
+        lines.append(f"occlusion per scan: median {occ['median_ms']:.3f} ms, "
+                     f"CPU median {occ['cpu_median_ms']:.3f} ms")
+    if "raycast_per_scan" in report:
+        lines.append(f"raycast per scan: {json.dumps(report['raycast_per_scan'], default=float)}")
+    return lines
 
 
 def main(argv=None) -> int:
@@ -291,10 +332,21 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="ssm-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--quick", action="store_true", help="10 s trials instead of 50 s")
+    parser.add_argument("--only", default=None,
+                        help=f"comma-separated sections of {', '.join(SECTIONS)}")
+    parser.add_argument("--summary", action="store_true",
+                        help="print the headline table instead of the JSON")
     args = parser.parse_args(argv)
-    report = run(quick=args.quick)
+    sections = SECTIONS
+    if args.only:
+        sections = tuple(s.strip() for s in args.only.split(","))
+        unknown = sorted(set(sections) - set(SECTIONS))
+        if unknown:
+            print(f"error: --only: unknown sections {unknown}", file=sys.stderr)
+            return 2
+    report = run(quick=args.quick, sections=sections)
     text = json.dumps(report, indent=2, default=float)
-    print(text)
+    print("\n".join(summary(report)) if args.summary else text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n")

@@ -105,9 +105,25 @@ def add_servo(builder: DiagramBuilder, controller_plant: MultibodyPlant, robot: 
     return stack.get_input_port(0)
 
 
-def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotKinematics,
-                  links: DelayLines) -> SimRobotDevice:
-    """The plant, servo, robot interface, position reporter and the two robot links."""
+@dc.dataclass
+class SimPlant:
+    """The plant with its servo: what ``add_sim_plant`` adds.
+
+    robot_state: the robot's true state [q, v]. desired_state: the servo's
+    [q_d, v_d] input. controller_plant: the robot-only plant the servo's
+    inverse dynamics references (keep it alive with the diagram).
+    """
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    robot_instance: ModelInstanceIndex
+    controller_plant: MultibodyPlant
+    robot_state: OutputPort
+    desired_state: InputPort
+
+
+def add_sim_plant(builder: DiagramBuilder, scenario: Scenario) -> SimPlant:
+    """The discrete plant (robot and workcell, collisions off) and its C++ servo."""
     config = scenario.robot
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.plant_time_step), builder)
@@ -115,11 +131,21 @@ def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: Robot
     add_workcell(plant, scenario.workcell_url)
     plant.Finalize()
     _exclude_all_collisions(plant, scene_graph)
-
     controller_plant = make_robot_plant(config.model_url)
     robot_state = plant.get_state_output_port(robot)
     desired_state = add_servo(builder, controller_plant, config, robot_state,
                               plant.get_applied_generalized_force_input_port())
+    return SimPlant(plant, scene_graph, robot, controller_plant, robot_state, desired_state)
+
+
+def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotKinematics,
+                  links: DelayLines) -> SimRobotDevice:
+    """The plant, servo, robot interface, position reporter and the two robot links."""
+    config = scenario.robot
+    sim = add_sim_plant(builder, scenario)
+    plant, scene_graph, robot = sim.plant, sim.scene_graph, sim.robot_instance
+    controller_plant, robot_state, desired_state = (
+        sim.controller_plant, sim.robot_state, sim.desired_state)
     interface = builder.AddNamedSystem("robot_interface", RobotInterface(scenario.interface))
     builder.Connect(interface.GetOutputPort("desired_state"), desired_state)
 

@@ -1,0 +1,227 @@
+"""The floor of a trial's cost, measured in the same run as the trial (ssm-bench).
+
+* ``skeleton_of``: the all-C++ skeleton of a built SSM diagram: the same
+  plant and servo (ssm_diagram/sim_devices.py: ``add_sim_plant``), the same
+  delay lines and loggers, and a ``ConstantVectorSource`` (holding the port's
+  initial value) in place of every output of every other system (the Python
+  systems, the background-recording step).
+* ``trial_cost``: CPU seconds (thread CPU time) per simulated second of the
+  full diagram and of its skeleton, their ratio, and the real-time factors.
+* ``per_system_cost``: thread CPU time around every callback of every Python
+  LeafSystem (update events and output calculations), per system and per
+  call. The timing shim wraps the callbacks as the systems declare them,
+  while the bench builds the diagram; library code is never changed, and the
+  shim is removed when the diagram is built.
+"""
+
+import contextlib
+import functools
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    VectorLogSink,
+)
+
+from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
+from ssm_diagram.scenario import load_scenario
+from ssm_diagram.sim_devices import add_sim_plant
+
+# The LeafSystem declarations whose callback the shim wraps: name → the
+# callback's keyword and its position after self.
+_DECLARATIONS = {
+    "DeclarePeriodicDiscreteUpdateEvent": ("update", 2),
+    "DeclarePeriodicUnrestrictedUpdateEvent": ("update", 2),
+    "DeclarePeriodicPublishEvent": ("publish", 2),
+    "DeclareVectorOutputPort": ("calc", 2),
+    "DeclareAbstractOutputPort": ("calc", 2),
+}
+
+
+class CallbackTimer:
+    """Thread CPU time and call count per Python system, from the wrapped callbacks."""
+
+    def __init__(self):
+        self._ns: dict[int, int] = {}
+        self._calls: dict[int, int] = {}
+        self._systems: dict[int, LeafSystem] = {}
+
+    def wrap(self, system, callback):
+        key = id(system)
+        self._systems[key] = system
+        self._ns.setdefault(key, 0)
+        self._calls.setdefault(key, 0)
+        clock = time.thread_time_ns
+
+        @functools.wraps(callback)
+        def timed(*args):
+            start = clock()
+            try:
+                return callback(*args)
+            finally:
+                self._ns[key] += clock() - start
+                self._calls[key] += 1
+
+        return timed
+
+    def reset(self) -> None:
+        for key in self._ns:
+            self._ns[key] = 0
+            self._calls[key] = 0
+
+    def table(self) -> dict[str, dict]:
+        """System name → {cpu_s, calls, cpu_us_per_call}."""
+        out = {}
+        for key, system in self._systems.items():
+            calls = self._calls[key]
+            out[system.get_name()] = {
+                "cpu_s": self._ns[key] * 1e-9, "calls": calls,
+                "cpu_us_per_call": self._ns[key] * 1e-3 / calls if calls else float("nan")}
+        return out
+
+
+@contextlib.contextmanager
+def timing_shim(timer: CallbackTimer):
+    """While active, every Python LeafSystem's declared callbacks are timed by `timer`."""
+    originals = {name: getattr(LeafSystem, name) for name in _DECLARATIONS}
+
+    def patched(name, original):
+        keyword, position = _DECLARATIONS[name]
+
+        def declare(self, *args, **kwargs):
+            if keyword in kwargs:
+                kwargs[keyword] = timer.wrap(self, kwargs[keyword])
+            elif len(args) > position and callable(args[position]):
+                args = (*args[:position], timer.wrap(self, args[position]), *args[position + 1:])
+            return original(self, *args, **kwargs)
+
+        return declare
+
+    try:
+        for name, original in originals.items():
+            setattr(LeafSystem, name, patched(name, original))
+        yield timer
+    finally:
+        for name, original in originals.items():
+            setattr(LeafSystem, name, original)
+
+
+def _is_plant_group(name: str) -> bool:
+    return name in ("plant", "scene_graph") or name.startswith("servo_")
+
+
+def skeleton_of(ssm: SsmDiagram, root_context):
+    """The all-C++ skeleton of `ssm` (see the module docstring); returns (diagram, plant).
+
+    root_context: an initialised context of ssm.diagram; the constant sources
+    hold the outputs' values in it.
+    """
+    scenario = ssm.scenario
+    builder = DiagramBuilder()
+    sim = add_sim_plant(builder, scenario)
+    mirror = {s.get_name(): s for s in (sim.plant, sim.scene_graph)}
+    for system in builder.GetSystems():
+        mirror[system.get_name()] = system
+    log_period = 1.0 / scenario.log_rate_hz
+    constants: dict[tuple[str, int], object] = {}
+    kept = {}
+    for system in ssm.diagram.GetSystems():
+        name = system.get_name()
+        if _is_plant_group(name):
+            continue
+        if isinstance(system, DiscreteTimeDelay):
+            size = system.get_input_port().size()
+            context = system.GetMyContextFromRoot(root_context)
+            steps = context.get_discrete_state_vector().size() // size
+            kept[name] = builder.AddNamedSystem(
+                name, DiscreteTimeDelay(ssm.delays.resolution, steps, size))
+        elif isinstance(system, VectorLogSink):
+            kept[name] = None   # added when its source is known
+    for (dst, in_index), (src, out_index) in ssm.diagram.connection_map().items():
+        dst_name, src_name = dst.get_name(), src.get_name()
+        if _is_plant_group(dst_name) and _is_plant_group(src_name):
+            continue        # rebuilt by add_sim_plant
+        if dst_name not in kept and not _is_plant_group(dst_name):
+            continue        # a Python system's input: the skeleton has none
+        if _is_plant_group(src_name):
+            source = mirror[src_name].get_output_port(out_index)
+        elif src_name in kept:
+            source = kept[src_name].get_output_port()
+        else:
+            key = (src_name, int(out_index))
+            if key not in constants:
+                port = src.get_output_port(out_index)
+                value = np.array(port.Eval(src.GetMyContextFromRoot(root_context)), float)
+                constants[key] = builder.AddNamedSystem(
+                    f"constant_{src_name}_{port.get_name()}", ConstantVectorSource(value))
+            source = constants[key].get_output_port()
+        if dst_name in kept and isinstance(dst, VectorLogSink):
+            sink = LogVectorOutput(source, builder, log_period)
+            sink.set_name(dst_name)
+        elif dst_name in kept:
+            builder.Connect(source, kept[dst_name].get_input_port())
+        elif dst_name == "servo_error_input" and int(in_index) == 0:
+            builder.Connect(source, sim.desired_state)
+        else:
+            raise RuntimeError(f"skeleton: unexpected input {dst_name}[{in_index}]")
+    diagram = builder.Build()
+    diagram.set_name("ssm_skeleton")
+    return diagram, sim
+
+
+def _cpu_per_sim_second(simulator: Simulator, duration: float) -> tuple[float, float]:
+    """(thread CPU seconds, wall seconds) per simulated second of AdvanceTo(duration)."""
+    t0 = simulator.get_context().get_time()
+    cpu, wall = time.thread_time(), time.perf_counter()
+    simulator.AdvanceTo(t0 + duration)
+    cpu, wall = time.thread_time() - cpu, time.perf_counter() - wall
+    return cpu / duration, wall / duration
+
+
+def trial_cost(scenario_name: str, duration: float, overrides: str | None = None) -> dict:
+    """The full diagram's and its skeleton's CPU per simulated second, and their ratio."""
+    scenario = load_scenario(scenario_name, overrides)
+    ssm = make_ssm_diagram(scenario)
+    simulator = ssm.create_simulator()
+    skeleton, sim = skeleton_of(ssm, simulator.get_context())
+    full_cpu, full_wall = _cpu_per_sim_second(simulator, duration)
+    floor_sim = Simulator(skeleton)
+    floor_sim.set_target_realtime_rate(0.0)
+    context = floor_sim.get_mutable_context()
+    x0 = ssm.system("plant").GetPositionsAndVelocities(
+        ssm.system("plant").GetMyContextFromRoot(simulator.get_context()), ssm.system(
+            "plant").GetModelInstanceByName("testbed_robot"))
+    sim.plant.SetPositionsAndVelocities(sim.plant.GetMyMutableContextFromRoot(context),
+                                        sim.robot_instance, x0)
+    floor_sim.Initialize()
+    floor_cpu, floor_wall = _cpu_per_sim_second(floor_sim, duration)
+    return {"scenario": scenario_name, "sim_seconds": duration,
+            "cpu_per_sim_s": full_cpu, "skeleton_cpu_per_sim_s": floor_cpu,
+            "ratio_to_skeleton": full_cpu / floor_cpu,
+            "realtime_factor": 1.0 / full_wall, "skeleton_realtime_factor": 1.0 / floor_wall,
+            "skeleton_systems": len(skeleton.GetSystems())}
+
+
+def per_system_cost(scenario_name: str, duration: float, overrides: str | None = None) -> dict:
+    """Thread CPU per Python system: per call, per simulated second, and as a share."""
+    timer = CallbackTimer()
+    scenario = load_scenario(scenario_name, overrides)
+    with timing_shim(timer):
+        ssm = make_ssm_diagram(scenario)
+    simulator = ssm.create_simulator()
+    timer.reset()
+    total = time.thread_time()
+    simulator.AdvanceTo(simulator.get_context().get_time() + duration)
+    total = time.thread_time() - total
+    table = timer.table()
+    for row in table.values():
+        row["cpu_per_sim_s"] = row["cpu_s"] / duration
+        row["share_of_total"] = row["cpu_s"] / total
+    return {"scenario": scenario_name, "sim_seconds": duration,
+            "total_cpu_per_sim_s": total / duration,
+            "systems": dict(sorted(table.items(), key=lambda kv: -kv[1]["cpu_s"]))}
