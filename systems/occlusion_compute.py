@@ -115,6 +115,7 @@ All positions are metres in the robot frame R, angles radians.
 
 import numpy as np
 
+from systems import occlusion_kernels as kernels
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
 from systems.occlusion_types import OcclusionParams, OcclusionResult, ScannerView
@@ -149,6 +150,8 @@ def _drop_straight_vertices(ring, eps):
     Each pass drops only non-adjacent vertices, so that every removal is
     checked against neighbours that stay; passes repeat until none is left.
     """
+    if kernels.enabled():
+        return kernels.drop_straight_vertices(np.ascontiguousarray(ring, dtype=float), eps)
     while ring.shape[0] > 3:
         prev = np.empty_like(ring)
         prev[1:], prev[0] = ring[:-1], ring[-1]

@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 from scipy.spatial import cKDTree
 
+from systems import occlusion_kernels as kernels
 from systems.polygon2d import (
     cross2,
     point_segment_distance,
@@ -113,6 +114,8 @@ def label_components(n, a, b):
     lab = np.arange(n)
     if a.size == 0:
         return lab
+    if kernels.enabled():
+        return kernels.label_components(n, np.asarray(a, np.int64), np.asarray(b, np.int64))
     while True:
         la, lb = lab[a], lab[b]
         differ = la != lb
@@ -157,24 +160,8 @@ def _candidate_pairs(lo, hi):
     return np.minimum(i, j), np.maximum(i, j)
 
 
-def node_segments(segments, eps):
-    """Cuts segments at all crossings and touchings; returns (nodes, edges).
-
-    Node numbers follow first appearance: the segments' own end points in
-    segment order, then the intersection nodes.
-    """
-    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
-    seg = seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > eps]
-    if seg.shape[0] == 0:
-        return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
-    # Drop exact duplicates (either direction), keeping first-appearance order.
-    swap = (seg[:, 0] > seg[:, 2]) | ((seg[:, 0] == seg[:, 2]) & (seg[:, 1] > seg[:, 3]))
-    canon = np.where(swap[:, None], seg[:, [2, 3, 0, 1]], seg)
-    seg = seg[_unique_rows_first(canon)]
-    num = seg.shape[0]
-    p, q = seg[:, :2], seg[:, 2:]
-    d = q - p
-    length = np.hypot(d[:, 0], d[:, 1])
+def _segment_splits(p, q, d, length, eps):
+    """Cuts (segment, t, point) lists at all crossings and touchings (the reference)."""
     i, j = _candidate_pairs(np.minimum(p, q) - eps, np.maximum(p, q) + eps)
     split_seg, split_t, split_xy = [], [], []
     if i.size:
@@ -230,6 +217,32 @@ def node_segments(segments, eps):
                 split_seg.append(on[close[hit]])
                 split_t.append(tt[hit])
                 split_xy.append(ends[close[hit]])
+    return split_seg, split_t, split_xy
+
+
+def node_segments(segments, eps):
+    """Cuts segments at all crossings and touchings; returns (nodes, edges).
+
+    Node numbers follow first appearance: the segments' own end points in
+    segment order, then the intersection nodes.
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    seg = seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > eps]
+    if seg.shape[0] == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+    # Drop exact duplicates (either direction), keeping first-appearance order.
+    swap = (seg[:, 0] > seg[:, 2]) | ((seg[:, 0] == seg[:, 2]) & (seg[:, 1] > seg[:, 3]))
+    canon = np.where(swap[:, None], seg[:, [2, 3, 0, 1]], seg)
+    seg = seg[_unique_rows_first(canon)]
+    num = seg.shape[0]
+    p, q = seg[:, :2], seg[:, 2:]
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    if kernels.enabled():
+        seg_k, t_k, xy_k = kernels.segment_splits(p, q, d, length, eps)
+        split_seg, split_t, split_xy = [seg_k], [t_k], [xy_k]
+    else:
+        split_seg, split_t, split_xy = _segment_splits(p, q, d, length, eps)
     ent_seg = np.concatenate([np.arange(num), np.arange(num), *split_seg])
     ent_t = np.concatenate([np.zeros(num), np.ones(num), *split_t])
     ent_xy = np.concatenate([p, q, *split_xy])
@@ -378,9 +391,11 @@ class Faces:
     first: np.ndarray       # per face: its lowest half-edge
     area: np.ndarray        # per face: signed area
 
-    def cycle(self, f) -> list[int]:
-        """The half-edges of face f in walk order."""
+    def cycle(self, f):
+        """The half-edges of face f in walk order (a list, or an array when compiled)."""
         h0 = int(self.first[f])
+        if kernels.enabled():
+            return kernels.cycle(h0, self.nxt)
         out, h = [h0], int(self.nxt[h0])
         while h != h0:
             out.append(h)
@@ -397,6 +412,14 @@ def walk_faces(nodes, edges, parent=None) -> Faces:
     on half-edge numbers.
     """
     parent = np.arange(edges.shape[0]) if parent is None else parent
+    if kernels.enabled():
+        org = edges.reshape(-1)
+        dst = edges[:, ::-1].reshape(-1)
+        vec = nodes[dst] - nodes[org]
+        ang = np.arctan2(vec[:, 1], vec[:, 0])
+        nxt = kernels.next_half_edges(org, dst, ang, nodes.shape[0])
+        face, first, area = kernels.walk_cycles(nxt, nodes, org, dst)
+        return Faces(nodes, edges, parent, org, dst, nxt, face, first, area)
     org, dst, nxt = _next_half_edges(nodes, edges)
     lab = np.arange(org.size)
     jump = nxt.copy()
@@ -481,6 +504,25 @@ def interior_points(fc: Faces, faces, min_dist):
     if not np.any(todo):
         return points, found
     nodes, org, dst, nxt, face = fc.nodes, fc.org, fc.dst, fc.nxt, fc.face
+    if kernels.enabled():
+        points, found, todo = kernels.corner_points(
+            np.ascontiguousarray(nodes, dtype=float), org, dst, nxt, face, num_faces, todo,
+            float(min_dist))
+    else:
+        _corner_points(fc, points, found, todo, min_dist)
+    for f in np.flatnonzero(todo):
+        ring = nodes[org[fc.cycle(f)]]
+        point = _scanline_point(ring, min_dist)
+        if point is not None and points_in_polygon(point[None, :], ring)[0]:
+            points[f] = point
+            found[f] = True
+    return points, found
+
+
+def _corner_points(fc: Faces, points, found, todo, min_dist):
+    """The appendix's corner triangles (the reference); fills points, found, todo."""
+    num_faces = fc.first.size
+    nodes, org, dst, nxt, face = fc.nodes, fc.org, fc.dst, fc.nxt, fc.face
     u, v, w = nodes[org], nodes[dst], nodes[dst[nxt]]
     turn = cross2(v[:, 0] - u[:, 0], v[:, 1] - u[:, 1], w[:, 0] - v[:, 0], w[:, 1] - v[:, 1])
     centroid = (u + v + w) / 3.0
@@ -513,10 +555,3 @@ def interior_points(fc: Faces, faces, min_dist):
         points[good] = cand[good]
         found |= good
         todo &= ~good
-    for f in np.flatnonzero(todo):
-        ring = nodes[org[fc.cycle(f)]]
-        point = _scanline_point(ring, min_dist)
-        if point is not None and points_in_polygon(point[None, :], ring)[0]:
-            points[f] = point
-            found[f] = True
-    return points, found

@@ -7,6 +7,8 @@ is a (K, 2) array of vertices, closed implicitly (the last vertex joins the firs
 
 import numpy as np
 
+from systems import occlusion_kernels as kernels
+
 
 def cross2(ax, ay, bx, by):
     """The z component of (ax, ay) x (bx, by), broadcast."""
@@ -28,6 +30,8 @@ def points_in_polygon(points, polygon) -> np.ndarray:
     poly = np.asarray(polygon, dtype=float).reshape(-1, 2)
     if poly.shape[0] < 3 or pts.shape[0] == 0:
         return np.zeros(pts.shape[0], dtype=bool)
+    if kernels.enabled():
+        return kernels.points_in_polygon(pts, poly)
     x, y = pts[:, :1], pts[:, 1:]
     ax, ay = poly[:, 0], poly[:, 1]
     bx, by = np.roll(ax, -1), np.roll(ay, -1)

@@ -1,0 +1,397 @@
+"""Compiled kernels of the occlusion computation (numba), and the switch between them.
+
+Each kernel computes exactly what a numpy function of systems/planar_graph.py
+or systems/occlusion_compute.py computes, with the same floating-point
+operations in the same order, so the outputs are bit-identical; the numpy
+functions stay as the reference (tests/test_occlusion_kernels.py checks the
+two on randomised scenes). Transcendental functions (arctan2, hypot in
+vectorised form) are evaluated by numpy before a kernel is called, so that no
+libm/SIMD difference can enter.
+
+``enabled()`` says whether the numpy functions hand their work to the
+kernels (the default); ``reference()`` is a context manager that runs the
+numpy reference instead. Compilation is cached on disk (``cache=True``), so
+only the first run on a machine pays for it.
+"""
+
+import contextlib
+
+import numba
+import numpy as np
+
+_STATE = {"compiled": True}
+
+
+def enabled() -> bool:
+    """Whether the compiled kernels are in use."""
+    return _STATE["compiled"]
+
+
+@contextlib.contextmanager
+def reference():
+    """Runs the numpy reference code inside the block (for tests and benchmarks)."""
+    previous = _STATE["compiled"]
+    _STATE["compiled"] = False
+    try:
+        yield
+    finally:
+        _STATE["compiled"] = previous
+
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+# --------------------------------------------------------------------------
+# planar_graph.node_segments: candidate pairs, crossings and touchings.
+
+
+@_jit
+def _candidate_pairs(lo, hi):
+    num = lo.shape[0]
+    order = np.argsort(lo[:, 0], kind="mergesort")
+    xlo = lo[order, 0]
+    end = np.searchsorted(xlo, hi[order, 0], side="right")
+    total = 0
+    for a in range(num):
+        total += max(end[a] - a - 1, 0)
+    pi = np.empty(total, np.int64)
+    pj = np.empty(total, np.int64)
+    k = 0
+    for a in range(num):
+        i = order[a]
+        for b in range(a + 1, end[a]):
+            j = order[b]
+            if lo[i, 1] <= hi[j, 1] and lo[j, 1] <= hi[i, 1]:
+                pi[k] = min(i, j)
+                pj[k] = max(i, j)
+                k += 1
+    return pi[:k], pj[:k]
+
+
+@_jit
+def segment_splits(p, q, d, length, eps):
+    """(seg, t, xy) of every cut, in the order of planar_graph's reference code."""
+    lo = np.minimum(p, q) - eps
+    hi = np.maximum(p, q) + eps
+    ci, cj = _candidate_pairs(lo, hi)
+    n = ci.size
+    keep = np.zeros(n, np.bool_)
+    for k in range(n):
+        i, j = ci[k], cj[k]
+        pix, piy, pjx, pjy = p[i, 0], p[i, 1], p[j, 0], p[j, 1]
+        qix, qiy, qjx, qjy = q[i, 0], q[i, 1], q[j, 0], q[j, 1]
+        dix, diy, djx, djy = d[i, 0], d[i, 1], d[j, 0], d[j, 1]
+        e1, e2 = eps * length[i], eps * length[j]
+        c1 = dix * (pjy - piy) - diy * (pjx - pix)
+        c2 = dix * (qjy - piy) - diy * (qjx - pix)
+        c3 = djx * (piy - pjy) - djy * (pix - pjx)
+        c4 = djx * (qiy - pjy) - djy * (qix - pjx)
+        apart = (((c1 > e1) and (c2 > e1)) or ((c1 < -e1) and (c2 < -e1))
+                 or ((c3 > e2) and (c4 > e2)) or ((c3 < -e2) and (c4 < -e2)))
+        shared = (((pix == pjx) and (piy == pjy)) or ((pix == qjx) and (piy == qjy))
+                  or ((qix == pjx) and (qiy == pjy)) or ((qix == qjx) and (qiy == qjy)))
+        collinear = ((abs(c1) <= e1) and (abs(c2) <= e1)) or (
+            (abs(c3) <= e2) and (abs(c4) <= e2))
+        keep[k] = not apart and not (shared and not collinear)
+    ii = ci[keep]
+    jj = cj[keep]
+    m = ii.size
+    out_seg = np.empty(6 * m, np.int64)
+    out_t = np.empty(6 * m)
+    out_xy = np.empty((6 * m, 2))
+    cnt = 0
+    # Proper crossings: first the i side of each, then the j side.
+    pt = np.empty(m)
+    ps = np.empty(m)
+    px = np.empty((m, 2))
+    proper = np.zeros(m, np.bool_)
+    for k in range(m):
+        i, j = ii[k], jj[k]
+        l1, l2 = length[i], length[j]
+        wx, wy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        den = d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0]
+        parallel = abs(den) <= 1e-12 * l1 * l2
+        safe = 1.0 if parallel else den
+        t = (wx * d[j, 1] - wy * d[j, 0]) / safe
+        s = (wx * d[i, 1] - wy * d[i, 0]) / safe
+        if (not parallel and t * l1 > eps and (1 - t) * l1 > eps
+                and s * l2 > eps and (1 - s) * l2 > eps):
+            proper[k] = True
+            pt[k], ps[k] = t, s
+            px[k, 0] = p[i, 0] + t * d[i, 0]
+            px[k, 1] = p[i, 1] + t * d[i, 1]
+    for side in range(2):
+        for k in range(m):
+            if proper[k]:
+                out_seg[cnt] = ii[k] if side == 0 else jj[k]
+                out_t[cnt] = pt[k] if side == 0 else ps[k]
+                out_xy[cnt, 0], out_xy[cnt, 1] = px[k, 0], px[k, 1]
+                cnt += 1
+    # End points lying on the other segment (T-junctions, overlaps).
+    for case in range(4):
+        for k in range(m):
+            i, j = ii[k], jj[k]
+            if case < 2:
+                on, base, other = i, i, j
+            else:
+                on, base, other = j, j, i
+            if case % 2 == 0:
+                ex, ey = p[other, 0], p[other, 1]
+            else:
+                ex, ey = p[other, 0] + d[other, 0], p[other, 1] + d[other, 1]
+            dx, dy, ln = d[base, 0], d[base, 1], length[base]
+            rx, ry = ex - p[base, 0], ey - p[base, 1]
+            dist = abs(dx * ry - dy * rx) / ln
+            if dist <= eps:
+                tt = (rx * dx + ry * dy) / (ln * ln)
+                if tt * ln > eps and (1 - tt) * ln > eps:
+                    out_seg[cnt] = on
+                    out_t[cnt] = tt
+                    out_xy[cnt, 0], out_xy[cnt, 1] = ex, ey
+                    cnt += 1
+    return out_seg[:cnt], out_t[:cnt], out_xy[:cnt]
+
+
+# --------------------------------------------------------------------------
+# planar_graph: the smallest-angle walk, its faces and connected parts.
+
+
+@_jit
+def next_half_edges(org, dst, ang, num_nodes):
+    """nxt of planar_graph._next_half_edges (ang from numpy's arctan2)."""
+    n = org.size
+    by_angle = np.argsort(ang, kind="mergesort")
+    # Stable counting sort by tail node: the same order as lexsort((ang, org)).
+    start = np.zeros(num_nodes + 1, np.int64)
+    for h in range(n):
+        start[org[h] + 1] += 1
+    for v in range(num_nodes):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for h in by_angle:
+        v = org[h]
+        order[fill[v]] = h
+        fill[v] += 1
+    pos = np.empty(n, np.int64)
+    for k in range(n):
+        pos[order[k]] = k
+    nxt = np.empty(n, np.int64)
+    for h in range(n):
+        twin_pos = pos[h ^ 1]
+        v = dst[h]
+        prev = twin_pos - 1 if twin_pos > start[v] else start[v + 1] - 1
+        nxt[h] = order[prev]
+    return nxt
+
+
+@_jit
+def walk_cycles(nxt, nodes, org, dst):
+    """(face per half-edge, first half-edge per face, signed area per face)."""
+    n = nxt.size
+    face = np.full(n, -1, np.int64)
+    first = np.empty(n, np.int64)
+    count = 0
+    for h0 in range(n):
+        if face[h0] >= 0:
+            continue
+        first[count] = h0
+        h = h0
+        while face[h] < 0:
+            face[h] = count
+            h = nxt[h]
+        count += 1
+    area = np.zeros(count)
+    for h in range(n):
+        a, b = org[h], dst[h]
+        area[face[h]] += nodes[a, 0] * nodes[b, 1] - nodes[a, 1] * nodes[b, 0]
+    return face, first[:count].copy(), 0.5 * area
+
+
+@_jit
+def cycle(first_half_edge, nxt):
+    """The half-edges of one face in walk order."""
+    n = 1
+    h = nxt[first_half_edge]
+    while h != first_half_edge:
+        n += 1
+        h = nxt[h]
+    out = np.empty(n, np.int64)
+    h = first_half_edge
+    for k in range(n):
+        out[k] = h
+        h = nxt[h]
+    return out
+
+
+@_jit
+def label_components(n, a, b):
+    """The smallest member of each item's connected part (planar_graph.label_components)."""
+    root = np.arange(n)
+    for k in range(a.size):
+        x, y = a[k], b[k]
+        while root[x] != x:
+            root[x] = root[root[x]]
+            x = root[x]
+        while root[y] != y:
+            root[y] = root[root[y]]
+            y = root[y]
+        if x < y:
+            root[y] = x
+        elif y < x:
+            root[x] = y
+    for v in range(n):
+        r = v
+        while root[r] != r:
+            r = root[r]
+        root[v] = r
+    return root
+
+
+# --------------------------------------------------------------------------
+# occlusion_compute._drop_straight_vertices.
+
+
+@_jit
+def drop_straight_vertices(ring, eps):
+    """Removes vertices within eps of the chord between their neighbours (same passes)."""
+    ring = ring.copy()
+    while ring.shape[0] > 3:
+        n = ring.shape[0]
+        straight = np.zeros(n, np.bool_)
+        any_straight = False
+        for k in range(n):
+            pk = k - 1 if k > 0 else n - 1
+            nk = k + 1 if k < n - 1 else 0
+            wx = ring[nk, 0] - ring[pk, 0]
+            wy = ring[nk, 1] - ring[pk, 1]
+            span = np.hypot(wx, wy)
+            rx = ring[k, 0] - ring[pk, 0]
+            ry = ring[k, 1] - ring[pk, 1]
+            dist = abs(wx * ry - wy * rx) / (span if span > 0 else 1.0)
+            ahead = rx * wx + ry * wy
+            if span > 0 and dist <= eps and ahead > 0 and ahead < span * span:
+                straight[k] = True
+                any_straight = True
+        if not any_straight:
+            break
+        pick = np.zeros(n, np.bool_)
+        num_pick = 0
+        first_pick, last_pick = -1, -1
+        for k in range(n):
+            if straight[k] and (k == 0 or not straight[k - 1]):
+                pick[k] = True
+                num_pick += 1
+                if first_pick < 0:
+                    first_pick = k
+                last_pick = k
+        if num_pick > 1 and first_pick == 0 and last_pick == n - 1:
+            pick[n - 1] = False
+            num_pick -= 1
+        if n - num_pick < 3:
+            break
+        out = np.empty((n - num_pick, 2))
+        m = 0
+        for k in range(n):
+            if not pick[k]:
+                out[m, 0], out[m, 1] = ring[k, 0], ring[k, 1]
+                m += 1
+        ring = out
+    return ring
+
+
+# --------------------------------------------------------------------------
+# polygon2d.points_in_polygon and planar_graph.interior_points.
+
+
+@_jit
+def points_in_polygon(pts, poly):
+    """Even-odd inside test of (M, 2) points against one ring (polygon2d's reference)."""
+    m, k = pts.shape[0], poly.shape[0]
+    out = np.zeros(m, np.bool_)
+    for i in range(m):
+        x, y = pts[i, 0], pts[i, 1]
+        count = 0
+        for e in range(k):
+            ax, ay = poly[e, 0], poly[e, 1]
+            f = e + 1 if e + 1 < k else 0
+            bx, by = poly[f, 0], poly[f, 1]
+            dy = by - ay
+            xint = ax + (y - ay) * (bx - ax) / (1.0 if dy == 0 else dy)
+            if ((ay > y) != (by > y)) and x < xint:
+                count += 1
+        out[i] = count % 2 == 1
+    return out
+
+
+@_jit
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    len2 = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / (len2 if len2 > 0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    return np.hypot(px - ax - t * dx, py - ay - t * dy)
+
+
+@_jit
+def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
+    """The corner-triangle step of planar_graph.interior_points: (points, found, todo)."""
+    n = org.size
+    score = np.empty(n)
+    cx = np.empty(n)
+    cy = np.empty(n)
+    for h in range(n):
+        u, v, w = org[h], dst[h], dst[nxt[h]]
+        ux, uy, vx, vy = nodes[u, 0], nodes[u, 1], nodes[v, 0], nodes[v, 1]
+        wx, wy = nodes[w, 0], nodes[w, 1]
+        turn = (vx - ux) * (wy - vy) - (vy - uy) * (wx - vx)
+        score[h] = turn if turn > 0 else -np.inf
+        cx[h] = (ux + vx + wx) / 3.0
+        cy[h] = (uy + vy + wy) / 3.0
+    by_score = np.argsort(-score, kind="mergesort")
+    start = np.zeros(num_faces + 1, np.int64)
+    for h in range(n):
+        start[face[h] + 1] += 1
+    for f in range(num_faces):
+        start[f + 1] += start[f]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for h in by_score:
+        f = face[h]
+        order[fill[f]] = h
+        fill[f] += 1
+    points = np.zeros((num_faces, 2))
+    found = np.zeros(num_faces, np.bool_)
+    todo = todo.copy()
+    for f in range(num_faces):
+        if not todo[f]:
+            continue
+        for attempt in range(3):
+            pick = start[f] + attempt
+            if pick >= start[f + 1]:
+                break
+            chosen = order[pick]
+            if not np.isfinite(score[chosen]):
+                continue
+            px, py = cx[chosen], cy[chosen]
+            crossings = 0
+            dmin = np.inf
+            for k in range(start[f], start[f + 1]):
+                h = order[k]
+                ux, uy = nodes[org[h], 0], nodes[org[h], 1]
+                vx, vy = nodes[dst[h], 0], nodes[dst[h], 1]
+                dy = vy - uy
+                xint = ux + (py - uy) * (vx - ux) / (1.0 if dy == 0 else dy)
+                if ((uy > py) != (vy > py)) and px < xint:
+                    crossings += 1
+                dist = _point_segment_distance(px, py, ux, uy, vx, vy)
+                if np.isnan(dist) or np.isnan(dmin):
+                    dmin = np.nan
+                elif dist < dmin:
+                    dmin = dist
+            if crossings % 2 == 1 and dmin > min_dist:
+                points[f, 0], points[f, 1] = px, py
+                found[f] = True
+                todo[f] = False
+                break
+    return points, found, todo
