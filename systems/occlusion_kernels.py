@@ -395,3 +395,143 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
                 todo[f] = False
                 break
     return points, found, todo
+
+
+# --------------------------------------------------------------------------
+# occlusion_rings: the current scan's node reduction (_reduce with a background).
+
+
+@_jit
+def _point_in_polygon(x, y, poly):
+    k = poly.shape[0]
+    count = 0
+    for e in range(k):
+        ax, ay = poly[e, 0], poly[e, 1]
+        f = e + 1 if e + 1 < k else 0
+        bx, by = poly[f, 0], poly[f, 1]
+        dy = by - ay
+        xint = ax + (y - ay) * (bx - ax) / (1.0 if dy == 0 else dy)
+        if ((ay > y) != (by > y)) and x < xint:
+            count += 1
+    return count % 2 == 1
+
+
+@_jit
+def _touches_polygon(ax1, ay1, ax2, ay2, poly, eps):
+    """Whether segment a touches any edge of poly (polygon2d.segments_touch, one row)."""
+    k = poly.shape[0]
+    for e in range(k):
+        bx1, by1 = poly[e, 0], poly[e, 1]
+        f = e + 1 if e + 1 < k else 0
+        bx2, by2 = poly[f, 0], poly[f, 1]
+        dax, day = ax2 - ax1, ay2 - ay1
+        dbx, dby = bx2 - bx1, by2 - by1
+        o1 = dax * (by1 - ay1) - day * (bx1 - ax1)
+        o2 = dax * (by2 - ay1) - day * (bx2 - ax1)
+        o3 = dbx * (ay1 - by1) - dby * (ax1 - bx1)
+        o4 = dbx * (ay2 - by1) - dby * (ax2 - bx1)
+        if o1 * o2 < 0 and o3 * o4 < 0:
+            return True
+        if (_point_segment_distance(bx1, by1, ax1, ay1, ax2, ay2) <= eps
+                or _point_segment_distance(bx2, by2, ax1, ay1, ax2, ay2) <= eps
+                or _point_segment_distance(ax1, ay1, bx1, by1, bx2, by2) <= eps
+                or _point_segment_distance(ax2, ay2, bx1, by1, bx2, by2) <= eps):
+            return True
+    return False
+
+
+@_jit
+def _locally_removable(theta, r, q, u, origin, poly, eps, tol, max_span, k):
+    """occlusion_rings._locally_removable for one beam k."""
+    ax, ay = q[k - 1, 0], q[k - 1, 1]
+    bx, by = q[k + 1, 0], q[k + 1, 1]
+    dx, dy = bx - ax, by - ay
+    den = u[k, 0] * dy - u[k, 1] * dx
+    rho = (ax * dy - ay * dx) / (den if den > 0 else np.nan)
+    dev = r[k] - rho
+    ok = dev >= -eps and dev <= tol
+    if not ok and np.isfinite(dev):
+        pax, pay = origin[0] + q[k - 1, 0], origin[1] + q[k - 1, 1]
+        pbx, pby = origin[0] + q[k, 0], origin[1] + q[k, 1]
+        pcx, pcy = origin[0] + q[k + 1, 0], origin[1] + q[k + 1, 1]
+        if not (_point_in_polygon(pax, pay, poly) or _point_in_polygon(pbx, pby, poly)
+                or _point_in_polygon(pcx, pcy, poly)):
+            touch = (_touches_polygon(pax, pay, pbx, pby, poly, eps)
+                     or _touches_polygon(pbx, pby, pcx, pcy, poly, eps)
+                     or _touches_polygon(pcx, pcy, pax, pay, poly, eps))
+            inside = False
+            for v in range(poly.shape[0]):
+                x, y = poly[v, 0], poly[v, 1]
+                s1 = (pbx - pax) * (y - pay) - (pby - pay) * (x - pax)
+                s2 = (pcx - pbx) * (y - pby) - (pcy - pby) * (x - pbx)
+                s3 = (pax - pcx) * (y - pcy) - (pay - pcy) * (x - pcx)
+                if (s1 > 0 and s2 > 0 and s3 > 0) or (s1 < 0 and s2 < 0 and s3 < 0):
+                    inside = True
+                    break
+            ok = not touch and not inside
+    return (ok and theta[k + 1] - theta[k - 1] <= max_span
+            and r[k - 1] > 0 and r[k + 1] > 0 and r[k] > 0)
+
+
+@_jit
+def reduce_current(theta, r, q, u, origin, poly, eps, tol, max_span, forced, on_background):
+    """occlusion_rings._reduce for a current scan (forced and on_background given)."""
+    n = r.size
+    keep = forced.copy()
+    keep[0] = True
+    keep[n - 1] = True
+    for i in range(n):
+        if r[i] <= 0:
+            before = i > 0 and r[i - 1] <= 0
+            if not before:
+                keep[i] = True
+        else:
+            before = i > 0 and r[i - 1] <= 0
+            after = i < n - 1 and r[i + 1] <= 0
+            if before or after:
+                keep[i] = True
+    off = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        off[i + 1] = off[i] + (0 if on_background[i] else 1)
+    interior = np.zeros(n, np.bool_)
+    any_long = False
+    a = -1
+    for b in range(n):
+        if not keep[b]:
+            continue
+        if a >= 0 and b - a > 1 and not r[min(a + 1, n - 1)] <= 0 and off[b] - off[a + 1] > 0:
+            any_long = True
+            for i in range(a + 1, b):
+                interior[i] = True
+        a = b
+    if not any_long:
+        return keep
+    cand = np.zeros(n, np.bool_)
+    for i in range(n):
+        if interior[i] and not keep[i]:
+            cand[i] = _locally_removable(theta, r, q, u, origin, poly, eps, tol, max_span, i)
+    even = np.zeros(n, np.bool_)
+    for i in range(0, n, 2):
+        even[i] = cand[i]
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        odd = (cand[i] and not even[i] and not (i > 0 and even[i - 1])
+               and not (i < n - 1 and even[i + 1]))
+        out[i] = (keep[i] or interior[i]) and not (even[i] or odd)
+    return out
+
+
+@_jit
+def ring_sees(theta, r, q, rel, phi):
+    """occlusion_rings.ScanRing.sees after its bearings phi (numpy's arctan2 and mod)."""
+    m, n = phi.size, theta.size
+    out = np.zeros(m, np.bool_)
+    for i in range(m):
+        if not (phi[i] <= theta[n - 1] and np.hypot(rel[i, 0], rel[i, 1]) > 0):
+            continue
+        k = np.searchsorted(theta, phi[i], side="right") - 1
+        k = min(max(k, 0), n - 2)
+        ax, ay, bx, by = q[k, 0], q[k, 1], q[k + 1, 0], q[k + 1, 1]
+        side = (bx - ax) * (rel[i, 1] - ay) - (by - ay) * (rel[i, 0] - ax)
+        out[i] = side > 0 and r[k] > 0 and r[k + 1] > 0
+    return out

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from systems import occlusion_kernels as kernels
 from systems.occlusion_types import OcclusionParams, ScannerView
 from systems.polygon2d import cross2, points_in_polygon, segments_touch
 
@@ -72,6 +73,8 @@ class ScanRing:
         rel = pts - self.origin
         phi = np.arctan2(rel[:, 1], rel[:, 0])
         phi = self.theta[0] + np.mod(phi - self.theta[0], 2 * math.pi)
+        if kernels.enabled():
+            return kernels.ring_sees(self.theta, self.r, self.q, rel, phi)
         infov = (phi <= self.theta[-1]) & (np.hypot(rel[:, 0], rel[:, 1]) > 0)
         k = np.clip(np.searchsorted(self.theta, phi, side="right") - 1, 0, self.theta.size - 2)
         a, b = self.q[k], self.q[k + 1]
@@ -204,6 +207,9 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
     on_background marks beams known to lie exactly on the background ring:
     runs of them between kept nodes are dropped without a test.
     """
+    if on_background is not None and kernels.enabled():
+        return kernels.reduce_current(theta, r, q, u, np.asarray(origin, float), ctx.poly,
+                                      ctx.eps, ctx.tol, ctx.max_span, forced, on_background)
     n = r.size
     keep = np.zeros(n, dtype=bool) if forced is None else forced.copy()
     keep[0] = keep[-1] = True
