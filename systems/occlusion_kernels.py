@@ -535,3 +535,149 @@ def ring_sees(theta, r, q, rel, phi):
         side = (bx - ax) * (rel[i, 1] - ay) - (by - ay) * (rel[i, 0] - ax)
         out[i] = side > 0 and r[k] > 0 and r[k + 1] > 0
     return out
+
+
+# --------------------------------------------------------------------------
+# planar_graph.node_segments after the cuts: merged nodes and the cut edges.
+
+
+@_jit
+def _find(root, x):
+    while root[x] != x:
+        root[x] = root[root[x]]
+        x = root[x]
+    return x
+
+
+@_jit
+def node_graph(p, q, split_seg, split_t, split_xy, eps):
+    """(nodes, edges) of planar_graph.node_segments from the segments and their cuts.
+
+    Points equal in both coordinates are one node; points within eps (squared
+    distances against eps squared, as scipy's cKDTree.query_pairs) are merged
+    transitively. A node is numbered, and placed, by its entry of lowest rank.
+    """
+    num = p.shape[0]
+    n = 2 * num + split_seg.size
+    ex = np.empty(n)
+    ey = np.empty(n)
+    eseg = np.empty(n, np.int64)
+    et = np.empty(n)
+    rank = np.empty(n, np.int64)
+    for i in range(num):
+        ex[i], ey[i], eseg[i], et[i], rank[i] = p[i, 0], p[i, 1], i, 0.0, 2 * i
+        k = num + i
+        ex[k], ey[k], eseg[k], et[k], rank[k] = q[i, 0], q[i, 1], i, 1.0, 2 * i + 1
+    for s in range(split_seg.size):
+        k = 2 * num + s
+        ex[k], ey[k], eseg[k], et[k], rank[k] = (split_xy[s, 0], split_xy[s, 1], split_seg[s],
+                                                 split_t[s], k)
+    # Exact duplicates, then eps-close pairs (a sweep over x), merged by union-find.
+    by_y = np.argsort(ey, kind="mergesort")
+    order = by_y[np.argsort(ex[by_y], kind="mergesort")]
+    root = np.arange(n)
+    for a in range(1, n):
+        i, j = order[a - 1], order[a]
+        if ex[i] == ex[j] and ey[i] == ey[j]:
+            ri, rj = _find(root, i), _find(root, j)
+            if ri != rj:
+                root[max(ri, rj)] = min(ri, rj)
+    eps2 = eps * eps
+    for a in range(n):
+        i = order[a]
+        for b in range(a + 1, n):
+            j = order[b]
+            dx = ex[j] - ex[i]
+            if dx > 2.0 * eps:
+                break
+            dy = ey[j] - ey[i]
+            if dx * dx + dy * dy <= eps2:
+                ri, rj = _find(root, i), _find(root, j)
+                if ri != rj:
+                    root[max(ri, rj)] = min(ri, rj)
+    big = np.iinfo(np.int64).max
+    best = np.full(n, big, np.int64)
+    cluster = np.empty(n, np.int64)
+    for i in range(n):
+        c = _find(root, i)
+        cluster[i] = c
+        best[c] = min(best[c], rank[i])
+    # Entry of each rank, and nodes numbered by their lowest rank.
+    entry_of_rank = np.empty(n, np.int64)
+    for i in range(n):
+        entry_of_rank[rank[i]] = i
+    is_root = np.zeros(n, np.bool_)
+    for i in range(n):
+        is_root[cluster[i]] = True
+    node_of_rank = np.full(n, -1, np.int64)
+    for c in range(n):
+        if is_root[c]:
+            node_of_rank[best[c]] = 1
+    num_nodes = 0
+    for r in range(n):
+        if node_of_rank[r] >= 0:
+            node_of_rank[r] = num_nodes
+            num_nodes += 1
+    nodes = np.empty((num_nodes, 2))
+    for r in range(n):
+        if node_of_rank[r] >= 0:
+            e = entry_of_rank[r]
+            nodes[node_of_rank[r], 0], nodes[node_of_rank[r], 1] = ex[e], ey[e]
+    ent_node = np.empty(n, np.int64)
+    for i in range(n):
+        ent_node[i] = node_of_rank[best[cluster[i]]]
+    # Entries along each segment (lexsort((t, seg))), consecutive pairs become edges.
+    by_t = np.argsort(et, kind="mergesort")
+    start = np.zeros(num + 1, np.int64)
+    for i in range(n):
+        start[eseg[i] + 1] += 1
+    for s in range(num):
+        start[s + 1] += start[s]
+    fill = start[:-1].copy()
+    along = np.empty(n, np.int64)
+    for i in by_t:
+        along[fill[eseg[i]]] = i
+        fill[eseg[i]] += 1
+    lo = np.empty(n, np.int64)
+    hi = np.empty(n, np.int64)
+    m = 0
+    for k in range(n - 1):
+        i, j = along[k], along[k + 1]
+        if eseg[i] != eseg[j]:
+            continue
+        a, b = ent_node[i], ent_node[j]
+        if a != b:
+            lo[m], hi[m] = min(a, b), max(a, b)
+            m += 1
+    if m == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2), np.int64)
+    key = lo[:m] * (num_nodes + 1) + hi[:m]
+    by_key = np.argsort(key, kind="mergesort")
+    first = np.zeros(m, np.bool_)
+    for k in range(m):
+        if k == 0 or key[by_key[k]] != key[by_key[k - 1]]:
+            first[by_key[k]] = True
+    used = np.zeros(num_nodes, np.bool_)
+    count = 0
+    for k in range(m):
+        if first[k]:
+            used[lo[k]] = True
+            used[hi[k]] = True
+            count += 1
+    new = np.empty(num_nodes, np.int64)
+    total = 0
+    for v in range(num_nodes):
+        new[v] = total
+        if used[v]:
+            total += 1
+    out_nodes = np.empty((total, 2))
+    for v in range(num_nodes):
+        if used[v]:
+            out_nodes[new[v], 0], out_nodes[new[v], 1] = nodes[v, 0], nodes[v, 1]
+    edges = np.empty((count, 2), np.int64)
+    c = 0
+    for k in range(m):
+        if first[k]:
+            edges[c, 0], edges[c, 1] = new[lo[k]], new[hi[k]]
+            c += 1
+    return out_nodes, edges

@@ -240,9 +240,8 @@ def node_segments(segments, eps):
     length = np.hypot(d[:, 0], d[:, 1])
     if kernels.enabled():
         seg_k, t_k, xy_k = kernels.segment_splits(p, q, d, length, eps)
-        split_seg, split_t, split_xy = [seg_k], [t_k], [xy_k]
-    else:
-        split_seg, split_t, split_xy = _segment_splits(p, q, d, length, eps)
+        return kernels.node_graph(p, q, seg_k, t_k, xy_k, eps)
+    split_seg, split_t, split_xy = _segment_splits(p, q, d, length, eps)
     ent_seg = np.concatenate([np.arange(num), np.arange(num), *split_seg])
     ent_t = np.concatenate([np.zeros(num), np.ones(num), *split_t])
     ent_xy = np.concatenate([p, q, *split_xy])
