@@ -123,8 +123,8 @@ def skeleton_of(ssm: SsmDiagram, root_context):
     """
     scenario = ssm.scenario
     builder = DiagramBuilder()
-    sim = add_sim_plant(builder, scenario)
-    mirror = {s.get_name(): s for s in (sim.plant, sim.scene_graph)}
+    sim = add_sim_plant(builder, scenario, with_geometry=ssm.meshcat is not None)
+    mirror = {}
     for system in builder.GetSystems():
         mirror[system.get_name()] = system
     log_period = 1.0 / scenario.log_rate_hz

@@ -213,7 +213,8 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
 
     # The robot device.
     if isinstance(scenario.robot, SimRobot):
-        robot: RobotDevice = add_sim_robot(builder, scenario, kinematics, links)
+        robot: RobotDevice = add_sim_robot(builder, scenario, kinematics, links,
+                                           with_geometry=meshcat is not None)
     else:
         sequence_base = sequence_base_of(scenario.robot)
         robot = add_lcm_robot(builder, scenario, buses, sequence_base)

@@ -19,7 +19,12 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, SceneGraph
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    ApplyMultibodyPlantConfig,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
@@ -115,22 +120,37 @@ class SimPlant:
     """
 
     plant: MultibodyPlant
-    scene_graph: SceneGraph
+    scene_graph: SceneGraph | None
     robot_instance: ModelInstanceIndex
     controller_plant: MultibodyPlant
     robot_state: OutputPort
     desired_state: InputPort
 
 
-def add_sim_plant(builder: DiagramBuilder, scenario: Scenario) -> SimPlant:
-    """The discrete plant (robot and workcell, collisions off) and its C++ servo."""
+def add_sim_plant(builder: DiagramBuilder, scenario: Scenario, *,
+                  with_geometry: bool = True) -> SimPlant:
+    """The discrete plant (robot and workcell, collisions off) and its C++ servo.
+
+    with_geometry=False (nothing displays the plant) gives the lean plant: no
+    SceneGraph (nothing touches, so no geometry query could change the
+    dynamics); the discrete solver's configuration is the same. The output
+    ports stay sampled: with live ports the state output would read the state
+    after the step at the step's own time, which moves the reported
+    positions by one plant step against their stamps.
+    """
     config = scenario.robot
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=scenario.plant_time_step), builder)
+    plant_config = MultibodyPlantConfig(time_step=scenario.plant_time_step)
+    if with_geometry:
+        plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    else:
+        plant = builder.AddNamedSystem("plant", MultibodyPlant(scenario.plant_time_step))
+        ApplyMultibodyPlantConfig(plant_config, plant)
+        scene_graph = None
     robot = add_robot(plant, config.model_url)
     add_workcell(plant, scenario.workcell_url)
     plant.Finalize()
-    _exclude_all_collisions(plant, scene_graph)
+    if scene_graph is not None:
+        _exclude_all_collisions(plant, scene_graph)
     controller_plant = make_robot_plant(config.model_url)
     robot_state = plant.get_state_output_port(robot)
     desired_state = add_servo(builder, controller_plant, config, robot_state,
@@ -139,10 +159,13 @@ def add_sim_plant(builder: DiagramBuilder, scenario: Scenario) -> SimPlant:
 
 
 def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotKinematics,
-                  links: DelayLines) -> SimRobotDevice:
-    """The plant, servo, robot interface, position reporter and the two robot links."""
+                  links: DelayLines, *, with_geometry: bool = True) -> SimRobotDevice:
+    """The plant, servo, robot interface, position reporter and the two robot links.
+
+    with_geometry: see add_sim_plant (False when no Meshcat shows the plant).
+    """
     config = scenario.robot
-    sim = add_sim_plant(builder, scenario)
+    sim = add_sim_plant(builder, scenario, with_geometry=with_geometry)
     plant, scene_graph, robot = sim.plant, sim.scene_graph, sim.robot_instance
     controller_plant, robot_state, desired_state = (
         sim.controller_plant, sim.robot_state, sim.desired_state)

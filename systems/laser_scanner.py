@@ -29,6 +29,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
 from systems.geometry2d import Pose2d
+from systems.kernel_tools import jit
 
 
 @dc.dataclass
@@ -262,8 +263,67 @@ def cast_rays(origin_W, angles_W, circles, polygons, max_range: float) -> np.nda
     return best
 
 
+@dc.dataclass(frozen=True)
+class StaticScene:
+    """What a fixed scanner's rays see of the static polygons, computed once.
+
+    dx, dy: the beams' directions in W; polygon_ranges: cast_rays() against
+    the polygons alone, before max_range (None when the origin is covered by
+    a polygon, so that every beam reads 0).
+    """
+
+    origin: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    polygon_ranges: np.ndarray | None
+
+
+def prepare_static_scene(params: LaserScannerParams, polygons) -> StaticScene:
+    """The StaticScene of a scanner at its mount pose (cast_rays' polygon part, once)."""
+    origin = np.array([params.mount_x, params.mount_y], dtype=float)
+    angles_W = beam_angles(params) + params.mount_yaw
+    packed = polygons if isinstance(polygons, PackedPolygons) else pack_polygons(polygons)
+    ranges = cast_rays(origin, angles_W, np.zeros((0, 3)), packed, np.inf)
+    covered = bool(packed.starts.shape[0]) and _inside_any_polygon(
+        origin, packed.starts, packed.edges, packed.owners, packed.closed)
+    return StaticScene(origin, np.cos(angles_W), np.sin(angles_W), None if covered else ranges)
+
+
+@jit
+def _circle_ranges(dx, dy, fx, fy, c):
+    """min over circles of cast_rays' circle hit distance, per beam (+inf: no hit)."""
+    n, m = dx.size, fx.size
+    best = np.full(n, np.inf)
+    for i in range(n):
+        for j in range(m):
+            b = dx[i] * fx[j] + dy[i] * fy[j]
+            disc = b * b - c[j]
+            if disc >= 0.0 and b < 0.0:
+                t = c[j] / (-b + np.sqrt(disc))
+                best[i] = min(best[i], t)
+    return best
+
+
+def cast_rays_static(scene: StaticScene, circles, max_range: float) -> np.ndarray:
+    """cast_rays() for the scanner of `scene`, its polygons done once: the same ranges."""
+    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    best = np.full(scene.dx.shape, np.inf)
+    if circles.shape[0]:
+        fx = scene.origin[0] - circles[:, 0]
+        fy = scene.origin[1] - circles[:, 1]
+        c = fx * fx + fy * fy - circles[:, 2] ** 2
+        if np.any(c <= 0.0):
+            return np.zeros(scene.dx.shape)
+        best = _circle_ranges(scene.dx, scene.dy, fx, fy, c)
+    if scene.polygon_ranges is None:
+        return np.zeros(scene.dx.shape)
+    best = np.minimum(best, scene.polygon_ranges)
+    best[best > max_range] = np.inf
+    return best
+
+
 def simulate_scan(params: LaserScannerParams, circles, polygons,
-                  rng: np.random.Generator) -> np.ndarray:
+                  rng: np.random.Generator, scene: StaticScene | None = None) -> np.ndarray:
     """One noisy scan (N ranges, in S) of circles and polygons given in W.
 
     The true ranges come from cast_rays() at the mount pose. Then:
@@ -271,12 +331,17 @@ def simulate_scan(params: LaserScannerParams, circles, polygons,
     hits get N(0, range_noise_sigma) noise, clipped to >= min_range, and a
     noisy value beyond max_range reads +inf; each beam (hit or not) drops out
     to NaN with dropout_probability. The rng always draws N normals and N
-    uniforms, so the noise of beam i does not depend on the scene.
+    uniforms, so the noise of beam i does not depend on the scene. With
+    `scene` (prepare_static_scene of these params and polygons) the polygon
+    part of the ray casting is not repeated; the ranges are the same.
     """
     n = params.num_beams()
-    angles_W = beam_angles(params) + params.mount_yaw
-    truth = cast_rays([params.mount_x, params.mount_y], angles_W, circles, polygons,
-                      params.max_range)
+    if scene is not None:
+        truth = cast_rays_static(scene, circles, params.max_range)
+    else:
+        angles_W = beam_angles(params) + params.mount_yaw
+        truth = cast_rays([params.mount_x, params.mount_y], angles_W, circles, polygons,
+                          params.max_range)
     noise = rng.standard_normal(n) * params.range_noise_sigma
     drop = rng.random(n) < params.dropout_probability
     ranges = truth.copy()
@@ -331,6 +396,7 @@ class LaserScanner(LeafSystem):
         self._params = dc.replace(params)
         self._max_legs = int(max_legs)
         self._polygons = pack_polygons(static_polygons)
+        self._scene = prepare_static_scene(params, self._polygons)
         self._static_circles = (np.zeros((0, 3)) if static_circles is None
                                 else np.asarray(static_circles, float).reshape(-1, 3).copy())
         self._num_beams = params.num_beams()
@@ -367,7 +433,7 @@ class LaserScanner(LeafSystem):
         index = round(t * self._params.rate_hz)
         circles = np.concatenate((self._static_circles, self._legs(context)))
         ranges = simulate_scan(self._params, circles, self._polygons,
-                               scan_rng(self._params.seed, index))
+                               scan_rng(self._params.seed, index), self._scene)
         discrete_state.get_mutable_vector(self._scan_index).SetFromVector(
             formats.pack_scan(t, True, ranges))
 

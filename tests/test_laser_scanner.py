@@ -15,7 +15,9 @@ from systems.laser_scanner import (
     beam_angles,
     benchmark_raycast,
     cast_rays,
+    cast_rays_static,
     pack_polygons,
+    prepare_static_scene,
     scan_rng,
     simulate_scan,
 )
@@ -336,3 +338,33 @@ def test_benchmark_raycast_reports_figures():
     assert figures["beams"] == 361 and figures["circles"] == 10 and figures["polygons"] == 10
     for key in ("median_us_per_scan", "p90_us_per_scan", "median_us_per_scan_prepacked"):
         assert math.isfinite(figures[key]) and figures[key] > 0.0
+
+
+def test_static_scene_scans_are_bit_identical_to_full_ray_casting():
+    """The scanner's prepared static scene (polygons cast once, circles compiled) gives
+    exactly cast_rays' ranges, also with the origin covered by a leg or a polygon."""
+    rng = np.random.default_rng(11)
+    for k in range(40):
+        params = LaserScannerParams(mount_x=float(rng.uniform(-3, 3)),
+                                    mount_y=float(rng.uniform(-3, 3)),
+                                    mount_yaw=float(rng.uniform(-math.pi, math.pi)),
+                                    max_range=float(rng.choice([4.0, 30.0])))
+        polygons = [rng.uniform(-4, 4, 2) + rng.uniform(-0.5, 0.5, (int(rng.integers(2, 6)), 2))
+                    for _ in range(int(rng.integers(0, 5)))]
+        if k % 10 == 0:     # a polygon around the scanner
+            polygons.append(np.array([[params.mount_x - 0.1, params.mount_y - 0.1],
+                                      [params.mount_x + 0.1, params.mount_y - 0.1],
+                                      [params.mount_x, params.mount_y + 0.1]]))
+        n = int(rng.integers(0, 8))
+        circles = np.column_stack((rng.uniform(-4, 4, (n, 2)), rng.uniform(0.03, 0.3, n)))
+        if k % 7 == 0 and n:   # a leg over the window
+            circles[0] = [params.mount_x, params.mount_y, 0.1]
+        scene = prepare_static_scene(params, pack_polygons(polygons))
+        angles_W = beam_angles(params) + params.mount_yaw
+        expected = cast_rays([params.mount_x, params.mount_y], angles_W, circles, polygons,
+                             params.max_range)
+        np.testing.assert_array_equal(cast_rays_static(scene, circles, params.max_range),
+                                      expected)
+        np.testing.assert_array_equal(
+            simulate_scan(params, circles, polygons, scan_rng(1, k), scene),
+            simulate_scan(params, circles, polygons, scan_rng(1, k)))
