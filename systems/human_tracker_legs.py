@@ -11,7 +11,9 @@ import functools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from systems import kernel_tools
 from systems.geometry2d import Pose2d
+from systems.human_tracker_kernels import cluster_centres
 from systems.human_tracker_params import HumanTrackerParams
 
 # The cost of a forbidden pairing in linear_sum_assignment.
@@ -57,6 +59,13 @@ def cluster_legs(config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarr
     points = scan_points(config, ranges, beams)
     if beams.size < params.min_cluster_points:
         return points, np.empty((0, 2)), np.empty(0)
+    if kernel_tools.enabled() and np.all(np.isfinite(points)):
+        centres, counts = cluster_centres(
+            points, beams, np.asarray(ranges, dtype=float), np.asarray(foreground, dtype=bool),
+            config.p_RS, float(params.min_cluster_points), float(params.max_beam_gap),
+            float(params.cluster_jump_distance), float(params.max_leg_width),
+            float(params.leg_center_offset))
+        return points, centres, counts
     # Break between consecutive foreground beams at a jump, or where a beam known
     # not to be foreground lies between (NaN beams are unknown and bridge).
     known_other = ~foreground & ~np.isnan(ranges)

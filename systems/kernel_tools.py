@@ -1,14 +1,38 @@
-"""Shared pieces of the compiled occlusion kernels: the jit decorator and small sorts.
+"""Shared pieces of the compiled kernels: the switch, the jit decorator and small sorts.
+
+``enabled()`` says whether the numpy reference functions hand their work to
+their compiled kernels (the default); ``reference()`` is a context manager
+that runs the numpy reference instead (tests compare the two).
 
 Numba's own stable argsort compiles slowly (seconds per key type); this one is
 a plain bottom-up merge sort, compiled once, with the same result as
 ``np.argsort(keys, kind="stable")`` for keys without NaN.
 """
 
+import contextlib
+
 import numba
 import numpy as np
 
 jit = numba.njit(cache=True, nogil=True)
+
+_STATE = {"compiled": True}
+
+
+def enabled() -> bool:
+    """Whether the compiled kernels are in use."""
+    return _STATE["compiled"]
+
+
+@contextlib.contextmanager
+def reference():
+    """Runs the numpy reference code inside the block (for tests and benchmarks)."""
+    previous = _STATE["compiled"]
+    _STATE["compiled"] = False
+    try:
+        yield
+    finally:
+        _STATE["compiled"] = previous
 
 
 @jit
