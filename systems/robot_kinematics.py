@@ -15,32 +15,12 @@ class RobotKinematics:
     is simulation state).
     """
 
-    _MEMO_SIZE = 8
-
     def __init__(self, plant: MultibodyPlant):
         self._plant = plant
         self._context = plant.CreateDefaultContext()
         self._frames = [plant.GetFrameByName(robot_models.ROBOT_FRAMES[name])
                         for name in ROBOT_CIRCLE_NAMES]
         self._tcp = self._frames[0]
-        # q bytes -> (TCP pose, point positions): the position reporter and the
-        # robot-tracking task evaluate the same reported q once each.
-        self._memo: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q = np.asarray(q, dtype=float)
-        key = q.tobytes()
-        hit = self._memo.get(key)
-        if hit is None:
-            self._plant.SetPositions(self._context, q)
-            poses = [f.CalcPoseInWorld(self._context) for f in self._frames]
-            X_RT = poses[0]
-            hit = (np.concatenate((X_RT.translation(), RollPitchYaw(X_RT.rotation()).vector())),
-                   np.array([X.translation() for X in poses]))
-            if len(self._memo) >= self._MEMO_SIZE:
-                self._memo.pop(next(iter(self._memo)))
-            self._memo[key] = hit
-        return hit
 
     @property
     def num_positions(self) -> int:
@@ -49,11 +29,14 @@ class RobotKinematics:
 
     def tcp_pose(self, q: np.ndarray) -> np.ndarray:
         """[x, y, z, roll, pitch, yaw] of the TCP in R for joint positions q."""
-        return self._kinematics(q)[0].copy()
+        self._plant.SetPositions(self._context, q)
+        X_RT = self._tcp.CalcPoseInWorld(self._context)
+        return np.concatenate((X_RT.translation(), RollPitchYaw(X_RT.rotation()).vector()))
 
     def point_positions(self, q: np.ndarray) -> np.ndarray:
         """(4, 3) positions of the four robot points in R."""
-        return self._kinematics(q)[1].copy()
+        self._plant.SetPositions(self._context, q)
+        return np.array([f.CalcPoseInWorld(self._context).translation() for f in self._frames])
 
     def point_velocities(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(4, 3) exact translational velocities of the four points in R."""
