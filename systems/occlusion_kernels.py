@@ -22,6 +22,7 @@ from systems.planar_graph_kernels import (
     next_half_edges,
     node_graph,
     segment_splits,
+    unique_segments,
     walk_cycles,
 )
 from systems.ring_kernels import (
@@ -34,4 +35,4 @@ from systems.ring_kernels import (
 
 __all__ = ["corner_points", "cycle", "drop_straight_vertices", "enabled", "label_components",
            "next_half_edges", "node_graph", "points_in_polygon", "reduce_current", "reference",
-           "ring_sees", "segment_splits", "walk_cycles"]
+           "ring_sees", "segment_splits", "unique_segments", "walk_cycles"]

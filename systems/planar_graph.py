@@ -227,6 +227,12 @@ def node_segments(segments, eps):
     segment order, then the intersection nodes.
     """
     seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+    if kernels.enabled() and np.isfinite(seg).all():
+        p, q, d, length = kernels.unique_segments(np.ascontiguousarray(seg), eps)
+        if p.shape[0] == 0:
+            return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+        seg_k, t_k, xy_k = kernels.segment_splits(p, q, d, length, eps)
+        return kernels.node_graph(p, q, seg_k, t_k, xy_k, eps)
     seg = seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > eps]
     if seg.shape[0] == 0:
         return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)

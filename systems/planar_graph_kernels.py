@@ -362,3 +362,56 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
             edges[c, 0], edges[c, 1] = new[lo[k]], new[hi[k]]
             c += 1
     return out_nodes, edges
+
+
+@jit
+def unique_segments(seg, eps):
+    """node_segments' first step: segments longer than eps, exact repeats (either
+    direction) dropped, first appearance kept; returns (p, q, d, length)."""
+    n = seg.shape[0]
+    keep = np.zeros(n, np.bool_)
+    m = 0
+    for i in range(n):
+        if np.hypot(seg[i, 2] - seg[i, 0], seg[i, 3] - seg[i, 1]) > eps:
+            keep[i] = True
+            m += 1
+    rows = np.empty((m, 4))
+    index = np.empty(m, np.int64)
+    k = 0
+    for i in range(n):
+        if keep[i]:
+            swap = seg[i, 0] > seg[i, 2] or (seg[i, 0] == seg[i, 2] and seg[i, 1] > seg[i, 3])
+            for c in range(4):
+                rows[k, c] = seg[i, (c + 2) % 4] if swap else seg[i, c]
+            index[k] = i
+            k += 1
+    # lexsort by columns 0..3 (column 0 primary), then first of each run of equal rows.
+    order = np.arange(m)
+    for c in range(3, -1, -1):
+        order = order[argsort_stable(rows[order, c].copy())]
+    first = np.zeros(m, np.bool_)
+    for a in range(m):
+        if a == 0:
+            first[order[a]] = True
+            continue
+        i, j = order[a], order[a - 1]
+        if (rows[i, 0] != rows[j, 0] or rows[i, 1] != rows[j, 1] or rows[i, 2] != rows[j, 2]
+                or rows[i, 3] != rows[j, 3]):
+            first[i] = True
+    count = 0
+    for a in range(m):
+        if first[a]:
+            count += 1
+    p = np.empty((count, 2))
+    q = np.empty((count, 2))
+    d = np.empty((count, 2))
+    length = np.empty(count)
+    k = 0
+    for a in range(m):
+        if first[a]:
+            s = index[a]
+            p[k, 0], p[k, 1], q[k, 0], q[k, 1] = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
+            d[k, 0], d[k, 1] = q[k, 0] - p[k, 0], q[k, 1] - p[k, 1]
+            length[k] = np.hypot(d[k, 0], d[k, 1])
+            k += 1
+    return p, q, d, length
