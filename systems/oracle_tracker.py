@@ -16,6 +16,7 @@ from systems.formats import (
     NUM_TRACK_FIELDS,
     PERSON,
     TRACK,
+    TRACK_HEADER,
     pack_tracks,
     tracks_size,
 )
@@ -53,22 +54,41 @@ def oracle_tracks(t: float, people_rows: np.ndarray, X_RW: Pose2d, config: Oracl
     """The tracked-objects vector for the people rows (in W) sampled at time t."""
     people_rows = np.asarray(people_rows).reshape(-1, NUM_PERSON_FIELDS)
     people_rows = people_rows[people_rows[:, PERSON["valid"]] > 0.5]
-    rows = np.zeros((people_rows.shape[0], NUM_TRACK_FIELDS))
-    if rows.shape[0]:
-        p_R = X_RW.transform(people_rows[:, [PERSON["x"], PERSON["y"]]])
-        v_R = X_RW.rotate(people_rows[:, [PERSON["vx"], PERSON["vy"]]])
+    n = people_rows.shape[0]
+    if n > config.max_objects:
+        return pack_tracks(t, True, np.zeros((n, NUM_TRACK_FIELDS)), config.max_objects)  # raises
+    out = np.zeros(tracks_size(config.max_objects))
+    out[:3] = (t, 1.0, n)
+    if n:
+        # The rows are written in place (formats.pack_tracks' layout), columns by slice.
+        body = out[len(TRACK_HEADER):len(TRACK_HEADER) + n * NUM_TRACK_FIELDS].reshape(
+            n, NUM_TRACK_FIELDS)
+        p_R = X_RW.transform(people_rows[:, _PERSON_XY])
+        v_R = X_RW.rotate(people_rows[:, _PERSON_VXY])
         if config.position_noise > 0:
             rng = np.random.default_rng([config.seed, sample_index])
             p_R = p_R + rng.normal(0.0, config.position_noise, p_R.shape)
         variance = max(config.position_noise, 1e-3) ** 2
-        rows[:, TRACK["id"]] = people_rows[:, PERSON["id"]]
-        rows[:, [TRACK["x"], TRACK["y"]]] = p_R
-        rows[:, [TRACK["vx"], TRACK["vy"]]] = v_R
-        rows[:, TRACK["radius"]] = config.radius
-        rows[:, TRACK["stamp"]] = t
-        rows[:, [TRACK["var_x"], TRACK["var_y"]]] = variance
-        rows[:, [TRACK["var_vx"], TRACK["var_vy"]]] = variance * config.rate_hz**2
-    return pack_tracks(t, True, rows, config.max_objects)
+        body[:, TRACK["valid"]] = 1.0
+        body[:, TRACK["id"]] = people_rows[:, PERSON["id"]]
+        body[:, _TRACK_XY] = p_R
+        body[:, _TRACK_VXY] = v_R
+        body[:, TRACK["radius"]] = config.radius
+        body[:, TRACK["stamp"]] = t
+        body[:, TRACK["var_x"]] = variance
+        body[:, TRACK["var_y"]] = variance
+        body[:, _TRACK_VAR_V] = variance * config.rate_hz**2
+    return out
+
+
+# Adjacent fields, written by slice.
+_PERSON_XY = [PERSON["x"], PERSON["y"]]
+_PERSON_VXY = [PERSON["vx"], PERSON["vy"]]
+_TRACK_XY = slice(TRACK["x"], TRACK["y"] + 1)
+_TRACK_VXY = slice(TRACK["vx"], TRACK["vy"] + 1)
+_TRACK_VAR_V = slice(TRACK["var_vx"], TRACK["var_vy"] + 1)
+assert TRACK["y"] == TRACK["x"] + 1 and TRACK["vy"] == TRACK["vx"] + 1
+assert TRACK["var_vy"] == TRACK["var_vx"] + 1
 
 
 class OracleTrackerSystem(LeafSystem):
