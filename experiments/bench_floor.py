@@ -137,7 +137,8 @@ def skeleton_of(ssm: SsmDiagram, root_context):
         if isinstance(system, DiscreteTimeDelay):
             size = system.get_input_port().size()
             context = system.GetMyContextFromRoot(root_context)
-            steps = context.get_discrete_state_vector().size() // size
+            # The line's state holds its delay_time_steps samples plus the input's.
+            steps = context.get_discrete_state_vector().size() // size - 1
             kept[name] = builder.AddNamedSystem(
                 name, DiscreteTimeDelay(ssm.delays.resolution, steps, size))
         elif isinstance(system, VectorLogSink):

@@ -1,0 +1,55 @@
+"""The ssm-bench floor: the all-C++ skeleton and the per-callback timing shim."""
+
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import DiscreteTimeDelay, VectorLogSink
+
+from experiments.bench_floor import CallbackTimer, per_system_cost, skeleton_of, timing_shim
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.scenario import load_scenario
+
+
+def _is_python(system) -> bool:
+    return not type(system).__module__.startswith("pydrake")
+
+
+def test_skeleton_keeps_the_cpp_systems_and_replaces_every_python_one():
+    ssm = make_ssm_diagram(load_scenario("static_iso13855"))
+    simulator = ssm.create_simulator()
+    skeleton, sim = skeleton_of(ssm, simulator.get_context())
+    full, floor = ssm.diagram.GetSystems(), skeleton.GetSystems()
+    assert not any(_is_python(s) for s in floor)
+    assert any(_is_python(s) for s in full)
+    for kind in (DiscreteTimeDelay, VectorLogSink):
+        names = sorted(s.get_name() for s in full if isinstance(s, kind))
+        assert names and names == sorted(s.get_name() for s in floor if isinstance(s, kind))
+    # Same delay lines (width and length), and a plant of the same robot.
+    floor_context = skeleton.CreateDefaultContext()
+
+    def lines(diagram, context):
+        return {s.get_name(): (s.get_input_port().size(),
+                               s.GetMyContextFromRoot(context).get_discrete_state_vector().size())
+                for s in diagram.GetSystems() if isinstance(s, DiscreteTimeDelay)}
+
+    assert lines(ssm.diagram, simulator.get_context()) == lines(skeleton, floor_context)
+    assert sim.plant.num_positions() == ssm.system("plant").num_positions()
+    # Every input of a kept system is connected, so the skeleton simulates.
+    Simulator(skeleton).AdvanceTo(0.05)
+
+
+def test_timing_shim_times_every_python_system_and_leaves_leafsystem_unchanged():
+    before = {name: getattr(LeafSystem, name) for name in ("DeclareVectorOutputPort",
+                                                           "DeclarePeriodicDiscreteUpdateEvent")}
+    timer = CallbackTimer()
+    with timing_shim(timer):
+        ssm = make_ssm_diagram(load_scenario("static_iso13855_oracle"))
+    assert before == {name: getattr(LeafSystem, name) for name in before}
+    ssm.create_simulator().AdvanceTo(0.2)
+    table = timer.table()
+    for name in ("ssm_controller", "robot_interface", "robot_circles", "tracker", "people",
+                 "robot_status_reporter"):
+        assert table[name]["calls"] > 0 and table[name]["cpu_s"] > 0, name
+    report = per_system_cost("static_iso13855_oracle", 0.2)
+    assert set(table) <= set(report["systems"]) | {name for name, row in table.items()
+                                                    if row["calls"] == 0}
+    assert 0 < sum(r["share_of_total"] for r in report["systems"].values()) <= 1.0
