@@ -769,4 +769,3 @@ def test_a_scanner_that_returns_nothing_or_lags_is_unhealthy():
         lagging += T
         tracker.process({"a": (t, True, room["a"]), "b": (lagging, True, room["b"])})
     assert any("behind" in reason for reason in tracker.health())
-
