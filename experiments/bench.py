@@ -308,7 +308,10 @@ def summary(report: dict) -> list[str]:
     for row in report.get("floor", []):
         lines.append(f"{row['scenario']:<24} CPU/sim-s {row['cpu_per_sim_s']:.4f}  "
                      f"skeleton {row['skeleton_cpu_per_sim_s']:.4f}  "
-                     f"ratio {row['ratio_to_skeleton']:.2f}  RTF {row['realtime_factor']:.1f}")
+                     f"ratio {row['ratio_to_skeleton']:.2f}  "
+                     f"(with SceneGraph {row['skeleton_with_scene_graph_cpu_per_sim_s']:.4f}, "
+                     f"ratio {row['ratio_to_skeleton_with_scene_graph']:.2f})  "
+                     f"RTF {row['realtime_factor']:.1f}")
     for trial in report.get("per_system_cpu", []):
         floor = {r["scenario"]: r["skeleton_cpu_per_sim_s"] for r in report.get("floor", [])}
         base = floor.get(trial["scenario"])

@@ -6,7 +6,9 @@
   initial value) in place of every output of every other system (the Python
   systems, the background-recording step).
 * ``trial_cost``: CPU seconds (thread CPU time) per simulated second of the
-  full diagram and of its skeleton, their ratio, and the real-time factors.
+  full diagram and of its skeleton, their ratio, and the real-time factors;
+  also the skeleton with the plant's SceneGraph (the plant as it is with
+  Meshcat), a floor that does not move when the lean plant does.
 * ``per_system_cost``: thread CPU time around every callback of every Python
   LeafSystem (update events and output calculations), per system and per
   call. The timing shim wraps the callbacks as the systems declare them,
@@ -115,15 +117,18 @@ def _is_plant_group(name: str) -> bool:
     return name in ("plant", "scene_graph") or name.startswith("servo_")
 
 
-def skeleton_of(ssm: SsmDiagram, root_context):
+def skeleton_of(ssm: SsmDiagram, root_context, with_geometry: bool | None = None):
     """The all-C++ skeleton of `ssm` (see the module docstring); returns (diagram, plant).
 
     root_context: an initialised context of ssm.diagram; the constant sources
-    hold the outputs' values in it.
+    hold the outputs' values in it. with_geometry: the plant's SceneGraph, as in
+    ssm by default (see ssm_diagram/sim_devices.py: add_sim_plant).
     """
     scenario = ssm.scenario
     builder = DiagramBuilder()
-    sim = add_sim_plant(builder, scenario, with_geometry=ssm.meshcat is not None)
+    if with_geometry is None:
+        with_geometry = ssm.meshcat is not None
+    sim = add_sim_plant(builder, scenario, with_geometry=with_geometry)
     mirror = {}
     for system in builder.GetSystems():
         mirror[system.get_name()] = system
@@ -189,21 +194,27 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
     scenario = load_scenario(scenario_name, overrides)
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
-    skeleton, sim = skeleton_of(ssm, simulator.get_context())
+    plant = ssm.system("plant")
+    x0 = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(simulator.get_context()),
+                                         plant.GetModelInstanceByName("testbed_robot"))
+    floors = {}
+    for with_geometry in (None, True):
+        skeleton, sim = skeleton_of(ssm, simulator.get_context(), with_geometry)
+        floor_sim = Simulator(skeleton)
+        floor_sim.set_target_realtime_rate(0.0)
+        context = floor_sim.get_mutable_context()
+        sim.plant.SetPositionsAndVelocities(sim.plant.GetMyMutableContextFromRoot(context),
+                                            sim.robot_instance, x0)
+        floor_sim.Initialize()
+        floors[with_geometry] = (skeleton, *_cpu_per_sim_second(floor_sim, duration))
     full_cpu, full_wall = _cpu_per_sim_second(simulator, duration)
-    floor_sim = Simulator(skeleton)
-    floor_sim.set_target_realtime_rate(0.0)
-    context = floor_sim.get_mutable_context()
-    x0 = ssm.system("plant").GetPositionsAndVelocities(
-        ssm.system("plant").GetMyContextFromRoot(simulator.get_context()), ssm.system(
-            "plant").GetModelInstanceByName("testbed_robot"))
-    sim.plant.SetPositionsAndVelocities(sim.plant.GetMyMutableContextFromRoot(context),
-                                        sim.robot_instance, x0)
-    floor_sim.Initialize()
-    floor_cpu, floor_wall = _cpu_per_sim_second(floor_sim, duration)
+    skeleton, floor_cpu, floor_wall = floors[None]
+    _, scene_graph_cpu, _ = floors[True]
     return {"scenario": scenario_name, "sim_seconds": duration,
             "cpu_per_sim_s": full_cpu, "skeleton_cpu_per_sim_s": floor_cpu,
             "ratio_to_skeleton": full_cpu / floor_cpu,
+            "skeleton_with_scene_graph_cpu_per_sim_s": scene_graph_cpu,
+            "ratio_to_skeleton_with_scene_graph": full_cpu / scene_graph_cpu,
             "realtime_factor": 1.0 / full_wall, "skeleton_realtime_factor": 1.0 / floor_wall,
             "skeleton_systems": len(skeleton.GetSystems())}
 
