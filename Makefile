@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml
 	  (apt-get update && apt-get install -y python3-venv && $(PYTHON) -m venv $(VENV))
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m experiments.warm_kernels
 	@touch $(STAMP)
 
 demo: $(STAMP)

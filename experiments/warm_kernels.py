@@ -1,0 +1,32 @@
+"""Compiles the numba kernels into their on-disk cache (run once, by ``make``'s install step).
+
+The first process on a machine that uses a compiled kernel compiles it; this
+runs each kernel through the same code paths as a trial (the occlusion
+computation, the laser tracker, the simulated scanners), so that the first
+``make test`` or ``make demo`` only loads them.
+"""
+
+import time
+
+from experiments.bench import benchmark_occlusion, benchmark_tracker
+from systems.laser_scanner import LaserScannerParams, cast_rays_static, prepare_static_scene
+
+
+def warm() -> float:
+    """Runs every compiled kernel once; returns the seconds it took."""
+    start = time.perf_counter()
+    benchmark_occlusion(iterations=2)
+    benchmark_tracker(2, num_ticks=4)
+    params = LaserScannerParams()
+    scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
+    cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
+    return time.perf_counter() - start
+
+
+def main() -> int:
+    print(f"compiled kernels ready in {warm():.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
