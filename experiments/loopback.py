@@ -26,7 +26,7 @@ import numpy as np
 from hardware import codecs
 from hardware.command_filter import CommandFilter, FilterConfig
 from hardware.emulation import EmulatedRobot, EmulatedScene
-from hardware.lcm_systems import LcmTap
+from hardware.lcm_receivers import LcmTap
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_protocol import RobotCommand, report_to_status_msg, sign_command
 from ssm_diagram.lcm_devices import command_key, scan_metadata

@@ -40,7 +40,7 @@ from pydrake.lcm import DrakeLcm
 
 from experiments.trial import TrialResult, pause_threshold_static, summarise, write_outputs
 from hardware import codecs
-from hardware.lcm_systems import HEALTH
+from hardware.lcm_receivers import HEALTH
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import PUBLISH_DELAY

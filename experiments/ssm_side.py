@@ -22,7 +22,7 @@ import time
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.lcm import DrakeLcm
 
-from hardware.lcm_systems import HEALTH
+from hardware.lcm_receivers import HEALTH
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import command_key
 from ssm_diagram.scenario import LcmRobot, load_scenario

@@ -24,7 +24,7 @@ from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 
-from hardware.lcm_systems import set_clock_offsets
+from hardware.lcm_clock import set_clock_offsets
 from ssm_diagram.lcm_devices import (
     LcmBuses,
     add_lcm_outputs,

@@ -12,7 +12,8 @@
 * ``add_lcm_outputs``: the SSM's own displays on the bus, ssm_status_t,
   tracked_objects_t and occlusion_regions_t.
 
-The codec systems are in hardware/lcm_systems.py; their watchdogs and
+The codec systems are in hardware/lcm_receivers.py and hardware/lcm_senders.py; their
+watchdogs and
 rejection rules are documented there. Clocks: message stamps are µs on the
 host's real-time clock; the diagram maps them with one clock offset (see
 ``SsmDiagram.create_simulator``).
@@ -33,13 +34,11 @@ from pydrake.systems.lcm import (
 )
 
 from hardware import auth, codecs
-from hardware.lcm_systems import (
+from hardware.lcm_receivers import RobotStatusReceiver, SafeSerializer, ScanReceiver
+from hardware.lcm_senders import (
     CommandSender,
     LampsFromController,
     OcclusionSender,
-    RobotStatusReceiver,
-    SafeSerializer,
-    ScanReceiver,
     StatusSender,
     TracksSender,
 )

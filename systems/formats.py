@@ -264,7 +264,7 @@ PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}
 
 
 # --------------------------------------------------------------------------
-# LCM receiver health (hardware/lcm_systems.py ScanReceiver, RobotStatusReceiver).
+# LCM receiver health (hardware/lcm_receivers.py: ScanReceiver, RobotStatusReceiver).
 # Counts are cumulative since start-up. "messages" counts the deliveries a
 # receiver judged; "lost" the messages that never reached it (the gaps in the
 # publisher's consecutive sequence: overwritten in the subscriber before a

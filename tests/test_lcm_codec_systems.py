@@ -1,4 +1,4 @@
-"""Codec LeafSystems of hardware/lcm_systems.py: round trips, rejections, watchdogs."""
+"""Codec LeafSystems of hardware/lcm_receivers.py and lcm_senders.py: round trips, rejections, watchdogs."""
 
 import math
 
@@ -11,17 +11,15 @@ from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 import pytest
 
 from hardware import codecs
-from hardware.lcm_systems import (
+from hardware.lcm_receivers import (
     HEALTH,
-    CommandSender,
     LcmTap,
     Received,
     RobotStatusReceiver,
     SafeSerializer,
     ScanReceiver,
-    StatusSender,
-    TracksSender,
 )
+from hardware.lcm_senders import CommandSender, StatusSender, TracksSender
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
 from systems.formats import Command, StopReason
@@ -382,7 +380,7 @@ def test_occasional_losses_are_counted_but_tolerated():
 
 
 def test_lamps_from_controller():
-    from hardware.lcm_systems import LampsFromController
+    from hardware.lcm_senders import LampsFromController
 
     lamps = LampsFromController()
     context = lamps.CreateDefaultContext()
