@@ -1,4 +1,5 @@
-"""Codec LeafSystems of hardware/lcm_receivers.py and lcm_senders.py: round trips, rejections, watchdogs."""
+"""The LCM codec systems (hardware/lcm_receivers.py, lcm_senders.py): round trips, rejections,
+watchdogs."""
 
 import math
 
