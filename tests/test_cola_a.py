@@ -8,6 +8,7 @@ import pytest
 
 from hardware import cola_a
 from hardware.codecs import SequenceGuard
+from hardware.scanner_bridge import ScannerBridge, ScannerLink
 
 STX, ETX = b"\x02", b"\x03"
 
@@ -494,7 +495,6 @@ def test_emulated_telegrams_carry_the_factory_name_block():
 ])
 def test_bridge_rejects_a_scale_factor_that_is_not_the_configured_unit(
         scale_hex, offset_hex, accepted):
-    from hardware.scanner_bridge import ScannerBridge, ScannerLink
 
     bridge = ScannerBridge([ScannerLink("a", ("127.0.0.1", 1), unit_mm=1.0)], lcm=None)
     link = bridge.links["a"]

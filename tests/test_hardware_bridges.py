@@ -14,7 +14,7 @@ import lcm
 import numpy as np
 import pytest
 
-from hardware import auth, cola_a
+from hardware import auth, codecs, cola_a
 from hardware.clocks import ClockMapper, Unwrapper
 from hardware.emulation import CommandGate, EmulatedRobot, EmulatedScene
 from hardware.lcmtypes.generated import ssm_lcm
@@ -28,6 +28,7 @@ from ssm_diagram.lcm_devices import scan_metadata
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import LaserTracker, LcmScans, load_scenario
 from systems.formats import Command, StopReason
+from systems.laser_scanner import beam_angles
 from systems.robot_kinematics import RobotKinematics
 
 KEY = bytes(range(32))
@@ -143,6 +144,9 @@ def _publish_commands(bus, until, *, sequence=100, period=0.02, **kw):
     return sequence
 
 
+RUN_UP = 6.0  # s: the longest the robot may take to run on a busy machine
+
+
 def test_robot_emulator_and_bridge(interface_params, kinematics):
     robot = EmulatedRobot(interface_params, kinematics)
     emulator = RobotEmulator(robot, port=0)
@@ -152,22 +156,31 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
                   lambda _c, d: reports.append(ssm_lcm.robot_status_t.decode(d)))
     bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
                          bus)
-    threads = [threading.Thread(target=emulator.run, args=(3.0,)),
-               threading.Thread(target=bridge.run, args=(2.9,))]
+    # Behaviour, not timing: the devices run long enough for a busy machine; the SSM's
+    # RESUMEs go on until the robot runs (at most RUN_UP s), then the attacks follow.
+    done_at = [math.inf]   # set once the attacks are sent: then 1 s of SSM silence
+    threads = [threading.Thread(target=emulator.run, args=(RUN_UP + 2.2,),
+                                kwargs={"stop": lambda: time.monotonic() > done_at[0] + 0.1}),
+               threading.Thread(target=bridge.run, args=(RUN_UP + 2.1,),
+                                kwargs={"stop": lambda: time.monotonic() > done_at[0]})]
     for thread in threads:
         thread.start()
     start = time.monotonic()
-    sequence = _publish_commands(bus, start + 1.2)
+    sequence = 100
+    while time.monotonic() < start + RUN_UP and abs(robot.core.velocity) <= 0.3:
+        sequence = _publish_commands(bus, time.monotonic() + 0.1, sequence=sequence)
     moving = abs(robot.core.velocity)
+    t = time.monotonic()
     # Replayed, forged and stale commands: refused by the bridge. (A sequence is
     # remembered while the stream is live, i.e. for command_timeout after the
     # last accepted command; captured bytes replayed later fail the age check.)
-    _publish_commands(bus, start + 1.27, sequence=5, period=0.01)
-    _publish_commands(bus, start + 1.5, sequence=sequence, sender="intruder")
-    _publish_commands(bus, start + 1.7, sequence=sequence, key=bytes(32))
-    _publish_commands(bus, start + 1.9, sequence=10**9, utime_offset_us=-500_000)
+    _publish_commands(bus, t + 0.07, sequence=5, period=0.01)
+    _publish_commands(bus, t + 0.3, sequence=sequence, sender="intruder")
+    _publish_commands(bus, t + 0.5, sequence=sequence, key=bytes(32))
+    _publish_commands(bus, t + 0.7, sequence=10**9, utime_offset_us=-500_000)
+    done_at[0] = time.monotonic() + 1.0
     for thread in threads:
-        thread.join(5.0)
+        thread.join(RUN_UP + 5.0)
     assert moving > 0.3
     assert bridge.rejections.get("invalid", 0) >= 10          # wrong sender
     assert bridge.rejections.get("sequence", 0) >= 5           # replayed sequence
@@ -199,7 +212,6 @@ def test_scanner_emulator_and_bridge():
         bus.handle_timeout(20)
     for thread in threads:
         thread.join(5.0)
-    from hardware import codecs
 
     for name, messages in scans.items():
         assert len(messages) >= 25, name
@@ -211,7 +223,6 @@ def test_scanner_emulator_and_bridge():
 
 def test_scanner_bridge_survives_a_hostile_scanner():
     """Garbage, a replayed counter, a device error and a malformed telegram, then good data."""
-    from systems.laser_scanner import beam_angles
 
     params = LaserTracker().scanners["a"]
     server = socket.create_server(("127.0.0.1", 0))

@@ -18,6 +18,7 @@ from pydrake.lcm import DrakeLcm
 import pytest
 
 from experiments.loopback import Loopback, Outgoing
+from experiments.replay import replay
 from hardware import auth, codecs
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
@@ -146,7 +147,6 @@ def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
     assert status.rejected_scans == status.rejected_robot_status == 0
     assert status.rejected_out_of_sequence == 0 and not status.scanner_stale
     # ssm-replay of what crossed the bus: the same stops, deterministically.
-    from experiments.replay import replay
 
     log = tmp_path / "loopback.lcmlog"
     loopback.write_log(log)

@@ -23,6 +23,7 @@ import sys
 
 import pytest
 
+from experiments.latency_bench import measure_latency
 from hardware import netns
 from ssm_diagram.scenario import load_scenario
 
@@ -86,12 +87,15 @@ def run_contact_threshold() -> float:
     return ssm.human_margin + ssm.robot_margin
 
 
+SIM_RATES = "{ssm: {period: 0.02}, tracker: !LaserTracker {tracker: {scan_period: 0.01}}}"
+
+
 @needs_netns
 def test_latency_bench_returns_figures(tmp_path):
-    from experiments.latency_bench import measure_latency
-
+    # The pipeline's behaviour, not its figures: the SSM side ticks at the simulation's
+    # rates here (the bench's 5 ms ticks need an idle machine to keep to the wall clock).
     figures = measure_latency(8, log_dir=str(tmp_path), startup_timeout=150.0,
-                              stop_timeout=30.0)
+                              stop_timeout=30.0, overrides=SIM_RATES)
     assert figures["samples"] == 8 and figures["timeouts"] == 0   # every trigger stopped it
     assert figures["authenticated"]
     for key in ("median_ms", "p99_ms", "min_ms", "max_ms"):

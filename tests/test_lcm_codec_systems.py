@@ -20,7 +20,7 @@ from hardware.lcm_receivers import (
     SafeSerializer,
     ScanReceiver,
 )
-from hardware.lcm_senders import CommandSender, StatusSender, TracksSender
+from hardware.lcm_senders import CommandSender, LampsFromController, StatusSender, TracksSender
 from hardware.lcmtypes.generated import ssm_lcm
 from systems import formats
 from systems.formats import Command, StopReason
@@ -381,7 +381,6 @@ def test_occasional_losses_are_counted_but_tolerated():
 
 
 def test_lamps_from_controller():
-    from hardware.lcm_senders import LampsFromController
 
     lamps = LampsFromController()
     context = lamps.CreateDefaultContext()

@@ -19,6 +19,7 @@ import pytest
 
 from hardware.lcmtypes import generate
 from hardware.lcmtypes.generated import ssm_lcm
+from systems.formats import Command, StopReason
 
 REPO = Path(__file__).resolve().parents[1]
 LCM_GEN = generate.find_lcm_gen()
@@ -226,7 +227,6 @@ def test_scan_float32_keeps_inf_and_nan():
 
 
 def test_constants_match_systems_formats():
-    from systems.formats import Command, StopReason
 
     cmd = ssm_lcm.ssm_command_t
     assert (cmd.RESUME, cmd.SLOW, cmd.STOP) == (Command.RESUME, Command.SLOW, Command.STOP)
