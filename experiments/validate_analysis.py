@@ -34,7 +34,7 @@ from experiments import ims_analysis as ia
 from experiments.events import detect_events, trial_verdict
 from experiments.validate_config import AnalysisSettings
 from systems.ims import GRIPPER, IMS, MANNEQUIN, ROBOT_LOG
-from systems.separation import separation_distance
+from systems.separation import protective_separation, reachable_speed, separation_distance
 
 MIN_RAMP_SPEED = 0.2  # m/s: below this at the S crossing, no deceleration is reported
 OVERSHOOT = "not stopped before contact"
@@ -308,11 +308,13 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     human_speed = np.maximum(np.linalg.norm(v_m, axis=1), ssm.human_speed_floor)
     distance = np.linalg.norm(g[:, :2] - m[:, :2], axis=1)
     contact = ssm.human_margin + ssm.robot_margin
+    # The pause threshold as the controller computes it (eq. (1) with the contact floor; in
+    # dynamic mode at the IMS-measured speeds, K_R the speed the robot can reach).
     if ssm.mode == "static":
-        pause = np.full(tc.size, float(separation_distance(ssm.human_speed, ssm.robot_speed,
-                                                           ssm)))
+        pause = np.full(tc.size, float(protective_separation(ssm.human_speed, ssm.robot_speed,
+                                                             ssm)))
     else:
-        pause = separation_distance(human_speed, robot_speed, ssm)
+        pause = protective_separation(human_speed, reachable_speed(robot_speed, ssm), ssm)
     noise = _velocity_noise(g_raw[:, 0], tc, settings.velocity_window,
                             settings.velocity_polyorder)
     moving = max(verdict_cfg.moving_speed, settings.noise_factor * noise["velocity_noise_mps"])
@@ -330,6 +332,7 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     summary = {
         "scenario": scenario.name, "mode": ssm.mode, "contact_threshold_m": contact,
         "violations": violations,
+        "contact_margin_m": contact_margin(tcp_velocity, distance, contact, moving),
         "overshoots": sum(v["kind"] == OVERSHOOT for v in violations),
         "restarts_inside_contact": sum(v["kind"] == RESTART for v in violations),
         "max_overshoot_speed_mps": max(
@@ -398,6 +401,16 @@ def _event_row(event, t, v, d, S, k_h, contact, moving) -> dict:
         "time_at_rest": (event.t_rest - event.t_cross) if math.isfinite(event.t_rest) else None,
     })
     return row
+
+
+def contact_margin(v, d, contact: float, moving: float) -> float:
+    """The trial's margin to contact (m): the smallest distance minus the contact threshold
+    while the robot moves faster than ``moving``. Negative: the robot moved inside the contact
+    threshold (by that much); NaN if it never moved."""
+    speed = np.abs(np.asarray(v, float))
+    d = np.asarray(d, float)
+    sel = np.isfinite(speed) & (speed > moving) & np.isfinite(d)
+    return float(np.min(d[sel]) - contact) if sel.any() else math.nan
 
 
 def classify_violations(t, v, d, contact: float, moving: float) -> list[dict]:

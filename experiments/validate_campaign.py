@@ -1,85 +1,100 @@
-"""The ssm-validate campaign: its rows (the shipped §9 trials and the dynamic_2p0 parameter
-changes), the eq. (1) account of the 2.0 m/s outcome, and the run that records, analyses, plots
-and writes each row."""
+"""The ssm-validate campaign: its rows, the run that records, analyses, plots and writes each row,
+and the verdict of each row against the report (NISTIR 7851 §9, Figs. 8-13).
 
+The four main rows are the shipped §9 trials with NIST's error sources switched on
+(experiments.validate_sources): the report's configuration (its T_R = 0.41 s and brake terms at
+0.5 m/s, from the §9 scenarios) in a cell with NIST's latencies, robot and mannequin. The extra
+rows change one thing in the 2.0 m/s row each: one error source off, the brake terms from the
+measured speed, and the safe default SSM configuration.
+"""
+
+from concurrent.futures import ProcessPoolExecutor, as_completed
 import copy
 import dataclasses as dc
 import json
 import math
+import os
 from pathlib import Path
 import time
 
 from pydrake.common.yaml import yaml_load_data
-from tqdm import tqdm
 
-from experiments.formatting import jsonable
-from experiments.plots import plot_overhead_xy, plot_trial_ims
+from experiments.cli import progress
+from experiments.formatting import jsonable, num
+from experiments.plots import plot_overhead_xy
 from experiments.validate_analysis import TrialLogs, analyse_trial
 from experiments.validate_config import ValidateConfig
+from experiments.validate_plots import closeup_event, plot_validate_trial
 from experiments.validate_recording import record_calibration, record_trial, trial_scenario
 from experiments.validate_report import campaign_markdown, summary_markdown
+from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources
 from ssm_diagram.timing import timing_budget
 
 DEFAULT_TRIALS = ("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0")
+STOP, OVERSHOOT_OUTCOME, RESTART_OUTCOME = "stop before contact", "overshoot", \
+    "restart inside contact"
+REPORT = {  # §9: the outcome NIST's IMS showed for each trial (Figs. 8-13)
+    "static_iso13855": STOP, "dynamic_0p5": STOP, "dynamic_1p0": STOP,
+    "dynamic_2p0": OVERSHOOT_OUTCOME,
+}
+SAFE_DEFAULT = "{ssm: {robot_margin_in_separation: true, brake_speed: measured}}"
 
 
 @dc.dataclass
 class Row:
-    """One row of the campaign table: a shipped trial, possibly with parameter changes."""
+    """One row of the campaign table: a shipped §9 trial, NIST's error sources switched on for
+    it, and optionally scenario overrides."""
 
     label: str
     trial: str
+    sources: tuple[str, ...] = NIST_SOURCES
     overrides: str | None = None
-    mannequin_speed: float | None = None
-    tr_model: bool = False  # set T_R to this scenario's modelled pipeline latency (Fig. 2)
-    note: str = ""
+    expected: str = STOP  # the outcome this row must show (the report's, for main rows)
+    change: str = ""  # what this row changes against the NIST-calibrated 2.0 m/s row
+    mannequin_speed: float | None = None  # m/s, the push toward the robot (None: as shipped)
 
 
-NIST_LATENCY = ("tracker: !OracleTracker {latency: 0.23}, robot: !SimRobot {status_latency: 0.2}",
-                "track_timeout: 0.5, robot_timeout: 0.5")
+def _short(trial: str) -> str:
+    return {"static_iso13855": "static", "dynamic_0p5": "0p5", "dynamic_1p0": "1p0",
+            "dynamic_2p0": "2p0"}.get(trial, trial)
+
+
+# The report does not give the speed at which the mannequin was pushed. The 2.0 m/s row pushes
+# it at ISO 13855's approach speed, the K_H of the §9 static trial; the others as shipped.
+NIST_PUSH_2P0 = 2.0
 
 
 def default_rows(trials, extras: bool) -> list[Row]:
-    """The shipped trials, then (with extras) the dynamic_2p0 parameter changes."""
-    rows = [Row(name, name) for name in trials]
+    """The NIST-calibrated §9 trials, then (with extras) the single changes of the 2.0 m/s row."""
+    rows = [Row(f"nist_{_short(name)}", name, expected=REPORT.get(name, STOP),
+                mannequin_speed=NIST_PUSH_2P0 if name == "dynamic_2p0" else None)
+            for name in trials]
     if not extras or "dynamic_2p0" not in trials:
         return rows
-    slow, timeouts = NIST_LATENCY
+    push = NIST_PUSH_2P0
+    for name in NIST_SOURCES:
+        rows.append(Row(f"2p0_without_{name}", "dynamic_2p0",
+                        tuple(s for s in NIST_SOURCES if s != name), expected="",
+                        change=f"without {SOURCES[name][0]}", mannequin_speed=push))
     rows += [
-        Row("2p0_brake_measured", "dynamic_2p0", "{ssm: {brake_speed: measured}}",
-            note="B and T_B from the measured robot speed"),
-        Row("2p0_TR_model", "dynamic_2p0", None, tr_model=True,
-            note="T_R = the modelled pipeline latency, brake terms still at 0.5 m/s"),
-        Row("2p0_TR_model_brake_measured", "dynamic_2p0", "{ssm: {brake_speed: measured}}",
-            tr_model=True, note="T_R = modelled latency and B, T_B from the measured speed"),
-        Row("2p0_nist_latency", "dynamic_2p0", f"{{{slow}, ssm: {{{timeouts}}}}}",
-            note="pipeline slowed to NIST's (modelled T_R = 0.417 s, T_R used 0.41 s)"),
-        Row("2p0_nist_latency_brake_measured", "dynamic_2p0",
-            f"{{{slow}, ssm: {{{timeouts}, brake_speed: measured}}}}",
-            note="NIST-like latency, B and T_B from the measured speed"),
-        Row("2p0_nist_latency_TR_model_brake_measured", "dynamic_2p0",
-            f"{{{slow}, ssm: {{{timeouts}, brake_speed: measured}}}}", tr_model=True,
-            note="NIST-like latency, T_R = modelled latency, B and T_B measured"),
-        Row("2p0_mannequin_2p0", "dynamic_2p0", None, 2.0,
-            note="mannequin pushed at 2.0 m/s (ISO 13855's K_H)"),
-        Row("2p0_mannequin_2p0_brake_measured", "dynamic_2p0",
-            "{ssm: {brake_speed: measured}}", 2.0,
-            note="mannequin at 2.0 m/s, B and T_B from the measured speed"),
-        Row("2p0_resume_guard", "dynamic_2p0", "{ssm: {resume_hysteresis: 0.35}}",
-            note="resume only once D >= S + 0.35 m (S at rest + 0.35 > C_R + C_H)"),
+        Row("2p0_push_1p0", "dynamic_2p0", expected="",
+            change="mannequin pushed at 1.0 m/s (as in the shipped trials)"),
+        Row("2p0_brake_measured", "dynamic_2p0", overrides="{ssm: {brake_speed: measured}}",
+            expected=STOP, change="B and T_B from the measured robot speed (not 0.5 m/s)",
+            mannequin_speed=push),
+        Row("2p0_safe_default", "dynamic_2p0", overrides=SAFE_DEFAULT, expected=STOP,
+            change="the safe default SSM (C = C_H + C_R, brake terms at the measured speed), "
+                   "with all of NIST's error sources", mannequin_speed=push),
     ]
     return rows
 
 
 def row_scenario(row: Row, events: int | None, overrides: str | None = None):
-    """The scenario of a campaign row."""
+    """The scenario of a campaign row, with its error sources applied; and what they set."""
     merged = _merge_overrides(row.overrides, overrides) if overrides else row.overrides
     scenario = trial_scenario(row.trial, merged, events, row.mannequin_speed)
-    if row.tr_model:
-        t_r = math.ceil(1000.0 * timing_budget(scenario)["T_R_model_s"]) / 1000.0
-        scenario.ssm.reaction_time = t_r
-        scenario.validate()
-    return scenario
+    applied = apply_sources(scenario, row.sources)
+    return scenario, applied
 
 
 def eq1_terms(ssm, K_H: float, K_R: float, *, T_R: float | None = None,
@@ -103,6 +118,50 @@ def eq1_terms(ssm, K_H: float, K_R: float, *, T_R: float | None = None,
     return terms
 
 
+def outcome(overshoots: int, restarts: int) -> str:
+    """A row's outcome from its violations."""
+    if overshoots:
+        return OVERSHOOT_OUTCOME
+    return RESTART_OUTCOME if restarts else STOP
+
+
+def _run_row(task) -> dict:
+    """Records, analyses and plots one row (in a worker process)."""
+    index, row, config, out, events, duration, overrides, calibration = task
+    scenario, applied = row_scenario(row, events, overrides)
+    trial_config = copy.deepcopy(config)
+    trial_config.ims.seed = config.ims.seed + index
+    recorded = record_trial(scenario, trial_config, duration=duration, calibration=calibration)
+    recorded.logs.save(out / f"{row.label}_logs.npz")
+    # The analysis reads the saved logs back: nothing else crosses over.
+    analysis = analyse_trial(TrialLogs.load(out / f"{row.label}_logs.npz"), scenario,
+                             config.analysis)
+    s = analysis["summary"]
+    plot_validate_trial(analysis["series"], s, out / f"{row.label}_trial.png", row.label)
+    o = analysis["overhead"]
+    plot_overhead_xy(out / f"{row.label}_overhead.png", o["robot"], o["raw"], o["hand_eye"],
+                     o["manual"], title=f"{row.label}: gripper target, overhead XY (0.5 m grid)")
+    if index == 0:
+        c = analysis["calibration_overhead"]
+        plot_overhead_xy(out / "calibration_overhead.png", c["robot"], c["raw"], c["hand_eye"],
+                         c["manual"], title="Calibration session: overhead XY (0.5 m grid)")
+    budget = timing_budget(scenario)
+    truth = recorded.ground_truth_summary
+    ims_outcome = outcome(s["overshoots"], s["restarts_inside_contact"])
+    return {
+        "row": dc.asdict(row), "summary": s, "timing_budget": budget, "sources": applied,
+        "programmed_speed_mps": scenario.interface.programmed_speed,
+        "brake_speed": scenario.ssm.brake_speed, "T_R_used_s": scenario.ssm.reaction_time,
+        "stop_deceleration_mps2": scenario.interface.stop_deceleration,
+        "mannequin_speeds": scenario.people[0].speeds if scenario.people else [],
+        "ims_outcome": ims_outcome, "margin_m": s["contact_margin_m"],
+        "ground_truth_check": truth["check"],
+        "sim_wall_seconds": recorded.wall_seconds,
+        "explain": explain_2p0(scenario, s, budget)
+        if scenario.interface.programmed_speed >= 2.0 else None,
+    }
+
+
 def explain_2p0(scenario, summary: dict, budget: dict) -> dict:
     """Why the 2.0 m/s trial does or does not stop before contact, in eq. (1) terms."""
     ssm = scenario.ssm
@@ -111,68 +170,128 @@ def explain_2p0(scenario, summary: dict, budget: dict) -> dict:
     K_H = max([e["mannequin_speed_at_cross"] or 0.0 for e in events] or [1.0])
     A_robot = scenario.interface.stop_deceleration
     T_R_model = budget["T_R_model_s"]
-    T_R_nist = 0.251 + 0.113  # App. B t_d + t_r
     columns = {
-        "as run (T_R 0.41 s, brake at 0.5 m/s)": eq1_terms(ssm, K_H, K_R),
+        "as run": eq1_terms(ssm, K_H, K_R),
         "brake_speed measured": eq1_terms(ssm, K_H, K_R, brake_speed="measured"),
-        "T_R = modelled": eq1_terms(ssm, K_H, K_R, T_R=T_R_model),
-        "needed (modelled T_R, measured brake, robot A)": eq1_terms(
+        "needed (modelled T_R, measured brake, robot's A)": eq1_terms(
             ssm, K_H, K_R, T_R=T_R_model, brake_speed="measured", A=A_robot),
-        "needed with NIST's T_R = t_d + t_r (0.364 s)": eq1_terms(
-            ssm, K_H, K_R, T_R=T_R_nist, brake_speed="measured", A=A_robot),
     }
-    return {"K_H": K_H, "K_R": K_R, "T_R_model": T_R_model, "T_R_nist": T_R_nist,
-            "columns": columns}
+    return {"K_H": K_H, "K_R": K_R, "T_R_model": T_R_model, "columns": columns}
+
+
+def judge(results: list[dict], events: int | None) -> list[dict]:
+    """Each row's checks: its outcome is the expected one, IMS and ground truth agree (or the
+    disagreement is explained), and it has the requested number of events."""
+    base = next((r for r in results if r["row"]["label"] == "nist_2p0"), None)
+    for r in results:
+        checks = []
+        expected = r["row"]["expected"]
+        if expected:
+            checks.append(("outcome", r["ims_outcome"] == expected,
+                           f"expected {expected}, IMS shows {r['ims_outcome']}"))
+        g = r["ground_truth_check"]
+        truth_outcome = outcome(g["overshoots"], g["restarts_inside_contact"])
+        r["truth_outcome"] = truth_outcome
+        r["agreement"] = explain_agreement(r["ims_outcome"], r["margin_m"], g)
+        checks.append(("IMS and ground truth", r["agreement"]["explained"],
+                       r["agreement"]["text"]))
+        if r["row"]["label"] in FIG9_ROWS:
+            event = closeup_event(r["summary"])
+            ri = event["reaction_interval"] if event else None
+            ok = ri is not None and FIG9_REACTION[0] <= ri <= FIG9_REACTION[1] and (
+                event["deceleration"] is not None)
+            checks.append(("Fig. 9 shape", ok, (
+                f"close-up event: constant {num(event and event['speed_at_cross'], 2)} m/s "
+                f"for {num(ri)} s, then a ramp at {num(event and event['deceleration'], 2)} "
+                f"m/s² (want a reaction interval in {FIG9_REACTION[0]}-{FIG9_REACTION[1]} s)")))
+        if events is not None:
+            n = r["summary"]["n_events"]
+            checks.append(("events", n == events and g["events"] == events,
+                           f"{n} IMS events, {g['events']} ground-truth events, want {events}"))
+        r["checks"] = [{"name": n, "ok": bool(ok), "detail": d} for n, ok, d in checks]
+        r["ok"] = all(c["ok"] for c in r["checks"])
+        r["cause"] = main_cause(r, base)
+    return results
+
+
+IMS_MAX_ERROR = 0.053  # m, App. C
+FIG9_ROWS = ("nist_static", "nist_0p5")  # close-ups that must show Fig. 9's shape
+FIG9_REACTION = (0.15, 0.45)  # s: Fig. 9's constant-speed interval is about T_R = 0.4 s
+
+
+def explain_agreement(ims_outcome: str, ims_margin: float, truth: dict) -> dict:
+    """Whether the IMS (gripper target to mannequin target) and the ground truth (every robot
+    point to the mannequin's centre) agree, and if not, exactly why."""
+    truth_all = outcome(truth["overshoots"], truth["restarts_inside_contact"])
+    truth_tcp = outcome(truth["tcp_overshoots"], truth["tcp_restarts_inside_contact"])
+    if truth_all == ims_outcome:
+        return {"agree": True, "explained": True, "text": "agree"}
+    if truth_tcp == ims_outcome:
+        return {"agree": False, "explained": True, "text": (
+            f"ground truth {truth_all}: the {truth['nearest_point']} (not the gripper the IMS "
+            f"tracks) came within contact while moving; gripper alone: {truth_tcp}")}
+    close = (math.isfinite(ims_margin) and abs(ims_margin) <= IMS_MAX_ERROR) or (
+        math.isfinite(truth["tcp_margin_m"]) and abs(truth["tcp_margin_m"]) <= IMS_MAX_ERROR)
+    if close:
+        return {"agree": False, "explained": True, "text": (
+            f"ground truth {truth_all}: gripper margin {truth['tcp_margin_m']:+.3f} m (truth) "
+            f"vs {ims_margin:+.3f} m (IMS), within the IMS's 5.3 cm error (App. C)")}
+    return {"agree": False, "explained": False, "text": (
+        f"UNEXPLAINED: IMS {ims_outcome} ({ims_margin:+.3f} m), ground truth {truth_all} "
+        f"(gripper margin {truth['tcp_margin_m']:+.3f} m)")}
+
+
+def main_cause(r: dict, base: dict | None) -> str:
+    """The row's main cause, in one line."""
+    label = r["row"]["label"]
+    if base is not None and r is not base and r["row"]["trial"] == "dynamic_2p0":
+        delta = r["margin_m"] - base["margin_m"]
+        removed = base["ims_outcome"] == OVERSHOOT_OUTCOME and r["ims_outcome"] != \
+            OVERSHOOT_OUTCOME
+        effect = "removes the overshoot" if removed else (
+            "overshoot remains" if r["ims_outcome"] == OVERSHOOT_OUTCOME else r["ims_outcome"])
+        return f"{r['row']['change']}: {effect} ({delta:+.3f} m against nist_2p0)"
+    if label == "nist_2p0" and r["explain"]:
+        cols = list(r["explain"]["columns"].values())
+        short = cols[1]["S"] - cols[0]["S"]
+        return (f"brake terms at 0.5 m/s: T_B {cols[0]['T_B']:.2f} s in eq. (1) against "
+                f"{r['timing_budget']['T_B_model_s']:.2f} s real, so the mannequin's travel "
+                f"during the real stop is under-counted (S short by {short:.2f} m before the "
+                "contact floor, which covers only the robot's own stop); the 0.41 s T_R over "
+                "NIST's t_d + t_r = 0.364 s pays back little")
+    b = r["timing_budget"]
+    return (f"S covers the stop: T_R {r['T_R_used_s']:.2f} s >= modelled {b['T_R_model_s']:.3f}"
+            f" s, brake at {r['programmed_speed_mps']:.1f} m/s as programmed")
 
 
 def run_campaign(rows: list[Row], config: ValidateConfig, out: Path, *, events: int | None,
                  duration: float | None, overrides: str | None = None,
-                 progress: bool = True) -> dict:
+                 quiet: bool = False, jobs: int | None = None) -> dict:
     """Records and analyses every row; writes campaign.json, campaign.md, summary.md, the
     plots and each row's logs into ``out``, and returns the campaign."""
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     calibration = record_calibration(config)
-    results = []
-    for index, row in enumerate(tqdm(rows, desc="ssm-validate trials", unit="trial",
-                                     disable=not progress)):
-        scenario = row_scenario(row, events, overrides)
-        trial_config = copy.deepcopy(config)
-        trial_config.ims.seed = config.ims.seed + index
-        recorded = record_trial(scenario, trial_config, duration=duration,
-                                calibration=calibration)
-        recorded.logs.save(out / f"{row.label}_logs.npz")
-        # The analysis reads the saved logs back: nothing else crosses over.
-        analysis = analyse_trial(TrialLogs.load(out / f"{row.label}_logs.npz"), scenario,
-                                 config.analysis)
-        s = analysis["summary"]
-        plot_trial_ims(analysis["series"], s, out / f"{row.label}_trial.png", row.label)
-        o = analysis["overhead"]
-        plot_overhead_xy(out / f"{row.label}_overhead.png", o["robot"], o["raw"],
-                            o["hand_eye"], o["manual"],
-                            title=f"{row.label}: gripper target, overhead XY (0.5 m grid)")
-        if index == 0:
-            c = analysis["calibration_overhead"]
-            plot_overhead_xy(out / "calibration_overhead.png", c["robot"], c["raw"],
-                                c["hand_eye"], c["manual"],
-                                title="Calibration session: overhead XY (0.5 m grid)")
-        truth = recorded.ground_truth_summary
-        results.append({
-            "row": dc.asdict(row), "summary": s, "timing_budget": timing_budget(scenario),
-            "programmed_speed_mps": scenario.interface.programmed_speed,
-            "brake_speed": scenario.ssm.brake_speed, "T_R_used_s": scenario.ssm.reaction_time,
-            "mannequin_speeds": scenario.people[0].speeds if scenario.people else [],
-            "ground_truth_check": {"verdict": truth["verdict"],
-                                   "min_separation_m": truth["min_separation_m"],
-                                   "events": len(truth["events"]),
-                                   "overshoots": truth["overshoots"],
-                                   "restarts_inside_contact": truth["restarts_inside_contact"]},
-            "sim_wall_seconds": recorded.wall_seconds,
-            "explain": explain_2p0(scenario, s, timing_budget(scenario))
-            if scenario.interface.programmed_speed >= 2.0 else None,
-        })
+    tasks = [(i, row, config, out, events, duration, overrides, calibration)
+             for i, row in enumerate(rows)]
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(rows)))
+    bar = progress(len(rows), "ssm-validate", quiet=quiet, unit="trial")
+    results: list[dict | None] = [None] * len(rows)
+    if jobs == 1:
+        for i, task in enumerate(tasks):
+            results[i] = _run_row(task)
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(_run_row, task): i for i, task in enumerate(tasks)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update(1)
+    bar.close()
+    judge(results, events)
     campaign = {"rows": results, "wall_seconds": time.perf_counter() - start,
-                "events_per_trial": events, "duration_override": duration}
+                "events_per_trial": events, "duration_override": duration, "jobs": jobs,
+                "ok": all(r["ok"] for r in results)}
     (out / "campaign.json").write_text(json.dumps(jsonable(campaign), indent=2) + "\n")
     (out / "campaign.md").write_text(campaign_markdown(campaign))
     (out / "summary.md").write_text(summary_markdown(campaign))

@@ -14,7 +14,8 @@ from systems.ims import ImsConfig, RigidPose, RobotLogConfig
 
 
 def _nominal_q() -> list[float]:
-    return [robot_models.NOMINAL_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES]
+    # The §9 trials' posture: the calibration poses are offsets around it.
+    return [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES]
 
 
 def _calibration_poses() -> list[list[float]]:

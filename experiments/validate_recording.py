@@ -16,7 +16,13 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from experiments.trial import _log_arrays, analyse, summarise
-from experiments.validate_analysis import OVERSHOOT, RESTART, TrialLogs, classify_violations
+from experiments.validate_analysis import (
+    OVERSHOOT,
+    RESTART,
+    TrialLogs,
+    classify_violations,
+    contact_margin,
+)
 from experiments.validate_config import ValidateConfig
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
@@ -64,11 +70,20 @@ class RecordedTrial:
     wall_seconds: float
 
 
+def validation_posture() -> list[float]:
+    """The arm joints (joint_1..joint_6) of robot_models.VALIDATION_ARM_POSITIONS."""
+    return [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
+
+
 def trial_scenario(name: str, overrides: str | None = None, events: int | None = None,
                    mannequin_speed: float | None = None):
-    """Loads a campaign scenario; optionally sets the number of approach events (the mannequin's
-    repeat count, with the duration fitted to it) and the mannequin's approach speed."""
+    """Loads a campaign scenario in the validation posture; optionally sets the number of
+    approach events (the mannequin's repeat count, with the duration fitted to it) and the
+    mannequin's approach speed."""
     scenario = load_scenario(name, overrides)
+    # The §7 set-up (Fig. 7): the gripper, which carries the IMS target, reaches out towards
+    # the mannequin's approach, so it is the robot point nearest the mannequin.
+    scenario.interface.nominal_arm_positions = validation_posture()
     if scenario.people and (events is not None or mannequin_speed is not None):
         person = scenario.people[0]
         if events is not None:
@@ -76,8 +91,36 @@ def trial_scenario(name: str, overrides: str | None = None, events: int | None =
         if mannequin_speed is not None:
             person.speeds = [float(mannequin_speed), *person.speeds[1:]]
         scenario.duration = PathTrajectory(person).end_time + 1.0
-        scenario.validate()
+    scenario.validate()
     return scenario
+
+
+def ground_truth_check(scenario, series: dict, truth: dict) -> dict:
+    """The simulator's own judgement, for the cross-check column: over every robot point (the
+    trial's distance) and over the gripper alone (what the IMS measures)."""
+    contact = scenario.ssm.human_margin + scenario.ssm.robot_margin
+    moving = scenario.verdict.moving_speed
+    t = series["t"]
+    speed = series["robot_speed"]
+    check = {"verdict": truth["verdict"], "min_separation_m": truth["min_separation_m"],
+             "events": len(truth["events"]),
+             "speeds_at_cross_mps": [e.get("speed_at_cross") for e in truth["events"]]}
+    for prefix, v, d in (("", speed, series["distance"]),
+                         ("tcp_", series["tcp_speed"], series["tcp_distance"])):
+        kinds = classify_violations(t, v, d, contact, moving)
+        check[f"{prefix}overshoots"] = sum(k["kind"] == OVERSHOOT for k in kinds)
+        check[f"{prefix}restarts_inside_contact"] = sum(k["kind"] == RESTART for k in kinds)
+        check[f"{prefix}margin_m"] = contact_margin(v, d, contact, moving)
+        check[f"{prefix}violations"] = kinds
+    # Which robot point was nearest the mannequin where the all-points margin is smallest.
+    inside = np.isfinite(series["distance"]) & (np.abs(speed) > moving)
+    nearest = "gripper"
+    if inside.any():
+        k = int(np.flatnonzero(inside)[np.argmin(series["distance"][inside])])
+        if series["tcp_distance"][k] > series["distance"][k] + 1e-6:
+            nearest = "arm (forearm, elbow or carriage point)"
+    check["nearest_point"] = nearest
+    return check
 
 
 def record_trial(scenario, config: ValidateConfig, *, duration: float | None = None,
@@ -96,11 +139,7 @@ def record_trial(scenario, config: ValidateConfig, *, duration: float | None = N
     # Ground truth, for the cross-check column only.
     series = analyse(scenario, ssm, _log_arrays(ssm, context))
     truth = summarise(scenario, series, wall)
-    kinds = classify_violations(series["t"], series["tcp_velocity"], series["distance"],
-                                scenario.ssm.human_margin + scenario.ssm.robot_margin,
-                                scenario.verdict.moving_speed)
-    truth["overshoots"] = sum(k["kind"] == OVERSHOOT for k in kinds)
-    truth["restarts_inside_contact"] = sum(k["kind"] == RESTART for k in kinds)
+    truth["check"] = ground_truth_check(scenario, series, truth)
     logs = TrialLogs(ims=ims_rows, robot=robot_rows, calibration_ims=calibration[0],
                      calibration_robot=calibration[1])
     return RecordedTrial(logs=logs, ground_truth_summary=truth, wall_seconds=wall)

@@ -118,6 +118,22 @@ NOMINAL_ARM_POSITIONS = {
     "joint_6": 0.0,
 }
 
+# The §7 validation posture (Fig. 7): the arm reaches out towards +y with the tool
+# pointing straight down (joint_2 + joint_3 + joint_5 = 0), so that the gripper, which
+# carries the IMS target, is the robot point nearest a mannequin approaching from +y.
+# At rail = 0 the TCP is at about (0, 1.26, 0.95), the forearm point at y = 1.11 and the
+# elbow point at y = 0.87. ssm-validate runs its §9 trials in it
+# (experiments/validate_recording.py: trial_scenario).
+VALIDATION_ARM_POSITIONS = {
+    "rail": 0.0,
+    "joint_1": 0.0,
+    "joint_2": 1.0,
+    "joint_3": -0.5,
+    "joint_4": 0.0,
+    "joint_5": -0.5,
+    "joint_6": 0.0,
+}
+
 # The four points of the coarse robot model (§4), in the order of
 # systems.formats.ROBOT_CIRCLE_NAMES. "tool" and "carriage" are bodies;
 # "forearm_point" and "elbow_point" are fixed frames.
@@ -218,6 +234,7 @@ __all__ = [
     "ROBOT_URL",
     "SCANNER_MOUNTS",
     "SCAN_BAND",
+    "VALIDATION_ARM_POSITIONS",
     "WORKCELL_MODEL_NAME",
     "WORKCELL_OBSTACLES_2D",
     "WORKCELL_ROOT_LINK",

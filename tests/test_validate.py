@@ -8,15 +8,38 @@ import math
 import numpy as np
 import pytest
 
-from experiments.plots import plot_trial_ims
-from experiments.validate_analysis import TrialLogs, analyse_trial
-from experiments.validate_campaign import Row, eq1_terms
+from experiments import validate
+from experiments.validate_analysis import (
+    OVERSHOOT,
+    RESTART,
+    TrialLogs,
+    analyse_trial,
+    contact_margin,
+)
+from experiments.validate_campaign import (
+    OVERSHOOT_OUTCOME,
+    STOP,
+    Row,
+    default_rows,
+    eq1_terms,
+    explain_agreement,
+    judge,
+    outcome,
+)
 from experiments.validate_config import AnalysisSettings, load_validate_config
+from experiments.validate_plots import closeup_event, plot_validate_trial
 from experiments.validate_recording import record_trial, trial_scenario
-from experiments.validate_report import campaign_markdown, summary_markdown
+from experiments.validate_report import campaign_markdown, comparison_table, summary_markdown
+from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources
+import robot_models
+from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from ssm_diagram.timing import timing_budget
 from systems.ims import ImsConfig
+from systems.robot_kinematics import RobotKinematics
+
+SECTION9 = ("static_iso13855", "static_iso13855_oracle", "dynamic_0p5", "dynamic_1p0",
+            "dynamic_2p0")
 
 EVENT_KEYS = {"t_cross", "reaction_interval", "deceleration", "t_rest", "min_distance",
               "stopped_before_contact", "speed_at_contact", "verdict"}
@@ -25,7 +48,10 @@ EVENT_KEYS = {"t_cross", "reaction_interval", "deceleration", "t_rest", "min_dis
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     config = load_validate_config()
-    scenario = trial_scenario("static_iso13855", events=1)
+    # The campaign's nist_static row, with two approach events (the first crosses S while the
+    # robot turns at the rail end).
+    scenario = trial_scenario("static_iso13855", events=2)
+    apply_sources(scenario, NIST_SOURCES)
     trial = record_trial(scenario, config)
     path = tmp_path_factory.mktemp("validate") / "logs.npz"
     trial.logs.save(path)
@@ -47,16 +73,18 @@ def test_analysis_reads_only_logs_scenario_and_settings():
 def test_short_trial_produces_the_table(recorded):
     scenario, _, trial, analysis, _ = recorded
     s = analysis["summary"]
-    assert s["verdict"] == "pass" and s["n_events"] == 1
-    event = s["events"][0]
+    assert s["verdict"] == "pass" and s["n_events"] == 2
+    event = closeup_event(s)
+    assert event["index"] == 1
     assert EVENT_KEYS <= set(event)
     assert event["stopped_before_contact"] and event["verdict"] == "pass"
-    # §9 static trial: S = 2.15 m, contact 1.15 m. The robot (0.5 m/s at most) may already be
-    # slowing when the gripper-target distance crosses S: the controller stops on the closest
-    # robot circle, which is not the gripper in our posture.
+    # §9 static trial: S = 2.15 m, contact 1.15 m. The gripper is the robot point nearest the
+    # mannequin, so its distance crosses S with the robot at its programmed speed, and Fig. 9's
+    # shape follows: constant speed over the reaction interval, then a ramp.
     assert s["pause_threshold_static_m"] == pytest.approx(2.15)
-    assert event["speed_at_cross"] <= 0.55
-    assert event["reaction_interval"] is None or 0.0 <= event["reaction_interval"] < 0.5
+    assert event["speed_at_cross"] == pytest.approx(0.5, abs=0.03)
+    assert 0.15 <= event["reaction_interval"] <= 0.45
+    assert event["deceleration"] == pytest.approx(scenario.interface.stop_deceleration, rel=0.2)
     assert event["t_rest"] is not None and event["time_at_rest"] < 1.0
     assert event["min_distance"] < 2.15
     assert s["overshoots"] == 0
@@ -70,6 +98,11 @@ def test_short_trial_produces_the_table(recorded):
     assert abs(s["registration"]["robot_log_lag_s"]) < 0.01
     # The IMS verdict agrees with the simulator's own ground truth (kept apart).
     assert trial.ground_truth_summary["verdict"] == s["verdict"]
+    check = trial.ground_truth_summary["check"]
+    assert check["overshoots"] == 0 and check["tcp_overshoots"] == 0
+    assert s["contact_margin_m"] > 0 and check["tcp_margin_m"] > 0
+    # The gripper target and the TCP agree to within the IMS's error (App. C: 5.3 cm).
+    assert abs(s["contact_margin_m"] - check["tcp_margin_m"]) < 0.06
 
 
 def test_analysis_is_independent_of_ground_truth_in_the_scenario(recorded):
@@ -88,23 +121,162 @@ def test_analysis_is_independent_of_ground_truth_in_the_scenario(recorded):
     np.testing.assert_array_equal(analysis["series"]["distance"], again["series"]["distance"])
 
 
+def _row(label, trial, summary, scenario, *, ims_outcome=STOP, margin=0.3, truth=None,
+         expected=STOP, change=""):
+    truth = truth or {}
+    check = {"verdict": "pass", "min_separation_m": 0.8, "events": summary["n_events"],
+             "overshoots": 0, "restarts_inside_contact": 0, "margin_m": margin,
+             "tcp_overshoots": 0, "tcp_restarts_inside_contact": 0, "tcp_margin_m": margin,
+             "violations": [], "tcp_violations": [], "nearest_point": "gripper", **truth}
+    return {"row": dc.asdict(Row(label, trial, expected=expected, change=change)),
+            "summary": summary, "timing_budget": timing_budget(scenario), "sources": {},
+            "programmed_speed_mps": 0.5, "brake_speed": "measured", "T_R_used_s": 0.41,
+            "stop_deceleration_mps2": 5.0, "mannequin_speeds": [1.0, 1.0],
+            "ims_outcome": ims_outcome, "margin_m": margin, "ground_truth_check": check,
+            "sim_wall_seconds": 1.0, "explain": None}
+
+
 def test_tables_and_plots(recorded, tmp_path):
     scenario, _, _, analysis, _ = recorded
     s = analysis["summary"]
-    row = {"row": dc.asdict(Row("static_iso13855", "static_iso13855")), "summary": s,
-           "timing_budget": timing_budget(scenario), "programmed_speed_mps": 0.5,
-           "brake_speed": "measured", "T_R_used_s": 0.41, "mannequin_speeds": [1.0, 1.0],
-           "ground_truth_check": {"verdict": "pass", "min_separation_m": 0.8, "events": 1},
-           "sim_wall_seconds": 1.0, "explain": None}
-    campaign = {"rows": [row], "wall_seconds": 1.0}
+    rows = judge([_row("nist_static", "static_iso13855", s, scenario)], events=2)
+    campaign = {"rows": rows, "wall_seconds": 1.0, "jobs": 1}
     table = campaign_markdown(campaign)
-    for header in ("verdict", "min distance (m)", "reaction interval (s)",
-                   "deceleration (m/s²)", "stopped before contact"):
+    for header in ("report's outcome", "ours (IMS)", "margin (m)", "main cause",
+                   "IMS vs ground truth", "reaction interval (s)", "stopped before contact"):
         assert header in table
-    assert "| static_iso13855 | static |" in table
-    assert "[trial](static_iso13855_trial.png)" in summary_markdown(campaign)
-    plot_trial_ims(analysis["series"], s, tmp_path / "t.png", "static")
+    assert "| nist_static |" in comparison_table(campaign)
+    assert "stop before contact (Figs. 8-9)" in table and rows[0]["ok"]
+    assert "[trial](nist_static_trial.png)" in summary_markdown(campaign)
+    plot_validate_trial(analysis["series"], s, tmp_path / "t.png", "static")
     assert (tmp_path / "t.png").stat().st_size > 10000
+
+
+def test_a_row_fails_its_checks_when_the_outcome_or_the_events_differ(recorded):
+    scenario, _, _, analysis, _ = recorded
+    s = analysis["summary"]
+    wrong = judge([_row("nist_2p0", "dynamic_2p0", s, scenario,
+                        expected=OVERSHOOT_OUTCOME)], events=2)[0]
+    assert not wrong["ok"]
+    assert [c["name"] for c in wrong["checks"] if not c["ok"]] == ["outcome"]
+    assert not judge([_row("nist_static", "static_iso13855", s, scenario)], events=4)[0]["ok"]
+
+
+def test_ims_and_ground_truth_disagreements_are_explained_or_flagged():
+    base = {"overshoots": 0, "restarts_inside_contact": 0, "tcp_overshoots": 0,
+            "tcp_restarts_inside_contact": 0, "tcp_margin_m": 0.3, "nearest_point": "gripper"}
+    assert explain_agreement(STOP, 0.3, base) == {"agree": True, "explained": True,
+                                                  "text": "agree"}
+    arm = {**base, "overshoots": 1, "nearest_point": "arm (forearm, elbow or carriage point)"}
+    result = explain_agreement(STOP, 0.3, arm)
+    assert not result["agree"] and result["explained"] and "arm" in result["text"]
+    near = {**base, "tcp_overshoots": 1, "overshoots": 1, "tcp_margin_m": -0.02}
+    result = explain_agreement(STOP, 0.03, near)
+    assert result["explained"] and "5.3 cm" in result["text"]
+    far = {**base, "tcp_overshoots": 1, "overshoots": 1, "tcp_margin_m": -0.4}
+    result = explain_agreement(STOP, 0.4, far)
+    assert not result["explained"] and "UNEXPLAINED" in result["text"]
+
+
+def test_contact_margin_and_outcome():
+    d = np.array([3.0, 2.0, 1.3, 1.1, 1.0, 1.2])
+    v = np.array([0.5, 0.5, 0.4, 0.0, 0.0, 0.0])
+    assert contact_margin(v, d, 1.15, 0.02) == pytest.approx(0.15)
+    v_over = np.array([0.5, 0.5, 0.4, 0.3, 0.0, 0.0])
+    assert contact_margin(v_over, d, 1.15, 0.02) == pytest.approx(-0.05)
+    assert math.isnan(contact_margin(np.zeros(6), d, 1.15, 0.02))
+    assert outcome(1, 0) == OVERSHOOT_OUTCOME and outcome(0, 0) == STOP
+    assert OVERSHOOT != RESTART and outcome(0, 2) not in (STOP, OVERSHOOT_OUTCOME)
+
+
+def test_section9_posture_puts_the_gripper_nearest_the_approach():
+    kinematics = RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
+    arm = [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
+    for name in SECTION9:
+        assert trial_scenario(name).interface.nominal_arm_positions == arm, name
+    scenario = trial_scenario("static_iso13855")
+    approach = np.array(scenario.people[0].waypoints)
+    assert np.ptp(approach[:, 0]) == 0.0  # the mannequin is pushed along y, at x = 0
+    for rail in (-1.0, 0.0, 0.7):
+        points = kinematics.point_positions(np.array([rail, *arm]))
+        for y in np.linspace(approach[:, 1].min(), approach[:, 1].max(), 7):
+            d = np.linalg.norm(points[:, :2] - [approach[0, 0], y], axis=1)
+            assert np.argmin(d) == 0, (rail, y, d)  # 0: the TCP (formats.ROBOT_CIRCLE_NAMES)
+    # The tool still points straight down, above the scan plane.
+    pose = kinematics.tcp_pose(np.array([0.0, *arm]))
+    assert pose[2] > 0.6 and abs(abs(pose[3]) - math.pi) < 1e-3
+
+
+@pytest.mark.parametrize("name", ["dynamic_0p5", "dynamic_1p0", "dynamic_2p0"])
+def test_section9_motion_cruises_at_its_programmed_speed(name):
+    p = load_scenario(name).interface
+    ramp = p.programmed_speed**2 / (2 * p.acceleration)
+    cruise = (p.rail_max - p.rail_min) - 2 * ramp
+    # At least 1.5 m of each leg at full speed (NIST: back and forth about 2 m); the campaign
+    # reports the speed at every S crossing.
+    assert cruise >= 1.5, (name, cruise)
+
+
+def test_error_sources_are_named_and_switch_on_one_at_a_time():
+    assert NIST_SOURCES == ("mannequin", "latency", "deceleration")
+    plain = load_scenario("dynamic_2p0")
+    for name in NIST_SOURCES:
+        scenario = load_scenario("dynamic_2p0")
+        applied = apply_sources(scenario, [name])
+        assert set(applied) == {name} and SOURCES[name][0]
+        changed = {
+            "mannequin": scenario.people[0].leg_spacing != plain.people[0].leg_spacing,
+            "latency": timing_budget(scenario)["T_R_model_s"] != timing_budget(plain)[
+                "T_R_model_s"],
+            "deceleration": scenario.interface.stop_deceleration
+            != plain.interface.stop_deceleration}
+        assert [k for k, v in changed.items() if v] == [name]
+    scenario = load_scenario("dynamic_2p0")
+    apply_sources(scenario, ["latency"])
+    assert timing_budget(scenario)["T_R_model_s"] == pytest.approx(0.251 + 0.113, abs=1e-9)
+    assert scenario.interface.poll_period + scenario.interface.respond_delay == \
+        pytest.approx(0.113)
+    # The report's T_R still covers NIST's latencies; eq. (1)'s terms are unchanged.
+    for field in ("reaction_time", "deceleration", "brake_speed", "human_margin",
+                  "robot_margin", "robot_margin_in_separation", "contact_floor"):
+        assert getattr(scenario.ssm, field) == getattr(plain.ssm, field), field
+    with pytest.raises(ValueError, match="error source"):
+        apply_sources(load_scenario("dynamic_2p0"), ["gremlins"])
+
+
+def test_default_rows_are_the_four_trials_and_single_changes():
+    rows = default_rows(("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0"), True)
+    main = rows[:4]
+    assert [r.expected for r in main] == [STOP, STOP, STOP, OVERSHOOT_OUTCOME]
+    assert all(r.sources == NIST_SOURCES and r.overrides is None for r in main)
+    for r in rows[4:]:
+        assert r.trial == "dynamic_2p0" and r.change
+        dropped = set(NIST_SOURCES) - set(r.sources)
+        changes = len(dropped) + (r.overrides is not None) + (r.mannequin_speed != 2.0)
+        assert changes == 1 or r.label == "2p0_safe_default", r.label
+    assert main[3].mannequin_speed == 2.0
+    safe = next(r for r in rows if r.label == "2p0_safe_default")
+    assert safe.sources == NIST_SOURCES and safe.expected == STOP
+    assert len(default_rows(("dynamic_2p0",), False)) == 1
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--trials", "no_such_trial"], "--trials"),
+    (["--events", "0"], "--events"),
+    (["--set", "{ssm: {reaction_tme: 1}}"], "reaction_tme"),
+])
+def test_cli_bad_usage_is_one_error_line_and_exit_2(argv, field, capsys, tmp_path):
+    assert validate.main([*argv, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and field in err[0]
+
+
+def test_cli_bad_config_file_is_exit_2(capsys, tmp_path):
+    path = tmp_path / "v.yaml"
+    path.write_text("analysis: {registration: magic}\n")
+    assert validate.main(["--config", str(path), "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "registration" in err[0]
 
 
 def test_eq1_terms_reproduce_section9():
@@ -112,6 +284,7 @@ def test_eq1_terms_reproduce_section9():
     terms = eq1_terms(ssm, 2.0, 0.5)
     assert terms["S"] == pytest.approx(2.15)
     dyn = load_scenario("dynamic_2p0").ssm
+    assert eq1_terms(dyn, 1.0, 2.0)["T_R"] == 0.41
     programmed = eq1_terms(dyn, 1.0, 2.0)
     measured = eq1_terms(dyn, 1.0, 2.0, brake_speed="measured")
     assert programmed["B"] == pytest.approx(0.025) and measured["B"] == pytest.approx(0.4)

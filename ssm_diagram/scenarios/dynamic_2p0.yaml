@@ -10,9 +10,15 @@ ssm:
   robot_speed: 0.5
   brake_speed: programmed
   max_robot_speed: 2.0  # the RESUME cap: the programmed speed below
+  robot_acceleration: 5.0  # at least the interface's acceleration below
 interface:
   programmed_speed: 2.0
+  # 3.8 m of the 4.2 m rail at the robot's 5 m/s^2 (App. B, Table 2): 0.4 m ramps, so
+  # the robot cruises at 2.0 m/s over the middle 3 m, where the S crossings fall.
+  rail_min: -1.9
+  rail_max: 1.9
+  acceleration: 5.0
 # At 2.0 m/s, S reaches 2.76 m: the tracker must hold tracks that far beyond
 # the robot (see the coverage warning in ssm_diagram/timing.py).
 tracker: !LaserTracker
-  tracker: {monitored_region: [-4.5, 4.5, -4.0, 4.5], protected_region: [-4.0, 4.0, -3.0, 4.0]}
+  tracker: {monitored_region: [-4.7, 4.7, -4.0, 4.5], protected_region: [-4.7, 4.7, -3.0, 4.0]}

@@ -1,0 +1,95 @@
+"""NIST's error sources (NISTIR 7851 §9, App. B), each a named, separately switchable change to
+a §9 scenario.
+
+The report attributes its 2.0 m/s overshoot to "uncertainties in the mannequin's position" and
+runs eq. (1) with its T_R = 0.41 s and the brake terms at 0.5 m/s (the shipped §9 scenarios).
+What our simulated cell does differently from NIST's is named here, one source at a time:
+
+* ``mannequin``: the tracker's position uncertainty on a mannequin on a rolling platform. Its
+  legs stand close together (12 cm leg diameter, 18 cm apart, so the two legs' returns merge
+  into one cluster and the tracker sees one "leg" per scanner) and it has no gait (no
+  alternating leg motion for the tracker's pairing). The LMS 291's range error (±35 mm
+  systematic, 10 mm statistical; 35 mm 1-sigma here) and its beam spacing at the mannequin's
+  range (0.5°, about 4 cm at 5 m, so a 12 cm leg is 2-3 beams) make the cluster centres noisy,
+  and the leg-pair centre is biased: the tracker takes the centre of the visible arcs, not of
+  the legs (no ``leg_center_offset``).
+* ``latency``: NIST's measured latencies (App. B, Table 2): detection t_d = 0.251 s and robot
+  reaction t_r = 0.113 s. The pipeline's tracking processing latency is lengthened so that the
+  timing budget's detection part (everything but the interface's poll and respond phase)
+  equals t_d, and the respond phase is set so that poll + respond = t_r. T_R in eq. (1) stays
+  0.41 s, which covers t_d + t_r = 0.364 s.
+* ``deceleration``: the robot's measured protective-stop deceleration at the lower end of its
+  0.999 confidence interval (Table 2: a = 5000 - 450 mm/s²), against A = 5.0 m/s² in eq. (1).
+
+Each function changes the scenario in place and returns what it set (for the report).
+"""
+
+from collections.abc import Callable
+
+from ssm_diagram.scenario_devices import LaserTracker
+from ssm_diagram.timing import timing_budget
+
+T_D_NIST = 0.251  # s, App. B Table 2 detection time
+T_R_NIST = 0.113  # s, App. B Table 2 robot reaction time
+A_NIST = 5.0  # m/s², Table 2
+A_NIST_LOW = 5.0 - 0.45  # m/s², Table 2's 0.999 confidence bound
+
+MANNEQUIN_LEG_SPACING = 0.18  # m between leg centres (legs close together)
+LMS291_RANGE_SIGMA = 0.035  # m
+
+
+def apply_mannequin(scenario) -> dict:
+    """The mannequin's position uncertainty in the laser tracker."""
+    if not isinstance(scenario.tracker, LaserTracker):
+        raise ValueError(f"{scenario.name}: the mannequin source needs the laser tracker")  # noqa: TRY004
+    for person in scenario.people:
+        person.kind = "mannequin"
+        person.leg_spacing = MANNEQUIN_LEG_SPACING
+    for scanner in scenario.tracker.scanners.values():
+        scanner.range_noise_sigma = LMS291_RANGE_SIGMA
+    scenario.tracker.tracker.leg_center_offset = 0.0
+    return {"leg_spacing_m": MANNEQUIN_LEG_SPACING, "range_noise_sigma_m": LMS291_RANGE_SIGMA,
+            "leg_center_offset_m": 0.0}
+
+
+def apply_latency(scenario) -> dict:
+    """NIST's t_d and t_r (Table 2) in the simulated pipeline."""
+    interface = scenario.interface
+    interface.respond_delay = T_R_NIST - interface.poll_period
+    budget = timing_budget(scenario)
+    detection = budget["T_R_model_s"] - (interface.poll_period + interface.respond_delay)
+    extra = max(0.0, T_D_NIST - detection)
+    if isinstance(scenario.tracker, LaserTracker):
+        scenario.tracker.tracker.processing_latency += extra
+    else:
+        scenario.tracker.latency += extra
+    # The controller's staleness limits must cover the slower pipeline.
+    scenario.ssm.track_timeout = max(scenario.ssm.track_timeout, T_D_NIST + 0.25)
+    return {"t_d_s": T_D_NIST, "t_r_s": T_R_NIST, "added_latency_s": extra,
+            "T_R_model_s": timing_budget(scenario)["T_R_model_s"]}
+
+
+def apply_deceleration(scenario) -> dict:
+    """The robot's measured deceleration at Table 2's lower bound."""
+    scenario.interface.stop_deceleration = A_NIST_LOW
+    return {"stop_deceleration_mps2": A_NIST_LOW, "A_in_eq1_mps2": scenario.ssm.deceleration}
+
+
+SOURCES: dict[str, tuple[str, Callable]] = {
+    "mannequin": (("mannequin position uncertainty in the tracker (legs 18 cm apart, no gait, "
+                   "35 mm range noise, arc-centre bias)"), apply_mannequin),
+    "latency": ("NIST's latencies t_d = 0.251 s, t_r = 0.113 s (Table 2)", apply_latency),
+    "deceleration": ("robot deceleration 4.55 m/s² (Table 2's lower bound)", apply_deceleration),
+}
+NIST_SOURCES = tuple(SOURCES)
+
+
+def apply_sources(scenario, names) -> dict:
+    """Applies the named sources in order; returns what each set. Validates the result."""
+    applied = {}
+    for name in names:
+        if name not in SOURCES:
+            raise ValueError(f"error source {name!r}: one of {', '.join(SOURCES)}")
+        applied[name] = SOURCES[name][1](scenario)
+    scenario.validate()
+    return applied
