@@ -19,6 +19,6 @@ interface:
   rail_max: 1.9
   acceleration: 5.0
 # At 2.0 m/s, S reaches 2.76 m: the tracker must hold tracks that far beyond
-# the robot (see the coverage warning in ssm_diagram/timing.py).
+# the robot, which reaches x = ±1.9 m (see the coverage warning in ssm_diagram/timing.py).
 tracker: !LaserTracker
   tracker: {monitored_region: [-4.7, 4.7, -4.0, 4.5], protected_region: [-4.7, 4.7, -3.0, 4.0]}
