@@ -300,3 +300,25 @@ def test_config_yaml(tmp_path):
     path.write_text("analysis: {registration: magic}\n")
     with pytest.raises(ValueError, match="registration"):
         load_validate_config(path)
+
+
+def test_violations_are_shaded_on_the_trial_plot(recorded, tmp_path):
+    _, _, _, analysis, _ = recorded
+    s = copy.deepcopy(analysis["summary"])
+    t = analysis["series"]["t"]
+    s["violations"] = [
+        {"t_start": float(t[100]), "t_end": float(t[130]), "kind": OVERSHOOT, "max_speed": 0.4,
+         "min_distance": 1.0},
+        {"t_start": float(t[400]), "t_end": float(t[420]), "kind": RESTART, "max_speed": 0.1,
+         "min_distance": 0.9}]
+    plain = plot_validate_trial(analysis["series"], analysis["summary"], tmp_path / "a.png", "x")
+    marked = plot_validate_trial(analysis["series"], s, tmp_path / "b.png", "x")
+    assert plain.read_bytes() != marked.read_bytes()
+
+
+def test_the_mannequin_source_needs_the_laser_tracker():
+    with pytest.raises(ValueError, match="laser tracker"):
+        apply_sources(load_scenario("static_iso13855_oracle"), ["mannequin"])
+    scenario = load_scenario("static_iso13855_oracle")
+    apply_sources(scenario, ["latency"])
+    assert timing_budget(scenario)["T_R_model_s"] == pytest.approx(0.364, abs=1e-9)
