@@ -42,7 +42,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
-from systems.formats import (  # noqa: F401 - LIMITING_PAIR_SIZE re-exported
+from systems.formats import (
     LIMITING_PAIR_SIZE,
     STATIC,
     Command,
@@ -74,11 +74,15 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
     RateLimitedLog,
     SsmDecision,
     contact_size,
+    encode_contact,
+    encode_port,
     from_port,
     margins_size,
     radii_size,
     to_port,
 )
+from systems.ssm_geometry import check, geometry, robot_speeds
+from systems.ssm_kernel import NO_FAULT, PAIR_FIELDS, assess_into, param_vector
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
     MODES,
@@ -113,9 +117,12 @@ class SsmControllerCore:
     """
 
     def __init__(self, params: SsmControllerParams, max_objects: int,
-                 occlusion: OcclusionLayout | tuple[int, int] | None = None):
+                 occlusion: OcclusionLayout | tuple[int, int] | None = None,
+                 compiled: bool = True):
         """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
-        a controller without one."""
+        a controller without one. compiled: the checks and eq. (1) geometry run in the
+        compiled kernel (systems/ssm_kernel.py); False runs the plain-numpy reference
+        (systems/ssm_geometry.py), which gives the same decisions."""
         self.params = dataclasses.replace(params).validate()
         if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
             raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
@@ -128,6 +135,14 @@ class SsmControllerCore:
         self.latch = LatchState()
         self._unknown = self._unknown_geometry()  # read-only template for faults
         self._log = RateLimitedLog()
+        self.compiled = bool(compiled)
+        self._param_vector = param_vector(self.params)
+        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
+        self._radii_views = (slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + K),
+                             slice(2 * n + K, 2 * n + 2 * K))
+        self._no_occlusion = self._unknown_occlusion(np.inf)
+        for array in self._no_occlusion:
+            array.setflags(write=False)  # shared by every decision without virtual humans
 
     @property
     def max_regions(self) -> int:
@@ -158,10 +173,10 @@ class SsmControllerCore:
         """Returns (decision, next latch state). Never raises: any exception is STOP
         INTERNAL_ERROR (and latches)."""
         try:
-            fault, geometry = self._assess(t, tracks_vector, robot_circles_vector)
+            fault, geometry, flags = self._assess(t, tracks_vector, robot_circles_vector)
             fault, geometry = self._assess_occlusion(t, fault, geometry, tracks_vector,
                                                      robot_circles_vector, occlusion_vector)
-            return self._decide(float(t), fault, geometry, latch)
+            return self._decide(float(t), fault, geometry, latch, flags)
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
             return self.fault_decision(StopReason.INTERNAL_ERROR), LatchState()
@@ -189,121 +204,51 @@ class SsmControllerCore:
             occlusion=self._unknown_occlusion(),
         )
 
-    def _assess(self, t, tracks_vector, robot_vector) -> tuple[StopReason | None, Geometry]:
-        """Returns (fault reason or None, geometry). The fail-safe checks come first."""
-        p = self.params
-        K = self.max_objects
-        unknown = self._unknown
-        if not math.isfinite(float(t)):
-            return StopReason.INVALID_INPUT, unknown
+    def _assess(self, t, tracks_vector, robot_vector):
+        """(fault or None, geometry, flags): the checks and the per-pair geometry. flags is the
+        kernel's [violated, clear, slow] summary of the real margins, or None (reference path
+        and unknown geometry: `_decide` reads the margins)."""
+        if not self.compiled:
+            fault, parts = check(t, tracks_vector, robot_vector, self.params, self.max_objects)
+            if parts is None:
+                return fault, self._unknown, None
+            return fault, self._geometry(parts), None
+        t = float(t)
+        if not math.isfinite(t):
+            return StopReason.INVALID_INPUT, self._unknown, None
         if tracks_vector is None or robot_vector is None:
-            return StopReason.STARTUP, unknown
-        tracks = np.asarray(tracks_vector, dtype=float)
-        robot = np.asarray(robot_vector, dtype=float)
+            return StopReason.STARTUP, self._unknown, None
+        tracks = np.ascontiguousarray(tracks_vector, dtype=float)
+        robot = np.ascontiguousarray(robot_vector, dtype=float)
+        K = self.max_objects
         if (tracks.shape != (formats.tracks_size(K),)
                 or robot.shape != (formats.ROBOT_CIRCLES_SIZE,)):
-            return StopReason.INVALID_INPUT, unknown
-        # An all-zero vector is what a hold or a default context holds before any message.
-        if not np.any(tracks) or not np.any(robot):
-            return StopReason.STARTUP, unknown
+            return StopReason.INVALID_INPUT, self._unknown, None
+        pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
+        radii = np.empty(radii_size(K))
+        limiting = np.empty(LIMITING_PAIR_SIZE)
+        flags = np.empty(3, dtype=np.bool_)
+        code, known = assess_into(t, tracks, robot, K, self._param_vector, pairs, radii,
+                                  limiting, flags)
+        fault = None if code == NO_FAULT else StopReason(code)
+        if not known:
+            return fault, self._unknown, None
+        return fault, self._geometry((pairs, radii, limiting)), flags
 
-        header = tracks[: len(formats.TRACK_HEADER)]
-        body = tracks[len(formats.TRACK_HEADER):].reshape(K, formats.NUM_TRACK_FIELDS)
-        F = formats.TRACK
-        if not np.all(np.isfinite(header)) or not np.all(np.isfinite(body[:, F["valid"]])):
-            return StopReason.INVALID_INPUT, unknown
-        valid = body[:, F["valid"]] > 0.5
-        used = body[valid][:, [F["id"], F["x"], F["y"], F["vx"], F["vy"]]]
-        count = header[formats.TRACK_HEADER.index("count")]
-        if not np.all(np.isfinite(used)) or count != np.count_nonzero(valid):
-            return StopReason.INVALID_INPUT, unknown
-        robot_stamp, robot_valid = robot[0], robot[1]
-        circles = robot[len(formats.ROBOT_CIRCLES_HEADER):].reshape(
-            formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS)
-        if not (math.isfinite(robot_stamp) and math.isfinite(robot_valid)):
-            return StopReason.INVALID_INPUT, unknown
-        if robot_valid > 0.5 and not np.all(np.isfinite(circles)):
-            return StopReason.INVALID_INPUT, unknown
-
-        fault = None
-        track_stamp = header[formats.TRACK_HEADER.index("stamp")]
-        healthy = header[formats.TRACK_HEADER.index("healthy")] > 0.5
-        if track_stamp - t > p.max_future_stamp or robot_stamp - t > p.max_future_stamp:
-            # Data from the future never ages, so it could never go stale: refuse it.
-            return StopReason.INVALID_INPUT, unknown
-        if t - track_stamp > p.track_timeout + _TIME_EPSILON:
-            fault = StopReason.STALE_TRACKS
-        elif not healthy:
-            fault = StopReason.TRACKER_UNHEALTHY
-        elif robot_valid <= 0.5 or t - robot_stamp > p.robot_timeout + _TIME_EPSILON:
-            fault = StopReason.STALE_ROBOT
-        elif p.mode == "static" and np.any(
-                np.hypot(circles[:, 2], circles[:, 3]) > p.robot_speed * 1.1 + 0.02):
-            # Static S holds only while the robot stays within robot_speed (K_R).
-            fault = StopReason.OVERSPEED
-        if not np.all(np.isfinite(circles)):
-            return fault or StopReason.INVALID_INPUT, unknown
-        return fault, self._geometry(body, valid, circles)
-
-    def _robot_speeds(self, circles: np.ndarray) -> np.ndarray:
-        """K_R per robot circle (4,): robot_speed in static mode; in dynamic mode the speed the
-        circle can reach within T_R + T_B from its measured speed, under the RESUME cap."""
-        return reachable_speed(np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2), self.params)
-
-    def _geometry(self, body: np.ndarray, valid: np.ndarray, circles: np.ndarray) -> Geometry:
-        """Margins, radii and contact quantities for every human slot × robot circle."""
-        p = self.params
-        F = formats.TRACK
-        mask = valid[:, None]
-        p_h = np.where(mask, body[:, [F["x"], F["y"]]], 0.0)       # (K, 2)
-        v_h = np.where(mask, body[:, [F["vx"], F["vy"]]], 0.0)
-        p_r = circles[:, 0:2]                                       # (4, 2)
-        v_r = circles[:, 2:4]
-        K_R = self._robot_speeds(circles)
-        if p.mode == "static":
-            K_H = np.full(self.max_objects, p.human_speed)
-        else:
-            K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
-
-        delta = p_h[:, None, :] - p_r[None, :, :]
-        distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)   # (K, 4)
-        pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
-        separations = apply_contact_floor(pair_radii.robot_outer + pair_radii.human_outer,
-                                          K_R[None, :], p)
-        margins = distances - separations
-        margins[~valid] = np.inf
-        distances[~valid] = np.nan
-        separations[~valid] = np.nan
-
-        # Display radii: the human outer radius takes the largest brake time over the circles, so
-        # robot outer + human outer = S for the circle with the largest T_B and >= S otherwise.
-        human_outer = np.where(valid, pair_radii.human_outer.max(axis=1, initial=-np.inf), 0.0)
-        radii = Radii(
-            robot_inner=np.full(formats.NUM_ROBOT_CIRCLES, p.robot_margin),
-            robot_outer=pair_radii.robot_outer[0] if self.max_objects else np.full(
-                formats.NUM_ROBOT_CIRCLES, np.nan),
-            human_inner=np.where(valid, p.human_margin, 0.0),
-            human_outer=human_outer,
-        )
-
-        contact = contact_quantities(p_h[:, None, :], v_h[:, None, :],
-                                     p_r[None, :, :], v_r[None, :, :])
-        contact = ContactQuantities(
-            closing_speed=np.where(mask, contact.closing_speed, np.nan),
-            time_to_contact=np.where(mask, contact.time_to_contact, np.inf),
-            distance_to_contact=np.where(mask, contact.distance_to_contact, np.inf),
-            robot_at_contact=np.where(mask[..., None], contact.robot_at_contact, np.nan),
-        )
-
-        limiting = NO_LIMITING_PAIR
-        if np.any(valid):
-            # NaN would make argmin pick it, which is the conservative choice.
-            slot, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
-            limiting = LimitingPair(
-                int(slot), int(circle), float(distances[slot, circle]),
-                float(separations[slot, circle]), float(margins[slot, circle]),
-                float(body[slot, F["id"]]))
-        return Geometry(margins, distances, separations, limiting, radii, contact)
+    def _geometry(self, parts) -> Geometry:
+        """The per-pair geometry: views of the kernel's arrays (compiled), or computed from
+        check()'s (body, valid, circles) by the reference."""
+        if not self.compiled:
+            return geometry(*parts, self.params, self.max_objects)
+        pairs, radii, limiting = parts
+        lim = limiting.tolist()
+        inner, outer, human_inner, human_outer = self._radii_views
+        return Geometry(
+            margins=pairs[0], distances=pairs[1], separations=pairs[2],
+            limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
+            radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
+            contact=ContactQuantities(pairs[3], pairs[4], pairs[5],
+                                      pairs[6:8].transpose(1, 2, 0)))
 
     # -- occlusion ---------------------------------------------------------------------------
     def _assess_occlusion(self, t, fault, geometry: Geometry, tracks_vector, robot_vector,
@@ -313,10 +258,8 @@ class SsmControllerCore:
         Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
         input's own; the limiting pair is re-chosen over real and virtual humans.
         """
-        if self.occlusion is None:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion(np.inf))
-        if not self.params.occlusion_aware:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion(np.inf))
+        if self.occlusion is None or not self.params.occlusion_aware:
+            return fault, geometry._replace(occlusion=self._no_occlusion)
         circles = None
         if robot_vector is not None:
             robot = np.asarray(robot_vector, dtype=float)
@@ -350,7 +293,7 @@ class SsmControllerCore:
                               self.max_objects, p.occlusion_owner_max_radius,
                               p.occlusion_owner_margin)
         counted = used & (owner < 0)
-        separations = protective_separation(p.human_speed, self._robot_speeds(circles), p)
+        separations = protective_separation(p.human_speed, robot_speeds(circles, p), p)
         margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
         distances = np.where(counted[:, None], distances, np.nan)
         return OcclusionAssessment(margins, distances, np.asarray(separations, dtype=float),
@@ -382,14 +325,22 @@ class SsmControllerCore:
         return real
 
     def _decide(self, t: float, fault: StopReason | None, geometry: Geometry,
-                latch: LatchState) -> tuple[SsmDecision, LatchState]:
+                latch: LatchState, flags=None) -> tuple[SsmDecision, LatchState]:
+        """flags: [violated, clear, slow] of geometry.margins as the kernel found them, or
+        None to read them from the margins."""
         p = self.params
         margins = geometry.margins
         virtual = (geometry.occlusion.margins if geometry.occlusion is not None
                    else np.zeros((0, formats.NUM_ROBOT_CIRCLES)))
         # Written so that NaN counts as a violation and never as clear.
-        violated = bool(np.any(~(margins >= 0.0)))
-        occluded = bool(np.any(~(virtual >= 0.0)))
+        if flags is None:
+            violated = bool(np.any(~(margins >= 0.0)))
+            clear = bool(np.all(margins >= p.resume_hysteresis))
+            slow = bool(np.any(margins < p.slow_margin))
+        else:
+            violated, clear, slow = flags.tolist()
+        has_virtual = virtual.size > 0
+        occluded = has_virtual and bool(np.any(~(virtual >= 0.0)))
         if fault is not None or violated or occluded:
             if fault is not None:
                 reason = fault
@@ -397,8 +348,8 @@ class SsmControllerCore:
                 reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
             return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
         if latch.latched:
-            if not (np.all(margins >= p.resume_hysteresis)
-                    and np.all(virtual >= p.resume_hysteresis)):
+            if not (clear and (not has_virtual
+                               or bool(np.all(virtual >= p.resume_hysteresis)))):
                 return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
                         LatchState(True, math.nan))
             clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
@@ -406,8 +357,8 @@ class SsmControllerCore:
                 return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
                         LatchState(True, clear_since))
         released = LatchState(False, math.nan)
-        if p.slow_margin > 0.0 and (bool(np.any(margins < p.slow_margin))
-                                    or bool(np.any(virtual < p.slow_margin))):
+        if p.slow_margin > 0.0 and (slow or (has_virtual
+                                             and bool(np.any(virtual < p.slow_margin)))):
             return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
         return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
 
@@ -502,10 +453,10 @@ class SsmController(LeafSystem):
             return self.DeclareDiscreteState(BasicVector(vector))
 
         self._latch_index = declare(LatchState().to_vector())
-        self._command_index = declare(self._command_vector(startup, 0, 0.0))
+        self._command_index = declare(to_port(self._command_array(startup, 0, 0.0)))
         self._margins_index = declare(to_port(startup.margins))
         self._limiting_index = declare(to_port(startup.limiting.to_vector()))
-        self._radii_index = declare(self._radii_vector(startup))
+        self._radii_index = declare(to_port(self._radii_array(startup)))
         self._contact_index = declare(to_port(startup.contact_array()))
         self._occlusion_index = declare(to_port(startup.occlusion_margins))
 
@@ -536,29 +487,32 @@ class SsmController(LeafSystem):
         return LatchState.from_vector(context.get_discrete_state(self._latch_index).value())
 
     @staticmethod
-    def _command_vector(decision: SsmDecision, sequence: float, stamp: float) -> np.ndarray:
-        out = np.zeros(formats.COMMAND_SIZE)
+    def _command_array(decision: SsmDecision, sequence: float, stamp: float) -> np.ndarray:
+        """The formats.COMMAND vector, before port encoding."""
+        out = np.empty(formats.COMMAND_SIZE)
         out[formats.COMMAND["command"]] = int(decision.command)
         out[formats.COMMAND["speed_limit"]] = decision.speed_limit
         out[formats.COMMAND["sequence"]] = sequence
         out[formats.COMMAND["stamp"]] = stamp
         out[formats.COMMAND["reason"]] = int(decision.reason)
-        return to_port(out)
+        return out
 
     @staticmethod
-    def _radii_vector(decision: SsmDecision) -> np.ndarray:
+    def _radii_array(decision: SsmDecision) -> np.ndarray:
         r = decision.radii
-        return to_port(np.concatenate([r.robot_inner, r.robot_outer, r.human_inner, r.human_outer]))
+        return np.concatenate([r.robot_inner, r.robot_outer, r.human_inner, r.human_outer])
 
-    def _read(self, port, context):
-        return port.Eval(context) if port.HasValue(context) else None
+    @staticmethod
+    def _read(port, context):
+        """The input's value (a read-only view, valid during this update), or None."""
+        return port.EvalBasicVector(context).get_value() if port.HasValue(context) else None
 
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        previous = context.get_discrete_state(self._command_index).value()
-        sequence = float(previous[formats.COMMAND["sequence"]]) + 1.0
+        xd = context.get_discrete_state()
+        sequence = float(xd.get_value(self._command_index)[formats.COMMAND["sequence"]]) + 1.0
         try:
-            latch = self.get_latch_state(context)
+            latch = LatchState.from_vector(xd.get_value(self._latch_index))
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
             occlusion = (self._read(self._occlusion_port, context)
@@ -572,14 +526,15 @@ class SsmController(LeafSystem):
 
     def _write(self, discrete_state, decision: SsmDecision, latch: LatchState,
                sequence: float, t: float) -> None:
-        def put(index, vector):
-            discrete_state.get_mutable_vector(index).SetFromVector(vector)
-
+        """Encodes the decision (to_port) straight into the state vectors."""
+        state = discrete_state.get_mutable_value
         # Command last: if anything before it fails, the handler overwrites with a STOP.
-        put(self._latch_index, latch.to_vector())
-        put(self._margins_index, to_port(decision.margins))
-        put(self._limiting_index, to_port(decision.limiting.to_vector()))
-        put(self._radii_index, self._radii_vector(decision))
-        put(self._contact_index, to_port(decision.contact_array()))
-        put(self._occlusion_index, to_port(decision.occlusion_margins))
-        put(self._command_index, self._command_vector(decision, sequence, t))
+        state(self._latch_index)[:] = latch.to_vector()
+        encode_port(decision.margins.ravel(), state(self._margins_index))
+        encode_port(decision.limiting.to_vector(), state(self._limiting_index))
+        encode_port(self._radii_array(decision), state(self._radii_index))
+        c = decision.contact
+        encode_contact(c.closing_speed, c.time_to_contact, c.distance_to_contact,
+                       c.robot_at_contact, state(self._contact_index))
+        encode_port(decision.occlusion_margins.ravel(), state(self._occlusion_index))
+        encode_port(self._command_array(decision, sequence, t), state(self._command_index))

@@ -16,6 +16,7 @@ import math
 import time
 import typing
 
+import numba
 import numpy as np
 
 from systems import formats
@@ -50,11 +51,12 @@ class LatchState:
     @classmethod
     def from_vector(cls, vector) -> "LatchState":
         vector = np.asarray(vector, dtype=float)
-        if vector.shape != (cls.SIZE,) or not np.all(np.isfinite(vector)):
-            # Unreadable memory: latch (fail safe).
+        if vector.shape != (cls.SIZE,):
+            return cls()  # unreadable memory: latch (fail safe)
+        latched, clearing, since = vector.tolist()
+        if not (math.isfinite(latched) and math.isfinite(clearing) and math.isfinite(since)):
             return cls()
-        latched = bool(vector[0] > 0.5)
-        return cls(latched, float(vector[2]) if vector[1] > 0.5 else math.nan)
+        return cls(latched > 0.5, since if clearing > 0.5 else math.nan)
 
 
 class LimitingPair(typing.NamedTuple):
@@ -139,8 +141,41 @@ class RateLimitedLog:
 
 def to_port(values) -> np.ndarray:
     """Flattens values for a port: +inf → +SENTINEL, -inf and NaN → -SENTINEL."""
-    return np.nan_to_num(np.asarray(values, dtype=float).ravel(), nan=-SENTINEL,
-                         posinf=SENTINEL, neginf=-SENTINEL)
+    values = np.asarray(values, dtype=float).ravel()
+    out = np.empty(values.shape)
+    encode_port(values, out)
+    return out
+
+
+@numba.njit(cache=True)
+def encode_port(values, out):
+    """out[:] = to_port(values) for a 1-d values, e.g. straight into a state vector."""
+    for i in range(values.shape[0]):
+        v = values[i]
+        if math.isnan(v) or v == -np.inf:
+            out[i] = -SENTINEL
+        elif v == np.inf:
+            out[i] = SENTINEL
+        else:
+            out[i] = v
+
+
+@numba.njit(cache=True)
+def encode_contact(closing, time_to_contact, distance_to_contact, robot_at, out):
+    """out[:] = to_port(the contact array) from a ContactQuantities' (K, 4) and (K, 4, 2)
+    arrays, pair-major as SsmDecision.contact_array() lays them out."""
+    i = 0
+    for k in range(closing.shape[0]):
+        for j in range(closing.shape[1]):
+            for v in (closing[k, j], time_to_contact[k, j], distance_to_contact[k, j],
+                      robot_at[k, j, 0], robot_at[k, j, 1]):
+                if math.isnan(v) or v == -np.inf:
+                    out[i] = -SENTINEL
+                elif v == np.inf:
+                    out[i] = SENTINEL
+                else:
+                    out[i] = v
+                i += 1
 
 
 def from_port(values) -> np.ndarray:

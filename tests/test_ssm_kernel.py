@@ -1,0 +1,116 @@
+"""The compiled SSM kernel (systems/ssm_kernel.py) against the plain-numpy reference
+(systems/ssm_geometry.py): the same decisions, bit for bit, on randomised inputs."""
+
+import dataclasses
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+
+from systems import formats
+from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
+from systems.ssm_decision import encode_port, to_port
+
+SPECIALS = st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300])
+
+
+def _values(draw, n, low, high, special_rate):
+    values = np.array(draw(st.lists(st.floats(low, high), min_size=n, max_size=n)))
+    for i in range(n):
+        if draw(st.integers(0, 99)) < special_rate:
+            values[i] = draw(SPECIALS)
+    return values
+
+
+@st.composite
+def scenes(draw):
+    K = draw(st.integers(1, 6))
+    t = draw(st.floats(0.0, 5.0))
+    special = draw(st.sampled_from([0, 0, 0, 2, 10]))  # % of non-finite or extreme values
+    rows = np.zeros((K, formats.NUM_TRACK_FIELDS))
+    F = formats.TRACK
+    valid = np.array(draw(st.lists(st.booleans(), min_size=K, max_size=K)))
+    rows[:, F["valid"]] = valid
+    rows[:, F["id"]] = np.arange(K) + 1
+    for name, (low, high) in {"x": (-5, 5), "y": (-5, 5), "vx": (-3, 3), "vy": (-3, 3),
+                              "radius": (0, 0.5)}.items():
+        rows[:, F[name]] = _values(draw, K, low, high, special)
+    if draw(st.booleans()):
+        rows[1 % K, [F["x"], F["y"]]] = 0.0  # a human on a circle centre (coincident)
+    stamp = t - draw(st.sampled_from([0.0, 0.01, 0.3, -0.1]))
+    header = [stamp, float(draw(st.booleans()) or draw(st.booleans())), valid.sum()
+              + draw(st.sampled_from([0, 0, 0, 0, 1]))]
+    tracks = np.concatenate([header, rows.ravel()])
+    if draw(st.integers(0, 9)) == 0:
+        tracks[draw(st.integers(0, tracks.size - 1))] = draw(SPECIALS)
+    circles = np.zeros((4, 5))
+    circles[:, 0:2] = _values(draw, 8, -1.5, 1.5, special).reshape(4, 2)
+    circles[:, 2:4] = _values(draw, 8, -1.0, 1.0, special).reshape(4, 2)
+    circles[:, 4] = 0.2
+    robot_stamp = t - draw(st.sampled_from([0.0, 0.004, 0.3]))
+    robot = np.concatenate([[robot_stamp, float(draw(st.integers(0, 5)) > 0)],
+                            circles.ravel()])
+    if draw(st.integers(0, 19)) == 0:
+        robot[:] = 0.0
+    if draw(st.integers(0, 19)) == 0:
+        tracks[:] = 0.0
+    params = SsmControllerParams(
+        mode=draw(st.sampled_from(["static", "dynamic"])),
+        stopping_model=draw(st.sampled_from(["brake", "linear"])),
+        stopping_time=draw(st.floats(0.05, 0.5)),
+        brake_speed=draw(st.sampled_from(["measured", "programmed"])),
+        robot_margin_in_separation=draw(st.booleans()),
+        contact_floor=draw(st.booleans()),
+        sensor_uncertainty=draw(st.floats(0.0, 0.2)),
+        robot_uncertainty=draw(st.floats(0.0, 0.2)),
+        human_speed_floor=draw(st.floats(0.0, 1.0)),
+        max_robot_speed=draw(st.sampled_from([0.0, 0.8, 1.5])),
+        slow_margin=draw(st.sampled_from([0.0, 0.5])),
+        robot_speed=draw(st.floats(0.1, 1.0)),
+    )
+    latch = LatchState(draw(st.booleans()), draw(st.sampled_from([np.nan, t, t - 2.0])))
+    return params, K, t, tracks, robot, latch
+
+
+def leaves(value) -> list[np.ndarray]:
+    if isinstance(value, tuple):
+        return [leaf for item in value for leaf in leaves(item)]
+    return [np.asarray(value, dtype=float)]
+
+
+def assert_same(a, b):
+    """Every field of two decisions equal (NaN equal to NaN)."""
+    assert (a.command, a.reason, a.speed_limit) == (b.command, b.reason, b.speed_limit)
+    for field in dataclasses.fields(a)[3:]:
+        x, y = leaves(getattr(a, field.name)), leaves(getattr(b, field.name))
+        assert len(x) == len(y)
+        for u, v in zip(x, y, strict=True):
+            np.testing.assert_array_equal(u, v, err_msg=field.name, strict=True)
+    np.testing.assert_array_equal(a.contact_array(), b.contact_array())
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes())
+def test_compiled_decision_equals_the_numpy_reference(scene):
+    params, K, t, tracks, robot, latch = scene
+    compiled = SsmControllerCore(params, K)
+    reference = SsmControllerCore(params, K, compiled=False)
+    a, latch_a = compiled.evaluate(t, tracks, robot, latch)
+    b, latch_b = reference.evaluate(t, tracks, robot, latch)
+    assert_same(a, b)
+    np.testing.assert_array_equal(latch_a.to_vector(), latch_b.to_vector())
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), SPECIALS),
+                max_size=40))
+def test_encode_port_equals_to_port(values):
+    values = np.array(values, dtype=float)
+    out = np.empty_like(values)
+    encode_port(values, out)
+    np.testing.assert_array_equal(out, np.nan_to_num(values, nan=-1e9, posinf=1e9,
+                                                     neginf=-1e9))
+    np.testing.assert_array_equal(to_port(values), out)
