@@ -109,6 +109,16 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from systems import formats
+from systems.robot_interface_kernel import (
+    MAX_FUTURE_STAMP,
+    OK,
+    POSITION_EPS,
+    TIME_BEFORE_LAST_STEP,
+    TIME_EPS,
+    TIME_NOT_FINITE,
+    param_vector,
+    step_into,
+)
 from systems.robot_interface_params import (  # noqa: F401 - re-exported with the interface
     NUM_ARM_JOINTS,
     RobotInterfaceParams,
@@ -149,9 +159,6 @@ CORE_STATE_FIELDS = (
 CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
 CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
 
-_TIME_EPS = 1e-9
-MAX_FUTURE_STAMP = 0.05  # s; a command stamped further ahead than this is refused
-_POSITION_EPS = 1e-9
 
 
 class ArbitrationState(enum.IntEnum):
@@ -272,7 +279,7 @@ class RobotInterfaceCore:
             raise ValueError(f"core state has size {x.size}, not {CORE_STATE_SIZE}")
         (self._time, self._position, self._speed, self._direction, paused,
          self._stop_issue_time, self._pause_sequence, self._last_sequence, self._override,
-         slow, self._next_poll_index, asserted, self._last_stop_time) = (float(v) for v in x)
+         slow, self._next_poll_index, asserted, self._last_stop_time) = x.tolist()
         self._paused = paused > 0.5
         self._slow_active = slow > 0.5
         self._asserted = int(asserted)
@@ -322,7 +329,7 @@ class RobotInterfaceCore:
     @property
     def state(self) -> ArbitrationState:
         if self._paused:
-            if not self._time >= self.ramp_start_time - _TIME_EPS:
+            if not self._time >= self.ramp_start_time - TIME_EPS:
                 return ArbitrationState.RESPONDING
             return ArbitrationState.STOPPING if self._speed > 0.0 else ArbitrationState.STOPPED
         return ArbitrationState.SLOW if self._slow_active else ArbitrationState.RUN
@@ -363,25 +370,25 @@ class RobotInterfaceCore:
         first = math.isnan(self._time)
         if first:
             self._time = t
-        if t < self._time - _TIME_EPS:
+        if t < self._time - TIME_EPS:
             raise ValueError(f"step time {t} is before the last step {self._time}")
         self._advance_to(t)
-        if first or t >= self._next_poll_index * self._params.poll_period - _TIME_EPS:
+        if first or t >= self._next_poll_index * self._params.poll_period - TIME_EPS:
             self._poll(t, socket_command_vector, digital_inputs)
-            self._next_poll_index = math.floor(t / self._params.poll_period + _TIME_EPS) + 1.0
+            self._next_poll_index = math.floor(t / self._params.poll_period + TIME_EPS) + 1.0
         return self._position, self.velocity
 
     def _advance_to(self, t: float) -> None:
         p = self._params
         t_cur = self._time
-        while t - t_cur > _TIME_EPS:
+        while t - t_cur > TIME_EPS:
             seg_end = min(t, t_cur + p.update_period)
             ramp = False
             if self._paused:
                 t_ramp = self.ramp_start_time
-                if t_cur >= t_ramp - _TIME_EPS:
+                if t_cur >= t_ramp - TIME_EPS:
                     ramp = True
-                elif seg_end > t_ramp + _TIME_EPS:
+                elif seg_end > t_ramp + TIME_EPS:
                     seg_end = t_ramp
             self._move(seg_end - t_cur, ramp)
             t_cur = seg_end
@@ -401,7 +408,7 @@ class RobotInterfaceCore:
         if s1 > cap:
             s1 = cap
             dist = 0.5 * (s0 + s1) * dt
-        if d - dist <= _POSITION_EPS:
+        if d - dist <= POSITION_EPS:
             # At the end of the rail: the cap guarantees the robot arrives at rest. Reverse.
             self._position = end
             self._speed = 0.0
@@ -425,14 +432,15 @@ class RobotInterfaceCore:
             if c.size != formats.COMMAND_SIZE:
                 raise ValueError(
                     f"socket command has size {c.size}, not {formats.COMMAND_SIZE}")
+            c = c.tolist()
             code = c[formats.COMMAND["command"]]
             limit = c[formats.COMMAND["speed_limit"]]
             seq = c[formats.COMMAND["sequence"]]
             stamp = c[formats.COMMAND["stamp"]]
             if math.isfinite(seq):
-                sequence = float(seq)
+                sequence = seq
                 self._last_sequence = max(self._last_sequence, sequence)
-            if not np.all(np.isfinite(c)) or not np.any(c) or stamp - t > MAX_FUTURE_STAMP:
+            if not all(map(math.isfinite, c)) or not any(c) or stamp - t > MAX_FUTURE_STAMP:
                 # NaN, an all-zero vector (what a line holds before any message) or a
                 # stamp from the future (it would never go stale) is no command.
                 asserted |= Source.SOCKET_INVALID
@@ -459,12 +467,13 @@ class RobotInterfaceCore:
                 asserted |= Source.SOCKET_INVALID
 
         if digital_inputs is None:
-            lines = np.zeros(NUM_DIGITAL_INPUTS)
+            lines = [0.0] * NUM_DIGITAL_INPUTS
         else:
             lines = np.asarray(digital_inputs, dtype=float).ravel()
             if lines.size != NUM_DIGITAL_INPUTS:
                 raise ValueError(
                     f"digital inputs have size {lines.size}, not {NUM_DIGITAL_INPUTS}")
+            lines = lines.tolist()
         for line in range(NUM_DIGITAL_INPUTS):
             if p.input_mask & digital_input_mask_bit(line):
                 continue
@@ -488,7 +497,7 @@ class RobotInterfaceCore:
                 self._stop_issue_time = t
             self._pause_sequence = max(self._pause_sequence, self._last_sequence)
             self._last_stop_time = t
-        elif (self._paused and t - self._last_stop_time >= p.stop_hold - _TIME_EPS
+        elif (self._paused and t - self._last_stop_time >= p.stop_hold - TIME_EPS
               and (socket_masked or (release_ok and sequence > self._pause_sequence))):
             # Stop wins: a release needs no stop for stop_hold, and a RESUME newer than it.
             self._paused = False
@@ -546,6 +555,10 @@ class RobotInterface(LeafSystem):
         self.DeclareStateOutputPort("lamps", self._lamps_index)
         self.DeclareStateOutputPort("status", self._status_index)
 
+        self._param_vector = param_vector(params)
+        self._arm = np.asarray(params.nominal_arm_positions, dtype=float).copy()
+        self._no_command = np.zeros(formats.COMMAND_SIZE)
+        self._no_lines = np.zeros(NUM_DIGITAL_INPUTS)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.update_period, offset_sec=0.0, update=self._update)
 
@@ -557,20 +570,28 @@ class RobotInterface(LeafSystem):
         return self._core_index
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        core = self._core
-        core.import_state(context.get_discrete_state(self._core_index).get_value())
+        # The compiled step of the core (systems/robot_interface_kernel.py), straight from
+        # the state vector in the context to the state vectors of the next tick.
         if self._command_port.HasValue(context):
-            command = self._command_port.Eval(context)
+            command = self._command_port.EvalBasicVector(context).get_value()
         elif self._socket_masked:
-            command = None
+            command = self._no_command  # never read with the socket masked
         else:
             raise RuntimeError(
                 "RobotInterface: the ssm_command input port is not connected "
                 "(mask the socket command with input_mask bit 0 to run without SSM)")
-        di = self._di_port.Eval(context) if self._di_port.HasValue(context) else None
-        core.step(context.get_time(), command, di)
-        discrete_state.get_mutable_vector(self._core_index).SetFromVector(core.export_state())
-        discrete_state.get_mutable_vector(self._desired_index).SetFromVector(
-            core.desired_state())
-        discrete_state.get_mutable_vector(self._lamps_index).SetFromVector(core.lamps())
-        discrete_state.get_mutable_vector(self._status_index).SetFromVector(core.status())
+        lines = (self._di_port.EvalBasicVector(context).get_value()
+                 if self._di_port.HasValue(context) else self._no_lines)
+        # discrete_state starts as a copy of the context's: the core state is stepped in place.
+        state = discrete_state.get_mutable_value
+        x = state(self._core_index)
+        t = context.get_time()
+        code = step_into(x, t, command, lines, self._param_vector, self._arm, x,
+                         state(self._desired_index), state(self._lamps_index),
+                         state(self._status_index))
+        if code != OK:
+            if code == TIME_NOT_FINITE:
+                raise ValueError(f"step time must be finite, got {t}")
+            if code == TIME_BEFORE_LAST_STEP:
+                raise ValueError(f"step time {t} is before the last step {x[0]}")
+            raise ValueError(f"RobotInterface: unreadable core state {x}")

@@ -509,10 +509,11 @@ class SsmController(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        xd = context.get_discrete_state()
-        sequence = float(xd.get_value(self._command_index)[formats.COMMAND["sequence"]]) + 1.0
+        # discrete_state starts as a copy of the context's discrete state.
+        state = discrete_state.get_mutable_value
+        sequence = float(state(self._command_index)[formats.COMMAND["sequence"]]) + 1.0
         try:
-            latch = LatchState.from_vector(xd.get_value(self._latch_index))
+            latch = LatchState.from_vector(state(self._latch_index))
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
             occlusion = (self._read(self._occlusion_port, context)
