@@ -10,7 +10,9 @@ Two pieces live here:
 * :class:`RobotInterfaceCore`, a plain Python class (no Drake) holding the motion task and the SSM
   control task. A hardware emulator can reuse it. Its whole state can be exported and imported as
   a flat float vector (:data:`CORE_STATE_FIELDS`).
-* :class:`RobotInterface`, a Drake LeafSystem that wraps the core over discrete state.
+* :class:`RobotInterface`, a Drake LeafSystem that keeps the core's state vector in discrete
+  state and steps it with the core's compiled step (systems/robot_interface_kernel.py), which
+  is tested equal to the core bit for bit.
 
 Interpretation of §6
 --------------------
@@ -528,7 +530,8 @@ class RobotInterface(LeafSystem):
     * ``status`` (7): STATUS_FIELDS, see the module docstring.
 
     Every output is a state output port over discrete state. One periodic discrete update every
-    ``update_period`` (offset 0) steps the :class:`RobotInterfaceCore`. The core polls the
+    ``update_period`` (offset 0) steps the core state (the compiled :class:`RobotInterfaceCore`
+    step, systems/robot_interface_kernel.py). The core polls the
     inputs on the ticks at which a multiple of ``poll_period`` is due. There is no direct
     feedthrough. The worst-case delay from a command to the start of the ramp is poll_period +
     respond_delay.

@@ -10,6 +10,10 @@ handling (virtual humans) is in systems/virtual_humans.py. This module has two l
 * `SsmController`, a thin Drake LeafSystem that runs the core in a periodic discrete update and
   keeps the latch and the whole decision in discrete state.
 
+The core's input checks and per-pair geometry run in one compiled call (systems/ssm_kernel.py,
+on valid slots only); ``compiled=False`` runs the plain-numpy reference
+(systems/ssm_geometry.py) instead, which gives the same decisions bit for bit.
+
 Every separation the core uses is `protective_separation(K_H, K_R)`: eq. (1) with the contact
 floor, where K_R is the robot speed S must cover. In static mode that is robot_speed. In dynamic
 mode it is the speed each robot circle can reach within T_R + T_B from its measured speed, under
