@@ -47,6 +47,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
 from systems.formats import (
+    DYNAMIC,
     LIMITING_PAIR_SIZE,
     STATIC,
     Command,
@@ -86,7 +87,14 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
     to_port,
 )
 from systems.ssm_geometry import check, geometry, robot_speeds
-from systems.ssm_kernel import NO_FAULT, PAIR_FIELDS, assess_into, param_vector
+from systems.ssm_kernel import (
+    NO_FAULT,
+    PAIR_FIELDS,
+    assess_into,
+    param_vector,
+    region_circle_distances_into,
+    region_owners_into,
+)
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
     MODES,
@@ -291,11 +299,23 @@ class SsmControllerCore:
         p = self.params
         kinds, counts, polygons = parsed
         used = kinds > 0
-        distances = region_circle_distances(polygons, counts, circles[:, :2])   # (R, 4)
-        owner = region_owners(kinds, counts, polygons,
-                              None if geometry is self._unknown else tracks_vector,
-                              self.max_objects, p.occlusion_owner_max_radius,
-                              p.occlusion_owner_margin)
+        tracks = None if geometry is self._unknown else tracks_vector
+        if self.compiled:
+            polygons = np.ascontiguousarray(polygons, dtype=float)
+            counts = np.ascontiguousarray(counts, dtype=np.int64)
+            points = np.ascontiguousarray(circles[:, :2], dtype=float)
+            distances = np.empty((polygons.shape[0], points.shape[0]))
+            region_circle_distances_into(polygons, counts, points, distances)    # (R, 4)
+            owner = np.full(polygons.shape[0], -1.0)
+            if tracks is not None:
+                region_owners_into(np.ascontiguousarray(kinds, dtype=float), counts, polygons,
+                                   np.ascontiguousarray(tracks, dtype=float), self.max_objects,
+                                   p.occlusion_owner_max_radius, p.occlusion_owner_margin,
+                                   float(DYNAMIC), owner)
+        else:
+            distances = region_circle_distances(polygons, counts, circles[:, :2])   # (R, 4)
+            owner = region_owners(kinds, counts, polygons, tracks, self.max_objects,
+                                  p.occlusion_owner_max_radius, p.occlusion_owner_margin)
         counted = used & (owner < 0)
         separations = protective_separation(p.human_speed, robot_speeds(circles, p), p)
         margins = np.where(counted[:, None], distances - separations[None, :], np.inf)

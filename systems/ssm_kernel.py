@@ -39,8 +39,8 @@ _STAMP = formats.TRACK_HEADER.index("stamp")
 _HEALTHY = formats.TRACK_HEADER.index("healthy")
 _COUNT = formats.TRACK_HEADER.index("count")
 _FIELDS = formats.NUM_TRACK_FIELDS
-_VALID, _ID, _X, _Y, _VX, _VY = (formats.TRACK[name] for name in
-                                 ("valid", "id", "x", "y", "vx", "vy"))
+_VALID, _ID, _X, _Y, _VX, _VY, _RADIUS = (formats.TRACK[name] for name in
+                                          ("valid", "id", "x", "y", "vx", "vy", "radius"))
 _ROBOT_HEADER = len(formats.ROBOT_CIRCLES_HEADER)
 _CIRCLES = formats.NUM_ROBOT_CIRCLES
 _CIRCLE_FIELDS = formats.NUM_CIRCLE_FIELDS
@@ -304,3 +304,75 @@ def _maximum(a, b):
     if math.isnan(a) or math.isnan(b):
         return np.nan
     return max(a, b)
+
+
+# ---------------------------------------------------------------------------------------------
+# Virtual humans (systems.virtual_humans: region_circle_distances, region_owners), compiled.
+
+
+@numba.njit(cache=True)
+def region_circle_distances_into(polygons, counts, points, out):
+    """out (R, M) = virtual_humans.region_circle_distances(polygons, counts, points), looking
+    only at the used vertices of the used rows."""
+    for r in range(polygons.shape[0]):
+        count = counts[r]
+        for m in range(points.shape[0]):
+            px, py = points[m, 0], points[m, 1]
+            nearest = np.inf
+            crossings = 0
+            for i in range(count):
+                nxt = i + 1 if i + 1 < count else 0
+                ax, ay = polygons[r, i, 0], polygons[r, i, 1]
+                bx, by = polygons[r, nxt, 0], polygons[r, nxt, 1]
+                abx = bx - ax
+                aby = by - ay
+                apx = px - ax
+                apy = py - ay
+                length2 = abx**2 + aby**2
+                if length2 > 0.0:
+                    s = (apx * abx + apy * aby) / length2
+                else:
+                    s = 0.0
+                if s < 0.0:  # np.clip(s, 0, 1), NaN staying NaN
+                    s = 0.0
+                elif s > 1.0:
+                    s = 1.0
+                dx = apx - s * abx
+                dy = apy - s * aby
+                edge = math.sqrt(dx * dx + dy * dy)
+                if math.isnan(edge) or math.isnan(nearest):  # np.min propagates NaN
+                    nearest = np.nan
+                elif edge < nearest:
+                    nearest = edge
+                if (ay > py) != (by > py):
+                    x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
+                    if px < x_cross:
+                        crossings += 1
+            out[r, m] = 0.0 if (crossings % 2 == 1 and count >= 3) else nearest
+
+
+@numba.njit(cache=True)
+def region_owners_into(kinds, counts, polygons, tracks, K, max_radius, margin, dynamic, owner):
+    """owner (R,) = virtual_humans.region_owners(...) for a tracks vector (not None)."""
+    owner[:] = -1.0
+    for r in range(polygons.shape[0]):
+        if kinds[r] != dynamic or not counts[r] > 0:
+            continue
+        for k in range(K):
+            row = _HEADER + k * _FIELDS
+            if not tracks[row + _VALID] > 0.5:
+                continue
+            cx, cy = tracks[row + _X], tracks[row + _Y]
+            radius = tracks[row + _RADIUS]
+            radius = np.nan if math.isnan(radius) else min(radius, max_radius)
+            reach = radius + margin
+            holds = True
+            for v in range(counts[r]):
+                dx = polygons[r, v, 0] - cx
+                dy = polygons[r, v, 1] - cy
+                if not math.sqrt(dx**2 + dy**2) <= reach:
+                    holds = False
+                    break
+            if holds:
+                owner[r] = tracks[row + _ID]
+                break

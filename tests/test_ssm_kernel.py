@@ -1,5 +1,6 @@
 """The compiled SSM kernel (systems/ssm_kernel.py) against the plain-numpy reference
-(systems/ssm_geometry.py): the same decisions, bit for bit, on randomised inputs."""
+(systems/ssm_geometry.py, systems/virtual_humans.py): the same decisions, bit for bit, on
+randomised inputs."""
 
 import dataclasses
 
@@ -9,8 +10,11 @@ import numpy as np
 import pytest
 
 from systems import formats
+from systems.occlusion import DYNAMIC, REGION_HEADER, STATIC
 from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
 from systems.ssm_decision import encode_port, to_port
+from systems.ssm_kernel import region_circle_distances_into
+from systems.virtual_humans import region_circle_distances
 
 SPECIALS = st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300])
 
@@ -24,10 +28,11 @@ def _values(draw, n, low, high, special_rate):
 
 
 @st.composite
-def scenes(draw):
+def scenes(draw, clean=False):
+    """(params, K, t, tracks, robot, latch); clean: fresh, well-formed inputs only."""
     K = draw(st.integers(1, 6))
     t = draw(st.floats(0.0, 5.0))
-    special = draw(st.sampled_from([0, 0, 0, 2, 10]))  # % of non-finite or extreme values
+    special = 0 if clean else draw(st.sampled_from([0, 0, 0, 2, 10]))  # % of odd values
     rows = np.zeros((K, formats.NUM_TRACK_FIELDS))
     F = formats.TRACK
     valid = np.array(draw(st.lists(st.booleans(), min_size=K, max_size=K)))
@@ -38,22 +43,22 @@ def scenes(draw):
         rows[:, F[name]] = _values(draw, K, low, high, special)
     if draw(st.booleans()):
         rows[1 % K, [F["x"], F["y"]]] = 0.0  # a human on a circle centre (coincident)
-    stamp = t - draw(st.sampled_from([0.0, 0.01, 0.3, -0.1]))
-    header = [stamp, float(draw(st.booleans()) or draw(st.booleans())), valid.sum()
-              + draw(st.sampled_from([0, 0, 0, 0, 1]))]
+    stamp = t - draw(st.sampled_from([0.0] if clean else [0.0, 0.01, 0.3, -0.1]))
+    header = [stamp, float(clean or draw(st.booleans()) or draw(st.booleans())), valid.sum()
+              + draw(st.sampled_from([0] if clean else [0, 0, 0, 0, 1]))]
     tracks = np.concatenate([header, rows.ravel()])
-    if draw(st.integers(0, 9)) == 0:
+    if not clean and draw(st.integers(0, 9)) == 0:
         tracks[draw(st.integers(0, tracks.size - 1))] = draw(SPECIALS)
     circles = np.zeros((4, 5))
     circles[:, 0:2] = _values(draw, 8, -1.5, 1.5, special).reshape(4, 2)
     circles[:, 2:4] = _values(draw, 8, -1.0, 1.0, special).reshape(4, 2)
     circles[:, 4] = 0.2
-    robot_stamp = t - draw(st.sampled_from([0.0, 0.004, 0.3]))
-    robot = np.concatenate([[robot_stamp, float(draw(st.integers(0, 5)) > 0)],
+    robot_stamp = t - draw(st.sampled_from([0.0, 0.004] if clean else [0.0, 0.004, 0.3]))
+    robot = np.concatenate([[robot_stamp, float(clean or draw(st.integers(0, 5)) > 0)],
                             circles.ravel()])
-    if draw(st.integers(0, 19)) == 0:
+    if not clean and draw(st.integers(0, 19)) == 0:
         robot[:] = 0.0
-    if draw(st.integers(0, 19)) == 0:
+    if not clean and draw(st.integers(0, 19)) == 0:
         tracks[:] = 0.0
     params = SsmControllerParams(
         mode=draw(st.sampled_from(["static", "dynamic"])),
@@ -114,3 +119,69 @@ def test_encode_port_equals_to_port(values):
     np.testing.assert_array_equal(out, np.nan_to_num(values, nan=-1e9, posinf=1e9,
                                                      neginf=-1e9))
     np.testing.assert_array_equal(to_port(values), out)
+
+
+R_SLOTS, V_SLOTS = 4, 6
+
+
+@st.composite
+def occlusion_scenes(draw):
+    """A scene of `scenes` with an occlusion_regions vector: regions near the robot, some
+    of them inside a tracked person's circle (owned), some malformed or stale."""
+    params, K, t, tracks, robot, latch = draw(scenes(clean=draw(st.integers(0, 4)) > 0))
+    stride = len(REGION_HEADER) + 2 * V_SLOTS
+    body = np.zeros((R_SLOTS, stride))
+    F = formats.TRACK
+    rows = tracks[len(formats.TRACK_HEADER):].reshape(K, formats.NUM_TRACK_FIELDS)
+    for r in range(R_SLOTS):
+        if not draw(st.booleans()):
+            continue
+        count = draw(st.integers(1, V_SLOTS))
+        if draw(st.booleans()):  # around a person: maybe owned
+            centre = rows[draw(st.integers(0, K - 1)), [F["x"], F["y"]]]
+            size = draw(st.floats(0.01, 0.4))
+        else:
+            centre, size = np.array(draw(st.tuples(st.floats(-4, 4), st.floats(-4, 4)))), 2.0
+        vertices = centre + size * np.array(
+            draw(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=count,
+                          max_size=count)))
+        body[r, :3] = [1.0, draw(st.sampled_from([STATIC] + [DYNAMIC] * 3)), count]
+        if draw(st.integers(0, 29)) == 0:
+            body[r, draw(st.integers(1, 2))] = V_SLOTS + 1  # malformed
+        body[r, 3:3 + 2 * count] = vertices.ravel()
+    used = int((body[:, 0] > 0.5).sum())
+    header = [t - draw(st.sampled_from([0.0] * 8 + [0.3])), float(draw(st.integers(0, 4)) > 0),
+              used + draw(st.sampled_from([0] * 9 + [1]))]
+    vector = np.concatenate([header, body.ravel()])
+    if draw(st.integers(0, 29)) == 0:
+        vector[:] = 0.0
+    params = dataclasses.replace(params, occlusion_aware=draw(st.integers(0, 19)) > 0,
+                                 occlusion_owner_margin=draw(st.floats(0.0, 0.5)))
+    return params, K, t, tracks, robot, latch, vector
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(occlusion_scenes())
+def test_compiled_virtual_humans_equal_the_numpy_reference(scene):
+    params, K, t, tracks, robot, latch, regions = scene
+    compiled = SsmControllerCore(params, K, (R_SLOTS, V_SLOTS))
+    reference = SsmControllerCore(params, K, (R_SLOTS, V_SLOTS), compiled=False)
+    a, latch_a = compiled.evaluate(t, tracks, robot, latch, regions)
+    b, latch_b = reference.evaluate(t, tracks, robot, latch, regions)
+    assert_same(a, b)
+    np.testing.assert_array_equal(latch_a.to_vector(), latch_b.to_vector())
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 5), st.integers(1, 7), st.data())
+def test_compiled_region_distances_equal_the_numpy_reference(R, V, data):
+    coordinates = st.floats(-3, 3) | st.sampled_from([0.0, 1.0, -1.0])
+    polygons = np.array(data.draw(st.lists(coordinates, min_size=2 * R * V,
+                                           max_size=2 * R * V))).reshape(R, V, 2)
+    counts = np.array(data.draw(st.lists(st.integers(0, V), min_size=R, max_size=R)))
+    points = np.array(data.draw(st.lists(coordinates, min_size=8, max_size=8))).reshape(4, 2)
+    out = np.empty((R, 4))
+    region_circle_distances_into(polygons, counts, points, out)
+    np.testing.assert_array_equal(out, region_circle_distances(polygons, counts, points))
