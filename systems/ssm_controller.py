@@ -152,6 +152,8 @@ class SsmControllerCore:
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
         self._radii_views = (slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + K),
                              slice(2 * n + K, 2 * n + 2 * K))
+        self._ignores_occlusion = self.occlusion is None or not self.params.occlusion_aware
+        self._speed_cap = speed_cap(self.params)
         self._no_occlusion = self._unknown_occlusion(np.inf)
         for array in self._no_occlusion:
             array.setflags(write=False)  # shared by every decision without virtual humans
@@ -260,7 +262,8 @@ class SsmControllerCore:
             limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
             radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
             contact=ContactQuantities(pairs[3], pairs[4], pairs[5],
-                                      pairs[6:8].transpose(1, 2, 0)))
+                                      pairs[6:8].transpose(1, 2, 0)),
+            occlusion=self._no_occlusion if self._ignores_occlusion else None)
 
     # -- occlusion ---------------------------------------------------------------------------
     def _assess_occlusion(self, t, fault, geometry: Geometry, tracks_vector, robot_vector,
@@ -270,7 +273,9 @@ class SsmControllerCore:
         Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
         input's own; the limiting pair is re-chosen over real and virtual humans.
         """
-        if self.occlusion is None or not self.params.occlusion_aware:
+        if self._ignores_occlusion:
+            if geometry.occlusion is self._no_occlusion:
+                return fault, geometry
             return fault, geometry._replace(occlusion=self._no_occlusion)
         circles = None
         if robot_vector is not None:
@@ -390,7 +395,7 @@ class SsmControllerCore:
                        geometry: Geometry) -> SsmDecision:
         p = self.params
         # Every S assumed the robot stays within the cap, so every command carries it.
-        unlimited = speed_cap(p)
+        unlimited = self._speed_cap
         if command == Command.STOP:
             speed_limit = 0.0
         elif command == Command.SLOW:
