@@ -4,8 +4,10 @@ contact floor, the reachable speed, Appendix D contact quantities and the limiti
 One call of `assess_into` does what `systems.ssm_geometry` (the plain-numpy reference, and the
 test oracle of this module) does for the tracked-objects and robot-circles vectors, on valid
 slots only, writing every per-pair quantity into preallocated arrays and returning the fault
-and three decision flags. The formulas and their order of evaluation
-are those of systems/separation.py, so the results are equal to the reference's bit for bit.
+and three decision flags. `region_circle_distances_into` and `region_owners_into` do the same
+for the virtual humans (systems/virtual_humans.py), over the used regions and vertices only.
+The formulas and their order of evaluation are the reference's (systems/separation.py), so the
+results are equal to it bit for bit (tests/test_ssm_kernel.py).
 """
 
 import math
