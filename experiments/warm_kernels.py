@@ -2,13 +2,16 @@
 
 The first process on a machine that uses a compiled kernel compiles it; this
 runs each kernel through the same code paths as a trial (the occlusion
-computation, the laser tracker, the simulated scanners), so that the first
+computation, the laser tracker, the simulated scanners, the SSM controller and
+the robot interface), so that the first
 ``make test`` or ``make demo`` only loads them.
 """
 
 import time
 
 from experiments.bench import benchmark_occlusion, benchmark_tracker
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.scenario import load_scenario
 from systems.laser_scanner import LaserScannerParams, cast_rays_static, prepare_static_scene
 
 
@@ -20,6 +23,9 @@ def warm() -> float:
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
     cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
+    # The SSM controller's and the robot interface's kernels, in a short laser trial.
+    ssm = make_ssm_diagram(load_scenario("static_iso13855", "{duration: 0.5}"))
+    ssm.create_simulator().AdvanceTo(0.5)
     return time.perf_counter() - start
 
 
