@@ -243,6 +243,7 @@ def check_fields(data, schema, where: str = "scenario") -> None:
     args = typing.get_args(schema)
     if origin in (types.UnionType, typing.Union) and isinstance(data, dict):
         tag = data.get("_tag", "")
+        tag = tag if isinstance(tag, str) else ""
         for member in args:
             if getattr(member, "__name__", None) == tag.lstrip("!"):
                 check_fields(data, member, where)

@@ -255,3 +255,8 @@ def test_any_override_document_is_accepted_or_refused_with_a_value_error(data):
         assert str(error)
         return
     scenario.validate()
+
+
+def test_a_non_string_tag_key_is_refused_with_the_field():
+    with pytest.raises(ValueError, match=r"scenario\.tracker: needs one of the tags"):
+        load_scenario(None, "{tracker: {_tag: null}}")
