@@ -1,5 +1,8 @@
 """The command-line conventions every ssm-* tool shares.
 
+The exit statuses, ``Parser``, ``UsageError`` and ``run`` are hardware/command_line.py's (the
+bridges use them too); this module adds the scenario arguments and the progress bars.
+
 * Exit status: 0 pass, 1 a trial or check failed (or an internal error), 2 bad usage or
   configuration (``EXIT_*``).
 * A usage or configuration error is one line on stderr, ``error: <field path>: <what is
@@ -12,36 +15,28 @@ every scenario problem into a ``UsageError``) and runs its body through ``run``.
 """
 
 import argparse
-from collections.abc import Callable
 import sys
-import traceback
 
 from tqdm import tqdm
 
+from hardware.command_line import (
+    EXIT_FAIL,
+    EXIT_PASS,
+    EXIT_USAGE,
+    MAX_MESSAGE,
+    Parser,
+    UsageError,
+    main_of,
+    run,
+    short,
+)
 from ssm_diagram.scenario import Scenario, load_scenario, shipped_scenarios
 
-EXIT_PASS, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-MAX_MESSAGE = 400  # characters of an error message shown
-
-
-class UsageError(Exception):
-    """A bad command line, scenario or input file: reported in one line, exit status 2."""
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with the shared options (--verbose, --quiet), defaults shown in --help, and a
-    one-line ``error:`` with exit status 2 for bad usage."""
-
-    def __init__(self, *args, epilog: str | None = None, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
-        super().__init__(*args, epilog=epilog, **kwargs)
-        self.add_argument("--verbose", action="store_true",
-                          help="show the traceback of an error")
-        self.add_argument("--quiet", action="store_true", help="no progress bars")
-
-    def error(self, message: str):
-        sys.stderr.write(f"error: {_short(message)} (see {self.prog} --help)\n")
-        raise SystemExit(EXIT_USAGE)
+__all__ = [
+    "EXIT_FAIL", "EXIT_PASS", "EXIT_USAGE", "MAX_MESSAGE", "Parser", "UsageError",
+    "add_scenario_arguments", "main_of", "progress", "run", "scenario_arg", "scenarios_epilog",
+]
+_short = short
 
 
 def scenarios_epilog() -> str:
@@ -70,34 +65,3 @@ def progress(total: float | None, description: str, *, quiet: bool = False,
     """A progress bar with ETA on stderr (disabled with quiet)."""
     return tqdm(total=total, desc=description, unit=unit, file=sys.stderr, disable=quiet,
                 dynamic_ncols=True, leave=False)
-
-
-def _short(message: str) -> str:
-    message = " ".join(str(message).split())
-    return message if len(message) <= MAX_MESSAGE else message[:MAX_MESSAGE - 3] + "..."
-
-
-def run(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
-    """Runs a tool's body; returns its exit status.
-
-    A UsageError is one ``error:`` line (exit 2); any other exception is an internal error, one
-    line too (exit 1). --verbose adds the traceback.
-    """
-    verbose = getattr(args, "verbose", False)
-    try:
-        return int(body(args))
-    except UsageError as error:
-        if verbose:
-            traceback.print_exc()
-        sys.stderr.write(f"error: {_short(error)}\n")
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted\n")
-        return EXIT_FAIL
-    except Exception as error:  # noqa: BLE001 - reported in one line, traceback on request
-        if verbose:
-            traceback.print_exc()
-        hint = "" if verbose else " (run with --verbose for the traceback)"
-        sys.stderr.write(f"error: internal error: {type(error).__name__}: {_short(error)}"
-                         f"{hint}\n")
-        return EXIT_FAIL

@@ -1,13 +1,13 @@
 """ssm-trial: run one SSM validation trial (NISTIR 7851 §7, §9) and judge it.
 
-Writes into --out: summary.json, timeseries.csv (100 Hz), trial.png (Figs. 8-9
-style) and recording.html (a replayable Meshcat recording).
+Writes into --out: summary.json, timeseries.csv and timeseries.parquet (100 Hz), trial.png
+(Figs. 8-9 style) and recording.html (a replayable Meshcat recording).
 
 The judgement uses simulation ground truth (the robot's true TCP and the
 people's true positions). The IMS-based analysis of `ssm-validate` never does.
 """
 
-import argparse
+import collections
 import dataclasses as dc
 import json
 import logging
@@ -15,16 +15,17 @@ import math
 from pathlib import Path
 import time
 
-LOGGER = logging.getLogger("ssm-trial")
-
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat, MeshcatParams
 
+from experiments import cli
 from experiments.events import detect_events, trial_verdict
-from experiments.formatting import jsonable
+from experiments.formatting import jsonable, num
 from experiments.plots import plot_trial
+from experiments.timeseries import write_timeseries
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
-from ssm_diagram.scenario import Scenario, load_scenario
+from ssm_diagram.scenario import Scenario
 from ssm_diagram.timing import timing_budget
 from systems.formats import LIMITING_PAIR, Command, StopReason
 from systems.people import PERSON
@@ -32,6 +33,8 @@ from systems.separation import separation_distance
 
 LIMITING_S = LIMITING_PAIR["separation"]  # index of S in the controller's limiting_pair output
 NO_PERSON_DISTANCE = 1000.0  # m
+PROGRESS_STEP = 0.25  # simulated s between progress-bar updates
+LOGGER = logging.getLogger("ssm-trial")
 
 
 @dc.dataclass
@@ -107,8 +110,11 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
         "tcp_velocity": velocities[:, 0, 0],
         "tcp_speed": np.linalg.norm(velocities[:, 0, :], axis=1),
         "robot_speed": np.maximum(robot_speed, np.abs(velocities[:, 0, 0])),
-        "human_x": p_people[:, 0, 0] if p_people.shape[1] else np.full(t.size, np.nan),
-        "human_y": p_people[:, 0, 1] if p_people.shape[1] else np.full(t.size, np.nan),
+        # The first person's position; NaN while they are not in the cell.
+        "human_x": (np.where(valid[:, 0], p_people[:, 0, 0], np.nan) if p_people.shape[1]
+                    else np.full(t.size, np.nan)),
+        "human_y": (np.where(valid[:, 0], p_people[:, 0, 1], np.nan) if p_people.shape[1]
+                    else np.full(t.size, np.nan)),
         "distance": distance,
         "tcp_distance": tcp_distance,
         "pause_threshold": pause,
@@ -125,6 +131,22 @@ def count_stops(command: np.ndarray, reason: np.ndarray) -> int:
     stopped = command == int(Command.STOP)
     entries = np.flatnonzero(stopped[1:] & ~stopped[:-1]) + 1
     return int(sum(1 for i in entries if reason[i] != int(StopReason.STARTUP)))
+
+
+def stop_reasons(command: np.ndarray, reason: np.ndarray) -> dict[str, int]:
+    """The stops (as count_stops counts them) per reason, by name, most frequent first."""
+    stopped = command == int(Command.STOP)
+    entries = np.flatnonzero(stopped[1:] & ~stopped[:-1]) + 1
+    counts = collections.Counter(_reason_name(reason[i]) for i in entries
+                                 if reason[i] != int(StopReason.STARTUP))
+    return dict(counts.most_common())
+
+
+def _reason_name(code) -> str:
+    try:
+        return StopReason(int(code)).name
+    except ValueError:
+        return f"UNKNOWN_{int(code)}"
 
 
 def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
@@ -166,7 +188,9 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         **separation_summary(scenario, series),
         "contact_threshold_m": contact,
         "stops": count_stops(series["command"], series["reason"]),
+        "stop_reasons": stop_reasons(series["command"], series["reason"]),
         "min_separation_m": float(finite.min()) if finite.size else None,
+        "min_separation_while_moving_m": _finite_or_none(verdict.min_distance_while_moving),
         "max_tcp_speed_mps": float(speed.max()) if speed.size else 0.0,
         "events": [_event_dict(event, series) for event in events],
         "verdict": verdict.verdict,
@@ -178,6 +202,10 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         "wall_seconds": wall_seconds,
         "realtime_factor": (float(t[-1]) / wall_seconds) if t.size and wall_seconds > 0 else None,
     }
+
+
+def _finite_or_none(value) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None
 
 
 def separation_summary(scenario: Scenario, series: dict) -> dict:
@@ -204,6 +232,7 @@ def separation_summary(scenario: Scenario, series: dict) -> dict:
 def _event_dict(event, series: dict) -> dict:
     """An event's summary entry, with the controller's S at its stop (or its crossing)."""
     out = event.as_dict()
+    out["number"] = event.index + 1  # as the console and the plots number it
     t = series["t"]
     when = event.t_stop_issued if math.isfinite(event.t_stop_issued) else event.t_cross
     i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1) if t.size else 0
@@ -226,8 +255,10 @@ def describe_separation(summary: dict) -> str:
 
 
 def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None,
-              out_dir: Path | None = None) -> TrialResult:
-    """Builds, simulates and judges one trial; writes the outputs if out_dir is given."""
+              out_dir: Path | None = None, quiet: bool = True) -> TrialResult:
+    """Builds, simulates and judges one trial; writes the outputs if out_dir is given.
+
+    quiet=False shows a progress bar of the simulated time on stderr."""
     ssm = make_ssm_diagram(scenario, meshcat)
     simulator = ssm.create_simulator(record=True)
     end = scenario.duration if duration is None else duration
@@ -235,7 +266,14 @@ def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None
     for warning in warnings:
         LOGGER.warning("%s", warning)
     start = time.perf_counter()
-    simulator.AdvanceTo(end)
+    with cli.progress(round(end, 3), f"{scenario.name} (simulated s)", quiet=quiet,
+                      unit="s") as bar:
+        now = simulator.get_context().get_time()
+        while now < end:
+            step_end = min(end, now + PROGRESS_STEP)
+            simulator.AdvanceTo(step_end)
+            bar.update(round(step_end - now, 3))
+            now = step_end
     wall = time.perf_counter() - start
     series = analyse(scenario, ssm, _log_arrays(ssm, simulator.get_context()))
     summary = summarise(scenario, series, wall)
@@ -247,14 +285,11 @@ def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None
 
 
 def write_outputs(result: TrialResult, scenario: Scenario, ssm: SsmDiagram) -> None:
-    """summary.json, timeseries.csv, trial.png and (with Meshcat) recording.html."""
+    """summary.json, timeseries.csv/.parquet, trial.png and (with Meshcat) recording.html."""
     out = Path(result.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(jsonable(result.summary), indent=2) + "\n")
-    keys = list(result.series)
-    table = np.column_stack([np.asarray(result.series[k], float) for k in keys])
-    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(keys), comments="",
-               fmt="%.6g")
+    write_timeseries(result.series, out)
 
     plot_trial(result.series, result.summary, out / "trial.png")
     if ssm.meshcat_visualizer is not None:
@@ -263,35 +298,18 @@ def write_outputs(result: TrialResult, scenario: Scenario, ssm: SsmDiagram) -> N
         (out / "recording.html").write_text(ssm.meshcat.StaticHtml())
 
 
-def main(argv=None) -> int:
-    """Console entry point."""
-    parser = argparse.ArgumentParser(prog="ssm-trial", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="static_iso13855",
-                        help="a shipped scenario name or a YAML file")
-    parser.add_argument("--set", dest="overrides", default=None,
-                        help="YAML text applied on top of the scenario, e.g. '{duration: 10}'")
-    parser.add_argument("--out", type=Path, default=Path("results/trial"))
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds")
-    parser.add_argument("--meshcat", action="store_true",
-                        help="keep the Meshcat server open after the run (Ctrl-C to quit)")
-    parser.add_argument("--no-recording", action="store_true",
-                        help="skip Meshcat and recording.html (fastest)")
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    scenario = load_scenario(args.scenario, args.overrides)
-    meshcat = None
-    if not args.no_recording or args.meshcat:
-
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=7000 if args.meshcat else 0))
-        if args.meshcat:
-            print(f"Meshcat: open {meshcat.web_url()} in a browser")
-    result = run_trial(scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out)
-    s = result.summary
-    print(f"scenario {s['scenario']} ({s['mode']}): verdict {s['verdict'].upper()}")
-    print(f"  {describe_separation(s)}, contact threshold "
-          f"{s['contact_threshold_m']:.3f} m, min separation {s['min_separation_m']:.3f} m")
-    print(f"  {len(s['events'])} approach events, {s['stops']} stops; "
-          f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s")
+def summary_lines(s: dict) -> list[str]:
+    """The console summary of a trial (ssm-trial, ssm-replay)."""
+    lines = [f"scenario {s['scenario']} ({s['mode']}): verdict {s['verdict'].upper()}"]
+    lines.append(f"  {describe_separation(s)}, contact threshold {s['contact_threshold_m']:.3f} m")
+    moving = s.get("min_separation_while_moving_m")
+    lines.append(f"  min distance while moving {num(moving)} m (overall {num(s['min_separation_m'])}"
+                 " m, with the robot at rest or moving)")
+    reasons = s.get("stop_reasons") or {}
+    why = ", ".join(f"{name} {count}" for name, count in reasons.items())
+    lines.append(f"  {s['stops']} stops{f' ({why})' if why else ''}; "
+                 f"{len(s['events'])} approach events; "
+                 f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s")
     for event in s["events"]:
         if event["stop_held_over"]:
             stop = f"stop held over since {_fmt(event['t_stop_held_since'])} s"
@@ -299,20 +317,69 @@ def main(argv=None) -> int:
             stop = f"stop issued {_fmt(event['t_stop_issued'])} s"
         S = event["separation_at_stop_m"]
         note = f" ({event['note']})" if event["note"] else ""
-        print(f"  event {event['index']}: crossed S at {event['t_cross']:.2f} s, {stop}"
-              f"{'' if S is None else f' (S = {S:.3f} m)'}, at rest {_fmt(event['t_rest'])} s, "
-              f"min distance {event['min_distance']:.3f} m: {event['verdict']}{note}")
-    for warning in s["warnings"]:
-        print(f"  WARNING: {warning}")
+        number = event.get("number", event["index"] + 1)
+        lines.append(
+            f"  event {number}: crossed S at {event['t_cross']:.2f} s, {stop}"
+            f"{'' if S is None else f' (S = {S:.3f} m)'}, at rest {_fmt(event['t_rest'])} s, "
+            f"min distance {num(event['min_distance'])} m: {event['verdict']}{note}")
+    for warning in s.get("warnings", []):
+        lines.append(f"  WARNING: {warning}")
+    return lines
+
+
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-trial", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    cli.add_scenario_arguments(parser, "static_iso13855")
+    parser.add_argument("--out", type=Path, default=Path("results/trial"),
+                        help="output directory")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="serve Meshcat on http://localhost:7000 and keep it open after the "
+                        "run (Ctrl-C to quit)")
+    parser.add_argument("--no-recording", action="store_true",
+                        help="skip Meshcat and recording.html (fastest)")
+    parser.add_argument("--print-config", action="store_true",
+                        help="print the effective scenario (after --set) as YAML and exit")
+    return parser
+
+
+def main(argv=None) -> int:
+    """Console entry point."""
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    scenario = cli.scenario_arg(args.scenario, args.overrides)
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise cli.UsageError(f"--duration: must be finite and > 0, not {args.duration}")
+    if args.print_config:
+        print(yaml_dump_typed(scenario), end="")
+        return cli.EXIT_PASS
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    # Drake announces every Meshcat server's URL; a recording-only server dies with the process,
+    # so its URL is shown only with --meshcat.
+    logging.getLogger("drake").setLevel(logging.INFO if args.meshcat else logging.WARNING)
+    meshcat = None
+    if not args.no_recording or args.meshcat:
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=7000 if args.meshcat else 0))
+        if args.meshcat:
+            print(f"Meshcat: open {meshcat.web_url()} in a browser", flush=True)
+    result = run_trial(scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out,
+                       quiet=args.quiet)
+    for line in summary_lines(result.summary):
+        print(line)
     print(f"outputs in {args.out.resolve()}")
     if args.meshcat:
-        print("Meshcat is still serving; press Ctrl-C to quit.")
+        print(f"Meshcat is still serving at {meshcat.web_url()}; press Ctrl-C to quit.",
+              flush=True)
         try:
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
             pass
-    return 0 if s["verdict"] == "pass" else 1
+    return cli.EXIT_PASS if result.summary["verdict"] == "pass" else cli.EXIT_FAIL
 
 
 def _fmt(value) -> str:

@@ -5,6 +5,11 @@ Inner circles have radius C_R (robot) or C_H (human); outer circles have the
 coloured by the command: green (resume), yellow (slow), red (stop). Everything
 is animated through transforms and properties only, so a Meshcat recording
 (StaticHtml) replays it.
+
+Every object gets its geometry, its true size and its visibility when the system is built,
+before it is first drawn: a page opened at any time (or a recording played from any frame)
+shows each object as it is, never an unscaled default (a leg is a 6 cm cylinder, scaled only
+for a different radius).
 """
 
 import numpy as np
@@ -32,6 +37,15 @@ STATE_COLORS = {
 }
 LAMP_COLORS = (Rgba(1, 0, 0, 1), Rgba(1, 0.85, 0, 1), Rgba(0, 0.9, 0, 1))
 ROOT = "/ssm"
+LEG_RADIUS = 0.06  # m: the legs' geometry; a leg of another radius is scaled by radius / this
+LEG_HEIGHT = 0.8  # m
+LEG_COLOR = Rgba(0.45, 0.3, 0.2, 1.0)
+
+
+def leg_scale(radius: float) -> list[float]:
+    """The scale property of a leg drawn with radius ``radius`` (the geometry has LEG_RADIUS)."""
+    s = round(float(radius) / LEG_RADIUS, 3) if radius > 0 else 1.0
+    return [s, s, 1.0]
 
 
 class SsmVisualizer(LeafSystem):
@@ -77,8 +91,12 @@ class SsmVisualizer(LeafSystem):
         mc.SetProperty("/Axes", "visible", False)
         mc.SetCameraPose(np.array([5.5, 7.5, 5.0]), np.array([0.0, 1.0, 0.6]))
         disc = Cylinder(1.0, 0.004)
+        leg = Cylinder(LEG_RADIUS, LEG_HEIGHT)
         for i in range(self._max_legs):
-            mc.SetObject(f"{ROOT}/legs/{i}", Cylinder(1.0, 0.8), Rgba(0.45, 0.3, 0.2, 1.0))
+            path = f"{ROOT}/legs/{i}"
+            mc.SetObject(path, leg, LEG_COLOR)
+            mc.SetTransform(path, RigidTransform([0.0, 0.0, LEG_HEIGHT / 2]))
+            mc.SetProperty(path, "visible", False)
         # Distinct heights (no z-fighting); each outer disc above its inner one, translucent,
         # so that the command colour shows even when an outer radius is below the inner one
         # (the robot's, when S uses C = C_H only).
@@ -87,6 +105,8 @@ class SsmVisualizer(LeafSystem):
             for i in range(count):
                 base = f"{ROOT}/{group}/{i}"
                 mc.SetObject(f"{base}/inner/disc", disc, Rgba(0.2, 0.3, 0.9, 0.5))
+                mc.SetProperty(f"{base}/inner", "scale", [1e-3, 1e-3, 1.0])
+                mc.SetProperty(f"{base}/outer", "scale", [1e-3, 1e-3, 1.0])
                 mc.SetTransform(f"{base}/inner/disc", RigidTransform([0, 0, z]))
                 for command, color in STATE_COLORS.items():
                     path = f"{base}/outer/disc/{command.name.lower()}"
@@ -126,8 +146,8 @@ class SsmVisualizer(LeafSystem):
             path = f"{ROOT}/legs/{i}"
             self._set(path, "visible", bool(valid > 0.5), t)
             if valid > 0.5:
-                self._set(path, "transform", (round(x, 3), round(y, 3), 0.4), t)
-                self._set(path, "scale", [radius, radius, 1.0], t)
+                self._set(path, "transform", (round(x, 3), round(y, 3), LEG_HEIGHT / 2), t)
+                self._set(path, "scale", leg_scale(radius), t)
         command_vector = self._command.Eval(context)
         command = Command(int(command_vector[COMMAND["command"]]))
         radii = self._radii.Eval(context)
