@@ -41,6 +41,7 @@ COLUMNS = {
     "paused": ("paused", "the robot interface is paused (1)"),
 }
 DISTANCE_COLUMNS = ("distance", "tcp_distance")
+FLAG_COLUMNS = ("lamp_red", "paused")  # 0 or 1
 
 
 def _name(enum, code: int) -> str:
@@ -61,6 +62,8 @@ def readable_table(series: dict) -> pd.DataFrame:
             columns[header] = [_name(Command, c) for c in values]
         elif key == "reason":
             columns[header] = [_name(StopReason, c) for c in values]
+        elif key in FLAG_COLUMNS:
+            columns[header] = (np.asarray(values, float) > 0.5).astype(int)
         else:
             values = np.asarray(values, float).copy()
             values[~np.isfinite(values)] = np.nan

@@ -7,6 +7,7 @@ trial here is at most 3 simulated seconds.
 import json
 
 import numpy as np
+import pandas as pd
 from pydrake.geometry import Meshcat, MeshcatParams
 import pytest
 
@@ -149,14 +150,22 @@ def test_static_trial_outputs(trial_fixture, request):
     assert summary["verdict"] == "pass"
     assert summary["stops"] == 4
     assert len(summary["events"]) == 4
-    lines = (out / "timeseries.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    assert {"t", "tcp_velocity", "distance", "pause_threshold", "command"} <= set(header)
-    table = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
-    assert table.shape[1] == len(header)
-    times = table[:, header.index("t")]
+    table = pd.read_csv(out / "timeseries.csv")
+    assert {"t_s", "tcp_velocity_mps", "distance_m", "pause_threshold_m", "command",
+            "reason"} <= set(table.columns)
+    times = table["t_s"].to_numpy()
     assert (len(times) - 1) / (times[-1] - times[0]) >= 100.0 - 1e-6
     assert np.all(np.diff(times) > 0)
+    # Names, not codes; no sentinels (nobody in view is an empty cell, NaN here).
+    assert set(table["command"]) <= {"RESUME", "SLOW", "STOP"}
+    assert "SEPARATION" in set(table["reason"]) and table["reason"].iloc[0] == "STARTUP"
+    distance = table["distance_m"].to_numpy()
+    assert np.isnan(distance[0]) and np.nanmax(distance) < 100.0
+    assert not np.isinf(table.select_dtypes("number").to_numpy()).any()
+    parquet = pd.read_parquet(out / "timeseries.parquet")
+    pd.testing.assert_frame_equal(parquet, table, check_exact=False, rtol=1e-5)
+    assert sum(summary["stop_reasons"].values()) == 4 and "SEPARATION" in summary["stop_reasons"]
+    assert [e["number"] for e in summary["events"]] == [1, 2, 3, 4]
     assert (out / "trial.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (out / "recording.html").exists()  # no Meshcat in this run
 
@@ -246,6 +255,8 @@ def test_cli_smoke(tmp_path, capsys):
     assert summary["sim_seconds"] == pytest.approx(2.0)
     rows = (tmp_path / "timeseries.csv").read_text().splitlines()
     assert len(rows) == 1 + 401  # header + 200 Hz for 2 s
+    assert "Meshcat" not in printed and "http" not in printed
+    assert "min distance while moving" in printed
     assert (tmp_path / "trial.png").exists()
     assert not (tmp_path / "recording.html").exists()
 
@@ -300,3 +311,10 @@ def test_describe_separation():
     nobody = {"pause_threshold_m": None, "static_separation_m": 2.15,
               "separation_m": {"min": None, "max": None}}
     assert "never evaluated" in trial.describe_separation(nobody)
+
+
+def test_print_config_shows_the_effective_scenario(capsys):
+    assert trial.main(["--print-config", "--set", "{duration: 7.5, ssm: {mode: dynamic}}"]) == 0
+    printed = capsys.readouterr().out
+    assert "duration: 7.5" in printed and "mode: dynamic" in printed
+    assert "name: static_iso13855" in printed
