@@ -27,12 +27,10 @@ config format (the LaserTracker's ``registration.<name>`` = X_TS and
 systems.laser_scanner with a known truth.
 """
 
-import argparse
 import dataclasses as dc
 import json
 import math
 import pathlib
-import sys
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -40,6 +38,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 import yaml
 
+from experiments import cli
 from systems.geometry2d import Pose2d, fit_circle, fit_rigid_2d, icp_2d, scan_to_points, wrap_angle
 from systems.laser_scanner import LaserScannerParams, beam_angles, scan_rng, simulate_scan
 
@@ -627,25 +626,47 @@ def _fmt(X: Pose2d) -> str:
     return f"x={X.x:+.4f} m  y={X.y:+.4f} m  yaw={math.degrees(wrap_angle(X.yaw)):+.3f} deg"
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="calibrate", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    scan_cmd = sub.add_parser("scanners", help="register scanner b to scanner a (synthetic)")
-    scan_cmd.add_argument("--frames", type=int, default=50)
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-calibrate", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{scanners,robot}",
+                                parser_class=cli.Parser)
+    scan_cmd = sub.add_parser("scanners", help="register scanner b to scanner a (synthetic)",
+                              description="scanner-to-scanner registration by ICP on the "
+                              "background (plus calibration poles), on synthetic scans")
+    scan_cmd.add_argument("--frames", type=int, default=50, help="background scans averaged")
     scan_cmd.add_argument("--noise", type=float, default=0.01, help="range noise sigma (m)")
     scan_cmd.add_argument("--no-targets", action="store_true", help="no calibration poles")
-    scan_cmd.add_argument("--init-error-m", type=float, default=0.3)
-    scan_cmd.add_argument("--init-error-deg", type=float, default=10.0)
-    robot_cmd = sub.add_parser("robot", help="tracker-to-robot tube calibration (synthetic)")
-    robot_cmd.add_argument("--frames", type=int, default=20)
+    scan_cmd.add_argument("--init-error-m", type=float, default=0.3,
+                          help="translation error of the initial guess (m)")
+    scan_cmd.add_argument("--init-error-deg", type=float, default=10.0,
+                          help="yaw error of the initial guess (deg)")
+    robot_cmd = sub.add_parser("robot", help="tracker-to-robot tube calibration (synthetic)",
+                               description="tracker-to-robot registration from the 10 cm tube "
+                               "at >= 3 positions, on synthetic scans")
+    robot_cmd.add_argument("--frames", type=int, default=20, help="scans per tube position")
     robot_cmd.add_argument("--noise", type=float, default=0.01, help="range noise sigma (m)")
     robot_cmd.add_argument("--robot-noise", type=float, default=0.0005, help="TCP noise (m)")
     for cmd in (scan_cmd, robot_cmd):
-        cmd.add_argument("--seed", type=int, default=0)
+        cmd.add_argument("--seed", type=int, default=0, help="random seed of the synthetic scans")
         cmd.add_argument("--out", type=pathlib.Path, default=None,
-                         help="directory for <name>.yaml and <name>.json")
-    args = parser.parse_args(argv)
+                         help="directory for <name>.yaml and <name>.json (default: print only)")
+    return parser
 
+
+def main(argv=None) -> int:
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    if args.frames < 1:
+        raise cli.UsageError(f"--frames: must be >= 1, not {args.frames}")
+    for name in ("noise", "robot_noise"):
+        value = getattr(args, name, 0.0)
+        if not (value >= 0 and math.isfinite(value)):
+            raise cli.UsageError(f"--{name.replace('_', '-')}: must be finite and >= 0, "
+                                 f"not {value}")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise cli.UsageError(f"--out: {args.out} exists and is not a directory")
     if args.command == "scanners":
         run = run_synthetic_scanners(frames=args.frames, noise=args.noise,
                                      targets=not args.no_targets,
@@ -683,8 +704,8 @@ def main(argv=None) -> int:
         print(f"warning: {warning}")
     print(text, end="")
     _write(args.out, stem, text, report)
-    return 0
+    return cli.EXIT_PASS
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -13,7 +13,6 @@ counters at the end and stop on SIGINT/SIGTERM or after --duration.
         --epoch-file epoch.txt
 """
 
-import argparse
 import json
 import logging
 import math
@@ -23,12 +22,12 @@ import sys
 
 import lcm
 
+from experiments import cli
 from hardware import DEFAULT_LCM_URL, auth
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.robot_emulator import LOCALHOST, RobotEmulator, parse_di_schedule
 from hardware.scanner_emulator import ScannerEmulator
 from ssm_diagram.models import make_robot_plant
-from ssm_diagram.scenario import load_scenario
 from systems.robot_kinematics import RobotKinematics
 
 LOGGER = logging.getLogger("device-emulators")
@@ -93,16 +92,16 @@ def run_scanner(args, scenario) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="device-emulators",
-                                     description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="device", required=True)
+    parser = cli.Parser(prog="device-emulators", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    sub = parser.add_subparsers(dest="device", required=True, parser_class=cli.Parser)
     for name in ("robot", "scanner"):
-        p = sub.add_parser(name)
-        p.add_argument("--scenario", default="loopback",
-                       help="scenario name (hardware/scenarios or shipped) or YAML file")
-        p.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
+        p = sub.add_parser(name, help=f"emulate the scenario's {name}",
+                           epilog=cli.scenarios_epilog())
+        cli.add_scenario_arguments(p, "loopback")
         p.add_argument("--port-file", default=None, help="write {name: port} here")
-        p.add_argument("--duration", type=float, default=math.inf)
+        p.add_argument("--duration", type=float, default=math.inf,
+                       help="seconds to run (inf: until SIGINT/SIGTERM)")
     robot = sub.choices["robot"]
     robot.add_argument("--port", type=int, default=0, help="TCP port on 127.0.0.1 (0: any)")
     robot.add_argument("--rate", type=float, default=53.0, help="POS rate [Hz]")
@@ -129,10 +128,13 @@ def main(argv=None) -> int:
     scanner.add_argument("--ims-channel", default=None, help="publish true people here")
     scanner.add_argument("--ims-rate", type=float, default=100.0)
     scanner.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
-    args = parser.parse_args(argv)
+    return cli.main_of(parser, _main, argv)
+
+
+def _main(args) -> int:
+    scenario = cli.scenario_arg(args.scenario, args.overrides)
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     try:
-        scenario = load_scenario(args.scenario, args.overrides)
         if args.device == "robot":
             return run_robot(args, scenario)
         device = getattr(getattr(scenario.tracker, "scans", None), "device", None)
@@ -142,8 +144,7 @@ def main(argv=None) -> int:
                         and device.protocol == args.protocol else None)
         return run_scanner(args, scenario)
     except (OSError, ValueError, KeyError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+        raise cli.UsageError(str(error)) from error
 
 
 if __name__ == "__main__":

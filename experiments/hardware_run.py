@@ -34,7 +34,6 @@ host's network instead (still ttl=0).
     python -m experiments.hardware_run --scenario loopback --out results/hardware
 """
 
-import argparse
 import json
 import math
 import os
@@ -47,6 +46,7 @@ import time
 
 import lcm
 
+from experiments import cli
 from experiments.replay import replay
 from hardware import DEFAULT_LCM_URL, auth, netns
 from hardware.lcmtypes.generated import ssm_lcm
@@ -336,30 +336,39 @@ def run(args) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="hardware_run", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="loopback")
-    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
-    parser.add_argument("--out", type=Path, default=Path("results/hardware"))
+    parser = cli.Parser(prog="hardware_run", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    cli.add_scenario_arguments(parser, "loopback")
+    parser.add_argument("--out", type=Path, default=Path("results/hardware"),
+                        help="output directory")
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL,
                         help="udpm URL (keep ttl=0); the default is LCM's, written out")
     parser.add_argument("--duration", type=float, default=None,
                         help="scene seconds after the person starts (default: path + settle)")
     parser.add_argument("--settle", type=float, default=3.0,
                         help="seconds after the people's paths end (track deletion, resume)")
-    parser.add_argument("--startup-timeout", type=float, default=60.0)
-    parser.add_argument("--no-replay", dest="replay", action="store_false")
+    parser.add_argument("--startup-timeout", type=float, default=60.0,
+                        help="seconds to wait for every process to come up")
+    parser.add_argument("--no-replay", dest="replay", action="store_false",
+                        help="do not replay the log after the run")
     parser.add_argument("--host-network", action="store_true",
                         help="do not enter a private network namespace")
-    args = parser.parse_args(argv)
+    return cli.main_of(parser, lambda args: _main(parser, args, argv), argv)
+
+
+def _main(parser, args, argv) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
-        parser.error("--lcm-url must keep ttl=0")
+        raise cli.UsageError("--lcm-url: must keep ttl=0")
+    # Refused here, before any process starts (and before entering the namespace).
+    cli.scenario_arg(args.scenario, args.overrides)
     if not args.host_network and not netns.in_private_netns():
         if os.environ.get(netns.MARKER):
-            parser.error("inside the namespace, but interfaces other than lo are visible")
+            raise cli.UsageError("inside the namespace, but interfaces other than lo are "
+                                 "visible")
         ok, why = netns.unshare_available()
         if not ok:
-            parser.error(f"cannot enter a private network namespace ({why}); "
-                         "use --host-network to run on the host (ttl=0)")
+            raise cli.UsageError(f"cannot enter a private network namespace ({why}); "
+                                 "use --host-network to run on the host (ttl=0)")
         return netns.reexec_in_private_netns([
             "-m", "experiments.hardware_run", *(argv if argv is not None else sys.argv[1:])])
     result = run(args)
@@ -375,7 +384,7 @@ def main(argv=None) -> int:
         print(f"  live vs replay: {json.dumps(result['comparison'])}")
     print(f"outputs in {Path(args.out).resolve()}")
     ok = result.get("comparison", {}).get("same_verdict", True)
-    return 0 if ok else 1
+    return cli.EXIT_PASS if ok else cli.EXIT_FAIL
 
 
 if __name__ == "__main__":

@@ -29,7 +29,6 @@ Multi-process LCM runs in a private network namespace (hardware/netns.py).
     python -m experiments.latency_bench --samples 200 --out results/latency.json
 """
 
-import argparse
 import json
 import math
 import os
@@ -45,6 +44,7 @@ import time
 
 import numpy as np
 
+from experiments import cli
 from experiments.hardware_run import command_auth_args, scanner_bridge_args, signal_group
 from hardware import DEFAULT_LCM_URL, cola_a, netns, robot_protocol
 from hardware.emulation import EmulatedRobot, EmulatedScene
@@ -316,20 +316,28 @@ def measure_latency(samples: int = 50, *, mode: str = "person",
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="latency_bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=100)
-    parser.add_argument("--mode", choices=("person", "fault"), default="person")
-    parser.add_argument("--scenario", default="latency_bench")
-    parser.add_argument("--set", dest="overrides", default=None)
-    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL)
+    parser = cli.Parser(prog="latency_bench", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    parser.add_argument("--samples", type=int, default=100, help="triggers measured")
+    parser.add_argument("--mode", choices=("person", "fault"), default="person",
+                        help="trigger: a person stepping in, or a scanner fault")
+    cli.add_scenario_arguments(parser, "latency_bench")
+    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (keep ttl=0)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures (JSON) here")
-    parser.add_argument("--log-dir", default=None)
-    parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--log-dir", default=None, help="the processes' logs (default: a temp dir)")
+    parser.add_argument("--startup-timeout", type=float, default=60.0,
+                        help="seconds to wait for every process to come up")
     parser.add_argument("--stop-timeout", type=float, default=1.0,
                         help="a STOP later than this after its trigger is a timeout [s]")
-    args = parser.parse_args(argv)
+    return cli.main_of(parser, _main, argv)
+
+
+def _main(args) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
-        parser.error("--lcm-url must keep ttl=0")
+        raise cli.UsageError("--lcm-url: must keep ttl=0")
+    if args.samples < 1:
+        raise cli.UsageError(f"--samples: must be >= 1, not {args.samples}")
+    cli.scenario_arg(args.scenario, args.overrides)  # refused before any process starts
     figures = measure_latency(args.samples, mode=args.mode, scenario=args.scenario,
                               overrides=args.overrides, lcm_url=args.lcm_url,
                               startup_timeout=args.startup_timeout, log_dir=args.log_dir,
@@ -340,7 +348,7 @@ def main(argv=None) -> int:
         args.out.write_text(text + "\n")
     if not os.environ.get(netns.MARKER):
         print(text)
-    return 0
+    return cli.EXIT_PASS
 
 
 if __name__ == "__main__":

@@ -13,10 +13,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+from experiments import cli
 from experiments.formatting import jsonable
 from experiments.plots import plot_fits, plot_sim
 from experiments.reaction_time_report import comparison_table, markdown_report, sim_markdown
-from experiments.reaction_time_sim import SIM_SPEEDS_PCT, run_sim_experiment
+from experiments.reaction_time_sim import SIM_BASE_SCENARIO, SIM_SPEEDS_PCT, run_sim_experiment
 from experiments.reaction_time_table2 import reproduce_table2
 
 # stop_test_scenario is also read from here by callers that build one stop test.
@@ -24,7 +25,13 @@ __all__ = ["build_parser", "main"]
 
 
 def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
-    result = reproduce_table2(args.table1_csv, confidence=args.confidence, sided=args.sided)
+    if args.table1_csv is not None and not Path(args.table1_csv).is_file():
+        raise cli.UsageError(f"--table1-csv: {args.table1_csv} does not exist")
+    try:
+        result = reproduce_table2(args.table1_csv, confidence=args.confidence, sided=args.sided)
+    except (KeyError, ValueError, UnicodeDecodeError) as error:
+        raise cli.UsageError(f"--table1-csv: {args.table1_csv} is not a Table 1 CSV "
+                             f"({type(error).__name__}: {error})") from error
     print(
         "NISTIR 7851 Table 2: printed vs recomputed from Table 1 "
         f"({args.sided}-sided {args.confidence}; regressor = printed Speed (%) column)"
@@ -43,10 +50,20 @@ def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _run_sim(args: argparse.Namespace) -> dict[str, Any]:
-    speeds = SIM_SPEEDS_PCT if not args.speeds else tuple(
-        float(s) for s in args.speeds.split(","))
+    try:
+        speeds = SIM_SPEEDS_PCT if not args.speeds else tuple(
+            float(s) for s in args.speeds.split(","))
+    except ValueError as error:
+        raise cli.UsageError(f"--speeds: {error}") from error
+    if not all(0 < s <= 100 for s in speeds):
+        raise cli.UsageError(f"--speeds: every speed must be in (0, 100] % of V100, not "
+                             f"{args.speeds}")
+    if args.reps < 1:
+        raise cli.UsageError(f"--reps: must be >= 1, not {args.reps}")
+    cli.scenario_arg(SIM_BASE_SCENARIO, args.overrides)  # refuses bad overrides up front
     result = run_sim_experiment(speeds, args.reps, seed=args.seed, confidence=args.confidence,
-                                sided=args.sided, overrides=args.overrides)
+                                sided=args.sided, overrides=args.overrides,
+                                progress=not args.quiet)
     print(sim_markdown(result).split("## Detection stages")[0])
     out = Path(args.out or "results/reaction_time_sim")
     out.mkdir(parents=True, exist_ok=True)
@@ -63,7 +80,7 @@ MODES = {"table1": _run_table1, "sim": _run_sim}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = cli.Parser(
         prog="ssm-reaction-time",
         description="NISTIR 7851 Appendix B: robot reaction time, deceleration, detection time.",
     )
@@ -71,12 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--mode",
         choices=sorted(MODES),
         default="table1",
-        help="table1 (default): reproduce Table 2 from the report's Table 1; sim: run the "
+        help="table1: reproduce Table 2 from the report's Table 1; sim: run the "
         "App. B stop tests in the simulated testbed and fit them",
     )
     ap.add_argument("--table1-csv", default=None, help="Table 1 CSV (default: the bundled copy)")
-    ap.add_argument("--confidence", type=float, default=0.999)
-    ap.add_argument("--sided", choices=["one", "two"], default="one")
+    ap.add_argument("--confidence", type=float, default=0.999,
+                    help="confidence level of the intervals")
+    ap.add_argument("--sided", choices=["one", "two"], default="one",
+                    help="one- or two-sided confidence intervals")
     ap.add_argument(
         "--out", default=None, help="directory for table2.json, table2.md, reaction_time.png "
         "(sim: reaction_time_sim.*, default results/reaction_time_sim)"
@@ -92,9 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not 0.5 < args.confidence < 1.0:
+        raise cli.UsageError(f"--confidence: must be in (0.5, 1), not {args.confidence}")
     MODES[args.mode](args)
-    return 0
+    return cli.EXIT_PASS
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ interval is where both the robot reports and the people data exist.
     ssm-replay results/hardware/run.lcmlog --scenario loopback --out results/replay --live
 """
 
-import argparse
 import dataclasses as dc
 import json
 import logging
@@ -38,13 +37,20 @@ import lcm
 import numpy as np
 from pydrake.lcm import DrakeLcm
 
-from experiments.trial import TrialResult, pause_threshold_static, summarise, write_outputs
+from experiments import cli
+from experiments.trial import (
+    TrialResult,
+    pause_threshold_static,
+    summarise,
+    summary_lines,
+    write_outputs,
+)
 from hardware import codecs
 from hardware.lcm_systems import HEALTH
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import PUBLISH_DELAY
-from ssm_diagram.scenario import LaserTracker, LcmScans, load_scenario
+from ssm_diagram.scenario import LaserTracker, LcmScans
 from systems import formats
 from systems.formats import Command, StopReason
 
@@ -348,26 +354,42 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
     return ReplayResult(summary, series, live_summary, live_series, comparison, ssm, t0)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="ssm-replay", description=__doc__.splitlines()[0])
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-replay", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
     parser.add_argument("log", type=Path, help="an lcm-logger file of a hardware run")
-    parser.add_argument("--scenario", default="loopback",
-                        help="the scenario the run used (hardware/scenarios, shipped, or YAML)")
-    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
-    parser.add_argument("--out", type=Path, default=Path("results/replay"))
+    cli.add_scenario_arguments(parser, "loopback")
+    parser.add_argument("--out", type=Path, default=Path("results/replay"),
+                        help="output directory (replay/, and live/ with --live)")
     parser.add_argument("--live", action="store_true",
                         help="also judge the live commands and compare them with the replay")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    scenario = cli.scenario_arg(args.scenario, args.overrides)
+    if not args.log.is_file():
+        raise cli.UsageError(f"log: {args.log} does not exist or is not a file")
+    try:
+        events = read_log(args.log)
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(f"log: {args.log} is not an LCM log ({error})") from error
+    if not events:
+        raise cli.UsageError(f"log: {args.log} holds no LCM events")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    scenario = load_scenario(args.scenario, args.overrides)
-    result = replay(args.log, scenario, out_dir=args.out, live=args.live)
+    result = replay(args.log, scenario, out_dir=args.out, live=args.live, events=events)
     s = result.summary
-    print(f"replay of {args.log}: verdict {s['verdict'].upper()}, {s['stops']} stops, "
-          f"min separation {s['min_separation_m']}, people from {s['replay']['distance_source']}")
+    print(f"replay of {args.log} (people from {s['replay']['distance_source']}):")
+    for line in summary_lines(s):
+        print(line)
     if result.comparison is not None:
         print("live vs replay: " + json.dumps(result.comparison))
     print(f"outputs in {args.out.resolve()}")
-    return 0 if s["verdict"] == "pass" else 1
+    return cli.EXIT_PASS if s["verdict"] == "pass" else cli.EXIT_FAIL
 
 
 if __name__ == "__main__":

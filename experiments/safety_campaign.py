@@ -14,7 +14,6 @@ lowest minimum distance while moving. Exit status 0 when there is no violation, 
 2 for bad arguments.
 """
 
-import argparse
 import json
 import logging
 import math
@@ -22,6 +21,7 @@ from pathlib import Path
 import sys
 import time
 
+from experiments import cli
 from experiments.scenario_generator import generate
 from experiments.trial import run_trial
 
@@ -76,32 +76,43 @@ def run_campaign(first_seed: int, count: int, duration: float, tracker: str = "o
     }
 
 
-def main(argv=None) -> int:
-    """Console entry point."""
-    parser = argparse.ArgumentParser(prog="ssm-campaign", description=__doc__.splitlines()[0])
-    parser.add_argument("--count", type=int, default=200)
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-campaign", description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=200, help="number of random trials")
     parser.add_argument("--seed", type=int, default=1, help="the first seed")
     parser.add_argument("--duration", type=float, default=12.0, help="simulated s per trial")
-    parser.add_argument("--tracker", choices=("oracle", "laser"), default="oracle")
-    parser.add_argument("--out", type=Path, default=Path("results/campaign"))
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    if args.count < 1 or not (args.duration > 0 and math.isfinite(args.duration)):
-        print("error: --count must be >= 1 and --duration finite and > 0", file=sys.stderr)
-        return 2
+    parser.add_argument("--tracker", choices=("oracle", "laser"), default="oracle",
+                        help="ground-truth people, or the laser pipeline")
+    parser.add_argument("--out", type=Path, default=Path("results/campaign"),
+                        help="directory for campaign.json")
+    return parser
+
+
+def main(argv=None) -> int:
+    """Console entry point."""
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    if args.count < 1:
+        raise cli.UsageError(f"--count: must be >= 1, not {args.count}")
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        raise cli.UsageError(f"--duration: must be finite and > 0, not {args.duration}")
+    if args.out.exists() and not args.out.is_dir():
+        raise cli.UsageError(f"--out: {args.out} exists and is not a directory")
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
+    with cli.progress(args.count, "campaign (trials)", quiet=args.quiet, unit="trial") as bar:
+        def progress(trial):
+            bar.update(1)
+            if trial["violation"]:
+                d = trial["min_distance_while_moving_m"]
+                bar.write(f"  seed {trial['seed']}: {trial['draws']['mode']} "
+                          f"{trial['draws']['robot_speed_mps']:.2f} m/s, "
+                          f"{len(trial['draws']['people'])} people: VIOLATION, min distance "
+                          f"while moving {'n/a' if d is None else f'{d:.3f} m'}",
+                          file=sys.stdout)
 
-    def progress(trial):
-        mark = "VIOLATION" if trial["violation"] else "ok"
-        d = trial["min_distance_while_moving_m"]
-        print(f"  seed {trial['seed']}: {trial['draws']['mode']} "
-              f"{trial['draws']['robot_speed_mps']:.2f} m/s, {len(trial['draws']['people'])} "
-              f"people: {mark}, min distance while moving "
-              f"{'n/a' if d is None else f'{d:.3f} m'}", flush=True)
-
-    report = run_campaign(args.seed, args.count, args.duration, args.tracker, progress)
+        report = run_campaign(args.seed, args.count, args.duration, args.tracker, progress)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "campaign.json").write_text(json.dumps(report, indent=2, default=_json) + "\n")
     lowest = report["lowest_min_distance_while_moving_m"]
@@ -109,7 +120,7 @@ def main(argv=None) -> int:
           f"{report['violations']} contact violations; lowest min distance while moving "
           f"{'n/a' if lowest is None else f'{lowest:.3f} m'} (seed {report['seed_of_lowest']}); "
           f"outputs in {args.out.resolve()}")
-    return 0 if report["violations"] == 0 else 1
+    return cli.EXIT_PASS if report["violations"] == 0 else cli.EXIT_FAIL
 
 
 def _json(value):

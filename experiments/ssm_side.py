@@ -11,7 +11,6 @@ counters at the end.
     ssm-hardware --scenario loopback --set '{lcm_buses: {default: {lcm_url: "udpm://239.255.76.67:7667?ttl=0"}}}'
 """
 
-import argparse
 import json
 import logging
 import math
@@ -22,10 +21,11 @@ import time
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.lcm import DrakeLcm
 
+from experiments import cli
 from hardware.lcm_systems import HEALTH
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import command_key
-from ssm_diagram.scenario import LcmRobot, load_scenario
+from ssm_diagram.scenario import LcmRobot
 from ssm_diagram.scenario_devices import drake_lcm_buses
 from systems.formats import Command, StopReason
 
@@ -83,26 +83,35 @@ def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: Fals
     return out
 
 
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-hardware", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    cli.add_scenario_arguments(parser, "loopback")
+    parser.add_argument("--duration", type=float, default=math.inf,
+                        help="seconds to run (inf: until SIGINT/SIGTERM)")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="show the SSM circles in Meshcat on http://localhost:7000")
+    return parser
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="ssm-hardware", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="loopback",
-                        help="scenario name (hardware/scenarios or shipped) or YAML file")
-    parser.add_argument("--set", dest="overrides", default=None, help="YAML overrides")
-    parser.add_argument("--duration", type=float, default=math.inf, help="seconds (default: run)")
-    parser.add_argument("--meshcat", action="store_true", help="show the SSM circles in Meshcat")
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    try:
-        scenario = load_scenario(args.scenario, args.overrides)
-    except (OSError, ValueError) as error:
-        parser.error(str(error))
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    scenario = cli.scenario_arg(args.scenario, args.overrides)
     if not isinstance(scenario.robot, LcmRobot):
-        parser.error(f"scenario {scenario.name}: robot must be !LcmRobot for ssm-hardware")
+        raise cli.UsageError(f"scenario {scenario.name}: robot: must be !LcmRobot for "
+                             f"ssm-hardware, not !{type(scenario.robot).__name__}")
+    if not args.duration > 0:
+        raise cli.UsageError(f"--duration: must be > 0, not {args.duration}")
     try:
         scenario.robot.validate("robot")
         command_key(scenario.robot)
-    except ValueError as error:
-        parser.error(str(error))
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(str(error)) from error
+    logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
+    logging.getLogger("drake").setLevel(logging.INFO if args.meshcat else logging.WARNING)
     meshcat = None
     if args.meshcat:
         meshcat = Meshcat(MeshcatParams(host="localhost", port=7000))
@@ -114,7 +123,7 @@ def main(argv=None) -> int:
     result = run(scenario, duration=args.duration, meshcat=meshcat,
                  stop=lambda: bool(stopping))
     print(json.dumps({"ssm_hardware": result}), flush=True)
-    return 0
+    return cli.EXIT_PASS
 
 
 if __name__ == "__main__":

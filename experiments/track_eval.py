@@ -42,21 +42,20 @@ What is compared with what:
 track_eval_all.json and track_eval_table.md.
 """
 
-import argparse
 import dataclasses as dc
 import json
 import math
 from pathlib import Path
-import sys
 import time
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from experiments import cli
 from experiments.clear_mot import ClearMot
 from experiments.formatting import jsonable
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.scenario import LaserTracker, Scenario, load_scenario
+from ssm_diagram.scenario import LaserTracker, Scenario
 from systems import formats
 from systems.formats import PERSON
 
@@ -373,10 +372,8 @@ def markdown_table(results: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_one(name: str, overrides: str | None, duration: float | None,
-            frames_dir: Path | None) -> dict:
-    """Loads and evaluates one scenario; writes its frame log into frames_dir."""
-    scenario = load_scenario(name, overrides)
+def run_one(scenario: Scenario, duration: float | None, frames_dir: Path | None) -> dict:
+    """Evaluates one scenario; writes its frame log into frames_dir."""
     result = evaluate(scenario, duration=duration, keep_frames=frames_dir is not None)
     frames = result.pop("_frames", None)
     if frames_dir is not None:
@@ -385,40 +382,61 @@ def run_one(name: str, overrides: str | None, duration: float | None,
     return result
 
 
+def build_parser() -> cli.Parser:
+    parser = cli.Parser(prog="ssm-track-eval", description=__doc__.splitlines()[0],
+                        epilog=cli.scenarios_epilog())
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--scenario", metavar="NAME|FILE",
+                       help="a shipped scenario name or a YAML file")
+    group.add_argument("--all", action="store_true",
+                       help=f"evaluate {', '.join(ALL_SCENARIOS)}")
+    parser.add_argument("--set", dest="overrides", default=None, metavar="YAML",
+                        help="YAML overrides applied on top of the scenario(s)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="directory for track_eval.json / track_eval_all.json, "
+                        "track_eval_table.md and per-frame CSVs (default: write nothing)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: each scenario's duration)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the results as JSON instead of the table")
+    return parser
+
+
 def main(argv=None) -> int:
     """Console entry point."""
-    parser = argparse.ArgumentParser(prog="ssm-track-eval", description=__doc__.splitlines()[0])
-    group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--scenario", help="a shipped scenario name or a YAML file")
-    group.add_argument("--all", action="store_true",
-                       help=f"evaluate {', '.join(ALL_SCENARIOS)} and write a table")
-    parser.add_argument("--set", dest="overrides", default=None,
-                        help="YAML text applied on top of the scenario(s)")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="directory for track_eval.json (and per-frame CSVs)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds")
-    args = parser.parse_args(argv)
-    if args.all:
-        results = []
-        for name in ALL_SCENARIOS:
-            results.append(run_one(name, args.overrides, args.duration,
-                                   None if args.out is None else args.out / name))
-            print(f"{name}: done in {results[-1]['wall_seconds']:.1f} s", file=sys.stderr)
-        table = markdown_table(results)
-        if args.out is not None:
-            args.out.mkdir(parents=True, exist_ok=True)
-            (args.out / "track_eval_all.json").write_text(
-                json.dumps(jsonable(results, drop_private=True), indent=2) + "\n")
-            (args.out / "track_eval_table.md").write_text(table)
-        print(table)
-        return 0 if all(r["all_targets_met"] for r in results) else 1
-    result = run_one(args.scenario, args.overrides, args.duration, args.out)
-    text = json.dumps(jsonable(result, drop_private=True), indent=2)
+    return cli.main_of(build_parser(), _main, argv)
+
+
+def _main(args) -> int:
+    names = ALL_SCENARIOS if args.all else (args.scenario,)
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise cli.UsageError(f"--duration: must be finite and > 0, not {args.duration}")
+    # Every scenario is loaded (and refused) before the first one runs.
+    scenarios = [cli.scenario_arg(name, args.overrides) for name in names]
+    for scenario in scenarios:
+        if not isinstance(scenario.tracker, LaserTracker):
+            raise cli.UsageError(f"scenario {scenario.name}: tracker: ssm-track-eval evaluates "
+                                 "the laser tracker (!LaserTracker), not "
+                                 f"!{type(scenario.tracker).__name__}")
+    results = []
+    with cli.progress(len(scenarios), "track-eval (scenarios)", quiet=args.quiet,
+                      unit="scenario") as bar:
+        for scenario in scenarios:
+            bar.set_postfix_str(scenario.name)
+            frames = None if args.out is None else (
+                args.out / scenario.name if args.all else args.out)
+            results.append(run_one(scenario, args.duration, frames))
+            bar.update(1)
+    table = markdown_table(results)
+    data = jsonable(results if args.all else results[0], drop_private=True)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "track_eval.json").write_text(text + "\n")
-    print(text)
-    return 0 if result["all_targets_met"] else 1
+        name = "track_eval_all.json" if args.all else "track_eval.json"
+        (args.out / name).write_text(json.dumps(data, indent=2) + "\n")
+        (args.out / "track_eval_table.md").write_text(table)
+    print(json.dumps(data, indent=2) if args.json else table, end="\n" if args.json else "")
+    met = all(r["all_targets_met"] for r in results)
+    return cli.EXIT_PASS if met else cli.EXIT_FAIL
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import sys
 import traceback
 
 EXIT_PASS, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-MAX_MESSAGE = 400  # characters of an error message shown
+MAX_MESSAGE = 600  # characters of an error message shown
 
 
 class UsageError(Exception):

@@ -33,7 +33,6 @@ launcher and the tests use loopback only).
         --lcm-url 'udpm://239.255.76.67:7667?ttl=0'
 """
 
-import argparse
 import dataclasses as dc
 import json
 import logging
@@ -50,6 +49,7 @@ import lcm
 from hardware import DEFAULT_LCM_URL, auth, codecs, robot_protocol
 from hardware.clocks import ClockMapper, host_utime, session_base
 from hardware.command_filter import CommandFilter, Current, FilterConfig
+from hardware.command_line import Parser, UsageError, main_of
 from systems.formats import Command, StopReason
 
 LOGGER = logging.getLogger("robot-bridge")
@@ -279,17 +279,24 @@ class RobotBridge:
 
 
 def parse_address(text: str) -> tuple[str, int]:
+    """'HOST:PORT' (or ':PORT', 127.0.0.1) -> (host, port); ValueError naming what is wrong."""
     host, _, port = text.rpartition(":")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"expected HOST:PORT with a port in 1..65535, not {text[:60]!r}")
     return (host or "127.0.0.1", int(port))
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="robot-bridge", description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", required=True, help="HOST:PORT of the robot controller")
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
-    parser.add_argument("--status-channel", default="SSM_ROBOT_STATUS")
-    parser.add_argument("--command-channel", default="SSM_COMMAND")
-    parser.add_argument("--sender-id", default="ssm")
+    parser = Parser(prog="robot-bridge", description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", required=True, metavar="HOST:PORT",
+                        help="the robot controller's address")
+    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
+                        help="LCM URL (keep ttl=0)")
+    parser.add_argument("--status-channel", default="SSM_ROBOT_STATUS",
+                        help="LCM channel of robot_status_t")
+    parser.add_argument("--command-channel", default="SSM_COMMAND",
+                        help="LCM channel of ssm_command_t")
+    parser.add_argument("--sender-id", default="ssm", help="the accepted command sender")
     parser.add_argument("--key-file", default=None,
                         help="HMAC key of ssm_command_t (python -m hardware.auth generate FILE)")
     parser.add_argument("--no-auth", action="store_true",
@@ -298,26 +305,39 @@ def main(argv=None) -> int:
     parser.add_argument("--refresh", type=float, default=0.05, help="[s]")
     parser.add_argument("--command-timeout", type=float, default=0.1, help="[s]")
     parser.add_argument("--max-command-age", type=float, default=0.1, help="[s]")
-    parser.add_argument("--duration", type=float, default=math.inf)
-    args = parser.parse_args(argv)
+    parser.add_argument("--duration", type=float, default=math.inf,
+                        help="seconds to run (inf: until SIGINT/SIGTERM)")
+    return main_of(parser, _main, argv)
+
+
+def _main(args) -> int:
+    try:
+        address = parse_address(args.robot)
+    except ValueError as error:
+        raise UsageError(f"--robot: {error}") from error
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     if args.no_auth == bool(args.key_file):
-        parser.error("give --key-file KEY, or --no-auth to run without authentication")
+        raise UsageError("--key-file: give --key-file KEY, or --no-auth to run without "
+                         "authentication")
     key = None
     if args.key_file:
         try:
             key = auth.load_key(args.key_file)
-        except auth.KeyFileError as error:
-            parser.error(str(error))
+        except (auth.KeyFileError, OSError) as error:
+            raise UsageError(f"--key-file: {error}") from error
     else:
         LOGGER.warning("running WITHOUT command authentication (--no-auth): any local "
                        "process can command the robot")
     config = RobotBridgeConfig(key=key, 
-        robot_address=parse_address(args.robot), status_channel=args.status_channel,
+        robot_address=address, status_channel=args.status_channel,
         command_channel=args.command_channel, sender_id=args.sender_id,
         hold_us=round(args.hold * 1e6), refresh=args.refresh,
         command_timeout=args.command_timeout, max_command_age=args.max_command_age)
-    bridge = RobotBridge(config, lcm.LCM(args.lcm_url))
+    try:
+        bus = lcm.LCM(args.lcm_url)
+    except (RuntimeError, OSError) as error:
+        raise UsageError(f"--lcm-url: cannot open {args.lcm_url!r} ({error})") from error
+    bridge = RobotBridge(config, bus)
     stopping = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stopping.append(True))

@@ -34,7 +34,6 @@ raised. The bridge reconnects (and resets its guards) when a link drops.
     python -m hardware.scanner_bridge --scanner a=127.0.0.1:PORT --scanner b=127.0.0.1:PORT
 """
 
-import argparse
 import dataclasses as dc
 import json
 import logging
@@ -51,6 +50,7 @@ import numpy as np
 
 from hardware import DEFAULT_LCM_URL, codecs, cola_a, lms2xx
 from hardware.clocks import ClockMapper, Unwrapper, host_utime, session_base
+from hardware.command_line import Parser, UsageError, main_of
 from hardware.lcmtypes.generated import ssm_lcm
 
 LOGGER = logging.getLogger("scanner-bridge")
@@ -280,24 +280,31 @@ def parse_scanner(text: str, **defaults) -> ScannerLink:
     """'a=127.0.0.1:2112' → ScannerLink."""
     name, _, address = text.partition("=")
     host, _, port = address.rpartition(":")
+    if not name or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"expected NAME=HOST:PORT with a port in 1..65535, not {text[:60]!r}")
     return ScannerLink(name=name, address=(host or "127.0.0.1", int(port)), **defaults)
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="scanner-bridge", description=__doc__.splitlines()[0])
+    parser = Parser(prog="scanner-bridge", description=__doc__.splitlines()[0])
     parser.add_argument("--scanner", action="append", required=True,
                         help="NAME=HOST:PORT (repeatable)")
-    parser.add_argument("--range-min", type=float, default=0.05)
-    parser.add_argument("--range-max", type=float, default=30.0)
+    parser.add_argument("--range-min", type=float, default=0.05, help="shortest valid range (m)")
+    parser.add_argument("--range-max", type=float, default=30.0, help="longest valid range (m)")
     parser.add_argument("--zero-as-free", action="store_true",
                         help="read a raw 0 as 'no return' (+inf) instead of unknown (NaN)")
     parser.add_argument("--protocol", choices=("cola_a", "lms2xx"), default="cola_a",
                         help="the scanners' wire protocol (the scenario's device tag)")
     parser.add_argument("--unit-mm", type=float, default=None,
                         help="the configured distance unit (CoLa-A 1.0, LMS2xx 10.0)")
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL))
-    parser.add_argument("--duration", type=float, default=math.inf)
-    args = parser.parse_args(argv)
+    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
+                        help="LCM URL (keep ttl=0)")
+    parser.add_argument("--duration", type=float, default=math.inf,
+                        help="seconds to run (inf: until SIGINT/SIGTERM)")
+    return main_of(parser, _main, argv)
+
+
+def _main(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     unit = args.unit_mm if args.unit_mm is not None else (
         1.0 if args.protocol == "cola_a" else 10.0)
@@ -306,8 +313,12 @@ def main(argv=None) -> int:
                                zero_as_free=args.zero_as_free, protocol=args.protocol,
                                unit_mm=unit) for s in args.scanner]
     except ValueError as error:
-        parser.error(str(error))
-    bridge = ScannerBridge(links, lcm.LCM(args.lcm_url))
+        raise UsageError(f"--scanner: {error}") from error
+    try:
+        bus = lcm.LCM(args.lcm_url)
+    except (RuntimeError, OSError) as error:
+        raise UsageError(f"--lcm-url: cannot open {args.lcm_url!r} ({error})") from error
+    bridge = ScannerBridge(links, bus)
     stopping = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stopping.append(True))

@@ -91,7 +91,7 @@ def short_run(tmp_path_factory):
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
         code = track_eval.main(["--scenario", "track_walker_crossing", "--duration", "4",
-                                "--out", str(out)])
+                                "--out", str(out), "--json"])
     return code, json.loads(stdout.getvalue()), out
 
 
