@@ -187,6 +187,7 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         },
         **separation_summary(scenario, series),
         "contact_threshold_m": contact,
+        "moving_speed_mps": scenario.verdict.moving_speed,
         "stops": count_stops(series["command"], series["reason"]),
         "stop_reasons": stop_reasons(series["command"], series["reason"]),
         "min_separation_m": float(finite.min()) if finite.size else None,
