@@ -130,14 +130,16 @@ def record(out: Path, overrides: str, duration: float) -> Path:
     return out / "recording.html"
 
 
-def check_live(chromium: str, out: Path, overrides: str, at: float) -> PageCheck:
+def check_live(chromium: str, out: Path, overrides: str, at: float, *,
+               record: bool = True) -> PageCheck:
     """Serves the trial live on localhost, opens the page after `at` simulated seconds (a page
     opened mid-run) and checks it."""
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
     scenario = cli.scenario_arg("static_iso13855_oracle", overrides)
     ssm = make_ssm_diagram(scenario, meshcat)
-    simulator = ssm.create_simulator(record=True)
+    simulator = ssm.create_simulator(record=record)
     simulator.AdvanceTo(at)
+    meshcat.Flush()  # every change so far has reached the server's scene
     png = screenshot(chromium, meshcat.web_url(), out / "live_screenshot.png")
     simulator.AdvanceTo(at + 0.5)  # the run goes on after the page was opened
     return check_screenshot(png)
