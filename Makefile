@@ -24,6 +24,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 # Headless Chromium for the Meshcat browser check (experiments/browser_check.py); never fails.
 chromium:

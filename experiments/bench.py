@@ -50,8 +50,13 @@ def realtime_factor(scenario_name: str, overrides: str | None, duration: float) 
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
     wall = time.perf_counter() - start
-    return {"scenario": scenario_name, "overrides": overrides, "sim_seconds": duration,
-            "wall_seconds": wall, "realtime_factor": duration / wall}
+    return {
+        "scenario": scenario_name,
+        "overrides": overrides,
+        "sim_seconds": duration,
+        "wall_seconds": wall,
+        "realtime_factor": duration / wall,
+    }
 
 
 def _random_inputs(num_humans: int, rng: np.random.Generator, t: float):
@@ -62,8 +67,9 @@ def _random_inputs(num_humans: int, rng: np.random.Generator, t: float):
     rows[:, formats.TRACK["radius"]] = 0.36
     rows[:, formats.TRACK["stamp"]] = t
     tracks = formats.pack_tracks(t, True, rows, max(num_humans, 1))
-    circles = np.column_stack((rng.uniform(-1, 1, (4, 2)), rng.normal(0, 0.5, (4, 2)),
-                               np.full(4, 0.25)))
+    circles = np.column_stack(
+        (rng.uniform(-1, 1, (4, 2)), rng.normal(0, 0.5, (4, 2)), np.full(4, 0.25))
+    )
     return tracks, formats.pack_robot_circles(t, True, circles)
 
 
@@ -78,8 +84,12 @@ def controller_step_cost(num_humans: int, steps: int = 2000, mode: str = "dynami
         start = time.perf_counter()
         core.step(t, tracks, circles)
         samples.append((time.perf_counter() - start) * 1e6)
-    return {"humans": num_humans, "mode": mode, "median_us": statistics.median(samples),
-            "p99_us": float(np.percentile(samples, 99))}
+    return {
+        "humans": num_humans,
+        "mode": mode,
+        "median_us": statistics.median(samples),
+        "p99_us": float(np.percentile(samples, 99)),
+    }
 
 
 # The laser tracker: one tick (LaserPersonTracker) and one HumanTracker step.
@@ -89,13 +99,19 @@ def _lms291_angles() -> np.ndarray:
     return np.deg2rad(-90.0 + 0.5 * np.arange(361))
 
 
-def _render(X_RS: Pose2d, angles: np.ndarray, circles: np.ndarray, max_range: float,
-            noise: float, rng: np.random.Generator) -> np.ndarray:
+def _render(
+    X_RS: Pose2d,
+    angles: np.ndarray,
+    circles: np.ndarray,
+    max_range: float,
+    noise: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Ranges of a 2D scanner against circles (n, 3) [x, y, radius] in R."""
     u = X_RS.rotate(np.column_stack((np.cos(angles), np.sin(angles))))
     d = circles[None, :, :2] - X_RS.translation()
-    along = u @ d[0].T                                          # (beams, circles)
-    disc = along ** 2 - (np.sum(d[0] * d[0], axis=-1) - circles[:, 2] ** 2)[None, :]
+    along = u @ d[0].T  # (beams, circles)
+    disc = along**2 - (np.sum(d[0] * d[0], axis=-1) - circles[:, 2] ** 2)[None, :]
     hit = np.where(disc >= 0, along - np.sqrt(np.maximum(disc, 0.0)), np.inf)
     hit = np.where(hit > 0, hit, np.inf)
     ranges = hit.min(axis=1)
@@ -104,8 +120,9 @@ def _render(X_RS: Pose2d, angles: np.ndarray, circles: np.ndarray, max_range: fl
     return ranges
 
 
-def benchmark_tracker(num_people: int, num_ticks: int = 400, seed: int = 0,
-                      params: HumanTrackerParams | None = None) -> dict:
+def benchmark_tracker(
+    num_people: int, num_ticks: int = 400, seed: int = 0, params: HumanTrackerParams | None = None
+) -> dict:
     """Times one tracker tick (two scanners × 361 beams) with num_people walkers.
 
     The cell is the §3 layout: two LMS291-like scanners 5 m apart facing each
@@ -120,12 +137,26 @@ def benchmark_tracker(num_people: int, num_ticks: int = 400, seed: int = 0,
     rng = np.random.default_rng(seed)
     angles = _lms291_angles()
     scanners = {"a": (Pose2d(-2.5, 0.0, 0.0), angles), "b": (Pose2d(2.5, 0.0, math.pi), angles)}
-    static = np.array([[-1.2, 2.2, 0.15], [1.2, -2.2, 0.15],
-                       [0.8, 1.6, 0.02], [1.6, 1.6, 0.02], [0.8, 2.0, 0.02], [1.6, 2.0, 0.02]])
+    static = np.array(
+        [
+            [-1.2, 2.2, 0.15],
+            [1.2, -2.2, 0.15],
+            [0.8, 1.6, 0.02],
+            [1.6, 1.6, 0.02],
+            [0.8, 2.0, 0.02],
+            [1.6, 2.0, 0.02],
+        ]
+    )
     # Walls as big circles far away would distort nothing; a box of walls is
     # approximated by four large circles so every beam has a finite return.
-    walls = np.array([[0.0, 1e3 + 3.5, 1e3], [0.0, -1e3 - 3.5, 1e3],
-                      [1e3 + 4.5, 0.0, 1e3], [-1e3 - 4.5, 0.0, 1e3]])
+    walls = np.array(
+        [
+            [0.0, 1e3 + 3.5, 1e3],
+            [0.0, -1e3 - 3.5, 1e3],
+            [1e3 + 4.5, 0.0, 1e3],
+            [-1e3 - 4.5, 0.0, 1e3],
+        ]
+    )
     T = params.scan_period
     phase = {"a": 0.0, "b": 0.37 * T}
     # The walkers follow one another round an ellipse (perimeter ≈ 10 m), evenly
@@ -173,11 +204,12 @@ def benchmark_tracker(num_people: int, num_ticks: int = 400, seed: int = 0,
         scans = scans_at(k, k > params.background_frames + 1)
         for name, (stamp, valid, ranges) in scans.items():
             system.GetInputPort(f"scan_{name}").FixValue(
-                context, formats.pack_scan(stamp, valid, ranges))
+                context, formats.pack_scan(stamp, valid, ranges)
+            )
         t0 = time.perf_counter()
         simulator.AdvanceTo(k * T + 0.5 * T)
         system_elapsed.append(time.perf_counter() - t0)
-    system_ms = 1e3 * np.array(system_elapsed[params.background_frames + 2:])
+    system_ms = 1e3 * np.array(system_elapsed[params.background_frames + 2 :])
     ms = 1e3 * np.array(elapsed)
     return {
         "num_people": int(num_people),
@@ -229,8 +261,10 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
     params = OcclusionParams(protected_polygon=[[-3, -2], [3, -2], [3, 2], [-3, 2]])
     walls = [((-5, -4), (5, -4)), ((5, -4), (5, 4)), ((5, 4), (-5, 4)), ((-5, 4), (-5, -4))]
     columns = [(1.0, 0.5, 0.15), (-1.5, -0.8, 0.15)]
-    scanners = [(np.array([-3.3, -2.3]), math.radians(45.0)),
-                (np.array([3.3, 2.3]), math.radians(225.0))]
+    scanners = [
+        (np.array([-3.3, -2.3]), math.radians(45.0)),
+        (np.array([3.3, 2.3]), math.radians(225.0)),
+    ]
     beams = np.radians(np.linspace(-90.0, 90.0, 361))
     backgrounds = []
     for origin, yaw in scanners:
@@ -273,20 +307,35 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
 
 
 TRIALS = ("static_iso13855_oracle", "static_iso13855")
-SECTIONS = ("floor", "per_system_cpu", "realtime_factor", "ssm_controller_step",
-            "tracker_per_scan", "raycast_per_scan", "occlusion_per_scan")
+SECTIONS = (
+    "floor",
+    "per_system_cpu",
+    "realtime_factor",
+    "ssm_controller_step",
+    "tracker_per_scan",
+    "raycast_per_scan",
+    "occlusion_per_scan",
+)
 
 
 def run(quick: bool = False, sections=SECTIONS) -> dict:
     """The figures of the chosen sections (all by default)."""
     duration = 10.0 if quick else 50.0
     report = {
-        "machine": {"python": platform.python_version(), "processor": platform.processor(),
-                    "machine": platform.machine()},
-        "targets": {"realtime_factor_static_oracle": 50, "realtime_factor_laser": 20,
-                    "oracle_ratio_to_skeleton": 2.0, "laser_ratio_to_skeleton": 5.0,
-                    "tracker_median_ms_10_people": 0.3, "tracker_p99_ms": 5.0,
-                    "occlusion_median_ms": 0.5},
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor(),
+            "machine": platform.machine(),
+        },
+        "targets": {
+            "realtime_factor_static_oracle": 50,
+            "realtime_factor_laser": 20,
+            "oracle_ratio_to_skeleton": 2.0,
+            "laser_ratio_to_skeleton": 5.0,
+            "tracker_median_ms_10_people": 0.3,
+            "tracker_p99_ms": 5.0,
+            "occlusion_median_ms": 0.5,
+        },
     }
     figures = {
         "floor": lambda: [trial_cost(name, duration) for name in TRIALS],
@@ -306,25 +355,30 @@ def summary(report: dict) -> list[str]:
     """A short table of the headline figures (ratios to the skeleton floor first)."""
     lines = []
     for row in report.get("floor", []):
-        lines.append(f"{row['scenario']:<24} CPU/sim-s {row['cpu_per_sim_s']:.4f}  "
-                     f"skeleton {row['skeleton_cpu_per_sim_s']:.4f}  "
-                     f"ratio {row['ratio_to_skeleton']:.2f}  "
-                     f"(with SceneGraph {row['skeleton_with_scene_graph_cpu_per_sim_s']:.4f}, "
-                     f"ratio {row['ratio_to_skeleton_with_scene_graph']:.2f})  "
-                     f"RTF {row['realtime_factor']:.1f}")
+        lines.append(
+            f"{row['scenario']:<24} CPU/sim-s {row['cpu_per_sim_s']:.4f}  "
+            f"skeleton {row['skeleton_cpu_per_sim_s']:.4f}  "
+            f"ratio {row['ratio_to_skeleton']:.2f}  "
+            f"(with SceneGraph {row['skeleton_with_scene_graph_cpu_per_sim_s']:.4f}, "
+            f"ratio {row['ratio_to_skeleton_with_scene_graph']:.2f})  "
+            f"RTF {row['realtime_factor']:.1f}"
+        )
     for trial in report.get("per_system_cpu", []):
         floor = {r["scenario"]: r["skeleton_cpu_per_sim_s"] for r in report.get("floor", [])}
         base = floor.get(trial["scenario"])
         for name, row in trial["systems"].items():
             rel = f"  {row['cpu_per_sim_s'] / base:5.2f} x floor" if base else ""
-            lines.append(f"  {trial['scenario']:<24} {name:<22} "
-                         f"{row['cpu_us_per_call']:9.1f} us/call{rel}")
+            lines.append(
+                f"  {trial['scenario']:<24} {name:<22} {row['cpu_us_per_call']:9.1f} us/call{rel}"
+            )
     for row in report.get("tracker_per_scan", []):
         lines.append(f"tracker {row['people']:2d} people: median {row['median_ms']:.3f} ms")
     if "occlusion_per_scan" in report:
         occ = report["occlusion_per_scan"]
-        lines.append(f"occlusion per scan: median {occ['median_ms']:.3f} ms, "
-                     f"CPU median {occ['cpu_median_ms']:.3f} ms")
+        lines.append(
+            f"occlusion per scan: median {occ['median_ms']:.3f} ms, "
+            f"CPU median {occ['cpu_median_ms']:.3f} ms"
+        )
     if "raycast_per_scan" in report:
         lines.append(f"raycast per scan: {json.dumps(report['raycast_per_scan'], default=float)}")
     return lines
@@ -335,10 +389,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="ssm-bench", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--quick", action="store_true", help="10 s trials instead of 50 s")
-    parser.add_argument("--only", default=None,
-                        help=f"comma-separated sections of {', '.join(SECTIONS)}")
-    parser.add_argument("--summary", action="store_true",
-                        help="print the headline table instead of the JSON")
+    parser.add_argument(
+        "--only", default=None, help=f"comma-separated sections of {', '.join(SECTIONS)}"
+    )
+    parser.add_argument(
+        "--summary", action="store_true", help="print the headline table instead of the JSON"
+    )
     args = parser.parse_args(argv)
     sections = SECTIONS
     if args.only:

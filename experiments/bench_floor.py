@@ -82,8 +82,10 @@ class CallbackTimer:
         for key, system in self._systems.items():
             calls = self._calls[key]
             out[system.get_name()] = {
-                "cpu_s": self._ns[key] * 1e-9, "calls": calls,
-                "cpu_us_per_call": self._ns[key] * 1e-3 / calls if calls else float("nan")}
+                "cpu_s": self._ns[key] * 1e-9,
+                "calls": calls,
+                "cpu_us_per_call": self._ns[key] * 1e-3 / calls if calls else float("nan"),
+            }
         return out
 
 
@@ -99,7 +101,7 @@ def timing_shim(timer: CallbackTimer):
             if keyword in kwargs:
                 kwargs[keyword] = timer.wrap(self, kwargs[keyword])
             elif len(args) > position and callable(args[position]):
-                args = (*args[:position], timer.wrap(self, args[position]), *args[position + 1:])
+                args = (*args[:position], timer.wrap(self, args[position]), *args[position + 1 :])
             return original(self, *args, **kwargs)
 
         return declare
@@ -145,15 +147,16 @@ def skeleton_of(ssm: SsmDiagram, root_context, with_geometry: bool | None = None
             # The line's state holds its delay_time_steps samples plus the input's.
             steps = context.get_discrete_state_vector().size() // size - 1
             kept[name] = builder.AddNamedSystem(
-                name, DiscreteTimeDelay(ssm.delays.resolution, steps, size))
+                name, DiscreteTimeDelay(ssm.delays.resolution, steps, size)
+            )
         elif isinstance(system, VectorLogSink):
-            kept[name] = None   # added when its source is known
+            kept[name] = None  # added when its source is known
     for (dst, in_index), (src, out_index) in ssm.diagram.connection_map().items():
         dst_name, src_name = dst.get_name(), src.get_name()
         if _is_plant_group(dst_name) and _is_plant_group(src_name):
-            continue        # rebuilt by add_sim_plant
+            continue  # rebuilt by add_sim_plant
         if dst_name not in kept and not _is_plant_group(dst_name):
-            continue        # a Python system's input: the skeleton has none
+            continue  # a Python system's input: the skeleton has none
         if _is_plant_group(src_name):
             source = mirror[src_name].get_output_port(out_index)
         elif src_name in kept:
@@ -164,7 +167,8 @@ def skeleton_of(ssm: SsmDiagram, root_context, with_geometry: bool | None = None
                 port = src.get_output_port(out_index)
                 value = np.array(port.Eval(src.GetMyContextFromRoot(root_context)), float)
                 constants[key] = builder.AddNamedSystem(
-                    f"constant_{src_name}_{port.get_name()}", ConstantVectorSource(value))
+                    f"constant_{src_name}_{port.get_name()}", ConstantVectorSource(value)
+                )
             source = constants[key].get_output_port()
         if dst_name in kept and isinstance(dst, VectorLogSink):
             sink = LogVectorOutput(source, builder, log_period)
@@ -195,28 +199,36 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
     plant = ssm.system("plant")
-    x0 = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(simulator.get_context()),
-                                         plant.GetModelInstanceByName("testbed_robot"))
+    x0 = plant.GetPositionsAndVelocities(
+        plant.GetMyContextFromRoot(simulator.get_context()),
+        plant.GetModelInstanceByName("testbed_robot"),
+    )
     floors = {}
     for with_geometry in (None, True):
         skeleton, sim = skeleton_of(ssm, simulator.get_context(), with_geometry)
         floor_sim = Simulator(skeleton)
         floor_sim.set_target_realtime_rate(0.0)
         context = floor_sim.get_mutable_context()
-        sim.plant.SetPositionsAndVelocities(sim.plant.GetMyMutableContextFromRoot(context),
-                                            sim.robot_instance, x0)
+        sim.plant.SetPositionsAndVelocities(
+            sim.plant.GetMyMutableContextFromRoot(context), sim.robot_instance, x0
+        )
         floor_sim.Initialize()
         floors[with_geometry] = (skeleton, *_cpu_per_sim_second(floor_sim, duration))
     full_cpu, full_wall = _cpu_per_sim_second(simulator, duration)
     skeleton, floor_cpu, floor_wall = floors[None]
     _, scene_graph_cpu, _ = floors[True]
-    return {"scenario": scenario_name, "sim_seconds": duration,
-            "cpu_per_sim_s": full_cpu, "skeleton_cpu_per_sim_s": floor_cpu,
-            "ratio_to_skeleton": full_cpu / floor_cpu,
-            "skeleton_with_scene_graph_cpu_per_sim_s": scene_graph_cpu,
-            "ratio_to_skeleton_with_scene_graph": full_cpu / scene_graph_cpu,
-            "realtime_factor": 1.0 / full_wall, "skeleton_realtime_factor": 1.0 / floor_wall,
-            "skeleton_systems": len(skeleton.GetSystems())}
+    return {
+        "scenario": scenario_name,
+        "sim_seconds": duration,
+        "cpu_per_sim_s": full_cpu,
+        "skeleton_cpu_per_sim_s": floor_cpu,
+        "ratio_to_skeleton": full_cpu / floor_cpu,
+        "skeleton_with_scene_graph_cpu_per_sim_s": scene_graph_cpu,
+        "ratio_to_skeleton_with_scene_graph": full_cpu / scene_graph_cpu,
+        "realtime_factor": 1.0 / full_wall,
+        "skeleton_realtime_factor": 1.0 / floor_wall,
+        "skeleton_systems": len(skeleton.GetSystems()),
+    }
 
 
 def per_system_cost(scenario_name: str, duration: float, overrides: str | None = None) -> dict:
@@ -234,6 +246,9 @@ def per_system_cost(scenario_name: str, duration: float, overrides: str | None =
     for row in table.values():
         row["cpu_per_sim_s"] = row["cpu_s"] / duration
         row["share_of_total"] = row["cpu_s"] / total
-    return {"scenario": scenario_name, "sim_seconds": duration,
-            "total_cpu_per_sim_s": total / duration,
-            "systems": dict(sorted(table.items(), key=lambda kv: -kv[1]["cpu_s"]))}
+    return {
+        "scenario": scenario_name,
+        "sim_seconds": duration,
+        "total_cpu_per_sim_s": total / duration,
+        "systems": dict(sorted(table.items(), key=lambda kv: -kv[1]["cpu_s"])),
+    }

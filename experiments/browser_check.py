@@ -38,8 +38,10 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrom
 WINDOW = (1280, 800)
 # A mannequin standing 1.85 m in front of the TCP from t = 0, inside S = 2.15 m: the robot never
 # leaves its start-up stop, so the page shows the same scene at any frame of the recording.
-STANDING_MANNEQUIN = ("{people: [{id: 1, kind: mannequin, start_time: 0.0, "
-                      "waypoints: [[0.0, 2.5], [0.0, 2.5]], speeds: [0.5], dwells: [0.0]}]}")
+STANDING_MANNEQUIN = (
+    "{people: [{id: 1, kind: mannequin, start_time: 0.0, "
+    "waypoints: [[0.0, 2.5], [0.0, 2.5]], speeds: [0.5], dwells: [0.0]}]}"
+)
 NOBODY = "{people: []}"
 MIN_PIXELS = {"robot": 300, "circles": 300, "inner_circles": 100, "legs": 40}
 MAX_LEG_PIXELS = 6000  # two 6 cm legs are a few hundred pixels; a 2 m cylinder is tens of k
@@ -57,21 +59,32 @@ def find_chromium() -> str | None:
     return None
 
 
-def screenshot(chromium: str, url: str, png: Path, *, wait_ms: int = 6000,
-               timeout: float = 240.0) -> Path:
+def screenshot(
+    chromium: str, url: str, png: Path, *, wait_ms: int = 6000, timeout: float = 240.0
+) -> Path:
     """A headless screenshot of url (software WebGL) into png, wait_ms after it started
     loading (a fixed wait: a live page never goes idle)."""
     png.parent.mkdir(parents=True, exist_ok=True)
     png.unlink(missing_ok=True)
-    command = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
-               "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--hide-scrollbars",
-               f"--window-size={WINDOW[0]},{WINDOW[1]}", f"--timeout={wait_ms}",
-               f"--screenshot={png}", url]
+    command = [
+        chromium,
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader",
+        "--hide-scrollbars",
+        f"--window-size={WINDOW[0]},{WINDOW[1]}",
+        f"--timeout={wait_ms}",
+        f"--screenshot={png}",
+        url,
+    ]
     # The browser's helper processes may keep inherited pipes open after it exits: its output
     # goes to a file, never to a pipe this process waits on.
     with tempfile.TemporaryFile("w+") as log:
-        done = subprocess.run(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL,
-                              timeout=timeout, check=False)
+        done = subprocess.run(
+            command, stdout=log, stderr=log, stdin=subprocess.DEVNULL, timeout=timeout, check=False
+        )
         log.seek(0)
         tail = log.read()[-300:]
     if not png.exists():
@@ -103,7 +116,7 @@ def classify(png: Path) -> dict[str, np.ndarray]:
     rows = np.flatnonzero(robot.any(axis=1))
     if rows.size:
         # The legs stand in front of the robot and below its lowest point (the TCP at 1.2 m).
-        legs[rows.max() + 1:] = brown[rows.max() + 1:]
+        legs[rows.max() + 1 :] = brown[rows.max() + 1 :]
     # A translucent red disc over the light floor is pink; the lamp's red sphere is saturated.
     circles = ((hue > 320) | (hue < 12)) & (sat > 0.15) & (sat < 0.75) & (val > 0.5)
     inner = (hue > 225) & (hue < 300) & (sat > 0.15) & (sat < 0.8) & (val > 0.45)
@@ -113,12 +126,16 @@ def classify(png: Path) -> dict[str, np.ndarray]:
 def check_screenshot(png: Path, *, expect_legs: bool = True) -> PageCheck:
     """Checks that the robot, the circles and (expect_legs) the legs are drawn."""
     pixels = {name: int(mask.sum()) for name, mask in classify(png).items()}
-    failures = [f"{name}: {pixels[name]} pixels, expected at least {least}"
-                for name, least in MIN_PIXELS.items()
-                if (expect_legs or name != "legs") and pixels[name] < least]
+    failures = [
+        f"{name}: {pixels[name]} pixels, expected at least {least}"
+        for name, least in MIN_PIXELS.items()
+        if (expect_legs or name != "legs") and pixels[name] < least
+    ]
     if pixels["legs"] > MAX_LEG_PIXELS:
-        failures.append(f"legs: {pixels['legs']} pixels, more than two legs can cover "
-                        f"({MAX_LEG_PIXELS}): drawn at the wrong scale")
+        failures.append(
+            f"legs: {pixels['legs']} pixels, more than two legs can cover "
+            f"({MAX_LEG_PIXELS}): drawn at the wrong scale"
+        )
     return PageCheck(str(png), pixels, failures)
 
 
@@ -130,8 +147,9 @@ def record(out: Path, overrides: str, duration: float) -> Path:
     return out / "recording.html"
 
 
-def check_live(chromium: str, out: Path, overrides: str, at: float, *,
-               record: bool = True) -> PageCheck:
+def check_live(
+    chromium: str, out: Path, overrides: str, at: float, *, record: bool = True
+) -> PageCheck:
     """Serves the trial live on localhost, opens the page after `at` simulated seconds (a page
     opened mid-run) and checks it."""
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
@@ -147,20 +165,37 @@ def check_live(chromium: str, out: Path, overrides: str, at: float, *,
 
 def build_parser() -> cli.Parser:
     parser = cli.Parser(prog="browser_check", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/browser_check"),
-                        help="directory for recording.html and the screenshots")
-    parser.add_argument("--recording", type=Path, default=None,
-                        help="check this recording.html instead of recording a new one "
-                        "(it must show the robot, circles and legs at the end)")
-    parser.add_argument("--duration", type=float, default=1.0,
-                        help="simulated seconds of the recorded trial")
-    parser.add_argument("--live", action="store_true",
-                        help="also check a live Meshcat page opened mid-run")
-    parser.add_argument("--live-at", type=float, default=1.0,
-                        help="simulated seconds before the live page is opened")
-    parser.add_argument("--nobody", action="store_true",
-                        help="record the trial without the mannequin (a negative control: the "
-                        "legs check must fail)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/browser_check"),
+        help="directory for recording.html and the screenshots",
+    )
+    parser.add_argument(
+        "--recording",
+        type=Path,
+        default=None,
+        help="check this recording.html instead of recording a new one "
+        "(it must show the robot, circles and legs at the end)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=1.0, help="simulated seconds of the recorded trial"
+    )
+    parser.add_argument(
+        "--live", action="store_true", help="also check a live Meshcat page opened mid-run"
+    )
+    parser.add_argument(
+        "--live-at",
+        type=float,
+        default=1.0,
+        help="simulated seconds before the live page is opened",
+    )
+    parser.add_argument(
+        "--nobody",
+        action="store_true",
+        help="record the trial without the mannequin (a negative control: the "
+        "legs check must fail)",
+    )
     return parser
 
 

@@ -45,9 +45,9 @@ class ClearMot:
         self.position_sq_sum = 0.0
         self.velocity_sq_sum = 0.0
         self.velocity_count = 0
-        self._current = {}        # gt id -> hyp id matched in the previous frame
-        self._last = {}           # gt id -> hyp id of its latest match (any frame)
-        self._first_seen = {}     # gt id -> frame index of first appearance
+        self._current = {}  # gt id -> hyp id matched in the previous frame
+        self._last = {}  # gt id -> hyp id of its latest match (any frame)
+        self._first_seen = {}  # gt id -> frame index of first appearance
         self._first_matched = {}  # gt id -> frame index of first match
 
     def update(self, gt_ids, gt_xy, hyp_ids, hyp_xy, gt_vel=None, hyp_vel=None) -> dict:
@@ -62,11 +62,12 @@ class ClearMot:
         self.frames += 1
         for g in gt_ids:
             self._first_seen.setdefault(g, frame)
-        distance = np.hypot(gt_xy[:, None, 0] - hyp_xy[None, :, 0],
-                            gt_xy[:, None, 1] - hyp_xy[None, :, 1])
+        distance = np.hypot(
+            gt_xy[:, None, 0] - hyp_xy[None, :, 0], gt_xy[:, None, 1] - hyp_xy[None, :, 1]
+        )
         gt_index = {g: i for i, g in enumerate(gt_ids)}
         hyp_index = {h: j for j, h in enumerate(hyp_ids)}
-        matches = {}   # gt row -> hyp column
+        matches = {}  # gt row -> hyp column
         # 1. Keep last frame's correspondences that are still valid.
         for g, h in self._current.items():
             if g in gt_index and h in hyp_index:
@@ -97,8 +98,10 @@ class ClearMot:
             self.distance_sum += float(distance[i, j])
             self.position_sq_sum += distance[i, j] ** 2
             if gt_vel is not None and hyp_vel is not None:
-                dv = np.asarray(gt_vel, float).reshape(-1, 2)[i] - \
-                    np.asarray(hyp_vel, float).reshape(-1, 2)[j]
+                dv = (
+                    np.asarray(gt_vel, float).reshape(-1, 2)[i]
+                    - np.asarray(hyp_vel, float).reshape(-1, 2)[j]
+                )
                 self.velocity_sq_sum += float(dv @ dv)
                 self.velocity_count += 1
         self._current = result
@@ -110,8 +113,10 @@ class ClearMot:
 
     def scans_to_first_track(self) -> dict:
         """{gt id: frames from its first appearance to its first match}; inf if never."""
-        return {g: (self._first_matched[g] - first if g in self._first_matched else math.inf)
-                for g, first in self._first_seen.items()}
+        return {
+            g: (self._first_matched[g] - first if g in self._first_matched else math.inf)
+            for g, first in self._first_seen.items()
+        }
 
     def summary(self) -> dict:
         """MOTA, MOTP (m), counts, RMSEs and scans-to-first-track (worst case)."""
@@ -123,20 +128,29 @@ class ClearMot:
             "misses": self.misses,
             "false_positives": self.false_positives,
             "id_switches": self.id_switches,
-            "mota": (1.0 - (self.misses + self.false_positives + self.id_switches) / self.num_gt
-                     if self.num_gt else math.nan),
+            "mota": (
+                1.0 - (self.misses + self.false_positives + self.id_switches) / self.num_gt
+                if self.num_gt
+                else math.nan
+            ),
             "motp": float(self.distance_sum / self.num_matches) if self.num_matches else math.nan,
-            "position_rmse": (math.sqrt(self.position_sq_sum / self.num_matches)
-                              if self.num_matches else math.nan),
-            "velocity_rmse": (math.sqrt(self.velocity_sq_sum / self.velocity_count)
-                              if self.velocity_count else math.nan),
+            "position_rmse": (
+                math.sqrt(self.position_sq_sum / self.num_matches) if self.num_matches else math.nan
+            ),
+            "velocity_rmse": (
+                math.sqrt(self.velocity_sq_sum / self.velocity_count)
+                if self.velocity_count
+                else math.nan
+            ),
             "max_scans_to_first_track": max(first.values(), default=math.nan),
         }
 
 
 def position_rmse(truth_xy, estimate_xy) -> float:
     """Root-mean-square Euclidean position error (m) of paired rows (N, 2)."""
-    error = np.asarray(truth_xy, float).reshape(-1, 2) - np.asarray(estimate_xy, float).reshape(-1, 2)
+    error = np.asarray(truth_xy, float).reshape(-1, 2) - np.asarray(estimate_xy, float).reshape(
+        -1, 2
+    )
     return float(np.sqrt(np.mean(np.sum(error * error, axis=1)))) if error.size else math.nan
 
 

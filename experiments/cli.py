@@ -33,8 +33,18 @@ from hardware.command_line import (
 from ssm_diagram.scenario import Scenario, load_scenario, shipped_scenarios
 
 __all__ = [
-    "EXIT_FAIL", "EXIT_PASS", "EXIT_USAGE", "MAX_MESSAGE", "Parser", "UsageError",
-    "add_scenario_arguments", "main_of", "progress", "run", "scenario_arg", "scenarios_epilog",
+    "EXIT_FAIL",
+    "EXIT_PASS",
+    "EXIT_USAGE",
+    "MAX_MESSAGE",
+    "Parser",
+    "UsageError",
+    "add_scenario_arguments",
+    "main_of",
+    "progress",
+    "run",
+    "scenario_arg",
+    "scenarios_epilog",
 ]
 _short = short
 
@@ -46,10 +56,19 @@ def scenarios_epilog() -> str:
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
     """--scenario NAME|FILE and --set YAML."""
-    parser.add_argument("--scenario", default=default, metavar="NAME|FILE",
-                        help="a shipped scenario name or a YAML file")
-    parser.add_argument("--set", dest="overrides", default=None, metavar="YAML",
-                        help="YAML overrides on top of the scenario, e.g. '{ssm: {mode: dynamic}}'")
+    parser.add_argument(
+        "--scenario",
+        default=default,
+        metavar="NAME|FILE",
+        help="a shipped scenario name or a YAML file",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        default=None,
+        metavar="YAML",
+        help="YAML overrides on top of the scenario, e.g. '{ssm: {mode: dynamic}}'",
+    )
 
 
 def scenario_arg(name_or_file: str | None, overrides: str | None = None) -> Scenario:
@@ -60,8 +79,16 @@ def scenario_arg(name_or_file: str | None, overrides: str | None = None) -> Scen
         raise UsageError(str(error)) from error
 
 
-def progress(total: float | None, description: str, *, quiet: bool = False,
-             unit: str = "it") -> tqdm:
+def progress(
+    total: float | None, description: str, *, quiet: bool = False, unit: str = "it"
+) -> tqdm:
     """A progress bar with ETA on stderr (disabled with quiet)."""
-    return tqdm(total=total, desc=description, unit=unit, file=sys.stderr, disable=quiet,
-                dynamic_ncols=True, leave=False)
+    return tqdm(
+        total=total,
+        desc=description,
+        unit=unit,
+        file=sys.stderr,
+        disable=quiet,
+        dynamic_ncols=True,
+        leave=False,
+    )

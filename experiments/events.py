@@ -338,8 +338,9 @@ def _grade_event(
     t_rest = float(t[i_rest]) if i_rest is not None else nan
     d_rest = float(d[i_rest]) if i_rest is not None else nan
 
-    note = _reversal_note(t, v, speed, i_cross, b if i_rest is None else i_rest, b, v0,
-                          moving_speed, speed_window)
+    note = _reversal_note(
+        t, v, speed, i_cross, b if i_rest is None else i_rest, b, v0, moving_speed, speed_window
+    )
     if note:
         reaction = knee = decel = nan
 
@@ -393,9 +394,18 @@ def _grade_event(
     )
 
 
-def _reversal_note(t: np.ndarray, v: np.ndarray, speed: np.ndarray, i_cross: int, i_rest: int,
-                   b: int, v0: float, moving_speed: float, speed_window: float,
-                   reversal_window: float = 0.25) -> str:
+def _reversal_note(
+    t: np.ndarray,
+    v: np.ndarray,
+    speed: np.ndarray,
+    i_cross: int,
+    i_rest: int,
+    b: int,
+    v0: float,
+    moving_speed: float,
+    speed_window: float,
+    reversal_window: float = 0.25,
+) -> str:
     """Why the stop response of an event cannot be measured, or "".
 
     A crossing during a rail-end reversal: the signed velocity takes both signs while moving
@@ -412,8 +422,7 @@ def _reversal_note(t: np.ndarray, v: np.ndarray, speed: np.ndarray, i_cross: int
         return "not measurable: the crossing falls during a rail-end reversal"
     before_rest = speed[i_cross : i_rest + 1]
     before_rest = before_rest[np.isfinite(before_rest)]
-    if (math.isfinite(v0) and before_rest.size
-            and before_rest.max() > v0 + max(0.05, 0.1 * v0)):
+    if math.isfinite(v0) and before_rest.size and before_rest.max() > v0 + max(0.05, 0.1 * v0):
         return "not measurable: the robot speeds up after the crossing (rail-end reversal)"
     return ""
 

@@ -11,8 +11,11 @@ def jsonable(value, *, drop_private: bool = False):
     drop_private leaves out dict keys that start with "_" (in-memory extras).
     """
     if isinstance(value, dict):
-        return {str(k): jsonable(v, drop_private=drop_private) for k, v in value.items()
-                if not (drop_private and str(k).startswith("_"))}
+        return {
+            str(k): jsonable(v, drop_private=drop_private)
+            for k, v in value.items()
+            if not (drop_private and str(k).startswith("_"))
+        }
     if isinstance(value, list | tuple):
         return [jsonable(v, drop_private=drop_private) for v in value]
     if isinstance(value, np.ndarray):

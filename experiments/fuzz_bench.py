@@ -38,15 +38,27 @@ def run(inputs: int, seed: int = 0, names=None) -> dict:
             except Exception:  # noqa: BLE001 - every escape is a finding, reported below
                 outcomes["VIOLATION"] += 1
                 if len(failures) < 5:
-                    failures.append({"input_hex": data[:200].hex(),
-                                     "error": traceback.format_exc(limit=3)[-800:]})
+                    failures.append(
+                        {
+                            "input_hex": data[:200].hex(),
+                            "error": traceback.format_exc(limit=3)[-800:],
+                        }
+                    )
         elapsed = time.perf_counter() - start
-        rejected = {k[len("rejected: "):]: v for k, v in sorted(outcomes.items())
-                    if k.startswith("rejected: ")}
-        out[name] = {"inputs": inputs, "accepted": outcomes["accepted"],
-                     "rejected": sum(rejected.values()), "rejected_by_reason": rejected,
-                     "violations": outcomes["VIOLATION"], "failures": failures,
-                     "us_per_input": round(1e6 * elapsed / inputs, 1)}
+        rejected = {
+            k[len("rejected: ") :]: v
+            for k, v in sorted(outcomes.items())
+            if k.startswith("rejected: ")
+        }
+        out[name] = {
+            "inputs": inputs,
+            "accepted": outcomes["accepted"],
+            "rejected": sum(rejected.values()),
+            "rejected_by_reason": rejected,
+            "violations": outcomes["VIOLATION"],
+            "failures": failures,
+            "us_per_input": round(1e6 * elapsed / inputs, 1),
+        }
     return out
 
 
@@ -54,8 +66,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="fuzz_bench", description=__doc__.splitlines()[0])
     parser.add_argument("--inputs", type=int, default=100_000, help="per decoder")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--decoder", action="append", default=None,
-                        choices=sorted(fuzz_targets.TARGETS))
+    parser.add_argument(
+        "--decoder", action="append", default=None, choices=sorted(fuzz_targets.TARGETS)
+    )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.inputs < 1:
@@ -66,9 +79,11 @@ def main(argv=None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n")
     for name, r in result.items():
-        print(f"{name:26s} {r['inputs']:7d} inputs  {r['accepted']:6d} accepted  "
-              f"{r['rejected']:7d} rejected  {r['violations']} violations  "
-              f"{r['us_per_input']} µs/input")
+        print(
+            f"{name:26s} {r['inputs']:7d} inputs  {r['accepted']:6d} accepted  "
+            f"{r['rejected']:7d} rejected  {r['violations']} violations  "
+            f"{r['us_per_input']} µs/input"
+        )
     return 1 if any(r["violations"] for r in result.values()) else 0
 
 

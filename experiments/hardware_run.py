@@ -71,8 +71,16 @@ def scanner_bridge_args(scenario) -> list[str]:
     """The scanner bridge's device arguments: range limits, protocol and unit."""
     params = next(iter(scenario.tracker.scanners.values()))
     device = scenario.tracker.scans.device
-    return ["--range-min", str(params.min_range), "--range-max", str(params.max_range),
-            "--protocol", device.protocol, "--unit-mm", repr(float(device.unit_mm))]
+    return [
+        "--range-min",
+        str(params.min_range),
+        "--range-max",
+        str(params.max_range),
+        "--protocol",
+        device.protocol,
+        "--unit-mm",
+        repr(float(device.unit_mm)),
+    ]
 
 
 def signal_group(process: subprocess.Popen, signum: int) -> None:
@@ -103,16 +111,19 @@ class Processes:
     def start(self, name: str, argv: list[str]) -> subprocess.Popen:
         out = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in stop_all
         self._files[name] = out
-        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=self.env,
-                                   start_new_session=True)
+        process = subprocess.Popen(
+            argv, stdout=out, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+        )
         self.children[name] = process
         return process
 
     def check(self) -> None:
         for name, process in self.children.items():
             if process.poll() is not None:
-                raise RuntimeError(f"{name} exited early with {process.returncode}; see "
-                                   f"{self.log_dir / (name + '.log')}")
+                raise RuntimeError(
+                    f"{name} exited early with {process.returncode}; see "
+                    f"{self.log_dir / (name + '.log')}"
+                )
 
     def stop_all(self, timeout: float = 10.0) -> dict:
         # Each child leads its own process group (start_new_session); signal the
@@ -167,7 +178,6 @@ class Monitor:
 
     def __init__(self, lcm_url: str, scenario):
 
-
         self.lcm = lcm.LCM(lcm_url)
         self.types = ssm_lcm
         self.status = None
@@ -212,10 +222,15 @@ class Monitor:
         key = (command.command, command.reason)
         if key != self._command:
             self._command = key
-            self.events.append({"scene_t": self._scene_time(), "what": "ssm",
-                                "command": Command(command.command).name,
-                                "reason": StopReason(command.reason).name,
-                                "tcp_distance_m": self._distance()})
+            self.events.append(
+                {
+                    "scene_t": self._scene_time(),
+                    "what": "ssm",
+                    "command": Command(command.command).name,
+                    "reason": StopReason(command.reason).name,
+                    "tcp_distance_m": self._distance(),
+                }
+            )
 
     def _on_robot(self, _channel, data):
         try:
@@ -224,10 +239,15 @@ class Monitor:
             return
         if self.robot.paused != self._paused:
             self._paused = self.robot.paused
-            self.events.append({"scene_t": self._scene_time(), "what": "robot",
-                                "state": "PAUSED" if self.robot.paused else "RUNNING",
-                                "rail_m": round(self.robot.joint_position[0], 3),
-                                "tcp_distance_m": self._distance()})
+            self.events.append(
+                {
+                    "scene_t": self._scene_time(),
+                    "what": "robot",
+                    "state": "PAUSED" if self.robot.paused else "RUNNING",
+                    "rail_m": round(self.robot.joint_position[0], 3),
+                    "tcp_distance_m": self._distance(),
+                }
+            )
 
     def _on_people(self, _channel, data):
         try:
@@ -269,37 +289,80 @@ def run(args) -> dict:
     monitor = Monitor(url, scenario)
     log_path = out / "run.lcmlog"
     logger = shutil.which("lcm-logger", path=str(Path(sys.executable).parent)) or shutil.which(
-        "lcm-logger")
+        "lcm-logger"
+    )
     if logger is None:
         raise RuntimeError("lcm-logger not found (pip install lcm)")
     result = {"scenario": scenario.name, "lcm_url": url, "private_netns": netns.in_private_netns()}
     try:
         processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
-        processes.start("robot_emulator", [*py, "experiments.device_emulators", "robot",
-                                            *_common(args), *bridge_auth,
-                                            "--port-file", str(out / "ports_robot.json")])
-        processes.start("scanner_emulator", [
-            *py, "experiments.device_emulators", "scanner", *_common(args), "--port-file",
-            str(out / "ports_scanners.json"), "--epoch-file", str(out / "epoch.txt"),
-            "--ims-channel", "IMS_PEOPLE", "--lcm-url", url])
+        processes.start(
+            "robot_emulator",
+            [
+                *py,
+                "experiments.device_emulators",
+                "robot",
+                *_common(args),
+                *bridge_auth,
+                "--port-file",
+                str(out / "ports_robot.json"),
+            ],
+        )
+        processes.start(
+            "scanner_emulator",
+            [
+                *py,
+                "experiments.device_emulators",
+                "scanner",
+                *_common(args),
+                "--port-file",
+                str(out / "ports_scanners.json"),
+                "--epoch-file",
+                str(out / "epoch.txt"),
+                "--ims-channel",
+                "IMS_PEOPLE",
+                "--lcm-url",
+                url,
+            ],
+        )
         robot_port = _wait_for_file(out / "ports_robot.json", processes, args.startup_timeout)
-        scanner_ports = _wait_for_file(out / "ports_scanners.json", processes,
-                                       args.startup_timeout)
+        scanner_ports = _wait_for_file(out / "ports_scanners.json", processes, args.startup_timeout)
         robot = scenario.robot
-        processes.start("robot_bridge", [
-            *py, "hardware.robot_bridge", "--robot", f"127.0.0.1:{robot_port['robot']}",
-            "--lcm-url", url, "--status-channel", robot.status_channel,
-            "--command-channel", robot.command_channel, "--sender-id", robot.sender_id,
-            *bridge_auth])
+        processes.start(
+            "robot_bridge",
+            [
+                *py,
+                "hardware.robot_bridge",
+                "--robot",
+                f"127.0.0.1:{robot_port['robot']}",
+                "--lcm-url",
+                url,
+                "--status-channel",
+                robot.status_channel,
+                "--command-channel",
+                robot.command_channel,
+                "--sender-id",
+                robot.sender_id,
+                *bridge_auth,
+            ],
+        )
         source = scenario.tracker.scans
         scanner_args = []
         for name, port in scanner_ports.items():
             scanner_args += ["--scanner", f"{name}=127.0.0.1:{port}"]
             if source.channel(name) != f"SSM_SCAN_{name.upper()}":
                 raise ValueError("hardware_run uses the default scan channels")
-        processes.start("scanner_bridge", [
-            *py, "hardware.scanner_bridge", *scanner_args, "--lcm-url", url,
-            *scanner_bridge_args(scenario)])
+        processes.start(
+            "scanner_bridge",
+            [
+                *py,
+                "hardware.scanner_bridge",
+                *scanner_args,
+                "--lcm-url",
+                url,
+                *scanner_bridge_args(scenario),
+            ],
+        )
         processes.start("ssm_hardware", [*py, "experiments.ssm_side", *_common(args)])
         started = time.monotonic()
 
@@ -309,14 +372,16 @@ def run(args) -> dict:
             return s is not None and s.command == Command.RESUME and not s.tracker_unhealthy
 
         if not monitor.spin(args.startup_timeout, until=released):
-            raise TimeoutError("the SSM did not release the robot "
-                               f"within {args.startup_timeout} s")
+            raise TimeoutError(f"the SSM did not release the robot within {args.startup_timeout} s")
         result["ssm_ready_after_s"] = round(time.monotonic() - started, 3)
         monitor.epoch = time.time()
         (out / "epoch.txt").write_text(f"{monitor.epoch:.6f}\n")
         scene = People(scenario.people, max_people=max(1, len(scenario.people))).end_time()
-        length = min(args.duration or math.inf,
-                     scene + scenario.ssm.resume_dwell + args.settle, scenario.duration)
+        length = min(
+            args.duration or math.inf,
+            scene + scenario.ssm.resume_dwell + args.settle,
+            scenario.duration,
+        )
         result["scene_seconds"] = round(length, 3)
         deadline = time.monotonic() + length
         while time.monotonic() < deadline:
@@ -326,33 +391,56 @@ def run(args) -> dict:
         result["processes"] = processes.stop_all()
     result["timeline"] = monitor.events
     if args.replay:
-
         replayed = replay(log_path, scenario, out_dir=out, live=True)
         result["comparison"] = replayed.comparison
-        result["replay_summary"] = {k: replayed.summary[k] for k in (
-            "verdict", "stops", "min_separation_m", "fault_reasons_seen")}
+        result["replay_summary"] = {
+            k: replayed.summary[k]
+            for k in ("verdict", "stops", "min_separation_m", "fault_reasons_seen")
+        }
     (out / "run.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
     return result
 
 
 def main(argv=None) -> int:
-    parser = cli.Parser(prog="hardware_run", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="hardware_run", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     cli.add_scenario_arguments(parser, "loopback")
-    parser.add_argument("--out", type=Path, default=Path("results/hardware"),
-                        help="output directory")
-    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL,
-                        help="udpm URL (keep ttl=0); the default is LCM's, written out")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="scene seconds after the person starts (default: path + settle)")
-    parser.add_argument("--settle", type=float, default=3.0,
-                        help="seconds after the people's paths end (track deletion, resume)")
-    parser.add_argument("--startup-timeout", type=float, default=60.0,
-                        help="seconds to wait for every process to come up")
-    parser.add_argument("--no-replay", dest="replay", action="store_false",
-                        help="do not replay the log after the run")
-    parser.add_argument("--host-network", action="store_true",
-                        help="do not enter a private network namespace")
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/hardware"), help="output directory"
+    )
+    parser.add_argument(
+        "--lcm-url",
+        default=DEFAULT_LCM_URL,
+        help="udpm URL (keep ttl=0); the default is LCM's, written out",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="scene seconds after the person starts (default: path + settle)",
+    )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=3.0,
+        help="seconds after the people's paths end (track deletion, resume)",
+    )
+    parser.add_argument(
+        "--startup-timeout",
+        type=float,
+        default=60.0,
+        help="seconds to wait for every process to come up",
+    )
+    parser.add_argument(
+        "--no-replay",
+        dest="replay",
+        action="store_false",
+        help="do not replay the log after the run",
+    )
+    parser.add_argument(
+        "--host-network", action="store_true", help="do not enter a private network namespace"
+    )
     return cli.main_of(parser, lambda args: _main(parser, args, argv), argv)
 
 
@@ -363,21 +451,27 @@ def _main(parser, args, argv) -> int:
     cli.scenario_arg(args.scenario, args.overrides)
     if not args.host_network and not netns.in_private_netns():
         if os.environ.get(netns.MARKER):
-            raise cli.UsageError("inside the namespace, but interfaces other than lo are "
-                                 "visible")
+            raise cli.UsageError("inside the namespace, but interfaces other than lo are visible")
         ok, why = netns.unshare_available()
         if not ok:
-            raise cli.UsageError(f"cannot enter a private network namespace ({why}); "
-                                 "use --host-network to run on the host (ttl=0)")
-        return netns.reexec_in_private_netns([
-            "-m", "experiments.hardware_run", *(argv if argv is not None else sys.argv[1:])])
+            raise cli.UsageError(
+                f"cannot enter a private network namespace ({why}); "
+                "use --host-network to run on the host (ttl=0)"
+            )
+        return netns.reexec_in_private_netns(
+            ["-m", "experiments.hardware_run", *(argv if argv is not None else sys.argv[1:])]
+        )
     result = run(args)
-    print(f"hardware run of {result['scenario']} (private netns: {result['private_netns']}); "
-          f"SSM ready after {result.get('ssm_ready_after_s')} s")
+    print(
+        f"hardware run of {result['scenario']} (private netns: {result['private_netns']}); "
+        f"SSM ready after {result.get('ssm_ready_after_s')} s"
+    )
     for event in result["timeline"]:
         if event["what"] == "robot":
-            print(f"  scene t={event['scene_t']}: robot {event['state']} at rail "
-                  f"{event['rail_m']} m, person {event['tcp_distance_m']} m from the TCP")
+            print(
+                f"  scene t={event['scene_t']}: robot {event['state']} at rail "
+                f"{event['rail_m']} m, person {event['tcp_distance_m']} m from the TCP"
+            )
         else:
             print(f"  scene t={event['scene_t']}: SSM {event['command']} ({event['reason']})")
     if "comparison" in result:

@@ -35,15 +35,20 @@ REPO = Path(__file__).resolve().parent.parent
 def _import_systems(root: Path | None) -> dict:
     """Imports the systems modules the bench uses from `root` (None: this tree), returning
     them by name, and leaves sys.modules without them so another tree can be imported."""
-    saved = {name: module for name, module in sys.modules.items()
-             if name == "systems" or name.startswith("systems.")}
+    saved = {
+        name: module
+        for name, module in sys.modules.items()
+        if name == "systems" or name.startswith("systems.")
+    }
     for name in saved:
         del sys.modules[name]
     if root is not None:
         sys.path.insert(0, str(root))
     try:
-        modules = {name: importlib.import_module(f"systems.{name}")
-                   for name in ("formats", "occlusion", "ssm_controller", "robot_interface")}
+        modules = {
+            name: importlib.import_module(f"systems.{name}")
+            for name in ("formats", "occlusion", "ssm_controller", "robot_interface")
+        }
     finally:
         if root is not None:
             sys.path.remove(str(root))
@@ -54,8 +59,9 @@ def _import_systems(root: Path | None) -> dict:
 
 
 def _export(revision: str, into: Path) -> Path:
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", revision, "systems"],
-                             check=True, capture_output=True).stdout
+    archive = subprocess.run(
+        ["git", "-C", str(REPO), "archive", revision, "systems"], check=True, capture_output=True
+    ).stdout
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
 
@@ -96,19 +102,21 @@ class _Case:
             self.tick += 1
 
 
-def _controller_case(m: dict, humans: int, mode: str, occlusion: bool, K: int = 20,
-                     floor: bool = False) -> _Case:
+def _controller_case(
+    m: dict, humans: int, mode: str, occlusion: bool, K: int = 20, floor: bool = False
+) -> _Case:
     formats, occ, ctl = m["formats"], m["occlusion"], m["ssm_controller"]
     params = ctl.SsmControllerParams(mode=mode, resume_dwell=0.0)
     size = occ.occlusion_regions_size(16, 32) if occlusion else 0
-    system = ctl.SsmController(params, K, occlusion_regions_size=size,
-                               occlusion_max_vertices=32 if occlusion else None)
+    system = ctl.SsmController(
+        params, K, occlusion_regions_size=size, occlusion_max_vertices=32 if occlusion else None
+    )
     rng = np.random.default_rng(1)
     rows = np.zeros((humans, formats.NUM_TRACK_FIELDS))
     F = formats.TRACK
     rows[:, F["id"]] = np.arange(humans) + 1
     angle = rng.uniform(0.0, 2.0 * np.pi, humans)
-    rows[:, F["x"]] = 4.5 * np.cos(angle)     # outside S of every circle: the RESUME path
+    rows[:, F["x"]] = 4.5 * np.cos(angle)  # outside S of every circle: the RESUME path
     rows[:, F["y"]] = 4.5 * np.sin(angle)
     rows[:, [F["vx"], F["vy"]]] = rng.normal(0.0, 0.3, (humans, 2))
     rows[:, F["radius"]] = 0.3
@@ -137,8 +145,11 @@ def _controller_case(m: dict, humans: int, mode: str, occlusion: bool, K: int = 
 def _interface_case(m: dict, floor: bool = False) -> _Case:
     formats, ri = m["formats"], m["robot_interface"]
     params = ri.RobotInterfaceParams()
-    system = (_Floor([formats.COMMAND_SIZE, ri.NUM_DIGITAL_INPUTS], [13, 14, 3, 7],
-                     params.update_period) if floor else ri.RobotInterface(params))
+    system = (
+        _Floor([formats.COMMAND_SIZE, ri.NUM_DIGITAL_INPUTS], [13, 14, 3, 7], params.update_period)
+        if floor
+        else ri.RobotInterface(params)
+    )
     command_port, di_port = system.get_input_port(0), system.get_input_port(1)
 
     def refresh(context, t):
@@ -150,14 +161,30 @@ def _interface_case(m: dict, floor: bool = False) -> _Case:
 
 
 CASES = {
-    "controller static, 20 humans": {"kind": "controller", "humans": 20, "mode": "static",
-                                     "occlusion": False},
-    "controller dynamic, 20 humans": {"kind": "controller", "humans": 20, "mode": "dynamic",
-                                      "occlusion": False},
-    "controller static, 1 human": {"kind": "controller", "humans": 1, "mode": "static",
-                                   "occlusion": False},
-    "controller dynamic, 20 humans, occlusion": {"kind": "controller", "humans": 20,
-                                                 "mode": "dynamic", "occlusion": True},
+    "controller static, 20 humans": {
+        "kind": "controller",
+        "humans": 20,
+        "mode": "static",
+        "occlusion": False,
+    },
+    "controller dynamic, 20 humans": {
+        "kind": "controller",
+        "humans": 20,
+        "mode": "dynamic",
+        "occlusion": False,
+    },
+    "controller static, 1 human": {
+        "kind": "controller",
+        "humans": 1,
+        "mode": "static",
+        "occlusion": False,
+    },
+    "controller dynamic, 20 humans, occlusion": {
+        "kind": "controller",
+        "humans": 20,
+        "mode": "dynamic",
+        "occlusion": True,
+    },
     "robot interface": {"kind": "interface"},
 }
 
@@ -174,8 +201,9 @@ def _stats(samples: list[float]) -> dict:
 
 def main(argv=None) -> int:
     parser = Parser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline", default="HEAD",
-                        help="git revision whose systems package is the baseline")
+    parser.add_argument(
+        "--baseline", default="HEAD", help="git revision whose systems package is the baseline"
+    )
     parser.add_argument("--rounds", type=int, default=20)
     parser.add_argument("--ticks", type=int, default=100, help="ticks per case per round")
     parser.add_argument("--json", type=Path, help="also write the figures here")
@@ -190,12 +218,18 @@ def _body(args) -> int:
         try:
             base = _import_systems(_export(args.baseline, Path(tmp)))
         except subprocess.CalledProcessError as exc:
-            raise UsageError(f"cannot export revision {args.baseline!r}: "
-                             f"{exc.stderr.decode().strip()}") from None
+            raise UsageError(
+                f"cannot export revision {args.baseline!r}: {exc.stderr.decode().strip()}"
+            ) from None
         this = _import_systems(None)
-        cases = {name: {"baseline": _make(base, spec), "this": _make(this, spec),
-                        "floor": _make(this, spec, floor=True)}
-                 for name, spec in CASES.items()}
+        cases = {
+            name: {
+                "baseline": _make(base, spec),
+                "this": _make(this, spec),
+                "floor": _make(this, spec, floor=True),
+            }
+            for name, spec in CASES.items()
+        }
     for _ in range(3):  # warm-up: compilation, caches, allocator
         for variants in cases.values():
             for case in variants.values():
@@ -206,8 +240,7 @@ def _body(args) -> int:
         for variants in cases.values():
             for case in variants.values():
                 case.run(args.ticks)
-    report = {"baseline": args.baseline, "rounds": args.rounds, "ticks": args.ticks,
-              "cases": {}}
+    report = {"baseline": args.baseline, "rounds": args.rounds, "ticks": args.ticks, "cases": {}}
     print(f"{'case':44s} {'baseline':>17s} {'this tree':>17s} {'floor':>8s} {'ratio':>6s}")
     print(f"{'':44s} {'median / p99 µs':>17s} {'median / p99 µs':>17s} {'median':>8s}")
     for name, variants in cases.items():
@@ -216,8 +249,10 @@ def _body(args) -> int:
         figures["ratio_median"] = ratio
         report["cases"][name] = figures
         b, t, f = figures["baseline"], figures["this"], figures["floor"]
-        print(f"{name:44s} {b['median_us']:7.1f} / {b['p99_us']:7.1f} "
-              f"{t['median_us']:7.1f} / {t['p99_us']:7.1f} {f['median_us']:8.1f} {ratio:6.2f}")
+        print(
+            f"{name:44s} {b['median_us']:7.1f} / {b['p99_us']:7.1f} "
+            f"{t['median_us']:7.1f} / {t['p99_us']:7.1f} {f['median_us']:8.1f} {ratio:6.2f}"
+        )
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0

@@ -84,16 +84,21 @@ class Bench:
         self.rng = random.Random(seed)
         self.start = time.monotonic()
         empty_scene = EmulatedScene([])
-        person_scene = EmulatedScene([PersonConfig(id=1, waypoints=[list(PERSON_XY)],
-                                                   speeds=[], dwells=[])])
+        person_scene = EmulatedScene(
+            [PersonConfig(id=1, waypoints=[list(PERSON_XY)], speeds=[], dwells=[])]
+        )
         self.scanners = {}
         for name, params in scenario.tracker.scanners.items():
-            self.scanners[name] = _Scanner(name, params, empty_scene.scan(params, 0.0, 0),
-                                           person_scene.scan(params, 0.0, 0))
+            self.scanners[name] = _Scanner(
+                name, params, empty_scene.scan(params, 0.0, 0), person_scene.scan(params, 0.0, 0)
+            )
         kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
-        self.robot = EmulatedRobot(scenario.interface, kinematics,
-                                   sender_id=scenario.robot.sender_id,
-                                   key=command_key(scenario.robot))
+        self.robot = EmulatedRobot(
+            scenario.interface,
+            kinematics,
+            sender_id=scenario.robot.sender_id,
+            key=command_key(scenario.robot),
+        )
         self.robot_server = socket.create_server(("127.0.0.1", 0))
         self.robot_port = self.robot_server.getsockname()[1]
         self.robot_client = None
@@ -115,10 +120,14 @@ class Bench:
         params = scanner.params
         ranges = scanner.ranges["person" if kind == "person" else "empty"]
         telegram = cola_a.scan_from_ranges(
-            ranges, angle_min=float(beam_angles(params)[0]),
-            angle_increment=math.radians(params.resolution_deg), scan_counter=scanner.counter,
-            time_since_startup_us=round(self.now() * 1e6), scan_frequency_hz=params.rate_hz,
-            device_error=kind == "fault")
+            ranges,
+            angle_min=float(beam_angles(params)[0]),
+            angle_increment=math.radians(params.resolution_deg),
+            scan_counter=scanner.counter,
+            time_since_startup_us=round(self.now() * 1e6),
+            scan_frequency_hz=params.rate_hz,
+            device_error=kind == "fault",
+        )
         scanner.counter += 1
         return cola_a.encode_scan(telegram)
 
@@ -179,8 +188,7 @@ class Bench:
                         scanner.client.sendall(data)
                         if kind != "empty":
                             sent = stamp
-                    scanner.next_scan = max(scanner.next_scan + 1 / scanner.params.rate_hz,
-                                            now)
+                    scanner.next_scan = max(scanner.next_scan + 1 / scanner.params.rate_hz, now)
             duties = [s.next_scan for s in self.scanners.values()] + [self.next_report]
             timeout = max(0.0, min(min(duties) - self.now(), until - time.monotonic(), 0.01))
             for key, _ in self.selector.select(timeout):
@@ -205,16 +213,29 @@ def _summary(latencies: list[float], timeouts: int, mode: str, config: dict) -> 
     ms = np.array(latencies) * 1e3
     figures = {"samples": int(ms.size), "timeouts": timeouts, "mode": mode, **config}
     if ms.size:
-        figures.update({
-            "median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
-            "p90_ms": float(np.percentile(ms, 90)), "min_ms": float(ms.min()),
-            "max_ms": float(ms.max()), "mean_ms": float(ms.mean())})
+        figures.update(
+            {
+                "median_ms": float(np.median(ms)),
+                "p99_ms": float(np.percentile(ms, 99)),
+                "p90_ms": float(np.percentile(ms, 90)),
+                "min_ms": float(ms.min()),
+                "max_ms": float(ms.max()),
+                "mean_ms": float(ms.mean()),
+            }
+        )
     return figures
 
 
-def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | None,
-                lcm_url: str, log_dir: Path, startup_timeout: float,
-                stop_timeout: float = 1.0) -> dict:
+def _run_inside(
+    samples: int,
+    mode: str,
+    scenario_name: str,
+    overrides: str | None,
+    lcm_url: str,
+    log_dir: Path,
+    startup_timeout: float,
+    stop_timeout: float = 1.0,
+) -> dict:
     scenario = load_scenario(scenario_name, overrides)
     bridge_auth = command_auth_args(scenario.robot)
     bench = Bench(scenario, mode=mode)
@@ -224,22 +245,41 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
     params = next(iter(scenario.tracker.scanners.values()))
     if scenario.tracker.scans.device.protocol != "cola_a":
         raise ValueError("the latency bench plays CoLa-A scanners")
-    scanners = [arg for n, s in bench.scanners.items()
-                for arg in ("--scanner", f"{n}=127.0.0.1:{s.port}")]
+    scanners = [
+        arg for n, s in bench.scanners.items() for arg in ("--scanner", f"{n}=127.0.0.1:{s.port}")
+    ]
     argvs = {
-        "scanner_bridge": [*py, "hardware.scanner_bridge", "--lcm-url", lcm_url,
-                           *scanner_bridge_args(scenario), *scanners],
-        "robot_bridge": [*py, "hardware.robot_bridge", "--lcm-url", lcm_url,
-                         "--robot", f"127.0.0.1:{bench.robot_port}",
-                         "--sender-id", scenario.robot.sender_id, *bridge_auth],
+        "scanner_bridge": [
+            *py,
+            "hardware.scanner_bridge",
+            "--lcm-url",
+            lcm_url,
+            *scanner_bridge_args(scenario),
+            *scanners,
+        ],
+        "robot_bridge": [
+            *py,
+            "hardware.robot_bridge",
+            "--lcm-url",
+            lcm_url,
+            "--robot",
+            f"127.0.0.1:{bench.robot_port}",
+            "--sender-id",
+            scenario.robot.sender_id,
+            *bridge_auth,
+        ],
         "ssm_hardware": [*py, "experiments.ssm_side", *common],
     }
     children = {}
     try:
         for name, argv in argvs.items():
             out = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
-            children[name] = (subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT,
-                                               env=env, start_new_session=True), out)
+            children[name] = (
+                subprocess.Popen(
+                    argv, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True
+                ),
+                out,
+            )
         ready = bench.wait_command(int(Command.RESUME), 0.0, startup_timeout)
         if ready is None:
             raise TimeoutError(f"no RESUME within {startup_timeout} s; logs in {log_dir}")
@@ -258,15 +298,15 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
                 timeouts += 1
             else:
                 latencies.append(received - sent)
-            if bench.wait_command(int(Command.RESUME), time.monotonic(),
-                                  max(3.0, stop_timeout)) is None:
-
+            if (
+                bench.wait_command(int(Command.RESUME), time.monotonic(), max(3.0, stop_timeout))
+                is None
+            ):
                 last = [(Command(c).name, StopReason(r).name) for _, c, r in bench.commands[-3:]]
                 raise TimeoutError(f"the SSM did not resume after a sample (last CMD {last})")
             period = 1.0 / params.rate_hz
             bench.spin(time.monotonic() + period * (1.0 + bench.rng.random()))
     finally:
-
         for process, _ in children.values():
             signal_group(process, signal.SIGTERM)
         for process, out in children.values():
@@ -276,17 +316,27 @@ def _run_inside(samples: int, mode: str, scenario_name: str, overrides: str | No
                 signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
             out.close()
-    config = {"scenario": scenario_name, "authenticated": scenario.robot.authenticate,
-              "tracker_tick_s": scenario.tracker.tracker.scan_period,
-              "controller_period_s": scenario.ssm.period,
-              "receiver_poll_s": scenario.tracker.scans.poll_period}
+    config = {
+        "scenario": scenario_name,
+        "authenticated": scenario.robot.authenticate,
+        "tracker_tick_s": scenario.tracker.tracker.scan_period,
+        "controller_period_s": scenario.ssm.period,
+        "receiver_poll_s": scenario.tracker.scans.poll_period,
+    }
     return _summary(latencies, timeouts, mode, config)
 
 
-def measure_latency(samples: int = 50, *, mode: str = "person",
-                    scenario: str = "latency_bench", overrides: str | None = None,
-                    lcm_url: str = DEFAULT_LCM_URL, startup_timeout: float = 60.0,
-                    log_dir: str | None = None, stop_timeout: float = 1.0) -> dict:
+def measure_latency(
+    samples: int = 50,
+    *,
+    mode: str = "person",
+    scenario: str = "latency_bench",
+    overrides: str | None = None,
+    lcm_url: str = DEFAULT_LCM_URL,
+    startup_timeout: float = 60.0,
+    log_dir: str | None = None,
+    stop_timeout: float = 1.0,
+) -> dict:
     """Median and p99 (ms) from scan telegram into the scanner bridge to CMD out of the robot bridge.
 
     Runs inside a private network namespace (re-running itself there with
@@ -297,16 +347,33 @@ def measure_latency(samples: int = 50, *, mode: str = "person",
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="latency_bench_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if netns.in_private_netns():
-        return _run_inside(samples, mode, scenario, overrides, lcm_url, log_dir,
-                           startup_timeout, stop_timeout)
+        return _run_inside(
+            samples, mode, scenario, overrides, lcm_url, log_dir, startup_timeout, stop_timeout
+        )
     ok, why = netns.unshare_available()
     if not ok:
         raise RuntimeError(f"cannot enter a private network namespace: {why}")
     result = log_dir / "result.json"
-    argv = ["-m", "experiments.latency_bench", "--samples", str(samples), "--mode", mode,
-            "--scenario", scenario, "--lcm-url", lcm_url, "--out", str(result),
-            "--log-dir", str(log_dir), "--startup-timeout", str(startup_timeout),
-            "--stop-timeout", str(stop_timeout)]
+    argv = [
+        "-m",
+        "experiments.latency_bench",
+        "--samples",
+        str(samples),
+        "--mode",
+        mode,
+        "--scenario",
+        scenario,
+        "--lcm-url",
+        lcm_url,
+        "--out",
+        str(result),
+        "--log-dir",
+        str(log_dir),
+        "--startup-timeout",
+        str(startup_timeout),
+        "--stop-timeout",
+        str(stop_timeout),
+    ]
     if overrides:
         argv += ["--set", overrides]
     code = netns.reexec_in_private_netns(argv)
@@ -316,19 +383,32 @@ def measure_latency(samples: int = 50, *, mode: str = "person",
 
 
 def main(argv=None) -> int:
-    parser = cli.Parser(prog="latency_bench", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="latency_bench", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     parser.add_argument("--samples", type=int, default=100, help="triggers measured")
-    parser.add_argument("--mode", choices=("person", "fault"), default="person",
-                        help="trigger: a person stepping in, or a scanner fault")
+    parser.add_argument(
+        "--mode",
+        choices=("person", "fault"),
+        default="person",
+        help="trigger: a person stepping in, or a scanner fault",
+    )
     cli.add_scenario_arguments(parser, "latency_bench")
     parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help="LCM URL (keep ttl=0)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures (JSON) here")
     parser.add_argument("--log-dir", default=None, help="the processes' logs (default: a temp dir)")
-    parser.add_argument("--startup-timeout", type=float, default=60.0,
-                        help="seconds to wait for every process to come up")
-    parser.add_argument("--stop-timeout", type=float, default=1.0,
-                        help="a STOP later than this after its trigger is a timeout [s]")
+    parser.add_argument(
+        "--startup-timeout",
+        type=float,
+        default=60.0,
+        help="seconds to wait for every process to come up",
+    )
+    parser.add_argument(
+        "--stop-timeout",
+        type=float,
+        default=1.0,
+        help="a STOP later than this after its trigger is a timeout [s]",
+    )
     return cli.main_of(parser, _main, argv)
 
 
@@ -338,10 +418,16 @@ def _main(args) -> int:
     if args.samples < 1:
         raise cli.UsageError(f"--samples: must be >= 1, not {args.samples}")
     cli.scenario_arg(args.scenario, args.overrides)  # refused before any process starts
-    figures = measure_latency(args.samples, mode=args.mode, scenario=args.scenario,
-                              overrides=args.overrides, lcm_url=args.lcm_url,
-                              startup_timeout=args.startup_timeout, log_dir=args.log_dir,
-                              stop_timeout=args.stop_timeout)
+    figures = measure_latency(
+        args.samples,
+        mode=args.mode,
+        scenario=args.scenario,
+        overrides=args.overrides,
+        lcm_url=args.lcm_url,
+        startup_timeout=args.startup_timeout,
+        log_dir=args.log_dir,
+        stop_timeout=args.stop_timeout,
+    )
     text = json.dumps(figures, indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -41,8 +41,8 @@ class Outgoing:
 
     channel: str
     data: bytes
-    produced: float      # diagram time it was produced
-    kind: str            # "robot_status", "scan_<name>" or "inject"
+    produced: float  # diagram time it was produced
+    kind: str  # "robot_status", "scan_<name>" or "inject"
     message: object = None
 
 
@@ -61,10 +61,21 @@ class Sample:
 class Loopback:
     """Emulated robot and scanners talking to a hardware diagram over memq."""
 
-    def __init__(self, ssm, simulator, lcm, *, people=None, robot_rate_hz=None,
-                 robot_deadman: float = 0.25, scene: EmulatedScene | None = None,
-                 command_hold: float = 0.2, ims_rate_hz: float = 0.0,
-                 ims_channel: str = "IMS_PEOPLE", key: bytes | str | None = "scenario"):
+    def __init__(
+        self,
+        ssm,
+        simulator,
+        lcm,
+        *,
+        people=None,
+        robot_rate_hz=None,
+        robot_deadman: float = 0.25,
+        scene: EmulatedScene | None = None,
+        command_hold: float = 0.2,
+        ims_rate_hz: float = 0.0,
+        ims_channel: str = "IMS_PEOPLE",
+        key: bytes | str | None = "scenario",
+    ):
         """key: the command key the robot side verifies with; "scenario" reads the
         scenario's key file (None when the scenario runs unauthenticated)."""
         scenario = ssm.scenario
@@ -74,11 +85,16 @@ class Loopback:
         self.robot_config = scenario.robot
         if isinstance(key, str):
             key = command_key(self.robot_config)
-        self.robot = EmulatedRobot(scenario.interface, ssm.kinematics,
-                                   sender_id=self.robot_config.sender_id, deadman=robot_deadman,
-                                   key=key)
-        self.filter = CommandFilter(FilterConfig(
-            sender_id=self.robot_config.sender_id, key=key, stop_hold=command_hold))
+        self.robot = EmulatedRobot(
+            scenario.interface,
+            ssm.kinematics,
+            sender_id=self.robot_config.sender_id,
+            deadman=robot_deadman,
+            key=key,
+        )
+        self.filter = CommandFilter(
+            FilterConfig(sender_id=self.robot_config.sender_id, key=key, stop_hold=command_hold)
+        )
         self._cmd_sequence = 0
         self.scene = scene or EmulatedScene(scenario.people if people is None else people)
         self.command_hold_us = round(command_hold * 1e6)
@@ -89,13 +105,15 @@ class Loopback:
         self._scanners = {}
         for name in ssm.scanners:
             params = tracker.scanners[name]
-            self._scanners[name] = (params, scan_metadata(name, params, source),
-                                    source.channel(name))
+            self._scanners[name] = (
+                params,
+                scan_metadata(name, params, source),
+                source.channel(name),
+            )
         self._queue: list = []
         self._tie = itertools.count()
         self._filters = []
-        self._next = {"robot": 0.0, **{f"scan_{n}": 0.0 for n in self._scanners},
-                      "robot_step": 0.0}
+        self._next = {"robot": 0.0, **{f"scan_{n}": 0.0 for n in self._scanners}, "robot_step": 0.0}
         self._ims_period = 1.0 / ims_rate_hz if ims_rate_hz > 0 else None
         self._ims_channel = ims_channel
         if self._ims_period is not None:
@@ -106,11 +124,12 @@ class Loopback:
         self.commands: list[ssm_lcm.ssm_command_t] = []
         self.statuses: list[ssm_lcm.ssm_status_t] = []
         self.samples: list[Sample] = []
-        self._command_tap = LcmTap(lcm, self.robot_config.command_channel,
-                                   ssm_lcm.ssm_command_t)
-        self._status_tap = (LcmTap(lcm, self.robot_config.ssm_status_channel,
-                                   ssm_lcm.ssm_status_t)
-                            if self.robot_config.ssm_status_channel else None)
+        self._command_tap = LcmTap(lcm, self.robot_config.command_channel, ssm_lcm.ssm_command_t)
+        self._status_tap = (
+            LcmTap(lcm, self.robot_config.ssm_status_channel, ssm_lcm.ssm_status_t)
+            if self.robot_config.ssm_status_channel
+            else None
+        )
 
     # -------------------------------------------------------------- faults
     def add_filter(self, function) -> None:
@@ -158,10 +177,14 @@ class Loopback:
         """What the robot bridge sends: the filter's current command as a CMD."""
         current = self.filter.current_at(t)
         command = RobotCommand(
-            sequence=self._cmd_sequence, sender_utime=max(0, round(t * 1e6)),
-            sender_id=self.robot_config.sender_id, command=current.command,
+            sequence=self._cmd_sequence,
+            sender_utime=max(0, round(t * 1e6)),
+            sender_id=self.robot_config.sender_id,
+            command=current.command,
             speed_limit=current.speed_limit if current.command != Command.STOP else 0.0,
-            reason=current.reason, hold_us=self.command_hold_us)
+            reason=current.reason,
+            hold_us=self.command_hold_us,
+        )
         self._cmd_sequence += 1
         self.robot.receive(sign_command(self.filter.config.key, command), t)
 
@@ -178,12 +201,13 @@ class Loopback:
             msg.sequence = self._counts[key]
             self._emit(Outgoing(self.robot_config.status_channel, msg.encode(), t, key, msg))
             return
-        name = key[len("scan_"):]
+        name = key[len("scan_") :]
         params, metadata, channel = self._scanners[name]
         index = self._counts[key]
         ranges = self.scene.scan(params, t, index)
-        msg = codecs.scan_vector_to_msg(formats.pack_scan(t, True, ranges), metadata,
-                                        sequence=index, clock_offset=0.0)
+        msg = codecs.scan_vector_to_msg(
+            formats.pack_scan(t, True, ranges), metadata, sequence=index, clock_offset=0.0
+        )
         self._emit(Outgoing(channel, msg.encode(), t, key, msg))
 
     def _publish_ims(self, t: float) -> None:
@@ -194,10 +218,12 @@ class Loopback:
                 row[[formats.TRACK[k] for k in ("id", "x", "y", "vx", "vy")]] = person[1:6]
                 row[formats.TRACK["radius"]], row[formats.TRACK["stamp"]] = 0.3, t
                 rows.append(row)
-        vector = formats.pack_tracks(t, True, np.array(rows).reshape(-1, formats.NUM_TRACK_FIELDS),
-                                     max(1, len(rows)))
-        msg = codecs.tracks_vector_to_msg(vector, sequence=self._counts["ims"],
-                                          clock_offset=0.0, tracker="ims_emulator")
+        vector = formats.pack_tracks(
+            t, True, np.array(rows).reshape(-1, formats.NUM_TRACK_FIELDS), max(1, len(rows))
+        )
+        msg = codecs.tracks_vector_to_msg(
+            vector, sequence=self._counts["ims"], clock_offset=0.0, tracker="ims_emulator"
+        )
         self._emit(Outgoing(self._ims_channel, msg.encode(), t, "ims", msg))
 
     def _period(self, key: str) -> float:
@@ -207,7 +233,7 @@ class Loopback:
             return self._robot_period
         if key == "robot_step":
             return self.robot.params.update_period
-        return 1.0 / self._scanners[key[len("scan_"):]][0].rate_hz
+        return 1.0 / self._scanners[key[len("scan_") :]][0].rate_hz
 
     def silence(self, key: str, until: float) -> None:
         """The device `key` ("robot" or "scan_<name>") sends nothing before `until`."""
@@ -242,9 +268,16 @@ class Loopback:
                 if key == "robot_step":
                     self.robot.step(t)
                     command = command_port.Eval(controller_context)
-                    self.samples.append(Sample(
-                        t, self.robot.core.position, self.robot.core.velocity,
-                        self.robot.core.paused, int(command[0]), int(command[4])))
+                    self.samples.append(
+                        Sample(
+                            t,
+                            self.robot.core.position,
+                            self.robot.core.velocity,
+                            self.robot.core.paused,
+                            int(command[0]),
+                            int(command[4]),
+                        )
+                    )
                 else:
                     self.robot.step(t)
                     self._produce(key, t)
@@ -266,5 +299,6 @@ class Loopback:
     def series(self) -> dict:
         """The samples as arrays: t, rail_position, rail_velocity, paused, command, reason."""
         fields = [f.name for f in dc.fields(Sample)]
-        return {name: np.array([getattr(s, name) for s in self.samples], dtype=float)
-                for name in fields}
+        return {
+            name: np.array([getattr(s, name) for s in self.samples], dtype=float) for name in fields
+        }

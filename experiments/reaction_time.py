@@ -30,8 +30,10 @@ def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
     try:
         result = reproduce_table2(args.table1_csv, confidence=args.confidence, sided=args.sided)
     except (KeyError, ValueError, UnicodeDecodeError) as error:
-        raise cli.UsageError(f"--table1-csv: {args.table1_csv} is not a Table 1 CSV "
-                             f"({type(error).__name__}: {error})") from error
+        raise cli.UsageError(
+            f"--table1-csv: {args.table1_csv} is not a Table 1 CSV "
+            f"({type(error).__name__}: {error})"
+        ) from error
     print(
         "NISTIR 7851 Table 2: printed vs recomputed from Table 1 "
         f"({args.sided}-sided {args.confidence}; regressor = printed Speed (%) column)"
@@ -51,27 +53,37 @@ def _run_table1(args: argparse.Namespace) -> dict[str, Any]:
 
 def _run_sim(args: argparse.Namespace) -> dict[str, Any]:
     try:
-        speeds = SIM_SPEEDS_PCT if not args.speeds else tuple(
-            float(s) for s in args.speeds.split(","))
+        speeds = (
+            SIM_SPEEDS_PCT if not args.speeds else tuple(float(s) for s in args.speeds.split(","))
+        )
     except ValueError as error:
         raise cli.UsageError(f"--speeds: {error}") from error
     if not all(0 < s <= 100 for s in speeds):
-        raise cli.UsageError(f"--speeds: every speed must be in (0, 100] % of V100, not "
-                             f"{args.speeds}")
+        raise cli.UsageError(
+            f"--speeds: every speed must be in (0, 100] % of V100, not {args.speeds}"
+        )
     if args.reps < 1:
         raise cli.UsageError(f"--reps: must be >= 1, not {args.reps}")
     cli.scenario_arg(SIM_BASE_SCENARIO, args.overrides)  # refuses bad overrides up front
-    result = run_sim_experiment(speeds, args.reps, seed=args.seed, confidence=args.confidence,
-                                sided=args.sided, overrides=args.overrides,
-                                progress=not args.quiet)
+    result = run_sim_experiment(
+        speeds,
+        args.reps,
+        seed=args.seed,
+        confidence=args.confidence,
+        sided=args.sided,
+        overrides=args.overrides,
+        progress=not args.quiet,
+    )
     print(sim_markdown(result).split("## Detection stages")[0])
     out = Path(args.out or "results/reaction_time_sim")
     out.mkdir(parents=True, exist_ok=True)
     (out / "reaction_time_sim.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "reaction_time_sim.md").write_text(sim_markdown(result))
     plot_sim(result, out / "reaction_time_sim.png")
-    print(f"wrote {out / 'reaction_time_sim.json'}, {out / 'reaction_time_sim.md'}, "
-          f"{out / 'reaction_time_sim.png'}")
+    print(
+        f"wrote {out / 'reaction_time_sim.json'}, {out / 'reaction_time_sim.md'}, "
+        f"{out / 'reaction_time_sim.png'}"
+    )
     return result
 
 
@@ -92,21 +104,34 @@ def build_parser() -> argparse.ArgumentParser:
         "App. B stop tests in the simulated testbed and fit them",
     )
     ap.add_argument("--table1-csv", default=None, help="Table 1 CSV (default: the bundled copy)")
-    ap.add_argument("--confidence", type=float, default=0.999,
-                    help="confidence level of the intervals")
-    ap.add_argument("--sided", choices=["one", "two"], default="one",
-                    help="one- or two-sided confidence intervals")
     ap.add_argument(
-        "--out", default=None, help="directory for table2.json, table2.md, reaction_time.png "
-        "(sim: reaction_time_sim.*, default results/reaction_time_sim)"
+        "--confidence", type=float, default=0.999, help="confidence level of the intervals"
     )
-    ap.add_argument("--speeds", default=None,
-                    help="sim: comma-separated speeds in %% of V100 (default: Table 1's)")
+    ap.add_argument(
+        "--sided",
+        choices=["one", "two"],
+        default="one",
+        help="one- or two-sided confidence intervals",
+    )
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="directory for table2.json, table2.md, reaction_time.png "
+        "(sim: reaction_time_sim.*, default results/reaction_time_sim)",
+    )
+    ap.add_argument(
+        "--speeds",
+        default=None,
+        help="sim: comma-separated speeds in %% of V100 (default: Table 1's)",
+    )
     ap.add_argument("--reps", type=int, default=3, help="sim: repetitions per speed")
     ap.add_argument("--seed", type=int, default=0, help="sim: event-phase seed")
-    ap.add_argument("--set", dest="overrides", default=None,
-                    help="sim: YAML overrides of the base scenario, e.g. "
-                    "'{interface: {respond_delay: 0.2}}'")
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        default=None,
+        help="sim: YAML overrides of the base scenario, e.g. '{interface: {respond_delay: 0.2}}'",
+    )
     return ap
 
 

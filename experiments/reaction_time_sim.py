@@ -57,9 +57,15 @@ class StopRun:
         return self.stop_issue_time - self.event_time
 
 
-def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
-                       base: str = SIM_BASE_SCENARIO, plane: float = SIM_PLANE_X,
-                       overrides: str | None = None):
+def stop_test_scenario(
+    speed: float,
+    start_position: float,
+    sensor: str,
+    *,
+    base: str = SIM_BASE_SCENARIO,
+    plane: float = SIM_PLANE_X,
+    overrides: str | None = None,
+):
     """The scenario of one stop test (App. B Method steps 1-5, 10-11).
 
     The robot runs along the full rail from start_position at ``speed``. With ``sensor="beam"``
@@ -71,27 +77,48 @@ def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
     shortened so that the robot starts sooner; it plays no part in the stop.
     """
     scenario = load_scenario(base, overrides)
-    interface = {"rail_min": SIM_RAIL[0], "rail_max": SIM_RAIL[1], "programmed_speed": speed,
-                 "start_position": start_position}
+    interface = {
+        "rail_min": SIM_RAIL[0],
+        "rail_max": SIM_RAIL[1],
+        "programmed_speed": speed,
+        "start_position": start_position,
+    }
     # Static K_R must cover the fastest run (the controller stops a robot faster than
     # its K_R), and one K_R for all runs keeps the trigger distance, and so the event
     # position, the same at every speed, as the appendix requires.
-    ssm = {"mode": "static", "resume_dwell": 0.2, "resume_hysteresis": 0.02,
-           "robot_speed": max(speed, SIM_V100)}
+    ssm = {
+        "mode": "static",
+        "resume_dwell": 0.2,
+        "resume_hysteresis": 0.02,
+        "robot_speed": max(speed, SIM_V100),
+    }
     data: dict[str, Any] = {"interface": interface, "ssm": ssm}
     if sensor == "beam":
         interface["input_mask"] = 1
         data["people"] = []
     elif sensor == "ssm":
-        static = yaml_load_typed(schema=Scenario, data=json.dumps({"ssm": ssm}),
-                                 defaults=scenario, retain_map_defaults=True).ssm
+        static = yaml_load_typed(
+            schema=Scenario,
+            data=json.dumps({"ssm": ssm}),
+            defaults=scenario,
+            retain_map_defaults=True,
+        ).ssm
         trigger = float(separation_distance(static.human_speed, static.robot_speed, static))
-        data["people"] = [{"id": 1, "kind": "mannequin", "start_time": 0.0,
-                           "waypoints": [[plane + trigger, 0.0]], "speeds": [], "dwells": []}]
+        data["people"] = [
+            {
+                "id": 1,
+                "kind": "mannequin",
+                "start_time": 0.0,
+                "waypoints": [[plane + trigger, 0.0]],
+                "speeds": [],
+                "dwells": [],
+            }
+        ]
     else:
         raise ValueError(f"sensor must be 'beam' or 'ssm', got {sensor!r}")
-    merged = yaml_load_typed(schema=Scenario, data=json.dumps(data), defaults=scenario,
-                             retain_map_defaults=True)
+    merged = yaml_load_typed(
+        schema=Scenario, data=json.dumps(data), defaults=scenario, retain_map_defaults=True
+    )
     # The oracle tracker: App. B's intruder stands in the cell from t = 0, while a laser
     # tracker records its background, so it would become background (§3). The oracle's rate
     # and latency do not enter t_d for a stationary intruder (its position is right however
@@ -102,23 +129,40 @@ def stop_test_scenario(speed: float, start_position: float, sensor: str, *,
     return merged
 
 
-def run_stop_test(speed: float, sensor: str, start_position: float, *,
-                  plane: float = SIM_PLANE_X, overrides: str | None = None,
-                  settle: float = 0.15, max_time: float = 8.0) -> StopRun:
+def run_stop_test(
+    speed: float,
+    sensor: str,
+    start_position: float,
+    *,
+    plane: float = SIM_PLANE_X,
+    overrides: str | None = None,
+    settle: float = 0.15,
+    max_time: float = 8.0,
+) -> StopRun:
     """Runs the robot past the sensor and records where it comes to rest (Method step 6)."""
     scenario = stop_test_scenario(speed, start_position, sensor, plane=plane, overrides=overrides)
 
     def callback(builder, ports):
-        log = builder.AddNamedSystem("robot_log", RobotLogSystem(
-            RobotLogConfig(position_noise=0.0), ports["kinematics"]))
+        log = builder.AddNamedSystem(
+            "robot_log", RobotLogSystem(RobotLogConfig(position_noise=0.0), ports["kinematics"])
+        )
         builder.Connect(ports["robot_state"], log.GetInputPort("robot_state"))
         beam = None
         if sensor == "beam":
-            beam = add_beam_break(builder, ports["robot_state"], ports["interface"],
-                                  ports["kinematics"], BeamBreakConfig(offset=plane))
+            beam = add_beam_break(
+                builder,
+                ports["robot_state"],
+                ports["interface"],
+                ports["kinematics"],
+                BeamBreakConfig(offset=plane),
+            )
         state_log = LogVectorOutput(ports["robot_state"], builder, scenario.plant_time_step)
-        return {"robot_log": log, "beam": beam, "interface": ports["interface"],
-                "state_log": state_log}
+        return {
+            "robot_log": log,
+            "beam": beam,
+            "interface": ports["interface"],
+            "state_log": state_log,
+        }
 
     ssm = make_ssm_diagram(scenario, prebuild_callback=callback)
     simulator = ssm.create_simulator()
@@ -130,8 +174,10 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
         t += 0.05
         simulator.AdvanceTo(t)
         status = interface.GetOutputPort("status").Eval(interface.GetMyContextFromRoot(context))
-        stopped = (status[STATUS["arbitration_state"]] == ArbitrationState.STOPPED
-                   and status[STATUS["rail_position"]] > plane)
+        stopped = (
+            status[STATUS["arbitration_state"]] == ArbitrationState.STOPPED
+            and status[STATUS["rail_position"]] > plane
+        )
         if stopped or t > max_time:
             break
     if not stopped:
@@ -149,16 +195,25 @@ def run_stop_test(speed: float, sensor: str, start_position: float, *,
     else:
         along = x_log[:, 0]
     k = int(np.flatnonzero(along > plane)[0])
-    event = float(t_log[k - 1] + (plane - along[k - 1]) / (along[k] - along[k - 1])
-                  * (t_log[k] - t_log[k - 1]))
-    return StopRun(sensor=sensor, speed=float(speed), rep=-1, start_position=start_position,
-                   stop_position=float(record[ROBOT_LOG["rail"]]),
-                   stop_issue_time=float(status[STATUS["stop_issue_time"]]),
-                   event_time=event, sim_seconds=float(context.get_time()))
+    event = float(
+        t_log[k - 1]
+        + (plane - along[k - 1]) / (along[k] - along[k - 1]) * (t_log[k] - t_log[k - 1])
+    )
+    return StopRun(
+        sensor=sensor,
+        speed=float(speed),
+        rep=-1,
+        start_position=start_position,
+        stop_position=float(record[ROBOT_LOG["rail"]]),
+        stop_issue_time=float(status[STATUS["stop_issue_time"]]),
+        event_time=event,
+        sim_seconds=float(context.get_time()),
+    )
 
 
-def configured_timing(overrides: str | None = None, *, base: str = SIM_BASE_SCENARIO,
-                      beam_response: float = 0.0003) -> dict[str, Any]:
+def configured_timing(
+    overrides: str | None = None, *, base: str = SIM_BASE_SCENARIO, beam_response: float = 0.0003
+) -> dict[str, Any]:
     """What the simulation is configured to do, for comparison with the fits.
 
     t_r (beam-break chain): the beam's response, the interface's poll wait and its respond
@@ -194,9 +249,17 @@ def _approach_distance(speed: float, acceleration: float) -> float:
     return speed * speed / (2.0 * acceleration) + max(0.08, 0.1 * speed)
 
 
-def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 0,
-                       sensors=("beam", "ssm"), confidence: float = 0.999, sided: str = "one",
-                       overrides: str | None = None, progress: bool = True) -> dict[str, Any]:
+def run_sim_experiment(
+    speeds_pct=SIM_SPEEDS_PCT,
+    reps: int = 3,
+    *,
+    seed: int = 0,
+    sensors=("beam", "ssm"),
+    confidence: float = 0.999,
+    sided: str = "one",
+    overrides: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
     """App. B Method steps 1-13 in simulation; returns the runs, the fits and the checks.
 
     Each repetition starts a random distance (up to SIM_PHASE_WINDOW of travel) further back, so
@@ -213,22 +276,36 @@ def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 
     level = interface_logger.level
     interface_logger.setLevel(logging.ERROR)
     try:
-        for sensor, pct, rep in tqdm(jobs, desc="App. B stop tests", unit="run",
-                                     disable=not progress):
+        for sensor, pct, rep in tqdm(
+            jobs, desc="App. B stop tests", unit="run", disable=not progress
+        ):
             v = pct / 100.0 * SIM_V100
-            start = SIM_PLANE_X - _approach_distance(v, acceleration) - rng.uniform(
-                0.0, SIM_PHASE_WINDOW) * v
+            start = (
+                SIM_PLANE_X
+                - _approach_distance(v, acceleration)
+                - rng.uniform(0.0, SIM_PHASE_WINDOW) * v
+            )
             run = run_stop_test(v, sensor, start, overrides=overrides)
             runs.append(dc.replace(run, rep=rep))
     finally:
         interface_logger.setLevel(level)
-    result: dict[str, Any] = {"configured": configured, "v100_mps": SIM_V100,
-                              "speeds_pct": list(speeds_pct), "reps": reps, "seed": seed,
-                              "runs": [dc.asdict(r) for r in runs]}
+    result: dict[str, Any] = {
+        "configured": configured,
+        "v100_mps": SIM_V100,
+        "speeds_pct": list(speeds_pct),
+        "reps": reps,
+        "seed": seed,
+        "runs": [dc.asdict(r) for r in runs],
+    }
     beam = [r for r in runs if r.sensor == "beam"]
     if beam:
-        fit = fit_robot_parameters([r.speed for r in beam], [r.stop_position for r in beam],
-                                   SIM_V100, confidence=confidence, sided=sided)
+        fit = fit_robot_parameters(
+            [r.speed for r in beam],
+            [r.stop_position for r in beam],
+            SIM_V100,
+            confidence=confidence,
+            sided=sided,
+        )
         result["robot_fit"] = fit.as_dict()
         result["checks"] = {
             "t_r": _check(fit.reaction_time, fit.reaction_time_ci, configured["t_r_mean_s"]),
@@ -236,38 +313,57 @@ def run_sim_experiment(speeds_pct=SIM_SPEEDS_PCT, reps: int = 3, *, seed: int = 
         }
         result["checks"]["t_r"]["worst_case_s"] = configured["t_r_worst_s"]
         result["checks"]["t_r"]["worst_case_below_upper_bound"] = bool(
-            configured["t_r_worst_s"] <= fit.reaction_time_upper)
+            configured["t_r_worst_s"] <= fit.reaction_time_upper
+        )
     ssm_runs = [r for r in runs if r.sensor == "ssm"]
     if beam and ssm_runs:
         mean_beam = {}
         for r in beam:
             mean_beam.setdefault(r.speed, []).append(r.stop_position)
-        diffs = [(r.speed, r.stop_position - float(np.mean(mean_beam[r.speed])))
-                 for r in ssm_runs if r.speed in mean_beam]
-        det = fit_detection_time([d[0] for d in diffs], [d[1] for d in diffs],
-                                 confidence=confidence, sided=sided)
+        diffs = [
+            (r.speed, r.stop_position - float(np.mean(mean_beam[r.speed])))
+            for r in ssm_runs
+            if r.speed in mean_beam
+        ]
+        det = fit_detection_time(
+            [d[0] for d in diffs], [d[1] for d in diffs], confidence=confidence, sided=sided
+        )
         result["detection_fit"] = det.as_dict()
         # The simulation's own t_d: the mean event-to-pause delay of the SSM chain minus that
         # of the beam, read from the diagram's internals (the fit never sees these). The event
         # times come from a state logger at the plant step, which may be one step off against
         # what the interface's update reads; the difference cancels that.
-        observed = float(np.mean([r.issue_delay for r in ssm_runs])
-                         - np.mean([r.issue_delay for r in beam]))
+        observed = float(
+            np.mean([r.issue_delay for r in ssm_runs]) - np.mean([r.issue_delay for r in beam])
+        )
         result["observed"] = {
             "beam_issue_delay_mean_s": float(np.mean([r.issue_delay for r in beam])),
             "ssm_issue_delay_mean_s": float(np.mean([r.issue_delay for r in ssm_runs])),
             "t_d_s": observed,
-            "t_r_s": float(np.mean([r.issue_delay for r in beam])) + configured["respond_delay_s"]}
+            "t_r_s": float(np.mean([r.issue_delay for r in beam])) + configured["respond_delay_s"],
+        }
         chk = _check(det.detection_time, det.detection_time_ci, observed)
-        chk.update({
-            "model_mean_s": configured["t_d_mean_s"], "worst_case_s": configured["t_d_worst_s"],
-            "within_model_range": bool(configured["t_d_mean_s"] - abs(det.detection_time_ci)
-                                       <= det.detection_time <= configured["t_d_worst_s"])})
+        chk.update(
+            {
+                "model_mean_s": configured["t_d_mean_s"],
+                "worst_case_s": configured["t_d_worst_s"],
+                "within_model_range": bool(
+                    configured["t_d_mean_s"] - abs(det.detection_time_ci)
+                    <= det.detection_time
+                    <= configured["t_d_worst_s"]
+                ),
+            }
+        )
         result["checks"]["t_d"] = chk
     result["sim_seconds"] = float(sum(r.sim_seconds for r in runs))
     return jsonable(result)
 
 
 def _check(fitted: float, ci: float, configured: float) -> dict[str, Any]:
-    return {"fitted": fitted, "ci": ci, "configured": configured,
-            "error": fitted - configured, "within_ci": bool(abs(fitted - configured) <= abs(ci))}
+    return {
+        "fitted": fitted,
+        "ci": ci,
+        "configured": configured,
+        "error": fitted - configured,
+        "within_ci": bool(abs(fitted - configured) <= abs(ci)),
+    }

@@ -56,7 +56,7 @@ from systems.formats import Command, StopReason
 
 LOGGER = logging.getLogger("ssm-replay")
 IMS_CHANNEL = "IMS_PEOPLE"
-MAX_REPORT_GAP = 0.1   # s; robot reports further apart leave a gap (unknown velocity)
+MAX_REPORT_GAP = 0.1  # s; robot reports further apart leave a gap (unknown velocity)
 
 
 @dc.dataclass
@@ -190,7 +190,8 @@ def motion_series(scenario, kinematics, events, t0_us, t_grid) -> dict:
     held_points[stale] = np.nan
     held_velocity[stale] = np.nan
     return {
-        "points": held_points, "tcp_velocity_xy": held_velocity[:, 0],
+        "points": held_points,
+        "tcp_velocity_xy": held_velocity[:, 0],
         # The fastest robot point: the verdict counts any robot circle moving.
         "robot_speed": np.linalg.norm(held_velocity, axis=-1).max(axis=1),
         "lamp_red": (_hold(t_grid, stamps, lamp) == ssm_lcm.robot_status_t.LAMP_RED).astype(float),
@@ -212,7 +213,8 @@ def people_series(events, t0_us, t_grid, max_people: int = 8) -> dict | None:
             positions[row, k] = (obj.x, obj.y)
     stamps = stamps[order]
     held = _hold(t_grid, stamps, positions.reshape(len(frames), -1)).reshape(
-        t_grid.size, max_people, 2)
+        t_grid.size, max_people, 2
+    )
     age = t_grid - _hold(t_grid, stamps, stamps)
     known = age <= 0.1
     return {"positions": held, "known": known, "span": (stamps[0], stamps[-1])}
@@ -225,7 +227,7 @@ def tracker_people(ssm, simulator, t_grid) -> dict:
     positions = np.full((t.size, max_objects, 2), np.nan)
     for i, vector in enumerate(data):
         _, _, rows = formats.unpack_tracks(vector)
-        positions[i, :rows.shape[0]] = rows[:, [formats.TRACK["x"], formats.TRACK["y"]]]
+        positions[i, : rows.shape[0]] = rows[:, [formats.TRACK["x"], formats.TRACK["y"]]]
     held = _hold(t_grid, t, positions.reshape(t.size, -1)).reshape(t_grid.size, max_objects, 2)
     return {"positions": held, "known": np.isfinite(t_grid), "span": (t[0], t[-1])}
 
@@ -234,12 +236,13 @@ def build_series(scenario, motion, people, command, reason, pause, t_grid) -> di
     points = motion["points"]
     p = people["positions"]
     delta = p[:, :, None, :] - points[:, None, :, :2]
-    distances = np.linalg.norm(delta, axis=-1)                 # (T, P, 4)
-    absent = np.all(np.isnan(p), axis=-1)                       # (T, P)
+    distances = np.linalg.norm(delta, axis=-1)  # (T, P, 4)
+    absent = np.all(np.isnan(p), axis=-1)  # (T, P)
     distances[np.broadcast_to(absent[:, :, None], distances.shape)] = np.inf
     with np.errstate(invalid="ignore"):
-        distance = np.min(distances, axis=(1, 2)) if distances.size else np.full(t_grid.size,
-                                                                                  np.inf)
+        distance = (
+            np.min(distances, axis=(1, 2)) if distances.size else np.full(t_grid.size, np.inf)
+        )
         tcp_distance = np.min(distances[:, :, 0], axis=1) if distances.size else distance
     unknown = ~people["known"] | np.any(np.isnan(points[:, :, :2]), axis=(1, 2))
     distance = np.where(unknown, np.nan, np.minimum(distance, 1000.0))
@@ -247,15 +250,23 @@ def build_series(scenario, motion, people, command, reason, pause, t_grid) -> di
     v = motion["tcp_velocity_xy"]
     return {
         "t": t_grid,
-        "tcp_x": points[:, 0, 0], "tcp_y": points[:, 0, 1], "tcp_z": points[:, 0, 2],
-        "tcp_vx": v[:, 0], "tcp_vy": v[:, 1], "tcp_velocity": v[:, 0],
+        "tcp_x": points[:, 0, 0],
+        "tcp_y": points[:, 0, 1],
+        "tcp_z": points[:, 0, 2],
+        "tcp_vx": v[:, 0],
+        "tcp_vy": v[:, 1],
+        "tcp_velocity": v[:, 0],
         "tcp_speed": np.hypot(v[:, 0], v[:, 1]),
         "human_x": p[:, 0, 0] if p.shape[1] else np.full(t_grid.size, np.nan),
         "human_y": p[:, 0, 1] if p.shape[1] else np.full(t_grid.size, np.nan),
-        "distance": distance, "tcp_distance": tcp_distance, "pause_threshold": pause,
+        "distance": distance,
+        "tcp_distance": tcp_distance,
+        "pause_threshold": pause,
         "robot_speed": np.fmax(motion["robot_speed"], np.abs(v[:, 0])),
-        "command": command, "reason": reason,
-        "lamp_red": motion["lamp_red"], "paused": motion["paused"],
+        "command": command,
+        "reason": reason,
+        "lamp_red": motion["lamp_red"],
+        "paused": motion["paused"],
     }
 
 
@@ -264,8 +275,10 @@ def live_commands(scenario, events, t0_us, t_grid):
     commands = _decode_all(events, scenario.robot.command_channel, ssm_lcm.ssm_command_t)
     commands = [(u, m) for u, m in commands if m.sender_id == scenario.robot.sender_id]
     if not commands:
-        return (np.full(t_grid.size, int(Command.STOP)),
-                np.full(t_grid.size, int(StopReason.STARTUP)))
+        return (
+            np.full(t_grid.size, int(Command.STOP)),
+            np.full(t_grid.size, int(StopReason.STARTUP)),
+        )
     times = np.array([(u - t0_us) / 1e6 for u, _ in commands])
     values = np.array([[m.command, m.reason] for _, m in commands], dtype=float)
     held = _hold(t_grid, times, values)
@@ -284,19 +297,25 @@ def compare(live: dict, replay: dict, live_series: dict, replay_series: dict) ->
         return t[np.flatnonzero(stopped[1:] & ~stopped[:-1]) + 1]
 
     live_onsets, replay_onsets = onsets(a), onsets(b)
-    shifts = [float(np.min(np.abs(replay_onsets - x))) for x in live_onsets] if (
-        replay_onsets.size) else []
+    shifts = (
+        [float(np.min(np.abs(replay_onsets - x))) for x in live_onsets]
+        if (replay_onsets.size)
+        else []
+    )
     return {
         "same_verdict": live["verdict"] == replay["verdict"],
-        "live_verdict": live["verdict"], "replay_verdict": replay["verdict"],
-        "live_stops": live["stops"], "replay_stops": replay["stops"],
+        "live_verdict": live["verdict"],
+        "replay_verdict": replay["verdict"],
+        "live_stops": live["stops"],
+        "replay_stops": replay["stops"],
         "command_agreement": float(np.mean(a == b)) if a.size else None,
         "stop_onset_shift_max_s": max(shifts) if shifts else None,
     }
 
 
-def replay(log_path, scenario, *, out_dir=None, live: bool = False,
-           events: list[LogEvent] | None = None) -> ReplayResult:
+def replay(
+    log_path, scenario, *, out_dir=None, live: bool = False, events: list[LogEvent] | None = None
+) -> ReplayResult:
     """Replays a log through the SSM and judges it (see the module doc)."""
     events = read_log(log_path) if events is None else events
     start = time.perf_counter()
@@ -325,8 +344,17 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
     def cut(series):
         return {k: np.asarray(v)[window] for k, v in series.items()}
 
-    series = cut(build_series(scenario, motion, people, commands[:, 0].astype(int),
-                              commands[:, 4].astype(int), pause, t_log))
+    series = cut(
+        build_series(
+            scenario,
+            motion,
+            people,
+            commands[:, 0].astype(int),
+            commands[:, 4].astype(int),
+            pause,
+            t_log,
+        )
+    )
     series["controller_separation"] = controller_s[window]
     summary = summarise(scenario, series, wall)
     health = {}
@@ -335,8 +363,11 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
             final = ssm.loggers[key].FindLog(simulator.get_context()).data()[:, -1]
             health[key] = {name: float(final[i]) for name, i in HEALTH.items()}
     summary["replay"] = {
-        "log": str(log_path), "events": len(events), "distance_source": source,
-        "judged_interval_s": [float(lo), float(hi)], "receivers": health,
+        "log": str(log_path),
+        "events": len(events),
+        "distance_source": source,
+        "judged_interval_s": [float(lo), float(hi)],
+        "receivers": health,
         "channels": sorted({e.channel for e in events}),
     }
     live_summary = live_series = comparison = None
@@ -355,14 +386,22 @@ def replay(log_path, scenario, *, out_dir=None, live: bool = False,
 
 
 def build_parser() -> cli.Parser:
-    parser = cli.Parser(prog="ssm-replay", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="ssm-replay", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     parser.add_argument("log", type=Path, help="an lcm-logger file of a hardware run")
     cli.add_scenario_arguments(parser, "loopback")
-    parser.add_argument("--out", type=Path, default=Path("results/replay"),
-                        help="output directory (replay/, and live/ with --live)")
-    parser.add_argument("--live", action="store_true",
-                        help="also judge the live commands and compare them with the replay")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/replay"),
+        help="output directory (replay/, and live/ with --live)",
+    )
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help="also judge the live commands and compare them with the replay",
+    )
     return parser
 
 

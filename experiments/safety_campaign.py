@@ -48,8 +48,9 @@ def run_one(seed: int, duration: float, tracker: str = "oracle") -> dict:
     }
 
 
-def run_campaign(first_seed: int, count: int, duration: float, tracker: str = "oracle",
-                 progress=None) -> dict:
+def run_campaign(
+    first_seed: int, count: int, duration: float, tracker: str = "oracle", progress=None
+) -> dict:
     """count trials from seeds first_seed, first_seed + 1, ...; the campaign's report."""
     start = time.perf_counter()
     trials = []
@@ -57,9 +58,12 @@ def run_campaign(first_seed: int, count: int, duration: float, tracker: str = "o
         trials.append(run_one(seed, duration, tracker))
         if progress is not None:
             progress(trials[-1])
-    moving = [t["min_distance_while_moving_m"] for t in trials
-              if t["min_distance_while_moving_m"] is not None
-              and math.isfinite(t["min_distance_while_moving_m"])]
+    moving = [
+        t["min_distance_while_moving_m"]
+        for t in trials
+        if t["min_distance_while_moving_m"] is not None
+        and math.isfinite(t["min_distance_while_moving_m"])
+    ]
     lowest = min(moving) if moving else None
     return {
         "count": len(trials),
@@ -69,8 +73,9 @@ def run_campaign(first_seed: int, count: int, duration: float, tracker: str = "o
         "violations": sum(t["violation"] for t in trials),
         "violating_seeds": [t["seed"] for t in trials if t["violation"]],
         "lowest_min_distance_while_moving_m": lowest,
-        "seed_of_lowest": next((t["seed"] for t in trials
-                                if t["min_distance_while_moving_m"] == lowest), None),
+        "seed_of_lowest": next(
+            (t["seed"] for t in trials if t["min_distance_while_moving_m"] == lowest), None
+        ),
         "wall_seconds": time.perf_counter() - start,
         "trials": trials,
     }
@@ -81,10 +86,15 @@ def build_parser() -> cli.Parser:
     parser.add_argument("--count", type=int, default=200, help="number of random trials")
     parser.add_argument("--seed", type=int, default=1, help="the first seed")
     parser.add_argument("--duration", type=float, default=12.0, help="simulated s per trial")
-    parser.add_argument("--tracker", choices=("oracle", "laser"), default="oracle",
-                        help="ground-truth people, or the laser pipeline")
-    parser.add_argument("--out", type=Path, default=Path("results/campaign"),
-                        help="directory for campaign.json")
+    parser.add_argument(
+        "--tracker",
+        choices=("oracle", "laser"),
+        default="oracle",
+        help="ground-truth people, or the laser pipeline",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/campaign"), help="directory for campaign.json"
+    )
     return parser
 
 
@@ -102,24 +112,29 @@ def _main(args) -> int:
         raise cli.UsageError(f"--out: {args.out} exists and is not a directory")
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
     with cli.progress(args.count, "campaign (trials)", quiet=args.quiet, unit="trial") as bar:
+
         def progress(trial):
             bar.update(1)
             if trial["violation"]:
                 d = trial["min_distance_while_moving_m"]
-                bar.write(f"  seed {trial['seed']}: {trial['draws']['mode']} "
-                          f"{trial['draws']['robot_speed_mps']:.2f} m/s, "
-                          f"{len(trial['draws']['people'])} people: VIOLATION, min distance "
-                          f"while moving {'n/a' if d is None else f'{d:.3f} m'}",
-                          file=sys.stdout)
+                bar.write(
+                    f"  seed {trial['seed']}: {trial['draws']['mode']} "
+                    f"{trial['draws']['robot_speed_mps']:.2f} m/s, "
+                    f"{len(trial['draws']['people'])} people: VIOLATION, min distance "
+                    f"while moving {'n/a' if d is None else f'{d:.3f} m'}",
+                    file=sys.stdout,
+                )
 
         report = run_campaign(args.seed, args.count, args.duration, args.tracker, progress)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "campaign.json").write_text(json.dumps(report, indent=2, default=_json) + "\n")
     lowest = report["lowest_min_distance_while_moving_m"]
-    print(f"{report['count']} trials ({report['tracker']} tracker, {args.duration:g} s each): "
-          f"{report['violations']} contact violations; lowest min distance while moving "
-          f"{'n/a' if lowest is None else f'{lowest:.3f} m'} (seed {report['seed_of_lowest']}); "
-          f"outputs in {args.out.resolve()}")
+    print(
+        f"{report['count']} trials ({report['tracker']} tracker, {args.duration:g} s each): "
+        f"{report['violations']} contact violations; lowest min distance while moving "
+        f"{'n/a' if lowest is None else f'{lowest:.3f} m'} (seed {report['seed_of_lowest']}); "
+        f"outputs in {args.out.resolve()}"
+    )
     return cli.EXIT_PASS if report["violations"] == 0 else cli.EXIT_FAIL
 
 

@@ -56,8 +56,9 @@ def _edge_point(rng: np.random.Generator) -> list[float]:
     return [float(radius * np.cos(angle)), float(radius * np.sin(angle))]
 
 
-def random_person(rng: np.random.Generator, person_id: int, rail: float,
-                  duration: float) -> tuple[PersonConfig, dict]:
+def random_person(
+    rng: np.random.Generator, person_id: int, rail: float, duration: float
+) -> tuple[PersonConfig, dict]:
     """One person on a random path; returns (config, draws)."""
     kind = str(rng.choice(PATH_KINDS))
     speed = float(rng.uniform(MIN_PERSON_SPEED, K_H))
@@ -75,15 +76,28 @@ def random_person(rng: np.random.Generator, person_id: int, rail: float,
     else:  # column_shadow
         side = 1.0 if rng.random() < 0.5 else -1.0
         hidden = [side * 4.8, float(rng.uniform(-0.3, 0.3))]
-        stand = [side * float(rng.uniform(COLUMN_X - 1.2, COLUMN_X + 0.35)),
-                 float(rng.uniform(0.35, 1.0))]
+        stand = [
+            side * float(rng.uniform(COLUMN_X - 1.2, COLUMN_X + 0.35)),
+            float(rng.uniform(0.35, 1.0)),
+        ]
         waypoints, dwells = [hidden, stand, hidden], [float(rng.uniform(0.0, 4.0)), 0.0]
     segments = len(waypoints) - 1
     person = PersonConfig(
-        id=person_id, kind="walker", start_time=start, leave_at_end=True,
-        waypoints=waypoints, speeds=[speed] * segments, dwells=dwells)
-    return person, {"path": kind, "speed_mps": speed, "start_time_s": start,
-                    "waypoints": waypoints, "dwells_s": dwells}
+        id=person_id,
+        kind="walker",
+        start_time=start,
+        leave_at_end=True,
+        waypoints=waypoints,
+        speeds=[speed] * segments,
+        dwells=dwells,
+    )
+    return person, {
+        "path": kind,
+        "speed_mps": speed,
+        "start_time_s": start,
+        "waypoints": waypoints,
+        "dwells_s": dwells,
+    }
 
 
 def generate(seed: int, duration: float = 12.0, tracker: str = "oracle") -> GeneratedScenario:
@@ -133,7 +147,13 @@ def generate(seed: int, duration: float = 12.0, tracker: str = "oracle") -> Gene
     scenario.name = f"random_{seed}"
     scenario.description = f"random SSM scenario, seed {seed}"
     scenario.validate()
-    draws = {"mode": mode, "robot_speed_mps": speed, "rail_half_length_m": rail,
-             "start_position_m": start_position, "robot_margin_in_separation": margin_in_s,
-             "tracker": tracker, "people": person_draws}
+    draws = {
+        "mode": mode,
+        "robot_speed_mps": speed,
+        "rail_half_length_m": rail,
+        "start_position_m": start_position,
+        "robot_margin_in_separation": margin_in_s,
+        "tracker": tracker,
+        "people": person_draws,
+    }
     return GeneratedScenario(seed=seed, scenario=scenario, draws=draws)

@@ -36,7 +36,7 @@ def final_stop(ssm, context) -> None:
     """Publishes one signed STOP (INTERNAL_ERROR) on the command channel of the diagram's bus."""
     sender = ssm.system("command_sender")
     msg = sender.message(sender.GetMyContextFromRoot(context))
-    msg.sequence += 1_000_000   # above every tick of this session
+    msg.sequence += 1_000_000  # above every tick of this session
     msg.command, msg.speed_limit = int(Command.STOP), 0.0
     msg.reason = int(StopReason.INTERNAL_ERROR)
     msg.utime = time.time_ns() // 1000
@@ -54,8 +54,15 @@ def final_stop(ssm, context) -> None:
     lcm.Publish(channel=robot.command_channel, buffer=msg.encode())
 
 
-def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: False,
-        chunk: float = 0.05, on_ready=None) -> dict:
+def run(
+    scenario,
+    *,
+    duration: float = math.inf,
+    meshcat=None,
+    stop=lambda: False,
+    chunk: float = 0.05,
+    on_ready=None,
+) -> dict:
     """Runs the SSM side; returns counters (also what main() prints)."""
     ssm = make_ssm_diagram(scenario, meshcat, with_loggers=False)
     simulator = ssm.create_simulator(realtime_rate=1.0)
@@ -73,8 +80,11 @@ def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: Fals
                 lag_warned = lag
     finally:
         final_stop(ssm, context)
-    out = {"sim_seconds": context.get_time(), "wall_seconds": time.perf_counter() - start,
-           "realtime_rate": simulator.get_actual_realtime_rate()}
+    out = {
+        "sim_seconds": context.get_time(),
+        "wall_seconds": time.perf_counter() - start,
+        "realtime_rate": simulator.get_actual_realtime_rate(),
+    }
     names = ["robot_status_receiver"] + [f"scan_receiver_{n}" for n in ssm.scanners]
     for name in names:
         system = ssm.diagram.GetSubsystemByName(name)  # the receivers, named by lcm_devices
@@ -84,13 +94,21 @@ def run(scenario, *, duration: float = math.inf, meshcat=None, stop=lambda: Fals
 
 
 def build_parser() -> cli.Parser:
-    parser = cli.Parser(prog="ssm-hardware", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="ssm-hardware", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     cli.add_scenario_arguments(parser, "loopback")
-    parser.add_argument("--duration", type=float, default=math.inf,
-                        help="seconds to run (inf: until SIGINT/SIGTERM)")
-    parser.add_argument("--meshcat", action="store_true",
-                        help="show the SSM circles in Meshcat on http://localhost:7000")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=math.inf,
+        help="seconds to run (inf: until SIGINT/SIGTERM)",
+    )
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the SSM circles in Meshcat on http://localhost:7000",
+    )
     return parser
 
 
@@ -101,8 +119,10 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     scenario = cli.scenario_arg(args.scenario, args.overrides)
     if not isinstance(scenario.robot, LcmRobot):
-        raise cli.UsageError(f"scenario {scenario.name}: robot: must be !LcmRobot for "
-                             f"ssm-hardware, not !{type(scenario.robot).__name__}")
+        raise cli.UsageError(
+            f"scenario {scenario.name}: robot: must be !LcmRobot for "
+            f"ssm-hardware, not !{type(scenario.robot).__name__}"
+        )
     if not args.duration > 0:
         raise cli.UsageError(f"--duration: must be > 0, not {args.duration}")
     try:
@@ -120,8 +140,7 @@ def _main(args) -> int:
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stopping.append(True))
     LOGGER.info("SSM side of %s running", scenario.name)
-    result = run(scenario, duration=args.duration, meshcat=meshcat,
-                 stop=lambda: bool(stopping))
+    result = run(scenario, duration=args.duration, meshcat=meshcat, stop=lambda: bool(stopping))
     print(json.dumps({"ssm_hardware": result}), flush=True)
     return cli.EXIT_PASS
 

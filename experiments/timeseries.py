@@ -28,13 +28,19 @@ COLUMNS = {
     "robot_speed": ("robot_speed_mps", "speed of the fastest robot point (the verdict's)"),
     "human_x": ("human_x_m", "the first person's position x (empty: nobody)"),
     "human_y": ("human_y_m", "the first person's position y (empty: nobody)"),
-    "distance": ("distance_m", ("least centre distance, any person to any robot point (empty: "
-                 "nobody in view)")),
+    "distance": (
+        "distance_m",
+        ("least centre distance, any person to any robot point (empty: nobody in view)"),
+    ),
     "tcp_distance": ("tcp_distance_m", "least centre distance, any person to the TCP"),
-    "pause_threshold": ("pause_threshold_m", ("S: static eq. (1), or the controller's S(t) in "
-                        "dynamic mode (empty: not evaluated)")),
-    "controller_separation": ("controller_separation_m", ("the controller's S(t), the limiting "
-                              "pair's S (empty: nobody in view or a fault)")),
+    "pause_threshold": (
+        "pause_threshold_m",
+        ("S: static eq. (1), or the controller's S(t) in dynamic mode (empty: not evaluated)"),
+    ),
+    "controller_separation": (
+        "controller_separation_m",
+        ("the controller's S(t), the limiting pair's S (empty: nobody in view or a fault)"),
+    ),
     "command": ("command", "RESUME, SLOW or STOP"),
     "reason": ("reason", "why: NONE, SEPARATION, LATCHED, OCCLUSION, STARTUP, ..."),
     "lamp_red": ("lamp_red", "the robot's red lamp (1 lit)"),

@@ -75,14 +75,18 @@ TARGETS = {
     "max_scans_to_first_track": ("<=", 3),
 }
 
-_ENTRY_KEY = 100       # ground-truth key = person id * _ENTRY_KEY + entry number
+_ENTRY_KEY = 100  # ground-truth key = person id * _ENTRY_KEY + entry number
 _BIG = 1e9
 
 
 def _inside(region, xy: np.ndarray) -> np.ndarray:
     xy = np.asarray(xy, float).reshape(-1, 2)
-    return ((xy[:, 0] >= region[0]) & (xy[:, 0] <= region[1])
-            & (xy[:, 1] >= region[2]) & (xy[:, 1] <= region[3]))
+    return (
+        (xy[:, 0] >= region[0])
+        & (xy[:, 0] <= region[1])
+        & (xy[:, 1] >= region[2])
+        & (xy[:, 1] <= region[3])
+    )
 
 
 @dc.dataclass
@@ -92,8 +96,8 @@ class FrameRecord:
     t: float
     stamp: float
     healthy: bool
-    gt: list          # (key, x, y, vx, vy, matched hyp id or -1)
-    hyps: list        # (id, x, y, vx, vy, status) status: match | fp | dont_care
+    gt: list  # (key, x, y, vx, vy, matched hyp id or -1)
+    hyps: list  # (id, x, y, vx, vy, status) status: match | fp | dont_care
 
 
 class TrackEvaluator:
@@ -103,8 +107,8 @@ class TrackEvaluator:
         self.region = [float(v) for v in monitored_region]
         self.threshold = float(threshold)
         self.metric = ClearMot(threshold)
-        self._inside_before = {}     # person id -> inside the region last frame
-        self._entries = {}           # person id -> entries so far
+        self._inside_before = {}  # person id -> inside the region last frame
+        self._entries = {}  # person id -> entries so far
         self.dont_care = 0
         self.latency_sq_sum = 0.0
         self.latency_count = 0
@@ -116,8 +120,13 @@ class TrackEvaluator:
         self.cross_sum = 0.0
         self.two_leg_dist = []
 
-    def update(self, gt_rows: np.ndarray, hyp_rows: np.ndarray,
-               gt_now: np.ndarray | None = None, gt_accel: np.ndarray | None = None):
+    def update(
+        self,
+        gt_rows: np.ndarray,
+        hyp_rows: np.ndarray,
+        gt_now: np.ndarray | None = None,
+        gt_accel: np.ndarray | None = None,
+    ):
         """One frame.
 
         gt_rows: people rows [valid, id, x, y, vx, vy] at the estimates' stamp
@@ -145,8 +154,9 @@ class TrackEvaluator:
         # Don't-care hypotheses: assigned to a person outside the region.
         care = np.ones(hyp_ids.size, dtype=bool)
         if np.any(~inside) and hyp_ids.size:
-            d = np.hypot(gt_xy[:, None, 0] - hyp_xy[None, :, 0],
-                         gt_xy[:, None, 1] - hyp_xy[None, :, 1])
+            d = np.hypot(
+                gt_xy[:, None, 0] - hyp_xy[None, :, 0], gt_xy[:, None, 1] - hyp_xy[None, :, 1]
+            )
             ok = d <= self.threshold
             rows, cols = linear_sum_assignment(np.where(ok, d, _BIG))
             for r, c in zip(rows, cols, strict=True):
@@ -156,8 +166,9 @@ class TrackEvaluator:
         gi = np.flatnonzero(inside)
         hi = np.flatnonzero(care)
         in_keys = [keys[i] for i in gi]
-        matches = self.metric.update(in_keys, gt_xy[gi], hyp_ids[hi], hyp_xy[hi],
-                                     gt_v[gi], hyp_v[hi])
+        matches = self.metric.update(
+            in_keys, gt_xy[gi], hyp_ids[hi], hyp_xy[hi], gt_v[gi], hyp_v[hi]
+        )
         hyp_of = {int(h): j for j, h in enumerate(hyp_ids)}
         for n, i in enumerate(gi):
             h = matches.get(in_keys[n])
@@ -182,13 +193,13 @@ class TrackEvaluator:
                 self.cruise_velocity_count += 1
         key_to_hyp = dict(matches)
         matched_hyps = set(key_to_hyp.values())
-        gt_records = [(keys[i], *gt_xy[i], *gt_v[i],
-                       key_to_hyp.get(keys[i], -1) if inside[i] else -2)
-                      for i in range(ids.size)]
+        gt_records = [
+            (keys[i], *gt_xy[i], *gt_v[i], key_to_hyp.get(keys[i], -1) if inside[i] else -2)
+            for i in range(ids.size)
+        ]
         hyp_records = []
         for j in range(hyp_ids.size):
-            status = ("dont_care" if not care[j] else
-                      "match" if hyp_ids[j] in matched_hyps else "fp")
+            status = "dont_care" if not care[j] else "match" if hyp_ids[j] in matched_hyps else "fp"
             hyp_records.append((int(hyp_ids[j]), *hyp_xy[j], *hyp_v[j], status))
         return gt_records, hyp_records
 
@@ -196,29 +207,44 @@ class TrackEvaluator:
         s = self.metric.summary()
         matches = s["matches"]
         first = {str(k): v for k, v in self.metric.scans_to_first_track().items()}
-        s.update({
-            "threshold": self.threshold,
-            "monitored_region": self.region,
-            "dont_care_hypotheses": self.dont_care,
-            "entries": int(sum(self._entries.values())),
-            "scans_to_first_track": first,
-            "position_rmse_at_output_time": (math.sqrt(self.latency_sq_sum / self.latency_count)
-                                             if self.latency_count else math.nan),
-            "velocity_rmse_cruise": (
-                math.sqrt(self.cruise_velocity_sq_sum / self.cruise_velocity_count)
-                if self.cruise_velocity_count else math.nan),
-            "mean_position_error": ((self.error_sum / matches).tolist() if matches
-                                    else [math.nan, math.nan]),
-            "mean_along_track_error": (self.along_sum / self.along_count
-                                       if self.along_count else math.nan),
-            "mean_cross_track_error": (self.cross_sum / self.along_count
-                                       if self.along_count else math.nan),
-        })
+        s.update(
+            {
+                "threshold": self.threshold,
+                "monitored_region": self.region,
+                "dont_care_hypotheses": self.dont_care,
+                "entries": int(sum(self._entries.values())),
+                "scans_to_first_track": first,
+                "position_rmse_at_output_time": (
+                    math.sqrt(self.latency_sq_sum / self.latency_count)
+                    if self.latency_count
+                    else math.nan
+                ),
+                "velocity_rmse_cruise": (
+                    math.sqrt(self.cruise_velocity_sq_sum / self.cruise_velocity_count)
+                    if self.cruise_velocity_count
+                    else math.nan
+                ),
+                "mean_position_error": (
+                    (self.error_sum / matches).tolist() if matches else [math.nan, math.nan]
+                ),
+                "mean_along_track_error": (
+                    self.along_sum / self.along_count if self.along_count else math.nan
+                ),
+                "mean_cross_track_error": (
+                    self.cross_sum / self.along_count if self.along_count else math.nan
+                ),
+            }
+        )
         return s
 
 
-def evaluate(scenario: Scenario, duration: float | None = None, threshold: float = 0.75,
-             meshcat=None, keep_frames: bool = False) -> dict:
+def evaluate(
+    scenario: Scenario,
+    duration: float | None = None,
+    threshold: float = 0.75,
+    meshcat=None,
+    keep_frames: bool = False,
+) -> dict:
     """Simulates the scenario and returns the evaluation summary (a JSON-able dict).
 
     With keep_frames the per-frame records are returned under "_frames" (a
@@ -266,7 +292,7 @@ def evaluate(scenario: Scenario, duration: float | None = None, threshold: float
         if rows.shape[0]:
             stamp = float(rows[:, formats.TRACK["stamp"]].max())
         if not stamp > last_stamp:
-            skipped += 1          # no new scan processed since the last frame
+            skipped += 1  # no new scan processed since the last frame
             continue
         last_stamp = stamp
         gt = people.people_at(stamp)
@@ -299,10 +325,10 @@ def evaluate(scenario: Scenario, duration: float | None = None, threshold: float
         "wall_seconds": wall,
         "simulation_wall_seconds": sim_wall,
     }
-    result["targets"] = {name: {"op": op, "value": value} for name, (op, value)
-                         in TARGETS.items()}
-    result["meets_targets"] = {name: _meets(result[name], op, value)
-                               for name, (op, value) in TARGETS.items()}
+    result["targets"] = {name: {"op": op, "value": value} for name, (op, value) in TARGETS.items()}
+    result["meets_targets"] = {
+        name: _meets(result[name], op, value) for name, (op, value) in TARGETS.items()
+    }
     result["all_targets_met"] = all(result["meets_targets"].values())
     if keep_frames:
         result["_frames"] = frames
@@ -325,11 +351,15 @@ def write_frames(frames: list[FrameRecord], path: Path) -> None:
     lines = ["t,stamp,healthy,kind,key,x,y,vx,vy,match"]
     for f in frames:
         for key, x, y, vx, vy, h in f.gt:
-            lines.append(f"{f.t:.4f},{f.stamp:.4f},{int(f.healthy)},gt,{key},{x:.4f},{y:.4f},"
-                         f"{vx:.4f},{vy:.4f},{h}")
+            lines.append(
+                f"{f.t:.4f},{f.stamp:.4f},{int(f.healthy)},gt,{key},{x:.4f},{y:.4f},"
+                f"{vx:.4f},{vy:.4f},{h}"
+            )
         for hid, x, y, vx, vy, status in f.hyps:
-            lines.append(f"{f.t:.4f},{f.stamp:.4f},{int(f.healthy)},hyp,{hid},{x:.4f},{y:.4f},"
-                         f"{vx:.4f},{vy:.4f},{status}")
+            lines.append(
+                f"{f.t:.4f},{f.stamp:.4f},{int(f.healthy)},hyp,{hid},{x:.4f},{y:.4f},"
+                f"{vx:.4f},{vy:.4f},{status}"
+            )
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -359,8 +389,11 @@ def markdown_table(results: list[dict]) -> str:
         for _, key, fmt in TABLE_COLUMNS:
             value = r.get(key)
             if key == "all_targets_met":
-                cells.append("met" if value else "missed: " + ", ".join(
-                    k for k, ok in r["meets_targets"].items() if not ok))
+                cells.append(
+                    "met"
+                    if value
+                    else "missed: " + ", ".join(k for k, ok in r["meets_targets"].items() if not ok)
+                )
             elif value is None or (isinstance(value, float) and not math.isfinite(value)):
                 cells.append("n/a" if value is None or math.isnan(value) else "inf")
             else:
@@ -383,22 +416,37 @@ def run_one(scenario: Scenario, duration: float | None, frames_dir: Path | None)
 
 
 def build_parser() -> cli.Parser:
-    parser = cli.Parser(prog="ssm-track-eval", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="ssm-track-eval", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--scenario", metavar="NAME|FILE",
-                       help="a shipped scenario name or a YAML file")
-    group.add_argument("--all", action="store_true",
-                       help=f"evaluate {', '.join(ALL_SCENARIOS)}")
-    parser.add_argument("--set", dest="overrides", default=None, metavar="YAML",
-                        help="YAML overrides applied on top of the scenario(s)")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="directory for track_eval.json / track_eval_all.json, "
-                        "track_eval_table.md and per-frame CSVs (default: write nothing)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds (default: each scenario's duration)")
-    parser.add_argument("--json", action="store_true",
-                        help="print the results as JSON instead of the table")
+    group.add_argument(
+        "--scenario", metavar="NAME|FILE", help="a shipped scenario name or a YAML file"
+    )
+    group.add_argument("--all", action="store_true", help=f"evaluate {', '.join(ALL_SCENARIOS)}")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        default=None,
+        metavar="YAML",
+        help="YAML overrides applied on top of the scenario(s)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="directory for track_eval.json / track_eval_all.json, "
+        "track_eval_table.md and per-frame CSVs (default: write nothing)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated seconds (default: each scenario's duration)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print the results as JSON instead of the table"
+    )
     return parser
 
 
@@ -415,16 +463,20 @@ def _main(args) -> int:
     scenarios = [cli.scenario_arg(name, args.overrides) for name in names]
     for scenario in scenarios:
         if not isinstance(scenario.tracker, LaserTracker):
-            raise cli.UsageError(f"scenario {scenario.name}: tracker: ssm-track-eval evaluates "
-                                 "the laser tracker (!LaserTracker), not "
-                                 f"!{type(scenario.tracker).__name__}")
+            raise cli.UsageError(
+                f"scenario {scenario.name}: tracker: ssm-track-eval evaluates "
+                "the laser tracker (!LaserTracker), not "
+                f"!{type(scenario.tracker).__name__}"
+            )
     results = []
-    with cli.progress(len(scenarios), "track-eval (scenarios)", quiet=args.quiet,
-                      unit="scenario") as bar:
+    with cli.progress(
+        len(scenarios), "track-eval (scenarios)", quiet=args.quiet, unit="scenario"
+    ) as bar:
         for scenario in scenarios:
             bar.set_postfix_str(scenario.name)
-            frames = None if args.out is None else (
-                args.out / scenario.name if args.all else args.out)
+            frames = (
+                None if args.out is None else (args.out / scenario.name if args.all else args.out)
+            )
             results.append(run_one(scenario, args.duration, frames))
             bar.update(1)
     table = markdown_table(results)

@@ -104,17 +104,26 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
     robot_speed = np.linalg.norm(velocities[:, :, :2], axis=-1).max(axis=1)
     return {
         "t": t,
-        "tcp_x": points[:, 0, 0], "tcp_y": points[:, 0, 1], "tcp_z": points[:, 0, 2],
-        "tcp_vx": velocities[:, 0, 0], "tcp_vy": velocities[:, 0, 1],
+        "tcp_x": points[:, 0, 0],
+        "tcp_y": points[:, 0, 1],
+        "tcp_z": points[:, 0, 2],
+        "tcp_vx": velocities[:, 0, 0],
+        "tcp_vy": velocities[:, 0, 1],
         # Signed along the rail, as in Figs. 8-13.
         "tcp_velocity": velocities[:, 0, 0],
         "tcp_speed": np.linalg.norm(velocities[:, 0, :], axis=1),
         "robot_speed": np.maximum(robot_speed, np.abs(velocities[:, 0, 0])),
         # The first person's position; NaN while they are not in the cell.
-        "human_x": (np.where(valid[:, 0], p_people[:, 0, 0], np.nan) if p_people.shape[1]
-                    else np.full(t.size, np.nan)),
-        "human_y": (np.where(valid[:, 0], p_people[:, 0, 1], np.nan) if p_people.shape[1]
-                    else np.full(t.size, np.nan)),
+        "human_x": (
+            np.where(valid[:, 0], p_people[:, 0, 0], np.nan)
+            if p_people.shape[1]
+            else np.full(t.size, np.nan)
+        ),
+        "human_y": (
+            np.where(valid[:, 0], p_people[:, 0, 1], np.nan)
+            if p_people.shape[1]
+            else np.full(t.size, np.nan)
+        ),
         "distance": distance,
         "tcp_distance": tcp_distance,
         "pause_threshold": pause,
@@ -137,8 +146,9 @@ def stop_reasons(command: np.ndarray, reason: np.ndarray) -> dict[str, int]:
     """The stops (as count_stops counts them) per reason, by name, most frequent first."""
     stopped = command == int(Command.STOP)
     entries = np.flatnonzero(stopped[1:] & ~stopped[:-1]) + 1
-    counts = collections.Counter(_reason_name(reason[i]) for i in entries
-                                 if reason[i] != int(StopReason.STARTUP))
+    counts = collections.Counter(
+        _reason_name(reason[i]) for i in entries if reason[i] != int(StopReason.STARTUP)
+    )
     return dict(counts.most_common())
 
 
@@ -156,32 +166,60 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
     speed = np.abs(series["tcp_velocity"])
     stop_issued = series["command"] == int(Command.STOP)
     events = detect_events(
-        t, series["tcp_velocity"], series["distance"], series["pause_threshold"], contact,
-        stop_issued=stop_issued, moving_speed=scenario.verdict.moving_speed,
-        merge_gap=scenario.verdict.merge_gap)
+        t,
+        series["tcp_velocity"],
+        series["distance"],
+        series["pause_threshold"],
+        contact,
+        stop_issued=stop_issued,
+        moving_speed=scenario.verdict.moving_speed,
+        merge_gap=scenario.verdict.merge_gap,
+    )
     # Moving = any robot point faster than moving_speed (the TCP's signed velocity included);
     # a series with the TCP alone (a replayed log) is judged on the TCP.
-    verdict = trial_verdict(t, series.get("robot_speed", series["tcp_velocity"]),
-                            series["distance"], contact, scenario.verdict.moving_speed)
+    verdict = trial_verdict(
+        t,
+        series.get("robot_speed", series["tcp_velocity"]),
+        series["distance"],
+        contact,
+        scenario.verdict.moving_speed,
+    )
     ssm = scenario.ssm
     finite = series["distance"][np.isfinite(series["distance"])]
     budget = timing_budget(scenario)
     # Faults after the start-up phase (before the first RESUME, missing data is expected).
     resumed = np.flatnonzero(series["command"] == int(Command.RESUME))
-    after = series["reason"][resumed[0]:] if resumed.size else series["reason"][:0]
-    faults = sorted({StopReason(r).name for r in np.unique(after)
-                     if r not in (StopReason.NONE, StopReason.SEPARATION, StopReason.LATCHED,
-                                  StopReason.SLOW_ZONE, StopReason.STARTUP,
-                                  StopReason.OCCLUSION)})
+    after = series["reason"][resumed[0] :] if resumed.size else series["reason"][:0]
+    faults = sorted(
+        {
+            StopReason(r).name
+            for r in np.unique(after)
+            if r
+            not in (
+                StopReason.NONE,
+                StopReason.SEPARATION,
+                StopReason.LATCHED,
+                StopReason.SLOW_ZONE,
+                StopReason.STARTUP,
+                StopReason.OCCLUSION,
+            )
+        }
+    )
     return {
         "scenario": scenario.name,
         "description": scenario.description,
         "mode": ssm.mode,
         "parameters": {
-            "K_H_mps": ssm.human_speed, "K_R_mps": ssm.robot_speed, "T_R_s": ssm.reaction_time,
-            "A_mps2": ssm.deceleration, "C_H_m": ssm.human_margin, "C_R_m": ssm.robot_margin,
-            "Z_d_m": ssm.sensor_uncertainty, "Z_r_m": ssm.robot_uncertainty,
-            "stopping_model": ssm.stopping_model, "brake_speed": ssm.brake_speed,
+            "K_H_mps": ssm.human_speed,
+            "K_R_mps": ssm.robot_speed,
+            "T_R_s": ssm.reaction_time,
+            "A_mps2": ssm.deceleration,
+            "C_H_m": ssm.human_margin,
+            "C_R_m": ssm.robot_margin,
+            "Z_d_m": ssm.sensor_uncertainty,
+            "Z_r_m": ssm.robot_uncertainty,
+            "stopping_model": ssm.stopping_model,
+            "brake_speed": ssm.brake_speed,
             "programmed_speed_mps": scenario.interface.programmed_speed,
             "robot_stop_deceleration_mps2": scenario.interface.stop_deceleration,
         },
@@ -225,7 +263,7 @@ def separation_summary(scenario: Scenario, series: dict) -> dict:
             "min": float(known.min()) if known.size else None,
             "max": float(known.max()) if known.size else None,
             "what": "the controller's S(t), the limiting pair's S (eq. (1) with the contact "
-                    "floor, at the reachable robot speed in dynamic mode)",
+            "floor, at the reachable robot speed in dynamic mode)",
         },
     }
 
@@ -249,14 +287,24 @@ def describe_separation(summary: dict) -> str:
         return f"pause threshold S = {summary['pause_threshold_m']:.3f} m"
     S = summary["separation_m"]
     if S["min"] is None:
-        return (f"dynamic S(t): never evaluated (static eq. (1) would give "
-                f"{summary['static_separation_m']:.3f} m)")
-    return (f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give "
-            f"{summary['static_separation_m']:.3f} m)")
+        return (
+            f"dynamic S(t): never evaluated (static eq. (1) would give "
+            f"{summary['static_separation_m']:.3f} m)"
+        )
+    return (
+        f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give "
+        f"{summary['static_separation_m']:.3f} m)"
+    )
 
 
-def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None,
-              out_dir: Path | None = None, quiet: bool = True) -> TrialResult:
+def run_trial(
+    scenario: Scenario,
+    *,
+    duration: float | None = None,
+    meshcat=None,
+    out_dir: Path | None = None,
+    quiet: bool = True,
+) -> TrialResult:
     """Builds, simulates and judges one trial; writes the outputs if out_dir is given.
 
     quiet=False shows a progress bar of the simulated time on stderr."""
@@ -267,8 +315,9 @@ def run_trial(scenario: Scenario, *, duration: float | None = None, meshcat=None
     for warning in warnings:
         LOGGER.warning("%s", warning)
     start = time.perf_counter()
-    with cli.progress(round(end, 3), f"{scenario.name} (simulated s)", quiet=quiet,
-                      unit="s") as bar:
+    with cli.progress(
+        round(end, 3), f"{scenario.name} (simulated s)", quiet=quiet, unit="s"
+    ) as bar:
         now = simulator.get_context().get_time()
         while now < end:
             step_end = min(end, now + PROGRESS_STEP)
@@ -304,13 +353,17 @@ def summary_lines(s: dict) -> list[str]:
     lines = [f"scenario {s['scenario']} ({s['mode']}): verdict {s['verdict'].upper()}"]
     lines.append(f"  {describe_separation(s)}, contact threshold {s['contact_threshold_m']:.3f} m")
     moving = s.get("min_separation_while_moving_m")
-    lines.append(f"  min distance while moving {num(moving)} m (overall {num(s['min_separation_m'])}"
-                 " m, with the robot at rest or moving)")
+    lines.append(
+        f"  min distance while moving {num(moving)} m (overall {num(s['min_separation_m'])}"
+        " m, with the robot at rest or moving)"
+    )
     reasons = s.get("stop_reasons") or {}
     why = ", ".join(f"{name} {count}" for name, count in reasons.items())
-    lines.append(f"  {s['stops']} stops{f' ({why})' if why else ''}; "
-                 f"{len(s['events'])} approach events; "
-                 f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s")
+    lines.append(
+        f"  {s['stops']} stops{f' ({why})' if why else ''}; "
+        f"{len(s['events'])} approach events; "
+        f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s"
+    )
     for event in s["events"]:
         if event["stop_held_over"]:
             stop = f"stop held over since {_fmt(event['t_stop_held_since'])} s"
@@ -322,27 +375,39 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(
             f"  event {number}: crossed S at {event['t_cross']:.2f} s, {stop}"
             f"{'' if S is None else f' (S = {S:.3f} m)'}, at rest {_fmt(event['t_rest'])} s, "
-            f"min distance {num(event['min_distance'])} m: {event['verdict']}{note}")
+            f"min distance {num(event['min_distance'])} m: {event['verdict']}{note}"
+        )
     for warning in s.get("warnings", []):
         lines.append(f"  WARNING: {warning}")
     return lines
 
 
 def build_parser() -> cli.Parser:
-    parser = cli.Parser(prog="ssm-trial", description=__doc__.splitlines()[0],
-                        epilog=cli.scenarios_epilog())
+    parser = cli.Parser(
+        prog="ssm-trial", description=__doc__.splitlines()[0], epilog=cli.scenarios_epilog()
+    )
     cli.add_scenario_arguments(parser, "static_iso13855")
-    parser.add_argument("--out", type=Path, default=Path("results/trial"),
-                        help="output directory")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds (default: the scenario's duration)")
-    parser.add_argument("--meshcat", action="store_true",
-                        help="serve Meshcat on http://localhost:7000 and keep it open after the "
-                        "run (Ctrl-C to quit)")
-    parser.add_argument("--no-recording", action="store_true",
-                        help="skip Meshcat and recording.html (fastest)")
-    parser.add_argument("--print-config", action="store_true",
-                        help="print the effective scenario (after --set) as YAML and exit")
+    parser.add_argument("--out", type=Path, default=Path("results/trial"), help="output directory")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated seconds (default: the scenario's duration)",
+    )
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="serve Meshcat on http://localhost:7000 and keep it open after the "
+        "run (Ctrl-C to quit)",
+    )
+    parser.add_argument(
+        "--no-recording", action="store_true", help="skip Meshcat and recording.html (fastest)"
+    )
+    parser.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the effective scenario (after --set) as YAML and exit",
+    )
     return parser
 
 
@@ -367,14 +432,14 @@ def _main(args) -> int:
         meshcat = Meshcat(MeshcatParams(host="localhost", port=7000 if args.meshcat else 0))
         if args.meshcat:
             print(f"Meshcat: open {meshcat.web_url()} in a browser", flush=True)
-    result = run_trial(scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out,
-                       quiet=args.quiet)
+    result = run_trial(
+        scenario, duration=args.duration, meshcat=meshcat, out_dir=args.out, quiet=args.quiet
+    )
     for line in summary_lines(result.summary):
         print(line)
     print(f"outputs in {args.out.resolve()}")
     if args.meshcat:
-        print(f"Meshcat is still serving at {meshcat.web_url()}; press Ctrl-C to quit.",
-              flush=True)
+        print(f"Meshcat is still serving at {meshcat.web_url()}; press Ctrl-C to quit.", flush=True)
         try:
             while True:
                 time.sleep(1.0)
@@ -384,8 +449,11 @@ def _main(args) -> int:
 
 
 def _fmt(value) -> str:
-    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else (
-        f"{value:.2f}")
+    return (
+        "n/a"
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else (f"{value:.2f}")
+    )
 
 
 if __name__ == "__main__":

@@ -32,16 +32,28 @@ __all__ = ["main"]
 def _parser() -> Parser:
     parser = Parser(prog="ssm-validate", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/validate"))
-    parser.add_argument("--trials", default=",".join(DEFAULT_TRIALS),
-                        help="comma-separated shipped §9 scenario names")
+    parser.add_argument(
+        "--trials",
+        default=",".join(DEFAULT_TRIALS),
+        help="comma-separated shipped §9 scenario names",
+    )
     parser.add_argument("--events", type=int, default=4, help="approach events per trial")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds per trial (default: fitted to --events)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated seconds per trial (default: fitted to --events)",
+    )
     parser.add_argument("--config", default=None, help="ValidateConfig YAML (IMS, analysis)")
-    parser.add_argument("--set", dest="overrides", default=None,
-                        help="YAML scenario overrides applied to every trial")
-    parser.add_argument("--no-extras", action="store_true",
-                        help="skip the extra 2.0 m/s rows (one change each)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        default=None,
+        help="YAML scenario overrides applied to every trial",
+    )
+    parser.add_argument(
+        "--no-extras", action="store_true", help="skip the extra 2.0 m/s rows (one change each)"
+    )
     parser.add_argument("--jobs", type=int, default=2, help="trials simulated in parallel")
     return parser
 
@@ -72,15 +84,29 @@ def _body(args) -> int:
             row_scenario(row, args.events, args.overrides)
         except (ValueError, OSError, RuntimeError) as error:
             raise UsageError(f"{row.label}: {error}") from error
-    campaign = run_campaign(rows, config, args.out, events=args.events, duration=args.duration,
-                            overrides=args.overrides, quiet=args.quiet, jobs=args.jobs)
+    campaign = run_campaign(
+        rows,
+        config,
+        args.out,
+        events=args.events,
+        duration=args.duration,
+        overrides=args.overrides,
+        quiet=args.quiet,
+        jobs=args.jobs,
+    )
     print(comparison_table(campaign))
-    failed = [f"{r['row']['label']}: {c['name']}: {c['detail']}"
-              for r in campaign["rows"] for c in r["checks"] if not c["ok"]]
+    failed = [
+        f"{r['row']['label']}: {c['name']}: {c['detail']}"
+        for r in campaign["rows"]
+        for c in r["checks"]
+        if not c["ok"]
+    ]
     for line in failed:
         print(f"CHECK FAILED {line}")
-    print(f"wrote {args.out / 'campaign.md'} ({campaign['wall_seconds']:.0f} s, "
-          f"{campaign['jobs']} jobs)")
+    print(
+        f"wrote {args.out / 'campaign.md'} ({campaign['wall_seconds']:.0f} s, "
+        f"{campaign['jobs']} jobs)"
+    )
     return EXIT_FAIL if failed else EXIT_PASS
 
 

@@ -75,9 +75,12 @@ def clock_map(stamp, receive, reference: float) -> tuple[np.ndarray, dict]:
     residual = y - A @ np.array([a, b])
     mean_offset = ia.epoch_offset(stamp, receive)
     return (stamp - s0) * (1.0 + b) + a, {
-        "mean_offset_s": mean_offset, "offset_s": float(a + reference - s0),
-        "drift_ppm": float(b * 1e6), "residual_std_s": float(np.std(residual)),
-        "samples": int(stamp.size)}
+        "mean_offset_s": mean_offset,
+        "offset_s": float(a + reference - s0),
+        "drift_ppm": float(b * 1e6),
+        "residual_std_s": float(np.std(residual)),
+        "samples": int(stamp.size),
+    }
 
 
 def _ims_tracks(rows: np.ndarray, max_jump: float):
@@ -103,8 +106,9 @@ def pose_matrices(xyz, rpy) -> np.ndarray:
 
 def _mean_pose(T: np.ndarray) -> np.ndarray:
     T = T[np.all(np.isfinite(T), axis=(1, 2))]
-    return ia.homogeneous(ia.project_to_rotation(T[:, :3, :3].mean(axis=0)),
-                          T[:, :3, 3].mean(axis=0))
+    return ia.homogeneous(
+        ia.project_to_rotation(T[:, :3, :3].mean(axis=0)), T[:, :3, 3].mean(axis=0)
+    )
 
 
 def _static_windows(t: np.ndarray, xyz: np.ndarray, tol: float, min_dwell: float):
@@ -136,14 +140,16 @@ def calibrate_from_session(logs: TrialLogs, settings: AnalysisSettings) -> dict:
     ims, robot = logs.calibration_ims, logs.calibration_robot
     reference = math.floor(float(np.nanmin(ims[:, IMS["receive"]])))
     t_i, clock_i = clock_map(ims[:, IMS["stamp"]], ims[:, IMS["receive"]], reference)
-    t_r, clock_r = clock_map(robot[:, ROBOT_LOG["stamp"]], robot[:, ROBOT_LOG["receive"]],
-                             reference)
+    t_r, clock_r = clock_map(
+        robot[:, ROBOT_LOG["stamp"]], robot[:, ROBOT_LOG["receive"]], reference
+    )
     g, _, swapped = _ims_tracks(ims, settings.swap_max_jump)
     A_all = pose_matrices(robot[:, 2:5], robot[:, 5:8])
     B_all = pose_matrices(g[:, :3], g[:, 3:6])
     A, B = [], []
-    for t0, t1 in _static_windows(t_r, robot[:, 2:5], settings.static_tolerance,
-                                  settings.min_dwell):
+    for t0, t1 in _static_windows(
+        t_r, robot[:, 2:5], settings.static_tolerance, settings.min_dwell
+    ):
         margin = 0.05
         ri = (t_r >= t0 + margin) & (t_r <= t1 - margin)
         ii = (t_i >= t0 + margin) & (t_i <= t1 - margin) & np.all(np.isfinite(g), axis=1)
@@ -164,20 +170,31 @@ def calibrate_from_session(logs: TrialLogs, settings: AnalysisSettings) -> dict:
     manual_X = settings.manual_gripper_target.matrix()
     manual_target = np.einsum("nij,j->ni", _resample_poses(t_r, A_all, tc), manual_X[:, 3])[:, :3]
     return {
-        "X": he.X, "Z": he.Z, "T_rigid3d": T_rigid, "n_poses": he.n_poses,
+        "X": he.X,
+        "Z": he.Z,
+        "T_rigid3d": T_rigid,
+        "n_poses": he.n_poses,
         "rank_deficient": he.rank_deficient,
         "rotation_residual_deg": he.rotation_residual_deg,
         "translation_residual_m": he.translation_residual_m,
-        "clock_ims": clock_i, "clock_robot": clock_r, "swaps_repaired": int(swapped.sum()),
+        "clock_ims": clock_i,
+        "clock_robot": clock_r,
+        "swaps_repaired": int(swapped.sum()),
         "residuals": {
             "hand_eye": ia.registration_residuals(robot_target, he_target).as_dict(),
             "rigid3d_track_fit": ia.registration_residuals(
-                r, ia.apply_transform(T_rigid, m)).as_dict(),
+                r, ia.apply_transform(T_rigid, m)
+            ).as_dict(),
             "manual_overlay": ia.registration_residuals(
-                manual_target, ia.apply_transform(manual_Z, m)).as_dict(),
+                manual_target, ia.apply_transform(manual_Z, m)
+            ).as_dict(),
         },
-        "overhead": {"robot": robot_target[:, :2], "raw": m[:, :2], "hand_eye": he_target[:, :2],
-                     "manual": ia.apply_transform(manual_Z, m)[:, :2]},
+        "overhead": {
+            "robot": robot_target[:, :2],
+            "raw": m[:, :2],
+            "hand_eye": he_target[:, :2],
+            "manual": ia.apply_transform(manual_Z, m)[:, :2],
+        },
     }
 
 
@@ -208,8 +225,11 @@ def _velocity_noise(x: np.ndarray, t: np.ndarray, window: float, polyorder: int)
     """White position noise from second differences (robust) and the derivative's noise."""
     d2 = np.diff(x, 2)
     d2 = d2[np.isfinite(d2)]
-    sigma_p = float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) if (
-        d2.size) else math.nan
+    sigma_p = (
+        float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+        if (d2.size)
+        else math.nan
+    )
     dt = float(np.median(np.diff(t)))
     n = max(polyorder + 2, round(window / dt) | 1)
     impulse = np.zeros(4 * n + 1)
@@ -244,8 +264,9 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     ims, robot = logs.ims, logs.robot
     reference = math.floor(float(np.nanmin(ims[:, IMS["receive"]])))
     t_i, clock_i = clock_map(ims[:, IMS["stamp"]], ims[:, IMS["receive"]], reference)
-    t_r, clock_r = clock_map(robot[:, ROBOT_LOG["stamp"]], robot[:, ROBOT_LOG["receive"]],
-                             reference)
+    t_r, clock_r = clock_map(
+        robot[:, ROBOT_LOG["stamp"]], robot[:, ROBOT_LOG["receive"]], reference
+    )
     g_I, m_I, swapped = _ims_tracks(ims, settings.swap_max_jump)
 
     # Registration IMS -> robot.
@@ -255,8 +276,9 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     rail = robot[:, ROBOT_LOG["rail"]]
     lag = 0.0
     if np.ptp(rail) > 0.2:
-        lag, _ = _refine_lag(t_i, ia.apply_transform(cal["Z"], g_I[:, :3]), t_r, robot_target,
-                             settings.lag_search)
+        lag, _ = _refine_lag(
+            t_i, ia.apply_transform(cal["Z"], g_I[:, :3]), t_r, robot_target, settings.lag_search
+        )
     t_r = t_r + lag
     tc = ia.common_timebase(t_i, t_r, settings.rate_hz)
     # The trial runs from the first to the last sight of the mannequin target: before it enters
@@ -273,16 +295,18 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     T_xy = ia.fit_rigid_transform(g_raw[:, :2], r_tcp[:, :2])
     transforms = {"hand_eye": cal["Z"], "manual": settings.manual_ims_frame.matrix()}
     registered = {k: ia.apply_transform(T, g_raw) for k, T in transforms.items()}
-    manual_target = ia.resample(t_r, np.einsum(
-        "nij,j->ni", A, settings.manual_gripper_target.matrix()[:, 3])[:, :3], tc)
+    manual_target = ia.resample(
+        t_r, np.einsum("nij,j->ni", A, settings.manual_gripper_target.matrix()[:, 3])[:, :3], tc
+    )
     residuals = {
         "hand_eye": ia.registration_residuals(r_target, registered["hand_eye"]).as_dict(),
         "rigid_xy_track_fit": ia.registration_residuals(
-            r_tcp[:, :2], ia.apply_transform(T_xy, g_raw[:, :2])).as_dict(),
-        "manual_overlay": ia.registration_residuals(manual_target,
-                                                    registered["manual"]).as_dict(),
+            r_tcp[:, :2], ia.apply_transform(T_xy, g_raw[:, :2])
+        ).as_dict(),
+        "manual_overlay": ia.registration_residuals(manual_target, registered["manual"]).as_dict(),
     }
     if settings.registration == "rigid_xy":
+
         def to_robot(p):
             return np.column_stack([ia.apply_transform(T_xy, p[:, :2]), p[:, 2]])
     else:
@@ -290,6 +314,7 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
 
         def to_robot(p):
             return ia.apply_transform(T, p)
+
     g = to_robot(g_raw)
     m = to_robot(m_raw)
 
@@ -301,8 +326,7 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
 
     # Velocities, distance and thresholds.
     v_g = _derivative(tc, g[:, :2], settings.velocity_window, settings.velocity_polyorder)
-    v_m = _derivative(tc, m[:, :2], settings.mannequin_velocity_window,
-                      settings.velocity_polyorder)
+    v_m = _derivative(tc, m[:, :2], settings.mannequin_velocity_window, settings.velocity_polyorder)
     tcp_velocity = v_g[:, 0]  # signed, along the rail (robot x)
     robot_speed = np.linalg.norm(v_g, axis=1)
     human_speed = np.maximum(np.linalg.norm(v_m, axis=1), ssm.human_speed_floor)
@@ -311,62 +335,116 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     # The pause threshold as the controller computes it (eq. (1) with the contact floor; in
     # dynamic mode at the IMS-measured speeds, K_R the speed the robot can reach).
     if ssm.mode == "static":
-        pause = np.full(tc.size, float(protective_separation(ssm.human_speed, ssm.robot_speed,
-                                                             ssm)))
+        pause = np.full(
+            tc.size, float(protective_separation(ssm.human_speed, ssm.robot_speed, ssm))
+        )
     else:
         pause = protective_separation(human_speed, reachable_speed(robot_speed, ssm), ssm)
-    noise = _velocity_noise(g_raw[:, 0], tc, settings.velocity_window,
-                            settings.velocity_polyorder)
+    noise = _velocity_noise(g_raw[:, 0], tc, settings.velocity_window, settings.velocity_polyorder)
     moving = max(verdict_cfg.moving_speed, settings.noise_factor * noise["velocity_noise_mps"])
     finite_speed = robot_speed[np.isfinite(robot_speed)]
     max_closing = ssm.human_speed + (float(finite_speed.max()) if finite_speed.size else 0.0)
     t = tc - tc[0]
-    events = detect_events(t, tcp_velocity, distance, pause, contact, moving_speed=moving,
-                           merge_gap=verdict_cfg.merge_gap, max_closing_speed=max_closing)
-    verdict = trial_verdict(t, tcp_velocity, distance, contact, moving,
-                            max_closing_speed=max_closing)
+    events = detect_events(
+        t,
+        tcp_velocity,
+        distance,
+        pause,
+        contact,
+        moving_speed=moving,
+        merge_gap=verdict_cfg.merge_gap,
+        max_closing_speed=max_closing,
+    )
+    verdict = trial_verdict(
+        t, tcp_velocity, distance, contact, moving, max_closing_speed=max_closing
+    )
     event_rows = _group_events(
-        [_event_row(e, t, tcp_velocity, distance, pause, human_speed, contact, moving)
-         for e in events], t, tcp_velocity, moving)
+        [
+            _event_row(e, t, tcp_velocity, distance, pause, human_speed, contact, moving)
+            for e in events
+        ],
+        t,
+        tcp_velocity,
+        moving,
+    )
     violations = classify_violations(t, tcp_velocity, distance, contact, moving)
     summary = {
-        "scenario": scenario.name, "mode": ssm.mode, "contact_threshold_m": contact,
+        "scenario": scenario.name,
+        "mode": ssm.mode,
+        "contact_threshold_m": contact,
         "violations": violations,
         "contact_margin_m": contact_margin(tcp_velocity, distance, contact, moving),
         "overshoots": sum(v["kind"] == OVERSHOOT for v in violations),
         "restarts_inside_contact": sum(v["kind"] == RESTART for v in violations),
         "max_overshoot_speed_mps": max(
-            [v["max_speed"] for v in violations if v["kind"] == OVERSHOOT], default=0.0),
-        "pause_threshold_static_m": float(separation_distance(ssm.human_speed, ssm.robot_speed,
-                                                              ssm)),
-        "verdict": verdict.verdict, "verdict_detail": verdict.as_dict(),
-        "events": event_rows, "n_events": len(event_rows),
+            [v["max_speed"] for v in violations if v["kind"] == OVERSHOOT], default=0.0
+        ),
+        "pause_threshold_static_m": float(
+            separation_distance(ssm.human_speed, ssm.robot_speed, ssm)
+        ),
+        "verdict": verdict.verdict,
+        "verdict_detail": verdict.as_dict(),
+        "events": event_rows,
+        "n_events": len(event_rows),
         "min_distance_m": _nanmin(distance),
         "max_tcp_speed_mps": _nanmax(np.abs(tcp_velocity)),
         "max_mannequin_speed_mps": _nanmax(np.linalg.norm(v_m, axis=1)),
-        "moving_threshold_mps": moving, "noise": noise,
+        "moving_threshold_mps": moving,
+        "noise": noise,
         "stopped_before_contact": all(r["stopped_before_contact"] for r in event_rows),
         "registration": {
-            "used": settings.registration, "residuals": residuals,
-            "calibration": {k: cal[k] for k in (
-                "n_poses", "rank_deficient", "rotation_residual_deg", "translation_residual_m",
-                "residuals", "clock_ims", "clock_robot")},
-            "robot_log_lag_s": lag, "X_tcp_target": cal["X"], "Z_robot_ims": cal["Z"]},
+            "used": settings.registration,
+            "residuals": residuals,
+            "calibration": {
+                k: cal[k]
+                for k in (
+                    "n_poses",
+                    "rank_deficient",
+                    "rotation_residual_deg",
+                    "translation_residual_m",
+                    "residuals",
+                    "clock_ims",
+                    "clock_robot",
+                )
+            },
+            "robot_log_lag_s": lag,
+            "X_tcp_target": cal["X"],
+            "Z_robot_ims": cal["Z"],
+        },
         "clocks": {"reference_ntp_s": reference, "ims": clock_i, "robot": clock_r},
-        "samples": {"ims": int(ims.shape[0]), "robot": int(robot.shape[0]),
-                    "common": int(tc.size),
-                    "ims_gripper_dropouts": int(np.sum(ims[:, IMS["g_valid"]] < 0.5)),
-                    "ims_mannequin_dropouts": int(np.sum(ims[:, IMS["m_valid"]] < 0.5)),
-                    "swaps_repaired": int(swapped.sum()), "bridged_from_robot_log":
-                    int(bridged.sum())},
+        "samples": {
+            "ims": int(ims.shape[0]),
+            "robot": int(robot.shape[0]),
+            "common": int(tc.size),
+            "ims_gripper_dropouts": int(np.sum(ims[:, IMS["g_valid"]] < 0.5)),
+            "ims_mannequin_dropouts": int(np.sum(ims[:, IMS["m_valid"]] < 0.5)),
+            "swaps_repaired": int(swapped.sum()),
+            "bridged_from_robot_log": int(bridged.sum()),
+        },
     }
-    series = {"t": t, "tcp_velocity": tcp_velocity, "distance": distance,
-              "pause_threshold": pause, "human_speed": human_speed, "robot_speed": robot_speed,
-              "gripper_xy": g[:, :2], "mannequin_xy": m[:, :2], "bridged": bridged}
-    overhead = {"robot": r_target[:, :2], "raw": g_raw[:, :2],
-                "hand_eye": registered["hand_eye"][:, :2], "manual": registered["manual"][:, :2]}
-    return {"summary": summary, "series": series, "overhead": overhead,
-            "calibration_overhead": cal["overhead"]}
+    series = {
+        "t": t,
+        "tcp_velocity": tcp_velocity,
+        "distance": distance,
+        "pause_threshold": pause,
+        "human_speed": human_speed,
+        "robot_speed": robot_speed,
+        "gripper_xy": g[:, :2],
+        "mannequin_xy": m[:, :2],
+        "bridged": bridged,
+    }
+    overhead = {
+        "robot": r_target[:, :2],
+        "raw": g_raw[:, :2],
+        "hand_eye": registered["hand_eye"][:, :2],
+        "manual": registered["manual"][:, :2],
+    }
+    return {
+        "summary": summary,
+        "series": series,
+        "overhead": overhead,
+        "calibration_overhead": cal["overhead"],
+    }
 
 
 def _nanmin(x) -> float:
@@ -391,15 +469,17 @@ def _event_row(event, t, v, d, S, k_h, contact, moving) -> dict:
     if not (math.isfinite(event.speed_at_cross) and event.speed_at_cross >= MIN_RAMP_SPEED):
         # Too little of the ramp is left after the crossing for a deceleration fit.
         row["deceleration"] = None
-    row.update({
-        "pause_threshold_at_cross": float(S[ic]) if ic < S.size else None,
-        "mannequin_speed_at_cross": float(k_h[ic]) if ic < k_h.size else None,
-        "t_contact": t_contact if math.isfinite(t_contact) else None,
-        "speed_at_contact": speed_contact if math.isfinite(speed_contact) else None,
-        "moving_at_contact": bool(math.isfinite(speed_contact) and speed_contact > moving),
-        "stopped_before_contact": bool(stopped),
-        "time_at_rest": (event.t_rest - event.t_cross) if math.isfinite(event.t_rest) else None,
-    })
+    row.update(
+        {
+            "pause_threshold_at_cross": float(S[ic]) if ic < S.size else None,
+            "mannequin_speed_at_cross": float(k_h[ic]) if ic < k_h.size else None,
+            "t_contact": t_contact if math.isfinite(t_contact) else None,
+            "speed_at_contact": speed_contact if math.isfinite(speed_contact) else None,
+            "moving_at_contact": bool(math.isfinite(speed_contact) and speed_contact > moving),
+            "stopped_before_contact": bool(stopped),
+            "time_at_rest": (event.t_rest - event.t_cross) if math.isfinite(event.t_rest) else None,
+        }
+    )
     return row
 
 
@@ -433,9 +513,15 @@ def classify_violations(t, v, d, contact: float, moving: float) -> list[dict]:
         entry = int(entry[-1]) if entry.size else -1
         rests = before[at_rest[:a] & inside[:a]]
         rest = int(rests[-1]) if rests.size else -1
-        out.append({"t_start": float(t[a]), "t_end": float(t[b - 1]),
-                    "kind": RESTART if rest > entry else OVERSHOOT,
-                    "max_speed": float(np.max(speed[a:b])), "min_distance": float(np.min(d[a:b]))})
+        out.append(
+            {
+                "t_start": float(t[a]),
+                "t_end": float(t[b - 1]),
+                "kind": RESTART if rest > entry else OVERSHOOT,
+                "max_speed": float(np.max(speed[a:b])),
+                "min_distance": float(np.min(d[a:b])),
+            }
+        )
     return out
 
 
@@ -449,9 +535,12 @@ def _same_approach(prev: dict, row: dict, t, speed, moving: float) -> bool:
     # only slowed down in between and the gap is short.
     span = speed[(t >= prev["t_end"]) & (t <= row["t_cross"])]
     v0 = prev["speed_at_cross"] or 0.0
-    return (row["t_cross"] - prev["t_end"] < 1.0 and bool(span.size)
-            and bool(np.all(np.isfinite(span) & (span <= v0 + moving)))
-            and bool(np.all(np.diff(span) <= moving)))
+    return (
+        row["t_cross"] - prev["t_end"] < 1.0
+        and bool(span.size)
+        and bool(np.all(np.isfinite(span) & (span <= v0 + moving)))
+        and bool(np.all(np.diff(span) <= moving))
+    )
 
 
 def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
@@ -472,7 +561,8 @@ def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
                 prev["t_rest"] = row["t_rest"]
                 prev["distance_at_rest"] = row["distance_at_rest"]
             if row["min_distance"] is not None and (
-                    prev["min_distance"] is None or row["min_distance"] < prev["min_distance"]):
+                prev["min_distance"] is None or row["min_distance"] < prev["min_distance"]
+            ):
                 prev["min_distance"] = row["min_distance"]
                 prev["t_min_distance"] = row["t_min_distance"]
             if prev["t_contact"] is None and row["t_contact"] is not None:
@@ -490,7 +580,11 @@ def _group_events(rows: list[dict], t, v, moving: float) -> list[dict]:
         row["index"] = index
         if row["t_rest"] is not None:
             row["time_at_rest"] = row["t_rest"] - row["t_cross"]
-        row["stopped_before_contact"] = bool(not row["moved_below_contact"] and (
-            row["t_contact"] is None
-            or (row["t_rest"] is not None and row["t_rest"] <= row["t_contact"])))
+        row["stopped_before_contact"] = bool(
+            not row["moved_below_contact"]
+            and (
+                row["t_contact"] is None
+                or (row["t_rest"] is not None and row["t_rest"] <= row["t_contact"])
+            )
+        )
     return grouped

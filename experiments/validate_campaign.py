@@ -31,10 +31,15 @@ from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources
 from ssm_diagram.timing import timing_budget
 
 DEFAULT_TRIALS = ("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0")
-STOP, OVERSHOOT_OUTCOME, RESTART_OUTCOME = "stop before contact", "overshoot", \
-    "restart inside contact"
+STOP, OVERSHOOT_OUTCOME, RESTART_OUTCOME = (
+    "stop before contact",
+    "overshoot",
+    "restart inside contact",
+)
 REPORT = {  # §9: the outcome NIST's IMS showed for each trial (Figs. 8-13)
-    "static_iso13855": STOP, "dynamic_0p5": STOP, "dynamic_1p0": STOP,
+    "static_iso13855": STOP,
+    "dynamic_0p5": STOP,
+    "dynamic_1p0": STOP,
     "dynamic_2p0": OVERSHOOT_OUTCOME,
 }
 SAFE_DEFAULT = "{ssm: {robot_margin_in_separation: true, brake_speed: measured}}"
@@ -55,8 +60,12 @@ class Row:
 
 
 def _short(trial: str) -> str:
-    return {"static_iso13855": "static", "dynamic_0p5": "0p5", "dynamic_1p0": "1p0",
-            "dynamic_2p0": "2p0"}.get(trial, trial)
+    return {
+        "static_iso13855": "static",
+        "dynamic_0p5": "0p5",
+        "dynamic_1p0": "1p0",
+        "dynamic_2p0": "2p0",
+    }.get(trial, trial)
 
 
 # The report does not give the speed at which the mannequin was pushed. The 2.0 m/s row pushes
@@ -66,25 +75,53 @@ NIST_PUSH_2P0 = 2.0
 
 def default_rows(trials, extras: bool) -> list[Row]:
     """The NIST-calibrated §9 trials, then (with extras) the single changes of the 2.0 m/s row."""
-    rows = [Row(f"nist_{_short(name)}", name, expected=REPORT.get(name, STOP),
-                mannequin_speed=NIST_PUSH_2P0 if name == "dynamic_2p0" else None)
-            for name in trials]
+    rows = [
+        Row(
+            f"nist_{_short(name)}",
+            name,
+            expected=REPORT.get(name, STOP),
+            mannequin_speed=NIST_PUSH_2P0 if name == "dynamic_2p0" else None,
+        )
+        for name in trials
+    ]
     if not extras or "dynamic_2p0" not in trials:
         return rows
     push = NIST_PUSH_2P0
     for name in NIST_SOURCES:
-        rows.append(Row(f"2p0_without_{name}", "dynamic_2p0",
-                        tuple(s for s in NIST_SOURCES if s != name), expected="",
-                        change=f"without {SOURCES[name][0]}", mannequin_speed=push))
+        rows.append(
+            Row(
+                f"2p0_without_{name}",
+                "dynamic_2p0",
+                tuple(s for s in NIST_SOURCES if s != name),
+                expected="",
+                change=f"without {SOURCES[name][0]}",
+                mannequin_speed=push,
+            )
+        )
     rows += [
-        Row("2p0_push_1p0", "dynamic_2p0", expected="",
-            change="mannequin pushed at 1.0 m/s (as in the shipped trials)"),
-        Row("2p0_brake_measured", "dynamic_2p0", overrides="{ssm: {brake_speed: measured}}",
-            expected=STOP, change="B and T_B from the measured robot speed (not 0.5 m/s)",
-            mannequin_speed=push),
-        Row("2p0_safe_default", "dynamic_2p0", overrides=SAFE_DEFAULT, expected=STOP,
+        Row(
+            "2p0_push_1p0",
+            "dynamic_2p0",
+            expected="",
+            change="mannequin pushed at 1.0 m/s (as in the shipped trials)",
+        ),
+        Row(
+            "2p0_brake_measured",
+            "dynamic_2p0",
+            overrides="{ssm: {brake_speed: measured}}",
+            expected=STOP,
+            change="B and T_B from the measured robot speed (not 0.5 m/s)",
+            mannequin_speed=push,
+        ),
+        Row(
+            "2p0_safe_default",
+            "dynamic_2p0",
+            overrides=SAFE_DEFAULT,
+            expected=STOP,
             change="the safe default SSM (C = C_H + C_R, brake terms at the measured speed), "
-                   "with all of NIST's error sources", mannequin_speed=push),
+            "with all of NIST's error sources",
+            mannequin_speed=push,
+        ),
     ]
     return rows
 
@@ -97,8 +134,15 @@ def row_scenario(row: Row, events: int | None, overrides: str | None = None):
     return scenario, applied
 
 
-def eq1_terms(ssm, K_H: float, K_R: float, *, T_R: float | None = None,
-              brake_speed: str | None = None, A: float | None = None) -> dict:
+def eq1_terms(
+    ssm,
+    K_H: float,
+    K_R: float,
+    *,
+    T_R: float | None = None,
+    brake_speed: str | None = None,
+    A: float | None = None,
+) -> dict:
     """The terms of eq. (1) for given speeds, optionally with T_R, brake speed or A replaced."""
     p = copy.deepcopy(ssm)
     if T_R is not None:
@@ -111,8 +155,12 @@ def eq1_terms(ssm, K_H: float, K_R: float, *, T_R: float | None = None,
     T_B = v_b / p.deceleration
     B = v_b**2 / (2 * p.deceleration)
     C = p.human_margin + (p.robot_margin if p.robot_margin_in_separation else 0.0)
-    terms = {"K_H (T_R + T_B)": K_H * (p.reaction_time + T_B), "K_R T_R": K_R * p.reaction_time,
-             "B": B, "C": C}
+    terms = {
+        "K_H (T_R + T_B)": K_H * (p.reaction_time + T_B),
+        "K_R T_R": K_R * p.reaction_time,
+        "B": B,
+        "C": C,
+    }
     terms["S"] = sum(terms.values())
     terms.update({"T_R": p.reaction_time, "T_B": T_B, "brake speed": v_b})
     return terms
@@ -134,31 +182,50 @@ def _run_row(task) -> dict:
     recorded = record_trial(scenario, trial_config, duration=duration, calibration=calibration)
     recorded.logs.save(out / f"{row.label}_logs.npz")
     # The analysis reads the saved logs back: nothing else crosses over.
-    analysis = analyse_trial(TrialLogs.load(out / f"{row.label}_logs.npz"), scenario,
-                             config.analysis)
+    analysis = analyse_trial(
+        TrialLogs.load(out / f"{row.label}_logs.npz"), scenario, config.analysis
+    )
     s = analysis["summary"]
     plot_validate_trial(analysis["series"], s, out / f"{row.label}_trial.png", row.label)
     o = analysis["overhead"]
-    plot_overhead_xy(out / f"{row.label}_overhead.png", o["robot"], o["raw"], o["hand_eye"],
-                     o["manual"], title=f"{row.label}: gripper target, overhead XY (0.5 m grid)")
+    plot_overhead_xy(
+        out / f"{row.label}_overhead.png",
+        o["robot"],
+        o["raw"],
+        o["hand_eye"],
+        o["manual"],
+        title=f"{row.label}: gripper target, overhead XY (0.5 m grid)",
+    )
     if index == 0:
         c = analysis["calibration_overhead"]
-        plot_overhead_xy(out / "calibration_overhead.png", c["robot"], c["raw"], c["hand_eye"],
-                         c["manual"], title="Calibration session: overhead XY (0.5 m grid)")
+        plot_overhead_xy(
+            out / "calibration_overhead.png",
+            c["robot"],
+            c["raw"],
+            c["hand_eye"],
+            c["manual"],
+            title="Calibration session: overhead XY (0.5 m grid)",
+        )
     budget = timing_budget(scenario)
     truth = recorded.ground_truth_summary
     ims_outcome = outcome(s["overshoots"], s["restarts_inside_contact"])
     return {
-        "row": dc.asdict(row), "summary": s, "timing_budget": budget, "sources": applied,
+        "row": dc.asdict(row),
+        "summary": s,
+        "timing_budget": budget,
+        "sources": applied,
         "programmed_speed_mps": scenario.interface.programmed_speed,
-        "brake_speed": scenario.ssm.brake_speed, "T_R_used_s": scenario.ssm.reaction_time,
+        "brake_speed": scenario.ssm.brake_speed,
+        "T_R_used_s": scenario.ssm.reaction_time,
         "stop_deceleration_mps2": scenario.interface.stop_deceleration,
         "mannequin_speeds": scenario.people[0].speeds if scenario.people else [],
-        "ims_outcome": ims_outcome, "margin_m": s["contact_margin_m"],
+        "ims_outcome": ims_outcome,
+        "margin_m": s["contact_margin_m"],
         "ground_truth_check": truth["check"],
         "sim_wall_seconds": recorded.wall_seconds,
         "explain": explain_2p0(scenario, s, budget)
-        if scenario.interface.programmed_speed >= 2.0 else None,
+        if scenario.interface.programmed_speed >= 2.0
+        else None,
     }
 
 
@@ -174,7 +241,8 @@ def explain_2p0(scenario, summary: dict, budget: dict) -> dict:
         "as run": eq1_terms(ssm, K_H, K_R),
         "brake_speed measured": eq1_terms(ssm, K_H, K_R, brake_speed="measured"),
         "needed (modelled T_R, measured brake, robot's A)": eq1_terms(
-            ssm, K_H, K_R, T_R=T_R_model, brake_speed="measured", A=A_robot),
+            ssm, K_H, K_R, T_R=T_R_model, brake_speed="measured", A=A_robot
+        ),
     }
     return {"K_H": K_H, "K_R": K_R, "T_R_model": T_R_model, "columns": columns}
 
@@ -187,27 +255,46 @@ def judge(results: list[dict], events: int | None) -> list[dict]:
         checks = []
         expected = r["row"]["expected"]
         if expected:
-            checks.append(("outcome", r["ims_outcome"] == expected,
-                           f"expected {expected}, IMS shows {r['ims_outcome']}"))
+            checks.append(
+                (
+                    "outcome",
+                    r["ims_outcome"] == expected,
+                    f"expected {expected}, IMS shows {r['ims_outcome']}",
+                )
+            )
         g = r["ground_truth_check"]
         truth_outcome = outcome(g["overshoots"], g["restarts_inside_contact"])
         r["truth_outcome"] = truth_outcome
         r["agreement"] = explain_agreement(r["ims_outcome"], r["margin_m"], g)
-        checks.append(("IMS and ground truth", r["agreement"]["explained"],
-                       r["agreement"]["text"]))
+        checks.append(("IMS and ground truth", r["agreement"]["explained"], r["agreement"]["text"]))
         if r["row"]["label"] in FIG9_ROWS:
             event = closeup_event(r["summary"])
             ri = event["reaction_interval"] if event else None
-            ok = ri is not None and FIG9_REACTION[0] <= ri <= FIG9_REACTION[1] and (
-                event["deceleration"] is not None)
-            checks.append(("Fig. 9 shape", ok, (
-                f"close-up event: constant {num(event and event['speed_at_cross'], 2)} m/s "
-                f"for {num(ri)} s, then a ramp at {num(event and event['deceleration'], 2)} "
-                f"m/s² (want a reaction interval in {FIG9_REACTION[0]}-{FIG9_REACTION[1]} s)")))
+            ok = (
+                ri is not None
+                and FIG9_REACTION[0] <= ri <= FIG9_REACTION[1]
+                and (event["deceleration"] is not None)
+            )
+            checks.append(
+                (
+                    "Fig. 9 shape",
+                    ok,
+                    (
+                        f"close-up event: constant {num(event and event['speed_at_cross'], 2)} m/s "
+                        f"for {num(ri)} s, then a ramp at {num(event and event['deceleration'], 2)} "
+                        f"m/s² (want a reaction interval in {FIG9_REACTION[0]}-{FIG9_REACTION[1]} s)"
+                    ),
+                )
+            )
         if events is not None:
             n = r["summary"]["n_events"]
-            checks.append(("events", n == events and g["events"] == events,
-                           f"{n} IMS events, {g['events']} ground-truth events, want {events}"))
+            checks.append(
+                (
+                    "events",
+                    n == events and g["events"] == events,
+                    f"{n} IMS events, {g['events']} ground-truth events, want {events}",
+                )
+            )
         r["checks"] = [{"name": n, "ok": bool(ok), "detail": d} for n, ok, d in checks]
         r["ok"] = all(c["ok"] for c in r["checks"])
         r["cause"] = main_cause(r, base)
@@ -227,18 +314,34 @@ def explain_agreement(ims_outcome: str, ims_margin: float, truth: dict) -> dict:
     if truth_all == ims_outcome:
         return {"agree": True, "explained": True, "text": "agree"}
     if truth_tcp == ims_outcome:
-        return {"agree": False, "explained": True, "text": (
-            f"ground truth {truth_all}: the {truth['nearest_point']} (not the gripper the IMS "
-            f"tracks) came within contact while moving; gripper alone: {truth_tcp}")}
+        return {
+            "agree": False,
+            "explained": True,
+            "text": (
+                f"ground truth {truth_all}: the {truth['nearest_point']} (not the gripper the IMS "
+                f"tracks) came within contact while moving; gripper alone: {truth_tcp}"
+            ),
+        }
     close = (math.isfinite(ims_margin) and abs(ims_margin) <= IMS_MAX_ERROR) or (
-        math.isfinite(truth["tcp_margin_m"]) and abs(truth["tcp_margin_m"]) <= IMS_MAX_ERROR)
+        math.isfinite(truth["tcp_margin_m"]) and abs(truth["tcp_margin_m"]) <= IMS_MAX_ERROR
+    )
     if close:
-        return {"agree": False, "explained": True, "text": (
-            f"ground truth {truth_all}: gripper margin {truth['tcp_margin_m']:+.3f} m (truth) "
-            f"vs {ims_margin:+.3f} m (IMS), within the IMS's 5.3 cm error (App. C)")}
-    return {"agree": False, "explained": False, "text": (
-        f"UNEXPLAINED: IMS {ims_outcome} ({ims_margin:+.3f} m), ground truth {truth_all} "
-        f"(gripper margin {truth['tcp_margin_m']:+.3f} m)")}
+        return {
+            "agree": False,
+            "explained": True,
+            "text": (
+                f"ground truth {truth_all}: gripper margin {truth['tcp_margin_m']:+.3f} m (truth) "
+                f"vs {ims_margin:+.3f} m (IMS), within the IMS's 5.3 cm error (App. C)"
+            ),
+        }
+    return {
+        "agree": False,
+        "explained": False,
+        "text": (
+            f"UNEXPLAINED: IMS {ims_outcome} ({ims_margin:+.3f} m), ground truth {truth_all} "
+            f"(gripper margin {truth['tcp_margin_m']:+.3f} m)"
+        ),
+    }
 
 
 def main_cause(r: dict, base: dict | None) -> str:
@@ -246,34 +349,52 @@ def main_cause(r: dict, base: dict | None) -> str:
     label = r["row"]["label"]
     if base is not None and r is not base and r["row"]["trial"] == "dynamic_2p0":
         delta = r["margin_m"] - base["margin_m"]
-        removed = base["ims_outcome"] == OVERSHOOT_OUTCOME and r["ims_outcome"] != \
-            OVERSHOOT_OUTCOME
-        effect = "removes the overshoot" if removed else (
-            "overshoot remains" if r["ims_outcome"] == OVERSHOOT_OUTCOME else r["ims_outcome"])
+        removed = base["ims_outcome"] == OVERSHOOT_OUTCOME and r["ims_outcome"] != OVERSHOOT_OUTCOME
+        effect = (
+            "removes the overshoot"
+            if removed
+            else (
+                "overshoot remains" if r["ims_outcome"] == OVERSHOOT_OUTCOME else r["ims_outcome"]
+            )
+        )
         return f"{r['row']['change']}: {effect} ({delta:+.3f} m against nist_2p0)"
     if label == "nist_2p0" and r["explain"]:
         cols = list(r["explain"]["columns"].values())
         short = cols[1]["S"] - cols[0]["S"]
-        return (f"brake terms at 0.5 m/s: T_B {cols[0]['T_B']:.2f} s in eq. (1) against "
-                f"{r['timing_budget']['T_B_model_s']:.2f} s real, so the mannequin's travel "
-                f"during the real stop is under-counted (S short by {short:.2f} m before the "
-                "contact floor, which covers only the robot's own stop); the 0.41 s T_R over "
-                "NIST's t_d + t_r = 0.364 s pays back little")
+        return (
+            f"brake terms at 0.5 m/s: T_B {cols[0]['T_B']:.2f} s in eq. (1) against "
+            f"{r['timing_budget']['T_B_model_s']:.2f} s real, so the mannequin's travel "
+            f"during the real stop is under-counted (S short by {short:.2f} m before the "
+            "contact floor, which covers only the robot's own stop); the 0.41 s T_R over "
+            "NIST's t_d + t_r = 0.364 s pays back little"
+        )
     b = r["timing_budget"]
-    return (f"S covers the stop: T_R {r['T_R_used_s']:.2f} s >= modelled {b['T_R_model_s']:.3f}"
-            f" s, brake at {r['programmed_speed_mps']:.1f} m/s as programmed")
+    return (
+        f"S covers the stop: T_R {r['T_R_used_s']:.2f} s >= modelled {b['T_R_model_s']:.3f}"
+        f" s, brake at {r['programmed_speed_mps']:.1f} m/s as programmed"
+    )
 
 
-def run_campaign(rows: list[Row], config: ValidateConfig, out: Path, *, events: int | None,
-                 duration: float | None, overrides: str | None = None,
-                 quiet: bool = False, jobs: int | None = None) -> dict:
+def run_campaign(
+    rows: list[Row],
+    config: ValidateConfig,
+    out: Path,
+    *,
+    events: int | None,
+    duration: float | None,
+    overrides: str | None = None,
+    quiet: bool = False,
+    jobs: int | None = None,
+) -> dict:
     """Records and analyses every row; writes campaign.json, campaign.md, summary.md, the
     plots and each row's logs into ``out``, and returns the campaign."""
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     calibration = record_calibration(config)
-    tasks = [(i, row, config, out, events, duration, overrides, calibration)
-             for i, row in enumerate(rows)]
+    tasks = [
+        (i, row, config, out, events, duration, overrides, calibration)
+        for i, row in enumerate(rows)
+    ]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(rows)))
     bar = progress(len(rows), "ssm-validate", quiet=quiet, unit="trial")
     results: list[dict | None] = [None] * len(rows)
@@ -289,9 +410,14 @@ def run_campaign(rows: list[Row], config: ValidateConfig, out: Path, *, events: 
                 bar.update(1)
     bar.close()
     judge(results, events)
-    campaign = {"rows": results, "wall_seconds": time.perf_counter() - start,
-                "events_per_trial": events, "duration_override": duration, "jobs": jobs,
-                "ok": all(r["ok"] for r in results)}
+    campaign = {
+        "rows": results,
+        "wall_seconds": time.perf_counter() - start,
+        "events_per_trial": events,
+        "duration_override": duration,
+        "jobs": jobs,
+        "ok": all(r["ok"] for r in results),
+    }
     (out / "campaign.json").write_text(json.dumps(jsonable(campaign), indent=2) + "\n")
     (out / "campaign.md").write_text(campaign_markdown(campaign))
     (out / "summary.md").write_text(summary_markdown(campaign))

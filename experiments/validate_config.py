@@ -110,7 +110,8 @@ class ValidateConfig:
 def load_validate_config(path: str | Path | None = None) -> ValidateConfig:
     config = ValidateConfig()
     if path is not None:
-        config = yaml_load_typed(schema=ValidateConfig, filename=str(path), defaults=config,
-                                 retain_map_defaults=True)
+        config = yaml_load_typed(
+            schema=ValidateConfig, filename=str(path), defaults=config, retain_map_defaults=True
+        )
     config.validate()
     return config

@@ -31,10 +31,12 @@ def closeup_event(summary: dict) -> dict | None:
     overshot = [e for e in events if not e["stopped_before_contact"]]
     if overshot:
         return overshot[0]
-    fast = [e for e in events if (e["speed_at_cross"] or 0.0) >= MIN_RAMP_SPEED
-            and e["t_rest"] is not None] or events
-    return min(fast, key=lambda e: e["min_distance"] if e["min_distance"] is not None
-               else math.inf)
+    fast = [
+        e
+        for e in events
+        if (e["speed_at_cross"] or 0.0) >= MIN_RAMP_SPEED and e["t_rest"] is not None
+    ] or events
+    return min(fast, key=lambda e: e["min_distance"] if e["min_distance"] is not None else math.inf)
 
 
 def _panel(ax, t, series: dict, contact: float, violations: list[dict], window=None):
@@ -53,8 +55,13 @@ def _panel(ax, t, series: dict, contact: float, violations: list[dict], window=N
             continue
         label = None if v["kind"] in shown else f"moving inside contact: {v['kind']}"
         shown.add(v["kind"])
-        ax.axvspan(v["t_start"], max(v["t_end"], v["t_start"] + 0.02), alpha=0.3,
-                   color=VIOLATION_COLOURS.get(v["kind"], "grey"), label=label)
+        ax.axvspan(
+            v["t_start"],
+            max(v["t_end"], v["t_start"] + 0.02),
+            alpha=0.3,
+            color=VIOLATION_COLOURS.get(v["kind"], "grey"),
+            label=label,
+        )
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="upper right")
@@ -72,9 +79,11 @@ def plot_validate_trial(series: dict, summary: dict, path: Path, title: str) -> 
     _panel(top, t, series, contact, violations)
     n_restart = sum(v["kind"] == RESTART for v in violations)
     n_over = sum(v["kind"] == OVERSHOOT for v in violations)
-    top.set_title(f"{title}: IMS-measured, verdict {summary['verdict'].upper()}, min distance "
-                  f"{summary['min_distance_m']:.2f} m, {n_over} overshoot(s), {n_restart} "
-                  "restart(s) inside contact")
+    top.set_title(
+        f"{title}: IMS-measured, verdict {summary['verdict'].upper()}, min distance "
+        f"{summary['min_distance_m']:.2f} m, {n_over} overshoot(s), {n_restart} "
+        "restart(s) inside contact"
+    )
     event = closeup_event(summary)
     if event is None:
         bottom.text(0.5, 0.5, "no approach events", ha="center", transform=bottom.transAxes)
@@ -82,8 +91,10 @@ def plot_validate_trial(series: dict, summary: dict, path: Path, title: str) -> 
         rest = event["t_rest"] if event["t_rest"] is not None else event["t_cross"] + 2.0
         window = (event["t_cross"] - 1.0, rest + 1.0)
         _panel(bottom, t, series, contact, violations, window)
-        marks = [(event["t_cross"], " Issue stop (distance < S)", "g", "--", 0.94),
-                 (event["t_rest"], " at rest", "k", "--", 0.02)]
+        marks = [
+            (event["t_cross"], " Issue stop (distance < S)", "g", "--", 0.94),
+            (event["t_rest"], " at rest", "k", "--", 0.02),
+        ]
         if event["t_contact"] is not None:
             text = f" contact threshold, |v| = {event['speed_at_contact']:.2f} m/s"
             marks.append((event["t_contact"], text, "k", ":", 0.86))
@@ -91,14 +102,16 @@ def plot_validate_trial(series: dict, summary: dict, path: Path, title: str) -> 
             if when is None or not math.isfinite(when):
                 continue
             bottom.axvline(when, color=colour, ls=style)
-            bottom.annotate(text, (when, height), xycoords=("data", "axes fraction"),
-                            fontsize=8, color=colour)
+            bottom.annotate(
+                text, (when, height), xycoords=("data", "axes fraction"), fontsize=8, color=colour
+            )
         bottom.set_title(
             f"Close-up of event {event['index'] + 1}: speed at S crossing "
             f"{num(event['speed_at_cross'], 2)} m/s, reaction interval "
             f"{num(event['reaction_interval'])} s, deceleration {num(event['deceleration'])} "
             f"m/s², {'stopped' if event['stopped_before_contact'] else 'NOT stopped'} before "
-            "contact")
+            "contact"
+        )
         bottom.set_xlabel("time (s, common clock)")
     path = Path(path)
     fig.tight_layout()

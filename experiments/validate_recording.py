@@ -50,10 +50,21 @@ def record_calibration(config: ValidateConfig, model_url: str | None = None):
     traj = PiecewisePolynomial.FirstOrderHold(np.array(times), np.array(knots).T)
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
-    person = builder.AddSystem(ConstantVectorSource(
-        [1.0, config.ims.person_id, cal.mannequin_xy[0], cal.mannequin_xy[1], 0.0, 0.0]))
-    handles = add_ims(builder, source.get_output_port(), person.get_output_port(), kinematics,
-                      1, config.ims, config.robot_log, session_start=cal.session_start)
+    person = builder.AddSystem(
+        ConstantVectorSource(
+            [1.0, config.ims.person_id, cal.mannequin_xy[0], cal.mannequin_xy[1], 0.0, 0.0]
+        )
+    )
+    handles = add_ims(
+        builder,
+        source.get_output_port(),
+        person.get_output_port(),
+        kinematics,
+        1,
+        config.ims,
+        config.robot_log,
+        session_start=cal.session_start,
+    )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(times[-1])
@@ -75,8 +86,12 @@ def validation_posture() -> list[float]:
     return [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
 
 
-def trial_scenario(name: str, overrides: str | None = None, events: int | None = None,
-                   mannequin_speed: float | None = None):
+def trial_scenario(
+    name: str,
+    overrides: str | None = None,
+    events: int | None = None,
+    mannequin_speed: float | None = None,
+):
     """Loads a campaign scenario in the validation posture; optionally sets the number of
     approach events (the mannequin's repeat count, with the duration fitted to it) and the
     mannequin's approach speed."""
@@ -102,11 +117,16 @@ def ground_truth_check(scenario, series: dict, truth: dict) -> dict:
     moving = scenario.verdict.moving_speed
     t = series["t"]
     speed = series["robot_speed"]
-    check = {"verdict": truth["verdict"], "min_separation_m": truth["min_separation_m"],
-             "events": len(truth["events"]),
-             "speeds_at_cross_mps": [e.get("speed_at_cross") for e in truth["events"]]}
-    for prefix, v, d in (("", speed, series["distance"]),
-                         ("tcp_", series["tcp_speed"], series["tcp_distance"])):
+    check = {
+        "verdict": truth["verdict"],
+        "min_separation_m": truth["min_separation_m"],
+        "events": len(truth["events"]),
+        "speeds_at_cross_mps": [e.get("speed_at_cross") for e in truth["events"]],
+    }
+    for prefix, v, d in (
+        ("", speed, series["distance"]),
+        ("tcp_", series["tcp_speed"], series["tcp_distance"]),
+    ):
         kinds = classify_violations(t, v, d, contact, moving)
         check[f"{prefix}overshoots"] = sum(k["kind"] == OVERSHOOT for k in kinds)
         check[f"{prefix}restarts_inside_contact"] = sum(k["kind"] == RESTART for k in kinds)
@@ -123,13 +143,13 @@ def ground_truth_check(scenario, series: dict, truth: dict) -> dict:
     return check
 
 
-def record_trial(scenario, config: ValidateConfig, *, duration: float | None = None,
-                 calibration=None) -> RecordedTrial:
+def record_trial(
+    scenario, config: ValidateConfig, *, duration: float | None = None, calibration=None
+) -> RecordedTrial:
     """Simulates one trial with the IMS and the robot log in the diagram."""
     if calibration is None:
         calibration = record_calibration(config, scenario.robot.model_url)
-    ssm = make_ssm_diagram(scenario, prebuild_callback=ims_callback(config.ims,
-                                                                    config.robot_log))
+    ssm = make_ssm_diagram(scenario, prebuild_callback=ims_callback(config.ims, config.robot_log))
     simulator = ssm.create_simulator()
     start = time.perf_counter()
     simulator.AdvanceTo(scenario.duration if duration is None else duration)
@@ -140,6 +160,10 @@ def record_trial(scenario, config: ValidateConfig, *, duration: float | None = N
     series = analyse(scenario, ssm, _log_arrays(ssm, context))
     truth = summarise(scenario, series, wall)
     truth["check"] = ground_truth_check(scenario, series, truth)
-    logs = TrialLogs(ims=ims_rows, robot=robot_rows, calibration_ims=calibration[0],
-                     calibration_robot=calibration[1])
+    logs = TrialLogs(
+        ims=ims_rows,
+        robot=robot_rows,
+        calibration_ims=calibration[0],
+        calibration_robot=calibration[1],
+    )
     return RecordedTrial(logs=logs, ground_truth_summary=truth, wall_seconds=wall)

@@ -48,8 +48,11 @@ def apply_mannequin(scenario) -> dict:
     for scanner in scenario.tracker.scanners.values():
         scanner.range_noise_sigma = LMS291_RANGE_SIGMA
     scenario.tracker.tracker.leg_center_offset = 0.0
-    return {"leg_spacing_m": MANNEQUIN_LEG_SPACING, "range_noise_sigma_m": LMS291_RANGE_SIGMA,
-            "leg_center_offset_m": 0.0}
+    return {
+        "leg_spacing_m": MANNEQUIN_LEG_SPACING,
+        "range_noise_sigma_m": LMS291_RANGE_SIGMA,
+        "leg_center_offset_m": 0.0,
+    }
 
 
 def apply_latency(scenario) -> dict:
@@ -65,8 +68,12 @@ def apply_latency(scenario) -> dict:
         scenario.tracker.latency += extra
     # The controller's staleness limits must cover the slower pipeline.
     scenario.ssm.track_timeout = max(scenario.ssm.track_timeout, T_D_NIST + 0.25)
-    return {"t_d_s": T_D_NIST, "t_r_s": T_R_NIST, "added_latency_s": extra,
-            "T_R_model_s": timing_budget(scenario)["T_R_model_s"]}
+    return {
+        "t_d_s": T_D_NIST,
+        "t_r_s": T_R_NIST,
+        "added_latency_s": extra,
+        "T_R_model_s": timing_budget(scenario)["T_R_model_s"],
+    }
 
 
 def apply_deceleration(scenario) -> dict:
@@ -76,8 +83,13 @@ def apply_deceleration(scenario) -> dict:
 
 
 SOURCES: dict[str, tuple[str, Callable]] = {
-    "mannequin": (("mannequin position uncertainty in the tracker (legs 18 cm apart, no gait, "
-                   "35 mm range noise, arc-centre bias)"), apply_mannequin),
+    "mannequin": (
+        (
+            "mannequin position uncertainty in the tracker (legs 18 cm apart, no gait, "
+            "35 mm range noise, arc-centre bias)"
+        ),
+        apply_mannequin,
+    ),
     "latency": ("NIST's latencies t_d = 0.251 s, t_r = 0.113 s (Table 2)", apply_latency),
     "deceleration": ("robot deceleration 4.55 m/s² (Table 2's lower bound)", apply_deceleration),
 }

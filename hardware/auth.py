@@ -53,12 +53,15 @@ def command_payload(msg: ssm_lcm.ssm_command_t) -> bytes:
     speed = float(msg.speed_limit)
     if math.isnan(speed):
         speed = math.nan  # one canonical NaN (validation rejects it anyway)
-    return b"".join((
-        DOMAIN,
-        struct.pack(">qq", int(msg.utime), int(msg.sequence)),
-        struct.pack(">I", len(sender)), sender,
-        struct.pack(">bdb", int(msg.command), speed, int(msg.reason)),
-    ))
+    return b"".join(
+        (
+            DOMAIN,
+            struct.pack(">qq", int(msg.utime), int(msg.sequence)),
+            struct.pack(">I", len(sender)),
+            sender,
+            struct.pack(">bdb", int(msg.command), speed, int(msg.reason)),
+        )
+    )
 
 
 def compute_mac(key: bytes, msg: ssm_lcm.ssm_command_t) -> bytes:
@@ -104,13 +107,16 @@ def load_key(path: str | os.PathLike) -> bytes:
     try:
         mode = path.stat().st_mode
     except OSError as error:
-        raise KeyFileError(f"key file {path}: {error.strerror}; make one with "
-                        f"`python -m hardware.auth generate {path}`") from None
+        raise KeyFileError(
+            f"key file {path}: {error.strerror}; make one with "
+            f"`python -m hardware.auth generate {path}`"
+        ) from None
     if not stat.S_ISREG(mode):
         raise KeyFileError(f"key file {path}: not a regular file")
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise KeyFileError(f"key file {path}: mode {stat.S_IMODE(mode):04o} lets others read "
-                        "it; chmod 600")
+        raise KeyFileError(
+            f"key file {path}: mode {stat.S_IMODE(mode):04o} lets others read it; chmod 600"
+        )
     return parse_key(path.read_text(encoding="ascii", errors="replace"))
 
 

@@ -137,11 +137,11 @@ class ScanMetadata:
     """The fixed description of one scanner's beams (scanner frame S)."""
 
     scanner: str
-    angle_min: float        # rad
+    angle_min: float  # rad
     angle_increment: float  # rad
     num_beams: int
-    range_min: float        # m
-    range_max: float        # m
+    range_min: float  # m
+    range_max: float  # m
     scan_time: float = 0.0  # s
 
     def angles(self) -> np.ndarray:
@@ -286,7 +286,7 @@ class ControllerState:
     """§6: what the SSM control task on the controller is doing."""
 
     paused: bool = False
-    speed_override: float = 1.0   # fraction
+    speed_override: float = 1.0  # fraction
     lamp: int = ssm_lcm.robot_status_t.LAMP_GREEN
 
 
@@ -380,9 +380,7 @@ def validate_robot_status(
         return "unknown arm configuration value"
     if (reason := _check_array(msg.turns, msg.num_turns, "turns")) is not None:
         return reason
-    if msg.num_turns > limits.max_turns or any(
-        abs(t) > limits.max_abs_turns for t in msg.turns
-    ):
+    if msg.num_turns > limits.max_turns or any(abs(t) > limits.max_abs_turns for t in msg.turns):
         return "absurd wrist turn counts"
     if (reason := _check_array(msg.joint_position, msg.num_joints, "joints")) is not None:
         return reason
@@ -533,8 +531,8 @@ def validate_tracks(
 
 @dc.dataclass(frozen=True)
 class OcclusionRegion:
-    kind: int                 # occlusion_region_t.KIND_*
-    vertices: np.ndarray      # (N, 2), m, robot frame
+    kind: int  # occlusion_region_t.KIND_*
+    vertices: np.ndarray  # (N, 2), m, robot frame
     occluder_id: int = -1
 
 
@@ -736,9 +734,7 @@ def status_from_msg(msg: ssm_lcm.ssm_status_t, *, clock_offset: float) -> SsmSta
     return SsmStatus(stamp=utime_to_seconds(msg.utime, clock_offset=clock_offset), **values)
 
 
-def validate_status(
-    msg: ssm_lcm.ssm_status_t, *, limits: Limits = DEFAULT_LIMITS
-) -> Reason:
+def validate_status(msg: ssm_lcm.ssm_status_t, *, limits: Limits = DEFAULT_LIMITS) -> Reason:
     if (reason := _check_header(msg, limits)) is not None:
         return reason
     if msg.command not in _COMMANDS or msg.reason not in _REASONS:
@@ -824,9 +820,7 @@ class SequenceGuard:
 
     def check(self, sequence) -> Reason:
         """None if accepted (and remembered); otherwise the reason."""
-        if not _is_int(sequence) and not (
-            isinstance(sequence, float) and sequence.is_integer()
-        ):
+        if not _is_int(sequence) and not (isinstance(sequence, float) and sequence.is_integer()):
             self.invalid += 1
             return f"sequence {sequence!r} is not an integer"
         sequence = int(sequence)

@@ -126,18 +126,18 @@ class _MalformedError(Exception):
 class Channel:
     """One output channel of a scan telegram."""
 
-    content: str              # "DIST1", "RSSI1", ...
-    scale: float              # value × scale + offset (mm for DIST)
+    content: str  # "DIST1", "RSSI1", ...
+    scale: float  # value × scale + offset (mm for DIST)
     offset: float
-    start_angle: int          # 1/10000°, SICK convention (90° ahead)
-    angular_step: int         # 1/10000°
+    start_angle: int  # 1/10000°, SICK convention (90° ahead)
+    angular_step: int  # 1/10000°
     data: tuple[int, ...]
 
 
 @dc.dataclass(frozen=True)
 class Encoder:
-    position: int             # ticks
-    speed: int                # ticks/mm
+    position: int  # ticks
+    speed: int  # ticks/mm
 
 
 @dc.dataclass(frozen=True)
@@ -161,7 +161,7 @@ class PositionInfo:
     x_rotation: float
     y_rotation: float
     z_rotation: float
-    rotation_type: int = 0    # 0 none, 1 pitch, 2 roll, 3 free
+    rotation_type: int = 0  # 0 none, 1 pitch, 2 roll, 3 free
     transmits_name: int = 0
 
 
@@ -169,10 +169,10 @@ class PositionInfo:
 class EventInfo:
     """The optional event block (e.g. an encoder or digital-input event)."""
 
-    event_type: str           # e.g. "FDIN"
+    event_type: str  # e.g. "FDIN"
     encoder_position: int
     time_us: int
-    angle: int                # 1/10000°
+    angle: int  # 1/10000°
 
 
 @dc.dataclass(frozen=True)
@@ -191,8 +191,8 @@ class ScanTelegram:
     digital_inputs: tuple[int, int] = (0, 0)
     digital_outputs: tuple[int, int] = (0, 0)
     layer_angle: int = 0
-    scan_frequency: int = 2500            # 1/100 Hz
-    measurement_frequency: int = 0        # 100 Hz
+    scan_frequency: int = 2500  # 1/100 Hz
+    measurement_frequency: int = 0  # 100 Hz
     encoders: tuple[Encoder, ...] = ()
     channels_16bit: tuple[Channel, ...] = ()
     channels_8bit: tuple[Channel, ...] = ()
@@ -261,7 +261,7 @@ class Rejected:
     """A telegram that was framed but could not be accepted."""
 
     reason: str
-    frame: bytes = b""        # the start of the offending bytes, for logs
+    frame: bytes = b""  # the start of the offending bytes, for logs
 
 
 # --------------------------------------------------------------------------
@@ -374,9 +374,12 @@ def encode_scan(telegram: ScanTelegram) -> bytes:
         p = telegram.position
         if p.rotation_type not in range(4) or p.transmits_name not in (0, 1):
             raise ValueError("rotation type is 0..3 and transmits_name 0 or 1")
-        fields += ["1", *(_hex_float(v) for v in (p.x, p.y, p.z, p.x_rotation, p.y_rotation,
-                                                  p.z_rotation)),
-                   _hex(p.rotation_type, 8), _hex(p.transmits_name, 8)]
+        fields += [
+            "1",
+            *(_hex_float(v) for v in (p.x, p.y, p.z, p.x_rotation, p.y_rotation, p.z_rotation)),
+            _hex(p.rotation_type, 8),
+            _hex(p.transmits_name, 8),
+        ]
     for text in (telegram.device_name, telegram.comment):
         fields += ["0"] if text is None else ["1", *_string_fields(text)]
     if telegram.time_info is None:
@@ -393,8 +396,13 @@ def encode_scan(telegram: ScanTelegram) -> bytes:
         fields.append("0")
     else:
         e = telegram.event
-        fields += ["1", *_string_fields(e.event_type), _hex(e.encoder_position, 32),
-                   _hex(e.time_us, 32), _hex_int32(e.angle)]
+        fields += [
+            "1",
+            *_string_fields(e.event_type),
+            _hex(e.encoder_position, 32),
+            _hex(e.time_us, 32),
+            _hex_int32(e.angle),
+        ]
     return frame(" ".join(fields))
 
 
@@ -527,7 +535,7 @@ class _Tokens:
             raise _MalformedError(f"telegram ends before {what}")
         end = self._text.find(" ", self._next)
         end = len(self._text) if end < 0 else end
-        token = self._text[self._next:end]
+        token = self._text[self._next : end]
         if not token:
             raise _MalformedError(f"{what}: empty field (double space)")
         self._end_field(end, what)
@@ -540,7 +548,7 @@ class _Tokens:
         end = self._next + length
         if end > len(self._text):
             raise _MalformedError(f"telegram ends inside {what}")
-        text = self._text[self._next:end]
+        text = self._text[self._next : end]
         self._end_field(end, what)
         return text
 
@@ -635,8 +643,10 @@ def _parse_scan(tokens: _Tokens, command_type: str, max_data: int) -> ScanTelegr
         channels[bits] = tuple(_parse_channel(tokens, bits, max_data) for _ in range(count))
     position = None
     if tokens.flag("position flag"):
-        values = [tokens.real(f"position {name}") for name in
-                  ("x", "y", "z", "x rotation", "y rotation", "z rotation")]
+        values = [
+            tokens.real(f"position {name}")
+            for name in ("x", "y", "z", "x rotation", "y rotation", "z rotation")
+        ]
         rotation_type = tokens.uint(8, "type of rotation")
         transmits_name = tokens.uint(8, "transmits the name")
         if rotation_type > 3 or transmits_name > 1:
@@ -666,8 +676,12 @@ def _parse_scan(tokens: _Tokens, command_type: str, max_data: int) -> ScanTelegr
             raise _MalformedError("impossible time info")
     event = None
     if tokens.flag("event info flag"):
-        event = EventInfo(tokens.string("event type"), tokens.uint(32, "event encoder position"),
-                          tokens.uint(32, "event time"), tokens.int32("event angle"))
+        event = EventInfo(
+            tokens.string("event type"),
+            tokens.uint(32, "event encoder position"),
+            tokens.uint(32, "event time"),
+            tokens.int32("event angle"),
+        )
     if not tokens.done():
         raise _MalformedError("unexpected fields after the event info")
     return ScanTelegram(
@@ -754,9 +768,9 @@ class TelegramStream:
         self.max_telegram_bytes = max_telegram_bytes
         self.max_data = max_data
         self._buffer = bytearray()
-        self._scanned = 1         # bytes of the current telegram already searched
+        self._scanned = 1  # bytes of the current telegram already searched
         self._discarding = False  # inside the rest of an oversized telegram
-        self.telegrams = 0        # accepted telegrams (scans and others)
+        self.telegrams = 0  # accepted telegrams (scans and others)
         self.scans = 0
         self.rejected = 0
         self.oversized = 0

@@ -43,13 +43,13 @@ from systems.formats import Command, StopReason
 @dc.dataclass
 class FilterConfig:
     sender_id: str = "ssm"
-    key: bytes | None = None          # None: unauthenticated (explicit, warned by callers)
-    max_age: float = 0.1              # s
-    max_future: float = 0.05          # s
-    stop_hold: float = 0.2            # s, at least the CMD hold time
-    max_gap: int = 10_000             # sequence steps
-    stale_after: float = 0.1          # s without an accepted message: forget the sequence
-    silence_timeout: float = 0.1      # s without an accepted message: STOP
+    key: bytes | None = None  # None: unauthenticated (explicit, warned by callers)
+    max_age: float = 0.1  # s
+    max_future: float = 0.05  # s
+    stop_hold: float = 0.2  # s, at least the CMD hold time
+    max_gap: int = 10_000  # sequence steps
+    stale_after: float = 0.1  # s without an accepted message: forget the sequence
+    silence_timeout: float = 0.1  # s without an accepted message: STOP
 
 
 @dc.dataclass(frozen=True)
@@ -64,8 +64,16 @@ class Current:
         return (int(self.command), self.speed_limit, int(self.reason))
 
 
-STATS = ("received", "accepted", "rejected", "unauthenticated", "stop_from_rejected",
-         "held", "sequence_resets", "silent_stops")
+STATS = (
+    "received",
+    "accepted",
+    "rejected",
+    "unauthenticated",
+    "stop_from_rejected",
+    "held",
+    "sequence_resets",
+    "silent_stops",
+)
 
 
 class CommandFilter:
@@ -167,8 +175,8 @@ class CommandFilter:
     def current_at(self, now: float) -> Current:
         """The current command at `now`, STOP once the SSM has been silent too long."""
         if now - self._accepted_at > self.config.silence_timeout and (
-                self.current.command != Command.STOP
-                or self.current.reason != StopReason.INTERNAL_ERROR):
+            self.current.command != Command.STOP or self.current.reason != StopReason.INTERNAL_ERROR
+        ):
             if math.isfinite(self._accepted_at):
                 self.stats["silent_stops"] += 1
             self.current = Current(Command.STOP, 0.0, StopReason.INTERNAL_ERROR)

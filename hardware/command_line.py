@@ -27,8 +27,7 @@ class Parser(argparse.ArgumentParser):
     def __init__(self, *args, epilog: str | None = None, **kwargs):
         kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
         super().__init__(*args, epilog=epilog, **kwargs)
-        self.add_argument("--verbose", action="store_true",
-                          help="show the traceback of an error")
+        self.add_argument("--verbose", action="store_true", help="show the traceback of an error")
         self.add_argument("--quiet", action="store_true", help="no progress bars")
 
     def error(self, message: str):
@@ -39,7 +38,7 @@ class Parser(argparse.ArgumentParser):
 def short(message) -> str:
     """``message`` on one line, at most MAX_MESSAGE characters."""
     message = " ".join(str(message).split())
-    return message if len(message) <= MAX_MESSAGE else message[:MAX_MESSAGE - 3] + "..."
+    return message if len(message) <= MAX_MESSAGE else message[: MAX_MESSAGE - 3] + "..."
 
 
 def run(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
@@ -63,13 +62,13 @@ def run(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> 
         if verbose:
             traceback.print_exc()
         hint = "" if verbose else " (run with --verbose for the traceback)"
-        sys.stderr.write(f"error: internal error: {type(error).__name__}: {short(error)}"
-                         f"{hint}\n")
+        sys.stderr.write(f"error: internal error: {type(error).__name__}: {short(error)}{hint}\n")
         return EXIT_FAIL
 
 
-def main_of(parser: argparse.ArgumentParser, body: Callable[[argparse.Namespace], int],
-            argv=None) -> int:
+def main_of(
+    parser: argparse.ArgumentParser, body: Callable[[argparse.Namespace], int], argv=None
+) -> int:
     """Parses argv (a bad command line is one ``error:`` line, exit 2) and runs body."""
     try:
         args = parser.parse_args(argv)

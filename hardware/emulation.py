@@ -57,7 +57,7 @@ def room_walls(room=DEFAULT_ROOM) -> list[np.ndarray]:
 # The robot controller's command acceptance.
 
 
-_EVERYONE = object()   # a stop hold that no connection owns
+_EVERYONE = object()  # a stop hold that no connection owns
 
 
 @dc.dataclass
@@ -84,8 +84,15 @@ class CommandGate:
     SSM's own stream before it forwards a RESUME).
     """
 
-    def __init__(self, sender_id: str, *, deadman: float = 0.25, max_speed_limit: float = 10.0,
-                 max_gap: int = 1000, key: bytes | None = None):
+    def __init__(
+        self,
+        sender_id: str,
+        *,
+        deadman: float = 0.25,
+        max_speed_limit: float = 10.0,
+        max_gap: int = 1000,
+        key: bytes | None = None,
+    ):
         if deadman <= 0:
             raise ValueError("deadman must be > 0")
         self.sender_id = sender_id
@@ -110,7 +117,7 @@ class CommandGate:
         else:
             self.guards.pop(stream, None)
             if self.command is not None and stream != self._stream:
-                return   # not the connection the robot obeys: nothing changes
+                return  # not the connection the robot obeys: nothing changes
         self._stream = stream
         self.guard = self._guard(stream)
         self.command: RobotCommand | None = None
@@ -145,10 +152,14 @@ class CommandGate:
             if guard.check(command.sequence) is not None:
                 reason = AckReason.REPLAY if guard.replayed > before else AckReason.ORDER
             elif command.command == Command.SLOW and not (
-                    0.0 <= command.speed_limit <= self.max_speed_limit):
+                0.0 <= command.speed_limit <= self.max_speed_limit
+            ):
                 reason = AckReason.LIMIT
-            elif command.command != Command.STOP and now < stop_until and (
-                    stop_owner is _EVERYONE or stop_owner != stream):
+            elif (
+                command.command != Command.STOP
+                and now < stop_until
+                and (stop_owner is _EVERYONE or stop_owner != stream)
+            ):
                 # A STOP from another connection, or a refused STOP, still holds.
                 # The connection that sent an accepted STOP may follow it with a
                 # newer RESUME: its bridge has applied the hold already.
@@ -206,15 +217,23 @@ class CommandGate:
 def _lamp(lamps: np.ndarray) -> int:
     red, yellow, green = (bool(v > 0.5) for v in lamps)
     t = ssm_lcm.robot_status_t
-    return t.LAMP_RED if red else t.LAMP_YELLOW if yellow else t.LAMP_GREEN if green else (
-        t.LAMP_OFF)
+    return (
+        t.LAMP_RED if red else t.LAMP_YELLOW if yellow else t.LAMP_GREEN if green else (t.LAMP_OFF)
+    )
 
 
 class EmulatedRobot:
     """The robot controller: interface core, command gate and kinematics."""
 
-    def __init__(self, interface_params, kinematics, *, sender_id: str = "ssm",
-                 deadman: float = 0.25, key: bytes | None = None):
+    def __init__(
+        self,
+        interface_params,
+        kinematics,
+        *,
+        sender_id: str = "ssm",
+        deadman: float = 0.25,
+        key: bytes | None = None,
+    ):
         """kinematics: a systems.robot_kinematics.RobotKinematics of the robot model;
         key: CMD frames must carry its MAC (None: unsigned frames are accepted)."""
         # The command gate holds every STOP for its hold time (stop wins, across
@@ -230,10 +249,14 @@ class EmulatedRobot:
     def receive(self, command: RobotCommand, now: float, stream=None) -> CommandAck:
         """A CMD arrived at controller time `now` on connection `stream`; returns the ACK."""
         decision = self.gate.offer(command, now, stream)
-        return CommandAck(sequence=command.sequence, controller_utime=round(now * 1e6),
-                          accepted=decision.accepted, reason=decision.reason,
-                          active_command=self.active_command(),
-                          speed_override=self.core.override)
+        return CommandAck(
+            sequence=command.sequence,
+            controller_utime=round(now * 1e6),
+            accepted=decision.accepted,
+            reason=decision.reason,
+            active_command=self.active_command(),
+            speed_override=self.core.override,
+        )
 
     def step(self, now: float) -> None:
         """Advances the motion and polls the commands (RobotInterfaceCore.step)."""
@@ -246,7 +269,7 @@ class EmulatedRobot:
         return Command.SLOW if self.core.state == ArbitrationState.SLOW else Command.RESUME
 
     def q(self) -> np.ndarray:
-        return self.core.desired_state()[:formats.NUM_ROBOT_JOINTS]
+        return self.core.desired_state()[: formats.NUM_ROBOT_JOINTS]
 
     def report(self, now: float) -> PositionReport:
         """The §4 position report sampled at `now` (call step() first)."""
@@ -256,20 +279,33 @@ class EmulatedRobot:
         velocity[0] = self.core.velocity
         active = self.active_command()
         override = float(min(1.0, max(0.0, self.core.override)))
-        limit = 0.0 if active == Command.STOP else (
-            self.params.programmed_speed * override if active == Command.SLOW else math.inf)
+        limit = (
+            0.0
+            if active == Command.STOP
+            else (self.params.programmed_speed * override if active == Command.SLOW else math.inf)
+        )
         # PROTOCOL.md field 21: 1 = the line is honoured (the core's mask: 1 = ignored).
         mask = (~(self.params.input_mask >> 1)) & 0x3F
-        lines = sum(1 << i for i, v in enumerate(self.digital_inputs)
-                    if not math.isfinite(v) or v > 0.5)
+        lines = sum(
+            1 << i for i, v in enumerate(self.digital_inputs) if not math.isfinite(v) or v > 0.5
+        )
         report = PositionReport(
-            sequence=self.sequence, controller_utime=max(0, round(now * 1e6)),
-            tcp_xyz=tuple(float(v) for v in pose[:3]), tcp_rpy=tuple(float(v) for v in pose[3:]),
-            turns=(0, 0, 0), joint_position=tuple(float(v) for v in q),
-            joint_velocity=tuple(float(v) for v in velocity), lamp=_lamp(self.core.lamps()),
-            paused=self.core.paused, speed_override=override, active_command=active,
-            applied_speed_limit=limit, digital_inputs=lines, input_mask=mask,
-            last_command_sequence=self.gate.last_sequence)
+            sequence=self.sequence,
+            controller_utime=max(0, round(now * 1e6)),
+            tcp_xyz=tuple(float(v) for v in pose[:3]),
+            tcp_rpy=tuple(float(v) for v in pose[3:]),
+            turns=(0, 0, 0),
+            joint_position=tuple(float(v) for v in q),
+            joint_velocity=tuple(float(v) for v in velocity),
+            lamp=_lamp(self.core.lamps()),
+            paused=self.core.paused,
+            speed_override=override,
+            active_command=active,
+            applied_speed_limit=limit,
+            digital_inputs=lines,
+            input_mask=mask,
+            last_command_sequence=self.gate.last_sequence,
+        )
         self.sequence += 1
         return report
 
@@ -304,5 +340,4 @@ class EmulatedScene:
 
     def scan(self, params, t: float, index: int) -> np.ndarray:
         """Scan number `index` of scanner `params` at scene time t (N ranges in S)."""
-        return simulate_scan(params, self.legs_at(t), self._polygons,
-                             scan_rng(params.seed, index))
+        return simulate_scan(params, self.legs_at(t), self._polygons, scan_rng(params.seed, index))

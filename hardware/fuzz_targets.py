@@ -33,8 +33,14 @@ from systems.formats import Command
 
 FUZZ_KEY = bytes(range(7, 39))
 SCAN_METADATA = codecs.ScanMetadata(
-    scanner="scanner_a", angle_min=-math.pi / 2, angle_increment=math.radians(0.5),
-    num_beams=361, range_min=0.05, range_max=30.0, scan_time=1 / 37.5)
+    scanner="scanner_a",
+    angle_min=-math.pi / 2,
+    angle_increment=math.radians(0.5),
+    num_beams=361,
+    range_min=0.05,
+    range_max=30.0,
+    scan_time=1 / 37.5,
+)
 
 
 def _outcome(reason) -> str:
@@ -134,8 +140,14 @@ def lcm_command(data: bytes) -> str:
 
 
 def _bridge(protocol: str, unit_mm: float):
-    link = ScannerLink("a", ("127.0.0.1", 1), range_min=SCAN_METADATA.range_min,
-                       range_max=SCAN_METADATA.range_max, protocol=protocol, unit_mm=unit_mm)
+    link = ScannerLink(
+        "a",
+        ("127.0.0.1", 1),
+        range_min=SCAN_METADATA.range_min,
+        range_max=SCAN_METADATA.range_max,
+        protocol=protocol,
+        unit_mm=unit_mm,
+    )
     bridge = ScannerBridge([link], lcm=None)
     return bridge, bridge.links["a"]
 
@@ -144,8 +156,8 @@ def _device_stream(protocol: str, unit_mm: float, data: bytes) -> str:
     bridge, link = _bridge(protocol, unit_mm)
     stream = link.stream
     outcomes = []
-    for start in range(0, len(data), 512):               # any split of the stream
-        for item in stream.feed(data[start:start + 512]):
+    for start in range(0, len(data), 512):  # any split of the stream
+        for item in stream.feed(data[start : start + 512]):
             if isinstance(item, cola_a.ScanTelegram | lms2xx.ScanTelegram):
                 if isinstance(item, cola_a.ScanTelegram):
                     for channel in (*item.channels_16bit, *item.channels_8bit):
@@ -154,15 +166,18 @@ def _device_stream(protocol: str, unit_mm: float, data: bytes) -> str:
                 before = link.stats["bad_unit"]
                 msg = bridge.message(link, item, 1_000_000)
                 if msg is None:
-                    outcomes.append("rejected: unit" if link.stats["bad_unit"] > before
-                                    else "rejected: content")
+                    outcomes.append(
+                        "rejected: unit" if link.stats["bad_unit"] > before else "rejected: content"
+                    )
                     continue
                 assert codecs.validate_scan(msg) is None
                 ranges = np.asarray(msg.ranges, dtype=float)
                 assert not np.any(np.isneginf(ranges))
                 finite = ranges[np.isfinite(ranges)]
-                assert np.all((finite >= link.config.range_min - 1e-4)
-                              & (finite <= link.config.range_max + 1e-4))
+                assert np.all(
+                    (finite >= link.config.range_min - 1e-4)
+                    & (finite <= link.config.range_max + 1e-4)
+                )
                 if isinstance(item, cola_a.ScanTelegram):
                     assert item.channel("DIST1").scale == unit_mm
                 else:
@@ -234,48 +249,84 @@ def _scan_seed() -> bytes:
     ranges = np.linspace(0.5, 8.0, SCAN_METADATA.num_beams)
     ranges[::17] = math.inf
     ranges[::23] = math.nan
-    return codecs.scan_vector_to_msg(formats.pack_scan(1.0, True, ranges), SCAN_METADATA,
-                                     sequence=7, clock_offset=0.0).encode()
+    return codecs.scan_vector_to_msg(
+        formats.pack_scan(1.0, True, ranges), SCAN_METADATA, sequence=7, clock_offset=0.0
+    ).encode()
 
 
 def _robot_report() -> robot_protocol.PositionReport:
     return robot_protocol.PositionReport(
-        sequence=3, controller_utime=123_456, tcp_xyz=(0.5, 0.2, 1.0), tcp_rpy=(0.0, 0.1, 3.0),
-        turns=(0, 0, 0), joint_position=(0.4, 0.1, -0.2, 0.3, 0.0, 1.0, -1.0),
-        joint_velocity=(0.5, 0, 0, 0, 0, 0, 0))
+        sequence=3,
+        controller_utime=123_456,
+        tcp_xyz=(0.5, 0.2, 1.0),
+        tcp_rpy=(0.0, 0.1, 3.0),
+        turns=(0, 0, 0),
+        joint_position=(0.4, 0.1, -0.2, 0.3, 0.0, 1.0, -1.0),
+        joint_velocity=(0.5, 0, 0, 0, 0, 0, 0),
+    )
 
 
 def seeds() -> dict[str, list[bytes]]:
     report = _robot_report()
     status = robot_protocol.report_to_status_msg(report)
     tracks = codecs.tracks_vector_to_msg(
-        formats.pack_tracks(1.0, True, np.array([[1, 4, 1.0, 2.0, 0.1, 0.0, 0.3, 1.0,
-                                                  0.01, 0.0, 0.01, 0.1, 0.1]]), 8),
-        sequence=1, clock_offset=0.0)
+        formats.pack_tracks(
+            1.0,
+            True,
+            np.array([[1, 4, 1.0, 2.0, 0.1, 0.0, 0.3, 1.0, 0.01, 0.0, 0.01, 0.1, 0.1]]),
+            8,
+        ),
+        sequence=1,
+        clock_offset=0.0,
+    )
     occlusions = codecs.occlusions_to_msg(
-        [codecs.OcclusionRegion(1, np.array([[0, 0], [1, 0], [1, 1.0]]))], stamp=1.0, sequence=1,
-        clock_offset=0.0)
+        [codecs.OcclusionRegion(1, np.array([[0, 0], [1, 0], [1, 1.0]]))],
+        stamp=1.0,
+        sequence=1,
+        clock_offset=0.0,
+    )
     command = ssm_lcm.ssm_command_t()
     command.utime, command.sequence, command.sender_id = 1_000_000, 5, "ssm"
     command.command, command.speed_limit, command.reason = int(Command.RESUME), 0.5, 0
     auth.sign(FUZZ_KEY, command)
-    ssm_status = codecs.status_to_msg(codecs.SsmStatus(stamp=1.0), sender_id="ssm", sequence=1,
-                                      clock_offset=0.0)
+    ssm_status = codecs.status_to_msg(
+        codecs.SsmStatus(stamp=1.0), sender_id="ssm", sequence=1, clock_offset=0.0
+    )
     # The device seeds are short scans (the parsers' work grows with the beam
     # count; a short scan reaches every field of the grammar just the same).
     ranges = np.linspace(0.5, 8.0, 21)
-    cola = cola_a.encode_scan(cola_a.scan_from_ranges(
-        ranges, angle_min=SCAN_METADATA.angle_min,
-        angle_increment=SCAN_METADATA.angle_increment, scan_counter=3,
-        remission=np.full(ranges.size, 100.0), time_info=cola_a.TimeInfo(2025, 1, 2, 3, 4, 5, 6),
-        comment="seed", event=cola_a.EventInfo("FDIN", 1, 2, -3),
-        position=cola_a.PositionInfo(1.0, 2.0, 0.0, 0.0, 0.0, 1.5)))
+    cola = cola_a.encode_scan(
+        cola_a.scan_from_ranges(
+            ranges,
+            angle_min=SCAN_METADATA.angle_min,
+            angle_increment=SCAN_METADATA.angle_increment,
+            scan_counter=3,
+            remission=np.full(ranges.size, 100.0),
+            time_info=cola_a.TimeInfo(2025, 1, 2, 3, 4, 5, 6),
+            comment="seed",
+            event=cola_a.EventInfo("FDIN", 1, 2, -3),
+            position=cola_a.PositionInfo(1.0, 2.0, 0.0, 0.0, 0.0, 1.5),
+        )
+    )
     lms = lms2xx.encode_scan(lms2xx.scan_from_ranges(np.linspace(0.5, 8.0, 181), unit_mm=10.0))
-    cmd = robot_protocol.encode(robot_protocol.sign_command(FUZZ_KEY, robot_protocol.RobotCommand(
-        sequence=1, sender_utime=2, sender_id="ssm", command=Command.SLOW, speed_limit=0.25)))
-    ack = robot_protocol.encode(robot_protocol.CommandAck(
-        sequence=1, controller_utime=3, accepted=True, reason=robot_protocol.AckReason.OK,
-        active_command=Command.RESUME, speed_override=1.0))
+    cmd = robot_protocol.encode(
+        robot_protocol.sign_command(
+            FUZZ_KEY,
+            robot_protocol.RobotCommand(
+                sequence=1, sender_utime=2, sender_id="ssm", command=Command.SLOW, speed_limit=0.25
+            ),
+        )
+    )
+    ack = robot_protocol.encode(
+        robot_protocol.CommandAck(
+            sequence=1,
+            controller_utime=3,
+            accepted=True,
+            reason=robot_protocol.AckReason.OK,
+            active_command=Command.RESUME,
+            speed_override=1.0,
+        )
+    )
     return {
         "lcm_laser_scan_t": [_scan_seed()],
         "lcm_robot_status_t": [status.encode()],
@@ -307,7 +358,7 @@ def mutate(seed: bytes, edits: list[tuple[int, int, int]]) -> bytes:
         elif kind == 3:
             del data[i:]
         elif kind == 4:
-            data[i:i] = data[i:i + 1 + value % 16]
+            data[i:i] = data[i : i + 1 + value % 16]
         else:
             data[i] = b"0123456789ABCDEF -+.eiInN"[value % 25]
     return bytes(data)
@@ -319,6 +370,8 @@ def random_input(name: str, rng, seed_inputs: dict[str, list[bytes]]) -> bytes:
     if rng.random() < 0.25:
         return rng.randbytes(rng.randrange(0, 301))
     seed = rng.choice(seed_inputs[name])
-    edits = [(rng.randrange(6), rng.randrange(1 << 16), rng.randrange(256))
-             for _ in range(rng.randrange(1, 7))]
+    edits = [
+        (rng.randrange(6), rng.randrange(1 << 16), rng.randrange(256))
+        for _ in range(rng.randrange(1, 7))
+    ]
     return mutate(seed, edits)

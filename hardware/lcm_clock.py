@@ -27,11 +27,7 @@ class Clocked:
         """Sets the offset in this system's context (see hardware/codecs.py)."""
         if not math.isfinite(clock_offset):
             raise ValueError(f"clock_offset must be finite, not {clock_offset}")
-        context.get_mutable_numeric_parameter(self._clock_index).SetAtIndex(
-            0, float(clock_offset))
-
-
-
+        context.get_mutable_numeric_parameter(self._clock_index).SetAtIndex(0, float(clock_offset))
 
 
 def clocked_systems(diagram) -> list:
@@ -43,4 +39,3 @@ def set_clock_offsets(diagram, root_context, clock_offset: float) -> None:
     """Sets clock_offset in every codec system of the diagram."""
     for system in clocked_systems(diagram):
         system.set_clock_offset(system.GetMyMutableContextFromRoot(root_context), clock_offset)
-

@@ -92,8 +92,15 @@ MAX_SEQUENCE_GAP = 1000
 # recent_lost / recent_total: the loss window (decayed at every poll).
 # rejected_since: messages judged and refused since the last accepted one (they
 # were delivered, so they are not part of the next sequence gap's losses).
-_MEMORY_FIELDS = ("last_count", "has_sequence", "sequence_hi", "sequence_lo",
-                  "recent_lost", "recent_total", "rejected_since")
+_MEMORY_FIELDS = (
+    "last_count",
+    "has_sequence",
+    "sequence_hi",
+    "sequence_lo",
+    "recent_lost",
+    "recent_total",
+    "rejected_since",
+)
 _MEMORY = {name: i for i, name in enumerate(_MEMORY_FIELDS)}
 
 
@@ -172,8 +179,12 @@ class SafeSerializer(SerializerInterface):
         except BaseException as error:
             if isinstance(error, KeyboardInterrupt | SystemExit):
                 raise
-            value = Received(self._count, None, f"{type(error).__name__}: {error}"[:200],
-                             len(buffer) if hasattr(buffer, "__len__") else 0)
+            value = Received(
+                self._count,
+                None,
+                f"{type(error).__name__}: {error}"[:200],
+                len(buffer) if hasattr(buffer, "__len__") else 0,
+            )
         abstract_value.set_value(value)
 
     def Serialize(self, abstract_value):
@@ -214,7 +225,6 @@ class LcmTap:
         return [] if message is None else [message]
 
 
-
 # --------------------------------------------------------------------------
 # Receivers.
 
@@ -222,9 +232,19 @@ class LcmTap:
 class _Receiver(LeafSystem, Clocked):
     """Shared machinery of the receivers (see the module doc)."""
 
-    def __init__(self, *, data_name: str, initial_data: np.ndarray, timeout: float,
-                 max_future: float, poll_period: float, clock_offset: float,
-                 validate, decode, max_loss_fraction: float = 0.25):
+    def __init__(
+        self,
+        *,
+        data_name: str,
+        initial_data: np.ndarray,
+        timeout: float,
+        max_future: float,
+        poll_period: float,
+        clock_offset: float,
+        validate,
+        decode,
+        max_loss_fraction: float = 0.25,
+    ):
         """validate(msg) -> reason or None; decode(msg, clock_offset) -> (data vector
         whose element 0 is the stamp, {extra state index: vector})."""
         LeafSystem.__init__(self)
@@ -244,7 +264,8 @@ class _Receiver(LeafSystem, Clocked):
         self._poll_period = float(poll_period)
         self._declare_clock(clock_offset)
         self._message_port = self.DeclareAbstractInputPort(
-            "lcm_message", AbstractValue.Make(Received()))
+            "lcm_message", AbstractValue.Make(Received())
+        )
         self._initial_data = np.asarray(initial_data, dtype=float).copy()
         self._data_index = self.DeclareDiscreteState(BasicVector(self._initial_data))
         health = np.zeros(RECEIVER_HEALTH_SIZE)
@@ -256,13 +277,21 @@ class _Receiver(LeafSystem, Clocked):
         # same judgement the next poll will commit), so the poll period adds no
         # latency; the health, the counters and the watchdog are updated at polls.
         self.DeclareVectorOutputPort(
-            data_name, self._initial_data.size, self._calc_data,
-            prerequisites_of_calc={self._message_port.ticket(), self.xd_ticket(),
-                                   self.time_ticket(), self.all_parameters_ticket()})
+            data_name,
+            self._initial_data.size,
+            self._calc_data,
+            prerequisites_of_calc={
+                self._message_port.ticket(),
+                self.xd_ticket(),
+                self.time_ticket(),
+                self.all_parameters_ticket(),
+            },
+        )
         self.DeclareStateOutputPort("health", self._health_index)
         self._extra_outputs()
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._poll_period, offset_sec=0.0, update=self._update)
+            period_sec=self._poll_period, offset_sec=0.0, update=self._update
+        )
 
     # Subclass hooks ---------------------------------------------------------
     def _extra_outputs(self) -> None:
@@ -281,8 +310,9 @@ class _Receiver(LeafSystem, Clocked):
         return context.get_discrete_state(self._health_index).get_value().copy()
 
     def _new_message(self, context, memory) -> Received | None:
-        received = (self._message_port.Eval(context) if self._message_port.HasValue(context)
-                    else Received())
+        received = (
+            self._message_port.Eval(context) if self._message_port.HasValue(context) else Received()
+        )
         if isinstance(received, Received) and received.count != memory[_MEMORY["last_count"]]:
             return received
         return None
@@ -329,8 +359,9 @@ class _Receiver(LeafSystem, Clocked):
             if received is None:
                 return data
             health = context.get_discrete_state(self._health_index).get_value().copy()
-            accepted = self._judge(context.get_time(), self.clock_offset(context), received,
-                                   health, memory)
+            accepted = self._judge(
+                context.get_time(), self.clock_offset(context), received, health, memory
+            )
         except Exception:  # noqa: BLE001 - the next poll counts it; keep the accepted data
             return data
         return data if accepted is None or self._lossy(memory) else accepted[0]
@@ -407,16 +438,31 @@ class ScanReceiver(_Receiver):
     is rejected (``codecs.validate_scan``). ``health``: see the module doc.
     """
 
-    def __init__(self, metadata: codecs.ScanMetadata, *, timeout: float, max_future: float = 0.05,
-                 poll_period: float = 0.002, clock_offset: float = 0.0,
-                 angle_tolerance: float = 1e-5, max_loss_fraction: float = 0.25):
+    def __init__(
+        self,
+        metadata: codecs.ScanMetadata,
+        *,
+        timeout: float,
+        max_future: float = 0.05,
+        poll_period: float = 0.002,
+        clock_offset: float = 0.0,
+        angle_tolerance: float = 1e-5,
+        max_loss_fraction: float = 0.25,
+    ):
         self._metadata = metadata
         self._angle_tolerance = float(angle_tolerance)
         initial = formats.pack_scan(-math.inf, False, np.full(metadata.num_beams, np.nan))
-        super().__init__(data_name="scan", initial_data=initial, timeout=timeout,
-                         max_future=max_future, poll_period=poll_period,
-                         clock_offset=clock_offset, validate=self._validate,
-                         decode=self._decode, max_loss_fraction=max_loss_fraction)
+        super().__init__(
+            data_name="scan",
+            initial_data=initial,
+            timeout=timeout,
+            max_future=max_future,
+            poll_period=poll_period,
+            clock_offset=clock_offset,
+            validate=self._validate,
+            decode=self._decode,
+            max_loss_fraction=max_loss_fraction,
+        )
 
     @property
     def metadata(self) -> codecs.ScanMetadata:
@@ -454,20 +500,35 @@ class RobotStatusReceiver(_Receiver):
     the controller reported them (for displays and logs only).
     """
 
-    def __init__(self, *, timeout: float, num_joints: int = formats.NUM_ROBOT_JOINTS,
-                 max_future: float = 0.05, poll_period: float = 0.002,
-                 clock_offset: float = 0.0, max_loss_fraction: float = 0.25):
+    def __init__(
+        self,
+        *,
+        timeout: float,
+        num_joints: int = formats.NUM_ROBOT_JOINTS,
+        max_future: float = 0.05,
+        poll_period: float = 0.002,
+        clock_offset: float = 0.0,
+        max_loss_fraction: float = 0.25,
+    ):
         self._num_joints = int(num_joints)
         initial = np.zeros(formats.ROBOT_STATUS_SIZE)
         initial[0] = -math.inf
-        super().__init__(data_name="robot_status", initial_data=initial, timeout=timeout,
-                         max_future=max_future, poll_period=poll_period,
-                         clock_offset=clock_offset, validate=self._validate,
-                         decode=self._decode, max_loss_fraction=max_loss_fraction)
+        super().__init__(
+            data_name="robot_status",
+            initial_data=initial,
+            timeout=timeout,
+            max_future=max_future,
+            poll_period=poll_period,
+            clock_offset=clock_offset,
+            validate=self._validate,
+            decode=self._decode,
+            max_loss_fraction=max_loss_fraction,
+        )
 
     def _extra_outputs(self) -> None:
         self._controller_index = self.DeclareDiscreteState(
-            BasicVector([1.0, 0.0, float(ssm_lcm.robot_status_t.LAMP_OFF)]))
+            BasicVector([1.0, 0.0, float(ssm_lcm.robot_status_t.LAMP_OFF)])
+        )
         self.DeclareStateOutputPort("controller_state", self._controller_index)
 
     def _validate(self, msg) -> str | None:
@@ -477,8 +538,7 @@ class RobotStatusReceiver(_Receiver):
 
     def _decode(self, msg, clock_offset):
         vector = codecs.robot_status_msg_to_vector(msg, clock_offset=clock_offset)
-        controller = np.array([1.0 if msg.paused else 0.0, msg.speed_override, msg.lamp],
-                              dtype=float)
+        controller = np.array(
+            [1.0 if msg.paused else 0.0, msg.speed_override, msg.lamp], dtype=float
+        )
         return vector, {self._controller_index: controller}
-
-

@@ -88,8 +88,14 @@ class CommandSender(LeafSystem, Clocked):
     key (an explicit, unauthenticated run) the MAC is all zero.
     """
 
-    def __init__(self, sender_id: str, *, sequence_base: int = 0, clock_offset: float = 0.0,
-                 key: bytes | None = None):
+    def __init__(
+        self,
+        sender_id: str,
+        *,
+        sequence_base: int = 0,
+        clock_offset: float = 0.0,
+        key: bytes | None = None,
+    ):
         LeafSystem.__init__(self)
         if not sender_id:
             raise ValueError("sender_id must not be empty")
@@ -103,8 +109,11 @@ class CommandSender(LeafSystem, Clocked):
         self._declare_clock(clock_offset)
         self._command_port = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
         self.DeclareAbstractOutputPort(
-            "ssm_command", lambda: AbstractValue.Make(ssm_lcm.ssm_command_t()), self._calc,
-            prerequisites_of_calc={self._command_port.ticket(), self.all_parameters_ticket()})
+            "ssm_command",
+            lambda: AbstractValue.Make(ssm_lcm.ssm_command_t()),
+            self._calc,
+            prerequisites_of_calc={self._command_port.ticket(), self.all_parameters_ticket()},
+        )
 
     @property
     def sender_id(self) -> str:
@@ -126,18 +135,22 @@ class CommandSender(LeafSystem, Clocked):
         offset = self.clock_offset(context)
         fallback_utime = codecs.seconds_to_utime(context.get_time(), clock_offset=offset)
         if not self._command_port.HasValue(context):
-            return _stop_message(self._sender_id, self._sequence_base, fallback_utime,
-                                 StopReason.STARTUP)
+            return _stop_message(
+                self._sender_id, self._sequence_base, fallback_utime, StopReason.STARTUP
+            )
         vector = np.array(self._command_port.Eval(context), dtype=float)
         sequence = vector[formats.COMMAND["sequence"]]
-        seq = self._sequence_base + (int(sequence) if math.isfinite(sequence) and sequence >= 0
-                                     else 0)
+        seq = self._sequence_base + (
+            int(sequence) if math.isfinite(sequence) and sequence >= 0 else 0
+        )
         try:
             vector[formats.COMMAND["speed_limit"]] = _port_value(
-                vector[formats.COMMAND["speed_limit"]])
+                vector[formats.COMMAND["speed_limit"]]
+            )
             vector[formats.COMMAND["sequence"]] = 0.0
-            msg = codecs.command_vector_to_msg(vector, sender_id=self._sender_id,
-                                               clock_offset=offset)
+            msg = codecs.command_vector_to_msg(
+                vector, sender_id=self._sender_id, clock_offset=offset
+            )
             msg.sequence = seq
             return msg
         except (ValueError, OverflowError):
@@ -171,8 +184,16 @@ class StatusSender(LeafSystem, Clocked):
     output's stamp with the controller's track_timeout.
     """
 
-    def __init__(self, ssm_params, max_objects: int, scanners: list[str], *, sender_id: str,
-                 sequence_base: int = 0, clock_offset: float = 0.0):
+    def __init__(
+        self,
+        ssm_params,
+        max_objects: int,
+        scanners: list[str],
+        *,
+        sender_id: str,
+        sequence_base: int = 0,
+        clock_offset: float = 0.0,
+    ):
         LeafSystem.__init__(self)
         self._params = ssm_params
         self._sender_id = sender_id
@@ -180,15 +201,18 @@ class StatusSender(LeafSystem, Clocked):
         self._declare_clock(clock_offset)
         self._command = self.DeclareVectorInputPort("command", formats.COMMAND_SIZE)
         self._limiting = self.DeclareVectorInputPort("limiting_pair", LIMITING_PAIR_SIZE)
-        self._tracks = self.DeclareVectorInputPort("tracked_objects",
-                                                   formats.tracks_size(max_objects))
+        self._tracks = self.DeclareVectorInputPort(
+            "tracked_objects", formats.tracks_size(max_objects)
+        )
         self._circles = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)
         self._robot_health = self.DeclareVectorInputPort("robot_health", RECEIVER_HEALTH_SIZE)
-        self._scan_health = [self.DeclareVectorInputPort(f"scan_health_{name}",
-                                                         RECEIVER_HEALTH_SIZE)
-                             for name in scanners]
+        self._scan_health = [
+            self.DeclareVectorInputPort(f"scan_health_{name}", RECEIVER_HEALTH_SIZE)
+            for name in scanners
+        ]
         self.DeclareAbstractOutputPort(
-            "ssm_status", lambda: AbstractValue.Make(ssm_lcm.ssm_status_t()), self._calc)
+            "ssm_status", lambda: AbstractValue.Make(ssm_lcm.ssm_status_t()), self._calc
+        )
 
     def _read(self, port, context, _size=None):
         return np.asarray(port.Eval(context), float) if port.HasValue(context) else None
@@ -200,17 +224,20 @@ class StatusSender(LeafSystem, Clocked):
             command = np.array([Command.STOP, 0.0, 0.0, t, StopReason.STARTUP], float)
         command = command.copy()
         command[formats.COMMAND["speed_limit"]] = _port_value(
-            command[formats.COMMAND["speed_limit"]])
+            command[formats.COMMAND["speed_limit"]]
+        )
         fields = {}
         limiting = self._read(self._limiting, context, 6)
         if limiting is not None and limiting[1] >= 0:
+
             def known(value, unknown):
                 value = _port_value(value)
                 return unknown if math.isnan(value) else value
 
             human_id = _port_value(limiting[5])
-            fields["limiting_object_id"] = (int(human_id) if math.isfinite(human_id)
-                                            and human_id >= 0 else -1)
+            fields["limiting_object_id"] = (
+                int(human_id) if math.isfinite(human_id) and human_id >= 0 else -1
+            )
             fields["limiting_robot_circle"] = int(limiting[1])
             # Unknown geometry (a fault) reads as violated: D -inf, S +inf, D - S -inf.
             fields["separation_distance"] = known(limiting[2], -math.inf)
@@ -237,16 +264,17 @@ class StatusSender(LeafSystem, Clocked):
             fields["robot_speed"] = float(value) if math.isfinite(value) else 0.0
         robot = self._read(self._robot_health, context, None)
         reason = int(command[formats.COMMAND["reason"]])
-        fields["robot_stale"] = bool(robot is None or robot[HEALTH["stale"]] > 0.5
-                                     or reason == StopReason.STALE_ROBOT)
+        fields["robot_stale"] = bool(
+            robot is None or robot[HEALTH["stale"]] > 0.5 or reason == StopReason.STALE_ROBOT
+        )
         fields["rejected_robot_status"] = rejected_count(robot) if robot is not None else 0
         scans = [self._read(port, context, None) for port in self._scan_health]
         scans = [h for h in scans if h is not None]
         fields["rejected_scans"] = sum(rejected_count(h) for h in scans)
         fields["scanner_stale"] = bool(any(h[HEALTH["stale"]] > 0.5 for h in scans))
         fields["rejected_out_of_sequence"] = (
-            (out_of_sequence_count(robot) if robot is not None else 0)
-            + sum(out_of_sequence_count(h) for h in scans))
+            out_of_sequence_count(robot) if robot is not None else 0
+        ) + sum(out_of_sequence_count(h) for h in scans)
         try:
             status = codecs.SsmStatus.from_command_vector(command, **fields)
         except ValueError:
@@ -258,13 +286,19 @@ class StatusSender(LeafSystem, Clocked):
         offset = self.clock_offset(context)
         status = self.status(context)
         command = self._read(self._command, context, None)
-        tick = int(command[formats.COMMAND["sequence"]]) if command is not None and math.isfinite(
-            command[formats.COMMAND["sequence"]]) else 0
+        tick = (
+            int(command[formats.COMMAND["sequence"]])
+            if command is not None and math.isfinite(command[formats.COMMAND["sequence"]])
+            else 0
+        )
         if not math.isfinite(status.stamp):
             status.stamp = context.get_time()
-        return codecs.status_to_msg(status, sender_id=self._sender_id,
-                                    sequence=self._sequence_base + max(tick, 0),
-                                    clock_offset=offset)
+        return codecs.status_to_msg(
+            status,
+            sender_id=self._sender_id,
+            sequence=self._sequence_base + max(tick, 0),
+            clock_offset=offset,
+        )
 
     def _calc(self, context, output) -> None:
         try:
@@ -293,27 +327,42 @@ class TracksSender(LeafSystem, Clocked):
     and offset.
     """
 
-    def __init__(self, max_objects: int, *, period: float, offset: float = 0.0,
-                 tracker: str = "tracker", sequence_base: int = 0, clock_offset: float = 0.0):
+    def __init__(
+        self,
+        max_objects: int,
+        *,
+        period: float,
+        offset: float = 0.0,
+        tracker: str = "tracker",
+        sequence_base: int = 0,
+        clock_offset: float = 0.0,
+    ):
         LeafSystem.__init__(self)
         self._period, self._offset = float(period), float(offset)
         self._tracker = tracker
         self._sequence_base = int(sequence_base)
         self._max_objects = int(max_objects)
         self._declare_clock(clock_offset)
-        self._tracks = self.DeclareVectorInputPort("tracked_objects",
-                                                   formats.tracks_size(max_objects))
+        self._tracks = self.DeclareVectorInputPort(
+            "tracked_objects", formats.tracks_size(max_objects)
+        )
         self.DeclareAbstractOutputPort(
-            "tracked_objects_msg", lambda: AbstractValue.Make(ssm_lcm.tracked_objects_t()),
-            self._calc)
+            "tracked_objects_msg",
+            lambda: AbstractValue.Make(ssm_lcm.tracked_objects_t()),
+            self._calc,
+        )
 
     def _calc(self, context, output) -> None:
         tick = max(0, round((context.get_time() - self._offset) / self._period))
         sequence = self._sequence_base + tick
         offset = self.clock_offset(context)
         try:
-            msg = codecs.tracks_vector_to_msg(self._tracks.Eval(context), sequence=sequence,
-                                              clock_offset=offset, tracker=self._tracker)
+            msg = codecs.tracks_vector_to_msg(
+                self._tracks.Eval(context),
+                sequence=sequence,
+                clock_offset=offset,
+                tracker=self._tracker,
+            )
         except Exception:  # noqa: BLE001 - display only; say "unhealthy" instead
             msg = ssm_lcm.tracked_objects_t()
             msg.utime = max(0, codecs.seconds_to_utime(context.get_time(), clock_offset=offset))
@@ -344,15 +393,17 @@ class LampsFromController(LeafSystem):
     def __init__(self):
         super().__init__()
         self._input = self.DeclareVectorInputPort("controller_state", CONTROLLER_STATE_SIZE)
-        self.DeclareVectorOutputPort("lamps", 3, self._calc,
-                                     prerequisites_of_calc={self._input.ticket()})
+        self.DeclareVectorOutputPort(
+            "lamps", 3, self._calc, prerequisites_of_calc={self._input.ticket()}
+        )
 
     def _calc(self, context, output):
         value = float(self._input.Eval(context)[CONTROLLER_STATE_FIELDS.index("lamp")])
         lamp = int(value) if math.isfinite(value) else -1
         t = ssm_lcm.robot_status_t
-        output.SetFromVector([float(lamp == t.LAMP_RED), float(lamp == t.LAMP_YELLOW),
-                              float(lamp == t.LAMP_GREEN)])
+        output.SetFromVector(
+            [float(lamp == t.LAMP_RED), float(lamp == t.LAMP_YELLOW), float(lamp == t.LAMP_GREEN)]
+        )
 
 
 class OcclusionSender(LeafSystem, Clocked):
@@ -376,8 +427,16 @@ class OcclusionSender(LeafSystem, Clocked):
     no regions and utime of the send time.
     """
 
-    def __init__(self, regions_size: int, max_vertices: int, *, period: float,
-                 offset: float = 0.0, sequence_base: int = 0, clock_offset: float = 0.0):
+    def __init__(
+        self,
+        regions_size: int,
+        max_vertices: int,
+        *,
+        period: float,
+        offset: float = 0.0,
+        sequence_base: int = 0,
+        clock_offset: float = 0.0,
+    ):
         LeafSystem.__init__(self)
         self._period, self._offset = float(period), float(offset)
         self._max_vertices = int(max_vertices)
@@ -385,25 +444,34 @@ class OcclusionSender(LeafSystem, Clocked):
         self._declare_clock(clock_offset)
         self._regions = self.DeclareVectorInputPort("occlusion_regions", regions_size)
         self.DeclareAbstractOutputPort(
-            "occlusion_regions_msg", lambda: AbstractValue.Make(ssm_lcm.occlusion_regions_t()),
-            self._calc)
+            "occlusion_regions_msg",
+            lambda: AbstractValue.Make(ssm_lcm.occlusion_regions_t()),
+            self._calc,
+        )
 
     def _calc(self, context, output) -> None:
         tick = max(0, round((context.get_time() - self._offset) / self._period))
         sequence = self._sequence_base + tick
         offset = self.clock_offset(context)
-        kinds = {STATIC: ssm_lcm.occlusion_region_t.KIND_STATIC,
-                 DYNAMIC: ssm_lcm.occlusion_region_t.KIND_DYNAMIC}
+        kinds = {
+            STATIC: ssm_lcm.occlusion_region_t.KIND_STATIC,
+            DYNAMIC: ssm_lcm.occlusion_region_t.KIND_DYNAMIC,
+        }
         try:
             stamp, _, regions = unpack_occlusion_regions(
-                self._regions.Eval(context), self._max_vertices)
+                self._regions.Eval(context), self._max_vertices
+            )
             msg = codecs.occlusions_to_msg(
-                [codecs.OcclusionRegion(kind=kinds[kind], vertices=polygon)
-                 for kind, polygon in regions],
-                stamp=max(stamp, 0.0), sequence=sequence, clock_offset=offset)
+                [
+                    codecs.OcclusionRegion(kind=kinds[kind], vertices=polygon)
+                    for kind, polygon in regions
+                ],
+                stamp=max(stamp, 0.0),
+                sequence=sequence,
+                clock_offset=offset,
+            )
         except Exception:  # noqa: BLE001 - display only; an empty message instead
-            msg = codecs.occlusions_to_msg([], stamp=context.get_time(), sequence=sequence,
-                                           clock_offset=offset)
+            msg = codecs.occlusions_to_msg(
+                [], stamp=context.get_time(), sequence=sequence, clock_offset=offset
+            )
         output.set_value(msg)
-
-

@@ -48,11 +48,11 @@ MODE_STOP_CONTINUOUS = 0x25
 CMD_REQUEST_VALUES = 0x30
 ANSWER_MODE = 0xA0
 ANSWER_VALUES = 0xB0
-UNITS_MM = {0: 10.0, 1: 1.0}          # unit bits → mm per count
-MAX_VALUES = 1023                     # 10 bits of count
+UNITS_MM = {0: 10.0, 1: 1.0}  # unit bits → mm per count
+MAX_VALUES = 1023  # 10 bits of count
 MAX_TELEGRAM_BYTES = 4 + 1 + 2 + 2 * MAX_VALUES + 1 + 2
-RESERVED_MM = 0x1FF7                  # 13-bit mm mode: reserved codes from here
-RESERVED_CM = 8183                    # cm mode: reserved codes from here
+RESERVED_MM = 0x1FF7  # 13-bit mm mode: reserved codes from here
+RESERVED_CM = 8183  # cm mode: reserved codes from here
 
 
 def crc16(data: bytes) -> int:
@@ -66,8 +66,9 @@ def crc16(data: bytes) -> int:
     return crc & 0xFFFF
 
 
-def frame(command: int, data: bytes = b"", *, address: int = HOST_ADDRESS,
-          status: int | None = None) -> bytes:
+def frame(
+    command: int, data: bytes = b"", *, address: int = HOST_ADDRESS, status: int | None = None
+) -> bytes:
     """One telegram. `status` (a device's telegrams) is appended after the data."""
     body = bytes([command]) + bytes(data) + (b"" if status is None else bytes([status]))
     if not 0 <= address <= 0xFF or len(body) > 0xFFFF:
@@ -106,11 +107,11 @@ class Telegram:
 class ScanTelegram:
     """A B0 telegram: measured values of one scan."""
 
-    values: tuple[int, ...]       # raw words
-    unit_bits: int                # 0 cm, 1 mm
+    values: tuple[int, ...]  # raw words
+    unit_bits: int  # 0 cm, 1 mm
     status: int = 0
     address: int = DEVICE_ADDRESS
-    partial: bool = False         # bit 13 of the count word (partial scan)
+    partial: bool = False  # bit 13 of the count word (partial scan)
 
     @property
     def unit_mm(self) -> float | None:
@@ -148,8 +149,7 @@ def encode_scan(telegram: ScanTelegram) -> bytes:
         raise ValueError("too many values")
     if telegram.unit_bits not in (0, 1, 2, 3):
         raise ValueError("unit bits are 2 bits")
-    count = len(telegram.values) | (telegram.unit_bits << 14) | (0x2000 if telegram.partial
-                                                                 else 0)
+    count = len(telegram.values) | (telegram.unit_bits << 14) | (0x2000 if telegram.partial else 0)
     data = struct.pack("<H", count) + struct.pack(f"<{len(telegram.values)}H", *telegram.values)
     return frame(ANSWER_VALUES, data, address=telegram.address, status=telegram.status)
 
@@ -192,7 +192,7 @@ def decode(telegram: bytes) -> ScanTelegram | Telegram | Rejected:
     address, command = telegram[1], telegram[4]
     body = telegram[5:-2]
     if not address & 0x80:
-        return Telegram(address, command, body)            # a host's request
+        return Telegram(address, command, body)  # a host's request
     if not body:
         return Rejected("device telegram without status", snippet)
     data, status = body[:-1], body[-1]
@@ -202,7 +202,7 @@ def decode(telegram: bytes) -> ScanTelegram | Telegram | Rejected:
         return Rejected("B0 without a value count", snippet)
     word = struct.unpack_from("<H", data, 0)[0]
     count, unit_bits = word & 0x3FF, word >> 14
-    if len(data) not in (2 + 2 * count, 2 + 2 * count + 1):   # optional real-time index byte
+    if len(data) not in (2 + 2 * count, 2 + 2 * count + 1):  # optional real-time index byte
         return Rejected(f"B0 announces {count} values but carries {len(data) - 2} bytes", snippet)
     values = struct.unpack_from(f"<{count}H", data, 2)
     return ScanTelegram(values, unit_bits, status, address, bool(word & 0x2000))
@@ -243,7 +243,7 @@ class TelegramStream:
                 self.acks += skipped.count(ACK)
                 self.naks += skipped.count(NAK)
                 self.garbage_bytes += len(skipped) - skipped.count(ACK) - skipped.count(NAK)
-                del buffer[:len(skipped)]
+                del buffer[: len(skipped)]
                 continue
             if len(buffer) < 4:
                 break

@@ -14,8 +14,7 @@ import socket
 import subprocess
 import sys
 
-SETUP = ("ip link set lo up && ip link set lo multicast on && "
-         "ip route add 224.0.0.0/4 dev lo")
+SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 MARKER = "SSM_PRIVATE_NETNS"
 
 
@@ -42,8 +41,13 @@ def unshare_available(timeout: float = 10.0) -> tuple[bool, str]:
     if shutil.which("ip") is None:
         return False, "the ip command (iproute2) is not installed"
     try:
-        result = subprocess.run(["unshare", "-n", "sh", "-c", SETUP], capture_output=True,
-                                text=True, timeout=timeout, check=False)
+        result = subprocess.run(
+            ["unshare", "-n", "sh", "-c", SETUP],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
     except (OSError, subprocess.TimeoutExpired) as error:
         return False, f"unshare -n failed: {error}"
     if result.returncode != 0:

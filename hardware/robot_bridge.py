@@ -67,24 +67,28 @@ class RobotBridgeConfig:
     max_command_age: float = 0.1
     max_command_future: float = 0.05
     reconnect: float = 0.2
-    key: bytes | None = None        # None: unauthenticated (explicit and warned)
+    key: bytes | None = None  # None: unauthenticated (explicit and warned)
     max_gap: int = 10_000
-    max_outbox: int = 64 * 1024     # bytes queued for a robot that does not read
-    send_buffer: int = 0            # SO_SNDBUF of the robot socket (0: the system's)
+    max_outbox: int = 64 * 1024  # bytes queued for a robot that does not read
+    send_buffer: int = 0  # SO_SNDBUF of the robot socket (0: the system's)
 
     def filter_config(self) -> FilterConfig:
         return FilterConfig(
-            sender_id=self.sender_id, key=self.key, max_age=self.max_command_age,
-            max_future=self.max_command_future, stop_hold=self.hold_us / 1e6,
-            max_gap=self.max_gap, stale_after=self.command_timeout,
-            silence_timeout=self.command_timeout)
+            sender_id=self.sender_id,
+            key=self.key,
+            max_age=self.max_command_age,
+            max_future=self.max_command_future,
+            stop_hold=self.hold_us / 1e6,
+            max_gap=self.max_gap,
+            stale_after=self.command_timeout,
+            silence_timeout=self.command_timeout,
+        )
 
 
 class RobotBridge:
     """One controller connection and one LCM instance, driven by run()."""
 
-    def __init__(self, config: RobotBridgeConfig, lcm, *, clock=time.monotonic,
-                 on_cmd_sent=None):
+    def __init__(self, config: RobotBridgeConfig, lcm, *, clock=time.monotonic, on_cmd_sent=None):
         self.config = config
         self.lcm = lcm
         self._clock = clock
@@ -100,12 +104,25 @@ class RobotBridge:
         self._sent_at = -math.inf
         self._next_connect = 0.0
         self._outbox = bytearray()
-        self.stats = {"connects": 0, "pos_received": 0, "status_published": 0,
-                      "frames_rejected": 0, "commands_received": 0, "commands_accepted": 0,
-                      "commands_rejected": 0, "stop_forwarded_from_rejected": 0,
-                      "cmd_sent": 0, "ack_accepted": 0, "ack_rejected": 0,
-                      "ssm_silent_stops": 0, "unauthenticated": 0, "resume_held": 0,
-                      "sequence_resets": 0, "outbox_overflows": 0, "max_outbox_bytes": 0}
+        self.stats = {
+            "connects": 0,
+            "pos_received": 0,
+            "status_published": 0,
+            "frames_rejected": 0,
+            "commands_received": 0,
+            "commands_accepted": 0,
+            "commands_rejected": 0,
+            "stop_forwarded_from_rejected": 0,
+            "cmd_sent": 0,
+            "ack_accepted": 0,
+            "ack_rejected": 0,
+            "ssm_silent_stops": 0,
+            "unauthenticated": 0,
+            "resume_held": 0,
+            "sequence_resets": 0,
+            "outbox_overflows": 0,
+            "max_outbox_bytes": 0,
+        }
         self._subscription = lcm.subscribe(config.command_channel, self._on_command)
 
     @property
@@ -119,10 +136,15 @@ class RobotBridge:
     def _sync_stats(self) -> None:
         f = self.filter.stats
         self.stats.update(
-            commands_received=f["received"], commands_accepted=f["accepted"],
-            commands_rejected=f["rejected"], stop_forwarded_from_rejected=f["stop_from_rejected"],
-            unauthenticated=f["unauthenticated"], resume_held=f["held"],
-            sequence_resets=f["sequence_resets"], ssm_silent_stops=f["silent_stops"])
+            commands_received=f["received"],
+            commands_accepted=f["accepted"],
+            commands_rejected=f["rejected"],
+            stop_forwarded_from_rejected=f["stop_from_rejected"],
+            unauthenticated=f["unauthenticated"],
+            resume_held=f["held"],
+            sequence_resets=f["sequence_resets"],
+            ssm_silent_stops=f["silent_stops"],
+        )
 
     @property
     def outbox_bytes(self) -> int:
@@ -184,7 +206,7 @@ class RobotBridge:
         if codecs.validate_robot_status(msg) is not None:
             self.stats["frames_rejected"] += 1
             return
-        self._status_count += 1   # consecutive: a receiver counts gaps as losses
+        self._status_count += 1  # consecutive: a receiver counts gaps as losses
         self.lcm.publish(self.config.status_channel, msg.encode())
         self.stats["status_published"] += 1
 
@@ -195,18 +217,28 @@ class RobotBridge:
         limit = 0.0 if current.command == Command.STOP else current.speed_limit
         if not limit >= 0.0:
             current, limit = Current(Command.STOP, 0.0, StopReason.INVALID_INPUT), 0.0
-        frame = robot_protocol.encode(robot_protocol.sign_command(
-            self.config.key, robot_protocol.RobotCommand(
-                sequence=self._cmd_sequence, sender_utime=host_utime(),
-                sender_id=self.config.sender_id, command=current.command, speed_limit=limit,
-                reason=current.reason, hold_us=self.config.hold_us)))
+        frame = robot_protocol.encode(
+            robot_protocol.sign_command(
+                self.config.key,
+                robot_protocol.RobotCommand(
+                    sequence=self._cmd_sequence,
+                    sender_utime=host_utime(),
+                    sender_id=self.config.sender_id,
+                    command=current.command,
+                    speed_limit=limit,
+                    reason=current.reason,
+                    hold_us=self.config.hold_us,
+                ),
+            )
+        )
         self._cmd_sequence += 1
         if len(self._outbox) + len(frame) > self.config.max_outbox:
             # The robot stopped reading: drop the link. Its deadman and the
             # disconnect stop it; the bridge reconnects later.
             self.stats["outbox_overflows"] += 1
-            LOGGER.error("the robot does not read (%d bytes queued): dropping the link",
-                         len(self._outbox))
+            LOGGER.error(
+                "the robot does not read (%d bytes queued): dropping the link", len(self._outbox)
+            )
             self.filter.reset()
             self.disconnect()
             return
@@ -241,10 +273,12 @@ class RobotBridge:
         self.filter.current_at(now)
         self._sync_stats()
         if self.stats["ssm_silent_stops"] > silent:
-            LOGGER.warning("no acceptable SSM command for %.3f s: sending STOP",
-                           self.config.command_timeout)
-        if self.sock is not None and (self.current.key() != self._sent_key
-                                      or now - self._sent_at >= self.config.refresh):
+            LOGGER.warning(
+                "no acceptable SSM command for %.3f s: sending STOP", self.config.command_timeout
+            )
+        if self.sock is not None and (
+            self.current.key() != self._sent_key or now - self._sent_at >= self.config.refresh
+        ):
             self._send_cmd(self.current)
         return max(0.0, self._sent_at + self.config.refresh - self._clock())
 
@@ -288,25 +322,41 @@ def parse_address(text: str) -> tuple[str, int]:
 
 def main(argv=None) -> int:
     parser = Parser(prog="robot-bridge", description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", required=True, metavar="HOST:PORT",
-                        help="the robot controller's address")
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
-                        help="LCM URL (keep ttl=0)")
-    parser.add_argument("--status-channel", default="SSM_ROBOT_STATUS",
-                        help="LCM channel of robot_status_t")
-    parser.add_argument("--command-channel", default="SSM_COMMAND",
-                        help="LCM channel of ssm_command_t")
+    parser.add_argument(
+        "--robot", required=True, metavar="HOST:PORT", help="the robot controller's address"
+    )
+    parser.add_argument(
+        "--lcm-url",
+        default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
+        help="LCM URL (keep ttl=0)",
+    )
+    parser.add_argument(
+        "--status-channel", default="SSM_ROBOT_STATUS", help="LCM channel of robot_status_t"
+    )
+    parser.add_argument(
+        "--command-channel", default="SSM_COMMAND", help="LCM channel of ssm_command_t"
+    )
     parser.add_argument("--sender-id", default="ssm", help="the accepted command sender")
-    parser.add_argument("--key-file", default=None,
-                        help="HMAC key of ssm_command_t (python -m hardware.auth generate FILE)")
-    parser.add_argument("--no-auth", action="store_true",
-                        help="accept unauthenticated commands (any local process can send them)")
+    parser.add_argument(
+        "--key-file",
+        default=None,
+        help="HMAC key of ssm_command_t (python -m hardware.auth generate FILE)",
+    )
+    parser.add_argument(
+        "--no-auth",
+        action="store_true",
+        help="accept unauthenticated commands (any local process can send them)",
+    )
     parser.add_argument("--hold", type=float, default=0.2, help="CMD hold time [s]")
     parser.add_argument("--refresh", type=float, default=0.05, help="[s]")
     parser.add_argument("--command-timeout", type=float, default=0.1, help="[s]")
     parser.add_argument("--max-command-age", type=float, default=0.1, help="[s]")
-    parser.add_argument("--duration", type=float, default=math.inf,
-                        help="seconds to run (inf: until SIGINT/SIGTERM)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=math.inf,
+        help="seconds to run (inf: until SIGINT/SIGTERM)",
+    )
     return main_of(parser, _main, argv)
 
 
@@ -317,8 +367,9 @@ def _main(args) -> int:
         raise UsageError(f"--robot: {error}") from error
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
     if args.no_auth == bool(args.key_file):
-        raise UsageError("--key-file: give --key-file KEY, or --no-auth to run without "
-                         "authentication")
+        raise UsageError(
+            "--key-file: give --key-file KEY, or --no-auth to run without authentication"
+        )
     key = None
     if args.key_file:
         try:
@@ -326,13 +377,21 @@ def _main(args) -> int:
         except (auth.KeyFileError, OSError) as error:
             raise UsageError(f"--key-file: {error}") from error
     else:
-        LOGGER.warning("running WITHOUT command authentication (--no-auth): any local "
-                       "process can command the robot")
-    config = RobotBridgeConfig(key=key, 
-        robot_address=address, status_channel=args.status_channel,
-        command_channel=args.command_channel, sender_id=args.sender_id,
-        hold_us=round(args.hold * 1e6), refresh=args.refresh,
-        command_timeout=args.command_timeout, max_command_age=args.max_command_age)
+        LOGGER.warning(
+            "running WITHOUT command authentication (--no-auth): any local "
+            "process can command the robot"
+        )
+    config = RobotBridgeConfig(
+        key=key,
+        robot_address=address,
+        status_channel=args.status_channel,
+        command_channel=args.command_channel,
+        sender_id=args.sender_id,
+        hold_us=round(args.hold * 1e6),
+        refresh=args.refresh,
+        command_timeout=args.command_timeout,
+        max_command_age=args.max_command_age,
+    )
     try:
         bus = lcm.LCM(args.lcm_url)
     except (RuntimeError, OSError) as error:
@@ -343,8 +402,7 @@ def _main(args) -> int:
         signal.signal(signum, lambda *_: stopping.append(True))
     bridge.run(args.duration, stop=lambda: bool(stopping))
     bridge._sync_stats()
-    print(json.dumps({"robot_bridge": bridge.stats, "rejections": bridge.rejections}),
-          flush=True)
+    print(json.dumps({"robot_bridge": bridge.stats, "rejections": bridge.rejections}), flush=True)
     return 0
 
 

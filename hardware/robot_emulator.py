@@ -58,8 +58,8 @@ class _Client:
         self.parser = robot_protocol.FrameParser()
         self.outbox = bytearray()
         self.connected_at = now
-        self.heard_at = now          # last well-formed frame
-        self.commanded = False       # has sent a well-formed CMD (then it gets POS)
+        self.heard_at = now  # last well-formed frame
+        self.commanded = False  # has sent a well-formed CMD (then it gets POS)
 
 
 class RobotEmulator:
@@ -74,9 +74,18 @@ class RobotEmulator:
     them), and POS reports go to every connection that has sent a CMD.
     """
 
-    def __init__(self, robot: EmulatedRobot, *, rate_hz: float = 53.0, port: int = 0,
-                 di_schedule=(), clock=time.monotonic, max_clients: int = 4,
-                 idle_timeout: float = 2.0, max_outbox: int = 1 << 20):
+    def __init__(
+        self,
+        robot: EmulatedRobot,
+        *,
+        rate_hz: float = 53.0,
+        port: int = 0,
+        di_schedule=(),
+        clock=time.monotonic,
+        max_clients: int = 4,
+        idle_timeout: float = 2.0,
+        max_outbox: int = 1 << 20,
+    ):
         if max_clients < 1 or not idle_timeout > 0:
             raise ValueError("max_clients must be >= 1 and idle_timeout > 0")
         self.robot = robot
@@ -91,9 +100,17 @@ class RobotEmulator:
         self.server.setblocking(False)
         self.port = self.server.getsockname()[1]
         self.clients: dict[socket.socket, _Client] = {}
-        self.stats = {"connections": 0, "pos_sent": 0, "cmd_received": 0, "cmd_accepted": 0,
-                      "cmd_rejected": 0, "frames_rejected": 0, "idle_closed": 0,
-                      "evicted": 0, "outbox_overflows": 0}
+        self.stats = {
+            "connections": 0,
+            "pos_sent": 0,
+            "cmd_received": 0,
+            "cmd_accepted": 0,
+            "cmd_rejected": 0,
+            "frames_rejected": 0,
+            "idle_closed": 0,
+            "evicted": 0,
+            "outbox_overflows": 0,
+        }
         self._next_report = 0.0
         self._next_step = 0.0
 
@@ -121,9 +138,10 @@ class RobotEmulator:
         if len(self.clients) >= self.max_clients:
             # Make room: a connection that never sent a well-formed CMD goes first
             # (the oldest of them), else the one quiet for longest.
-            victim = min(self.clients.values(),
-                         key=lambda c: (c.commanded, c.heard_at if c.commanded
-                                        else c.connected_at))
+            victim = min(
+                self.clients.values(),
+                key=lambda c: (c.commanded, c.heard_at if c.commanded else c.connected_at),
+            )
             self.stats["evicted"] += 1
             self.drop_client(victim.sock)
         sock.setblocking(False)
@@ -140,7 +158,7 @@ class RobotEmulator:
             return
         client.sock.close()
         if client.commanded:
-            self.robot.gate.reset(id(client))   # a silent link fails safe
+            self.robot.gate.reset(id(client))  # a silent link fails safe
             LOGGER.info("commanding client disconnected; robot stops")
 
     def receive(self, sock: socket.socket) -> None:
@@ -175,7 +193,7 @@ class RobotEmulator:
             return
         if len(client.outbox) + len(data) > self.max_outbox:
             self.stats["outbox_overflows"] += 1
-            self.drop_client(client.sock)   # the client stopped reading
+            self.drop_client(client.sock)  # the client stopped reading
             return
         client.outbox += data
         try:
@@ -239,5 +257,3 @@ class RobotEmulator:
         for sock in list(self.clients):
             self.drop_client(sock)
         self.server.close()
-
-

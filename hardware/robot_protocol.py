@@ -67,12 +67,12 @@ class AckReason(enum.StrEnum):
     """Why the controller accepted or refused a command."""
 
     OK = "OK"
-    REPLAY = "REPLAY"          # sequence already seen
-    ORDER = "ORDER"            # sequence older than the last accepted
-    SENDER = "SENDER"          # not the configured sender
-    AUTH = "AUTH"              # no MAC, or one that does not verify
-    LIMIT = "LIMIT"            # speed limit not acceptable
-    HOLD = "HOLD"              # a RESUME or SLOW while a STOP still holds
+    REPLAY = "REPLAY"  # sequence already seen
+    ORDER = "ORDER"  # sequence older than the last accepted
+    SENDER = "SENDER"  # not the configured sender
+    AUTH = "AUTH"  # no MAC, or one that does not verify
+    LIMIT = "LIMIT"  # speed limit not acceptable
+    HOLD = "HOLD"  # a RESUME or SLOW while a STOP still holds
 
 
 # --------------------------------------------------------------------------
@@ -84,23 +84,23 @@ class PositionReport:
     """POS, robot → bridge (§4, plus the §6 control-task state)."""
 
     sequence: int
-    controller_utime: int                      # µs, controller clock
-    tcp_xyz: tuple[float, float, float]        # m, robot frame
-    tcp_rpy: tuple[float, float, float]        # rad
+    controller_utime: int  # µs, controller clock
+    tcp_xyz: tuple[float, float, float]  # m, robot frame
+    tcp_rpy: tuple[float, float, float]  # rad
     shoulder: int = ssm_lcm.robot_status_t.SHOULDER_RIGHT
     elbow: int = ssm_lcm.robot_status_t.ELBOW_UP
     wrist: int = ssm_lcm.robot_status_t.WRIST_NOFLIP
     turns: tuple[int, ...] = ()
-    joint_position: tuple[float, ...] = ()     # rail m first, then rad
-    joint_velocity: tuple[float, ...] = ()     # () when not reported
+    joint_position: tuple[float, ...] = ()  # rail m first, then rad
+    joint_velocity: tuple[float, ...] = ()  # () when not reported
     lamp: int = ssm_lcm.robot_status_t.LAMP_GREEN
     paused: bool = False
-    speed_override: float = 1.0                # fraction in [0, 1]
-    active_command: Command = Command.RESUME   # what the control task executes
-    applied_speed_limit: float = math.inf      # m/s
-    digital_inputs: int = 0                    # 6 SSM input lines, see PROTOCOL.md
-    input_mask: int = 0x3F                     # 1 = line honoured
-    last_command_sequence: int = -1            # last accepted CMD, -1 if none
+    speed_override: float = 1.0  # fraction in [0, 1]
+    active_command: Command = Command.RESUME  # what the control task executes
+    applied_speed_limit: float = math.inf  # m/s
+    digital_inputs: int = 0  # 6 SSM input lines, see PROTOCOL.md
+    input_mask: int = 0x3F  # 1 = line honoured
+    last_command_sequence: int = -1  # last accepted CMD, -1 if none
 
 
 @dc.dataclass(frozen=True)
@@ -108,20 +108,20 @@ class RobotCommand:
     """CMD, bridge → robot (§6)."""
 
     sequence: int
-    sender_utime: int                          # µs, sender clock
+    sender_utime: int  # µs, sender clock
     sender_id: str
     command: Command
-    speed_limit: float                         # m/s; inf for RESUME, 0 for STOP
+    speed_limit: float  # m/s; inf for RESUME, 0 for STOP
     reason: StopReason = StopReason.NONE
-    hold_us: int = 500_000                     # stop unless renewed within this
-    mac: str = ""                              # HMAC-SHA256 (64 hex digits) or "" if unsigned
+    hold_us: int = 500_000  # stop unless renewed within this
+    mac: str = ""  # HMAC-SHA256 (64 hex digits) or "" if unsigned
 
 
 @dc.dataclass(frozen=True)
 class CommandAck:
     """ACK, robot → bridge: the fate of one CMD."""
 
-    sequence: int                              # of the CMD acknowledged
+    sequence: int  # of the CMD acknowledged
     controller_utime: int
     accepted: bool
     reason: AckReason
@@ -523,7 +523,9 @@ class FrameParser:
                 break
             self._scanned = 1
             if dollar >= 0 and (newline < 0 or dollar < newline):
-                self._reject(out, Rejected("frame truncated by '$'", bytes(buffer[:min(dollar, 64)])))
+                self._reject(
+                    out, Rejected("frame truncated by '$'", bytes(buffer[: min(dollar, 64)]))
+                )
                 del buffer[:dollar]
                 continue
             frame = bytes(buffer[: newline + 1])

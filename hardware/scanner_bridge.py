@@ -67,8 +67,8 @@ class ScannerLink:
     range_min: float = 0.05
     range_max: float = 30.0
     zero_as_free: bool = False
-    protocol: str = "cola_a"         # or "lms2xx"
-    unit_mm: float = 1.0             # the configured distance unit
+    protocol: str = "cola_a"  # or "lms2xx"
+    unit_mm: float = 1.0  # the configured distance unit
 
     def __post_init__(self):
         self.channel = self.channel or f"SSM_SCAN_{self.name.upper()}"
@@ -82,13 +82,22 @@ class ScannerLink:
         return cola_a.TelegramStream() if self.protocol == "cola_a" else lms2xx.TelegramStream()
 
     def start_request(self) -> bytes:
-        return (cola_a.request_continuous(True) if self.protocol == "cola_a"
-                else lms2xx.request_continuous(True))
+        return (
+            cola_a.request_continuous(True)
+            if self.protocol == "cola_a"
+            else lms2xx.request_continuous(True)
+        )
 
 
 # LMS2xx: number of values → (angular range, resolution) in degrees.
-LMS2XX_GEOMETRY = {181: (180.0, 1.0), 361: (180.0, 0.5), 721: (180.0, 0.25),
-                   101: (100.0, 1.0), 201: (100.0, 0.5), 401: (100.0, 0.25)}
+LMS2XX_GEOMETRY = {
+    181: (180.0, 1.0),
+    361: (180.0, 0.5),
+    721: (180.0, 0.25),
+    101: (100.0, 1.0),
+    201: (100.0, 0.5),
+    401: (100.0, 0.25),
+}
 
 
 class _Link:
@@ -102,13 +111,27 @@ class _Link:
         self.base = session_base()
         self.count = 0
         self.next_connect = 0.0
-        self.stats = {"connects": 0, "telegrams": 0, "published": 0, "rejected": 0,
-                      "out_of_sequence": 0, "device_errors": 0, "bad_unit": 0}
+        self.stats = {
+            "connects": 0,
+            "telegrams": 0,
+            "published": 0,
+            "rejected": 0,
+            "out_of_sequence": 0,
+            "device_errors": 0,
+            "bad_unit": 0,
+        }
 
 
 class ScannerBridge:
-    def __init__(self, links: list[ScannerLink], lcm, *, reconnect: float = 0.2,
-                 clock=time.monotonic, on_published=None):
+    def __init__(
+        self,
+        links: list[ScannerLink],
+        lcm,
+        *,
+        reconnect: float = 0.2,
+        clock=time.monotonic,
+        on_published=None,
+    ):
         self.lcm = lcm
         self.links = {link.name: _Link(link) for link in links}
         self.reconnect = reconnect
@@ -172,8 +195,9 @@ class ScannerBridge:
             channel = telegram.channel("DIST1")
             if channel is None or not channel.data:
                 raise ValueError("no DIST1 channel")
-            ranges = telegram.ranges_m("DIST1", zero_as=math.inf if config.zero_as_free
-                                       else math.nan)
+            ranges = telegram.ranges_m(
+                "DIST1", zero_as=math.inf if config.zero_as_free else math.nan
+            )
             angles = telegram.angles_rad("DIST1")
         except ValueError:
             link.stats["rejected"] += 1
@@ -189,8 +213,9 @@ class ScannerBridge:
         utime = link.clock.map(device_us, receipt_us)
         scan_time = 1.0 / telegram.scan_frequency_hz if telegram.scan_frequency > 0 else 0.0
         increment = math.radians(channel.angular_step / cola_a.ANGLE_UNITS_PER_DEGREE)
-        return self._finish(link, ranges, float(angles[0]), increment, scan_time, utime,
-                            telegram.device_ok)
+        return self._finish(
+            link, ranges, float(angles[0]), increment, scan_time, utime, telegram.device_ok
+        )
 
     def _lms2xx_message(self, link: _Link, telegram: lms2xx.ScanTelegram, receipt_us: int):
         config = link.config
@@ -206,11 +231,17 @@ class ScannerBridge:
         ranges = telegram.ranges_m()
         if config.zero_as_free:
             ranges = np.where(np.isnan(ranges), math.inf, ranges)
-        return self._finish(link, ranges, -math.radians(span / 2.0), math.radians(resolution),
-                            0.0, receipt_us, telegram.device_ok)
+        return self._finish(
+            link,
+            ranges,
+            -math.radians(span / 2.0),
+            math.radians(resolution),
+            0.0,
+            receipt_us,
+            telegram.device_ok,
+        )
 
-    def _finish(self, link: _Link, ranges, angle_min, angle_increment, scan_time, utime,
-                device_ok):
+    def _finish(self, link: _Link, ranges, angle_min, angle_increment, scan_time, utime, device_ok):
         config = link.config
         ranges = np.where(np.isfinite(ranges) & (ranges < config.range_min), np.nan, ranges)
         ranges = np.where(np.isfinite(ranges) & (ranges > config.range_max), np.inf, ranges)
@@ -287,31 +318,59 @@ def parse_scanner(text: str, **defaults) -> ScannerLink:
 
 def main(argv=None) -> int:
     parser = Parser(prog="scanner-bridge", description=__doc__.splitlines()[0])
-    parser.add_argument("--scanner", action="append", required=True,
-                        help="NAME=HOST:PORT (repeatable)")
+    parser.add_argument(
+        "--scanner", action="append", required=True, help="NAME=HOST:PORT (repeatable)"
+    )
     parser.add_argument("--range-min", type=float, default=0.05, help="shortest valid range (m)")
     parser.add_argument("--range-max", type=float, default=30.0, help="longest valid range (m)")
-    parser.add_argument("--zero-as-free", action="store_true",
-                        help="read a raw 0 as 'no return' (+inf) instead of unknown (NaN)")
-    parser.add_argument("--protocol", choices=("cola_a", "lms2xx"), default="cola_a",
-                        help="the scanners' wire protocol (the scenario's device tag)")
-    parser.add_argument("--unit-mm", type=float, default=None,
-                        help="the configured distance unit (CoLa-A 1.0, LMS2xx 10.0)")
-    parser.add_argument("--lcm-url", default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
-                        help="LCM URL (keep ttl=0)")
-    parser.add_argument("--duration", type=float, default=math.inf,
-                        help="seconds to run (inf: until SIGINT/SIGTERM)")
+    parser.add_argument(
+        "--zero-as-free",
+        action="store_true",
+        help="read a raw 0 as 'no return' (+inf) instead of unknown (NaN)",
+    )
+    parser.add_argument(
+        "--protocol",
+        choices=("cola_a", "lms2xx"),
+        default="cola_a",
+        help="the scanners' wire protocol (the scenario's device tag)",
+    )
+    parser.add_argument(
+        "--unit-mm",
+        type=float,
+        default=None,
+        help="the configured distance unit (CoLa-A 1.0, LMS2xx 10.0)",
+    )
+    parser.add_argument(
+        "--lcm-url",
+        default=os.environ.get("LCM_DEFAULT_URL", DEFAULT_LCM_URL),
+        help="LCM URL (keep ttl=0)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=math.inf,
+        help="seconds to run (inf: until SIGINT/SIGTERM)",
+    )
     return main_of(parser, _main, argv)
 
 
 def _main(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(name)s %(levelname)s %(message)s")
-    unit = args.unit_mm if args.unit_mm is not None else (
-        1.0 if args.protocol == "cola_a" else 10.0)
+    unit = (
+        args.unit_mm if args.unit_mm is not None else (1.0 if args.protocol == "cola_a" else 10.0)
+    )
     try:
-        links = [parse_scanner(s, range_min=args.range_min, range_max=args.range_max,
-                               zero_as_free=args.zero_as_free, protocol=args.protocol,
-                               unit_mm=unit) for s in args.scanner]
+        links = [
+            parse_scanner(
+                s,
+                range_min=args.range_min,
+                range_max=args.range_max,
+                zero_as_free=args.zero_as_free,
+                protocol=args.protocol,
+                unit_mm=unit,
+            )
+            for s in args.scanner
+        ]
     except ValueError as error:
         raise UsageError(f"--scanner: {error}") from error
     try:

@@ -64,22 +64,32 @@ class _EmulatedScanner:
         self.stats = {"scans": 0, "sent": 0, "requests": 0, "rejected": 0}
 
     def new_stream(self):
-        return (cola_a.TelegramStream() if self.protocol == "cola_a"
-                else lms2xx.TelegramStream())
+        return cola_a.TelegramStream() if self.protocol == "cola_a" else lms2xx.TelegramStream()
 
 
 class ScannerEmulator:
     """Serves one or more emulated scanners; run() drives them."""
 
-    def __init__(self, scene: EmulatedScene, scanners: dict, *, ports: dict | None = None,
-                 epoch: float | None = None, epoch_file: str | None = None,
-                 ims=None, ims_rate: float = 100.0, clock=time.monotonic,
-                 protocol: str = "cola_a", unit_mm: float | None = None):
+    def __init__(
+        self,
+        scene: EmulatedScene,
+        scanners: dict,
+        *,
+        ports: dict | None = None,
+        epoch: float | None = None,
+        epoch_file: str | None = None,
+        ims=None,
+        ims_rate: float = 100.0,
+        clock=time.monotonic,
+        protocol: str = "cola_a",
+        unit_mm: float | None = None,
+    ):
         if protocol not in ("cola_a", "lms2xx"):
             raise ValueError(f"unknown scanner protocol {protocol!r}")
         self.protocol = protocol
-        self.unit_mm = float(unit_mm if unit_mm is not None else
-                             1.0 if protocol == "cola_a" else 10.0)
+        self.unit_mm = float(
+            unit_mm if unit_mm is not None else 1.0 if protocol == "cola_a" else 10.0
+        )
         self.scene = scene
         self._clock = clock
         self._start = clock()
@@ -91,9 +101,10 @@ class ScannerEmulator:
         self._ims_base = session_base()
         self._ims_count = 0
         ports = ports or {}
-        self.scanners = {name: _EmulatedScanner(name, params, ports.get(name, 0), self._start,
-                                                protocol)
-                         for name, params in scanners.items()}
+        self.scanners = {
+            name: _EmulatedScanner(name, params, ports.get(name, 0), self._start, protocol)
+            for name, params in scanners.items()
+        }
 
     def device_us(self) -> int:
         return round((self._clock() - self._start) * 1e6) & 0xFFFFFFFF
@@ -119,9 +130,15 @@ class ScannerEmulator:
         angles = beam_angles(params)
         now = self.device_us()
         telegram = cola_a.scan_from_ranges(
-            ranges, angle_min=float(angles[0]), angle_increment=math.radians(params.resolution_deg),
-            scan_counter=scanner.index, time_since_startup_us=now,
-            scan_frequency_hz=params.rate_hz, command_type=command_type, scale=self.unit_mm)
+            ranges,
+            angle_min=float(angles[0]),
+            angle_increment=math.radians(params.resolution_deg),
+            scan_counter=scanner.index,
+            time_since_startup_us=now,
+            scan_frequency_hz=params.rate_hz,
+            command_type=command_type,
+            scale=self.unit_mm,
+        )
         scanner.index += 1
         scanner.stats["scans"] += 1
         return cola_a.encode_scan(telegram)
@@ -196,7 +213,9 @@ class ScannerEmulator:
             return
         scanner.stats["requests"] += 1
         if item.command == lms2xx.CMD_MODE and item.data[:1] in (
-                bytes([lms2xx.MODE_CONTINUOUS_ALL]), bytes([lms2xx.MODE_STOP_CONTINUOUS])):
+            bytes([lms2xx.MODE_CONTINUOUS_ALL]),
+            bytes([lms2xx.MODE_STOP_CONTINUOUS]),
+        ):
             scanner.streaming = item.data[0] == lms2xx.MODE_CONTINUOUS_ALL
             self._send(scanner, bytes([lms2xx.ACK]) + lms2xx.answer_mode(True))
         elif item.command == lms2xx.CMD_REQUEST_VALUES:
@@ -212,17 +231,29 @@ class ScannerEmulator:
             if person[PERSON["valid"]] < 0.5:
                 continue
             row = np.zeros(formats.NUM_TRACK_FIELDS)
-            row[[formats.TRACK["id"], formats.TRACK["x"], formats.TRACK["y"],
-                 formats.TRACK["vx"], formats.TRACK["vy"]]] = person[[1, 2, 3, 4, 5]]
+            row[
+                [
+                    formats.TRACK["id"],
+                    formats.TRACK["x"],
+                    formats.TRACK["y"],
+                    formats.TRACK["vx"],
+                    formats.TRACK["vy"],
+                ]
+            ] = person[[1, 2, 3, 4, 5]]
             row[formats.TRACK["radius"]] = 0.3
             rows.append(row)
         stamp = host_utime() / 1e6
         for row in rows:
             row[formats.TRACK["stamp"]] = stamp
-        vector = formats.pack_tracks(stamp, True, np.array(rows).reshape(-1, formats.NUM_TRACK_FIELDS),
-                                     max(1, len(rows)))
-        msg = codecs.tracks_vector_to_msg(vector, sequence=self._ims_base + self._ims_count,
-                                          clock_offset=0.0, tracker="ims_emulator")
+        vector = formats.pack_tracks(
+            stamp, True, np.array(rows).reshape(-1, formats.NUM_TRACK_FIELDS), max(1, len(rows))
+        )
+        msg = codecs.tracks_vector_to_msg(
+            vector,
+            sequence=self._ims_base + self._ims_count,
+            clock_offset=0.0,
+            tracker="ims_emulator",
+        )
         self._ims_count += 1
         channel, lcm = self.ims
         lcm.publish(channel, msg.encode())
@@ -236,7 +267,7 @@ class ScannerEmulator:
                     self._send(scanner, self.telegram(scanner))
                     scanner.stats["sent"] += 1
                 else:
-                    scanner.index += 1   # the mirror turns whether anyone listens or not
+                    scanner.index += 1  # the mirror turns whether anyone listens or not
                 scanner.next_scan += period
                 if scanner.next_scan < now:
                     scanner.next_scan = now + period
@@ -264,8 +295,7 @@ class ScannerEmulator:
                         except (KeyError, ValueError):
                             pass
                     if scanner.client is not None:
-                        selector.register(scanner.client, selectors.EVENT_READ,
-                                          (scanner, "client"))
+                        selector.register(scanner.client, selectors.EVENT_READ, (scanner, "client"))
                     registered[scanner.name] = scanner.client
             timeout = min(self.tick(), 0.05, max(0.0, end - self._clock()))
             for key, _ in selector.select(timeout):

@@ -56,7 +56,7 @@ EXPORTED_PORTS = {
     "ssm_controller.margins": "distance - S per human and circle",
     "ssm_controller.radii": "the §5 outer radii per circle",
     "occlusion_detector.occlusion_regions": "occluded regions as the controller reads them "
-                                            "(laser tracker with occlusion)",
+    "(laser tracker with occlusion)",
     "robot.robot_status": "the robot's position reports as the core reads them",
     "robot.lamps": "[red, yellow, green]",
     # Simulation only.
@@ -132,16 +132,26 @@ class SsmDiagram:
             q = np.concatenate(([rail], p.nominal_arm_positions))
             points.append(self.kinematics.point_positions(q)[:, :2])
         xy = np.vstack(points)
-        return (float(xy[:, 0].min()), float(xy[:, 0].max()), float(xy[:, 1].min()),
-                float(xy[:, 1].max()))
+        return (
+            float(xy[:, 0].min()),
+            float(xy[:, 0].max()),
+            float(xy[:, 1].min()),
+            float(xy[:, 1].max()),
+        )
 
     def warnings(self) -> list[str]:
         """Timing and coverage warnings for this diagram's scenario."""
-        return (timing_budget(self.scenario)["warnings"]
-                + coverage_warnings(self.scenario, self.robot_extent()))
+        return timing_budget(self.scenario)["warnings"] + coverage_warnings(
+            self.scenario, self.robot_extent()
+        )
 
-    def create_simulator(self, *, record: bool = False, realtime_rate: float | None = None,
-                         clock_offset: float | None = None) -> Simulator:
+    def create_simulator(
+        self,
+        *,
+        record: bool = False,
+        realtime_rate: float | None = None,
+        clock_offset: float | None = None,
+    ) -> Simulator:
         """A simulator whose context has the delay lines primed and the robot at its start.
 
         realtime_rate: None paces a diagram with LCM devices to the wall clock
@@ -186,8 +196,14 @@ def _export(builder: DiagramBuilder, ports: dict[str, OutputPort]) -> tuple[str,
     return tuple(ports)
 
 
-def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=None,
-                     with_loggers: bool = True, prebuild_callback=None) -> SsmDiagram:
+def make_ssm_diagram(
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    *,
+    lcm=None,
+    with_loggers: bool = True,
+    prebuild_callback=None,
+) -> SsmDiagram:
     """Builds the SSM diagram for a scenario, with its devices chosen by tag.
 
     Args:
@@ -213,8 +229,9 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
 
     # The robot device.
     if isinstance(scenario.robot, SimRobot):
-        robot: RobotDevice = add_sim_robot(builder, scenario, kinematics, links,
-                                           with_geometry=meshcat is not None)
+        robot: RobotDevice = add_sim_robot(
+            builder, scenario, kinematics, links, with_geometry=meshcat is not None
+        )
     else:
         sequence_base = sequence_base_of(scenario.robot)
         robot = add_lcm_robot(builder, scenario, buses, sequence_base)
@@ -230,11 +247,20 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
         scans = add_sim_scanners(builder, tracker, people.GetOutputPort("legs"), links)
 
     # The SSM core, once, and its command into the robot.
-    core: SsmCore = add_ssm_core(builder, scenario, kinematics, CoreInputs(
-        robot_status=robot.robot_status, robot_state=robot.robot_state, scans=scans,
-        people=people.GetOutputPort("people") if people is not None else None,
-        max_people=people.max_people if people is not None else 1,
-        simulated_sensing=not lcm_scans), links)
+    core: SsmCore = add_ssm_core(
+        builder,
+        scenario,
+        kinematics,
+        CoreInputs(
+            robot_status=robot.robot_status,
+            robot_state=robot.robot_state,
+            scans=scans,
+            people=people.GetOutputPort("people") if people is not None else None,
+            max_people=people.max_people if people is not None else 1,
+            simulated_sensing=not lcm_scans,
+        ),
+        links,
+    )
     delivered = links.add(core.command, robot.command_latency, "command_link")
     builder.Connect(delivered, robot.command)
     if buses is not None and not isinstance(scenario.robot, SimRobot):
@@ -253,8 +279,11 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
     }
     if "occlusion_regions" in core.ports:
         named["occlusion_detector.occlusion_regions"] = core.ports["occlusion_regions"]
-    logged = {"command": core.ports["command"], "limiting_pair": core.ports["limiting_pair"],
-              **robot.logged}
+    logged = {
+        "command": core.ports["command"],
+        "limiting_pair": core.ports["limiting_pair"],
+        **robot.logged,
+    }
     if isinstance(robot, SimRobotDevice):
         named["plant.robot_state"] = robot.robot_state
         named["robot_interface.status"] = robot.logged["interface_status"]
@@ -262,9 +291,11 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
     else:
         named["robot.controller_state"] = robot.logged["controller_state"]
         named["robot.health"] = robot.logged["robot_health"]
-        logged.update(robot_status=robot.robot_status,
-                      robot_circles=core.ports["robot_circles"],
-                      tracked_objects=core.ports["tracked_objects"])
+        logged.update(
+            robot_status=robot.robot_status,
+            robot_circles=core.ports["robot_circles"],
+            tracked_objects=core.ports["tracked_objects"],
+        )
         logged.update({f"scan_health_{name}": port for name, port in scan_health.items()})
     if people is not None:
         named["people.people"] = people.GetOutputPort("people")
@@ -276,15 +307,30 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
     if meshcat is not None:
         if isinstance(robot, SimRobotDevice):
             meshcat_visualizer = MeshcatVisualizer.AddToBuilder(
-                builder, robot.scene_graph, meshcat, MeshcatVisualizerParams(
+                builder,
+                robot.scene_graph,
+                meshcat,
+                MeshcatVisualizerParams(
                     role=Role.kIllustration,
-                    publish_period=1.0 / scenario.visualization.publish_rate_hz))
+                    publish_period=1.0 / scenario.visualization.publish_rate_hz,
+                ),
+            )
         visualizer = add_displays(
-            builder, meshcat, scenario, core, legs=named.get("people.legs"),
-            lamps=robot.lamps, max_people=people.max_people if people is not None else 1)
+            builder,
+            meshcat,
+            scenario,
+            core,
+            legs=named.get("people.legs"),
+            lamps=robot.lamps,
+            max_people=people.max_people if people is not None else 1,
+        )
 
-    systems = {"tracker": core.tracker, "robot_circles": core.robot_circles,
-               "ssm_controller": core.ssm_controller, **robot.systems}
+    systems = {
+        "tracker": core.tracker,
+        "robot_circles": core.robot_circles,
+        "ssm_controller": core.ssm_controller,
+        **robot.systems,
+    }
     if core.occlusion_detector is not None:
         systems["occlusion_detector"] = core.occlusion_detector
     if people is not None:
@@ -292,26 +338,44 @@ def make_ssm_diagram(scenario: Scenario, meshcat: Meshcat | None = None, *, lcm=
     extra = None
     if prebuild_callback is not None:
         sim = robot if isinstance(robot, SimRobotDevice) else None
-        extra = prebuild_callback(builder, {
-            "kinematics": kinematics, "tracked_objects": core.ports["tracked_objects"],
-            "robot_status": robot.robot_status,
-            "robot_circles": core.ports["robot_circles"],
-            "command": core.ports["command"], "delivered_command": delivered,
-            "ssm_controller": core.ssm_controller,
-            "people": named.get("people.people"), "legs": named.get("people.legs"),
-            "plant": sim.plant if sim else None,
-            "robot_instance": sim.robot_instance if sim else None,
-            "robot_state": robot.robot_state,
-            "interface": robot.systems.get("robot_interface")})
+        extra = prebuild_callback(
+            builder,
+            {
+                "kinematics": kinematics,
+                "tracked_objects": core.ports["tracked_objects"],
+                "robot_status": robot.robot_status,
+                "robot_circles": core.ports["robot_circles"],
+                "command": core.ports["command"],
+                "delivered_command": delivered,
+                "ssm_controller": core.ssm_controller,
+                "people": named.get("people.people"),
+                "legs": named.get("people.legs"),
+                "plant": sim.plant if sim else None,
+                "robot_instance": sim.robot_instance if sim else None,
+                "robot_state": robot.robot_state,
+                "interface": robot.systems.get("robot_interface"),
+            },
+        )
 
     exported = _export(builder, named)
     diagram = builder.Build()
     diagram.set_name("ssm_diagram")
     return SsmDiagram(
-        diagram=diagram, scenario=scenario, loggers=loggers, delays=links,
-        kinematics=kinematics, ports=exported, systems=systems, visualizer=visualizer,
-        meshcat=meshcat, meshcat_visualizer=meshcat_visualizer, extra=extra,
+        diagram=diagram,
+        scenario=scenario,
+        loggers=loggers,
+        delays=links,
+        kinematics=kinematics,
+        ports=exported,
+        systems=systems,
+        visualizer=visualizer,
+        meshcat=meshcat,
+        meshcat_visualizer=meshcat_visualizer,
+        extra=extra,
         bus_interfaces=buses.used if buses is not None else {},
-        lcm=lcm, lcm_buses=buses.applied if buses is not None else None,
-        scanners=list(scan_health), sequence_base=sequence_base,
-        keep_alive=robot.keep_alive if isinstance(robot, SimRobotDevice) else ())
+        lcm=lcm,
+        lcm_buses=buses.applied if buses is not None else None,
+        scanners=list(scan_health),
+        sequence_base=sequence_base,
+        keep_alive=robot.keep_alive if isinstance(robot, SimRobotDevice) else (),
+    )

@@ -91,8 +91,7 @@ class LcmBuses:
             raise ValueError(f"scenario.lcm_buses: no bus named {name!r}")
         # An opted-out bus (memq://null) is never pumped: nothing arrives,
         # every input goes stale and the robot is kept stopped.
-        return self._used.setdefault(
-            name, self._unpumped.setdefault(name, DrakeLcm("memq://")))
+        return self._used.setdefault(name, self._unpumped.setdefault(name, DrakeLcm("memq://")))
 
 
 def sequence_base_of(robot: LcmRobot) -> int:
@@ -100,15 +99,18 @@ def sequence_base_of(robot: LcmRobot) -> int:
     return time.time_ns() if robot.sequence_base < 0 else int(robot.sequence_base)
 
 
-def scan_metadata(name: str, params: LaserScannerParams,
-                  source: LcmScans) -> codecs.ScanMetadata:
+def scan_metadata(name: str, params: LaserScannerParams, source: LcmScans) -> codecs.ScanMetadata:
     """What a laser_scan_t from scanner `name` must declare."""
     angles = beam_angles(params)
     return codecs.ScanMetadata(
-        scanner=source.scanner_id(name), angle_min=float(angles[0]),
-        angle_increment=math.radians(params.resolution_deg), num_beams=params.num_beams(),
-        range_min=params.min_range, range_max=params.max_range,
-        scan_time=1.0 / params.rate_hz)
+        scanner=source.scanner_id(name),
+        angle_min=float(angles[0]),
+        angle_increment=math.radians(params.resolution_deg),
+        num_beams=params.num_beams(),
+        range_min=params.min_range,
+        range_max=params.max_range,
+        scan_time=1.0 / params.rate_hz,
+    )
 
 
 def command_key(robot: LcmRobot) -> bytes | None:
@@ -117,8 +119,10 @@ def command_key(robot: LcmRobot) -> bytes | None:
     Raises ValueError naming ``scenario.robot.key_file`` when the key is unusable.
     """
     if not robot.authenticate:
-        LOGGER.warning("ssm_command_t is sent WITHOUT authentication (authenticate: false): "
-                       "any local process can command the robot")
+        LOGGER.warning(
+            "ssm_command_t is sent WITHOUT authentication (authenticate: false): "
+            "any local process can command the robot"
+        )
         return None
     try:
         return auth.load_key(robot.key_file)
@@ -126,46 +130,76 @@ def command_key(robot: LcmRobot) -> bytes | None:
         raise ValueError(f"scenario.robot.key_file: {error}") from None
 
 
-def add_lcm_robot(builder: DiagramBuilder, scenario: Scenario, buses: LcmBuses,
-                  sequence_base: int) -> RobotDevice:
+def add_lcm_robot(
+    builder: DiagramBuilder, scenario: Scenario, buses: LcmBuses, sequence_base: int
+) -> RobotDevice:
     """The robot status receiver, the command sender and publisher, and the lamp."""
     robot = scenario.robot
     bus = buses(robot.lcm_bus)
-    subscriber = builder.AddNamedSystem("robot_status_subscriber", LcmSubscriberSystem(
-        robot.status_channel, SafeSerializer(ssm_lcm.robot_status_t), bus))
-    receiver = builder.AddNamedSystem("robot_status_receiver", RobotStatusReceiver(
-        timeout=robot.status_timeout or scenario.ssm.robot_timeout,
-        max_future=robot.max_future, poll_period=robot.poll_period))
+    subscriber = builder.AddNamedSystem(
+        "robot_status_subscriber",
+        LcmSubscriberSystem(robot.status_channel, SafeSerializer(ssm_lcm.robot_status_t), bus),
+    )
+    receiver = builder.AddNamedSystem(
+        "robot_status_receiver",
+        RobotStatusReceiver(
+            timeout=robot.status_timeout or scenario.ssm.robot_timeout,
+            max_future=robot.max_future,
+            poll_period=robot.poll_period,
+        ),
+    )
     builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("lcm_message"))
-    sender = builder.AddNamedSystem("command_sender", CommandSender(
-        robot.sender_id, sequence_base=sequence_base, key=command_key(robot)))
-    publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem(
-        channel=robot.command_channel, serializer=PySerializer(ssm_lcm.ssm_command_t),
-        lcm=bus, publish_period=scenario.ssm.period, publish_offset=PUBLISH_DELAY))
+    sender = builder.AddNamedSystem(
+        "command_sender",
+        CommandSender(robot.sender_id, sequence_base=sequence_base, key=command_key(robot)),
+    )
+    publisher = builder.AddNamedSystem(
+        "command_publisher",
+        LcmPublisherSystem(
+            channel=robot.command_channel,
+            serializer=PySerializer(ssm_lcm.ssm_command_t),
+            lcm=bus,
+            publish_period=scenario.ssm.period,
+            publish_offset=PUBLISH_DELAY,
+        ),
+    )
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
     lamps = builder.AddNamedSystem("lamps", LampsFromController())
     builder.Connect(receiver.GetOutputPort("controller_state"), lamps.get_input_port())
     return RobotDevice(
         robot_status=receiver.GetOutputPort("robot_status"),
-        command=sender.GetInputPort("command"), lamps=lamps.get_output_port(),
-        logged={"controller_state": receiver.GetOutputPort("controller_state"),
-                "robot_health": receiver.GetOutputPort("health")},
-        systems={"robot_status_receiver": receiver, "command_sender": sender})
+        command=sender.GetInputPort("command"),
+        lamps=lamps.get_output_port(),
+        logged={
+            "controller_state": receiver.GetOutputPort("controller_state"),
+            "robot_health": receiver.GetOutputPort("health"),
+        },
+        systems={"robot_status_receiver": receiver, "command_sender": sender},
+    )
 
 
-def add_lcm_scanners(builder: DiagramBuilder, config: LaserTracker,
-                     buses: LcmBuses) -> tuple[dict[str, OutputPort], dict[str, OutputPort]]:
+def add_lcm_scanners(
+    builder: DiagramBuilder, config: LaserTracker, buses: LcmBuses
+) -> tuple[dict[str, OutputPort], dict[str, OutputPort]]:
     """Per scanner, the subscriber and the receiver; returns (scans, receiver health)."""
     source = config.scans
     timeout = source.timeout or config.tracker.scanner_timeout
     bus = buses(source.lcm_bus)
     scans, health = {}, {}
     for name, params in config.scanners.items():
-        subscriber = builder.AddNamedSystem(f"scan_subscriber_{name}", LcmSubscriberSystem(
-            source.channel(name), SafeSerializer(ssm_lcm.laser_scan_t), bus))
-        receiver = builder.AddNamedSystem(f"scan_receiver_{name}", ScanReceiver(
-            scan_metadata(name, params, source), timeout=timeout,
-            max_future=source.max_future, poll_period=source.poll_period))
+        subscriber = builder.AddNamedSystem(
+            f"scan_subscriber_{name}",
+            LcmSubscriberSystem(source.channel(name), SafeSerializer(ssm_lcm.laser_scan_t), bus),
+        )
+        receiver = builder.AddNamedSystem(
+            f"scan_receiver_{name}",
+            ScanReceiver(
+                scan_metadata(name, params, source),
+                timeout=timeout,
+                max_future=source.max_future,
+                poll_period=source.poll_period,
+            ),
+        )
         builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("lcm_message"))
         scans[name] = receiver.GetOutputPort("scan")
         health[name] = receiver.GetOutputPort("health")
@@ -176,17 +210,30 @@ def _display_period(period: float, wanted: float) -> float:
     return period * max(1, round(wanted / period))
 
 
-def add_lcm_outputs(builder: DiagramBuilder, scenario: Scenario, core: SsmCore,
-                    robot_device: RobotDevice, scan_health: dict[str, OutputPort],
-                    buses: LcmBuses, sequence_base: int) -> None:
+def add_lcm_outputs(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    core: SsmCore,
+    robot_device: RobotDevice,
+    scan_health: dict[str, OutputPort],
+    buses: LcmBuses,
+    sequence_base: int,
+) -> None:
     """ssm_status_t, tracked_objects_t and occlusion_regions_t on the robot's bus."""
     robot = scenario.robot
     bus = buses(robot.lcm_bus)
     ssm = scenario.ssm
     tracks = core.ports["tracked_objects"]
-    status = builder.AddNamedSystem("status_sender", StatusSender(
-        ssm, scenario.tracker.max_objects, list(scan_health), sender_id=robot.sender_id,
-        sequence_base=sequence_base))
+    status = builder.AddNamedSystem(
+        "status_sender",
+        StatusSender(
+            ssm,
+            scenario.tracker.max_objects,
+            list(scan_health),
+            sender_id=robot.sender_id,
+            sequence_base=sequence_base,
+        ),
+    )
     builder.Connect(core.ports["command"], status.GetInputPort("command"))
     builder.Connect(core.ports["limiting_pair"], status.GetInputPort("limiting_pair"))
     builder.Connect(tracks, status.GetInputPort("tracked_objects"))
@@ -196,32 +243,65 @@ def add_lcm_outputs(builder: DiagramBuilder, scenario: Scenario, core: SsmCore,
         builder.Connect(port, status.GetInputPort(f"scan_health_{name}"))
     # Displays publish at most every display_period, on the producers' ticks.
     if robot.ssm_status_channel:
-        publisher = builder.AddNamedSystem("ssm_status_publisher", LcmPublisherSystem(
-            channel=robot.ssm_status_channel, serializer=PySerializer(ssm_lcm.ssm_status_t),
-            lcm=bus, publish_period=_display_period(ssm.period, robot.display_period),
-            publish_offset=PUBLISH_DELAY))
+        publisher = builder.AddNamedSystem(
+            "ssm_status_publisher",
+            LcmPublisherSystem(
+                channel=robot.ssm_status_channel,
+                serializer=PySerializer(ssm_lcm.ssm_status_t),
+                lcm=bus,
+                publish_period=_display_period(ssm.period, robot.display_period),
+                publish_offset=PUBLISH_DELAY,
+            ),
+        )
         builder.Connect(status.get_output_port(), publisher.get_input_port())
     tracker = scenario.tracker
-    tick = (tracker.tracker.scan_period if isinstance(tracker, LaserTracker)
-            else 1.0 / tracker.rate_hz)
+    tick = (
+        tracker.tracker.scan_period if isinstance(tracker, LaserTracker) else 1.0 / tracker.rate_hz
+    )
     period = _display_period(tick, robot.display_period)
     if robot.tracks_channel:
-        sender = builder.AddNamedSystem("tracks_sender", TracksSender(
-            tracker.max_objects, period=period, offset=PUBLISH_DELAY,
-            sequence_base=sequence_base))
+        sender = builder.AddNamedSystem(
+            "tracks_sender",
+            TracksSender(
+                tracker.max_objects,
+                period=period,
+                offset=PUBLISH_DELAY,
+                sequence_base=sequence_base,
+            ),
+        )
         builder.Connect(tracks, sender.GetInputPort("tracked_objects"))
-        publisher = builder.AddNamedSystem("tracks_publisher", LcmPublisherSystem(
-            channel=robot.tracks_channel, serializer=PySerializer(ssm_lcm.tracked_objects_t),
-            lcm=bus, publish_period=period, publish_offset=PUBLISH_DELAY))
+        publisher = builder.AddNamedSystem(
+            "tracks_publisher",
+            LcmPublisherSystem(
+                channel=robot.tracks_channel,
+                serializer=PySerializer(ssm_lcm.tracked_objects_t),
+                lcm=bus,
+                publish_period=period,
+                publish_offset=PUBLISH_DELAY,
+            ),
+        )
         builder.Connect(sender.get_output_port(), publisher.get_input_port())
     regions = core.ports.get("occlusion_regions")
     if robot.occlusion_channel and regions is not None:
-        sender = builder.AddNamedSystem("occlusion_sender", OcclusionSender(
-            regions.size(), tracker.occlusion.max_vertices, period=period,
-            offset=PUBLISH_DELAY, sequence_base=sequence_base))
+        sender = builder.AddNamedSystem(
+            "occlusion_sender",
+            OcclusionSender(
+                regions.size(),
+                tracker.occlusion.max_vertices,
+                period=period,
+                offset=PUBLISH_DELAY,
+                sequence_base=sequence_base,
+            ),
+        )
         builder.Connect(regions, sender.GetInputPort("occlusion_regions"))
-        publisher = builder.AddNamedSystem("occlusion_publisher", LcmPublisherSystem(
-            channel=robot.occlusion_channel,
-            serializer=PySerializer(ssm_lcm.occlusion_regions_t), lcm=bus,
-            publish_period=period, publish_offset=PUBLISH_DELAY))
+        publisher = builder.AddNamedSystem(
+            "occlusion_publisher",
+            LcmPublisherSystem(
+                channel=robot.occlusion_channel,
+                serializer=PySerializer(ssm_lcm.occlusion_regions_t),
+                lcm=bus,
+                publish_period=period,
+                publish_offset=PUBLISH_DELAY,
+            ),
+        )
         builder.Connect(sender.get_output_port(), publisher.get_input_port())

@@ -32,7 +32,8 @@ class DelayLines:
         if steps == 0:
             return port
         delay = self._builder.AddNamedSystem(
-            name, DiscreteTimeDelay(self.resolution, steps, port.size()))
+            name, DiscreteTimeDelay(self.resolution, steps, port.size())
+        )
         self._builder.Connect(port, delay.get_input_port())
         self._lines.append((delay, port))
         self._latencies[name] = steps * self.resolution
@@ -46,5 +47,7 @@ class DelayLines:
         """Fills each line with its source's initial value."""
         for delay, source in self._lines:
             initial = source.Eval(source.get_system().GetMyContextFromRoot(root_context))
-            state = delay.GetMyMutableContextFromRoot(root_context).get_mutable_discrete_state_vector()
+            state = delay.GetMyMutableContextFromRoot(
+                root_context
+            ).get_mutable_discrete_state_vector()
             state.SetFromVector(np.tile(initial, state.size() // initial.size))

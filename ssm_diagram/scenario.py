@@ -35,9 +35,21 @@ from systems.robot_interface import RobotInterfaceParams
 from systems.ssm_params import SsmControllerParams
 
 __all__ = [
-    "CELL_OCCLUSION_BOX", "SCENARIO_DIRS", "LaserTracker", "LcmBusParams", "LcmRobot",
-    "LcmScans", "OracleTracker", "Scenario", "SimRobot", "SimScans", "Verdict",
-    "Visualization", "check_fields", "load_scenario", "resolve_scenario_path",
+    "CELL_OCCLUSION_BOX",
+    "SCENARIO_DIRS",
+    "LaserTracker",
+    "LcmBusParams",
+    "LcmRobot",
+    "LcmScans",
+    "OracleTracker",
+    "Scenario",
+    "SimRobot",
+    "SimScans",
+    "Verdict",
+    "Visualization",
+    "check_fields",
+    "load_scenario",
+    "resolve_scenario_path",
     "shipped_scenarios",
 ]
 
@@ -56,10 +68,18 @@ def _static_trial_people() -> list[PersonConfig]:
     # The mannequin is pushed along y at x = 0 from 5 m toward the rail to
     # y = 1.6 m (0.95 m from the TCP's line, inside the contact threshold) and
     # back: four approach events (§7, §9).
-    return [PersonConfig(
-        id=1, kind="mannequin", start_time=2.0,
-        waypoints=[[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]],
-        speeds=[1.0, 1.0], dwells=[1.5, 2.0], acceleration=1.5, repeat=4)]
+    return [
+        PersonConfig(
+            id=1,
+            kind="mannequin",
+            start_time=2.0,
+            waypoints=[[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]],
+            speeds=[1.0, 1.0],
+            dwells=[1.5, 2.0],
+            acceleration=1.5,
+            repeat=4,
+        )
+    ]
 
 
 def _nominal_interface() -> RobotInterfaceParams:
@@ -148,7 +168,8 @@ class Scenario:
             raise ValueError(
                 f"{where}.ssm.robot_acceleration: {self.ssm.robot_acceleration:g} m/s^2 is "
                 f"below the robot's acceleration ({where}.interface.acceleration = "
-                f"{self.interface.acceleration:g} m/s^2)")
+                f"{self.interface.acceleration:g} m/s^2)"
+            )
         ids = [p.id for p in self.people]
         if len(set(ids)) != len(ids):
             raise ValueError(f"{where}.people: ids must be unique")
@@ -169,7 +190,8 @@ def resolve_scenario_path(name_or_file: str) -> Path:
             return shipped
     raise FileNotFoundError(
         f"no scenario named {name_or_file!r}; shipped: "
-        f"{', '.join(shipped_scenarios(hardware=True))}")
+        f"{', '.join(shipped_scenarios(hardware=True))}"
+    )
 
 
 def shipped_scenarios(*, hardware: bool = False) -> list[str]:
@@ -181,7 +203,7 @@ def shipped_scenarios(*, hardware: bool = False) -> list[str]:
 def quoted(value, limit: int = 60) -> str:
     """repr(value), cut to `limit` characters: error messages never quote a whole document."""
     text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_document(text: str, where: str) -> None:
@@ -204,7 +226,7 @@ def check_document(text: str, where: str) -> None:
     def expanded(node) -> int:
         key = id(node)
         if key not in sizes:
-            sizes[key] = MAX_DOCUMENT_NODES + 1   # a cycle counts as too big
+            sizes[key] = MAX_DOCUMENT_NODES + 1  # a cycle counts as too big
             children = 0
             if isinstance(node, yaml.SequenceNode):
                 children = sum(expanded(child) for child in node.value)
@@ -214,8 +236,9 @@ def check_document(text: str, where: str) -> None:
         return sizes[key]
 
     if root is not None and expanded(root) > MAX_DOCUMENT_NODES:
-        raise ValueError(f"{where}: more than {MAX_DOCUMENT_NODES} YAML nodes once its "
-                         "aliases are expanded")
+        raise ValueError(
+            f"{where}: more than {MAX_DOCUMENT_NODES} YAML nodes once its aliases are expanded"
+        )
 
 
 def check_fields(data, schema, where: str = "scenario") -> None:
@@ -231,8 +254,9 @@ def check_fields(data, schema, where: str = "scenario") -> None:
             check_fields(value, hints[key], f"{where}.{key}")
         return
     if dc.is_dataclass(schema):
-        raise ValueError(f"{where}: expected a mapping of {schema.__name__} fields, "
-                         f"not {quoted(data)}")
+        raise ValueError(
+            f"{where}: expected a mapping of {schema.__name__} fields, not {quoted(data)}"
+        )
     if schema in (float, int) and (isinstance(data, bool) or not isinstance(data, int | float)):
         raise ValueError(f"{where}: expected a number, not {quoted(data)}")
     if schema is bool and not isinstance(data, bool):
@@ -280,8 +304,9 @@ def load_scenario(name_or_file: str | None = None, overrides: str | None = None)
             text = path.read_text()
             check_document(text, f"scenario file {path}")
             check_fields(yaml_load_data(text), Scenario)
-            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario,
-                                       retain_map_defaults=True)
+            scenario = yaml_load_typed(
+                schema=Scenario, data=text, defaults=scenario, retain_map_defaults=True
+            )
         if overrides:
             source = "overrides"
             check_document(overrides, "overrides")
@@ -289,8 +314,9 @@ def load_scenario(name_or_file: str | None = None, overrides: str | None = None)
             if not isinstance(data, dict):
                 raise ValueError(f"overrides: expected a YAML mapping, not {quoted(data)}")
             check_fields(data, Scenario)
-            scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario,
-                                       retain_map_defaults=True)
+            scenario = yaml_load_typed(
+                schema=Scenario, data=overrides, defaults=scenario, retain_map_defaults=True
+            )
     except (RuntimeError, TypeError, ValueError) as error:
         message = str(error)
         if message.startswith(("scenario", "overrides")):

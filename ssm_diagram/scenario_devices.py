@@ -37,12 +37,14 @@ def check_model_url(url: str, where: str) -> Path:
     """
     prefix = f"package://{robot_models.PACKAGE_NAME}/"
     if url.startswith(prefix):
-        path = robot_models.PACKAGE_DIR / url[len(prefix):]
+        path = robot_models.PACKAGE_DIR / url[len(prefix) :]
     elif url.startswith("file://"):
-        path = Path(url[len("file://"):])
+        path = Path(url[len("file://") :])
     elif "://" in url:
-        raise ValueError(f"{where}: {url!r} is not in package {robot_models.PACKAGE_NAME} "
-                         "(only local models are allowed; nothing is downloaded)")
+        raise ValueError(
+            f"{where}: {url!r} is not in package {robot_models.PACKAGE_NAME} "
+            "(only local models are allowed; nothing is downloaded)"
+        )
     else:
         path = Path(url)
     if not path.is_file():
@@ -80,8 +82,11 @@ class LcmBusParams:
             raise ValueError(f"{where}.lcm_url: must not be empty")
 
     def to_drake(self) -> DrakeLcmParams:
-        return DrakeLcmParams(lcm_url=self.lcm_url, channel_suffix=self.channel_suffix,
-                              defer_initialization=self.defer_initialization)
+        return DrakeLcmParams(
+            lcm_url=self.lcm_url,
+            channel_suffix=self.channel_suffix,
+            defer_initialization=self.defer_initialization,
+        )
 
 
 def default_lcm_buses() -> dict[str, LcmBusParams]:
@@ -170,8 +175,10 @@ class LcmRobot:
         if self.sequence_base < -1:
             raise ValueError(f"{where}.sequence_base: must be >= 0, or -1 for the wall clock")
         if self.authenticate and not self.key_file:
-            raise ValueError(f"{where}.key_file: name the command key file (python -m "
-                             "hardware.auth generate FILE), or set authenticate: false")
+            raise ValueError(
+                f"{where}.key_file: name the command key file (python -m "
+                "hardware.auth generate FILE), or set authenticate: false"
+            )
 
 
 # ---------------------------------------------------------------------------
@@ -237,16 +244,22 @@ def _default_scanners() -> dict[str, LaserScannerParams]:
     for name, frame in (("a", "scanner_a_mount"), ("b", "scanner_b_mount")):
         mount = robot_models.SCANNER_MOUNTS[frame]
         scanners[name] = LaserScannerParams(
-            name=name, mount_x=mount.x, mount_y=mount.y, mount_z=mount.z, mount_yaw=mount.yaw,
-            seed=1 if name == "a" else 2)
+            name=name,
+            mount_x=mount.x,
+            mount_y=mount.y,
+            mount_z=mount.z,
+            mount_yaw=mount.yaw,
+            seed=1 if name == "a" else 2,
+        )
     return scanners
 
 
 def _default_registration() -> dict[str, Pose2d]:
     # A perfect calibration: the tracker frame is the robot frame and each
     # scanner is where the workcell model puts it.
-    return {name: Pose2d(p.mount_x, p.mount_y, p.mount_yaw)
-            for name, p in _default_scanners().items()}
+    return {
+        name: Pose2d(p.mount_x, p.mount_y, p.mount_yaw) for name, p in _default_scanners().items()
+    }
 
 
 def _cell_tracker_params() -> HumanTrackerParams:
@@ -255,8 +268,9 @@ def _cell_tracker_params() -> HumanTrackerParams:
     # ssm_diagram.timing.coverage_warnings). The robot's circles span about
     # x in [-1.0, 1.0] (rail travel of the §9 trials) and y in [0, 1.0]; with
     # S = 2.15 m that is x in [-3.2, 3.2], y in [-2.2, 3.2].
-    return HumanTrackerParams(monitored_region=[-4.5, 4.5, -4.0, 4.5],
-                              protected_region=[-3.5, 3.5, -3.0, 3.5])
+    return HumanTrackerParams(
+        monitored_region=[-4.5, 4.5, -4.0, 4.5], protected_region=[-3.5, 3.5, -3.0, 3.5]
+    )
 
 
 # The cell's protected polygon for occlusion detection, x_min, x_max, y_min, y_max in R.
@@ -359,5 +373,5 @@ Robot = SimRobot | LcmRobot
 def uses_lcm(scenario) -> bool:
     """Whether any device of the scenario is on LCM (then the diagram runs in real time)."""
     return isinstance(scenario.robot, LcmRobot) or (
-        isinstance(scenario.tracker, LaserTracker)
-        and isinstance(scenario.tracker.scans, LcmScans))
+        isinstance(scenario.tracker, LaserTracker) and isinstance(scenario.tracker.scans, LcmScans)
+    )

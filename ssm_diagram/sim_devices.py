@@ -76,16 +76,24 @@ class SimRobotDevice(RobotDevice):
 
 def _exclude_all_collisions(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
     # Nothing in these trials touches; contact would only cost time.
-    bodies = [plant.get_body(index)
-              for instance in range(plant.num_model_instances())
-              for index in plant.GetBodyIndices(ModelInstanceIndex(instance))]
+    bodies = [
+        plant.get_body(index)
+        for instance in range(plant.num_model_instances())
+        for index in plant.GetBodyIndices(ModelInstanceIndex(instance))
+    ]
     geometries = plant.CollectRegisteredGeometries(bodies)
     scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(geometries))
+        CollisionFilterDeclaration().ExcludeWithin(geometries)
+    )
 
 
-def add_servo(builder: DiagramBuilder, controller_plant: MultibodyPlant, robot: SimRobot,
-              robot_state: OutputPort, generalized_force_input: InputPort) -> InputPort:
+def add_servo(
+    builder: DiagramBuilder,
+    controller_plant: MultibodyPlant,
+    robot: SimRobot,
+    robot_state: OutputPort,
+    generalized_force_input: InputPort,
+) -> InputPort:
     """The robot's joint servo: computed-torque PD, stateless, all in C++.
 
     desired vdot = w^2 (q_d - q) + 2 zeta w (v_d - v), turned into joint forces by
@@ -100,8 +108,10 @@ def add_servo(builder: DiagramBuilder, controller_plant: MultibodyPlant, robot: 
     stack = builder.AddNamedSystem("servo_error_input", Multiplexer([2 * n, 2 * n]))
     # [x_d; x] -> Kp (q_d - q) + Kd (v_d - v)
     gain = builder.AddNamedSystem("servo_pd", MatrixGain(np.hstack((kp, kd, -kp, -kd))))
-    dynamics = builder.AddNamedSystem("servo_inverse_dynamics", InverseDynamics(
-        controller_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
+    dynamics = builder.AddNamedSystem(
+        "servo_inverse_dynamics",
+        InverseDynamics(controller_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics),
+    )
     builder.Connect(robot_state, stack.get_input_port(1))
     builder.Connect(stack.get_output_port(), gain.get_input_port())
     builder.Connect(gain.get_output_port(), dynamics.get_input_port_desired_acceleration())
@@ -127,8 +137,9 @@ class SimPlant:
     desired_state: InputPort
 
 
-def add_sim_plant(builder: DiagramBuilder, scenario: Scenario, *,
-                  with_geometry: bool = True) -> SimPlant:
+def add_sim_plant(
+    builder: DiagramBuilder, scenario: Scenario, *, with_geometry: bool = True
+) -> SimPlant:
     """The discrete plant (robot and workcell, collisions off) and its C++ servo.
 
     with_geometry=False (nothing displays the plant) gives the lean plant: no
@@ -153,13 +164,24 @@ def add_sim_plant(builder: DiagramBuilder, scenario: Scenario, *,
         _exclude_all_collisions(plant, scene_graph)
     controller_plant = make_robot_plant(config.model_url)
     robot_state = plant.get_state_output_port(robot)
-    desired_state = add_servo(builder, controller_plant, config, robot_state,
-                              plant.get_applied_generalized_force_input_port())
+    desired_state = add_servo(
+        builder,
+        controller_plant,
+        config,
+        robot_state,
+        plant.get_applied_generalized_force_input_port(),
+    )
     return SimPlant(plant, scene_graph, robot, controller_plant, robot_state, desired_state)
 
 
-def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotKinematics,
-                  links: DelayLines, *, with_geometry: bool = True) -> SimRobotDevice:
+def add_sim_robot(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    kinematics: RobotKinematics,
+    links: DelayLines,
+    *,
+    with_geometry: bool = True,
+) -> SimRobotDevice:
     """The plant, servo, robot interface, position reporter and the two robot links.
 
     with_geometry: see add_sim_plant (False when no Meshcat shows the plant).
@@ -168,47 +190,61 @@ def add_sim_robot(builder: DiagramBuilder, scenario: Scenario, kinematics: Robot
     sim = add_sim_plant(builder, scenario, with_geometry=with_geometry)
     plant, scene_graph, robot = sim.plant, sim.scene_graph, sim.robot_instance
     controller_plant, robot_state, desired_state = (
-        sim.controller_plant, sim.robot_state, sim.desired_state)
+        sim.controller_plant,
+        sim.robot_state,
+        sim.desired_state,
+    )
     interface = builder.AddNamedSystem("robot_interface", RobotInterface(scenario.interface))
     builder.Connect(interface.GetOutputPort("desired_state"), desired_state)
 
     # Robot position reporting (§4) over its link.
     reporter = builder.AddNamedSystem(
         "robot_status_reporter",
-        RobotStatusReporter(kinematics, config.status_rate_hz, scenario.plant_time_step))
+        RobotStatusReporter(kinematics, config.status_rate_hz, scenario.plant_time_step),
+    )
     builder.Connect(robot_state, reporter.get_input_port())
     status = links.add(reporter.get_output_port(), config.status_latency, "robot_status_link")
 
     return SimRobotDevice(
-        robot_status=status, command=interface.GetInputPort("ssm_command"),
-        command_latency=scenario.command_link_latency, lamps=interface.GetOutputPort("lamps"),
+        robot_status=status,
+        command=interface.GetInputPort("ssm_command"),
+        command_latency=scenario.command_link_latency,
+        lamps=interface.GetOutputPort("lamps"),
         robot_state=robot_state,
-        logged={"robot_state": robot_state,
-                "interface_status": interface.GetOutputPort("status"),
-                "lamps": interface.GetOutputPort("lamps")},
-        systems={"plant": plant, "robot_interface": interface,
-                 "robot_status_reporter": reporter},
-        plant=plant, scene_graph=scene_graph, robot_instance=robot,
-        keep_alive=(controller_plant,))
+        logged={
+            "robot_state": robot_state,
+            "interface_status": interface.GetOutputPort("status"),
+            "lamps": interface.GetOutputPort("lamps"),
+        },
+        systems={"plant": plant, "robot_interface": interface, "robot_status_reporter": reporter},
+        plant=plant,
+        scene_graph=scene_graph,
+        robot_instance=robot,
+        keep_alive=(controller_plant,),
+    )
 
 
 def add_people(builder: DiagramBuilder, scenario: Scenario) -> People:
     """The simulated people (mannequin, walkers), ground truth in W."""
     return builder.AddNamedSystem(
-        "people", People(scenario.people, max_people=max(1, len(scenario.people))))
+        "people", People(scenario.people, max_people=max(1, len(scenario.people)))
+    )
 
 
-def add_sim_scanners(builder: DiagramBuilder, config: LaserTracker, legs: OutputPort,
-                     links: DelayLines) -> dict[str, OutputPort]:
+def add_sim_scanners(
+    builder: DiagramBuilder, config: LaserTracker, legs: OutputPort, links: DelayLines
+) -> dict[str, OutputPort]:
     """One simulated LMS per scanner, seeing the legs and the workcell; returns the scans
     as they reach the tracker (after each scanner's transmission latency)."""
     polygons = [np.asarray(o.vertices, float) for o in robot_models.WORKCELL_OBSTACLES_2D]
     max_legs = legs.size() // NUM_LEG_FIELDS
     scans = {}
     for name, params in config.scanners.items():
-        scanner = builder.AddNamedSystem(f"laser_scanner_{name}",
-                                         LaserScanner(params, max_legs, polygons))
+        scanner = builder.AddNamedSystem(
+            f"laser_scanner_{name}", LaserScanner(params, max_legs, polygons)
+        )
         builder.Connect(legs, scanner.GetInputPort("legs"))
-        scans[name] = links.add(scanner.GetOutputPort("scan"), params.transmission_latency,
-                                f"scan_link_{name}")
+        scans[name] = links.add(
+            scanner.GetOutputPort("scan"), params.transmission_latency, f"scan_link_{name}"
+        )
     return scans

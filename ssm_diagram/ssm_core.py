@@ -44,8 +44,13 @@ from systems.ssm_controller import SsmController
 from systems.ssm_visualizer import SsmVisualizer
 from systems.tracking_visualizer import add_tracking_visualizer
 
-CORE_SYSTEMS = ("tracker", "record_background", "occlusion_detector", "robot_circles",
-                "ssm_controller")
+CORE_SYSTEMS = (
+    "tracker",
+    "record_background",
+    "occlusion_detector",
+    "robot_circles",
+    "ssm_controller",
+)
 """The subsystem names of the core (record_background and occlusion_detector: laser only)."""
 
 GROUND_TRUTH_PORTS = ("robot_state", "robot_circles_exact")
@@ -93,14 +98,19 @@ def _step_source(at: float) -> LeafSystem:
     """A counter that reads 0 before `at` and 1 from then on (one background recording)."""
     if at <= 0:
         return ConstantVectorSource(np.ones(1))
-    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
-        [0.0, at, at + 1.0], np.array([[0.0, 1.0, 1.0]])))
+    return TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold([0.0, at, at + 1.0], np.array([[0.0, 1.0, 1.0]]))
+    )
 
 
-def add_laser_tracker(builder: DiagramBuilder, config: LaserTracker,
-                      scans: dict[str, OutputPort], links: DelayLines, *,
-                      simulated_sensing: bool = True
-                      ) -> tuple[LeafSystem, LeafSystem | None, dict[str, OutputPort]]:
+def add_laser_tracker(
+    builder: DiagramBuilder,
+    config: LaserTracker,
+    scans: dict[str, OutputPort],
+    links: DelayLines,
+    *,
+    simulated_sensing: bool = True,
+) -> tuple[LeafSystem, LeafSystem | None, dict[str, OutputPort]]:
     """The laser tracker, its background recording and the occlusion detector on `scans`.
 
     Returns (tracker, detector or None, ports) with ports "tracked_objects"
@@ -111,83 +121,126 @@ def add_laser_tracker(builder: DiagramBuilder, config: LaserTracker,
     if missing:
         raise ValueError(f"scenario.tracker.scanners: no scan source for {sorted(missing)}")
     latency = config.tracker.processing_latency if simulated_sensing else 0.0
-    tracker = builder.AddNamedSystem("tracker", HumanTracker(
-        {name: (config.X_RS(name), beam_angles(params))
-         for name, params in config.scanners.items()},
-        config.tracker, update_period=config.tracker.scan_period))
+    tracker = builder.AddNamedSystem(
+        "tracker",
+        HumanTracker(
+            {
+                name: (config.X_RS(name), beam_angles(params))
+                for name, params in config.scanners.items()
+            },
+            config.tracker,
+            update_period=config.tracker.scan_period,
+        ),
+    )
     for name in config.scanners:
         builder.Connect(scans[name], tracker.GetInputPort(f"scan_{name}"))
-    record = builder.AddNamedSystem("record_background",
-                                    _step_source(config.record_background_at))
+    record = builder.AddNamedSystem("record_background", _step_source(config.record_background_at))
     builder.Connect(record.get_output_port(), tracker.GetInputPort("record_background"))
-    ports = {"tracked_objects": links.add(tracker.GetOutputPort("tracked_objects"), latency,
-                                          "tracker_link")}
+    ports = {
+        "tracked_objects": links.add(
+            tracker.GetOutputPort("tracked_objects"), latency, "tracker_link"
+        )
+    }
     detector = None
     if config.occlusion.enabled:
-        detector = builder.AddNamedSystem("occlusion_detector", OcclusionDetector(
-            {name: (config.X_RS(name), beam_angles(params), params.max_range)
-             for name, params in config.scanners.items()},
-            config.occlusion, period=config.occlusion_tick()))
+        detector = builder.AddNamedSystem(
+            "occlusion_detector",
+            OcclusionDetector(
+                {
+                    name: (config.X_RS(name), beam_angles(params), params.max_range)
+                    for name, params in config.scanners.items()
+                },
+                config.occlusion,
+                period=config.occlusion_tick(),
+            ),
+        )
         for name in config.scanners:
             builder.Connect(scans[name], detector.GetInputPort(f"scan_{name}"))
-            builder.Connect(tracker.GetOutputPort(f"background_ranges_{name}"),
-                            detector.GetInputPort(f"background_ranges_{name}"))
+            builder.Connect(
+                tracker.GetOutputPort(f"background_ranges_{name}"),
+                detector.GetInputPort(f"background_ranges_{name}"),
+            )
         # Regions and tracks of one tick arrive together (the controller's
         # ownership rule compares them).
         extra = config.occlusion_latency if simulated_sensing else 0.0
-        ports["occlusion_regions"] = links.add(detector.GetOutputPort("occlusion_regions"),
-                                               latency + extra, "occlusion_link")
+        ports["occlusion_regions"] = links.add(
+            detector.GetOutputPort("occlusion_regions"), latency + extra, "occlusion_link"
+        )
     return tracker, detector, ports
 
 
-def add_ssm_core(builder: DiagramBuilder, scenario: Scenario, kinematics: RobotKinematics,
-                 inputs: CoreInputs, links: DelayLines) -> SsmCore:
+def add_ssm_core(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    kinematics: RobotKinematics,
+    inputs: CoreInputs,
+    links: DelayLines,
+) -> SsmCore:
     """Adds the tracker, occlusion detector, robot circles and SSM controller; returns them."""
     config = scenario.tracker
     if isinstance(config, LaserTracker):
         tracker, detector, ports = add_laser_tracker(
-            builder, config, inputs.scans, links, simulated_sensing=inputs.simulated_sensing)
+            builder, config, inputs.scans, links, simulated_sensing=inputs.simulated_sensing
+        )
     elif isinstance(config, OracleTracker):
         if inputs.people is None:
             raise ValueError("scenario.tracker: !OracleTracker needs simulated people")
-        tracker = builder.AddNamedSystem("tracker",
-                                         OracleTrackerSystem(config, inputs.max_people))
+        tracker = builder.AddNamedSystem("tracker", OracleTrackerSystem(config, inputs.max_people))
         builder.Connect(inputs.people, tracker.get_input_port())
         detector = None
-        ports = {"tracked_objects": links.add(tracker.GetOutputPort("tracked_objects"),
-                                              config.latency, "tracker_link")}
+        ports = {
+            "tracked_objects": links.add(
+                tracker.GetOutputPort("tracked_objects"), config.latency, "tracker_link"
+            )
+        }
     else:
         raise TypeError(f"scenario.tracker: unsupported tracker {type(config).__name__}")
 
-    circles = builder.AddNamedSystem("robot_circles", RobotCircles(
-        kinematics, scenario.robot_tracking, with_exact=inputs.robot_state is not None))
+    circles = builder.AddNamedSystem(
+        "robot_circles",
+        RobotCircles(
+            kinematics, scenario.robot_tracking, with_exact=inputs.robot_state is not None
+        ),
+    )
     builder.Connect(inputs.robot_status, circles.GetInputPort("robot_status"))
     if inputs.robot_state is not None:
         builder.Connect(inputs.robot_state, circles.GetInputPort("robot_state"))
         ports["robot_circles_exact"] = circles.GetOutputPort("robot_circles_exact")
 
     occlusion = ports.get("occlusion_regions")
-    controller = builder.AddNamedSystem("ssm_controller", SsmController(
-        scenario.ssm, config.max_objects,
-        occlusion_regions_size=occlusion.size() if occlusion is not None else 0,
-        occlusion_max_vertices=config.occlusion.max_vertices if occlusion is not None else None))
+    controller = builder.AddNamedSystem(
+        "ssm_controller",
+        SsmController(
+            scenario.ssm,
+            config.max_objects,
+            occlusion_regions_size=occlusion.size() if occlusion is not None else 0,
+            occlusion_max_vertices=config.occlusion.max_vertices if occlusion is not None else None,
+        ),
+    )
     builder.Connect(ports["tracked_objects"], controller.GetInputPort("tracked_objects"))
-    builder.Connect(circles.GetOutputPort("robot_circles"),
-                    controller.GetInputPort("robot_circles"))
+    builder.Connect(
+        circles.GetOutputPort("robot_circles"), controller.GetInputPort("robot_circles")
+    )
     if occlusion is not None:
         builder.Connect(occlusion, controller.GetInputPort("occlusion_regions"))
     ports["robot_status"] = inputs.robot_status
     ports["robot_circles"] = circles.GetOutputPort("robot_circles")
-    for name in ("command", "margins", "limiting_pair", "radii", "contact",
-                 "occlusion_margins"):
+    for name in ("command", "margins", "limiting_pair", "radii", "contact", "occlusion_margins"):
         if controller.HasOutputPort(name):
             ports[name] = controller.GetOutputPort(name)
-    return SsmCore(tracker=tracker, robot_circles=circles, ssm_controller=controller,
-                   occlusion_detector=detector, ports=ports, scans=dict(inputs.scans))
+    return SsmCore(
+        tracker=tracker,
+        robot_circles=circles,
+        ssm_controller=controller,
+        occlusion_detector=detector,
+        ports=ports,
+        scans=dict(inputs.scans),
+    )
 
 
-def add_loggers(builder: DiagramBuilder, ports: dict[str, OutputPort],
-                period: float) -> dict[str, VectorLogSink]:
+def add_loggers(
+    builder: DiagramBuilder, ports: dict[str, OutputPort], period: float
+) -> dict[str, VectorLogSink]:
     """One logger per named port, at `period`, named ``log_<name>``."""
     loggers = {}
     for key, port in ports.items():
@@ -196,15 +249,24 @@ def add_loggers(builder: DiagramBuilder, ports: dict[str, OutputPort],
     return loggers
 
 
-def add_displays(builder: DiagramBuilder, meshcat: Meshcat, scenario: Scenario, core: SsmCore,
-                 *, legs: OutputPort | None, lamps: OutputPort,
-                 max_people: int) -> SsmVisualizer:
+def add_displays(
+    builder: DiagramBuilder,
+    meshcat: Meshcat,
+    scenario: Scenario,
+    core: SsmCore,
+    *,
+    legs: OutputPort | None,
+    lamps: OutputPort,
+    max_people: int,
+) -> SsmVisualizer:
     """The §5 circles, lamps and legs display, and for the laser tracker its scans and regions."""
-    visualizer = builder.AddNamedSystem("ssm_visualizer", SsmVisualizer(
-        meshcat, scenario, scenario.tracker.max_objects, max_people))
+    visualizer = builder.AddNamedSystem(
+        "ssm_visualizer", SsmVisualizer(meshcat, scenario, scenario.tracker.max_objects, max_people)
+    )
     if legs is None:
-        legs = builder.AddNamedSystem("no_legs", ConstantVectorSource(
-            np.zeros(visualizer.GetInputPort("legs").size()))).get_output_port()
+        legs = builder.AddNamedSystem(
+            "no_legs", ConstantVectorSource(np.zeros(visualizer.GetInputPort("legs").size()))
+        ).get_output_port()
     builder.Connect(legs, visualizer.GetInputPort("legs"))
     builder.Connect(core.ports["tracked_objects"], visualizer.GetInputPort("tracked_objects"))
     builder.Connect(core.ports["robot_circles"], visualizer.GetInputPort("robot_circles"))
@@ -213,8 +275,11 @@ def add_displays(builder: DiagramBuilder, meshcat: Meshcat, scenario: Scenario, 
     builder.Connect(lamps, visualizer.GetInputPort("lamps"))
     config = scenario.tracker
     if isinstance(config, LaserTracker):
-        laser = {"tracker": core.tracker, "scans": core.scans,
-                 "tracked_objects": core.ports["tracked_objects"]}
+        laser = {
+            "tracker": core.tracker,
+            "scans": core.scans,
+            "tracked_objects": core.ports["tracked_objects"],
+        }
         if core.occlusion_detector is not None:
             laser["occlusion_detector"] = core.occlusion_detector
             laser["occlusion_regions"] = core.ports["occlusion_regions"]

@@ -37,24 +37,46 @@ def timing_stages(scenario) -> list[TimingStage]:
     stages = []
     tracker = scenario.tracker
     stages += tracker_stages(tracker)
-    stages.append(TimingStage("robot position reporting period", 1.0 / scenario.robot.status_rate_hz,
-                              "robot", "period"))
-    stages.append(TimingStage("robot position link", scenario.robot.status_latency, "robot",
-                              "latency"))
-    stages.append(TimingStage("robot tracking poll", 1.0 / scenario.robot_tracking.poll_rate_hz,
-                              "robot", "period"))
+    stages.append(
+        TimingStage(
+            "robot position reporting period",
+            1.0 / scenario.robot.status_rate_hz,
+            "robot",
+            "period",
+        )
+    )
+    stages.append(
+        TimingStage("robot position link", scenario.robot.status_latency, "robot", "latency")
+    )
+    stages.append(
+        TimingStage(
+            "robot tracking poll", 1.0 / scenario.robot_tracking.poll_rate_hz, "robot", "period"
+        )
+    )
     stages.append(TimingStage("SSM controller period", scenario.ssm.period, "common", "period"))
     stages.append(TimingStage("command link", scenario.command_link_latency, "common", "latency"))
     stages.append(TimingStage("interface poll", scenario.interface.poll_period, "common", "period"))
-    stages.append(TimingStage("interface respond phase", scenario.interface.respond_delay,
-                              "common", "latency"))
+    stages.append(
+        TimingStage(
+            "interface respond phase", scenario.interface.respond_delay, "common", "latency"
+        )
+    )
     # Each transport delay is a delay line sampled every delay_resolution,
     # which can add up to one sample to its latency.
-    links = {"human": sum(1 for s in stages if s.path == "human" and s.kind == "latency"),
-             "robot": 1, "common": 1}
+    links = {
+        "human": sum(1 for s in stages if s.path == "human" and s.kind == "latency"),
+        "robot": 1,
+        "common": 1,
+    }
     for path, count in links.items():
-        stages.append(TimingStage(f"delay-line sampling ({path} path)",
-                                  count * scenario.delay_resolution, path, "period"))
+        stages.append(
+            TimingStage(
+                f"delay-line sampling ({path} path)",
+                count * scenario.delay_resolution,
+                path,
+                "period",
+            )
+        )
     return stages
 
 
@@ -66,23 +88,28 @@ def tracker_stages(tracker: OracleTracker | LaserTracker) -> list[TimingStage]:
             TimingStage("scan transmission and tracking", tracker.latency, "human", "latency"),
         ]
     # The laser tracker: the worst case over its scanners.
-    slowest = max(tracker.scanners.values(),
-                  key=lambda p: 1.0 / p.rate_hz + p.transmission_latency)
+    slowest = max(tracker.scanners.values(), key=lambda p: 1.0 / p.rate_hz + p.transmission_latency)
     stages = [
         TimingStage("scan period", 1.0 / slowest.rate_hz, "human", "period"),
         TimingStage("scan transmission", slowest.transmission_latency, "human", "latency"),
         TimingStage("tracker tick", tracker.tracker.scan_period, "human", "period"),
-        TimingStage("tracking processing", tracker.tracker.processing_latency, "human",
-                    "latency"),
+        TimingStage("tracking processing", tracker.tracker.processing_latency, "human", "latency"),
     ]
     if tracker.occlusion.enabled:
         slower = tracker.occlusion_tick() - tracker.tracker.scan_period
         if slower > 0:
-            stages.append(TimingStage("occlusion tick beyond tracker tick", slower, "human",
-                                      "period"))
+            stages.append(
+                TimingStage("occlusion tick beyond tracker tick", slower, "human", "period")
+            )
         if tracker.occlusion_latency > 0:
-            stages.append(TimingStage("occlusion processing beyond tracking",
-                                      tracker.occlusion_latency, "human", "latency"))
+            stages.append(
+                TimingStage(
+                    "occlusion processing beyond tracking",
+                    tracker.occlusion_latency,
+                    "human",
+                    "latency",
+                )
+            )
     return stages
 
 
@@ -96,26 +123,31 @@ def timing_budget(scenario) -> dict:
     ssm = scenario.ssm
     speed = scenario.interface.programmed_speed
     t_b_model = speed / scenario.interface.stop_deceleration
-    t_b_used = ssm.robot_speed / ssm.deceleration if ssm.stopping_model == "brake" else (
-        ssm.stopping_time)
+    t_b_used = (
+        ssm.robot_speed / ssm.deceleration if ssm.stopping_model == "brake" else (ssm.stopping_time)
+    )
     warnings = []
     if ssm.reaction_time < t_r_model:
         warnings.append(
             f"T_R used in eq. (1) ({ssm.reaction_time:.3f} s) is smaller than the modelled "
-            f"pipeline latency ({t_r_model:.3f} s)")
+            f"pipeline latency ({t_r_model:.3f} s)"
+        )
     if ssm.deceleration > scenario.interface.stop_deceleration:
         warnings.append(
             f"A used in eq. (1) ({ssm.deceleration:.2f} m/s^2) exceeds the robot's protective-"
-            f"stop deceleration ({scenario.interface.stop_deceleration:.2f} m/s^2)")
+            f"stop deceleration ({scenario.interface.stop_deceleration:.2f} m/s^2)"
+        )
     if ssm.mode == "dynamic" and speed_cap(ssm) < speed:
         warnings.append(
             f"the SSM's speed cap ({speed_cap(ssm):.2f} m/s: ssm.max_robot_speed, or "
             f"ssm.robot_speed when 0) is below the programmed speed ({speed:.2f} m/s); "
-            "the robot is held to the cap")
+            "the robot is held to the cap"
+        )
     if ssm.mode == "static" and ssm.robot_speed < speed:
         warnings.append(
             f"static K_R ({ssm.robot_speed:.2f} m/s) is below the programmed speed "
-            f"({speed:.2f} m/s)")
+            f"({speed:.2f} m/s)"
+        )
     return {
         "stages": [dc.asdict(s) for s in stages],
         "human_path_s": human,
@@ -143,18 +175,26 @@ def coverage_warnings(scenario, robot_extent: tuple[float, float, float, float])
         return []
     tracker = scenario.tracker.tracker
     ssm = scenario.ssm
-    reach = float(protective_separation(
-        ssm.human_speed, max(ssm.robot_speed, scenario.interface.programmed_speed), ssm))
+    reach = float(
+        protective_separation(
+            ssm.human_speed, max(ssm.robot_speed, scenario.interface.programmed_speed), ssm
+        )
+    )
     x0, x1, y0, y1 = robot_extent
     needed = [x0 - reach, x1 + reach, y0 - reach, y1 + reach]
     warnings = []
     for name in ("monitored_region", "protected_region"):
         region = getattr(tracker, name)
-        short = [needed[0] < region[0], needed[1] > region[1], needed[2] < region[2],
-                 needed[3] > region[3]]
+        short = [
+            needed[0] < region[0],
+            needed[1] > region[1],
+            needed[2] < region[2],
+            needed[3] > region[3],
+        ]
         if any(short):
             warnings.append(
                 f"tracker {name} {region} does not reach S = {reach:.2f} m beyond the robot "
                 f"(needs at least [{needed[0]:.2f}, {needed[1]:.2f}, {needed[2]:.2f}, "
-                f"{needed[3]:.2f}])")
+                f"{needed[3]:.2f}])"
+            )
     return warnings

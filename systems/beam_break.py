@@ -97,7 +97,7 @@ class BeamBreakSensor(LeafSystem):
 
     def signed_distance(self, x) -> tuple[float, float]:
         """(s, ṡ) of the TCP for robot state x = [q, v]."""
-        q, v = x[: self._nq], x[self._nq:]
+        q, v = x[: self._nq], x[self._nq :]
         p = self._kinematics.point_positions(q)[0]
         p_dot = self._kinematics.point_velocities(q, v)[0]
         return float(self._normal @ p - self._offset), float(self._normal @ p_dot)
@@ -117,8 +117,9 @@ class BeamBreakSensor(LeafSystem):
         output.SetFromVector([1.0 if asserted else 0.0, s, s_dot])
 
 
-def add_beam_break(builder, robot_state_port, interface, kinematics,
-                   config: BeamBreakConfig) -> BeamBreakSensor:
+def add_beam_break(
+    builder, robot_state_port, interface, kinematics, config: BeamBreakConfig
+) -> BeamBreakSensor:
     """Adds the sensor and wires it to the interface's digital_inputs port.
 
     The socket command must be masked (interface input_mask bit 0) for only the beam to act.

@@ -25,8 +25,19 @@ import enum
 import numpy as np
 
 TRACK_FIELDS = (
-    "valid", "id", "x", "y", "vx", "vy", "radius", "stamp",
-    "var_x", "cov_xy", "var_y", "var_vx", "var_vy",
+    "valid",
+    "id",
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "radius",
+    "stamp",
+    "var_x",
+    "cov_xy",
+    "var_y",
+    "var_vx",
+    "var_vy",
 )
 TRACK_HEADER = ("stamp", "healthy", "count")
 NUM_TRACK_FIELDS = len(TRACK_FIELDS)
@@ -60,7 +71,7 @@ def pack_tracks(stamp: float, healthy: bool, rows: np.ndarray, max_objects: int)
     out[0] = stamp
     out[1] = 1.0 if healthy else 0.0
     out[2] = rows.shape[0]
-    body = out[len(TRACK_HEADER):].reshape(max_objects, NUM_TRACK_FIELDS)
+    body = out[len(TRACK_HEADER) :].reshape(max_objects, NUM_TRACK_FIELDS)
     body[: rows.shape[0]] = rows
     body[: rows.shape[0], TRACK["valid"]] = 1.0
     return out
@@ -70,7 +81,7 @@ def unpack_tracks(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
     """Returns (stamp, healthy, rows) where rows holds only the valid objects."""
     vector = np.asarray(vector, dtype=float)
     max_objects = max_objects_of(vector.size)
-    body = vector[len(TRACK_HEADER):].reshape(max_objects, NUM_TRACK_FIELDS)
+    body = vector[len(TRACK_HEADER) :].reshape(max_objects, NUM_TRACK_FIELDS)
     rows = body[body[:, TRACK["valid"]] > 0.5]
     return float(vector[0]), bool(vector[1] > 0.5), rows
 
@@ -94,7 +105,7 @@ def unpack_robot_circles(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
     vector = np.asarray(vector, dtype=float)
     if vector.size != ROBOT_CIRCLES_SIZE:
         raise ValueError(f"robot circles vector has size {vector.size}, not {ROBOT_CIRCLES_SIZE}")
-    circles = vector[len(ROBOT_CIRCLES_HEADER):].reshape(NUM_ROBOT_CIRCLES, NUM_CIRCLE_FIELDS)
+    circles = vector[len(ROBOT_CIRCLES_HEADER) :].reshape(NUM_ROBOT_CIRCLES, NUM_CIRCLE_FIELDS)
     return float(vector[0]), bool(vector[1] > 0.5), circles
 
 
@@ -110,17 +121,17 @@ class StopReason(enum.IntEnum):
     """Why the SSM controller commands what it commands."""
 
     NONE = 0
-    SEPARATION = 1          # some D - S < 0 (eq. 1)
-    LATCHED = 2             # separation restored, waiting for hysteresis and dwell
-    SLOW_ZONE = 3           # inside the optional slow zone
-    STALE_TRACKS = 4        # tracker output older than its limit
-    TRACKER_UNHEALTHY = 5   # tracker reports it cannot vouch for its output
-    STALE_ROBOT = 6         # robot position older than its limit
-    INVALID_INPUT = 7       # NaN, inf, or malformed input
-    INTERNAL_ERROR = 8      # an exception in the controller
-    OCCLUSION = 9           # an occluded region within reach
-    STARTUP = 10            # no data received yet
-    OVERSPEED = 11          # static mode: the robot moves faster than the K_R assumed
+    SEPARATION = 1  # some D - S < 0 (eq. 1)
+    LATCHED = 2  # separation restored, waiting for hysteresis and dwell
+    SLOW_ZONE = 3  # inside the optional slow zone
+    STALE_TRACKS = 4  # tracker output older than its limit
+    TRACKER_UNHEALTHY = 5  # tracker reports it cannot vouch for its output
+    STALE_ROBOT = 6  # robot position older than its limit
+    INVALID_INPUT = 7  # NaN, inf, or malformed input
+    INTERNAL_ERROR = 8  # an exception in the controller
+    OCCLUSION = 9  # an occluded region within reach
+    STARTUP = 10  # no data received yet
+    OVERSPEED = 11  # static mode: the robot moves faster than the K_R assumed
 
 
 COMMAND_FIELDS = ("command", "speed_limit", "sequence", "stamp", "reason")
@@ -168,7 +179,7 @@ def pack_scan(stamp: float, valid: bool, ranges: np.ndarray) -> np.ndarray:
 def unpack_scan(vector: np.ndarray) -> tuple[float, bool, np.ndarray]:
     """Returns (stamp, valid, ranges)."""
     vector = np.asarray(vector, dtype=float)
-    return float(vector[0]), bool(vector[1] > 0.5), vector[len(SCAN_HEADER):]
+    return float(vector[0]), bool(vector[1] > 0.5), vector[len(SCAN_HEADER) :]
 
 
 # Ground-truth legs in the world frame W, as seen by the simulated scanners:
@@ -200,8 +211,8 @@ NUM_PERSON_FIELDS = len(PERSON_FIELDS)
 # detector fits larger or more numerous regions to the port conservatively
 # (systems/occlusion_port.py: pack_occlusion_regions), never dropping one.
 
-STATIC = 1     # region kind: occluded by the static background
-DYNAMIC = 2    # region kind: visible in the background, occluded now
+STATIC = 1  # region kind: occluded by the static background
+DYNAMIC = 2  # region kind: visible in the background, occluded now
 REGIONS_HEADER = ("stamp", "valid", "count")
 REGION_HEADER = ("valid", "kind", "n_vertices")
 
@@ -211,15 +222,15 @@ def occlusion_regions_size(max_regions: int, max_vertices: int) -> int:
     return len(REGIONS_HEADER) + max_regions * (len(REGION_HEADER) + 2 * max_vertices)
 
 
-def pack_fitted_occlusion_regions(stamp: float, valid: bool, regions, max_regions: int,
-                                  max_vertices: int) -> np.ndarray:
+def pack_fitted_occlusion_regions(
+    stamp: float, valid: bool, regions, max_regions: int, max_vertices: int
+) -> np.ndarray:
     """Packs [(kind, polygon)] that already fit the port.
 
     Raises ValueError for more than max_regions regions or a polygon with more
     than max_vertices vertices: nothing is dropped silently (fit them first).
     """
-    regions = [(int(kind), np.asarray(poly, dtype=float).reshape(-1, 2))
-               for kind, poly in regions]
+    regions = [(int(kind), np.asarray(poly, dtype=float).reshape(-1, 2)) for kind, poly in regions]
     if len(regions) > max_regions:
         raise ValueError(f"{len(regions)} regions exceed the port capacity {max_regions}")
     out = np.zeros(occlusion_regions_size(max_regions, max_vertices))
@@ -227,15 +238,16 @@ def pack_fitted_occlusion_regions(stamp: float, valid: bool, regions, max_region
     out[1] = 1.0 if valid else 0.0
     out[2] = len(regions)
     stride = len(REGION_HEADER) + 2 * max_vertices
-    body = out[len(REGIONS_HEADER):].reshape(max_regions, stride)
+    body = out[len(REGIONS_HEADER) :].reshape(max_regions, stride)
     for row, (kind, poly) in zip(body, regions, strict=False):
         if not 0 < poly.shape[0] <= max_vertices:
-            raise ValueError(f"a region with {poly.shape[0]} vertices does not fit "
-                             f"max_vertices={max_vertices}")
+            raise ValueError(
+                f"a region with {poly.shape[0]} vertices does not fit max_vertices={max_vertices}"
+            )
         row[0] = 1.0
         row[1] = kind
         row[2] = poly.shape[0]
-        row[3:3 + 2 * poly.shape[0]] = poly.ravel()
+        row[3 : 3 + 2 * poly.shape[0]] = poly.ravel()
     return out
 
 
@@ -245,16 +257,17 @@ def unpack_occlusion_regions(vector, max_vertices: int):
     stride = len(REGION_HEADER) + 2 * max_vertices
     count, remainder = divmod(vector.size - len(REGIONS_HEADER), stride)
     if remainder or count < 1:
-        raise ValueError(f"{vector.size} is not an occlusion_regions size for "
-                         f"max_vertices={max_vertices}")
-    body = vector[len(REGIONS_HEADER):].reshape(count, stride)
+        raise ValueError(
+            f"{vector.size} is not an occlusion_regions size for max_vertices={max_vertices}"
+        )
+    body = vector[len(REGIONS_HEADER) :].reshape(count, stride)
     regions = []
     for row in body:
         if row[0] > 0.5:
             n = round(float(row[2]))
             if not 0 < n <= max_vertices:
                 raise ValueError(f"region with {n} vertices")
-            regions.append((round(float(row[1])), row[3:3 + 2 * n].reshape(n, 2).copy()))
+            regions.append((round(float(row[1])), row[3 : 3 + 2 * n].reshape(n, 2).copy()))
     return float(vector[0]), bool(vector[1] > 0.5), regions
 
 
@@ -275,8 +288,17 @@ PERSON = {name: i for i, name in enumerate(PERSON_FIELDS)}
 # "stamp" is the diagram time of the newest accepted message (-inf before
 # the first).
 RECEIVER_HEALTH_FIELDS = (
-    "stale", "messages", "accepted", "undecodable", "invalid", "replayed", "out_of_order",
-    "future", "stamp", "lost", "lossy",
+    "stale",
+    "messages",
+    "accepted",
+    "undecodable",
+    "invalid",
+    "replayed",
+    "out_of_order",
+    "future",
+    "stamp",
+    "lost",
+    "lossy",
 )
 RECEIVER_HEALTH = {name: i for i, name in enumerate(RECEIVER_HEALTH_FIELDS)}
 RECEIVER_HEALTH_SIZE = len(RECEIVER_HEALTH_FIELDS)

@@ -107,12 +107,12 @@ def _target_normals(target: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarray
     centred = neighbours - neighbours.mean(axis=1, keepdims=True)
     cov = np.einsum("nki,nkj->nij", centred, centred)
     _, vectors = np.linalg.eigh(cov)
-    return vectors[:, :, 0]           # the eigenvector of the smallest eigenvalue
+    return vectors[:, :, 0]  # the eigenvector of the smallest eigenvalue
 
 
 def _point_to_line_step(moved: np.ndarray, matched: np.ndarray, normals: np.ndarray) -> Pose2d:
     """The small motion minimising sum (n . (R p + t - q))^2, linearised in yaw."""
-    lever = normals[:, 1] * moved[:, 0] - normals[:, 0] * moved[:, 1]   # n . (J p)
+    lever = normals[:, 1] * moved[:, 0] - normals[:, 0] * moved[:, 1]  # n . (J p)
     A = np.column_stack((normals, lever))
     b = -np.einsum("ij,ij->i", normals, moved - matched)
     # A tiny ridge keeps directions the lines do not constrain from drifting.
@@ -121,11 +121,18 @@ def _point_to_line_step(moved: np.ndarray, matched: np.ndarray, normals: np.ndar
     return Pose2d(float(step[0]), float(step[1]), float(step[2]))
 
 
-def icp_2d(source_points, target_points, initial: Pose2d | None = None,
-           max_iterations: int = 50, max_correspondence_distance: float = 0.1, *,
-           trim_fraction: float = 1.0, tolerance: float = 1e-9,
-           target_tree: cKDTree | None = None,
-           method: str = "point_to_point") -> tuple[Pose2d, float, int]:
+def icp_2d(
+    source_points,
+    target_points,
+    initial: Pose2d | None = None,
+    max_iterations: int = 50,
+    max_correspondence_distance: float = 0.1,
+    *,
+    trim_fraction: float = 1.0,
+    tolerance: float = 1e-9,
+    target_tree: cKDTree | None = None,
+    method: str = "point_to_point",
+) -> tuple[Pose2d, float, int]:
     """ICP: the X with target ~ X.transform(source).
 
     Each iteration pairs every transformed source point with its nearest
@@ -195,8 +202,9 @@ def scan_to_points(ranges, angles, X_WS: Pose2d) -> np.ndarray:
     return X_WS.transform(p_SQ).reshape(-1, 2)
 
 
-def fit_circle(points, radius: float | None = None, initial_center=None,
-               max_iterations: int = 30) -> tuple[np.ndarray, float, float]:
+def fit_circle(
+    points, radius: float | None = None, initial_center=None, max_iterations: int = 30
+) -> tuple[np.ndarray, float, float]:
     """Fits a circle to (K, 2) points by Gauss-Newton on |p - c| - r.
 
     With radius given only the centre is estimated (K >= 2), which is the
@@ -223,8 +231,11 @@ def fit_circle(points, radius: float | None = None, initial_center=None,
             center = points.mean(axis=0)
     else:
         center = points.mean(axis=0)
-    r = float(radius) if radius is not None else float(
-        np.mean(np.linalg.norm(points - center, axis=1)))
+    r = (
+        float(radius)
+        if radius is not None
+        else float(np.mean(np.linalg.norm(points - center, axis=1)))
+    )
     for _ in range(max_iterations):
         diff = center - points
         dist = np.linalg.norm(diff, axis=1)
@@ -240,4 +251,4 @@ def fit_circle(points, radius: float | None = None, initial_center=None,
         if np.linalg.norm(step) < 1e-12:
             break
     residual = np.linalg.norm(points - center, axis=1) - r
-    return center, float(abs(r)), float(np.sqrt(np.mean(residual ** 2)))
+    return center, float(abs(r)), float(np.sqrt(np.mean(residual**2)))

@@ -28,8 +28,6 @@ __all__ = ["HumanTracker", "HumanTrackerParams", "LaserPersonTracker", "TrackerM
 _logger = logging.getLogger(__name__)
 
 
-
-
 class HumanTracker(LeafSystem):
     """The laser human tracker of NISTIR 7851 §3 (systems/human_tracker_pipeline.py).
 
@@ -68,9 +66,12 @@ class HumanTracker(LeafSystem):
     re-recorded.
     """
 
-    def __init__(self, scanners: dict[str, tuple[Pose2d, np.ndarray]],
-                 params: HumanTrackerParams | None = None,
-                 update_period: float | None = None):
+    def __init__(
+        self,
+        scanners: dict[str, tuple[Pose2d, np.ndarray]],
+        params: HumanTrackerParams | None = None,
+        update_period: float | None = None,
+    ):
         """
         Args:
             scanners: name → (X_RS, beam angles in S, rad). Ports are named
@@ -85,11 +86,13 @@ class HumanTracker(LeafSystem):
         self._scan_ports = {}
         for name, config in self._tracker.scanners.items():
             self._scan_ports[name] = self.DeclareVectorInputPort(
-                f"scan_{name}", formats.scan_size(config.num_beams))
+                f"scan_{name}", formats.scan_size(config.num_beams)
+            )
         self._record_port = self.DeclareVectorInputPort("record_background", 1)
         self._memory_index = self.DeclareAbstractState(Value(self._tracker.new_memory()))
-        initial_tracks = formats.pack_tracks(0.0, False, np.empty((0, formats.NUM_TRACK_FIELDS)),
-                                             self._params.max_objects)
+        initial_tracks = formats.pack_tracks(
+            0.0, False, np.empty((0, formats.NUM_TRACK_FIELDS)), self._params.max_objects
+        )
         self._tracks_index = self.DeclareDiscreteState(initial_tracks)
         self.DeclareStateOutputPort("tracked_objects", self._tracks_index)
         self._background_index = {}
@@ -98,10 +101,10 @@ class HumanTracker(LeafSystem):
             self._background_index[name] = index
             self.DeclareStateOutputPort(f"background_ranges_{name}", index)
         self._foreground_index = self.DeclareDiscreteState(
-            self._tracker.foreground_rows(self._tracker.new_memory()).ravel())
+            self._tracker.foreground_rows(self._tracker.new_memory()).ravel()
+        )
         self.DeclareStateOutputPort("foreground_points", self._foreground_index)
-        self._legs_index = self.DeclareDiscreteState(
-            np.zeros(3 * self._params.max_leg_clusters))
+        self._legs_index = self.DeclareDiscreteState(np.zeros(3 * self._params.max_leg_clusters))
         self.DeclareStateOutputPort("leg_clusters", self._legs_index)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
@@ -123,8 +126,10 @@ class HumanTracker(LeafSystem):
                     if counter > memory.record_counter:
                         self._tracker.start_background(memory)
                     memory.record_counter = counter
-            scans = {name: formats.unpack_scan(port.Eval(context))
-                     for name, port in self._scan_ports.items()}
+            scans = {
+                name: formats.unpack_scan(port.Eval(context))
+                for name, port in self._scan_ports.items()
+            }
             self._tracker.process(scans, memory)
         except Exception:
             _logger.exception("HumanTracker update failed; reporting unhealthy")
@@ -142,16 +147,18 @@ class HumanTracker(LeafSystem):
             tracks = tracker.tracked_objects(memory)
         except Exception:
             _logger.exception("HumanTracker output failed; reporting unhealthy")
-            tracks = formats.pack_tracks(0.0, False, np.empty((0, formats.NUM_TRACK_FIELDS)),
-                                         self._params.max_objects)
+            tracks = formats.pack_tracks(
+                0.0, False, np.empty((0, formats.NUM_TRACK_FIELDS)), self._params.max_objects
+            )
         state.get_mutable_discrete_state(self._tracks_index).set_value(tracks)
-        try:   # visualisation outputs only
+        try:  # visualisation outputs only
             for name, index in self._background_index.items():
-                state.get_mutable_discrete_state(index).set_value(
-                    memory.backgrounds[name].ranges)
+                state.get_mutable_discrete_state(index).set_value(memory.backgrounds[name].ranges)
             state.get_mutable_discrete_state(self._foreground_index).set_value(
-                tracker.foreground_rows(memory).ravel())
+                tracker.foreground_rows(memory).ravel()
+            )
             state.get_mutable_discrete_state(self._legs_index).set_value(
-                tracker.leg_rows(memory).ravel())
+                tracker.leg_rows(memory).ravel()
+            )
         except Exception:
             _logger.exception("HumanTracker visualisation outputs failed")

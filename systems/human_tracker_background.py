@@ -43,7 +43,7 @@ class BackgroundModel:
         self.max_unknown_fraction = float(params.background_max_unknown_fraction)
         self.ranges = np.full(self.num_beams, np.inf)
         self.sigma = np.zeros(self.num_beams)
-        self.threshold = np.full(self.num_beams, np.inf)   # ranges − margin − k·σ
+        self.threshold = np.full(self.num_beams, np.inf)  # ranges − margin − k·σ
         self.unknown_fraction = 0.0
         self.ready = False
         self.failed = False
@@ -87,7 +87,7 @@ class BackgroundModel:
         returns = ~unknown & (n_finite > 0) & (n_finite >= self.min_return_fraction * n_known)
         values = np.where(finite, frames, np.nan)
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN columns
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
             low = np.nanquantile(values, self.quantile, axis=0, method="nearest")
             median = np.nanmedian(values, axis=0)
             sigma = 1.4826 * np.nanmedian(np.abs(values - median), axis=0)

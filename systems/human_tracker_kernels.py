@@ -12,8 +12,18 @@ from systems.kernel_tools import jit
 
 
 @jit
-def cluster_centres(points, beams, ranges, foreground, p_RS, min_cluster_points, max_beam_gap,
-                    cluster_jump_distance, max_leg_width, leg_center_offset):
+def cluster_centres(
+    points,
+    beams,
+    ranges,
+    foreground,
+    p_RS,
+    min_cluster_points,
+    max_beam_gap,
+    cluster_jump_distance,
+    max_leg_width,
+    leg_center_offset,
+):
     """(leg centres (m, 2), points per leg (m,)) of cluster_legs, from its points."""
     n = beams.size
     cumulative = np.zeros(ranges.size, np.int64)
@@ -61,8 +71,7 @@ def cluster_centres(points, beams, ranges, foreground, p_RS, min_cluster_points,
         for k in range(n):
             c = label[k]
             f = first[c]
-            along = ((points[k, 0] - points[f, 0]) * cx[c]
-                     + (points[k, 1] - points[f, 1]) * cy[c])
+            along = (points[k, 0] - points[f, 0]) * cx[c] + (points[k, 1] - points[f, 1]) * cy[c]
             piece = min(max(np.floor(along * scale[c]), 0.0), pieces[c] - 1)
             key = max(key_prev, c * (top + 1) + piece)
             if k > 0 and key != key_prev:

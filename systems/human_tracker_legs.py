@@ -49,8 +49,9 @@ def scan_points(config: ScannerConfig, ranges: np.ndarray, beams: np.ndarray) ->
     return config.p_RS + ranges[beams, None] * config.u_R[beams]
 
 
-def cluster_legs(config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarray,
-                 params: HumanTrackerParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cluster_legs(
+    config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarray, params: HumanTrackerParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Clusters one scanner's foreground beams into leg candidates.
 
     Returns (points_R (n, 2), leg centres in R (m, 2), points per leg (m,)).
@@ -61,10 +62,17 @@ def cluster_legs(config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarr
         return points, np.empty((0, 2)), np.empty(0)
     if kernel_tools.enabled() and np.all(np.isfinite(points)):
         centres, counts = cluster_centres(
-            points, beams, np.asarray(ranges, dtype=float), np.asarray(foreground, dtype=bool),
-            config.p_RS, float(params.min_cluster_points), float(params.max_beam_gap),
-            float(params.cluster_jump_distance), float(params.max_leg_width),
-            float(params.leg_center_offset))
+            points,
+            beams,
+            np.asarray(ranges, dtype=float),
+            np.asarray(foreground, dtype=bool),
+            config.p_RS,
+            float(params.min_cluster_points),
+            float(params.max_beam_gap),
+            float(params.cluster_jump_distance),
+            float(params.max_leg_width),
+            float(params.leg_center_offset),
+        )
         return points, centres, counts
     # Break between consecutive foreground beams at a jump, or where a beam known
     # not to be foreground lies between (NaN beams are unknown and bridge).
@@ -85,13 +93,16 @@ def cluster_legs(config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarr
         pieces = np.ceil(width / params.max_leg_width)
         direction = chord / np.maximum(width, 1e-12)[:, None]
         along = np.einsum("ij,ij->i", points - points[first][label], direction[label])
-        piece = np.clip(np.floor(along * (pieces / np.maximum(width, 1e-12))[label]),
-                        0, pieces[label] - 1)
+        piece = np.clip(
+            np.floor(along * (pieces / np.maximum(width, 1e-12))[label]), 0, pieces[label] - 1
+        )
         key = np.maximum.accumulate(label * (np.max(pieces) + 1) + piece)
         label = np.concatenate(([0], np.cumsum(np.diff(key) != 0)))
     counts = np.bincount(label)
-    centroid = np.column_stack((np.bincount(label, points[:, 0]),
-                                np.bincount(label, points[:, 1]))) / counts[:, None]
+    centroid = (
+        np.column_stack((np.bincount(label, points[:, 0]), np.bincount(label, points[:, 1])))
+        / counts[:, None]
+    )
     keep = counts >= params.min_cluster_points
     centroid, counts = centroid[keep], counts[keep]
     # The scanner sees the front surface: move the centre away from the scanner.
@@ -102,8 +113,9 @@ def cluster_legs(config: ScannerConfig, ranges: np.ndarray, foreground: np.ndarr
     return points, centroid + params.leg_center_offset * away, counts.astype(float)
 
 
-def merge_legs(leg_sets: list[tuple[np.ndarray, np.ndarray]],
-               merge_distance: float) -> tuple[np.ndarray, np.ndarray]:
+def merge_legs(
+    leg_sets: list[tuple[np.ndarray, np.ndarray]], merge_distance: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Merges leg candidates of several scanners (in R) that are the same leg.
 
     leg_sets holds (centres (m, 2), weights (m,)) per scanner. Legs of
@@ -118,8 +130,9 @@ def merge_legs(leg_sets: list[tuple[np.ndarray, np.ndarray]],
         if legs.shape[0] == 0:
             legs, weights = centres.copy(), counts.copy()
             continue
-        distance = np.hypot(legs[:, None, 0] - centres[None, :, 0],
-                            legs[:, None, 1] - centres[None, :, 1])
+        distance = np.hypot(
+            legs[:, None, 0] - centres[None, :, 0], legs[:, None, 1] - centres[None, :, 1]
+        )
         close = distance <= merge_distance
         if not np.any(close):
             rows = cols = np.empty(0, dtype=int)
@@ -128,8 +141,9 @@ def merge_legs(leg_sets: list[tuple[np.ndarray, np.ndarray]],
             ok = close[rows, cols]
             rows, cols = rows[ok], cols[ok]
         total = weights[rows] + counts[cols]
-        legs[rows] = (legs[rows] * weights[rows, None]
-                      + centres[cols] * counts[cols, None]) / total[:, None]
+        legs[rows] = (
+            legs[rows] * weights[rows, None] + centres[cols] * counts[cols, None]
+        ) / total[:, None]
         weights[rows] = total
         rest = np.ones(centres.shape[0], dtype=bool)
         rest[cols] = False

@@ -109,13 +109,14 @@ class TrackerMemory:
     """
 
     def __init__(self, scanners: dict[str, ScannerConfig], params: HumanTrackerParams):
-        self.backgrounds = {name: BackgroundModel(cfg.num_beams, params)
-                            for name, cfg in scanners.items()}
+        self.backgrounds = {
+            name: BackgroundModel(cfg.num_beams, params) for name, cfg in scanners.items()
+        }
         self.status = {name: ScannerStatus() for name in scanners}
         self.tracks = TrackTable()
         self.next_id = 1
-        self.time = -math.inf          # stamp the tracks are predicted to
-        self.record_counter = 0.0      # last value of the record_background input
+        self.time = -math.inf  # stamp the tracks are predicted to
+        self.record_counter = 0.0  # last value of the record_background input
         self.table_full = False
         self.faulted = False
         self.fault_count = 0
@@ -139,9 +140,9 @@ class Detections:
 
     stamp: float
     points: dict[str, np.ndarray]
-    legs: np.ndarray                  # (m, 2)
-    people: np.ndarray                # (p, 2) person measurements
-    pair: np.ndarray                  # (p,) True for two-leg people
+    legs: np.ndarray  # (m, 2)
+    people: np.ndarray  # (p, 2) person measurements
+    pair: np.ndarray  # (p,) True for two-leg people
 
 
 class LaserPersonTracker:
@@ -151,8 +152,11 @@ class LaserPersonTracker:
     (``self.memory``); the LeafSystem passes its own from the context instead.
     """
 
-    def __init__(self, scanners: dict[str, tuple[Pose2d, np.ndarray]],
-                 params: HumanTrackerParams | None = None):
+    def __init__(
+        self,
+        scanners: dict[str, tuple[Pose2d, np.ndarray]],
+        params: HumanTrackerParams | None = None,
+    ):
         self.params = (params or HumanTrackerParams()).validate()
         if not scanners:
             raise ValueError("at least one scanner is needed")
@@ -184,8 +188,9 @@ class LaserPersonTracker:
 
     # One tick. ----------------------------------------------------------
 
-    def process(self, scans: dict[str, tuple[float, bool, np.ndarray]],
-                memory: TrackerMemory | None = None) -> None:
+    def process(
+        self, scans: dict[str, tuple[float, bool, np.ndarray]], memory: TrackerMemory | None = None
+    ) -> None:
         """One tracker tick. scans maps scanner name → (stamp, valid, ranges).
 
         A scan is processed only if its stamp is newer than that scanner's last
@@ -204,14 +209,16 @@ class LaserPersonTracker:
             stamp, valid, ranges = scan
             ranges = np.asarray(ranges, dtype=float)
             if ranges.shape != (self.scanners[name].num_beams,):
-                raise ValueError(f"scan_{name} has {ranges.size} beams, expected "
-                                 f"{self.scanners[name].num_beams}")
+                raise ValueError(
+                    f"scan_{name} has {ranges.size} beams, expected {self.scanners[name].num_beams}"
+                )
             status.last_stamp = float(stamp)
             status.received = True
             status.ticks_since_new = 0
             status.valid = bool(valid)
             status.dropout_fraction = (
-                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0)
+                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0
+            )
             if valid:
                 fresh.append((float(stamp), name, ranges))
         fresh.sort(key=lambda item: item[0])
@@ -264,13 +271,14 @@ class LaserPersonTracker:
     def _track(self, memory: TrackerMemory, detections: Detections) -> None:
         params = self.params
         table = memory.tracks
-        stamp = max(detections.stamp, memory.time)   # never predict backwards
+        stamp = max(detections.stamp, memory.time)  # never predict backwards
         if math.isfinite(memory.time):
             cv_predict(table, memory.time, stamp, params)
         memory.time = stamp
         Z = detections.people
-        variance = np.where(detections.pair, params.measurement_std ** 2,
-                            params.single_leg_measurement_std ** 2)
+        variance = np.where(
+            detections.pair, params.measurement_std**2, params.single_leg_measurement_std**2
+        )
         matched_tracks, matched_meas = self._associate(table, Z, variance)
         if matched_tracks.size:
             kalman_update(table, matched_tracks, Z[matched_meas], variance[matched_meas])
@@ -278,7 +286,8 @@ class LaserPersonTracker:
             table.last_hit[matched_tracks] = stamp
             table.last_hit_xy[matched_tracks] = table.x[matched_tracks, :2]
             table.last_pair[matched_tracks] = np.where(
-                detections.pair[matched_meas], stamp, table.last_pair[matched_tracks])
+                detections.pair[matched_meas], stamp, table.last_pair[matched_tracks]
+            )
         # New tentative tracks from unmatched measurements inside the cell.
         new = np.ones(Z.shape[0], dtype=bool)
         new[matched_meas] = False
@@ -291,26 +300,29 @@ class LaserPersonTracker:
         room = params.max_tracks - len(table)
         if new_index.size > room:
             memory.table_full = True
-            new_index = new_index[:max(room, 0)]
+            new_index = new_index[: max(room, 0)]
         if new_index.size:
             n = new_index.size
             x = np.zeros((n, 4))
             x[:, :2] = Z[new_index]
             P = np.zeros((n, 4, 4))
             P[:, 0, 0] = P[:, 1, 1] = variance[new_index]
-            P[:, 2, 2] = P[:, 3, 3] = params.initial_velocity_std ** 2
+            P[:, 2, 2] = P[:, 3, 3] = params.initial_velocity_std**2
             ids = np.arange(memory.next_id, memory.next_id + n, dtype=np.int64)
             memory.next_id += n
             table.append(x, P, ids, stamp, detections.pair[new_index])
         # Confirmation and the stop-safe deletion rule (module docstring, (f)).
         table.confirmed |= table.hits >= params.confirm_hits
         silent = stamp - table.last_hit
-        held = (in_region(params.protected_region, table.last_hit_xy)
-                | in_region(params.protected_region, table.x[:, :2]))
+        held = in_region(params.protected_region, table.last_hit_xy) | in_region(
+            params.protected_region, table.x[:, :2]
+        )
         left = ~in_region(params.monitored_region, table.x[:, :2])
-        delete = np.where(table.confirmed,
-                          ~held & (left | (silent > params.coast_timeout)),
-                          silent > params.tentative_timeout)
+        delete = np.where(
+            table.confirmed,
+            ~held & (left | (silent > params.coast_timeout)),
+            silent > params.tentative_timeout,
+        )
         if np.any(delete):
             table.keep(~delete)
 
@@ -336,7 +348,6 @@ class LaserPersonTracker:
         ok = valid[rows, cols]
         return rows[ok], cols[ok]
 
-
     def _unknown_beams(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> np.ndarray:
         """Beams that tell nothing: NaN, and, where the background has a return, no return
         (inf) or a return nearer than min_range (a person only ever shortens a beam)."""
@@ -358,8 +369,10 @@ class LaserPersonTracker:
             if background.recording:
                 reasons.append(f"{name}: recording background")
             elif background.failed:
-                reasons.append(f"{name}: background recording failed "
-                               f"({background.unknown_fraction:.0%} unknown beams)")
+                reasons.append(
+                    f"{name}: background recording failed "
+                    f"({background.unknown_fraction:.0%} unknown beams)"
+                )
             elif not background.ready:
                 reasons.append(f"{name}: no background")
         for name, status in memory.status.items():
@@ -397,8 +410,11 @@ class LaserPersonTracker:
         x, P = table.x[index], table.P[index]
         stamp = memory.time
         sigma = np.sqrt(max_eigenvalue_2x2(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]))
-        radius = np.where(stamp - table.last_pair[index] <= params.pair_memory,
-                          params.person_radius, params.single_leg_radius)
+        radius = np.where(
+            stamp - table.last_pair[index] <= params.pair_memory,
+            params.person_radius,
+            params.single_leg_radius,
+        )
         radius = radius + np.where(stamp - table.last_hit[index] > params.coast_after, sigma, 0.0)
         T = formats.TRACK
         rows[:, T["valid"]] = 1.0
@@ -426,8 +442,10 @@ class LaserPersonTracker:
         # The header stamp is the newest scan received (the rows carry the stamp
         # their estimates are predicted to), so it keeps advancing while the
         # tracker is recording or a scanner is failing.
-        stamp = max([s.last_stamp for s in memory.status.values() if s.received],
-                    default=memory.time if math.isfinite(memory.time) else 0.0)
+        stamp = max(
+            [s.last_stamp for s in memory.status.values() if s.received],
+            default=memory.time if math.isfinite(memory.time) else 0.0,
+        )
         return formats.pack_tracks(stamp, not reasons, rows[:max_objects], max_objects)
 
     def foreground_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
@@ -436,15 +454,15 @@ class LaserPersonTracker:
         capacity = sum(cfg.num_beams for cfg in self.scanners.values())
         out = np.zeros((capacity, 3))
         points = np.vstack([memory.foreground[name] for name in self.scanners])
-        out[:points.shape[0], 0] = 1.0
-        out[:points.shape[0], 1:] = points
+        out[: points.shape[0], 0] = 1.0
+        out[: points.shape[0], 1:] = points
         return out
 
     def leg_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
         """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated)."""
         memory = self.memory if memory is None else memory
         out = np.zeros((self.params.max_leg_clusters, 3))
-        legs = memory.legs[:self.params.max_leg_clusters]
-        out[:legs.shape[0], 0] = 1.0
-        out[:legs.shape[0], 1:] = legs
+        legs = memory.legs[: self.params.max_leg_clusters]
+        out[: legs.shape[0], 0] = 1.0
+        out[: legs.shape[0], 1:] = legs
         return out

@@ -20,21 +20,20 @@ class TrackTable:
     """Struct-of-arrays table of tracks (cheap to deep-copy)."""
 
     def __init__(self):
-        self.x = np.empty((0, 4))          # [x, y, vx, vy] in R
+        self.x = np.empty((0, 4))  # [x, y, vx, vy] in R
         self.P = np.empty((0, 4, 4))
         self.ids = np.empty(0, dtype=np.int64)
         self.hits = np.empty(0, dtype=np.int64)
         self.confirmed = np.empty(0, dtype=bool)
-        self.last_hit = np.empty(0)        # stamp of the last associated measurement
+        self.last_hit = np.empty(0)  # stamp of the last associated measurement
         self.last_hit_xy = np.empty((0, 2))  # filtered position at that hit
-        self.last_pair = np.empty(0)       # stamp of the last two-leg measurement
+        self.last_pair = np.empty(0)  # stamp of the last two-leg measurement
 
     def __len__(self) -> int:
         return self.ids.size
 
     def keep(self, mask: np.ndarray) -> None:
-        for name in ("x", "P", "ids", "hits", "confirmed", "last_hit", "last_hit_xy",
-                     "last_pair"):
+        for name in ("x", "P", "ids", "hits", "confirmed", "last_hit", "last_hit_xy", "last_pair"):
             setattr(self, name, getattr(self, name)[mask])
 
     def append(self, x, P, ids, stamp, pair):
@@ -81,15 +80,15 @@ def cv_predict(table: TrackTable, t0: float, t1: float, params: HumanTrackerPara
     cross = Ppv + np.swapaxes(Ppv, 1, 2)
     q = params.acceleration_variance
     eye = np.eye(2)
-    P[:, :2, :2] = Ppp + g3 * cross + g3 * g3 * Pvv + (q * dt ** 3 / 3.0) * eye
+    P[:, :2, :2] = Ppp + g3 * cross + g3 * g3 * Pvv + (q * dt**3 / 3.0) * eye
     P[:, :2, 2:] = e3 * (Ppv + g3 * Pvv) + (q * dt * dt / 2.0) * eye
     P[:, 2:, :2] = np.swapaxes(P[:, :2, 2:], 1, 2)
     P[:, 2:, 2:] = e3 * e3 * Pvv + (q * dt) * eye
     # Cap the position std (congruence with diag(√s·I, I) keeps P positive).
     lam = max_eigenvalue_2x2(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1])
-    over = lam > params.max_position_std ** 2
+    over = lam > params.max_position_std**2
     if np.any(over):
-        s = params.max_position_std ** 2 / lam[over]
+        s = params.max_position_std**2 / lam[over]
         root = np.sqrt(s)[:, None, None]
         P[over, :2, :2] *= s[:, None, None]
         P[over, :2, 2:] *= root
@@ -109,7 +108,7 @@ def kalman_update(table: TrackTable, k: np.ndarray, z: np.ndarray, variance: np.
     S_inv[:, 1, 1] = S[:, 0, 0] / det
     S_inv[:, 0, 1] = -S[:, 0, 1] / det
     S_inv[:, 1, 0] = -S[:, 1, 0] / det
-    gain = P[:, :, :2] @ S_inv                           # (J, 4, 2)
+    gain = P[:, :, :2] @ S_inv  # (J, 4, 2)
     x = x + (gain @ (z - x[:, :2])[:, :, None])[:, :, 0]
     I_KH = np.broadcast_to(np.eye(4), P.shape).copy()
     I_KH[:, :, :2] -= gain

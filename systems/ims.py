@@ -60,8 +60,12 @@ from pydrake.systems.primitives import LogVectorOutput
 from systems.formats import NUM_PERSON_FIELDS, PERSON
 
 IMS_TARGET_FIELDS = ("valid", "x", "y", "z", "roll", "pitch", "yaw")
-IMS_FIELDS = ("stamp", "receive", *(f"g_{f}" for f in IMS_TARGET_FIELDS),
-              *(f"m_{f}" for f in IMS_TARGET_FIELDS))
+IMS_FIELDS = (
+    "stamp",
+    "receive",
+    *(f"g_{f}" for f in IMS_TARGET_FIELDS),
+    *(f"m_{f}" for f in IMS_TARGET_FIELDS),
+)
 IMS = {name: i for i, name in enumerate(IMS_FIELDS)}
 IMS_SIZE = len(IMS_FIELDS)
 GRIPPER = slice(IMS["g_valid"], IMS["g_yaw"] + 1)
@@ -142,14 +146,24 @@ class ImsConfig:
     def validate(self, where: str = "ims") -> None:
         """Raises ValueError naming the offending field."""
         positive = ("rate_hz", "bias_length_scale")
-        nonnegative = ("clock_drift_ppm_abs", "receive_latency", "receive_jitter", "noise_std",
-                       "bias_std", "rotation_noise_deg", "dropout_rate_hz")
+        nonnegative = (
+            "clock_drift_ppm_abs",
+            "receive_latency",
+            "receive_jitter",
+            "noise_std",
+            "bias_std",
+            "rotation_noise_deg",
+            "dropout_rate_hz",
+        )
         for name in positive:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{where}.{name}: must be finite and > 0")
         for name in nonnegative:
-            value = abs(self.clock_drift_ppm) if name == "clock_drift_ppm_abs" else (
-                getattr(self, name))
+            value = (
+                abs(self.clock_drift_ppm)
+                if name == "clock_drift_ppm_abs"
+                else (getattr(self, name))
+            )
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{where}.{name.removesuffix('_abs')}: must be finite and >= 0")
         for name in ("clock_epoch", "ntp_epoch", "receiver_ntp_error", "mannequin_target_height"):
@@ -157,8 +171,9 @@ class ImsConfig:
                 raise ValueError(f"{where}.{name}: must be finite")
         self.ims_frame.validate(f"{where}.ims_frame")
         self.gripper_target.validate(f"{where}.gripper_target")
-        if self.coverage_polygon and (len(self.coverage_polygon) < 3 or any(
-                len(p) != 2 for p in self.coverage_polygon)):
+        if self.coverage_polygon and (
+            len(self.coverage_polygon) < 3 or any(len(p) != 2 for p in self.coverage_polygon)
+        ):
             raise ValueError(f"{where}.coverage_polygon: need >= 3 [x, y] vertices or none")
         d = self.dropout_duration
         if len(d) != 2 or not 0 < d[0] <= d[1] < math.inf:
@@ -236,8 +251,9 @@ class _NoiseStream:
     def draw(self, k: int) -> tuple[np.ndarray, float]:
         block, row = divmod(int(k), _NOISE_BLOCK)
         if block != self._block:
-            rng = np.random.default_rng([self._seed, self._stream, block & 0x7FFFFFFF,
-                                         1 if block < 0 else 0])
+            rng = np.random.default_rng(
+                [self._seed, self._stream, block & 0x7FFFFFFF, 1 if block < 0 else 0]
+            )
             self._normal = rng.standard_normal((_NOISE_BLOCK, self._width))
             self._uniform = rng.random(_NOISE_BLOCK)
             self._block = block
@@ -277,9 +293,15 @@ class ImsCore:
     def __init__(self, config: ImsConfig, session_start: float = 0.0):
         config.validate()
         self.config = config
-        self._clock = _Clock(config.clock_epoch, config.clock_drift_ppm, config.ntp_epoch,
-                             config.receive_latency, config.receive_jitter,
-                             config.receiver_ntp_error, session_start)
+        self._clock = _Clock(
+            config.clock_epoch,
+            config.clock_drift_ppm,
+            config.ntp_epoch,
+            config.receive_latency,
+            config.receive_jitter,
+            config.receiver_ntp_error,
+            session_start,
+        )
         self._session_start = session_start
         self.X_RI = config.ims_frame.transform()
         self.X_IR = self.X_RI.inverse()
@@ -287,11 +309,14 @@ class ImsCore:
         rng = np.random.default_rng([config.bias_seed, 7])
         self._k = rng.normal(0.0, 1.0 / config.bias_length_scale, (_BIAS_MODES, 3))
         self._phase = rng.uniform(0.0, 2.0 * math.pi, _BIAS_MODES)
-        self._amp = rng.normal(0.0, config.bias_std * math.sqrt(2.0 / _BIAS_MODES),
-                               (_BIAS_MODES, 3))
+        self._amp = rng.normal(
+            0.0, config.bias_std * math.sqrt(2.0 / _BIAS_MODES), (_BIAS_MODES, 3)
+        )
         self._noise = _NoiseStream(config.seed, 1, 9)
-        self._bursts = [_Bursts(config.seed, 10 + i, config.dropout_rate_hz,
-                                config.dropout_duration) for i in range(2)]
+        self._bursts = [
+            _Bursts(config.seed, 10 + i, config.dropout_rate_hz, config.dropout_duration)
+            for i in range(2)
+        ]
 
     def bias(self, p_I) -> np.ndarray:
         """The smooth error field at an IMS-frame position (m)."""
@@ -305,7 +330,8 @@ class ImsCore:
         """Whether target 0 (gripper) or 1 (mannequin) at R position p_R is seen at sim time t."""
         t_abs = t + self._session_start
         return point_in_polygon(p_R, self.config.coverage_polygon) and not (
-            self._bursts[target].active(t_abs))
+            self._bursts[target].active(t_abs)
+        )
 
     def swapped(self, t: float) -> bool:
         return any(a <= t < b for a, b in self.config.swap_episodes)
@@ -333,8 +359,11 @@ class ImsCore:
             if X is not None:
                 p_R = (self.X_RI @ X).translation()
                 if self.visible(target, p_R, t):
-                    p = X.translation() + self.bias(X.translation()) + (
-                        c.noise_std * normal[3 * target:3 * target + 3])
+                    p = (
+                        X.translation()
+                        + self.bias(X.translation())
+                        + (c.noise_std * normal[3 * target : 3 * target + 3])
+                    )
                     R = X.rotation()
                     if target == 0 and c.rotation_noise_deg > 0:
                         d = math.radians(c.rotation_noise_deg) * normal[6:9]
@@ -356,9 +385,15 @@ class RobotLogCore:
         config.validate()
         self.config = config
         self._kinematics = kinematics
-        self._clock = _Clock(config.clock_epoch, config.clock_drift_ppm, config.ntp_epoch,
-                             config.receive_latency, config.receive_jitter,
-                             config.receiver_ntp_error, session_start)
+        self._clock = _Clock(
+            config.clock_epoch,
+            config.clock_drift_ppm,
+            config.ntp_epoch,
+            config.receive_latency,
+            config.receive_jitter,
+            config.receiver_ntp_error,
+            session_start,
+        )
         self._session_start = session_start
         self._noise = _NoiseStream(config.seed, 2, 3)
 
@@ -405,8 +440,7 @@ class ImsSystem(LeafSystem):
     state output updated every 1/rate_hz; before the first update it is all NaN.
     """
 
-    def __init__(self, config: ImsConfig, kinematics, max_people: int,
-                 session_start: float = 0.0):
+    def __init__(self, config: ImsConfig, kinematics, max_people: int, session_start: float = 0.0):
         super().__init__()
         self._core = ImsCore(config, session_start)
         self._kinematics = kinematics
@@ -424,8 +458,7 @@ class ImsSystem(LeafSystem):
     def _update(self, context, discrete_state):
         q = self._state_port.Eval(context)[: self._nq]
         person = person_position(self._people_port.Eval(context), self._core.config.person_id)
-        record = self._core.sample(context.get_time(), _tcp_transform(self._kinematics, q),
-                                   person)
+        record = self._core.sample(context.get_time(), _tcp_transform(self._kinematics, q), person)
         discrete_state.get_mutable_vector(self._record).SetFromVector(record)
 
 
@@ -446,15 +479,15 @@ class RobotLogSystem(LeafSystem):
         self._core = RobotLogCore(config, kinematics, session_start)
         self._nq = kinematics.num_positions
         self._state_port = self.DeclareVectorInputPort("robot_state", 2 * self._nq)
-        self._record = self.DeclareDiscreteState(
-            BasicVector(np.full(ROBOT_LOG_SIZE, np.nan)))
+        self._record = self.DeclareDiscreteState(BasicVector(np.full(ROBOT_LOG_SIZE, np.nan)))
         self.DeclareStateOutputPort("robot_log_record", self._record)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
 
     def _update(self, context, discrete_state):
         q = self._state_port.Eval(context)[: self._nq]
         discrete_state.get_mutable_vector(self._record).SetFromVector(
-            self._core.sample(context.get_time(), q))
+            self._core.sample(context.get_time(), q)
+        )
 
 
 @dc.dataclass
@@ -481,22 +514,31 @@ def log_records(logger, root_context) -> np.ndarray:
     return data.copy()
 
 
-def add_ims(builder, robot_state_port, people_port, kinematics, max_people: int,
-            ims_config: ImsConfig, robot_log_config: RobotLogConfig,
-            session_start: float = 0.0) -> ImsHandles:
+def add_ims(
+    builder,
+    robot_state_port,
+    people_port,
+    kinematics,
+    max_people: int,
+    ims_config: ImsConfig,
+    robot_log_config: RobotLogConfig,
+    session_start: float = 0.0,
+) -> ImsHandles:
     """Adds the IMS and the robot log, each with a LogVectorOutput, to a builder."""
-    ims = builder.AddNamedSystem("ims", ImsSystem(ims_config, kinematics, max_people,
-                                                  session_start))
+    ims = builder.AddNamedSystem(
+        "ims", ImsSystem(ims_config, kinematics, max_people, session_start)
+    )
     builder.Connect(robot_state_port, ims.GetInputPort("robot_state"))
     builder.Connect(people_port, ims.GetInputPort("people"))
-    robot_log = builder.AddNamedSystem("robot_log", RobotLogSystem(
-        robot_log_config, kinematics, session_start))
+    robot_log = builder.AddNamedSystem(
+        "robot_log", RobotLogSystem(robot_log_config, kinematics, session_start)
+    )
     builder.Connect(robot_state_port, robot_log.GetInputPort("robot_state"))
-    ims_logger = LogVectorOutput(ims.GetOutputPort("ims_record"), builder,
-                                 1.0 / ims_config.rate_hz)
+    ims_logger = LogVectorOutput(ims.GetOutputPort("ims_record"), builder, 1.0 / ims_config.rate_hz)
     ims_logger.set_name("log_ims")
-    robot_logger = LogVectorOutput(robot_log.GetOutputPort("robot_log_record"), builder,
-                                   1.0 / robot_log_config.rate_hz)
+    robot_logger = LogVectorOutput(
+        robot_log.GetOutputPort("robot_log_record"), builder, 1.0 / robot_log_config.rate_hz
+    )
     robot_logger.set_name("log_robot_own")
     return ImsHandles(ims, robot_log, ims_logger, robot_logger)
 
@@ -508,7 +550,14 @@ def ims_callback(ims_config: ImsConfig, robot_log_config: RobotLogConfig | None 
     def callback(builder, ports):
         people = ports["people"]
         max_people = people.size() // NUM_PERSON_FIELDS
-        return add_ims(builder, ports["robot_state"], people, ports["kinematics"], max_people,
-                       ims_config, robot_log_config)
+        return add_ims(
+            builder,
+            ports["robot_state"],
+            people,
+            ports["kinematics"],
+            max_people,
+            ims_config,
+            robot_log_config,
+        )
 
     return callback

@@ -105,26 +105,44 @@ class LaserScannerParams:
             value = getattr(self, field)
             return isinstance(value, int | float) and math.isfinite(value)
 
-        for field in ("fov_deg", "resolution_deg", "rate_hz", "max_range", "min_range",
-                      "range_noise_sigma", "dropout_probability", "mount_x", "mount_y",
-                      "mount_z", "mount_yaw", "transmission_latency"):
+        for field in (
+            "fov_deg",
+            "resolution_deg",
+            "rate_hz",
+            "max_range",
+            "min_range",
+            "range_noise_sigma",
+            "dropout_probability",
+            "mount_x",
+            "mount_y",
+            "mount_z",
+            "mount_yaw",
+            "transmission_latency",
+        ):
             check(finite(field), field, "must be a finite number")
         if not bad:
             check(0.0 < self.fov_deg <= 360.0, "fov_deg", "must be in (0, 360]")
             check(self.resolution_deg > 0.0, "resolution_deg", "must be > 0")
             if self.resolution_deg > 0.0:
                 steps = self.fov_deg / self.resolution_deg
-                check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "resolution_deg",
-                      "must divide fov_deg into a whole number of steps")
+                check(
+                    abs(steps - round(steps)) < 1e-6 and round(steps) >= 1,
+                    "resolution_deg",
+                    "must divide fov_deg into a whole number of steps",
+                )
             check(self.rate_hz > 0.0, "rate_hz", "must be > 0")
             check(self.min_range >= 0.0, "min_range", "must be >= 0")
             check(self.max_range > self.min_range, "max_range", "must exceed min_range")
             check(self.range_noise_sigma >= 0.0, "range_noise_sigma", "must be >= 0")
-            check(0.0 <= self.dropout_probability <= 1.0, "dropout_probability",
-                  "must be in [0, 1]")
+            check(
+                0.0 <= self.dropout_probability <= 1.0, "dropout_probability", "must be in [0, 1]"
+            )
             check(self.transmission_latency >= 0.0, "transmission_latency", "must be >= 0")
-        check(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
-              "seed", "must be an integer >= 0")
+        check(
+            isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
+            "seed",
+            "must be an integer >= 0",
+        )
         check(isinstance(self.name, str) and len(self.name) > 0, "name", "must be a non-empty str")
         if bad:
             raise ValueError(f"{where}: " + "; ".join(bad))
@@ -159,8 +177,7 @@ def _inside_any_polygon(point, a, e, polygon_of_edge, closed) -> bool:
     straddles = (a[:, 1] > point[1]) != (b_y > point[1])
     with np.errstate(divide="ignore", invalid="ignore"):
         x_cross = a[:, 0] + (point[1] - a[:, 1]) * e[:, 0] / e[:, 1]
-    counts = np.bincount(polygon_of_edge[straddles & (x_cross > point[0])],
-                         minlength=closed.size)
+    counts = np.bincount(polygon_of_edge[straddles & (x_cross > point[0])], minlength=closed.size)
     return bool(np.any((counts % 2 == 1) & closed))
 
 
@@ -168,10 +185,10 @@ def _inside_any_polygon(point, a, e, polygon_of_edge, closed) -> bool:
 class PackedPolygons:
     """All polygon edges in flat arrays, see pack_polygons()."""
 
-    starts: np.ndarray     # (E, 2) edge start points in W
-    edges: np.ndarray      # (E, 2) edge vectors
-    owners: np.ndarray     # (E,) index of the polygon of each edge
-    closed: np.ndarray     # (P,) True if the polygon has an interior (K >= 3)
+    starts: np.ndarray  # (E, 2) edge start points in W
+    edges: np.ndarray  # (E, 2) edge vectors
+    owners: np.ndarray  # (E,) index of the polygon of each edge
+    closed: np.ndarray  # (P,) True if the polygon has an interior (K >= 3)
 
 
 def pack_polygons(polygons) -> PackedPolygons:
@@ -190,8 +207,9 @@ def pack_polygons(polygons) -> PackedPolygons:
         owners.append(np.full(starts[-1].shape[0], k))
         closed.append(vertices.shape[0] >= 3)
     if not starts:
-        return PackedPolygons(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int),
-                              np.zeros(0, bool))
+        return PackedPolygons(
+            np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, bool)
+        )
     a = np.concatenate(starts)
     return PackedPolygons(a, np.concatenate(ends) - a, np.concatenate(owners), np.array(closed))
 
@@ -228,10 +246,10 @@ def cast_rays(origin_W, angles_W, circles, polygons, max_range: float) -> np.nda
     if circles.shape[0]:
         fx = origin_W[0] - circles[:, 0]
         fy = origin_W[1] - circles[:, 1]
-        c = fx * fx + fy * fy - circles[:, 2] ** 2           # (M,), <= 0: origin inside
+        c = fx * fx + fy * fy - circles[:, 2] ** 2  # (M,), <= 0: origin inside
         if np.any(c <= 0.0):
             return np.zeros(angles_W.shape)
-        b = dx[:, None] * fx[None, :] + dy[:, None] * fy[None, :]   # (N, M): f . d
+        b = dx[:, None] * fx[None, :] + dy[:, None] * fy[None, :]  # (N, M): f . d
         disc = b * b - c[None, :]
         # With c > 0 both roots share the sign of -b; the near root
         # -b - sqrt(disc) is written as c / (-b + sqrt(disc)) to avoid
@@ -249,7 +267,7 @@ def cast_rays(origin_W, angles_W, circles, polygons, max_range: float) -> np.nda
         ax = a[:, 0] - origin_W[0]
         ay = a[:, 1] - origin_W[1]
         # origin + t d = a + s e  =>  t = (ao x e) / (d x e), s = (ao x d) / (d x e)
-        denom = _cross(dx[:, None], dy[:, None], e[None, :, 0], e[None, :, 1])   # (N, E)
+        denom = _cross(dx[:, None], dy[:, None], e[None, :, 0], e[None, :, 1])  # (N, E)
         t_num = _cross(ax, ay, e[:, 0], e[:, 1])[None, :]
         s_num = _cross(ax[None, :], ay[None, :], dx[:, None], dy[:, None])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -285,7 +303,8 @@ def prepare_static_scene(params: LaserScannerParams, polygons) -> StaticScene:
     packed = polygons if isinstance(polygons, PackedPolygons) else pack_polygons(polygons)
     ranges = cast_rays(origin, angles_W, np.zeros((0, 3)), packed, np.inf)
     covered = bool(packed.starts.shape[0]) and _inside_any_polygon(
-        origin, packed.starts, packed.edges, packed.owners, packed.closed)
+        origin, packed.starts, packed.edges, packed.owners, packed.closed
+    )
     return StaticScene(origin, np.cos(angles_W), np.sin(angles_W), None if covered else ranges)
 
 
@@ -322,8 +341,13 @@ def cast_rays_static(scene: StaticScene, circles, max_range: float) -> np.ndarra
     return best
 
 
-def simulate_scan(params: LaserScannerParams, circles, polygons,
-                  rng: np.random.Generator, scene: StaticScene | None = None) -> np.ndarray:
+def simulate_scan(
+    params: LaserScannerParams,
+    circles,
+    polygons,
+    rng: np.random.Generator,
+    scene: StaticScene | None = None,
+) -> np.ndarray:
     """One noisy scan (N ranges, in S) of circles and polygons given in W.
 
     The true ranges come from cast_rays() at the mount pose. Then:
@@ -340,8 +364,9 @@ def simulate_scan(params: LaserScannerParams, circles, polygons,
         truth = cast_rays_static(scene, circles, params.max_range)
     else:
         angles_W = beam_angles(params) + params.mount_yaw
-        truth = cast_rays([params.mount_x, params.mount_y], angles_W, circles, polygons,
-                          params.max_range)
+        truth = cast_rays(
+            [params.mount_x, params.mount_y], angles_W, circles, polygons, params.max_range
+        )
     noise = rng.standard_normal(n) * params.range_noise_sigma
     drop = rng.random(n) < params.dropout_probability
     ranges = truth.copy()
@@ -380,14 +405,15 @@ class LaserScanner(LeafSystem):
     transmission_latency is not applied here.
     """
 
-    def __init__(self, params: LaserScannerParams, max_legs: int, static_polygons=(),
-                 static_circles=None):
+    def __init__(
+        self, params: LaserScannerParams, max_legs: int, static_polygons=(), static_circles=None
+    ):
         """Args:
-            params: the scanner parameters (validated here).
-            max_legs: the number of rows of the legs input.
-            static_polygons: the workcell's static obstacles in W, a list of
-                (K, 2) vertex arrays.
-            static_circles: optional static round obstacles, (M, 3) [x, y, r].
+        params: the scanner parameters (validated here).
+        max_legs: the number of rows of the legs input.
+        static_polygons: the workcell's static obstacles in W, a list of
+            (K, 2) vertex arrays.
+        static_circles: optional static round obstacles, (M, 3) [x, y, r].
         """
         super().__init__()
         params.validate()
@@ -397,15 +423,20 @@ class LaserScanner(LeafSystem):
         self._max_legs = int(max_legs)
         self._polygons = pack_polygons(static_polygons)
         self._scene = prepare_static_scene(params, self._polygons)
-        self._static_circles = (np.zeros((0, 3)) if static_circles is None
-                                else np.asarray(static_circles, float).reshape(-1, 3).copy())
+        self._static_circles = (
+            np.zeros((0, 3))
+            if static_circles is None
+            else np.asarray(static_circles, float).reshape(-1, 3).copy()
+        )
         self._num_beams = params.num_beams()
         self._legs_port = self.DeclareVectorInputPort(
-            "legs", BasicVector(self._max_legs * formats.NUM_LEG_FIELDS))
+            "legs", BasicVector(self._max_legs * formats.NUM_LEG_FIELDS)
+        )
         initial = formats.pack_scan(0.0, False, np.full(self._num_beams, np.nan))
         self._scan_index = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=params.period(), offset_sec=0.0, update=self._update_scan)
+            period_sec=params.period(), offset_sec=0.0, update=self._update_scan
+        )
         self._scan_port = self.DeclareStateOutputPort("scan", self._scan_index)
         self.set_name(f"laser_scanner_{params.name}")
 
@@ -424,7 +455,8 @@ class LaserScanner(LeafSystem):
         if self._max_legs == 0 or not self._legs_port.HasValue(context):
             return np.zeros((0, 3))
         rows = np.asarray(self._legs_port.Eval(context)).reshape(
-            self._max_legs, formats.NUM_LEG_FIELDS)
+            self._max_legs, formats.NUM_LEG_FIELDS
+        )
         rows = rows[rows[:, 0] > 0.5]
         return rows[:, 1:4]
 
@@ -432,10 +464,12 @@ class LaserScanner(LeafSystem):
         t = context.get_time()
         index = round(t * self._params.rate_hz)
         circles = np.concatenate((self._static_circles, self._legs(context)))
-        ranges = simulate_scan(self._params, circles, self._polygons,
-                               scan_rng(self._params.seed, index), self._scene)
+        ranges = simulate_scan(
+            self._params, circles, self._polygons, scan_rng(self._params.seed, index), self._scene
+        )
         discrete_state.get_mutable_vector(self._scan_index).SetFromVector(
-            formats.pack_scan(t, True, ranges))
+            formats.pack_scan(t, True, ranges)
+        )
 
 
 def _square(center, side):
@@ -453,15 +487,18 @@ def benchmark_raycast(repeats: int = 200, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     params = LaserScannerParams()
     angles = beam_angles(params)
-    circles = np.column_stack((rng.uniform(0.5, 4.0, 10), rng.uniform(-2.0, 2.0, 10),
-                               np.full(10, 0.06)))
-    polygons = [_square((x, y), 0.2) for x, y in zip(rng.uniform(0.5, 4.0, 10),
-                                                      rng.uniform(-2.0, 2.0, 10), strict=True)]
+    circles = np.column_stack(
+        (rng.uniform(0.5, 4.0, 10), rng.uniform(-2.0, 2.0, 10), np.full(10, 0.06))
+    )
+    polygons = [
+        _square((x, y), 0.2)
+        for x, y in zip(rng.uniform(0.5, 4.0, 10), rng.uniform(-2.0, 2.0, 10), strict=True)
+    ]
     packed = pack_polygons(polygons)
     origin = np.zeros(2)
 
     def timed(obstacles):
-        cast_rays(origin, angles, circles, obstacles, params.max_range)    # warm up
+        cast_rays(origin, angles, circles, obstacles, params.max_range)  # warm up
         samples = []
         for _ in range(repeats):
             start = time.perf_counter()

@@ -83,10 +83,10 @@ class OcclusionDetector(LeafSystem):
 
     def __init__(self, scanners: dict, params: OcclusionParams, period: float):
         """Args:
-            scanners: name -> (X_RS as (x, y, yaw) in R or a Pose2d, beam angles
-                in S (N,), max_range).
-            params: the OcclusionParams (validated here).
-            period: the update period (s).
+        scanners: name -> (X_RS as (x, y, yaw) in R or a Pose2d, beam angles
+            in S (N,), max_range).
+        params: the OcclusionParams (validated here).
+        period: the update period (s).
         """
         super().__init__()
         self._params = params.validate()
@@ -107,8 +107,9 @@ class OcclusionDetector(LeafSystem):
             self._scanners.append((origin, angles, float(max_range), scan_port, bg_port))
         initial = pack_occlusion_regions(0.0, False, [], params.max_regions, params.max_vertices)
         self._state_index = self.DeclareDiscreteState(initial)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0,
-                                                update=self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=period, offset_sec=0.0, update=self._update
+        )
         self.DeclareStateOutputPort("occlusion_regions", self._state_index)
 
     def params(self) -> OcclusionParams:

@@ -139,9 +139,16 @@ _VALIDATED: set[str] = set()
 
 def _fallback(poly, area_p, reason, flags=()) -> OcclusionResult:
     return OcclusionResult(
-        static=[], dynamic=[poly.copy()], static_areas=[], dynamic_areas=[area_p],
-        static_area=0.0, dynamic_area=area_p, protected_area=area_p, fallback=True,
-        flags=(*sorted(set(flags)), f"fallback: {reason}"))
+        static=[],
+        dynamic=[poly.copy()],
+        static_areas=[],
+        dynamic_areas=[area_p],
+        static_area=0.0,
+        dynamic_area=area_p,
+        protected_area=area_p,
+        fallback=True,
+        flags=(*sorted(set(flags)), f"fallback: {reason}"),
+    )
 
 
 def _drop_straight_vertices(ring, eps):
@@ -216,8 +223,7 @@ def _label_faces(fc: Faces, cur_rings, bg_rings, ctx, flags):
     unlabelled = np.zeros(num_faces, dtype=bool)
     unlabelled[bounded] = True
     unlabelled[labelled] = False
-    if area_in > area_p + slack or (
-            area_in + float(np.sum(fc.area[unlabelled])) < area_p - slack):
+    if area_in > area_p + slack or (area_in + float(np.sum(fc.area[unlabelled])) < area_p - slack):
         raise GeometryError("faces inside the protected polygon do not tile it")
     # Degenerate faces (no checked interior point) take a neighbour's label.
     tiny = ~found & (fc.area > -area_eps)
@@ -269,8 +275,9 @@ def _dissolve(fc: Faces, cls, ctx, flags):
         raise GeometryError("a merged polygon borders two regions")
     region_area = np.bincount(region, weights=fc.area * (fc.area > area_eps), minlength=num_faces)
     walk_area = np.bincount(face_region, weights=out.area, minlength=num_faces)
-    wanted = np.flatnonzero((cls[np.arange(num_faces)] != _VISIBLE)
-                            & (region == np.arange(num_faces)))
+    wanted = np.flatnonzero(
+        (cls[np.arange(num_faces)] != _VISIBLE) & (region == np.arange(num_faces))
+    )
     dropped = False
     for reg in wanted:
         cycles = np.flatnonzero(face_region == reg)
@@ -333,16 +340,26 @@ def _compute(views, backgrounds, params, poly, cache, eps, flags) -> OcclusionRe
     static, dynamic = _dissolve(fc, cls, ctx, flags)
     area_p = polygon_area(poly)
     return OcclusionResult(
-        static=[s[0] for s in static], dynamic=[d[0] for d in dynamic],
-        static_areas=[s[1] for s in static], dynamic_areas=[d[1] for d in dynamic],
+        static=[s[0] for s in static],
+        dynamic=[d[0] for d in dynamic],
+        static_areas=[s[1] for s in static],
+        dynamic_areas=[d[1] for d in dynamic],
         static_area=float(sum(s[1] for s in static)),
         dynamic_area=float(sum(d[1] for d in dynamic)),
-        protected_area=area_p, fallback=False, flags=tuple(sorted(flags)),
-        num_nodes=int(fc.nodes.shape[0]), num_faces=int(fc.first.size))
+        protected_area=area_p,
+        fallback=False,
+        flags=tuple(sorted(flags)),
+        num_nodes=int(fc.nodes.shape[0]),
+        num_faces=int(fc.first.size),
+    )
 
 
-def compute_occlusion(views, background_views=None, params: OcclusionParams | None = None,
-                      cache: OcclusionCache | None = None) -> OcclusionResult:
+def compute_occlusion(
+    views,
+    background_views=None,
+    params: OcclusionParams | None = None,
+    cache: OcclusionCache | None = None,
+) -> OcclusionResult:
     """Static and dynamic occluded regions inside the protected polygon.
 
     views: the current ScannerView of each scanner. background_views: the
@@ -363,16 +380,19 @@ def compute_occlusion(views, background_views=None, params: OcclusionParams | No
     area_p = polygon_area(poly)
     views = list(views)
     if background_views is None:
-        backgrounds = [ScannerView(v.origin, v.angles, np.full(v.angles.size, np.inf),
-                                   v.max_range) for v in views]
+        backgrounds = [
+            ScannerView(v.origin, v.angles, np.full(v.angles.size, np.inf), v.max_range)
+            for v in views
+        ]
     else:
         backgrounds = list(background_views)
         if len(backgrounds) != len(views):
             raise ValueError(f"{len(views)} views but {len(backgrounds)} background views")
         for v, b in zip(views, backgrounds, strict=True):
             if b.angles.shape != v.angles.shape or not (
-                    (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))
-                    and (np.array_equal(b.origin, v.origin) or np.allclose(b.origin, v.origin))):
+                (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))
+                and (np.array_equal(b.origin, v.origin) or np.allclose(b.origin, v.origin))
+            ):
                 raise ValueError("a background view must share its scanner's origin and angles")
     if not params.enabled:
         return OcclusionResult(protected_area=area_p, flags=("disabled",))

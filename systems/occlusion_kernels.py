@@ -33,6 +33,19 @@ from systems.ring_kernels import (
     ring_sees,
 )
 
-__all__ = ["corner_points", "cycle", "drop_straight_vertices", "enabled", "label_components",
-           "next_half_edges", "node_graph", "points_in_polygon", "reduce_current", "reference",
-           "ring_sees", "segment_splits", "unique_segments", "walk_cycles"]
+__all__ = [
+    "corner_points",
+    "cycle",
+    "drop_straight_vertices",
+    "enabled",
+    "label_components",
+    "next_half_edges",
+    "node_graph",
+    "points_in_polygon",
+    "reduce_current",
+    "reference",
+    "ring_sees",
+    "segment_splits",
+    "unique_segments",
+    "walk_cycles",
+]

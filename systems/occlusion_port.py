@@ -63,8 +63,12 @@ def _remove_reflex_vertices(poly, max_vertices, eps):
         pts = ring[None, :, :]
 
         def side(p0, p1, pts=pts):
-            return cross2(p1[:, None, 0] - p0[:, None, 0], p1[:, None, 1] - p0[:, None, 1],
-                          pts[..., 0] - p0[:, None, 0], pts[..., 1] - p0[:, None, 1])
+            return cross2(
+                p1[:, None, 0] - p0[:, None, 0],
+                p1[:, None, 1] - p0[:, None, 1],
+                pts[..., 0] - p0[:, None, 0],
+                pts[..., 1] - p0[:, None, 1],
+            )
 
         # The triangle a, v, b is clockwise (v is reflex): inside means <= 0 on all.
         s1, s2, s3 = side(a, v), side(v, b), side(b, a)
@@ -76,15 +80,31 @@ def _remove_reflex_vertices(poly, max_vertices, eps):
         blocked = np.any(in_tri & ~corner, axis=1)
         e1, e2 = ring, nxt
         da = b - a
-        o1 = cross2(da[:, None, 0], da[:, None, 1], e1[None, :, 0] - a[:, None, 0],
-                    e1[None, :, 1] - a[:, None, 1])
-        o2 = cross2(da[:, None, 0], da[:, None, 1], e2[None, :, 0] - a[:, None, 0],
-                    e2[None, :, 1] - a[:, None, 1])
+        o1 = cross2(
+            da[:, None, 0],
+            da[:, None, 1],
+            e1[None, :, 0] - a[:, None, 0],
+            e1[None, :, 1] - a[:, None, 1],
+        )
+        o2 = cross2(
+            da[:, None, 0],
+            da[:, None, 1],
+            e2[None, :, 0] - a[:, None, 0],
+            e2[None, :, 1] - a[:, None, 1],
+        )
         de = e2 - e1
-        o3 = cross2(de[None, :, 0], de[None, :, 1], a[:, None, 0] - e1[None, :, 0],
-                    a[:, None, 1] - e1[None, :, 1])
-        o4 = cross2(de[None, :, 0], de[None, :, 1], b[:, None, 0] - e1[None, :, 0],
-                    b[:, None, 1] - e1[None, :, 1])
+        o3 = cross2(
+            de[None, :, 0],
+            de[None, :, 1],
+            a[:, None, 0] - e1[None, :, 0],
+            a[:, None, 1] - e1[None, :, 1],
+        )
+        o4 = cross2(
+            de[None, :, 0],
+            de[None, :, 1],
+            b[:, None, 0] - e1[None, :, 0],
+            b[:, None, 1] - e1[None, :, 1],
+        )
         blocked |= np.any((o1 * o2 < 0) & (o3 * o4 < 0), axis=1)
         # A straight vertex or a zero-width spike goes without changing the region.
         blocked &= np.abs(turn[cand]) > eps * np.maximum(scale[cand], eps)
@@ -118,9 +138,9 @@ def _reduce_hull(hull, max_vertices):
     ring = hull
     while ring.shape[0] > max_vertices:
         n = ring.shape[0]
-        d = np.roll(ring, -1, axis=0) - ring          # edge i: ring[i] -> ring[i+1]
-        d_prev = np.roll(d, 1, axis=0)                 # edge i-1
-        d_next = np.roll(d, -1, axis=0)                # edge i+1
+        d = np.roll(ring, -1, axis=0) - ring  # edge i: ring[i] -> ring[i+1]
+        d_prev = np.roll(d, 1, axis=0)  # edge i-1
+        d_next = np.roll(d, -1, axis=0)  # edge i+1
         den = cross2(d_prev[:, 0], d_prev[:, 1], d_next[:, 0], d_next[:, 1])
         ok = den > 1e-15
         # Intersection of line (ring[i], d_prev) with line (ring[i+1], d_next).
@@ -128,14 +148,16 @@ def _reduce_hull(hull, max_vertices):
         w = p1 - p0
         t = cross2(w[:, 0], w[:, 1], d_next[:, 0], d_next[:, 1]) / np.where(ok, den, 1.0)
         apex = p0 + t[:, None] * d_prev
-        added = 0.5 * np.abs(cross2(w[:, 0], w[:, 1], apex[:, 0] - p0[:, 0],
-                                    apex[:, 1] - p0[:, 1]))
+        added = 0.5 * np.abs(cross2(w[:, 0], w[:, 1], apex[:, 0] - p0[:, 0], apex[:, 1] - p0[:, 1]))
         added = np.where(ok & (t >= 0), added, np.inf)
         i = int(np.argmin(added))
         if not np.isfinite(added[i]):
             return None
-        ring = np.vstack([ring[:i], apex[i:i + 1], ring[i + 2:]]) if i + 1 < n else \
-            np.vstack([apex[i:i + 1], ring[1:i]])
+        ring = (
+            np.vstack([ring[:i], apex[i : i + 1], ring[i + 2 :]])
+            if i + 1 < n
+            else np.vstack([apex[i : i + 1], ring[1:i]])
+        )
     return ring
 
 
@@ -189,21 +211,25 @@ def fit_regions(regions, max_regions: int, max_vertices: int, eps: float = 1e-8)
         cost[np.tril_indices(len(regs))] = np.inf
         i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
         kind = regs[i][0] if regs[i][0] == regs[j][0] else DYNAMIC
-        merged = simplify_conservative(convex_hull(np.vstack([regs[i][1], regs[j][1]])),
-                                       max_vertices, eps)
+        merged = simplify_conservative(
+            convex_hull(np.vstack([regs[i][1], regs[j][1]])), max_vertices, eps
+        )
         regs = [r for k, r in enumerate(regs) if k not in (i, j)] + [(kind, merged)]
     return regs
 
 
-def pack_occlusion_regions(stamp: float, valid: bool, regions, max_regions: int,
-                           max_vertices: int) -> np.ndarray:
+def pack_occlusion_regions(
+    stamp: float, valid: bool, regions, max_regions: int, max_vertices: int
+) -> np.ndarray:
     """Packs [(kind, polygon)]; polygons and counts are fitted conservatively."""
     regs = fit_regions(regions, max_regions, max_vertices)
     return pack_fitted_occlusion_regions(stamp, valid, regs, max_regions, max_vertices)
 
 
-def pack_occlusion_result(stamp: float, result: OcclusionResult,
-                          params: OcclusionParams) -> np.ndarray:
+def pack_occlusion_result(
+    stamp: float, result: OcclusionResult, params: OcclusionParams
+) -> np.ndarray:
     """The port vector of one OcclusionResult (valid = result.ok)."""
-    return pack_occlusion_regions(stamp, result.ok, result.regions(), params.max_regions,
-                                  params.max_vertices)
+    return pack_occlusion_regions(
+        stamp, result.ok, result.regions(), params.max_regions, params.max_vertices
+    )

@@ -39,7 +39,6 @@ def _cumsum0(values):
     return out
 
 
-
 # --------------------------------------------------------------------------
 # Scanner rings.
 
@@ -49,11 +48,11 @@ class ScanRing:
     """The reduced ring of one scan: the sensor, then the kept nodes in beam order."""
 
     origin: np.ndarray
-    theta: np.ndarray       # bearings of the kept nodes (increasing)
-    r: np.ndarray           # ranges of the kept nodes (0 = at the sensor)
-    q: np.ndarray           # kept node positions relative to the origin
-    kept: np.ndarray        # bool per beam
-    r_beams: np.ndarray | None = None   # the ring's range at every beam's bearing
+    theta: np.ndarray  # bearings of the kept nodes (increasing)
+    r: np.ndarray  # ranges of the kept nodes (0 = at the sensor)
+    q: np.ndarray  # kept node positions relative to the origin
+    kept: np.ndarray  # bool per beam
+    r_beams: np.ndarray | None = None  # the ring's range at every beam's bearing
 
     def vertices(self) -> np.ndarray:
         """The closed ring: sensor, kept nodes in beam order (sensor implied last)."""
@@ -78,8 +77,9 @@ class ScanRing:
         infov = (phi <= self.theta[-1]) & (np.hypot(rel[:, 0], rel[:, 1]) > 0)
         k = np.clip(np.searchsorted(self.theta, phi, side="right") - 1, 0, self.theta.size - 2)
         a, b = self.q[k], self.q[k + 1]
-        side = cross2(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1],
-                      rel[:, 0] - a[:, 0], rel[:, 1] - a[:, 1])
+        side = cross2(
+            b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], rel[:, 0] - a[:, 0], rel[:, 1] - a[:, 1]
+        )
         return infov & (side > 0) & (self.r[k] > 0) & (self.r[k + 1] > 0)
 
 
@@ -100,10 +100,16 @@ class RingContext:
 
 def _box_exit(origin, u, lo, hi):
     with np.errstate(divide="ignore", invalid="ignore"):
-        tx = np.where(u[:, 0] > 0, (hi[0] - origin[0]) / u[:, 0],
-                      np.where(u[:, 0] < 0, (lo[0] - origin[0]) / u[:, 0], np.inf))
-        ty = np.where(u[:, 1] > 0, (hi[1] - origin[1]) / u[:, 1],
-                      np.where(u[:, 1] < 0, (lo[1] - origin[1]) / u[:, 1], np.inf))
+        tx = np.where(
+            u[:, 0] > 0,
+            (hi[0] - origin[0]) / u[:, 0],
+            np.where(u[:, 0] < 0, (lo[0] - origin[0]) / u[:, 0], np.inf),
+        )
+        ty = np.where(
+            u[:, 1] > 0,
+            (hi[1] - origin[1]) / u[:, 1],
+            np.where(u[:, 1] < 0, (lo[1] - origin[1]) / u[:, 1], np.inf),
+        )
     return np.minimum(tx, ty)
 
 
@@ -142,18 +148,19 @@ def _chord_ok(i, j, theta, r, q, u, pabs, ctx, outside_count):
         return (i + j) // 2
     a, b = q[i], q[j]
     d = b - a
-    uk = u[i + 1:j]
+    uk = u[i + 1 : j]
     den = cross2(uk[:, 0], uk[:, 1], d[0], d[1])
     rho = cross2(a[0], a[1], d[0], d[1]) / np.where(den > 0, den, np.nan)
-    dev = r[i + 1:j] - rho     # > 0: the chord is closer than the measurement
+    dev = r[i + 1 : j] - rho  # > 0: the chord is closer than the measurement
     if np.all((dev >= -ctx.eps) & (dev <= ctx.tol)):
         return -1
     if outside_count[j + 1] - outside_count[i] == j - i + 1 and np.all(np.isfinite(dev)):
-        chain = pabs[i:j + 1]
+        chain = pabs[i : j + 1]
         s1 = np.vstack([chain[:-1], chain[-1:]])
         s2 = np.vstack([chain[1:], chain[:1]])
-        if (not np.any(segments_touch(s1, s2, ctx.poly, ctx.poly_next, ctx.eps))
-                and not np.any(points_in_polygon(ctx.poly, chain))):
+        if not np.any(segments_touch(s1, s2, ctx.poly, ctx.poly_next, ctx.eps)) and not np.any(
+            points_in_polygon(ctx.poly, chain)
+        ):
             return -1
     worst = np.where(np.isfinite(dev), np.abs(dev), np.inf)
     return i + 1 + int(np.argmax(worst))
@@ -185,20 +192,40 @@ def _locally_removable(theta, r, q, u, origin, ctx, k):
         if sel.size:
             pa, pb, pc = pa[sel], pb[sel], pc[sel]
             poly, nxt = ctx.poly, ctx.poly_next
-            touch = (np.any(segments_touch(pa, pb, poly, nxt, ctx.eps), axis=1)
-                     | np.any(segments_touch(pb, pc, poly, nxt, ctx.eps), axis=1)
-                     | np.any(segments_touch(pc, pa, poly, nxt, ctx.eps), axis=1))
-            s1 = cross2((pb - pa)[:, None, 0], (pb - pa)[:, None, 1],
-                        poly[None, :, 0] - pa[:, None, 0], poly[None, :, 1] - pa[:, None, 1])
-            s2 = cross2((pc - pb)[:, None, 0], (pc - pb)[:, None, 1],
-                        poly[None, :, 0] - pb[:, None, 0], poly[None, :, 1] - pb[:, None, 1])
-            s3 = cross2((pa - pc)[:, None, 0], (pa - pc)[:, None, 1],
-                        poly[None, :, 0] - pc[:, None, 0], poly[None, :, 1] - pc[:, None, 1])
-            inside = np.any(((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0)),
-                            axis=1)
+            touch = (
+                np.any(segments_touch(pa, pb, poly, nxt, ctx.eps), axis=1)
+                | np.any(segments_touch(pb, pc, poly, nxt, ctx.eps), axis=1)
+                | np.any(segments_touch(pc, pa, poly, nxt, ctx.eps), axis=1)
+            )
+            s1 = cross2(
+                (pb - pa)[:, None, 0],
+                (pb - pa)[:, None, 1],
+                poly[None, :, 0] - pa[:, None, 0],
+                poly[None, :, 1] - pa[:, None, 1],
+            )
+            s2 = cross2(
+                (pc - pb)[:, None, 0],
+                (pc - pb)[:, None, 1],
+                poly[None, :, 0] - pb[:, None, 0],
+                poly[None, :, 1] - pb[:, None, 1],
+            )
+            s3 = cross2(
+                (pa - pc)[:, None, 0],
+                (pa - pc)[:, None, 1],
+                poly[None, :, 0] - pc[:, None, 0],
+                poly[None, :, 1] - pc[:, None, 1],
+            )
+            inside = np.any(
+                ((s1 > 0) & (s2 > 0) & (s3 > 0)) | ((s1 < 0) & (s2 < 0) & (s3 < 0)), axis=1
+            )
             ok[rest[sel]] = ~touch & ~inside
-    return (ok & (theta[k + 1] - theta[k - 1] <= ctx.max_span)
-            & (r[k - 1] > 0) & (r[k + 1] > 0) & (r[k] > 0))
+    return (
+        ok
+        & (theta[k + 1] - theta[k - 1] <= ctx.max_span)
+        & (r[k - 1] > 0)
+        & (r[k + 1] > 0)
+        & (r[k] > 0)
+    )
 
 
 def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
@@ -208,8 +235,19 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
     runs of them between kept nodes are dropped without a test.
     """
     if on_background is not None and kernels.enabled():
-        return kernels.reduce_current(theta, r, q, u, np.asarray(origin, float), ctx.poly,
-                                      ctx.eps, ctx.tol, ctx.max_span, forced, on_background)
+        return kernels.reduce_current(
+            theta,
+            r,
+            q,
+            u,
+            np.asarray(origin, float),
+            ctx.poly,
+            ctx.eps,
+            ctx.tol,
+            ctx.max_span,
+            forced,
+            on_background,
+        )
     n = r.size
     keep = np.zeros(n, dtype=bool) if forced is None else forced.copy()
     keep[0] = keep[-1] = True
@@ -217,7 +255,7 @@ def _reduce(theta, r, q, u, origin, ctx, forced=None, on_background=None):
     if np.any(zero):
         before = _shift_right(zero, False)
         after = _shift_left(zero, False)
-        keep |= zero & ~before          # one node at the sensor per unknown run
+        keep |= zero & ~before  # one node at the sensor per unknown run
         keep |= ~zero & (before | after)
     idx = np.flatnonzero(keep)
     a, b = idx[:-1], idx[1:]
@@ -285,8 +323,6 @@ class OcclusionCache:
         return value
 
 
-
-
 def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cache, flags):
     """(current ring, background ring) of one scanner; flags collects unknown beams.
 
@@ -294,9 +330,18 @@ def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cach
     current ranges are taken relative to it (module docstring of
     systems/occlusion_compute.py, step 2).
     """
-    key = (background.ranges.tobytes(), view.angles.tobytes(), view.origin.tobytes(),
-           view.max_range, ctx.lo.tobytes(), ctx.hi.tobytes(), ctx.poly.tobytes(),
-           ctx.tol, ctx.eps, ctx.max_span)
+    key = (
+        background.ranges.tobytes(),
+        view.angles.tobytes(),
+        view.origin.tobytes(),
+        view.max_range,
+        ctx.lo.tobytes(),
+        ctx.hi.tobytes(),
+        ctx.poly.tobytes(),
+        ctx.tol,
+        ctx.eps,
+        ctx.max_span,
+    )
 
     def build_background():
         u = np.column_stack([np.cos(view.angles), np.sin(view.angles)])

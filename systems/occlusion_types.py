@@ -49,29 +49,46 @@ class OcclusionParams:
 
     def validate(self, where: str = "occlusion") -> "OcclusionParams":
         """Raises ValueError naming the first bad field under `where`; returns self."""
+
         def check(ok, field, why):
             if not ok:
                 raise ValueError(f"{where}.{field}: {why}")
 
         poly = np.asarray(self.protected_polygon, dtype=float)
-        check(poly.ndim == 2 and poly.shape[1] == 2 and poly.shape[0] >= 3,
-              "protected_polygon", "needs at least three [x, y] vertices")
+        check(
+            poly.ndim == 2 and poly.shape[1] == 2 and poly.shape[0] >= 3,
+            "protected_polygon",
+            "needs at least three [x, y] vertices",
+        )
         check(np.all(np.isfinite(poly)), "protected_polygon", "must be finite")
         check(math.isfinite(self.epsilon) and self.epsilon > 0, "epsilon", "must be > 0")
-        check(abs(polygon_area(poly)) > 100 * self.epsilon ** 2, "protected_polygon",
-              "has no area")
-        check(is_simple_polygon(poly, self.epsilon), "protected_polygon",
-              "must be simple (no repeated vertices, no crossing edges)")
-        check(math.isfinite(self.range_merge_tolerance) and self.range_merge_tolerance >= 0,
-              "range_merge_tolerance", "must be >= 0")
-        check(int(self.max_regions) == self.max_regions and self.max_regions >= 1,
-              "max_regions", "must be an integer >= 1")
-        check(int(self.max_vertices) == self.max_vertices and self.max_vertices >= 4,
-              "max_vertices", "must be an integer >= 4")
-        check(math.isfinite(self.min_region_area) and self.min_region_area >= 0,
-              "min_region_area", "must be >= 0")
-        check(math.isfinite(self.box_margin) and self.box_margin > 0, "box_margin",
-              "must be > 0")
+        check(abs(polygon_area(poly)) > 100 * self.epsilon**2, "protected_polygon", "has no area")
+        check(
+            is_simple_polygon(poly, self.epsilon),
+            "protected_polygon",
+            "must be simple (no repeated vertices, no crossing edges)",
+        )
+        check(
+            math.isfinite(self.range_merge_tolerance) and self.range_merge_tolerance >= 0,
+            "range_merge_tolerance",
+            "must be >= 0",
+        )
+        check(
+            int(self.max_regions) == self.max_regions and self.max_regions >= 1,
+            "max_regions",
+            "must be an integer >= 1",
+        )
+        check(
+            int(self.max_vertices) == self.max_vertices and self.max_vertices >= 4,
+            "max_vertices",
+            "must be an integer >= 4",
+        )
+        check(
+            math.isfinite(self.min_region_area) and self.min_region_area >= 0,
+            "min_region_area",
+            "must be >= 0",
+        )
+        check(math.isfinite(self.box_margin) and self.box_margin > 0, "box_margin", "must be > 0")
         check(0 < self.max_merge_span_deg <= 90, "max_merge_span_deg", "must be in (0, 90]")
         return self
 

@@ -45,7 +45,7 @@ def _cross(o, a, b) -> float:
 
 
 def _in_triangle(p, a, b, c, eps: float) -> bool:
-    return (_cross(a, b, p) >= -eps and _cross(b, c, p) >= -eps and _cross(c, a, p) >= -eps)
+    return _cross(a, b, p) >= -eps and _cross(b, c, p) >= -eps and _cross(c, a, p) >= -eps
 
 
 def triangulate(polygon: np.ndarray, eps: float = 1e-12) -> np.ndarray:
@@ -61,8 +61,11 @@ def triangulate(polygon: np.ndarray, eps: float = 1e-12) -> np.ndarray:
     n = polygon.shape[0]
     if n < 3:
         return np.zeros((0, 3), dtype=int)
-    area2 = float(np.sum(polygon[:, 0] * np.roll(polygon[:, 1], -1)
-                         - np.roll(polygon[:, 0], -1) * polygon[:, 1]))
+    area2 = float(
+        np.sum(
+            polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1]
+        )
+    )
     order = list(range(n)) if area2 >= 0 else list(range(n - 1, -1, -1))
     triangles = []
     guard = 0
@@ -108,8 +111,16 @@ class OcclusionVisualizer(LeafSystem):
     recording shows.
     """
 
-    def __init__(self, meshcat: Meshcat, max_regions: int, max_vertices: int, *,
-                 publish_period: float, height: float = 0.4, show_dynamic: bool = True):
+    def __init__(
+        self,
+        meshcat: Meshcat,
+        max_regions: int,
+        max_vertices: int,
+        *,
+        publish_period: float,
+        height: float = 0.4,
+        show_dynamic: bool = True,
+    ):
         """
         Args:
             meshcat: the Meshcat to draw in.
@@ -129,10 +140,11 @@ class OcclusionVisualizer(LeafSystem):
         self._z = float(height)
         self._show_dynamic = bool(show_dynamic)
         self._port = self.DeclareVectorInputPort(
-            "occlusion_regions", occlusion_regions_size(self._max_regions, self._max_vertices))
+            "occlusion_regions", occlusion_regions_size(self._max_regions, self._max_vertices)
+        )
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._Publish)
-        self._drawn = {}       # slot -> key of what is drawn there
-        self._visible = {}     # slot -> bool
+        self._drawn = {}  # slot -> key of what is drawn there
+        self._visible = {}  # slot -> bool
         self._last_stamp = None
         meshcat.Delete(ROOT)
         meshcat.SetTransform(f"{ROOT}/regions", RigidTransform([0.0, 0.0, self._z]))
@@ -160,8 +172,9 @@ class OcclusionVisualizer(LeafSystem):
                 else:
                     mc.Delete(f"{base}/fill")
                 ring = np.hstack((xyz, xyz[:, :1])) + np.array([[0.0], [0.0], [0.002]])
-                mc.SetLine(f"{base}/outline", ring, 2.0,
-                           _opaque(fill) if valid else INVALID_MAGENTA)
+                mc.SetLine(
+                    f"{base}/outline", ring, 2.0, _opaque(fill) if valid else INVALID_MAGENTA
+                )
                 self._drawn[slot] = key
             self._set_visible(slot, True)
         for slot in range(len(regions), self._max_regions):
@@ -180,8 +193,9 @@ class OcclusionVisualizer(LeafSystem):
         self.draw(vector)
 
 
-def add_occlusion_visualizer(builder, meshcat: Meshcat, config, laser: dict,
-                             **kwargs) -> "OcclusionVisualizer | None":
+def add_occlusion_visualizer(
+    builder, meshcat: Meshcat, config, laser: dict, **kwargs
+) -> "OcclusionVisualizer | None":
     """Adds an OcclusionVisualizer wired to the laser pipeline's occlusion detector.
 
     Args:
@@ -202,8 +216,11 @@ def add_occlusion_visualizer(builder, meshcat: Meshcat, config, laser: dict,
     params = config.occlusion
     kwargs.setdefault("publish_period", config.tracker.scan_period)
     kwargs.setdefault("height", float(np.mean([p.mount_z for p in config.scanners.values()])))
-    visualizer = builder.AddNamedSystem("occlusion_visualizer", OcclusionVisualizer(
-        meshcat, params.max_regions, params.max_vertices, **kwargs))
-    builder.Connect(detector.GetOutputPort("occlusion_regions"),
-                    visualizer.GetInputPort("occlusion_regions"))
+    visualizer = builder.AddNamedSystem(
+        "occlusion_visualizer",
+        OcclusionVisualizer(meshcat, params.max_regions, params.max_vertices, **kwargs),
+    )
+    builder.Connect(
+        detector.GetOutputPort("occlusion_regions"), visualizer.GetInputPort("occlusion_regions")
+    )
     return visualizer

@@ -49,8 +49,9 @@ class OracleTracker:
             raise ValueError(f"{where}.max_objects: must be >= 1")
 
 
-def oracle_tracks(t: float, people_rows: np.ndarray, X_RW: Pose2d, config: OracleTracker,
-                  sample_index: int) -> np.ndarray:
+def oracle_tracks(
+    t: float, people_rows: np.ndarray, X_RW: Pose2d, config: OracleTracker, sample_index: int
+) -> np.ndarray:
     """The tracked-objects vector for the people rows (in W) sampled at time t."""
     people_rows = np.asarray(people_rows).reshape(-1, NUM_PERSON_FIELDS)
     people_rows = people_rows[people_rows[:, PERSON["valid"]] > 0.5]
@@ -61,8 +62,9 @@ def oracle_tracks(t: float, people_rows: np.ndarray, X_RW: Pose2d, config: Oracl
     out[:3] = (t, 1.0, n)
     if n:
         # The rows are written in place (formats.pack_tracks' layout), columns by slice.
-        body = out[len(TRACK_HEADER):len(TRACK_HEADER) + n * NUM_TRACK_FIELDS].reshape(
-            n, NUM_TRACK_FIELDS)
+        body = out[len(TRACK_HEADER) : len(TRACK_HEADER) + n * NUM_TRACK_FIELDS].reshape(
+            n, NUM_TRACK_FIELDS
+        )
         p_R = X_RW.transform(people_rows[:, _PERSON_XY])
         v_R = X_RW.rotate(people_rows[:, _PERSON_VXY])
         if config.position_noise > 0:

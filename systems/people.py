@@ -163,11 +163,17 @@ class People(LeafSystem):
         self._paths = [PathTrajectory(c) for c in self._configs]
         time_only = {self.time_ticket()}
         self.DeclareVectorOutputPort(
-            "people", self._max_people * NUM_PERSON_FIELDS, self._CalcPeople,
-            prerequisites_of_calc=time_only)
+            "people",
+            self._max_people * NUM_PERSON_FIELDS,
+            self._CalcPeople,
+            prerequisites_of_calc=time_only,
+        )
         self.DeclareVectorOutputPort(
-            "legs", 2 * self._max_people * NUM_LEG_FIELDS, self._CalcLegs,
-            prerequisites_of_calc=time_only)
+            "legs",
+            2 * self._max_people * NUM_LEG_FIELDS,
+            self._CalcLegs,
+            prerequisites_of_calc=time_only,
+        )
 
     @property
     def max_people(self) -> int:

@@ -177,12 +177,21 @@ def _segment_splits(p, q, d, length, eps):
         c2 = dix * (qjy - piy) - diy * (qjx - pix)
         c3 = djx * (piy - pjy) - djy * (pix - pjx)
         c4 = djx * (qiy - pjy) - djy * (qix - pjx)
-        apart = (((c1 > e1) & (c2 > e1)) | ((c1 < -e1) & (c2 < -e1))
-                 | ((c3 > e2) & (c4 > e2)) | ((c3 < -e2) & (c4 < -e2)))
-        shared = (((pix == pjx) & (piy == pjy)) | ((pix == qjx) & (piy == qjy))
-                  | ((qix == pjx) & (qiy == pjy)) | ((qix == qjx) & (qiy == qjy)))
+        apart = (
+            ((c1 > e1) & (c2 > e1))
+            | ((c1 < -e1) & (c2 < -e1))
+            | ((c3 > e2) & (c4 > e2))
+            | ((c3 < -e2) & (c4 < -e2))
+        )
+        shared = (
+            ((pix == pjx) & (piy == pjy))
+            | ((pix == qjx) & (piy == qjy))
+            | ((qix == pjx) & (qiy == pjy))
+            | ((qix == qjx) & (qiy == qjy))
+        )
         collinear = ((np.abs(c1) <= e1) & (np.abs(c2) <= e1)) | (
-            (np.abs(c3) <= e2) & (np.abs(c4) <= e2))
+            (np.abs(c3) <= e2) & (np.abs(c4) <= e2)
+        )
         near = ~apart & ~(shared & ~collinear)
         i, j = i[near], j[near]
     if i.size:
@@ -194,8 +203,13 @@ def _segment_splits(p, q, d, length, eps):
         safe = np.where(parallel, 1.0, den)
         t = cross2(w[:, 0], w[:, 1], d2[:, 0], d2[:, 1]) / safe
         s = cross2(w[:, 0], w[:, 1], d1[:, 0], d1[:, 1]) / safe
-        proper = (~parallel & (t * l1 > eps) & ((1 - t) * l1 > eps)
-                  & (s * l2 > eps) & ((1 - s) * l2 > eps))
+        proper = (
+            ~parallel
+            & (t * l1 > eps)
+            & ((1 - t) * l1 > eps)
+            & (s * l2 > eps)
+            & ((1 - s) * l2 > eps)
+        )
         if np.any(proper):
             x = p1[proper] + t[proper, None] * d1[proper]
             split_seg += [i[proper], j[proper]]
@@ -203,8 +217,11 @@ def _segment_splits(p, q, d, length, eps):
             split_xy += [x, x]
         # End points lying on the other segment (T-junctions, overlaps).
         for ends, on, base, dirn, ln in (
-                (p2, i, p1, d1, l1), (p2 + d2, i, p1, d1, l1),
-                (p1, j, p2, d2, l2), (p1 + d1, j, p2, d2, l2)):
+            (p2, i, p1, d1, l1),
+            (p2 + d2, i, p1, d1, l1),
+            (p1, j, p2, d2, l2),
+            (p1 + d1, j, p2, d2, l2),
+        ):
             rel = ends - base
             dist = np.abs(cross2(dirn[:, 0], dirn[:, 1], rel[:, 0], rel[:, 1])) / ln
             close = np.flatnonzero(dist <= eps)
@@ -252,8 +269,9 @@ def node_segments(segments, eps):
     ent_t = np.concatenate([np.zeros(num), np.ones(num), *split_t])
     ent_xy = np.concatenate([p, q, *split_xy])
     # Rank for node numbering: own end points in segment order, then intersections.
-    ent_rank = np.concatenate([2 * np.arange(num), 2 * np.arange(num) + 1,
-                               np.arange(2 * num, ent_seg.size)])
+    ent_rank = np.concatenate(
+        [2 * np.arange(num), 2 * np.arange(num) + 1, np.arange(2 * num, ent_seg.size)]
+    )
     # Merge coincident points exactly, then within eps.
     cplx = np.ascontiguousarray(ent_xy).view(np.complex128).reshape(-1)
     uniq, inverse = np.unique(cplx, return_inverse=True)
@@ -378,8 +396,7 @@ def _bridge(nodes, edges, labels, count, eps):
     if bridges:
         all_edges.append(np.array(bridges, dtype=np.int64))
         all_parent.append(np.full(len(bridges), -1, dtype=np.int64))
-    return (np.concatenate(new_nodes), np.concatenate(all_edges),
-            np.concatenate(all_parent))
+    return (np.concatenate(new_nodes), np.concatenate(all_edges), np.concatenate(all_parent))
 
 
 @dc.dataclass
@@ -388,13 +405,13 @@ class Faces:
 
     nodes: np.ndarray
     edges: np.ndarray
-    parent: np.ndarray      # per edge: the input edge it comes from, -1 for bridges
-    org: np.ndarray         # per half-edge: tail node
-    dst: np.ndarray         # per half-edge: head node
-    nxt: np.ndarray         # per half-edge: the next half-edge of the walk
-    face: np.ndarray        # per half-edge: the polygon (face) on its left
-    first: np.ndarray       # per face: its lowest half-edge
-    area: np.ndarray        # per face: signed area
+    parent: np.ndarray  # per edge: the input edge it comes from, -1 for bridges
+    org: np.ndarray  # per half-edge: tail node
+    dst: np.ndarray  # per half-edge: head node
+    nxt: np.ndarray  # per half-edge: the next half-edge of the walk
+    face: np.ndarray  # per half-edge: the polygon (face) on its left
+    first: np.ndarray  # per face: its lowest half-edge
+    area: np.ndarray  # per face: signed area
 
     def cycle(self, f):
         """The half-edges of face f in walk order (a list, or an array when compiled)."""
@@ -435,8 +452,9 @@ def walk_faces(nodes, edges, parent=None) -> Faces:
         span *= 2
     first, face = np.unique(lab, return_inverse=True)
     po, pd = nodes[org], nodes[dst]
-    area = 0.5 * np.bincount(face, weights=po[:, 0] * pd[:, 1] - po[:, 1] * pd[:, 0],
-                             minlength=first.size)
+    area = 0.5 * np.bincount(
+        face, weights=po[:, 0] * pd[:, 1] - po[:, 1] * pd[:, 0], minlength=first.size
+    )
     return Faces(nodes, edges, parent, org, dst, nxt, face.reshape(-1), first, area)
 
 
@@ -486,8 +504,12 @@ def _scanline_point(ring, min_dist):
         straddle = (a[:, 1] > yy) != (b[:, 1] > yy)
         if not np.any(straddle):
             continue
-        xs = np.sort(a[straddle, 0] + (yy - a[straddle, 1]) * (b[straddle, 0] - a[straddle, 0])
-                     / (b[straddle, 1] - a[straddle, 1]))
+        xs = np.sort(
+            a[straddle, 0]
+            + (yy - a[straddle, 1])
+            * (b[straddle, 0] - a[straddle, 0])
+            / (b[straddle, 1] - a[straddle, 1])
+        )
         widths = xs[1::2] - xs[0::2]
         if widths.size == 0:
             continue
@@ -511,8 +533,15 @@ def interior_points(fc: Faces, faces, min_dist):
     nodes, org, dst, nxt, face = fc.nodes, fc.org, fc.dst, fc.nxt, fc.face
     if kernels.enabled():
         points, found, todo = kernels.corner_points(
-            np.ascontiguousarray(nodes, dtype=float), org, dst, nxt, face, num_faces, todo,
-            float(min_dist))
+            np.ascontiguousarray(nodes, dtype=float),
+            org,
+            dst,
+            nxt,
+            face,
+            num_faces,
+            todo,
+            float(min_dist),
+        )
     else:
         _corner_points(fc, points, found, todo, min_dist)
     for f in np.flatnonzero(todo):

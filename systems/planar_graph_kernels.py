@@ -56,12 +56,19 @@ def segment_splits(p, q, d, length, eps):
         c2 = dix * (qjy - piy) - diy * (qjx - pix)
         c3 = djx * (piy - pjy) - djy * (pix - pjx)
         c4 = djx * (qiy - pjy) - djy * (qix - pjx)
-        apart = (((c1 > e1) and (c2 > e1)) or ((c1 < -e1) and (c2 < -e1))
-                 or ((c3 > e2) and (c4 > e2)) or ((c3 < -e2) and (c4 < -e2)))
-        shared = (((pix == pjx) and (piy == pjy)) or ((pix == qjx) and (piy == qjy))
-                  or ((qix == pjx) and (qiy == pjy)) or ((qix == qjx) and (qiy == qjy)))
-        collinear = ((abs(c1) <= e1) and (abs(c2) <= e1)) or (
-            (abs(c3) <= e2) and (abs(c4) <= e2))
+        apart = (
+            ((c1 > e1) and (c2 > e1))
+            or ((c1 < -e1) and (c2 < -e1))
+            or ((c3 > e2) and (c4 > e2))
+            or ((c3 < -e2) and (c4 < -e2))
+        )
+        shared = (
+            ((pix == pjx) and (piy == pjy))
+            or ((pix == qjx) and (piy == qjy))
+            or ((qix == pjx) and (qiy == pjy))
+            or ((qix == qjx) and (qiy == qjy))
+        )
+        collinear = ((abs(c1) <= e1) and (abs(c2) <= e1)) or ((abs(c3) <= e2) and (abs(c4) <= e2))
         keep[k] = not apart and not (shared and not collinear)
     ii = ci[keep]
     jj = cj[keep]
@@ -84,8 +91,13 @@ def segment_splits(p, q, d, length, eps):
         safe = 1.0 if parallel else den
         t = (wx * d[j, 1] - wy * d[j, 0]) / safe
         s = (wx * d[i, 1] - wy * d[i, 0]) / safe
-        if (not parallel and t * l1 > eps and (1 - t) * l1 > eps
-                and s * l2 > eps and (1 - s) * l2 > eps):
+        if (
+            not parallel
+            and t * l1 > eps
+            and (1 - t) * l1 > eps
+            and s * l2 > eps
+            and (1 - s) * l2 > eps
+        ):
             proper[k] = True
             pt[k], ps[k] = t, s
             px[k, 0] = p[i, 0] + t * d[i, 0]
@@ -251,8 +263,13 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
         ex[k], ey[k], eseg[k], et[k], rank[k] = q[i, 0], q[i, 1], i, 1.0, 2 * i + 1
     for s in range(split_seg.size):
         k = 2 * num + s
-        ex[k], ey[k], eseg[k], et[k], rank[k] = (split_xy[s, 0], split_xy[s, 1], split_seg[s],
-                                                 split_t[s], k)
+        ex[k], ey[k], eseg[k], et[k], rank[k] = (
+            split_xy[s, 0],
+            split_xy[s, 1],
+            split_seg[s],
+            split_t[s],
+            k,
+        )
     # Exact duplicates, then eps-close pairs (a sweep over x), merged by union-find.
     by_y = argsort_stable(ey)
     order = by_y[argsort_stable(ex[by_y])]
@@ -395,8 +412,12 @@ def unique_segments(seg, eps):
             first[order[a]] = True
             continue
         i, j = order[a], order[a - 1]
-        if (rows[i, 0] != rows[j, 0] or rows[i, 1] != rows[j, 1] or rows[i, 2] != rows[j, 2]
-                or rows[i, 3] != rows[j, 3]):
+        if (
+            rows[i, 0] != rows[j, 0]
+            or rows[i, 1] != rows[j, 1]
+            or rows[i, 2] != rows[j, 2]
+            or rows[i, 3] != rows[j, 3]
+        ):
             first[i] = True
     count = 0
     for a in range(m):

@@ -71,10 +71,12 @@ def segments_touch(a1, a2, b1, b2, eps) -> np.ndarray:
     o3 = cross2(dbx, dby, ax1 - bx1, ay1 - by1)
     o4 = cross2(dbx, dby, ax2 - bx1, ay2 - by1)
     proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-    near = ((point_segment_distance_xy(bx1, by1, ax1, ay1, ax2, ay2) <= eps)
-            | (point_segment_distance_xy(bx2, by2, ax1, ay1, ax2, ay2) <= eps)
-            | (point_segment_distance_xy(ax1, ay1, bx1, by1, bx2, by2) <= eps)
-            | (point_segment_distance_xy(ax2, ay2, bx1, by1, bx2, by2) <= eps))
+    near = (
+        (point_segment_distance_xy(bx1, by1, ax1, ay1, ax2, ay2) <= eps)
+        | (point_segment_distance_xy(bx2, by2, ax1, ay1, ax2, ay2) <= eps)
+        | (point_segment_distance_xy(ax1, ay1, bx1, by1, bx2, by2) <= eps)
+        | (point_segment_distance_xy(ax2, ay2, bx1, by1, bx2, by2) <= eps)
+    )
     return proper | near
 
 
@@ -99,8 +101,16 @@ def convex_hull(points) -> np.ndarray:
     def half(seq):
         out = []
         for p in seq:
-            while len(out) >= 2 and cross2(out[-1][0] - out[-2][0], out[-1][1] - out[-2][1],
-                                           p[0] - out[-1][0], p[1] - out[-1][1]) <= 0:
+            while (
+                len(out) >= 2
+                and cross2(
+                    out[-1][0] - out[-2][0],
+                    out[-1][1] - out[-2][1],
+                    p[0] - out[-1][0],
+                    p[1] - out[-1][1],
+                )
+                <= 0
+            ):
                 out.pop()
             out.append(p)
         return out

@@ -193,10 +193,12 @@ def _touches_polygon(ax1, ay1, ax2, ay2, poly, eps):
         o4 = dbx * (ay2 - by1) - dby * (ax2 - bx1)
         if o1 * o2 < 0 and o3 * o4 < 0:
             return True
-        if (_point_segment_distance(bx1, by1, ax1, ay1, ax2, ay2) <= eps
-                or _point_segment_distance(bx2, by2, ax1, ay1, ax2, ay2) <= eps
-                or _point_segment_distance(ax1, ay1, bx1, by1, bx2, by2) <= eps
-                or _point_segment_distance(ax2, ay2, bx1, by1, bx2, by2) <= eps):
+        if (
+            _point_segment_distance(bx1, by1, ax1, ay1, ax2, ay2) <= eps
+            or _point_segment_distance(bx2, by2, ax1, ay1, ax2, ay2) <= eps
+            or _point_segment_distance(ax1, ay1, bx1, by1, bx2, by2) <= eps
+            or _point_segment_distance(ax2, ay2, bx1, by1, bx2, by2) <= eps
+        ):
             return True
     return False
 
@@ -215,11 +217,16 @@ def _locally_removable(theta, r, q, u, origin, poly, eps, tol, max_span, k):
         pax, pay = origin[0] + q[k - 1, 0], origin[1] + q[k - 1, 1]
         pbx, pby = origin[0] + q[k, 0], origin[1] + q[k, 1]
         pcx, pcy = origin[0] + q[k + 1, 0], origin[1] + q[k + 1, 1]
-        if not (_point_in_polygon(pax, pay, poly) or _point_in_polygon(pbx, pby, poly)
-                or _point_in_polygon(pcx, pcy, poly)):
-            touch = (_touches_polygon(pax, pay, pbx, pby, poly, eps)
-                     or _touches_polygon(pbx, pby, pcx, pcy, poly, eps)
-                     or _touches_polygon(pcx, pcy, pax, pay, poly, eps))
+        if not (
+            _point_in_polygon(pax, pay, poly)
+            or _point_in_polygon(pbx, pby, poly)
+            or _point_in_polygon(pcx, pcy, poly)
+        ):
+            touch = (
+                _touches_polygon(pax, pay, pbx, pby, poly, eps)
+                or _touches_polygon(pbx, pby, pcx, pcy, poly, eps)
+                or _touches_polygon(pcx, pcy, pax, pay, poly, eps)
+            )
             inside = False
             for v in range(poly.shape[0]):
                 x, y = poly[v, 0], poly[v, 1]
@@ -230,8 +237,13 @@ def _locally_removable(theta, r, q, u, origin, poly, eps, tol, max_span, k):
                     inside = True
                     break
             ok = not touch and not inside
-    return (ok and theta[k + 1] - theta[k - 1] <= max_span
-            and r[k - 1] > 0 and r[k + 1] > 0 and r[k] > 0)
+    return (
+        ok
+        and theta[k + 1] - theta[k - 1] <= max_span
+        and r[k - 1] > 0
+        and r[k + 1] > 0
+        and r[k] > 0
+    )
 
 
 @jit
@@ -276,8 +288,12 @@ def reduce_current(theta, r, q, u, origin, poly, eps, tol, max_span, forced, on_
         even[i] = cand[i]
     out = np.empty(n, np.bool_)
     for i in range(n):
-        odd = (cand[i] and not even[i] and not (i > 0 and even[i - 1])
-               and not (i < n - 1 and even[i + 1]))
+        odd = (
+            cand[i]
+            and not even[i]
+            and not (i > 0 and even[i - 1])
+            and not (i < n - 1 and even[i + 1])
+        )
         out[i] = (keep[i] or interior[i]) and not (even[i] or odd)
     return out
 

@@ -61,14 +61,18 @@ class CircleVelocityEstimator:
         xy[0] = tcp_pose[:2]
         return xy
 
-    def update(self, status: np.ndarray, previous_stamp: float,
-               previous_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def update(
+        self, status: np.ndarray, previous_stamp: float, previous_xy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Returns (circles vector, xy) for a new report following a previous one."""
         stamp = float(status[0])
         xy = self.positions(status)
         dt = stamp - previous_stamp
-        valid = bool(np.isfinite(previous_stamp) and 0.0 < dt <= self._params.max_gap
-                     and np.all(np.isfinite(xy)))
+        valid = bool(
+            np.isfinite(previous_stamp)
+            and 0.0 < dt <= self._params.max_gap
+            and np.all(np.isfinite(xy))
+        )
         velocity = (xy - previous_xy) / dt if valid else np.zeros_like(xy)
         circles = np.column_stack((xy, velocity, self._params.radii))
         return pack_robot_circles(stamp, valid, circles), xy
@@ -93,8 +97,9 @@ class RobotCircles(LeafSystem):
     with_exact=True) uses the exact kinematic velocities of ``robot_state``.
     """
 
-    def __init__(self, kinematics: RobotKinematics, params: RobotTrackingParams,
-                 with_exact: bool = False):
+    def __init__(
+        self, kinematics: RobotKinematics, params: RobotTrackingParams, with_exact: bool = False
+    ):
         super().__init__()
         params.validate()
         self._estimator = CircleVelocityEstimator(kinematics, params)
@@ -114,8 +119,11 @@ class RobotCircles(LeafSystem):
             nq = kinematics.num_positions
             self._robot_state = self.DeclareVectorInputPort("robot_state", 2 * nq)
             self.DeclareVectorOutputPort(
-                "robot_circles_exact", ROBOT_CIRCLES_SIZE, self._CalcExact,
-                prerequisites_of_calc={self._robot_state.ticket()})
+                "robot_circles_exact",
+                ROBOT_CIRCLES_SIZE,
+                self._CalcExact,
+                prerequisites_of_calc={self._robot_state.ticket()},
+            )
 
     def _Update(self, context, discrete_state):
         status = self._status_port.Eval(context)
@@ -123,11 +131,13 @@ class RobotCircles(LeafSystem):
         stamp = float(status[0])
         if not np.isfinite(stamp) or stamp <= previous[0]:
             return  # nothing new: the circles keep their (ageing) stamp
-        circles, xy = self._estimator.update(status, previous[0],
-                                             previous[1:].reshape(NUM_ROBOT_CIRCLES, 2))
+        circles, xy = self._estimator.update(
+            status, previous[0], previous[1:].reshape(NUM_ROBOT_CIRCLES, 2)
+        )
         discrete_state.get_mutable_vector(self._circles).SetFromVector(circles)
         discrete_state.get_mutable_vector(self._previous).SetFromVector(
-            np.concatenate(([stamp], xy.ravel())))
+            np.concatenate(([stamp], xy.ravel()))
+        )
 
     def _CalcExact(self, context, output):
         x = self._robot_state.Eval(context)

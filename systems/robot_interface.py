@@ -136,41 +136,45 @@ LAMP_NAMES = ("red", "yellow", "green")
 NUM_LAMPS = len(LAMP_NAMES)
 
 STATUS_FIELDS = (
-    "paused", "override", "rail_position", "rail_velocity", "arbitration_state",
-    "asserted_sources_bitmask", "stop_issue_time",
+    "paused",
+    "override",
+    "rail_position",
+    "rail_velocity",
+    "arbitration_state",
+    "asserted_sources_bitmask",
+    "stop_issue_time",
 )
 STATUS = {name: i for i, name in enumerate(STATUS_FIELDS)}
 STATUS_SIZE = len(STATUS_FIELDS)
 
 # The core's exported state, one float per field.
 CORE_STATE_FIELDS = (
-    "time",             # time of the last step (NaN before the first)
-    "position",         # rail position (m)
-    "speed",            # rail speed magnitude (m/s), >= 0
-    "direction",        # +1 towards rail_max, -1 towards rail_min
-    "paused",           # 1 while the protective stop is latched
+    "time",  # time of the last step (NaN before the first)
+    "position",  # rail position (m)
+    "speed",  # rail speed magnitude (m/s), >= 0
+    "direction",  # +1 towards rail_max, -1 towards rail_min
+    "paused",  # 1 while the protective stop is latched
     "stop_issue_time",  # poll time at which the pause was latched (NaN if none)
-    "pause_sequence",   # newest sequence seen while a stop source was asserted (-inf if none)
-    "last_sequence",    # newest finite socket sequence ever seen (-inf if none)
-    "override",         # general override set at the last poll
-    "slow_active",      # 1 if a slow source was asserted at the last poll
+    "pause_sequence",  # newest sequence seen while a stop source was asserted (-inf if none)
+    "last_sequence",  # newest finite socket sequence ever seen (-inf if none)
+    "override",  # general override set at the last poll
+    "slow_active",  # 1 if a slow source was asserted at the last poll
     "next_poll_index",  # the next poll is due at next_poll_index * poll_period
-    "asserted_sources", # Source bitmask of the last poll
-    "last_stop_time",   # poll time at which a stop source was last asserted (-inf if none)
+    "asserted_sources",  # Source bitmask of the last poll
+    "last_stop_time",  # poll time at which a stop source was last asserted (-inf if none)
 )
 CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
 CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
 
 
-
 class ArbitrationState(enum.IntEnum):
     """What the SSM control task is doing."""
 
-    RUN = 0         # no source asserted, override 1
-    SLOW = 1        # a slow source is asserted, override = min(1, limit / programmed_speed)
+    RUN = 0  # no source asserted, override 1
+    SLOW = 1  # a slow source is asserted, override = min(1, limit / programmed_speed)
     RESPONDING = 2  # pause latched, still processing the command (constant speed)
-    STOPPING = 3    # pause latched, ramping down at stop_deceleration
-    STOPPED = 4     # pause latched, at rest
+    STOPPING = 3  # pause latched, ramping down at stop_deceleration
+    STOPPED = 4  # pause latched, at rest
 
 
 class Source(enum.IntFlag):
@@ -189,8 +193,12 @@ class Source(enum.IntFlag):
 
 
 STOP_SOURCES = (
-    Source.SOCKET_STOP | Source.SOCKET_STALE | Source.SOCKET_INVALID
-    | Source.DI_STOP_1 | Source.DI_STOP_2 | Source.DI_STOP_3
+    Source.SOCKET_STOP
+    | Source.SOCKET_STALE
+    | Source.SOCKET_INVALID
+    | Source.DI_STOP_1
+    | Source.DI_STOP_2
+    | Source.DI_STOP_3
 )
 SOCKET_MASK_BIT = 1 << 0
 
@@ -240,7 +248,9 @@ class RobotInterfaceCore:
         if self._params.input_mask & SOCKET_MASK_BIT:
             _logger.warning(
                 "robot SSM interface: the socket command is masked (input_mask=%d); the SSM "
-                "controller is NOT in control of this robot", self._params.input_mask)
+                "controller is NOT in control of this robot",
+                self._params.input_mask,
+            )
         self.reset()
 
     # ----------------------------------------------------------------- state import/export
@@ -267,21 +277,44 @@ class RobotInterfaceCore:
 
     def export_state(self) -> np.ndarray:
         """The whole state as a flat float vector laid out as CORE_STATE_FIELDS."""
-        return np.array([
-            self._time, self._position, self._speed, self._direction,
-            1.0 if self._paused else 0.0, self._stop_issue_time, self._pause_sequence,
-            self._last_sequence, self._override, 1.0 if self._slow_active else 0.0,
-            self._next_poll_index, float(self._asserted), self._last_stop_time,
-        ])
+        return np.array(
+            [
+                self._time,
+                self._position,
+                self._speed,
+                self._direction,
+                1.0 if self._paused else 0.0,
+                self._stop_issue_time,
+                self._pause_sequence,
+                self._last_sequence,
+                self._override,
+                1.0 if self._slow_active else 0.0,
+                self._next_poll_index,
+                float(self._asserted),
+                self._last_stop_time,
+            ]
+        )
 
     def import_state(self, x: np.ndarray) -> None:
         """Restores a vector produced by export_state()."""
         x = np.asarray(x, dtype=float).ravel()
         if x.size != CORE_STATE_SIZE:
             raise ValueError(f"core state has size {x.size}, not {CORE_STATE_SIZE}")
-        (self._time, self._position, self._speed, self._direction, paused,
-         self._stop_issue_time, self._pause_sequence, self._last_sequence, self._override,
-         slow, self._next_poll_index, asserted, self._last_stop_time) = x.tolist()
+        (
+            self._time,
+            self._position,
+            self._speed,
+            self._direction,
+            paused,
+            self._stop_issue_time,
+            self._pause_sequence,
+            self._last_sequence,
+            self._override,
+            slow,
+            self._next_poll_index,
+            asserted,
+            self._last_stop_time,
+        ) = x.tolist()
         self._paused = paused > 0.5
         self._slow_active = slow > 0.5
         self._asserted = int(asserted)
@@ -346,16 +379,23 @@ class RobotInterfaceCore:
 
     def status(self) -> np.ndarray:
         """The status vector laid out as STATUS_FIELDS."""
-        return np.array([
-            1.0 if self._paused else 0.0, self._override, self._position, self.velocity,
-            float(self.state), float(self._asserted), self._stop_issue_time,
-        ])
+        return np.array(
+            [
+                1.0 if self._paused else 0.0,
+                self._override,
+                self._position,
+                self.velocity,
+                float(self.state),
+                float(self._asserted),
+                self._stop_issue_time,
+            ]
+        )
 
     def desired_state(self) -> np.ndarray:
         """[q(7), v(7)]: rail from the motion task, arm at the nominal posture, at rest."""
         out = np.zeros(DESIRED_STATE_SIZE)
         out[0] = self._position
-        out[1:formats.NUM_ROBOT_JOINTS] = self._arm
+        out[1 : formats.NUM_ROBOT_JOINTS] = self._arm
         out[formats.NUM_ROBOT_JOINTS] = self.velocity
         return out
 
@@ -424,7 +464,7 @@ class RobotInterfaceCore:
         asserted = 0
         limits: list[float] = []
         socket_masked = bool(p.input_mask & SOCKET_MASK_BIT)
-        release_ok = False       # a fresh, valid RESUME/SLOW is present
+        release_ok = False  # a fresh, valid RESUME/SLOW is present
         sequence = math.nan
 
         if not socket_masked:
@@ -432,8 +472,7 @@ class RobotInterfaceCore:
                 raise ValueError("the socket command is unmasked but no command was given")
             c = np.asarray(command, dtype=float).ravel()
             if c.size != formats.COMMAND_SIZE:
-                raise ValueError(
-                    f"socket command has size {c.size}, not {formats.COMMAND_SIZE}")
+                raise ValueError(f"socket command has size {c.size}, not {formats.COMMAND_SIZE}")
             c = c.tolist()
             code = c[formats.COMMAND["command"]]
             limit = c[formats.COMMAND["speed_limit"]]
@@ -473,8 +512,7 @@ class RobotInterfaceCore:
         else:
             lines = np.asarray(digital_inputs, dtype=float).ravel()
             if lines.size != NUM_DIGITAL_INPUTS:
-                raise ValueError(
-                    f"digital inputs have size {lines.size}, not {NUM_DIGITAL_INPUTS}")
+                raise ValueError(f"digital inputs have size {lines.size}, not {NUM_DIGITAL_INPUTS}")
             lines = lines.tolist()
         for line in range(NUM_DIGITAL_INPUTS):
             if p.input_mask & digital_input_mask_bit(line):
@@ -499,8 +537,11 @@ class RobotInterfaceCore:
                 self._stop_issue_time = t
             self._pause_sequence = max(self._pause_sequence, self._last_sequence)
             self._last_stop_time = t
-        elif (self._paused and t - self._last_stop_time >= p.stop_hold - TIME_EPS
-              and (socket_masked or (release_ok and sequence > self._pause_sequence))):
+        elif (
+            self._paused
+            and t - self._last_stop_time >= p.stop_hold - TIME_EPS
+            and (socket_masked or (release_ok and sequence > self._pause_sequence))
+        ):
             # Stop wins: a release needs no stop for stop_hold, and a RESUME newer than it.
             self._paused = False
             self._stop_issue_time = math.nan
@@ -549,8 +590,7 @@ class RobotInterface(LeafSystem):
         self._di_port = self.DeclareVectorInputPort("digital_inputs", NUM_DIGITAL_INPUTS)
 
         self._core_index = self.DeclareDiscreteState(BasicVector(self._core.export_state()))
-        self._desired_index = self.DeclareDiscreteState(
-            BasicVector(self._core.desired_state()))
+        self._desired_index = self.DeclareDiscreteState(BasicVector(self._core.desired_state()))
         self._lamps_index = self.DeclareDiscreteState(BasicVector(self._core.lamps()))
         self._status_index = self.DeclareDiscreteState(BasicVector(self._core.status()))
 
@@ -563,7 +603,8 @@ class RobotInterface(LeafSystem):
         self._no_command = np.zeros(formats.COMMAND_SIZE)
         self._no_lines = np.zeros(NUM_DIGITAL_INPUTS)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=params.update_period, offset_sec=0.0, update=self._update)
+            period_sec=params.update_period, offset_sec=0.0, update=self._update
+        )
 
     def params(self) -> RobotInterfaceParams:
         return copy.deepcopy(self._params)
@@ -582,16 +623,29 @@ class RobotInterface(LeafSystem):
         else:
             raise RuntimeError(
                 "RobotInterface: the ssm_command input port is not connected "
-                "(mask the socket command with input_mask bit 0 to run without SSM)")
-        lines = (self._di_port.EvalBasicVector(context).get_value()
-                 if self._di_port.HasValue(context) else self._no_lines)
+                "(mask the socket command with input_mask bit 0 to run without SSM)"
+            )
+        lines = (
+            self._di_port.EvalBasicVector(context).get_value()
+            if self._di_port.HasValue(context)
+            else self._no_lines
+        )
         # discrete_state starts as a copy of the context's: the core state is stepped in place.
         state = discrete_state.get_mutable_value
         x = state(self._core_index)
         t = context.get_time()
-        code = step_into(x, t, command, lines, self._param_vector, self._arm, x,
-                         state(self._desired_index), state(self._lamps_index),
-                         state(self._status_index))
+        code = step_into(
+            x,
+            t,
+            command,
+            lines,
+            self._param_vector,
+            self._arm,
+            x,
+            state(self._desired_index),
+            state(self._lamps_index),
+            state(self._status_index),
+        )
         if code != OK:
             if code == TIME_NOT_FINITE:
                 raise ValueError(f"step time must be finite, got {t}")

@@ -20,8 +20,20 @@ POSITION_EPS = 1e-9
 MAX_FUTURE_STAMP = 0.05  # s; a command stamped further ahead than this is refused
 
 # `param_vector` layout.
-(_RAIL_MIN, _RAIL_MAX, _SPEED, _ACCELERATION, _STOP_DECELERATION, _RESPOND_DELAY, _POLL,
- _UPDATE, _DEADMAN, _STOP_HOLD, _DI_SLOW, _MASK) = range(12)
+(
+    _RAIL_MIN,
+    _RAIL_MAX,
+    _SPEED,
+    _ACCELERATION,
+    _STOP_DECELERATION,
+    _RESPOND_DELAY,
+    _POLL,
+    _UPDATE,
+    _DEADMAN,
+    _STOP_HOLD,
+    _DI_SLOW,
+    _MASK,
+) = range(12)
 
 OK, TIME_NOT_FINITE, TIME_BEFORE_LAST_STEP, BAD_STATE = range(4)
 """`step_into`'s return codes."""
@@ -34,11 +46,23 @@ _RUN, _SLOW_STATE, _RESPONDING, _STOPPING, _STOPPED = 0.0, 1.0, 2.0, 3.0, 4.0
 
 def param_vector(params: RobotInterfaceParams) -> np.ndarray:
     """The parameters `step_into` reads, as a float vector."""
-    return np.array([params.rail_min, params.rail_max, params.programmed_speed,
-                     params.acceleration, params.stop_deceleration, params.respond_delay,
-                     params.poll_period, params.update_period, params.command_deadman,
-                     params.stop_hold, params.di_slow_speed_limit, params.input_mask],
-                    dtype=float)
+    return np.array(
+        [
+            params.rail_min,
+            params.rail_max,
+            params.programmed_speed,
+            params.acceleration,
+            params.stop_deceleration,
+            params.respond_delay,
+            params.poll_period,
+            params.update_period,
+            params.command_deadman,
+            params.stop_hold,
+            params.di_slow_speed_limit,
+            params.input_mask,
+        ],
+        dtype=float,
+    )
 
 
 @numba.njit(cache=True)
@@ -193,8 +217,11 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
                 stop_issue_time = t
             pause_sequence = _max(pause_sequence, last_sequence)
             last_stop_time = t
-        elif (paused and t - last_stop_time >= p[_STOP_HOLD] - TIME_EPS
-              and (socket_masked or (release_ok and sequence > pause_sequence))):
+        elif (
+            paused
+            and t - last_stop_time >= p[_STOP_HOLD] - TIME_EPS
+            and (socket_masked or (release_ok and sequence > pause_sequence))
+        ):
             paused = False
             stop_issue_time = np.nan
         next_poll_index = math.floor(t / p[_POLL] + TIME_EPS) + 1.0

@@ -17,65 +17,86 @@ class RobotInterfaceParams:
 
     rail_min: float = -1.0
     rail_max: float = 1.0
-    programmed_speed: float = 0.5       # m/s, the motion task's commanded speed
-    acceleration: float = 2.0           # m/s², normal accel/decel (reversals, resume, override)
-    stop_deceleration: float = 5.0      # m/s², the protective-stop ramp A
-    respond_delay: float = 0.1          # s, command processing before the ramp starts
-    poll_period: float = 0.012          # s, SSM control task polling period
-    update_period: float = 0.004        # s, motion interpolation period
-    command_deadman: float = 0.5        # s, max socket command age (0 disables)
-    stop_hold: float = 0.2              # s, a STOP holds the pause at least this long
-    di_slow_speed_limit: float = 0.25   # m/s, speed limit of an asserted slow line
-    input_mask: int = 0                 # bit 0 socket, bits 1..6 the digital-input lines
+    programmed_speed: float = 0.5  # m/s, the motion task's commanded speed
+    acceleration: float = 2.0  # m/s², normal accel/decel (reversals, resume, override)
+    stop_deceleration: float = 5.0  # m/s², the protective-stop ramp A
+    respond_delay: float = 0.1  # s, command processing before the ramp starts
+    poll_period: float = 0.012  # s, SSM control task polling period
+    update_period: float = 0.004  # s, motion interpolation period
+    command_deadman: float = 0.5  # s, max socket command age (0 disables)
+    stop_hold: float = 0.2  # s, a STOP holds the pause at least this long
+    di_slow_speed_limit: float = 0.25  # m/s, speed limit of an asserted slow line
+    input_mask: int = 0  # bit 0 socket, bits 1..6 the digital-input lines
     nominal_arm_positions: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0] * NUM_ARM_JOINTS)
-    start_position: float = 0.0         # m, initial rail position
+        default_factory=lambda: [0.0] * NUM_ARM_JOINTS
+    )
+    start_position: float = 0.0  # m, initial rail position
 
     def validate(self, where: str = "interface") -> None:
         """Raises ValueError, naming the field under `where`, if a parameter is unusable."""
         floats = (
-            "rail_min", "rail_max", "programmed_speed", "acceleration", "stop_deceleration",
-            "respond_delay", "poll_period", "update_period", "command_deadman", "stop_hold",
-            "di_slow_speed_limit", "start_position",
+            "rail_min",
+            "rail_max",
+            "programmed_speed",
+            "acceleration",
+            "stop_deceleration",
+            "respond_delay",
+            "poll_period",
+            "update_period",
+            "command_deadman",
+            "stop_hold",
+            "di_slow_speed_limit",
+            "start_position",
         )
         for name in floats:
             value = getattr(self, name)
-            finite = (not isinstance(value, bool) and isinstance(value, int | float)
-                      and math.isfinite(value))
+            finite = (
+                not isinstance(value, bool)
+                and isinstance(value, int | float)
+                and math.isfinite(value)
+            )
             if not finite:
-                raise ValueError(
-                    f"{where}.{name} must be a finite number, got {value!r}")
+                raise ValueError(f"{where}.{name} must be a finite number, got {value!r}")
         if not self.rail_max > self.rail_min:
             raise ValueError(
-                f"{where}.rail_max ({self.rail_max}) must exceed "
-                f"rail_min ({self.rail_min})")
+                f"{where}.rail_max ({self.rail_max}) must exceed rail_min ({self.rail_min})"
+            )
         if not self.rail_min <= self.start_position <= self.rail_max:
             raise ValueError(
                 f"{where}.start_position ({self.start_position}) must lie in "
-                f"[rail_min, rail_max] = [{self.rail_min}, {self.rail_max}]")
-        for name in ("programmed_speed", "acceleration", "stop_deceleration", "poll_period",
-                     "update_period"):
+                f"[rail_min, rail_max] = [{self.rail_min}, {self.rail_max}]"
+            )
+        for name in (
+            "programmed_speed",
+            "acceleration",
+            "stop_deceleration",
+            "poll_period",
+            "update_period",
+        ):
             if not getattr(self, name) > 0.0:
-                raise ValueError(
-                    f"{where}.{name} must be > 0, got {getattr(self, name)}")
+                raise ValueError(f"{where}.{name} must be > 0, got {getattr(self, name)}")
         for name in ("respond_delay", "command_deadman", "stop_hold", "di_slow_speed_limit"):
             if not getattr(self, name) >= 0.0:
-                raise ValueError(
-                    f"{where}.{name} must be >= 0, got {getattr(self, name)}")
+                raise ValueError(f"{where}.{name} must be >= 0, got {getattr(self, name)}")
         if self.poll_period < self.update_period - _TIME_EPS:
             raise ValueError(
                 f"{where}.poll_period ({self.poll_period}) must be >= "
-                f"update_period ({self.update_period}): polls happen on update ticks")
-        if (isinstance(self.input_mask, bool) or not isinstance(self.input_mask, int)
-                or not 0 <= self.input_mask < (1 << (formats.NUM_DIGITAL_INPUTS + 1))):
+                f"update_period ({self.update_period}): polls happen on update ticks"
+            )
+        if (
+            isinstance(self.input_mask, bool)
+            or not isinstance(self.input_mask, int)
+            or not 0 <= self.input_mask < (1 << (formats.NUM_DIGITAL_INPUTS + 1))
+        ):
             raise ValueError(
-                f"{where}.input_mask must be an int in [0, 127], "
-                f"got {self.input_mask!r}")
+                f"{where}.input_mask must be an int in [0, 127], got {self.input_mask!r}"
+            )
         arm = np.asarray(self.nominal_arm_positions, dtype=float)
         if arm.shape != (NUM_ARM_JOINTS,) or not np.all(np.isfinite(arm)):
             raise ValueError(
                 f"{where}.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
-                f"values, got {self.nominal_arm_positions!r}")
+                f"values, got {self.nominal_arm_positions!r}"
+            )
 
 
 def timing_budget(params: RobotInterfaceParams, speed: float | None = None) -> dict:

@@ -18,8 +18,9 @@ class RobotKinematics:
     def __init__(self, plant: MultibodyPlant):
         self._plant = plant
         self._context = plant.CreateDefaultContext()
-        self._frames = [plant.GetFrameByName(robot_models.ROBOT_FRAMES[name])
-                        for name in ROBOT_CIRCLE_NAMES]
+        self._frames = [
+            plant.GetFrameByName(robot_models.ROBOT_FRAMES[name]) for name in ROBOT_CIRCLE_NAMES
+        ]
         self._tcp = self._frames[0]
 
     @property
@@ -42,5 +43,6 @@ class RobotKinematics:
         """(4, 3) exact translational velocities of the four points in R."""
         self._plant.SetPositions(self._context, q)
         self._plant.SetVelocities(self._context, v)
-        return np.array([f.CalcSpatialVelocityInWorld(self._context).translational()
-                         for f in self._frames])
+        return np.array(
+            [f.CalcSpatialVelocityInWorld(self._context).translational() for f in self._frames]
+        )

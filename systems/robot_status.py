@@ -30,8 +30,7 @@ class RobotStatusReporter(LeafSystem):
     its stamp is -inf, which every consumer treats as stale.
     """
 
-    def __init__(self, kinematics: RobotKinematics, rate_hz: float,
-                 state_period: float = 0.0):
+    def __init__(self, kinematics: RobotKinematics, rate_hz: float, state_period: float = 0.0):
         """state_period: the discrete plant's time step; the reported stamp is then the
         time of the plant state sampled (the last plant step), not the event time."""
         super().__init__()

@@ -37,21 +37,21 @@ import numpy as np
 class SeparationParams(typing.Protocol):
     """The fields the functions of this module read (SI units)."""
 
-    mode: str                        # "static" or "dynamic"
-    robot_speed: float               # static K_R; the programmed speed of brake_speed "programmed"
-    reaction_time: float             # T_R
-    deceleration: float              # A (brake model)
-    human_margin: float              # C_H
-    robot_margin: float              # C_R
+    mode: str  # "static" or "dynamic"
+    robot_speed: float  # static K_R; the programmed speed of brake_speed "programmed"
+    reaction_time: float  # T_R
+    deceleration: float  # A (brake model)
+    human_margin: float  # C_H
+    robot_margin: float  # C_R
     robot_margin_in_separation: bool  # C = C_H + C_R (True) or C_H (the §9 arithmetic)
-    sensor_uncertainty: float        # Z_d
-    robot_uncertainty: float         # Z_r
-    stopping_model: str              # "brake" or "linear"
-    stopping_time: float             # T_s (linear model)
-    brake_speed: str                 # "measured" or "programmed"
-    contact_floor: bool              # apply the contact floor
-    robot_acceleration: float        # a, the robot's acceleration limit
-    max_robot_speed: float           # dynamic speed cap (0: robot_speed)
+    sensor_uncertainty: float  # Z_d
+    robot_uncertainty: float  # Z_r
+    stopping_model: str  # "brake" or "linear"
+    stopping_time: float  # T_s (linear model)
+    brake_speed: str  # "measured" or "programmed"
+    contact_floor: bool  # apply the contact floor
+    robot_acceleration: float  # a, the robot's acceleration limit
+    max_robot_speed: float  # dynamic speed cap (0: robot_speed)
 
 
 def brake_terms(K_R, params: SeparationParams) -> tuple[np.ndarray, np.ndarray]:
@@ -125,8 +125,13 @@ def stopping_distance(K_R, params: SeparationParams) -> np.ndarray:
 def contact_floor(K_R, params: SeparationParams) -> np.ndarray:
     """C_H + C_R + Z_d + Z_r + the stopping distance at K_R: the least S may ever be."""
     p = params
-    return (p.human_margin + p.robot_margin + p.sensor_uncertainty + p.robot_uncertainty
-            + stopping_distance(K_R, p))
+    return (
+        p.human_margin
+        + p.robot_margin
+        + p.sensor_uncertainty
+        + p.robot_uncertainty
+        + stopping_distance(K_R, p)
+    )
 
 
 def apply_contact_floor(separations, K_R, params: SeparationParams) -> np.ndarray:
@@ -193,8 +198,9 @@ def contact_quantities(p_h, v_h, p_r, v_r) -> ContactQuantities:
     norm_p = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2)
     coincident = norm_p == 0.0
     safe_norm = np.where(coincident, 1.0, norm_p)
-    closing = np.where(coincident, 0.0, -(v[..., 0] * p[..., 0] + v[..., 1] * p[..., 1])
-                       / safe_norm)
+    closing = np.where(
+        coincident, 0.0, -(v[..., 0] * p[..., 0] + v[..., 1] * p[..., 1]) / safe_norm
+    )
     approaching = closing > 0.0
     t = np.full(closing.shape, np.inf)
     with np.errstate(over="ignore"):  # a vanishing closing speed: contact never (inf)

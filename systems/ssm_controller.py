@@ -128,9 +128,13 @@ class SsmControllerCore:
     occlusion-regions vector (systems/occlusion.py), each None for "nothing received yet".
     """
 
-    def __init__(self, params: SsmControllerParams, max_objects: int,
-                 occlusion: OcclusionLayout | tuple[int, int] | None = None,
-                 compiled: bool = True):
+    def __init__(
+        self,
+        params: SsmControllerParams,
+        max_objects: int,
+        occlusion: OcclusionLayout | tuple[int, int] | None = None,
+        compiled: bool = True,
+    ):
         """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
         a controller without one. compiled: the checks and eq. (1) geometry run in the
         compiled kernel (systems/ssm_kernel.py); False runs the plain-numpy reference
@@ -150,8 +154,12 @@ class SsmControllerCore:
         self.compiled = bool(compiled)
         self._param_vector = param_vector(self.params)
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
-        self._radii_views = (slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + K),
-                             slice(2 * n + K, 2 * n + 2 * K))
+        self._radii_views = (
+            slice(0, n),
+            slice(n, 2 * n),
+            slice(2 * n, 2 * n + K),
+            slice(2 * n + K, 2 * n + 2 * K),
+        )
         self._ignores_occlusion = self.occlusion is None or not self.params.occlusion_aware
         self._speed_cap = speed_cap(self.params)
         self._no_occlusion = self._unknown_occlusion(np.inf)
@@ -174,22 +182,31 @@ class SsmControllerCore:
     def from_state(self, vector) -> None:
         self.latch = LatchState.from_vector(vector)
 
-    def step(self, t: float, tracks_vector, robot_circles_vector,
-             occlusion_vector=None) -> SsmDecision:
+    def step(
+        self, t: float, tracks_vector, robot_circles_vector, occlusion_vector=None
+    ) -> SsmDecision:
         """One period, updating self.latch."""
-        decision, self.latch = self.evaluate(t, tracks_vector, robot_circles_vector, self.latch,
-                                             occlusion_vector)
+        decision, self.latch = self.evaluate(
+            t, tracks_vector, robot_circles_vector, self.latch, occlusion_vector
+        )
         return decision
 
     # -- the decision ------------------------------------------------------------------------
-    def evaluate(self, t: float, tracks_vector, robot_circles_vector,
-                 latch: LatchState, occlusion_vector=None) -> tuple[SsmDecision, LatchState]:
+    def evaluate(
+        self,
+        t: float,
+        tracks_vector,
+        robot_circles_vector,
+        latch: LatchState,
+        occlusion_vector=None,
+    ) -> tuple[SsmDecision, LatchState]:
         """Returns (decision, next latch state). Never raises: any exception is STOP
         INTERNAL_ERROR (and latches)."""
         try:
             fault, geometry, flags = self._assess(t, tracks_vector, robot_circles_vector)
-            fault, geometry = self._assess_occlusion(t, fault, geometry, tracks_vector,
-                                                     robot_circles_vector, occlusion_vector)
+            fault, geometry = self._assess_occlusion(
+                t, fault, geometry, tracks_vector, robot_circles_vector, occlusion_vector
+            )
             return self._decide(float(t), fault, geometry, latch, flags)
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
@@ -202,19 +219,27 @@ class SsmControllerCore:
     def _unknown_occlusion(self, value: float = math.nan) -> OcclusionAssessment:
         R, n = self.max_regions, formats.NUM_ROBOT_CIRCLES
         return OcclusionAssessment(
-            margins=np.full((R, n), value), distances=np.full((R, n), np.nan),
-            separations=np.full(n, np.nan), kinds=np.zeros(R), owner=np.full(R, -1.0))
+            margins=np.full((R, n), value),
+            distances=np.full((R, n), np.nan),
+            separations=np.full(n, np.nan),
+            kinds=np.zeros(R),
+            owner=np.full(R, -1.0),
+        )
 
     def _unknown_geometry(self) -> Geometry:
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
         nan = np.full((K, n), np.nan)
         return Geometry(
-            margins=nan.copy(), distances=nan.copy(), separations=nan.copy(),
+            margins=nan.copy(),
+            distances=nan.copy(),
+            separations=nan.copy(),
             limiting=NO_LIMITING_PAIR,
-            radii=Radii(np.full(n, np.nan), np.full(n, np.nan),
-                        np.full(K, np.nan), np.full(K, np.nan)),
-            contact=ContactQuantities(nan.copy(), nan.copy(), nan.copy(),
-                                      np.full((K, n, 2), np.nan)),
+            radii=Radii(
+                np.full(n, np.nan), np.full(n, np.nan), np.full(K, np.nan), np.full(K, np.nan)
+            ),
+            contact=ContactQuantities(
+                nan.copy(), nan.copy(), nan.copy(), np.full((K, n, 2), np.nan)
+            ),
             occlusion=self._unknown_occlusion(),
         )
 
@@ -235,15 +260,17 @@ class SsmControllerCore:
         tracks = np.ascontiguousarray(tracks_vector, dtype=float)
         robot = np.ascontiguousarray(robot_vector, dtype=float)
         K = self.max_objects
-        if (tracks.shape != (formats.tracks_size(K),)
-                or robot.shape != (formats.ROBOT_CIRCLES_SIZE,)):
+        if tracks.shape != (formats.tracks_size(K),) or robot.shape != (
+            formats.ROBOT_CIRCLES_SIZE,
+        ):
             return StopReason.INVALID_INPUT, self._unknown, None
         pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
         radii = np.empty(radii_size(K))
         limiting = np.empty(LIMITING_PAIR_SIZE)
         flags = np.empty(3, dtype=np.bool_)
-        code, known = assess_into(t, tracks, robot, K, self._param_vector, pairs, radii,
-                                  limiting, flags)
+        code, known = assess_into(
+            t, tracks, robot, K, self._param_vector, pairs, radii, limiting, flags
+        )
         fault = None if code == NO_FAULT else StopReason(code)
         if not known:
             return fault, self._unknown, None
@@ -258,16 +285,19 @@ class SsmControllerCore:
         lim = limiting.tolist()
         inner, outer, human_inner, human_outer = self._radii_views
         return Geometry(
-            margins=pairs[0], distances=pairs[1], separations=pairs[2],
+            margins=pairs[0],
+            distances=pairs[1],
+            separations=pairs[2],
             limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
             radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
-            contact=ContactQuantities(pairs[3], pairs[4], pairs[5],
-                                      pairs[6:8].transpose(1, 2, 0)),
-            occlusion=self._no_occlusion if self._ignores_occlusion else None)
+            contact=ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
+            occlusion=self._no_occlusion if self._ignores_occlusion else None,
+        )
 
     # -- occlusion ---------------------------------------------------------------------------
-    def _assess_occlusion(self, t, fault, geometry: Geometry, tracks_vector, robot_vector,
-                          occlusion_vector) -> tuple[StopReason | None, Geometry]:
+    def _assess_occlusion(
+        self, t, fault, geometry: Geometry, tracks_vector, robot_vector, occlusion_vector
+    ) -> tuple[StopReason | None, Geometry]:
         """Adds the virtual humans of the occlusion input to the geometry (module docstring).
 
         Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
@@ -281,13 +311,15 @@ class SsmControllerCore:
         if robot_vector is not None:
             robot = np.asarray(robot_vector, dtype=float)
             if robot.shape == (formats.ROBOT_CIRCLES_SIZE,):
-                circles = robot[len(formats.ROBOT_CIRCLES_HEADER):].reshape(
-                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS)
+                circles = robot[len(formats.ROBOT_CIRCLES_HEADER) :].reshape(
+                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS
+                )
         if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
             # Without robot circles nothing can be measured (the fault is already set).
             return fault, geometry._replace(occlusion=self._unknown_occlusion())
-        occ_fault, parsed = parse_occlusion(float(t), occlusion_vector, self.occlusion,
-                                            self.params.track_timeout)
+        occ_fault, parsed = parse_occlusion(
+            float(t), occlusion_vector, self.occlusion, self.params.track_timeout
+        )
         fault = fault or occ_fault
         if parsed is None:
             return fault, geometry._replace(occlusion=self._unknown_occlusion())
@@ -298,8 +330,9 @@ class SsmControllerCore:
         geometry = geometry._replace(occlusion=assessment)
         return fault, geometry._replace(limiting=self._limiting(geometry))
 
-    def _virtual_humans(self, parsed, circles: np.ndarray, tracks_vector,
-                        geometry: Geometry) -> OcclusionAssessment:
+    def _virtual_humans(
+        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry
+    ) -> OcclusionAssessment:
         """Margins of the virtual humans, regions × circles, with the ownership rule."""
         p = self.params
         kinds, counts, polygons = parsed
@@ -310,23 +343,38 @@ class SsmControllerCore:
             counts = np.ascontiguousarray(counts, dtype=np.int64)
             points = np.ascontiguousarray(circles[:, :2], dtype=float)
             distances = np.empty((polygons.shape[0], points.shape[0]))
-            region_circle_distances_into(polygons, counts, points, distances)    # (R, 4)
+            region_circle_distances_into(polygons, counts, points, distances)  # (R, 4)
             owner = np.full(polygons.shape[0], -1.0)
             if tracks is not None:
-                region_owners_into(np.ascontiguousarray(kinds, dtype=float), counts, polygons,
-                                   np.ascontiguousarray(tracks, dtype=float), self.max_objects,
-                                   p.occlusion_owner_max_radius, p.occlusion_owner_margin,
-                                   float(DYNAMIC), owner)
+                region_owners_into(
+                    np.ascontiguousarray(kinds, dtype=float),
+                    counts,
+                    polygons,
+                    np.ascontiguousarray(tracks, dtype=float),
+                    self.max_objects,
+                    p.occlusion_owner_max_radius,
+                    p.occlusion_owner_margin,
+                    float(DYNAMIC),
+                    owner,
+                )
         else:
-            distances = region_circle_distances(polygons, counts, circles[:, :2])   # (R, 4)
-            owner = region_owners(kinds, counts, polygons, tracks, self.max_objects,
-                                  p.occlusion_owner_max_radius, p.occlusion_owner_margin)
+            distances = region_circle_distances(polygons, counts, circles[:, :2])  # (R, 4)
+            owner = region_owners(
+                kinds,
+                counts,
+                polygons,
+                tracks,
+                self.max_objects,
+                p.occlusion_owner_max_radius,
+                p.occlusion_owner_margin,
+            )
         counted = used & (owner < 0)
         separations = protective_separation(p.human_speed, robot_speeds(circles, p), p)
         margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
         distances = np.where(counted[:, None], distances, np.nan)
-        return OcclusionAssessment(margins, distances, np.asarray(separations, dtype=float),
-                                   kinds.astype(float), owner)
+        return OcclusionAssessment(
+            margins, distances, np.asarray(separations, dtype=float), kinds.astype(float), owner
+        )
 
     def _limiting(self, geometry: Geometry) -> LimitingPair:
         """The limiting pair over real and virtual humans.
@@ -342,9 +390,13 @@ class SsmControllerCore:
         margins = occ.margins
         region, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
         virtual = LimitingPair(
-            self.max_objects + int(region), int(circle), float(occ.distances[region, circle]),
-            float(occ.separations[circle]), float(margins[region, circle]),
-            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID)
+            self.max_objects + int(region),
+            int(circle),
+            float(occ.distances[region, circle]),
+            float(occ.separations[circle]),
+            float(margins[region, circle]),
+            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
+        )
         if np.any(~(geometry.margins >= 0.0)):
             return real
         if not virtual.margin >= 0.0:  # negative or NaN
@@ -353,14 +405,18 @@ class SsmControllerCore:
             return virtual
         return real
 
-    def _decide(self, t: float, fault: StopReason | None, geometry: Geometry,
-                latch: LatchState, flags=None) -> tuple[SsmDecision, LatchState]:
+    def _decide(
+        self, t: float, fault: StopReason | None, geometry: Geometry, latch: LatchState, flags=None
+    ) -> tuple[SsmDecision, LatchState]:
         """flags: [violated, clear, slow] of geometry.margins as the kernel found them, or
         None to read them from the margins."""
         p = self.params
         margins = geometry.margins
-        virtual = (geometry.occlusion.margins if geometry.occlusion is not None
-                   else np.zeros((0, formats.NUM_ROBOT_CIRCLES)))
+        virtual = (
+            geometry.occlusion.margins
+            if geometry.occlusion is not None
+            else np.zeros((0, formats.NUM_ROBOT_CIRCLES))
+        )
         # Written so that NaN counts as a violation and never as clear.
         if flags is None:
             violated = bool(np.any(~(margins >= 0.0)))
@@ -377,22 +433,27 @@ class SsmControllerCore:
                 reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
             return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
         if latch.latched:
-            if not (clear and (not has_virtual
-                               or bool(np.all(virtual >= p.resume_hysteresis)))):
-                return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
-                        LatchState(True, math.nan))
+            if not (clear and (not has_virtual or bool(np.all(virtual >= p.resume_hysteresis)))):
+                return (
+                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                    LatchState(True, math.nan),
+                )
             clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
             if t - clear_since < p.resume_dwell - _TIME_EPSILON:
-                return (self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
-                        LatchState(True, clear_since))
+                return (
+                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                    LatchState(True, clear_since),
+                )
         released = LatchState(False, math.nan)
-        if p.slow_margin > 0.0 and (slow or (has_virtual
-                                             and bool(np.any(virtual < p.slow_margin)))):
+        if p.slow_margin > 0.0 and (
+            slow or (has_virtual and bool(np.any(virtual < p.slow_margin)))
+        ):
             return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
         return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
 
-    def _make_decision(self, command: Command, reason: StopReason,
-                       geometry: Geometry) -> SsmDecision:
+    def _make_decision(
+        self, command: Command, reason: StopReason, geometry: Geometry
+    ) -> SsmDecision:
         p = self.params
         # Every S assumed the robot stays within the cap, so every command carries it.
         unlimited = self._speed_cap
@@ -402,11 +463,21 @@ class SsmControllerCore:
             speed_limit = min(p.slow_speed_limit, unlimited)
         else:
             speed_limit = unlimited
-        occlusion = geometry.occlusion if geometry.occlusion is not None else (
-            self._unknown_occlusion())
-        return SsmDecision(command, speed_limit, reason, geometry.margins, geometry.distances,
-                           geometry.separations, geometry.limiting, geometry.radii,
-                           geometry.contact, occlusion)
+        occlusion = (
+            geometry.occlusion if geometry.occlusion is not None else (self._unknown_occlusion())
+        )
+        return SsmDecision(
+            command,
+            speed_limit,
+            reason,
+            geometry.margins,
+            geometry.distances,
+            geometry.separations,
+            geometry.limiting,
+            geometry.radii,
+            geometry.contact,
+            occlusion,
+        )
 
 
 class SsmController(LeafSystem):
@@ -454,8 +525,13 @@ class SsmController(LeafSystem):
     -SENTINEL; see to_port()/from_port(). Before the first update the command is STOP/STARTUP.
     """
 
-    def __init__(self, params: SsmControllerParams, max_objects: int,
-                 occlusion_regions_size: int = 0, occlusion_max_vertices: int | None = None):
+    def __init__(
+        self,
+        params: SsmControllerParams,
+        max_objects: int,
+        occlusion_regions_size: int = 0,
+        occlusion_max_vertices: int | None = None,
+    ):
         """
         Args:
             params: controller parameters (validated; a ValueError names a bad field).
@@ -467,17 +543,24 @@ class SsmController(LeafSystem):
                 and raises ValueError otherwise.
         """
         super().__init__()
-        layout = (OcclusionLayout.from_size(occlusion_regions_size, occlusion_max_vertices)
-                  if occlusion_regions_size else None)
+        layout = (
+            OcclusionLayout.from_size(occlusion_regions_size, occlusion_max_vertices)
+            if occlusion_regions_size
+            else None
+        )
         self._core = SsmControllerCore(params, max_objects, layout)
         self._log = RateLimitedLog()
         K = self._core.max_objects
         self._tracks_port = self.DeclareVectorInputPort("tracked_objects", formats.tracks_size(K))
         self._robot_port = self.DeclareVectorInputPort("robot_circles", formats.ROBOT_CIRCLES_SIZE)
-        self._occlusion_port = (self.DeclareVectorInputPort("occlusion_regions", layout.size)
-                                if layout is not None else None)
+        self._occlusion_port = (
+            self.DeclareVectorInputPort("occlusion_regions", layout.size)
+            if layout is not None
+            else None
+        )
 
         startup = self._core.fault_decision(StopReason.STARTUP)
+
         def declare(vector):
             return self.DeclareDiscreteState(BasicVector(vector))
 
@@ -496,7 +579,8 @@ class SsmController(LeafSystem):
         self.DeclareStateOutputPort("contact", self._contact_index)
         self.DeclareStateOutputPort("occlusion_margins", self._occlusion_index)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._core.params.period, offset_sec=0.0, update=self._update)
+            period_sec=self._core.params.period, offset_sec=0.0, update=self._update
+        )
 
     @property
     def params(self) -> SsmControllerParams:
@@ -545,8 +629,11 @@ class SsmController(LeafSystem):
             latch = LatchState.from_vector(state(self._latch_index))
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
-            occlusion = (self._read(self._occlusion_port, context)
-                         if self._occlusion_port is not None else None)
+            occlusion = (
+                self._read(self._occlusion_port, context)
+                if self._occlusion_port is not None
+                else None
+            )
             decision, latch = self._core.evaluate(t, tracks, robot, latch, occlusion)
             self._write(discrete_state, decision, latch, sequence, t)
         except Exception as exc:  # noqa: BLE001 - never fail open
@@ -554,8 +641,9 @@ class SsmController(LeafSystem):
             decision = self._core.fault_decision(StopReason.INTERNAL_ERROR)
             self._write(discrete_state, decision, LatchState(), sequence, t)
 
-    def _write(self, discrete_state, decision: SsmDecision, latch: LatchState,
-               sequence: float, t: float) -> None:
+    def _write(
+        self, discrete_state, decision: SsmDecision, latch: LatchState, sequence: float, t: float
+    ) -> None:
         """Encodes the decision (to_port) straight into the state vectors."""
         state = discrete_state.get_mutable_value
         # Command last: if anything before it fails, the handler overwrites with a STOP.
@@ -564,7 +652,12 @@ class SsmController(LeafSystem):
         encode_port(decision.limiting.to_vector(), state(self._limiting_index))
         encode_port(self._radii_array(decision), state(self._radii_index))
         c = decision.contact
-        encode_contact(c.closing_speed, c.time_to_contact, c.distance_to_contact,
-                       c.robot_at_contact, state(self._contact_index))
+        encode_contact(
+            c.closing_speed,
+            c.time_to_contact,
+            c.distance_to_contact,
+            c.robot_at_contact,
+            state(self._contact_index),
+        )
         encode_port(decision.occlusion_margins.ravel(), state(self._occlusion_index))
         encode_port(self._command_array(decision, sequence, t), state(self._command_index))

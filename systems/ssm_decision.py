@@ -70,8 +70,17 @@ class LimitingPair(typing.NamedTuple):
     human_id: float
 
     def to_vector(self) -> np.ndarray:
-        return np.array([self.human_slot, self.circle, self.distance, self.separation,
-                         self.margin, self.human_id], dtype=float)
+        return np.array(
+            [
+                self.human_slot,
+                self.circle,
+                self.distance,
+                self.separation,
+                self.margin,
+                self.human_id,
+            ],
+            dtype=float,
+        )
 
 
 NO_LIMITING_PAIR = LimitingPair(-1, -1, math.nan, math.nan, math.nan, -1.0)
@@ -88,11 +97,11 @@ class SsmDecision:
     command: Command
     speed_limit: float
     reason: StopReason
-    margins: np.ndarray      # D - S; +inf for empty slots; NaN where unknown (invalid input)
-    distances: np.ndarray    # D; NaN for empty slots
+    margins: np.ndarray  # D - S; +inf for empty slots; NaN where unknown (invalid input)
+    distances: np.ndarray  # D; NaN for empty slots
     separations: np.ndarray  # S; NaN for empty slots
     limiting: LimitingPair
-    radii: Radii             # robot (4,), human (K,); empty human slots have radius 0
+    radii: Radii  # robot (4,), human (K,); empty human slots have radius 0
     contact: ContactQuantities  # (K, 4) and (K, 4, 2); empty slots: NaN, inf, inf, NaN
     occlusion: "OcclusionAssessment | None" = None
 
@@ -105,9 +114,12 @@ class SsmDecision:
         """(K, 4, 5): closing speed, time to contact, distance to contact, robot x, robot y."""
         c = self.contact
         return np.concatenate(
-            [np.stack([c.closing_speed, c.time_to_contact, c.distance_to_contact], axis=-1),
-             c.robot_at_contact], axis=-1)
-
+            [
+                np.stack([c.closing_speed, c.time_to_contact, c.distance_to_contact], axis=-1),
+                c.robot_at_contact,
+            ],
+            axis=-1,
+        )
 
 
 class Geometry(typing.NamedTuple):
@@ -167,8 +179,13 @@ def encode_contact(closing, time_to_contact, distance_to_contact, robot_at, out)
     i = 0
     for k in range(closing.shape[0]):
         for j in range(closing.shape[1]):
-            for v in (closing[k, j], time_to_contact[k, j], distance_to_contact[k, j],
-                      robot_at[k, j, 0], robot_at[k, j, 1]):
+            for v in (
+                closing[k, j],
+                time_to_contact[k, j],
+                distance_to_contact[k, j],
+                robot_at[k, j, 0],
+                robot_at[k, j, 1],
+            ):
                 if math.isnan(v) or v == -np.inf:
                     out[i] = -SENTINEL
                 elif v == np.inf:

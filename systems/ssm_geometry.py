@@ -27,8 +27,9 @@ from systems.ssm_params import SsmControllerParams
 _TIME_EPSILON = 1e-9
 
 
-def check(t, tracks_vector, robot_vector, params: SsmControllerParams,
-          max_objects: int) -> tuple[StopReason | None, tuple | None]:
+def check(
+    t, tracks_vector, robot_vector, params: SsmControllerParams, max_objects: int
+) -> tuple[StopReason | None, tuple | None]:
     """Returns (fault reason or None, (body, valid, circles) or None): the checks of the
     tracked-objects and robot-circles vectors, fail-safe checks first. The second item is
     None when nothing can be measured, else the arguments of `geometry`."""
@@ -41,15 +42,14 @@ def check(t, tracks_vector, robot_vector, params: SsmControllerParams,
         return StopReason.STARTUP, unknown
     tracks = np.asarray(tracks_vector, dtype=float)
     robot = np.asarray(robot_vector, dtype=float)
-    if (tracks.shape != (formats.tracks_size(K),)
-            or robot.shape != (formats.ROBOT_CIRCLES_SIZE,)):
+    if tracks.shape != (formats.tracks_size(K),) or robot.shape != (formats.ROBOT_CIRCLES_SIZE,):
         return StopReason.INVALID_INPUT, unknown
     # An all-zero vector is what a hold or a default context holds before any message.
     if not np.any(tracks) or not np.any(robot):
         return StopReason.STARTUP, unknown
 
     header = tracks[: len(formats.TRACK_HEADER)]
-    body = tracks[len(formats.TRACK_HEADER):].reshape(K, formats.NUM_TRACK_FIELDS)
+    body = tracks[len(formats.TRACK_HEADER) :].reshape(K, formats.NUM_TRACK_FIELDS)
     F = formats.TRACK
     if not np.all(np.isfinite(header)) or not np.all(np.isfinite(body[:, F["valid"]])):
         return StopReason.INVALID_INPUT, unknown
@@ -59,8 +59,9 @@ def check(t, tracks_vector, robot_vector, params: SsmControllerParams,
     if not np.all(np.isfinite(used)) or count != np.count_nonzero(valid):
         return StopReason.INVALID_INPUT, unknown
     robot_stamp, robot_valid = robot[0], robot[1]
-    circles = robot[len(formats.ROBOT_CIRCLES_HEADER):].reshape(
-        formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS)
+    circles = robot[len(formats.ROBOT_CIRCLES_HEADER) :].reshape(
+        formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS
+    )
     if not (math.isfinite(robot_stamp) and math.isfinite(robot_valid)):
         return StopReason.INVALID_INPUT, unknown
     if robot_valid > 0.5 and not np.all(np.isfinite(circles)):
@@ -79,27 +80,35 @@ def check(t, tracks_vector, robot_vector, params: SsmControllerParams,
     elif robot_valid <= 0.5 or t - robot_stamp > p.robot_timeout + _TIME_EPSILON:
         fault = StopReason.STALE_ROBOT
     elif p.mode == "static" and np.any(
-            np.hypot(circles[:, 2], circles[:, 3]) > p.robot_speed * 1.1 + 0.02):
+        np.hypot(circles[:, 2], circles[:, 3]) > p.robot_speed * 1.1 + 0.02
+    ):
         # Static S holds only while the robot stays within robot_speed (K_R).
         fault = StopReason.OVERSPEED
     if not np.all(np.isfinite(circles)):
         return fault or StopReason.INVALID_INPUT, unknown
     return fault, (body, valid, circles)
 
+
 def robot_speeds(circles: np.ndarray, params: SsmControllerParams) -> np.ndarray:
     """K_R per robot circle (4,): robot_speed in static mode; in dynamic mode the speed the
     circle can reach within T_R + T_B from its measured speed, under the RESUME cap."""
     return reachable_speed(np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2), params)
 
-def geometry(body: np.ndarray, valid: np.ndarray, circles: np.ndarray,
-             params: SsmControllerParams, max_objects: int) -> Geometry:
+
+def geometry(
+    body: np.ndarray,
+    valid: np.ndarray,
+    circles: np.ndarray,
+    params: SsmControllerParams,
+    max_objects: int,
+) -> Geometry:
     """Margins, radii and contact quantities for every human slot × robot circle."""
     p = params
     F = formats.TRACK
     mask = valid[:, None]
-    p_h = np.where(mask, body[:, [F["x"], F["y"]]], 0.0)       # (K, 2)
+    p_h = np.where(mask, body[:, [F["x"], F["y"]]], 0.0)  # (K, 2)
     v_h = np.where(mask, body[:, [F["vx"], F["vy"]]], 0.0)
-    p_r = circles[:, 0:2]                                       # (4, 2)
+    p_r = circles[:, 0:2]  # (4, 2)
     v_r = circles[:, 2:4]
     K_R = robot_speeds(circles, p)
     if p.mode == "static":
@@ -108,10 +117,11 @@ def geometry(body: np.ndarray, valid: np.ndarray, circles: np.ndarray,
         K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
 
     delta = p_h[:, None, :] - p_r[None, :, :]
-    distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)   # (K, 4)
+    distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)  # (K, 4)
     pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
-    separations = apply_contact_floor(pair_radii.robot_outer + pair_radii.human_outer,
-                                      K_R[None, :], p)
+    separations = apply_contact_floor(
+        pair_radii.robot_outer + pair_radii.human_outer, K_R[None, :], p
+    )
     margins = distances - separations
     margins[~valid] = np.inf
     distances[~valid] = np.nan
@@ -122,14 +132,14 @@ def geometry(body: np.ndarray, valid: np.ndarray, circles: np.ndarray,
     human_outer = np.where(valid, pair_radii.human_outer.max(axis=1, initial=-np.inf), 0.0)
     radii = Radii(
         robot_inner=np.full(formats.NUM_ROBOT_CIRCLES, p.robot_margin),
-        robot_outer=pair_radii.robot_outer[0] if max_objects else np.full(
-            formats.NUM_ROBOT_CIRCLES, np.nan),
+        robot_outer=pair_radii.robot_outer[0]
+        if max_objects
+        else np.full(formats.NUM_ROBOT_CIRCLES, np.nan),
         human_inner=np.where(valid, p.human_margin, 0.0),
         human_outer=human_outer,
     )
 
-    contact = contact_quantities(p_h[:, None, :], v_h[:, None, :],
-                                 p_r[None, :, :], v_r[None, :, :])
+    contact = contact_quantities(p_h[:, None, :], v_h[:, None, :], p_r[None, :, :], v_r[None, :, :])
     contact = ContactQuantities(
         closing_speed=np.where(mask, contact.closing_speed, np.nan),
         time_to_contact=np.where(mask, contact.time_to_contact, np.inf),
@@ -142,7 +152,11 @@ def geometry(body: np.ndarray, valid: np.ndarray, circles: np.ndarray,
         # NaN would make argmin pick it, which is the conservative choice.
         slot, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
         limiting = LimitingPair(
-            int(slot), int(circle), float(distances[slot, circle]),
-            float(separations[slot, circle]), float(margins[slot, circle]),
-            float(body[slot, F["id"]]))
+            int(slot),
+            int(circle),
+            float(distances[slot, circle]),
+            float(separations[slot, circle]),
+            float(margins[slot, circle]),
+            float(body[slot, F["id"]]),
+        )
     return Geometry(margins, distances, separations, limiting, radii, contact)

@@ -20,16 +20,41 @@ from systems.formats import StopReason
 
 # Parameter vector layout (`param_vector`).
 _PARAMS = (
-    "static", "human_speed", "robot_speed", "reaction_time", "deceleration", "human_margin",
-    "robot_margin", "robot_separation_margin", "sensor_uncertainty", "robot_uncertainty",
-    "brake_model", "stopping_time", "programmed_brake", "human_speed_floor", "contact_floor",
-    "robot_acceleration", "speed_cap", "max_future_stamp", "track_timeout", "robot_timeout",
-    "resume_hysteresis", "slow_margin",
+    "static",
+    "human_speed",
+    "robot_speed",
+    "reaction_time",
+    "deceleration",
+    "human_margin",
+    "robot_margin",
+    "robot_separation_margin",
+    "sensor_uncertainty",
+    "robot_uncertainty",
+    "brake_model",
+    "stopping_time",
+    "programmed_brake",
+    "human_speed_floor",
+    "contact_floor",
+    "robot_acceleration",
+    "speed_cap",
+    "max_future_stamp",
+    "track_timeout",
+    "robot_timeout",
+    "resume_hysteresis",
+    "slow_margin",
 )
 _P = {name: i for i, name in enumerate(_PARAMS)}
 
-PAIR_FIELDS = ("margin", "distance", "separation", "closing_speed", "time_to_contact",
-               "distance_to_contact", "robot_x", "robot_y")
+PAIR_FIELDS = (
+    "margin",
+    "distance",
+    "separation",
+    "closing_speed",
+    "time_to_contact",
+    "distance_to_contact",
+    "robot_x",
+    "robot_y",
+)
 """The rows of `assess_into`'s pairs array."""
 
 NO_FAULT = -1
@@ -41,8 +66,9 @@ _STAMP = formats.TRACK_HEADER.index("stamp")
 _HEALTHY = formats.TRACK_HEADER.index("healthy")
 _COUNT = formats.TRACK_HEADER.index("count")
 _FIELDS = formats.NUM_TRACK_FIELDS
-_VALID, _ID, _X, _Y, _VX, _VY, _RADIUS = (formats.TRACK[name] for name in
-                                          ("valid", "id", "x", "y", "vx", "vy", "radius"))
+_VALID, _ID, _X, _Y, _VX, _VY, _RADIUS = (
+    formats.TRACK[name] for name in ("valid", "id", "x", "y", "vx", "vy", "radius")
+)
 _ROBOT_HEADER = len(formats.ROBOT_CIRCLES_HEADER)
 _CIRCLES = formats.NUM_ROBOT_CIRCLES
 _CIRCLE_FIELDS = formats.NUM_CIRCLE_FIELDS
@@ -58,17 +84,24 @@ def param_vector(params) -> np.ndarray:
     """The SsmControllerParams fields `assess_into` reads, as a float vector."""
     from_params = {
         "static": float(params.mode == "static"),
-        "robot_separation_margin": (params.robot_margin if params.robot_margin_in_separation
-                                    else 0.0),
+        "robot_separation_margin": (
+            params.robot_margin if params.robot_margin_in_separation else 0.0
+        ),
         "brake_model": float(params.stopping_model == "brake"),
-        "programmed_brake": float(params.mode == "dynamic"
-                                  and params.brake_speed == "programmed"),
+        "programmed_brake": float(params.mode == "dynamic" and params.brake_speed == "programmed"),
         "contact_floor": float(params.contact_floor),
-        "speed_cap": (float(params.robot_speed) if params.mode == "static"
-                      or params.max_robot_speed <= 0.0 else float(params.max_robot_speed)),
+        "speed_cap": (
+            float(params.robot_speed)
+            if params.mode == "static" or params.max_robot_speed <= 0.0
+            else float(params.max_robot_speed)
+        ),
     }
-    return np.array([from_params[name] if name in from_params else float(getattr(params, name))
-                     for name in _PARAMS])
+    return np.array(
+        [
+            from_params[name] if name in from_params else float(getattr(params, name))
+            for name in _PARAMS
+        ]
+    )
 
 
 @numba.njit(cache=True)

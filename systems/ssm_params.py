@@ -13,7 +13,6 @@ STOPPING_MODELS = ("brake", "linear")
 BRAKE_SPEEDS = ("measured", "programmed")
 
 
-
 @dataclasses.dataclass
 class SsmControllerParams:
     """Parameters of the SSM controller. Defaults are the NISTIR 7851 §9 static trial.
@@ -101,17 +100,24 @@ class SsmControllerParams:
         for field in dataclasses.fields(self):
             if field.type in (bool, "bool") and not isinstance(getattr(self, field.name), bool):
                 raise ValueError(
-                    f"{where}.{field.name} = {getattr(self, field.name)!r} is not a "
-                    "bool")
-        positive = ("human_speed", "deceleration", "period", "track_timeout", "robot_timeout",
-                    "robot_acceleration")
+                    f"{where}.{field.name} = {getattr(self, field.name)!r} is not a bool"
+                )
+        positive = (
+            "human_speed",
+            "deceleration",
+            "period",
+            "track_timeout",
+            "robot_timeout",
+            "robot_acceleration",
+        )
         for field in dataclasses.fields(self):
             if field.name in choices or field.type in (bool, "bool"):
                 continue
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(  # noqa: TRY004 - a config error, reported like the others
-                    f"{where}.{field.name} = {value!r} is not a number")
+                    f"{where}.{field.name} = {value!r} is not a number"
+                )
             if not math.isfinite(value):
                 raise ValueError(f"{where}.{field.name} = {value!r} is not finite")
             if field.name in positive:

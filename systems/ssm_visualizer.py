@@ -74,8 +74,9 @@ class SsmVisualizer(LeafSystem):
         self._command = self.DeclareVectorInputPort("command", COMMAND_SIZE)
         self._radii = self.DeclareVectorInputPort("radii", 2 * NUM_ROBOT_CIRCLES + 2 * max_objects)
         self._lamps = self.DeclareVectorInputPort("lamps", 3)
-        self.DeclarePeriodicPublishEvent(1.0 / scenario.visualization.publish_rate_hz, 0.0,
-                                         self._Publish)
+        self.DeclarePeriodicPublishEvent(
+            1.0 / scenario.visualization.publish_rate_hz, 0.0, self._Publish
+        )
         self._show_humans = scenario.visualization.show_human_circles
         self._show_robot = scenario.visualization.show_robot_circles
         self._last = {}  # path -> last value sent, to send only changes
@@ -128,8 +129,9 @@ class SsmVisualizer(LeafSystem):
         else:
             self._meshcat.SetProperty(path, prop, value, t)
 
-    def _circle(self, base: str, xy, inner: float, outer: float, command: Command,
-                visible: bool, t: float) -> None:
+    def _circle(
+        self, base: str, xy, inner: float, outer: float, command: Command, visible: bool, t: float
+    ) -> None:
         self._set(base, "visible", visible, t)
         if not visible:
             return
@@ -154,16 +156,24 @@ class SsmVisualizer(LeafSystem):
         n = NUM_ROBOT_CIRCLES
         _, robot_valid, circles = unpack_robot_circles(self._circles.Eval(context))
         for i in range(n):
-            self._circle(f"{ROOT}/robot/{i}", circles[i, :2], radii[i], radii[n + i], command,
-                         self._show_robot and robot_valid, t)
+            self._circle(
+                f"{ROOT}/robot/{i}",
+                circles[i, :2],
+                radii[i],
+                radii[n + i],
+                command,
+                self._show_robot and robot_valid,
+                t,
+            )
         _, _, rows = unpack_tracks(self._tracks.Eval(context))
         k = self._max_objects
-        human_inner, human_outer = radii[2 * n:2 * n + k], radii[2 * n + k:]
+        human_inner, human_outer = radii[2 * n : 2 * n + k], radii[2 * n + k :]
         for i in range(k):
             visible = self._show_humans and i < rows.shape[0]
             xy = rows[i, [TRACK["x"], TRACK["y"]]] if visible else np.zeros(2)
-            self._circle(f"{ROOT}/humans/{i}", xy, human_inner[i], human_outer[i], command,
-                         visible, t)
+            self._circle(
+                f"{ROOT}/humans/{i}", xy, human_inner[i], human_outer[i], command, visible, t
+            )
         lamps = self._lamps.Eval(context)
         for i in range(3):
             self._set(f"{ROOT}/lamp/{i}", "visible", bool(lamps[i] > 0.5), t)

@@ -47,9 +47,14 @@ FOREGROUND_ORANGE = Rgba(1.0, 0.5, 0.0, 1.0)
 BACKGROUND_LINE = Rgba(0.35, 0.35, 0.35, 1.0)
 LEG_CYAN = Rgba(0.0, 0.75, 0.85, 0.9)
 TRACK_COLORS = (
-    Rgba(0.90, 0.10, 0.10, 1.0), Rgba(0.10, 0.45, 0.90, 1.0), Rgba(0.10, 0.70, 0.20, 1.0),
-    Rgba(0.70, 0.20, 0.80, 1.0), Rgba(0.95, 0.75, 0.05, 1.0), Rgba(0.05, 0.75, 0.75, 1.0),
-    Rgba(0.60, 0.35, 0.10, 1.0), Rgba(0.95, 0.40, 0.65, 1.0),
+    Rgba(0.90, 0.10, 0.10, 1.0),
+    Rgba(0.10, 0.45, 0.90, 1.0),
+    Rgba(0.10, 0.70, 0.20, 1.0),
+    Rgba(0.70, 0.20, 0.80, 1.0),
+    Rgba(0.95, 0.75, 0.05, 1.0),
+    Rgba(0.05, 0.75, 0.75, 1.0),
+    Rgba(0.60, 0.35, 0.10, 1.0),
+    Rgba(0.95, 0.40, 0.65, 1.0),
 )
 _CIRCLE_VERTICES = 49
 
@@ -75,12 +80,21 @@ class TrackingVisualizer(LeafSystem):
     port is simply not drawn).
     """
 
-    def __init__(self, meshcat: Meshcat, scanners: dict[str, tuple[Pose2d, np.ndarray]],
-                 max_objects: int, max_leg_clusters: int = 40, *,
-                 publish_period: float = 1.0 / 15.0, scan_height: float | dict = 0.4,
-                 leg_radius: float = 0.06, arrow_seconds: float = 0.5,
-                 outline_break: float = 0.3, show_scans: bool = True,
-                 point_size: float = 0.025):
+    def __init__(
+        self,
+        meshcat: Meshcat,
+        scanners: dict[str, tuple[Pose2d, np.ndarray]],
+        max_objects: int,
+        max_leg_clusters: int = 40,
+        *,
+        publish_period: float = 1.0 / 15.0,
+        scan_height: float | dict = 0.4,
+        leg_radius: float = 0.06,
+        arrow_seconds: float = 0.5,
+        outline_break: float = 0.3,
+        show_scans: bool = True,
+        point_size: float = 0.025,
+    ):
         """
         Args:
             meshcat: the Meshcat to draw in.
@@ -126,18 +140,20 @@ class TrackingVisualizer(LeafSystem):
         for name in self._names:
             n = self._u_R[name].shape[0]
             self._scan_ports[name] = self.DeclareVectorInputPort(
-                f"scan_{name}", formats.scan_size(n))
+                f"scan_{name}", formats.scan_size(n)
+            )
             self._background_ports[name] = self.DeclareVectorInputPort(
-                f"background_ranges_{name}", n)
-        self._foreground_port = self.DeclareVectorInputPort("foreground_points",
-                                                            3 * total_beams)
+                f"background_ranges_{name}", n
+            )
+        self._foreground_port = self.DeclareVectorInputPort("foreground_points", 3 * total_beams)
         self._legs_port = self.DeclareVectorInputPort("leg_clusters", 3 * self._max_legs)
         self._tracks_port = self.DeclareVectorInputPort(
-            "tracked_objects", formats.tracks_size(self._max_objects))
+            "tracked_objects", formats.tracks_size(self._max_objects)
+        )
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._Publish)
-        self._last = {}             # (path, property) -> last value sent
+        self._last = {}  # (path, property) -> last value sent
         self._background_drawn = {}  # name -> the ranges drawn
-        self._slots = {}            # track id -> pool slot
+        self._slots = {}  # track id -> pool slot
         self._create_objects()
 
     # Scene set-up. ---------------------------------------------------------
@@ -149,8 +165,12 @@ class TrackingVisualizer(LeafSystem):
         for name, pose in self._X_RS.items():
             path = f"{ROOT}/scanners/{name}"
             mc.SetObject(path, Box(0.1, 0.1, 0.08), Rgba(0.15, 0.15, 0.6, 1.0))
-            mc.SetTransform(path, RigidTransform(RotationMatrix.MakeZRotation(pose.yaw),
-                                                 [pose.x, pose.y, self._z[name]]))
+            mc.SetTransform(
+                path,
+                RigidTransform(
+                    RotationMatrix.MakeZRotation(pose.yaw), [pose.x, pose.y, self._z[name]]
+                ),
+            )
         leg = Cylinder(self._leg_radius, 0.1)
         for i in range(self._max_legs):
             path = f"{ROOT}/legs/{i}"
@@ -182,7 +202,8 @@ class TrackingVisualizer(LeafSystem):
         if prop == "transform":
             x, y, yaw = value
             self._meshcat.SetTransform(
-                path, RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, 0.0]), t)
+                path, RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, 0.0]), t
+            )
         else:
             self._meshcat.SetProperty(path, prop, value, t)
 
@@ -209,8 +230,7 @@ class TrackingVisualizer(LeafSystem):
         join &= np.hypot(*(p[1:] - p[:-1]).T) <= self._outline_break
         z = self._z[name]
         a, b = p[:-1][join], p[1:][join]
-        return (np.vstack((a.T, np.full(a.shape[0], z))),
-                np.vstack((b.T, np.full(b.shape[0], z))))
+        return (np.vstack((a.T, np.full(a.shape[0], z))), np.vstack((b.T, np.full(b.shape[0], z))))
 
     # Publishing. -----------------------------------------------------------
 
@@ -223,7 +243,8 @@ class TrackingVisualizer(LeafSystem):
                 ranges = np.asarray(port.Eval(context), float)
                 drawn = self._background_drawn.get(name)
                 if np.any(np.isfinite(ranges)) and (
-                        drawn is None or not np.array_equal(drawn, ranges)):
+                    drawn is None or not np.array_equal(drawn, ranges)
+                ):
                     start, end = self.outline_segments(name, ranges)
                     path = f"{ROOT}/background/{name}"
                     if start.shape[1]:
@@ -286,9 +307,9 @@ class TrackingVisualizer(LeafSystem):
                 self._set(f"{ROOT}/tracks/{slot}", "visible", False, t)
 
 
-def add_tracking_visualizer(builder, meshcat: Meshcat, config, laser: dict,
-                            publish_period: float = 1.0 / 15.0,
-                            **kwargs) -> TrackingVisualizer:
+def add_tracking_visualizer(
+    builder, meshcat: Meshcat, config, laser: dict, publish_period: float = 1.0 / 15.0, **kwargs
+) -> TrackingVisualizer:
     """Adds a TrackingVisualizer wired to the laser pipeline.
 
     Args:
@@ -305,17 +326,29 @@ def add_tracking_visualizer(builder, meshcat: Meshcat, config, laser: dict,
     the tracker_link delay, so tracks and legs of one tick are shown together).
     """
     tracker = laser["tracker"]
-    scanners = {name: (config.X_RS(name), beam_angles(params))
-                for name, params in config.scanners.items()}
+    scanners = {
+        name: (config.X_RS(name), beam_angles(params)) for name, params in config.scanners.items()
+    }
     heights = {name: params.mount_z for name, params in config.scanners.items()}
-    visualizer = builder.AddNamedSystem("tracking_visualizer", TrackingVisualizer(
-        meshcat, scanners, config.tracker.max_objects, config.tracker.max_leg_clusters,
-        publish_period=publish_period, scan_height=heights,
-        leg_radius=config.tracker.leg_radius, **kwargs))
+    visualizer = builder.AddNamedSystem(
+        "tracking_visualizer",
+        TrackingVisualizer(
+            meshcat,
+            scanners,
+            config.tracker.max_objects,
+            config.tracker.max_leg_clusters,
+            publish_period=publish_period,
+            scan_height=heights,
+            leg_radius=config.tracker.leg_radius,
+            **kwargs,
+        ),
+    )
     for name in config.scanners:
         builder.Connect(laser["scans"][name], visualizer.GetInputPort(f"scan_{name}"))
-        builder.Connect(tracker.GetOutputPort(f"background_ranges_{name}"),
-                        visualizer.GetInputPort(f"background_ranges_{name}"))
+        builder.Connect(
+            tracker.GetOutputPort(f"background_ranges_{name}"),
+            visualizer.GetInputPort(f"background_ranges_{name}"),
+        )
     for port in ("foreground_points", "leg_clusters", "tracked_objects"):
         builder.Connect(tracker.GetOutputPort(port), visualizer.GetInputPort(port))
     return visualizer

@@ -57,8 +57,7 @@ class OcclusionLayout(typing.NamedTuple):
 
     @property
     def size(self) -> int:
-        return len(REGIONS_HEADER) + self.max_regions * (len(REGION_HEADER)
-                                                         + 2 * self.max_vertices)
+        return len(REGIONS_HEADER) + self.max_regions * (len(REGION_HEADER) + 2 * self.max_vertices)
 
     @classmethod
     def from_size(cls, size: int, max_vertices: int | None = None) -> "OcclusionLayout":
@@ -68,15 +67,20 @@ class OcclusionLayout(typing.NamedTuple):
         if max_vertices is not None:
             stride = len(REGION_HEADER) + 2 * int(max_vertices)
             if int(max_vertices) < 1 or body < stride or body % stride:
-                raise ValueError(f"occlusion_regions size {size} does not fit "
-                                 f"max_vertices={max_vertices}")
+                raise ValueError(
+                    f"occlusion_regions size {size} does not fit max_vertices={max_vertices}"
+                )
             return cls(body // stride, int(max_vertices))
-        fits = [(body // stride, (stride - len(REGION_HEADER)) // 2)
-                for stride in range(len(REGION_HEADER) + 8, body + 1, 2)
-                if body % stride == 0]
+        fits = [
+            (body // stride, (stride - len(REGION_HEADER)) // 2)
+            for stride in range(len(REGION_HEADER) + 8, body + 1, 2)
+            if body % stride == 0
+        ]
         if len(fits) != 1:
-            raise ValueError(f"occlusion_regions size {size}: cannot infer max_vertices "
-                             f"({len(fits)} layouts fit); pass occlusion_max_vertices")
+            raise ValueError(
+                f"occlusion_regions size {size}: cannot infer max_vertices "
+                f"({len(fits)} layouts fit); pass occlusion_max_vertices"
+            )
         return cls(*fits[0])
 
 
@@ -96,9 +100,9 @@ class OcclusionAssessment(typing.NamedTuple):
     owner: np.ndarray
 
 
-
-def region_circle_distances(polygons: np.ndarray, counts: np.ndarray,
-                            points: np.ndarray) -> np.ndarray:
+def region_circle_distances(
+    polygons: np.ndarray, counts: np.ndarray, points: np.ndarray
+) -> np.ndarray:
     """Distances (R, M) from M points to R polygons, 0 for a point inside or on a polygon.
 
     polygons: (R, V, 2) vertices, the first counts[r] of row r used (closed implicitly; a
@@ -111,13 +115,13 @@ def region_circle_distances(polygons: np.ndarray, counts: np.ndarray,
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     R, V = polygons.shape[:2]
     idx = np.arange(V)
-    used = idx[None, :] < counts[:, None]                                   # (R, V)
-    nxt = np.where(idx[None, :] + 1 < counts[:, None], idx[None, :] + 1, 0)   # (R, V)
-    a = polygons                                                              # (R, V, 2)
+    used = idx[None, :] < counts[:, None]  # (R, V)
+    nxt = np.where(idx[None, :] + 1 < counts[:, None], idx[None, :] + 1, 0)  # (R, V)
+    a = polygons  # (R, V, 2)
     b = np.take_along_axis(polygons, nxt[..., None], axis=1)
     ab = b - a
-    ap = points[None, None, :, :] - a[:, :, None, :]                          # (R, V, M, 2)
-    length2 = ab[..., 0] ** 2 + ab[..., 1] ** 2                               # (R, V)
+    ap = points[None, None, :, :] - a[:, :, None, :]  # (R, V, M, 2)
+    length2 = ab[..., 0] ** 2 + ab[..., 1] ** 2  # (R, V)
     safe = np.where(length2 > 0.0, length2, 1.0)
     s = (ap[..., 0] * ab[:, :, None, 0] + ap[..., 1] * ab[:, :, None, 1]) / safe[:, :, None]
     s = np.clip(np.where(length2[:, :, None] > 0.0, s, 0.0), 0.0, 1.0)
@@ -125,7 +129,7 @@ def region_circle_distances(polygons: np.ndarray, counts: np.ndarray,
     dy = ap[..., 1] - s * ab[:, :, None, 1]
     edge = np.sqrt(dx * dx + dy * dy)
     edge = np.where(used[:, :, None], edge, np.inf)
-    nearest = edge.min(axis=1) if V else np.full((R, points.shape[0]), np.inf)   # (R, M)
+    nearest = edge.min(axis=1) if V else np.full((R, points.shape[0]), np.inf)  # (R, M)
     # Even-odd crossings of the ray from each point towards +x.
     ay, by = a[:, :, None, 1], b[:, :, None, 1]
     py = points[None, None, :, 1]
@@ -135,7 +139,6 @@ def region_circle_distances(polygons: np.ndarray, counts: np.ndarray,
     crossing = straddle & (points[None, None, :, 0] < x_cross) & used[:, :, None]
     inside = (np.count_nonzero(crossing, axis=1) % 2 == 1) & (counts[:, None] >= 3)
     return np.where(inside, 0.0, nearest)
-
 
 
 def parse_occlusion(t: float, vector, layout: OcclusionLayout, track_timeout: float):
@@ -152,17 +155,19 @@ def parse_occlusion(t: float, vector, layout: OcclusionLayout, track_timeout: fl
     if not np.all(np.isfinite(vector)):
         return StopReason.INVALID_INPUT, None
     stamp, header_valid, count = vector[: len(REGIONS_HEADER)]
-    body = vector[len(REGIONS_HEADER):].reshape(
-        layout.max_regions, len(REGION_HEADER) + 2 * layout.max_vertices)
+    body = vector[len(REGIONS_HEADER) :].reshape(
+        layout.max_regions, len(REGION_HEADER) + 2 * layout.max_vertices
+    )
     used = body[:, 0] > 0.5
     kinds = np.where(used, np.round(body[:, 1]), 0.0)
     counts = np.where(used, np.round(body[:, 2]), 0.0).astype(int)
-    if (count != np.count_nonzero(used)
-            or np.any(used & ~np.isin(kinds, (STATIC, DYNAMIC)))
-            or np.any(used & ((counts < 1) | (counts > layout.max_vertices)))):
+    if (
+        count != np.count_nonzero(used)
+        or np.any(used & ~np.isin(kinds, (STATIC, DYNAMIC)))
+        or np.any(used & ((counts < 1) | (counts > layout.max_vertices)))
+    ):
         return StopReason.INVALID_INPUT, None
-    polygons = body[:, len(REGION_HEADER):].reshape(layout.max_regions,
-                                                    layout.max_vertices, 2)
+    polygons = body[:, len(REGION_HEADER) :].reshape(layout.max_regions, layout.max_vertices, 2)
     fault = None
     if t - stamp > track_timeout + _TIME_EPSILON:
         fault = StopReason.STALE_TRACKS
@@ -171,9 +176,9 @@ def parse_occlusion(t: float, vector, layout: OcclusionLayout, track_timeout: fl
     return fault, (kinds, counts, polygons)
 
 
-
-def region_owners(kinds, counts, polygons, tracks_vector, max_objects: int,
-                  max_radius: float, margin: float) -> np.ndarray:
+def region_owners(
+    kinds, counts, polygons, tracks_vector, max_objects: int, max_radius: float, margin: float
+) -> np.ndarray:
     """(R,) the id of the track whose circle holds each dynamic region entirely, or -1.
 
     A track's circle is its radius, capped at max_radius, plus margin (the ownership rule)."""
@@ -182,26 +187,26 @@ def region_owners(kinds, counts, polygons, tracks_vector, max_objects: int,
     if tracks_vector is None:
         return owner  # no usable tracks: nobody owns anything
     K = max_objects
-    body = np.asarray(tracks_vector, dtype=float)[len(formats.TRACK_HEADER):].reshape(
-        K, formats.NUM_TRACK_FIELDS)
+    body = np.asarray(tracks_vector, dtype=float)[len(formats.TRACK_HEADER) :].reshape(
+        K, formats.NUM_TRACK_FIELDS
+    )
     F = formats.TRACK
     valid = body[:, F["valid"]] > 0.5
     if not np.any(valid) or not np.any(kinds == DYNAMIC):
         return owner
-    centres = body[valid][:, [F["x"], F["y"]]]                        # (k, 2)
+    centres = body[valid][:, [F["x"], F["y"]]]  # (k, 2)
     # A coasting or one-leg track's radius grows with its uncertainty; it must not
     # grow into owning (and so hiding) a shadow that could hold another person.
     radius = np.minimum(body[valid][:, F["radius"]], max_radius)
-    reach = radius + margin                       # (k,)
+    reach = radius + margin  # (k,)
     V = polygons.shape[1]
-    vertex_used = np.arange(V)[None, :] < counts[:, None]              # (R, V)
-    delta = polygons[:, :, None, :] - centres[None, None, :, :]         # (R, V, k, 2)
+    vertex_used = np.arange(V)[None, :] < counts[:, None]  # (R, V)
+    delta = polygons[:, :, None, :] - centres[None, None, :, :]  # (R, V, k, 2)
     near = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) <= reach[None, None, :]
     # NaN radii compare False: such a track owns nothing (conservative).
-    inside = np.all(near | ~vertex_used[:, :, None], axis=1)            # (R, k)
+    inside = np.all(near | ~vertex_used[:, :, None], axis=1)  # (R, k)
     inside &= (kinds == DYNAMIC)[:, None] & (counts > 0)[:, None]
     has = inside.any(axis=1)
     ids = body[valid][:, F["id"]]
     owner[has] = ids[np.argmax(inside[has], axis=1)]
     return owner
-

@@ -28,8 +28,7 @@ def kinematics() -> RobotKinematics:
 @pytest.fixture(scope="session")
 def nominal_q() -> np.ndarray:
     """The nominal posture at rail = 0, in the plant's joint order."""
-    return np.array([robot_models.NOMINAL_ARM_POSITIONS[name]
-                     for name in robot_models.JOINT_NAMES])
+    return np.array([robot_models.NOMINAL_ARM_POSITIONS[name] for name in robot_models.JOINT_NAMES])
 
 
 @dc.dataclass
@@ -54,8 +53,9 @@ def _finished(name: str, tmp_path_factory) -> FinishedTrial:
     scenario = load_scenario(name)
     out_dir = tmp_path_factory.mktemp(name)
     result = run_trial(scenario, out_dir=out_dir)
-    return FinishedTrial(scenario=scenario, summary=result.summary, series=result.series,
-                         out_dir=out_dir)
+    return FinishedTrial(
+        scenario=scenario, summary=result.summary, series=result.series, out_dir=out_dir
+    )
 
 
 @pytest.fixture(scope="session")

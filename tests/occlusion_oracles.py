@@ -45,7 +45,7 @@ class GridOcclusion:
 
     xs: np.ndarray
     ys: np.ndarray
-    inside: np.ndarray      # (len(ys), len(xs)) bool
+    inside: np.ndarray  # (len(ys), len(xs)) bool
     static: np.ndarray
     dynamic: np.ndarray
     cell_area: float
@@ -53,8 +53,9 @@ class GridOcclusion:
     dynamic_area: float
 
 
-def grid_occlusion(views, background_views=None, params: OcclusionParams | None = None,
-                   resolution: float = 0.02) -> GridOcclusion:
+def grid_occlusion(
+    views, background_views=None, params: OcclusionParams | None = None, resolution: float = 0.02
+) -> GridOcclusion:
     """Samples cell centres: static = inside and not background-visible, dynamic
     = inside, background-visible and not visible now."""
     params = params if params is not None else OcclusionParams()
@@ -67,14 +68,23 @@ def grid_occlusion(views, background_views=None, params: OcclusionParams | None 
     inside = points_in_polygon(pts, poly)
     views = list(views)
     if background_views is None:
-        background_views = [ScannerView(v.origin, v.angles, np.full(v.angles.size, np.inf),
-                                        v.max_range) for v in views]
+        background_views = [
+            ScannerView(v.origin, v.angles, np.full(v.angles.size, np.inf), v.max_range)
+            for v in views
+        ]
     vis_bg = points_visible(background_views, pts)
     vis_now = points_visible(views, pts)
     static = inside & ~vis_bg
     dynamic = inside & vis_bg & ~vis_now
     cell = resolution * resolution
     shape = gx.shape
-    return GridOcclusion(xs, ys, inside.reshape(shape), static.reshape(shape),
-                         dynamic.reshape(shape), cell, float(static.sum() * cell),
-                         float(dynamic.sum() * cell))
+    return GridOcclusion(
+        xs,
+        ys,
+        inside.reshape(shape),
+        static.reshape(shape),
+        dynamic.reshape(shape),
+        cell,
+        float(static.sum() * cell),
+        float(dynamic.sum() * cell),
+    )

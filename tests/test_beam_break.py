@@ -48,11 +48,18 @@ def test_wired_to_the_interface_only_the_beam_stops_the_robot():
     assert scenario.interface.input_mask & 1  # the socket command is masked
 
     def callback(builder, ports):
-        beam = add_beam_break(builder, ports["robot_state"], ports["interface"],
-                              ports["kinematics"], BeamBreakConfig(offset=plane))
-        return {"beam": beam, "interface": ports["interface"],
-                "state_log": LogVectorOutput(ports["robot_state"], builder,
-                                             scenario.plant_time_step)}
+        beam = add_beam_break(
+            builder,
+            ports["robot_state"],
+            ports["interface"],
+            ports["kinematics"],
+            BeamBreakConfig(offset=plane),
+        )
+        return {
+            "beam": beam,
+            "interface": ports["interface"],
+            "state_log": LogVectorOutput(ports["robot_state"], builder, scenario.plant_time_step),
+        }
 
     ssm = make_ssm_diagram(scenario, prebuild_callback=callback)
     simulator = ssm.create_simulator()
@@ -77,6 +84,9 @@ def test_wired_to_the_interface_only_the_beam_stops_the_robot():
     # At rest where the interface's stop model puts it. The plant tracks the interface's held
     # desired state (updated every update_period) a little behind, so it crosses the beam a
     # little later than the motion task does.
-    expected = plane + speed * (issued + params.respond_delay - t_cross) + (
-        speed**2 / (2 * params.stop_deceleration))
+    expected = (
+        plane
+        + speed * (issued + params.respond_delay - t_cross)
+        + (speed**2 / (2 * params.stop_deceleration))
+    )
     assert -0.002 < tcp_x[-1] - expected < 0.002 + speed * (params.update_period + step)

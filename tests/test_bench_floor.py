@@ -27,9 +27,14 @@ def test_skeleton_keeps_the_cpp_systems_and_replaces_every_python_one():
     floor_context = skeleton.CreateDefaultContext()
 
     def lines(diagram, context):
-        return {s.get_name(): (s.get_input_port().size(),
-                               s.GetMyContextFromRoot(context).get_discrete_state_vector().size())
-                for s in diagram.GetSystems() if isinstance(s, DiscreteTimeDelay)}
+        return {
+            s.get_name(): (
+                s.get_input_port().size(),
+                s.GetMyContextFromRoot(context).get_discrete_state_vector().size(),
+            )
+            for s in diagram.GetSystems()
+            if isinstance(s, DiscreteTimeDelay)
+        }
 
     assert lines(ssm.diagram, simulator.get_context()) == lines(skeleton, floor_context)
     assert sim.plant.num_positions() == ssm.system("plant").num_positions()
@@ -38,18 +43,27 @@ def test_skeleton_keeps_the_cpp_systems_and_replaces_every_python_one():
 
 
 def test_timing_shim_times_every_python_system_and_leaves_leafsystem_unchanged():
-    before = {name: getattr(LeafSystem, name) for name in ("DeclareVectorOutputPort",
-                                                           "DeclarePeriodicDiscreteUpdateEvent")}
+    before = {
+        name: getattr(LeafSystem, name)
+        for name in ("DeclareVectorOutputPort", "DeclarePeriodicDiscreteUpdateEvent")
+    }
     timer = CallbackTimer()
     with timing_shim(timer):
         ssm = make_ssm_diagram(load_scenario("static_iso13855_oracle"))
     assert before == {name: getattr(LeafSystem, name) for name in before}
     ssm.create_simulator().AdvanceTo(0.2)
     table = timer.table()
-    for name in ("ssm_controller", "robot_interface", "robot_circles", "tracker", "people",
-                 "robot_status_reporter"):
+    for name in (
+        "ssm_controller",
+        "robot_interface",
+        "robot_circles",
+        "tracker",
+        "people",
+        "robot_status_reporter",
+    ):
         assert table[name]["calls"] > 0 and table[name]["cpu_s"] > 0, name
     report = per_system_cost("static_iso13855_oracle", 0.2)
-    assert set(table) <= set(report["systems"]) | {name for name, row in table.items()
-                                                    if row["calls"] == 0}
+    assert set(table) <= set(report["systems"]) | {
+        name for name, row in table.items() if row["calls"] == 0
+    }
     assert 0 < sum(r["share_of_total"] for r in report["systems"].values()) <= 1.0

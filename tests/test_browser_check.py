@@ -11,7 +11,8 @@ from experiments import browser_check
 
 CHROMIUM = browser_check.find_chromium()
 pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="no Chromium binary (apt-get install chromium, or set $CHROMIUM)")
+    CHROMIUM is None, reason="no Chromium binary (apt-get install chromium, or set $CHROMIUM)"
+)
 
 
 def test_recording_shows_the_robot_circles_and_legs(tmp_path, capsys):

@@ -22,14 +22,15 @@ from systems.laser_scanner import LaserScannerParams
 
 @pytest.mark.parametrize("seed, init_deg", [(0, 10.0), (1, -10.0), (2, 10.0)])
 def test_scanner_registration_recovers_truth(seed, init_deg):
-    run = calibrate.run_synthetic_scanners(frames=50, noise=0.01, targets=True,
-                                           init_error_m=0.3, init_error_deg=init_deg, seed=seed)
+    run = calibrate.run_synthetic_scanners(
+        frames=50, noise=0.01, targets=True, init_error_m=0.3, init_error_deg=init_deg, seed=seed
+    )
     result = run["result"]
     assert run["initial_error"]["translation_m"] == pytest.approx(0.3)
     assert run["error"]["translation_m"] < 0.01
     assert run["error"]["yaw_deg"] < 0.2
     assert result.method == "targets"
-    assert len(result.residuals) == 3                       # the three poles
+    assert len(result.residuals) == 3  # the three poles
     assert result.rms_residual < 0.01 and max(result.residuals) < 0.015
     assert 0.0 < result.inlier_fraction <= 1.0
     # The registrations anchor T at a's configured mount; b = X_TA X_AB.
@@ -55,14 +56,18 @@ def test_scanner_registration_rejects_empty_scans():
 
 
 def test_combine_frames():
-    frames = np.array([[1.0, np.inf, np.nan, 2.0, np.inf],
-                       [1.2, np.inf, np.nan, np.nan, 3.0],
-                       [1.1, np.inf, 5.0, 2.2, np.inf],
-                       [1.1, 4.0, np.nan, 2.1, np.inf]])
+    frames = np.array(
+        [
+            [1.0, np.inf, np.nan, 2.0, np.inf],
+            [1.2, np.inf, np.nan, np.nan, 3.0],
+            [1.1, np.inf, 5.0, 2.2, np.inf],
+            [1.1, 4.0, np.nan, 2.1, np.inf],
+        ]
+    )
     combined, sigma = combine_frames(frames)
     assert combined[0] == pytest.approx(1.1)
-    assert combined[1] == math.inf                 # mostly no return
-    assert math.isnan(combined[2])                 # mostly unknown
+    assert combined[1] == math.inf  # mostly no return
+    assert math.isnan(combined[2])  # mostly unknown
     assert combined[3] == pytest.approx(2.1)
     assert combined[4] == math.inf
     assert sigma is not None and sigma > 0
@@ -122,9 +127,11 @@ def _tube_scene():
     cell = calibrate.synthetic_scanners(0.01)
     true = cell["true"]
     polygons = calibrate.synthetic_cell()
-    registrations = {name: p.X_WS() for name, p in true.items()}      # perfect: T = W
-    backgrounds = {k: calibrate.simulate_frames(v, np.zeros((0, 3)), polygons, 20, 1000)
-                   for k, v in true.items()}
+    registrations = {name: p.X_WS() for name, p in true.items()}  # perfect: T = W
+    backgrounds = {
+        k: calibrate.simulate_frames(v, np.zeros((0, 3)), polygons, 20, 1000)
+        for k, v in true.items()
+    }
     return true, polygons, registrations, backgrounds
 
 
@@ -169,7 +176,7 @@ def test_yaml_snippet_round_trips_through_the_scenario_loader():
         assert (got.x, got.y, got.yaw) == pytest.approx((X.x, X.y, X.yaw))
     got = tracker.tracker_to_robot
     assert (got.x, got.y) == pytest.approx((0.1, -0.2))
-    assert got.yaw == pytest.approx(4.0 - 2 * math.pi)   # wrapped
+    assert got.yaw == pytest.approx(4.0 - 2 * math.pi)  # wrapped
     # Only the calibration changed: the rest of the tracker keeps the scenario's values.
     default = load_scenario("static_iso13855").tracker
     assert tracker.scanners == default.scanners and tracker.tracker == default.tracker

@@ -63,7 +63,7 @@ def test_hungarian_is_globally_optimal():
     # without a match within 0.75 m; the optimal assignment matches both.
     metric = ClearMot()
     gt = np.array([[0.0, 0.0], [0.9, 0.0]])
-    hyp = np.array([[0.3, 0.0], [-0.4, 0.0]])    # B, A
+    hyp = np.array([[0.3, 0.0], [-0.4, 0.0]])  # B, A
     matches = metric.update([1, 2], gt, [20, 10], hyp)
     assert matches == {1: 10, 2: 20}
     s = metric.summary()
@@ -100,8 +100,13 @@ def test_velocity_rmse_and_first_track():
     metric = ClearMot()
     for k in range(6):
         hyps = ([5], [[0.0, 0.0]]) if k >= 2 else ([], np.empty((0, 2)))
-        metric.update([3], [[0.0, 0.0]], *hyps, gt_vel=[[1.0, 0.0]],
-                      hyp_vel=[[1.0, 0.3]] if k >= 2 else np.empty((0, 2)))
+        metric.update(
+            [3],
+            [[0.0, 0.0]],
+            *hyps,
+            gt_vel=[[1.0, 0.0]],
+            hyp_vel=[[1.0, 0.3]] if k >= 2 else np.empty((0, 2)),
+        )
     s = metric.summary()
     assert s["velocity_rmse"] == pytest.approx(0.3)
     assert metric.scans_to_first_track() == {3: 2}
@@ -113,7 +118,8 @@ def test_velocity_rmse_and_first_track():
 
 def test_helpers():
     assert position_rmse([[0, 0], [1, 1]], [[0.3, 0.4], [1, 1]]) == pytest.approx(
-        math.sqrt(0.25 / 2))
+        math.sqrt(0.25 / 2)
+    )
     assert velocity_rmse([[1, 0]], [[1, 0.2]]) == pytest.approx(0.2)
     assert math.isnan(position_rmse(np.empty((0, 2)), np.empty((0, 2))))
     assert scans_to_first_confirmed([0, 0, 1, 1, 1, 1], [0, 0, 0, 0, 1, 1]) == 2

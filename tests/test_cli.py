@@ -20,15 +20,19 @@ def test_bad_usage_is_one_error_line_and_exit_2(capsys):
     assert len(err) == 1 and err[0].startswith("error: ") and "--count" in err[0]
 
 
-@pytest.mark.parametrize(("scenario", "overrides", "where"), [
-    ("no_such_scenario", None, "no scenario named 'no_such_scenario'"),
-    ("static_iso13855", "{ssm: {reaction_tme: 1}}", "scenario.ssm.reaction_tme: unknown field"),
-    ("static_iso13855", "[1, 2", "overrides: not valid YAML"),
-    ("/no/such/file.yaml", None, "does not exist"),
-])
+@pytest.mark.parametrize(
+    ("scenario", "overrides", "where"),
+    [
+        ("no_such_scenario", None, "no scenario named 'no_such_scenario'"),
+        ("static_iso13855", "{ssm: {reaction_tme: 1}}", "scenario.ssm.reaction_tme: unknown field"),
+        ("static_iso13855", "[1, 2", "overrides: not valid YAML"),
+        ("/no/such/file.yaml", None, "does not exist"),
+    ],
+)
 def test_scenario_problems_are_usage_errors(capsys, scenario, overrides, where):
-    args = _parser().parse_args(["--scenario", scenario] + (["--set", overrides] if overrides
-                                                          else []))
+    args = _parser().parse_args(
+        ["--scenario", scenario] + (["--set", overrides] if overrides else [])
+    )
     status = cli.run(lambda a: cli.scenario_arg(a.scenario, a.overrides) and 0, args)
     err = capsys.readouterr().err.strip().splitlines()
     assert status == cli.EXIT_USAGE
@@ -41,8 +45,12 @@ def test_internal_errors_are_one_line_exit_1_and_verbose_shows_the_traceback(cap
 
     assert cli.run(body, _parser().parse_args([])) == cli.EXIT_FAIL
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [("error: internal error: RuntimeError: boom second line "
-                    "(run with --verbose for the traceback)")]
+    assert err == [
+        (
+            "error: internal error: RuntimeError: boom second line "
+            "(run with --verbose for the traceback)"
+        )
+    ]
     assert cli.run(body, _parser().parse_args(["--verbose"])) == cli.EXIT_FAIL
     assert "Traceback" in capsys.readouterr().err
 

@@ -60,8 +60,10 @@ SCENARIO_CLIS = {
 }
 CASES = {
     "bad scenario name": (["--scenario", "no_such_scenario"], "no scenario named"),
-    "unknown field": (["--set", "{ssm: {reaction_tme: 1}}"],
-                      "scenario.ssm.reaction_tme: unknown field"),
+    "unknown field": (
+        ["--set", "{ssm: {reaction_tme: 1}}"],
+        "scenario.ssm.reaction_tme: unknown field",
+    ),
     "bad YAML": (["--set", "{ssm: [1, 2"], "overrides: not valid YAML"),
     "non-mapping value": (["--set", "{ssm: 5}"], "scenario.ssm: expected a mapping"),
     "YAML bomb": (["--scenario", "BOMB"], "aliases are expanded"),
@@ -98,7 +100,13 @@ def test_a_yaml_bomb_is_refused_in_one_line_from_the_shell(bomb_file):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     done = subprocess.run(
         [sys.executable, "-m", "experiments.trial", "--scenario", str(bomb_file)],
-        capture_output=True, text=True, timeout=120, env=env, cwd=ROOT, check=False)
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=ROOT,
+        check=False,
+    )
     assert done.returncode == 2, done
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and len(lines[0]) < 700, lines
@@ -108,27 +116,49 @@ def test_a_yaml_bomb_is_refused_in_one_line_from_the_shell(bomb_file):
 OTHER_CASES = {
     "ssm-calibrate: no frames": (calibrate.main, ["scanners", "--frames", "0"], "--frames"),
     "ssm-calibrate: bad subcommand": (calibrate.main, ["tube"], "invalid choice"),
-    "ssm-calibrate: --out is a file": (calibrate.main, ["robot", "--out", "MISSING_FILE"],
-                                       "not a directory"),
+    "ssm-calibrate: --out is a file": (
+        calibrate.main,
+        ["robot", "--out", "MISSING_FILE"],
+        "not a directory",
+    ),
     "ssm-campaign: no trials": (safety_campaign.main, ["--count", "0"], "--count"),
     "ssm-campaign: bad tracker": (safety_campaign.main, ["--tracker", "sonar"], "--tracker"),
-    "ssm-reaction-time: missing table": (reaction_time.main,
-                                         ["--table1-csv", "/no/such/table1.csv"],
-                                         "does not exist"),
-    "ssm-reaction-time: not a table": (reaction_time.main, ["--table1-csv", "MISSING_FILE"],
-                                       "not a Table 1 CSV"),
-    "ssm-reaction-time: bad speeds": (reaction_time.main, ["--mode", "sim", "--speeds", "a,b"],
-                                      "--speeds"),
+    "ssm-reaction-time: missing table": (
+        reaction_time.main,
+        ["--table1-csv", "/no/such/table1.csv"],
+        "does not exist",
+    ),
+    "ssm-reaction-time: not a table": (
+        reaction_time.main,
+        ["--table1-csv", "MISSING_FILE"],
+        "not a Table 1 CSV",
+    ),
+    "ssm-reaction-time: bad speeds": (
+        reaction_time.main,
+        ["--mode", "sim", "--speeds", "a,b"],
+        "--speeds",
+    ),
     "ssm-replay: not a log": (replay.main, ["MISSING_FILE"], "holds no LCM events"),
-    "robot-bridge: bad address": (robot_bridge.main, ["--robot", "nowhere", "--no-auth"],
-                                  "--robot: expected HOST:PORT"),
-    "robot-bridge: missing key file": (robot_bridge.main,
-                                       ["--robot", ":2000", "--key-file", "/no/such.key"],
-                                       "--key-file"),
-    "robot-bridge: no authentication choice": (robot_bridge.main, ["--robot", ":2000"],
-                                               "--no-auth"),
-    "scanner-bridge: bad scanner": (scanner_bridge.main, ["--scanner", "a=host"],
-                                    "--scanner: expected NAME=HOST:PORT"),
+    "robot-bridge: bad address": (
+        robot_bridge.main,
+        ["--robot", "nowhere", "--no-auth"],
+        "--robot: expected HOST:PORT",
+    ),
+    "robot-bridge: missing key file": (
+        robot_bridge.main,
+        ["--robot", ":2000", "--key-file", "/no/such.key"],
+        "--key-file",
+    ),
+    "robot-bridge: no authentication choice": (
+        robot_bridge.main,
+        ["--robot", ":2000"],
+        "--no-auth",
+    ),
+    "scanner-bridge: bad scanner": (
+        scanner_bridge.main,
+        ["--scanner", "a=host"],
+        "--scanner: expected NAME=HOST:PORT",
+    ),
     "scanner-bridge: no scanner": (scanner_bridge.main, [], "--scanner"),
 }
 
@@ -142,9 +172,20 @@ def test_other_usage_errors_are_one_line_and_exit_2(case, capsys, tmp_path):
     _one_error_line(capsys, main(argv), where)
 
 
-@pytest.mark.parametrize("main", [trial.main, track_eval.main, calibrate.main, replay.main,
-                                  reaction_time.main, ssm_side.main, safety_campaign.main,
-                                  robot_bridge.main, scanner_bridge.main])
+@pytest.mark.parametrize(
+    "main",
+    [
+        trial.main,
+        track_eval.main,
+        calibrate.main,
+        replay.main,
+        reaction_time.main,
+        ssm_side.main,
+        safety_campaign.main,
+        robot_bridge.main,
+        scanner_bridge.main,
+    ],
+)
 def test_help_shows_defaults(main, capsys):
     assert main(["--help"]) == 0
     text = capsys.readouterr().out

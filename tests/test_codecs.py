@@ -116,7 +116,10 @@ SCAN_DEFECTS = {
     "zero increment": lambda m: setattr(m, "angle_increment", 0.0),
     "more than a turn": lambda m: setattr(m, "angle_increment", 0.1),
     "inverted limits": lambda m: setattr(m, "range_min", 30.0),
-    "intensity count": lambda m: (setattr(m, "num_intensities", 2), setattr(m, "intensities", [1, 2])),
+    "intensity count": lambda m: (
+        setattr(m, "num_intensities", 2),
+        setattr(m, "intensities", [1, 2]),
+    ),
     "negative utime": lambda m: setattr(m, "utime", -1),
     "negative sequence": lambda m: setattr(m, "sequence", -5),
     "empty name": lambda m: setattr(m, "scanner", ""),
@@ -172,7 +175,9 @@ def test_robot_status_round_trip_through_lcm():
     )
     assert msg.utime == 103_250_000
     assert codecs.validate_robot_status(msg) is None
-    np.testing.assert_array_equal(codecs.robot_status_msg_to_vector(msg, clock_offset=-100.0), vector)
+    np.testing.assert_array_equal(
+        codecs.robot_status_msg_to_vector(msg, clock_offset=-100.0), vector
+    )
     assert codecs.configuration_of(msg) == configuration
     assert codecs.controller_state_of(msg) == controller
     np.testing.assert_allclose(msg.joint_velocity, np.linspace(-1, 1, 7))
@@ -258,7 +263,9 @@ def test_tracks_unhealthy_flag_survives():
     vector = formats.pack_tracks(1.0, False, _track_rows(1), max_objects=2)
     msg = codecs.tracks_vector_to_msg(vector, sequence=0, clock_offset=0.0)
     assert not msg.healthy
-    _, healthy, _ = formats.unpack_tracks(codecs.tracks_msg_to_vector(msg, max_objects=2, clock_offset=0.0))
+    _, healthy, _ = formats.unpack_tracks(
+        codecs.tracks_msg_to_vector(msg, max_objects=2, clock_offset=0.0)
+    )
     assert not healthy
 
 
@@ -354,8 +361,9 @@ def test_occlusions_round_trip_and_validation():
 SENDER = "ssm_controller"
 
 
-def _command_vector(command=Command.SLOW, speed=0.25, sequence=41, stamp=7.5,
-                    reason=StopReason.SLOW_ZONE):
+def _command_vector(
+    command=Command.SLOW, speed=0.25, sequence=41, stamp=7.5, reason=StopReason.SLOW_ZONE
+):
     vector = np.zeros(formats.COMMAND_SIZE)
     vector[formats.COMMAND["command"]] = command
     vector[formats.COMMAND["speed_limit"]] = speed
@@ -590,8 +598,9 @@ def test_sequence_guard_guards_decoded_commands():
                 _command_vector(sequence=sequence), sender_id=SENDER, clock_offset=0.0
             )
         )
-        if codecs.validate_command(msg, expected_sender=SENDER) is None and guard.check(
-            msg.sequence
-        ) is None:
+        if (
+            codecs.validate_command(msg, expected_sender=SENDER) is None
+            and guard.check(msg.sequence) is None
+        ):
             accepted.append(msg.sequence)
     assert accepted == [1, 2, 3] and guard.rejected == 2

@@ -106,8 +106,20 @@ def test_header_fields_are_hex_without_leading_zeros():
     )
     fields = cola_a.encode_scan(telegram)[1:-1].split(b" ")
     assert fields[:14] == [
-        b"sSN", b"LMDscandata", b"1", b"1", b"ABCDEF", b"0", b"0",
-        b"102", b"FFFF", b"DEADBEEF", b"DEADC0DE", b"0", b"0", b"0",
+        b"sSN",
+        b"LMDscandata",
+        b"1",
+        b"1",
+        b"ABCDEF",
+        b"0",
+        b"0",
+        b"102",
+        b"FFFF",
+        b"DEADBEEF",
+        b"DEADC0DE",
+        b"0",
+        b"0",
+        b"0",
     ]
 
 
@@ -411,17 +423,21 @@ def test_mutated_telegrams_never_raise():
 # The optional blocks of the LMDscandata listing, in telegrams written by hand
 # field by field from SICK's telegram listing (not produced by encode_scan).
 
-_HEAD = ("1 1 89A27F 0 0 343 347 1DAE2D3 1DAF9C4 0 0 7 0 0 1388 168 0 "
-         "1 DIST1 3F800000 00000000 AAE60 1388 5 2E4 2E6 2F0 2F7 2FB ")
+_HEAD = (
+    "1 1 89A27F 0 0 343 347 1DAE2D3 1DAF9C4 0 0 7 0 0 1388 168 0 "
+    "1 DIST1 3F800000 00000000 AAE60 1388 5 2E4 2E6 2F0 2F7 2FB "
+)
 # A factory LMS1xx/TiM: no position, the name block with its default name, no
 # comment, no time, no event.
 REAL_TRAILER = "0 0 1 B not defined 0 0 0"
-EVERY_BLOCK = ("1 RSSI1 3F800000 00000000 AAE60 1388 5 F0 F1 F2 F3 F4 "
-               "1 3F800000 40000000 0 0 0 3FC90FDB 1 0 "      # position (x 1, y 2, yaw π/2)
-               "1 9 LMS 511 a "                                # name with spaces
-               "1 14 comment, with spaces "                    # comment (20 characters)
-               "1 7E9 C 11 17 3B 3A F423F "                    # time 2025-12-17 23:59:58.999999
-               "1 4 FDIN 1A2B 1DAE2D0 FFFFC950")               # event at -1.4°
+EVERY_BLOCK = (
+    "1 RSSI1 3F800000 00000000 AAE60 1388 5 F0 F1 F2 F3 F4 "
+    "1 3F800000 40000000 0 0 0 3FC90FDB 1 0 "  # position (x 1, y 2, yaw π/2)
+    "1 9 LMS 511 a "  # name with spaces
+    "1 14 comment, with spaces "  # comment (20 characters)
+    "1 7E9 C 11 17 3B 3A F423F "  # time 2025-12-17 23:59:58.999999
+    "1 4 FDIN 1A2B 1DAE2D0 FFFFC950"
+)  # event at -1.4°
 
 
 @pytest.mark.parametrize("command_type", ["sSN", "sRA"])
@@ -452,25 +468,29 @@ def test_telegram_with_every_optional_block():
 
 def test_eight_bit_distance_channels_and_five_echoes():
     channels = " ".join(f"DIST{k} 3F800000 0 AAE60 1388 2 {k}0 {k}1" for k in range(1, 6))
-    body = (f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 0 5 {channels} "
-            "0 0 0 0 0")
+    body = f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 0 5 {channels} 0 0 0 0 0"
     telegram = cola_a.decode(STX + body.encode() + ETX)
     assert isinstance(telegram, cola_a.ScanTelegram), telegram
     assert [c.content for c in telegram.channels_8bit] == [f"DIST{k}" for k in range(1, 6)]
     assert telegram.ranges_m("DIST3").tolist() == [0.048, 0.049]
-    too_wide = body.replace("DIST1 3F800000 0 AAE60 1388 2 10 11", "DIST1 3F800000 0 AAE60 1388 2 100 11")
+    too_wide = body.replace(
+        "DIST1 3F800000 0 AAE60 1388 2 10 11", "DIST1 3F800000 0 AAE60 1388 2 100 11"
+    )
     assert "uint8" in cola_a.decode(STX + too_wide.encode() + ETX).reason
 
 
-@pytest.mark.parametrize("trailer, reason", [
-    ("0 0 1 C not defined 0 0 0", "no space"),            # length one too long
-    ("0 0 1 0 x 0 0 0", "length"),                        # empty string
-    ("0 0 1 FFF x 0 0 0", "length"),                      # beyond MAX_STRING
-    ("0 0 1 B not defined", "ends before"),               # blocks missing
-    ("0 1 3F800000 0 0 0 0 0 7 0 0 0 0 0", "rotation"),     # unknown rotation type
-    ("0 0 0 0 0 1 4 FDIN 1 2", "ends before"),            # event without its angle
-    ("0 0 0 0 0 1 4 FDIN 1 2 3 4", "unexpected"),         # one field too many
-])
+@pytest.mark.parametrize(
+    "trailer, reason",
+    [
+        ("0 0 1 C not defined 0 0 0", "no space"),  # length one too long
+        ("0 0 1 0 x 0 0 0", "length"),  # empty string
+        ("0 0 1 FFF x 0 0 0", "length"),  # beyond MAX_STRING
+        ("0 0 1 B not defined", "ends before"),  # blocks missing
+        ("0 1 3F800000 0 0 0 0 0 7 0 0 0 0 0", "rotation"),  # unknown rotation type
+        ("0 0 0 0 0 1 4 FDIN 1 2", "ends before"),  # event without its angle
+        ("0 0 0 0 0 1 4 FDIN 1 2 3 4", "unexpected"),  # one field too many
+    ],
+)
 def test_malformed_optional_blocks_are_rejected(trailer, reason):
     body = f"sSN LMDscandata {_HEAD}{trailer}"
     result = cola_a.decode(STX + body.encode() + ETX)
@@ -487,19 +507,25 @@ def test_emulated_telegrams_carry_the_factory_name_block():
 # Checked units in the scanner bridge.
 
 
-@pytest.mark.parametrize("scale_hex, offset_hex, accepted", [
-    ("3F800000", "0", True),          # 1.0: mm, as configured
-    ("40000000", "0", False),         # 2.0: every range doubled
-    ("4F800000", "0", False),         # 2^32: every range +inf
-    ("3F800000", "42C80000", False),  # offset of 100 mm
-])
+@pytest.mark.parametrize(
+    "scale_hex, offset_hex, accepted",
+    [
+        ("3F800000", "0", True),  # 1.0: mm, as configured
+        ("40000000", "0", False),  # 2.0: every range doubled
+        ("4F800000", "0", False),  # 2^32: every range +inf
+        ("3F800000", "42C80000", False),  # offset of 100 mm
+    ],
+)
 def test_bridge_rejects_a_scale_factor_that_is_not_the_configured_unit(
-        scale_hex, offset_hex, accepted):
+    scale_hex, offset_hex, accepted
+):
 
     bridge = ScannerBridge([ScannerLink("a", ("127.0.0.1", 1), unit_mm=1.0)], lcm=None)
     link = bridge.links["a"]
-    body = (f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 1 "
-            f"DIST1 {scale_hex} {offset_hex} AAE60 1388 3 3E8 7D0 BB8 0 0 0 0 0 0")
+    body = (
+        f"sSN LMDscandata 1 1 89A27F 0 0 1 1 10 20 0 0 0 0 0 1388 168 0 1 "
+        f"DIST1 {scale_hex} {offset_hex} AAE60 1388 3 3E8 7D0 BB8 0 0 0 0 0 0"
+    )
     telegram = cola_a.decode(STX + body.encode() + ETX)
     msg = bridge.message(link, telegram, 1_000_000)
     assert (msg is not None) == accepted

@@ -20,8 +20,10 @@ from ssm_diagram.ssm_core import CORE_SYSTEMS, GROUND_TRUTH_PORTS
 
 def _ports(system) -> dict[str, tuple[str, int]]:
     ports = {}
-    for kind, count, get in (("in", system.num_input_ports(), system.get_input_port),
-                             ("out", system.num_output_ports(), system.get_output_port)):
+    for kind, count, get in (
+        ("in", system.num_input_ports(), system.get_input_port),
+        ("out", system.num_output_ports(), system.get_output_port),
+    ):
         for index in range(count):
             port = get(index)
             if port.get_name() not in GROUND_TRUTH_PORTS:
@@ -32,8 +34,11 @@ def _ports(system) -> dict[str, tuple[str, int]]:
 
 def _core(ssm) -> dict:
     diagram = ssm.diagram
-    return {name: _ports(diagram.GetSubsystemByName(name))
-            for name in CORE_SYSTEMS if diagram.HasSubsystemNamed(name)}
+    return {
+        name: _ports(diagram.GetSubsystemByName(name))
+        for name in CORE_SYSTEMS
+        if diagram.HasSubsystemNamed(name)
+    }
 
 
 def _on_lcm(scenario, key_file):
@@ -47,10 +52,11 @@ def test_sim_and_lcm_sides_build_the_same_core(name, command_key_file):
     sim_scenario = load_scenario(name)
     assert isinstance(sim_scenario.tracker.scans, SimScans)
     sim = make_ssm_diagram(sim_scenario)
-    hardware = make_ssm_diagram(_on_lcm(sim_scenario, command_key_file), lcm=DrakeLcm("memq://"),
-                                with_loggers=False)
+    hardware = make_ssm_diagram(
+        _on_lcm(sim_scenario, command_key_file), lcm=DrakeLcm("memq://"), with_loggers=False
+    )
     sim_core, hw_core = _core(sim), _core(hardware)
-    assert set(sim_core) == set(CORE_SYSTEMS)   # occlusion on in these scenarios
+    assert set(sim_core) == set(CORE_SYSTEMS)  # occlusion on in these scenarios
     assert sim_core == hw_core
     # The same parameters where the core reads them.
     sim_controller = sim.system("ssm_controller")
@@ -60,13 +66,18 @@ def test_sim_and_lcm_sides_build_the_same_core(name, command_key_file):
     # (in simulation through the link that models the detector's compute time).
     assert sim.diagram.AreConnected(
         sim.diagram.GetSubsystemByName("occlusion_link").get_output_port(),
-        sim_controller.GetInputPort("occlusion_regions"))
+        sim_controller.GetInputPort("occlusion_regions"),
+    )
     assert hardware.diagram.AreConnected(
         hardware.system("occlusion_detector").GetOutputPort("occlusion_regions"),
-        hw_controller.GetInputPort("occlusion_regions"))
+        hw_controller.GetInputPort("occlusion_regions"),
+    )
     # The same exported names for the core's signals.
-    core_names = {n for n in EXPORTED_PORTS if n.split(".")[0] in CORE_SYSTEMS
-                  and n.split(".")[1] not in GROUND_TRUTH_PORTS}
+    core_names = {
+        n
+        for n in EXPORTED_PORTS
+        if n.split(".")[0] in CORE_SYSTEMS and n.split(".")[1] not in GROUND_TRUTH_PORTS
+    }
     assert core_names & set(sim.ports) == core_names & set(hardware.ports)
 
 
@@ -82,10 +93,12 @@ def test_shipped_hardware_scenario_has_occlusion_aware_ssm(command_key_file):
 
 
 def test_occlusion_disabled_is_the_same_on_both_sides(command_key_file):
-    scenario = load_scenario("static_iso13855",
-                             "{tracker: !LaserTracker {occlusion: {enabled: false}}}")
+    scenario = load_scenario(
+        "static_iso13855", "{tracker: !LaserTracker {occlusion: {enabled: false}}}"
+    )
     sim = make_ssm_diagram(scenario)
-    hardware = make_ssm_diagram(_on_lcm(scenario, command_key_file), lcm=DrakeLcm("memq://"),
-                                with_loggers=False)
+    hardware = make_ssm_diagram(
+        _on_lcm(scenario, command_key_file), lcm=DrakeLcm("memq://"), with_loggers=False
+    )
     assert _core(sim) == _core(hardware)
     assert "occlusion_detector" not in _core(sim)

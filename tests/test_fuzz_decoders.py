@@ -43,14 +43,19 @@ def test_decoder_never_raises_and_accepts_nothing_invalid(name):
         assert target(seed) == "accepted", "a valid seed must be accepted"
     counts = collections.Counter()
 
-    @settings(max_examples=EXAMPLES_PER_DECODER, deadline=None, database=None,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=EXAMPLES_PER_DECODER,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
     @given(_structured, st.integers(0, 2**64 - 1))
     def run(item, seed):
         inputs = [_materialise(name, item)]
         rng = random.Random(seed)
-        inputs += [fuzz_targets.random_input(name, rng, SEEDS)
-                   for _ in range(INPUTS_PER_EXAMPLE - 1)]
+        inputs += [
+            fuzz_targets.random_input(name, rng, SEEDS) for _ in range(INPUTS_PER_EXAMPLE - 1)
+        ]
         for data in inputs:
             counts[target(data).split(":")[0]] += 1
 

@@ -97,11 +97,12 @@ X_SCENE = Pose2d(0.2, -0.15, math.radians(6.0))
 
 def test_icp_point_to_point_recovers_known_transform():
     rng = np.random.default_rng(2)
-    target = _scene_points(rng, 0.01)                 # a dense map
-    source = X_SCENE.inverse().transform(_scene_points(rng, 0.04))   # a sparse, new scan
+    target = _scene_points(rng, 0.01)  # a dense map
+    source = X_SCENE.inverse().transform(_scene_points(rng, 0.04))  # a sparse, new scan
     source += rng.normal(0, 0.002, source.shape)
-    X, rms, n = icp_2d(source, target, Pose2d(), max_iterations=100,
-                       max_correspondence_distance=0.5)
+    X, rms, n = icp_2d(
+        source, target, Pose2d(), max_iterations=100, max_correspondence_distance=0.5
+    )
     assert math.hypot(X.x - X_SCENE.x, X.y - X_SCENE.y) < 0.005
     assert abs(X.yaw - X_SCENE.yaw) < math.radians(0.2)
     assert rms < 0.01 and n == source.shape[0]
@@ -123,7 +124,7 @@ def test_icp_is_robust_to_outliers_by_threshold_and_trimming():
     target = _scene_points(rng, 0.01)
     X_true = Pose2d(-0.1, 0.1, math.radians(-4.0))
     source = X_true.inverse().transform(_scene_points(rng, 0.03))
-    clutter = rng.uniform(-3, 4, (100, 2))                       # not in the target
+    clutter = rng.uniform(-3, 4, (100, 2))  # not in the target
     source = np.concatenate((source, clutter))
     # A coarse pass with a wide gate, then a tight one that rejects the clutter.
     X, _, _ = icp_2d(source, target, Pose2d(), 60, 0.5, trim_fraction=0.7)
@@ -155,7 +156,7 @@ def test_scan_to_points_drops_inf_nan_and_transforms():
 def test_fit_circle_known_and_free_radius():
     rng = np.random.default_rng(4)
     center = np.array([2.0, -1.0])
-    theta = np.linspace(2.3, 4.0, 8)                      # an arc facing the origin
+    theta = np.linspace(2.3, 4.0, 8)  # an arc facing the origin
     arc = center + 0.05 * np.column_stack((np.cos(theta), np.sin(theta)))
     fitted, radius, rms = fit_circle(arc, radius=0.05, initial_center=arc.mean(axis=0) * 1.02)
     assert fitted == pytest.approx(center, abs=1e-9) and rms < 1e-9 and radius == 0.05

@@ -37,8 +37,16 @@ KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(32)
 
 
-def _msg(sequence, command=Command.RESUME, *, utime=1_000_000, sender="ssm", key=KEY,
-         limit=None, reason=StopReason.NONE):
+def _msg(
+    sequence,
+    command=Command.RESUME,
+    *,
+    utime=1_000_000,
+    sender="ssm",
+    key=KEY,
+    limit=None,
+    reason=StopReason.NONE,
+):
     msg = ssm_lcm.ssm_command_t()
     msg.utime, msg.sequence, msg.sender_id, msg.command = utime, sequence, sender, int(command)
     msg.speed_limit = (math.inf if command == Command.RESUME else 0.0) if limit is None else limit
@@ -61,12 +69,15 @@ def test_spoofed_resume_never_overrides_the_ssm_stop(authenticated):
     f = _filter(KEY if authenticated else None)
     real, forged = 1_000, 1 << 62
     t, resumed = 0.0, []
-    for step in range(600):                      # 3 s in 5 ms steps
+    for step in range(600):  # 3 s in 5 ms steps
         t = step * 0.005
         us = round(t * 1e6)
         if step % 4 == 0:
-            f.offer(_msg(real, Command.STOP, utime=us, reason=StopReason.SEPARATION).encode(),
-                    now=t, host_us=us)
+            f.offer(
+                _msg(real, Command.STOP, utime=us, reason=StopReason.SEPARATION).encode(),
+                now=t,
+                host_us=us,
+            )
             real += 1
         spoof = _msg(forged + step, utime=us, key=OTHER_KEY if authenticated else KEY)
         current = f.offer(spoof.encode(), now=t, host_us=us)
@@ -82,27 +93,43 @@ def test_spoofed_resume_never_overrides_the_ssm_stop(authenticated):
 def test_resume_releases_only_after_the_hold_and_newer_than_the_stop():
     f = _filter(stop_hold=0.2)
     f.offer(_msg(1, Command.STOP, utime=0).encode(), now=0.0, host_us=0)
-    assert f.offer(_msg(2, utime=50_000).encode(), now=0.05, host_us=50_000).command == \
-        Command.STOP                                             # inside the hold
+    assert (
+        f.offer(_msg(2, utime=50_000).encode(), now=0.05, host_us=50_000).command == Command.STOP
+    )  # inside the hold
     f.offer(_msg(3, utime=150_000).encode(), now=0.15, host_us=150_000)
-    assert f.offer(_msg(4, utime=210_000).encode(), now=0.21,
-                   host_us=210_000).command == Command.RESUME
+    assert (
+        f.offer(_msg(4, utime=210_000).encode(), now=0.21, host_us=210_000).command
+        == Command.RESUME
+    )
     # A RESUME stamped before the newest authenticated STOP never releases.
     f.offer(_msg(5, Command.STOP, utime=400_000).encode(), now=0.30, host_us=400_000)
-    assert f.offer(_msg(6, utime=399_000).encode(), now=0.55,
-                   host_us=420_000).command == Command.STOP
+    assert (
+        f.offer(_msg(6, utime=399_000).encode(), now=0.55, host_us=420_000).command == Command.STOP
+    )
     # An unauthenticated STOP still stops (stopping is always safe).
     f.offer(_msg(7, utime=600_000).encode(), now=0.8, host_us=600_000)
     assert f.current.command == Command.RESUME
-    assert f.offer(_msg(8, Command.STOP, key=OTHER_KEY, utime=610_000).encode(), now=0.81,
-                   host_us=610_000).command == Command.STOP
+    assert (
+        f.offer(
+            _msg(8, Command.STOP, key=OTHER_KEY, utime=610_000).encode(), now=0.81, host_us=610_000
+        ).command
+        == Command.STOP
+    )
     assert f.stats["stop_from_rejected"] == 1
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["stop", "resume", "spoof", "garbage", "silence"]),
-                          st.floats(0.001, 0.08)), min_size=1, max_size=60),
-       st.booleans())
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["stop", "resume", "spoof", "garbage", "silence"]),
+            st.floats(0.001, 0.08),
+        ),
+        min_size=1,
+        max_size=60,
+    ),
+    st.booleans(),
+)
 def test_stop_wins_property(events, authenticated):
     """Whatever arrives, the current command is STOP within stop_hold of any STOP claim."""
     f = _filter(KEY if authenticated else None, stop_hold=0.2)
@@ -140,9 +167,9 @@ def test_lock_out_packet_is_rejected_and_counted(authenticated):
         f.offer(_msg(100 + k, utime=k * 20_000).encode(), now=k * 0.02, host_us=k * 20_000)
     bad = _msg((1 << 63) - 1, utime=100_000, key=OTHER_KEY if authenticated else KEY)
     f.offer(bad.encode(), now=0.1, host_us=100_000)
-    assert f.current.command == Command.RESUME                # not adopted ...
+    assert f.current.command == Command.RESUME  # not adopted ...
     f.offer(_msg(105, utime=120_000).encode(), now=0.12, host_us=120_000)
-    assert f.stats["accepted"] == 6                          # ... the real SSM goes on
+    assert f.stats["accepted"] == 6  # ... the real SSM goes on
     if authenticated:
         assert f.rejections == {"unauthenticated": 1}
     else:
@@ -157,8 +184,11 @@ def test_a_jump_by_a_key_holder_locks_out_for_the_stale_timeout_at_most():
     f.offer(_msg(5 + 20_000, utime=300_000).encode(), now=0.3, host_us=300_000)  # reset
     assert f.stats["sequence_resets"] == 1 and f.current.command == Command.RESUME
     t = 0.3
-    while f.offer(_msg(6, utime=round(t * 1e6)).encode(), now=t,
-                  host_us=round(t * 1e6)).command != Command.RESUME or t < 0.31:
+    while (
+        f.offer(_msg(6, utime=round(t * 1e6)).encode(), now=t, host_us=round(t * 1e6)).command
+        != Command.RESUME
+        or t < 0.31
+    ):
         t += 0.02
         assert t < 0.6, "locked out"
 
@@ -167,17 +197,23 @@ def test_gate_refuses_a_forged_jump_and_another_connections_resume():
     gate = CommandGate("ssm", deadman=0.25)
 
     def cmd(seq, command=Command.RESUME):
-        return RobotCommand(sequence=seq, sender_utime=0, sender_id="ssm", command=command,
-                            speed_limit=math.inf if command == Command.RESUME else 0.0,
-                            reason=StopReason.NONE, hold_us=200_000)
+        return RobotCommand(
+            sequence=seq,
+            sender_utime=0,
+            sender_id="ssm",
+            command=command,
+            speed_limit=math.inf if command == Command.RESUME else 0.0,
+            reason=StopReason.NONE,
+            hold_us=200_000,
+        )
 
     assert gate.offer(cmd(0), 0.0, "bridge").accepted
     assert gate.offer(cmd(10**6), 0.02, "bridge").reason == AckReason.ORDER  # jump > max_gap
-    assert gate.offer(cmd(1), 0.03, "bridge").accepted                      # not locked out
+    assert gate.offer(cmd(1), 0.03, "bridge").accepted  # not locked out
     assert gate.offer(cmd(2, Command.STOP), 0.04, "bridge").accepted
-    assert gate.offer(cmd(5), 0.05, "intruder").reason == AckReason.HOLD    # stop wins
+    assert gate.offer(cmd(5), 0.05, "intruder").reason == AckReason.HOLD  # stop wins
     assert gate.vector(0.06)[0] == Command.STOP
-    assert gate.offer(cmd(3), 0.07, "bridge").accepted                      # the SSM's own
+    assert gate.offer(cmd(3), 0.07, "bridge").accepted  # the SSM's own
 
 
 # --------------------------------------------------------------------------
@@ -206,9 +242,14 @@ def test_stalled_robot_bounds_the_outbox_and_drops_the_link():
     accepted = []
     threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()
     bus = lcm.LCM("memq://")
-    config = RobotBridgeConfig(robot_address=("127.0.0.1", server.getsockname()[1]), key=KEY,
-                               refresh=0.0005, max_outbox=16 * 1024, reconnect=10.0,
-                               send_buffer=4096)
+    config = RobotBridgeConfig(
+        robot_address=("127.0.0.1", server.getsockname()[1]),
+        key=KEY,
+        refresh=0.0005,
+        max_outbox=16 * 1024,
+        reconnect=10.0,
+        send_buffer=4096,
+    )
     bridge = RobotBridge(config, bus)
     thread = threading.Thread(target=bridge.run, args=(2.0,))
     thread.start()
@@ -226,10 +267,15 @@ def test_bridge_forwards_the_speed_cap_of_a_resume(robot_parts):
     emulator = RobotEmulator(robot, port=0)
     bus = lcm.LCM("memq://")
     frames = []
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
-                         bus, on_cmd_sent=lambda current, frame: frames.append(frame))
-    threads = [threading.Thread(target=emulator.run, args=(1.5,)),
-               threading.Thread(target=bridge.run, args=(1.4,))]
+    bridge = RobotBridge(
+        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
+        bus,
+        on_cmd_sent=lambda current, frame: frames.append(frame),
+    )
+    threads = [
+        threading.Thread(target=emulator.run, args=(1.5,)),
+        threading.Thread(target=bridge.run, args=(1.4,)),
+    ]
     for thread in threads:
         thread.start()
     _publish(bus, time.monotonic() + 1.0, 100, limit=0.35)
@@ -247,9 +293,17 @@ def _connect(port):
 
 
 def _cmd_frame(seq, command=Command.RESUME):
-    return encode(RobotCommand(sequence=seq, sender_utime=0, sender_id="ssm", command=command,
-                               speed_limit=math.inf if command == Command.RESUME else 0.0,
-                               reason=StopReason.NONE, hold_us=200_000))
+    return encode(
+        RobotCommand(
+            sequence=seq,
+            sender_utime=0,
+            sender_id="ssm",
+            command=command,
+            speed_limit=math.inf if command == Command.RESUME else 0.0,
+            reason=StopReason.NONE,
+            hold_us=200_000,
+        )
+    )
 
 
 def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
@@ -260,11 +314,12 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     emulator = RobotEmulator(robot, port=0, max_clients=4, idle_timeout=0.3)
     thread = threading.Thread(target=emulator.run, args=(3.0,))
     thread.start()
-    idle = _connect(emulator.port)                        # holds a slot, never talks
+    idle = _connect(emulator.port)  # holds a slot, never talks
     time.sleep(0.1)
     bus = lcm.LCM("memq://")
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
-                         bus)
+    bridge = RobotBridge(
+        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
+    )
     bridge_thread = threading.Thread(target=bridge.run, args=(2.7,))
     bridge_thread.start()
     start = time.monotonic()
@@ -284,11 +339,11 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     bridge_thread.join(5.0)
     thread.join(5.0)
     stats = emulator.stats
-    assert moving > 0.3 and moving_after > 0.3           # the robot kept running
-    assert robot.gate.accepted > accepted_before + 10    # the bridge kept commanding it
+    assert moving > 0.3 and moving_after > 0.3  # the robot kept running
+    assert robot.gate.accepted > accepted_before + 10  # the bridge kept commanding it
     assert stats["idle_closed"] + stats["evicted"] >= 150
     assert len(flood) >= 150
-    assert bridge.stats["connects"] == 1                 # never closed out
+    assert bridge.stats["connects"] == 1  # never closed out
 
 
 def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
@@ -298,8 +353,9 @@ def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
     thread = threading.Thread(target=emulator.run, args=(2.0,))
     thread.start()
     bus = lcm.LCM("memq://")
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
-                         bus)
+    bridge = RobotBridge(
+        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
+    )
     bridge_thread = threading.Thread(target=bridge.run, args=(1.8,))
     bridge_thread.start()
     start = time.monotonic()
@@ -308,9 +364,13 @@ def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
     resumed = []
     end = start + 1.6
     seq = 0
-    while time.monotonic() < end:                         # the SSM stops, the intruder resumes
-        bus.publish("SSM_COMMAND", _msg(sequence, Command.STOP, utime=time.time_ns() // 1000,
-                                        reason=StopReason.SEPARATION).encode())
+    while time.monotonic() < end:  # the SSM stops, the intruder resumes
+        bus.publish(
+            "SSM_COMMAND",
+            _msg(
+                sequence, Command.STOP, utime=time.time_ns() // 1000, reason=StopReason.SEPARATION
+            ).encode(),
+        )
         sequence += 1
         intruder.sendall(_cmd_frame(seq))
         seq += 1
@@ -333,8 +393,9 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
     thread = threading.Thread(target=emulator.run, args=(2.2,))
     thread.start()
     bus = lcm.LCM("memq://")
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
-                         bus)
+    bridge = RobotBridge(
+        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
+    )
     bridge_thread = threading.Thread(target=bridge.run, args=(0.8,))
     bridge_thread.start()
     _publish(bus, time.monotonic() + 0.7, 100)
@@ -344,9 +405,15 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
     forged_key = bytes(32)
     end, seq, running = time.monotonic() + 1.0, 0, []
     while time.monotonic() < end:
-        unsigned = RobotCommand(sequence=seq, sender_utime=0, sender_id="ssm",
-                                command=Command.RESUME, speed_limit=math.inf,
-                                reason=StopReason.NONE, hold_us=200_000)
+        unsigned = RobotCommand(
+            sequence=seq,
+            sender_utime=0,
+            sender_id="ssm",
+            command=Command.RESUME,
+            speed_limit=math.inf,
+            reason=StopReason.NONE,
+            hold_us=200_000,
+        )
         intruder.sendall(encode(unsigned))
         intruder.sendall(encode(sign_command(forged_key, dc.replace(unsigned, sequence=seq + 1))))
         seq += 2
@@ -355,6 +422,6 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
             running.append(not robot.core.paused)
     intruder.close()
     thread.join(5.0)
-    assert moving > 0.3                                   # the bridge's signed CMDs worked
-    assert running and not any(running)                   # nothing released it afterwards
+    assert moving > 0.3  # the bridge's signed CMDs worked
+    assert running and not any(running)  # nothing released it afterwards
     assert robot.gate.rejected.get("AUTH", 0) >= 50

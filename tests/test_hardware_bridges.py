@@ -45,8 +45,15 @@ def kinematics():
 
 
 def _cmd(sequence, command=Command.RESUME, sender="ssm", limit=math.inf, hold_us=200_000):
-    return RobotCommand(sequence=sequence, sender_utime=0, sender_id=sender, command=command,
-                        speed_limit=limit, reason=StopReason.NONE, hold_us=hold_us)
+    return RobotCommand(
+        sequence=sequence,
+        sender_utime=0,
+        sender_id=sender,
+        command=command,
+        speed_limit=limit,
+        reason=StopReason.NONE,
+        hold_us=hold_us,
+    )
 
 
 # --------------------------------------------------------------------------
@@ -55,28 +62,28 @@ def _cmd(sequence, command=Command.RESUME, sender="ssm", limit=math.inf, hold_us
 
 def test_gate_rules():
     gate = CommandGate("ssm", deadman=0.25)
-    assert gate.vector(0.0)[0] == Command.STOP                      # nothing accepted yet
+    assert gate.vector(0.0)[0] == Command.STOP  # nothing accepted yet
     assert gate.offer(_cmd(5), 0.0).accepted
     assert gate.vector(0.1)[0] == Command.RESUME
     assert gate.offer(_cmd(5), 0.1).reason == AckReason.REPLAY
     assert gate.offer(_cmd(4), 0.1).reason == AckReason.ORDER
     assert gate.offer(_cmd(6, sender="x"), 0.1).reason == AckReason.SENDER
     assert gate.offer(_cmd(7, Command.SLOW, limit=50.0), 0.1).reason == AckReason.LIMIT
-    assert gate.vector(0.15)[0] == Command.RESUME                   # refusals change nothing
+    assert gate.vector(0.15)[0] == Command.RESUME  # refusals change nothing
     assert gate.offer(_cmd(3, Command.STOP, sender="x"), 0.16).reason == AckReason.SENDER
-    assert gate.vector(0.17)[0] == Command.STOP                     # a refused STOP stops
-    assert gate.offer(_cmd(8), 0.2).reason == AckReason.HOLD        # ... and holds 0.2 s
+    assert gate.vector(0.17)[0] == Command.STOP  # a refused STOP stops
+    assert gate.offer(_cmd(8), 0.2).reason == AckReason.HOLD  # ... and holds 0.2 s
     assert gate.offer(_cmd(9), 0.37).accepted
     assert gate.vector(0.56)[0] == Command.RESUME
-    assert gate.vector(0.58)[0] == Command.STOP                     # hold time (0.2 s) elapsed
+    assert gate.vector(0.58)[0] == Command.STOP  # hold time (0.2 s) elapsed
     sequences = {gate.vector(0.1)[2], gate.vector(0.5)[2]}
-    assert sequences == {2.0}                                       # accepted count, exact
+    assert sequences == {2.0}  # accepted count, exact
 
 
 def test_emulated_robot_deadman_stops_within_the_bound(interface_params, kinematics):
     robot = EmulatedRobot(interface_params, kinematics, deadman=0.25)
     t, sequence = 0.0, 0
-    while t < 1.0:                                  # commanded RESUME at 50 Hz
+    while t < 1.0:  # commanded RESUME at 50 Hz
         robot.receive(_cmd(sequence), t)
         sequence += 1
         for _ in range(5):
@@ -96,7 +103,7 @@ def test_emulated_robot_deadman_stops_within_the_bound(interface_params, kinemat
     report = robot.report(t)
     assert report.paused and report.lamp == ssm_lcm.robot_status_t.LAMP_RED
     assert report.active_command == Command.STOP and report.input_mask == 0x3F
-    robot.receive(_cmd(sequence), t)                # a fresh RESUME releases the latch
+    robot.receive(_cmd(sequence), t)  # a fresh RESUME releases the latch
     for _ in range(10):
         t += 0.004
         robot.step(t)
@@ -106,7 +113,7 @@ def test_emulated_robot_deadman_stops_within_the_bound(interface_params, kinemat
 def test_digital_inputs_and_mask(interface_params, kinematics):
     robot = EmulatedRobot(interface_params, kinematics)
     robot.receive(_cmd(0), 0.0)
-    robot.digital_inputs[:] = [1, 0, 0, 0, 0, 0]    # stop_1
+    robot.digital_inputs[:] = [1, 0, 0, 0, 0, 0]  # stop_1
     robot.step(0.0)
     assert robot.core.paused and robot.report(0.0).digital_inputs == 0b000001
     assert parse_di_schedule("2.0=01,1.0=3F") == [(1.0, 0x3F), (2.0, 0x01)]
@@ -117,16 +124,17 @@ def test_clock_helpers():
     assert [unwrap(v) for v in (10, 2**32 - 5, 3, 7)] == [10, 2**32 - 5, 2**32 + 3, 2**32 + 7]
     mapper = ClockMapper(window=3)
     assert mapper.map(100, 1_000_150) == 1_000_150
-    assert mapper.map(200, 1_000_210) == 1_000_210        # a faster delivery lowers the offset
-    assert mapper.map(300, 1_000_500) == 1_000_310        # a late one shows as late
+    assert mapper.map(200, 1_000_210) == 1_000_210  # a faster delivery lowers the offset
+    assert mapper.map(300, 1_000_500) == 1_000_310  # a late one shows as late
 
 
 # --------------------------------------------------------------------------
 # Over TCP (127.0.0.1) with an in-process LCM.
 
 
-def _command(sequence, *, sender="ssm", command=Command.RESUME, utime_offset_us=0,
-             key=KEY, limit=None):
+def _command(
+    sequence, *, sender="ssm", command=Command.RESUME, utime_offset_us=0, key=KEY, limit=None
+):
     msg = ssm_lcm.ssm_command_t()
     msg.utime = time.time_ns() // 1000 + utime_offset_us
     msg.sequence, msg.sender_id, msg.command = sequence, sender, int(command)
@@ -152,17 +160,27 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     emulator = RobotEmulator(robot, port=0)
     bus = lcm.LCM("memq://")
     reports = []
-    bus.subscribe("SSM_ROBOT_STATUS",
-                  lambda _c, d: reports.append(ssm_lcm.robot_status_t.decode(d)))
-    bridge = RobotBridge(RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
-                         bus)
+    bus.subscribe(
+        "SSM_ROBOT_STATUS", lambda _c, d: reports.append(ssm_lcm.robot_status_t.decode(d))
+    )
+    bridge = RobotBridge(
+        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
+    )
     # Behaviour, not timing: the devices run long enough for a busy machine; the SSM's
     # RESUMEs go on until the robot runs (at most RUN_UP s), then the attacks follow.
-    done_at = [math.inf]   # set once the attacks are sent: then 1 s of SSM silence
-    threads = [threading.Thread(target=emulator.run, args=(RUN_UP + 2.2,),
-                                kwargs={"stop": lambda: time.monotonic() > done_at[0] + 0.1}),
-               threading.Thread(target=bridge.run, args=(RUN_UP + 2.1,),
-                                kwargs={"stop": lambda: time.monotonic() > done_at[0]})]
+    done_at = [math.inf]  # set once the attacks are sent: then 1 s of SSM silence
+    threads = [
+        threading.Thread(
+            target=emulator.run,
+            args=(RUN_UP + 2.2,),
+            kwargs={"stop": lambda: time.monotonic() > done_at[0] + 0.1},
+        ),
+        threading.Thread(
+            target=bridge.run,
+            args=(RUN_UP + 2.1,),
+            kwargs={"stop": lambda: time.monotonic() > done_at[0]},
+        ),
+    ]
     for thread in threads:
         thread.start()
     start = time.monotonic()
@@ -182,12 +200,12 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     for thread in threads:
         thread.join(RUN_UP + 5.0)
     assert moving > 0.3
-    assert bridge.rejections.get("invalid", 0) >= 10          # wrong sender
-    assert bridge.rejections.get("sequence", 0) >= 5           # replayed sequence
-    assert bridge.rejections.get("expired", 0) >= 5            # 0.5 s old
-    assert bridge.rejections.get("unauthenticated", 0) >= 5    # signed with another key
-    assert emulator.stats["cmd_rejected"] == 0                 # nothing bad was forwarded
-    assert reports and reports[-1].paused                      # silent SSM ⇒ STOP
+    assert bridge.rejections.get("invalid", 0) >= 10  # wrong sender
+    assert bridge.rejections.get("sequence", 0) >= 5  # replayed sequence
+    assert bridge.rejections.get("expired", 0) >= 5  # 0.5 s old
+    assert bridge.rejections.get("unauthenticated", 0) >= 5  # signed with another key
+    assert emulator.stats["cmd_rejected"] == 0  # nothing bad was forwarded
+    assert reports and reports[-1].paused  # silent SSM ⇒ STOP
     assert all(r.num_joints == 7 for r in reports)
     stamps = np.array([r.utime for r in reports])
     assert np.all(np.diff(stamps) > 0) and abs(stamps[-1] / 1e6 - time.time()) < 2.0
@@ -199,12 +217,16 @@ def test_scanner_emulator_and_bridge():
     bus = lcm.LCM("memq://")
     scans = {name: [] for name in tracker.scanners}
     for name in tracker.scanners:
-        bus.subscribe(f"SSM_SCAN_{name.upper()}",
-                      lambda _c, d, n=name: scans[n].append(ssm_lcm.laser_scan_t.decode(d)))
+        bus.subscribe(
+            f"SSM_SCAN_{name.upper()}",
+            lambda _c, d, n=name: scans[n].append(ssm_lcm.laser_scan_t.decode(d)),
+        )
     links = [ScannerLink(name, ("127.0.0.1", s.port)) for name, s in emulator.scanners.items()]
     bridge = ScannerBridge(links, bus)
-    threads = [threading.Thread(target=emulator.run, args=(1.3,)),
-               threading.Thread(target=bridge.run, args=(1.2,))]
+    threads = [
+        threading.Thread(target=emulator.run, args=(1.3,)),
+        threading.Thread(target=bridge.run, args=(1.2,)),
+    ]
     for thread in threads:
         thread.start()
     deadline = time.monotonic() + 1.5
@@ -218,7 +240,7 @@ def test_scanner_emulator_and_bridge():
         metadata = scan_metadata(name, tracker.scanners[name], LcmScans())
         assert all(codecs.validate_scan(m, metadata) is None for m in messages)
         ranges = np.array(messages[-1].ranges)
-        assert np.isnan(ranges).mean() < 0.05       # the room's walls answer every beam
+        assert np.isnan(ranges).mean() < 0.05  # the room's walls answer every beam
 
 
 def test_scanner_bridge_survives_a_hostile_scanner():
@@ -230,19 +252,32 @@ def test_scanner_bridge_survives_a_hostile_scanner():
     ranges = EmulatedScene([]).scan(params, 0.0, 0)
 
     def telegram(counter, **kw):
-        return cola_a.encode_scan(cola_a.scan_from_ranges(
-            ranges, angle_min=float(beam_angles(params)[0]),
-            angle_increment=math.radians(params.resolution_deg), scan_counter=counter,
-            time_since_startup_us=1000 * counter, **kw))
+        return cola_a.encode_scan(
+            cola_a.scan_from_ranges(
+                ranges,
+                angle_min=float(beam_angles(params)[0]),
+                angle_increment=math.radians(params.resolution_deg),
+                scan_counter=counter,
+                time_since_startup_us=1000 * counter,
+                **kw,
+            )
+        )
 
     def hostile():
         server.settimeout(2.0)
         client, _ = server.accept()
-        client.recv(1024)                                        # sEN LMDscandata 1
-        for data in (b"\x00\xff junk \x03", telegram(1), telegram(1),          # replay
-                     telegram(0), telegram(2, device_error=True),              # order, error
-                     b"\x02sSN LMDscandata 1 2 3\x03", b"\x02" + b"A" * 2000,  # malformed
-                     telegram(3), telegram(4)):
+        client.recv(1024)  # sEN LMDscandata 1
+        for data in (
+            b"\x00\xff junk \x03",
+            telegram(1),
+            telegram(1),  # replay
+            telegram(0),
+            telegram(2, device_error=True),  # order, error
+            b"\x02sSN LMDscandata 1 2 3\x03",
+            b"\x02" + b"A" * 2000,  # malformed
+            telegram(3),
+            telegram(4),
+        ):
             client.sendall(data)
             time.sleep(0.01)
         time.sleep(0.3)

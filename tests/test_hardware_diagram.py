@@ -124,20 +124,35 @@ def test_builds_with_the_sim_subsystem_names():
     assert uses_lcm(scenario)
     ssm = make_ssm_diagram(scenario, lcm=DrakeLcm("memq://"))
     assert isinstance(ssm, SsmDiagram)
-    for name in ("tracker", "robot_circles", "ssm_controller", "robot_status_receiver",
-                 "scan_receiver_a", "scan_receiver_b", "command_sender", "command_publisher"):
+    for name in (
+        "tracker",
+        "robot_circles",
+        "ssm_controller",
+        "robot_status_receiver",
+        "scan_receiver_a",
+        "scan_receiver_b",
+        "command_sender",
+        "command_publisher",
+    ):
         assert ssm.diagram.HasSubsystemNamed(name), name
     assert not ssm.diagram.HasSubsystemNamed("plant")
 
 
 def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
-    person = PersonConfig(id=1, start_time=1.0, waypoints=[[0.0, 3.4], [0.0, 1.7], [0.0, 3.4]],
-                          speeds=[2.0, 2.0], dwells=[0.2, 0.0], acceleration=3.0)
+    person = PersonConfig(
+        id=1,
+        start_time=1.0,
+        waypoints=[[0.0, 3.4], [0.0, 1.7], [0.0, 3.4]],
+        speeds=[2.0, 2.0],
+        dwells=[0.2, 0.0],
+        acceleration=3.0,
+    )
     scenario = _scenario([person])
     lcm = DrakeLcm("memq://")
     ssm = make_ssm_diagram(scenario, lcm=lcm, with_loggers=False)
-    loopback = Loopback(ssm, ssm.create_simulator(realtime_rate=0.0, clock_offset=0.0), lcm,
-                        ims_rate_hz=100.0)
+    loopback = Loopback(
+        ssm, ssm.create_simulator(realtime_rate=0.0, clock_offset=0.0), lcm, ims_rate_hz=100.0
+    )
     loopback.run(5.0)
     s = loopback.series()
     stops = np.flatnonzero((s["command"][1:] == Command.STOP) & (s["command"][:-1] != 2)) + 1
@@ -152,7 +167,9 @@ def test_person_approach_pauses_and_clearing_resumes_and_replays(tmp_path):
     loopback.write_log(log)
     first = replay(log, scenario, live=True)
     second = replay(log, scenario)
-    assert first.summary["verdict"] == "pass" and first.summary["replay"]["distance_source"] == "ims"
+    assert (
+        first.summary["verdict"] == "pass" and first.summary["replay"]["distance_source"] == "ims"
+    )
     assert first.comparison["same_verdict"] and first.comparison["replay_stops"] == 1
     assert first.comparison["command_agreement"] > 0.99
     for key, values in first.series.items():
@@ -174,11 +191,11 @@ def test_garbage_scans_stop_and_are_counted():
         if not (item.kind.startswith("scan_") and _during_fault(item)):
             return [(item.produced, item)]
         choice = item.message.sequence % 3
-        if choice == 0:                                    # random bytes
+        if choice == 0:  # random bytes
             data = rng.integers(0, 256, int(rng.integers(1, 2000)), dtype=np.uint8).tobytes()
-        elif choice == 1:                                  # truncated datagram
+        elif choice == 1:  # truncated datagram
             data = item.data[: len(item.data) // 2]
-        else:                                              # decodes, but negative ranges
+        else:  # decodes, but negative ranges
             msg = ssm_lcm.laser_scan_t.decode(item.data)
             msg.ranges = [-1.0] * msg.num_ranges
             data = msg.encode()
@@ -195,12 +212,12 @@ def test_garbage_robot_status_stops_and_is_counted():
         msg = ssm_lcm.robot_status_t.decode(item.data)
         choice = msg.sequence % 3
         if choice == 0:
-            data = b"\x00" * 8 + item.data[8:]             # wrong fingerprint
+            data = b"\x00" * 8 + item.data[8:]  # wrong fingerprint
         elif choice == 1:
             msg.joint_position = [math.nan] * msg.num_joints
             data = msg.encode()
         else:
-            msg.utime += 2_000_000                          # stamped 2 s in the future
+            msg.utime += 2_000_000  # stamped 2 s in the future
             data = msg.encode()
         return [(item.produced, Outgoing(item.channel, data, item.produced, "garbage"))]
 
@@ -214,8 +231,7 @@ def test_delayed_scans_stop():
         return [(item.produced + (0.5 if late else 0.0), item)]
 
     # The delay never ends, so the robot must stay stopped (no resume check).
-    _run([delay], "tracks", [StopReason.TRACKER_UNHEALTHY, StopReason.STALE_TRACKS],
-         resumes=False)
+    _run([delay], "tracks", [StopReason.TRACKER_UNHEALTHY, StopReason.STALE_TRACKS], resumes=False)
 
 
 def test_replayed_robot_status_stops_and_is_counted():
@@ -227,7 +243,7 @@ def test_replayed_robot_status_stops_and_is_counted():
         if item.produced < T_FAULT:
             recorded.append(item)
             return [(item.produced, item)]
-        if _during_fault(item):   # the live stream is replaced by old messages
+        if _during_fault(item):  # the live stream is replaced by old messages
             old = recorded[len(recorded) // 2 + (item.message.sequence % 20)]
             return [(item.produced, Outgoing(old.channel, old.data, item.produced, "replay"))]
         return [(item.produced, item)]
@@ -276,7 +292,7 @@ def test_injected_commands_from_another_sender_are_ignored_by_the_robot():
         loopback.inject(scenario.robot.command_channel, forged.encode(), T_FAULT + 0.01 * k)
     loopback.run(T_FAULT + 0.2)
     assert loopback.filter.stats["unauthenticated"] == 5
-    assert gate.accepted > before          # the real SSM's commands still flow
+    assert gate.accepted > before  # the real SSM's commands still flow
 
 
 @pytest.mark.parametrize("value", [-2, 0])
@@ -315,7 +331,7 @@ def test_spoofed_resumes_never_release_a_stopped_robot(authenticated):
         k += 1
     loopback.run(T_END)
     s = loopback.series()
-    limit = _limits(scenario, "scan") + 0.3        # + respond and stop phases
+    limit = _limits(scenario, "scan") + 0.3  # + respond and stop phases
     held = (s["t"] > T_FAULT + limit) & (s["t"] < T_FAULT + FAULT_DURATION)
     assert held.sum() > 50
     assert np.all(s["paused"][held] > 0.5) and np.all(s["rail_velocity"][held] == 0.0)
@@ -326,7 +342,7 @@ def test_spoofed_resumes_never_release_a_stopped_robot(authenticated):
         assert stats["unauthenticated"] >= 100
     else:
         assert stats["held"] + loopback.filter.rejections.get("sequence", 0) >= 100
-    assert loopback.robot.gate.rejected.get("HOLD", 0) == 0   # the bridge held them back
+    assert loopback.robot.gate.rejected.get("HOLD", 0) == 0  # the bridge held them back
 
 
 def test_unauthenticated_runs_are_explicit_and_warned(caplog):

@@ -31,9 +31,11 @@ OK, WHY = netns.unshare_available()
 needs_netns = pytest.mark.skipif(not OK, reason=f"private network namespace unavailable: {WHY}")
 
 # A quick approach: in at 2 m/s to 1.6 m from the rail, 0.5 s there, out again.
-PERSON = ("{people: [{id: 1, kind: mannequin, start_time: 0.5, "
-          "waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]], speeds: [2.0, 2.0], "
-          "dwells: [0.5, 0.0], acceleration: 3.0}]}")
+PERSON = (
+    "{people: [{id: 1, kind: mannequin, start_time: 0.5, "
+    "waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]], speeds: [2.0, 2.0], "
+    "dwells: [0.5, 0.0], acceleration: 3.0}]}"
+)
 
 
 @needs_netns
@@ -41,9 +43,25 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ)
     result = subprocess.run(
-        [sys.executable, "-m", "experiments.hardware_run", "--out", str(out), "--set", PERSON,
-         "--settle", "5.0", "--startup-timeout", "150"],
-        capture_output=True, text=True, timeout=420, env=env, check=False)
+        [
+            sys.executable,
+            "-m",
+            "experiments.hardware_run",
+            "--out",
+            str(out),
+            "--set",
+            PERSON,
+            "--settle",
+            "5.0",
+            "--startup-timeout",
+            "150",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=420,
+        env=env,
+        check=False,
+    )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     run = json.loads((out / "run.json").read_text())
     assert run["private_netns"]
@@ -94,9 +112,10 @@ SIM_RATES = "{ssm: {period: 0.02}, tracker: !LaserTracker {tracker: {scan_period
 def test_latency_bench_returns_figures(tmp_path):
     # The pipeline's behaviour, not its figures: the SSM side ticks at the simulation's
     # rates here (the bench's 5 ms ticks need an idle machine to keep to the wall clock).
-    figures = measure_latency(8, log_dir=str(tmp_path), startup_timeout=150.0,
-                              stop_timeout=30.0, overrides=SIM_RATES)
-    assert figures["samples"] == 8 and figures["timeouts"] == 0   # every trigger stopped it
+    figures = measure_latency(
+        8, log_dir=str(tmp_path), startup_timeout=150.0, stop_timeout=30.0, overrides=SIM_RATES
+    )
+    assert figures["samples"] == 8 and figures["timeouts"] == 0  # every trigger stopped it
     assert figures["authenticated"]
     for key in ("median_ms", "p99_ms", "min_ms", "max_ms"):
         assert math.isfinite(figures[key]) and figures[key] > 0

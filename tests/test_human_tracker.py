@@ -35,7 +35,7 @@ ANGLES = np.deg2rad(-90.0 + 0.5 * np.arange(361))
 X_RA = Pose2d(-2.45, 0.05, 0.03)
 X_RB = Pose2d(2.5, -0.05, math.pi - 0.02)
 SCANNERS = {"a": (X_RA, ANGLES), "b": (X_RB, ANGLES)}
-PHASE = {"a": 0.0, "b": 0.4 * T}         # the scanners are not synchronised
+PHASE = {"a": 0.0, "b": 0.4 * T}  # the scanners are not synchronised
 LEG_RADIUS = 0.06
 COLUMNS = np.array([[-1.2, 2.2, 0.15], [1.2, -2.2, 0.15]])
 CONVEYOR_LEGS = np.array([[0.8, 1.6, 0.02], [1.6, 1.6, 0.02], [0.8, 2.0, 0.02], [1.6, 2.0, 0.02]])
@@ -56,7 +56,7 @@ def render(X_RS: Pose2d, circles: np.ndarray, rng, noise=NOISE, walls=True) -> n
     if len(circles):
         d = np.asarray(circles)[:, :2] - o
         along = u @ d.T
-        disc = along ** 2 - (np.sum(d * d, axis=1) - np.asarray(circles)[:, 2] ** 2)
+        disc = along**2 - (np.sum(d * d, axis=1) - np.asarray(circles)[:, 2] ** 2)
         t = np.where(disc >= 0, along - np.sqrt(np.abs(disc)), np.inf)
         t = np.where(t > 0, t, np.inf)
         ranges = t.min(axis=1)
@@ -79,8 +79,12 @@ def legs_of(p, v, t, stance=0.2, swing=0.15, facing=(1.0, 0.0)) -> np.ndarray:
     forward = v / speed if speed > 1e-6 else np.asarray(facing, float) / np.hypot(*facing)
     lateral = np.array([-forward[1], forward[0]])
     offset = swing * min(speed, 1.5) * math.sin(2 * math.pi * 0.9 * t) if speed > 1e-6 else 0.0
-    return np.array([[*(p + 0.5 * stance * lateral + offset * forward), LEG_RADIUS],
-                     [*(p - 0.5 * stance * lateral - offset * forward), LEG_RADIUS]])
+    return np.array(
+        [
+            [*(p + 0.5 * stance * lateral + offset * forward), LEG_RADIUS],
+            [*(p - 0.5 * stance * lateral - offset * forward), LEG_RADIUS],
+        ]
+    )
 
 
 @dc.dataclass
@@ -151,7 +155,8 @@ def test_params_yaml_and_validate():
     params = yaml_load_typed(
         schema=HumanTrackerParams,
         data="max_objects: 4\nmonitored_region: [-1, 1, -1, 1]\n"
-             "protected_region: [-0.5, 0.5, -0.5, 0.5]\npairing_distance: 0.7\n")
+        "protected_region: [-0.5, 0.5, -0.5, 0.5]\npairing_distance: 0.7\n",
+    )
     assert params.max_objects == 4
     assert params.monitored_region == [-1.0, 1.0, -1.0, 1.0]
     assert params.pairing_distance == 0.7
@@ -176,10 +181,14 @@ def test_background_model_statistics():
     model.start()
     rng = np.random.default_rng(1)
     for k in range(10):
-        ranges = np.array([2.0 + rng.normal(0, 0.01),
-                           np.inf if k < 8 else 3.0,    # mostly no return -> inf
-                           np.nan if k < 7 else 1.0,    # mostly dropout -> unknown -> inf
-                           1.5 if k else 0.5])          # one outlier does not matter
+        ranges = np.array(
+            [
+                2.0 + rng.normal(0, 0.01),
+                np.inf if k < 8 else 3.0,  # mostly no return -> inf
+                np.nan if k < 7 else 1.0,  # mostly dropout -> unknown -> inf
+                1.5 if k else 0.5,
+            ]
+        )  # one outlier does not matter
         done = model.add(ranges)
     assert done and model.ready and not model.recording
     assert model.ranges[0] == pytest.approx(2.0, abs=0.03)
@@ -210,8 +219,9 @@ def test_stationary_person_stays_foreground_and_column_stays_background():
         # The static objects never produce a foreground point.
         for points in tracker.memory.foreground.values():
             if points.size:
-                near_static = np.hypot(points[:, None, 0] - STATIC[None, :, 0],
-                                       points[:, None, 1] - STATIC[None, :, 1])
+                near_static = np.hypot(
+                    points[:, None, 0] - STATIC[None, :, 0], points[:, None, 1] - STATIC[None, :, 1]
+                )
                 assert np.all(near_static > STATIC[None, :, 2] + 0.15)
         if k >= 3:
             rows = confirmed_rows(tracker)
@@ -276,7 +286,7 @@ def test_cluster_bridges_nan_and_splits_wide_objects():
     ranges = render(X_RA, np.vstack((STATIC, leg)), rng, noise=0.002)
     fg_beams = np.flatnonzero(background.foreground(ranges))
     assert fg_beams.size >= 5
-    ranges[fg_beams[fg_beams.size // 2]] = np.nan          # a dropout inside the leg
+    ranges[fg_beams[fg_beams.size // 2]] = np.nan  # a dropout inside the leg
     _, centres, _ = cluster_legs(config, ranges, background.foreground(ranges), params)
     assert centres.shape[0] == 1
     # A 0.9 m wide object (a cart side) becomes several pieces, none dropped.
@@ -333,8 +343,9 @@ def run(tracker, walkers, ticks, tick0, rng, metric=None, on_tick=None):
             present = [w for w in walkers if w.visible(t)]
             gt_xy = np.array([w.at(t)[0] for w in present]).reshape(-1, 2)
             gt_v = np.array([w.at(t)[1] for w in present]).reshape(-1, 2)
-            metric.update([w.gt_id for w in present], gt_xy, rows[:, 1], rows[:, 2:4],
-                          gt_v, rows[:, 4:6])
+            metric.update(
+                [w.gt_id for w in present], gt_xy, rows[:, 1], rows[:, 2:4], gt_v, rows[:, 4:6]
+            )
         if on_tick is not None:
             on_tick(k, t, rows)
     return tick0 + ticks
@@ -348,13 +359,20 @@ def test_crossing_walkers_keep_their_ids(lateral_gap):
     s = 1.2 / math.sqrt(2.0)
     # Perpendicular paths through the centre; the second walker is delayed so
     # that they pass lateral_gap apart (closest approach).
-    delay = math.sqrt(2.0) * lateral_gap / 1.2    # closest approach = v·delay/√2
+    delay = math.sqrt(2.0) * lateral_gap / 1.2  # closest approach = v·delay/√2
     w1 = Walker(start=(-1.5, -1.5), velocity=(s, s), t0=t0, gt_id=1)
     w2 = Walker(start=(-1.5, 1.5), velocity=(s, -s), t0=t0 + delay, gt_id=2)
     metric = ClearMot()
     closest = []
-    run(tracker, [w1, w2], int(3.4 / T), tick, rng, metric,
-        on_tick=lambda k, t, rows: closest.append(np.hypot(*(w1.at(t)[0] - w2.at(t)[0]))))
+    run(
+        tracker,
+        [w1, w2],
+        int(3.4 / T),
+        tick,
+        rng,
+        metric,
+        on_tick=lambda k, t, rows: closest.append(np.hypot(*(w1.at(t)[0] - w2.at(t)[0]))),
+    )
     summary = metric.summary()
     assert min(closest) < lateral_gap + 0.05
     assert summary["id_switches"] == 0, summary
@@ -387,9 +405,14 @@ def test_association_is_gated_and_globally_optimal():
     tracker = LaserPersonTracker({"a": (Pose2d(), ANGLES)}, params)
     table = tracker.memory.tracks
     P = np.diag([0.01, 0.01, 0.1, 0.1])[None].repeat(3, axis=0)
-    table.append(np.array([[0.0, 0.0, 0, 0], [0.5, 0.0, 0, 0], [3.0, 0.0, 0, 0]]), P,
-                 np.array([1, 2, 3]), 0.0, np.ones(3, dtype=bool))
-    variance = np.full(4, params.measurement_std ** 2)
+    table.append(
+        np.array([[0.0, 0.0, 0, 0], [0.5, 0.0, 0, 0], [3.0, 0.0, 0, 0]]),
+        P,
+        np.array([1, 2, 3]),
+        0.0,
+        np.ones(3, dtype=bool),
+    )
+    variance = np.full(4, params.measurement_std**2)
     # Both tracks' nearest measurement is m0; the optimal assignment gives
     # t0-m0 and t1-m1. m2 is 0.5 m from t2 (~4.5 sigma): outside the
     # Mahalanobis gate. m3 is far from everything.
@@ -407,10 +430,11 @@ def test_association_is_gated_and_globally_optimal():
 def test_kalman_filter_is_consistent():
     """On targets that really follow the white-acceleration model, the filter's
     normalised estimation error squared averages the state dimension (4)."""
-    params = HumanTrackerParams(measurement_std=0.03, acceleration_variance=1.0,
-                                monitored_region=[-50.0, 50.0, -50.0, 50.0])
+    params = HumanTrackerParams(
+        measurement_std=0.03, acceleration_variance=1.0, monitored_region=[-50.0, 50.0, -50.0, 50.0]
+    )
     q, sigma, dt = params.acceleration_variance, params.measurement_std, 1.0 / 75.0
-    Q1 = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    Q1 = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
     rng = np.random.default_rng(9)
     nees = []
     for _ in range(40):
@@ -443,7 +467,7 @@ def test_kalman_filter_alone_converges():
         z = np.array([[0.2, -1.0]]) + v * t
         tracker._track(memory, Detections(t, {}, z, z, np.array([True])))
     assert np.hypot(*(memory.tracks.x[0, 2:] - v)) < 0.01
-    assert memory.tracks.P[0, 2, 2] < 0.1 * params.initial_velocity_std ** 2
+    assert memory.tracks.P[0, 2, 2] < 0.1 * params.initial_velocity_std**2
 
 
 def test_prediction_decays_velocity_and_grows_covariance():
@@ -482,7 +506,7 @@ def test_confirmed_within_three_scans_of_entering():
     present, confirmed = [], []
     for k in range(40):
         scans = scans_at(tick + k, [walker], rng)
-        for name in ("a", "b"):                # scan by scan, in stamp order
+        for name in ("a", "b"):  # scan by scan, in stamp order
             tracker.process({name: scans[name]})
             t = scans[name][0]
             p = walker.at(t)[0]
@@ -504,14 +528,20 @@ def test_lost_inside_protected_area_is_held_until_rerecorded():
     track_id = rows[0, 1]
     lost_at = walker.at(t0 + 1.0)[0]
     history = []
-    run(tracker, [walker], int(20.0 / T), end, rng,
-        on_tick=lambda k, t, rows: history.append(rows.copy()))
+    run(
+        tracker,
+        [walker],
+        int(20.0 / T),
+        end,
+        rng,
+        on_tick=lambda k, t, rows: history.append(rows.copy()),
+    )
     assert all(r.shape[0] == 1 and r[0, 1] == track_id for r in history)
-    assert healthy(tracker)           # a held track is not a fault ...
+    assert healthy(tracker)  # a held track is not a fault ...
     last = history[-1][0]
-    assert np.hypot(last[4], last[5]) < 0.01        # ... it stands still ...
+    assert np.hypot(last[4], last[5]) < 0.01  # ... it stands still ...
     assert np.hypot(*(last[2:4] - lost_at)) < 1.0  # ... near where it was lost ...
-    assert last[6] > params.person_radius + 1.0     # ... with a grown radius.
+    assert last[6] > params.person_radius + 1.0  # ... with a grown radius.
     radii = [r[0, 6] for r in history]
     assert radii[-1] >= radii[len(radii) // 2] >= radii[5]
     # Only the explicit command clears it.
@@ -532,8 +562,14 @@ def test_lost_outside_protected_area_times_out():
     # Standing at y = 2.6: inside the monitored region, outside the protected one.
     walker = Walker(start=(0.3, 2.6), t0=t0, vanish=t0 + 0.5, gt_id=1)
     counts = []
-    run(tracker, [walker], int(2.5 / T), tick, rng,
-        on_tick=lambda k, t, rows: counts.append((t - t0, rows.shape[0])))
+    run(
+        tracker,
+        [walker],
+        int(2.5 / T),
+        tick,
+        rng,
+        on_tick=lambda k, t, rows: counts.append((t - t0, rows.shape[0])),
+    )
     assert all(n == 1 for t, n in counts if 0.2 < t < 0.5 + params.coast_timeout - 0.05)
     assert all(n == 0 for t, n in counts if t > 0.5 + params.coast_timeout + 0.05)
 
@@ -544,8 +580,14 @@ def test_track_leaving_through_the_boundary_is_deleted():
     t0 = tick * T
     walker = Walker(start=(0.5, 1.0), velocity=(0.0, 1.3), t0=t0, gt_id=1)
     log = []
-    run(tracker, [walker], int(1.9 / T), tick, rng,
-        on_tick=lambda k, t, rows: log.append((walker.at(t)[0][1], rows.shape[0])))
+    run(
+        tracker,
+        [walker],
+        int(1.9 / T),
+        tick,
+        rng,
+        on_tick=lambda k, t, rows: log.append((walker.at(t)[0][1], rows.shape[0])),
+    )
     assert all(n == 1 for y, n in log if 1.1 < y < 2.9)
     assert all(n == 0 for y, n in log if y > 3.1)
 
@@ -598,7 +640,7 @@ def test_unhealthy_on_dropouts_invalid_and_silent_scanners():
     tracker.start_background()
     for k in range(tracker.params.background_frames):
         scans = scans_at(tick + 20 + k, [], rng)
-        scans["a"][2][100:200] = np.nan         # 28 % of a's beams never return
+        scans["a"][2][100:200] = np.nan  # 28 % of a's beams never return
         tracker.process(scans)
     assert any("recording failed" in r for r in tracker.health())
     tracker.process(scans_at(tick + 40, [], rng))
@@ -634,7 +676,7 @@ def test_scans_are_processed_in_stamp_order(monkeypatch):
 
     monkeypatch.setattr(tracker, "_process_group", spy)
     scans = scans_at(tick, [], rng)
-    scans["a"] = (scans["b"][0] + 0.005, True, scans["a"][2])     # a is newer than b
+    scans["a"] = (scans["b"][0] + 0.005, True, scans["a"][2])  # a is newer than b
     tracker.process(scans)
     assert [g[0][0] for g in order] == ["b", "a"]
     assert tracker.memory.time == pytest.approx(scans["a"][0])
@@ -652,7 +694,9 @@ def test_scans_are_processed_in_stamp_order(monkeypatch):
 
 def fix_scans(system, context, scans):
     for name, (stamp, valid, ranges) in scans.items():
-        system.GetInputPort(f"scan_{name}").FixValue(context, formats.pack_scan(stamp, valid, ranges))
+        system.GetInputPort(f"scan_{name}").FixValue(
+            context, formats.pack_scan(stamp, valid, ranges)
+        )
 
 
 def test_leaf_system_in_simulator(caplog):
@@ -661,11 +705,17 @@ def test_leaf_system_in_simulator(caplog):
     system = HumanTracker(SCANNERS, params)
     names = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
     assert names == ["scan_a", "scan_b", "record_background"]
-    sizes = {system.get_output_port(i).get_name(): system.get_output_port(i).size()
-             for i in range(system.num_output_ports())}
-    assert sizes == {"tracked_objects": formats.tracks_size(5),
-                     "background_ranges_a": 361, "background_ranges_b": 361,
-                     "foreground_points": 3 * 722, "leg_clusters": 3 * params.max_leg_clusters}
+    sizes = {
+        system.get_output_port(i).get_name(): system.get_output_port(i).size()
+        for i in range(system.num_output_ports())
+    }
+    assert sizes == {
+        "tracked_objects": formats.tracks_size(5),
+        "background_ranges_a": 361,
+        "background_ranges_b": 361,
+        "foreground_points": 3 * 722,
+        "leg_clusters": 3 * params.max_leg_clusters,
+    }
     assert "pydrake_system" in HumanTracker.__doc__
     assert not system.HasAnyDirectFeedthrough()
     context = system.CreateDefaultContext()
@@ -682,7 +732,7 @@ def test_leaf_system_in_simulator(caplog):
 
     for k in range(params.background_frames):
         _, ok, _ = step(k, [])
-        assert ok == (k == params.background_frames - 1)    # recording, then done
+        assert ok == (k == params.background_frames - 1)  # recording, then done
     background = system.GetOutputPort("background_ranges_a").Eval(context)
     assert np.all(np.isfinite(background)) and background.min() > 0.5
     k0 = params.background_frames

@@ -86,8 +86,11 @@ def test_the_walk_finds_the_packages():
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_imports_run_one_way(module):
     package = module.split(".")[0]
-    wrong = [(target, line) for target, _, line in GRAPH[module]
-             if target.split(".")[0] not in ALLOWED[package] | {package}]
+    wrong = [
+        (target, line)
+        for target, _, line in GRAPH[module]
+        if target.split(".")[0] not in ALLOWED[package] | {package}
+    ]
     assert not wrong, f"{module} imports against the layering: {wrong}"
 
 
@@ -109,9 +112,12 @@ def _local_imports(path: Path) -> list[tuple[str, int]]:
 
 
 def test_no_function_local_imports():
-    hidden = sorted(f"{MODULES[m].relative_to(ROOT)}:{line} imports {name}"
-                    for m in MODULES for name, line in _local_imports(MODULES[m])
-                    if (m, name) not in OPTIONAL_LOCAL_IMPORTS)
+    hidden = sorted(
+        f"{MODULES[m].relative_to(ROOT)}:{line} imports {name}"
+        for m in MODULES
+        for name, line in _local_imports(MODULES[m])
+        if (m, name) not in OPTIONAL_LOCAL_IMPORTS
+    )
     assert not hidden, "\n".join(hidden)
 
 
@@ -126,7 +132,7 @@ def test_no_import_cycles():
         stack.append(node)
         for target in edges.get(node, ()):
             if state.get(target) == 1:
-                cycles.append([*stack[stack.index(target):], target])
+                cycles.append([*stack[stack.index(target) :], target])
             elif target not in state:
                 visit(target)
         stack.pop()

@@ -34,27 +34,39 @@ def _quiet(**kw) -> ImsConfig:
 
 
 def _g(record):
-    return record[IMS["g_x"]:IMS["g_z"] + 1]
+    return record[IMS["g_x"] : IMS["g_z"] + 1]
 
 
 def _m(record):
-    return record[IMS["m_x"]:IMS["m_z"] + 1]
+    return record[IMS["m_x"] : IMS["m_z"] + 1]
 
 
 def test_config_yaml_and_validation():
-    config = yaml_load_typed(schema=ImsConfig, data="""
+    config = yaml_load_typed(
+        schema=ImsConfig,
+        data="""
 rate_hz: 120
 ims_frame: {xyz: [1, 2, 0], rpy: [0, 0, 0.5]}
 swap_episodes: [[3, 4]]
 coverage_polygon: []
-""", defaults=ImsConfig())
+""",
+        defaults=ImsConfig(),
+    )
     config.validate()
     assert config.rate_hz == 120 and config.ims_frame.rpy[2] == 0.5
     assert config.swap_episodes == [[3, 4]] and config.coverage_polygon == []
-    for bad, field in ((dc.replace(config, rate_hz=0.0), "rate_hz"),
-                       (dc.replace(config, coverage_polygon=[[0, 0], [1, 1]]), "coverage"),
-                       (dc.replace(config, swap_episodes=[[2, 1]]), "swap_episodes"),
-                       (dc.replace(config, ims_frame=RigidPose(xyz=[0, 0]),), "ims_frame")):
+    for bad, field in (
+        (dc.replace(config, rate_hz=0.0), "rate_hz"),
+        (dc.replace(config, coverage_polygon=[[0, 0], [1, 1]]), "coverage"),
+        (dc.replace(config, swap_episodes=[[2, 1]]), "swap_episodes"),
+        (
+            dc.replace(
+                config,
+                ims_frame=RigidPose(xyz=[0, 0]),
+            ),
+            "ims_frame",
+        ),
+    ):
         with pytest.raises(ValueError, match=field):
             bad.validate()
 
@@ -64,12 +76,12 @@ def test_frame_and_target_offset_are_applied_exactly():
     core = ImsCore(config)
     record = core.sample(1.0, TCP, PERSON_XY)
     X_RI = config.ims_frame.transform()
-    expected_g = (X_RI.inverse() @ TCP @ config.gripper_target.transform())
+    expected_g = X_RI.inverse() @ TCP @ config.gripper_target.transform()
     np.testing.assert_allclose(_g(record), expected_g.translation(), atol=1e-12)
-    rpy = record[IMS["g_roll"]:IMS["g_yaw"] + 1]
+    rpy = record[IMS["g_roll"] : IMS["g_yaw"] + 1]
     np.testing.assert_allclose(
-        RollPitchYaw(*rpy).ToRotationMatrix().matrix(), expected_g.rotation().matrix(),
-        atol=1e-9)
+        RollPitchYaw(*rpy).ToRotationMatrix().matrix(), expected_g.rotation().matrix(), atol=1e-9
+    )
     p_m = [PERSON_XY[0], PERSON_XY[1], config.mannequin_target_height]
     np.testing.assert_allclose(X_RI @ _m(record), p_m, atol=1e-12)
     # The hidden X and Z really are unknown to a naive reading: IMS numbers are not R numbers.
@@ -77,8 +89,9 @@ def test_frame_and_target_offset_are_applied_exactly():
 
 
 def test_clock_epoch_drift_and_receive_times():
-    config = ImsConfig(clock_epoch=500.0, clock_drift_ppm=50.0, receive_latency=0.006,
-                       receive_jitter=0.004)
+    config = ImsConfig(
+        clock_epoch=500.0, clock_drift_ppm=50.0, receive_latency=0.006, receive_jitter=0.004
+    )
     core = ImsCore(config)
     t = np.arange(0, 3000) / config.rate_hz
     rows = np.array([core.sample(tk, TCP, PERSON_XY) for tk in t])
@@ -151,8 +164,9 @@ def test_swap_episodes_exchange_the_targets():
     np.testing.assert_allclose(_g(after), _g(before))
     # The analysis side repairs it by continuity.
     rows = np.array([core.sample(k / 100, TCP, PERSON_XY) for k in range(150, 300)])
-    _, _, swapped = ia.detect_target_swaps(rows[:, IMS["g_x"]:IMS["g_z"] + 1],
-                                           rows[:, IMS["m_x"]:IMS["m_z"] + 1])
+    _, _, swapped = ia.detect_target_swaps(
+        rows[:, IMS["g_x"] : IMS["g_z"] + 1], rows[:, IMS["m_x"] : IMS["m_z"] + 1]
+    )
     t = np.arange(150, 300) / 100
     np.testing.assert_array_equal(swapped, (t >= 2.0 - 1e-9) & (t < 2.5 - 1e-9))
 
@@ -170,8 +184,15 @@ def test_logs_in_a_diagram(kinematics, nominal_q):
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
     person = builder.AddSystem(ConstantVectorSource([1.0, 1.0, 0.0, 3.0, 0.0, 0.0]))
-    handles = add_ims(builder, source.get_output_port(), person.get_output_port(), kinematics,
-                      1, ImsConfig(), RobotLogConfig())
+    handles = add_ims(
+        builder,
+        source.get_output_port(),
+        person.get_output_port(),
+        kinematics,
+        1,
+        ImsConfig(),
+        RobotLogConfig(),
+    )
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(2.0)
     ims, robot = handles.records(simulator.get_context())

@@ -37,6 +37,7 @@ def quiet(**kwargs) -> LaserScannerParams:
 
 # --- parameters --------------------------------------------------------------
 
+
 def test_defaults_are_lms291():
     params = LaserScannerParams().validate()
     angles = beam_angles(params)
@@ -55,16 +56,21 @@ def test_full_circle_has_no_duplicate_beam():
 
 
 def test_yaml_load_typed():
-    params = yaml_load_typed(schema=LaserScannerParams, data=(
-        "name: b\nfov_deg: 90\nresolution_deg: 1.0\nseed: 7\nmount_x: 2.5\nmount_yaw: 3.14\n"))
+    params = yaml_load_typed(
+        schema=LaserScannerParams,
+        data=(
+            "name: b\nfov_deg: 90\nresolution_deg: 1.0\nseed: 7\nmount_x: 2.5\nmount_yaw: 3.14\n"
+        ),
+    )
     assert params.name == "b" and params.seed == 7 and params.num_beams() == 91
     assert params.X_WS().x == 2.5 and params.rate_hz == 37.5
     params.validate()
 
 
 def test_validate_names_every_bad_field():
-    bad = LaserScannerParams(rate_hz=0.0, dropout_probability=1.5, resolution_deg=0.7,
-                             min_range=-1.0, seed=-2)
+    bad = LaserScannerParams(
+        rate_hz=0.0, dropout_probability=1.5, resolution_deg=0.7, min_range=-1.0, seed=-2
+    )
     with pytest.raises(ValueError) as info:
         bad.validate()
     message = str(info.value)
@@ -78,6 +84,7 @@ def test_validate_names_every_bad_field():
 
 
 # --- ray casting --------------------------------------------------------------
+
 
 def test_circle_straight_ahead():
     ranges = cast_rays([1.0, 2.0], [0.0, math.pi / 2], [[6.0, 2.0, 0.5]], [], 30.0)
@@ -93,8 +100,9 @@ def test_tangent_rays():
     assert cast_rays([0, 0], [0.0], [[5.0, 1.0, 1.0]], [], 30.0)[0] == 5.0
     # Generic tangent: circle at distance D = 4, r = 1, tangent angle asin(1/4).
     tangent = math.asin(0.25)
-    inside, outside = cast_rays([0, 0], [tangent - 1e-9, tangent + 1e-9],
-                                [[4.0, 0.0, 1.0]], [], 30.0)
+    inside, outside = cast_rays(
+        [0, 0], [tangent - 1e-9, tangent + 1e-9], [[4.0, 0.0, 1.0]], [], 30.0
+    )
     assert inside == pytest.approx(math.sqrt(15.0), abs=1e-3)
     assert outside == math.inf
 
@@ -112,7 +120,7 @@ def test_beam_missing_everything_is_inf():
 
 
 def test_square_box_face():
-    box = square(3.0, 0.0, 1.0)                     # near face x = 2.5, y in [-0.5, 0.5]
+    box = square(3.0, 0.0, 1.0)  # near face x = 2.5, y in [-0.5, 0.5]
     angles = np.array([0.0, 0.1, -0.19, 0.25])
     ranges = cast_rays([0, 0], angles, NO_CIRCLES, [box], 30.0)
     expected = 2.5 / np.cos(angles[:3])
@@ -127,19 +135,23 @@ def test_square_box_face():
     # Through the corner exactly.
     corner = math.atan2(0.5, 2.5)
     assert cast_rays([0, 0], [corner], NO_CIRCLES, [box], 30.0)[0] == pytest.approx(
-        math.hypot(2.5, 0.5), abs=1e-12)
+        math.hypot(2.5, 0.5), abs=1e-12
+    )
 
 
 def test_non_convex_polygon_and_segment():
     # A U opening towards -x: the beam goes into the notch and hits its back wall.
-    u_shape = np.array([[2, -1], [4, -1], [4, 1], [2, 1], [2, 0.5], [3, 0.5], [3, -0.5],
-                        [2, -0.5]], dtype=float)
+    u_shape = np.array(
+        [[2, -1], [4, -1], [4, 1], [2, 1], [2, 0.5], [3, 0.5], [3, -0.5], [2, -0.5]], dtype=float
+    )
     assert cast_rays([0, 0], [0.0], NO_CIRCLES, [u_shape], 30.0)[0] == pytest.approx(3.0)
-    assert cast_rays([0, 0], [math.atan2(0.75, 2.0)], NO_CIRCLES, [u_shape], 30.0)[0] == \
-        pytest.approx(math.hypot(2.0, 0.75))
+    assert cast_rays([0, 0], [math.atan2(0.75, 2.0)], NO_CIRCLES, [u_shape], 30.0)[
+        0
+    ] == pytest.approx(math.hypot(2.0, 0.75))
     wall = np.array([[1.0, -5.0], [1.0, 5.0]])
     assert cast_rays([0, 0], [0.0, math.pi], NO_CIRCLES, [wall], 30.0) == pytest.approx(
-        [1.0, math.inf])
+        [1.0, math.inf]
+    )
 
 
 def test_nearest_of_several_obstacles():
@@ -159,8 +171,9 @@ def test_beam_starting_inside_an_obstacle_reads_zero_then_nan():
     # On the boundary counts as inside.
     assert np.all(cast_rays([0.25, 0.0], angles, NO_CIRCLES, [square(0, 0, 0.5)], 30.0) == 0.0)
     # Inside the notch of the U is outside the polygon.
-    u_shape = np.array([[2, -1], [4, -1], [4, 1], [2, 1], [2, 0.5], [3, 0.5], [3, -0.5],
-                        [2, -0.5]], dtype=float)
+    u_shape = np.array(
+        [[2, -1], [4, -1], [4, 1], [2, 1], [2, 0.5], [3, 0.5], [3, -0.5], [2, -0.5]], dtype=float
+    )
     assert cast_rays([2.5, 0.0], [0.0], NO_CIRCLES, [u_shape], 30.0)[0] == pytest.approx(0.5)
     # The scanner model reports a covered window as unknown, never as free.
     params = LaserScannerParams(mount_x=3.0)
@@ -192,11 +205,15 @@ def _reference_range(origin, angle, circles, polygons):
 def test_vectorised_matches_scalar_reference():
     rng = np.random.default_rng(3)
     for _ in range(5):
-        circles = np.column_stack((rng.uniform(1, 6, 6), rng.uniform(-3, 3, 6),
-                                   rng.uniform(0.05, 0.4, 6)))
-        polygons = [square(x, y, s) for x, y, s in zip(rng.uniform(1, 6, 4),
-                                                        rng.uniform(-3, 3, 4),
-                                                        rng.uniform(0.1, 0.6, 4), strict=True)]
+        circles = np.column_stack(
+            (rng.uniform(1, 6, 6), rng.uniform(-3, 3, 6), rng.uniform(0.05, 0.4, 6))
+        )
+        polygons = [
+            square(x, y, s)
+            for x, y, s in zip(
+                rng.uniform(1, 6, 4), rng.uniform(-3, 3, 4), rng.uniform(0.1, 0.6, 4), strict=True
+            )
+        ]
         angles = rng.uniform(-math.pi / 2, math.pi / 2, 60)
         ranges = cast_rays([0, 0], angles, circles, polygons, 30.0)
         expected = [_reference_range(np.zeros(2), a, circles, polygons) for a in angles]
@@ -214,9 +231,12 @@ def test_noise_statistics():
     angles = beam_angles(params)
     central = np.abs(angles) < math.radians(60)
     truth = 4.0 / np.cos(angles[central])
-    errors = np.concatenate([
-        simulate_scan(params, NO_CIRCLES, WALL, scan_rng(0, k))[central] - truth
-        for k in range(100)])
+    errors = np.concatenate(
+        [
+            simulate_scan(params, NO_CIRCLES, WALL, scan_rng(0, k))[central] - truth
+            for k in range(100)
+        ]
+    )
     n = errors.size
     assert np.all(np.isfinite(errors))
     assert abs(errors.mean()) < 5 * 0.02 / math.sqrt(n)
@@ -227,8 +247,7 @@ def test_noise_statistics():
 
 def test_dropout_fraction_and_nan():
     params = LaserScannerParams(dropout_probability=0.2)
-    scans = np.array([simulate_scan(params, NO_CIRCLES, WALL, scan_rng(0, k))
-                      for k in range(50)])
+    scans = np.array([simulate_scan(params, NO_CIRCLES, WALL, scan_rng(0, k)) for k in range(50)])
     fraction = np.isnan(scans).mean()
     sigma = math.sqrt(0.2 * 0.8 / scans.size)
     assert abs(fraction - 0.2) < 5 * sigma
@@ -246,8 +265,9 @@ def test_min_and_max_range():
     assert np.isnan(close[ahead])
     # Noise never goes below min_range.
     noisy = LaserScannerParams(range_noise_sigma=0.5)
-    values = np.concatenate([simulate_scan(noisy, [[0.3, 0.0, 0.2]], [], scan_rng(1, k))
-                             for k in range(20)])
+    values = np.concatenate(
+        [simulate_scan(noisy, [[0.3, 0.0, 0.2]], [], scan_rng(1, k)) for k in range(20)]
+    )
     values = values[np.isfinite(values)]
     assert values.size > 0 and values.min() >= noisy.min_range
     assert np.any(values == noisy.min_range)
@@ -268,6 +288,7 @@ def test_scan_rng_is_a_function_of_seed_and_index():
 
 
 # --- the LeafSystem -----------------------------------------------------------
+
 
 def _legs_vector(rows, max_legs):
     out = np.zeros((max_legs, formats.NUM_LEG_FIELDS))
@@ -301,7 +322,7 @@ def test_leaf_system_periodic_scans_and_stamps():
     stamp, valid, ranges = formats.unpack_scan(scanner.GetOutputPort("scan").Eval(context))
     assert not valid and np.all(np.isnan(ranges))
 
-    legs = _legs_vector([[1, 2.0, 0.0, 0.06], [0, 1.0, 0.0, 0.06]], 3)   # 2nd row invalid
+    legs = _legs_vector([[1, 2.0, 0.0, 0.06], [0, 1.0, 0.0, 0.06]], 3)  # 2nd row invalid
     scans = _run_scans(scanner, legs, 4)
     angles = beam_angles(params)
     truth = cast_rays([0, 0], angles, [[2.0, 0.0, 0.06]], [column], params.max_range)
@@ -345,26 +366,37 @@ def test_static_scene_scans_are_bit_identical_to_full_ray_casting():
     exactly cast_rays' ranges, also with the origin covered by a leg or a polygon."""
     rng = np.random.default_rng(11)
     for k in range(40):
-        params = LaserScannerParams(mount_x=float(rng.uniform(-3, 3)),
-                                    mount_y=float(rng.uniform(-3, 3)),
-                                    mount_yaw=float(rng.uniform(-math.pi, math.pi)),
-                                    max_range=float(rng.choice([4.0, 30.0])))
-        polygons = [rng.uniform(-4, 4, 2) + rng.uniform(-0.5, 0.5, (int(rng.integers(2, 6)), 2))
-                    for _ in range(int(rng.integers(0, 5)))]
-        if k % 10 == 0:     # a polygon around the scanner
-            polygons.append(np.array([[params.mount_x - 0.1, params.mount_y - 0.1],
-                                      [params.mount_x + 0.1, params.mount_y - 0.1],
-                                      [params.mount_x, params.mount_y + 0.1]]))
+        params = LaserScannerParams(
+            mount_x=float(rng.uniform(-3, 3)),
+            mount_y=float(rng.uniform(-3, 3)),
+            mount_yaw=float(rng.uniform(-math.pi, math.pi)),
+            max_range=float(rng.choice([4.0, 30.0])),
+        )
+        polygons = [
+            rng.uniform(-4, 4, 2) + rng.uniform(-0.5, 0.5, (int(rng.integers(2, 6)), 2))
+            for _ in range(int(rng.integers(0, 5)))
+        ]
+        if k % 10 == 0:  # a polygon around the scanner
+            polygons.append(
+                np.array(
+                    [
+                        [params.mount_x - 0.1, params.mount_y - 0.1],
+                        [params.mount_x + 0.1, params.mount_y - 0.1],
+                        [params.mount_x, params.mount_y + 0.1],
+                    ]
+                )
+            )
         n = int(rng.integers(0, 8))
         circles = np.column_stack((rng.uniform(-4, 4, (n, 2)), rng.uniform(0.03, 0.3, n)))
-        if k % 7 == 0 and n:   # a leg over the window
+        if k % 7 == 0 and n:  # a leg over the window
             circles[0] = [params.mount_x, params.mount_y, 0.1]
         scene = prepare_static_scene(params, pack_polygons(polygons))
         angles_W = beam_angles(params) + params.mount_yaw
-        expected = cast_rays([params.mount_x, params.mount_y], angles_W, circles, polygons,
-                             params.max_range)
-        np.testing.assert_array_equal(cast_rays_static(scene, circles, params.max_range),
-                                      expected)
+        expected = cast_rays(
+            [params.mount_x, params.mount_y], angles_W, circles, polygons, params.max_range
+        )
+        np.testing.assert_array_equal(cast_rays_static(scene, circles, params.max_range), expected)
         np.testing.assert_array_equal(
             simulate_scan(params, circles, polygons, scan_rng(1, k), scene),
-            simulate_scan(params, circles, polygons, scan_rng(1, k)))
+            simulate_scan(params, circles, polygons, scan_rng(1, k)),
+        )

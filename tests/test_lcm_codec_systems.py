@@ -26,16 +26,23 @@ from systems import formats
 from systems.formats import Command, StopReason
 from systems.ssm_controller import SENTINEL, SsmControllerParams
 
-META = codecs.ScanMetadata(scanner="scanner_a", angle_min=-math.pi / 2,
-                           angle_increment=math.radians(0.5), num_beams=361, range_min=0.05,
-                           range_max=30.0, scan_time=1 / 37.5)
+META = codecs.ScanMetadata(
+    scanner="scanner_a",
+    angle_min=-math.pi / 2,
+    angle_increment=math.radians(0.5),
+    num_beams=361,
+    range_min=0.05,
+    range_max=30.0,
+    scan_time=1 / 37.5,
+)
 OFFSET = -1_767_225_600.0  # host µs since 1970 → diagram seconds near 0
 
 
 def _scan_msg(stamp, sequence, ranges=None, **changes):
     ranges = np.linspace(1.0, 5.0, META.num_beams) if ranges is None else ranges
-    msg = codecs.scan_vector_to_msg(formats.pack_scan(stamp, True, ranges), META,
-                                    sequence=sequence, clock_offset=OFFSET)
+    msg = codecs.scan_vector_to_msg(
+        formats.pack_scan(stamp, True, ranges), META, sequence=sequence, clock_offset=OFFSET
+    )
     for key, value in changes.items():
         setattr(msg, key, value)
     return msg
@@ -84,16 +91,24 @@ def test_garbage_on_a_subscribed_channel_does_not_abort_the_simulator():
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     interface = builder.AddSystem(LcmInterfaceSystem(lcm))
-    sub = builder.AddSystem(LcmSubscriberSystem("SCAN", SafeSerializer(ssm_lcm.laser_scan_t),
-                                                interface))
+    sub = builder.AddSystem(
+        LcmSubscriberSystem("SCAN", SafeSerializer(ssm_lcm.laser_scan_t), interface)
+    )
     rx = builder.AddSystem(ScanReceiver(META, timeout=0.2))
     builder.Connect(sub.get_output_port(), rx.GetInputPort("lcm_message"))
     simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
     rx.set_clock_offset(rx.GetMyMutableContextFromRoot(context), OFFSET)
     simulator.Initialize()
-    for k, data in enumerate([b"\xff" * 7, b"", _scan_msg(0.01, 1).encode()[:-3],
-                              ssm_lcm.robot_status_t().encode(), _scan_msg(0.02, 2).encode()]):
+    for k, data in enumerate(
+        [
+            b"\xff" * 7,
+            b"",
+            _scan_msg(0.01, 1).encode()[:-3],
+            ssm_lcm.robot_status_t().encode(),
+            _scan_msg(0.02, 2).encode(),
+        ]
+    ):
         lcm.Publish(channel="SCAN", buffer=data)
         simulator.AdvanceTo(0.01 * (k + 1))
     health = rx.get_health(rx.GetMyContextFromRoot(context))
@@ -117,13 +132,13 @@ def test_scan_receiver_rejects_and_counts_without_changing_its_output():
     driver.deliver(_scan_msg(0.10, 10), 0.10)
     good = driver.output("scan").copy()
     cases = [
-        (_scan_msg(0.12, 10), "replayed"),                       # same sequence
-        (_scan_msg(0.13, 9), "out_of_order"),                    # older sequence
-        (_scan_msg(0.14, 11, scanner="scanner_b"), "invalid"),   # another scanner
+        (_scan_msg(0.12, 10), "replayed"),  # same sequence
+        (_scan_msg(0.13, 9), "out_of_order"),  # older sequence
+        (_scan_msg(0.14, 11, scanner="scanner_b"), "invalid"),  # another scanner
         (_scan_msg(0.15, 12, ranges=-np.ones(META.num_beams)), "invalid"),
-        (_scan_msg(0.16, 13, num_ranges=5), "invalid"),          # count mismatch
-        (_scan_msg(1.50, 14), "future"),                         # stamped 1.3 s ahead
-        (_scan_msg(0.05, 15), "out_of_order"),                   # in sequence, older stamp
+        (_scan_msg(0.16, 13, num_ranges=5), "invalid"),  # count mismatch
+        (_scan_msg(1.50, 14), "future"),  # stamped 1.3 s ahead
+        (_scan_msg(0.05, 15), "out_of_order"),  # in sequence, older stamp
         (None, "undecodable"),
     ]
     t = 0.2
@@ -133,13 +148,13 @@ def test_scan_receiver_rejects_and_counts_without_changing_its_output():
         assert driver.health()[counter] == before + 1, counter
         np.testing.assert_array_equal(driver.output("scan"), good)
         t += 0.01
-    driver.deliver(_scan_msg(0.3, 16), 0.3)   # the stream continues afterwards
+    driver.deliver(_scan_msg(0.3, 16), 0.3)  # the stream continues afterwards
     assert formats.unpack_scan(driver.output("scan"))[0] == pytest.approx(0.3, abs=1e-6)
 
 
 def test_scan_receiver_watchdog_keeps_the_old_stamp():
     driver = _Driver(ScanReceiver(META, timeout=0.2))
-    assert driver.health()["stale"] == 1           # nothing yet
+    assert driver.health()["stale"] == 1  # nothing yet
     assert formats.unpack_scan(driver.output("scan"))[0] == -math.inf
     driver.deliver(_scan_msg(0.1, 1), 0.1)
     driver.simulator.AdvanceTo(0.29)
@@ -153,9 +168,13 @@ def _robot_msg(stamp, sequence, **changes):
     q = np.array([0.3, 0.0, 1.378, -1.81, 0.0, 0.432, 0.0])
     vector = formats.pack_robot_status(stamp, [0.3, 0.65, 1.2, math.pi, 0.0, 0.0], q)
     msg = codecs.robot_status_to_msg(
-        vector, sequence=sequence, clock_offset=OFFSET,
-        controller=codecs.ControllerState(paused=True, speed_override=0.5,
-                                          lamp=ssm_lcm.robot_status_t.LAMP_RED))
+        vector,
+        sequence=sequence,
+        clock_offset=OFFSET,
+        controller=codecs.ControllerState(
+            paused=True, speed_override=0.5, lamp=ssm_lcm.robot_status_t.LAMP_RED
+        ),
+    )
     for key, value in changes.items():
         setattr(msg, key, value)
     return msg
@@ -166,14 +185,17 @@ def test_robot_status_receiver_round_trip_and_rejections():
     driver.deliver(_robot_msg(0.2, 100), 0.2)
     stamp, pose, q = formats.unpack_robot_status(driver.output("robot_status"))
     assert stamp == pytest.approx(0.2, abs=1e-6) and q[0] == 0.3 and pose[1] == 0.65
-    np.testing.assert_array_equal(driver.output("controller_state"),
-                                  [1.0, 0.5, ssm_lcm.robot_status_t.LAMP_RED])
+    np.testing.assert_array_equal(
+        driver.output("controller_state"), [1.0, 0.5, ssm_lcm.robot_status_t.LAMP_RED]
+    )
     bad_q = [0.3, math.nan, 0, 0, 0, 0, 0]
-    for message, counter in [(_robot_msg(0.21, 100), "replayed"),
-                             (_robot_msg(0.22, 99), "out_of_order"),
-                             (_robot_msg(0.23, 101, joint_position=bad_q), "invalid"),
-                             (_robot_msg(0.24, 102, num_joints=6), "invalid"),
-                             (_robot_msg(0.25, 103, speed_override=2.0), "invalid")]:
+    for message, counter in [
+        (_robot_msg(0.21, 100), "replayed"),
+        (_robot_msg(0.22, 99), "out_of_order"),
+        (_robot_msg(0.23, 101, joint_position=bad_q), "invalid"),
+        (_robot_msg(0.24, 102, num_joints=6), "invalid"),
+        (_robot_msg(0.25, 103, speed_override=2.0), "invalid"),
+    ]:
         before = driver.health()[counter]
         driver.deliver(message, driver.simulator.get_context().get_time() + 0.01)
         assert driver.health()[counter] == before + 1, counter
@@ -182,7 +204,7 @@ def test_robot_status_receiver_round_trip_and_rejections():
 
 def test_robot_status_receiver_accepts_64_bit_session_sequences():
     driver = _Driver(RobotStatusReceiver(timeout=0.25))
-    base = 1_767_225_600_123_456_789   # ns since 1970: beyond float64's exact integers
+    base = 1_767_225_600_123_456_789  # ns since 1970: beyond float64's exact integers
     driver.deliver(_robot_msg(0.1, base), 0.1)
     driver.deliver(_robot_msg(0.11, base + 1), 0.11)
     driver.deliver(_robot_msg(0.12, base + 1), 0.12)
@@ -200,8 +222,7 @@ def test_command_sender_round_trip():
     port = sender.GetInputPort("command")
     port.FixValue(context, _command(Command.SLOW, 0.25, 7, 1.5, StopReason.SLOW_ZONE))
     msg = sender.get_output_port().Eval(context)
-    assert (msg.command, msg.speed_limit, msg.reason) == (Command.SLOW, 0.25,
-                                                          StopReason.SLOW_ZONE)
+    assert (msg.command, msg.speed_limit, msg.reason) == (Command.SLOW, 0.25, StopReason.SLOW_ZONE)
     assert msg.sequence == 10**18 + 7 and msg.sender_id == "ssm"
     assert codecs.validate_command(msg, expected_sender="ssm") is None
     back = codecs.command_msg_to_vector(type(msg).decode(msg.encode()), clock_offset=OFFSET)
@@ -214,10 +235,13 @@ def test_command_sender_round_trip():
 def test_command_sender_fails_safe():
     sender = CommandSender("ssm")
     context = sender.CreateDefaultContext()
-    msg = sender.get_output_port().Eval(context)              # unconnected
+    msg = sender.get_output_port().Eval(context)  # unconnected
     assert (msg.command, msg.reason) == (Command.STOP, StopReason.STARTUP)
-    for vector in (_command(7, 0.0, 3, 0.1, 0), _command(Command.RESUME, math.nan, 3, 0.1, 0),
-                   _command(Command.RESUME, 0.5, 3, math.inf, 0)):
+    for vector in (
+        _command(7, 0.0, 3, 0.1, 0),
+        _command(Command.RESUME, math.nan, 3, 0.1, 0),
+        _command(Command.RESUME, 0.5, 3, math.inf, 0),
+    ):
         sender.GetInputPort("command").FixValue(context, vector)
         msg = sender.get_output_port().Eval(context)
         assert (msg.command, msg.reason) == (Command.STOP, StopReason.INTERNAL_ERROR)
@@ -228,14 +252,25 @@ def test_status_sender_carries_counts_and_flags():
     status_sender = StatusSender(params, 3, ["a", "b"], sender_id="ssm")
     context = status_sender.CreateDefaultContext()
     context.SetTime(2.0)
-    fix = {name: status_sender.GetInputPort(name) for name in
-           ("command", "limiting_pair", "tracked_objects", "robot_circles", "robot_health",
-            "scan_health_a", "scan_health_b")}
-    fix["command"].FixValue(context, _command(Command.STOP, 0.0, 40, 2.0,
-                                              StopReason.TRACKER_UNHEALTHY))
+    fix = {
+        name: status_sender.GetInputPort(name)
+        for name in (
+            "command",
+            "limiting_pair",
+            "tracked_objects",
+            "robot_circles",
+            "robot_health",
+            "scan_health_a",
+            "scan_health_b",
+        )
+    }
+    fix["command"].FixValue(
+        context, _command(Command.STOP, 0.0, 40, 2.0, StopReason.TRACKER_UNHEALTHY)
+    )
     fix["limiting_pair"].FixValue(context, [0, 1, 1.5, 2.15, -0.65, 4])
-    fix["tracked_objects"].FixValue(context, formats.pack_tracks(
-        1.99, False, np.zeros((0, formats.NUM_TRACK_FIELDS)), 3))
+    fix["tracked_objects"].FixValue(
+        context, formats.pack_tracks(1.99, False, np.zeros((0, formats.NUM_TRACK_FIELDS)), 3)
+    )
     fix["robot_circles"].FixValue(context, np.zeros(formats.ROBOT_CIRCLES_SIZE))
     robot = np.zeros(len(HEALTH))
     robot[HEALTH["invalid"]], robot[HEALTH["replayed"]] = 2, 1
@@ -247,10 +282,16 @@ def test_status_sender_carries_counts_and_flags():
     msg = status_sender.get_output_port().Eval(context)
     msg = type(msg).decode(msg.encode())
     assert codecs.validate_status(msg) is None
-    assert (msg.command, msg.reason, msg.latched) == (Command.STOP,
-                                                      StopReason.TRACKER_UNHEALTHY, True)
+    assert (msg.command, msg.reason, msg.latched) == (
+        Command.STOP,
+        StopReason.TRACKER_UNHEALTHY,
+        True,
+    )
     assert (msg.rejected_robot_status, msg.rejected_scans, msg.rejected_out_of_sequence) == (
-        2, 5, 4)
+        2,
+        5,
+        4,
+    )
     assert msg.scanner_stale and msg.tracker_unhealthy and not msg.tracks_stale
     assert (msg.limiting_object_id, msg.limiting_robot_circle) == (4, 1)
     assert msg.min_margin == pytest.approx(-0.65) and msg.robot_speed == params.robot_speed
@@ -278,7 +319,7 @@ def test_lcm_tap_reads_a_channel_pumped_inside_advance_to():
     msg = ssm_lcm.ssm_command_t()
     msg.sender_id, msg.sequence = "ssm", 3
     lcm.Publish(channel="CMD", buffer=msg.encode())
-    simulator.AdvanceTo(0.01)       # the diagram's LcmInterfaceSystem pumps the bus
+    simulator.AdvanceTo(0.01)  # the diagram's LcmInterfaceSystem pumps the bus
     (got,) = tap.take()
     assert got.sequence == 3 and tap.take() == []
 
@@ -287,16 +328,18 @@ def test_receiver_passes_a_new_message_through_before_its_poll():
     receiver = ScanReceiver(META, timeout=0.2, poll_period=0.002)
     driver = _Driver(receiver)
     driver.deliver(_scan_msg(0.1, 1), 0.1)
-    driver.simulator.AdvanceTo(0.1031)              # between two polls
-    driver.port.FixValue(driver.context, AbstractValue.Make(
-        Received(driver.count + 1, _scan_msg(0.103, 2), "", 0)))
+    driver.simulator.AdvanceTo(0.1031)  # between two polls
+    driver.port.FixValue(
+        driver.context, AbstractValue.Make(Received(driver.count + 1, _scan_msg(0.103, 2), "", 0))
+    )
     stamp = formats.unpack_scan(driver.output("scan"))[0]
-    assert stamp == pytest.approx(0.103, abs=1e-6)   # visible at once ...
-    assert driver.health()["accepted"] == 1          # ... and committed at the next poll
+    assert stamp == pytest.approx(0.103, abs=1e-6)  # visible at once ...
+    assert driver.health()["accepted"] == 1  # ... and committed at the next poll
     driver.simulator.AdvanceTo(0.1045)
     assert driver.health()["accepted"] == 2
-    driver.port.FixValue(driver.context, AbstractValue.Make(
-        Received(driver.count + 2, _scan_msg(0.104, 2), "", 0)))   # a replay: not passed
+    driver.port.FixValue(
+        driver.context, AbstractValue.Make(Received(driver.count + 2, _scan_msg(0.104, 2), "", 0))
+    )  # a replay: not passed
     assert formats.unpack_scan(driver.output("scan"))[0] == pytest.approx(0.103, abs=1e-6)
 
 
@@ -306,14 +349,14 @@ def test_a_forged_sequence_jump_does_not_lock_the_stream_out():
     # (a restarted sender is accepted again); replays stay refused by their stamps.
     driver = _Driver(RobotStatusReceiver(timeout=0.25))
     driver.deliver(_robot_msg(0.10, 5), 0.10)
-    driver.deliver(_robot_msg(0.11, 2**62), 0.11)          # forged
+    driver.deliver(_robot_msg(0.11, 2**62), 0.11)  # forged
     assert driver.health()["out_of_order"] == 1
     driver.deliver(_robot_msg(0.12, 6), 0.12)
     assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.12)
-    assert driver.health()["lost"] == 0                    # the forged one was delivered
+    assert driver.health()["lost"] == 0  # the forged one was delivered
     driver.simulator.AdvanceTo(0.40)
     assert driver.health()["stale"] == 1
-    driver.deliver(_robot_msg(0.05, 10**9), 0.41)          # restarted, but older data
+    driver.deliver(_robot_msg(0.05, 10**9), 0.41)  # restarted, but older data
     assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.12)
     driver.deliver(_robot_msg(0.42, 10**9 + 1), 0.42)
     assert formats.unpack_robot_status(driver.output("robot_status"))[0] == pytest.approx(0.42)
@@ -327,8 +370,9 @@ def _bus_receiver(timeout=0.2):
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     interface = builder.AddSystem(LcmInterfaceSystem(lcm))
-    sub = builder.AddSystem(LcmSubscriberSystem("SCAN", SafeSerializer(ssm_lcm.laser_scan_t),
-                                                interface))
+    sub = builder.AddSystem(
+        LcmSubscriberSystem("SCAN", SafeSerializer(ssm_lcm.laser_scan_t), interface)
+    )
     rx = builder.AddSystem(ScanReceiver(META, timeout=timeout, poll_period=0.002))
     builder.Connect(sub.get_output_port(), rx.GetInputPort("lcm_message"))
     simulator = Simulator(builder.Build())
@@ -358,10 +402,10 @@ def test_burst_losses_are_counted_and_make_the_receiver_lossy():
             assert health[HEALTH["lossy"]] == 1.0 and health[HEALTH["stale"]] == 1.0
     health = rx.get_health(rx_context)
     assert health[HEALTH["messages"]] + health[HEALTH["lost"]] == published
-    assert health[HEALTH["lost"]] == 200                      # 2 of every burst of 3
+    assert health[HEALTH["lost"]] == 200  # 2 of every burst of 3
     # While lossy the receiver holds its data: the stamp ages (a stop), never jumps.
     assert len(set(stamps_during_bursts)) == 1
-    assert health[HEALTH["lossy"]] == 0.0 and health[HEALTH["stale"]] == 0.0   # recovered
+    assert health[HEALTH["lossy"]] == 0.0 and health[HEALTH["stale"]] == 0.0  # recovered
     assert rx.GetOutputPort("scan").Eval(rx_context)[0] == pytest.approx(t - 0.005, abs=1e-6)
 
 
@@ -385,8 +429,12 @@ def test_lamps_from_controller():
     lamps = LampsFromController()
     context = lamps.CreateDefaultContext()
     t = ssm_lcm.robot_status_t
-    for code, expected in ((t.LAMP_RED, [1, 0, 0]), (t.LAMP_YELLOW, [0, 1, 0]),
-                           (t.LAMP_GREEN, [0, 0, 1]), (t.LAMP_OFF, [0, 0, 0]),
-                           (math.nan, [0, 0, 0])):
+    for code, expected in (
+        (t.LAMP_RED, [1, 0, 0]),
+        (t.LAMP_YELLOW, [0, 1, 0]),
+        (t.LAMP_GREEN, [0, 0, 1]),
+        (t.LAMP_OFF, [0, 0, 0]),
+        (math.nan, [0, 0, 0]),
+    ):
         lamps.get_input_port().FixValue(context, [1.0, 0.5, code])
         assert lamps.get_output_port().Eval(context).tolist() == expected

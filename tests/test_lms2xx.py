@@ -28,8 +28,13 @@ def test_requests_match_the_published_telegrams():
 def _b0(values, unit_bits=0, status=0, address=0x80, extra=b""):
     """A B0 telegram assembled by hand from the listing's layout (not by encode_scan)."""
     count = len(values) | (unit_bits << 14)
-    data = bytes([0xB0]) + count.to_bytes(2, "little") + b"".join(
-        v.to_bytes(2, "little") for v in values) + extra + bytes([status])
+    data = (
+        bytes([0xB0])
+        + count.to_bytes(2, "little")
+        + b"".join(v.to_bytes(2, "little") for v in values)
+        + extra
+        + bytes([status])
+    )
     head = bytes([0x02, address]) + len(data).to_bytes(2, "little") + data
     return head + lms2xx.crc16(head).to_bytes(2, "little")
 
@@ -41,7 +46,7 @@ def test_hand_built_b0_telegrams_decode():
     assert ranges[:2].tolist() == [1.0, 2.5] and np.isnan(ranges[2:]).all()
     mm = lms2xx.decode(_b0([1234 | 0x2000, 0x1FFF], unit_bits=1))
     assert mm.ranges_m()[0] == pytest.approx(1.234) and np.isnan(mm.ranges_m()[1])
-    with_index = lms2xx.decode(_b0([100], extra=b"\x07"))       # real-time index byte
+    with_index = lms2xx.decode(_b0([100], extra=b"\x07"))  # real-time index byte
     assert isinstance(with_index, lms2xx.ScanTelegram)
     assert not lms2xx.decode(_b0([100], status=0x03)).device_ok  # error status
     assert not lms2xx.decode(_b0([100], status=0x80)).device_ok  # pollution
@@ -65,13 +70,12 @@ def test_stream_resynchronises_and_stays_bounded():
     stream = lms2xx.TelegramStream()
     bad = bytearray(good)
     bad[20] ^= 0xFF
-    chunks = [b"\x06", b"\x15junk", bytes(bad), good[:5], good[5:], b"\x02\x80\xff\xff",
-              good]
+    chunks = [b"\x06", b"\x15junk", bytes(bad), good[:5], good[5:], b"\x02\x80\xff\xff", good]
     out = [item for chunk in chunks for item in stream.feed(chunk)]
     scans = [o for o in out if isinstance(o, lms2xx.ScanTelegram)]
     assert len(scans) == 2 and stream.acks == 1 and stream.naks == 1
     assert stream.rejected >= 2
-    stream.feed(b"\x02\x80" + b"\x10\x00" + b"\x00" * 10)   # waits for 16 + 6 bytes
+    stream.feed(b"\x02\x80" + b"\x10\x00" + b"\x00" * 10)  # waits for 16 + 6 bytes
     assert stream.buffered <= stream.max_telegram_bytes
 
 
@@ -90,28 +94,35 @@ def test_bridge_checks_the_unit_and_the_value_count():
     metadata = scan_metadata("a", params, LcmScans())
     assert msg is not None and codecs.validate_scan(msg, metadata) is None
     in_mm = lms2xx.decode(lms2xx.encode_scan(lms2xx.scan_from_ranges(ranges, unit_mm=1.0)))
-    assert bridge.message(link, in_mm, 1_000_100) is None          # wrong unit
+    assert bridge.message(link, in_mm, 1_000_100) is None  # wrong unit
     odd = lms2xx.decode(lms2xx.encode_scan(lms2xx.scan_from_ranges(ranges[:300])))
-    assert bridge.message(link, odd, 1_000_200) is None            # no known geometry
+    assert bridge.message(link, odd, 1_000_200) is None  # no known geometry
     reserved = lms2xx.decode(_b0([3] * 361, unit_bits=2))
-    assert bridge.message(link, reserved, 1_000_300) is None       # unknown unit bits
+    assert bridge.message(link, reserved, 1_000_300) is None  # unknown unit bits
     assert link.stats["bad_unit"] == 2 and link.stats["rejected"] == 3
 
 
 def test_lms2xx_emulator_and_bridge():
     tracker = LaserTracker()
-    emulator = ScannerEmulator(EmulatedScene([]), tracker.scanners, epoch=time.time(),
-                               protocol="lms2xx")
+    emulator = ScannerEmulator(
+        EmulatedScene([]), tracker.scanners, epoch=time.time(), protocol="lms2xx"
+    )
     bus = lcm.LCM("memq://")
     scans = {name: [] for name in tracker.scanners}
     for name in tracker.scanners:
-        bus.subscribe(f"SSM_SCAN_{name.upper()}",
-                      lambda _c, d, n=name: scans[n].append(ssm_lcm.laser_scan_t.decode(d)))
-    links = [ScannerLink(name, ("127.0.0.1", s.port), protocol="lms2xx", unit_mm=10.0)
-             for name, s in emulator.scanners.items()]
+        bus.subscribe(
+            f"SSM_SCAN_{name.upper()}",
+            lambda _c, d, n=name: scans[n].append(ssm_lcm.laser_scan_t.decode(d)),
+        )
+    links = [
+        ScannerLink(name, ("127.0.0.1", s.port), protocol="lms2xx", unit_mm=10.0)
+        for name, s in emulator.scanners.items()
+    ]
     bridge = ScannerBridge(links, bus)
-    threads = [threading.Thread(target=emulator.run, args=(1.3,)),
-               threading.Thread(target=bridge.run, args=(1.2,))]
+    threads = [
+        threading.Thread(target=emulator.run, args=(1.3,)),
+        threading.Thread(target=bridge.run, args=(1.2,)),
+    ]
     for thread in threads:
         thread.start()
     deadline = time.monotonic() + 1.5

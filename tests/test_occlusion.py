@@ -44,7 +44,7 @@ from systems.polygon2d import (
     polygon_area,
 )
 
-BEAMS = np.radians(np.linspace(-90.0, 90.0, 361))   # SICK LMS 291, 0.5°
+BEAMS = np.radians(np.linspace(-90.0, 90.0, 361))  # SICK LMS 291, 0.5°
 FINE_BEAMS = np.radians(np.linspace(-90.0, 90.0, 721))
 RECT = [[0.5, -2.0], [5.5, -2.0], [5.5, 2.0], [0.5, 2.0]]
 
@@ -134,8 +134,7 @@ def circle_shadow_area(origin, circle, rect):
 
 
 def test_single_circle_gives_one_dynamic_shadow_of_the_analytic_area():
-    params = OcclusionParams(protected_polygon=[[0.5, -3.0], [6.0, -3.0], [6.0, 3.0],
-                                                [0.5, 3.0]])
+    params = OcclusionParams(protected_polygon=[[0.5, -3.0], [6.0, -3.0], [6.0, 3.0], [0.5, 3.0]])
     circle = (2.5, 0.3, 0.3)
     scanner = view((0.0, 0.0), 0.0, [circle], beams=FINE_BEAMS)
     result = compute_occlusion([scanner], None, params)
@@ -148,10 +147,13 @@ def test_single_circle_gives_one_dynamic_shadow_of_the_analytic_area():
     phis = mid + np.linspace(-0.8, 0.8, 9) * half
     inside = [(r * math.cos(p), r * math.sin(p)) for p in phis for r in (dist + 0.3, 5.0)]
     assert in_any(result.dynamic, inside).all()
-    beside = [(r * math.cos(p), r * math.sin(p)) for p in (mid - 1.3 * half, mid + 1.3 * half)
-              for r in (dist, 4.0, 5.5)]
+    beside = [
+        (r * math.cos(p), r * math.sin(p))
+        for p in (mid - 1.3 * half, mid + 1.3 * half)
+        for r in (dist, 4.0, 5.5)
+    ]
     assert not in_any(result.dynamic, beside).any()
-    assert not in_any(result.dynamic, [(1.5, 0.18), (2.0, 0.24)]).any()   # in front
+    assert not in_any(result.dynamic, [(1.5, 0.18), (2.0, 0.24)]).any()  # in front
     # With the 0.5° scanner the beam sectors set the error; the grid agrees.
     coarse = view((0.0, 0.0), 0.0, [circle])
     result = compute_occlusion([coarse], None, params)
@@ -176,8 +178,7 @@ def test_two_scanners_facing_each_other_column_is_static_only_where_neither_sees
 
 
 def test_person_behind_another_from_one_scanner_but_seen_by_the_other_is_not_occluded():
-    params = OcclusionParams(protected_polygon=[[0.5, -2.5], [5.5, -2.5], [5.5, 2.5],
-                                                [0.5, 2.5]])
+    params = OcclusionParams(protected_polygon=[[0.5, -2.5], [5.5, -2.5], [5.5, 2.5], [0.5, 2.5]])
     near, far = (2.0, 0.0, 0.2), (4.0, 0.0, 0.2)
     views = [view((0.0, 0.0), 0.0, [near, far]), view((3.0, -3.0), math.pi / 2, [near, far])]
     empty = [view((0.0, 0.0), 0.0), view((3.0, -3.0), math.pi / 2)]
@@ -197,11 +198,11 @@ def test_person_behind_another_from_one_scanner_but_seen_by_the_other_is_not_occ
 
 def test_person_hidden_from_both_scanners_is_occluded():
     params = OcclusionParams(protected_polygon=RECT)
-    people = [(2.0, 0.0, 0.25), (3.0, 0.0, 0.15), (4.0, 0.0, 0.25)]   # middle one hidden
+    people = [(2.0, 0.0, 0.25), (3.0, 0.0, 0.15), (4.0, 0.0, 0.25)]  # middle one hidden
     views = [view((0.0, 0.0), 0.0, people), view((6.0, 0.0), math.pi, people)]
     seen_without = [view((0.0, 0.0), 0.0, people[::2]), view((6.0, 0.0), math.pi, people[::2])]
     for a, b in zip(views, seen_without, strict=True):
-        assert np.array_equal(a.ranges, b.ranges)   # the scans cannot tell it is there
+        assert np.array_equal(a.ranges, b.ranges)  # the scans cannot tell it is there
     empty = [view((0.0, 0.0), 0.0), view((6.0, 0.0), math.pi)]
     result = compute_occlusion(views, empty, params)
     assert result.ok and result.static == []
@@ -213,8 +214,7 @@ def test_person_hidden_from_both_scanners_is_occluded():
 
 def test_all_inf_scans_leave_nothing_occluded_within_range():
     params = OcclusionParams(protected_polygon=RECT)
-    for views in ([view((0.0, 0.0), 0.0)],
-                  [view((0.0, 0.0), 0.0), view((6.0, 0.0), math.pi)]):
+    for views in ([view((0.0, 0.0), 0.0)], [view((0.0, 0.0), 0.0), view((6.0, 0.0), math.pi)]):
         result = compute_occlusion(views, views, params)
         assert result.ok
         assert result.static == [] and result.dynamic == []
@@ -251,7 +251,7 @@ def test_all_nan_scanner_counts_its_coverage_as_unknown():
     result = compute_occlusion(lone, [view((0.0, 0.0), 0.0)], params)
     assert result.ok
     assert result.dynamic_area == pytest.approx(20.0, rel=1e-9)
-    assert len(result.dynamic) == 1 and result.dynamic[0].shape == (4, 2)   # no straight vertices
+    assert len(result.dynamic) == 1 and result.dynamic[0].shape == (4, 2)  # no straight vertices
     # A scanner inside the protected area: what it alone saw is now unknown, and the
     # merged regions carry no straight vertices (its sensor node lies on an edge).
     inner = [view((3.0, 0.0), 0.0, ranges=np.full(BEAMS.size, np.nan))]
@@ -262,8 +262,9 @@ def test_all_nan_scanner_counts_its_coverage_as_unknown():
     # A few dropped beams: the sectors next to them count as unknown, never visible.
     ranges = cast((0.0, 0.0), BEAMS)
     ranges[[100, 101, 250]] = np.nan
-    result = compute_occlusion([view((0.0, 0.0), 0.0, ranges=ranges)],
-                               [view((0.0, 0.0), 0.0)], params)
+    result = compute_occlusion(
+        [view((0.0, 0.0), 0.0, ranges=ranges)], [view((0.0, 0.0), 0.0)], params
+    )
     assert 0 < result.dynamic_area < 1.0
     for k in (100.5, 250):
         bearing = np.interp(k, np.arange(BEAMS.size), BEAMS)
@@ -274,8 +275,7 @@ def test_static_objects_are_not_reported_as_dynamic():
     params = OcclusionParams(protected_polygon=RECT)
     column, person = (3.0, 0.3, 0.3), (2.0, -1.0, 0.2)
     background = [view((0.0, 0.0), 0.0, [column]), view((6.0, 0.0), math.pi, [column])]
-    views = [view((0.0, 0.0), 0.0, [column, person]),
-             view((6.0, 0.0), math.pi, [column, person])]
+    views = [view((0.0, 0.0), 0.0, [column, person]), view((6.0, 0.0), math.pi, [column, person])]
     result = compute_occlusion(views, background, params)
     assert result.ok
     assert len(result.static) == 1 and in_any(result.static, [column[:2]]).all()
@@ -291,8 +291,12 @@ def test_sensor_noise_on_the_background_is_not_occlusion():
     background = [view((0.0, 0.0), 0.0, column, walls), view((6.0, -1.0), math.pi, column, walls)]
     rng = np.random.default_rng(3)
     for _ in range(5):
-        noisy = [ScannerView(v.origin, v.angles, v.ranges + rng.normal(0, 0.01, v.ranges.size),
-                             v.max_range) for v in background]
+        noisy = [
+            ScannerView(
+                v.origin, v.angles, v.ranges + rng.normal(0, 0.01, v.ranges.size), v.max_range
+            )
+            for v in background
+        ]
         result = compute_occlusion(noisy, background, params)
         assert result.ok
         assert result.dynamic_area < 0.005
@@ -302,10 +306,12 @@ def test_reduction_only_adds_occlusion():
     walls = [((-1, -3), (7, -3)), ((7, -3), (7, 3)), ((7, 3), (-1, 3)), ((4.0, -0.5), (5.0, 1.5))]
     circles = [(2.0, 1.0, 0.15), (3.0, -0.7, 0.25)]
     views = [view((0.0, 0.0), 0.0, circles, walls), view((6.0, -1.0), 2.8, circles, walls)]
-    exact = compute_occlusion(views, views, OcclusionParams(protected_polygon=RECT,
-                                                            range_merge_tolerance=0.0))
-    reduced = compute_occlusion(views, views, OcclusionParams(protected_polygon=RECT,
-                                                              range_merge_tolerance=0.05))
+    exact = compute_occlusion(
+        views, views, OcclusionParams(protected_polygon=RECT, range_merge_tolerance=0.0)
+    )
+    reduced = compute_occlusion(
+        views, views, OcclusionParams(protected_polygon=RECT, range_merge_tolerance=0.05)
+    )
     assert exact.ok and reduced.ok
     assert reduced.num_nodes < exact.num_nodes
     assert exact.static_area <= reduced.static_area + 1e-9
@@ -321,14 +327,19 @@ def test_current_scan_reduction_only_adds_occlusion():
     people = [(2.0, 1.0, 0.06), (2.2, 0.75, 0.06), (3.5, -0.7, 0.25), (4.5, 0.5, 0.1)]
     background = [view((0.0, 0.0), 0.0, (), walls), view((6.0, -1.0), 2.8, (), walls)]
     views = [view((0.0, 0.0), 0.0, people, walls), view((6.0, -1.0), 2.8, people, walls)]
-    results = [compute_occlusion(views, background, OcclusionParams(
-        protected_polygon=RECT, range_merge_tolerance=tol)) for tol in (0.0, 0.05)]
+    results = [
+        compute_occlusion(
+            views, background, OcclusionParams(protected_polygon=RECT, range_merge_tolerance=tol)
+        )
+        for tol in (0.0, 0.05)
+    ]
     exact, reduced = results
     assert exact.ok and reduced.ok
     assert reduced.num_nodes < exact.num_nodes
     rng = np.random.default_rng(1)
-    pts = np.vstack([np.array(c[:2]) + rng.uniform(-c[2] - 0.1, c[2] + 0.1, (20000, 2))
-                     for c in people])
+    pts = np.vstack(
+        [np.array(c[:2]) + rng.uniform(-c[2] - 0.1, c[2] + 0.1, (20000, 2)) for c in people]
+    )
     assert not np.any(in_any(exact.dynamic, pts) & ~in_any(reduced.dynamic, pts))
     assert exact.dynamic_area <= reduced.dynamic_area + 1e-9
 
@@ -336,7 +347,7 @@ def test_current_scan_reduction_only_adds_occlusion():
 def test_person_close_to_a_wall_is_still_dynamic():
     params = OcclusionParams(protected_polygon=RECT)
     wall = [((4.0, -3.0), (4.0, 3.0))]
-    person = (3.75, 0.0, 0.15)      # 10 cm in front of the wall
+    person = (3.75, 0.0, 0.15)  # 10 cm in front of the wall
     background = [view((0.0, 0.0), 0.0, (), wall)]
     views = [view((0.0, 0.0), 0.0, [person], wall)]
     result = compute_occlusion(views, background, params)
@@ -368,8 +379,15 @@ def test_degenerate_inputs_do_not_raise_and_agree_with_the_grid():
         # A flat wall: hundreds of collinear points.
         "collinear_wall": [view((0.0, 0.0), 0.0, person, wall)],
         # Rays exactly through the protected polygon's corners.
-        "rays_through_corners": [view((0.0, 0.0), 0.0, person, wall, beams=np.unique(np.r_[
-            BEAMS, [math.atan2(y, x) for x, y in RECT]]))],
+        "rays_through_corners": [
+            view(
+                (0.0, 0.0),
+                0.0,
+                person,
+                wall,
+                beams=np.unique(np.r_[BEAMS, [math.atan2(y, x) for x, y in RECT]]),
+            )
+        ],
         "single_beam": [view((0.0, 0.0), 0.0, beams=np.array([0.0]))],
         "no_beams": [view((0.0, 0.0), 0.0, beams=np.zeros(0))],
         "far_away_looking_away": [view((20.0, 20.0), math.pi / 4)],
@@ -401,11 +419,14 @@ def test_degenerate_inputs_do_not_raise_and_agree_with_the_grid():
 
 
 def test_visible_islands_make_keyhole_regions():
-    params = OcclusionParams(protected_polygon=[[0, 0], [6, 0], [6, 4], [0, 4]],
-                             range_merge_tolerance=0.0)
+    params = OcclusionParams(
+        protected_polygon=[[0, 0], [6, 0], [6, 4], [0, 4]], range_merge_tolerance=0.0
+    )
     beams = np.linspace(-math.pi, math.pi, 721)[:-1]
-    short = [ScannerView((3.0, 2.0), beams, np.full(beams.size, np.inf), 1.0),
-             ScannerView((1.0, 1.0), beams, np.full(beams.size, np.inf), 0.5)]
+    short = [
+        ScannerView((3.0, 2.0), beams, np.full(beams.size, np.inf), 1.0),
+        ScannerView((1.0, 1.0), beams, np.full(beams.size, np.inf), 0.5),
+    ]
     result = compute_occlusion(short, short, params)
     assert result.ok and len(result.static) == 1
     assert result.static_area == pytest.approx(24.0 - 1.25 * math.pi, rel=1e-3)
@@ -414,14 +435,16 @@ def test_visible_islands_make_keyhole_regions():
     assert not in_any(result.static, [(3.5, 2.0), (3.0, 2.9), (1.0, 1.2)]).any()
     assert_matches_grid(result, short, short, params, rel=0.01)
     # A thin region around a large hole: the ring must be the region, not the hole.
-    narrow = OcclusionParams(protected_polygon=[[1, 0], [5, 0], [5, 4], [1, 4]],
-                             range_merge_tolerance=0.0)
+    narrow = OcclusionParams(
+        protected_polygon=[[1, 0], [5, 0], [5, 4], [1, 4]], range_merge_tolerance=0.0
+    )
     wide = [ScannerView((3.0, 2.0), beams, np.full(beams.size, np.inf), 1.9)]
     result = compute_occlusion(wide, wide, narrow)
     assert len(result.static) == 1
-    wedge = 0.5 * (2 * math.pi - (beams[-1] - beams[0])) * 1.9 ** 2   # between last and first
-    assert polygon_area(result.static[0]) == pytest.approx(16.0 - math.pi * 1.9 ** 2 + wedge,
-                                                           rel=1e-4)
+    wedge = 0.5 * (2 * math.pi - (beams[-1] - beams[0])) * 1.9**2  # between last and first
+    assert polygon_area(result.static[0]) == pytest.approx(
+        16.0 - math.pi * 1.9**2 + wedge, rel=1e-4
+    )
     assert not in_any(result.static, [(3.0, 2.0), (4.5, 2.0)]).any()
     assert in_any(result.static, [(1.1, 0.1), (4.9, 3.9)]).all()
 
@@ -475,10 +498,14 @@ def test_geometry_failure_falls_back_to_everything_occluded(monkeypatch):
 def test_disabled_and_invalid_params():
     result = compute_occlusion([view((0.0, 0.0), 0.0)], None, OcclusionParams(enabled=False))
     assert not result.ok and result.static == [] and result.dynamic == []
-    for bad in ({"protected_polygon": [[0, 0], [1, 0]]},
-                {"protected_polygon": [[0, 0], [1, 1], [1, 0], [0, 1]]},   # self-crossing
-                {"max_vertices": 3}, {"max_regions": 0}, {"epsilon": 0.0},
-                {"range_merge_tolerance": -1.0}):
+    for bad in (
+        {"protected_polygon": [[0, 0], [1, 0]]},
+        {"protected_polygon": [[0, 0], [1, 1], [1, 0], [0, 1]]},  # self-crossing
+        {"max_vertices": 3},
+        {"max_regions": 0},
+        {"epsilon": 0.0},
+        {"range_merge_tolerance": -1.0},
+    ):
         with pytest.raises(ValueError):
             OcclusionParams(**bad).validate()
     with pytest.raises(ValueError):
@@ -526,15 +553,17 @@ def test_smallest_angle_walk_finds_each_face_once():
     polygons = find_polygons_by_walking(nodes, edges)
     assert sorted(polygons) == sorted([(0, 1, 2), (0, 2, 3), (0, 3, 2, 1)])
     areas = {p: polygon_area(nodes[list(p)]) for p in polygons}
-    assert areas[(0, 3, 2, 1)] == pytest.approx(-1.0)    # the outer artefact polygon
+    assert areas[(0, 3, 2, 1)] == pytest.approx(-1.0)  # the outer artefact polygon
     assert areas[(0, 1, 2)] == pytest.approx(0.5)
     # On a real combined graph the fast walk finds the same polygons as the appendix's.
     params = OcclusionParams(protected_polygon=RECT)
     views = [view((0.0, 0.0), 0.0, [(3.0, 0.3, 0.3)]), view((6.0, 0.0), math.pi, [(2.0, 1.0, 0.2)])]
     ctx = RingContext(params, params.polygon(), [v.origin for v in views], params.epsilon)
     rings = [rings_for(v, v, ctx, OcclusionCache(), set())[0] for v in views]
-    segments = np.vstack([r.segments() for r in rings]
-                         + [np.hstack([params.polygon(), np.roll(params.polygon(), -1, 0)])])
+    segments = np.vstack(
+        [r.segments() for r in rings]
+        + [np.hstack([params.polygon(), np.roll(params.polygon(), -1, 0)])]
+    )
     nodes, edges = node_segments(segments, params.epsilon)
     fc = planar_faces(nodes, edges, params.epsilon)
     fast = {normalize_polygon(fc.org[fc.cycle(f)]) for f in range(fc.first.size)}
@@ -569,17 +598,21 @@ def test_pack_unpack_round_trip():
 def test_layout_packer_refuses_what_does_not_fit_and_the_fitting_packer_fits_it():
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     regions = [(STATIC, square), (DYNAMIC, square + 2.0), (DYNAMIC, square + 4.0)]
-    np.testing.assert_array_equal(pack_fitted_occlusion_regions(1.0, True, regions, 3, 4),
-                                  pack_occlusion_regions(1.0, True, regions, 3, 4))
+    np.testing.assert_array_equal(
+        pack_fitted_occlusion_regions(1.0, True, regions, 3, 4),
+        pack_occlusion_regions(1.0, True, regions, 3, 4),
+    )
     with pytest.raises(ValueError, match="capacity"):
         pack_fitted_occlusion_regions(1.0, True, regions, 2, 4)
-    octagon = np.column_stack([np.cos(np.arange(8) * math.pi / 4),
-                               np.sin(np.arange(8) * math.pi / 4)])
+    octagon = np.column_stack(
+        [np.cos(np.arange(8) * math.pi / 4), np.sin(np.arange(8) * math.pi / 4)]
+    )
     with pytest.raises(ValueError, match="max_vertices"):
         pack_fitted_occlusion_regions(1.0, True, [(STATIC, octagon)], 2, 6)
     # The fitting packer keeps every region, each containing its input.
     _, _, fitted = unpack_occlusion_regions(
-        pack_occlusion_regions(1.0, True, [*regions, (STATIC, octagon)], 2, 6), 6)
+        pack_occlusion_regions(1.0, True, [*regions, (STATIC, octagon)], 2, 6), 6
+    )
     assert len(fitted) == 2 and all(p.shape[0] <= 6 for _, p in fitted)
     assert any(points_in_polygon(octagon * 0.999, p).all() for _, p in fitted)
 
@@ -627,9 +660,13 @@ def test_conservative_simplification_contains_the_original():
 
 def test_more_regions_than_slots_are_merged_never_dropped():
     rng = np.random.default_rng(11)
-    squares = [(STATIC if k % 3 else DYNAMIC,
-                np.array([[0, 0], [0.3, 0], [0.3, 0.3], [0, 0.3]]) + rng.uniform(-4, 4, 2))
-               for k in range(20)]
+    squares = [
+        (
+            STATIC if k % 3 else DYNAMIC,
+            np.array([[0, 0], [0.3, 0], [0.3, 0.3], [0, 0.3]]) + rng.uniform(-4, 4, 2),
+        )
+        for k in range(20)
+    ]
     fitted = fit_regions(squares, 4, 8)
     assert len(fitted) == 4
     for kind, square in squares:
@@ -641,7 +678,7 @@ def test_more_regions_than_slots_are_merged_never_dropped():
     mixed = [squares[1], squares[0]]
     assert [k for k, _ in mixed] == [STATIC, DYNAMIC]
     for pair in (mixed, mixed[::-1], squares[:3]):
-        (kind, merged), = fit_regions(pair, 1, 8)
+        ((kind, merged),) = fit_regions(pair, 1, 8)
         assert kind == DYNAMIC
         assert all(contained(merged, s, rng, samples=200) for _, s in pair)
     vector = pack_occlusion_regions(1.0, True, squares, 4, 8)
@@ -671,23 +708,23 @@ def test_real_result_packs_conservatively():
 def test_occlusion_detector_system():
     assert ".. pydrake_system::" in OcclusionDetector.__doc__
     params = OcclusionParams(protected_polygon=RECT, max_regions=4, max_vertices=16)
-    scanners = {"front": ((0.0, 0.0, 0.0), BEAMS, 20.0),
-                "back": ((6.0, 0.0, math.pi), BEAMS, 20.0)}
+    scanners = {"front": ((0.0, 0.0, 0.0), BEAMS, 20.0), "back": ((6.0, 0.0, math.pi), BEAMS, 20.0)}
     system = OcclusionDetector(scanners, params, period=0.05)
     names = {system.get_input_port(i).get_name() for i in range(system.num_input_ports())}
-    assert names == {"scan_front", "background_ranges_front", "scan_back",
-                     "background_ranges_back"}
+    assert names == {"scan_front", "background_ranges_front", "scan_back", "background_ranges_back"}
     out = system.GetOutputPort("occlusion_regions")
     assert out.size() == occlusion_regions_size(4, 16)
     context = system.CreateDefaultContext()
     _, valid, regions = unpack_occlusion_regions(out.Eval(context), 16)
-    assert not valid and regions == []      # nothing computed yet
+    assert not valid and regions == []  # nothing computed yet
     column, person = (3.0, 0.3, 0.3), (1.5, -1.0, 0.2)
     ranges = {}
     for name, (pose, beams, max_range) in scanners.items():
         angles = pose[2] + beams
-        ranges[name] = (cast(pose[:2], angles, [column], max_range=max_range),
-                        cast(pose[:2], angles, [column, person], max_range=max_range))
+        ranges[name] = (
+            cast(pose[:2], angles, [column], max_range=max_range),
+            cast(pose[:2], angles, [column, person], max_range=max_range),
+        )
     system.GetInputPort("scan_front").FixValue(context, pack_scan(1.25, True, ranges["front"][1]))
     system.GetInputPort("scan_back").FixValue(context, pack_scan(1.5, True, ranges["back"][1]))
     system.GetInputPort("background_ranges_front").FixValue(context, ranges["front"][0])
@@ -698,7 +735,9 @@ def test_occlusion_detector_system():
     assert stamp == 1.5 and valid
     expected = compute_occlusion(
         [view((0.0, 0.0), 0.0, [column, person]), view((6.0, 0.0), math.pi, [column, person])],
-        [view((0.0, 0.0), 0.0, [column]), view((6.0, 0.0), math.pi, [column])], params)
+        [view((0.0, 0.0), 0.0, [column]), view((6.0, 0.0), math.pi, [column])],
+        params,
+    )
     assert sorted(k for k, _ in regions) == sorted(k for k, _ in expected.regions())
     assert in_any([p for k, p in regions if k == STATIC], [column[:2]]).all()
     assert in_any([p for k, p in regions if k == DYNAMIC], [person[:2]]).all()
@@ -717,8 +756,9 @@ def test_occlusion_detector_without_background_reports_dynamic():
     ranges = cast((0.0, 0.0), BEAMS, [(3.0, 0.0, 0.3)])
     system.GetInputPort("scan_s").FixValue(context, pack_scan(2.0, True, ranges))
     updated = system.EvalUniquePeriodicDiscreteUpdate(context)
-    stamp, valid, regions = unpack_occlusion_regions(updated.get_vector(0).CopyToVector(),
-                                                     params.max_vertices)
+    stamp, valid, regions = unpack_occlusion_regions(
+        updated.get_vector(0).CopyToVector(), params.max_vertices
+    )
     assert stamp == 2.0 and valid
     assert [k for k, _ in regions] == [DYNAMIC]
     assert in_any([regions[0][1]], [(4.5, 0.0)]).all()

@@ -40,11 +40,13 @@ def _scene(rng):
     angles = np.linspace(0, 2 * math.pi, k, endpoint=False) + rng.uniform(0, math.pi / k, k)
     radii = rng.uniform(1.5, 3.5, angles.size)
     poly = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)]) + center
-    params = OcclusionParams(protected_polygon=poly.tolist(),
-                             range_merge_tolerance=float(rng.choice([0.0, 0.05])))
+    params = OcclusionParams(
+        protected_polygon=poly.tolist(), range_merge_tolerance=float(rng.choice([0.0, 0.05]))
+    )
     static = [tuple(rng.uniform([-3, -3, 0.05], [3, 3, 0.4])) for _ in range(2)]
-    people = [tuple(rng.uniform([-3, -3, 0.05], [3, 3, 0.3])) for _ in range(int(
-        rng.integers(0, 7)))]
+    people = [
+        tuple(rng.uniform([-3, -3, 0.05], [3, 3, 0.3])) for _ in range(int(rng.integers(0, 7)))
+    ]
     walls = [((-6, -6), (6, -6)), ((6, -6), (6, 6)), ((6, 6), (-6, 6))]
     views, backgrounds = [], []
     for _ in range(int(rng.integers(1, 4))):
@@ -53,7 +55,7 @@ def _scene(rng):
         bg = _cast(origin, beams, static, walls, 8.0)
         now = _cast(origin, beams, static + people, walls, 8.0)
         now = now + rng.normal(0.0, float(rng.choice([0.0, 0.01])), now.size)
-        if rng.random() < 0.3:      # unknown beams
+        if rng.random() < 0.3:  # unknown beams
             now[rng.integers(0, now.size, 5)] = np.nan
         backgrounds.append(ScannerView(origin, beams, bg, 8.0))
         views.append(ScannerView(origin, beams, now, 8.0))
@@ -80,13 +82,15 @@ def test_compiled_occlusion_is_bit_identical_to_the_reference(seed):
             expected = compute_occlusion(views, backgrounds, params, cache=OcclusionCache())
         assert kernels.enabled()
         _assert_same(compiled, expected)
-        np.testing.assert_array_equal(pack_occlusion_result(1.0, compiled, params),
-                                      pack_occlusion_result(1.0, expected, params))
+        np.testing.assert_array_equal(
+            pack_occlusion_result(1.0, compiled, params),
+            pack_occlusion_result(1.0, expected, params),
+        )
 
 
 def _random_segments(rng, n):
     """Segments with crossings, shared end points, T-junctions and collinear overlaps."""
-    pts = rng.integers(0, 6, (n, 4)).astype(float) * 0.5    # on a grid: many touchings
+    pts = rng.integers(0, 6, (n, 4)).astype(float) * 0.5  # on a grid: many touchings
     pts[: n // 2] += rng.normal(0, 1e-3, (n // 2, 4)) * (rng.random((n // 2, 1)) < 0.5)
     return pts
 

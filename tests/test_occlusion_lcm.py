@@ -23,7 +23,9 @@ MOVING = 0.02  # m/s
 
 
 def _run(aware: bool, key_file: str):
-    scenario = load_scenario("hidden_approach", f"{{ssm: {{occlusion_aware: {str(aware).lower()}}}}}")
+    scenario = load_scenario(
+        "hidden_approach", f"{{ssm: {{occlusion_aware: {str(aware).lower()}}}}}"
+    )
     scenario = dc.replace(scenario, robot=LcmRobot(sequence_base=0, key_file=key_file))
     scenario.tracker = dc.replace(scenario.tracker, scans=LcmScans())
     lcm = DrakeLcm("memq://")
@@ -42,8 +44,9 @@ def _hidden_distance(scenario, rail):
 
 def test_hidden_approach_over_lcm_stops_for_the_blind_spot(command_key_file):
     scenario, s = _run(aware=True, key_file=command_key_file)
-    stops = np.flatnonzero((s["command"][1:] == Command.STOP)
-                           & (s["command"][:-1] != Command.STOP)) + 1
+    stops = (
+        np.flatnonzero((s["command"][1:] == Command.STOP) & (s["command"][:-1] != Command.STOP)) + 1
+    )
     reasons = [int(s["reason"][i]) for i in stops]
     assert StopReason.OCCLUSION in reasons, reasons
     # The robot ran before the stop, and never moved inside the contact threshold.

@@ -42,25 +42,36 @@ NO_CIRCLES = np.zeros((0, 3))
 
 
 def views(config: LaserTracker, ranges: dict) -> list:
-    return [ScannerView([p.mount_x, p.mount_y], beam_angles(p) + p.mount_yaw, ranges[name],
-                        p.max_range) for name, p in config.scanners.items()]
+    return [
+        ScannerView([p.mount_x, p.mount_y], beam_angles(p) + p.mount_yaw, ranges[name], p.max_range)
+        for name, p in config.scanners.items()
+    ]
 
 
 def exact_ranges(config: LaserTracker, circles=NO_CIRCLES) -> dict:
-    return {name: cast_rays([p.mount_x, p.mount_y], beam_angles(p) + p.mount_yaw, circles,
-                            OBSTACLES, p.max_range) for name, p in config.scanners.items()}
+    return {
+        name: cast_rays(
+            [p.mount_x, p.mount_y], beam_angles(p) + p.mount_yaw, circles, OBSTACLES, p.max_range
+        )
+        for name, p in config.scanners.items()
+    }
 
 
 def recorded_background(config: LaserTracker, first_scan: int) -> dict:
     """The tracker's own background of the empty cell, from noisy scans."""
-    tracker = LaserPersonTracker({n: (config.X_RS(n), beam_angles(p))
-                                  for n, p in config.scanners.items()}, config.tracker)
+    tracker = LaserPersonTracker(
+        {n: (config.X_RS(n), beam_angles(p)) for n, p in config.scanners.items()}, config.tracker
+    )
     memory = tracker.new_memory()
     tracker.start_background(memory)
     for k in range(first_scan, first_scan + config.tracker.background_frames + 2):
-        tracker.process({n: (k / 37.5, True, simulate_scan(p, NO_CIRCLES, OBSTACLES,
-                                                           scan_rng(p.seed, k)))
-                         for n, p in config.scanners.items()}, memory)
+        tracker.process(
+            {
+                n: (k / 37.5, True, simulate_scan(p, NO_CIRCLES, OBSTACLES, scan_rng(p.seed, k)))
+                for n, p in config.scanners.items()
+            },
+            memory,
+        )
     return {name: memory.backgrounds[name].ranges.copy() for name in config.scanners}
 
 
@@ -82,23 +93,27 @@ def test_default_cell_polygon_has_no_static_blind_spot():
         result = compute_occlusion(background, background, config.occlusion)
         assert result.ok and result.static == [], first
         for k in range(first + 50, first + 60):
-            current = views(config, {n: simulate_scan(p, NO_CIRCLES, OBSTACLES,
-                                                      scan_rng(p.seed, k))
-                                     for n, p in config.scanners.items()})
+            current = views(
+                config,
+                {
+                    n: simulate_scan(p, NO_CIRCLES, OBSTACLES, scan_rng(p.seed, k))
+                    for n, p in config.scanners.items()
+                },
+            )
             result = compute_occlusion(current, background, config.occlusion)
             assert result.ok and result.static == [] and result.dynamic == [], k
     # Why the polygon stops short of the column faces (x = ±2.35): there, a recorded
     # background leaves small static slivers in front of each face.
-    at_faces = OcclusionParams(protected_polygon=[[-2.35, -1.25], [2.35, -1.25], [2.35, 3.5],
-                                                  [-2.35, 3.5]])
+    at_faces = OcclusionParams(
+        protected_polygon=[[-2.35, -1.25], [2.35, -1.25], [2.35, 3.5], [-2.35, 3.5]]
+    )
     background = views(config, recorded_background(config, 0))
     slivers = compute_occlusion(background, background, at_faces).static
     assert len(slivers) == 2
     for sliver in slivers:
         assert np.all(np.abs(sliver[:, 0]) > 2.3) and abs(polygon_area(sliver)) < 0.005
     # The check can fail: extended beyond the columns, their shadows are static blind spots.
-    wide = OcclusionParams(protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5],
-                                              [-3.5, 3.5]])
+    wide = OcclusionParams(protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]])
     result = compute_occlusion(exact, exact, wide)
     assert len(result.static) == 2 and result.dynamic == []
 
@@ -133,7 +148,7 @@ def test_hidden_walker_is_never_seen_and_stays_in_column_b_static_shadow():
         inside = points_in_polygon(legs[:, :2], protected)
         assert np.all(points_in_polygon(legs[inside, :2], column_b)), t
         legs_inside += int(np.count_nonzero(inside))
-    assert legs_inside > 400   # the walker does enter the protected area (x < 3.5)
+    assert legs_inside > 400  # the walker does enter the protected area (x < 3.5)
     # It ends within the contact threshold of the base circle at rail_max.
     end = people.people_at(times[-1])[0, 2:4]
     contact = scenario.ssm.human_margin + scenario.ssm.robot_margin
@@ -152,26 +167,34 @@ def test_laser_tracking_adds_the_detector_beside_the_tracker():
     def run(config):
         builder = DiagramBuilder()
         people = builder.AddNamedSystem("people", People([]))
-        laser, links = add_laser_pipeline(builder, config, people.GetOutputPort("legs"),
-                                          resolution=0.001)
+        laser, links = add_laser_pipeline(
+            builder, config, people.GetOutputPort("legs"), resolution=0.001
+        )
         delays.clear()
         delays.update(links.latencies())
         return builder, laser
 
     config = LaserTracker()
     builder, laser = run(config)
-    assert {"tracked_objects", "scans", "tracker", "occlusion_regions",
-            "occlusion_detector"} <= set(laser)
+    assert {
+        "tracked_objects",
+        "scans",
+        "tracker",
+        "occlusion_regions",
+        "occlusion_detector",
+    } <= set(laser)
     assert delays["occlusion_link"] == pytest.approx(config.tracker.processing_latency)
     detector = laser["occlusion_detector"]
-    assert laser["occlusion_regions"].size() == detector.GetOutputPort(
-        "occlusion_regions").size()
+    assert laser["occlusion_regions"].size() == detector.GetOutputPort("occlusion_regions").size()
     diagram = builder.Build()
-    for name in config.scanners:   # the same scans and the tracker's background
+    for name in config.scanners:  # the same scans and the tracker's background
         for port in (f"scan_{name}", f"background_ranges_{name}"):
             assert diagram.AreConnected(
-                laser["scans"][name] if port.startswith("scan") else
-                laser["tracker"].GetOutputPort(port), detector.GetInputPort(port))
+                laser["scans"][name]
+                if port.startswith("scan")
+                else laser["tracker"].GetOutputPort(port),
+                detector.GetInputPort(port),
+            )
     # Disabled: no detector and no port; an extra latency adds a timing stage.
     off = LaserTracker(occlusion=OcclusionParams(enabled=False))
     _, laser = run(off)
@@ -223,7 +246,7 @@ def test_hidden_approach_unaware_robot_runs_past_the_hidden_person(hidden_trials
     assert summary["min_separation_m"] == pytest.approx(0.85, abs=0.02)
     moving_inside = (series["distance"] < contact) & (np.abs(series["tcp_velocity"]) > 0.1)
     assert moving_inside.any()
-    assert np.all(tracks[:, 2] == 0)   # the tracker never saw anybody
+    assert np.all(tracks[:, 2] == 0)  # the tracker never saw anybody
 
 
 def test_hidden_approach_aware_robot_stops_for_the_blind_spot(hidden_trials):
@@ -232,11 +255,11 @@ def test_hidden_approach_aware_robot_stops_for_the_blind_spot(hidden_trials):
     assert summary["verdict"] == "pass", summary["verdict_detail"]
     assert summary["stops"] == 1
     assert summary["min_separation_m"] > summary["contact_threshold_m"] + 1.0
-    assert np.all(tracks[:, 2] == 0)   # nobody tracked: the stop is the occlusion's
+    assert np.all(tracks[:, 2] == 0)  # nobody tracked: the stop is the occlusion's
     reason = series["reason"]
     command = series["command"]
     first = int(np.argmax((command == Command.STOP) & (reason == StopReason.OCCLUSION)))
-    assert first > 0 and np.all(command[first:] == Command.STOP)   # latched from then on
+    assert first > 0 and np.all(command[first:] == Command.STOP)  # latched from then on
     assert set(np.unique(reason[first:])) <= {StopReason.OCCLUSION}
     # The base circle stopped short of S from column B's blind spot (its face at x = 2.35).
     rail = ssm.loggers["robot_state"].FindLog(context).data()[0]
@@ -254,8 +277,10 @@ def test_triangulation_covers_convex_concave_and_keyhole_polygons():
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
     ell = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], float)
     # A 4 x 4 square with a 2 x 2 hole, joined by a doubled bridge edge.
-    keyhole = np.array([[0, 0], [4, 0], [4, 4], [0, 4], [0, 1], [1, 1], [1, 3], [3, 3],
-                        [3, 1], [1, 1], [0, 1]], float)
+    keyhole = np.array(
+        [[0, 0], [4, 0], [4, 4], [0, 4], [0, 1], [1, 1], [1, 3], [3, 3], [3, 1], [1, 1], [0, 1]],
+        float,
+    )
     for polygon, area in ((square, 1.0), (ell, 3.0), (keyhole, 12.0), (ell[::-1], 3.0)):
         triangles = triangulate(polygon)
         assert triangles.shape == (polygon.shape[0] - 2, 3)
@@ -289,8 +314,11 @@ def test_visualizer_draws_static_yellow_and_dynamic_red_slots(meshcat):
 def test_add_occlusion_visualizer_publishes_in_a_simulation(meshcat):
     builder = DiagramBuilder()
     people = builder.AddNamedSystem("people", People([]))
-    config = LaserTracker(occlusion=OcclusionParams(
-        protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]]))
+    config = LaserTracker(
+        occlusion=OcclusionParams(
+            protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]]
+        )
+    )
     laser, _ = add_laser_pipeline(builder, config, people.GetOutputPort("legs"))
     vis = add_occlusion_visualizer(builder, meshcat, config, laser)
     assert vis is not None

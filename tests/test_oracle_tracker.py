@@ -35,11 +35,15 @@ def test_rows_are_transformed_into_the_robot_frame():
     assert vector[2] == 2  # count
     assert rows.shape == (2, len(TRACK))
     # Rotation by +90 degrees: (x, y) -> (-y, x), then the shift (0.5, -1.0).
-    np.testing.assert_allclose(rows[:, [TRACK["x"], TRACK["y"]]],
-                               [[0.5 - 2.0, -1.0 + 1.0], [0.5 - 0.0, -1.0 - 1.0]], atol=1e-12)
+    np.testing.assert_allclose(
+        rows[:, [TRACK["x"], TRACK["y"]]],
+        [[0.5 - 2.0, -1.0 + 1.0], [0.5 - 0.0, -1.0 - 1.0]],
+        atol=1e-12,
+    )
     # Velocities are rotated, not shifted.
-    np.testing.assert_allclose(rows[:, [TRACK["vx"], TRACK["vy"]]],
-                               [[0.0, 0.5], [2.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(
+        rows[:, [TRACK["vx"], TRACK["vy"]]], [[0.0, 0.5], [2.0, 0.0]], atol=1e-12
+    )
     np.testing.assert_array_equal(rows[:, TRACK["id"]], [5, 9])
     np.testing.assert_array_equal(rows[:, TRACK["valid"]], 1.0)
     np.testing.assert_array_equal(rows[:, TRACK["radius"]], 0.3)
@@ -62,12 +66,14 @@ def test_no_people_is_healthy_and_empty():
 def test_noise_is_deterministic_per_sample_index():
     config = OracleTracker(position_noise=0.05, seed=11)
     people = _rows((1, 1.0, 2.0, 0.0, 0.0), (2, 3.0, 4.0, 0.0, 0.0))
-    exact = unpack_tracks(oracle_tracks(0.0, people, X_RW, dc.replace(config, position_noise=0.0),
-                                        0))[2][:, [TRACK["x"], TRACK["y"]]]
+    exact = unpack_tracks(
+        oracle_tracks(0.0, people, X_RW, dc.replace(config, position_noise=0.0), 0)
+    )[2][:, [TRACK["x"], TRACK["y"]]]
 
     def noisy(t, index, cfg=config):
         return unpack_tracks(oracle_tracks(t, people, X_RW, cfg, index))[2][
-            :, [TRACK["x"], TRACK["y"]]]
+            :, [TRACK["x"], TRACK["y"]]
+        ]
 
     first = noisy(0.0, 7)
     np.testing.assert_array_equal(first, noisy(0.0, 7))
@@ -89,19 +95,25 @@ def test_capacity_overflow_raises():
         oracle_tracks(0.0, people, Pose2d(), OracleTracker(max_objects=2), 0)
 
 
-@pytest.mark.parametrize(("changes", "field"), [
-    ({"rate_hz": 0.0}, "rate_hz"), ({"latency": -0.01}, "latency"),
-    ({"radius": -1.0}, "radius"), ({"position_noise": -0.1}, "position_noise"),
-    ({"max_objects": 0}, "max_objects"),
-])
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"rate_hz": 0.0}, "rate_hz"),
+        ({"latency": -0.01}, "latency"),
+        ({"radius": -1.0}, "radius"),
+        ({"position_noise": -0.1}, "position_noise"),
+        ({"max_objects": 0}, "max_objects"),
+    ],
+)
 def test_validate_names_the_field(changes, field):
     with pytest.raises(ValueError, match=rf"^scenario\.tracker\.{field}:"):
         dc.replace(OracleTracker(), **changes).validate("scenario.tracker")
 
 
 def test_system_samples_people_at_rate_hz():
-    person = PersonConfig(id=4, waypoints=[[0.0, 5.0], [0.0, 1.0]], speeds=[1.0], dwells=[0.0],
-                          start_time=0.0)
+    person = PersonConfig(
+        id=4, waypoints=[[0.0, 5.0], [0.0, 1.0]], speeds=[1.0], dwells=[0.0], start_time=0.0
+    )
     config = OracleTracker(rate_hz=25.0, max_objects=3)
     builder = DiagramBuilder()
     people = builder.AddSystem(People([person]))
@@ -126,10 +138,14 @@ def test_system_samples_people_at_rate_hz():
             truth = people.people_at(stamp)[0]
             np.testing.assert_allclose(
                 rows[0, [TRACK["x"], TRACK["y"]]],
-                X_RW.transform(truth[[PERSON["x"], PERSON["y"]]]), atol=1e-12)
+                X_RW.transform(truth[[PERSON["x"], PERSON["y"]]]),
+                atol=1e-12,
+            )
             np.testing.assert_allclose(
                 rows[0, [TRACK["vx"], TRACK["vy"]]],
-                X_RW.rotate(truth[[PERSON["vx"], PERSON["vy"]]]), atol=1e-12)
+                X_RW.rotate(truth[[PERSON["vx"], PERSON["vy"]]]),
+                atol=1e-12,
+            )
         # The output is the latest sample at or before now.
         assert t - 0.04 - 1e-9 < stamp <= t + 1e-9
     np.testing.assert_allclose(np.diff(stamps), 1.0 / 25.0, atol=1e-9)

@@ -11,8 +11,13 @@ from systems.people import PathTrajectory, People, PersonConfig, leg_positions
 
 
 def _straight(**kwargs) -> PersonConfig:
-    defaults = {"waypoints": [[0.0, 0.0], [3.0, 0.0]], "speeds": [1.0], "dwells": [1.0],
-                    "acceleration": 2.0, "start_time": 1.0}
+    defaults = {
+        "waypoints": [[0.0, 0.0], [3.0, 0.0]],
+        "speeds": [1.0],
+        "dwells": [1.0],
+        "acceleration": 2.0,
+        "start_time": 1.0,
+    }
     defaults.update(kwargs)
     return PersonConfig(**defaults)
 
@@ -21,15 +26,15 @@ def test_trapezoid_segment_positions_and_velocities():
     # L = 3 m, v = 1 m/s, a = 2 m/s^2: ramps of 0.5 s / 0.25 m, t_move = L/v + v/a = 3.5 s.
     path = PathTrajectory(_straight())
     expected = {  # t: (x, vx)
-        0.0: (0.0, 0.0),       # before start_time
-        1.0: (0.0, 0.0),       # at start_time
-        1.25: (0.0625, 0.5),   # accelerating: s = a tau^2 / 2
-        1.5: (0.25, 1.0),      # end of the ramp
-        3.0: (1.75, 1.0),      # cruising
-        4.25: (2.9375, 0.5),   # decelerating, 0.25 s before the end
-        4.5: (3.0, 0.0),       # arrived
-        5.0: (3.0, 0.0),       # dwelling
-        9.0: (3.0, 0.0),       # after the end
+        0.0: (0.0, 0.0),  # before start_time
+        1.0: (0.0, 0.0),  # at start_time
+        1.25: (0.0625, 0.5),  # accelerating: s = a tau^2 / 2
+        1.5: (0.25, 1.0),  # end of the ramp
+        3.0: (1.75, 1.0),  # cruising
+        4.25: (2.9375, 0.5),  # decelerating, 0.25 s before the end
+        4.5: (3.0, 0.0),  # arrived
+        5.0: (3.0, 0.0),  # dwelling
+        9.0: (3.0, 0.0),  # after the end
     }
     for t, (x, vx) in expected.items():
         p, v, distance, heading = path.evaluate(t)
@@ -42,12 +47,22 @@ def test_trapezoid_segment_positions_and_velocities():
 
 def test_triangular_segment_never_reaches_cruise_speed():
     # L = 0.5 m < v^2/a = 2 m: peak v = sqrt(L a) = 1 m/s at t_move / 2 = 0.5 s.
-    config = PersonConfig(waypoints=[[1.0, 2.0], [1.0, 2.5]], speeds=[2.0], dwells=[0.0],
-                          acceleration=2.0, start_time=0.0)
+    config = PersonConfig(
+        waypoints=[[1.0, 2.0], [1.0, 2.5]],
+        speeds=[2.0],
+        dwells=[0.0],
+        acceleration=2.0,
+        start_time=0.0,
+    )
     path = PathTrajectory(config)
     assert path.end_time == pytest.approx(1.0)
-    for t, (y, vy) in {0.25: (2.0625, 0.5), 0.5: (2.25, 1.0), 0.75: (2.4375, 0.5),
-                       1.0: (2.5, 0.0), 2.0: (2.5, 0.0)}.items():
+    for t, (y, vy) in {
+        0.25: (2.0625, 0.5),
+        0.5: (2.25, 1.0),
+        0.75: (2.4375, 0.5),
+        1.0: (2.5, 0.0),
+        2.0: (2.5, 0.0),
+    }.items():
         p, v, _, heading = path.evaluate(t)
         np.testing.assert_allclose(p, [1.0, y], atol=1e-12, err_msg=f"t={t}")
         np.testing.assert_allclose(v, [0.0, vy], atol=1e-12, err_msg=f"t={t}")
@@ -58,16 +73,22 @@ def test_triangular_segment_never_reaches_cruise_speed():
 
 def test_dwell_and_repeat():
     # A closed loop out and back, twice; each segment 2 m at 1 m/s (t_move 2.5 s), 0.5 s dwells.
-    config = PersonConfig(waypoints=[[0.0, 0.0], [2.0, 0.0], [0.0, 0.0]], speeds=[1.0, 1.0],
-                          dwells=[0.5, 0.5], acceleration=2.0, repeat=2, start_time=0.0)
+    config = PersonConfig(
+        waypoints=[[0.0, 0.0], [2.0, 0.0], [0.0, 0.0]],
+        speeds=[1.0, 1.0],
+        dwells=[0.5, 0.5],
+        acceleration=2.0,
+        repeat=2,
+        start_time=0.0,
+    )
     path = PathTrajectory(config)
     assert path.end_time == pytest.approx(2 * 2 * (2.5 + 0.5))
     checks = {  # t: (x, vx, distance travelled)
-        2.75: (2.0, 0.0, 2.0),     # dwelling at the far end
-        4.5: (0.75, -1.0, 3.25),   # on the way back
-        5.75: (0.0, 0.0, 4.0),     # dwelling at the start
-        7.5: (1.25, 1.0, 5.25),    # second repetition, outbound cruise
-        12.0: (0.0, 0.0, 8.0),     # done
+        2.75: (2.0, 0.0, 2.0),  # dwelling at the far end
+        4.5: (0.75, -1.0, 3.25),  # on the way back
+        5.75: (0.0, 0.0, 4.0),  # dwelling at the start
+        7.5: (1.25, 1.0, 5.25),  # second repetition, outbound cruise
+        12.0: (0.0, 0.0, 8.0),  # done
         20.0: (0.0, 0.0, 8.0),
     }
     for t, (x, vx, s) in checks.items():
@@ -77,13 +98,27 @@ def test_dwell_and_repeat():
         assert distance == pytest.approx(s, abs=1e-12), f"t={t}"
 
 
-@pytest.mark.parametrize("config", [
-    _straight(),
-    PersonConfig(waypoints=[[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]], speeds=[1.0, 1.0],
-                 dwells=[1.5, 2.0], acceleration=1.5, repeat=4, start_time=2.0),
-    PersonConfig(waypoints=[[0, 0], [0.2, 0.1], [3, 3], [3, 2.9]], speeds=[2.5, 1.7, 0.3],
-                 dwells=[0, 0.3, 0], acceleration=3.0),
-], ids=["trapezoid", "static_trial", "mixed"])
+@pytest.mark.parametrize(
+    "config",
+    [
+        _straight(),
+        PersonConfig(
+            waypoints=[[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]],
+            speeds=[1.0, 1.0],
+            dwells=[1.5, 2.0],
+            acceleration=1.5,
+            repeat=4,
+            start_time=2.0,
+        ),
+        PersonConfig(
+            waypoints=[[0, 0], [0.2, 0.1], [3, 3], [3, 2.9]],
+            speeds=[2.5, 1.7, 0.3],
+            dwells=[0, 0.3, 0],
+            acceleration=3.0,
+        ),
+    ],
+    ids=["trapezoid", "static_trial", "mixed"],
+)
 def test_speed_never_exceeds_the_configured_one(config):
     path = PathTrajectory(config)
     times = np.linspace(0.0, path.end_time + 1.0, 5001)
@@ -98,8 +133,14 @@ def test_speed_never_exceeds_the_configured_one(config):
 
 
 def test_walker_legs_swing_and_mannequin_legs_do_not():
-    walker = PersonConfig(kind="walker", waypoints=[[0.0, 0.0], [5.0, 0.0]], speeds=[1.0],
-                          dwells=[0.0], leg_spacing=0.3, stride_length=0.7)
+    walker = PersonConfig(
+        kind="walker",
+        waypoints=[[0.0, 0.0], [5.0, 0.0]],
+        speeds=[1.0],
+        dwells=[0.0],
+        leg_spacing=0.3,
+        stride_length=0.7,
+    )
     mannequin = dc.replace(walker, kind="mannequin")
     people = People([walker, dc.replace(mannequin, id=2)])
     path = PathTrajectory(walker)
@@ -135,12 +176,19 @@ def test_leg_positions_are_lateral_to_heading():
 
 def test_people_system_outputs_follow_context_time():
     a = _straight(id=7)  # enters at t = 1
-    b = PersonConfig(id=3, kind="walker", waypoints=[[0.0, 4.0], [0.0, 1.0]], speeds=[1.0],
-                     dwells=[0.0], start_time=0.0)
+    b = PersonConfig(
+        id=3,
+        kind="walker",
+        waypoints=[[0.0, 4.0], [0.0, 1.0]],
+        speeds=[1.0],
+        dwells=[0.0],
+        start_time=0.0,
+    )
     system = People([a, b], max_people=3)
     assert system.max_people == 3
-    assert system.end_time() == pytest.approx(max(PathTrajectory(a).end_time,
-                                                  PathTrajectory(b).end_time))
+    assert system.end_time() == pytest.approx(
+        max(PathTrajectory(a).end_time, PathTrajectory(b).end_time)
+    )
     context = system.CreateDefaultContext()
     people_port, legs_port = system.GetOutputPort("people"), system.GetOutputPort("legs")
     assert people_port.size() == 3 * NUM_PERSON_FIELDS
@@ -152,14 +200,14 @@ def test_people_system_outputs_follow_context_time():
         for i, (row, config) in enumerate(zip(rows[:2], (a, b), strict=True)):
             if t < config.start_time:  # not in the cell yet: an invalid slot, no legs
                 np.testing.assert_array_equal(row, 0.0)
-                np.testing.assert_array_equal(legs[2 * i: 2 * i + 2], 0.0)
+                np.testing.assert_array_equal(legs[2 * i : 2 * i + 2], 0.0)
                 continue
             p, v, _, _ = PathTrajectory(config).evaluate(t)
             assert row[PERSON["valid"]] == 1.0
             assert row[PERSON["id"]] == config.id
             np.testing.assert_allclose(row[[PERSON["x"], PERSON["y"]]], p, atol=1e-12)
             np.testing.assert_allclose(row[[PERSON["vx"], PERSON["vy"]]], v, atol=1e-12)
-            np.testing.assert_array_equal(legs[2 * i: 2 * i + 2, LEG["valid"]], 1.0)
+            np.testing.assert_array_equal(legs[2 * i : 2 * i + 2, LEG["valid"]], 1.0)
         np.testing.assert_array_equal(rows[2], 0.0)  # unused slot: invalid
         np.testing.assert_allclose(rows, system.people_at(t), atol=1e-12)
         np.testing.assert_allclose(legs, system.legs_at(t), atol=1e-12)
@@ -185,25 +233,28 @@ def test_people_system_capacity():
         People([PersonConfig(id=1), PersonConfig(id=2)], max_people=1)
 
 
-@pytest.mark.parametrize(("changes", "field"), [
-    ({"kind": "robot"}, "kind"),
-    ({"waypoints": []}, "waypoints"),
-    ({"waypoints": [[0.0, 1.0, 2.0], [0.0, 0.0]]}, "waypoints"),
-    ({"waypoints": [[0.0, math.nan], [0.0, 0.0]]}, "waypoints"),
-    ({"speeds": [1.0, 1.0]}, "speeds"),
-    ({"dwells": []}, "dwells"),
-    ({"speeds": [0.0]}, "speeds"),
-    ({"speeds": [3.5]}, "speeds"),
-    ({"dwells": [-1.0]}, "dwells"),
-    ({"acceleration": 0.0}, "acceleration"),
-    ({"acceleration": math.nan}, "acceleration"),
-    ({"leg_radius": -0.1}, "leg_radius"),
-    ({"stride_length": 0.0}, "stride_length"),
-    ({"leg_spacing": -0.1}, "leg_spacing"),
-    ({"start_time": -1.0}, "start_time"),
-    ({"start_time": math.inf}, "start_time"),
-    ({"repeat": 0}, "repeat"),
-])
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"kind": "robot"}, "kind"),
+        ({"waypoints": []}, "waypoints"),
+        ({"waypoints": [[0.0, 1.0, 2.0], [0.0, 0.0]]}, "waypoints"),
+        ({"waypoints": [[0.0, math.nan], [0.0, 0.0]]}, "waypoints"),
+        ({"speeds": [1.0, 1.0]}, "speeds"),
+        ({"dwells": []}, "dwells"),
+        ({"speeds": [0.0]}, "speeds"),
+        ({"speeds": [3.5]}, "speeds"),
+        ({"dwells": [-1.0]}, "dwells"),
+        ({"acceleration": 0.0}, "acceleration"),
+        ({"acceleration": math.nan}, "acceleration"),
+        ({"leg_radius": -0.1}, "leg_radius"),
+        ({"stride_length": 0.0}, "stride_length"),
+        ({"leg_spacing": -0.1}, "leg_spacing"),
+        ({"start_time": -1.0}, "start_time"),
+        ({"start_time": math.inf}, "start_time"),
+        ({"repeat": 0}, "repeat"),
+    ],
+)
 def test_validate_names_the_field(changes, field):
     config = dc.replace(PersonConfig(), **changes)
     with pytest.raises(ValueError, match=rf"^scenario\.people\[2\]\.{field}:"):

@@ -16,8 +16,12 @@ import pytest
 from experiments.trial import describe_separation, run_trial
 from ssm_diagram.scenario import load_scenario, shipped_scenarios
 
-STANDING = ["standing_in_path_0p5", "standing_in_path_1p0", "standing_in_path_2p0",
-            "standing_in_path_static"]
+STANDING = [
+    "standing_in_path_0p5",
+    "standing_in_path_1p0",
+    "standing_in_path_2p0",
+    "standing_in_path_static",
+]
 HEAD_ON = ["head_on_resume_2p0", "head_on_resume_static"]
 ORACLE = "{tracker: !OracleTracker {}}"
 # Long enough for the approach, the stop and several seconds of standing in front of the robot.
@@ -63,7 +67,8 @@ def test_regression_scenario_with_the_oracle_tracker(name):
             assert S is None or S >= 1.38 - 1e-9
     else:
         assert summary["pause_threshold_m"] == pytest.approx(
-            2.15 if scenario.ssm.robot_speed == 0.5 else 3.74)
+            2.15 if scenario.ssm.robot_speed == 0.5 else 3.74
+        )
     if name == "head_on_resume_2p0":
         assert_stays_stopped_in_front_of_the_standing_person(series)
 

@@ -85,8 +85,7 @@ def test_fd_velocity_on_a_constant_speed_rail_equals_exact(kinematics, nominal_q
     v[0] = RAIL_SPEED
     exact = kinematics.point_velocities(q1, v)[:, :2]
     np.testing.assert_allclose(circles[:, 2:4], exact, atol=1e-9)
-    np.testing.assert_allclose(circles[:, 0:2], kinematics.point_positions(q1)[:, :2],
-                               atol=1e-12)
+    np.testing.assert_allclose(circles[:, 0:2], kinematics.point_positions(q1)[:, :2], atol=1e-12)
     np.testing.assert_allclose(xy1, circles[:, 0:2])
     np.testing.assert_array_equal(circles[:, 4], params.radii)
 
@@ -120,10 +119,15 @@ def test_non_finite_positions_are_invalid(kinematics, nominal_q):
     assert not valid
 
 
-@pytest.mark.parametrize(("changes", "field"), [
-    ({"poll_rate_hz": 0.0}, "poll_rate_hz"), ({"radii": [0.25] * 3}, "radii"),
-    ({"radii": [0.25, -0.1, 0.25, 0.25]}, "radii"), ({"max_gap": 0.0}, "max_gap"),
-])
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"poll_rate_hz": 0.0}, "poll_rate_hz"),
+        ({"radii": [0.25] * 3}, "radii"),
+        ({"radii": [0.25, -0.1, 0.25, 0.25]}, "radii"),
+        ({"max_gap": 0.0}, "max_gap"),
+    ],
+)
 def test_params_validate_names_the_field(changes, field):
     with pytest.raises(ValueError, match=rf"^scenario\.robot_tracking\.{field}:"):
         dc.replace(RobotTrackingParams(), **changes).validate("scenario.robot_tracking")
@@ -175,11 +179,13 @@ def test_exact_output_matches_kinematics(kinematics, nominal_q):
     v = np.array([0.5, 0.2, -0.1, 0.3, 0.0, 0.4, -0.2])
     system.GetInputPort("robot_state").FixValue(context, np.concatenate((q, v)))
     stamp, valid, circles = unpack_robot_circles(
-        system.GetOutputPort("robot_circles_exact").Eval(context))
+        system.GetOutputPort("robot_circles_exact").Eval(context)
+    )
     assert (stamp, valid) == (1.5, True)
     np.testing.assert_allclose(circles[:, 0:2], kinematics.point_positions(q)[:, :2], atol=1e-12)
-    np.testing.assert_allclose(circles[:, 2:4], kinematics.point_velocities(q, v)[:, :2],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        circles[:, 2:4], kinematics.point_velocities(q, v)[:, :2], atol=1e-12
+    )
     np.testing.assert_array_equal(circles[:, 4], params.radii)
     # The arm motion makes the points' velocities differ from the rail's.
     assert not np.allclose(circles[:, 2], 0.5)
@@ -198,8 +204,10 @@ def test_reporter_to_circles_chain_on_a_constant_speed_rail(kinematics, nominal_
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = circles.GetMyContextFromRoot(simulator.get_context())
-    port, exact_port = circles.GetOutputPort("robot_circles"), circles.GetOutputPort(
-        "robot_circles_exact")
+    port, exact_port = (
+        circles.GetOutputPort("robot_circles"),
+        circles.GetOutputPort("robot_circles_exact"),
+    )
     seen = []
     for t in np.arange(0.0, 0.5, 0.01):
         simulator.AdvanceTo(t)

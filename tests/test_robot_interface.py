@@ -116,8 +116,9 @@ def test_stop_profile_matches_analytic(t_cmd):
     t_ramp = t_poll + params.respond_delay
     assert t_ramp - t_cmd <= timing_budget(params)["reaction_time"] + 1e-9
     after = t >= t_cmd
-    analytic = np.where(t < t_ramp, v0, np.maximum(0.0, v0 - params.stop_deceleration
-                                                    * (t - t_ramp)))
+    analytic = np.where(
+        t < t_ramp, v0, np.maximum(0.0, v0 - params.stop_deceleration * (t - t_ramp))
+    )
     # To within one update period (in speed: stop_deceleration * update_period).
     assert np.abs(vel[after] - analytic[after]).max() <= params.stop_deceleration * DT + 1e-9
     # Constant until the ramp, then a linear ramp with slope -stop_deceleration.
@@ -215,8 +216,11 @@ def test_deadman_stale_command_stops_and_latches():
     run(core, 0.0, 1.5, lambda t: frozen)
     assert core.paused
     assert core.asserted_sources & Source.SOCKET_STALE
-    assert params.command_deadman < core.stop_issue_time <= (
-        params.command_deadman + params.poll_period + 1e-9)
+    assert (
+        params.command_deadman
+        < core.stop_issue_time
+        <= (params.command_deadman + params.poll_period + 1e-9)
+    )
     # The same command re-stamped (same sequence) does not release; a newer one does.
     run(core, 1.5, 2.0, fresh(sequence=1))
     assert core.paused
@@ -231,12 +235,15 @@ def test_deadman_zero_disables():
     assert not core.paused
 
 
-@pytest.mark.parametrize("bad", [
-    command(C.RESUME, sequence=math.nan),
-    command(7),
-    command(C.SLOW, speed_limit=-0.1),
-    command(C.RESUME, speed_limit=math.inf),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        command(C.RESUME, sequence=math.nan),
+        command(7),
+        command(C.SLOW, speed_limit=-0.1),
+        command(C.RESUME, speed_limit=math.inf),
+    ],
+)
 def test_invalid_socket_command_stops(bad):
     core = RobotInterfaceCore(RobotInterfaceParams(command_deadman=0.0))
     run(core, 0.0, 0.3, fresh())
@@ -286,7 +293,7 @@ def test_stop_released_by_line_when_socket_masked():
     run(core, 0.0, 0.5, lambda t: None, lambda t: lines(0))
     assert core.paused
     run(core, 0.5, 0.6, lambda t: None, lambda t: lines())
-    assert core.paused   # the stop holds for stop_hold after the line clears
+    assert core.paused  # the stop holds for stop_hold after the line clears
     run(core, 0.6, 0.75, lambda t: None, lambda t: lines())
     assert not core.paused
 
@@ -326,15 +333,18 @@ def test_masking_each_line_ignores_only_it(line):
 
 
 # ------------------------------------------------------------------------------- precedence
-@pytest.mark.parametrize(("cmd", "di", "expected", "override"), [
-    (command(C.RESUME), lines(), ArbitrationState.RUN, 1.0),
-    (command(C.SLOW, speed_limit=0.4), lines(), ArbitrationState.SLOW, 0.8),
-    (command(C.SLOW, speed_limit=0.4), lines(1), ArbitrationState.SLOW, 0.5),
-    (command(C.SLOW, speed_limit=0.1), lines(3), ArbitrationState.SLOW, 0.2),
-    (command(C.SLOW, speed_limit=0.4, sequence=2), lines(0), ArbitrationState.RESPONDING, 0.8),
-    (command(C.STOP, sequence=2), lines(5), ArbitrationState.RESPONDING, 0.5),
-    (command(C.RESUME, sequence=2), lines(1, 4), ArbitrationState.RESPONDING, 0.5),
-])
+@pytest.mark.parametrize(
+    ("cmd", "di", "expected", "override"),
+    [
+        (command(C.RESUME), lines(), ArbitrationState.RUN, 1.0),
+        (command(C.SLOW, speed_limit=0.4), lines(), ArbitrationState.SLOW, 0.8),
+        (command(C.SLOW, speed_limit=0.4), lines(1), ArbitrationState.SLOW, 0.5),
+        (command(C.SLOW, speed_limit=0.1), lines(3), ArbitrationState.SLOW, 0.2),
+        (command(C.SLOW, speed_limit=0.4, sequence=2), lines(0), ArbitrationState.RESPONDING, 0.8),
+        (command(C.STOP, sequence=2), lines(5), ArbitrationState.RESPONDING, 0.5),
+        (command(C.RESUME, sequence=2), lines(1, 4), ArbitrationState.RESPONDING, 0.5),
+    ],
+)
 def test_precedence_stop_over_slow_over_run(cmd, di, expected, override):
     core = RobotInterfaceCore(RobotInterfaceParams(command_deadman=0.0))
     # Release the start-up stop first, then present the case at the next poll.
@@ -343,7 +353,8 @@ def test_precedence_stop_over_slow_over_run(cmd, di, expected, override):
     assert core.state == expected
     assert core.override == pytest.approx(override)
     lamp = {ArbitrationState.RUN: [0, 0, 1], ArbitrationState.SLOW: [0, 1, 0]}.get(
-        expected, [1, 0, 0])
+        expected, [1, 0, 0]
+    )
     assert list(core.lamps()) == lamp
 
 
@@ -361,22 +372,25 @@ def test_override_is_limit_over_commanded_speed(limit, override):
 
 
 # ------------------------------------------------------------------ params, budget, export
-@pytest.mark.parametrize(("field", "value"), [
-    ("rail_max", -2.0),
-    ("start_position", 3.0),
-    ("programmed_speed", 0.0),
-    ("acceleration", -1.0),
-    ("stop_deceleration", math.nan),
-    ("respond_delay", -0.1),
-    ("poll_period", 0.001),
-    ("update_period", 0.0),
-    ("command_deadman", -1.0),
-    ("di_slow_speed_limit", -0.5),
-    ("input_mask", 128),
-    ("input_mask", 1.5),
-    ("nominal_arm_positions", [0.0] * 5),
-    ("nominal_arm_positions", [0.0] * 5 + [math.inf]),
-])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("rail_max", -2.0),
+        ("start_position", 3.0),
+        ("programmed_speed", 0.0),
+        ("acceleration", -1.0),
+        ("stop_deceleration", math.nan),
+        ("respond_delay", -0.1),
+        ("poll_period", 0.001),
+        ("update_period", 0.0),
+        ("command_deadman", -1.0),
+        ("di_slow_speed_limit", -0.5),
+        ("input_mask", 128),
+        ("input_mask", 1.5),
+        ("nominal_arm_positions", [0.0] * 5),
+        ("nominal_arm_positions", [0.0] * 5 + [math.inf]),
+    ],
+)
 def test_validate_names_the_field(field, value):
     params = dataclasses.replace(RobotInterfaceParams(), **{field: value})
     with pytest.raises(ValueError, match=field):
@@ -389,7 +403,8 @@ def test_defaults_validate_and_load_from_yaml():
     RobotInterfaceParams().validate()
     params = yaml_load_typed(
         schema=RobotInterfaceParams,
-        data="{programmed_speed: 2.0, input_mask: 3, nominal_arm_positions: [0, 1, 2, 3, 4, 5]}")
+        data="{programmed_speed: 2.0, input_mask: 3, nominal_arm_positions: [0, 1, 2, 3, 4, 5]}",
+    )
     params.validate()
     assert params.programmed_speed == 2.0 and params.input_mask == 3
     assert params.nominal_arm_positions == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
@@ -448,14 +463,19 @@ def test_leaf_system_ports():
 
 
 def test_leaf_system_reproduces_core_profile():
-    params = RobotInterfaceParams(command_deadman=0.0,
-                                  nominal_arm_positions=[0.0, -0.5, 0.5, 0.0, 1.0, 0.0])
+    params = RobotInterfaceParams(
+        command_deadman=0.0, nominal_arm_positions=[0.0, -0.5, 0.5, 0.0, 1.0, 0.0]
+    )
     system, simulator, context = make_system(**dataclasses.asdict(params))
     port = system.GetInputPort("ssm_command")
     core = RobotInterfaceCore(params)
-    schedule = [(0.0, command(C.RESUME, sequence=1)), (1.003, command(C.STOP, sequence=2)),
-                (1.8, command(C.RESUME, sequence=2)), (2.2, command(C.RESUME, sequence=3)),
-                (3.0, command(C.SLOW, speed_limit=0.2, sequence=4))]
+    schedule = [
+        (0.0, command(C.RESUME, sequence=1)),
+        (1.003, command(C.STOP, sequence=2)),
+        (1.8, command(C.RESUME, sequence=2)),
+        (2.2, command(C.RESUME, sequence=3)),
+        (3.0, command(C.SLOW, speed_limit=0.2, sequence=4)),
+    ]
 
     def cmd_of_t(t):
         return [c for start, c in schedule if t >= start - 1e-12][-1]
@@ -467,9 +487,13 @@ def test_leaf_system_reproduces_core_profile():
         # The command changes between ticks, as a real controller's would.
         port.FixValue(context, cmd_of_t(t))
         simulator.AdvanceTo(t + DT / 2)  # just after the tick at t
-        outputs.append((system.GetOutputPort("status").Eval(context).copy(),
-                        system.GetOutputPort("desired_state").Eval(context).copy(),
-                        system.GetOutputPort("lamps").Eval(context).copy()))
+        outputs.append(
+            (
+                system.GetOutputPort("status").Eval(context).copy(),
+                system.GetOutputPort("desired_state").Eval(context).copy(),
+                system.GetOutputPort("lamps").Eval(context).copy(),
+            )
+        )
     status = np.array([o[0] for o in outputs])
     desired = np.array([o[1] for o in outputs])
     np.testing.assert_allclose(status[:, STATUS["rail_position"]], expected[:, 1], atol=1e-12)
@@ -477,8 +501,9 @@ def test_leaf_system_reproduces_core_profile():
     np.testing.assert_array_equal(status[:, STATUS["arbitration_state"]], expected[:, 3])
     np.testing.assert_allclose(desired[:, 0], expected[:, 1], atol=1e-12)
     np.testing.assert_allclose(desired[:, 7], expected[:, 2], atol=1e-12)
-    np.testing.assert_array_equal(desired[:, 1:7], np.tile(params.nominal_arm_positions,
-                                                           (len(desired), 1)))
+    np.testing.assert_array_equal(
+        desired[:, 1:7], np.tile(params.nominal_arm_positions, (len(desired), 1))
+    )
     assert np.all(desired[:, 8:] == 0.0)
     # The profile holds a stop, a rejected resume, a release and a slow.
     states = set(expected[:, 3].astype(int))
@@ -531,7 +556,7 @@ def test_never_moves_before_first_resume():
     for k in range(50):
         core.step(0.004 * k, command(C.STOP, sequence=k, stamp=0.004 * k), lines())
     assert core.paused and core.velocity == 0.0 and core.position == 0.0
-    for k in range(50, 150):   # the release waits stop_hold after the last STOP
+    for k in range(50, 150):  # the release waits stop_hold after the last STOP
         core.step(0.004 * k, command(C.RESUME, sequence=k, stamp=0.004 * k), lines())
     assert not core.paused and core.velocity > 0.0
 
@@ -584,15 +609,17 @@ def test_resume_with_a_negative_cap_is_invalid_and_stops(cap):
 
 def _alternating(stop_every: int, resume_sequence_offset: float = 0.0):
     """A socket stream of STOPs from the SSM with RESUMEs slipped in between (a spoofer)."""
+
     def source(t):
         k = round(t / DT)
         if k % stop_every == 0:
             return command(C.STOP, 0.0, sequence=k, stamp=t)
         return command(C.RESUME, 0.5, sequence=k + resume_sequence_offset, stamp=t)
+
     return source
 
 
-@pytest.mark.parametrize("offset", [0.0, 1e6, 2.0 ** 62])
+@pytest.mark.parametrize("offset", [0.0, 1e6, 2.0**62])
 def test_a_resume_never_overrides_a_stop_that_is_still_fresh(offset):
     # A STOP every 40 ms (the SSM at its rate) and newer RESUMEs in between: the robot
     # stays stopped for the whole run, whatever sequence the RESUMEs claim.
@@ -602,7 +629,7 @@ def test_a_resume_never_overrides_a_stop_that_is_still_fresh(offset):
     rows = run(core, 0.5, 3.0, _alternating(10, offset))
     after_stop = rows[rows[:, 0] > 0.5 + 0.2]
     assert core.paused and np.all(after_stop[:, 3] != 0.0)
-    assert np.abs(rows[rows[:, 0] > 1.0, 2]).max() == 0.0   # at rest, and stays at rest
+    assert np.abs(rows[rows[:, 0] > 1.0, 2]).max() == 0.0  # at rest, and stays at rest
 
 
 def test_the_release_waits_stop_hold_after_the_last_stop():

@@ -29,9 +29,11 @@ ODD = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -0.0])
 @st.composite
 def runs(draw):
     params = RobotInterfaceParams(
-        rail_min=-draw(st.floats(0.2, 1.5)), rail_max=draw(st.floats(0.2, 1.5)),
+        rail_min=-draw(st.floats(0.2, 1.5)),
+        rail_max=draw(st.floats(0.2, 1.5)),
         programmed_speed=draw(st.floats(0.1, 1.0)),
-        acceleration=draw(st.floats(0.5, 5.0)), stop_deceleration=draw(st.floats(1.0, 8.0)),
+        acceleration=draw(st.floats(0.5, 5.0)),
+        stop_deceleration=draw(st.floats(1.0, 8.0)),
         respond_delay=draw(st.sampled_from([0.0, 0.05, 0.1])),
         poll_period=draw(st.sampled_from([0.004, 0.012, 0.01])),
         command_deadman=draw(st.sampled_from([0.0, 0.05, 0.5])),
@@ -49,9 +51,15 @@ def runs(draw):
         t += draw(st.sampled_from([0.004, 0.004, 0.004, 0.0, 0.002, 0.013]))
         sequence += draw(st.sampled_from([1.0] * 6 + [0.0, -3.0]))
         code = draw(st.sampled_from([C.RESUME] * 8 + [C.SLOW, C.SLOW, C.STOP, 3]))
-        cmd = np.array([float(code), draw(st.sampled_from([0.0, 0.0, 0.2, 0.6, 2.0, -0.1])),
-                        sequence, t - draw(st.sampled_from([0.0] * 8 + [0.02, 0.6, -0.1])),
-                        0.0])
+        cmd = np.array(
+            [
+                float(code),
+                draw(st.sampled_from([0.0, 0.0, 0.2, 0.6, 2.0, -0.1])),
+                sequence,
+                t - draw(st.sampled_from([0.0] * 8 + [0.02, 0.6, -0.1])),
+                0.0,
+            ]
+        )
         if draw(st.integers(0, 29)) == 0:
             cmd[draw(st.integers(0, 4))] = draw(ODD)
         if draw(st.integers(0, 49)) == 0:
@@ -79,8 +87,12 @@ def _compare(run) -> set:
     x = core.export_state()
     x_next, desired, lamps, status = np.empty(13), np.empty(14), np.empty(3), np.empty(7)
     for t, cmd, di in steps:
-        assert step_into(x, t, cmd, np.zeros(6) if di is None else di, p, arm, x_next,
-                         desired, lamps, status) == OK
+        assert (
+            step_into(
+                x, t, cmd, np.zeros(6) if di is None else di, p, arm, x_next, desired, lamps, status
+            )
+            == OK
+        )
         core.step(t, cmd, di)
         np.testing.assert_array_equal(x_next, core.export_state(), strict=True)
         np.testing.assert_array_equal(desired, core.desired_state())

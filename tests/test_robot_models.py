@@ -168,7 +168,9 @@ def test_a_drake_models_reference_fails_fast():
     plant = MultibodyPlant(0.0)
     parser = rm.make_parser(plant)
     with pytest.raises(RuntimeError, match="unknown package 'drake_models'"):
-        parser.AddModels(url="package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf")
+        parser.AddModels(
+            url="package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf"
+        )
 
 
 # --- Robot structure ----------------------------------------------------------
@@ -184,7 +186,9 @@ def test_robot_has_seven_actuated_axes(robot_only):
         for index in plant.GetJointActuatorIndices(robot_only.robot)
     }
     assert actuated == set(rm.JOINT_NAMES)
-    starts = [plant.GetJointByName(name, robot_only.robot).position_start() for name in rm.JOINT_NAMES]
+    starts = [
+        plant.GetJointByName(name, robot_only.robot).position_start() for name in rm.JOINT_NAMES
+    ]
     assert starts == sorted(starts), "positions must be ordered rail, joint_1, ..., joint_6"
 
 
@@ -323,9 +327,7 @@ def test_hanging_arm_can_lower_the_calibration_tube_into_the_scan_plane(robot_on
 def test_robot_does_not_touch_the_workcell_along_the_rail(station, rail):
     station.set_arm(rail=rail)
     pairs = station.query_object().ComputePointPairPenetration()
-    names = [
-        (station.inspector.GetName(p.id_A), station.inspector.GetName(p.id_B)) for p in pairs
-    ]
+    names = [(station.inspector.GetName(p.id_A), station.inspector.GetName(p.id_B)) for p in pairs]
     assert names == []
 
 
@@ -375,9 +377,10 @@ def test_obstacles_2d_are_ccw_convex_polygons():
         vertices = obstacle.as_array()
         assert vertices.shape[0] >= 3 and vertices.shape[1] == 2
         edges = np.roll(vertices, -1, axis=0) - vertices
-        turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(
-            edges, -1, axis=0
-        )[:, 0]
+        turns = (
+            edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1]
+            - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        )
         assert (turns > 0).all(), f"{obstacle.name} is not strictly convex and CCW"
         assert obstacle.z_min <= rm.SCAN_BAND[0] and obstacle.z_max >= rm.SCAN_BAND[1]
 

@@ -430,9 +430,13 @@ def test_signed_commands_round_trip_and_tampering_is_detected():
     decoded = rp.decode_frame(rp.encode(signed))
     assert decoded == signed and rp.command_authentic(key, decoded)
     assert not rp.command_authentic(other, decoded)
-    assert not rp.command_authentic(key, _command())            # unsigned
-    for change in ({"command": Command.RESUME if signed.command != Command.RESUME
-                    else Command.STOP}, {"sequence": signed.sequence + 1},
-                   {"speed_limit": 9.0}, {"hold_us": signed.hold_us + 1},
-                   {"sender_id": "other"}, {"sender_utime": signed.sender_utime + 1}):
+    assert not rp.command_authentic(key, _command())  # unsigned
+    for change in (
+        {"command": Command.RESUME if signed.command != Command.RESUME else Command.STOP},
+        {"sequence": signed.sequence + 1},
+        {"speed_limit": 9.0},
+        {"hold_us": signed.hold_us + 1},
+        {"sender_id": "other"},
+        {"sender_utime": signed.sender_utime + 1},
+    ):
         assert not rp.command_authentic(key, dc.replace(decoded, **change)), change

@@ -62,7 +62,8 @@ def test_tcp_pose_matches_kinematics_at_nominal(kinematics, nominal_q):
     context.SetTime(0.25)
     context.SetDiscreteState(reporter.EvalUniquePeriodicDiscreteUpdate(context))
     stamp, tcp_pose, q_reported = unpack_robot_status(
-        reporter.GetOutputPort("robot_status").Eval(context))
+        reporter.GetOutputPort("robot_status").Eval(context)
+    )
     assert stamp == 0.25
     np.testing.assert_array_equal(q_reported, q)
     np.testing.assert_allclose(tcp_pose[:3], [-0.4, 0.65, 1.20], atol=0.01)

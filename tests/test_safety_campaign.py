@@ -39,7 +39,8 @@ def test_generated_scenarios_cover_the_campaign_space():
         # The controller's S covers the robot's real speed and acceleration.
         assert s.interface.programmed_speed == pytest.approx(g.draws["robot_speed_mps"])
         assert s.interface.rail_max >= 1.0 and s.ssm.robot_acceleration >= (
-            s.interface.acceleration)
+            s.interface.acceleration
+        )
         if s.ssm.mode == "static":
             assert s.ssm.robot_speed == s.interface.programmed_speed
         else:
@@ -73,8 +74,12 @@ def test_campaign_cli_writes_its_report_and_refuses_bad_usage(tmp_path, capsys):
     assert safety_campaign.main(["--count", "0"]) == 2
     assert "error:" in capsys.readouterr().err
     assert safety_campaign.main(["--duration", "nan"]) == 2
-    assert safety_campaign.main(["--count", "1", "--seed", "4", "--duration", "3",
-                                 "--out", str(tmp_path)]) == 0
+    assert (
+        safety_campaign.main(
+            ["--count", "1", "--seed", "4", "--duration", "3", "--out", str(tmp_path)]
+        )
+        == 0
+    )
     report = json.loads((tmp_path / "campaign.json").read_text())
     assert report["count"] == 1 and report["trials"][0]["seed"] == 4
     assert "0 contact violations" in capsys.readouterr().out

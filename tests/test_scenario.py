@@ -39,8 +39,7 @@ def test_every_shipped_scenario_loads(name):
     assert load_scenario(str(SCENARIO_DIR / f"{name}.yaml")) == scenario  # by path, too
 
 
-@pytest.mark.parametrize("name", ["static_iso13855", "dynamic_0p5", "dynamic_1p0",
-                                  "dynamic_2p0"])
+@pytest.mark.parametrize("name", ["static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0"])
 def test_section9_trials_use_the_laser_tracker_and_the_mannequin(name):
     # The §9 trials run through the laser pipeline by default, as at NIST.
     scenario = load_scenario(name)
@@ -48,16 +47,20 @@ def test_section9_trials_use_the_laser_tracker_and_the_mannequin(name):
     assert [p.kind for p in scenario.people] == ["mannequin"]
 
 
-@pytest.mark.parametrize(("name", "speed"), [("dynamic_0p5", 0.5), ("dynamic_1p0", 1.0),
-                                             ("dynamic_2p0", 2.0)])
+@pytest.mark.parametrize(
+    ("name", "speed"), [("dynamic_0p5", 0.5), ("dynamic_1p0", 1.0), ("dynamic_2p0", 2.0)]
+)
 def test_dynamic_scenarios_set_mode_and_speed(name, speed):
     scenario = load_scenario(name)
     assert scenario.ssm.mode == "dynamic"
     assert scenario.interface.programmed_speed == speed
 
 
-@pytest.mark.parametrize("scenario", [Scenario(), load_scenario(), load_scenario(
-    "static_iso13855")], ids=["dataclass", "defaults", "file"])
+@pytest.mark.parametrize(
+    "scenario",
+    [Scenario(), load_scenario(), load_scenario("static_iso13855")],
+    ids=["dataclass", "defaults", "file"],
+)
 def test_section9_static_thresholds(scenario):
     assert scenario.ssm.mode == "static"
     assert pause_threshold_static(scenario) == pytest.approx(2.15, abs=1e-12)
@@ -70,9 +73,11 @@ def test_the_static_file_spells_out_the_defaults():
 
 def test_override_text_applies_on_top_of_a_file():
     scenario = load_scenario(
-        "dynamic_1p0", "{ssm: {reaction_time: 0.5}, interface: {respond_delay: 0.05}, "
+        "dynamic_1p0",
+        "{ssm: {reaction_time: 0.5}, interface: {respond_delay: 0.05}, "
         "duration: 7.5, people: [{id: 3, waypoints: [[1, 4], [1, 2]], speeds: [0.5], "
-        "dwells: [0.0]}]}")
+        "dwells: [0.0]}]}",
+    )
     assert scenario.duration == 7.5
     assert scenario.ssm.reaction_time == 0.5
     assert scenario.interface.respond_delay == 0.05
@@ -95,14 +100,19 @@ def _error(overrides: str, name: str | None = "static_iso13855") -> str:
     return str(info.value)
 
 
-@pytest.mark.parametrize(("overrides", "path"), [
-    ("{durations: 3}", "scenario.durations"),
-    ("{ssm: {reaction_tme: 0.4}}", "scenario.ssm.reaction_tme"),
-    ("{robot: !SimRobot {status_rate: 10}}", "scenario.robot.status_rate"),
-    ("{people: [{id: 1, waypoints: [[0, 4], [0, 1]], speeds: [1], dwells: [0], hight: 2}]}",
-     "scenario.people[0].hight"),
-    ("{people: [{id: 1}, {id: 2, knd: walker}]}", "scenario.people[1].knd"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "path"),
+    [
+        ("{durations: 3}", "scenario.durations"),
+        ("{ssm: {reaction_tme: 0.4}}", "scenario.ssm.reaction_tme"),
+        ("{robot: !SimRobot {status_rate: 10}}", "scenario.robot.status_rate"),
+        (
+            "{people: [{id: 1, waypoints: [[0, 4], [0, 1]], speeds: [1], dwells: [0], hight: 2}]}",
+            "scenario.people[0].hight",
+        ),
+        ("{people: [{id: 1}, {id: 2, knd: walker}]}", "scenario.people[1].knd"),
+    ],
+)
 def test_unknown_keys_are_named_with_their_full_path(overrides, path):
     message = _error(overrides)
     assert f"{path}: unknown field" in message
@@ -121,18 +131,31 @@ def test_unknown_keys_in_a_file_are_named(tmp_path):
     assert "scenario.interface.programmed_sped: unknown field" in _error(None, str(path))
 
 
-@pytest.mark.parametrize(("overrides", "where", "field"), [
-    ("{ssm: {reaction_time: -0.1}}", "scenario.ssm", "reaction_time"),
-    ("{interface: {respond_delay: -0.05}}", "scenario.interface", "respond_delay"),
-    ("{duration: -1.0}", "scenario.duration", "duration"),
-    ("{command_link_latency: -0.02}", "scenario.command_link_latency", "command_link_latency"),
-    ("{robot: !SimRobot {status_latency: -0.01}}", "scenario.robot.status_latency", "status_latency"),
-    ("{tracker: !OracleTracker {latency: -0.01}}", "scenario.tracker.latency", "latency"),
-    ("{robot_tracking: {max_gap: 0.0}}", "scenario.robot_tracking.max_gap", "max_gap"),
-    (("{people: [{id: 1, start_time: -2.0, waypoints: [[0, 4], [0, 1]], speeds: [1], "
-     "dwells: [0]}]}"), "scenario.people[0].start_time", "start_time"),
-    ("{people: [{id: 1}, {id: 1}]}", "scenario.people", "ids"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "where", "field"),
+    [
+        ("{ssm: {reaction_time: -0.1}}", "scenario.ssm", "reaction_time"),
+        ("{interface: {respond_delay: -0.05}}", "scenario.interface", "respond_delay"),
+        ("{duration: -1.0}", "scenario.duration", "duration"),
+        ("{command_link_latency: -0.02}", "scenario.command_link_latency", "command_link_latency"),
+        (
+            "{robot: !SimRobot {status_latency: -0.01}}",
+            "scenario.robot.status_latency",
+            "status_latency",
+        ),
+        ("{tracker: !OracleTracker {latency: -0.01}}", "scenario.tracker.latency", "latency"),
+        ("{robot_tracking: {max_gap: 0.0}}", "scenario.robot_tracking.max_gap", "max_gap"),
+        (
+            (
+                "{people: [{id: 1, start_time: -2.0, waypoints: [[0, 4], [0, 1]], speeds: [1], "
+                "dwells: [0]}]}"
+            ),
+            "scenario.people[0].start_time",
+            "start_time",
+        ),
+        ("{people: [{id: 1}, {id: 1}]}", "scenario.people", "ids"),
+    ],
+)
 def test_invalid_values_are_named(overrides, where, field):
     message = _error(overrides)
     assert message.startswith(where), message
@@ -143,12 +166,17 @@ def test_non_finite_duration_is_rejected():
     assert _error("{duration: .inf}").startswith("scenario.duration")
 
 
-@pytest.mark.parametrize(("overrides", "where"), [
-    ("{robot: !SimRobot {model_url: 'package://ssm_models/no_such_robot.urdf'}}",
-     "scenario.robot.model_url"),
-    ("{workcell_url: 'package://ssm_models/no_such_cell.sdf'}", "scenario.workcell_url"),
-    ("{workcell_url: '/nonexistent/workcell.sdf'}", "scenario.workcell_url"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "where"),
+    [
+        (
+            "{robot: !SimRobot {model_url: 'package://ssm_models/no_such_robot.urdf'}}",
+            "scenario.robot.model_url",
+        ),
+        ("{workcell_url: 'package://ssm_models/no_such_cell.sdf'}", "scenario.workcell_url"),
+        ("{workcell_url: '/nonexistent/workcell.sdf'}", "scenario.workcell_url"),
+    ],
+)
 def test_missing_models_are_named(overrides, where):
     message = _error(overrides)
     assert message.startswith(f"{where}: model"), message
@@ -160,8 +188,10 @@ def test_other_packages_are_rejected_without_any_download(monkeypatch):
     # network error (a RuntimeError) rather than our ValueError naming the field.
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")
     url = "package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf"
-    for overrides, where in ((f"{{robot: !SimRobot {{model_url: '{url}'}}}}", "scenario.robot.model_url"),
-                             (f"{{workcell_url: '{url}'}}", "scenario.workcell_url")):
+    for overrides, where in (
+        (f"{{robot: !SimRobot {{model_url: '{url}'}}}}", "scenario.robot.model_url"),
+        (f"{{workcell_url: '{url}'}}", "scenario.workcell_url"),
+    ):
         message = _error(overrides)
         assert message.startswith(where), message
         assert "not in package ssm_models" in message
@@ -216,16 +246,21 @@ def test_an_oversized_document_is_refused_unread(tmp_path):
         load_scenario(str(path))
 
 
-@pytest.mark.parametrize(("text", "where"), [
-    ("[1, 2", "overrides: not valid YAML"),
-    ("5", "overrides: expected a YAML mapping"),
-    ("{ssm: 5}", "scenario.ssm: expected a mapping of SsmControllerParams"),
-    ("{tracker: 5}", "scenario.tracker: expected a tagged mapping"),
-    ("{people: 3}", "scenario.people: expected a list"),
-    ("{lcm_buses: 1}", "scenario.lcm_buses: expected a mapping"),
-    ("{tracker: !LaserTracker {registration: {a: {x: 1, yw: 0}}}}",
-     "scenario.tracker.registration.a.yw: unknown field"),
-])
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        ("[1, 2", "overrides: not valid YAML"),
+        ("5", "overrides: expected a YAML mapping"),
+        ("{ssm: 5}", "scenario.ssm: expected a mapping of SsmControllerParams"),
+        ("{tracker: 5}", "scenario.tracker: expected a tagged mapping"),
+        ("{people: 3}", "scenario.people: expected a list"),
+        ("{lcm_buses: 1}", "scenario.lcm_buses: expected a mapping"),
+        (
+            "{tracker: !LaserTracker {registration: {a: {x: 1, yw: 0}}}}",
+            "scenario.tracker.registration.a.yw: unknown field",
+        ),
+    ],
+)
 def test_malformed_overrides_name_the_field(text, where):
     with pytest.raises(ValueError) as error:
         load_scenario(None, text)
@@ -239,13 +274,33 @@ def test_error_messages_quote_values_short():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.recursive(
-    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
-    lambda children: st.lists(children, max_size=3)
-    | st.dictionaries(st.sampled_from(["ssm", "tracker", "people", "robot", "interface",
-                                       "mode", "reaction_time", "duration", "x", "_tag"]),
-                      children, max_size=3),
-    max_leaves=12))
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
+        lambda children: (
+            st.lists(children, max_size=3)
+            | st.dictionaries(
+                st.sampled_from(
+                    [
+                        "ssm",
+                        "tracker",
+                        "people",
+                        "robot",
+                        "interface",
+                        "mode",
+                        "reaction_time",
+                        "duration",
+                        "x",
+                        "_tag",
+                    ]
+                ),
+                children,
+                max_size=3,
+            )
+        ),
+        max_leaves=12,
+    )
+)
 def test_any_override_document_is_accepted_or_refused_with_a_value_error(data):
     # Whatever the document, the loader either gives a valid scenario or one ValueError.
     text = yaml.safe_dump({"ssm": data} if not isinstance(data, dict) else data)

@@ -121,7 +121,8 @@ def test_separation_grows_with_every_speed_term(params, K_H, K_R, dH, dR):
     assert float(protective_separation(K_H + dH, K_R, params)) >= S - 1e-12
     assert float(protective_separation(K_H, K_R + dR, params)) >= S - 1e-12
     assert float(separation_distance(K_H + dH, K_R + dR, params)) >= (
-        float(separation_distance(K_H, K_R, params)) - 1e-12)
+        float(separation_distance(K_H, K_R, params)) - 1e-12
+    )
 
 
 @settings(max_examples=300, deadline=None)
@@ -144,8 +145,14 @@ def test_separation_grows_with_every_time_term(params, K_H, K_R, dt):
 def test_the_floor_always_holds(params, K_H, K_R):
     S = float(protective_separation(K_H, K_R, params))
     p = params
-    floor = (p.human_margin + p.robot_margin + p.sensor_uncertainty + p.robot_uncertainty
-             + K_R * p.reaction_time + float(brake_terms(K_R, p)[1]))
+    floor = (
+        p.human_margin
+        + p.robot_margin
+        + p.sensor_uncertainty
+        + p.robot_uncertainty
+        + K_R * p.reaction_time
+        + float(brake_terms(K_R, p)[1])
+    )
     assert S >= floor - 1e-12
     assert S >= p.human_margin + p.robot_margin - 1e-12
     assert S >= float(separation_distance(K_H, K_R, p)) - 1e-12
@@ -177,7 +184,14 @@ def _inputs(t, humans, circle_velocities):
     rows = np.zeros((len(humans), formats.NUM_TRACK_FIELDS))
     for k, (x, y, vx, vy) in enumerate(humans):
         rows[k, [formats.TRACK[f] for f in ("id", "x", "y", "vx", "vy", "radius", "stamp")]] = (
-            k + 1, x, y, vx, vy, 0.3, t)
+            k + 1,
+            x,
+            y,
+            vx,
+            vy,
+            0.3,
+            t,
+        )
     circles = np.zeros((formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS))
     circles[:, 0] = [0.0, 0.3, 0.6, 0.9]
     circles[:, 2:4] = circle_velocities
@@ -190,12 +204,15 @@ velocity = st.floats(-2.5, 2.5)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(valid_params(),
-       st.lists(st.tuples(coordinates, coordinates, velocity, velocity), min_size=1, max_size=3),
-       st.lists(st.tuples(velocity, velocity), min_size=4, max_size=4),
-       st.booleans())
-def test_no_resume_while_the_reachable_speed_separation_is_violated(params, humans, v_circles,
-                                                                    latched):
+@given(
+    valid_params(),
+    st.lists(st.tuples(coordinates, coordinates, velocity, velocity), min_size=1, max_size=3),
+    st.lists(st.tuples(velocity, velocity), min_size=4, max_size=4),
+    st.booleans(),
+)
+def test_no_resume_while_the_reachable_speed_separation_is_violated(
+    params, humans, v_circles, latched
+):
     """A RESUME (or SLOW) only when every pair clears S at the reachable robot speed, with the
     resume hysteresis after a stop; and every command carries the speed cap."""
     core = SsmControllerCore(dataclasses.replace(params, resume_dwell=0.0), 3)
@@ -207,10 +224,14 @@ def test_no_resume_while_the_reachable_speed_separation_is_violated(params, huma
     circle_speed = np.hypot(*np.array(v_circles).T)
     if params.mode == "static":
         assert np.all(circle_speed <= params.robot_speed * 1.1 + 0.02) or (
-            decision.command == Command.STOP)
+            decision.command == Command.STOP
+        )
     reach = reachable_speed(circle_speed, params)
-    human_speed = (np.full(len(humans), params.human_speed) if params.mode == "static"
-                   else np.array([math.hypot(vx, vy) for _, _, vx, vy in humans]))
+    human_speed = (
+        np.full(len(humans), params.human_speed)
+        if params.mode == "static"
+        else np.array([math.hypot(vx, vy) for _, _, vx, vy in humans])
+    )
     S = protective_separation(human_speed[:, None], reach[None, :], params)
     circles = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0], [0.9, 0.0]])
     D = np.array([[math.hypot(x - cx, y - cy) for cx, cy in circles] for x, y, _, _ in humans])
@@ -225,6 +246,7 @@ def test_no_resume_while_the_reachable_speed_separation_is_violated(params, huma
     # The other direction: clear at the reachable speed (by more than the hysteresis) and
     # within the static speed, the robot may go.
     in_static_speed = params.mode == "dynamic" or np.all(
-        circle_speed <= params.robot_speed * 1.1 + 0.02)
+        circle_speed <= params.robot_speed * 1.1 + 0.02
+    )
     if np.all(D - S > needed + 1e-9) and in_static_speed:
         assert decision.command in (Command.RESUME, Command.SLOW)

@@ -46,7 +46,14 @@ def tracks(t, humans=(), K=3, healthy=True):
     for row, (ident, x, y, vx, vy) in zip(rows, humans, strict=True):
         F = formats.TRACK
         row[[F["id"], F["x"], F["y"], F["vx"], F["vy"], F["radius"], F["stamp"]]] = (
-            ident, x, y, vx, vy, 0.2, t)
+            ident,
+            x,
+            y,
+            vx,
+            vy,
+            0.2,
+            t,
+        )
     return formats.pack_tracks(t, healthy, rows, K)
 
 
@@ -100,8 +107,14 @@ def test_section9_static_oracle():
 
 def test_iso_ts_15066_oracle():
     params = SsmControllerParams(
-        reaction_time=0.1, stopping_model="linear", stopping_time=0.31, human_margin=0.16,
-        robot_margin=0.0, sensor_uncertainty=0.16, robot_uncertainty=0.00004)
+        reaction_time=0.1,
+        stopping_model="linear",
+        stopping_time=0.31,
+        human_margin=0.16,
+        robot_margin=0.0,
+        sensor_uncertainty=0.16,
+        robot_uncertainty=0.00004,
+    )
     assert separation_distance(1.6, 0.4, params) == pytest.approx(1.14004, abs=1e-12)
     T_B, S_s = brake_terms(0.4, params)
     assert T_B == pytest.approx(0.31)
@@ -139,8 +152,8 @@ def test_dynamic_mode_uses_reachable_speeds_per_circle():
     params = SsmControllerParams(mode="dynamic")
     circles = np.zeros((4, 5))
     circles[:, 0] = [0.0, 0.0, 0.0, 0.0]
-    circles[0, 2:4] = [0.6, 0.8]        # tcp at 1 m/s
-    circles[1, 2:4] = [0.3, 0.4]        # forearm at 0.5 m/s
+    circles[0, 2:4] = [0.6, 0.8]  # tcp at 1 m/s
+    circles[1, 2:4] = [0.3, 0.4]  # forearm at 0.5 m/s
     humans = [(5.0, 4.0, 0.0, 0.0, -1.0)]  # 1 m/s
     decision = dynamic_margins(params, humans, circles)
     S_tcp = 1.0 * 0.61 + 1.0 * 0.41 + 0.1 + 1.15
@@ -197,9 +210,11 @@ def test_contact_quantities_robot_approaching_still_human_obliquely():
 
 @pytest.mark.parametrize(
     "v_h, expected_closing",
-    [([1.0, 0.0], -1.0),    # receding
-     ([0.0, 0.0], 0.0),     # stationary
-     ([0.0, 1.0], 0.0)],    # tangential
+    [
+        ([1.0, 0.0], -1.0),  # receding
+        ([0.0, 0.0], 0.0),  # stationary
+        ([0.0, 1.0], 0.0),
+    ],  # tangential
 )
 def test_contact_quantities_no_contact(v_h, expected_closing):
     c = contact_quantities([2.0, 0.0], v_h, [0.0, 0.0], [0.0, 0.0])
@@ -227,14 +242,16 @@ def test_contact_quantities_in_the_decision_and_port():
     system = SsmController(SsmControllerParams(), 2)
     context = system.CreateDefaultContext()
     system.GetInputPort("tracked_objects").FixValue(
-        context, tracks(0.0, [(1.0, 2.0, 0.0, -1.0, 0.0)], K=2))
+        context, tracks(0.0, [(1.0, 2.0, 0.0, -1.0, 0.0)], K=2)
+    )
     system.GetInputPort("robot_circles").FixValue(context, robot(0.0, circles))
     context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
     contact = system.GetOutputPort("contact").Eval(context).reshape(2, 4, 5)
     np.testing.assert_allclose(contact[0, 0], [2.0, 1.0, 2.0, 1.0, 0.0])
     np.testing.assert_allclose(contact[0, 1], [1.0, 2.0, 2.0, 0.0, 0.0])
-    np.testing.assert_array_equal(contact[1], np.tile([-SENTINEL, SENTINEL, SENTINEL,
-                                                       -SENTINEL, -SENTINEL], (4, 1)))
+    np.testing.assert_array_equal(
+        contact[1], np.tile([-SENTINEL, SENTINEL, SENTINEL, -SENTINEL, -SENTINEL], (4, 1))
+    )
     assert np.all(np.isfinite(contact))
 
 
@@ -301,8 +318,19 @@ def test_dip_into_band_restarts_dwell():
     assert step(91, 3.0).command == Command.RESUME
 
 
-@pytest.mark.parametrize("fault", ["stale_tracks", "unhealthy", "stale_robot", "robot_invalid",
-                                   "nan", "size", "count", "startup"])
+@pytest.mark.parametrize(
+    "fault",
+    [
+        "stale_tracks",
+        "unhealthy",
+        "stale_robot",
+        "robot_invalid",
+        "nan",
+        "size",
+        "count",
+        "startup",
+    ],
+)
 def test_faults_stop_and_latch(fault):
     core = SsmControllerCore(SsmControllerParams(), 3)
     t_run = run_until_released(core, humans=[human_at(5.0)])
@@ -310,10 +338,14 @@ def test_faults_stop_and_latch(fault):
     good_tracks, good_robot = tracks(t, [human_at(5.0)]), robot(t)
     bad_tracks, bad_robot = good_tracks.copy(), good_robot.copy()
     expected = {
-        "stale_tracks": StopReason.STALE_TRACKS, "unhealthy": StopReason.TRACKER_UNHEALTHY,
-        "stale_robot": StopReason.STALE_ROBOT, "robot_invalid": StopReason.STALE_ROBOT,
-        "nan": StopReason.INVALID_INPUT, "size": StopReason.INVALID_INPUT,
-        "count": StopReason.INVALID_INPUT, "startup": StopReason.STARTUP,
+        "stale_tracks": StopReason.STALE_TRACKS,
+        "unhealthy": StopReason.TRACKER_UNHEALTHY,
+        "stale_robot": StopReason.STALE_ROBOT,
+        "robot_invalid": StopReason.STALE_ROBOT,
+        "nan": StopReason.INVALID_INPUT,
+        "size": StopReason.INVALID_INPUT,
+        "count": StopReason.INVALID_INPUT,
+        "startup": StopReason.STARTUP,
     }[fault]
     if fault == "stale_tracks":
         bad_tracks = tracks(t - 0.26, [human_at(5.0)])
@@ -391,7 +423,8 @@ def test_limiting_pair_picks_minimum_margin():
     core = SsmControllerCore(SsmControllerParams(), 3)
     d = core.step(0.0, tracks(0.0, humans), robot(0.0, circles))
     expected_D = np.linalg.norm(
-        np.array([[6, 0], [0, 4], [-3.5, 0]])[:, None, :] - circles[None, :, :2], axis=-1)
+        np.array([[6, 0], [0, 4], [-3.5, 0]])[:, None, :] - circles[None, :, :2], axis=-1
+    )
     np.testing.assert_allclose(d.distances, expected_D)
     np.testing.assert_allclose(d.margins, expected_D - S_STATIC)
     assert (d.limiting.human_slot, d.limiting.circle, d.limiting.human_id) == (2, 3, 33.0)
@@ -450,13 +483,30 @@ def test_internal_error_stops_and_logs(monkeypatch, caplog):
 
 @pytest.mark.parametrize(
     "field, value",
-    [("mode", "fast"), ("stopping_model", "teleport"), ("brake_speed", "guessed"),
-     ("reaction_time", -0.1), ("deceleration", 0.0), ("deceleration", -5.0),
-     ("human_speed", 0.0), ("human_speed", math.nan), ("robot_speed", -0.5),
-     ("human_margin", -0.9), ("robot_margin", -0.1), ("sensor_uncertainty", -0.01),
-     ("robot_uncertainty", math.inf), ("human_speed_floor", -1.0), ("resume_hysteresis", -0.1),
-     ("resume_dwell", -1.0), ("slow_margin", -0.1), ("slow_speed_limit", -0.1),
-     ("period", 0.0), ("track_timeout", 0.0), ("robot_timeout", -1.0), ("stopping_time", -1.0)],
+    [
+        ("mode", "fast"),
+        ("stopping_model", "teleport"),
+        ("brake_speed", "guessed"),
+        ("reaction_time", -0.1),
+        ("deceleration", 0.0),
+        ("deceleration", -5.0),
+        ("human_speed", 0.0),
+        ("human_speed", math.nan),
+        ("robot_speed", -0.5),
+        ("human_margin", -0.9),
+        ("robot_margin", -0.1),
+        ("sensor_uncertainty", -0.01),
+        ("robot_uncertainty", math.inf),
+        ("human_speed_floor", -1.0),
+        ("resume_hysteresis", -0.1),
+        ("resume_dwell", -1.0),
+        ("slow_margin", -0.1),
+        ("slow_speed_limit", -0.1),
+        ("period", 0.0),
+        ("track_timeout", 0.0),
+        ("robot_timeout", -1.0),
+        ("stopping_time", -1.0),
+    ],
 )
 def test_validate_names_the_bad_field(field, value):
     params = dataclasses.replace(SsmControllerParams(), **{field: value})
@@ -477,7 +527,8 @@ def test_params_load_from_yaml():
     params = yaml_load_typed(
         schema=SsmControllerParams,
         data="mode: dynamic\nhuman_speed: 1.6\nbrake_speed: programmed\nresume_dwell: 0.5\n",
-        defaults=SsmControllerParams())
+        defaults=SsmControllerParams(),
+    )
     assert params.mode == "dynamic" and params.brake_speed == "programmed"
     assert params.human_speed == 1.6 and params.resume_dwell == 0.5
     assert params.deceleration == 5.0
@@ -493,10 +544,17 @@ def test_system_ports(K):
     system = SsmController(SsmControllerParams(), K)
     assert system.GetInputPort("tracked_objects").size() == formats.tracks_size(K)
     assert system.GetInputPort("robot_circles").size() == formats.ROBOT_CIRCLES_SIZE
-    sizes = {name: system.GetOutputPort(name).size()
-             for name in ("command", "margins", "limiting_pair", "radii", "contact")}
-    assert sizes == {"command": formats.COMMAND_SIZE, "margins": 4 * K, "limiting_pair": 6,
-                     "radii": 8 + 2 * K, "contact": 20 * K}
+    sizes = {
+        name: system.GetOutputPort(name).size()
+        for name in ("command", "margins", "limiting_pair", "radii", "contact")
+    }
+    assert sizes == {
+        "command": formats.COMMAND_SIZE,
+        "margins": 4 * K,
+        "limiting_pair": 6,
+        "radii": 8 + 2 * K,
+        "contact": 20 * K,
+    }
     assert not system.HasAnyDirectFeedthrough()
     context = system.CreateDefaultContext()
     command = system.GetOutputPort("command").Eval(context)
@@ -636,8 +694,14 @@ S_PRINTED = 2.15  # static §9 S with C = C_H (robot_margin_in_separation off)
 
 
 def square(cx, cy, half):
-    return np.array([[cx - half, cy - half], [cx + half, cy - half], [cx + half, cy + half],
-                     [cx - half, cy + half]])
+    return np.array(
+        [
+            [cx - half, cy - half],
+            [cx + half, cy - half],
+            [cx + half, cy + half],
+            [cx - half, cy + half],
+        ]
+    )
 
 
 def occlusion(t, regions=(), valid=True):
@@ -671,8 +735,9 @@ def test_static_region_is_a_virtual_human_at_its_nearest_point():
     assert d.limiting.separation == pytest.approx(S_STATIC)
     # Closer than S: STOP with reason OCCLUSION, limiting pair = the virtual human.
     region = (STATIC, square(2.3, 0.0, 0.5))
-    d = core.step(t + PERIOD, tracks(t + PERIOD), robot(t + PERIOD),
-                  occlusion(t + PERIOD, [region]))
+    d = core.step(
+        t + PERIOD, tracks(t + PERIOD), robot(t + PERIOD), occlusion(t + PERIOD, [region])
+    )
     assert (d.command, d.reason, d.speed_limit) == (Command.STOP, StopReason.OCCLUSION, 0.0)
     np.testing.assert_allclose(d.occlusion_margins[0], 1.8 - S_STATIC)
     assert d.limiting.margin == pytest.approx(1.8 - S_STATIC)
@@ -691,12 +756,16 @@ def test_circle_centre_inside_a_region_is_at_distance_zero():
 
 def test_virtual_human_separation_uses_the_static_human_speed_and_the_mode_robot_speed():
     circles = np.zeros((4, 5))
-    circles[0, 2] = 1.0                     # tcp at 1 m/s, the rest at rest
+    circles[0, 2] = 1.0  # tcp at 1 m/s, the rest at rest
     params = SsmControllerParams(mode="dynamic")
     core = SsmControllerCore(params, 3, (R_SLOTS, V_SLOTS))
     # A real human at rest 10 m away: its S uses its measured (zero) speed.
-    d = core.step(0.0, tracks(0.0, [human_at(10.0)]), robot(0.0, circles),
-                  occlusion(0.0, [(STATIC, square(6.0, 0.0, 1.0))]))
+    d = core.step(
+        0.0,
+        tracks(0.0, [human_at(10.0)]),
+        robot(0.0, circles),
+        occlusion(0.0, [(STATIC, square(6.0, 0.0, 1.0))]),
+    )
     # Circles at rest can reach the 0.5 m/s cap within T_R + T_B; the tcp is already faster.
     expected = separation_distance(params.human_speed, np.array([1.0, 0.5, 0.5, 0.5]), params)
     np.testing.assert_allclose(d.occlusion.separations, expected)
@@ -706,7 +775,7 @@ def test_virtual_human_separation_uses_the_static_human_speed_and_the_mode_robot
 
 def test_separation_wins_over_occlusion_and_both_hold_the_latch():
     core, t = released_occlusion_core()
-    near_region = [(STATIC, square(2.0, 0.0, 0.2))]    # 1.8 m: violated
+    near_region = [(STATIC, square(2.0, 0.0, 0.2))]  # 1.8 m: violated
     d = core.step(t, tracks(t, [human_at(1.0)]), robot(t), occlusion(t, near_region))
     assert d.reason == StopReason.SEPARATION
     assert d.limiting.human_slot == 0  # the real pair, the cause of the stop
@@ -723,8 +792,7 @@ def test_separation_wins_over_occlusion_and_both_hold_the_latch():
     clear = [(STATIC, square(S_STATIC + 0.2 + 0.2, 0.0, 0.2))]
     for _ in range(50):
         t += PERIOD
-        assert core.step(t, tracks(t), robot(t), occlusion(t, clear)).reason == \
-            StopReason.LATCHED
+        assert core.step(t, tracks(t), robot(t), occlusion(t, clear)).reason == StopReason.LATCHED
     t += PERIOD
     assert core.step(t, tracks(t), robot(t), occlusion(t, clear)).command == Command.RESUME
 
@@ -752,7 +820,7 @@ def test_a_persons_own_leg_gap_is_not_a_second_person():
     assert d.occlusion.owner[0] == -1
     assert d.reason == StopReason.OCCLUSION
     np.testing.assert_allclose(d.occlusion_margins[0], 1.0 - 1.35)
-    np.testing.assert_allclose(d.margins[0], 1.5 - 1.35)   # the real person is clear
+    np.testing.assert_allclose(d.margins[0], 1.5 - 1.35)  # the real person is clear
     # Without the owner margin a leg gap reaching 0.40 m from the centre is not inside the
     # 0.36 m circle: it counts (margin finite); with the default 0.06 m it is owned.
     strict = occlusion_core(human_margin=0.1, robot_margin=0.0, occlusion_owner_margin=0.0)
@@ -765,11 +833,11 @@ def test_a_persons_own_leg_gap_is_not_a_second_person():
     # A one-leg (0.66 m) or coasting track's grown radius owns no more than a two-leg
     # person's: otherwise a lost person's own track would hide the shadow they walk in.
     for radius in (0.66, 2.66):
-        d = strict.step(0.0, person_tracks(0.0, radius=radius), robot(0.0),
-                        occlusion(0.0, [wide_gap]))
+        d = strict.step(
+            0.0, person_tracks(0.0, radius=radius), robot(0.0), occlusion(0.0, [wide_gap])
+        )
         assert d.occlusion.owner[0] == -1
-        d = core.step(0.0, person_tracks(0.0, radius=radius), robot(0.0),
-                      occlusion(0.0, [shadow]))
+        d = core.step(0.0, person_tracks(0.0, radius=radius), robot(0.0), occlusion(0.0, [shadow]))
         assert d.reason == StopReason.OCCLUSION
     # Static regions belong to nobody, even inside a person's circle.
     d = core.step(0.0, person_tracks(0.0), robot(0.0), occlusion(0.0, [(STATIC, gap[1])]))
@@ -789,8 +857,10 @@ def test_occlusion_input_faults():
         "nan": (np.where(np.arange(good.size) == 7, np.nan, good), StopReason.INVALID_INPUT),
         "count": (np.where(np.arange(good.size) == 2, 2.0, good), StopReason.INVALID_INPUT),
         "kind": (np.where(np.arange(good.size) == 4, 5.0, good), StopReason.INVALID_INPUT),
-        "vertices": (np.where(np.arange(good.size) == 5, V_SLOTS + 1.0, good),
-                     StopReason.INVALID_INPUT),
+        "vertices": (
+            np.where(np.arange(good.size) == 5, V_SLOTS + 1.0, good),
+            StopReason.INVALID_INPUT,
+        ),
         "untrusted_and_empty": (occlusion(t, [], valid=False), StopReason.OCCLUSION),
     }
     for name, (vector, reason) in cases.items():
@@ -820,8 +890,9 @@ def test_occlusion_unaware_ignores_the_input():
     assert d.command == Command.RESUME
     np.testing.assert_allclose(d.occlusion_margins, np.inf)
     aware = occlusion_core()
-    assert aware.step(0.0, tracks(0.0), robot(0.0), occlusion(0.0, run)).reason == \
-        StopReason.OCCLUSION
+    assert (
+        aware.step(0.0, tracks(0.0), robot(0.0), occlusion(0.0, run)).reason == StopReason.OCCLUSION
+    )
 
 
 def test_region_distances_match_a_brute_force_reference():
@@ -832,7 +903,8 @@ def test_region_distances_match_a_brute_force_reference():
         angles = np.sort(rng.uniform(0, 2 * np.pi, n))
         radii = rng.uniform(0.3, 1.5, n)
         polygons[r, :n] = rng.uniform(-2, 2, 2) + np.column_stack(
-            [radii * np.cos(angles), radii * np.sin(angles)])   # star-shaped, counter-clockwise
+            [radii * np.cos(angles), radii * np.sin(angles)]
+        )  # star-shaped, counter-clockwise
     points = rng.uniform(-4, 4, (40, 2))
     got = region_circle_distances(polygons, counts, points)
     for r, n in enumerate(counts):
@@ -843,8 +915,12 @@ def test_region_distances_match_a_brute_force_reference():
             ring = polygons[r, :n]
             a, b = ring, np.roll(ring, -1, axis=0)
             ab = b - a
-            s = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.maximum(
-                np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+            s = np.clip(
+                np.einsum("ij,ij->i", q - a, ab)
+                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300),
+                0,
+                1,
+            )
             edge = np.min(np.linalg.norm(q - (a + s[:, None] * ab), axis=1))
             inside = n >= 3 and bool(points_in_polygon(q[None], ring)[0])
             assert got[r, m] == pytest.approx(0.0 if inside else edge, abs=1e-12), (r, m)
@@ -854,7 +930,7 @@ def test_occlusion_layout_from_size():
     size = occlusion_regions_size(16, 32)
     assert OcclusionLayout.from_size(size) == (16, 32)
     assert OcclusionLayout.from_size(size, 32).size == size
-    ambiguous = occlusion_regions_size(15, 4)   # 3 + 15 * 11 = 168 = 3 + 5 * 33 too
+    ambiguous = occlusion_regions_size(15, 4)  # 3 + 15 * 11 = 168 = 3 + 5 * 33 too
     with pytest.raises(ValueError, match="max_vertices"):
         OcclusionLayout.from_size(ambiguous)
     assert OcclusionLayout.from_size(ambiguous, 4) == (15, 4)
@@ -864,8 +940,12 @@ def test_occlusion_layout_from_size():
 
 def test_system_occlusion_ports_and_limiting_pair():
     size = occlusion_regions_size(R_SLOTS, V_SLOTS)
-    system = SsmController(SsmControllerParams(resume_dwell=0.0), 2, occlusion_regions_size=size,
-                           occlusion_max_vertices=V_SLOTS)
+    system = SsmController(
+        SsmControllerParams(resume_dwell=0.0),
+        2,
+        occlusion_regions_size=size,
+        occlusion_max_vertices=V_SLOTS,
+    )
     assert system.occlusion_layout == (R_SLOTS, V_SLOTS)
     assert system.GetInputPort("occlusion_regions").size() == size
     assert system.GetOutputPort("occlusion_margins").size() == 4 * R_SLOTS
@@ -877,8 +957,9 @@ def test_system_occlusion_ports_and_limiting_pair():
     context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
     command = system.GetOutputPort("command").Eval(context)
     assert command[formats.COMMAND["reason"]] == StopReason.STARTUP
-    np.testing.assert_array_equal(system.GetOutputPort("occlusion_margins").Eval(context),
-                                  -SENTINEL)
+    np.testing.assert_array_equal(
+        system.GetOutputPort("occlusion_margins").Eval(context), -SENTINEL
+    )
     regions = [(STATIC, square(6.0, 0.0, 0.5)), (DYNAMIC, square(0.0, 2.0, 0.2))]
     system.GetInputPort("occlusion_regions").FixValue(context, occlusion(0.0, regions))
     context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
@@ -889,8 +970,9 @@ def test_system_occlusion_ports_and_limiting_pair():
     np.testing.assert_allclose(margins[1], 1.8 - S_STATIC)
     np.testing.assert_array_equal(margins[2:], SENTINEL)
     limiting = system.GetOutputPort("limiting_pair").Eval(context)
-    np.testing.assert_allclose(limiting, [2 + 1, 0, 1.8, S_STATIC, 1.8 - S_STATIC,
-                                          VIRTUAL_DYNAMIC_ID])
+    np.testing.assert_allclose(
+        limiting, [2 + 1, 0, 1.8, S_STATIC, 1.8 - S_STATIC, VIRTUAL_DYNAMIC_ID]
+    )
     # Without an occlusion input the port is empty and nothing changes.
     plain = SsmController(SsmControllerParams(), 2)
     assert plain.GetOutputPort("occlusion_margins").size() == 0
@@ -903,9 +985,13 @@ def test_contact_floor_keeps_the_robot_stopped_inside_the_contact_threshold():
     # robot circle that can reach 0.5 m/s has eq. (1) S = K_R T_R + B + C_H = 1.13 m, so
     # without the floor the robot would move on and stop inside C_H + C_R = 1.15 m. The floor
     # is C_H + C_R + K_R T_R + B = 1.38 m.
-    params = SsmControllerParams(mode="dynamic", robot_margin_in_separation=False,
-                                 brake_speed="programmed", resume_dwell=0.0,
-                                 resume_hysteresis=0.0)
+    params = SsmControllerParams(
+        mode="dynamic",
+        robot_margin_in_separation=False,
+        brake_speed="programmed",
+        resume_dwell=0.0,
+        resume_hysteresis=0.0,
+    )
     rows = np.zeros((1, formats.NUM_TRACK_FIELDS))
     rows[0, formats.TRACK["id"]] = 1
     rows[0, formats.TRACK["y"]] = 1.2
@@ -915,10 +1001,12 @@ def test_contact_floor_keeps_the_robot_stopped_inside_the_contact_threshold():
         for k in range(3):
             t = 0.02 * k
             rows[0, formats.TRACK["stamp"]] = t
-            decision = core.step(t, formats.pack_tracks(t, True, rows, 1),
-                                 formats.pack_robot_circles(t, True, circles))
+            decision = core.step(
+                t,
+                formats.pack_tracks(t, True, rows, 1),
+                formats.pack_robot_circles(t, True, circles),
+            )
         assert decision.command == expected
-
 
 
 def test_future_stamps_are_refused():
@@ -927,8 +1015,11 @@ def test_future_stamps_are_refused():
     rows = np.zeros((0, formats.NUM_TRACK_FIELDS))
     circles = np.zeros((4, 5))
     for tracks_stamp, robot_stamp in ((100.0, 1.0), (1.0, 100.0)):
-        d = core.step(1.0, formats.pack_tracks(tracks_stamp, True, rows, 1),
-                      formats.pack_robot_circles(robot_stamp, True, circles))
+        d = core.step(
+            1.0,
+            formats.pack_tracks(tracks_stamp, True, rows, 1),
+            formats.pack_robot_circles(robot_stamp, True, circles),
+        )
         assert d.command == Command.STOP and d.reason == StopReason.INVALID_INPUT
 
 
@@ -942,15 +1033,17 @@ def test_static_mode_stops_a_robot_faster_than_its_k_r():
         core.reset()
         for k in range(3):
             t = 0.02 * k
-            d = core.step(t, formats.pack_tracks(t, True, rows, 1),
-                          formats.pack_robot_circles(t, True, circles))
+            d = core.step(
+                t,
+                formats.pack_tracks(t, True, rows, 1),
+                formats.pack_robot_circles(t, True, circles),
+            )
         assert d.reason == expected
 
 
 @pytest.mark.parametrize(("mode", "cap"), [("static", 0.5), ("dynamic", 2.0)])
 def test_every_command_carries_the_speed_cap_its_separation_assumed(mode, cap):
-    params = SsmControllerParams(mode=mode, max_robot_speed=2.0, slow_margin=0.5,
-                                 resume_dwell=0.0)
+    params = SsmControllerParams(mode=mode, max_robot_speed=2.0, slow_margin=0.5, resume_dwell=0.0)
     core = SsmControllerCore(params, 1)
     rows = np.zeros((1, formats.NUM_TRACK_FIELDS))
     rows[0, formats.TRACK["id"]] = 1
@@ -960,15 +1053,21 @@ def test_every_command_carries_the_speed_cap_its_separation_assumed(mode, cap):
         for k in range(3):
             t = 0.02 * k
             rows[0, formats.TRACK["stamp"]] = t
-            d = core.step(t, formats.pack_tracks(t, True, rows, 1),
-                          formats.pack_robot_circles(t, True, circles))
+            d = core.step(
+                t,
+                formats.pack_tracks(t, True, rows, 1),
+                formats.pack_robot_circles(t, True, circles),
+            )
         assert d.command == expected
         assert d.speed_limit == limit
     # SLOW carries the slow limit, never more than the cap.
     slow = dataclasses.replace(params, slow_margin=100.0, slow_speed_limit=3.0)
     d = SsmControllerCore(slow, 1).evaluate(
-        0.0, formats.pack_tracks(0.0, True, _row_at(rows, 20.0), 1),
-        formats.pack_robot_circles(0.0, True, circles), LatchState(False))[0]
+        0.0,
+        formats.pack_tracks(0.0, True, _row_at(rows, 20.0), 1),
+        formats.pack_robot_circles(0.0, True, circles),
+        LatchState(False),
+    )[0]
     assert d.command == Command.SLOW and d.speed_limit == cap
 
 
@@ -982,9 +1081,14 @@ def _row_at(rows, y):
 def test_a_robot_at_rest_does_not_resume_toward_a_person_inside_its_reachable_speed_s():
     """The resume hole: at rest, the measured speed is 0, but within T_R + T_B the robot can be
     at 1.62 m/s (2 m/s² from rest, cap 2.0 m/s). S must cover that speed."""
-    params = SsmControllerParams(mode="dynamic", robot_margin_in_separation=False,
-                                 brake_speed="programmed", max_robot_speed=2.0,
-                                 resume_dwell=0.0, resume_hysteresis=0.0)
+    params = SsmControllerParams(
+        mode="dynamic",
+        robot_margin_in_separation=False,
+        brake_speed="programmed",
+        max_robot_speed=2.0,
+        resume_dwell=0.0,
+        resume_hysteresis=0.0,
+    )
     reach = 2.0 * (0.41 + 2.0 / 5.0)
     floor = 1.15 + reach * 0.41 + reach**2 / 10.0
     core = SsmControllerCore(params, 1)
@@ -992,7 +1096,11 @@ def test_a_robot_at_rest_does_not_resume_toward_a_person_inside_its_reachable_sp
     for distance, expected in ((floor - 0.01, Command.STOP), (floor + 0.01, Command.RESUME)):
         rows = _row_at(np.zeros((1, formats.NUM_TRACK_FIELDS)), distance)
         rows[0, formats.TRACK["id"]] = 1
-        d, _ = core.evaluate(0.0, formats.pack_tracks(0.0, True, rows, 1),
-                             formats.pack_robot_circles(0.0, True, circles), LatchState(True, 0.0))
+        d, _ = core.evaluate(
+            0.0,
+            formats.pack_tracks(0.0, True, rows, 1),
+            formats.pack_robot_circles(0.0, True, circles),
+            LatchState(True, 0.0),
+        )
         assert d.command == expected, (distance, d.separations)
     assert float(d.separations[0, 0]) == pytest.approx(floor)

@@ -38,14 +38,22 @@ def scenes(draw, clean=False):
     valid = np.array(draw(st.lists(st.booleans(), min_size=K, max_size=K)))
     rows[:, F["valid"]] = valid
     rows[:, F["id"]] = np.arange(K) + 1
-    for name, (low, high) in {"x": (-5, 5), "y": (-5, 5), "vx": (-3, 3), "vy": (-3, 3),
-                              "radius": (0, 0.5)}.items():
+    for name, (low, high) in {
+        "x": (-5, 5),
+        "y": (-5, 5),
+        "vx": (-3, 3),
+        "vy": (-3, 3),
+        "radius": (0, 0.5),
+    }.items():
         rows[:, F[name]] = _values(draw, K, low, high, special)
     if draw(st.booleans()):
         rows[1 % K, [F["x"], F["y"]]] = 0.0  # a human on a circle centre (coincident)
     stamp = t - draw(st.sampled_from([0.0] if clean else [0.0, 0.01, 0.3, -0.1]))
-    header = [stamp, float(clean or draw(st.booleans()) or draw(st.booleans())), valid.sum()
-              + draw(st.sampled_from([0] if clean else [0, 0, 0, 0, 1]))]
+    header = [
+        stamp,
+        float(clean or draw(st.booleans()) or draw(st.booleans())),
+        valid.sum() + draw(st.sampled_from([0] if clean else [0, 0, 0, 0, 1])),
+    ]
     tracks = np.concatenate([header, rows.ravel()])
     if not clean and draw(st.integers(0, 9)) == 0:
         tracks[draw(st.integers(0, tracks.size - 1))] = draw(SPECIALS)
@@ -54,8 +62,9 @@ def scenes(draw, clean=False):
     circles[:, 2:4] = _values(draw, 8, -1.0, 1.0, special).reshape(4, 2)
     circles[:, 4] = 0.2
     robot_stamp = t - draw(st.sampled_from([0.0, 0.004] if clean else [0.0, 0.004, 0.3]))
-    robot = np.concatenate([[robot_stamp, float(clean or draw(st.integers(0, 5)) > 0)],
-                            circles.ravel()])
+    robot = np.concatenate(
+        [[robot_stamp, float(clean or draw(st.integers(0, 5)) > 0)], circles.ravel()]
+    )
     if not clean and draw(st.integers(0, 19)) == 0:
         robot[:] = 0.0
     if not clean and draw(st.integers(0, 19)) == 0:
@@ -110,14 +119,12 @@ def test_compiled_decision_equals_the_numpy_reference(scene):
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), SPECIALS),
-                max_size=40))
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), SPECIALS), max_size=40))
 def test_encode_port_equals_to_port(values):
     values = np.array(values, dtype=float)
     out = np.empty_like(values)
     encode_port(values, out)
-    np.testing.assert_array_equal(out, np.nan_to_num(values, nan=-1e9, posinf=1e9,
-                                                     neginf=-1e9))
+    np.testing.assert_array_equal(out, np.nan_to_num(values, nan=-1e9, posinf=1e9, neginf=-1e9))
     np.testing.assert_array_equal(to_port(values), out)
 
 
@@ -132,7 +139,7 @@ def occlusion_scenes(draw):
     stride = len(REGION_HEADER) + 2 * V_SLOTS
     body = np.zeros((R_SLOTS, stride))
     F = formats.TRACK
-    rows = tracks[len(formats.TRACK_HEADER):].reshape(K, formats.NUM_TRACK_FIELDS)
+    rows = tracks[len(formats.TRACK_HEADER) :].reshape(K, formats.NUM_TRACK_FIELDS)
     for r in range(R_SLOTS):
         if not draw(st.booleans()):
             continue
@@ -143,20 +150,30 @@ def occlusion_scenes(draw):
         else:
             centre, size = np.array(draw(st.tuples(st.floats(-4, 4), st.floats(-4, 4)))), 2.0
         vertices = centre + size * np.array(
-            draw(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=count,
-                          max_size=count)))
+            draw(
+                st.lists(
+                    st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=count, max_size=count
+                )
+            )
+        )
         body[r, :3] = [1.0, draw(st.sampled_from([STATIC] + [DYNAMIC] * 3)), count]
         if draw(st.integers(0, 29)) == 0:
             body[r, draw(st.integers(1, 2))] = V_SLOTS + 1  # malformed
-        body[r, 3:3 + 2 * count] = vertices.ravel()
+        body[r, 3 : 3 + 2 * count] = vertices.ravel()
     used = int((body[:, 0] > 0.5).sum())
-    header = [t - draw(st.sampled_from([0.0] * 8 + [0.3])), float(draw(st.integers(0, 4)) > 0),
-              used + draw(st.sampled_from([0] * 9 + [1]))]
+    header = [
+        t - draw(st.sampled_from([0.0] * 8 + [0.3])),
+        float(draw(st.integers(0, 4)) > 0),
+        used + draw(st.sampled_from([0] * 9 + [1])),
+    ]
     vector = np.concatenate([header, body.ravel()])
     if draw(st.integers(0, 29)) == 0:
         vector[:] = 0.0
-    params = dataclasses.replace(params, occlusion_aware=draw(st.integers(0, 19)) > 0,
-                                 occlusion_owner_margin=draw(st.floats(0.0, 0.5)))
+    params = dataclasses.replace(
+        params,
+        occlusion_aware=draw(st.integers(0, 19)) > 0,
+        occlusion_owner_margin=draw(st.floats(0.0, 0.5)),
+    )
     return params, K, t, tracks, robot, latch, vector
 
 
@@ -178,8 +195,9 @@ def test_compiled_virtual_humans_equal_the_numpy_reference(scene):
 @given(st.integers(1, 5), st.integers(1, 7), st.data())
 def test_compiled_region_distances_equal_the_numpy_reference(R, V, data):
     coordinates = st.floats(-3, 3) | st.sampled_from([0.0, 1.0, -1.0])
-    polygons = np.array(data.draw(st.lists(coordinates, min_size=2 * R * V,
-                                           max_size=2 * R * V))).reshape(R, V, 2)
+    polygons = np.array(
+        data.draw(st.lists(coordinates, min_size=2 * R * V, max_size=2 * R * V))
+    ).reshape(R, V, 2)
     counts = np.array(data.draw(st.lists(st.integers(0, V), min_size=R, max_size=R)))
     points = np.array(data.draw(st.lists(coordinates, min_size=8, max_size=8))).reshape(4, 2)
     out = np.empty((R, 4))

@@ -42,7 +42,7 @@ def test_budget_sums_the_stages_and_takes_the_slower_path():
     assert budget["T_R_used_s"] == 0.41
     assert budget["T_R_margin_s"] == pytest.approx(0.41 - (max(human, robot) + common))
     assert budget["T_B_model_s"] == pytest.approx(0.5 / 5.0)  # programmed speed / stop decel
-    assert budget["T_B_used_s"] == pytest.approx(0.5 / 5.0)   # K_R / A
+    assert budget["T_B_used_s"] == pytest.approx(0.5 / 5.0)  # K_R / A
     assert budget["warnings"] == []
     assert len(budget["stages"]) == len(timing_stages(scenario))
     assert sum(s["seconds"] for s in budget["stages"]) == pytest.approx(human + robot + common)

@@ -26,8 +26,16 @@ def scanners(config: LaserTracker):
 def test_pools_exist_after_construction(meshcat):
     config = LaserTracker()
     vis = TrackingVisualizer(meshcat, scanners(config), max_objects=3, max_leg_clusters=4)
-    for path in ("scanners/a", "scanners/b", "legs/0", "legs/3", "tracks/0/circle",
-                 "tracks/2/centre", "tracks/2/arrow/shaft/box", "tracks/2/arrow/head/cone"):
+    for path in (
+        "scanners/a",
+        "scanners/b",
+        "legs/0",
+        "legs/3",
+        "tracks/0/circle",
+        "tracks/2/centre",
+        "tracks/2/arrow/shaft/box",
+        "tracks/2/arrow/head/cone",
+    ):
         assert meshcat.HasPath(f"{ROOT}/{path}"), path
     assert not meshcat.HasPath(f"{ROOT}/tracks/3")
     assert vis.num_input_ports() == 2 * 2 + 3
@@ -42,9 +50,21 @@ def test_pools_exist_after_construction(meshcat):
 
 def test_short_simulation_publishes(meshcat):
     builder = DiagramBuilder()
-    people = builder.AddNamedSystem("people", People([PersonConfig(
-        id=1, kind="walker", start_time=0.5, waypoints=[[-1.5, 1.0], [1.5, 1.0]],
-        speeds=[1.0], dwells=[0.0])]))
+    people = builder.AddNamedSystem(
+        "people",
+        People(
+            [
+                PersonConfig(
+                    id=1,
+                    kind="walker",
+                    start_time=0.5,
+                    waypoints=[[-1.5, 1.0], [1.5, 1.0]],
+                    speeds=[1.0],
+                    dwells=[0.0],
+                )
+            ]
+        ),
+    )
     config = LaserTracker()
     laser, _ = add_laser_pipeline(builder, config, people.GetOutputPort("legs"))
     vis = add_tracking_visualizer(builder, meshcat, config, laser)
@@ -56,8 +76,11 @@ def test_short_simulation_publishes(meshcat):
     for path in ("scans/a", "scans/b", "foreground", "background/a", "background/b"):
         assert meshcat.HasPath(f"{ROOT}/{path}"), path
     tracker = diagram.GetSubsystemByName("tracker")
-    _, healthy, rows = formats.unpack_tracks(tracker.GetOutputPort("tracked_objects").Eval(
-        tracker.GetMyContextFromRoot(simulator.get_context())))
+    _, healthy, rows = formats.unpack_tracks(
+        tracker.GetOutputPort("tracked_objects").Eval(
+            tracker.GetMyContextFromRoot(simulator.get_context())
+        )
+    )
     assert healthy and rows.shape[0] == 1
     # The walker's track sits in slot 0, shown, with a velocity arrow along +x.
     assert vis._last[(f"{ROOT}/tracks/0", "visible")] is True

@@ -15,9 +15,20 @@ from experiments import trial
 from ssm_diagram.scenario import load_scenario, shipped_scenarios
 from systems.formats import Command, StopReason
 
-SUMMARY_KEYS = {"scenario", "mode", "parameters", "pause_threshold_m", "contact_threshold_m",
-                "stops", "min_separation_m", "events", "verdict", "sim_seconds", "wall_seconds",
-                "timing_budget"}
+SUMMARY_KEYS = {
+    "scenario",
+    "mode",
+    "parameters",
+    "pause_threshold_m",
+    "contact_threshold_m",
+    "stops",
+    "min_separation_m",
+    "events",
+    "verdict",
+    "sim_seconds",
+    "wall_seconds",
+    "timing_budget",
+}
 SECTION_9 = ("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0")
 EVENT_KEYS = {"t_cross", "t_stop_issued", "t_rest", "min_distance", "verdict"}
 
@@ -26,7 +37,9 @@ def _crossing_time(t, distance, level, start):
     """The interpolated time the distance first falls below `level` at or after index start."""
     i = start + int(np.argmax(distance[start:] < level))
     assert distance[i] < level <= distance[i - 1]
-    return t[i - 1] + (distance[i - 1] - level) / (distance[i - 1] - distance[i]) * (t[i] - t[i - 1])
+    return t[i - 1] + (distance[i - 1] - level) / (distance[i - 1] - distance[i]) * (
+        t[i] - t[i - 1]
+    )
 
 
 def _event_slice(t, event):
@@ -71,8 +84,13 @@ def test_static_trial_stops_are_issued_promptly(static_trial):
     """
     scenario, series = static_trial.scenario, static_trial.series
     t, distance = series["t"], series["distance"]
-    bound = (scenario.ssm.period + scenario.tracker.latency + 1.0 / scenario.tracker.rate_hz
-             + 2 * scenario.delay_resolution + 1.0 / scenario.log_rate_hz)
+    bound = (
+        scenario.ssm.period
+        + scenario.tracker.latency
+        + 1.0 / scenario.tracker.rate_hz
+        + 2 * scenario.delay_resolution
+        + 1.0 / scenario.log_rate_hz
+    )
     for event in static_trial.summary["events"]:
         start = int(np.searchsorted(t, event["t_start"] - 1e-9))
         t_cross = _crossing_time(t, distance, 2.15, start)
@@ -83,8 +101,9 @@ def test_static_trial_stops_are_issued_promptly(static_trial):
         # Not early either: the robot was cruising until the crossing, and the stop is for
         # separation (the controller sees the robot up to ~60 ms late, 3 cm at 0.5 m/s).
         assert issued >= t_cross - 0.05, event
-        assert event["speed_at_cross"] == pytest.approx(scenario.interface.programmed_speed,
-                                                        rel=0.02)
+        assert event["speed_at_cross"] == pytest.approx(
+            scenario.interface.programmed_speed, rel=0.02
+        )
         i = int(np.searchsorted(t, issued - 1e-9))
         assert series["command"][i] == Command.STOP
         assert series["reason"][i] == StopReason.SEPARATION
@@ -138,8 +157,11 @@ def test_static_trial_stop_profile_is_fig9_shaped(static_trial):
         residual = speed[ramp] - np.polyval(np.polyfit(t[ramp], speed[ramp], 1), t[ramp])
         assert np.abs(residual).max() < 0.05 * v0
         # Reaction interval (to the knee of the ramp fit): at least the respond delay.
-        assert interface.respond_delay <= event["reaction_interval_knee"] <= (
-            ramp_start - event["t_cross"] + interface.poll_period + 0.03)
+        assert (
+            interface.respond_delay
+            <= event["reaction_interval_knee"]
+            <= (ramp_start - event["t_cross"] + interface.poll_period + 0.03)
+        )
 
 
 @pytest.mark.parametrize("trial_fixture", ["static_trial", "laser_static_trial"])
@@ -151,8 +173,14 @@ def test_static_trial_outputs(trial_fixture, request):
     assert summary["stops"] == 4
     assert len(summary["events"]) == 4
     table = pd.read_csv(out / "timeseries.csv")
-    assert {"t_s", "tcp_velocity_mps", "distance_m", "pause_threshold_m", "command",
-            "reason"} <= set(table.columns)
+    assert {
+        "t_s",
+        "tcp_velocity_mps",
+        "distance_m",
+        "pause_threshold_m",
+        "command",
+        "reason",
+    } <= set(table.columns)
     times = table["t_s"].to_numpy()
     assert (len(times) - 1) / (times[-1] - times[0]) >= 100.0 - 1e-6
     assert np.all(np.diff(times) > 0)
@@ -174,8 +202,10 @@ def test_static_trial_outputs(trial_fixture, request):
 
 # A mannequin approaching at the K_H of eq. (1) that reaches the contact zone within 3 s; the
 # robot resumes at about 1.1 s (start-up dwell) and drives towards it.
-FAST_APPROACH = ("people: [{id: 1, kind: mannequin, start_time: 1.2, waypoints: [[0.6, 4.0], "
-                 "[0.6, 1.6]], speeds: [2.0], dwells: [0.0], acceleration: 4.0}]")
+FAST_APPROACH = (
+    "people: [{id: 1, kind: mannequin, start_time: 1.2, waypoints: [[0.6, 4.0], "
+    "[0.6, 1.6]], speeds: [2.0], dwells: [0.0], acceleration: 4.0}]"
+)
 # S tiny (T_R = 0, K_H ~ 0, C_H ~ 0), with C_R raised so that the contact threshold stays
 # C_H + C_R = 1.15 m: the controller waits until the mannequin is almost on the robot.
 NO_SSM = "ssm: {reaction_time: 0.0, human_speed: 0.01, human_margin: 0.01, robot_margin: 1.14}"
@@ -226,8 +256,11 @@ def test_every_shipped_scenario_runs(name):
     reason = result.series["reason"]
     assert result.series["command"][0] == Command.STOP
     assert reason[0] == StopReason.STARTUP
-    assert reason[-1] not in (StopReason.STARTUP, StopReason.INVALID_INPUT,
-                              StopReason.INTERNAL_ERROR)
+    assert reason[-1] not in (
+        StopReason.STARTUP,
+        StopReason.INVALID_INPUT,
+        StopReason.INTERNAL_ERROR,
+    )
     if name in SECTION_9:  # nobody is near the robot in the first 2 s of the §9 trials
         assert result.series["command"][-1] == Command.RESUME
 
@@ -244,8 +277,17 @@ def test_meshcat_recording(tmp_path):
 
 
 def test_cli_smoke(tmp_path, capsys):
-    code = trial.main(["--no-recording", "--duration", "2", "--out", str(tmp_path),
-                       "--set", "{log_rate_hz: 200.0}"])
+    code = trial.main(
+        [
+            "--no-recording",
+            "--duration",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--set",
+            "{log_rate_hz: 200.0}",
+        ]
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "verdict PASS" in printed
@@ -263,8 +305,9 @@ def test_cli_smoke(tmp_path, capsys):
 
 def test_cli_exit_code_follows_the_verdict(tmp_path):
     overrides = "{" + FAST_APPROACH + ", " + NO_SSM + "}"
-    code = trial.main(["--no-recording", "--duration", "3", "--out", str(tmp_path),
-                       "--set", overrides])
+    code = trial.main(
+        ["--no-recording", "--duration", "3", "--out", str(tmp_path), "--set", overrides]
+    )
     assert code == 1
     assert json.loads((tmp_path / "summary.json").read_text())["verdict"] == "fail"
 
@@ -284,15 +327,27 @@ def test_static_summary_reports_the_static_and_the_controller_separation(static_
 
 
 def test_dynamic_cli_reports_s_of_t_and_no_static_pause_threshold(tmp_path, capsys):
-    code = trial.main(["--no-recording", "--scenario", "dynamic_0p5", "--duration", "3",
-                       "--out", str(tmp_path), "--set", "{tracker: !OracleTracker {}}"])
+    code = trial.main(
+        [
+            "--no-recording",
+            "--scenario",
+            "dynamic_0p5",
+            "--duration",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--set",
+            "{tracker: !OracleTracker {}}",
+        ]
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "pause threshold" not in printed
     summary = json.loads((tmp_path / "summary.json").read_text())
     S = summary["separation_m"]
-    assert (f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give "
-            "2.150 m)") in printed
+    assert (
+        f"dynamic S(t) {S['min']:.3f}..{S['max']:.3f} m (static eq. (1) would give 2.150 m)"
+    ) in printed
     assert summary["pause_threshold_m"] is None
     assert summary["static_separation_m"] == pytest.approx(2.15)
     # The mannequin walks in at 1 m/s from t = 2 s: S is at least the contact floor (1.38 m)
@@ -302,14 +357,23 @@ def test_dynamic_cli_reports_s_of_t_and_no_static_pause_threshold(tmp_path, caps
 
 
 def test_describe_separation():
-    static = {"pause_threshold_m": 2.15, "static_separation_m": 2.15,
-              "separation_m": {"min": 2.15, "max": 2.15}}
+    static = {
+        "pause_threshold_m": 2.15,
+        "static_separation_m": 2.15,
+        "separation_m": {"min": 2.15, "max": 2.15},
+    }
     assert trial.describe_separation(static) == "pause threshold S = 2.150 m"
-    dynamic = {"pause_threshold_m": None, "static_separation_m": 2.15,
-               "separation_m": {"min": 1.38, "max": 2.4}}
+    dynamic = {
+        "pause_threshold_m": None,
+        "static_separation_m": 2.15,
+        "separation_m": {"min": 1.38, "max": 2.4},
+    }
     assert trial.describe_separation(dynamic).startswith("dynamic S(t) 1.380..2.400 m")
-    nobody = {"pause_threshold_m": None, "static_separation_m": 2.15,
-              "separation_m": {"min": None, "max": None}}
+    nobody = {
+        "pause_threshold_m": None,
+        "static_separation_m": 2.15,
+        "separation_m": {"min": None, "max": None},
+    }
     assert "never evaluated" in trial.describe_separation(nobody)
 
 

@@ -38,11 +38,24 @@ from ssm_diagram.timing import timing_budget
 from systems.ims import ImsConfig
 from systems.robot_kinematics import RobotKinematics
 
-SECTION9 = ("static_iso13855", "static_iso13855_oracle", "dynamic_0p5", "dynamic_1p0",
-            "dynamic_2p0")
+SECTION9 = (
+    "static_iso13855",
+    "static_iso13855_oracle",
+    "dynamic_0p5",
+    "dynamic_1p0",
+    "dynamic_2p0",
+)
 
-EVENT_KEYS = {"t_cross", "reaction_interval", "deceleration", "t_rest", "min_distance",
-              "stopped_before_contact", "speed_at_contact", "verdict"}
+EVENT_KEYS = {
+    "t_cross",
+    "reaction_interval",
+    "deceleration",
+    "t_rest",
+    "min_distance",
+    "stopped_before_contact",
+    "speed_at_contact",
+    "verdict",
+}
 
 
 @pytest.fixture(scope="module")
@@ -62,12 +75,17 @@ def recorded(tmp_path_factory):
 def test_analysis_reads_only_logs_scenario_and_settings():
     assert list(inspect.signature(analyse_trial).parameters) == ["logs", "scenario", "settings"]
     assert {f.name for f in dc.fields(TrialLogs)} == {
-        "ims", "robot", "calibration_ims", "calibration_robot"}
+        "ims",
+        "robot",
+        "calibration_ims",
+        "calibration_robot",
+    }
     # The settings carry the hand-entered overlay, never the device model (true frame, epochs).
     types = {f.type for f in dc.fields(AnalysisSettings)}
     assert not any("ImsConfig" in str(t) or "RobotLogConfig" in str(t) for t in types)
     assert not {"ims_frame", "gripper_target", "clock_epoch"} & {
-        f.name for f in dc.fields(AnalysisSettings)}
+        f.name for f in dc.fields(AnalysisSettings)
+    }
 
 
 def test_short_trial_produces_the_table(recorded):
@@ -121,19 +139,50 @@ def test_analysis_is_independent_of_ground_truth_in_the_scenario(recorded):
     np.testing.assert_array_equal(analysis["series"]["distance"], again["series"]["distance"])
 
 
-def _row(label, trial, summary, scenario, *, ims_outcome=STOP, margin=0.3, truth=None,
-         expected=STOP, change=""):
+def _row(
+    label,
+    trial,
+    summary,
+    scenario,
+    *,
+    ims_outcome=STOP,
+    margin=0.3,
+    truth=None,
+    expected=STOP,
+    change="",
+):
     truth = truth or {}
-    check = {"verdict": "pass", "min_separation_m": 0.8, "events": summary["n_events"],
-             "overshoots": 0, "restarts_inside_contact": 0, "margin_m": margin,
-             "tcp_overshoots": 0, "tcp_restarts_inside_contact": 0, "tcp_margin_m": margin,
-             "violations": [], "tcp_violations": [], "nearest_point": "gripper", **truth}
-    return {"row": dc.asdict(Row(label, trial, expected=expected, change=change)),
-            "summary": summary, "timing_budget": timing_budget(scenario), "sources": {},
-            "programmed_speed_mps": 0.5, "brake_speed": "measured", "T_R_used_s": 0.41,
-            "stop_deceleration_mps2": 5.0, "mannequin_speeds": [1.0, 1.0],
-            "ims_outcome": ims_outcome, "margin_m": margin, "ground_truth_check": check,
-            "sim_wall_seconds": 1.0, "explain": None}
+    check = {
+        "verdict": "pass",
+        "min_separation_m": 0.8,
+        "events": summary["n_events"],
+        "overshoots": 0,
+        "restarts_inside_contact": 0,
+        "margin_m": margin,
+        "tcp_overshoots": 0,
+        "tcp_restarts_inside_contact": 0,
+        "tcp_margin_m": margin,
+        "violations": [],
+        "tcp_violations": [],
+        "nearest_point": "gripper",
+        **truth,
+    }
+    return {
+        "row": dc.asdict(Row(label, trial, expected=expected, change=change)),
+        "summary": summary,
+        "timing_budget": timing_budget(scenario),
+        "sources": {},
+        "programmed_speed_mps": 0.5,
+        "brake_speed": "measured",
+        "T_R_used_s": 0.41,
+        "stop_deceleration_mps2": 5.0,
+        "mannequin_speeds": [1.0, 1.0],
+        "ims_outcome": ims_outcome,
+        "margin_m": margin,
+        "ground_truth_check": check,
+        "sim_wall_seconds": 1.0,
+        "explain": None,
+    }
 
 
 def test_tables_and_plots(recorded, tmp_path):
@@ -142,8 +191,15 @@ def test_tables_and_plots(recorded, tmp_path):
     rows = judge([_row("nist_static", "static_iso13855", s, scenario)], events=2)
     campaign = {"rows": rows, "wall_seconds": 1.0, "jobs": 1}
     table = campaign_markdown(campaign)
-    for header in ("report's outcome", "ours (IMS)", "margin (m)", "main cause",
-                   "IMS vs ground truth", "reaction interval (s)", "stopped before contact"):
+    for header in (
+        "report's outcome",
+        "ours (IMS)",
+        "margin (m)",
+        "main cause",
+        "IMS vs ground truth",
+        "reaction interval (s)",
+        "stopped before contact",
+    ):
         assert header in table
     assert "| nist_static |" in comparison_table(campaign)
     assert "stop before contact (Figs. 8-9)" in table and rows[0]["ok"]
@@ -155,18 +211,24 @@ def test_tables_and_plots(recorded, tmp_path):
 def test_a_row_fails_its_checks_when_the_outcome_or_the_events_differ(recorded):
     scenario, _, _, analysis, _ = recorded
     s = analysis["summary"]
-    wrong = judge([_row("nist_2p0", "dynamic_2p0", s, scenario,
-                        expected=OVERSHOOT_OUTCOME)], events=2)[0]
+    wrong = judge(
+        [_row("nist_2p0", "dynamic_2p0", s, scenario, expected=OVERSHOOT_OUTCOME)], events=2
+    )[0]
     assert not wrong["ok"]
     assert [c["name"] for c in wrong["checks"] if not c["ok"]] == ["outcome"]
     assert not judge([_row("nist_static", "static_iso13855", s, scenario)], events=4)[0]["ok"]
 
 
 def test_ims_and_ground_truth_disagreements_are_explained_or_flagged():
-    base = {"overshoots": 0, "restarts_inside_contact": 0, "tcp_overshoots": 0,
-            "tcp_restarts_inside_contact": 0, "tcp_margin_m": 0.3, "nearest_point": "gripper"}
-    assert explain_agreement(STOP, 0.3, base) == {"agree": True, "explained": True,
-                                                  "text": "agree"}
+    base = {
+        "overshoots": 0,
+        "restarts_inside_contact": 0,
+        "tcp_overshoots": 0,
+        "tcp_restarts_inside_contact": 0,
+        "tcp_margin_m": 0.3,
+        "nearest_point": "gripper",
+    }
+    assert explain_agreement(STOP, 0.3, base) == {"agree": True, "explained": True, "text": "agree"}
     arm = {**base, "overshoots": 1, "nearest_point": "arm (forearm, elbow or carriage point)"}
     result = explain_agreement(STOP, 0.3, arm)
     assert not result["agree"] and result["explained"] and "arm" in result["text"]
@@ -226,19 +288,26 @@ def test_error_sources_are_named_and_switch_on_one_at_a_time():
         assert set(applied) == {name} and SOURCES[name][0]
         changed = {
             "mannequin": scenario.people[0].leg_spacing != plain.people[0].leg_spacing,
-            "latency": timing_budget(scenario)["T_R_model_s"] != timing_budget(plain)[
-                "T_R_model_s"],
+            "latency": timing_budget(scenario)["T_R_model_s"]
+            != timing_budget(plain)["T_R_model_s"],
             "deceleration": scenario.interface.stop_deceleration
-            != plain.interface.stop_deceleration}
+            != plain.interface.stop_deceleration,
+        }
         assert [k for k, v in changed.items() if v] == [name]
     scenario = load_scenario("dynamic_2p0")
     apply_sources(scenario, ["latency"])
     assert timing_budget(scenario)["T_R_model_s"] == pytest.approx(0.251 + 0.113, abs=1e-9)
-    assert scenario.interface.poll_period + scenario.interface.respond_delay == \
-        pytest.approx(0.113)
+    assert scenario.interface.poll_period + scenario.interface.respond_delay == pytest.approx(0.113)
     # The report's T_R still covers NIST's latencies; eq. (1)'s terms are unchanged.
-    for field in ("reaction_time", "deceleration", "brake_speed", "human_margin",
-                  "robot_margin", "robot_margin_in_separation", "contact_floor"):
+    for field in (
+        "reaction_time",
+        "deceleration",
+        "brake_speed",
+        "human_margin",
+        "robot_margin",
+        "robot_margin_in_separation",
+        "contact_floor",
+    ):
         assert getattr(scenario.ssm, field) == getattr(plain.ssm, field), field
     with pytest.raises(ValueError, match="error source"):
         apply_sources(load_scenario("dynamic_2p0"), ["gremlins"])
@@ -260,11 +329,14 @@ def test_default_rows_are_the_four_trials_and_single_changes():
     assert len(default_rows(("dynamic_2p0",), False)) == 1
 
 
-@pytest.mark.parametrize("argv, field", [
-    (["--trials", "no_such_trial"], "--trials"),
-    (["--events", "0"], "--events"),
-    (["--set", "{ssm: {reaction_tme: 1}}"], "reaction_tme"),
-])
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["--trials", "no_such_trial"], "--trials"),
+        (["--events", "0"], "--events"),
+        (["--set", "{ssm: {reaction_tme: 1}}"], "reaction_tme"),
+    ],
+)
 def test_cli_bad_usage_is_one_error_line_and_exit_2(argv, field, capsys, tmp_path):
     assert validate.main([*argv, "--out", str(tmp_path), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -307,10 +379,21 @@ def test_violations_are_shaded_on_the_trial_plot(recorded, tmp_path):
     s = copy.deepcopy(analysis["summary"])
     t = analysis["series"]["t"]
     s["violations"] = [
-        {"t_start": float(t[100]), "t_end": float(t[130]), "kind": OVERSHOOT, "max_speed": 0.4,
-         "min_distance": 1.0},
-        {"t_start": float(t[400]), "t_end": float(t[420]), "kind": RESTART, "max_speed": 0.1,
-         "min_distance": 0.9}]
+        {
+            "t_start": float(t[100]),
+            "t_end": float(t[130]),
+            "kind": OVERSHOOT,
+            "max_speed": 0.4,
+            "min_distance": 1.0,
+        },
+        {
+            "t_start": float(t[400]),
+            "t_end": float(t[420]),
+            "kind": RESTART,
+            "max_speed": 0.1,
+            "min_distance": 0.9,
+        },
+    ]
     plain = plot_validate_trial(analysis["series"], analysis["summary"], tmp_path / "a.png", "x")
     marked = plot_validate_trial(analysis["series"], s, tmp_path / "b.png", "x")
     assert plain.read_bytes() != marked.read_bytes()
