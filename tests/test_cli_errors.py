@@ -81,14 +81,20 @@ def _one_error_line(capsys, status: int, where: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("case", CASES)
-@pytest.mark.parametrize("name", SCENARIO_CLIS)
+def _applicable(name: str, case: str) -> bool:
+    # A tool without --scenario gets the --set cases, and the bomb as --set text.
+    takes_scenario = SCENARIO_CLIS[name][2]
+    return takes_scenario or "--scenario" not in CASES[case][0] or case == "YAML bomb"
+
+
+@pytest.mark.parametrize(
+    ("name", "case"),
+    [(name, case) for name in SCENARIO_CLIS for case in CASES if _applicable(name, case)],
+)
 def test_scenario_errors_are_one_line_and_exit_2(name, case, capsys, bomb_file):
     main, before, takes_scenario = SCENARIO_CLIS[name]
     argv, where = CASES[case]
     if "--scenario" in argv and not takes_scenario:
-        if case != "YAML bomb":
-            pytest.skip(f"{name} takes no --scenario")
         argv, where = ["--set", bomb_file.read_text()], "overrides: more than"
     argv = [str(bomb_file) if a == "BOMB" else a for a in argv]
     _one_error_line(capsys, main(before + argv), where)

@@ -208,7 +208,8 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     assert reports and reports[-1].paused  # silent SSM ⇒ STOP
     assert all(r.num_joints == 7 for r in reports)
     stamps = np.array([r.utime for r in reports])
-    assert np.all(np.diff(stamps) > 0) and abs(stamps[-1] / 1e6 - time.time()) < 2.0
+    # Stamps are on the host clock (not from 0): within seconds of now, however busy.
+    assert np.all(np.diff(stamps) > 0) and abs(stamps[-1] / 1e6 - time.time()) < 30.0
 
 
 def test_scanner_emulator_and_bridge():

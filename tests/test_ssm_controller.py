@@ -687,7 +687,7 @@ def test_port_sentinel_helpers():
 
 
 # ---------------------------------------------------------------------------------------------
-# Occlusion-aware SSM (issue 4): occluded regions as virtual humans
+# Occlusion-aware SSM: occluded regions as virtual humans
 
 R_SLOTS, V_SLOTS = 4, 8
 S_PRINTED = 2.15  # static §9 S with C = C_H (robot_margin_in_separation off)
