@@ -42,7 +42,9 @@ STANDING_MANNEQUIN = (
     "{people: [{id: 1, kind: mannequin, start_time: 0.0, "
     "waypoints: [[0.0, 2.5], [0.0, 2.5]], speeds: [0.5], dwells: [0.0]}]}"
 )
-NOBODY = "{people: []}"
+# Nobody in the cell, and the robot held in its start-up stop (red circles) as in the
+# standing-mannequin trial, so the two scenes differ only by the legs.
+NOBODY = "{people: [], ssm: {resume_dwell: 1000.0}}"
 MIN_PIXELS = {"robot": 300, "circles": 300, "inner_circles": 100, "legs": 40}
 MAX_LEG_PIXELS = 6000  # two 6 cm legs are a few hundred pixels; a 2 m cylinder is tens of k
 
