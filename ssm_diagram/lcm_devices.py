@@ -153,17 +153,15 @@ def add_lcm_robot(
         "command_sender",
         CommandSender(robot.sender_id, sequence_base=sequence_base, key=command_key(robot)),
     )
-    publisher = builder.AddNamedSystem(
-        "command_publisher",
-        LcmPublisherSystem(
-            channel=robot.command_channel,
-            serializer=PySerializer(ssm_lcm.ssm_command_t),
-            lcm=bus,
-            publish_period=scenario.ssm.period,
-            publish_offset=PUBLISH_DELAY,
-        ),
+    _publish(
+        builder,
+        "command",
+        sender.get_output_port(),
+        robot.command_channel,
+        ssm_lcm.ssm_command_t,
+        bus,
+        scenario.ssm.period,
     )
-    builder.Connect(sender.get_output_port(), publisher.get_input_port())
     lamps = builder.AddNamedSystem("lamps", LampsFromController())
     builder.Connect(receiver.GetOutputPort("controller_state"), lamps.get_input_port())
     return RobotDevice(
@@ -243,17 +241,15 @@ def add_lcm_outputs(
         builder.Connect(port, status.GetInputPort(f"scan_health_{name}"))
     # Displays publish at most every display_period, on the producers' ticks.
     if robot.ssm_status_channel:
-        publisher = builder.AddNamedSystem(
-            "ssm_status_publisher",
-            LcmPublisherSystem(
-                channel=robot.ssm_status_channel,
-                serializer=PySerializer(ssm_lcm.ssm_status_t),
-                lcm=bus,
-                publish_period=_display_period(ssm.period, robot.display_period),
-                publish_offset=PUBLISH_DELAY,
-            ),
+        _publish(
+            builder,
+            "ssm_status",
+            status.get_output_port(),
+            robot.ssm_status_channel,
+            ssm_lcm.ssm_status_t,
+            bus,
+            _display_period(ssm.period, robot.display_period),
         )
-        builder.Connect(status.get_output_port(), publisher.get_input_port())
     tracker = scenario.tracker
     tick = (
         tracker.tracker.scan_period if isinstance(tracker, LaserTracker) else 1.0 / tracker.rate_hz
@@ -270,17 +266,15 @@ def add_lcm_outputs(
             ),
         )
         builder.Connect(tracks, sender.GetInputPort("tracked_objects"))
-        publisher = builder.AddNamedSystem(
-            "tracks_publisher",
-            LcmPublisherSystem(
-                channel=robot.tracks_channel,
-                serializer=PySerializer(ssm_lcm.tracked_objects_t),
-                lcm=bus,
-                publish_period=period,
-                publish_offset=PUBLISH_DELAY,
-            ),
+        _publish(
+            builder,
+            "tracks",
+            sender.get_output_port(),
+            robot.tracks_channel,
+            ssm_lcm.tracked_objects_t,
+            bus,
+            period,
         )
-        builder.Connect(sender.get_output_port(), publisher.get_input_port())
     regions = core.ports.get("occlusion_regions")
     if robot.occlusion_channel and regions is not None:
         sender = builder.AddNamedSystem(
@@ -294,14 +288,36 @@ def add_lcm_outputs(
             ),
         )
         builder.Connect(regions, sender.GetInputPort("occlusion_regions"))
-        publisher = builder.AddNamedSystem(
-            "occlusion_publisher",
-            LcmPublisherSystem(
-                channel=robot.occlusion_channel,
-                serializer=PySerializer(ssm_lcm.occlusion_regions_t),
-                lcm=bus,
-                publish_period=period,
-                publish_offset=PUBLISH_DELAY,
-            ),
+        _publish(
+            builder,
+            "occlusion",
+            sender.get_output_port(),
+            robot.occlusion_channel,
+            ssm_lcm.occlusion_regions_t,
+            bus,
+            period,
         )
-        builder.Connect(sender.get_output_port(), publisher.get_input_port())
+
+
+def _publish(
+    builder: DiagramBuilder,
+    name: str,
+    message: OutputPort,
+    channel: str,
+    lcm_type,
+    bus,
+    period: float,
+) -> None:
+    """An LcmPublisherSystem ``<name>_publisher`` of `message` every `period`, just after the
+    producer's tick."""
+    publisher = builder.AddNamedSystem(
+        f"{name}_publisher",
+        LcmPublisherSystem(
+            channel=channel,
+            serializer=PySerializer(lcm_type),
+            lcm=bus,
+            publish_period=period,
+            publish_offset=PUBLISH_DELAY,
+        ),
+    )
+    builder.Connect(message, publisher.get_input_port())
