@@ -33,19 +33,12 @@ T_END = 2.9
 MOVING = 0.02
 
 
-@pytest.fixture(scope="module")
-def key_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("keys") / "ssm_command.key"
-    auth.generate_key(path)
-    return str(path)
-
-
 _KEY_FILE = []
 
 
 @pytest.fixture(autouse=True)
-def _command_key(key_file):
-    _KEY_FILE[:] = [key_file]
+def _command_key(command_key_file):
+    _KEY_FILE[:] = [command_key_file]
 
 
 def _scenario(people=()):
