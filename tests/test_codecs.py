@@ -1,4 +1,4 @@
-"""Tests of hardware/codecs.py against the layouts of systems/formats.py."""
+"""Tests of hardware/codecs/ against the layouts of systems/formats.py."""
 
 import dataclasses as dc
 import math

@@ -20,7 +20,7 @@ class laser_scan_t(object):
     NaN as "unknown", never as "free". A scanner that cannot tell
     "no return" from "invalid" (SICK reports both as 0) sends NaN.
     Any other value (negative, finite but outside [range_min, range_max]) is a
-    malformed message and is rejected by hardware/codecs.py.
+    malformed message and is rejected by hardware/codecs/.
     """
 
     __slots__ = ["utime", "sequence", "scanner", "valid", "angle_min", "angle_increment", "scan_time", "range_min", "range_max", "num_ranges", "ranges", "num_intensities", "intensities"]
@@ -33,7 +33,7 @@ class laser_scan_t(object):
         self.utime = 0
         """
         Time of the first beam of the sweep, µs, on the clock named by `clock`
-        (hardware/codecs.py maps it to diagram time with an explicit offset).
+        (hardware/codecs/ maps it to diagram time with an explicit offset).
         LCM Type: int64_t
         """
 

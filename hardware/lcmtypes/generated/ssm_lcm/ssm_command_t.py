@@ -43,7 +43,7 @@ class ssm_command_t(object):
         """
         when the command was computed, µs, SSM clock
         Strictly increasing per sender; the bridge drops replays and
-        out-of-order commands (hardware/codecs.py SequenceGuard).
+        out-of-order commands (hardware/codecs/sequence.py SequenceGuard).
         LCM Type: int64_t
         """
 
