@@ -1,4 +1,4 @@
-"""Tests of hardware/cola_a.py: CoLa-A LMDscandata encoding and stream parsing."""
+"""Tests of hardware/cola_a/: CoLa-A LMDscandata encoding and stream parsing."""
 
 import dataclasses as dc
 import math
