@@ -6,15 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from experiments import calibrate
-from experiments.calibrate import (
-    CalibrationError,
-    calibration_yaml,
-    combine_frames,
-    detect_tube,
-    register_scanners,
-    register_tracker_to_robot,
-)
+from experiments import calibrate, calibration_cell
+from experiments.calibration_robot import calibration_yaml, detect_tube, register_tracker_to_robot
+from experiments.calibration_scanners import CalibrationError, combine_frames, register_scanners
 from ssm_diagram.scenario import load_scenario
 from systems.geometry2d import Pose2d, wrap_angle
 from systems.laser_scanner import LaserScannerParams
@@ -22,7 +16,7 @@ from systems.laser_scanner import LaserScannerParams
 
 @pytest.mark.parametrize("seed, init_deg", [(0, 10.0), (1, -10.0), (2, 10.0)])
 def test_scanner_registration_recovers_truth(seed, init_deg):
-    run = calibrate.run_synthetic_scanners(
+    run = calibration_cell.run_synthetic_scanners(
         frames=50, noise=0.01, targets=True, init_error_m=0.3, init_error_deg=init_deg, seed=seed
     )
     result = run["result"]
@@ -40,7 +34,7 @@ def test_scanner_registration_recovers_truth(seed, init_deg):
 
 
 def test_scanner_registration_without_poles_warns():
-    run = calibrate.run_synthetic_scanners(frames=20, targets=False)
+    run = calibration_cell.run_synthetic_scanners(frames=20, targets=False)
     result = run["result"]
     assert result.method == "icp"
     assert any("ICP" in w for w in result.warnings)
@@ -124,12 +118,12 @@ def test_tube_calibration_rejects_bad_inputs():
 
 
 def _tube_scene():
-    cell = calibrate.synthetic_scanners(0.01)
+    cell = calibration_cell.synthetic_scanners(0.01)
     true = cell["true"]
-    polygons = calibrate.synthetic_cell()
+    polygons = calibration_cell.synthetic_cell()
     registrations = {name: p.X_WS() for name, p in true.items()}  # perfect: T = W
     backgrounds = {
-        k: calibrate.simulate_frames(v, np.zeros((0, 3)), polygons, 20, 1000)
+        k: calibration_cell.simulate_frames(v, np.zeros((0, 3)), polygons, 20, 1000)
         for k, v in true.items()
     }
     return true, polygons, registrations, backgrounds
@@ -138,14 +132,18 @@ def _tube_scene():
 def test_detect_tube_finds_the_foreground_cluster():
     true, polygons, registrations, backgrounds = _tube_scene()
     tube = np.array([[0.7, 1.2, 0.05]])
-    scans = {k: calibrate.simulate_frames(v, tube, polygons, 20, 5000) for k, v in true.items()}
+    scans = {
+        k: calibration_cell.simulate_frames(v, tube, polygons, 20, 5000) for k, v in true.items()
+    }
     p_T, info = detect_tube(scans, true, registrations, backgrounds)
     assert np.linalg.norm(p_T - tube[0, :2]) < 0.005
     assert info["scanners"] == ["a", "b"] and info["clusters"] == 1
 
     # Two new objects: ambiguous without an expected position, fine with one.
     both = np.array([[0.7, 1.2, 0.05], [-0.8, -0.5, 0.05]])
-    scans = {k: calibrate.simulate_frames(v, both, polygons, 20, 6000) for k, v in true.items()}
+    scans = {
+        k: calibration_cell.simulate_frames(v, both, polygons, 20, 6000) for k, v in true.items()
+    }
     with pytest.raises(CalibrationError, match="2 foreground clusters"):
         detect_tube(scans, true, registrations, backgrounds)
     p_T, _ = detect_tube(scans, true, registrations, backgrounds, expected_p_T=[-0.7, -0.4])
@@ -158,7 +156,7 @@ def test_detect_tube_finds_the_foreground_cluster():
 
 
 def test_synthetic_tube_calibration_end_to_end():
-    run = calibrate.run_synthetic_robot(frames=20, noise=0.01, seed=0)
+    run = calibration_cell.run_synthetic_robot(frames=20, noise=0.01, seed=0)
     result = run["result"]
     assert run["error"]["translation_m"] < 0.01
     assert run["error"]["yaw_deg"] < 0.2
