@@ -74,7 +74,7 @@ MIN_PIXELS = {"robot": 300, "circles": 300, "legs": 40}
 MAX_LEG_PIXELS = 6000  # two 6 cm legs are a few hundred pixels; a 2 m cylinder is tens of k
 # Deadlines (wall s) on a loaded machine; none of them is a measured figure.
 READY_TIMEOUT = 180.0  # for the page to load / to receive the scene
-SETTLE = 10.0  # for a received scene to be drawn (meshes load asynchronously)
+SETTLE = 30.0  # for a received scene to be drawn (meshes load asynchronously)
 LIVE_RUN = 300.0  # simulated s the live trial may run on while the page is checked
 LOADED = "document.readyState === 'complete'"
 # Drake's page shows or hides its realtime-rate plot (#stats-plot) on the message the server
@@ -444,7 +444,8 @@ def shown(scene: dict[str, dict], path: str) -> bool:
 
 def replay_summary(count: int, scene: dict[str, dict]) -> dict:
     """The SSM display's drawn objects in a replayed scene: the legs (translation and scale),
-    the robot circles drawn red (stop) and the lit lamps."""
+    the robot and human circles (slot -> the command colour their outer disc is drawn in)
+    and the lit lamps."""
 
     def drawn(group: str, suffix: str = "") -> list[str]:
         prefix = f"{SSM_ROOT}/{group}/"
@@ -454,12 +455,17 @@ def replay_summary(count: int, scene: dict[str, dict]) -> dict:
             if p.startswith(prefix) and p.endswith(suffix) and shown(scene, p)
         )
 
+    def circles(group: str) -> dict[str, str]:
+        discs = [p for p in drawn(group) if "/outer/disc/" in p]
+        return {p.split("/outer/")[0]: p.rsplit("/", 1)[1] for p in discs}
+
     legs = drawn("legs")
     return {
         "messages": count,
         "legs": {p: scene[f"{SSM_ROOT}/{p}"].get("translation") for p in legs},
         "leg_scales": {p: scene[f"{SSM_ROOT}/{p}"].get("scale") for p in legs},
-        "robot_stop_circles": drawn("robot", "/stop"),
+        "robot_circles": circles("robot"),
+        "human_circles": circles("humans"),
         "lamps": drawn("lamp"),
     }
 
