@@ -1,11 +1,17 @@
 """The Meshcat display of the laser tracker, headless (Meshcat on a free port)."""
 
+import math
+import re
+
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 import pytest
 
+from experiments import cli
+from experiments.browser_check import replayed_scene, shown
+from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import LaserTracker
 from systems import formats
 from systems.laser_scanner import beam_angles
@@ -92,3 +98,31 @@ def test_short_simulation_publishes(meshcat):
     assert any(vis._last.get((f"{ROOT}/legs/{i}", "visible")) for i in range(4))
     meshcat.PublishRecording()
     assert "tracking" in meshcat.StaticHtml()
+
+
+def test_a_page_opened_mid_run_is_sent_the_tracking_display():
+    """A page that connects mid-run is sent the laser display as it is then: the leg clusters
+    and the track circle of a mannequin that entered after the background was recorded, at its
+    place, and the occlusion regions (read with the browser check's websocket client)."""
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+    mannequin = (
+        "{people: [{id: 1, kind: mannequin, start_time: 0.5, "
+        "waypoints: [[0.0, 2.5], [0.0, 2.5]], speeds: [0.5], dwells: [0.0]}]}"
+    )
+    ssm = make_ssm_diagram(cli.scenario_arg("static_iso13855", mannequin), meshcat)
+    simulator = ssm.create_simulator(record=True)
+    simulator.AdvanceTo(2.0)
+    meshcat.Flush()
+    _, scene = replayed_scene(meshcat.web_url())
+    legs = [p for p in scene if re.fullmatch(f"{ROOT}/legs/[0-9]+", p) and shown(scene, p)]
+    assert len(legs) == 2, legs
+    for path in legs:
+        x, y, _ = scene[path]["translation"]
+        assert math.hypot(x, y - 2.5) < 0.3, (path, x, y)
+    circles = [p for p in scene if re.fullmatch(f"{ROOT}/tracks/[0-9]+/circle", p)]
+    drawn = [p for p in circles if shown(scene, p)]
+    assert len(drawn) == 1 and len(circles) == ssm.scenario.tracker.tracker.max_objects
+    x, y, _ = scene[drawn[0].removesuffix("/circle")]["translation"]
+    assert math.hypot(x, y - 2.5) < 0.3
+    assert scene[drawn[0]]["scale"][0] > 0.1  # the track's radius, not the unit circle's 1 m
+    assert any(shown(scene, p) for p in scene if p.startswith("/occlusion/regions/"))
