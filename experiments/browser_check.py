@@ -25,39 +25,38 @@ Exit status 0 when every check passes, 1 when one fails, 2 when no Chromium is f
 bad usage). The screenshots and browser_check.json are written to ``--out``.
 """
 
-import base64
-import contextlib
 import dataclasses as dc
-import fcntl
 import json
 import logging
-import os
 from pathlib import Path
-import select
-import shutil
-import signal
-import socket
-import struct
-import subprocess
-import sys
-import tempfile
 import threading
 import time
-from typing import Self
 
 import matplotlib.colors
 import matplotlib.image
-import msgpack
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
 from experiments import cli
+from experiments.headless_chromium import LOADED, Chromium, find_chromium
+from experiments.meshcat_replay import replayed_scene, shown
 from experiments.trial import run_trial
 from ssm_diagram.builder import make_ssm_diagram
 from systems.ssm_visualizer import ROOT as SSM_ROOT
 
-CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-WINDOW = (1280, 800)
+__all__ = [
+    "MAX_LEG_PIXELS",
+    "NOBODY",
+    "STANDING_MANNEQUIN",
+    "PageCheck",
+    "check_live",
+    "check_recording",
+    "check_screenshot",
+    "find_chromium",
+    "main",
+    "replay_summary",
+]
+
 # A mannequin standing 1.85 m in front of the TCP from t = 0, inside S = 2.15 m: the robot never
 # leaves its start-up stop, so the page shows the same scene at any frame of the recording.
 STANDING_MANNEQUIN = (
@@ -76,7 +75,6 @@ MAX_LEG_PIXELS = 6000  # two 6 cm legs are a few hundred pixels; a 2 m cylinder 
 READY_TIMEOUT = 180.0  # for the page to load / to receive the scene
 SETTLE = 30.0  # for a received scene to be drawn (meshes load asynchronously)
 LIVE_RUN = 300.0  # simulated s the live trial may run on while the page is checked
-LOADED = "document.readyState === 'complete'"
 # Drake's page shows or hides its realtime-rate plot (#stats-plot) on the message the server
 # sends right after the stored scene; the page handles messages in order, so once the plot's
 # display is set, the page has handled the whole scene.
@@ -84,180 +82,6 @@ SCENE_RECEIVED = (
     "(() => { const p = document.getElementById('stats-plot'); "
     "return p !== null && p.style.display !== ''; })()"
 )
-TWO_FRAMES = "new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))))"
-
-
-def find_chromium() -> str | None:
-    """The path of a Chromium (or Chrome) binary, or None. $CHROMIUM overrides the search."""
-    override = os.environ.get("CHROMIUM")
-    if override:
-        return override if Path(override).exists() else None
-    for name in CHROMIUM_NAMES:
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-class Chromium:
-    """Headless Chromium driven over the DevTools protocol on a pipe (--remote-debugging-pipe:
-    the browser reads commands on its fd 3 and writes replies on its fd 4, each message JSON
-    ended by a NUL byte).
-
-    A page is opened with ``open``; ``until`` waits for a JavaScript condition on it and
-    ``capture`` writes a screenshot, so a check can wait for what the page has received instead
-    of a fixed time. Every read has a deadline (``timeout``): a browser that stops answering
-    raises instead of hanging.
-    """
-
-    def __init__(self, binary: str, *, window=WINDOW, timeout: float = 120.0):
-        self._timeout = float(timeout)
-        self._window = window
-        commands_r, self._commands = os.pipe()
-        self._replies, replies_w = os.pipe()
-        # The child's ends move above fd 4, so that putting them on fds 3 and 4 cannot
-        # overwrite one with the other.
-        commands_r, replies_w = (_above_4(fd) for fd in (commands_r, replies_w))
-        args = [
-            binary,
-            "--headless=new",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--use-angle=swiftshader",
-            "--enable-unsafe-swiftshader",
-            "--hide-scrollbars",
-            "--no-first-run",
-            "--no-default-browser-check",
-            f"--window-size={window[0]},{window[1]}",
-            "--remote-debugging-pipe",
-            "about:blank",
-        ]
-        # A small Python launcher puts the pipe ends on the browser's fds 3 and 4 and execs it
-        # (no preexec_fn: this process has threads). The browser's helper processes may keep inherited pipes open
-        # after it exits: its output goes to a file, never to a pipe this process waits on.
-        self._log = tempfile.TemporaryFile("w+")  # noqa: SIM115 (closed by close())
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", _LAUNCH, str(commands_r), str(replies_w), *args],
-            pass_fds=(commands_r, replies_w),
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
-        os.close(commands_r)
-        os.close(replies_w)
-        self._buffer = b""
-        self._next_id = 0
-        self._session = None
-        self._closed = False
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def _read_message(self, deadline: float) -> dict:
-        while b"\0" not in self._buffer:
-            left = deadline - time.monotonic()
-            if left <= 0 or not select.select([self._replies], [], [], left)[0]:
-                raise RuntimeError(f"chromium did not answer within {self._timeout:.0f} s")
-            chunk = os.read(self._replies, 1 << 20)
-            if not chunk:
-                raise RuntimeError(f"chromium exited: {self._log_tail()}")
-            self._buffer += chunk
-        message, self._buffer = self._buffer.split(b"\0", 1)
-        return json.loads(message)
-
-    def _log_tail(self) -> str:
-        self._log.seek(0)
-        return self._log.read()[-300:]
-
-    def call(self, method: str, *, browser: bool = False, **params) -> dict:
-        """Sends one DevTools command (to the open page unless browser) and returns its result."""
-        self._next_id += 1
-        message = {"id": self._next_id, "method": method, "params": params}
-        if self._session is not None and not browser:
-            message["sessionId"] = self._session
-        os.write(self._commands, json.dumps(message).encode() + b"\0")
-        deadline = time.monotonic() + self._timeout
-        while True:
-            reply = self._read_message(deadline)
-            if reply.get("id") == self._next_id:  # events and other replies are not used
-                if "error" in reply:
-                    raise RuntimeError(f"chromium: {method}: {reply['error']}")
-                return reply.get("result", {})
-
-    def open(self, url: str) -> None:
-        """Opens url in a new page of WINDOW's size (the page all later calls act on)."""
-        target = self.call("Target.createTarget", browser=True, url="about:blank")["targetId"]
-        self._session = self.call(
-            "Target.attachToTarget", browser=True, targetId=target, flatten=True
-        )["sessionId"]
-        width, height = self._window
-        self.call(
-            "Emulation.setDeviceMetricsOverride",
-            width=width,
-            height=height,
-            deviceScaleFactor=1,
-            mobile=False,
-        )
-        self.call("Page.navigate", url=url)
-
-    def evaluate(self, expression: str):
-        """The value of a JavaScript expression on the page (promises are awaited)."""
-        result = self.call(
-            "Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True
-        )
-        return result.get("result", {}).get("value")
-
-    def until(self, expression: str, timeout: float, poll: float = 0.25) -> bool:
-        """Waits until expression is true on the page; False if it is not within timeout s."""
-        deadline = time.monotonic() + timeout
-        while not self.evaluate(expression):
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(poll)
-        return True
-
-    def capture(self, png: Path) -> Path:
-        """A screenshot of the page into png, after two more animation frames were drawn."""
-        self.evaluate(TWO_FRAMES)
-        data = self.call("Page.captureScreenshot", format="png")["data"]
-        png.parent.mkdir(parents=True, exist_ok=True)
-        png.write_bytes(base64.b64decode(data))
-        return png
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            if self._process.poll() is None:
-                self.call("Browser.close", browser=True)
-            self._process.wait(timeout=30)
-        except (RuntimeError, OSError, subprocess.TimeoutExpired):
-            if self._process.poll() is None:
-                os.killpg(self._process.pid, signal.SIGKILL)  # its own session: only it
-                self._process.wait()
-        finally:
-            for fd in (self._commands, self._replies):
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-            self._log.close()
-
-
-_LAUNCH = (
-    "import os, sys; os.dup2(int(sys.argv[1]), 3); os.dup2(int(sys.argv[2]), 4); "
-    "os.execv(sys.argv[3], sys.argv[3:])"
-)
-
-
-def _above_4(fd: int) -> int:
-    """fd moved to a descriptor number above 4 (the old one is closed)."""
-    moved = fcntl.fcntl(fd, fcntl.F_DUPFD, 5)
-    os.close(fd)
-    return moved
 
 
 @dc.dataclass
@@ -341,105 +165,6 @@ def check_recording(
         check, waited = watch(browser, png, expect_legs=expect_legs, settle=settle)
     check.notes["seconds_after_load"] = round(waited, 1)
     return check
-
-
-def replayed_scene(url: str, timeout: float = 60.0) -> tuple[int, dict[str, dict]]:
-    """What the Meshcat server at url sends a page that connects now: the number of messages,
-    and per path its object's type, its translation and its properties (the last value sent).
-
-    A minimal websocket client (RFC 6455, no extensions): it reads until the server's
-    show_realtime_rate message, which Meshcat sends after the whole stored scene.
-    """
-    host, port = url.split("//", 1)[1].split("/", 1)[0].rsplit(":", 1)
-    key = base64.b64encode(os.urandom(16)).decode()
-    deadline = time.monotonic() + timeout
-    scene: dict[str, dict] = {}
-    count = 0
-    with socket.create_connection((host, int(port)), timeout=timeout) as sock:
-        sock.sendall(
-            f"GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
-            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-            "Sec-WebSocket-Version: 13\r\n\r\n".encode()
-        )
-        data = b""
-        while b"\r\n\r\n" not in data:
-            data += _receive(sock, deadline)
-        head, data = data.split(b"\r\n\r\n", 1)
-        if b" 101 " not in head.split(b"\r\n", 1)[0] + b" ":
-            raise RuntimeError(f"no websocket at {url}: {head[:80]!r}")
-        message = b""
-        while True:
-            while len(data) < 2 or len(data) < _frame_end(data):
-                data += _receive(sock, deadline)
-            end = _frame_end(data)
-            fin, opcode = data[0] & 0x80, data[0] & 0x0F
-            message += data[end - _payload_length(data) : end]
-            data = data[end:]
-            if opcode == 0x8:
-                raise RuntimeError("the Meshcat server closed the connection")
-            if opcode == 0x9 or not fin:  # a ping, or a message continued in the next frame
-                if opcode == 0x9:
-                    message = b""
-                continue
-            decoded = msgpack.unpackb(message, raw=False, strict_map_key=False)
-            message = b""
-            count += 1
-            if decoded.get("type") == "show_realtime_rate":
-                return count, scene
-            _store(scene, decoded)
-
-
-def _receive(sock: socket.socket, deadline: float) -> bytes:
-    sock.settimeout(max(deadline - time.monotonic(), 0.01))
-    try:
-        chunk = sock.recv(1 << 20)
-    except TimeoutError:
-        raise RuntimeError("the Meshcat server did not send its whole scene in time") from None
-    if not chunk:
-        raise RuntimeError("the Meshcat server closed the connection")
-    return chunk
-
-
-def _payload_length(frame: bytes) -> int:
-    n = frame[1] & 0x7F
-    if n == 126:
-        return struct.unpack(">H", frame[2:4])[0] if len(frame) >= 4 else 1 << 62
-    if n == 127:
-        return struct.unpack(">Q", frame[2:10])[0] if len(frame) >= 10 else 1 << 62
-    return n
-
-
-def _frame_end(frame: bytes) -> int:
-    """The length of the first (unmasked, server-sent) frame in frame, header included."""
-    n = frame[1] & 0x7F
-    header = 2 if n < 126 else 4 if n == 126 else 10
-    return header + _payload_length(frame)
-
-
-def _store(scene: dict[str, dict], message: dict) -> None:
-    kind, path = message.get("type"), message.get("path")
-    if path is None:
-        return
-    entry = scene.setdefault(path, {})
-    if kind == "set_object":
-        entry["object"] = message["object"].get("object", {}).get("type")
-    elif kind == "set_transform":
-        entry["translation"] = [round(v, 3) for v in message["matrix"][12:15]]
-    elif kind == "set_property":
-        entry[message["property"]] = message["value"]
-    elif kind == "delete":
-        for key in [k for k in scene if k == path or k.startswith(path + "/")]:
-            del scene[key]
-
-
-def shown(scene: dict[str, dict], path: str) -> bool:
-    """Whether path has an object and neither it nor an ancestor is hidden."""
-    if "object" not in scene.get(path, {}):
-        return False
-    parts = path.split("/")
-    return all(
-        scene.get("/".join(parts[:k]), {}).get("visible", True) for k in range(2, len(parts) + 1)
-    )
 
 
 def replay_summary(count: int, scene: dict[str, dict]) -> dict:

@@ -14,6 +14,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 import pytest
 
 from experiments import browser_check, cli
+from experiments.meshcat_replay import replayed_scene
 from ssm_diagram.builder import make_ssm_diagram
 from systems.ssm_visualizer import LEG_HEIGHT
 
@@ -62,7 +63,7 @@ def replay_at(overrides: str, t: float) -> dict:
     simulator = ssm.create_simulator(record=True)
     simulator.AdvanceTo(t)
     meshcat.Flush()
-    return browser_check.replay_summary(*browser_check.replayed_scene(meshcat.web_url()))
+    return browser_check.replay_summary(*replayed_scene(meshcat.web_url()))
 
 
 def test_a_page_opened_mid_run_is_sent_the_legs_circles_and_lamp():

@@ -10,7 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 import pytest
 
 from experiments import cli
-from experiments.browser_check import replayed_scene, shown
+from experiments.meshcat_replay import replayed_scene, shown
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import LaserTracker
 from systems import formats
