@@ -3,8 +3,8 @@
 Runs a short trial in which a mannequin stands within S of the robot from the start (so the
 robot stays stopped and every frame shows the same scene), writes its recording.html, and opens
 it in headless Chromium. With --live it also serves the same trial on a Meshcat server on
-localhost, opens that page mid-run (after --live-at simulated seconds) and checks it too.
-Each screenshot must show:
+localhost and opens that page mid-run: after --live-at simulated seconds, while the simulation
+goes on at full speed, as ``ssm-trial --meshcat`` runs it. Each screenshot must show:
 
 * the robot: orange pixels (the arm's colour);
 * the SSM circles: the translucent red discs (stop) on the floor (the blue inner discs are
@@ -13,18 +13,24 @@ Each screenshot must show:
   it, closer to the camera), at their size (a leg drawn as a 2 m cylinder fails the check:
   it covers far more than a leg's pixels).
 
+A page draws only what it has received: Chromium is driven over its DevTools protocol, and each
+screenshot is taken once the page has loaded (the recording) or has received the server's whole
+scene (the live page, which draws the scene progressively as the websocket messages arrive; a
+screenshot taken when the page's ``load`` event fires shows part of it). The live check also
+reads, with a websocket client of its own, what the server sends a page connecting mid-run
+(``replay`` in the report: the legs with their positions and scales, the red robot circles,
+the lit lamps).
+
 Exit status 0 when every check passes, 1 when one fails, 2 when no Chromium is found (or on
-bad usage). The screenshots are written next to the recording (``--out``).
+bad usage). The screenshots and browser_check.json are written to ``--out``.
 """
 
 import dataclasses as dc
 import json
 import logging
-import os
 from pathlib import Path
-import shutil
-import subprocess
-import tempfile
+import threading
+import time
 
 import matplotlib.colors
 import matplotlib.image
@@ -32,11 +38,25 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
 from experiments import cli
+from experiments.headless_chromium import LOADED, Chromium, find_chromium
+from experiments.meshcat_replay import replayed_scene, shown
 from experiments.trial import run_trial
 from ssm_diagram.builder import make_ssm_diagram
+from systems.ssm_visualizer import ROOT as SSM_ROOT
 
-CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-WINDOW = (1280, 800)
+__all__ = [
+    "MAX_LEG_PIXELS",
+    "NOBODY",
+    "STANDING_MANNEQUIN",
+    "PageCheck",
+    "check_live",
+    "check_recording",
+    "check_screenshot",
+    "find_chromium",
+    "main",
+    "replay_summary",
+]
+
 # A mannequin standing 1.85 m in front of the TCP from t = 0, inside S = 2.15 m: the robot never
 # leaves its start-up stop, so the page shows the same scene at any frame of the recording.
 STANDING_MANNEQUIN = (
@@ -46,56 +66,22 @@ STANDING_MANNEQUIN = (
 # Nobody in the cell, and the robot held in its start-up stop (red circles) as in the
 # standing-mannequin trial, so the two scenes differ only by the legs.
 NOBODY = "{people: [], ssm: {resume_dwell: 1000.0}}"
-# The robot's blue inner discs are counted and reported but not required: Chromium takes the
-# screenshot when the page has loaded, and where the recording's animation then is decides
-# whether they have left their initial, invisible scale.
+# The robot's blue inner discs are counted and reported but not required: where the
+# recording's animation is when the screenshot is taken decides whether they have left their
+# initial, invisible scale.
 MIN_PIXELS = {"robot": 300, "circles": 300, "legs": 40}
 MAX_LEG_PIXELS = 6000  # two 6 cm legs are a few hundred pixels; a 2 m cylinder is tens of k
-
-
-def find_chromium() -> str | None:
-    """The path of a Chromium (or Chrome) binary, or None. $CHROMIUM overrides the search."""
-    override = os.environ.get("CHROMIUM")
-    if override:
-        return override if Path(override).exists() else None
-    for name in CHROMIUM_NAMES:
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-def screenshot(
-    chromium: str, url: str, png: Path, *, wait_ms: int = 6000, timeout: float = 240.0
-) -> Path:
-    """A headless screenshot of url (software WebGL) into png, wait_ms after it started
-    loading (a fixed wait: a live page never goes idle)."""
-    png.parent.mkdir(parents=True, exist_ok=True)
-    png.unlink(missing_ok=True)
-    command = [
-        chromium,
-        "--headless=new",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--use-angle=swiftshader",
-        "--enable-unsafe-swiftshader",
-        "--hide-scrollbars",
-        f"--window-size={WINDOW[0]},{WINDOW[1]}",
-        f"--timeout={wait_ms}",
-        f"--screenshot={png}",
-        url,
-    ]
-    # The browser's helper processes may keep inherited pipes open after it exits: its output
-    # goes to a file, never to a pipe this process waits on.
-    with tempfile.TemporaryFile("w+") as log:
-        done = subprocess.run(
-            command, stdout=log, stderr=log, stdin=subprocess.DEVNULL, timeout=timeout, check=False
-        )
-        log.seek(0)
-        tail = log.read()[-300:]
-    if not png.exists():
-        raise RuntimeError(f"chromium wrote no screenshot (status {done.returncode}): {tail}")
-    return png
+# Deadlines (wall s) on a loaded machine; none of them is a measured figure.
+READY_TIMEOUT = 180.0  # for the page to load / to receive the scene
+SETTLE = 30.0  # for a received scene to be drawn (meshes load asynchronously)
+LIVE_RUN = 300.0  # simulated s the live trial may run on while the page is checked
+# Drake's page shows or hides its realtime-rate plot (#stats-plot) on the message the server
+# sends right after the stored scene; the page handles messages in order, so once the plot's
+# display is set, the page has handled the whole scene.
+SCENE_RECEIVED = (
+    "(() => { const p = document.getElementById('stats-plot'); "
+    "return p !== null && p.style.display !== ''; })()"
+)
 
 
 @dc.dataclass
@@ -105,6 +91,7 @@ class PageCheck:
     screenshot: str
     pixels: dict
     failures: list
+    notes: dict = dc.field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -153,20 +140,131 @@ def record(out: Path, overrides: str, duration: float) -> Path:
     return out / "recording.html"
 
 
-def check_live(
-    chromium: str, out: Path, overrides: str, at: float, *, record: bool = True
+def watch(
+    browser: Chromium, png: Path, *, expect_legs: bool, settle: float
+) -> tuple[PageCheck, float]:
+    """Screenshots of the open page until the check passes or `settle` s have passed; the last
+    check and the seconds it took."""
+    start = time.monotonic()
+    while True:
+        check = check_screenshot(browser.capture(png), expect_legs=expect_legs)
+        waited = time.monotonic() - start
+        if check.ok or waited > settle:
+            return check, waited
+        time.sleep(0.5)
+
+
+def check_recording(
+    chromium: str, recording: Path, png: Path, *, expect_legs: bool, settle: float = SETTLE
 ) -> PageCheck:
-    """Serves the trial live on localhost, opens the page after `at` simulated seconds (a page
-    opened mid-run) and checks it."""
+    """Opens recording.html (a file, no server) and checks what it draws once it has loaded."""
+    with Chromium(chromium) as browser:
+        browser.open(recording.resolve().as_uri())
+        if not browser.until(LOADED, timeout=READY_TIMEOUT):
+            return PageCheck(str(png), {}, [f"the page did not load in {READY_TIMEOUT:.0f} s"])
+        check, waited = watch(browser, png, expect_legs=expect_legs, settle=settle)
+    check.notes["seconds_after_load"] = round(waited, 1)
+    return check
+
+
+def replay_summary(count: int, scene: dict[str, dict]) -> dict:
+    """The SSM display's drawn objects in a replayed scene: the legs (translation and scale),
+    the robot and human circles (slot -> the command colour their outer disc is drawn in)
+    and the lit lamps."""
+
+    def drawn(group: str, suffix: str = "") -> list[str]:
+        prefix = f"{SSM_ROOT}/{group}/"
+        return sorted(
+            p.removeprefix(SSM_ROOT + "/")
+            for p in scene
+            if p.startswith(prefix) and p.endswith(suffix) and shown(scene, p)
+        )
+
+    def circles(group: str) -> dict[str, str]:
+        discs = [p for p in drawn(group) if "/outer/disc/" in p]
+        return {p.split("/outer/")[0]: p.rsplit("/", 1)[1] for p in discs}
+
+    legs = drawn("legs")
+    return {
+        "messages": count,
+        "legs": {p: scene[f"{SSM_ROOT}/{p}"].get("translation") for p in legs},
+        "leg_scales": {p: scene[f"{SSM_ROOT}/{p}"].get("scale") for p in legs},
+        "robot_circles": circles("robot"),
+        "human_circles": circles("humans"),
+        "lamps": drawn("lamp"),
+    }
+
+
+def check_live(
+    chromium: str,
+    out: Path,
+    overrides: str,
+    at: float,
+    *,
+    expect_legs: bool = True,
+    settle: float = SETTLE,
+    run_for: float = LIVE_RUN,
+) -> PageCheck:
+    """Serves the trial live on localhost and opens its page after `at` simulated seconds (a
+    page opened mid-run), while the simulation goes on at full speed (as ``ssm-trial
+    --meshcat`` runs it) for at most `run_for` more simulated seconds.
+
+    The page is checked once it has received the server's whole scene (Drake's page shows its
+    realtime-rate plot on the message that follows the scene): screenshots until the robot,
+    circles and (expect_legs) legs are drawn, or `settle` s more. The notes say what the
+    server sent a new connection at `at` (``replay``), the simulated time when the page was
+    opened and when the last screenshot was taken, and the wall seconds the page needed.
+    """
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
     scenario = cli.scenario_arg("static_iso13855_oracle", overrides)
     ssm = make_ssm_diagram(scenario, meshcat)
-    simulator = ssm.create_simulator(record=record)
+    simulator = ssm.create_simulator(record=True)
     simulator.AdvanceTo(at)
     meshcat.Flush()  # every change so far has reached the server's scene
-    png = screenshot(chromium, meshcat.web_url(), out / "live_screenshot.png")
-    simulator.AdvanceTo(at + 0.5)  # the run goes on after the page was opened
-    return check_screenshot(png)
+    url = meshcat.web_url()  # Meshcat's methods are for this thread only
+    replay = replay_summary(*replayed_scene(url))
+    png = out / "live_screenshot.png"
+    outcome: dict = {}
+
+    def browse() -> None:
+        try:
+            with Chromium(chromium) as browser:
+                start = time.monotonic()
+                browser.open(url)
+                if not browser.until(SCENE_RECEIVED, timeout=READY_TIMEOUT):
+                    outcome["check"] = PageCheck(
+                        str(png), {}, [f"the page got no scene in {READY_TIMEOUT:.0f} s"]
+                    )
+                    return
+                outcome["ready_s"] = time.monotonic() - start
+                outcome["check"], _ = watch(browser, png, expect_legs=expect_legs, settle=settle)
+                outcome["drawn_s"] = time.monotonic() - start
+        except Exception as error:  # noqa: BLE001 (re-raised on the simulating thread)
+            outcome["error"] = error
+
+    thread = threading.Thread(target=browse, name="browser_check-live")
+    thread.start()
+    context = simulator.get_context()
+    checked_at = None
+    while thread.is_alive():
+        if context.get_time() < at + run_for:
+            simulator.AdvanceTo(context.get_time() + 0.1)
+        else:
+            thread.join(0.1)
+        if checked_at is None and "drawn_s" in outcome:
+            checked_at = context.get_time()
+    thread.join()
+    if "error" in outcome:
+        raise outcome["error"]
+    check = outcome["check"]
+    check.notes.update(
+        replay=replay,
+        opened_at_sim_s=round(at, 2),
+        checked_at_sim_s=None if checked_at is None else round(checked_at, 1),
+        seconds_to_scene=round(outcome["ready_s"], 1) if "ready_s" in outcome else None,
+        seconds_to_checked=round(outcome["drawn_s"], 1) if "drawn_s" in outcome else None,
+    )
+    return check
 
 
 def build_parser() -> cli.Parser:
@@ -219,16 +317,23 @@ def _main(args) -> int:
     overrides = NOBODY if args.nobody else STANDING_MANNEQUIN
     args.out.mkdir(parents=True, exist_ok=True)
     recording = args.recording or record(args.out, overrides, args.duration)
-    png = screenshot(chromium, recording.resolve().as_uri(), args.out / "screenshot.png")
-    checks = {"recording": check_screenshot(png, expect_legs=not args.nobody)}
+    checks = {
+        "recording": check_recording(
+            chromium, recording, args.out / "screenshot.png", expect_legs=not args.nobody
+        )
+    }
     if args.live:
-        checks["live"] = check_live(chromium, args.out, overrides, args.live_at)
+        checks["live"] = check_live(
+            chromium, args.out, overrides, args.live_at, expect_legs=not args.nobody
+        )
     report = {name: dc.asdict(c) | {"ok": c.ok} for name, c in checks.items()}
     (args.out / "browser_check.json").write_text(json.dumps(report, indent=2) + "\n")
     for name, check in checks.items():
         print(f"{name}: {'ok' if check.ok else 'FAILED'} {check.pixels} -> {check.screenshot}")
         for failure in check.failures:
             print(f"  {failure}")
+        if check.notes:
+            print(f"  {json.dumps(check.notes)}")
     return cli.EXIT_PASS if all(c.ok for c in checks.values()) else cli.EXIT_FAIL
 
 
