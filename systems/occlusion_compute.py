@@ -118,6 +118,7 @@ import numpy as np
 from systems import occlusion_kernels as kernels
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
+from systems.occlusion_scan import compiled_occlusion
 from systems.occlusion_types import OcclusionParams, OcclusionResult, ScannerView
 from systems.planar_graph import (
     Faces,
@@ -400,6 +401,10 @@ def compute_occlusion(
     eps = float(params.epsilon)
     flags: set[str] = set()
     try:
+        if kernels.enabled():
+            result = compiled_occlusion(views, backgrounds, params, poly, area_p, cache)
+            if result is not None:
+                return result
         try:
             return _compute(views, backgrounds, params, poly, cache, eps, flags)
         except GeometryError:

@@ -312,6 +312,7 @@ class OcclusionCache:
     def __init__(self, capacity: int = 16):
         self.capacity = capacity
         self._store: dict = {}
+        self.scan_setup = None  # the compiled path's stacked inputs (systems/occlusion_scan.py)
 
     def get(self, key, build):
         if key in self._store:
@@ -323,12 +324,11 @@ class OcclusionCache:
         return value
 
 
-def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cache, flags):
-    """(current ring, background ring) of one scanner; flags collects unknown beams.
+def background_ring(view: ScannerView, background: ScannerView, ctx: RingContext, cache):
+    """(background ring, unknown background beams, u, r_box) of one scanner, cached.
 
-    The background ring is built once per background (cached in cache); the
-    current ranges are taken relative to it (module docstring of
-    systems/occlusion_compute.py, step 2).
+    u is the unit direction of every beam and r_box the range at which it
+    leaves the working box.
     """
     key = (
         background.ranges.tobytes(),
@@ -351,7 +351,17 @@ def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cach
         kept = _reduce(view.angles, r_bg, q, u, view.origin, ctx)
         return _make_ring(view.origin, view.angles, u, r_bg, kept), unknown, u, r_box
 
-    bg, bg_unknown, u, r_box = cache.get(key, build_background)
+    return cache.get(key, build_background)
+
+
+def rings_for(view: ScannerView, background: ScannerView, ctx: RingContext, cache, flags):
+    """(current ring, background ring) of one scanner; flags collects unknown beams.
+
+    The background ring is built once per background (cached in cache); the
+    current ranges are taken relative to it (module docstring of
+    systems/occlusion_compute.py, step 2).
+    """
+    bg, bg_unknown, u, r_box = background_ring(view, background, ctx, cache)
     if bg_unknown:
         flags.add("unknown_background_beams")
     r_now, unknown = _effective_ranges(view.ranges, view.max_range, r_box, ctx.eps)

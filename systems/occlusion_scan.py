@@ -1,0 +1,132 @@
+"""The compiled per-scan path of the occlusion computation.
+
+``compiled_occlusion`` computes what systems/occlusion_compute.py computes
+step by step, in one call of the compiled kernel
+(systems/occlusion_scan_kernel.py), on inputs stacked once per background
+(``ScanSetup``, kept in the OcclusionCache). It returns None for the rare
+cases the kernel leaves to the step-by-step path (nested graph parts, regions
+with holes, scan-line interior points, failed consistency checks), which then
+runs as before.
+All positions are metres in the robot frame R, angles radians.
+"""
+
+import numpy as np
+
+from systems import occlusion_scan_kernel as scan_kernel
+from systems.formats import DYNAMIC, STATIC
+from systems.occlusion_rings import RingContext, background_ring
+from systems.occlusion_types import OcclusionResult
+
+_FLAG_NAMES = (
+    (scan_kernel.FLAG_UNKNOWN_BEAMS, "unknown_beams"),
+    (scan_kernel.FLAG_DEGENERATE_FACES, "degenerate_faces"),
+    (scan_kernel.FLAG_SMALL_REGIONS_DROPPED, "small_regions_dropped"),
+)
+
+
+class ScanSetup:
+    """The stacked per-beam inputs of the kernel for one set of background rings."""
+
+    def __init__(self, views, rings):
+        """views: the ScannerViews with beams; rings: (ring, unknown, u, r_box) of each."""
+        self.rings = tuple(ring for ring, _, _, _ in rings)
+        sizes = [v.angles.size for v in views]
+        self.beam_offsets = np.zeros(len(views) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=self.beam_offsets[1:])
+        self.origins = np.array([v.origin for v in views], dtype=float).reshape(-1, 2)
+        self.max_ranges = np.array([v.max_range for v in views], dtype=float)
+        self.theta = np.ascontiguousarray(np.concatenate([v.angles for v in views]))
+        self.u = np.ascontiguousarray(np.vstack([u for _, _, u, _ in rings]))
+        self.r_box = np.ascontiguousarray(np.concatenate([r for _, _, _, r in rings]))
+        self.r_bg = np.ascontiguousarray(np.concatenate([ring.r_beams for ring in self.rings]))
+        self.kept_bg = np.ascontiguousarray(np.concatenate([ring.kept for ring in self.rings]))
+        self.background_unknown = any(unknown for _, unknown, _, _ in rings)
+
+    def matches(self, rings) -> bool:
+        return len(rings) == len(self.rings) and all(
+            a is b for (a, _, _, _), b in zip(rings, self.rings, strict=True)
+        )
+
+
+def _setup(views, backgrounds, ctx, cache) -> ScanSetup:
+    rings = [
+        background_ring(view, background, ctx, cache)
+        for view, background in zip(views, backgrounds, strict=True)
+    ]
+    setup = cache.scan_setup
+    if setup is None or not setup.matches(rings):
+        setup = ScanSetup(views, rings)
+        cache.scan_setup = setup
+    return setup
+
+
+def _run(setup, ranges, params, poly, area_p, eps):
+    return scan_kernel.scan_regions(
+        setup.beam_offsets,
+        setup.origins,
+        setup.max_ranges,
+        setup.theta,
+        setup.u,
+        setup.r_box,
+        setup.r_bg,
+        setup.kept_bg,
+        ranges,
+        poly,
+        eps,
+        float(params.range_merge_tolerance),
+        np.radians(params.max_merge_span_deg).item(),
+        area_p,
+        float(params.min_region_area),
+        STATIC,
+        DYNAMIC,
+    )
+
+
+def _result(raw, setup, area_p) -> OcclusionResult:
+    _, bits, num_nodes, num_faces, xy, offsets, kinds, areas = raw
+    flags = {name for bit, name in _FLAG_NAMES if bits & bit}
+    if setup.background_unknown:
+        flags.add("unknown_background_beams")
+    static, dynamic, static_areas, dynamic_areas = [], [], [], []
+    bounds = offsets.tolist()
+    for i, (kind, area) in enumerate(zip(kinds.tolist(), areas.tolist(), strict=True)):
+        ring = xy[bounds[i] : bounds[i + 1]].copy()
+        if kind == STATIC:
+            static.append(ring)
+            static_areas.append(area)
+        else:
+            dynamic.append(ring)
+            dynamic_areas.append(area)
+    return OcclusionResult(
+        static=static,
+        dynamic=dynamic,
+        static_areas=static_areas,
+        dynamic_areas=dynamic_areas,
+        static_area=float(sum(static_areas)),
+        dynamic_area=float(sum(dynamic_areas)),
+        protected_area=area_p,
+        fallback=False,
+        flags=tuple(sorted(flags)),
+        num_nodes=int(num_nodes),
+        num_faces=int(num_faces),
+    )
+
+
+def compiled_occlusion(views, backgrounds, params, poly, area_p, cache) -> OcclusionResult | None:
+    """compute_occlusion's result in one compiled call, or None (see the module docstring).
+
+    views, backgrounds: validated ScannerViews (backgrounds share their
+    scanner's origin and angles); poly: the counter-clockwise protected
+    polygon; area_p: its area; cache: an OcclusionCache.
+    """
+    eps = float(params.epsilon)
+    ctx = RingContext(params, poly, [v.origin for v in views], eps)
+    pairs = [(v, b) for v, b in zip(views, backgrounds, strict=True) if v.angles.size]
+    if not pairs:
+        return None
+    setup = _setup([v for v, _ in pairs], [b for _, b in pairs], ctx, cache)
+    ranges = np.concatenate([v.ranges for v, _ in pairs])
+    raw = _run(setup, ranges, params, poly, area_p, eps)
+    if raw[0] != scan_kernel.STATUS_OK:
+        return None
+    return _result(raw, setup, area_p)
