@@ -312,7 +312,9 @@ class OcclusionCache:
     def __init__(self, capacity: int = 16):
         self.capacity = capacity
         self._store: dict = {}
-        self.scan_setup = None  # the compiled path's stacked inputs (systems/occlusion_scan.py)
+        # The compiled path's context and stacked inputs (systems/occlusion_scan.py).
+        self.scan_context = None
+        self.scan_setup = None
 
     def get(self, key, build):
         if key in self._store:

@@ -60,7 +60,24 @@ def _setup(views, backgrounds, ctx, cache) -> ScanSetup:
     return setup
 
 
-def _run(setup, ranges, params, poly, area_p, eps):
+def _context(cache, params, poly, views, eps) -> RingContext:
+    """The RingContext of these views, kept in the cache while they stay the same."""
+    key = (
+        poly.tobytes(),
+        b"".join([v.origin.tobytes() for v in views]),
+        eps,
+        float(params.range_merge_tolerance),
+        float(params.box_margin),
+        float(params.max_merge_span_deg),
+    )
+    held = cache.scan_context
+    if held is None or held[0] != key:
+        held = (key, RingContext(params, poly, [v.origin for v in views], eps))
+        cache.scan_context = held
+    return held[1]
+
+
+def _run(setup, ranges, ctx, params, area_p):
     return scan_kernel.scan_regions(
         setup.beam_offsets,
         setup.origins,
@@ -71,10 +88,10 @@ def _run(setup, ranges, params, poly, area_p, eps):
         setup.r_bg,
         setup.kept_bg,
         ranges,
-        poly,
-        eps,
-        float(params.range_merge_tolerance),
-        np.radians(params.max_merge_span_deg).item(),
+        ctx.poly,
+        ctx.eps,
+        ctx.tol,
+        ctx.max_span,
         area_p,
         float(params.min_region_area),
         STATIC,
@@ -120,13 +137,13 @@ def compiled_occlusion(views, backgrounds, params, poly, area_p, cache) -> Occlu
     polygon; area_p: its area; cache: an OcclusionCache.
     """
     eps = float(params.epsilon)
-    ctx = RingContext(params, poly, [v.origin for v in views], eps)
+    ctx = _context(cache, params, poly, views, eps)
     pairs = [(v, b) for v, b in zip(views, backgrounds, strict=True) if v.angles.size]
     if not pairs:
         return None
     setup = _setup([v for v, _ in pairs], [b for _, b in pairs], ctx, cache)
     ranges = np.concatenate([v.ranges for v, _ in pairs])
-    raw = _run(setup, ranges, params, poly, area_p, eps)
+    raw = _run(setup, ranges, ctx, params, area_p)
     if raw[0] != scan_kernel.STATUS_OK:
         return None
     return _result(raw, setup, area_p)

@@ -7,7 +7,97 @@ outputs are bit-identical (see systems/occlusion_kernels.py).
 
 import numpy as np
 
-from systems.kernel_tools import argsort_stable, jit, search_right
+from systems.kernel_tools import jit, search_right
+
+# --------------------------------------------------------------------------
+# Sorting helpers: the orders the reference gets from stable sorts, in linear
+# time where the keys are small integers (buckets kept in index order).
+
+
+@jit
+def argsort_stable(keys):
+    """np.argsort(keys, kind="stable") for float64 keys without NaN.
+
+    Insertion sort on short runs, then bottom-up merges; the keys travel with
+    the indices, and equal keys keep index order.
+    """
+    n = keys.size
+    idx = np.arange(n)
+    k = keys.copy()
+    run = 16
+    for lo in range(0, n, run):
+        hi = min(lo + run, n)
+        for i in range(lo + 1, hi):
+            kv, iv = k[i], idx[i]
+            j = i - 1
+            while j >= lo and kv < k[j]:
+                k[j + 1] = k[j]
+                idx[j + 1] = idx[j]
+                j -= 1
+            k[j + 1] = kv
+            idx[j + 1] = iv
+    tk = np.empty(n)
+    ti = np.empty(n, np.int64)
+    width = run
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, o = lo, mid, lo
+            while i < mid and j < hi:
+                if k[j] < k[i]:
+                    tk[o], ti[o] = k[j], idx[j]
+                    j += 1
+                else:
+                    tk[o], ti[o] = k[i], idx[i]
+                    i += 1
+                o += 1
+            while i < mid:
+                tk[o], ti[o] = k[i], idx[i]
+                i += 1
+                o += 1
+            while j < hi:
+                tk[o], ti[o] = k[j], idx[j]
+                j += 1
+                o += 1
+        k, tk = tk, k
+        idx, ti = ti, idx
+        width *= 2
+    return idx
+
+
+@jit
+def buckets(labels, num_labels):
+    """(start, order): the indices with label v are order[start[v]:start[v + 1]],
+    in index order (a stable counting sort)."""
+    start = np.zeros(num_labels + 1, np.int64)
+    for i in range(labels.size):
+        start[labels[i] + 1] += 1
+    for v in range(num_labels):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    order = np.empty(labels.size, np.int64)
+    for i in range(labels.size):
+        v = labels[i]
+        order[fill[v]] = i
+        fill[v] += 1
+    return start, order
+
+
+@jit
+def sort_buckets_by(order, start, keys):
+    """Sorts each bucket of order by keys[order[i]], stably (insertion sort)."""
+    for b in range(start.size - 1):
+        lo, hi = start[b], start[b + 1]
+        for i in range(lo + 1, hi):
+            iv = order[i]
+            kv = keys[iv]
+            j = i - 1
+            while j >= lo and kv < keys[order[j]]:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = iv
+
 
 # --------------------------------------------------------------------------
 # planar_graph.node_segments: candidate pairs, crossings and touchings.
@@ -24,17 +114,22 @@ def _candidate_pairs(lo, hi):
     total = 0
     for a in range(num):
         total += max(end[a] - a - 1, 0)
-    pi = np.empty(total, np.int64)
-    pj = np.empty(total, np.int64)
+    pi = np.empty(total + 1, np.int64)
+    pj = np.empty(total + 1, np.int64)
+    ylo = np.empty(num)
+    yhi = np.empty(num)
+    for a in range(num):
+        ylo[a], yhi[a] = lo[order[a], 1], hi[order[a], 1]
     k = 0
     for a in range(num):
         i = order[a]
+        ya, yb = ylo[a], yhi[a]
         for b in range(a + 1, end[a]):
+            # Branch-free: the slot is written always and kept when the boxes overlap.
             j = order[b]
-            if lo[i, 1] <= hi[j, 1] and lo[j, 1] <= hi[i, 1]:
-                pi[k] = min(i, j)
-                pj[k] = max(i, j)
-                k += 1
+            pi[k] = min(i, j)
+            pj[k] = max(i, j)
+            k += (ya <= yhi[b]) & (ylo[b] <= yb)
     return pi[:k], pj[:k]
 
 
@@ -56,20 +151,21 @@ def segment_splits(p, q, d, length, eps):
         c2 = dix * (qjy - piy) - diy * (qjx - pix)
         c3 = djx * (piy - pjy) - djy * (pix - pjx)
         c4 = djx * (qiy - pjy) - djy * (qix - pjx)
+        # Branch-free (& and | evaluate both sides).
         apart = (
-            ((c1 > e1) and (c2 > e1))
-            or ((c1 < -e1) and (c2 < -e1))
-            or ((c3 > e2) and (c4 > e2))
-            or ((c3 < -e2) and (c4 < -e2))
+            ((c1 > e1) & (c2 > e1))
+            | ((c1 < -e1) & (c2 < -e1))
+            | ((c3 > e2) & (c4 > e2))
+            | ((c3 < -e2) & (c4 < -e2))
         )
         shared = (
-            ((pix == pjx) and (piy == pjy))
-            or ((pix == qjx) and (piy == qjy))
-            or ((qix == pjx) and (qiy == pjy))
-            or ((qix == qjx) and (qiy == qjy))
+            ((pix == pjx) & (piy == pjy))
+            | ((pix == qjx) & (piy == qjy))
+            | ((qix == pjx) & (qiy == pjy))
+            | ((qix == qjx) & (qiy == qjy))
         )
-        collinear = ((abs(c1) <= e1) and (abs(c2) <= e1)) or ((abs(c3) <= e2) and (abs(c4) <= e2))
-        keep[k] = not apart and not (shared and not collinear)
+        collinear = ((abs(c1) <= e1) & (abs(c2) <= e1)) | ((abs(c3) <= e2) & (abs(c4) <= e2))
+        keep[k] = not (apart | (shared & (not collinear)))
     ii = ci[keep]
     jj = cj[keep]
     m = ii.size
@@ -142,19 +238,9 @@ def segment_splits(p, q, d, length, eps):
 def next_half_edges(org, dst, ang, num_nodes):
     """nxt of planar_graph._next_half_edges (ang from numpy's arctan2)."""
     n = org.size
-    by_angle = argsort_stable(ang)
-    # Stable counting sort by tail node: the same order as lexsort((ang, org)).
-    start = np.zeros(num_nodes + 1, np.int64)
-    for h in range(n):
-        start[org[h] + 1] += 1
-    for v in range(num_nodes):
-        start[v + 1] += start[v]
-    fill = start[:-1].copy()
-    order = np.empty(n, np.int64)
-    for h in by_angle:
-        v = org[h]
-        order[fill[v]] = h
-        fill[v] += 1
+    # lexsort((ang, org)): half-edges by tail node, then angle, then index.
+    start, order = buckets(org, num_nodes)
+    sort_buckets_by(order, start, ang)
     pos = np.empty(n, np.int64)
     for k in range(n):
         pos[order[k]] = k
@@ -270,16 +356,11 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
             split_t[s],
             k,
         )
-    # Exact duplicates, then eps-close pairs (a sweep over x), merged by union-find.
-    by_y = argsort_stable(ey)
-    order = by_y[argsort_stable(ex[by_y])]
+    # Points within eps (exact duplicates included: their distance is 0), found
+    # by a sweep over x and merged by union-find. A cluster's root is its lowest
+    # entry whatever the order of the merges.
+    order = argsort_stable(ex)
     root = np.arange(n)
-    for a in range(1, n):
-        i, j = order[a - 1], order[a]
-        if ex[i] == ex[j] and ey[i] == ey[j]:
-            ri, rj = _find(root, i), _find(root, j)
-            if ri != rj:
-                root[max(ri, rj)] = min(ri, rj)
     eps2 = eps * eps
     for a in range(n):
         i = order[a]
@@ -325,17 +406,8 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
     for i in range(n):
         ent_node[i] = node_of_rank[best[cluster[i]]]
     # Entries along each segment (lexsort((t, seg))), consecutive pairs become edges.
-    by_t = argsort_stable(et)
-    start = np.zeros(num + 1, np.int64)
-    for i in range(n):
-        start[eseg[i] + 1] += 1
-    for s in range(num):
-        start[s + 1] += start[s]
-    fill = start[:-1].copy()
-    along = np.empty(n, np.int64)
-    for i in by_t:
-        along[fill[eseg[i]]] = i
-        fill[eseg[i]] += 1
+    start, along = buckets(eseg, num)
+    sort_buckets_by(along, start, et)
     lo = np.empty(n, np.int64)
     hi = np.empty(n, np.int64)
     m = 0
@@ -349,12 +421,16 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
             m += 1
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 2), np.int64)
-    key = lo[:m] * (num_nodes + 1) + hi[:m]
-    by_key = argsort_stable(key.astype(np.float64))  # exact: key < 2**53
-    first = np.zeros(m, np.bool_)
-    for k in range(m):
-        if k == 0 or key[by_key[k]] != key[by_key[k - 1]]:
-            first[by_key[k]] = True
+    # The first of each set of equal edges (in index order), by buckets of lo.
+    first = np.ones(m, np.bool_)
+    lo_start, by_lo = buckets(lo[:m], num_nodes)
+    for v in range(num_nodes):
+        for a in range(lo_start[v] + 1, lo_start[v + 1]):
+            k = by_lo[a]
+            for b in range(lo_start[v], a):
+                if hi[by_lo[b]] == hi[k]:
+                    first[k] = False
+                    break
     used = np.zeros(num_nodes, np.bool_)
     count = 0
     for k in range(m):
@@ -402,23 +478,28 @@ def unique_segments(seg, eps):
                 rows[k, c] = seg[i, (c + 2) % 4] if swap else seg[i, c]
             index[k] = i
             k += 1
-    # lexsort by columns 0..3 (column 0 primary), then first of each run of equal rows.
-    order = np.arange(m)
-    for c in range(3, -1, -1):
-        order = order[argsort_stable(rows[order, c].copy())]
-    first = np.zeros(m, np.bool_)
-    for a in range(m):
-        if a == 0:
-            first[order[a]] = True
-            continue
-        i, j = order[a], order[a - 1]
-        if (
-            rows[i, 0] != rows[j, 0]
-            or rows[i, 1] != rows[j, 1]
-            or rows[i, 2] != rows[j, 2]
-            or rows[i, 3] != rows[j, 3]
-        ):
-            first[i] = True
+    # The first of each set of equal rows (in index order): rows sorted by
+    # column 0, then compared within each run of equal column 0.
+    order = argsort_stable(rows[:, 0].copy())
+    first = np.ones(m, np.bool_)
+    a = 0
+    while a < m:
+        b = a + 1
+        while b < m and rows[order[b], 0] == rows[order[a], 0]:
+            b += 1
+        for x in range(a + 1, b):
+            i = order[x]
+            for y in range(a, b):
+                j = order[y]
+                if (
+                    j < i
+                    and rows[i, 1] == rows[j, 1]
+                    and rows[i, 2] == rows[j, 2]
+                    and rows[i, 3] == rows[j, 3]
+                ):
+                    first[i] = False
+                    break
+        a = b
     count = 0
     for a in range(m):
         if first[a]:

@@ -7,7 +7,8 @@ outputs are bit-identical (see systems/occlusion_kernels.py).
 
 import numpy as np
 
-from systems.kernel_tools import argsort_stable, jit, search_right
+from systems.kernel_tools import jit, search_right
+from systems.planar_graph_kernels import buckets
 
 # --------------------------------------------------------------------------
 # occlusion_compute._drop_straight_vertices.
@@ -109,18 +110,23 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
         score[h] = turn if turn > 0 else -np.inf
         cx[h] = (ux + vx + wx) / 3.0
         cy[h] = (uy + vy + wy) / 3.0
-    by_score = argsort_stable(-score)
-    start = np.zeros(num_faces + 1, np.int64)
-    for h in range(n):
-        start[face[h] + 1] += 1
+    # Per face, its half-edges (index order) and its three best corners: the
+    # first three of argsort(-score, stable) within the face.
+    start, order = buckets(face, num_faces)
+    best = np.full((num_faces, 3), -1, np.int64)
     for f in range(num_faces):
-        start[f + 1] += start[f]
-    fill = start[:-1].copy()
-    order = np.empty(n, np.int64)
-    for h in by_score:
-        f = face[h]
-        order[fill[f]] = h
-        fill[f] += 1
+        if not todo[f]:
+            continue
+        for k in range(start[f], start[f + 1]):
+            h = order[k]
+            key = -score[h]
+            for slot in range(3):
+                other = best[f, slot]
+                if other < 0 or key < -score[other]:
+                    for move in range(2, slot, -1):
+                        best[f, move] = best[f, move - 1]
+                    best[f, slot] = h
+                    break
     points = np.zeros((num_faces, 2))
     found = np.zeros(num_faces, np.bool_)
     todo = todo.copy()
@@ -128,10 +134,9 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
         if not todo[f]:
             continue
         for attempt in range(3):
-            pick = start[f] + attempt
-            if pick >= start[f + 1]:
+            chosen = best[f, attempt]
+            if chosen < 0:
                 break
-            chosen = order[pick]
             if not np.isfinite(score[chosen]):
                 continue
             px, py = cx[chosen], cy[chosen]
