@@ -9,6 +9,10 @@ The computation is plain numpy, in layers that each do one thing:
   dynamic regions (the algorithm and its conservative fallback are described
   there);
 - systems/occlusion_port.py: fitting the regions to the port, conservatively;
+- systems/occlusion_scan.py (with its kernel systems/occlusion_scan_kernel.py):
+  the same computation, and the packing of the port, in one compiled call per
+  scan, which the detector makes; the rare cases it does not handle go the
+  step-by-step way (``compute_occlusion``), with the same result;
 - systems/occlusion_types.py: ``OcclusionParams``, ``ScannerView``,
   ``OcclusionResult``.
 
@@ -36,6 +40,7 @@ from systems.formats import (
 from systems.occlusion_compute import compute_occlusion
 from systems.occlusion_port import fit_regions, pack_occlusion_regions, pack_occlusion_result
 from systems.occlusion_rings import OcclusionCache
+from systems.occlusion_scan import CompiledScans
 from systems.occlusion_types import OcclusionParams, OcclusionResult, ScannerView
 from systems.polygon2d import points_in_polygon, polygon_area
 
@@ -94,6 +99,7 @@ class OcclusionDetector(LeafSystem):
             raise ValueError("period must be > 0")
         self._cache = OcclusionCache()
         self._scanners = []
+        templates = []
         for name, (X_RS, angles_S, max_range) in scanners.items():
             if hasattr(X_RS, "yaw"):
                 x, y, yaw = X_RS.x, X_RS.y, X_RS.yaw
@@ -101,10 +107,18 @@ class OcclusionDetector(LeafSystem):
                 x, y, yaw = (float(v) for v in X_RS)
             angles = yaw + np.asarray(angles_S, dtype=float).reshape(-1)
             origin = np.array([x, y])
-            ScannerView(origin, angles, np.zeros(angles.size), max_range)  # validates
+            template = ScannerView(origin, angles, np.zeros(angles.size), max_range)  # validates
+            templates.append(template)
             scan_port = self.DeclareVectorInputPort(f"scan_{name}", scan_size(angles.size))
             bg_port = self.DeclareVectorInputPort(f"background_ranges_{name}", angles.size)
             self._scanners.append((origin, angles, float(max_range), scan_port, bg_port))
+        # The compiled per-scan path: ranges stacked in the views' beam order
+        # (a clockwise scan is reversed, as ScannerView does).
+        self._compiled = CompiledScans(self._params, templates, self._cache)
+        self._reversed = [a.size > 1 and a[1] < a[0] for _, a, _, _, _ in self._scanners]
+        self._ranges = np.empty(sum(t.angles.size for t in templates))
+        self._background_ranges = None
+        self._background_views = None
         initial = pack_occlusion_regions(0.0, False, [], params.max_regions, params.max_vertices)
         self._state_index = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -116,20 +130,51 @@ class OcclusionDetector(LeafSystem):
         return self._params
 
     def _update(self, context, discrete_state):
-        views, backgrounds, stamp = [], [], -math.inf
-        for origin, angles, max_range, scan_port, bg_port in self._scanners:
+        scans, backgrounds, stamp = [], [], -math.inf
+        at = 0
+        for (_, angles, _, scan_port, bg_port), rev in zip(
+            self._scanners, self._reversed, strict=True
+        ):
             scan_stamp, valid, ranges = unpack_scan(scan_port.Eval(context))
             stamp = max(stamp, scan_stamp)
+            n = angles.size
             if not valid:
-                ranges = np.full(angles.size, np.nan)
+                ranges = np.full(n, np.nan)
             if bg_port.HasValue(context):
                 bg = np.asarray(bg_port.Eval(context), dtype=float)
             else:
-                bg = np.full(angles.size, np.inf)
-            views.append(ScannerView(origin, angles, ranges, max_range))
-            backgrounds.append(ScannerView(origin, angles, bg, max_range))
-        result = compute_occlusion(views, backgrounds, self._params, cache=self._cache)
+                bg = np.full(n, np.inf)
+            self._ranges[at : at + n] = ranges[::-1] if rev else ranges
+            at += n
+            scans.append(ranges)
+            backgrounds.append(bg)
         if not math.isfinite(stamp):
             stamp = 0.0
-        vector = pack_occlusion_result(stamp, result, self._params)
+        vector = self._compiled.port_vector(self._ranges, self._background(backgrounds), stamp)
+        if vector is None:
+            views = [
+                ScannerView(origin, angles, ranges, max_range)
+                for (origin, angles, max_range, _, _), ranges in zip(
+                    self._scanners, scans, strict=True
+                )
+            ]
+            result = compute_occlusion(
+                views, self._background(backgrounds), self._params, cache=self._cache
+            )
+            vector = pack_occlusion_result(stamp, result, self._params)
         discrete_state.get_mutable_vector(int(self._state_index)).SetFromVector(vector)
+
+    def _background(self, backgrounds):
+        """The background ScannerViews, the same list while the background ranges stay the same."""
+        held = self._background_ranges
+        if held is None or not all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(held, backgrounds, strict=True)
+        ):
+            self._background_ranges = [b.copy() for b in backgrounds]
+            self._background_views = [
+                ScannerView(origin, angles, bg, max_range)
+                for (origin, angles, max_range, _, _), bg in zip(
+                    self._scanners, self._background_ranges, strict=True
+                )
+            ]
+        return self._background_views

@@ -23,6 +23,9 @@ from systems.polygon2d import (
     polygon_area,
 )
 
+# The tolerance of fitting regions to the port (pack_occlusion_regions).
+FIT_EPS = 1e-8
+
 
 def _clean_ring(poly, eps):
     p = np.asarray(poly, dtype=float).reshape(-1, 2)
@@ -222,7 +225,7 @@ def pack_occlusion_regions(
     stamp: float, valid: bool, regions, max_regions: int, max_vertices: int
 ) -> np.ndarray:
     """Packs [(kind, polygon)]; polygons and counts are fitted conservatively."""
-    regs = fit_regions(regions, max_regions, max_vertices)
+    regs = fit_regions(regions, max_regions, max_vertices, FIT_EPS)
     return pack_fitted_occlusion_regions(stamp, valid, regs, max_regions, max_vertices)
 
 

@@ -6,16 +6,21 @@ step by step, in one call of the compiled kernel
 (``ScanSetup``, kept in the OcclusionCache). It returns None for the rare
 cases the kernel leaves to the step-by-step path (nested graph parts, regions
 with holes, scan-line interior points, failed consistency checks), which then
-runs as before.
+runs as before. ``CompiledScans`` is the OcclusionDetector's per-scan call:
+from the stacked current ranges to the occlusion_regions port vector, packed
+in the compiled code too when every region fits the port.
 All positions are metres in the robot frame R, angles radians.
 """
 
 import numpy as np
 
+from systems import kernel_tools
 from systems import occlusion_scan_kernel as scan_kernel
-from systems.formats import DYNAMIC, STATIC
+from systems.formats import DYNAMIC, STATIC, occlusion_regions_size
+from systems.occlusion_port import FIT_EPS, pack_occlusion_result
 from systems.occlusion_rings import RingContext, background_ring
 from systems.occlusion_types import OcclusionResult
+from systems.polygon2d import polygon_area
 
 _FLAG_NAMES = (
     (scan_kernel.FLAG_UNKNOWN_BEAMS, "unknown_beams"),
@@ -147,3 +152,45 @@ def compiled_occlusion(views, backgrounds, params, poly, area_p, cache) -> Occlu
     if raw[0] != scan_kernel.STATUS_OK:
         return None
     return _result(raw, setup, area_p)
+
+
+class CompiledScans:
+    """The OcclusionDetector's per-scan path: the port vector from the scans in one call.
+
+    Built with the scanners' views (their ranges are not used); the current
+    ranges of all scanners come stacked in the views' beam order. Returns
+    None when the step-by-step path must run instead (the detector then calls
+    compute_occlusion and packs its result, as before).
+    """
+
+    def __init__(self, params, views, cache):
+        self.params = params
+        self.poly = params.polygon()
+        self.area_p = polygon_area(self.poly)
+        self.eps = float(params.epsilon)
+        self.views = list(views)
+        self.cache = cache
+        self.usable = bool(params.enabled and self.views) and all(v.angles.size for v in self.views)
+        self._backgrounds = None
+        self._setup = None
+
+    def port_vector(self, ranges, backgrounds, stamp: float):
+        """ranges: (N,) stacked current ranges; backgrounds: one background
+        ScannerView per view, the same list object while the background stays
+        the same; stamp: the port's stamp."""
+        if not self.usable or not kernel_tools.enabled():
+            return None
+        ctx = _context(self.cache, self.params, self.poly, self.views, self.eps)
+        if backgrounds is not self._backgrounds or self.cache.scan_setup is not self._setup:
+            self._setup = _setup(self.views, backgrounds, ctx, self.cache)
+            self._backgrounds = backgrounds
+        raw = _run(self._setup, ranges, ctx, self.params, self.area_p)
+        if raw[0] != scan_kernel.STATUS_OK:
+            return None
+        max_regions, max_vertices = self.params.max_regions, self.params.max_vertices
+        out = np.empty(occlusion_regions_size(max_regions, max_vertices))
+        if scan_kernel.pack_regions(
+            raw[4], raw[5], raw[6], max_regions, max_vertices, FIT_EPS, stamp, out
+        ):
+            return out
+        return pack_occlusion_result(stamp, _result(raw, self._setup, self.area_p), self.params)
