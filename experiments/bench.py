@@ -247,7 +247,7 @@ def _cast(origin, angles, circles, walls, max_range):
     return np.where(best <= max_range, best, np.inf)
 
 
-def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
+def benchmark_occlusion(iterations: int = 200, seed: int = 0, one_call: bool = True) -> dict:
     """Times compute_occlusion on two 361-beam scanners with three people.
 
     The scene is a 10 m x 8 m room with two columns (the background) around a
@@ -255,7 +255,8 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
     people (two legs each) walking at random, with 1 cm range noise. Returns
     wall-clock milliseconds per scan (median, p99, max, and the cold first
     call, before the background is cached) and the median CPU time, which is
-    less disturbed by other processes.
+    less disturbed by other processes. one_call=False times the step-by-step
+    path (the same kernels, called one step at a time).
     """
     rng = np.random.default_rng(seed)
     params = OcclusionParams(protected_polygon=[[-3, -2], [3, -2], [3, 2], [-3, 2]])
@@ -288,7 +289,7 @@ def benchmark_occlusion(iterations: int = 200, seed: int = 0) -> dict:
             ranges = ranges + rng.normal(0, 0.01, ranges.size)
             views.append(ScannerView(origin, yaw + beams, ranges, 30.0))
         t0, c0 = time.perf_counter(), time.process_time()
-        result = compute_occlusion(views, backgrounds, params, cache=cache)
+        result = compute_occlusion(views, backgrounds, params, cache=cache, one_call=one_call)
         times.append(1e3 * (time.perf_counter() - t0))
         cpu.append(1e3 * (time.process_time() - c0))
         flags.update(result.flags)
@@ -344,7 +345,10 @@ def run(quick: bool = False, sections=SECTIONS) -> dict:
         "ssm_controller_step": lambda: [controller_step_cost(n) for n in (1, 5, 20)],
         "tracker_per_scan": lambda: [{"people": n, **benchmark_tracker(n)} for n in (1, 5, 10)],
         "raycast_per_scan": benchmark_raycast,
-        "occlusion_per_scan": benchmark_occlusion,
+        "occlusion_per_scan": lambda: {
+            **benchmark_occlusion(),
+            "step_by_step": benchmark_occlusion(one_call=False),
+        },
     }
     for name in sections:
         report[name] = figures[name]()
@@ -379,6 +383,12 @@ def summary(report: dict) -> list[str]:
             f"occlusion per scan: median {occ['median_ms']:.3f} ms, "
             f"CPU median {occ['cpu_median_ms']:.3f} ms"
         )
+        if "step_by_step" in occ:
+            steps = occ["step_by_step"]
+            lines.append(
+                f"  step by step (same run): median {steps['median_ms']:.3f} ms, "
+                f"{steps['median_ms'] / occ['median_ms']:.1f} x the one call"
+            )
     if "raycast_per_scan" in report:
         lines.append(f"raycast per scan: {json.dumps(report['raycast_per_scan'], default=float)}")
     return lines

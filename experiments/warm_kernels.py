@@ -19,6 +19,7 @@ def warm() -> float:
     """Runs every compiled kernel once; returns the seconds it took."""
     start = time.perf_counter()
     benchmark_occlusion(iterations=2)
+    benchmark_occlusion(iterations=2, one_call=False)  # the path of the scenes it declines
     benchmark_tracker(2, num_ticks=4)
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])

@@ -360,6 +360,7 @@ def compute_occlusion(
     background_views=None,
     params: OcclusionParams | None = None,
     cache: OcclusionCache | None = None,
+    one_call: bool = True,
 ) -> OcclusionResult:
     """Static and dynamic occluded regions inside the protected polygon.
 
@@ -368,7 +369,10 @@ def compute_occlusion(
     means an empty background (all +inf), so that static occlusion is only what
     lies outside every FOV or beyond max range. Raises ValueError only for
     invalid params or mismatched inputs; geometry never raises (see the module
-    docstring for the conservative fallback).
+    docstring for the conservative fallback). With the compiled kernels on, the
+    computation is one compiled call (systems/occlusion_scan.py) unless it
+    declines the scene or one_call is False; the step-by-step path gives the
+    same result.
     """
     params = params if params is not None else OcclusionParams()
     key = repr(params)
@@ -401,7 +405,7 @@ def compute_occlusion(
     eps = float(params.epsilon)
     flags: set[str] = set()
     try:
-        if kernels.enabled():
+        if one_call and kernels.enabled():
             result = compiled_occlusion(views, backgrounds, params, poly, area_p, cache)
             if result is not None:
                 return result
