@@ -123,11 +123,17 @@ def _walk(nodes, edges):
     for e in range(num_edges):
         org[2 * e], org[2 * e + 1] = edges[e, 0], edges[e, 1]
         dst[2 * e], dst[2 * e + 1] = edges[e, 1], edges[e, 0]
-    ang = np.empty(2 * num_edges)
+    # Only the order around nodes of degree 3 or more needs the angles: at a
+    # node of degree 1 or 2 the walk's next half-edge does not depend on it.
+    degree = np.zeros(nodes.shape[0], np.int64)
     for h in range(2 * num_edges):
-        ang[h] = np.arctan2(
-            nodes[dst[h], 1] - nodes[org[h], 1], nodes[dst[h], 0] - nodes[org[h], 0]
-        )
+        degree[org[h]] += 1
+    ang = np.zeros(2 * num_edges)
+    for h in range(2 * num_edges):
+        if degree[org[h]] > 2:
+            ang[h] = np.arctan2(
+                nodes[dst[h], 1] - nodes[org[h], 1], nodes[dst[h], 0] - nodes[org[h], 0]
+            )
     nxt = next_half_edges(org, dst, ang, nodes.shape[0])
     face, first, area = walk_cycles(nxt, nodes, org, dst)
     return org, dst, nxt, face, first, area

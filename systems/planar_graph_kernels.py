@@ -358,13 +358,22 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
         )
     # Points within eps (exact duplicates included: their distance is 0), found
     # by a sweep over x and merged by union-find. A cluster's root is its lowest
-    # entry whatever the order of the merges.
-    order = argsort_stable(ex)
+    # entry whatever the order of the merges. The end of a segment that is
+    # exactly the start of the next one (a ring's chain) is merged at once and
+    # left out of the sweep: its twin stands for it there.
     root = np.arange(n)
+    active = np.ones(n, np.bool_)
+    for i in range(num - 1):
+        if q[i, 0] == p[i + 1, 0] and q[i, 1] == p[i + 1, 1]:
+            root[num + i] = i + 1
+            active[num + i] = False
+    swept = np.flatnonzero(active)
+    order = swept[argsort_stable(ex[swept])]
+    m_sweep = order.size
     eps2 = eps * eps
-    for a in range(n):
+    for a in range(m_sweep):
         i = order[a]
-        for b in range(a + 1, n):
+        for b in range(a + 1, m_sweep):
             j = order[b]
             dx = ex[j] - ex[i]
             if dx > 2.0 * eps:

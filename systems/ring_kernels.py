@@ -96,6 +96,29 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 
 
 @jit
+def _farther_than(px, py, ax, ay, bx, by, limit):
+    """_point_segment_distance(...) > limit, with hypot only when it is close.
+
+    The squared distance has a relative error of a few ulp and hypot is within
+    one ulp of the exact distance, so outside a relative band of 1e-9 around
+    limit the squared test decides the same; inside it, hypot decides.
+    """
+    dx, dy = bx - ax, by - ay
+    len2 = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / (len2 if len2 > 0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    ex, ey = px - ax - t * dx, py - ay - t * dy
+    d2 = ex * ex + ey * ey
+    hi = limit * (1.0 + 1e-9)
+    lo = limit * (1.0 - 1e-9)
+    if d2 > hi * hi and np.isfinite(d2):
+        return True
+    if d2 < lo * lo:
+        return False
+    return np.hypot(ex, ey) > limit
+
+
+@jit
 def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
     """The corner-triangle step of planar_graph.interior_points: (points, found, todo)."""
     n = org.size
@@ -141,7 +164,7 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
                 continue
             px, py = cx[chosen], cy[chosen]
             crossings = 0
-            dmin = np.inf
+            clear = True  # every edge farther than min_dist (no NaN)
             for k in range(start[f], start[f + 1]):
                 h = order[k]
                 ux, uy = nodes[org[h], 0], nodes[org[h], 1]
@@ -150,12 +173,10 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
                 xint = ux + (py - uy) * (vx - ux) / (1.0 if dy == 0 else dy)
                 if ((uy > py) != (vy > py)) and px < xint:
                     crossings += 1
-                dist = _point_segment_distance(px, py, ux, uy, vx, vy)
-                if np.isnan(dist) or np.isnan(dmin):
-                    dmin = np.nan
-                elif dist < dmin:
-                    dmin = dist
-            if crossings % 2 == 1 and dmin > min_dist:
+                if not _farther_than(px, py, ux, uy, vx, vy, min_dist):
+                    clear = False
+                    break
+            if clear and crossings % 2 == 1:
                 points[f, 0], points[f, 1] = px, py
                 found[f] = True
                 todo[f] = False
