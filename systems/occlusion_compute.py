@@ -116,6 +116,7 @@ All positions are metres in the robot frame R, angles radians.
 import numpy as np
 
 from systems import occlusion_kernels as kernels
+from systems import occlusion_scan_kernel as scan_kernel
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
 from systems.occlusion_scan import compiled_occlusion
@@ -135,7 +136,8 @@ from systems.polygon2d import points_in_polygon, polygon_area
 _VISIBLE = 0
 
 _DEFAULT_CACHE = OcclusionCache()
-_VALIDATED: set[str] = set()
+# Validated params (by repr): their counter-clockwise polygon and its area.
+_VALIDATED: dict[str, tuple] = {}
 
 
 def _fallback(poly, area_p, reason, flags=()) -> OcclusionResult:
@@ -376,13 +378,14 @@ def compute_occlusion(
     """
     params = params if params is not None else OcclusionParams()
     key = repr(params)
-    if key not in _VALIDATED:
+    prepared = _VALIDATED.get(key)
+    if prepared is None:
         params.validate()
         if len(_VALIDATED) > 64:
             _VALIDATED.clear()
-        _VALIDATED.add(key)
-    poly = params.polygon()
-    area_p = polygon_area(poly)
+        poly = params.polygon()
+        prepared = _VALIDATED[key] = (poly, polygon_area(poly))
+    poly, area_p = prepared
     views = list(views)
     if background_views is None:
         backgrounds = [
@@ -394,7 +397,11 @@ def compute_occlusion(
         if len(backgrounds) != len(views):
             raise ValueError(f"{len(views)} views but {len(backgrounds)} background views")
         for v, b in zip(views, backgrounds, strict=True):
-            if b.angles.shape != v.angles.shape or not (
+            if b.angles.shape != v.angles.shape:
+                raise ValueError("a background view must share its scanner's origin and angles")
+            if scan_kernel.same_scanner(b.angles, v.angles, b.origin, v.origin):
+                continue
+            if not (
                 (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))
                 and (np.array_equal(b.origin, v.origin) or np.allclose(b.origin, v.origin))
             ):

@@ -32,8 +32,14 @@ _FLAG_NAMES = (
 class ScanSetup:
     """The stacked per-beam inputs of the kernel for one set of background rings."""
 
-    def __init__(self, views, rings):
-        """views: the ScannerViews with beams; rings: (ring, unknown, u, r_box) of each."""
+    def __init__(self, views, backgrounds, ctx, rings):
+        """views: the ScannerViews with beams; backgrounds: theirs; ctx: their
+        RingContext; rings: (ring, unknown, u, r_box) of each."""
+        self.ctx = ctx
+        self.inputs = [
+            (v.angles.copy(), v.origin.copy(), v.max_range, b.ranges.copy())
+            for v, b in zip(views, backgrounds, strict=True)
+        ]
         self.rings = tuple(ring for ring, _, _, _ in rings)
         sizes = [v.angles.size for v in views]
         self.beam_offsets = np.zeros(len(views) + 1, dtype=np.int64)
@@ -47,21 +53,33 @@ class ScanSetup:
         self.kept_bg = np.ascontiguousarray(np.concatenate([ring.kept for ring in self.rings]))
         self.background_unknown = any(unknown for _, unknown, _, _ in rings)
 
-    def matches(self, rings) -> bool:
-        return len(rings) == len(self.rings) and all(
-            a is b for (a, _, _, _), b in zip(rings, self.rings, strict=True)
+    def made_from(self, views, backgrounds, ctx) -> bool:
+        """Whether these are the inputs it was made from, bit for bit (then the
+        background rings are the ones the OcclusionCache would return)."""
+        return (
+            ctx is self.ctx
+            and len(views) == len(self.inputs)
+            and all(
+                v.max_range == max_range
+                and scan_kernel.same_scanner(v.angles, angles, v.origin, origin)
+                and scan_kernel.same_values(b.ranges, bg)
+                for v, b, (angles, origin, max_range, bg) in zip(
+                    views, backgrounds, self.inputs, strict=True
+                )
+            )
         )
 
 
 def _setup(views, backgrounds, ctx, cache) -> ScanSetup:
+    setup = cache.scan_setup
+    if setup is not None and setup.made_from(views, backgrounds, ctx):
+        return setup
     rings = [
         background_ring(view, background, ctx, cache)
         for view, background in zip(views, backgrounds, strict=True)
     ]
-    setup = cache.scan_setup
-    if setup is None or not setup.matches(rings):
-        setup = ScanSetup(views, rings)
-        cache.scan_setup = setup
+    setup = ScanSetup(views, backgrounds, ctx, rings)
+    cache.scan_setup = setup
     return setup
 
 

@@ -598,3 +598,30 @@ def pack_regions(xy, offsets, kinds, max_regions, max_vertices, eps, stamp, out)
             out[row + 3 + 2 * k] = xy[a + k, 0]
             out[row + 4 + 2 * k] = xy[a + k, 1]
     return True
+
+
+@jit
+def _same(x, y):
+    """x and y are the same number: equal with the same sign of zero (NaN never is)."""
+    return x == y and (x != 0.0 or np.signbit(x) == np.signbit(y))
+
+
+@jit
+def same_scanner(angles_a, angles_b, origin_a, origin_b):
+    """Whether two views have the same beam angles (same size) and origin, bit for bit."""
+    for i in range(angles_a.size):
+        if not _same(angles_a[i], angles_b[i]):
+            return False
+    return _same(origin_a[0], origin_b[0]) and _same(origin_a[1], origin_b[1])
+
+
+@jit
+def same_values(a, b):
+    """Whether two 1-D arrays are the same size and the same numbers bit for bit
+    (NaN is never the same)."""
+    if a.size != b.size:
+        return False
+    for i in range(a.size):
+        if not _same(a[i], b[i]):
+            return False
+    return True
