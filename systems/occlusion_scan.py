@@ -9,6 +9,7 @@ with holes, scan-line interior points, failed consistency checks), which then
 runs as before. ``CompiledScans`` is the OcclusionDetector's per-scan call:
 from the stacked current ranges to the occlusion_regions port vector, packed
 in the compiled code too when every region fits the port.
+
 All positions are metres in the robot frame R, angles radians.
 """
 

@@ -609,6 +609,8 @@ def _same(x, y):
 @jit
 def same_scanner(angles_a, angles_b, origin_a, origin_b):
     """Whether two views have the same beam angles (same size) and origin, bit for bit."""
+    if angles_a.size != angles_b.size:
+        return False
     for i in range(angles_a.size):
         if not _same(angles_a[i], angles_b[i]):
             return False

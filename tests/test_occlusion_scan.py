@@ -233,3 +233,15 @@ def test_detector_takes_the_step_by_step_path_when_the_one_call_declines(monkeyp
         want = reference.EvalUniquePeriodicDiscreteUpdate(contexts[1]).get_vector(0)
     np.testing.assert_array_equal(got, want.CopyToVector())
     assert got[1] == 1.0 and got[2] >= 1
+
+
+def test_reuse_checks_compare_bit_for_bit():
+    a = np.array([0.0, 1.0, 2.0])
+    assert scan_kernel.same_values(a, a.copy())
+    assert not scan_kernel.same_values(a, a[:2].copy())
+    assert not scan_kernel.same_values(a, np.array([-0.0, 1.0, 2.0]))
+    assert not scan_kernel.same_values(np.array([np.nan]), np.array([np.nan]))
+    origin = np.array([1.0, -2.0])
+    assert scan_kernel.same_scanner(a, a.copy(), origin, origin.copy())
+    assert not scan_kernel.same_scanner(a, a[:2].copy(), origin, origin)
+    assert not scan_kernel.same_scanner(a, a, origin, np.array([1.0, -2.0 + 1e-15]))
