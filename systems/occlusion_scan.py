@@ -17,11 +17,20 @@ import numpy as np
 
 from systems import kernel_tools
 from systems import occlusion_scan_kernel as scan_kernel
-from systems.formats import DYNAMIC, STATIC, occlusion_regions_size
+from systems.formats import (
+    DYNAMIC,
+    REGION_HEADER,
+    REGIONS_HEADER,
+    STATIC,
+    occlusion_regions_size,
+)
 from systems.occlusion_port import FIT_EPS, pack_occlusion_result
 from systems.occlusion_rings import RingContext, background_ring
 from systems.occlusion_types import OcclusionResult
 from systems.polygon2d import polygon_area
+
+# The header lengths of the occlusion_regions layout, for the compiled packer.
+PORT_HEADERS = np.array([len(REGIONS_HEADER), len(REGION_HEADER)], dtype=np.int64)
 
 _FLAG_NAMES = (
     (scan_kernel.FLAG_UNKNOWN_BEAMS, "unknown_beams"),
@@ -209,7 +218,7 @@ class CompiledScans:
         max_regions, max_vertices = self.params.max_regions, self.params.max_vertices
         out = np.empty(occlusion_regions_size(max_regions, max_vertices))
         if scan_kernel.pack_regions(
-            raw[4], raw[5], raw[6], max_regions, max_vertices, FIT_EPS, stamp, out
+            raw[4], raw[5], raw[6], max_regions, max_vertices, FIT_EPS, stamp, PORT_HEADERS, out
         ):
             return out
         return pack_occlusion_result(stamp, _result(raw, self._setup, self.area_p), self.params)

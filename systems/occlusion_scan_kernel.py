@@ -554,8 +554,11 @@ def scan_regions(
 
 
 @jit
-def pack_regions(xy, offsets, kinds, max_regions, max_vertices, eps, stamp, out):
+def pack_regions(xy, offsets, kinds, max_regions, max_vertices, eps, stamp, headers, out):
     """occlusion_port.pack_occlusion_regions when no region needs fitting.
+
+    headers: the lengths of the port's header and of each region's header
+    (systems/formats.py: REGIONS_HEADER, REGION_HEADER).
 
     Writes the valid port vector into out and returns True when every region
     would pass occlusion_port.simplify_conservative unchanged (at least three
@@ -583,20 +586,21 @@ def pack_regions(xy, offsets, kinds, max_regions, max_vertices, eps, stamp, out)
             scale += abs(t1) + abs(t2)
         if not 0.5 * twice > 1e-12 * scale + 2.0 * eps * eps:
             return False
+    top, head = headers[0], headers[1]
     out[:] = 0.0
-    out[0] = stamp
+    out[0] = stamp  # [stamp, valid, count]
     out[1] = 1.0
     out[2] = count
-    stride = 3 + 2 * max_vertices
+    stride = head + 2 * max_vertices
     for i in range(count):
-        row = 3 + i * stride
+        row = top + i * stride
         a, b = offsets[i], offsets[i + 1]
-        out[row] = 1.0
+        out[row] = 1.0  # [valid, kind, n_vertices]
         out[row + 1] = kinds[i]
         out[row + 2] = b - a
         for k in range(b - a):
-            out[row + 3 + 2 * k] = xy[a + k, 0]
-            out[row + 4 + 2 * k] = xy[a + k, 1]
+            out[row + head + 2 * k] = xy[a + k, 0]
+            out[row + head + 2 * k + 1] = xy[a + k, 1]
     return True
 
 

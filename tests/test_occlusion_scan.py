@@ -20,7 +20,7 @@ from systems.occlusion import OcclusionDetector
 from systems.occlusion_compute import compute_occlusion
 from systems.occlusion_port import FIT_EPS, pack_occlusion_regions, pack_occlusion_result
 from systems.occlusion_rings import OcclusionCache
-from systems.occlusion_scan import compiled_occlusion
+from systems.occlusion_scan import PORT_HEADERS, compiled_occlusion
 from systems.occlusion_types import OcclusionParams, ScannerView
 from systems.polygon2d import polygon_area
 
@@ -119,6 +119,7 @@ def _compiled_pack(regions, max_regions, max_vertices, stamp=1.0):
         max_vertices,
         FIT_EPS,
         stamp,
+        PORT_HEADERS,
         out,
     )
     return ok, out
