@@ -116,8 +116,10 @@ All positions are metres in the robot frame R, angles radians.
 import numpy as np
 
 from systems import occlusion_kernels as kernels
+from systems import occlusion_scan_kernel as scan_kernel
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
+from systems.occlusion_scan import compiled_occlusion
 from systems.occlusion_types import OcclusionParams, OcclusionResult, ScannerView
 from systems.planar_graph import (
     Faces,
@@ -134,7 +136,8 @@ from systems.polygon2d import points_in_polygon, polygon_area
 _VISIBLE = 0
 
 _DEFAULT_CACHE = OcclusionCache()
-_VALIDATED: set[str] = set()
+# Validated params (by repr): their counter-clockwise polygon and its area.
+_VALIDATED: dict[str, tuple] = {}
 
 
 def _fallback(poly, area_p, reason, flags=()) -> OcclusionResult:
@@ -359,6 +362,7 @@ def compute_occlusion(
     background_views=None,
     params: OcclusionParams | None = None,
     cache: OcclusionCache | None = None,
+    one_call: bool = True,
 ) -> OcclusionResult:
     """Static and dynamic occluded regions inside the protected polygon.
 
@@ -367,17 +371,21 @@ def compute_occlusion(
     means an empty background (all +inf), so that static occlusion is only what
     lies outside every FOV or beyond max range. Raises ValueError only for
     invalid params or mismatched inputs; geometry never raises (see the module
-    docstring for the conservative fallback).
+    docstring for the conservative fallback). With the compiled kernels on, the
+    computation is one compiled call (systems/occlusion_scan.py) unless it
+    declines the scene or one_call is False; the step-by-step path gives the
+    same result.
     """
     params = params if params is not None else OcclusionParams()
     key = repr(params)
-    if key not in _VALIDATED:
+    prepared = _VALIDATED.get(key)
+    if prepared is None:
         params.validate()
         if len(_VALIDATED) > 64:
             _VALIDATED.clear()
-        _VALIDATED.add(key)
-    poly = params.polygon()
-    area_p = polygon_area(poly)
+        poly = params.polygon()
+        prepared = _VALIDATED[key] = (poly, polygon_area(poly))
+    poly, area_p = prepared
     views = list(views)
     if background_views is None:
         backgrounds = [
@@ -389,7 +397,11 @@ def compute_occlusion(
         if len(backgrounds) != len(views):
             raise ValueError(f"{len(views)} views but {len(backgrounds)} background views")
         for v, b in zip(views, backgrounds, strict=True):
-            if b.angles.shape != v.angles.shape or not (
+            if b.angles.shape != v.angles.shape:
+                raise ValueError("a background view must share its scanner's origin and angles")
+            if scan_kernel.same_scanner(b.angles, v.angles, b.origin, v.origin):
+                continue
+            if not (
                 (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))
                 and (np.array_equal(b.origin, v.origin) or np.allclose(b.origin, v.origin))
             ):
@@ -400,6 +412,10 @@ def compute_occlusion(
     eps = float(params.epsilon)
     flags: set[str] = set()
     try:
+        if one_call and kernels.enabled():
+            result = compiled_occlusion(views, backgrounds, params, poly, area_p, cache)
+            if result is not None:
+                return result
         try:
             return _compute(views, backgrounds, params, poly, cache, eps, flags)
         except GeometryError:
