@@ -316,3 +316,21 @@ LIMITING_PAIR_SIZE = len(LIMITING_PAIR_FIELDS)
 # (stop_k, slow_k). A line is asserted above 0.5; a non-finite value counts as asserted.
 DIGITAL_INPUT_NAMES = ("stop_1", "slow_1", "stop_2", "slow_2", "stop_3", "slow_3")
 NUM_DIGITAL_INPUTS = len(DIGITAL_INPUT_NAMES)
+
+# The robot SSM interface's status output (systems/robot_interface.py, module docstring):
+# the pause latch, the override, the rail, the arbitration state and its sources, and the motion
+# task's progress (arrivals at the task's targets, counted since start-up; 1 while dwelling at
+# a station).
+ROBOT_INTERFACE_STATUS_FIELDS = (
+    "paused",
+    "override",
+    "rail_position",
+    "rail_velocity",
+    "arbitration_state",
+    "asserted_sources_bitmask",
+    "stop_issue_time",
+    "arrivals",
+    "dwelling",
+)
+ROBOT_INTERFACE_STATUS = {name: i for i, name in enumerate(ROBOT_INTERFACE_STATUS_FIELDS)}
+ROBOT_INTERFACE_STATUS_SIZE = len(ROBOT_INTERFACE_STATUS_FIELDS)

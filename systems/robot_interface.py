@@ -2,8 +2,13 @@
 
 The robot is a 7-axis under-slung arm on a rail. Joint 0 is the prismatic rail (m) and joints 1-6
 are the arm (rad). For the validation trials (§7, §9) the arm holds a fixed nominal posture and
-only the rail moves back and forth between ``rail_min`` and ``rail_max`` (about 2 m), so the TCP
-speed equals the rail speed.
+only the rail moves, so the TCP speed equals the rail speed. The motion task
+(systems/robot_interface_params.py, ``task``) is either §9's back-and-forth between ``rail_min``
+and ``rail_max`` (about 2 m, ``!BackAndForth``) or a pick-and-place cycle between two stations on
+the rail with a dwell at each (``!PickAndPlace``). Both are legs between two targets lo and hi:
+the robot comes to rest at a target, counts an *arrival*, stays ``dwell`` seconds (0 for
+back-and-forth) and sets off for the other target. A cycle (lo -> hi -> lo) is two arrivals.
+:func:`no_human_cycle` gives the cycle of an unobstructed robot from the same motion code.
 
 Two pieces live here:
 
@@ -71,8 +76,9 @@ triangular) profile with an online braking-distance cap, so the rail never passe
 changes caused by an override change also slew at ``acceleration``. Slow, run and release take
 effect at the poll that sees them; only the pause has a respond phase. The motion task starts
 paused (a latched start-up stop: it never moves before its first RESUME) at ``start_position``,
-heading towards ``rail_max``, or towards ``rail_min`` if it starts
-at ``rail_max``.
+heading towards the task's upper target hi (``rail_max`` for back-and-forth), or towards lo if
+it starts at or beyond hi. The dwell at a target runs on the clock from the arrival; the
+sub-steps split exactly at its end.
 
 Timing
 ------
@@ -90,7 +96,9 @@ profile by less than one update_period. :func:`timing_budget` returns these numb
 Status vector (:data:`STATUS_FIELDS`)::
 
     [paused, override, rail_position, rail_velocity, arbitration_state,
-     asserted_sources_bitmask, stop_issue_time]
+     asserted_sources_bitmask, stop_issue_time, arrivals, dwelling]
+
+(formats.ROBOT_INTERFACE_STATUS_FIELDS)
 
 * ``paused``: 1 while the pause is latched, through the respond, stopping and stopped phases.
 * ``override``: the general override set at the last poll, in [0, 1].
@@ -100,9 +108,12 @@ Status vector (:data:`STATUS_FIELDS`)::
   :class:`Source` bits.
 * ``stop_issue_time``: the poll time at which the current pause was latched, or NaN while not
   paused.
+* ``arrivals``: the motion task's arrivals at its targets since start-up (a counter).
+* ``dwelling``: 1 while the robot is at rest at a target for the task's dwell.
 """
 
 import copy
+import dataclasses
 import enum
 import logging
 import math
@@ -123,7 +134,10 @@ from systems.robot_interface_kernel import (
 )
 from systems.robot_interface_params import (  # noqa: F401 - re-exported with the interface
     NUM_ARM_JOINTS,
+    BackAndForth,
+    PickAndPlace,
     RobotInterfaceParams,
+    task_targets,
     timing_budget,
 )
 
@@ -135,24 +149,16 @@ DESIRED_STATE_SIZE = 2 * formats.NUM_ROBOT_JOINTS
 LAMP_NAMES = ("red", "yellow", "green")
 NUM_LAMPS = len(LAMP_NAMES)
 
-STATUS_FIELDS = (
-    "paused",
-    "override",
-    "rail_position",
-    "rail_velocity",
-    "arbitration_state",
-    "asserted_sources_bitmask",
-    "stop_issue_time",
-)
-STATUS = {name: i for i, name in enumerate(STATUS_FIELDS)}
-STATUS_SIZE = len(STATUS_FIELDS)
+STATUS_FIELDS = formats.ROBOT_INTERFACE_STATUS_FIELDS
+STATUS = formats.ROBOT_INTERFACE_STATUS
+STATUS_SIZE = formats.ROBOT_INTERFACE_STATUS_SIZE
 
 # The core's exported state, one float per field.
 CORE_STATE_FIELDS = (
     "time",  # time of the last step (NaN before the first)
     "position",  # rail position (m)
     "speed",  # rail speed magnitude (m/s), >= 0
-    "direction",  # +1 towards rail_max, -1 towards rail_min
+    "direction",  # +1 towards the task's hi target, -1 towards lo
     "paused",  # 1 while the protective stop is latched
     "stop_issue_time",  # poll time at which the pause was latched (NaN if none)
     "pause_sequence",  # newest sequence seen while a stop source was asserted (-inf if none)
@@ -162,6 +168,8 @@ CORE_STATE_FIELDS = (
     "next_poll_index",  # the next poll is due at next_poll_index * poll_period
     "asserted_sources",  # Source bitmask of the last poll
     "last_stop_time",  # poll time at which a stop source was last asserted (-inf if none)
+    "arrivals",  # arrivals at the task's targets since start-up
+    "dwell_end",  # when the dwell at the last target ends (-inf before the first arrival)
 )
 CORE_STATE = {name: i for i, name in enumerate(CORE_STATE_FIELDS)}
 CORE_STATE_SIZE = len(CORE_STATE_FIELDS)
@@ -244,6 +252,7 @@ class RobotInterfaceCore:
     def __init__(self, params: RobotInterfaceParams):
         params.validate()
         self._params = copy.deepcopy(params)
+        self._lo, self._hi, self._dwell = task_targets(self._params)
         self._arm = np.asarray(self._params.nominal_arm_positions, dtype=float).copy()
         if self._params.input_mask & SOCKET_MASK_BIT:
             _logger.warning(
@@ -264,7 +273,7 @@ class RobotInterfaceCore:
         self._time = math.nan
         self._position = float(p.start_position)
         self._speed = 0.0
-        self._direction = -1.0 if p.start_position >= p.rail_max else 1.0
+        self._direction = -1.0 if p.start_position >= self._hi else 1.0
         self._paused = True
         self._stop_issue_time = -math.inf
         self._pause_sequence = -math.inf
@@ -274,6 +283,8 @@ class RobotInterfaceCore:
         self._next_poll_index = 0.0
         self._asserted = 0
         self._last_stop_time = -math.inf
+        self._arrivals = 0.0
+        self._dwell_end = -math.inf
 
     def export_state(self) -> np.ndarray:
         """The whole state as a flat float vector laid out as CORE_STATE_FIELDS."""
@@ -292,6 +303,8 @@ class RobotInterfaceCore:
                 self._next_poll_index,
                 float(self._asserted),
                 self._last_stop_time,
+                self._arrivals,
+                self._dwell_end,
             ]
         )
 
@@ -314,6 +327,8 @@ class RobotInterfaceCore:
             self._next_poll_index,
             asserted,
             self._last_stop_time,
+            self._arrivals,
+            self._dwell_end,
         ) = x.tolist()
         self._paused = paused > 0.5
         self._slow_active = slow > 0.5
@@ -341,6 +356,16 @@ class RobotInterfaceCore:
     @property
     def override(self) -> float:
         return self._override
+
+    @property
+    def arrivals(self) -> int:
+        """Arrivals at the task's targets (rail ends or stations) since start-up."""
+        return int(self._arrivals)
+
+    @property
+    def dwelling(self) -> bool:
+        """At rest at a station for the task's dwell."""
+        return bool(self._time < self._dwell_end - TIME_EPS)
 
     @property
     def paused(self) -> bool:
@@ -388,6 +413,8 @@ class RobotInterfaceCore:
                 float(self.state),
                 float(self._asserted),
                 self._stop_issue_time,
+                self._arrivals,
+                1.0 if self.dwelling else 0.0,
             ]
         )
 
@@ -432,13 +459,18 @@ class RobotInterfaceCore:
                     ramp = True
                 elif seg_end > t_ramp + TIME_EPS:
                     seg_end = t_ramp
-            self._move(seg_end - t_cur, ramp)
+            if t_cur < self._dwell_end - TIME_EPS:
+                # At rest at a station until the dwell ends (split exactly there).
+                if seg_end > self._dwell_end + TIME_EPS:
+                    seg_end = self._dwell_end
+            else:
+                self._move(seg_end - t_cur, ramp, seg_end)
             t_cur = seg_end
         self._time = max(self._time, t)
 
-    def _move(self, dt: float, ramp: bool) -> None:
+    def _move(self, dt: float, ramp: bool, t_end: float) -> None:
         p = self._params
-        end = p.rail_max if self._direction > 0.0 else p.rail_min
+        end = self._hi if self._direction > 0.0 else self._lo
         d = max(0.0, (end - self._position) * self._direction)
         if ramp:
             target, rate = 0.0, p.stop_deceleration
@@ -451,10 +483,13 @@ class RobotInterfaceCore:
             s1 = cap
             dist = 0.5 * (s0 + s1) * dt
         if d - dist <= POSITION_EPS:
-            # At the end of the rail: the cap guarantees the robot arrives at rest. Reverse.
+            # At the task's target: the cap guarantees the robot arrives at rest. Count the
+            # arrival, dwell, then reverse.
             self._position = end
             self._speed = 0.0
             self._direction = -self._direction
+            self._arrivals += 1.0
+            self._dwell_end = t_end + self._dwell
             return
         self._position += self._direction * dist
         self._speed = max(0.0, s1)
@@ -547,6 +582,56 @@ class RobotInterfaceCore:
             self._stop_issue_time = math.nan
 
 
+@dataclasses.dataclass(frozen=True)
+class NoHumanCycle:
+    """The motion task of an unobstructed robot (no stop, no slow), from its release."""
+
+    first_arrival: float  # s from the release (the first RESUME) to the first arrival
+    half_cycle: float  # s between the first and the second arrival (a leg and one dwell)
+    cycle: float  # s between the first and the third arrival: lo -> hi -> lo with two dwells
+
+
+def no_human_cycle(params: RobotInterfaceParams) -> NoHumanCycle:
+    """The task's cycle with nobody in the cell, from the interface's own compiled step.
+
+    The robot starts at rest at start_position, is released by a RESUME at t = 0 and is stepped
+    on the update_period grid with a fresh RESUME (no speed cap) at every tick until its third
+    arrival: the same arithmetic the diagram runs, so a trial's arrivals with nobody around are
+    these to within one update_period. Every leg accelerates to programmed_speed at
+    ``acceleration`` and brakes to rest at the target (a trapezoid, or a triangle on a short
+    leg), so for a leg of length L at speed v and acceleration a the cycle is close to
+    2 (L / v + v / a + dwell) for L >= v² / a and 2 (2 sqrt(L / a) + dwell) otherwise.
+    """
+    params.validate()
+    lo, hi, dwell = task_targets(params)
+    core = RobotInterfaceCore(params)
+    x = core.export_state()
+    p, arm = param_vector(params), np.asarray(params.nominal_arm_positions, dtype=float)
+    desired, lamps = np.empty(DESIRED_STATE_SIZE), np.empty(NUM_LAMPS)
+    status, lines = np.empty(STATUS_SIZE), np.zeros(NUM_DIGITAL_INPUTS)
+    command = np.zeros(formats.COMMAND_SIZE)
+    command[formats.COMMAND["command"]] = float(formats.Command.RESUME)
+    command[formats.COMMAND["sequence"]] = 1.0
+    v, a = params.programmed_speed, params.acceleration
+    span = max(hi - lo, abs(params.start_position - lo), abs(params.start_position - hi))
+    leg = span / v + v / a + 2.0 * math.sqrt(span / a) + dwell
+    ticks = math.ceil(4.0 * leg / params.update_period) + 10
+    arrivals: list[float] = []
+    for k in range(ticks):
+        t = k * params.update_period
+        command[formats.COMMAND["stamp"]] = t
+        step_into(x, t, command, lines, p, arm, x, desired, lamps, status)
+        if status[STATUS["arrivals"]] > len(arrivals):
+            arrivals.append(t)
+            if len(arrivals) == 3:
+                return NoHumanCycle(
+                    first_arrival=arrivals[0],
+                    half_cycle=arrivals[1] - arrivals[0],
+                    cycle=arrivals[2] - arrivals[0],
+                )
+    raise RuntimeError(f"the motion task made {len(arrivals)} arrivals in {ticks} ticks")
+
+
 class RobotInterface(LeafSystem):
     """The robot SSM interface (§6) and the rail motion task as a discrete-time system.
 
@@ -568,7 +653,7 @@ class RobotInterface(LeafSystem):
     * ``desired_state`` (14): ``[q(7), v(7)]``. The rail comes from the motion task; the arm is
       held at nominal_arm_positions with zero velocity.
     * ``lamps`` (3): ``[red, yellow, green]``, each 0 or 1.
-    * ``status`` (7): STATUS_FIELDS, see the module docstring.
+    * ``status`` (9): STATUS_FIELDS, see the module docstring.
 
     Every output is a state output port over discrete state. One periodic discrete update every
     ``update_period`` (offset 0) steps the core state (the compiled :class:`RobotInterfaceCore`

@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from systems.robot_interface_params import RobotInterfaceParams
+from systems.robot_interface_params import RobotInterfaceParams, task_targets
 
 TIME_EPS = 1e-9
 POSITION_EPS = 1e-9
@@ -33,7 +33,10 @@ MAX_FUTURE_STAMP = 0.05  # s; a command stamped further ahead than this is refus
     _STOP_HOLD,
     _DI_SLOW,
     _MASK,
-) = range(12)
+    _LO,
+    _HI,
+    _DWELL,
+) = range(15)
 
 OK, TIME_NOT_FINITE, TIME_BEFORE_LAST_STEP, BAD_STATE = range(4)
 """`step_into`'s return codes."""
@@ -60,6 +63,7 @@ def param_vector(params: RobotInterfaceParams) -> np.ndarray:
             params.stop_hold,
             params.di_slow_speed_limit,
             params.input_mask,
+            *task_targets(params),
         ],
         dtype=float,
     )
@@ -101,7 +105,7 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
     x: the core state (CORE_STATE_FIELDS). command: the formats.COMMAND vector (unused when
     the socket is masked). lines: the six digital inputs (zeros when unconnected). p:
     `param_vector`. arm: the nominal arm positions (6). Written: x_next (the next state; it
-    may be x itself, which is read completely first), desired (14), lamps (3), status (7).
+    may be x itself, which is read completely first), desired (14), lamps (3), status (9).
     """
     if not math.isfinite(t):
         return TIME_NOT_FINITE
@@ -116,6 +120,7 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
     next_poll_index = x[10]
     asserted = int(x[11])
     last_stop_time = x[12]
+    arrivals, dwell_end = x[13], x[14]
     mask = int(p[_MASK])
 
     first = math.isnan(time)
@@ -134,8 +139,14 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
                 ramp = True
             elif seg_end > t_ramp + TIME_EPS:
                 seg_end = t_ramp
+        if t_cur < dwell_end - TIME_EPS:
+            # At rest at a station until the dwell ends (split exactly there).
+            if seg_end > dwell_end + TIME_EPS:
+                seg_end = dwell_end
+            t_cur = seg_end
+            continue
         dt = seg_end - t_cur
-        end = p[_RAIL_MAX] if direction > 0.0 else p[_RAIL_MIN]
+        end = p[_HI] if direction > 0.0 else p[_LO]
         d = _max(0.0, (end - position) * direction)
         if ramp:
             target, rate = 0.0, p[_STOP_DECELERATION]
@@ -151,6 +162,8 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
             position = end
             speed = 0.0
             direction = -direction
+            arrivals += 1.0
+            dwell_end = seg_end + p[_DWELL]
         else:
             position += direction * dist
             speed = _max(0.0, s1)
@@ -240,6 +253,8 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
     x_next[10] = next_poll_index
     x_next[11] = float(asserted)
     x_next[12] = last_stop_time
+    x_next[13] = arrivals
+    x_next[14] = dwell_end
     desired[:] = 0.0
     desired[0] = position
     for i in range(arm.shape[0]):
@@ -265,4 +280,6 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
     status[4] = state
     status[5] = float(asserted)
     status[6] = stop_issue_time
+    status[7] = arrivals
+    status[8] = 1.0 if time < dwell_end - TIME_EPS else 0.0
     return OK

@@ -1,4 +1,15 @@
-"""Parameters and timing of the robot SSM interface (systems/robot_interface.py)."""
+"""Parameters and timing of the robot SSM interface (systems/robot_interface.py).
+
+The motion task is chosen by YAML tag (``interface: {task: !PickAndPlace {...}}``):
+
+* ``!BackAndForth {}`` (the default): NISTIR 7851 §9's motion, rail_min to rail_max and back,
+  reversing at each end without a pause;
+* ``!PickAndPlace {station_a, station_b, dwell}``: a cycle between two stations on the rail,
+  at rest for ``dwell`` seconds at each (the pick and the place).
+
+Either is a repeated pair of legs between two targets (lo, hi) with a dwell at each
+(:func:`task_targets`); one cycle is lo -> hi -> lo, two arrivals.
+"""
 
 import dataclasses
 import math
@@ -9,6 +20,45 @@ from systems import formats
 
 NUM_ARM_JOINTS = formats.NUM_ROBOT_JOINTS - 1
 _TIME_EPS = 1e-9
+
+
+@dataclasses.dataclass
+class BackAndForth:
+    """Task tag !BackAndForth: rail_min to rail_max and back (§9), no dwell at the ends."""
+
+    def validate(self, where: str = "task") -> None:
+        """Nothing to check (the rail ends are validated with the interface)."""
+
+
+@dataclasses.dataclass
+class PickAndPlace:
+    """Task tag !PickAndPlace: between two stations on the rail, dwelling at each.
+
+    The robot travels station_a -> station_b -> station_a ..., coming to rest at each station
+    and staying there ``dwell`` seconds (the pick or the place) before the next leg. The dwell
+    runs on the clock: a protective stop during a dwell does not extend it."""
+
+    station_a: float = -0.5  # m, rail position of the first station (the lower one)
+    station_b: float = 0.5  # m, rail position of the second station
+    dwell: float = 1.0  # s at rest at each station
+
+    def validate(self, where: str = "task") -> None:
+        """Raises ValueError naming the field (the rail bounds are checked by the interface)."""
+        for name in ("station_a", "station_b", "dwell"):
+            value = getattr(self, name)
+            finite = (
+                not isinstance(value, bool)
+                and isinstance(value, int | float)
+                and math.isfinite(value)
+            )
+            if not finite:
+                raise ValueError(f"{where}.{name} must be a finite number, got {value!r}")
+        if not self.station_b > self.station_a:
+            raise ValueError(
+                f"{where}.station_b ({self.station_b}) must exceed station_a ({self.station_a})"
+            )
+        if not self.dwell >= 0.0:
+            raise ValueError(f"{where}.dwell must be >= 0, got {self.dwell}")
 
 
 @dataclasses.dataclass
@@ -31,6 +81,7 @@ class RobotInterfaceParams:
         default_factory=lambda: [0.0] * NUM_ARM_JOINTS
     )
     start_position: float = 0.0  # m, initial rail position
+    task: BackAndForth | PickAndPlace = dataclasses.field(default_factory=BackAndForth)
 
     def validate(self, where: str = "interface") -> None:
         """Raises ValueError, naming the field under `where`, if a parameter is unusable."""
@@ -91,12 +142,32 @@ class RobotInterfaceParams:
             raise ValueError(
                 f"{where}.input_mask must be an int in [0, 127], got {self.input_mask!r}"
             )
+        if not isinstance(self.task, BackAndForth | PickAndPlace):
+            raise ValueError(  # noqa: TRY004 - a config error, reported like the others
+                f"{where}.task must be !BackAndForth or !PickAndPlace, got {self.task!r}"
+            )
+        self.task.validate(f"{where}.task")
+        if isinstance(self.task, PickAndPlace) and not (
+            self.rail_min <= self.task.station_a and self.task.station_b <= self.rail_max
+        ):
+            raise ValueError(
+                f"{where}.task: the stations [{self.task.station_a}, {self.task.station_b}] "
+                f"must lie on the rail [{self.rail_min}, {self.rail_max}]"
+            )
         arm = np.asarray(self.nominal_arm_positions, dtype=float)
         if arm.shape != (NUM_ARM_JOINTS,) or not np.all(np.isfinite(arm)):
             raise ValueError(
                 f"{where}.nominal_arm_positions must be {NUM_ARM_JOINTS} finite "
                 f"values, got {self.nominal_arm_positions!r}"
             )
+
+
+def task_targets(params: RobotInterfaceParams) -> tuple[float, float, float]:
+    """(lo, hi, dwell): the task's two targets on the rail and the dwell at each."""
+    task = params.task
+    if isinstance(task, PickAndPlace):
+        return float(task.station_a), float(task.station_b), float(task.dwell)
+    return float(params.rail_min), float(params.rail_max), 0.0
 
 
 def timing_budget(params: RobotInterfaceParams, speed: float | None = None) -> dict:

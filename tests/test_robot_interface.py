@@ -466,7 +466,9 @@ def test_leaf_system_reproduces_core_profile():
     params = RobotInterfaceParams(
         command_deadman=0.0, nominal_arm_positions=[0.0, -0.5, 0.5, 0.0, 1.0, 0.0]
     )
-    system, simulator, context = make_system(**dataclasses.asdict(params))
+    system, simulator, context = make_system(
+        **{f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
+    )
     port = system.GetInputPort("ssm_command")
     core = RobotInterfaceCore(params)
     schedule = [

@@ -9,7 +9,10 @@ import pytest
 
 from systems import formats
 from systems.robot_interface import (
+    CORE_STATE_SIZE,
+    STATUS_SIZE,
     ArbitrationState,
+    PickAndPlace,
     RobotInterface,
     RobotInterfaceCore,
     RobotInterfaceParams,
@@ -43,6 +46,14 @@ def runs(draw):
         nominal_arm_positions=draw(st.lists(st.floats(-3, 3), min_size=6, max_size=6)),
     )
     params.start_position = draw(st.floats(params.rail_min, params.rail_max))
+    if draw(st.booleans()):
+        # A pick-and-place task: stations anywhere on the rail (the start may lie outside
+        # them), dwell none, short or longer than a poll.
+        a = draw(st.floats(params.rail_min, params.rail_max - 0.3))
+        b = a + draw(st.floats(0.01, 0.3))
+        params.task = PickAndPlace(a, b, draw(st.sampled_from([0.0, 0.01, 0.3, 1.0])))
+        if draw(st.booleans()):
+            params.start_position = draw(st.floats(a, b))
     ticks = draw(st.integers(1, 600))
     steps = []
     t = 0.0
@@ -79,13 +90,14 @@ def test_compiled_step_equals_the_reference_core(run):
 
 def _compare(run) -> set:
     """Steps the core and the kernel side by side, comparing everything at every tick;
-    returns the (paused, state) pairs the core went through."""
+    returns the (paused, state, dwelling) triples the core went through."""
     params, steps = run
     states = set()
     core = RobotInterfaceCore(params)
     p, arm = param_vector(params), np.asarray(params.nominal_arm_positions, dtype=float)
     x = core.export_state()
-    x_next, desired, lamps, status = np.empty(13), np.empty(14), np.empty(3), np.empty(7)
+    x_next, desired = np.empty(CORE_STATE_SIZE), np.empty(14)
+    lamps, status = np.empty(3), np.empty(STATUS_SIZE)
     for t, cmd, di in steps:
         assert (
             step_into(
@@ -99,12 +111,13 @@ def _compare(run) -> set:
         np.testing.assert_array_equal(lamps, core.lamps())
         np.testing.assert_array_equal(status, core.status())
         x = x_next.copy()
-        states.add((core.paused, core.state))
+        states.add((core.paused, core.state, core.dwelling))
     return states
 
 
 def test_the_randomised_runs_reach_every_state():
-    """The runs above move, slow, stop and release the robot (so the comparison bites)."""
+    """The runs above move, slow, stop and release the robot, and dwell at stations (so the
+    comparison bites)."""
     seen = set()
 
     @settings(max_examples=60, deadline=None, database=None)
@@ -113,7 +126,16 @@ def test_the_randomised_runs_reach_every_state():
         seen.update(_compare(run))
 
     collect()
-    assert {state for _, state in seen} == set(ArbitrationState)
+    # And a pick-and-place run that certainly arrives, dwells and is stopped while dwelling.
+    params = RobotInterfaceParams(task=PickAndPlace(station_a=0.0, station_b=0.05, dwell=0.3))
+    steps = []
+    for k in range(500):
+        t = k * 0.004
+        code = C.STOP if 120 <= k < 200 else C.RESUME
+        steps.append((t, np.array([float(code), 0.0, 1.0 + (k >= 200), t, 0.0]), None))
+    seen.update(_compare((params, steps)))
+    assert {state for _, state, _ in seen} == set(ArbitrationState)
+    assert {dwelling for _, _, dwelling in seen} == {False, True}
 
 
 def test_compiled_step_refuses_bad_times_like_the_core():
@@ -121,7 +143,7 @@ def test_compiled_step_refuses_bad_times_like_the_core():
     core = RobotInterfaceCore(params)
     core.step(1.0, np.array([0.0, 0.0, 1.0, 1.0, 0.0]))
     p, arm = param_vector(params), np.zeros(6)
-    out = [np.full(13, 7.0), np.empty(14), np.empty(3), np.empty(7)]
+    out = [np.full(CORE_STATE_SIZE, 7.0), np.empty(14), np.empty(3), np.empty(STATUS_SIZE)]
     cmd, di = np.zeros(5), np.zeros(6)
     assert step_into(core.export_state(), 0.5, cmd, di, p, arm, *out) == TIME_BEFORE_LAST_STEP
     assert step_into(core.export_state(), np.nan, cmd, di, p, arm, *out) == TIME_NOT_FINITE
