@@ -27,7 +27,8 @@ FIG16_COLOURS = {
 }
 
 
-def _save(fig, path, dpi: int) -> None:
+def save_figure(fig, path, dpi: int) -> None:
+    """Lays the figure out, writes it and closes it."""
     fig.tight_layout()
     # bbox_inches="tight" keeps the legends placed outside the axes in the image.
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
@@ -210,7 +211,7 @@ def _trial_figure(
                 text, (when, height), xycoords=("data", "axes fraction"), fontsize=8, color=colour
             )
         ax2.set_title(closeup_title)
-    _save(fig, path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def plot_trial(series: dict, summary: dict, path) -> None:
@@ -359,7 +360,7 @@ def plot_overhead_xy(
     ax.set_title(title)
     ax.legend(fontsize=8, loc="best")
     path = Path(path)
-    _save(fig, path, dpi=110)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -424,7 +425,7 @@ def plot_fits(result: dict[str, Any], path: str | Path, table1: str | Path | Non
     _finish_panel(
         ax2, "speed (mm/s)", "sensor - beam-break stop position (mm)", "Sensor detection time"
     )
-    _save(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_sim(result: dict[str, Any], path: str | Path) -> None:
@@ -474,4 +475,4 @@ def plot_sim(result: dict[str, Any], path: str | Path) -> None:
         "difference of rest positions (mm)",
         "Sensor detection time (SSM chain)",
     )
-    _save(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120)

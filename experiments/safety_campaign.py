@@ -1,91 +1,50 @@
-"""ssm-campaign: a randomised safety campaign, many seeded random trials judged on contact.
+"""ssm-campaign: randomised SSM trials x strategies on Dask, judged on contact and productivity.
 
-Each trial is one experiments/scenario_generator.py scenario, run and judged like ssm-trial
-(simulation ground truth). A *contact violation* is a sample with any robot point moving
-faster than the verdict's moving_speed (0.02 m/s) while the distance is below the contact
-threshold C_H + C_R, or a data gap where that cannot be excluded. The campaign passes with no
-violation in any trial.
+Each trial is one seeded experiments/scenario_generator.py scenario (a scenario family, 1 to 3
+people, the robot's task) under one strategy (experiments/campaign_trials.py: STRATEGIES), run
+and judged like ssm-trial (simulation ground truth). A *contact violation* is a sample with any
+robot point moving faster than the verdict's moving_speed (0.02 m/s) while the distance is
+below the contact threshold C_H + C_R, or a data gap where that cannot be excluded.
 
-    python -m experiments.safety_campaign --count 200 --seed 1 --duration 12 --out DIR
+    ssm-campaign --count 1000 --seed 1 --duration 30 --workers 2 --out DIR
+    ssm-campaign --count 1000 --scheduler tcp://HOST:8786 --out DIR
+    ssm-campaign report DIR
 
-writes DIR/campaign.json (one row per trial: seed, draws, verdict, violation samples, minimum
-distance while moving, stops, stop fraction) and prints the count, the violations and the
-lowest minimum distance while moving. Exit status 0 when there is no violation, 1 otherwise,
-2 for bad arguments.
+The first runs count seeds x the strategies on a LocalCluster of --workers processes (the
+second on an existing Dask cluster) and writes DIR/trials.parquet, one row per trial (seed,
+strategy, family, outside_envelope, verdict, min distance while moving, margin, violation
+duration, cycles, throughput kept, idle fraction, stops, wall time, error text), as the trials
+finish: a campaign run again on the same DIR resumes where it stopped. ``report`` writes
+DIR/report.md, frontier.png and margins.png (experiments/campaign_report.py).
+
+Exit status 0 when no trial has a violation or an error row, 1 otherwise, 2 for bad usage.
 """
 
-import json
 import logging
 import math
 from pathlib import Path
 import sys
-import time
 
 from experiments import cli
-from experiments.scenario_generator import generate
-from experiments.trial import run_trial
-
-
-def run_one(seed: int, duration: float, tracker: str = "oracle") -> dict:
-    """Generates, runs and judges the trial of one seed."""
-    generated = generate(seed, duration=duration, tracker=tracker)
-    summary = run_trial(generated.scenario).summary
-    detail = summary["verdict_detail"]
-    return {
-        "seed": seed,
-        "draws": generated.draws,
-        "verdict": summary["verdict"],
-        "violation": summary["verdict"] != "pass",
-        "n_violation_samples": detail["n_violation_samples"],
-        "unresolved_gap": detail["unresolved_gap"],
-        "min_distance_m": detail["min_distance"],
-        "min_distance_while_moving_m": detail["min_distance_while_moving"],
-        "contact_threshold_m": summary["contact_threshold_m"],
-        "separation_m": summary["separation_m"],
-        "stops": summary["stops"],
-        "stop_issued_fraction": summary["stop_issued_fraction"],
-        "sim_seconds": summary["sim_seconds"],
-    }
-
-
-def run_campaign(
-    first_seed: int, count: int, duration: float, tracker: str = "oracle", progress=None
-) -> dict:
-    """count trials from seeds first_seed, first_seed + 1, ...; the campaign's report."""
-    start = time.perf_counter()
-    trials = []
-    for seed in range(first_seed, first_seed + count):
-        trials.append(run_one(seed, duration, tracker))
-        if progress is not None:
-            progress(trials[-1])
-    moving = [
-        t["min_distance_while_moving_m"]
-        for t in trials
-        if t["min_distance_while_moving_m"] is not None
-        and math.isfinite(t["min_distance_while_moving_m"])
-    ]
-    lowest = min(moving) if moving else None
-    return {
-        "count": len(trials),
-        "first_seed": first_seed,
-        "duration_s": duration,
-        "tracker": tracker,
-        "violations": sum(t["violation"] for t in trials),
-        "violating_seeds": [t["seed"] for t in trials if t["violation"]],
-        "lowest_min_distance_while_moving_m": lowest,
-        "seed_of_lowest": next(
-            (t["seed"] for t in trials if t["min_distance_while_moving_m"] == lowest), None
-        ),
-        "wall_seconds": time.perf_counter() - start,
-        "trials": trials,
-    }
+from experiments.campaign_report import group_stats, write_report
+from experiments.campaign_run import CampaignSettings, run_campaign
+from experiments.campaign_store import read_results
+from experiments.campaign_trials import STRATEGIES, VERDICT_ERROR, check_strategy
+from experiments.scenario_generator import OUTSIDE_SHARE
 
 
 def build_parser() -> cli.Parser:
     parser = cli.Parser(prog="ssm-campaign", description=__doc__.splitlines()[0])
-    parser.add_argument("--count", type=int, default=200, help="number of random trials")
+    parser.add_argument("--count", type=int, default=200, help="number of seeds")
     parser.add_argument("--seed", type=int, default=1, help="the first seed")
-    parser.add_argument("--duration", type=float, default=12.0, help="simulated s per trial")
+    parser.add_argument("--duration", type=float, default=30.0, help="simulated s per trial")
+    parser.add_argument(
+        "--strategy",
+        action="append",
+        choices=tuple(STRATEGIES),
+        default=None,
+        help="a strategy to run (repeat for several; default: all of them)",
+    )
     parser.add_argument(
         "--tracker",
         choices=("oracle", "laser"),
@@ -93,13 +52,45 @@ def build_parser() -> cli.Parser:
         help="ground-truth people, or the laser pipeline",
     )
     parser.add_argument(
-        "--out", type=Path, default=Path("results/campaign"), help="directory for campaign.json"
+        "--outside-share",
+        type=float,
+        default=OUTSIDE_SHARE,
+        help="share of the seeds with a person faster than K_H (reported apart)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="worker processes of the LocalCluster"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="an existing Dask scheduler (tcp://host:8786) instead of a LocalCluster",
+    )
+    parser.add_argument(
+        "--retry-errors", action="store_true", help="on resume, run the error rows again"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/campaign"), help="the campaign directory"
+    )
+    return parser
+
+
+def build_report_parser() -> cli.Parser:
+    parser = cli.Parser(
+        prog="ssm-campaign report", description="the campaign's Markdown table and plots"
+    )
+    parser.add_argument("results", type=Path, help="a campaign directory or its trials.parquet")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="directory for the report (default: RESULTS')"
     )
     return parser
 
 
 def main(argv=None) -> int:
-    """Console entry point."""
+    """Console entry point: a campaign, or `report RESULTS`."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["report"]:
+        return cli.main_of(build_report_parser(), _report, argv[1:])
     return cli.main_of(build_parser(), _main, argv)
 
 
@@ -108,38 +99,77 @@ def _main(args) -> int:
         raise cli.UsageError(f"--count: must be >= 1, not {args.count}")
     if not (args.duration > 0 and math.isfinite(args.duration)):
         raise cli.UsageError(f"--duration: must be finite and > 0, not {args.duration}")
+    if not 0.0 <= args.outside_share <= 1.0:
+        raise cli.UsageError(f"--outside-share: must be in [0, 1], not {args.outside_share}")
+    if args.workers < 1:
+        raise cli.UsageError(f"--workers: must be >= 1, not {args.workers}")
     if args.out.exists() and not args.out.is_dir():
         raise cli.UsageError(f"--out: {args.out} exists and is not a directory")
-    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
-    with cli.progress(args.count, "campaign (trials)", quiet=args.quiet, unit="trial") as bar:
-
-        def progress(trial):
-            bar.update(1)
-            if trial["violation"]:
-                d = trial["min_distance_while_moving_m"]
-                bar.write(
-                    f"  seed {trial['seed']}: {trial['draws']['mode']} "
-                    f"{trial['draws']['robot_speed_mps']:.2f} m/s, "
-                    f"{len(trial['draws']['people'])} people: VIOLATION, min distance "
-                    f"while moving {'n/a' if d is None else f'{d:.3f} m'}",
-                    file=sys.stdout,
-                )
-
-        report = run_campaign(args.seed, args.count, args.duration, args.tracker, progress)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "campaign.json").write_text(json.dumps(report, indent=2, default=_json) + "\n")
-    lowest = report["lowest_min_distance_while_moving_m"]
-    print(
-        f"{report['count']} trials ({report['tracker']} tracker, {args.duration:g} s each): "
-        f"{report['violations']} contact violations; lowest min distance while moving "
-        f"{'n/a' if lowest is None else f'{lowest:.3f} m'} (seed {report['seed_of_lowest']}); "
-        f"outputs in {args.out.resolve()}"
+    names = args.strategy or list(STRATEGIES)
+    strategies = {name: STRATEGIES[name] for name in dict.fromkeys(names)}
+    for name, overrides in strategies.items():
+        try:
+            check_strategy(name, overrides)
+        except ValueError as error:
+            raise cli.UsageError(str(error)) from error
+    settings = CampaignSettings(
+        duration=args.duration,
+        tracker=args.tracker,
+        outside_share=args.outside_share,
+        strategies=strategies,
     )
-    return cli.EXIT_PASS if report["violations"] == 0 else cli.EXIT_FAIL
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
+    seeds = range(args.seed, args.seed + args.count)
+    try:
+        run = run_campaign(
+            args.out,
+            seeds,
+            settings,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            retry_errors=args.retry_errors,
+            quiet=args.quiet,
+        )
+    except ValueError as error:  # a directory holding another campaign
+        raise cli.UsageError(f"--out: {error}") from error
+    rows = run.rows
+    wanted = rows[rows["seed"].isin(list(seeds)) & rows["strategy"].isin(list(strategies))]
+    print(
+        f"{len(wanted)} trials ({run.ran} run now on {run.workers} workers in "
+        f"{run.wall_seconds:.0f} s, {run.skipped} already done), {args.tracker} tracker, "
+        f"{args.duration:g} s each"
+    )
+    for name in strategies:
+        s = group_stats(wanted[wanted["strategy"] == name])
+        kept = s["throughput_kept"][0]
+        lowest = s["lowest_margin_m"]
+        print(
+            f"  {name}: {s['trials']} trials, {s['violations']} contact violations, "
+            f"{s['errors']} errors; lowest margin "
+            f"{'n/a' if not math.isfinite(lowest) else f'{lowest:.3f} m'}; throughput kept "
+            f"{'n/a' if not math.isfinite(kept) else f'{kept:.1%}'}"
+        )
+    print(f"table in {(args.out / 'trials.parquet').resolve()}")
+    bad = (
+        wanted["violation"].fillna(False).astype(bool).any()
+        or (wanted["verdict"] == VERDICT_ERROR).any()
+    )
+    return cli.EXIT_FAIL if bad else cli.EXIT_PASS
 
 
-def _json(value):
-    return None if isinstance(value, float) and not math.isfinite(value) else str(value)
+def _report(args) -> int:
+    try:
+        rows = read_results(args.results)
+    except (FileNotFoundError, OSError, ValueError) as error:
+        raise cli.UsageError(f"RESULTS: {error}") from error
+    if not len(rows):
+        raise cli.UsageError(f"RESULTS: {args.results} holds no trials")
+    out = args.out or (args.results if args.results.is_dir() else args.results.parent)
+    paths = write_report(rows, out, str(args.results))
+    print(paths["report"].read_text(), end="")
+    print(f"report in {paths['report'].resolve()}; plots {paths['frontier'].name}, "
+          f"{paths['margins'].name}")  # fmt: skip
+    return cli.EXIT_PASS
 
 
 if __name__ == "__main__":

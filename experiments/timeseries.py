@@ -45,9 +45,11 @@ COLUMNS = {
     "reason": ("reason", "why: NONE, SEPARATION, LATCHED, OCCLUSION, STARTUP, ..."),
     "lamp_red": ("lamp_red", "the robot's red lamp (1 lit)"),
     "paused": ("paused", "the robot interface is paused (1)"),
+    "arrivals": ("arrivals", "the motion task's arrivals at its targets so far (a counter)"),
+    "dwelling": ("dwelling", "the robot is at rest at a station for the task's dwell (1)"),
 }
 DISTANCE_COLUMNS = ("distance", "tcp_distance")
-FLAG_COLUMNS = ("lamp_red", "paused")  # 0 or 1
+FLAG_COLUMNS = ("lamp_red", "paused", "dwelling")  # 0 or 1
 
 
 def _name(enum, code: int) -> str:

@@ -23,12 +23,14 @@ from experiments import cli
 from experiments.events import detect_events, trial_verdict
 from experiments.formatting import jsonable, num
 from experiments.plots import plot_trial
+from experiments.productivity import productivity, task_name
 from experiments.timeseries import write_timeseries
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.timing import timing_budget
-from systems.formats import LIMITING_PAIR, Command, StopReason
+from systems.formats import LIMITING_PAIR, ROBOT_INTERFACE_STATUS, Command, StopReason
 from systems.people import PERSON
+from systems.robot_interface import no_human_cycle
 from systems.separation import separation_distance
 
 LIMITING_S = LIMITING_PAIR["separation"]  # index of S in the controller's limiting_pair output
@@ -131,7 +133,9 @@ def analyse(scenario: Scenario, ssm: SsmDiagram, logs: dict) -> dict:
         "command": command,
         "reason": reason,
         "lamp_red": logs["lamps"][:, 0],
-        "paused": logs["interface_status"][:, 0],
+        "paused": logs["interface_status"][:, ROBOT_INTERFACE_STATUS["paused"]],
+        "arrivals": logs["interface_status"][:, ROBOT_INTERFACE_STATUS["arrivals"]],
+        "dwelling": logs["interface_status"][:, ROBOT_INTERFACE_STATUS["dwelling"]],
     }
 
 
@@ -236,10 +240,30 @@ def summarise(scenario: Scenario, series: dict, wall_seconds: float) -> dict:
         "verdict_detail": verdict.as_dict(),
         "fault_reasons_seen": faults,
         "stop_issued_fraction": float(stop_issued.mean()) if stop_issued.size else 0.0,
+        "productivity": productivity_summary(scenario, series),
         "timing_budget": budget,
         "sim_seconds": float(t[-1]) if t.size else 0.0,
         "wall_seconds": wall_seconds,
         "realtime_factor": (float(t[-1]) / wall_seconds) if t.size and wall_seconds > 0 else None,
+    }
+
+
+def productivity_summary(scenario: Scenario, series: dict) -> dict | None:
+    """The motion task's cycles and the no-human cycle rate kept (experiments/productivity.py);
+    None for a series without the interface's arrivals (a replayed log)."""
+    if "arrivals" not in series:
+        return None
+    return {
+        "task": task_name(scenario.interface),
+        **productivity(
+            series["t"],
+            series["arrivals"],
+            series["dwelling"],
+            series["paused"],
+            series.get("robot_speed", np.abs(series["tcp_velocity"])),
+            scenario.verdict.moving_speed,
+            no_human_cycle(scenario.interface),
+        ),
     }
 
 
@@ -364,6 +388,17 @@ def summary_lines(s: dict) -> list[str]:
         f"{len(s['events'])} approach events; "
         f"{s['sim_seconds']:.1f} s simulated in {s['wall_seconds']:.1f} s"
     )
+    work = s.get("productivity")
+    if work is not None:
+        kept = work["throughput_kept"]
+        idle = work["idle_fraction"]
+        lines.append(
+            f"  task {work['task']}: {work['cycles_completed']} cycles "
+            f"(mean {num(work['mean_cycle_time_s'])} s, no-human "
+            f"{work['no_human_cycle_time_s']:.3f} s); throughput kept "
+            f"{'n/a' if kept is None else f'{kept:.1%}'}, idle "
+            f"{'n/a' if idle is None else f'{idle:.1%}'}"
+        )
     for event in s["events"]:
         if event["stop_held_over"]:
             stop = f"stop held over since {_fmt(event['t_stop_held_since'])} s"

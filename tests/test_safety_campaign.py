@@ -1,52 +1,108 @@
-"""Tests of the randomised safety campaign: the seeded scenario generator and a small batch.
+"""Tests of the randomised campaign: the seeded scenario families, the strategy table, a
+2-worker Dask campaign with its Parquet rows, its resume after an interruption and its error
+rows, the CLI's exit codes and the report.
 
-The batch here is small and short (oracle tracker, a few seconds each) to fit the suite's
-time budget; `python -m experiments.safety_campaign --count 200` is the full campaign.
+The trials here are short (oracle tracker, 3 simulated s) to fit the suite's time budget;
+`ssm-campaign --count 1000` is the real campaign (README).
 """
 
 import json
+import logging
 
+from dask.distributed import LocalCluster
 import numpy as np
+import pandas as pd
 import pytest
 
 from experiments import safety_campaign
-from experiments.scenario_generator import K_H, PATH_KINDS, ROBOT_SPEEDS, generate
+from experiments.campaign_report import mean_interval, wilson
+from experiments.campaign_run import CampaignSettings, run_campaign
+from experiments.campaign_store import SCHEMA, CampaignStore
+from experiments.campaign_trials import STRATEGIES, apply_overrides, check_strategy
+from experiments.scenario_generator import (
+    FAMILIES,
+    K_H,
+    NOISE_TO_Z_D,
+    OUTSIDE_SPEED_MAX,
+    ROBOT_SPEEDS,
+    generate,
+    trial_class,
+)
+from systems.robot_interface import PickAndPlace
 
-BATCH_SEEDS = range(1000, 1006)
-BATCH_DURATION = 7.0
+SEEDS = range(1000, 1004)
+INVALID_SEED = 1002
+DURATION = 3.0
+TWO = {name: STRATEGIES[name] for name in ("stop_only", "slow_zone")}
 
 
+# ------------------------------------------------------------------------------ generator
 def test_the_same_seed_gives_the_same_scenario():
-    a, b = generate(7), generate(7)
-    assert a.draws == b.draws
-    assert a.scenario.people == b.scenario.people
-    assert generate(8).draws != a.draws
+    for seed in (7, 123456):
+        a, b = generate(seed), generate(seed)
+        assert a.draws == b.draws and a.family == b.family
+        assert a.scenario.people == b.scenario.people
+        assert a.scenario.interface == b.scenario.interface
+        assert a.scenario.tracker == b.scenario.tracker
+        assert (a.family, a.outside_envelope) == trial_class(seed)
+    assert generate(8).draws != generate(7).draws
+    # A strategy changes the controller, never the cell: the same people under every one.
+    scenarios = [apply_overrides(generate(11).scenario, o) for o in STRATEGIES.values()]
+    assert all(s.people == scenarios[0].people for s in scenarios)
+    assert all(s.interface == scenarios[0].interface for s in scenarios)
 
 
-def test_generated_scenarios_cover_the_campaign_space():
-    draws = [generate(seed).draws for seed in range(60)]
-    assert {d["mode"] for d in draws} == {"static", "dynamic"}
-    assert {p["path"] for d in draws for p in d["people"]} == set(PATH_KINDS)
-    assert {len(d["people"]) for d in draws} == {1, 2, 3}
-    assert {d["robot_margin_in_separation"] for d in draws} == {True, False}
-    speeds = np.array([d["robot_speed_mps"] for d in draws])
-    assert np.all((speeds >= ROBOT_SPEEDS[0]) & (speeds <= ROBOT_SPEEDS[1]))
-    assert speeds.min() < 0.8 and speeds.max() > 1.7
-    assert all(0.0 < p["speed_mps"] <= K_H for d in draws for p in d["people"])
-    for seed in range(60):
-        g = generate(seed)
+def test_generated_scenarios_cover_the_families_and_flag_the_envelope():
+    generated = [generate(seed) for seed in range(150)]
+    assert {g.family for g in generated} == set(FAMILIES)
+    assert {len(g.scenario.people) for g in generated} == {1, 2, 3}
+    assert {type(g.scenario.interface.task).__name__ for g in generated} == {
+        "BackAndForth",
+        "PickAndPlace",
+    }
+    assert {g.draws["tracker_noise_m"] > 0 for g in generated} == {True, False}
+    outside = [g for g in generated if g.outside_envelope]
+    assert 0 < len(outside) < 0.3 * len(generated)
+    for g in generated:
         s = g.scenario
-        # The controller's S covers the robot's real speed and acceleration.
-        assert s.interface.programmed_speed == pytest.approx(g.draws["robot_speed_mps"])
-        assert s.interface.rail_max >= 1.0 and s.ssm.robot_acceleration >= (
-            s.interface.acceleration
-        )
-        if s.ssm.mode == "static":
-            assert s.ssm.robot_speed == s.interface.programmed_speed
-        else:
-            assert s.ssm.max_robot_speed == s.interface.programmed_speed
-        assert type(s.tracker).__name__ == "OracleTracker"
+        fastest = max(max(p.speeds) for p in s.people)
+        # Outside the envelope exactly when somebody is faster than K_H.
+        assert (fastest > K_H) == g.outside_envelope
+        assert fastest <= OUTSIDE_SPEED_MAX
+        assert ROBOT_SPEEDS[0] <= s.interface.programmed_speed <= ROBOT_SPEEDS[1]
+        # The controller's S covers the robot's real speed, acceleration and the noise.
+        assert s.ssm.max_robot_speed == s.ssm.robot_speed == s.interface.programmed_speed
+        assert s.ssm.robot_acceleration >= s.interface.acceleration
+        assert s.ssm.sensor_uncertainty == pytest.approx(NOISE_TO_Z_D * s.tracker.position_noise)
+        if isinstance(s.interface.task, PickAndPlace):
+            assert s.interface.rail_min <= s.interface.task.station_a < 0
+            assert 0 < s.interface.task.station_b <= s.interface.rail_max
+        assert all(p.start_time < 0.5 * 12.0 + 1e-9 for p in s.people)
     assert type(generate(3, tracker="laser").scenario.tracker).__name__ == "LaserTracker"
+    assert not any(generate(seed, outside_share=0.0).outside_envelope for seed in range(40))
+    assert all(generate(seed, outside_share=1.0).outside_envelope for seed in range(10))
+
+
+def test_each_family_has_its_geometry():
+    for seed in range(10):
+        crossing = generate(seed, family="crossing").scenario.people[0].waypoints
+        assert crossing[0][1] > 4 and crossing[-1][1] < -2  # through the robot's line
+        passing = generate(seed, family="passing_by").scenario.people[0].waypoints
+        assert passing[0][1] == passing[-1][1] > 0.5 and abs(passing[0][0]) > 4
+        turn = generate(seed, family="pass_then_turn").scenario.people[0]
+        assert turn.waypoints[2][1] < 0.81 < turn.waypoints[1][1]  # the turn toward the rail
+        assert turn.acceleration >= 3.0
+        stand = generate(seed, family="stop_and_stand").scenario.people[0]
+        assert stand.dwells[0] >= 2.0
+        shadow = generate(seed, family="column_shadow").scenario.people[0].waypoints
+        assert abs(shadow[0][0]) > 4 and abs(shadow[0][1]) < 0.31
+
+
+def test_forcing_a_family_keeps_every_other_draw():
+    a, b = generate(5), generate(5, family="crossing")
+    assert a.outside_envelope == b.outside_envelope
+    assert a.scenario.interface == b.scenario.interface
+    assert len(a.scenario.people) == len(b.scenario.people)
 
 
 def test_generator_rejects_bad_arguments():
@@ -54,32 +110,147 @@ def test_generator_rejects_bad_arguments():
         generate(1, tracker="sonar")
     with pytest.raises(ValueError, match="duration"):
         generate(1, duration=0.0)
+    with pytest.raises(ValueError, match="outside_share"):
+        generate(1, outside_share=1.5)
+    with pytest.raises(ValueError, match="family"):
+        generate(1, family="dancing")
+    with pytest.raises(ValueError, match="speeds"):
+        generate(1, invalid=True)
 
 
-def test_a_fixed_seed_batch_has_no_contact_violation():
-    report = safety_campaign.run_campaign(BATCH_SEEDS.start, len(BATCH_SEEDS), BATCH_DURATION)
-    assert report["count"] == len(BATCH_SEEDS)
-    assert report["violations"] == 0, report["violating_seeds"]
-    for trial in report["trials"]:
-        assert trial["n_violation_samples"] == 0 and not trial["unresolved_gap"]
-        d = trial["min_distance_while_moving_m"]
-        assert d is None or d >= trial["contact_threshold_m"]
-    # The batch is not vacuous: people come within S and the robot stops for them.
-    assert sum(t["stops"] for t in report["trials"]) >= 2
-    lowest = report["lowest_min_distance_while_moving_m"]
-    assert lowest is not None and lowest >= 1.15
+def test_every_strategy_applies_and_a_bad_one_is_named():
+    for name, overrides in STRATEGIES.items():
+        check_strategy(name, overrides)
+    with pytest.raises(ValueError, match=r"strategy broken.*reaction_tme"):
+        check_strategy("broken", "{ssm: {reaction_tme: 0.1}}")
+    with pytest.raises(ValueError, match="strategy broken"):
+        check_strategy("broken", "{ssm: {mode: fast}}")
 
 
-def test_campaign_cli_writes_its_report_and_refuses_bad_usage(tmp_path, capsys):
-    assert safety_campaign.main(["--count", "0"]) == 2
-    assert "error:" in capsys.readouterr().err
-    assert safety_campaign.main(["--duration", "nan"]) == 2
+# ------------------------------------------------------------------------------ statistics
+def test_wilson_and_t_intervals_against_hand_computed_values():
+    # Wilson, 0 of 10: [0, z²/(n + z²)] = [0, 0.2775].
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.27753, abs=1e-4)
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.23659, abs=1e-4) and hi == pytest.approx(0.76341, abs=1e-4)
+    # t interval of [1, 2, 3]: 2 ± t(0.975, 2) * 1 / sqrt(3) = 2 ± 2.4841.
+    mean, lo, hi = mean_interval([1.0, 2.0, 3.0, np.nan], low_bound=-10)
     assert (
-        safety_campaign.main(
-            ["--count", "1", "--seed", "4", "--duration", "3", "--out", str(tmp_path)]
-        )
-        == 0
+        mean == 2.0
+        and hi == pytest.approx(4.48414, abs=1e-4)
+        and lo == pytest.approx(-0.48414, abs=1e-4)
     )
-    report = json.loads((tmp_path / "campaign.json").read_text())
-    assert report["count"] == 1 and report["trials"][0]["seed"] == 4
-    assert "0 contact violations" in capsys.readouterr().out
+    assert mean_interval([1.0, 2.0, 3.0])[1] == 0.0  # fractions: clipped at 0
+
+
+# ------------------------------------------------------------------------------ campaign
+@pytest.fixture(scope="module")
+def cluster():
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as local:
+        yield local
+
+
+class Interrupt(KeyboardInterrupt):
+    """Ctrl-C from the progress hook after a number of rows."""
+
+
+def test_campaign_rows_resume_after_an_interruption_and_error_rows(cluster, tmp_path):
+    settings = CampaignSettings(
+        duration=DURATION, tracker="oracle", outside_share=0.1, strategies=TWO
+    )
+    seen = []
+
+    def interrupt_after_three(row):
+        seen.append(row)
+        if len(seen) == 3:
+            raise Interrupt
+
+    address = cluster.scheduler_address
+    with pytest.raises(Interrupt):
+        run_campaign(
+            tmp_path, SEEDS, settings, scheduler=address, flush_every=2,
+            invalid_seeds={INVALID_SEED}, on_row=interrupt_after_three,
+        )  # fmt: skip
+    first = CampaignStore(tmp_path).read()
+    assert len(first) == 3  # every finished row reached the disk, even the unflushed one
+    run = run_campaign(tmp_path, SEEDS, settings, scheduler=address, invalid_seeds={INVALID_SEED})
+    rows = run.rows
+    assert run.skipped == 3 and run.ran == 8 - 3
+    assert list(rows.columns) == SCHEMA.names
+    assert len(rows) == 8 and not rows.duplicated(["seed", "strategy"]).any()
+    assert set(zip(rows["seed"], rows["strategy"], strict=True)) == {
+        (seed, name) for seed in SEEDS for name in TWO
+    }
+    # The rows of the first run were kept, not run again.
+    kept = rows.merge(first, on=["seed", "strategy"], suffixes=("", "_first"))
+    assert len(kept) == 3 and (kept["wall_seconds"] == kept["wall_seconds_first"]).all()
+    assert not list((tmp_path / "parts").glob("*.parquet"))  # merged into trials.parquet
+    assert pd.read_parquet(tmp_path / "trials.parquet").shape == rows.shape
+    # The invalid scenario is an error row under each strategy, with the validation's text.
+    errors = rows[rows["verdict"] == "error"]
+    assert sorted(errors["seed"]) == [INVALID_SEED, INVALID_SEED]
+    assert errors["error"].str.contains("speeds").all()
+    assert errors["violation"].isna().all()
+    for row in rows.itertuples():
+        assert (row.family, row.outside_envelope) == trial_class(row.seed, 0.1)
+    judged = rows[rows["verdict"] != "error"]
+    assert (judged["verdict"] == "pass").all() and not judged["violation"].astype(bool).any()
+    assert np.allclose(
+        judged["margin_m"], judged["min_distance_while_moving_m"] - judged["contact_threshold_m"]
+    )
+    assert (judged["contact_threshold_m"] == 1.15).all()
+    assert (judged["sim_seconds"] == DURATION).all() and (judged["wall_seconds"] > 0).all()
+    assert (judged["cycles"] >= 0).all() and judged["error"].isna().all()
+    assert judged["idle_fraction"].between(0, 1).all()
+    for row in judged.itertuples():
+        draws = json.loads(row.draws)
+        assert draws["family"] == row.family and len(draws["people"]) == row.people
+
+    # The CLI on the same directory: nothing left to run; the error rows fail it (exit 1).
+    argv = ["--seed", str(SEEDS.start), "--count", str(len(SEEDS)), "--duration", str(DURATION)]
+    argv += ["--strategy", "stop_only", "--strategy", "slow_zone", "--outside-share", "0.1"]
+    argv += ["--scheduler", address, "--out", str(tmp_path), "--quiet"]
+    assert safety_campaign.main(argv) == 1
+    # A resume with other settings is refused (exit 2).
+    assert safety_campaign.main([*argv[:5], "4", *argv[6:]]) == 2
+
+    # The report: the table per strategy, both plots.
+    assert safety_campaign.main(["report", str(tmp_path)]) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "| stop_only | within |" in report and "| slow_zone | within |" in report
+    assert f"seed {INVALID_SEED}, stop_only: ValueError" in report
+    assert (tmp_path / "frontier.png").stat().st_size > 0
+    assert (tmp_path / "margins.png").stat().st_size > 0
+
+
+def test_campaign_cli_passes_a_clean_campaign(cluster, tmp_path, capsys):
+    argv = ["--seed", "1000", "--count", "1", "--duration", str(DURATION), "--quiet"]
+    argv += ["--strategy", "stop_only", "--scheduler", cluster.scheduler_address]
+    assert safety_campaign.main([*argv, "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "stop_only: 1 trials, 0 contact violations, 0 errors" in out
+    assert len(pd.read_parquet(tmp_path / "trials.parquet")) == 1
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--count", "0"],
+        ["--duration", "nan"],
+        ["--workers", "0"],
+        ["--outside-share", "2"],
+        ["--strategy", "teleport"],
+        ["report", "/nonexistent/campaign"],
+    ],
+)
+def test_campaign_cli_refuses_bad_usage(argv, capsys):
+    assert safety_campaign.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
