@@ -50,6 +50,7 @@ COLUMNS = {
 }
 DISTANCE_COLUMNS = ("distance", "tcp_distance")
 FLAG_COLUMNS = ("lamp_red", "paused", "dwelling")  # 0 or 1
+COUNT_COLUMNS = ("arrivals",)  # whole numbers
 
 
 def _name(enum, code: int) -> str:
@@ -72,6 +73,8 @@ def readable_table(series: dict) -> pd.DataFrame:
             columns[header] = [_name(StopReason, c) for c in values]
         elif key in FLAG_COLUMNS:
             columns[header] = (np.asarray(values, float) > 0.5).astype(int)
+        elif key in COUNT_COLUMNS:
+            columns[header] = np.rint(np.nan_to_num(np.asarray(values, float))).astype(int)
         else:
             values = np.asarray(values, float).copy()
             values[~np.isfinite(values)] = np.nan
