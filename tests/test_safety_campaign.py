@@ -8,8 +8,12 @@ The trials here are short (oracle tracker, 3 simulated s) to fit the suite's tim
 
 import json
 import logging
+import os
+import signal
+import threading
+import time
 
-from dask.distributed import LocalCluster
+from dask.distributed import Client, LocalCluster
 import numpy as np
 import pandas as pd
 import pytest
@@ -208,6 +212,8 @@ def test_campaign_rows_resume_after_an_interruption_and_error_rows(cluster, tmp_
     assert (judged["contact_threshold_m"] == 1.15).all()
     assert (judged["sim_seconds"] == DURATION).all() and (judged["wall_seconds"] > 0).all()
     assert (judged["cycles"] >= 0).all() and judged["error"].isna().all()
+    # Not vacuous: somebody came within S and the robot stopped for them.
+    assert judged["stops"].sum() >= 1 and judged["margin_m"].min() < 2.0
     assert judged["idle_fraction"].between(0, 1).all()
     for row in judged.itertuples():
         draws = json.loads(row.draws)
@@ -228,6 +234,36 @@ def test_campaign_rows_resume_after_an_interruption_and_error_rows(cluster, tmp_
     assert f"seed {INVALID_SEED}, stop_only: ValueError" in report
     assert (tmp_path / "frontier.png").stat().st_size > 0
     assert (tmp_path / "margins.png").stat().st_size > 0
+
+
+def test_a_worker_killed_in_a_trial_has_its_trial_run_again(cluster, tmp_path):
+    settings = CampaignSettings(
+        duration=DURATION, tracker="oracle", outside_share=0.1, strategies=TWO
+    )
+    killed = []
+    with Client(cluster.scheduler_address) as client:
+
+        def kill_a_busy_worker():
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not killed:
+                busy = [w for w, keys in client.processing().items() if keys]
+                if busy:
+                    pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
+                    if client.processing().get(busy[0]):  # still in a trial: SIGKILL it
+                        os.kill(pid, signal.SIGKILL)
+                        killed.append(pid)
+                time.sleep(0.2)
+
+        killer = threading.Thread(target=kill_a_busy_worker, daemon=True)
+        killer.start()
+        run = run_campaign(
+            tmp_path, range(2000, 2002), settings, scheduler=cluster.scheduler_address
+        )
+        killer.join()
+        assert killed  # the trial's worker died under it
+        client.wait_for_workers(2, timeout=120)  # the nanny restarts it for the next tests
+    rows = run.rows
+    assert len(rows) == 4 and (rows["verdict"] == "pass").all() and rows["error"].isna().all()
 
 
 def test_campaign_cli_passes_a_clean_campaign(cluster, tmp_path, capsys):
