@@ -42,9 +42,12 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def mean_interval(values, low_bound: float = 0.0) -> tuple[float, float, float]:
-    """(mean, low, high): the Student-t 95 % interval of the mean (NaN if undefined), its low
-    end clipped at low_bound (the figures here are fractions, never negative)."""
+def mean_interval(
+    values, low_bound: float = 0.0, high_bound: float = math.inf
+) -> tuple[float, float, float]:
+    """(mean, low, high): the Student-t 95 % interval of the mean (NaN if undefined), clipped to
+    [low_bound, high_bound] (the figures here are fractions: never negative, and the idle
+    fraction never above 1)."""
     x = pd.to_numeric(pd.Series(values), errors="coerce").to_numpy(float)
     x = x[np.isfinite(x)]
     if x.size == 0:
@@ -53,7 +56,7 @@ def mean_interval(values, low_bound: float = 0.0) -> tuple[float, float, float]:
     if x.size == 1:
         return mean, math.nan, math.nan
     half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return mean, max(low_bound, mean - half), mean + half
+    return mean, max(low_bound, mean - half), min(high_bound, mean + half)
 
 
 def margins(rows: pd.DataFrame) -> np.ndarray:
@@ -77,7 +80,7 @@ def group_stats(rows: pd.DataFrame) -> dict:
         "violation_rate_ci": wilson(violations, len(judged)),
         "lowest_margin_m": float(m.min()) if m.size else math.nan,
         "throughput_kept": mean_interval(judged["throughput_kept"]),
-        "idle_fraction": mean_interval(judged["idle_fraction"]),
+        "idle_fraction": mean_interval(judged["idle_fraction"], 0.0, 1.0),
         "margins": m,
     }
 

@@ -3,9 +3,10 @@
 The trials (seed x strategy, experiments/campaign_trials.py) are submitted to a Dask cluster:
 a ``LocalCluster`` of ``workers`` single-threaded worker processes on this machine, or an
 existing cluster at ``scheduler`` (``tcp://host:8786``), whose workers must be able to import
-this package. Each trial is a task with ``retries``: a worker that dies (killed, out of memory)
-has its trial re-run elsewhere, and a trial whose retries are exhausted is recorded as an error
-row, as is a trial that raises (campaign_trials.run_row). No trial is dropped.
+this package. A trial whose worker dies (killed, out of memory) is run again on another worker:
+the scheduler reschedules it (up to its ``allowed-failures``), and the task's ``retries`` come
+on top. A trial that still cannot finish is recorded as an error row, as is a trial that raises
+(campaign_trials.run_row never does). No trial is dropped.
 
 Rows are flushed to the campaign directory (experiments/campaign_store.py) every
 ``flush_every`` rows and on any exit, Ctrl-C included; a campaign started again on the same
@@ -25,7 +26,7 @@ from experiments import cli
 from experiments.campaign_store import CampaignStore
 from experiments.campaign_trials import TrialSpec, base_row, error_columns, run_row
 
-RETRIES = 2  # re-runs of a trial whose worker died
+RETRIES = 2  # the task's retries, on top of the scheduler's rescheduling of lost workers
 FLUSH_EVERY = 8  # rows per part file
 
 

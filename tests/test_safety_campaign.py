@@ -146,6 +146,7 @@ def test_wilson_and_t_intervals_against_hand_computed_values():
         and lo == pytest.approx(-0.48414, abs=1e-4)
     )
     assert mean_interval([1.0, 2.0, 3.0])[1] == 0.0  # fractions: clipped at 0
+    assert mean_interval([0.1, 0.9, 0.95], 0.0, 1.0)[2] == 1.0  # and the idle fraction at 1
 
 
 # ------------------------------------------------------------------------------ campaign
