@@ -34,7 +34,11 @@ from experiments.scenario_generator import OUTSIDE_SHARE
 
 
 def build_parser() -> cli.Parser:
-    parser = cli.Parser(prog="ssm-campaign", description=__doc__.splitlines()[0])
+    parser = cli.Parser(
+        prog="ssm-campaign",
+        description=__doc__.splitlines()[0],
+        epilog="ssm-campaign report RESULTS: the Markdown table and plots of a campaign",
+    )
     parser.add_argument("--count", type=int, default=200, help="number of seeds")
     parser.add_argument("--seed", type=int, default=1, help="the first seed")
     parser.add_argument("--duration", type=float, default=30.0, help="simulated s per trial")
@@ -81,7 +85,7 @@ def build_report_parser() -> cli.Parser:
     )
     parser.add_argument("results", type=Path, help="a campaign directory or its trials.parquet")
     parser.add_argument(
-        "--out", type=Path, default=None, help="directory for the report (default: RESULTS')"
+        "--out", type=Path, default=None, help="directory for the report; None: RESULTS' own"
     )
     return parser
 
