@@ -7,8 +7,9 @@ In the campaign directory:
   temporary name and renamed, so a part on disk is always complete. A campaign that is
   interrupted (Ctrl-C, a killed driver, a lost machine) loses at most the rows it had not yet
   flushed; the next run with the same directory skips every (seed, strategy) already present;
-* ``campaign.json``: the settings every row was produced with; a resume with other settings is
-  refused.
+* ``campaign.json``: the settings every row was produced with; a resume with another duration,
+  tracker or outside share, or with another override under a strategy's name, is refused (a
+  run may add strategies, or run some of them).
 
 :meth:`CampaignStore.merge` folds the parts into the table (the newest row of a pair wins,
 which is how a re-run error row is replaced) and deletes them.
@@ -68,20 +69,33 @@ class CampaignStore:
         self._serial = 0
 
     def check_settings(self, settings: dict) -> None:
-        """Records the settings, or raises ValueError if the directory holds other ones."""
+        """Records the settings, or raises ValueError if the directory holds other ones.
+
+        ``strategies`` (name -> override) may grow: a run may add strategies or run a subset,
+        but a name must keep its override."""
         path = self.out_dir / SETTINGS
+        merged = dict(settings)
         if path.exists():
             old = json.loads(path.read_text())
-            changed = sorted(k for k in settings if old.get(k) != settings[k])
+            changed = sorted(k for k in settings if k != "strategies" and old.get(k) != settings[k])
+            strategies = dict(old.get("strategies", {}))
+            changed += sorted(
+                f"strategy {name}"
+                for name, overrides in settings.get("strategies", {}).items()
+                if strategies.get(name, overrides) != overrides
+            )
             if changed:
                 raise ValueError(
                     f"{self.out_dir} holds a campaign with other settings ({', '.join(changed)}); "
                     "use another --out or the same settings to resume it"
                 )
-            return
+            strategies.update(settings.get("strategies", {}))
+            merged["strategies"] = strategies
+            if merged == old:
+                return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(settings, indent=2, sort_keys=True) + "\n")
+        tmp.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
         os.replace(tmp, path)
 
     def _part_paths(self) -> list[Path]:

@@ -149,6 +149,21 @@ def test_wilson_and_t_intervals_against_hand_computed_values():
     assert mean_interval([0.1, 0.9, 0.95], 0.0, 1.0)[2] == 1.0  # and the idle fraction at 1
 
 
+def test_a_campaign_directory_keeps_its_settings(tmp_path):
+    store = CampaignStore(tmp_path)
+    settings = {"duration": 3.0, "tracker": "oracle", "outside_share": 0.1, "strategies": TWO}
+    store.check_settings(settings)
+    store.check_settings(settings)
+    store.check_settings(settings | {"strategies": {"stop_only": TWO["stop_only"]}})  # a subset
+    more = TWO | {"stop_only_static": STRATEGIES["stop_only_static"]}
+    store.check_settings(settings | {"strategies": more})  # one more strategy
+    assert json.loads((tmp_path / "campaign.json").read_text())["strategies"] == more
+    with pytest.raises(ValueError, match="duration"):
+        store.check_settings(settings | {"duration": 4.0})
+    with pytest.raises(ValueError, match="strategy slow_zone"):
+        store.check_settings(settings | {"strategies": {"slow_zone": "{ssm: {slow_margin: 1}}"}})
+
+
 # ------------------------------------------------------------------------------ campaign
 @pytest.fixture(scope="module")
 def cluster():
