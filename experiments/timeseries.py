@@ -45,9 +45,12 @@ COLUMNS = {
     "reason": ("reason", "why: NONE, SEPARATION, LATCHED, OCCLUSION, STARTUP, ..."),
     "lamp_red": ("lamp_red", "the robot's red lamp (1 lit)"),
     "paused": ("paused", "the robot interface is paused (1)"),
+    "arrivals": ("arrivals", "the motion task's arrivals at its targets so far (a counter)"),
+    "dwelling": ("dwelling", "the robot is at rest at a station for the task's dwell (1)"),
 }
 DISTANCE_COLUMNS = ("distance", "tcp_distance")
-FLAG_COLUMNS = ("lamp_red", "paused")  # 0 or 1
+FLAG_COLUMNS = ("lamp_red", "paused", "dwelling")  # 0 or 1
+COUNT_COLUMNS = ("arrivals",)  # whole numbers
 
 
 def _name(enum, code: int) -> str:
@@ -70,6 +73,8 @@ def readable_table(series: dict) -> pd.DataFrame:
             columns[header] = [_name(StopReason, c) for c in values]
         elif key in FLAG_COLUMNS:
             columns[header] = (np.asarray(values, float) > 0.5).astype(int)
+        elif key in COUNT_COLUMNS:
+            columns[header] = np.rint(np.nan_to_num(np.asarray(values, float))).astype(int)
         else:
             values = np.asarray(values, float).copy()
             values[~np.isfinite(values)] = np.nan
