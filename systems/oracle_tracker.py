@@ -21,6 +21,7 @@ from systems.formats import (
     tracks_size,
 )
 from systems.geometry2d import Pose2d
+from systems.kernel_tools import jit
 
 
 @dc.dataclass
@@ -53,44 +54,83 @@ def oracle_tracks(
     t: float, people_rows: np.ndarray, X_RW: Pose2d, config: OracleTracker, sample_index: int
 ) -> np.ndarray:
     """The tracked-objects vector for the people rows (in W) sampled at time t."""
-    people_rows = np.asarray(people_rows).reshape(-1, NUM_PERSON_FIELDS)
-    people_rows = people_rows[people_rows[:, PERSON["valid"]] > 0.5]
-    n = people_rows.shape[0]
-    if n > config.max_objects:
-        return pack_tracks(t, True, np.zeros((n, NUM_TRACK_FIELDS)), config.max_objects)  # raises
     out = np.zeros(tracks_size(config.max_objects))
-    out[:3] = (t, 1.0, n)
-    if n:
-        # The rows are written in place (formats.pack_tracks' layout), columns by slice.
-        body = out[len(TRACK_HEADER) : len(TRACK_HEADER) + n * NUM_TRACK_FIELDS].reshape(
-            n, NUM_TRACK_FIELDS
-        )
-        p_R = X_RW.transform(people_rows[:, _PERSON_XY])
-        v_R = X_RW.rotate(people_rows[:, _PERSON_VXY])
-        if config.position_noise > 0:
-            rng = np.random.default_rng([config.seed, sample_index])
-            p_R = p_R + rng.normal(0.0, config.position_noise, p_R.shape)
-        variance = max(config.position_noise, 1e-3) ** 2
-        body[:, TRACK["valid"]] = 1.0
-        body[:, TRACK["id"]] = people_rows[:, PERSON["id"]]
-        body[:, _TRACK_XY] = p_R
-        body[:, _TRACK_VXY] = v_R
-        body[:, TRACK["radius"]] = config.radius
-        body[:, TRACK["stamp"]] = t
-        body[:, TRACK["var_x"]] = variance
-        body[:, TRACK["var_y"]] = variance
-        body[:, _TRACK_VAR_V] = variance * config.rate_hz**2
+    OracleSampler(config, X_RW).sample_into(t, people_rows, sample_index, out)
     return out
 
 
-# Adjacent fields, written by slice.
-_PERSON_XY = [PERSON["x"], PERSON["y"]]
-_PERSON_VXY = [PERSON["vx"], PERSON["vy"]]
-_TRACK_XY = slice(TRACK["x"], TRACK["y"] + 1)
-_TRACK_VXY = slice(TRACK["vx"], TRACK["vy"] + 1)
-_TRACK_VAR_V = slice(TRACK["var_vx"], TRACK["var_vy"] + 1)
-assert TRACK["y"] == TRACK["x"] + 1 and TRACK["vy"] == TRACK["vx"] + 1
-assert TRACK["var_vy"] == TRACK["var_vx"] + 1
+class OracleSampler:
+    """oracle_tracks on preallocated arrays: one compiled call per sample."""
+
+    def __init__(self, config: OracleTracker, X_RW: Pose2d):
+        self._config = config
+        self._R = np.ascontiguousarray(X_RW.rotation())
+        self._p = X_RW.translation()
+        self._variance = max(config.position_noise, 1e-3) ** 2
+        self._var_v = self._variance * config.rate_hz**2
+        self._no_noise = np.zeros((0, 2))
+
+    def sample_into(self, t: float, people_rows, sample_index: int, out: np.ndarray) -> None:
+        """Writes the tracked-objects vector (tracks_size(max_objects)) into out."""
+        config = self._config
+        people = np.ascontiguousarray(people_rows, dtype=float).ravel()
+        if people.size % NUM_PERSON_FIELDS:
+            raise ValueError(f"people vector of size {people.size} is not whole rows")
+        n = int(np.count_nonzero(people[PERSON["valid"] :: NUM_PERSON_FIELDS] > 0.5))
+        if n > config.max_objects:
+            pack_tracks(t, True, np.zeros((n, NUM_TRACK_FIELDS)), config.max_objects)  # raises
+        noise = self._no_noise
+        if config.position_noise > 0 and n:
+            rng = np.random.default_rng([config.seed, sample_index])
+            noise = rng.normal(0.0, config.position_noise, (n, 2))
+        _write_tracks(
+            t, people, self._R, self._p, config.radius, self._variance, self._var_v, noise, out
+        )
+
+
+@jit
+def _write_tracks(t, people, R, p, radius, variance, var_v, noise, out):
+    """The valid people rows of `people` as tracks in R, into out (see oracle_tracks)."""
+    out[:] = 0.0
+    out[0], out[1] = t, 1.0
+    n = 0
+    for i in range(people.size // _NUM_PERSON_FIELDS):
+        row = people[i * _NUM_PERSON_FIELDS : (i + 1) * _NUM_PERSON_FIELDS]
+        if not row[_P_VALID] > 0.5:
+            continue
+        x, y, vx, vy = row[_P_X], row[_P_Y], row[_P_VX], row[_P_VY]
+        body = out[_HEADER + n * _NUM_TRACK_FIELDS : _HEADER + (n + 1) * _NUM_TRACK_FIELDS]
+        body[_T_VALID] = 1.0
+        body[_T_ID] = row[_P_ID]
+        body[_T_X] = x * R[0, 0] + y * R[0, 1] + p[0]
+        body[_T_Y] = x * R[1, 0] + y * R[1, 1] + p[1]
+        if noise.shape[0]:
+            body[_T_X] += noise[n, 0]
+            body[_T_Y] += noise[n, 1]
+        body[_T_VX] = vx * R[0, 0] + vy * R[0, 1]
+        body[_T_VY] = vx * R[1, 0] + vy * R[1, 1]
+        body[_T_RADIUS] = radius
+        body[_T_STAMP] = t
+        body[_T_VAR_X] = variance
+        body[_T_VAR_Y] = variance
+        body[_T_VAR_VX] = var_v
+        body[_T_VAR_VY] = var_v
+        n += 1
+    out[2] = n
+
+
+# The field indices, as constants of the compiled kernel.
+_HEADER = len(TRACK_HEADER)
+_NUM_PERSON_FIELDS, _NUM_TRACK_FIELDS = NUM_PERSON_FIELDS, NUM_TRACK_FIELDS
+_P_VALID, _P_ID, _P_X, _P_Y, _P_VX, _P_VY = (
+    PERSON[k] for k in ("valid", "id", "x", "y", "vx", "vy")
+)
+_T_VALID, _T_ID, _T_X, _T_Y, _T_VX, _T_VY, _T_RADIUS, _T_STAMP = (
+    TRACK[k] for k in ("valid", "id", "x", "y", "vx", "vy", "radius", "stamp")
+)
+_T_VAR_X, _T_VAR_Y, _T_VAR_VX, _T_VAR_VY = (
+    TRACK[k] for k in ("var_x", "var_y", "var_vx", "var_vy")
+)
 
 
 class OracleTrackerSystem(LeafSystem):
@@ -113,6 +153,8 @@ class OracleTrackerSystem(LeafSystem):
         config.validate()
         self._config = config
         self._X_RW = X_RW or Pose2d()
+        self._sampler = OracleSampler(config, self._X_RW)
+        self._buffer = np.zeros(tracks_size(config.max_objects))
         self._people = self.DeclareVectorInputPort("people", max_people * NUM_PERSON_FIELDS)
         initial = np.zeros(tracks_size(config.max_objects))  # stamp 0, unhealthy
         self._state = self.DeclareDiscreteState(BasicVector(initial))
@@ -122,5 +164,5 @@ class OracleTrackerSystem(LeafSystem):
     def _Update(self, context, discrete_state):
         t = context.get_time()
         index = round(t * self._config.rate_hz)
-        tracks = oracle_tracks(t, self._people.Eval(context), self._X_RW, self._config, index)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(tracks)
+        self._sampler.sample_into(t, self._people.Eval(context), index, self._buffer)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._buffer)

@@ -6,6 +6,7 @@ fixed legs that does not walk; a walker's legs swing through a gait cycle.
 Positions are in the world frame W.
 """
 
+import bisect
 import dataclasses as dc
 import math
 
@@ -71,14 +72,19 @@ class PersonConfig:
 
 
 class PathTrajectory:
-    """A piecewise trapezoidal motion along a polyline, evaluated analytically."""
+    """A piecewise trapezoidal motion along a polyline, evaluated analytically.
+
+    The segments are held as Python floats and found by bisection, so one
+    evaluation allocates nothing (People evaluates every person at every
+    sample).
+    """
 
     def __init__(self, config: PersonConfig):
-        self._segments = []  # (t_start, p_start, unit, length, v_cruise, accel, t_move, dwell)
+        # (t_start, p_start x, y, unit x, y, length, v_cruise, accel, t_move, dwell, distance)
+        self._segments: list[tuple[float, ...]] = []
         waypoints = [np.asarray(w, float) for w in config.waypoints]
         t = config.start_time
         distance = 0.0
-        self._cum_distance = []
         for _ in range(config.repeat):
             for k in range(len(waypoints) - 1):
                 p0, p1 = waypoints[k], waypoints[k + 1]
@@ -91,53 +97,72 @@ class PathTrajectory:
                 else:
                     v = math.sqrt(length * a)
                     t_move = 2 * v / a
-                self._segments.append((t, p0, unit, length, v, a, t_move, config.dwells[k]))
-                self._cum_distance.append(distance)
+                dwell = config.dwells[k]
+                self._segments.append(
+                    tuple(float(x) for x in (t, *p0, *unit, length, v, a, t_move, dwell, distance))
+                )
                 distance += length
                 t += t_move + config.dwells[k]
-        self._start = np.asarray(waypoints[0], float)
-        self._end = waypoints[-1]
+        # When each segment's motion and dwell end (the segment holds until then).
+        self._ends = [s[0] + s[8] + s[9] for s in self._segments]
+        self._start = tuple(float(x) for x in waypoints[0])
         self._t_end = t
-        self._total_distance = distance
-        self.heading0 = self._segments[0][2] if self._segments else np.array([1.0, 0.0])
+        first = self._segments[0] if self._segments else None
+        self.heading0_xy = (first[3], first[4]) if first else (1.0, 0.0)
+        self.heading0 = np.array(self.heading0_xy)
 
     @property
     def end_time(self) -> float:
         """When the path has been completed."""
         return self._t_end
 
+    def evaluate_floats(self, t: float) -> tuple[float, float, float, float, float, float, float]:
+        """(x, y, vx, vy, distance travelled, heading x, heading y) at time t."""
+        segments = self._segments
+        if not segments or t <= segments[0][0]:
+            return (*self._start, 0.0, 0.0, 0.0, *self.heading0_xy)
+        # The first segment not yet over at t (its motion and dwell), else the last.
+        index = min(bisect.bisect_right(self._ends, t), len(segments) - 1)
+        t0, x0, y0, ux, uy, length, v, a, t_move, _, cum = segments[index]
+        tau = min(max(t - t0, 0.0), t_move)
+        t_acc = v / a
+        if tau < t_acc:
+            s, speed = 0.5 * a * tau * tau, a * tau
+        elif tau <= t_move - t_acc:
+            s, speed = 0.5 * v * t_acc + v * (tau - t_acc), v
+        else:
+            remaining = t_move - tau
+            s, speed = length - 0.5 * a * remaining * remaining, a * remaining
+        if t - t0 > t_move:
+            s, speed = length, 0.0
+        return (x0 + s * ux, y0 + s * uy, speed * ux, speed * uy, cum + s, ux, uy)
+
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """Returns (p, v, distance travelled, heading unit vector) at time t."""
-        if not self._segments or t <= self._segments[0][0]:
-            return self._start.copy(), np.zeros(2), 0.0, self.heading0
-        for index, (t0, p0, unit, length, v, a, t_move, dwell) in enumerate(self._segments):
-            if t >= t0 + t_move + dwell and index + 1 < len(self._segments):
-                continue
-            tau = min(max(t - t0, 0.0), t_move)
-            t_acc = v / a
-            if tau < t_acc:
-                s, speed = 0.5 * a * tau * tau, a * tau
-            elif tau <= t_move - t_acc:
-                s, speed = 0.5 * v * t_acc + v * (tau - t_acc), v
-            else:
-                remaining = t_move - tau
-                s, speed = length - 0.5 * a * remaining * remaining, a * remaining
-            if t - t0 > t_move:
-                s, speed = length, 0.0
-            return p0 + s * unit, speed * unit, self._cum_distance[index] + s, unit
-        return self._end.copy(), np.zeros(2), self._total_distance, self._segments[-1][2]
+        x, y, vx, vy, distance, hx, hy = self.evaluate_floats(t)
+        return np.array([x, y]), np.array([vx, vy]), distance, np.array([hx, hy])
+
+
+def _legs_floats(config: PersonConfig, x, y, distance, hx, hy) -> tuple[float, ...]:
+    """(x1, y1, x2, y2): the centres of the two legs of a person at (x, y) facing (hx, hy)."""
+    half = config.leg_spacing / 2
+    lx, ly = -hy * half, hx * half
+    if config.kind == "walker":
+        # Each step advances one stride; the legs swing in antiphase fore and aft.
+        phase = math.pi * distance / config.stride_length
+        amplitude = 0.5 * config.stride_length * 0.5 * math.sin(phase)
+        sx, sy = amplitude * hx, amplitude * hy
+    else:
+        sx = sy = 0.0
+    return (x + lx + sx, y + ly + sy, x - lx - sx, y - ly - sy)
 
 
 def leg_positions(config: PersonConfig, p: np.ndarray, distance: float, heading: np.ndarray):
     """Centres of the two legs, (2, 2), for a person at p facing `heading`."""
-    lateral = np.array([-heading[1], heading[0]]) * (config.leg_spacing / 2)
-    if config.kind == "walker":
-        # Each step advances one stride; the legs swing in antiphase fore and aft.
-        phase = math.pi * distance / config.stride_length
-        swing = 0.5 * config.stride_length * 0.5 * math.sin(phase) * heading
-    else:
-        swing = np.zeros(2)
-    return np.array([p + lateral + swing, p - lateral - swing])
+    x1, y1, x2, y2 = _legs_floats(
+        config, float(p[0]), float(p[1]), distance, float(heading[0]), float(heading[1])
+    )
+    return np.array([[x1, y1], [x2, y2]])
 
 
 class People(LeafSystem):
@@ -187,11 +212,16 @@ class People(LeafSystem):
     def people_at(self, t: float) -> np.ndarray:
         """The people rows at time t."""
         rows = np.zeros((self._max_people, NUM_PERSON_FIELDS))
+        self._fill_people(t, rows.ravel())
+        return rows
+
+    def _fill_people(self, t: float, out: np.ndarray) -> None:
+        """Writes the people rows at time t into out (zeroed, max_people * fields)."""
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
             if self._present(config, path, t):
-                p, v, _, _ = path.evaluate(t)
-                rows[i] = [1.0, config.id, p[0], p[1], v[0], v[1]]
-        return rows
+                x, y, vx, vy, _, _, _ = path.evaluate_floats(t)
+                k = i * NUM_PERSON_FIELDS
+                out[k : k + NUM_PERSON_FIELDS] = (1.0, config.id, x, y, vx, vy)
 
     @staticmethod
     def _present(config: PersonConfig, path: PathTrajectory, t: float) -> bool:
@@ -202,17 +232,27 @@ class People(LeafSystem):
     def legs_at(self, t: float) -> np.ndarray:
         """The leg rows at time t."""
         rows = np.zeros((2 * self._max_people, NUM_LEG_FIELDS))
+        self._fill_legs(t, rows.ravel())
+        return rows
+
+    def _fill_legs(self, t: float, out: np.ndarray) -> None:
+        """Writes the leg rows at time t into out (zeroed, 2 * max_people * fields)."""
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
             if not self._present(config, path, t):
                 continue
-            p, _, distance, heading = path.evaluate(t)
-            heading = path.heading0 if config.kind == "mannequin" else heading
-            for j, leg in enumerate(leg_positions(config, p, distance, heading)):
-                rows[2 * i + j] = [1.0, leg[0], leg[1], config.leg_radius]
-        return rows
+            x, y, _, _, distance, hx, hy = path.evaluate_floats(t)
+            if config.kind == "mannequin":
+                hx, hy = path.heading0_xy
+            x1, y1, x2, y2 = _legs_floats(config, x, y, distance, hx, hy)
+            k, r = 2 * i * NUM_LEG_FIELDS, config.leg_radius
+            out[k : k + 2 * NUM_LEG_FIELDS] = (1.0, x1, y1, r, 1.0, x2, y2, r)
 
     def _CalcPeople(self, context, output):
-        output.SetFromVector(self.people_at(context.get_time()).ravel())
+        out = output.get_mutable_value()
+        out[:] = 0.0
+        self._fill_people(context.get_time(), out)
 
     def _CalcLegs(self, context, output):
-        output.SetFromVector(self.legs_at(context.get_time()).ravel())
+        out = output.get_mutable_value()
+        out[:] = 0.0
+        self._fill_legs(context.get_time(), out)

@@ -20,6 +20,7 @@ from systems.formats import (
     pack_robot_circles,
     unpack_robot_status,
 )
+from systems.kernel_tools import jit
 from systems.robot_kinematics import RobotKinematics
 
 
@@ -47,35 +48,82 @@ class RobotTrackingParams:
             raise ValueError(f"{where}.max_gap: must be > 0")
 
 
+@jit
+def _difference(status, previous, xyz, radii, max_gap, circles, latest):
+    """One report into the circles; see CircleVelocityEstimator.update.
+
+    status: the report; previous: [stamp, x0, y0, ..., x3, y3] of the last
+    accepted report; xyz: (4, 3) points by FK, of which row 0 (the TCP) is
+    replaced by the reported TCP position. Writes the circles vector
+    (formats.ROBOT_CIRCLES) and the new [stamp, xy...] into latest.
+    """
+    stamp = status[0]
+    dt = stamp - previous[0]
+    finite = True
+    for k in range(xyz.shape[0]):
+        x = status[1] if k == 0 else xyz[k, 0]
+        y = status[2] if k == 0 else xyz[k, 1]
+        latest[1 + 2 * k] = x
+        latest[2 + 2 * k] = y
+        finite = finite and np.isfinite(x) and np.isfinite(y)
+    valid = np.isfinite(previous[0]) and 0.0 < dt <= max_gap and finite
+    latest[0] = stamp
+    circles[0] = stamp
+    circles[1] = 1.0 if valid else 0.0
+    for k in range(xyz.shape[0]):
+        row = 2 + 5 * k
+        x, y = latest[1 + 2 * k], latest[2 + 2 * k]
+        circles[row] = x
+        circles[row + 1] = y
+        if valid:
+            circles[row + 2] = (x - previous[1 + 2 * k]) / dt
+            circles[row + 3] = (y - previous[2 + 2 * k]) / dt
+        else:
+            circles[row + 2] = 0.0
+            circles[row + 3] = 0.0
+        circles[row + 4] = radii[k]
+
+
 class CircleVelocityEstimator:
-    """Velocities of the robot points by differencing timestamped positions."""
+    """Velocities of the robot points by differencing timestamped positions.
+
+    Works on preallocated arrays: the results of ``update`` are views that the
+    next call overwrites.
+    """
 
     def __init__(self, kinematics: RobotKinematics, params: RobotTrackingParams):
         self._kinematics = kinematics
         self._params = params
+        self._radii = np.asarray(params.radii, float)
+        self._max_gap = float(params.max_gap)
+        self._xyz = np.zeros((NUM_ROBOT_CIRCLES, 3))
+        self._circles = np.zeros(ROBOT_CIRCLES_SIZE)
+        self._latest = np.zeros(1 + 2 * NUM_ROBOT_CIRCLES)
+        self._q = slice(ROBOT_STATUS_SIZE - kinematics.num_positions, ROBOT_STATUS_SIZE)
 
-    def positions(self, status: np.ndarray) -> np.ndarray:
-        """(4, 2) XY of the four points: the TCP from the reported pose, the rest by FK."""
-        _, tcp_pose, q = unpack_robot_status(status)
-        xy = self._kinematics.point_positions(q)[:, :2]
-        xy[0] = tcp_pose[:2]
-        return xy
+    def step(self, status: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(circles vector, [stamp, x0, y0, ..., x3, y3]) for `status` after `previous`.
+
+        status: a robot-status vector (float64); previous: the [stamp, xy...]
+        vector this returned for the last accepted report (stamp -inf before
+        any). Both results are this estimator's buffers.
+        """
+        self._kinematics.point_positions_into(status[self._q], self._xyz)
+        _difference(
+            status, previous, self._xyz, self._radii, self._max_gap, self._circles, self._latest
+        )
+        return self._circles, self._latest
 
     def update(
         self, status: np.ndarray, previous_stamp: float, previous_xy: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Returns (circles vector, xy) for a new report following a previous one."""
-        stamp = float(status[0])
-        xy = self.positions(status)
-        dt = stamp - previous_stamp
-        valid = bool(
-            np.isfinite(previous_stamp)
-            and 0.0 < dt <= self._params.max_gap
-            and np.all(np.isfinite(xy))
-        )
-        velocity = (xy - previous_xy) / dt if valid else np.zeros_like(xy)
-        circles = np.column_stack((xy, velocity, self._params.radii))
-        return pack_robot_circles(stamp, valid, circles), xy
+        status = np.asarray(status, float)
+        if status.size != ROBOT_STATUS_SIZE:
+            unpack_robot_status(status)  # raises
+        previous = np.concatenate(([previous_stamp], np.asarray(previous_xy, float).ravel()))
+        circles, latest = self.step(status, previous)
+        return circles.copy(), latest[1:].reshape(NUM_ROBOT_CIRCLES, 2).copy()
 
 
 class RobotCircles(LeafSystem):
@@ -128,16 +176,11 @@ class RobotCircles(LeafSystem):
     def _Update(self, context, discrete_state):
         status = self._status_port.Eval(context)
         previous = context.get_discrete_state(self._previous).get_value()
-        stamp = float(status[0])
-        if not np.isfinite(stamp) or stamp <= previous[0]:
-            return  # nothing new: the circles keep their (ageing) stamp
-        circles, xy = self._estimator.update(
-            status, previous[0], previous[1:].reshape(NUM_ROBOT_CIRCLES, 2)
-        )
+        if not previous[0] < status[0] < np.inf:
+            return  # nothing new (or a non-finite stamp): the circles keep their (ageing) stamp
+        circles, latest = self._estimator.step(status, previous)
         discrete_state.get_mutable_vector(self._circles).SetFromVector(circles)
-        discrete_state.get_mutable_vector(self._previous).SetFromVector(
-            np.concatenate(([stamp], xy.ravel()))
-        )
+        discrete_state.get_mutable_vector(self._previous).SetFromVector(latest)
 
     def _CalcExact(self, context, output):
         x = self._robot_state.Eval(context)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.formats import ROBOT_STATUS_SIZE, pack_robot_status
+from systems.formats import ROBOT_STATUS_SIZE
 from systems.robot_kinematics import RobotKinematics
 
 
@@ -44,13 +44,19 @@ class RobotStatusReporter(LeafSystem):
         initial = np.zeros(ROBOT_STATUS_SIZE)
         initial[0] = -np.inf
         self._status = self.DeclareDiscreteState(BasicVector(initial))
+        self._buffer = np.zeros(ROBOT_STATUS_SIZE)
+        if ROBOT_STATUS_SIZE != 7 + nq:
+            raise ValueError(f"robot status holds {ROBOT_STATUS_SIZE - 7} joints, the model {nq}")
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._Update)
         self.DeclareStateOutputPort("robot_status", self._status)
 
     def _Update(self, context, discrete_state):
-        q = self._state_port.Eval(context)[: self._nq]
+        # [stamp, tcp pose (6), q] (formats.pack_robot_status), in one preallocated vector.
+        status, nq = self._buffer, self._nq
+        status[7:] = self._state_port.Eval(context)[:nq]
         t = context.get_time()
         if self._state_period > 0:
             t = math.floor(t / self._state_period + 1e-9) * self._state_period
-        status = pack_robot_status(t, self._kinematics.tcp_pose(q), q)
+        status[0] = t
+        self._kinematics.tcp_pose_into(status[7:], status[1:7])
         discrete_state.get_mutable_vector(self._status).SetFromVector(status)
