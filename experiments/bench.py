@@ -363,13 +363,24 @@ def summary(report: dict) -> list[str]:
             f"ratio {row['ratio_to_skeleton_with_scene_graph']:.2f})  "
             f"RTF {row['realtime_factor']:.1f}"
         )
+    floor = {r["scenario"]: r["skeleton_cpu_per_sim_s"] for r in report.get("floor", [])}
+    for row in report.get("floor", []):
+        lines.append(
+            f"  {row['scenario']:<24} steps/sim-s {row['steps_per_sim_s']:.0f} "
+            f"(skeleton {row['skeleton_steps_per_sim_s']:.0f})"
+        )
     for trial in report.get("per_system_cpu", []):
-        floor = {r["scenario"]: r["skeleton_cpu_per_sim_s"] for r in report.get("floor", [])}
         base = floor.get(trial["scenario"])
         for name, row in trial["systems"].items():
             rel = f"  {row['cpu_per_sim_s'] / base:5.2f} x floor" if base else ""
             lines.append(
-                f"  {trial['scenario']:<24} {name:<22} {row['cpu_us_per_call']:9.1f} us/call{rel}"
+                f"  {trial['scenario']:<24} {name:<22} {row['cpu_us_per_call']:9.1f} us/call "
+                f"x{row['calls'] / trial['sim_seconds']:6.1f}/s{rel}"
+            )
+        if base:
+            lines.append(
+                f"  {trial['scenario']:<24} {'(outside the callbacks)':<22} "
+                f"{trial['outside_callbacks_cpu_per_sim_s'] / base:35.2f} x floor"
             )
     for row in report.get("tracker_per_scan", []):
         lines.append(f"tracker {row['people']:2d} people: median {row['median_ms']:.3f} ms")

@@ -9,9 +9,12 @@
   full diagram and of its skeleton, their ratio, and the real-time factors;
   also the skeleton with the plant's SceneGraph (the plant as it is with
   Meshcat), a floor that does not move when the lean plant does.
-* ``per_system_cost``: thread CPU time around every callback of every Python
+* ``per_system_cost``: thread CPU time inside every callback of every Python
   LeafSystem (update events and output calculations), per system and per
-  call. The timing shim wraps the callbacks as the systems declare them,
+  call, each callback's own time (a nested callback, such as the people
+  evaluated inside the oracle tracker's update, is booked to its own
+  system); what remains outside the callbacks; the simulator steps per
+  simulated second. The timing shim wraps the callbacks as the systems declare them,
   while the bench builds the diagram; library code is never changed, and the
   shim is removed when the diagram is built.
 """
@@ -46,28 +49,43 @@ _DECLARATIONS = {
 
 
 class CallbackTimer:
-    """Thread CPU time and call count per Python system, from the wrapped callbacks."""
+    """Thread CPU time and call count per Python system, from the wrapped callbacks.
 
-    def __init__(self):
+    A callback's time is its own: an input it evaluates that runs another
+    system's callback (the oracle tracker evaluating the people) is booked to
+    that system, not to both.
+    """
+
+    def __init__(self, clock=time.thread_time_ns):
+        """clock: nanoseconds (the thread CPU time; tests pass their own)."""
+        self._clock = clock
         self._ns: dict[int, int] = {}
         self._calls: dict[int, int] = {}
         self._systems: dict[int, LeafSystem] = {}
+        # The time of the nested callbacks of each running callback.
+        self._nested: list[int] = []
 
     def wrap(self, system, callback):
         key = id(system)
         self._systems[key] = system
         self._ns.setdefault(key, 0)
         self._calls.setdefault(key, 0)
-        clock = time.thread_time_ns
+        clock = self._clock
+
+        nested = self._nested
 
         @functools.wraps(callback)
         def timed(*args):
+            nested.append(0)
             start = clock()
             try:
                 return callback(*args)
             finally:
-                self._ns[key] += clock() - start
+                elapsed = clock() - start
+                self._ns[key] += elapsed - nested.pop()
                 self._calls[key] += 1
+                if nested:
+                    nested[-1] += elapsed
 
         return timed
 
@@ -213,10 +231,14 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
             sim.plant.GetMyMutableContextFromRoot(context), sim.robot_instance, x0
         )
         floor_sim.Initialize()
+        floor_sim.ResetStatistics()
         floors[with_geometry] = (skeleton, *_cpu_per_sim_second(floor_sim, duration))
+        steps = floor_sim.get_num_steps_taken() / duration
+        floors[with_geometry] += (steps,)
+    simulator.ResetStatistics()
     full_cpu, full_wall = _cpu_per_sim_second(simulator, duration)
-    skeleton, floor_cpu, floor_wall = floors[None]
-    _, scene_graph_cpu, _ = floors[True]
+    skeleton, floor_cpu, floor_wall, floor_steps = floors[None]
+    _, scene_graph_cpu, _, _ = floors[True]
     return {
         "scenario": scenario_name,
         "sim_seconds": duration,
@@ -228,6 +250,9 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
         "realtime_factor": 1.0 / full_wall,
         "skeleton_realtime_factor": 1.0 / floor_wall,
         "skeleton_systems": len(skeleton.GetSystems()),
+        # Simulator steps (distinct event times) per simulated second.
+        "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
+        "skeleton_steps_per_sim_s": floor_steps,
     }
 
 
@@ -239,6 +264,7 @@ def per_system_cost(scenario_name: str, duration: float, overrides: str | None =
         ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
     timer.reset()
+    simulator.ResetStatistics()
     total = time.thread_time()
     simulator.AdvanceTo(simulator.get_context().get_time() + duration)
     total = time.thread_time() - total
@@ -246,9 +272,14 @@ def per_system_cost(scenario_name: str, duration: float, overrides: str | None =
     for row in table.values():
         row["cpu_per_sim_s"] = row["cpu_s"] / duration
         row["share_of_total"] = row["cpu_s"] / total
+    in_callbacks = sum(row["cpu_s"] for row in table.values())
     return {
         "scenario": scenario_name,
         "sim_seconds": duration,
         "total_cpu_per_sim_s": total / duration,
+        # Everything but the Python callbacks: the C++ systems, the simulator's
+        # steps and event dispatch, and the callbacks' call overhead.
+        "outside_callbacks_cpu_per_sim_s": (total - in_callbacks) / duration,
+        "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
         "systems": dict(sorted(table.items(), key=lambda kv: -kv[1]["cpu_s"])),
     }

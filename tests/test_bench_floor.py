@@ -67,3 +67,35 @@ def test_timing_shim_times_every_python_system_and_leaves_leafsystem_unchanged()
         name for name, row in table.items() if row["calls"] == 0
     }
     assert 0 < sum(r["share_of_total"] for r in report["systems"].values()) <= 1.0
+
+
+class _Named:
+    def __init__(self, name):
+        self._name = name
+
+    def get_name(self):
+        return self._name
+
+
+def test_a_nested_callback_is_booked_to_its_own_system_only():
+    now = [0]
+    timer = CallbackTimer(clock=lambda: now[0])
+    inner_system, outer_system = _Named("people"), _Named("tracker")
+
+    def inner():
+        now[0] += 5
+
+    timed_inner = timer.wrap(inner_system, inner)
+
+    def outer():
+        now[0] += 3
+        timed_inner()
+        now[0] += 2
+        timed_inner()
+
+    timer.wrap(outer_system, outer)()
+    table = timer.table()
+    assert table["tracker"]["cpu_s"] == 5e-9 and table["tracker"]["calls"] == 1
+    assert table["people"]["cpu_s"] == 10e-9 and table["people"]["calls"] == 2
+    timed_inner()  # not nested
+    assert timer.table()["people"]["cpu_s"] == 15e-9
