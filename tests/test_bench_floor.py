@@ -3,6 +3,7 @@
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import DiscreteTimeDelay, VectorLogSink
+import pytest
 
 from experiments.bench_floor import CallbackTimer, per_system_cost, skeleton_of, timing_shim
 from ssm_diagram.builder import make_ssm_diagram
@@ -95,7 +96,7 @@ def test_a_nested_callback_is_booked_to_its_own_system_only():
 
     timer.wrap(outer_system, outer)()
     table = timer.table()
-    assert table["tracker"]["cpu_s"] == 5e-9 and table["tracker"]["calls"] == 1
-    assert table["people"]["cpu_s"] == 10e-9 and table["people"]["calls"] == 2
+    assert table["tracker"]["cpu_s"] == pytest.approx(5e-9) and table["tracker"]["calls"] == 1
+    assert table["people"]["cpu_s"] == pytest.approx(10e-9) and table["people"]["calls"] == 2
     timed_inner()  # not nested
-    assert timer.table()["people"]["cpu_s"] == 15e-9
+    assert timer.table()["people"]["cpu_s"] == pytest.approx(15e-9)
