@@ -13,7 +13,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import kernel_tools
 from systems.formats import LEG, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON
+from systems.kernel_tools import jit
 
 __all__ = ["LEG", "PERSON", "PathTrajectory", "People", "PersonConfig", "leg_positions"]
 
@@ -105,7 +107,8 @@ class PathTrajectory:
                 t += t_move + config.dwells[k]
         # When each segment's motion and dwell end (the segment holds until then).
         self._ends = [s[0] + s[8] + s[9] for s in self._segments]
-        self._start = tuple(float(x) for x in waypoints[0])
+        self.segments, self.ends = tuple(self._segments), tuple(self._ends)
+        self._start = self.start = tuple(float(x) for x in waypoints[0])
         self._t_end = t
         first = self._segments[0] if self._segments else None
         self.heading0_xy = (first[3], first[4]) if first else (1.0, 0.0)
@@ -165,6 +168,119 @@ def leg_positions(config: PersonConfig, p: np.ndarray, distance: float, heading:
     return np.array([[x1, y1], [x2, y2]])
 
 
+# The compiled evaluation of every person at once. PathTrajectory.evaluate_floats
+# and _legs_floats are the reference; the kernels do the same arithmetic in the
+# same order (tests/test_people.py compares them bit for bit).
+
+# Columns of the per-person table.
+_START, _END, _LEAVE, _ID, _WALKER, _HALF, _STRIDE, _AMPLITUDE, _RADIUS = range(9)
+_X0, _Y0, _HX0, _HY0 = range(9, 13)
+
+
+@jit
+def _evaluate(t, segments, ends, first, count, table, i, out):
+    """out[:7] = PathTrajectory.evaluate_floats(t) of person i."""
+    a, n = first[i], count[i]
+    if n == 0 or t <= segments[a, 0]:
+        out[0], out[1] = table[i, _X0], table[i, _Y0]
+        out[2] = out[3] = out[4] = 0.0
+        out[5], out[6] = table[i, _HX0], table[i, _HY0]
+        return
+    index = a + min(np.searchsorted(ends[a : a + n], t, side="right"), n - 1)
+    row = segments[index]
+    t0, x0, y0, ux, uy, length = row[0], row[1], row[2], row[3], row[4], row[5]
+    v, acc, t_move, cum = row[6], row[7], row[8], row[10]
+    tau = min(max(t - t0, 0.0), t_move)
+    t_acc = v / acc
+    if tau < t_acc:
+        s, speed = 0.5 * acc * tau * tau, acc * tau
+    elif tau <= t_move - t_acc:
+        s, speed = 0.5 * v * t_acc + v * (tau - t_acc), v
+    else:
+        remaining = t_move - tau
+        s, speed = length - 0.5 * acc * remaining * remaining, acc * remaining
+    if t - t0 > t_move:
+        s, speed = length, 0.0
+    out[0], out[1] = x0 + s * ux, y0 + s * uy
+    out[2], out[3] = speed * ux, speed * uy
+    out[4], out[5], out[6] = cum + s, ux, uy
+
+
+@jit
+def _present(t, table, i):
+    if t < table[i, _START]:
+        return False
+    return not (table[i, _LEAVE] > 0.0 and t > table[i, _END])
+
+
+@jit
+def _people_into(t, segments, ends, first, count, table, work, out):
+    """The people rows at time t into out (max_people * NUM_PERSON_FIELDS)."""
+    out[:] = 0.0
+    for i in range(table.shape[0]):
+        if _present(t, table, i):
+            _evaluate(t, segments, ends, first, count, table, i, work)
+            k = i * _PERSON_FIELDS
+            out[k], out[k + 1] = 1.0, table[i, _ID]
+            out[k + 2], out[k + 3], out[k + 4], out[k + 5] = work[0], work[1], work[2], work[3]
+
+
+@jit
+def _legs_into(t, segments, ends, first, count, table, work, out):
+    """The leg rows at time t into out (2 * max_people * NUM_LEG_FIELDS)."""
+    out[:] = 0.0
+    for i in range(table.shape[0]):
+        if not _present(t, table, i):
+            continue
+        _evaluate(t, segments, ends, first, count, table, i, work)
+        x, y, distance, hx, hy = work[0], work[1], work[4], work[5], work[6]
+        if table[i, _WALKER] == 0.0:
+            hx, hy = table[i, _HX0], table[i, _HY0]
+        half = table[i, _HALF]
+        lx, ly = -hy * half, hx * half
+        if table[i, _WALKER] > 0.0:
+            phase = np.pi * distance / table[i, _STRIDE]
+            amplitude = table[i, _AMPLITUDE] * np.sin(phase)
+            sx, sy = amplitude * hx, amplitude * hy
+        else:
+            sx = sy = 0.0
+        k, r = 2 * i * _LEG_FIELDS, table[i, _RADIUS]
+        out[k], out[k + 1], out[k + 2], out[k + 3] = 1.0, x + lx + sx, y + ly + sy, r
+        out[k + 4], out[k + 5], out[k + 6], out[k + 7] = 1.0, x - lx - sx, y - ly - sy, r
+
+
+_PERSON_FIELDS, _LEG_FIELDS = NUM_PERSON_FIELDS, NUM_LEG_FIELDS
+
+
+class _PeopleTables:
+    """The people's paths packed for the kernels."""
+
+    def __init__(self, configs: list[PersonConfig], paths: list[PathTrajectory]):
+        rows = [segment for path in paths for segment in path.segments]
+        self.segments = np.array(rows, float).reshape(len(rows), 11)
+        self.ends = np.array([end for path in paths for end in path.ends], float)
+        self.count = np.array([len(path.segments) for path in paths], np.int64)
+        self.first = np.concatenate(([0], np.cumsum(self.count)[:-1])).astype(np.int64)
+        self.table = np.zeros((len(configs), 13))
+        for i, (config, path) in enumerate(zip(configs, paths, strict=True)):
+            self.table[i, :9] = (
+                config.start_time,
+                path.end_time,
+                1.0 if config.leave_at_end else 0.0,
+                config.id,
+                1.0 if config.kind == "walker" else 0.0,
+                config.leg_spacing / 2,
+                config.stride_length,
+                0.5 * config.stride_length * 0.5,
+                config.leg_radius,
+            )
+            self.table[i, 9:] = (*path.start, *path.heading0_xy)
+        self.work = np.zeros(7)
+
+    def arguments(self) -> tuple:
+        return (self.segments, self.ends, self.first, self.count, self.table, self.work)
+
+
 class People(LeafSystem):
     """Ground-truth people and their legs, as functions of time.
 
@@ -186,6 +302,9 @@ class People(LeafSystem):
         if len(configs) > self._max_people:
             raise ValueError(f"{len(configs)} people exceed max_people={self._max_people}")
         self._paths = [PathTrajectory(c) for c in self._configs]
+        self._tables = _PeopleTables(self._configs, self._paths).arguments()
+        self._num_fields_people = len(self._configs) * NUM_PERSON_FIELDS
+        self._num_fields_legs = 2 * len(self._configs) * NUM_LEG_FIELDS
         time_only = {self.time_ticket()}
         self.DeclareVectorOutputPort(
             "people",
@@ -216,7 +335,11 @@ class People(LeafSystem):
         return rows
 
     def _fill_people(self, t: float, out: np.ndarray) -> None:
-        """Writes the people rows at time t into out (zeroed, max_people * fields)."""
+        """Writes the people rows at time t into out (max_people * fields)."""
+        if kernel_tools.enabled():
+            _people_into(t, *self._tables, out[: self._num_fields_people])
+            return
+        out[: self._num_fields_people] = 0.0
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
             if self._present(config, path, t):
                 x, y, vx, vy, _, _, _ = path.evaluate_floats(t)
@@ -236,7 +359,11 @@ class People(LeafSystem):
         return rows
 
     def _fill_legs(self, t: float, out: np.ndarray) -> None:
-        """Writes the leg rows at time t into out (zeroed, 2 * max_people * fields)."""
+        """Writes the leg rows at time t into out (2 * max_people * fields)."""
+        if kernel_tools.enabled():
+            _legs_into(t, *self._tables, out[: self._num_fields_legs])
+            return
+        out[: self._num_fields_legs] = 0.0
         for i, (config, path) in enumerate(zip(self._configs, self._paths, strict=True)):
             if not self._present(config, path, t):
                 continue
@@ -249,10 +376,10 @@ class People(LeafSystem):
 
     def _CalcPeople(self, context, output):
         out = output.get_mutable_value()
-        out[:] = 0.0
+        out[self._num_fields_people :] = 0.0
         self._fill_people(context.get_time(), out)
 
     def _CalcLegs(self, context, output):
         out = output.get_mutable_value()
-        out[:] = 0.0
+        out[self._num_fields_legs :] = 0.0
         self._fill_legs(context.get_time(), out)

@@ -3,9 +3,12 @@
 import dataclasses as dc
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
+from systems import kernel_tools
 from systems.formats import LEG, NUM_LEG_FIELDS, NUM_PERSON_FIELDS, PERSON
 from systems.people import PathTrajectory, People, PersonConfig, leg_positions
 
@@ -264,3 +267,62 @@ def test_validate_names_the_field(changes, field):
 def test_defaults_validate():
     PersonConfig().validate()
     _straight().validate()
+
+
+_person = st.builds(
+    lambda kind, waypoints, speeds, dwells, start, leave, repeat, accel, spacing, stride: (
+        PersonConfig(
+            kind=kind,
+            waypoints=waypoints,
+            speeds=speeds[: len(waypoints) - 1],
+            dwells=dwells[: len(waypoints) - 1],
+            start_time=start,
+            leave_at_end=leave,
+            repeat=repeat,
+            acceleration=accel,
+            leg_spacing=spacing,
+            stride_length=stride,
+        )
+    ),
+    st.sampled_from(["mannequin", "walker"]),
+    st.lists(
+        st.lists(st.floats(-6.0, 6.0, allow_nan=False), min_size=2, max_size=2),
+        min_size=1,
+        max_size=5,
+    ),
+    st.lists(st.floats(0.05, 3.0), min_size=4, max_size=4),
+    st.lists(st.floats(0.0, 3.0), min_size=4, max_size=4),
+    st.floats(0.0, 5.0),
+    st.booleans(),
+    st.integers(1, 3),
+    st.floats(0.1, 5.0),
+    st.floats(0.0, 0.6),
+    st.floats(0.2, 1.2),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    people=st.lists(_person, min_size=1, max_size=4),
+    times=st.lists(st.floats(-1.0, 60.0, allow_nan=False), min_size=1, max_size=30),
+)
+def test_compiled_people_and_legs_equal_the_reference_bit_for_bit(people, times):
+    for i, config in enumerate(people):
+        config.id = i + 1
+    system = People(people, max_people=len(people) + 1)
+    ends = [system.end_time()]
+    for t in [*times, *ends, 0.0]:
+        compiled = system.people_at(t), system.legs_at(t)
+        with kernel_tools.reference():
+            reference = system.people_at(t), system.legs_at(t)
+        for a, b in zip(compiled, reference, strict=True):
+            np.testing.assert_array_equal(a, b)
+        # The system's ports give the same rows.
+        context = system.CreateDefaultContext()
+        context.SetTime(t)
+        np.testing.assert_array_equal(
+            system.GetOutputPort("people").Eval(context), reference[0].ravel()
+        )
+        np.testing.assert_array_equal(
+            system.GetOutputPort("legs").Eval(context), reference[1].ravel()
+        )
