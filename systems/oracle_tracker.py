@@ -76,27 +76,35 @@ class OracleSampler:
         people = np.ascontiguousarray(people_rows, dtype=float).ravel()
         if people.size % NUM_PERSON_FIELDS:
             raise ValueError(f"people vector of size {people.size} is not whole rows")
-        n = int(np.count_nonzero(people[PERSON["valid"] :: NUM_PERSON_FIELDS] > 0.5))
-        if n > config.max_objects:
-            pack_tracks(t, True, np.zeros((n, NUM_TRACK_FIELDS)), config.max_objects)  # raises
         noise = self._no_noise
-        if config.position_noise > 0 and n:
+        if config.position_noise > 0:
+            n = int(np.count_nonzero(people[PERSON["valid"] :: NUM_PERSON_FIELDS] > 0.5))
             rng = np.random.default_rng([config.seed, sample_index])
-            noise = rng.normal(0.0, config.position_noise, (n, 2))
-        _write_tracks(
+            noise = rng.normal(0.0, config.position_noise, (min(n, config.max_objects), 2))
+        n = _write_tracks(
             t, people, self._R, self._p, config.radius, self._variance, self._var_v, noise, out
         )
+        if n > config.max_objects:
+            pack_tracks(t, True, np.zeros((n, NUM_TRACK_FIELDS)), config.max_objects)  # raises
 
 
 @jit
 def _write_tracks(t, people, R, p, radius, variance, var_v, noise, out):
-    """The valid people rows of `people` as tracks in R, into out (see oracle_tracks)."""
+    """The valid people rows of `people` as tracks in R, into out (see oracle_tracks).
+
+    Returns the number of valid people; those beyond out's capacity are not
+    written (the caller raises).
+    """
     out[:] = 0.0
     out[0], out[1] = t, 1.0
+    capacity = (out.size - _HEADER) // _NUM_TRACK_FIELDS
     n = 0
     for i in range(people.size // _NUM_PERSON_FIELDS):
         row = people[i * _NUM_PERSON_FIELDS : (i + 1) * _NUM_PERSON_FIELDS]
         if not row[_P_VALID] > 0.5:
+            continue
+        if n >= capacity:
+            n += 1
             continue
         x, y, vx, vy = row[_P_X], row[_P_Y], row[_P_VX], row[_P_VY]
         body = out[_HEADER + n * _NUM_TRACK_FIELDS : _HEADER + (n + 1) * _NUM_TRACK_FIELDS]
@@ -117,6 +125,7 @@ def _write_tracks(t, people, R, p, radius, variance, var_v, noise, out):
         body[_T_VAR_VY] = var_v
         n += 1
     out[2] = n
+    return n
 
 
 # The field indices, as constants of the compiled kernel.
@@ -164,5 +173,6 @@ class OracleTrackerSystem(LeafSystem):
     def _Update(self, context, discrete_state):
         t = context.get_time()
         index = round(t * self._config.rate_hz)
-        self._sampler.sample_into(t, self._people.Eval(context), index, self._buffer)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(self._buffer)
+        people = self._people.EvalBasicVector(context).get_value()
+        self._sampler.sample_into(t, people, index, self._buffer)
+        discrete_state.set_value(self._state, self._buffer)

@@ -174,13 +174,13 @@ class RobotCircles(LeafSystem):
             )
 
     def _Update(self, context, discrete_state):
-        status = self._status_port.Eval(context)
-        previous = context.get_discrete_state(self._previous).get_value()
-        if not previous[0] < status[0] < np.inf:
+        status = self._status_port.EvalBasicVector(context)
+        previous = context.get_discrete_state(self._previous)
+        if not previous.GetAtIndex(0) < status.GetAtIndex(0) < np.inf:
             return  # nothing new (or a non-finite stamp): the circles keep their (ageing) stamp
-        circles, latest = self._estimator.step(status, previous)
-        discrete_state.get_mutable_vector(self._circles).SetFromVector(circles)
-        discrete_state.get_mutable_vector(self._previous).SetFromVector(latest)
+        circles, latest = self._estimator.step(status.get_value(), previous.get_value())
+        discrete_state.set_value(self._circles, circles)
+        discrete_state.set_value(self._previous, latest)
 
     def _CalcExact(self, context, output):
         x = self._robot_state.Eval(context)

@@ -53,10 +53,10 @@ class RobotStatusReporter(LeafSystem):
     def _Update(self, context, discrete_state):
         # [stamp, tcp pose (6), q] (formats.pack_robot_status), in one preallocated vector.
         status, nq = self._buffer, self._nq
-        status[7:] = self._state_port.Eval(context)[:nq]
+        status[7:] = self._state_port.EvalBasicVector(context).get_value()[:nq]
         t = context.get_time()
         if self._state_period > 0:
             t = math.floor(t / self._state_period + 1e-9) * self._state_period
         status[0] = t
         self._kinematics.tcp_pose_into(status[7:], status[1:7])
-        discrete_state.get_mutable_vector(self._status).SetFromVector(status)
+        discrete_state.set_value(self._status, status)

@@ -3,7 +3,10 @@
 import dataclasses as dc
 import itertools
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
@@ -290,3 +293,50 @@ def test_full_diagram_fd_tcp_velocity_tracks_exact_after_the_report_delay():
     # The robot did move (it resumes after the start-up dwell) and the comparison is not void.
     assert exact_vx.max() == pytest.approx(scenario.interface.programmed_speed, rel=0.05)
     assert max(aligned_errors) < 0.5 * max(naive_errors)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    q=st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=7, max_size=7),
+    rail=st.floats(-3.0, 3.0),
+)
+def test_compiled_kinematics_equal_the_plant(kinematics, nominal_q, q, rail):
+    assert kinematics.chain is not None
+    for joints in (np.array([rail, *q[1:]]), _rail(nominal_q, rail)):
+        points = np.zeros((NUM_ROBOT_CIRCLES, 3))
+        kinematics.point_positions_into(joints, points)
+        np.testing.assert_allclose(points, kinematics.point_positions(joints), rtol=0, atol=1e-12)
+        pose = np.zeros(6)
+        kinematics.tcp_pose_into(joints, pose)
+        reference = kinematics.tcp_pose(joints)
+        np.testing.assert_allclose(pose[:3], reference[:3], rtol=0, atol=1e-12)
+        # The same orientation; the same angles wherever they are well defined.
+        np.testing.assert_allclose(
+            RotationMatrix(RollPitchYaw(pose[3:])).matrix(),
+            RotationMatrix(RollPitchYaw(reference[3:])).matrix(),
+            rtol=0,
+            atol=1e-12,
+        )
+        if abs(abs(reference[4]) - np.pi / 2) > 1e-3 and np.all(
+            np.abs(np.abs(reference[3:]) - np.pi) > 1e-9
+        ):
+            np.testing.assert_allclose(pose[3:], reference[3:], rtol=0, atol=1e-9)
+
+
+def test_the_reporter_and_the_circles_use_the_compiled_kinematics(kinematics, nominal_q):
+    # The reporter's status and the circles' positions agree with the plant.
+    q = _rail(nominal_q, 0.4) + 0.05
+    reporter = RobotStatusReporter(kinematics, STATUS_RATE)
+    context = reporter.CreateDefaultContext()
+    context.SetTime(0.5)
+    reporter.get_input_port().FixValue(context, np.concatenate((q, np.zeros(q.size))))
+    context.SetDiscreteState(reporter.EvalUniquePeriodicDiscreteUpdate(context))
+    status = reporter.get_output_port().Eval(context)
+    np.testing.assert_array_equal(status[7:], q)
+    np.testing.assert_allclose(status[1:4], kinematics.tcp_pose(q)[:3], rtol=0, atol=1e-12)
+    system = RobotCircles(kinematics, RobotTrackingParams())
+    circles_context = system.CreateDefaultContext()
+    _, _, circles = _step(system, circles_context, 0.51, status)
+    expected = kinematics.point_positions(q)[:, :2]
+    expected[0] = status[1:3]
+    np.testing.assert_allclose(circles[:, :2], expected, rtol=0, atol=1e-12)
