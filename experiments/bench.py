@@ -367,7 +367,9 @@ def summary(report: dict) -> list[str]:
     for row in report.get("floor", []):
         lines.append(
             f"  {row['scenario']:<24} steps/sim-s {row['steps_per_sim_s']:.0f} "
-            f"(skeleton {row['skeleton_steps_per_sim_s']:.0f})"
+            f"(skeleton {row['skeleton_steps_per_sim_s']:.0f}); with the event schedule: "
+            f"skeleton {row['skeleton_with_event_schedule_cpu_per_sim_s']:.4f}, "
+            f"ratio {row['ratio_to_skeleton_with_event_schedule']:.2f}"
         )
     for trial in report.get("per_system_cpu", []):
         base = floor.get(trial["scenario"])

@@ -6,9 +6,12 @@
   initial value) in place of every output of every other system (the Python
   systems, the background-recording step).
 * ``trial_cost``: CPU seconds (thread CPU time) per simulated second of the
-  full diagram and of its skeleton, their ratio, and the real-time factors;
-  also the skeleton with the plant's SceneGraph (the plant as it is with
-  Meshcat), a floor that does not move when the lean plant does.
+  full diagram and of its skeleton, their ratio, and the real-time factors,
+  the simulators advancing in turn one simulated second at a time; also the
+  skeleton with the plant's SceneGraph (the plant as it is with Meshcat), a
+  floor that does not move when the lean plant does, and the skeleton with
+  the Python systems' event schedule (C++ holds stepping at their periodic
+  event times), the floor of any implementation at the report's rates.
 * ``per_system_cost``: thread CPU time inside every callback of every Python
   LeafSystem (update events and output calculations), per system and per
   call, each callback's own time (a nested callback, such as the people
@@ -31,6 +34,7 @@ from pydrake.systems.primitives import (
     DiscreteTimeDelay,
     LogVectorOutput,
     VectorLogSink,
+    ZeroOrderHold,
 )
 
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
@@ -64,6 +68,8 @@ class CallbackTimer:
         self._systems: dict[int, LeafSystem] = {}
         # The time of the nested callbacks of each running callback.
         self._nested: list[int] = []
+        # (period, offset) of every periodic event the shimmed systems declare.
+        self.periodic_events: list[tuple[float, float]] = []
 
     def wrap(self, system, callback):
         key = id(system)
@@ -116,6 +122,13 @@ def timing_shim(timer: CallbackTimer):
         keyword, position = _DECLARATIONS[name]
 
         def declare(self, *args, **kwargs):
+            if name.startswith("DeclarePeriodic"):
+                timer.periodic_events.append(
+                    (
+                        float(kwargs.get("period_sec", args[0] if args else 0.0)),
+                        float(kwargs.get("offset_sec", args[1] if len(args) > 1 else 0.0)),
+                    )
+                )
             if keyword in kwargs:
                 kwargs[keyword] = timer.wrap(self, kwargs[keyword])
             elif len(args) > position and callable(args[position]):
@@ -137,12 +150,20 @@ def _is_plant_group(name: str) -> bool:
     return name in ("plant", "scene_graph") or name.startswith("servo_")
 
 
-def skeleton_of(ssm: SsmDiagram, root_context, with_geometry: bool | None = None):
+def skeleton_of(
+    ssm: SsmDiagram,
+    root_context,
+    with_geometry: bool | None = None,
+    event_schedule: list[tuple[float, float]] = (),
+):
     """The all-C++ skeleton of `ssm` (see the module docstring); returns (diagram, plant).
 
     root_context: an initialised context of ssm.diagram; the constant sources
     hold the outputs' values in it. with_geometry: the plant's SceneGraph, as in
     ssm by default (see ssm_diagram/sim_devices.py: add_sim_plant).
+    event_schedule: (period, offset) pairs; each distinct one adds a
+    one-element C++ ZeroOrderHold, so that the skeleton steps at the Python
+    systems' event times too (the cost of the schedule itself).
     """
     scenario = ssm.scenario
     builder = DiagramBuilder()
@@ -197,23 +218,57 @@ def skeleton_of(ssm: SsmDiagram, root_context, with_geometry: bool | None = None
             builder.Connect(source, sim.desired_state)
         else:
             raise RuntimeError(f"skeleton: unexpected input {dst_name}[{in_index}]")
+    for k, (period, offset) in enumerate(sorted(set(event_schedule))):
+        hold = builder.AddNamedSystem(f"event_{k}", ZeroOrderHold(period, 1, offset))
+        zero = builder.AddNamedSystem(f"event_{k}_input", ConstantVectorSource(np.zeros(1)))
+        builder.Connect(zero.get_output_port(), hold.get_input_port())
     diagram = builder.Build()
     diagram.set_name("ssm_skeleton")
     return diagram, sim
 
 
-def _cpu_per_sim_second(simulator: Simulator, duration: float) -> tuple[float, float]:
-    """(thread CPU seconds, wall seconds) per simulated second of AdvanceTo(duration)."""
-    t0 = simulator.get_context().get_time()
-    cpu, wall = time.thread_time(), time.perf_counter()
-    simulator.AdvanceTo(t0 + duration)
-    cpu, wall = time.thread_time() - cpu, time.perf_counter() - wall
-    return cpu / duration, wall / duration
+def _interleaved_cost(simulators: dict, duration: float, chunk: float = 1.0) -> dict:
+    """Thread CPU and wall seconds per simulated second of each simulator.
+
+    The simulators advance in turn, `chunk` simulated seconds at a time, so a
+    change of the machine's load falls on all of them alike.
+    """
+    cpu = dict.fromkeys(simulators, 0.0)
+    wall = dict.fromkeys(simulators, 0.0)
+    for simulator in simulators.values():
+        simulator.ResetStatistics()
+    start = {name: s.get_context().get_time() for name, s in simulators.items()}
+    done = 0.0
+    while done < duration - 1e-9:
+        step = min(chunk, duration - done)
+        done += step
+        for name, simulator in simulators.items():
+            c, w = time.thread_time(), time.perf_counter()
+            simulator.AdvanceTo(start[name] + done)
+            cpu[name] += time.thread_time() - c
+            wall[name] += time.perf_counter() - w
+    return {
+        name: {
+            "cpu": cpu[name] / duration,
+            "wall": wall[name] / duration,
+            "steps": simulators[name].get_num_steps_taken() / duration,
+        }
+        for name in simulators
+    }
 
 
 def trial_cost(scenario_name: str, duration: float, overrides: str | None = None) -> dict:
-    """The full diagram's and its skeleton's CPU per simulated second, and their ratio."""
+    """The full diagram's and its skeletons' CPU per simulated second, and their ratios.
+
+    Three skeletons run interleaved with the full diagram: the skeleton (the
+    floor of the goals), the skeleton with the plant's SceneGraph, and the
+    skeleton with the Python systems' event schedule (a C++ hold at every
+    periodic event they declare).
+    """
     scenario = load_scenario(scenario_name, overrides)
+    timer = CallbackTimer()
+    with timing_shim(timer):  # only to read the declared event schedule
+        make_ssm_diagram(scenario)
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
     plant = ssm.system("plant")
@@ -221,9 +276,15 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
         plant.GetMyContextFromRoot(simulator.get_context()),
         plant.GetModelInstanceByName("testbed_robot"),
     )
-    floors = {}
-    for with_geometry in (None, True):
-        skeleton, sim = skeleton_of(ssm, simulator.get_context(), with_geometry)
+    simulators = {"full": simulator}
+    kept = []
+    variants = {
+        "skeleton": {},
+        "scene_graph": {"with_geometry": True},
+        "events": {"event_schedule": timer.periodic_events},
+    }
+    for name, options in variants.items():
+        skeleton, sim = skeleton_of(ssm, simulator.get_context(), **options)
         floor_sim = Simulator(skeleton)
         floor_sim.set_target_realtime_rate(0.0)
         context = floor_sim.get_mutable_context()
@@ -231,28 +292,27 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
             sim.plant.GetMyMutableContextFromRoot(context), sim.robot_instance, x0
         )
         floor_sim.Initialize()
-        floor_sim.ResetStatistics()
-        floors[with_geometry] = (skeleton, *_cpu_per_sim_second(floor_sim, duration))
-        steps = floor_sim.get_num_steps_taken() / duration
-        floors[with_geometry] += (steps,)
-    simulator.ResetStatistics()
-    full_cpu, full_wall = _cpu_per_sim_second(simulator, duration)
-    skeleton, floor_cpu, floor_wall, floor_steps = floors[None]
-    _, scene_graph_cpu, _, _ = floors[True]
+        simulators[name] = floor_sim
+        kept.append((skeleton, sim))
+    cost = _interleaved_cost(simulators, duration)
+    full, floor = cost["full"], cost["skeleton"]
     return {
         "scenario": scenario_name,
         "sim_seconds": duration,
-        "cpu_per_sim_s": full_cpu,
-        "skeleton_cpu_per_sim_s": floor_cpu,
-        "ratio_to_skeleton": full_cpu / floor_cpu,
-        "skeleton_with_scene_graph_cpu_per_sim_s": scene_graph_cpu,
-        "ratio_to_skeleton_with_scene_graph": full_cpu / scene_graph_cpu,
-        "realtime_factor": 1.0 / full_wall,
-        "skeleton_realtime_factor": 1.0 / floor_wall,
-        "skeleton_systems": len(skeleton.GetSystems()),
+        "cpu_per_sim_s": full["cpu"],
+        "skeleton_cpu_per_sim_s": floor["cpu"],
+        "ratio_to_skeleton": full["cpu"] / floor["cpu"],
+        "skeleton_with_scene_graph_cpu_per_sim_s": cost["scene_graph"]["cpu"],
+        "ratio_to_skeleton_with_scene_graph": full["cpu"] / cost["scene_graph"]["cpu"],
+        "skeleton_with_event_schedule_cpu_per_sim_s": cost["events"]["cpu"],
+        "ratio_to_skeleton_with_event_schedule": full["cpu"] / cost["events"]["cpu"],
+        "realtime_factor": 1.0 / full["wall"],
+        "skeleton_realtime_factor": 1.0 / floor["wall"],
+        "skeleton_systems": len(kept[0][0].GetSystems()),
         # Simulator steps (distinct event times) per simulated second.
-        "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
-        "skeleton_steps_per_sim_s": floor_steps,
+        "steps_per_sim_s": full["steps"],
+        "skeleton_steps_per_sim_s": floor["steps"],
+        "skeleton_with_event_schedule_steps_per_sim_s": cost["events"]["steps"],
     }
 
 

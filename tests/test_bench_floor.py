@@ -100,3 +100,32 @@ def test_a_nested_callback_is_booked_to_its_own_system_only():
     assert table["people"]["cpu_s"] == pytest.approx(10e-9) and table["people"]["calls"] == 2
     timed_inner()  # not nested
     assert timer.table()["people"]["cpu_s"] == pytest.approx(15e-9)
+
+
+def test_event_schedule_skeleton_steps_at_the_python_systems_event_times():
+    timer = CallbackTimer()
+    with timing_shim(timer):
+        ssm = make_ssm_diagram(load_scenario("static_iso13855_oracle"))
+    scenario = ssm.scenario
+    periods = {round(period, 9) for period, _ in timer.periodic_events}
+    # The reporter (53 Hz), the oracle tracker, the circles' poll, the controller.
+    for period in (
+        1.0 / scenario.robot.status_rate_hz,
+        1.0 / scenario.tracker.rate_hz,
+        1.0 / scenario.robot_tracking.poll_rate_hz,
+        scenario.ssm.period,
+    ):
+        assert round(period, 9) in periods
+    simulator = ssm.create_simulator()
+    steps = {}
+    for schedule in ((), timer.periodic_events):
+        skeleton, _alive = skeleton_of(ssm, simulator.get_context(), event_schedule=schedule)
+        floor = Simulator(skeleton)
+        floor.AdvanceTo(1.0)
+        steps[len(schedule)] = floor.get_num_steps_taken()
+        assert not any(_is_python(s) for s in skeleton.GetSystems())
+    full = Simulator(ssm.diagram)
+    full.AdvanceTo(1.0)
+    # The schedule adds the Python systems' event times, and then the skeleton
+    # steps exactly when the full diagram does.
+    assert steps[0] < steps[len(timer.periodic_events)] == full.get_num_steps_taken()
