@@ -2,8 +2,9 @@
 
 The first process on a machine that uses a compiled kernel compiles it; this
 runs each kernel through the same code paths as a trial (the occlusion
-computation, the laser tracker, the simulated scanners, the SSM controller and
-the robot interface), so that the first
+computation, the laser tracker, the simulated scanners, the SSM controller,
+the robot interface, the robot kinematics and circles, the people and the oracle
+tracker), so that the first
 ``make test`` or ``make demo`` only loads them.
 """
 
@@ -23,9 +24,11 @@ def warm() -> float:
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
     cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
-    # The SSM controller's and the robot interface's kernels, in a short laser trial.
-    ssm = make_ssm_diagram(load_scenario("static_iso13855", "{duration: 0.5}"))
-    ssm.create_simulator().AdvanceTo(0.5)
+    # The SSM controller's and the robot interface's kernels, in a short laser trial;
+    # the kinematics', robot circles', people's and oracle tracker's in a short oracle trial.
+    for name in ("static_iso13855", "static_iso13855_oracle"):
+        ssm = make_ssm_diagram(load_scenario(name, "{duration: 0.5}"))
+        ssm.create_simulator().AdvanceTo(0.5)
     return time.perf_counter() - start
 
 
