@@ -380,10 +380,13 @@ def summary(report: dict) -> list[str]:
                 f"x{row['calls'] / trial['sim_seconds']:6.1f}/s{rel}"
             )
         if base:
-            lines.append(
-                f"  {trial['scenario']:<24} {'(outside the callbacks)':<22} "
-                f"{trial['outside_callbacks_cpu_per_sim_s'] / base:35.2f} x floor"
-            )
+            for label, key in (
+                ("(outside the callbacks)", "outside_callbacks_cpu_per_sim_s"),
+                ("(the timing's clock)", "timing_cpu_per_sim_s"),
+            ):
+                lines.append(
+                    f"  {trial['scenario']:<24} {label:<22} {trial[key] / base:35.2f} x floor"
+                )
     for row in report.get("tracker_per_scan", []):
         lines.append(f"tracker {row['people']:2d} people: median {row['median_ms']:.3f} ms")
     if "occlusion_per_scan" in report:

@@ -57,12 +57,21 @@ class CallbackTimer:
 
     A callback's time is its own: an input it evaluates that runs another
     system's callback (the oracle tracker evaluating the people) is booked to
-    that system, not to both.
+    that system, not to both. The clock's own cost is taken out: reading the
+    thread CPU clock is a system call (several microseconds on a virtual
+    machine), and one reading's worth of it lies inside every timed interval.
+    ``overhead_ns`` is that cost (the median of back-to-back readings); each
+    callback also costs about one more reading outside its interval.
     """
 
     def __init__(self, clock=time.thread_time_ns):
         """clock: nanoseconds (the thread CPU time; tests pass their own)."""
         self._clock = clock
+        pairs = []
+        for _ in range(201):
+            a = clock()
+            pairs.append(clock() - a)
+        self.overhead_ns = sorted(pairs)[len(pairs) // 2]
         self._ns: dict[int, int] = {}
         self._calls: dict[int, int] = {}
         self._systems: dict[int, LeafSystem] = {}
@@ -77,8 +86,8 @@ class CallbackTimer:
         self._ns.setdefault(key, 0)
         self._calls.setdefault(key, 0)
         clock = self._clock
-
         nested = self._nested
+        overhead = self.overhead_ns
 
         @functools.wraps(callback)
         def timed(*args):
@@ -88,10 +97,11 @@ class CallbackTimer:
                 return callback(*args)
             finally:
                 elapsed = clock() - start
-                self._ns[key] += elapsed - nested.pop()
+                self._ns[key] += elapsed - nested.pop() - overhead
                 self._calls[key] += 1
                 if nested:
-                    nested[-1] += elapsed
+                    # The nested interval and its other clock reading.
+                    nested[-1] += elapsed + overhead
 
         return timed
 
@@ -333,13 +343,17 @@ def per_system_cost(scenario_name: str, duration: float, overrides: str | None =
         row["cpu_per_sim_s"] = row["cpu_s"] / duration
         row["share_of_total"] = row["cpu_s"] / total
     in_callbacks = sum(row["cpu_s"] for row in table.values())
+    calls = sum(row["calls"] for row in table.values())
+    clock = 2 * calls * timer.overhead_ns * 1e-9
     return {
         "scenario": scenario_name,
         "sim_seconds": duration,
         "total_cpu_per_sim_s": total / duration,
         # Everything but the Python callbacks: the C++ systems, the simulator's
         # steps and event dispatch, and the callbacks' call overhead.
-        "outside_callbacks_cpu_per_sim_s": (total - in_callbacks) / duration,
+        "outside_callbacks_cpu_per_sim_s": (total - in_callbacks - clock) / duration,
+        # What the timing itself cost (two clock readings per callback).
+        "timing_cpu_per_sim_s": clock / duration,
         "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
         "systems": dict(sorted(table.items(), key=lambda kv: -kv[1]["cpu_s"])),
     }

@@ -129,3 +129,30 @@ def test_event_schedule_skeleton_steps_at_the_python_systems_event_times():
     # The schedule adds the Python systems' event times, and then the skeleton
     # steps exactly when the full diagram does.
     assert steps[0] < steps[len(timer.periodic_events)] == full.get_num_steps_taken()
+
+
+def test_the_clock_readings_own_cost_is_not_booked_to_the_systems():
+    now = [0]
+
+    def clock():  # every reading costs one tick
+        now[0] += 1
+        return now[0]
+
+    timer = CallbackTimer(clock=clock)
+    assert timer.overhead_ns == 1
+
+    def inner():
+        now[0] += 5
+
+    timed_inner = timer.wrap(_Named("people"), inner)
+
+    def outer():
+        now[0] += 3
+        timed_inner()
+        now[0] += 2
+        timed_inner()
+
+    timer.wrap(_Named("tracker"), outer)()
+    table = timer.table()
+    assert table["tracker"]["cpu_s"] == pytest.approx(5e-9)
+    assert table["people"]["cpu_s"] == pytest.approx(10e-9)
