@@ -87,8 +87,8 @@ def _difference(status, previous, xyz, radii, max_gap, circles, latest):
 class CircleVelocityEstimator:
     """Velocities of the robot points by differencing timestamped positions.
 
-    Works on preallocated arrays: the results of ``update`` are views that the
-    next call overwrites.
+    ``step`` works on preallocated arrays (its results are the estimator's
+    buffers, which the next call overwrites); ``update`` returns copies.
     """
 
     def __init__(self, kinematics: RobotKinematics, params: RobotTrackingParams):
