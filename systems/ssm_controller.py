@@ -86,7 +86,7 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
     radii_size,
     to_port,
 )
-from systems.ssm_geometry import check, geometry, robot_speeds
+from systems.ssm_geometry import check, geometry, real_cap, robot_speeds
 from systems.ssm_kernel import (
     NO_FAULT,
     PAIR_FIELDS,
@@ -94,12 +94,22 @@ from systems.ssm_kernel import (
     param_vector,
     region_circle_distances_into,
     region_owners_into,
+    scaled_cap_into,
 )
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
     MODES,
     STOPPING_MODELS,
     SsmControllerParams,
+)
+from systems.ssm_strategies import (
+    SlowZone,
+    eq1_separation,
+    history_slots,
+    push_cap,
+    recent_cap,
+    scaled_cap,
+    scales,
 )
 from systems.virtual_humans import (
     VIRTUAL_DYNAMIC_ID,
@@ -162,6 +172,9 @@ class SsmControllerCore:
         )
         self._ignores_occlusion = self.occlusion is None or not self.params.occlusion_aware
         self._speed_cap = speed_cap(self.params)
+        self.strategy = self.params.effective_strategy
+        self._scaled = scales(self.strategy)
+        self.history_slots = history_slots(self.strategy, self.params.period)
         self._no_occlusion = self._unknown_occlusion(np.inf)
         for array in self._no_occlusion:
             array.setflags(write=False)  # shared by every decision without virtual humans
@@ -177,7 +190,7 @@ class SsmControllerCore:
         self.latch = LatchState()
 
     def to_state(self) -> np.ndarray:
-        return self.latch.to_vector()
+        return self.latch.to_vector(self.history_slots)
 
     def from_state(self, vector) -> None:
         self.latch = LatchState.from_vector(vector)
@@ -203,11 +216,24 @@ class SsmControllerCore:
         """Returns (decision, next latch state). Never raises: any exception is STOP
         INTERNAL_ERROR (and latches)."""
         try:
-            fault, geometry, flags = self._assess(t, tracks_vector, robot_circles_vector)
-            fault, geometry = self._assess_occlusion(
-                t, fault, geometry, tracks_vector, robot_circles_vector, occlusion_vector
+            recent = self._recent_cap(latch, t)
+            fault, geometry, flags, caps = self._assess(
+                t, tracks_vector, robot_circles_vector, recent
             )
-            return self._decide(float(t), fault, geometry, latch, flags)
+            fault, geometry, cap = self._assess_occlusion(
+                t, fault, geometry, tracks_vector, robot_circles_vector, occlusion_vector, caps
+            )
+            decision, next_latch = self._decide(float(t), fault, geometry, latch, flags, cap)
+            if self._scaled:
+                next_latch.caps = push_cap(
+                    latch.caps,
+                    float(t),
+                    decision.speed_limit,
+                    self.strategy.cap_window,
+                    self.history_slots,
+                    self._speed_cap,
+                )
+            return decision, next_latch
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
             return self.fault_decision(StopReason.INTERNAL_ERROR), LatchState()
@@ -243,44 +269,66 @@ class SsmControllerCore:
             occlusion=self._unknown_occlusion(),
         )
 
-    def _assess(self, t, tracks_vector, robot_vector):
-        """(fault or None, geometry, flags): the checks and the per-pair geometry. flags is the
-        kernel's [violated, clear, slow] summary of the real margins, or None (reference path
-        and unknown geometry: `_decide` reads the margins)."""
+    def _recent_cap(self, latch: LatchState, t) -> float:
+        """The largest cap sent within the cap window (scaled strategies), else the cap."""
+        if not self._scaled:
+            return self._speed_cap
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            return self._speed_cap
+        if not math.isfinite(t):
+            return self._speed_cap
+        return recent_cap(latch.caps, t, self.strategy.cap_window, self._speed_cap)
+
+    def _assess(self, t, tracks_vector, robot_vector, recent: float):
+        """(fault or None, geometry, flags, caps): the checks and the per-pair geometry. flags
+        is the kernel's [violated, clear, slow] summary of the real margins, or None (reference
+        path and unknown geometry: `_decide` reads the margins). caps: (scaled cap of the real
+        humans, the cap K_R covers), or None when the geometry is unknown. recent: the largest
+        cap sent within the cap window."""
         if not self.compiled:
             fault, parts = check(t, tracks_vector, robot_vector, self.params, self.max_objects)
             if parts is None:
-                return fault, self._unknown, None
-            return fault, self._geometry(parts), None
+                return fault, self._unknown, None, None
+            if self._scaled:
+                real = real_cap(*parts, self.params)
+                cover = max(max(real, 0.0), recent)
+            else:
+                real = cover = self._speed_cap
+            return (
+                fault,
+                geometry(*parts, self.params, self.max_objects, cover),
+                None,
+                (real, cover),
+            )
         t = float(t)
         if not math.isfinite(t):
-            return StopReason.INVALID_INPUT, self._unknown, None
+            return StopReason.INVALID_INPUT, self._unknown, None, None
         if tracks_vector is None or robot_vector is None:
-            return StopReason.STARTUP, self._unknown, None
+            return StopReason.STARTUP, self._unknown, None, None
         tracks = np.ascontiguousarray(tracks_vector, dtype=float)
         robot = np.ascontiguousarray(robot_vector, dtype=float)
         K = self.max_objects
         if tracks.shape != (formats.tracks_size(K),) or robot.shape != (
             formats.ROBOT_CIRCLES_SIZE,
         ):
-            return StopReason.INVALID_INPUT, self._unknown, None
+            return StopReason.INVALID_INPUT, self._unknown, None, None
         pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
         radii = np.empty(radii_size(K))
         limiting = np.empty(LIMITING_PAIR_SIZE)
         flags = np.empty(3, dtype=np.bool_)
+        caps = np.empty(2)
         code, known = assess_into(
-            t, tracks, robot, K, self._param_vector, pairs, radii, limiting, flags
+            t, tracks, robot, K, self._param_vector, recent, pairs, radii, limiting, flags, caps
         )
         fault = None if code == NO_FAULT else StopReason(code)
         if not known:
-            return fault, self._unknown, None
-        return fault, self._geometry((pairs, radii, limiting)), flags
+            return fault, self._unknown, None, None
+        return fault, self._geometry((pairs, radii, limiting)), flags, (caps[0], caps[1])
 
     def _geometry(self, parts) -> Geometry:
-        """The per-pair geometry: views of the kernel's arrays (compiled), or computed from
-        check()'s (body, valid, circles) by the reference."""
-        if not self.compiled:
-            return geometry(*parts, self.params, self.max_objects)
+        """The per-pair geometry: views of the kernel's arrays."""
         pairs, radii, limiting = parts
         lim = limiting.tolist()
         inner, outer, human_inner, human_outer = self._radii_views
@@ -296,17 +344,19 @@ class SsmControllerCore:
 
     # -- occlusion ---------------------------------------------------------------------------
     def _assess_occlusion(
-        self, t, fault, geometry: Geometry, tracks_vector, robot_vector, occlusion_vector
-    ) -> tuple[StopReason | None, Geometry]:
+        self, t, fault, geometry: Geometry, tracks_vector, robot_vector, occlusion_vector, caps
+    ) -> tuple[StopReason | None, Geometry, float]:
         """Adds the virtual humans of the occlusion input to the geometry (module docstring).
 
-        Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
-        input's own; the limiting pair is re-chosen over real and virtual humans.
+        Returns (fault, geometry, cap): the tracks/robot fault comes first, then the occlusion
+        input's own; the limiting pair is re-chosen over real and virtual humans. cap: the
+        scaled cap over real and virtual humans (-1: none is safe; NaN: unknown).
         """
+        cap = math.nan if caps is None else caps[0]
         if self._ignores_occlusion:
             if geometry.occlusion is self._no_occlusion:
-                return fault, geometry
-            return fault, geometry._replace(occlusion=self._no_occlusion)
+                return fault, geometry, cap
+            return fault, geometry._replace(occlusion=self._no_occlusion), cap
         circles = None
         if robot_vector is not None:
             robot = np.asarray(robot_vector, dtype=float)
@@ -316,22 +366,52 @@ class SsmControllerCore:
                 )
         if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
             # Without robot circles nothing can be measured (the fault is already set).
-            return fault, geometry._replace(occlusion=self._unknown_occlusion())
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
         occ_fault, parsed = parse_occlusion(
             float(t), occlusion_vector, self.occlusion, self.params.track_timeout
         )
         fault = fault or occ_fault
         if parsed is None:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion())
-        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry)
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        cover = caps[1] if caps is not None else self._speed_cap
+        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry, cover)
         if occ_fault is not None:
             # Stale or untrustworthy: the margins are unknown, whatever the regions say.
             assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
+            cap = math.nan
+        elif self._scaled and cap >= 0.0:
+            cap = min(cap, self._virtual_cap(assessment, circles))
         geometry = geometry._replace(occlusion=assessment)
-        return fault, geometry._replace(limiting=self._limiting(geometry))
+        return fault, geometry._replace(limiting=self._limiting(geometry)), cap
+
+    def _virtual_cap(self, assessment: OcclusionAssessment, circles: np.ndarray) -> float:
+        """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points."""
+        p = self.params
+        counted = np.isfinite(assessment.distances)
+        if not np.any(counted):
+            return self._speed_cap
+        distances = assessment.distances[counted]
+        if self.compiled:
+            n = distances.size
+            return scaled_cap_into(
+                self._param_vector,
+                self._speed_cap,
+                distances - self.strategy.lead,
+                np.full(n, p.human_speed),
+                np.zeros(n),
+                np.zeros(n),
+                np.zeros(n),
+                np.zeros(n),
+            )
+        return scaled_cap(
+            lambda v: eq1_separation(p.human_speed, v, p) * np.ones_like(distances),
+            distances,
+            self.strategy.lead,
+            self._speed_cap,
+        )
 
     def _virtual_humans(
-        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry
+        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry, cover: float
     ) -> OcclusionAssessment:
         """Margins of the virtual humans, regions × circles, with the ownership rule."""
         p = self.params
@@ -369,7 +449,7 @@ class SsmControllerCore:
                 p.occlusion_owner_margin,
             )
         counted = used & (owner < 0)
-        separations = protective_separation(p.human_speed, robot_speeds(circles, p), p)
+        separations = protective_separation(p.human_speed, robot_speeds(circles, p, cover), p)
         margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
         distances = np.where(counted[:, None], distances, np.nan)
         return OcclusionAssessment(
@@ -406,10 +486,16 @@ class SsmControllerCore:
         return real
 
     def _decide(
-        self, t: float, fault: StopReason | None, geometry: Geometry, latch: LatchState, flags=None
+        self,
+        t: float,
+        fault: StopReason | None,
+        geometry: Geometry,
+        latch: LatchState,
+        flags=None,
+        cap: float = math.nan,
     ) -> tuple[SsmDecision, LatchState]:
         """flags: [violated, clear, slow] of geometry.margins as the kernel found them, or
-        None to read them from the margins."""
+        None to read them from the margins. cap: the scaled cap (scaled strategies)."""
         p = self.params
         margins = geometry.margins
         virtual = (
@@ -421,7 +507,9 @@ class SsmControllerCore:
         if flags is None:
             violated = bool(np.any(~(margins >= 0.0)))
             clear = bool(np.all(margins >= p.resume_hysteresis))
-            slow = bool(np.any(margins < p.slow_margin))
+            slow = isinstance(self.strategy, SlowZone) and bool(
+                np.any(margins < self.strategy.margin)
+            )
         else:
             violated, clear, slow = flags.tolist()
         has_virtual = virtual.size > 0
@@ -432,6 +520,12 @@ class SsmControllerCore:
             else:
                 reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
             return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
+        if self._scaled and not cap >= self.strategy.min_speed:
+            # Not even the slowest useful speed fits (or the cap is unknown).
+            return (
+                self._make_decision(Command.STOP, StopReason.SEPARATION, geometry),
+                LatchState(True, math.nan),
+            )
         if latch.latched:
             if not (clear and (not has_virtual or bool(np.all(virtual >= p.resume_hysteresis)))):
                 return (
@@ -445,22 +539,29 @@ class SsmControllerCore:
                     LatchState(True, clear_since),
                 )
         released = LatchState(False, math.nan)
-        if p.slow_margin > 0.0 and (
-            slow or (has_virtual and bool(np.any(virtual < p.slow_margin)))
+        strategy = self.strategy
+        if isinstance(strategy, SlowZone) and (
+            slow or (has_virtual and bool(np.any(virtual < strategy.margin)))
         ):
             return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
+        if self._scaled:
+            return (
+                self._make_decision(Command.RESUME, StopReason.NONE, geometry, cap),
+                released,
+            )
         return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
 
     def _make_decision(
-        self, command: Command, reason: StopReason, geometry: Geometry
+        self, command: Command, reason: StopReason, geometry: Geometry, cap: float | None = None
     ) -> SsmDecision:
-        p = self.params
         # Every S assumed the robot stays within the cap, so every command carries it.
         unlimited = self._speed_cap
         if command == Command.STOP:
             speed_limit = 0.0
         elif command == Command.SLOW:
-            speed_limit = min(p.slow_speed_limit, unlimited)
+            speed_limit = min(self.strategy.speed_limit, unlimited)
+        elif cap is not None:
+            speed_limit = min(float(cap), unlimited)  # the scaled cap
         else:
             speed_limit = unlimited
         occlusion = (
@@ -564,7 +665,7 @@ class SsmController(LeafSystem):
         def declare(vector):
             return self.DeclareDiscreteState(BasicVector(vector))
 
-        self._latch_index = declare(LatchState().to_vector())
+        self._latch_index = declare(LatchState().to_vector(self._core.history_slots))
         self._command_index = declare(to_port(self._command_array(startup, 0, 0.0)))
         self._margins_index = declare(to_port(startup.margins))
         self._limiting_index = declare(to_port(startup.limiting.to_vector()))
@@ -647,7 +748,7 @@ class SsmController(LeafSystem):
         """Encodes the decision (to_port) straight into the state vectors."""
         state = discrete_state.get_mutable_value
         # Command last: if anything before it fails, the handler overwrites with a STOP.
-        state(self._latch_index)[:] = latch.to_vector()
+        state(self._latch_index)[:] = latch.to_vector(self._core.history_slots)
         encode_port(decision.margins.ravel(), state(self._margins_index))
         encode_port(decision.limiting.to_vector(), state(self._limiting_index))
         encode_port(self._radii_array(decision), state(self._radii_index))

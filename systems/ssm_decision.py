@@ -32,31 +32,51 @@ SENTINEL = 1e9
 
 @dataclasses.dataclass
 class LatchState:
-    """The controller's memory: whether a stop is latched, and since when all is clear.
+    """The controller's memory: whether a stop is latched, since when all is clear, and (for
+    the speed-scaling strategies) the caps sent within the cap window.
 
-    clear_since is NaN while the release conditions do not hold.
+    clear_since is NaN while the release conditions do not hold. caps: (time, cap) pairs,
+    oldest first, or None when unknown (start-up, unreadable memory), which the controller
+    reads as "the full cap may be in force".
     """
 
     latched: bool = True
     clear_since: float = math.nan
+    caps: tuple | None = None
 
     SIZE: typing.ClassVar[int] = 3
 
-    def to_vector(self) -> np.ndarray:
-        """[latched, clearing, clear_since] with no NaN in it."""
+    def to_vector(self, slots: int = 0) -> np.ndarray:
+        """[latched, clearing, clear_since] with no NaN in it; with slots > 0, then [known,
+        (time, cap) x slots], unused slots (0, -1)."""
         clearing = math.isfinite(self.clear_since)
         since = self.clear_since if clearing else 0.0
-        return np.array([float(self.latched), float(clearing), since])
+        head = [float(self.latched), float(clearing), since]
+        if slots <= 0:
+            return np.array(head)
+        body = np.zeros(1 + 2 * slots)
+        body[2::2] = -1.0
+        if self.caps is not None:
+            body[0] = 1.0
+            for i, (sent, cap) in enumerate(self.caps[-slots:]):
+                body[1 + 2 * i : 3 + 2 * i] = (sent, cap)
+        return np.concatenate([head, body])
 
     @classmethod
     def from_vector(cls, vector) -> "LatchState":
         vector = np.asarray(vector, dtype=float)
-        if vector.shape != (cls.SIZE,):
+        if vector.ndim != 1 or vector.size < cls.SIZE or (
+            vector.size > cls.SIZE and (vector.size - cls.SIZE) % 2 != 1
+        ):
             return cls()  # unreadable memory: latch (fail safe)
-        latched, clearing, since = vector.tolist()
-        if not (math.isfinite(latched) and math.isfinite(clearing) and math.isfinite(since)):
+        if not np.all(np.isfinite(vector)):
             return cls()
-        return cls(latched > 0.5, since if clearing > 0.5 else math.nan)
+        latched, clearing, since = vector[: cls.SIZE].tolist()
+        caps = None
+        if vector.size > cls.SIZE and vector[cls.SIZE] > 0.5:
+            pairs = vector[cls.SIZE + 1 :].reshape(-1, 2)
+            caps = tuple((float(s), float(c)) for s, c in pairs if c >= 0.0)
+        return cls(latched > 0.5, since if clearing > 0.5 else math.nan, caps)
 
 
 class LimitingPair(typing.NamedTuple):

@@ -19,9 +19,19 @@ from systems.separation import (
     circle_radii,
     contact_quantities,
     reachable_speed,
+    speed_cap,
 )
 from systems.ssm_decision import NO_LIMITING_PAIR, Geometry, LimitingPair
 from systems.ssm_params import SsmControllerParams
+from systems.ssm_strategies import (
+    Directional,
+    closing_speeds,
+    directional_separation,
+    eq1_separation,
+    honest_speeds,
+    scaled_cap,
+    scales,
+)
 
 # Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
 _TIME_EPSILON = 1e-9
@@ -89,10 +99,47 @@ def check(
     return fault, (body, valid, circles)
 
 
-def robot_speeds(circles: np.ndarray, params: SsmControllerParams) -> np.ndarray:
+def robot_speeds(
+    circles: np.ndarray, params: SsmControllerParams, cap: float | None = None
+) -> np.ndarray:
     """K_R per robot circle (4,): robot_speed in static mode; in dynamic mode the speed the
-    circle can reach within T_R + T_B from its measured speed, under the RESUME cap."""
-    return reachable_speed(np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2), params)
+    circle can reach within T_R + T_B from its measured speed, under the RESUME cap. With a
+    scaled strategy, `cap` is the largest cap that may be in force
+    (ssm_strategies.honest_speeds)."""
+    speeds = np.sqrt(circles[:, 2] ** 2 + circles[:, 3] ** 2)
+    if cap is not None and scales(params.effective_strategy):
+        return honest_speeds(speeds, cap, params, params.effective_strategy)
+    return reachable_speed(speeds, params)
+
+
+def real_cap(body: np.ndarray, valid: np.ndarray, circles: np.ndarray, params) -> float:
+    """The scaled cap of the valid human slots x robot circles (ssm_strategies.scaled_cap):
+    eq. (1) at the mode's K_H for !SpeedScaling, S_dir for !Directional; -1 when not even
+    v_r = 0 fits."""
+    p = params
+    strategy = p.effective_strategy
+    F = formats.TRACK
+    p_h = body[valid][:, [F["x"], F["y"]]]
+    v_h = body[valid][:, [F["vx"], F["vy"]]]
+    p_r = circles[:, 0:2]
+    delta = p_h[:, None, :] - p_r[None, :, :]
+    distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+    if isinstance(strategy, Directional):
+        closing = closing_speeds(p_h, v_h, p_r, circles[:, 2:4], np.inf, p, strategy)
+
+        def separation_at(v):
+            return directional_separation(closing, v, p, strategy)
+    else:
+        if p.mode == "static":
+            K_H = np.full(p_h.shape[0], p.human_speed)
+        else:
+            K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
+        K_H = np.broadcast_to(K_H[:, None], distances.shape)
+
+        def separation_at(v):
+            return eq1_separation(K_H, v, p)
+
+    return scaled_cap(separation_at, distances, strategy.lead, speed_cap(p))
 
 
 def geometry(
@@ -101,8 +148,10 @@ def geometry(
     circles: np.ndarray,
     params: SsmControllerParams,
     max_objects: int,
+    cap: float | None = None,
 ) -> Geometry:
-    """Margins, radii and contact quantities for every human slot × robot circle."""
+    """Margins, radii and contact quantities for every human slot × robot circle. cap: the
+    largest cap that may be in force (scaled strategies; robot_speeds)."""
     p = params
     F = formats.TRACK
     mask = valid[:, None]
@@ -110,7 +159,7 @@ def geometry(
     v_h = np.where(mask, body[:, [F["vx"], F["vy"]]], 0.0)
     p_r = circles[:, 0:2]  # (4, 2)
     v_r = circles[:, 2:4]
-    K_R = robot_speeds(circles, p)
+    K_R = robot_speeds(circles, p, cap)
     if p.mode == "static":
         K_H = np.full(max_objects, p.human_speed)
     else:
@@ -119,9 +168,14 @@ def geometry(
     delta = p_h[:, None, :] - p_r[None, :, :]
     distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)  # (K, 4)
     pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
-    separations = apply_contact_floor(
-        pair_radii.robot_outer + pair_radii.human_outer, K_R[None, :], p
-    )
+    strategy = p.effective_strategy
+    if isinstance(strategy, Directional):
+        closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, p, strategy)
+        separations = directional_separation(closing, K_R[None, :], p, strategy)
+    else:
+        separations = apply_contact_floor(
+            pair_radii.robot_outer + pair_radii.human_outer, K_R[None, :], p
+        )
     margins = distances - separations
     margins[~valid] = np.inf
     distances[~valid] = np.nan

@@ -17,6 +17,7 @@ import numpy as np
 
 from systems import formats
 from systems.formats import StopReason
+from systems.ssm_strategies import BISECTION_STEPS, Directional, SlowZone, scales
 
 # Parameter vector layout (`param_vector`).
 _PARAMS = (
@@ -42,6 +43,11 @@ _PARAMS = (
     "robot_timeout",
     "resume_hysteresis",
     "slow_margin",
+    "scaled",
+    "directional",
+    "human_acceleration",
+    "velocity_uncertainty",
+    "lead",
 )
 _P = {name: i for i, name in enumerate(_PARAMS)}
 
@@ -78,11 +84,23 @@ _STALE_TRACKS = int(StopReason.STALE_TRACKS)
 _UNHEALTHY = int(StopReason.TRACKER_UNHEALTHY)
 _STALE_ROBOT = int(StopReason.STALE_ROBOT)
 _OVERSPEED = int(StopReason.OVERSPEED)
+_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY, _LEAD = (
+    _P[name]
+    for name in ("scaled", "directional", "human_acceleration", "velocity_uncertainty", "lead")
+)
 
 
 def param_vector(params) -> np.ndarray:
     """The SsmControllerParams fields `assess_into` reads, as a float vector."""
+    strategy = params.effective_strategy
+    directional = isinstance(strategy, Directional)
     from_params = {
+        "slow_margin": strategy.margin if isinstance(strategy, SlowZone) else 0.0,
+        "scaled": float(scales(strategy)),
+        "directional": float(directional),
+        "human_acceleration": strategy.human_acceleration if directional else 0.0,
+        "velocity_uncertainty": strategy.velocity_uncertainty if directional else 0.0,
+        "lead": strategy.lead if scales(strategy) else 0.0,
         "static": float(params.mode == "static"),
         "robot_separation_margin": (
             params.robot_margin if params.robot_margin_in_separation else 0.0
@@ -124,15 +142,18 @@ def _fill_unknown(pairs, radii, limiting):
 
 
 @numba.njit(cache=True)
-def assess_into(t, tracks, robot, K, p, pairs, radii, limiting, flags):
+def assess_into(t, tracks, robot, K, p, recent, pairs, radii, limiting, flags, caps):
     """Checks and per-pair geometry of one period; returns (fault code or NO_FAULT, known).
 
     tracks, robot: float64 vectors of the formats layouts (the caller checks None and
-    shapes). p: `param_vector`. Written completely: pairs (8, K, 4), per human slot x robot
+    shapes). p: `param_vector`. recent: the largest cap sent within the cap window (scaled
+    strategies). Written completely: pairs (8, K, 4), per human slot x robot
     circle, `PAIR_FIELDS`; radii (8 + 2K), the controller's radii port layout; limiting (6),
     the limiting pair.
     flags (3,): [any margin not >= 0, every margin >= resume_hysteresis, any margin <
     slow_margin], written when known. `known` False means the geometry is unknown (all NaN).
+    caps (2,): [the scaled cap of the real humans (-1: not even 0 is safe), the cap K_R
+    covers], written when known; [speed cap, speed cap] without scaling.
     """
     n_t = tracks.shape[0]
     nonzero = False
@@ -200,22 +221,34 @@ def assess_into(t, tracks, robot, K, p, pairs, radii, limiting, flags):
     if not circles_finite:
         _fill_unknown(pairs, radii, limiting)
         return (fault if fault != NO_FAULT else _INVALID), False
-    _geometry(tracks, robot, K, p, pairs, radii, limiting, flags)
+    cap = p[16]
+    caps[0] = cap
+    if p[_SCALED] > 0.5:
+        caps[0] = _solve_real(tracks, robot, K, p)
+        cap = max(max(caps[0], 0.0), recent)
+    caps[1] = cap
+    _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags)
     return fault, True
 
 
 @numba.njit(cache=True)
-def _geometry(tracks, robot, K, p, pairs, radii, limiting, flags):
+def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
     n = _CIRCLES
     static = p[0] > 0.5
     T_R = p[3]
-    # K_R per circle: the reachable speed (dynamic) or robot_speed (static).
+    directional = p[_DIRECTIONAL] > 0.5
+    # K_R per circle: the reachable speed (dynamic) or robot_speed (static; a scaled cap
+    # covers the measured speed too).
     K_R = np.empty(n)
-    if static:
+    if static and p[_SCALED] > 0.5:
+        for j in range(n):
+            c = _ROBOT_HEADER + j * _CIRCLE_FIELDS
+            v = abs(math.sqrt(robot[c + 2] ** 2 + robot[c + 3] ** 2))
+            K_R[j] = _maximum(v, cap)
+    elif static:
         for j in range(n):
             K_R[j] = p[2]
     else:
-        cap = p[16]
         T_B_cap, _ = _brake(cap, p)
         horizon = T_R + T_B_cap
         for j in range(n):
@@ -267,9 +300,13 @@ def _geometry(tracks, robot, K, p, pairs, radii, limiting, flags):
                     human_outer_max = np.nan
                 elif human_outer > human_outer_max:
                     human_outer_max = human_outer
-                separation = robot_outer[j] + human_outer
-                if p[14] > 0.5:
-                    separation = _maximum(separation, floor[j])
+                if directional:
+                    c_h, V_h, c_r = _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R[j], p)
+                    separation = _directional(p, K_R[j], c_h, V_h, c_r)
+                else:
+                    separation = robot_outer[j] + human_outer
+                    if p[14] > 0.5:
+                        separation = _maximum(separation, floor[j])
                 margin = distance - separation
                 pairs[1, k, j] = distance
                 pairs[2, k, j] = separation
@@ -339,6 +376,158 @@ def _maximum(a, b):
     if math.isnan(a) or math.isnan(b):
         return np.nan
     return max(a, b)
+
+
+@numba.njit(cache=True)
+def _minimum(a, b):
+    """np.minimum: NaN if either is NaN."""
+    if math.isnan(a) or math.isnan(b):
+        return np.nan
+    return min(a, b)
+
+
+# ---------------------------------------------------------------------------------------------
+# The strategies (systems.ssm_strategies), compiled.
+
+
+@numba.njit(cache=True)
+def _floor(separation, K_R, p):
+    """separation raised to the contact floor at K_R (when the floor is on)."""
+    if p[14] <= 0.5:
+        return separation
+    _, S_real = _brake(K_R, p)
+    return _maximum(separation, p[5] + p[6] + p[8] + p[9] + (K_R * p[3] + S_real))
+
+
+@numba.njit(cache=True)
+def _closure(c0, a, V, H):
+    """ssm_strategies.closure for scalars."""
+    c = _minimum(c0, V)
+    t_star = (V - c) / a
+    if t_star >= H:
+        return c * H + 0.5 * a * H * H
+    return c * t_star + 0.5 * a * t_star * t_star + V * (H - t_star)
+
+
+@numba.njit(cache=True)
+def _eq1(p, K_R, K_H):
+    """ssm_strategies.eq1_separation for scalars."""
+    speed = p[2] if p[12] > 0.5 else K_R
+    T_B, S_s = _brake(speed, p)
+    robot_outer = K_R * p[3] + S_s + p[7] + p[9]
+    human_outer = K_H * (p[3] + T_B) + p[5] + p[8]
+    return _floor(robot_outer + human_outer, K_R, p)
+
+
+@numba.njit(cache=True)
+def _directional(p, K_R, c_h, V_h, c_r):
+    """ssm_strategies.directional_separation for scalars."""
+    speed = p[2] if p[12] > 0.5 else K_R
+    T_B, S_s = _brake(speed, p)
+    T_R = p[3]
+    a = p[15]
+    D_h = _closure(c_h, p[_HUMAN_ACCELERATION], V_h, T_R + T_B)
+    c = _minimum(c_r, K_R)
+    heading = _minimum(c + a * T_R, K_R) > 0.0
+    D_r = _maximum(_closure(c, a, K_R, T_R), 0.0) + (S_s if heading else 0.0)
+    robot_part = D_r + p[7] + p[9]
+    human_part = D_h + p[5] + p[8]
+    return _floor(robot_part + human_part, K_R, p)
+
+
+@numba.njit(cache=True)
+def _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R, p):
+    """ssm_strategies.closing_speeds for one pair: (c_h, V_h, c_r)."""
+    dx = x - rx
+    dy = y - ry
+    distance = math.sqrt(dx**2 + dy**2)
+    e = p[_VELOCITY_UNCERTAINTY]
+    V_h = _maximum(p[1], math.sqrt(vx**2 + vy**2) + e)
+    if distance == 0.0:
+        return V_h, V_h, K_R
+    return -(vx * dx + vy * dy) / distance + e, V_h, (rvx * dx + rvy * dy) / distance
+
+
+@numba.njit(cache=True)
+def _fits(p, v, target, kh, ch, vh, cr, kind, n):
+    """Whether every constraint i < n holds at robot speed v."""
+    for i in range(n):
+        if kind[i] > 0.5:
+            s = _directional(p, v, ch[i], vh[i], cr[i])
+        else:
+            s = _eq1(p, v, kh[i])
+        if not s <= target[i]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def scaled_cap_into(p, v_max, target, kh, ch, vh, cr, kind):
+    """ssm_strategies.scaled_cap over constraints (target D - lead, K_H, c_h, V_h, c_r, kind
+    0 eq. (1) / 1 directional): the largest v in [0, v_max] that fits them all, -1 if none."""
+    n = target.shape[0]
+    m = 0
+    for i in range(n):  # keep the binding constraints, in order
+        if kind[i] > 0.5:
+            s = _directional(p, v_max, ch[i], vh[i], cr[i])
+        else:
+            s = _eq1(p, v_max, kh[i])
+        if not s <= target[i]:
+            target[m], kh[m], ch[m], vh[m], cr[m], kind[m] = (
+                target[i],
+                kh[i],
+                ch[i],
+                vh[i],
+                cr[i],
+                kind[i],
+            )
+            m += 1
+    if m == 0:
+        return v_max
+    if not _fits(p, 0.0, target, kh, ch, vh, cr, kind, m):
+        return -1.0
+    lo = 0.0
+    hi = v_max
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        if _fits(p, mid, target, kh, ch, vh, cr, kind, m):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def _solve_real(tracks, robot, K, p):
+    """The scaled cap of the valid human slots x robot circles (checked finite)."""
+    n = _CIRCLES
+    target = np.empty(K * n)
+    kh = np.empty(K * n)
+    ch = np.zeros(K * n)
+    vh = np.zeros(K * n)
+    cr = np.zeros(K * n)
+    kind = np.zeros(K * n)
+    directional = p[_DIRECTIONAL] > 0.5
+    static = p[0] > 0.5
+    m = 0
+    for k in range(K):
+        row = _HEADER + k * _FIELDS
+        if not tracks[row + _VALID] > 0.5:
+            continue
+        x, y = tracks[row + _X], tracks[row + _Y]
+        vx, vy = tracks[row + _VX], tracks[row + _VY]
+        K_H = p[1] if static else max(math.sqrt(vx**2 + vy**2), p[13])
+        for j in range(n):
+            c0 = _ROBOT_HEADER + j * _CIRCLE_FIELDS
+            rx, ry, rvx, rvy = robot[c0], robot[c0 + 1], robot[c0 + 2], robot[c0 + 3]
+            target[m] = math.sqrt((x - rx) ** 2 + (y - ry) ** 2) - p[_LEAD]
+            kh[m] = K_H
+            if directional:
+                # The robot closes at most at the cap: c_r is clipped to v in the solve.
+                ch[m], vh[m], cr[m] = _closing(x, y, vx, vy, rx, ry, rvx, rvy, np.inf, p)
+                kind[m] = 1.0
+            m += 1
+    return scaled_cap_into(p, p[16], target[:m], kh[:m], ch[:m], vh[:m], cr[:m], kind[:m])
 
 
 # ---------------------------------------------------------------------------------------------

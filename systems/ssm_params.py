@@ -8,6 +8,13 @@ S = 2.40 m (the sum of the §5 outer radii); 2.15 m is what they give with C_R =
 import dataclasses
 import math
 
+from systems.ssm_strategies import (
+    Directional,
+    SlowZone,
+    SpeedScaling,
+    StopOnly,
+)
+
 MODES = ("static", "dynamic")
 STOPPING_MODELS = ("brake", "linear")
 BRAKE_SPEEDS = ("measured", "programmed")
@@ -20,6 +27,12 @@ class SsmControllerParams:
     All values are SI (m, s, m/s, m/s²).
     """
 
+    strategy: StopOnly | SlowZone | SpeedScaling | Directional = dataclasses.field(
+        default_factory=StopOnly
+    )
+    """What the controller does with the separation (systems/ssm_strategies.py), chosen by YAML
+    tag: !StopOnly {} (NIST's stop/resume), !SlowZone {...}, !SpeedScaling {...} or
+    !Directional {...} (dynamic mode only)."""
     mode: str = "static"
     """"static": fixed speeds human_speed and robot_speed; "dynamic": measured speeds."""
     human_speed: float = 2.0
@@ -55,9 +68,10 @@ class SsmControllerParams:
     resume_dwell: float = 1.0
     """After a stop, margins must stay clear (and no fault) this long before RESUME."""
     slow_margin: float = 0.0
-    """0 disables the slow zone; else SLOW whenever not stopping and some margin < slow_margin."""
+    """The old spelling of ``strategy: !SlowZone {margin: ...}``: > 0 is that slow zone (with
+    slow_speed_limit), 0 (the default) none. Only with strategy !StopOnly."""
     slow_speed_limit: float = 0.25
-    """Speed limit sent with SLOW."""
+    """The old spelling of !SlowZone's speed_limit (used when slow_margin > 0)."""
     period: float = 0.02
     """Controller period."""
     max_future_stamp: float = 0.05
@@ -97,7 +111,14 @@ class SsmControllerParams:
             value = getattr(self, name)
             if not isinstance(value, str) or value not in allowed:
                 raise ValueError(f"{where}.{name} = {value!r} is not one of {allowed}")
+        if not isinstance(self.strategy, (StopOnly, SlowZone, SpeedScaling, Directional)):
+            raise ValueError(  # noqa: TRY004 - a config error, reported like the others
+                f"{where}.strategy = {self.strategy!r} is not a strategy"
+            )
+        self.strategy.validate(f"{where}.strategy")
         for field in dataclasses.fields(self):
+            if field.name == "strategy":
+                continue
             if field.type in (bool, "bool") and not isinstance(getattr(self, field.name), bool):
                 raise ValueError(
                     f"{where}.{field.name} = {getattr(self, field.name)!r} is not a bool"
@@ -111,7 +132,7 @@ class SsmControllerParams:
             "robot_acceleration",
         )
         for field in dataclasses.fields(self):
-            if field.name in choices or field.type in (bool, "bool"):
+            if field.name in choices or field.name == "strategy" or field.type in (bool, "bool"):
                 continue
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -130,4 +151,21 @@ class SsmControllerParams:
                 f"{where}.stopping_time must be > 0 with the linear stopping model "
                 "(0 would assume the robot stops instantly)"
             )
+        if self.slow_margin > 0 and not isinstance(self.strategy, StopOnly):
+            raise ValueError(
+                f"{where}.slow_margin is the old spelling of strategy !SlowZone; it cannot "
+                f"be combined with strategy !{type(self.strategy).__name__}"
+            )
+        if isinstance(self.strategy, Directional) and self.mode != "dynamic":
+            raise ValueError(
+                f"{where}.strategy !Directional needs {where}.mode = 'dynamic' (it uses the "
+                "measured velocities)"
+            )
         return self
+
+    @property
+    def effective_strategy(self) -> StopOnly | SlowZone | SpeedScaling | Directional:
+        """The strategy, with the old slow_margin spelling turned into its !SlowZone."""
+        if self.slow_margin > 0 and isinstance(self.strategy, StopOnly):
+            return SlowZone(self.slow_margin, self.slow_speed_limit)
+        return self.strategy
