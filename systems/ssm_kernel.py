@@ -426,7 +426,7 @@ def _directional(p, K_R, c_h, V_h, c_r):
     T_B, S_s = _brake(speed, p)
     T_R = p[3]
     a = p[15]
-    D_h = _closure(c_h, p[_HUMAN_ACCELERATION], V_h, T_R + T_B)
+    D_h = _maximum(_closure(c_h, p[_HUMAN_ACCELERATION], V_h, T_R + T_B), 0.0)
     c = _minimum(c_r, K_R)
     heading = _minimum(c + a * T_R, K_R) > 0.0
     D_r = _maximum(_closure(c, a, K_R, T_R), 0.0) + (S_s if heading else 0.0)

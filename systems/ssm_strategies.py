@@ -44,10 +44,13 @@ bounded by a reachable set: a person whose velocity changes at most at human_acc
 (and whose speed stays below V_h = max(human_speed, |v_h| + velocity_uncertainty)) closes at
 most
 
-    D_h = closure(c_h, a_h, V_h, T_R + T_B),   closure(c, a, V, H) = ∫_0^H min(c + a s, V) ds
+    D_h = max(closure(c_h, a_h, V_h, T_R + T_B), 0),   closure(c, a, V, H) = ∫_0^H min(c + a s, V) ds
 
 within T_R + T_B, whatever direction they turn to: walking past (c_h = 0) still costs
-a_h H²/2, walking away earns credit only until the person could have turned round. The robot
+a_h H²/2, walking away earns credit only until the person could have turned round. The
+integrand grows with s, so the closure at any time within H is at most max(closure(H), 0),
+which is why D_h is never below 0: the pair must be apart at every instant, not only at the
+end. The robot
 (speed <= K_R, acceleration <= robot_acceleration a) closes at most
 
     D_r = max(closure(c_r, a, K_R, T_R), 0) + S_s(K_R)   (S_s dropped if min(c_r + a T_R, K_R) <= 0)
@@ -247,7 +250,7 @@ def closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy: Directional) -> Cl
     safe = np.where(coincident, 1.0, distance)
     c_h = -(v_h[:, None, 0] * dx + v_h[:, None, 1] * dy) / safe + e
     c_r = (v_r[None, :, 0] * dx + v_r[None, :, 1] * dy) / safe
-    K_R = np.broadcast_to(np.asarray(K_R, float)[None, :], distance.shape)
+    K_R = np.broadcast_to(np.asarray(K_R, float), distance.shape)
     return Closing(
         np.where(coincident, V_h, c_h), np.array(V_h), np.where(coincident, K_R, c_r)
     )
@@ -261,7 +264,9 @@ def directional_separation(closing: Closing, K_R, params, strategy: Directional)
     T_B, S_s = brake_terms(np.full_like(K_R, p.robot_speed) if programmed else K_R, p)
     T_R = p.reaction_time
     a = p.robot_acceleration
-    D_h = closure(closing.human, strategy.human_acceleration, closing.human_max, T_R + T_B)
+    D_h = np.maximum(
+        closure(closing.human, strategy.human_acceleration, closing.human_max, T_R + T_B), 0.0
+    )
     c_r = np.minimum(closing.robot, K_R)
     heading = np.minimum(c_r + a * T_R, K_R) > 0.0
     D_r = np.maximum(closure(c_r, a, K_R, T_R), 0.0) + np.where(heading, S_s, 0.0)

@@ -14,6 +14,7 @@ from systems.occlusion import DYNAMIC, REGION_HEADER, STATIC
 from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
 from systems.ssm_decision import encode_port, to_port
 from systems.ssm_kernel import region_circle_distances_into
+from systems.ssm_strategies import Directional, SpeedScaling, StopOnly
 from systems.virtual_humans import region_circle_distances
 
 SPECIALS = st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300])
@@ -203,3 +204,45 @@ def test_compiled_region_distances_equal_the_numpy_reference(R, V, data):
     out = np.empty((R, 4))
     region_circle_distances_into(polygons, counts, points, out)
     np.testing.assert_array_equal(out, region_circle_distances(polygons, counts, points))
+
+
+def _with_strategy(draw, params, t):
+    """params with a strategy drawn for its mode, and a latch's cap history."""
+    choices = [StopOnly(), SpeedScaling(), SpeedScaling(lead=0.0, min_speed=0.3)]
+    if params.mode == "dynamic":
+        choices += [Directional(), Directional(scaling=False, velocity_uncertainty=0.0)]
+    strategy = draw(st.sampled_from(choices)) if params.slow_margin == 0 else StopOnly()
+    history = draw(st.sampled_from([None, (), ((t - 0.1, 0.4),), ((t - 1.0, 2.0), (t, 0.05))]))
+    return dataclasses.replace(params, strategy=strategy), history
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), st.data())
+def test_compiled_strategies_equal_the_numpy_reference(scene, data):
+    params, K, t, tracks, robot, latch = scene
+    params, history = _with_strategy(data.draw, params, t)
+    latch = dataclasses.replace(latch, caps=history)
+    compiled = SsmControllerCore(params, K)
+    reference = SsmControllerCore(params, K, compiled=False)
+    a, latch_a = compiled.evaluate(t, tracks, robot, latch)
+    b, latch_b = reference.evaluate(t, tracks, robot, latch)
+    assert_same(a, b)
+    np.testing.assert_array_equal(latch_a.to_vector(8), latch_b.to_vector(8))
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(occlusion_scenes(), st.data())
+def test_compiled_strategies_with_virtual_humans_equal_the_numpy_reference(scene, data):
+    params, K, t, tracks, robot, latch, regions = scene
+    params, history = _with_strategy(data.draw, params, t)
+    latch = dataclasses.replace(latch, caps=history)
+    compiled = SsmControllerCore(params, K, (R_SLOTS, V_SLOTS))
+    reference = SsmControllerCore(params, K, (R_SLOTS, V_SLOTS), compiled=False)
+    a, latch_a = compiled.evaluate(t, tracks, robot, latch, regions)
+    b, latch_b = reference.evaluate(t, tracks, robot, latch, regions)
+    assert_same(a, b)
+    np.testing.assert_array_equal(latch_a.to_vector(8), latch_b.to_vector(8))

@@ -1,0 +1,572 @@
+"""Tests of systems/ssm_strategies.py and the strategies in the SSM controller: hand-computed
+cases, properties of the cap and of the reachable set, and short trials per strategy."""
+
+import dataclasses
+import math
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+
+from systems import formats
+from systems.formats import Command, StopReason
+from systems.separation import contact_quantities, reachable_speed
+from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
+from systems.ssm_strategies import (
+    Directional,
+    SlowZone,
+    SpeedScaling,
+    StopOnly,
+    closing_speeds,
+    closure,
+    directional_separation,
+    eq1_separation,
+    push_cap,
+    recent_cap,
+    scaled_cap,
+)
+
+F = formats.TRACK
+
+
+def pack(t, humans, K=None):
+    """humans: (x, y, vx, vy) rows."""
+    K = K or max(len(humans), 1)
+    rows = np.zeros((len(humans), formats.NUM_TRACK_FIELDS))
+    for i, (x, y, vx, vy) in enumerate(humans):
+        rows[i, [F["id"], F["x"], F["y"], F["vx"], F["vy"], F["radius"], F["stamp"]]] = (
+            i + 1,
+            x,
+            y,
+            vx,
+            vy,
+            0.2,
+            t,
+        )
+    return formats.pack_tracks(t, True, rows, K)
+
+
+def circles_at(x=0.0, y=0.0, vx=0.0, vy=0.0):
+    """All four robot circles at one point with one velocity."""
+    circles = np.zeros((4, 5))
+    circles[:] = (x, y, vx, vy, 0.1)
+    return circles
+
+
+def dynamic(**overrides) -> SsmControllerParams:
+    fields = {"mode": "dynamic", "resume_dwell": 0.0, "resume_hysteresis": 0.0}
+    fields.update(overrides)
+    return SsmControllerParams(**fields)
+
+
+RELEASED = LatchState(False, math.nan, ())  # running, nothing sent within the cap window
+
+
+# ---------------------------------------------------------------------------------------------
+# Speed scaling, by hand
+
+
+def test_speed_scaling_cap_solves_s_equals_d_by_hand():
+    """Dynamic, brake model, C = C_H + C_R: S(K_H, v) = v T_R + v²/2A + C_R + K_H (T_R + v/A) +
+    C_H, so with K_H = 1, T_R = 0.41, A = 5: S = v²/10 + 0.61 v + 1.56. At D - lead = S(0.3)
+    the cap is 0.3 m/s, and the honest stop test (robot at rest, reachable speed 0.3) holds."""
+    params = dynamic(strategy=SpeedScaling(lead=0.1))
+    S_03 = 0.3**2 / 10 + 0.61 * 0.3 + 1.56
+    distance = S_03 + 0.1
+    core = SsmControllerCore(params, 1)
+    d, latch = core.evaluate(
+        0.0,
+        pack(0.0, [(0.0, distance, 1.0, 0.0)]),  # walking past at 1 m/s: K_H = 1
+        formats.pack_robot_circles(0.0, True, circles_at()),
+        RELEASED,
+    )
+    assert (d.command, d.reason) == (Command.RESUME, StopReason.NONE)
+    assert d.speed_limit == pytest.approx(0.3, abs=1e-12)
+    assert float(eq1_separation(1.0, d.speed_limit, params)) <= distance - 0.1
+    assert float(eq1_separation(1.0, d.speed_limit, params)) == pytest.approx(S_03, abs=1e-12)
+    # The robot at rest can reach the cap within T_R + T_B: S at 0.3 is what the test used.
+    np.testing.assert_allclose(d.separations[0], S_03, atol=1e-12)
+    assert latch.caps[-1] == (0.0, d.speed_limit)
+
+
+def test_speed_scaling_full_cap_when_far_and_stop_when_even_zero_is_unsafe():
+    params = dynamic(strategy=SpeedScaling())
+    core = SsmControllerCore(params, 1)
+    robot = formats.pack_robot_circles(0.0, True, circles_at())
+    far, _ = core.evaluate(0.0, pack(0.0, [(0.0, 5.0, 0.0, 0.0)]), robot, RELEASED)
+    assert (far.command, far.speed_limit) == (Command.RESUME, 0.5)
+    S_0 = float(eq1_separation(0.0, 0.0, params))  # the contact floor at rest: 1.15
+    assert S_0 == pytest.approx(1.15)
+    near, latch = core.evaluate(
+        0.0, pack(0.0, [(0.0, S_0 + 0.1 - 1e-6, 0.0, 0.0)]), robot, RELEASED
+    )
+    assert (near.command, near.reason, near.speed_limit) == (
+        Command.STOP,
+        StopReason.SEPARATION,
+        0.0,
+    )
+    assert latch.latched and latch.caps[-1] == (0.0, 0.0)
+
+
+def test_speed_scaling_stop_test_covers_the_speed_the_robot_still_has():
+    """A robot at 0.5 m/s when the cap drops to 0.3 is still at 0.5: S at 0.5 must hold."""
+    params = dynamic(strategy=SpeedScaling(lead=0.0))
+    core = SsmControllerCore(params, 1)
+    S = lambda v: float(eq1_separation(0.0, v, params))
+    distance = 0.5 * (S(0.3) + S(0.5))  # the cap fits 0.3 < v < 0.5, the robot's 0.5 does not
+    d, _ = core.evaluate(
+        0.0,
+        pack(0.0, [(0.0, distance, 0.0, 0.0)]),
+        formats.pack_robot_circles(0.0, True, circles_at(vx=0.5)),
+        RELEASED,
+    )
+    assert (d.command, d.reason) == (Command.STOP, StopReason.SEPARATION)
+    np.testing.assert_allclose(d.separations[0], S(0.5))
+
+
+def test_speed_scaling_covers_the_caps_sent_within_the_window():
+    """At rest, with 0.5 m/s sent 0.1 s ago, the robot may be speeding up toward 0.5."""
+    params = dynamic(strategy=SpeedScaling(lead=0.0, cap_window=0.15))
+    core = SsmControllerCore(params, 1)
+    S = lambda v: float(eq1_separation(0.0, v, params))
+    distance = 0.5 * (S(0.2) + S(0.5))
+    args = (
+        pack(1.0, [(0.0, distance, 0.0, 0.0)]),
+        formats.pack_robot_circles(1.0, True, circles_at()),
+    )
+    recent = LatchState(False, math.nan, ((0.9, 0.5),))
+    d, _ = core.evaluate(1.0, *args, recent)
+    assert d.command == Command.STOP
+    old = LatchState(False, math.nan, ((0.8, 0.5),))  # outside the window
+    d, _ = core.evaluate(1.0, *args, old)
+    assert d.command == Command.RESUME and 0.2 < d.speed_limit < 0.5
+    unknown = LatchState(False, math.nan, None)  # unreadable memory: the full cap
+    d, _ = core.evaluate(1.0, *args, unknown)
+    assert d.command == Command.STOP
+
+
+def test_cap_history_keeps_the_largest_cap_of_the_window():
+    history = None
+    for k, cap in enumerate([0.5, 0.4, 0.3, 0.2, 0.1, 0.0, 0.0, 0.0]):
+        history = push_cap(history, 0.02 * k, cap, 0.05, 4, 0.5)
+        assert len(history) <= 4
+    assert recent_cap(history, 0.14, 0.05, 0.5) == 0.0
+    assert recent_cap(None, 0.0, 0.05, 0.5) == 0.5
+    # Few slots: merged entries keep the larger cap at the newer time (never forgotten early).
+    history = None
+    for k in range(10):
+        history = push_cap(history, 0.01 * k, 0.5 if k == 0 else 0.0, 1.0, 2, 0.5)
+    assert recent_cap(history, 0.09, 1.0, 0.5) == 0.5
+
+
+def test_latch_state_with_caps_round_trips_through_a_vector():
+    latch = LatchState(False, 2.5, ((1.0, 0.3), (1.02, 0.25)))
+    vector = latch.to_vector(4)
+    assert vector.size == 3 + 1 + 8 and np.all(np.isfinite(vector))
+    assert LatchState.from_vector(vector) == latch
+    assert LatchState.from_vector(LatchState().to_vector(4)).caps is None
+    assert LatchState.from_vector(latch.to_vector()) == LatchState(False, 2.5)
+
+
+# ---------------------------------------------------------------------------------------------
+# Directional, by hand
+
+
+def test_closure_by_hand():
+    # c = 0, a = 4, V = 2, H = 0.5: t* = 0.5 = H, so a H²/2 = 0.5.
+    assert float(closure(0.0, 4.0, 2.0, 0.5)) == pytest.approx(0.5)
+    # c = 1, a = 4, V = 2, H = 0.5: t* = 0.25; 1·0.25 + 2·0.0625 + 2·0.25 = 0.875.
+    assert float(closure(1.0, 4.0, 2.0, 0.5)) == pytest.approx(0.875)
+    # Walking away at 1.5: -1.5·0.5 + 2·0.25 = -0.25 (it cannot turn round in time).
+    assert float(closure(-1.5, 4.0, 2.0, 0.5)) == pytest.approx(-0.25)
+    # Already at V: V H.
+    assert float(closure(3.0, 4.0, 2.0, 0.5)) == pytest.approx(1.0)
+
+
+def test_directional_separation_uses_the_appendix_d_closing_speed_by_hand():
+    """A person 2 m from the circle walking past at 1.5 m/s, the robot moving away at 0.5 m/s.
+
+    u = (0, 1). App. D: v_c = -(v_h - v_r)·u = -((1.5, 0) - (0, -0.5))·(0, 1) = -0.5, the sum
+    of the human's c_h = 0 and the robot's c_r = -0.5 (+ the velocity uncertainty on c_h)."""
+    strategy = Directional(human_acceleration=4.0, velocity_uncertainty=0.1)
+    params = dynamic(strategy=strategy, robot_margin_in_separation=True, brake_speed="measured")
+    p_h, v_h = np.array([[0.0, 2.0]]), np.array([[1.5, 0.0]])
+    p_r, v_r = np.zeros((4, 2)), np.tile([0.0, -0.5], (4, 1))
+    K_R = np.full(4, 0.5)
+    closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy)
+    app_d = contact_quantities(p_h[:, None, :], v_h[:, None, :], p_r[None], v_r[None])
+    np.testing.assert_allclose(closing.human - 0.1 + closing.robot, app_d.closing_speed)
+    np.testing.assert_allclose(closing.robot, -0.5)
+    np.testing.assert_allclose(closing.human_max, 2.0)  # max(K_H = 2, 1.5 + 0.1)
+    # By hand: T_R = 0.41, T_B = 0.5/5 = 0.1, H = 0.51.
+    H = 0.51
+    t_star = (2.0 - 0.1) / 4.0  # 0.475 < H
+    D_h = 0.1 * t_star + 2.0 * t_star**2 + 2.0 * (H - t_star)
+    # Robot: c_r = -0.5, a = 2, K_R = 0.5, T_R = 0.41: t* = 0.5 > T_R, so -0.205 + 0.1681 < 0
+    # is credited down to 0; heading at the brake onset min(-0.5 + 0.82, 0.5) > 0: + B = 0.025.
+    D_r = 0.0 + 0.025
+    expected = D_h + D_r + 0.25 + 0.9
+    floor = 1.15 + 0.5 * 0.41 + 0.025
+    S = directional_separation(closing, K_R, params, strategy)
+    np.testing.assert_allclose(S, max(expected, floor))
+    # Against eq. (1) at the measured speed 1.5 it is a large credit.
+    assert float(S[0, 0]) < float(eq1_separation(1.5, 0.5, params)) - 0.3
+
+
+def test_directional_charges_a_person_heading_straight_at_the_robot_like_eq1():
+    """Heading straight in at K_H with the robot heading straight at them: D_h = K_H H and
+    D_r = K_R T_R + B, which is eq. (1) (plus the velocity uncertainty, capped by V_h)."""
+    strategy = Directional(velocity_uncertainty=0.0)
+    params = dynamic(strategy=strategy, brake_speed="measured")
+    p_h, v_h = np.array([[0.0, 3.0]]), np.array([[0.0, -2.0]])
+    p_r, v_r = np.zeros((4, 2)), np.tile([0.0, 0.5], (4, 1))
+    K_R = np.full(4, 0.5)
+    closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy)
+    S = directional_separation(closing, K_R, params, strategy)
+    np.testing.assert_allclose(S, eq1_separation(2.0, 0.5, params))
+
+
+def test_directional_controller_resumes_where_eq1_stops():
+    """A person walking past 1.75 m away: eq. (1) at 1.5 m/s (S = 1.895 m) stops, the
+    directional S (about 1.68 m) does not."""
+    base = {"brake_speed": "measured", "robot_margin_in_separation": False}
+    human = [(0.0, 1.75, -1.5, 0.0)]
+    robot = formats.pack_robot_circles(0.0, True, circles_at(vx=0.5))
+    stop_only = SsmControllerCore(dynamic(**base), 1)
+    d, _ = stop_only.evaluate(0.0, pack(0.0, human), robot, RELEASED)
+    assert d.command == Command.STOP
+    for strategy in (Directional(), Directional(scaling=False)):
+        core = SsmControllerCore(dynamic(strategy=strategy, **base), 1)
+        d, _ = core.evaluate(0.0, pack(0.0, human), robot, RELEASED)
+        assert d.command == Command.RESUME, strategy
+        assert np.all(d.margins[0] >= 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Properties
+
+
+@st.composite
+def eq1_params(draw):
+    return SsmControllerParams(
+        mode=draw(st.sampled_from(["static", "dynamic"])),
+        stopping_model=draw(st.sampled_from(["brake", "linear"])),
+        stopping_time=draw(st.floats(0.05, 0.5)),
+        brake_speed=draw(st.sampled_from(["measured", "programmed"])),
+        robot_margin_in_separation=draw(st.booleans()),
+        contact_floor=draw(st.booleans()),
+        sensor_uncertainty=draw(st.floats(0.0, 0.2)),
+        reaction_time=draw(st.floats(0.0, 0.6)),
+        deceleration=draw(st.floats(0.5, 10.0)),
+        robot_speed=draw(st.floats(0.1, 1.0)),
+        max_robot_speed=draw(st.sampled_from([0.0, 0.8, 2.0])),
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    eq1_params(),
+    st.lists(st.floats(0.0, 3.0), min_size=1, max_size=6),
+    st.lists(st.floats(0.0, 5.0), min_size=1, max_size=6),
+    st.floats(0.0, 0.3),
+)
+def test_the_scaled_cap_never_makes_s_exceed_d_and_is_the_largest(params, K_H, D, lead):
+    n = min(len(K_H), len(D))
+    K_H, D = np.array(K_H[:n]), np.array(D[:n])
+    v_max = 0.5 if params.mode == "static" else params.max_robot_speed or params.robot_speed
+    cap = scaled_cap(lambda v: eq1_separation(K_H, v, params), D, lead, v_max)
+    at_zero = eq1_separation(K_H, 0.0, params)
+    if np.any(at_zero > D - lead):
+        assert cap == -1.0  # stop when even v_r = 0 is not safe
+        return
+    assert 0.0 <= cap <= v_max
+    assert np.all(eq1_separation(K_H, cap, params) <= D - lead)  # never beyond D
+    if cap < v_max:  # the largest: a hair more does not fit
+        assert np.any(eq1_separation(K_H, min(cap + 1e-9 * v_max + 1e-12, v_max), params) > D - lead)
+
+
+@st.composite
+def pushes(draw):
+    """(v0, a_h, V, H, directions): a person's velocity v0 (|v0| <= V) and the direction of
+    an acceleration of a_h per step (None: keep the last); the person starts at (0, d) and
+    the robot point is the origin, so closing is along -y."""
+    V = draw(st.floats(0.5, 2.5))
+    speed = draw(st.floats(0.0, 1.0)) * V
+    angle = draw(st.floats(-math.pi, math.pi))
+    a_h = draw(st.floats(0.5, 8.0))
+    H = draw(st.floats(0.05, 1.0))
+    steps = 200
+    policy = draw(st.sampled_from(["random", "toward", "turn_late"]))
+    controls = []
+    for k in range(steps):
+        if policy == "toward" or (policy == "turn_late" and k > steps // 3):
+            controls.append(-math.pi / 2)  # straight at the robot
+        else:
+            controls.append(draw(st.floats(-math.pi, math.pi)) if k % 20 == 0 else None)
+    return (speed * math.cos(angle), speed * math.sin(angle)), a_h, V, H, controls
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pushes(), st.floats(1.0, 5.0))
+def test_no_bounded_acceleration_path_closes_more_than_the_reachable_set(push, d0):
+    """Simulates a person with |dv/dt| <= a_h and |v| <= V (the projection onto the speed disc
+    keeps |dv/dt| <= a_h) from (0, d0), robot point at the origin: at no time within H is the
+    distance smaller than d0 - D_h, D_h = max(closure(c_h, a_h, V, H), 0)."""
+    (vx, vy), a_h, V, H, controls = push
+    steps = len(controls)
+    dt = H / steps
+    c_h = -vy  # u = (0, 1): the closing component is -v_y
+    D_h = max(float(closure(c_h, a_h, V, H)), 0.0)
+    x, y = 0.0, d0
+    direction = 0.0
+    closest = d0
+    for control in controls:
+        if control is not None:
+            direction = control
+        ax, ay = a_h * math.cos(direction), a_h * math.sin(direction)
+        nvx, nvy = vx + ax * dt, vy + ay * dt
+        speed = math.hypot(nvx, nvy)
+        if speed > V:
+            nvx, nvy = nvx * V / speed, nvy * V / speed
+        x += 0.5 * (vx + nvx) * dt  # exact for the piecewise-linear velocity
+        y += 0.5 * (vy + nvy) * dt
+        vx, vy = nvx, nvy
+        closest = min(closest, math.hypot(x, y))
+    assert d0 - closest <= D_h + 1e-9
+
+
+def test_a_person_turning_sharply_toward_the_robot_uses_up_the_reachable_set():
+    """Walking past at 1.5 m/s, then accelerating straight at the robot at a_h (speed <= 2 m/s):
+    covered, and the turn uses most of D_h, so the credit is not loose. From rest with no speed
+    limit in reach the bound is met exactly: a_h H²/2."""
+    a_h, H = 4.0, 0.51
+    for vx, V, share in ((1.5, 2.0, 0.75), (0.0, 5.0, 0.9999)):
+        closed = _turn_toward(vx, a_h, V, H)
+        D_h = float(closure(0.0, a_h, V, H))
+        assert share * D_h < closed <= D_h
+
+
+def _turn_toward(vx, a_h, V, H):
+    """Distance closed in H by a person at (0, 3) moving (vx, 0) who accelerates at a_h
+    straight toward the origin, speed capped at V."""
+    vy, x, y, dt = 0.0, 0.0, 3.0, 1e-4
+    for _ in range(round(H / dt)):
+        ux, uy = -x / math.hypot(x, y), -y / math.hypot(x, y)
+        nvx, nvy = vx + a_h * ux * dt, vy + a_h * uy * dt
+        speed = math.hypot(nvx, nvy)
+        if speed > V:
+            nvx, nvy = nvx * V / speed, nvy * V / speed
+        x, y = x + 0.5 * (vx + nvx) * dt, y + 0.5 * (vy + nvy) * dt
+        vx, vy = nvx, nvy
+    return 3.0 - math.hypot(x, y)
+
+
+@st.composite
+def strategy_scenes(draw):
+    """(params, t, tracks, robot, latch) for the scaled strategies, well-formed inputs."""
+    mode = draw(st.sampled_from(["static", "dynamic"]))
+    strategy = draw(
+        st.sampled_from(
+            [SpeedScaling(), SpeedScaling(lead=0.0, cap_window=0.5)]
+            + ([Directional(), Directional(human_acceleration=1.0)] if mode == "dynamic" else [])
+        )
+    )
+    params = SsmControllerParams(
+        mode=mode,
+        strategy=strategy,
+        brake_speed=draw(st.sampled_from(["measured", "programmed"])),
+        stopping_model=draw(st.sampled_from(["brake", "linear"])),
+        stopping_time=0.2,
+        max_robot_speed=draw(st.sampled_from([0.0, 1.0])),
+        resume_dwell=0.0,
+    )
+    n = draw(st.integers(1, 4))
+    coordinate, velocity = st.floats(-4.0, 4.0), st.floats(-2.0, 2.0)
+    humans = [
+        (draw(coordinate), draw(coordinate), draw(velocity), draw(velocity)) for _ in range(n)
+    ]
+    circles = np.zeros((4, 5))
+    for j in range(4):
+        circles[j] = (draw(st.floats(-1, 1)), draw(st.floats(-1, 1)), 0.0, 0.0, 0.1)
+    speed = draw(st.floats(0.0, 0.5))
+    circles[:, 2] = speed
+    t = 1.0
+    history = draw(st.sampled_from([None, (), ((0.95, 0.5),), ((0.5, 0.5), (0.99, 0.1))]))
+    latch = LatchState(draw(st.booleans()), draw(st.sampled_from([math.nan, 0.0])), history)
+    return params, t, pack(t, humans), formats.pack_robot_circles(t, True, circles), latch
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(strategy_scenes())
+def test_a_scaled_resume_always_holds_the_honest_separation(scene):
+    """Whatever the scene: a RESUME's cap is >= min_speed, its S (the solve's) is <= D - lead
+    for every pair, and every margin at the speed the robot may really have is >= 0; and when
+    even v_r = 0 does not fit, the command is STOP."""
+    params, t, tracks, robot, latch = scene
+    strategy = params.strategy
+    core = SsmControllerCore(params, (tracks.size - 3) // formats.NUM_TRACK_FIELDS)
+    d, next_latch = core.evaluate(t, tracks, robot, latch)
+    valid = np.isfinite(d.distances[:, 0])
+    distances = d.distances[valid]
+    K = valid.sum()
+    body = tracks[3:].reshape(-1, formats.NUM_TRACK_FIELDS)[valid]
+    p_h, v_h = body[:, [F["x"], F["y"]]], body[:, [F["vx"], F["vy"]]]
+    circles = robot[2:].reshape(4, 5)
+    if isinstance(strategy, Directional):
+        closing = closing_speeds(p_h, v_h, circles[:, :2], circles[:, 2:4], np.inf, params, strategy)
+
+        def S(v):
+            return directional_separation(closing, v, params, strategy)
+    else:
+        K_H = (
+            np.full(K, params.human_speed)
+            if params.mode == "static"
+            else np.hypot(v_h[:, 0], v_h[:, 1])
+        )
+
+        def S(v):
+            return eq1_separation(np.broadcast_to(K_H[:, None], (K, 4)), v, params)
+
+    if np.any(S(0.0) > distances - strategy.lead):
+        assert d.command == Command.STOP
+    if d.command == Command.RESUME:
+        assert d.speed_limit >= strategy.min_speed
+        assert np.all(S(d.speed_limit) <= distances - strategy.lead)
+        assert np.all(d.margins[valid] >= 0.0)
+        # The margins are honest: S at the reachable speed under the largest cap in force.
+        window = recent_cap(latch.caps, t, strategy.cap_window, core._speed_cap)
+        cover = max(window, d.speed_limit)
+        speed = float(np.hypot(circles[0, 2], circles[0, 3]))
+        K_R = max(speed, cover) if params.mode == "static" else float(
+            reachable_speed(speed, params, cover)
+        )
+        assert np.all(d.separations[valid] >= S(K_R) - 1e-12)
+    assert next_latch.caps[-1] == (t, d.speed_limit)
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+
+
+def test_strategies_validate_their_fields():
+    for strategy, field in (
+        (SlowZone(margin=0.0), "margin"),
+        (SpeedScaling(min_speed=0.0), "min_speed"),
+        (SpeedScaling(lead=-0.1), "lead"),
+        (Directional(human_acceleration=0.0), "human_acceleration"),
+        (Directional(velocity_uncertainty=math.nan), "velocity_uncertainty"),
+        (Directional(scaling=1), "scaling"),
+    ):
+        with pytest.raises(ValueError, match=f"ssm.strategy.{field}"):
+            dynamic(strategy=strategy).validate("ssm")
+    with pytest.raises(ValueError, match="dynamic"):
+        SsmControllerParams(strategy=Directional()).validate()
+    with pytest.raises(ValueError, match="old spelling"):
+        SsmControllerParams(slow_margin=0.5, strategy=SpeedScaling()).validate()
+    with pytest.raises(ValueError, match="not a strategy"):
+        SsmControllerParams(strategy="fast").validate()
+
+
+def test_the_old_slow_margin_is_the_slow_zone():
+    old = SsmControllerParams(slow_margin=0.5, slow_speed_limit=0.2)
+    new = SsmControllerParams(strategy=SlowZone(margin=0.5, speed_limit=0.2))
+    assert old.effective_strategy == new.strategy
+    human = [(0.0, 2.6, 0.0, 0.0)]  # margin 0.2 from S = 2.40 m
+    robot = formats.pack_robot_circles(0.0, True, circles_at())
+    for params in (old, new):
+        d, _ = SsmControllerCore(params, 1).evaluate(0.0, pack(0.0, human), robot, RELEASED)
+        assert (d.command, d.reason, d.speed_limit) == (Command.SLOW, StopReason.SLOW_ZONE, 0.2)
+    assert SsmControllerParams().effective_strategy == StopOnly()
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "{ssm: {strategy: !StopOnly {}}}",
+        "{ssm: {strategy: !SlowZone {margin: 0.4, speed_limit: 0.2}}}",
+        "{ssm: {strategy: !SpeedScaling {}}}",
+        "{ssm: {mode: dynamic, strategy: !Directional {human_acceleration: 3.0}}}",
+    ],
+)
+def test_strategies_load_from_scenario_overrides(text):
+    from ssm_diagram.scenario import load_scenario
+
+    scenario = load_scenario("static_iso13855_oracle", text)
+    tag = text.split("!")[1].split(" ")[0]
+    assert type(scenario.ssm.strategy).__name__ == tag
+
+
+def test_bad_strategy_overrides_name_the_field():
+    from ssm_diagram.scenario import load_scenario
+
+    with pytest.raises(ValueError, match=r"scenario\.ssm\.strategy\.leed: unknown field"):
+        load_scenario(None, "{ssm: {strategy: !SpeedScaling {leed: 0.1}}}")
+    with pytest.raises(ValueError, match="needs one of the tags"):
+        load_scenario(None, "{ssm: {strategy: !Fast {}}}")
+
+
+def test_stop_only_decisions_do_not_depend_on_the_strategy_spelling():
+    """StopOnly is the default: the same decision object fields either way."""
+    human = [(0.0, 2.5, -1.0, 0.0)]
+    robot = formats.pack_robot_circles(0.0, True, circles_at(vx=0.3))
+    for mode in ("static", "dynamic"):
+        a, _ = SsmControllerCore(SsmControllerParams(mode=mode), 1).evaluate(
+            0.0, pack(0.0, human), robot, RELEASED
+        )
+        b, _ = SsmControllerCore(
+            dataclasses.replace(SsmControllerParams(mode=mode), strategy=StopOnly()), 1
+        ).evaluate(0.0, pack(0.0, human), robot, RELEASED)
+        assert (a.command, a.speed_limit) == (b.command, b.speed_limit)
+        np.testing.assert_array_equal(a.margins, b.margins)
+
+
+# ---------------------------------------------------------------------------------------------
+# Short trials: a person walking straight at the robot, every strategy
+
+
+STRAIGHT_AT_THE_ROBOT = """
+name: straight_at_the_robot
+duration: 9.0
+ssm: {mode: dynamic, robot_margin_in_separation: true, strategy: %s}
+tracker: !OracleTracker {}
+people:
+  - id: 1
+    kind: walker
+    start_time: 0.5
+    waypoints: [[0.3, 4.5], [0.3, 1.0], [0.3, 4.5]]
+    speeds: [1.6, 1.0]
+    dwells: [2.0, 0.0]
+"""
+
+
+@pytest.mark.parametrize(
+    "strategy",
+    [
+        "!StopOnly {}",
+        "!SlowZone {margin: 0.4}",
+        "!SpeedScaling {}",
+        "!Directional {}",
+        "!Directional {scaling: false}",
+    ],
+)
+def test_a_person_walking_straight_at_the_robot_is_never_touched(strategy, tmp_path):
+    from experiments import trial
+    from ssm_diagram.scenario import load_scenario
+
+    path = tmp_path / "straight.yaml"
+    path.write_text(STRAIGHT_AT_THE_ROBOT % strategy)
+    scenario = load_scenario(str(path))
+    result = trial.run_trial(scenario)
+    summary, series = result.summary, result.series
+    assert summary["verdict"] == "pass", summary.get("verdict_detail")
+    # Not vacuous: the person comes inside the contact threshold, and the robot stops.
+    assert summary["min_separation_m"] < summary["contact_threshold_m"]
+    assert summary["stops"] >= 1
+    moving = series["robot_speed"] > scenario.verdict.moving_speed
+    assert not np.any(moving & (series["distance"] < summary["contact_threshold_m"]))
+    if "Scaling" in strategy or strategy == "!Directional {}":
+        # The scaled cap does slow the robot down while it runs (RESUME below full speed).
+        running = series["command"] == int(Command.RESUME)
+        slow = running & (series["robot_speed"] < 0.3) & (series["robot_speed"] > 0.05)
+        assert np.any(slow)
