@@ -217,11 +217,19 @@ class SsmControllerCore:
         INTERNAL_ERROR (and latches)."""
         try:
             recent = self._recent_cap(latch, t)
+            lead = self._lead(latch)
             fault, geometry, flags, caps = self._assess(
-                t, tracks_vector, robot_circles_vector, recent
+                t, tracks_vector, robot_circles_vector, recent, lead
             )
             fault, geometry, cap = self._assess_occlusion(
-                t, fault, geometry, tracks_vector, robot_circles_vector, occlusion_vector, caps
+                t,
+                fault,
+                geometry,
+                tracks_vector,
+                robot_circles_vector,
+                occlusion_vector,
+                caps,
+                lead,
             )
             decision, next_latch = self._decide(float(t), fault, geometry, latch, flags, cap)
             if self._scaled:
@@ -281,18 +289,25 @@ class SsmControllerCore:
             return self._speed_cap
         return recent_cap(latch.caps, t, self.strategy.cap_window, self._speed_cap)
 
-    def _assess(self, t, tracks_vector, robot_vector, recent: float):
+    def _lead(self, latch: LatchState) -> float:
+        """How far inside D the scaled cap is solved: the strategy's lead, plus
+        resume_hysteresis while a stop is latched (so that a release at that cap clears it)."""
+        if not self._scaled:
+            return 0.0
+        return self.strategy.lead + (self.params.resume_hysteresis if latch.latched else 0.0)
+
+    def _assess(self, t, tracks_vector, robot_vector, recent: float, lead: float):
         """(fault or None, geometry, flags, caps): the checks and the per-pair geometry. flags
         is the kernel's [violated, clear, slow] summary of the real margins, or None (reference
         path and unknown geometry: `_decide` reads the margins). caps: (scaled cap of the real
         humans, the cap K_R covers), or None when the geometry is unknown. recent: the largest
-        cap sent within the cap window."""
+        cap sent within the cap window; lead: the cap is solved at D - lead."""
         if not self.compiled:
             fault, parts = check(t, tracks_vector, robot_vector, self.params, self.max_objects)
             if parts is None:
                 return fault, self._unknown, None, None
             if self._scaled:
-                real = real_cap(*parts, self.params)
+                real = real_cap(*parts, self.params, lead)
                 cover = max(max(real, 0.0), recent)
             else:
                 real = cover = self._speed_cap
@@ -320,7 +335,18 @@ class SsmControllerCore:
         flags = np.empty(3, dtype=np.bool_)
         caps = np.empty(2)
         code, known = assess_into(
-            t, tracks, robot, K, self._param_vector, recent, pairs, radii, limiting, flags, caps
+            t,
+            tracks,
+            robot,
+            K,
+            self._param_vector,
+            recent,
+            lead,
+            pairs,
+            radii,
+            limiting,
+            flags,
+            caps,
         )
         fault = None if code == NO_FAULT else StopReason(code)
         if not known:
@@ -344,7 +370,15 @@ class SsmControllerCore:
 
     # -- occlusion ---------------------------------------------------------------------------
     def _assess_occlusion(
-        self, t, fault, geometry: Geometry, tracks_vector, robot_vector, occlusion_vector, caps
+        self,
+        t,
+        fault,
+        geometry: Geometry,
+        tracks_vector,
+        robot_vector,
+        occlusion_vector,
+        caps,
+        lead: float = 0.0,
     ) -> tuple[StopReason | None, Geometry, float]:
         """Adds the virtual humans of the occlusion input to the geometry (module docstring).
 
@@ -380,11 +414,11 @@ class SsmControllerCore:
             assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
             cap = math.nan
         elif self._scaled and cap >= 0.0:
-            cap = min(cap, self._virtual_cap(assessment, circles))
+            cap = min(cap, self._virtual_cap(assessment, lead))
         geometry = geometry._replace(occlusion=assessment)
         return fault, geometry._replace(limiting=self._limiting(geometry)), cap
 
-    def _virtual_cap(self, assessment: OcclusionAssessment, circles: np.ndarray) -> float:
+    def _virtual_cap(self, assessment: OcclusionAssessment, lead: float) -> float:
         """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points."""
         p = self.params
         counted = np.isfinite(assessment.distances)
@@ -396,7 +430,7 @@ class SsmControllerCore:
             return scaled_cap_into(
                 self._param_vector,
                 self._speed_cap,
-                distances - self.strategy.lead,
+                distances - lead,
                 np.full(n, p.human_speed),
                 np.zeros(n),
                 np.zeros(n),
@@ -406,7 +440,7 @@ class SsmControllerCore:
         return scaled_cap(
             lambda v: eq1_separation(p.human_speed, v, p) * np.ones_like(distances),
             distances,
-            self.strategy.lead,
+            lead,
             self._speed_cap,
         )
 

@@ -112,10 +112,12 @@ def robot_speeds(
     return reachable_speed(speeds, params)
 
 
-def real_cap(body: np.ndarray, valid: np.ndarray, circles: np.ndarray, params) -> float:
-    """The scaled cap of the valid human slots x robot circles (ssm_strategies.scaled_cap):
-    eq. (1) at the mode's K_H for !SpeedScaling, S_dir for !Directional; -1 when not even
-    v_r = 0 fits."""
+def real_cap(
+    body: np.ndarray, valid: np.ndarray, circles: np.ndarray, params, lead: float
+) -> float:
+    """The scaled cap of the valid human slots x robot circles (ssm_strategies.scaled_cap),
+    solved at D - lead: eq. (1) at the mode's K_H for !SpeedScaling, S_dir for !Directional;
+    -1 when not even v_r = 0 fits."""
     p = params
     strategy = p.effective_strategy
     F = formats.TRACK
@@ -139,7 +141,7 @@ def real_cap(body: np.ndarray, valid: np.ndarray, circles: np.ndarray, params) -
         def separation_at(v):
             return eq1_separation(K_H, v, p)
 
-    return scaled_cap(separation_at, distances, strategy.lead, speed_cap(p))
+    return scaled_cap(separation_at, distances, lead, speed_cap(p))
 
 
 def geometry(

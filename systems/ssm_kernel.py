@@ -47,7 +47,6 @@ _PARAMS = (
     "directional",
     "human_acceleration",
     "velocity_uncertainty",
-    "lead",
 )
 _P = {name: i for i, name in enumerate(_PARAMS)}
 
@@ -84,9 +83,8 @@ _STALE_TRACKS = int(StopReason.STALE_TRACKS)
 _UNHEALTHY = int(StopReason.TRACKER_UNHEALTHY)
 _STALE_ROBOT = int(StopReason.STALE_ROBOT)
 _OVERSPEED = int(StopReason.OVERSPEED)
-_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY, _LEAD = (
-    _P[name]
-    for name in ("scaled", "directional", "human_acceleration", "velocity_uncertainty", "lead")
+_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY = (
+    _P[name] for name in ("scaled", "directional", "human_acceleration", "velocity_uncertainty")
 )
 
 
@@ -100,7 +98,6 @@ def param_vector(params) -> np.ndarray:
         "directional": float(directional),
         "human_acceleration": strategy.human_acceleration if directional else 0.0,
         "velocity_uncertainty": strategy.velocity_uncertainty if directional else 0.0,
-        "lead": strategy.lead if scales(strategy) else 0.0,
         "static": float(params.mode == "static"),
         "robot_separation_margin": (
             params.robot_margin if params.robot_margin_in_separation else 0.0
@@ -142,12 +139,12 @@ def _fill_unknown(pairs, radii, limiting):
 
 
 @numba.njit(cache=True)
-def assess_into(t, tracks, robot, K, p, recent, pairs, radii, limiting, flags, caps):
+def assess_into(t, tracks, robot, K, p, recent, lead, pairs, radii, limiting, flags, caps):
     """Checks and per-pair geometry of one period; returns (fault code or NO_FAULT, known).
 
     tracks, robot: float64 vectors of the formats layouts (the caller checks None and
     shapes). p: `param_vector`. recent: the largest cap sent within the cap window (scaled
-    strategies). Written completely: pairs (8, K, 4), per human slot x robot
+    strategies); lead: the scaled cap is solved at D - lead. Written completely: pairs (8, K, 4), per human slot x robot
     circle, `PAIR_FIELDS`; radii (8 + 2K), the controller's radii port layout; limiting (6),
     the limiting pair.
     flags (3,): [any margin not >= 0, every margin >= resume_hysteresis, any margin <
@@ -224,7 +221,7 @@ def assess_into(t, tracks, robot, K, p, recent, pairs, radii, limiting, flags, c
     cap = p[16]
     caps[0] = cap
     if p[_SCALED] > 0.5:
-        caps[0] = _solve_real(tracks, robot, K, p)
+        caps[0] = _solve_real(tracks, robot, K, p, lead)
         cap = max(max(caps[0], 0.0), recent)
     caps[1] = cap
     _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags)
@@ -498,7 +495,7 @@ def scaled_cap_into(p, v_max, target, kh, ch, vh, cr, kind):
 
 
 @numba.njit(cache=True)
-def _solve_real(tracks, robot, K, p):
+def _solve_real(tracks, robot, K, p, lead):
     """The scaled cap of the valid human slots x robot circles (checked finite)."""
     n = _CIRCLES
     target = np.empty(K * n)
@@ -520,7 +517,7 @@ def _solve_real(tracks, robot, K, p):
         for j in range(n):
             c0 = _ROBOT_HEADER + j * _CIRCLE_FIELDS
             rx, ry, rvx, rvy = robot[c0], robot[c0 + 1], robot[c0 + 2], robot[c0 + 3]
-            target[m] = math.sqrt((x - rx) ** 2 + (y - ry) ** 2) - p[_LEAD]
+            target[m] = math.sqrt((x - rx) ** 2 + (y - ry) ** 2) - lead
             kh[m] = K_H
             if directional:
                 # The robot closes at most at the cap: c_r is clipped to v in the solve.
