@@ -89,8 +89,10 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
 from systems.ssm_geometry import check, geometry, real_cap, robot_speeds
 from systems.ssm_kernel import (
     NO_FAULT,
+    OCCLUSION_INFO,
     PAIR_FIELDS,
     assess_into,
+    occlusion_into,
     param_vector,
     region_circle_distances_into,
     region_owners_into,
@@ -175,6 +177,16 @@ class SsmControllerCore:
         self.strategy = self.params.effective_strategy
         self._scaled = scales(self.strategy)
         self.history_slots = history_slots(self.strategy, self.params.period)
+        self._occlusion_info = np.empty(len(OCCLUSION_INFO))
+        self._occlusion_q = np.array(
+            [
+                self.params.track_timeout,
+                self.params.occlusion_owner_max_radius,
+                self.params.occlusion_owner_margin,
+            ]
+        )
+        self._virtual_flags = (False, False, False)
+        self._flags_of = None  # the virtual margins _virtual_flags summarise
         self._no_occlusion = self._unknown_occlusion(np.inf)
         for array in self._no_occlusion:
             array.setflags(write=False)  # shared by every decision without virtual humans
@@ -401,13 +413,17 @@ class SsmControllerCore:
         if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
             # Without robot circles nothing can be measured (the fault is already set).
             return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        cover = caps[1] if caps is not None else self._speed_cap
+        if self.compiled:
+            return self._compiled_occlusion(
+                t, fault, geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
+            )
         occ_fault, parsed = parse_occlusion(
             float(t), occlusion_vector, self.occlusion, self.params.track_timeout
         )
         fault = fault or occ_fault
         if parsed is None:
             return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
-        cover = caps[1] if caps is not None else self._speed_cap
         assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry, cover)
         if occ_fault is not None:
             # Stale or untrustworthy: the margins are unknown, whatever the regions say.
@@ -417,6 +433,71 @@ class SsmControllerCore:
             cap = min(cap, self._virtual_cap(assessment, lead))
         geometry = geometry._replace(occlusion=assessment)
         return fault, geometry._replace(limiting=self._limiting(geometry)), cap
+
+    def _compiled_occlusion(
+        self, t, fault, geometry: Geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
+    ) -> tuple[StopReason | None, Geometry, float]:
+        """_assess_occlusion's parse and virtual humans in one compiled call (occlusion_into)."""
+        layout = self.occlusion
+        if occlusion_vector is None:
+            return fault or StopReason.STARTUP, geometry._replace(
+                occlusion=self._unknown_occlusion()
+            ), math.nan
+        vector = np.ascontiguousarray(occlusion_vector, dtype=float)
+        if vector.shape != (layout.size,):
+            return fault or StopReason.INVALID_INPUT, geometry._replace(
+                occlusion=self._unknown_occlusion()
+            ), math.nan
+        R, n = layout.max_regions, formats.NUM_ROBOT_CIRCLES
+        margins, distances = np.empty((R, n)), np.empty((R, n))
+        separations, kinds, owner = np.empty(n), np.empty(R), np.full(R, -1.0)
+        info = self._occlusion_info
+        code, parsed = occlusion_into(
+            float(t),
+            vector,
+            layout.max_vertices,
+            np.ascontiguousarray(tracks_vector, dtype=float),
+            self.max_objects,
+            np.ascontiguousarray(robot, dtype=float),
+            self._param_vector,
+            float(cover),
+            float(lead),
+            self._occlusion_q,
+            margins,
+            distances,
+            separations,
+            kinds,
+            owner,
+            info,
+        )
+        occ_fault = None if code == NO_FAULT else StopReason(code)
+        fault = fault or occ_fault
+        if not parsed:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        assessment = OcclusionAssessment(margins, distances, separations, kinds, owner)
+        values = info.tolist()
+        if occ_fault is not None:
+            cap = math.nan
+        elif self._scaled and cap >= 0.0:
+            cap = min(cap, values[0])
+        geometry = geometry._replace(occlusion=assessment)
+        limiting = geometry.limiting
+        if values[1]:
+            region, circle = int(values[2]), int(values[3])
+            limiting = self._choose_limiting(
+                geometry,
+                LimitingPair(
+                    self.max_objects + region,
+                    circle,
+                    float(distances[region, circle]),
+                    float(separations[circle]),
+                    float(margins[region, circle]),
+                    VIRTUAL_STATIC_ID if kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
+                ),
+            )
+        self._virtual_flags = (bool(values[4]), bool(values[5]), bool(values[6]))
+        self._flags_of = assessment.margins
+        return fault, geometry._replace(limiting=limiting), cap
 
     def _virtual_cap(self, assessment: OcclusionAssessment, lead: float) -> float:
         """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points."""
@@ -511,6 +592,11 @@ class SsmControllerCore:
             float(margins[region, circle]),
             VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
         )
+        return self._choose_limiting(geometry, virtual)
+
+    def _choose_limiting(self, geometry: Geometry, virtual: LimitingPair) -> LimitingPair:
+        """The real or the virtual limiting pair (see _limiting)."""
+        real = geometry.limiting
         if np.any(~(geometry.margins >= 0.0)):
             return real
         if not virtual.margin >= 0.0:  # negative or NaN
@@ -547,7 +633,13 @@ class SsmControllerCore:
         else:
             violated, clear, slow = flags.tolist()
         has_virtual = virtual.size > 0
-        occluded = has_virtual and bool(np.any(~(virtual >= 0.0)))
+        # [occluded, clear, slow] of the virtual margins, as the compiled call found them.
+        virtual_flags = self._virtual_flags if self._flags_of is virtual else None
+        self._flags_of = None
+        if virtual_flags is not None:
+            occluded = virtual_flags[0]
+        else:
+            occluded = has_virtual and bool(np.any(~(virtual >= 0.0)))
         if fault is not None or violated or occluded:
             if fault is not None:
                 reason = fault
@@ -561,7 +653,11 @@ class SsmControllerCore:
                 LatchState(True, math.nan),
             )
         if latch.latched:
-            if not (clear and (not has_virtual or bool(np.all(virtual >= p.resume_hysteresis)))):
+            if virtual_flags is not None:
+                virtual_clear = virtual_flags[1]
+            else:
+                virtual_clear = not has_virtual or bool(np.all(virtual >= p.resume_hysteresis))
+            if not (clear and virtual_clear):
                 return (
                     self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
                     LatchState(True, math.nan),
@@ -574,9 +670,13 @@ class SsmControllerCore:
                 )
         released = LatchState(False, math.nan)
         strategy = self.strategy
-        if isinstance(strategy, SlowZone) and (
-            slow or (has_virtual and bool(np.any(virtual < strategy.margin)))
-        ):
+        if not isinstance(strategy, SlowZone):
+            virtual_slow = False
+        elif virtual_flags is not None:
+            virtual_slow = virtual_flags[2]
+        else:
+            virtual_slow = has_virtual and bool(np.any(virtual < strategy.margin))
+        if isinstance(strategy, SlowZone) and (slow or virtual_slow):
             return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
         if self._scaled:
             return (
