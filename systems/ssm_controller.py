@@ -23,6 +23,14 @@ zone all use those margins, so a RESUME, and any speed increase the robot makes 
 rail-end reversal, a release from SLOW), is only possible while the separation holds at the
 speed the robot can reach before a stop would take effect.
 
+The strategy (``params.strategy``, systems/ssm_strategies.py, chosen by YAML tag) decides what
+the margins lead to. ``!StopOnly`` (the default) and ``!SlowZone`` are as above. ``!SpeedScaling``
+and ``!Directional`` (with ``scaling``) also send, every period, the largest cap whose S fits D
+minus a lead, and their stop test covers the speed the robot may really have: its measured
+speed and the reachable speed under the largest cap sent within ``cap_window``, which the
+latch state remembers (`LatchState.caps`). ``!Directional`` computes S from App. D's closing
+speeds and a bounded-acceleration reachable set of the person.
+
 Distances are centre-to-centre distances between a tracked object's centre and a robot circle's
 centre; the circles' `radius` fields are not used (C_H and C_R are the allowances for body size and
 position uncertainty, as in the report).
@@ -80,6 +88,7 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
     SsmDecision,
     contact_size,
     encode_contact,
+    encode_outputs,
     encode_port,
     from_port,
     margins_size,
@@ -96,7 +105,6 @@ from systems.ssm_kernel import (
     param_vector,
     region_circle_distances_into,
     region_owners_into,
-    scaled_cap_into,
 )
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
@@ -440,14 +448,18 @@ class SsmControllerCore:
         """_assess_occlusion's parse and virtual humans in one compiled call (occlusion_into)."""
         layout = self.occlusion
         if occlusion_vector is None:
-            return fault or StopReason.STARTUP, geometry._replace(
-                occlusion=self._unknown_occlusion()
-            ), math.nan
+            return (
+                fault or StopReason.STARTUP,
+                geometry._replace(occlusion=self._unknown_occlusion()),
+                math.nan,
+            )
         vector = np.ascontiguousarray(occlusion_vector, dtype=float)
         if vector.shape != (layout.size,):
-            return fault or StopReason.INVALID_INPUT, geometry._replace(
-                occlusion=self._unknown_occlusion()
-            ), math.nan
+            return (
+                fault or StopReason.INVALID_INPUT,
+                geometry._replace(occlusion=self._unknown_occlusion()),
+                math.nan,
+            )
         R, n = layout.max_regions, formats.NUM_ROBOT_CIRCLES
         margins, distances = np.empty((R, n)), np.empty((R, n))
         separations, kinds, owner = np.empty(n), np.empty(R), np.full(R, -1.0)
@@ -500,24 +512,13 @@ class SsmControllerCore:
         return fault, geometry._replace(limiting=limiting), cap
 
     def _virtual_cap(self, assessment: OcclusionAssessment, lead: float) -> float:
-        """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points."""
+        """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points
+        (the reference path; occlusion_into computes it in the compiled one)."""
         p = self.params
         counted = np.isfinite(assessment.distances)
         if not np.any(counted):
             return self._speed_cap
         distances = assessment.distances[counted]
-        if self.compiled:
-            n = distances.size
-            return scaled_cap_into(
-                self._param_vector,
-                self._speed_cap,
-                distances - lead,
-                np.full(n, p.human_speed),
-                np.zeros(n),
-                np.zeros(n),
-                np.zeros(n),
-                np.zeros(n),
-            )
         return scaled_cap(
             lambda v: eq1_separation(p.human_speed, v, p) * np.ones_like(distances),
             distances,
@@ -742,7 +743,8 @@ class SsmController(LeafSystem):
 
     - ``command`` (5): formats.COMMAND layout [command, speed_limit, sequence, stamp, reason];
       speed_limit is the cap every S assumed (speed_cap: robot_speed in static mode,
-      max_robot_speed in dynamic mode; min(slow_speed_limit, cap) with SLOW; 0 with STOP);
+      max_robot_speed in dynamic mode; the scaled cap with !SpeedScaling and !Directional;
+      min(speed_limit, cap) of !SlowZone with SLOW; 0 with STOP);
       sequence counts updates, stamp is the context time of the update.
     - ``margins`` (4K): D - S, human-major (slot i, circle j at 4i + j).
     - ``limiting_pair`` (6): [human slot, circle, D, S, margin, human id]; -1 indices when none.
@@ -881,18 +883,21 @@ class SsmController(LeafSystem):
     ) -> None:
         """Encodes the decision (to_port) straight into the state vectors."""
         state = discrete_state.get_mutable_value
-        # Command last: if anything before it fails, the handler overwrites with a STOP.
         state(self._latch_index)[:] = latch.to_vector(self._core.history_slots)
-        encode_port(decision.margins.ravel(), state(self._margins_index))
-        encode_port(decision.limiting.to_vector(), state(self._limiting_index))
-        encode_port(self._radii_array(decision), state(self._radii_index))
-        c = decision.contact
-        encode_contact(
-            c.closing_speed,
-            c.time_to_contact,
-            c.distance_to_contact,
-            c.robot_at_contact,
+        r = decision.radii
+        # One compiled call; the command is written last, and if anything fails before it the
+        # handler overwrites it with a STOP.
+        encode_outputs(
+            decision.margins,
+            decision.limiting.to_vector(),
+            (r.robot_inner, r.robot_outer, r.human_inner, r.human_outer),
+            tuple(decision.contact),
+            decision.occlusion_margins,
+            self._command_array(decision, sequence, t),
+            state(self._margins_index),
+            state(self._limiting_index),
+            state(self._radii_index),
             state(self._contact_index),
+            state(self._occlusion_index),
+            state(self._command_index),
         )
-        encode_port(decision.occlusion_margins.ravel(), state(self._occlusion_index))
-        encode_port(self._command_array(decision, sequence, t), state(self._command_index))

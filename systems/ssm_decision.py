@@ -64,18 +64,17 @@ class LatchState:
 
     @classmethod
     def from_vector(cls, vector) -> "LatchState":
-        vector = np.asarray(vector, dtype=float)
-        if vector.ndim != 1 or vector.size < cls.SIZE or (
-            vector.size > cls.SIZE and (vector.size - cls.SIZE) % 2 != 1
-        ):
+        values = np.asarray(vector, dtype=float).tolist()
+        size = len(values) if isinstance(values, list) else 0
+        if size < cls.SIZE or (size > cls.SIZE and (size - cls.SIZE) % 2 != 1):
             return cls()  # unreadable memory: latch (fail safe)
-        if not np.all(np.isfinite(vector)):
+        if not all(map(math.isfinite, values)):
             return cls()
-        latched, clearing, since = vector[: cls.SIZE].tolist()
+        latched, clearing, since = values[: cls.SIZE]
         caps = None
-        if vector.size > cls.SIZE and vector[cls.SIZE] > 0.5:
-            pairs = vector[cls.SIZE + 1 :].reshape(-1, 2)
-            caps = tuple((float(s), float(c)) for s, c in pairs if c >= 0.0)
+        if size > cls.SIZE and values[cls.SIZE] > 0.5:
+            rest = values[cls.SIZE + 1 :]
+            caps = tuple((s, c) for s, c in zip(rest[::2], rest[1::2], strict=True) if c >= 0.0)
         return cls(latched > 0.5, since if clearing > 0.5 else math.nan, caps)
 
 
@@ -190,6 +189,52 @@ def encode_port(values, out):
             out[i] = SENTINEL
         else:
             out[i] = v
+
+
+@numba.njit(cache=True)
+def _encode(v):
+    if math.isnan(v) or v == -np.inf:
+        return -SENTINEL
+    if v == np.inf:
+        return SENTINEL
+    return v
+
+
+@numba.njit(cache=True)
+def encode_outputs(
+    margins,
+    limiting,
+    radii,
+    contact,
+    occlusion,
+    command,
+    out_margins,
+    out_limiting,
+    out_radii,
+    out_contact,
+    out_occlusion,
+    out_command,
+):
+    """to_port() of one decision's port arrays, straight into the state vectors, in one call.
+
+    margins (K, 4), occlusion (R, 4): C-ordered; limiting (6,), command (5,); radii: the four
+    Radii arrays; contact: the four ContactQuantities arrays (see encode_contact)."""
+    for i in range(margins.shape[0]):
+        for j in range(margins.shape[1]):
+            out_margins[i * margins.shape[1] + j] = _encode(margins[i, j])
+    for i in range(limiting.shape[0]):
+        out_limiting[i] = _encode(limiting[i])
+    k = 0
+    for part in radii:
+        for i in range(part.shape[0]):
+            out_radii[k] = _encode(part[i])
+            k += 1
+    encode_contact(contact[0], contact[1], contact[2], contact[3], out_contact)
+    for i in range(occlusion.shape[0]):
+        for j in range(occlusion.shape[1]):
+            out_occlusion[i * occlusion.shape[1] + j] = _encode(occlusion[i, j])
+    for i in range(command.shape[0]):
+        out_command[i] = _encode(command[i])
 
 
 @numba.njit(cache=True)

@@ -1,5 +1,7 @@
 """The SSM controller's per-period arithmetic, compiled: input checks, eq. (1) per pair, the
-contact floor, the reachable speed, Appendix D contact quantities and the limiting pair.
+contact floor, the reachable speed, Appendix D contact quantities and the limiting pair; the
+strategies' scaled cap and directional separation (systems/ssm_strategies.py); and the whole
+occlusion input (`occlusion_into`: parse, virtual humans, their flags and limiting region).
 
 One call of `assess_into` does what `systems.ssm_geometry` (the plain-numpy reference, and the
 test oracle of this module) does for the tracked-objects and robot-circles vectors, on valid
@@ -647,8 +649,22 @@ def robot_speeds_into(robot, p, cap, out):
 
 @numba.njit(cache=True)
 def occlusion_into(
-    t, vector, V, tracks, K, robot, p, cover, lead, q, margins, distances, separations, kinds,
-    owner, info,
+    t,
+    vector,
+    V,
+    tracks,
+    K,
+    robot,
+    p,
+    cover,
+    lead,
+    q,
+    margins,
+    distances,
+    separations,
+    kinds,
+    owner,
+    info,
 ):
     """The virtual humans of one occlusion_regions vector; returns (fault code, parsed).
 

@@ -251,9 +251,7 @@ def closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy: Directional) -> Cl
     c_h = -(v_h[:, None, 0] * dx + v_h[:, None, 1] * dy) / safe + e
     c_r = (v_r[None, :, 0] * dx + v_r[None, :, 1] * dy) / safe
     K_R = np.broadcast_to(np.asarray(K_R, float), distance.shape)
-    return Closing(
-        np.where(coincident, V_h, c_h), np.array(V_h), np.where(coincident, K_R, c_r)
-    )
+    return Closing(np.where(coincident, V_h, c_h), np.array(V_h), np.where(coincident, K_R, c_r))
 
 
 def directional_separation(closing: Closing, K_R, params, strategy: Directional) -> np.ndarray:

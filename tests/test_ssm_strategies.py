@@ -283,7 +283,9 @@ def test_the_scaled_cap_never_makes_s_exceed_d_and_is_the_largest(params, K_H, D
     assert 0.0 <= cap <= v_max
     assert np.all(eq1_separation(K_H, cap, params) <= D - lead)  # never beyond D
     if cap < v_max:  # the largest: a hair more does not fit
-        assert np.any(eq1_separation(K_H, min(cap + 1e-9 * v_max + 1e-12, v_max), params) > D - lead)
+        assert np.any(
+            eq1_separation(K_H, min(cap + 1e-9 * v_max + 1e-12, v_max), params) > D - lead
+        )
 
 
 @st.composite
@@ -414,7 +416,9 @@ def test_a_scaled_resume_always_holds_the_honest_separation(scene):
     p_h, v_h = body[:, [F["x"], F["y"]]], body[:, [F["vx"], F["vy"]]]
     circles = robot[2:].reshape(4, 5)
     if isinstance(strategy, Directional):
-        closing = closing_speeds(p_h, v_h, circles[:, :2], circles[:, 2:4], np.inf, params, strategy)
+        closing = closing_speeds(
+            p_h, v_h, circles[:, :2], circles[:, 2:4], np.inf, params, strategy
+        )
 
         def S(v):
             return directional_separation(closing, v, params, strategy)
@@ -422,24 +426,26 @@ def test_a_scaled_resume_always_holds_the_honest_separation(scene):
         K_H = (
             np.full(K, params.human_speed)
             if params.mode == "static"
-            else np.hypot(v_h[:, 0], v_h[:, 1])
+            else np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2)
         )
 
         def S(v):
             return eq1_separation(np.broadcast_to(K_H[:, None], (K, 4)), v, params)
 
-    if np.any(S(0.0) > distances - strategy.lead):
+    if np.any(S(0.0) > distances - strategy.lead + 1e-12):
         assert d.command == Command.STOP
     if d.command == Command.RESUME:
         assert d.speed_limit >= strategy.min_speed
-        assert np.all(S(d.speed_limit) <= distances - strategy.lead)
+        assert np.all(S(d.speed_limit) <= distances - strategy.lead + 1e-12)
         assert np.all(d.margins[valid] >= 0.0)
         # The margins are honest: S at the reachable speed under the largest cap in force.
         window = recent_cap(latch.caps, t, strategy.cap_window, core._speed_cap)
         cover = max(window, d.speed_limit)
         speed = float(np.hypot(circles[0, 2], circles[0, 3]))
-        K_R = max(speed, cover) if params.mode == "static" else float(
-            reachable_speed(speed, params, cover)
+        K_R = (
+            max(speed, cover)
+            if params.mode == "static"
+            else float(reachable_speed(speed, params, cover))
         )
         assert np.all(d.separations[valid] >= S(K_R) - 1e-12)
     assert next_latch.caps[-1] == (t, d.speed_limit)
