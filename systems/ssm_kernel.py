@@ -17,40 +17,44 @@ import math
 import numba
 import numpy as np
 
-from systems import formats
-from systems.formats import StopReason
-from systems.ssm_strategies import BISECTION_STEPS, Directional, SlowZone, scales
-
-# Parameter vector layout (`param_vector`).
-_PARAMS = (
-    "static",
-    "human_speed",
-    "robot_speed",
-    "reaction_time",
-    "deceleration",
-    "human_margin",
-    "robot_margin",
-    "robot_separation_margin",
-    "sensor_uncertainty",
-    "robot_uncertainty",
-    "brake_model",
-    "stopping_time",
-    "programmed_brake",
-    "human_speed_floor",
-    "contact_floor",
-    "robot_acceleration",
-    "speed_cap",
-    "max_future_stamp",
-    "track_timeout",
-    "robot_timeout",
-    "resume_hysteresis",
-    "slow_margin",
-    "scaled",
-    "directional",
-    "human_acceleration",
-    "velocity_uncertainty",
+from systems.ssm_kernel_terms import (  # noqa: F401 - NO_FAULT, param_vector: this API
+    _CIRCLE_FIELDS,
+    _CIRCLES,
+    _COUNT,
+    _DIRECTIONAL,
+    _FIELDS,
+    _HEADER,
+    _HEALTHY,
+    _ID,
+    _INVALID,
+    _OVERSPEED,
+    _ROBOT_HEADER,
+    _SCALED,
+    _STALE_ROBOT,
+    _STALE_TRACKS,
+    _STAMP,
+    _STARTUP,
+    _TIME_EPSILON,
+    _UNHEALTHY,
+    _VALID,
+    _VX,
+    _VY,
+    _X,
+    _Y,
+    NO_FAULT,
+    _brake,
+    _closing,
+    _directional,
+    _maximum,
+    param_vector,
+    scaled_cap_into,
 )
-_P = {name: i for i, name in enumerate(_PARAMS)}
+from systems.ssm_occlusion_kernel import (  # noqa: F401 - re-exported with the kernel
+    OCCLUSION_INFO,
+    occlusion_into,
+    region_circle_distances_into,
+    region_owners_into,
+)
 
 PAIR_FIELDS = (
     "margin",
@@ -63,70 +67,6 @@ PAIR_FIELDS = (
     "robot_y",
 )
 """The rows of `assess_into`'s pairs array."""
-
-NO_FAULT = -1
-"""`assess_into`'s fault code when no fault was found."""
-
-_TIME_EPSILON = 1e-9
-_HEADER = len(formats.TRACK_HEADER)
-_STAMP = formats.TRACK_HEADER.index("stamp")
-_HEALTHY = formats.TRACK_HEADER.index("healthy")
-_COUNT = formats.TRACK_HEADER.index("count")
-_FIELDS = formats.NUM_TRACK_FIELDS
-_VALID, _ID, _X, _Y, _VX, _VY, _RADIUS = (
-    formats.TRACK[name] for name in ("valid", "id", "x", "y", "vx", "vy", "radius")
-)
-_ROBOT_HEADER = len(formats.ROBOT_CIRCLES_HEADER)
-_CIRCLES = formats.NUM_ROBOT_CIRCLES
-_CIRCLE_FIELDS = formats.NUM_CIRCLE_FIELDS
-_INVALID = int(StopReason.INVALID_INPUT)
-_STARTUP = int(StopReason.STARTUP)
-_STALE_TRACKS = int(StopReason.STALE_TRACKS)
-_UNHEALTHY = int(StopReason.TRACKER_UNHEALTHY)
-_STALE_ROBOT = int(StopReason.STALE_ROBOT)
-_OVERSPEED = int(StopReason.OVERSPEED)
-_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY = (
-    _P[name] for name in ("scaled", "directional", "human_acceleration", "velocity_uncertainty")
-)
-
-
-def param_vector(params) -> np.ndarray:
-    """The SsmControllerParams fields `assess_into` reads, as a float vector."""
-    strategy = params.effective_strategy
-    directional = isinstance(strategy, Directional)
-    from_params = {
-        "slow_margin": strategy.margin if isinstance(strategy, SlowZone) else 0.0,
-        "scaled": float(scales(strategy)),
-        "directional": float(directional),
-        "human_acceleration": strategy.human_acceleration if directional else 0.0,
-        "velocity_uncertainty": strategy.velocity_uncertainty if directional else 0.0,
-        "static": float(params.mode == "static"),
-        "robot_separation_margin": (
-            params.robot_margin if params.robot_margin_in_separation else 0.0
-        ),
-        "brake_model": float(params.stopping_model == "brake"),
-        "programmed_brake": float(params.mode == "dynamic" and params.brake_speed == "programmed"),
-        "contact_floor": float(params.contact_floor),
-        "speed_cap": (
-            float(params.robot_speed)
-            if params.mode == "static" or params.max_robot_speed <= 0.0
-            else float(params.max_robot_speed)
-        ),
-    }
-    return np.array(
-        [
-            from_params[name] if name in from_params else float(getattr(params, name))
-            for name in _PARAMS
-        ]
-    )
-
-
-@numba.njit(cache=True)
-def _brake(speed, p):
-    """(T_B, S_s) from `speed` (systems.separation.brake_terms)."""
-    if p[10] > 0.5:
-        return speed / p[4], speed**2 / (2.0 * p[4])
-    return p[11], speed * p[11]
 
 
 @numba.njit(cache=True)
@@ -370,133 +310,6 @@ def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
 
 
 @numba.njit(cache=True)
-def _maximum(a, b):
-    """np.maximum: NaN if either is NaN."""
-    if math.isnan(a) or math.isnan(b):
-        return np.nan
-    return max(a, b)
-
-
-@numba.njit(cache=True)
-def _minimum(a, b):
-    """np.minimum: NaN if either is NaN."""
-    if math.isnan(a) or math.isnan(b):
-        return np.nan
-    return min(a, b)
-
-
-# ---------------------------------------------------------------------------------------------
-# The strategies (systems.ssm_strategies), compiled.
-
-
-@numba.njit(cache=True)
-def _floor(separation, K_R, p):
-    """separation raised to the contact floor at K_R (when the floor is on)."""
-    if p[14] <= 0.5:
-        return separation
-    _, S_real = _brake(K_R, p)
-    return _maximum(separation, p[5] + p[6] + p[8] + p[9] + (K_R * p[3] + S_real))
-
-
-@numba.njit(cache=True)
-def _closure(c0, a, V, H):
-    """ssm_strategies.closure for scalars."""
-    c = _minimum(c0, V)
-    t_star = (V - c) / a
-    if t_star >= H:
-        return c * H + 0.5 * a * H * H
-    return c * t_star + 0.5 * a * t_star * t_star + V * (H - t_star)
-
-
-@numba.njit(cache=True)
-def _eq1(p, K_R, K_H):
-    """ssm_strategies.eq1_separation for scalars."""
-    speed = p[2] if p[12] > 0.5 else K_R
-    T_B, S_s = _brake(speed, p)
-    robot_outer = K_R * p[3] + S_s + p[7] + p[9]
-    human_outer = K_H * (p[3] + T_B) + p[5] + p[8]
-    return _floor(robot_outer + human_outer, K_R, p)
-
-
-@numba.njit(cache=True)
-def _directional(p, K_R, c_h, V_h, c_r):
-    """ssm_strategies.directional_separation for scalars."""
-    speed = p[2] if p[12] > 0.5 else K_R
-    T_B, S_s = _brake(speed, p)
-    T_R = p[3]
-    a = p[15]
-    D_h = _maximum(_closure(c_h, p[_HUMAN_ACCELERATION], V_h, T_R + T_B), 0.0)
-    c = _minimum(c_r, K_R)
-    heading = _minimum(c + a * T_R, K_R) > 0.0
-    D_r = _maximum(_closure(c, a, K_R, T_R), 0.0) + (S_s if heading else 0.0)
-    robot_part = D_r + p[7] + p[9]
-    human_part = D_h + p[5] + p[8]
-    return _floor(robot_part + human_part, K_R, p)
-
-
-@numba.njit(cache=True)
-def _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R, p):
-    """ssm_strategies.closing_speeds for one pair: (c_h, V_h, c_r)."""
-    dx = x - rx
-    dy = y - ry
-    distance = math.sqrt(dx**2 + dy**2)
-    e = p[_VELOCITY_UNCERTAINTY]
-    V_h = _maximum(p[1], math.sqrt(vx**2 + vy**2) + e)
-    if distance == 0.0:
-        return V_h, V_h, K_R
-    return -(vx * dx + vy * dy) / distance + e, V_h, (rvx * dx + rvy * dy) / distance
-
-
-@numba.njit(cache=True)
-def _fits(p, v, target, kh, ch, vh, cr, kind, n):
-    """Whether every constraint i < n holds at robot speed v."""
-    for i in range(n):
-        if kind[i] > 0.5:
-            s = _directional(p, v, ch[i], vh[i], cr[i])
-        else:
-            s = _eq1(p, v, kh[i])
-        if not s <= target[i]:
-            return False
-    return True
-
-
-@numba.njit(cache=True)
-def scaled_cap_into(p, v_max, target, kh, ch, vh, cr, kind):
-    """ssm_strategies.scaled_cap over constraints (target D - lead, K_H, c_h, V_h, c_r, kind
-    0 eq. (1) / 1 directional): the largest v in [0, v_max] that fits them all, -1 if none."""
-    n = target.shape[0]
-    m = 0
-    for i in range(n):  # keep the binding constraints, in order
-        if kind[i] > 0.5:
-            s = _directional(p, v_max, ch[i], vh[i], cr[i])
-        else:
-            s = _eq1(p, v_max, kh[i])
-        if not s <= target[i]:
-            target[m], kh[m], ch[m], vh[m], cr[m], kind[m] = (
-                target[i],
-                kh[i],
-                ch[i],
-                vh[i],
-                cr[i],
-                kind[i],
-            )
-            m += 1
-    if m == 0:
-        return v_max
-    if not _fits(p, 0.0, target, kh, ch, vh, cr, kind, m):
-        return -1.0
-    lo = 0.0
-    hi = v_max
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        if _fits(p, mid, target, kh, ch, vh, cr, kind, m):
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-@numba.njit(cache=True)
 def _solve_real(tracks, robot, K, p, lead):
     """The scaled cap of the valid human slots x robot circles (checked finite)."""
     n = _CIRCLES
@@ -527,265 +340,3 @@ def _solve_real(tracks, robot, K, p, lead):
                 kind[m] = 1.0
             m += 1
     return scaled_cap_into(p, p[16], target[:m], kh[:m], ch[:m], vh[:m], cr[:m], kind[:m])
-
-
-# ---------------------------------------------------------------------------------------------
-# Virtual humans (systems.virtual_humans: region_circle_distances, region_owners), compiled.
-
-
-@numba.njit(cache=True)
-def region_circle_distances_into(polygons, counts, points, out):
-    """out (R, M) = virtual_humans.region_circle_distances(polygons, counts, points), looking
-    only at the used vertices of the used rows."""
-    for r in range(polygons.shape[0]):
-        count = counts[r]
-        for m in range(points.shape[0]):
-            px, py = points[m, 0], points[m, 1]
-            nearest = np.inf
-            crossings = 0
-            for i in range(count):
-                nxt = i + 1 if i + 1 < count else 0
-                ax, ay = polygons[r, i, 0], polygons[r, i, 1]
-                bx, by = polygons[r, nxt, 0], polygons[r, nxt, 1]
-                abx = bx - ax
-                aby = by - ay
-                apx = px - ax
-                apy = py - ay
-                length2 = abx**2 + aby**2
-                if length2 > 0.0:
-                    s = (apx * abx + apy * aby) / length2
-                else:
-                    s = 0.0
-                if s < 0.0:  # np.clip(s, 0, 1), NaN staying NaN
-                    s = 0.0
-                elif s > 1.0:
-                    s = 1.0
-                dx = apx - s * abx
-                dy = apy - s * aby
-                edge = math.sqrt(dx * dx + dy * dy)
-                if math.isnan(edge) or math.isnan(nearest):  # np.min propagates NaN
-                    nearest = np.nan
-                elif edge < nearest:
-                    nearest = edge
-                if (ay > py) != (by > py):
-                    x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
-                    if px < x_cross:
-                        crossings += 1
-            out[r, m] = 0.0 if (crossings % 2 == 1 and count >= 3) else nearest
-
-
-@numba.njit(cache=True)
-def region_owners_into(kinds, counts, polygons, tracks, K, max_radius, margin, dynamic, owner):
-    """owner (R,) = virtual_humans.region_owners(...) for a tracks vector (not None)."""
-    owner[:] = -1.0
-    for r in range(polygons.shape[0]):
-        if kinds[r] != dynamic or not counts[r] > 0:
-            continue
-        for k in range(K):
-            row = _HEADER + k * _FIELDS
-            if not tracks[row + _VALID] > 0.5:
-                continue
-            cx, cy = tracks[row + _X], tracks[row + _Y]
-            radius = tracks[row + _RADIUS]
-            radius = np.nan if math.isnan(radius) else min(radius, max_radius)
-            reach = radius + margin
-            holds = True
-            for v in range(counts[r]):
-                dx = polygons[r, v, 0] - cx
-                dy = polygons[r, v, 1] - cy
-                if not math.sqrt(dx**2 + dy**2) <= reach:
-                    holds = False
-                    break
-            if holds:
-                owner[r] = tracks[row + _ID]
-                break
-
-
-# ---------------------------------------------------------------------------------------------
-# The whole occlusion input (systems.virtual_humans.parse_occlusion, the controller's virtual
-# humans, their decision flags, limiting region and scaled cap) in one call.
-
-_REGIONS_HEADER = len(formats.REGIONS_HEADER)
-_REGION_HEADER = len(formats.REGION_HEADER)
-_STATIC_KIND = float(formats.STATIC)
-_DYNAMIC_KIND = float(formats.DYNAMIC)
-_STALE = int(StopReason.STALE_TRACKS)
-_OCCLUSION = int(StopReason.OCCLUSION)
-OCCLUSION_INFO = ("cap", "limiting", "region", "circle", "occluded", "clear", "slow")
-"""The fields of `occlusion_into`'s info array."""
-
-
-@numba.njit(cache=True)
-def _round_half_even(x):
-    """np.round for a finite scalar."""
-    r = math.floor(x)
-    diff = x - r
-    if diff > 0.5:
-        return r + 1.0
-    if diff < 0.5:
-        return r
-    return r if r % 2.0 == 0.0 else r + 1.0
-
-
-@numba.njit(cache=True)
-def robot_speeds_into(robot, p, cap, out):
-    """K_R per robot circle (ssm_geometry.robot_speeds with the cap K_R covers)."""
-    static = p[0] > 0.5
-    if static and p[_SCALED] > 0.5:
-        for j in range(_CIRCLES):
-            c = _ROBOT_HEADER + j * _CIRCLE_FIELDS
-            out[j] = _maximum(abs(math.sqrt(robot[c + 2] ** 2 + robot[c + 3] ** 2)), cap)
-    elif static:
-        for j in range(_CIRCLES):
-            out[j] = p[2]
-    else:
-        T_B_cap, _ = _brake(cap, p)
-        horizon = p[3] + T_B_cap
-        for j in range(_CIRCLES):
-            c = _ROBOT_HEADER + j * _CIRCLE_FIELDS
-            v = abs(math.sqrt(robot[c + 2] ** 2 + robot[c + 3] ** 2))
-            out[j] = max(v, min(cap, v + p[15] * horizon))
-
-
-@numba.njit(cache=True)
-def occlusion_into(
-    t,
-    vector,
-    V,
-    tracks,
-    K,
-    robot,
-    p,
-    cover,
-    lead,
-    q,
-    margins,
-    distances,
-    separations,
-    kinds,
-    owner,
-    info,
-):
-    """The virtual humans of one occlusion_regions vector; returns (fault code, parsed).
-
-    vector: the input (size checked by the caller); V: max vertices; tracks, robot: the
-    checked input vectors; cover: the cap K_R covers; lead: the scaled cap is solved at
-    D - lead; q: [track_timeout, owner max radius, owner margin]. Written when parsed:
-    margins, distances (R, 4), separations (4,), kinds, owner (R,) as OcclusionAssessment
-    holds them (margins NaN with a fault) and info (`OCCLUSION_INFO`): the scaled cap of the
-    virtual humans (NaN with a fault), whether any margin is not +inf, the argmin region and
-    circle, and the flags [any margin not >= 0, every margin >= resume_hysteresis, any
-    margin < slow_margin]."""
-    R = margins.shape[0]
-    nonzero = False
-    for i in range(vector.shape[0]):
-        if vector[i] != 0.0:  # NaN too
-            nonzero = True
-            break
-    if not nonzero:
-        return _STARTUP, False
-    for i in range(vector.shape[0]):
-        if not math.isfinite(vector[i]):
-            return _INVALID, False
-    stamp, header_valid, count = vector[0], vector[1], vector[2]
-    stride = _REGION_HEADER + 2 * V
-    counts = np.zeros(R, dtype=np.int64)
-    n_used = 0
-    bad = False
-    for r in range(R):
-        row = _REGIONS_HEADER + r * stride
-        if vector[row] > 0.5:
-            n_used += 1
-            kind = _round_half_even(vector[row + 1])
-            n = _round_half_even(vector[row + 2])
-            if kind != _STATIC_KIND and kind != _DYNAMIC_KIND:
-                bad = True
-            if n < 1.0 or n > V:
-                bad = True
-            else:
-                counts[r] = int(n)
-            kinds[r] = kind
-        else:
-            kinds[r] = 0.0
-    if bad or count != n_used:
-        return _INVALID, False
-    fault = NO_FAULT
-    if t - stamp > q[0] + _TIME_EPSILON:
-        fault = _STALE
-    elif header_valid <= 0.5 and n_used == 0:
-        fault = _OCCLUSION
-    polygons = np.zeros((R, V, 2))
-    for r in range(R):
-        row = _REGIONS_HEADER + r * stride + _REGION_HEADER
-        for v in range(counts[r]):
-            polygons[r, v, 0] = vector[row + 2 * v]
-            polygons[r, v, 1] = vector[row + 2 * v + 1]
-    points = np.empty((_CIRCLES, 2))
-    for j in range(_CIRCLES):
-        points[j, 0] = robot[_ROBOT_HEADER + j * _CIRCLE_FIELDS]
-        points[j, 1] = robot[_ROBOT_HEADER + j * _CIRCLE_FIELDS + 1]
-    region_circle_distances_into(polygons, counts, points, distances)
-    region_owners_into(kinds, counts, polygons, tracks, K, q[1], q[2], _DYNAMIC_KIND, owner)
-    K_R = np.empty(_CIRCLES)
-    robot_speeds_into(robot, p, cover, K_R)
-    for j in range(_CIRCLES):
-        separations[j] = _eq1(p, K_R[j], p[1])
-    n_counted = 0
-    for r in range(R):
-        counted = kinds[r] > 0.0 and owner[r] < 0.0
-        for j in range(_CIRCLES):
-            if counted:
-                margins[r, j] = distances[r, j] - separations[j]
-                n_counted += 1
-            else:
-                margins[r, j] = np.inf
-                distances[r, j] = np.nan
-            if fault != NO_FAULT:
-                margins[r, j] = np.nan
-    # The scaled cap of the counted regions at their nearest points (eq. (1) at human_speed).
-    info[0] = np.nan
-    if fault == NO_FAULT:
-        info[0] = p[16]
-        if p[_SCALED] > 0.5 and n_counted > 0:
-            target = np.empty(n_counted)
-            m = 0
-            for r in range(R):
-                for j in range(_CIRCLES):
-                    if math.isfinite(distances[r, j]):
-                        target[m] = distances[r, j] - lead
-                        m += 1
-            kh = np.full(m, p[1])
-            zeros = np.zeros(m)
-            info[0] = scaled_cap_into(
-                p, p[16], target[:m], kh, zeros, zeros.copy(), zeros.copy(), zeros.copy()
-            )
-    # The limiting region (np.argmin: the first NaN, else the first smallest) and the flags.
-    best = -1
-    best_margin = np.inf
-    nan_found = False
-    limiting = False
-    occluded = False
-    clear = True
-    slow = False
-    for r in range(R):
-        for j in range(_CIRCLES):
-            margin = margins[r, j]
-            if margin != np.inf:
-                limiting = True
-            if math.isnan(margin):
-                if not nan_found:
-                    nan_found = True
-                    best = r * _CIRCLES + j
-            elif not nan_found and (best < 0 or margin < best_margin):
-                best = r * _CIRCLES + j
-                best_margin = margin
-            occluded = occluded or not margin >= 0.0
-            clear = clear and margin >= p[20]
-            slow = slow or margin < p[21]
-    info[1] = limiting
-    info[2] = best // _CIRCLES if best >= 0 else 0
-    info[3] = best % _CIRCLES if best >= 0 else 0
-    info[4] = occluded
-    info[5] = clear
-    info[6] = slow
-    return fault, True
