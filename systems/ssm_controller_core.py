@@ -1,0 +1,672 @@
+"""The SSM controller's decision logic without Drake: `SsmControllerCore`.
+
+systems/ssm_controller.py describes the controller (eq. (1), the strategies, the virtual humans,
+the port conventions) and wraps this core in its LeafSystem. The core's checks and per-pair
+geometry run in compiled calls (systems/ssm_kernel.py, systems/ssm_occlusion_kernel.py);
+``compiled=False`` runs the plain-numpy reference (systems/ssm_geometry.py,
+systems/virtual_humans.py, systems/ssm_strategies.py) instead, which gives the same decisions
+bit for bit.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from systems import formats
+from systems.formats import (
+    DYNAMIC,
+    LIMITING_PAIR_SIZE,
+    STATIC,
+    Command,
+    StopReason,
+)
+from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
+    ContactQuantities,
+    Radii,
+    apply_contact_floor,
+    brake_terms,
+    circle_radii,
+    contact_floor,
+    contact_quantities,
+    protective_separation,
+    reachable_speed,
+    robot_separation_margin,
+    separation_distance,
+    speed_cap,
+    stopping_distance,
+)
+from systems.ssm_decision import (  # noqa: F401 - re-exported with the controller
+    CONTACT_FIELDS,
+    NO_LIMITING_PAIR,
+    NUM_CONTACT_FIELDS,
+    SENTINEL,
+    Geometry,
+    LatchState,
+    LimitingPair,
+    RateLimitedLog,
+    SsmDecision,
+    contact_size,
+    encode_contact,
+    encode_outputs,
+    encode_port,
+    from_port,
+    margins_size,
+    radii_size,
+    to_port,
+)
+from systems.ssm_geometry import check, geometry, real_cap, robot_speeds
+from systems.ssm_kernel import (
+    NO_FAULT,
+    OCCLUSION_INFO,
+    PAIR_FIELDS,
+    assess_into,
+    occlusion_into,
+    param_vector,
+    region_circle_distances_into,
+    region_owners_into,
+)
+from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
+    BRAKE_SPEEDS,
+    MODES,
+    STOPPING_MODELS,
+    SsmControllerParams,
+)
+from systems.ssm_strategies import (
+    SlowZone,
+    eq1_separation,
+    history_slots,
+    push_cap,
+    recent_cap,
+    scaled_cap,
+    scales,
+)
+from systems.virtual_humans import (
+    VIRTUAL_DYNAMIC_ID,
+    VIRTUAL_STATIC_ID,
+    OcclusionAssessment,
+    OcclusionLayout,
+    parse_occlusion,
+    region_circle_distances,
+    region_owners,
+)
+
+# Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
+_TIME_EPSILON = 1e-9
+
+
+class SsmControllerCore:
+    """The SSM decision logic without Drake.
+
+    `evaluate()` is a pure function of (time, inputs, latch state); `step()` wraps it and keeps the
+    latch state in `self.latch`. Inputs are the `systems.formats` tracked-objects vector (for
+    max_objects humans), the robot-circles vector and, with an `occlusion` layout, the
+    occlusion-regions vector (systems/occlusion.py), each None for "nothing received yet".
+    """
+
+    def __init__(
+        self,
+        params: SsmControllerParams,
+        max_objects: int,
+        occlusion: OcclusionLayout | tuple[int, int] | None = None,
+        compiled: bool = True,
+    ):
+        """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
+        a controller without one. compiled: the checks and eq. (1) geometry run in the
+        compiled kernel (systems/ssm_kernel.py); False runs the plain-numpy reference
+        (systems/ssm_geometry.py), which gives the same decisions."""
+        self.params = dataclasses.replace(params).validate()
+        if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
+            raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
+        self.max_objects = int(max_objects)
+        if occlusion is not None:
+            occlusion = OcclusionLayout(int(occlusion[0]), int(occlusion[1]))
+            if occlusion.max_regions < 1 or occlusion.max_vertices < 1:
+                raise ValueError(f"occlusion layout {tuple(occlusion)} must be positive")
+        self.occlusion = occlusion
+        self.latch = LatchState()
+        self._unknown = self._unknown_geometry()  # read-only template for faults
+        self._log = RateLimitedLog()
+        self.compiled = bool(compiled)
+        self._param_vector = param_vector(self.params)
+        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
+        self._radii_views = (
+            slice(0, n),
+            slice(n, 2 * n),
+            slice(2 * n, 2 * n + K),
+            slice(2 * n + K, 2 * n + 2 * K),
+        )
+        self._ignores_occlusion = self.occlusion is None or not self.params.occlusion_aware
+        self._speed_cap = speed_cap(self.params)
+        self.strategy = self.params.effective_strategy
+        self._scaled = scales(self.strategy)
+        self.history_slots = history_slots(self.strategy, self.params.period)
+        self._occlusion_info = np.empty(len(OCCLUSION_INFO))
+        self._occlusion_q = np.array(
+            [
+                self.params.track_timeout,
+                self.params.occlusion_owner_max_radius,
+                self.params.occlusion_owner_margin,
+            ]
+        )
+        self._virtual_flags = (False, False, False)
+        self._flags_of = None  # the virtual margins _virtual_flags summarise
+        self._no_occlusion = self._unknown_occlusion(np.inf)
+        for array in self._no_occlusion:
+            array.setflags(write=False)  # shared by every decision without virtual humans
+
+    @property
+    def max_regions(self) -> int:
+        """R, the number of occlusion region slots (0 without an occlusion input)."""
+        return self.occlusion.max_regions if self.occlusion is not None else 0
+
+    # -- latch state -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the startup state: latched, nothing clear."""
+        self.latch = LatchState()
+
+    def to_state(self) -> np.ndarray:
+        return self.latch.to_vector(self.history_slots)
+
+    def from_state(self, vector) -> None:
+        self.latch = LatchState.from_vector(vector)
+
+    def step(
+        self, t: float, tracks_vector, robot_circles_vector, occlusion_vector=None
+    ) -> SsmDecision:
+        """One period, updating self.latch."""
+        decision, self.latch = self.evaluate(
+            t, tracks_vector, robot_circles_vector, self.latch, occlusion_vector
+        )
+        return decision
+
+    # -- the decision ------------------------------------------------------------------------
+    def evaluate(
+        self,
+        t: float,
+        tracks_vector,
+        robot_circles_vector,
+        latch: LatchState,
+        occlusion_vector=None,
+    ) -> tuple[SsmDecision, LatchState]:
+        """Returns (decision, next latch state). Never raises: any exception is STOP
+        INTERNAL_ERROR (and latches)."""
+        try:
+            recent = self._recent_cap(latch, t)
+            lead = self._lead(latch)
+            fault, geometry, flags, caps = self._assess(
+                t, tracks_vector, robot_circles_vector, recent, lead
+            )
+            fault, geometry, cap = self._assess_occlusion(
+                t,
+                fault,
+                geometry,
+                tracks_vector,
+                robot_circles_vector,
+                occlusion_vector,
+                caps,
+                lead,
+            )
+            decision, next_latch = self._decide(float(t), fault, geometry, latch, flags, cap)
+            if self._scaled:
+                next_latch.caps = push_cap(
+                    latch.caps,
+                    float(t),
+                    decision.speed_limit,
+                    self.strategy.cap_window,
+                    self.history_slots,
+                    self._speed_cap,
+                )
+            return decision, next_latch
+        except Exception as exc:  # noqa: BLE001 - never fail open
+            self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
+            return self.fault_decision(StopReason.INTERNAL_ERROR), LatchState()
+
+    def fault_decision(self, reason: StopReason) -> SsmDecision:
+        """STOP with the given reason and no geometry."""
+        return self._make_decision(Command.STOP, reason, self._unknown_geometry())
+
+    def _unknown_occlusion(self, value: float = math.nan) -> OcclusionAssessment:
+        R, n = self.max_regions, formats.NUM_ROBOT_CIRCLES
+        return OcclusionAssessment(
+            margins=np.full((R, n), value),
+            distances=np.full((R, n), np.nan),
+            separations=np.full(n, np.nan),
+            kinds=np.zeros(R),
+            owner=np.full(R, -1.0),
+        )
+
+    def _unknown_geometry(self) -> Geometry:
+        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
+        nan = np.full((K, n), np.nan)
+        return Geometry(
+            margins=nan.copy(),
+            distances=nan.copy(),
+            separations=nan.copy(),
+            limiting=NO_LIMITING_PAIR,
+            radii=Radii(
+                np.full(n, np.nan), np.full(n, np.nan), np.full(K, np.nan), np.full(K, np.nan)
+            ),
+            contact=ContactQuantities(
+                nan.copy(), nan.copy(), nan.copy(), np.full((K, n, 2), np.nan)
+            ),
+            occlusion=self._unknown_occlusion(),
+        )
+
+    def _recent_cap(self, latch: LatchState, t) -> float:
+        """The largest cap sent within the cap window (scaled strategies), else the cap."""
+        if not self._scaled:
+            return self._speed_cap
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            return self._speed_cap
+        if not math.isfinite(t):
+            return self._speed_cap
+        return recent_cap(latch.caps, t, self.strategy.cap_window, self._speed_cap)
+
+    def _lead(self, latch: LatchState) -> float:
+        """How far inside D the scaled cap is solved: the strategy's lead, plus
+        resume_hysteresis while a stop is latched (so that a release at that cap clears it)."""
+        if not self._scaled:
+            return 0.0
+        return self.strategy.lead + (self.params.resume_hysteresis if latch.latched else 0.0)
+
+    def _assess(self, t, tracks_vector, robot_vector, recent: float, lead: float):
+        """(fault or None, geometry, flags, caps): the checks and the per-pair geometry. flags
+        is the kernel's [violated, clear, slow] summary of the real margins, or None (reference
+        path and unknown geometry: `_decide` reads the margins). caps: (scaled cap of the real
+        humans, the cap K_R covers), or None when the geometry is unknown. recent: the largest
+        cap sent within the cap window; lead: the cap is solved at D - lead."""
+        if not self.compiled:
+            fault, parts = check(t, tracks_vector, robot_vector, self.params, self.max_objects)
+            if parts is None:
+                return fault, self._unknown, None, None
+            if self._scaled:
+                real = real_cap(*parts, self.params, lead)
+                cover = max(max(real, 0.0), recent)
+            else:
+                real = cover = self._speed_cap
+            return (
+                fault,
+                geometry(*parts, self.params, self.max_objects, cover),
+                None,
+                (real, cover),
+            )
+        t = float(t)
+        if not math.isfinite(t):
+            return StopReason.INVALID_INPUT, self._unknown, None, None
+        if tracks_vector is None or robot_vector is None:
+            return StopReason.STARTUP, self._unknown, None, None
+        tracks = np.ascontiguousarray(tracks_vector, dtype=float)
+        robot = np.ascontiguousarray(robot_vector, dtype=float)
+        K = self.max_objects
+        if tracks.shape != (formats.tracks_size(K),) or robot.shape != (
+            formats.ROBOT_CIRCLES_SIZE,
+        ):
+            return StopReason.INVALID_INPUT, self._unknown, None, None
+        pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
+        radii = np.empty(radii_size(K))
+        limiting = np.empty(LIMITING_PAIR_SIZE)
+        flags = np.empty(3, dtype=np.bool_)
+        caps = np.empty(2)
+        code, known = assess_into(
+            t,
+            tracks,
+            robot,
+            K,
+            self._param_vector,
+            recent,
+            lead,
+            pairs,
+            radii,
+            limiting,
+            flags,
+            caps,
+        )
+        fault = None if code == NO_FAULT else StopReason(code)
+        if not known:
+            return fault, self._unknown, None, None
+        return fault, self._geometry((pairs, radii, limiting)), flags, (caps[0], caps[1])
+
+    def _geometry(self, parts) -> Geometry:
+        """The per-pair geometry: views of the kernel's arrays."""
+        pairs, radii, limiting = parts
+        lim = limiting.tolist()
+        inner, outer, human_inner, human_outer = self._radii_views
+        return Geometry(
+            margins=pairs[0],
+            distances=pairs[1],
+            separations=pairs[2],
+            limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
+            radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
+            contact=ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
+            occlusion=self._no_occlusion if self._ignores_occlusion else None,
+        )
+
+    # -- occlusion ---------------------------------------------------------------------------
+    def _assess_occlusion(
+        self,
+        t,
+        fault,
+        geometry: Geometry,
+        tracks_vector,
+        robot_vector,
+        occlusion_vector,
+        caps,
+        lead: float = 0.0,
+    ) -> tuple[StopReason | None, Geometry, float]:
+        """Adds the virtual humans of the occlusion input to the geometry (module docstring).
+
+        Returns (fault, geometry, cap): the tracks/robot fault comes first, then the occlusion
+        input's own; the limiting pair is re-chosen over real and virtual humans. cap: the
+        scaled cap over real and virtual humans (-1: none is safe; NaN: unknown).
+        """
+        cap = math.nan if caps is None else caps[0]
+        if self._ignores_occlusion:
+            if geometry.occlusion is self._no_occlusion:
+                return fault, geometry, cap
+            return fault, geometry._replace(occlusion=self._no_occlusion), cap
+        circles = None
+        if robot_vector is not None:
+            robot = np.asarray(robot_vector, dtype=float)
+            if robot.shape == (formats.ROBOT_CIRCLES_SIZE,):
+                circles = robot[len(formats.ROBOT_CIRCLES_HEADER) :].reshape(
+                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS
+                )
+        if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
+            # Without robot circles nothing can be measured (the fault is already set).
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        cover = caps[1] if caps is not None else self._speed_cap
+        if self.compiled:
+            return self._compiled_occlusion(
+                t, fault, geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
+            )
+        occ_fault, parsed = parse_occlusion(
+            float(t), occlusion_vector, self.occlusion, self.params.track_timeout
+        )
+        fault = fault or occ_fault
+        if parsed is None:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry, cover)
+        if occ_fault is not None:
+            # Stale or untrustworthy: the margins are unknown, whatever the regions say.
+            assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
+            cap = math.nan
+        elif self._scaled and cap >= 0.0:
+            cap = min(cap, self._virtual_cap(assessment, lead))
+        geometry = geometry._replace(occlusion=assessment)
+        return fault, geometry._replace(limiting=self._limiting(geometry)), cap
+
+    def _compiled_occlusion(
+        self, t, fault, geometry: Geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
+    ) -> tuple[StopReason | None, Geometry, float]:
+        """_assess_occlusion's parse and virtual humans in one compiled call (occlusion_into)."""
+        layout = self.occlusion
+        if occlusion_vector is None:
+            return (
+                fault or StopReason.STARTUP,
+                geometry._replace(occlusion=self._unknown_occlusion()),
+                math.nan,
+            )
+        vector = np.ascontiguousarray(occlusion_vector, dtype=float)
+        if vector.shape != (layout.size,):
+            return (
+                fault or StopReason.INVALID_INPUT,
+                geometry._replace(occlusion=self._unknown_occlusion()),
+                math.nan,
+            )
+        R, n = layout.max_regions, formats.NUM_ROBOT_CIRCLES
+        margins, distances = np.empty((R, n)), np.empty((R, n))
+        separations, kinds, owner = np.empty(n), np.empty(R), np.full(R, -1.0)
+        info = self._occlusion_info
+        code, parsed = occlusion_into(
+            float(t),
+            vector,
+            layout.max_vertices,
+            np.ascontiguousarray(tracks_vector, dtype=float),
+            self.max_objects,
+            np.ascontiguousarray(robot, dtype=float),
+            self._param_vector,
+            float(cover),
+            float(lead),
+            self._occlusion_q,
+            margins,
+            distances,
+            separations,
+            kinds,
+            owner,
+            info,
+        )
+        occ_fault = None if code == NO_FAULT else StopReason(code)
+        fault = fault or occ_fault
+        if not parsed:
+            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
+        assessment = OcclusionAssessment(margins, distances, separations, kinds, owner)
+        values = info.tolist()
+        if occ_fault is not None:
+            cap = math.nan
+        elif self._scaled and cap >= 0.0:
+            cap = min(cap, values[0])
+        geometry = geometry._replace(occlusion=assessment)
+        limiting = geometry.limiting
+        if values[1]:
+            region, circle = int(values[2]), int(values[3])
+            limiting = self._choose_limiting(
+                geometry,
+                LimitingPair(
+                    self.max_objects + region,
+                    circle,
+                    float(distances[region, circle]),
+                    float(separations[circle]),
+                    float(margins[region, circle]),
+                    VIRTUAL_STATIC_ID if kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
+                ),
+            )
+        self._virtual_flags = (bool(values[4]), bool(values[5]), bool(values[6]))
+        self._flags_of = assessment.margins
+        return fault, geometry._replace(limiting=limiting), cap
+
+    def _virtual_cap(self, assessment: OcclusionAssessment, lead: float) -> float:
+        """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points
+        (the reference path; occlusion_into computes it in the compiled one)."""
+        p = self.params
+        counted = np.isfinite(assessment.distances)
+        if not np.any(counted):
+            return self._speed_cap
+        distances = assessment.distances[counted]
+        return scaled_cap(
+            lambda v: eq1_separation(p.human_speed, v, p) * np.ones_like(distances),
+            distances,
+            lead,
+            self._speed_cap,
+        )
+
+    def _virtual_humans(
+        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry, cover: float
+    ) -> OcclusionAssessment:
+        """Margins of the virtual humans, regions × circles, with the ownership rule."""
+        p = self.params
+        kinds, counts, polygons = parsed
+        used = kinds > 0
+        tracks = None if geometry is self._unknown else tracks_vector
+        if self.compiled:
+            polygons = np.ascontiguousarray(polygons, dtype=float)
+            counts = np.ascontiguousarray(counts, dtype=np.int64)
+            points = np.ascontiguousarray(circles[:, :2], dtype=float)
+            distances = np.empty((polygons.shape[0], points.shape[0]))
+            region_circle_distances_into(polygons, counts, points, distances)  # (R, 4)
+            owner = np.full(polygons.shape[0], -1.0)
+            if tracks is not None:
+                region_owners_into(
+                    np.ascontiguousarray(kinds, dtype=float),
+                    counts,
+                    polygons,
+                    np.ascontiguousarray(tracks, dtype=float),
+                    self.max_objects,
+                    p.occlusion_owner_max_radius,
+                    p.occlusion_owner_margin,
+                    float(DYNAMIC),
+                    owner,
+                )
+        else:
+            distances = region_circle_distances(polygons, counts, circles[:, :2])  # (R, 4)
+            owner = region_owners(
+                kinds,
+                counts,
+                polygons,
+                tracks,
+                self.max_objects,
+                p.occlusion_owner_max_radius,
+                p.occlusion_owner_margin,
+            )
+        counted = used & (owner < 0)
+        separations = protective_separation(p.human_speed, robot_speeds(circles, p, cover), p)
+        margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
+        distances = np.where(counted[:, None], distances, np.nan)
+        return OcclusionAssessment(
+            margins, distances, np.asarray(separations, dtype=float), kinds.astype(float), owner
+        )
+
+    def _limiting(self, geometry: Geometry) -> LimitingPair:
+        """The limiting pair over real and virtual humans.
+
+        The pair follows the stop cause: with a negative (or unknown) real margin, the real
+        pair; else with a negative virtual margin, the virtual one; else the smaller margin.
+        A virtual pair has human slot max_objects + region slot and a VIRTUAL_*_ID.
+        """
+        real = geometry.limiting
+        occ = geometry.occlusion
+        if occ is None or occ.margins.size == 0 or not np.any(~(occ.margins == np.inf)):
+            return real
+        margins = occ.margins
+        region, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
+        virtual = LimitingPair(
+            self.max_objects + int(region),
+            int(circle),
+            float(occ.distances[region, circle]),
+            float(occ.separations[circle]),
+            float(margins[region, circle]),
+            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
+        )
+        return self._choose_limiting(geometry, virtual)
+
+    def _choose_limiting(self, geometry: Geometry, virtual: LimitingPair) -> LimitingPair:
+        """The real or the virtual limiting pair (see _limiting)."""
+        real = geometry.limiting
+        if np.any(~(geometry.margins >= 0.0)):
+            return real
+        if not virtual.margin >= 0.0:  # negative or NaN
+            return virtual
+        if real.human_slot < 0 or virtual.margin < real.margin:
+            return virtual
+        return real
+
+    def _decide(
+        self,
+        t: float,
+        fault: StopReason | None,
+        geometry: Geometry,
+        latch: LatchState,
+        flags=None,
+        cap: float = math.nan,
+    ) -> tuple[SsmDecision, LatchState]:
+        """flags: [violated, clear, slow] of geometry.margins as the kernel found them, or
+        None to read them from the margins. cap: the scaled cap (scaled strategies)."""
+        p = self.params
+        margins = geometry.margins
+        virtual = (
+            geometry.occlusion.margins
+            if geometry.occlusion is not None
+            else np.zeros((0, formats.NUM_ROBOT_CIRCLES))
+        )
+        # Written so that NaN counts as a violation and never as clear.
+        if flags is None:
+            violated = bool(np.any(~(margins >= 0.0)))
+            clear = bool(np.all(margins >= p.resume_hysteresis))
+            slow = isinstance(self.strategy, SlowZone) and bool(
+                np.any(margins < self.strategy.margin)
+            )
+        else:
+            violated, clear, slow = flags.tolist()
+        has_virtual = virtual.size > 0
+        # [occluded, clear, slow] of the virtual margins, as the compiled call found them.
+        virtual_flags = self._virtual_flags if self._flags_of is virtual else None
+        self._flags_of = None
+        if virtual_flags is not None:
+            occluded = virtual_flags[0]
+        else:
+            occluded = has_virtual and bool(np.any(~(virtual >= 0.0)))
+        if fault is not None or violated or occluded:
+            if fault is not None:
+                reason = fault
+            else:
+                reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
+            return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
+        if self._scaled and not cap >= self.strategy.min_speed:
+            # Not even the slowest useful speed fits (or the cap is unknown).
+            return (
+                self._make_decision(Command.STOP, StopReason.SEPARATION, geometry),
+                LatchState(True, math.nan),
+            )
+        if latch.latched:
+            if virtual_flags is not None:
+                virtual_clear = virtual_flags[1]
+            else:
+                virtual_clear = not has_virtual or bool(np.all(virtual >= p.resume_hysteresis))
+            if not (clear and virtual_clear):
+                return (
+                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                    LatchState(True, math.nan),
+                )
+            clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
+            if t - clear_since < p.resume_dwell - _TIME_EPSILON:
+                return (
+                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
+                    LatchState(True, clear_since),
+                )
+        released = LatchState(False, math.nan)
+        strategy = self.strategy
+        if not isinstance(strategy, SlowZone):
+            virtual_slow = False
+        elif virtual_flags is not None:
+            virtual_slow = virtual_flags[2]
+        else:
+            virtual_slow = has_virtual and bool(np.any(virtual < strategy.margin))
+        if isinstance(strategy, SlowZone) and (slow or virtual_slow):
+            return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
+        if self._scaled:
+            return (
+                self._make_decision(Command.RESUME, StopReason.NONE, geometry, cap),
+                released,
+            )
+        return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
+
+    def _make_decision(
+        self, command: Command, reason: StopReason, geometry: Geometry, cap: float | None = None
+    ) -> SsmDecision:
+        # Every S assumed the robot stays within the cap, so every command carries it.
+        unlimited = self._speed_cap
+        if command == Command.STOP:
+            speed_limit = 0.0
+        elif command == Command.SLOW:
+            speed_limit = min(self.strategy.speed_limit, unlimited)
+        elif cap is not None:
+            speed_limit = min(float(cap), unlimited)  # the scaled cap
+        else:
+            speed_limit = unlimited
+        occlusion = (
+            geometry.occlusion if geometry.occlusion is not None else (self._unknown_occlusion())
+        )
+        return SsmDecision(
+            command,
+            speed_limit,
+            reason,
+            geometry.margins,
+            geometry.distances,
+            geometry.separations,
+            geometry.limiting,
+            geometry.radii,
+            geometry.contact,
+            occlusion,
+        )
