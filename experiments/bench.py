@@ -39,7 +39,8 @@ from systems.occlusion_compute import compute_occlusion
 from systems.occlusion_rings import OcclusionCache
 from systems.occlusion_types import OcclusionParams, ScannerView
 from systems.polygon2d import cross2
-from systems.ssm_controller import SsmControllerCore, SsmControllerParams
+from systems.ssm_controller import SsmController, SsmControllerCore, SsmControllerParams
+from systems.ssm_strategies import Directional, SpeedScaling, StopOnly
 
 
 def realtime_factor(scenario_name: str, overrides: str | None, duration: float) -> dict:
@@ -87,6 +88,40 @@ def controller_step_cost(num_humans: int, steps: int = 2000, mode: str = "dynami
     return {
         "humans": num_humans,
         "mode": mode,
+        "median_us": statistics.median(samples),
+        "p99_us": float(np.percentile(samples, 99)),
+    }
+
+
+def controller_update_cost(
+    num_humans: int, steps: int = 2000, strategy: str = "StopOnly", mode: str = "dynamic"
+) -> dict:
+    """Median and p99 cost of the SsmController LeafSystem's periodic update (reading its
+    inputs, the core, writing every state vector), in microseconds."""
+    strategies = {
+        "StopOnly": StopOnly(),
+        "SpeedScaling": SpeedScaling(),
+        "Directional": Directional(),
+    }
+    params = SsmControllerParams(mode=mode, strategy=strategies[strategy])
+    system = SsmController(params, max_objects=num_humans)
+    context = system.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    samples = []
+    for k in range(steps):
+        t = 0.02 * (k + 1)
+        tracks, circles = _random_inputs(num_humans, rng, t)
+        system.get_input_port(0).FixValue(context, tracks)
+        system.get_input_port(1).FixValue(context, circles)
+        context.SetTime(t)
+        start = time.perf_counter()
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+        samples.append((time.perf_counter() - start) * 1e6)
+    return {
+        "humans": num_humans,
+        "mode": mode,
+        "strategy": strategy,
+        "system_update": True,
         "median_us": statistics.median(samples),
         "p99_us": float(np.percentile(samples, 99)),
     }
@@ -341,7 +376,13 @@ def run(quick: bool = False, sections=SECTIONS) -> dict:
         "floor": lambda: [trial_cost(name, duration) for name in TRIALS],
         "per_system_cpu": lambda: [per_system_cost(name, duration) for name in TRIALS],
         "realtime_factor": lambda: [realtime_factor(name, None, duration) for name in TRIALS],
-        "ssm_controller_step": lambda: [controller_step_cost(n) for n in (1, 5, 20)],
+        "ssm_controller_step": lambda: (
+            [controller_step_cost(n) for n in (1, 5, 20)]
+            + [
+                controller_update_cost(20, strategy=name)
+                for name in ("StopOnly", "SpeedScaling", "Directional")
+            ]
+        ),
         "tracker_per_scan": lambda: [{"people": n, **benchmark_tracker(n)} for n in (1, 5, 10)],
         "raycast_per_scan": benchmark_raycast,
         "occlusion_per_scan": benchmark_occlusion,
@@ -371,6 +412,12 @@ def summary(report: dict) -> list[str]:
             lines.append(
                 f"  {trial['scenario']:<24} {name:<22} {row['cpu_us_per_call']:9.1f} us/call{rel}"
             )
+    for row in report.get("ssm_controller_step", []):
+        what = f"LeafSystem update, {row['strategy']}" if "strategy" in row else "core step"
+        lines.append(
+            f"ssm controller {what}, {row['humans']:2d} humans: median "
+            f"{row['median_us']:.1f} us, p99 {row['p99_us']:.1f} us"
+        )
     for row in report.get("tracker_per_scan", []):
         lines.append(f"tracker {row['people']:2d} people: median {row['median_ms']:.3f} ms")
     if "occlusion_per_scan" in report:
