@@ -4,7 +4,7 @@ Eq. (1), the contact floor and the reachable-speed rule are pure functions in
 systems/separation.py, the parameters are in systems/ssm_params.py and the occluded-region
 handling (virtual humans) is in systems/virtual_humans.py. This module has two layers:
 
-* `SsmControllerCore`, a plain class that turns one tracker vector and one robot-circles vector
+* `SsmControllerCore` (systems/ssm_controller_core.py), a plain class that turns one tracker vector and one robot-circles vector
   (layouts in `systems.formats`) into an `SsmDecision`, with the stop latch held explicitly in a
   `LatchState` that can be round-tripped through a vector;
 * `SsmController`, a thin Drake LeafSystem that runs the core in a periodic discrete update and
@@ -23,6 +23,14 @@ zone all use those margins, so a RESUME, and any speed increase the robot makes 
 rail-end reversal, a release from SLOW), is only possible while the separation holds at the
 speed the robot can reach before a stop would take effect.
 
+The strategy (``params.strategy``, systems/ssm_strategies.py, chosen by YAML tag) decides what
+the margins lead to. ``!StopOnly`` (the default) and ``!SlowZone`` are as above. ``!SpeedScaling``
+and ``!Directional`` (with ``scaling``) also send, every period, the largest cap whose S fits D
+minus a lead, and their stop test covers the speed the robot may really have: its measured
+speed and the reachable speed under the largest cap sent within ``cap_window``, which the
+latch state remembers (`LatchState.caps`). ``!Directional`` computes S from App. D's closing
+speeds and a bounded-acceleration reachable set of the person.
+
 Distances are centre-to-centre distances between a tracked object's centre and a robot circle's
 centre; the circles' `radius` fields are not used (C_H and C_R are the allowances for body size and
 position uncertainty, as in the report).
@@ -39,20 +47,11 @@ and -inf or NaN ("unknown") as -SENTINEL, so that a margin that cannot be comput
 violated. `from_port()` maps them back.
 """
 
-import dataclasses
-import math
-
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
-from systems.formats import (
-    DYNAMIC,
-    LIMITING_PAIR_SIZE,
-    STATIC,
-    Command,
-    StopReason,
-)
+from systems.formats import Command, StopReason  # noqa: F401 - re-exported with the controller
 from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
     ContactQuantities,
     Radii,
@@ -68,6 +67,7 @@ from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of
     speed_cap,
     stopping_distance,
 )
+from systems.ssm_controller_core import SsmControllerCore
 from systems.ssm_decision import (  # noqa: F401 - re-exported with the controller
     CONTACT_FIELDS,
     NO_LIMITING_PAIR,
@@ -80,20 +80,12 @@ from systems.ssm_decision import (  # noqa: F401 - re-exported with the controll
     SsmDecision,
     contact_size,
     encode_contact,
+    encode_outputs,
     encode_port,
     from_port,
     margins_size,
     radii_size,
     to_port,
-)
-from systems.ssm_geometry import check, geometry, robot_speeds
-from systems.ssm_kernel import (
-    NO_FAULT,
-    PAIR_FIELDS,
-    assess_into,
-    param_vector,
-    region_circle_distances_into,
-    region_owners_into,
 )
 from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     BRAKE_SPEEDS,
@@ -101,7 +93,7 @@ from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
     STOPPING_MODELS,
     SsmControllerParams,
 )
-from systems.virtual_humans import (
+from systems.virtual_humans import (  # noqa: F401 - re-exported with the controller
     VIRTUAL_DYNAMIC_ID,
     VIRTUAL_STATIC_ID,
     OcclusionAssessment,
@@ -110,374 +102,6 @@ from systems.virtual_humans import (
     region_circle_distances,
     region_owners,
 )
-
-# Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
-_TIME_EPSILON = 1e-9
-
-
-# ---------------------------------------------------------------------------------------------
-# The controller core.
-
-
-class SsmControllerCore:
-    """The SSM decision logic without Drake.
-
-    `evaluate()` is a pure function of (time, inputs, latch state); `step()` wraps it and keeps the
-    latch state in `self.latch`. Inputs are the `systems.formats` tracked-objects vector (for
-    max_objects humans), the robot-circles vector and, with an `occlusion` layout, the
-    occlusion-regions vector (systems/occlusion.py), each None for "nothing received yet".
-    """
-
-    def __init__(
-        self,
-        params: SsmControllerParams,
-        max_objects: int,
-        occlusion: OcclusionLayout | tuple[int, int] | None = None,
-        compiled: bool = True,
-    ):
-        """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
-        a controller without one. compiled: the checks and eq. (1) geometry run in the
-        compiled kernel (systems/ssm_kernel.py); False runs the plain-numpy reference
-        (systems/ssm_geometry.py), which gives the same decisions."""
-        self.params = dataclasses.replace(params).validate()
-        if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
-            raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
-        self.max_objects = int(max_objects)
-        if occlusion is not None:
-            occlusion = OcclusionLayout(int(occlusion[0]), int(occlusion[1]))
-            if occlusion.max_regions < 1 or occlusion.max_vertices < 1:
-                raise ValueError(f"occlusion layout {tuple(occlusion)} must be positive")
-        self.occlusion = occlusion
-        self.latch = LatchState()
-        self._unknown = self._unknown_geometry()  # read-only template for faults
-        self._log = RateLimitedLog()
-        self.compiled = bool(compiled)
-        self._param_vector = param_vector(self.params)
-        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
-        self._radii_views = (
-            slice(0, n),
-            slice(n, 2 * n),
-            slice(2 * n, 2 * n + K),
-            slice(2 * n + K, 2 * n + 2 * K),
-        )
-        self._ignores_occlusion = self.occlusion is None or not self.params.occlusion_aware
-        self._speed_cap = speed_cap(self.params)
-        self._no_occlusion = self._unknown_occlusion(np.inf)
-        for array in self._no_occlusion:
-            array.setflags(write=False)  # shared by every decision without virtual humans
-
-    @property
-    def max_regions(self) -> int:
-        """R, the number of occlusion region slots (0 without an occlusion input)."""
-        return self.occlusion.max_regions if self.occlusion is not None else 0
-
-    # -- latch state -------------------------------------------------------------------------
-    def reset(self) -> None:
-        """Back to the startup state: latched, nothing clear."""
-        self.latch = LatchState()
-
-    def to_state(self) -> np.ndarray:
-        return self.latch.to_vector()
-
-    def from_state(self, vector) -> None:
-        self.latch = LatchState.from_vector(vector)
-
-    def step(
-        self, t: float, tracks_vector, robot_circles_vector, occlusion_vector=None
-    ) -> SsmDecision:
-        """One period, updating self.latch."""
-        decision, self.latch = self.evaluate(
-            t, tracks_vector, robot_circles_vector, self.latch, occlusion_vector
-        )
-        return decision
-
-    # -- the decision ------------------------------------------------------------------------
-    def evaluate(
-        self,
-        t: float,
-        tracks_vector,
-        robot_circles_vector,
-        latch: LatchState,
-        occlusion_vector=None,
-    ) -> tuple[SsmDecision, LatchState]:
-        """Returns (decision, next latch state). Never raises: any exception is STOP
-        INTERNAL_ERROR (and latches)."""
-        try:
-            fault, geometry, flags = self._assess(t, tracks_vector, robot_circles_vector)
-            fault, geometry = self._assess_occlusion(
-                t, fault, geometry, tracks_vector, robot_circles_vector, occlusion_vector
-            )
-            return self._decide(float(t), fault, geometry, latch, flags)
-        except Exception as exc:  # noqa: BLE001 - never fail open
-            self._log.error("SSM controller internal error at t=%s; commanding STOP", t, exc=exc)
-            return self.fault_decision(StopReason.INTERNAL_ERROR), LatchState()
-
-    def fault_decision(self, reason: StopReason) -> SsmDecision:
-        """STOP with the given reason and no geometry."""
-        return self._make_decision(Command.STOP, reason, self._unknown_geometry())
-
-    def _unknown_occlusion(self, value: float = math.nan) -> OcclusionAssessment:
-        R, n = self.max_regions, formats.NUM_ROBOT_CIRCLES
-        return OcclusionAssessment(
-            margins=np.full((R, n), value),
-            distances=np.full((R, n), np.nan),
-            separations=np.full(n, np.nan),
-            kinds=np.zeros(R),
-            owner=np.full(R, -1.0),
-        )
-
-    def _unknown_geometry(self) -> Geometry:
-        K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
-        nan = np.full((K, n), np.nan)
-        return Geometry(
-            margins=nan.copy(),
-            distances=nan.copy(),
-            separations=nan.copy(),
-            limiting=NO_LIMITING_PAIR,
-            radii=Radii(
-                np.full(n, np.nan), np.full(n, np.nan), np.full(K, np.nan), np.full(K, np.nan)
-            ),
-            contact=ContactQuantities(
-                nan.copy(), nan.copy(), nan.copy(), np.full((K, n, 2), np.nan)
-            ),
-            occlusion=self._unknown_occlusion(),
-        )
-
-    def _assess(self, t, tracks_vector, robot_vector):
-        """(fault or None, geometry, flags): the checks and the per-pair geometry. flags is the
-        kernel's [violated, clear, slow] summary of the real margins, or None (reference path
-        and unknown geometry: `_decide` reads the margins)."""
-        if not self.compiled:
-            fault, parts = check(t, tracks_vector, robot_vector, self.params, self.max_objects)
-            if parts is None:
-                return fault, self._unknown, None
-            return fault, self._geometry(parts), None
-        t = float(t)
-        if not math.isfinite(t):
-            return StopReason.INVALID_INPUT, self._unknown, None
-        if tracks_vector is None or robot_vector is None:
-            return StopReason.STARTUP, self._unknown, None
-        tracks = np.ascontiguousarray(tracks_vector, dtype=float)
-        robot = np.ascontiguousarray(robot_vector, dtype=float)
-        K = self.max_objects
-        if tracks.shape != (formats.tracks_size(K),) or robot.shape != (
-            formats.ROBOT_CIRCLES_SIZE,
-        ):
-            return StopReason.INVALID_INPUT, self._unknown, None
-        pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
-        radii = np.empty(radii_size(K))
-        limiting = np.empty(LIMITING_PAIR_SIZE)
-        flags = np.empty(3, dtype=np.bool_)
-        code, known = assess_into(
-            t, tracks, robot, K, self._param_vector, pairs, radii, limiting, flags
-        )
-        fault = None if code == NO_FAULT else StopReason(code)
-        if not known:
-            return fault, self._unknown, None
-        return fault, self._geometry((pairs, radii, limiting)), flags
-
-    def _geometry(self, parts) -> Geometry:
-        """The per-pair geometry: views of the kernel's arrays (compiled), or computed from
-        check()'s (body, valid, circles) by the reference."""
-        if not self.compiled:
-            return geometry(*parts, self.params, self.max_objects)
-        pairs, radii, limiting = parts
-        lim = limiting.tolist()
-        inner, outer, human_inner, human_outer = self._radii_views
-        return Geometry(
-            margins=pairs[0],
-            distances=pairs[1],
-            separations=pairs[2],
-            limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
-            radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
-            contact=ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
-            occlusion=self._no_occlusion if self._ignores_occlusion else None,
-        )
-
-    # -- occlusion ---------------------------------------------------------------------------
-    def _assess_occlusion(
-        self, t, fault, geometry: Geometry, tracks_vector, robot_vector, occlusion_vector
-    ) -> tuple[StopReason | None, Geometry]:
-        """Adds the virtual humans of the occlusion input to the geometry (module docstring).
-
-        Returns (fault, geometry): the tracks/robot fault comes first, then the occlusion
-        input's own; the limiting pair is re-chosen over real and virtual humans.
-        """
-        if self._ignores_occlusion:
-            if geometry.occlusion is self._no_occlusion:
-                return fault, geometry
-            return fault, geometry._replace(occlusion=self._no_occlusion)
-        circles = None
-        if robot_vector is not None:
-            robot = np.asarray(robot_vector, dtype=float)
-            if robot.shape == (formats.ROBOT_CIRCLES_SIZE,):
-                circles = robot[len(formats.ROBOT_CIRCLES_HEADER) :].reshape(
-                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS
-                )
-        if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
-            # Without robot circles nothing can be measured (the fault is already set).
-            return fault, geometry._replace(occlusion=self._unknown_occlusion())
-        occ_fault, parsed = parse_occlusion(
-            float(t), occlusion_vector, self.occlusion, self.params.track_timeout
-        )
-        fault = fault or occ_fault
-        if parsed is None:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion())
-        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry)
-        if occ_fault is not None:
-            # Stale or untrustworthy: the margins are unknown, whatever the regions say.
-            assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
-        geometry = geometry._replace(occlusion=assessment)
-        return fault, geometry._replace(limiting=self._limiting(geometry))
-
-    def _virtual_humans(
-        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry
-    ) -> OcclusionAssessment:
-        """Margins of the virtual humans, regions × circles, with the ownership rule."""
-        p = self.params
-        kinds, counts, polygons = parsed
-        used = kinds > 0
-        tracks = None if geometry is self._unknown else tracks_vector
-        if self.compiled:
-            polygons = np.ascontiguousarray(polygons, dtype=float)
-            counts = np.ascontiguousarray(counts, dtype=np.int64)
-            points = np.ascontiguousarray(circles[:, :2], dtype=float)
-            distances = np.empty((polygons.shape[0], points.shape[0]))
-            region_circle_distances_into(polygons, counts, points, distances)  # (R, 4)
-            owner = np.full(polygons.shape[0], -1.0)
-            if tracks is not None:
-                region_owners_into(
-                    np.ascontiguousarray(kinds, dtype=float),
-                    counts,
-                    polygons,
-                    np.ascontiguousarray(tracks, dtype=float),
-                    self.max_objects,
-                    p.occlusion_owner_max_radius,
-                    p.occlusion_owner_margin,
-                    float(DYNAMIC),
-                    owner,
-                )
-        else:
-            distances = region_circle_distances(polygons, counts, circles[:, :2])  # (R, 4)
-            owner = region_owners(
-                kinds,
-                counts,
-                polygons,
-                tracks,
-                self.max_objects,
-                p.occlusion_owner_max_radius,
-                p.occlusion_owner_margin,
-            )
-        counted = used & (owner < 0)
-        separations = protective_separation(p.human_speed, robot_speeds(circles, p), p)
-        margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
-        distances = np.where(counted[:, None], distances, np.nan)
-        return OcclusionAssessment(
-            margins, distances, np.asarray(separations, dtype=float), kinds.astype(float), owner
-        )
-
-    def _limiting(self, geometry: Geometry) -> LimitingPair:
-        """The limiting pair over real and virtual humans.
-
-        The pair follows the stop cause: with a negative (or unknown) real margin, the real
-        pair; else with a negative virtual margin, the virtual one; else the smaller margin.
-        A virtual pair has human slot max_objects + region slot and a VIRTUAL_*_ID.
-        """
-        real = geometry.limiting
-        occ = geometry.occlusion
-        if occ is None or occ.margins.size == 0 or not np.any(~(occ.margins == np.inf)):
-            return real
-        margins = occ.margins
-        region, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
-        virtual = LimitingPair(
-            self.max_objects + int(region),
-            int(circle),
-            float(occ.distances[region, circle]),
-            float(occ.separations[circle]),
-            float(margins[region, circle]),
-            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
-        )
-        if np.any(~(geometry.margins >= 0.0)):
-            return real
-        if not virtual.margin >= 0.0:  # negative or NaN
-            return virtual
-        if real.human_slot < 0 or virtual.margin < real.margin:
-            return virtual
-        return real
-
-    def _decide(
-        self, t: float, fault: StopReason | None, geometry: Geometry, latch: LatchState, flags=None
-    ) -> tuple[SsmDecision, LatchState]:
-        """flags: [violated, clear, slow] of geometry.margins as the kernel found them, or
-        None to read them from the margins."""
-        p = self.params
-        margins = geometry.margins
-        virtual = (
-            geometry.occlusion.margins
-            if geometry.occlusion is not None
-            else np.zeros((0, formats.NUM_ROBOT_CIRCLES))
-        )
-        # Written so that NaN counts as a violation and never as clear.
-        if flags is None:
-            violated = bool(np.any(~(margins >= 0.0)))
-            clear = bool(np.all(margins >= p.resume_hysteresis))
-            slow = bool(np.any(margins < p.slow_margin))
-        else:
-            violated, clear, slow = flags.tolist()
-        has_virtual = virtual.size > 0
-        occluded = has_virtual and bool(np.any(~(virtual >= 0.0)))
-        if fault is not None or violated or occluded:
-            if fault is not None:
-                reason = fault
-            else:
-                reason = StopReason.SEPARATION if violated else StopReason.OCCLUSION
-            return self._make_decision(Command.STOP, reason, geometry), LatchState(True, math.nan)
-        if latch.latched:
-            if not (clear and (not has_virtual or bool(np.all(virtual >= p.resume_hysteresis)))):
-                return (
-                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
-                    LatchState(True, math.nan),
-                )
-            clear_since = latch.clear_since if math.isfinite(latch.clear_since) else t
-            if t - clear_since < p.resume_dwell - _TIME_EPSILON:
-                return (
-                    self._make_decision(Command.STOP, StopReason.LATCHED, geometry),
-                    LatchState(True, clear_since),
-                )
-        released = LatchState(False, math.nan)
-        if p.slow_margin > 0.0 and (
-            slow or (has_virtual and bool(np.any(virtual < p.slow_margin)))
-        ):
-            return self._make_decision(Command.SLOW, StopReason.SLOW_ZONE, geometry), released
-        return self._make_decision(Command.RESUME, StopReason.NONE, geometry), released
-
-    def _make_decision(
-        self, command: Command, reason: StopReason, geometry: Geometry
-    ) -> SsmDecision:
-        p = self.params
-        # Every S assumed the robot stays within the cap, so every command carries it.
-        unlimited = self._speed_cap
-        if command == Command.STOP:
-            speed_limit = 0.0
-        elif command == Command.SLOW:
-            speed_limit = min(p.slow_speed_limit, unlimited)
-        else:
-            speed_limit = unlimited
-        occlusion = (
-            geometry.occlusion if geometry.occlusion is not None else (self._unknown_occlusion())
-        )
-        return SsmDecision(
-            command,
-            speed_limit,
-            reason,
-            geometry.margins,
-            geometry.distances,
-            geometry.separations,
-            geometry.limiting,
-            geometry.radii,
-            geometry.contact,
-            occlusion,
-        )
 
 
 class SsmController(LeafSystem):
@@ -507,7 +131,8 @@ class SsmController(LeafSystem):
 
     - ``command`` (5): formats.COMMAND layout [command, speed_limit, sequence, stamp, reason];
       speed_limit is the cap every S assumed (speed_cap: robot_speed in static mode,
-      max_robot_speed in dynamic mode; min(slow_speed_limit, cap) with SLOW; 0 with STOP);
+      max_robot_speed in dynamic mode; the scaled cap with !SpeedScaling and !Directional;
+      min(speed_limit, cap) of !SlowZone with SLOW; 0 with STOP);
       sequence counts updates, stamp is the context time of the update.
     - ``margins`` (4K): D - S, human-major (slot i, circle j at 4i + j).
     - ``limiting_pair`` (6): [human slot, circle, D, S, margin, human id]; -1 indices when none.
@@ -564,7 +189,7 @@ class SsmController(LeafSystem):
         def declare(vector):
             return self.DeclareDiscreteState(BasicVector(vector))
 
-        self._latch_index = declare(LatchState().to_vector())
+        self._latch_index = declare(LatchState().to_vector(self._core.history_slots))
         self._command_index = declare(to_port(self._command_array(startup, 0, 0.0)))
         self._margins_index = declare(to_port(startup.margins))
         self._limiting_index = declare(to_port(startup.limiting.to_vector()))
@@ -646,18 +271,21 @@ class SsmController(LeafSystem):
     ) -> None:
         """Encodes the decision (to_port) straight into the state vectors."""
         state = discrete_state.get_mutable_value
-        # Command last: if anything before it fails, the handler overwrites with a STOP.
-        state(self._latch_index)[:] = latch.to_vector()
-        encode_port(decision.margins.ravel(), state(self._margins_index))
-        encode_port(decision.limiting.to_vector(), state(self._limiting_index))
-        encode_port(self._radii_array(decision), state(self._radii_index))
-        c = decision.contact
-        encode_contact(
-            c.closing_speed,
-            c.time_to_contact,
-            c.distance_to_contact,
-            c.robot_at_contact,
+        state(self._latch_index)[:] = latch.to_vector(self._core.history_slots)
+        r = decision.radii
+        # One compiled call; the command is written last, and if anything fails before it the
+        # handler overwrites it with a STOP.
+        encode_outputs(
+            decision.margins,
+            decision.limiting.to_vector(),
+            (r.robot_inner, r.robot_outer, r.human_inner, r.human_outer),
+            tuple(decision.contact),
+            decision.occlusion_margins,
+            self._command_array(decision, sequence, t),
+            state(self._margins_index),
+            state(self._limiting_index),
+            state(self._radii_index),
             state(self._contact_index),
+            state(self._occlusion_index),
+            state(self._command_index),
         )
-        encode_port(decision.occlusion_margins.ravel(), state(self._occlusion_index))
-        encode_port(self._command_array(decision, sequence, t), state(self._command_index))

@@ -32,31 +32,50 @@ SENTINEL = 1e9
 
 @dataclasses.dataclass
 class LatchState:
-    """The controller's memory: whether a stop is latched, and since when all is clear.
+    """The controller's memory: whether a stop is latched, since when all is clear, and (for
+    the speed-scaling strategies) the caps sent within the cap window.
 
-    clear_since is NaN while the release conditions do not hold.
+    clear_since is NaN while the release conditions do not hold. caps: (time, cap) pairs,
+    oldest first, or None when unknown (start-up, unreadable memory), which the controller
+    reads as "the full cap may be in force".
     """
 
     latched: bool = True
     clear_since: float = math.nan
+    caps: tuple | None = None
 
     SIZE: typing.ClassVar[int] = 3
 
-    def to_vector(self) -> np.ndarray:
-        """[latched, clearing, clear_since] with no NaN in it."""
+    def to_vector(self, slots: int = 0) -> np.ndarray:
+        """[latched, clearing, clear_since] with no NaN in it; with slots > 0, then [known,
+        (time, cap) x slots], unused slots (0, -1)."""
         clearing = math.isfinite(self.clear_since)
         since = self.clear_since if clearing else 0.0
-        return np.array([float(self.latched), float(clearing), since])
+        head = [float(self.latched), float(clearing), since]
+        if slots <= 0:
+            return np.array(head)
+        body = np.zeros(1 + 2 * slots)
+        body[2::2] = -1.0
+        if self.caps is not None:
+            body[0] = 1.0
+            for i, (sent, cap) in enumerate(self.caps[-slots:]):
+                body[1 + 2 * i : 3 + 2 * i] = (sent, cap)
+        return np.concatenate([head, body])
 
     @classmethod
     def from_vector(cls, vector) -> "LatchState":
-        vector = np.asarray(vector, dtype=float)
-        if vector.shape != (cls.SIZE,):
+        values = np.asarray(vector, dtype=float).tolist()
+        size = len(values) if isinstance(values, list) else 0
+        if size < cls.SIZE or (size > cls.SIZE and (size - cls.SIZE) % 2 != 1):
             return cls()  # unreadable memory: latch (fail safe)
-        latched, clearing, since = vector.tolist()
-        if not (math.isfinite(latched) and math.isfinite(clearing) and math.isfinite(since)):
+        if not all(map(math.isfinite, values)):
             return cls()
-        return cls(latched > 0.5, since if clearing > 0.5 else math.nan)
+        latched, clearing, since = values[: cls.SIZE]
+        caps = None
+        if size > cls.SIZE and values[cls.SIZE] > 0.5:
+            rest = values[cls.SIZE + 1 :]
+            caps = tuple((s, c) for s, c in zip(rest[::2], rest[1::2], strict=True) if c >= 0.0)
+        return cls(latched > 0.5, since if clearing > 0.5 else math.nan, caps)
 
 
 class LimitingPair(typing.NamedTuple):
@@ -170,6 +189,52 @@ def encode_port(values, out):
             out[i] = SENTINEL
         else:
             out[i] = v
+
+
+@numba.njit(cache=True)
+def _encode(v):
+    if math.isnan(v) or v == -np.inf:
+        return -SENTINEL
+    if v == np.inf:
+        return SENTINEL
+    return v
+
+
+@numba.njit(cache=True)
+def encode_outputs(
+    margins,
+    limiting,
+    radii,
+    contact,
+    occlusion,
+    command,
+    out_margins,
+    out_limiting,
+    out_radii,
+    out_contact,
+    out_occlusion,
+    out_command,
+):
+    """to_port() of one decision's port arrays, straight into the state vectors, in one call.
+
+    margins (K, 4), occlusion (R, 4): C-ordered; limiting (6,), command (5,); radii: the four
+    Radii arrays; contact: the four ContactQuantities arrays (see encode_contact)."""
+    for i in range(margins.shape[0]):
+        for j in range(margins.shape[1]):
+            out_margins[i * margins.shape[1] + j] = _encode(margins[i, j])
+    for i in range(limiting.shape[0]):
+        out_limiting[i] = _encode(limiting[i])
+    k = 0
+    for part in radii:
+        for i in range(part.shape[0]):
+            out_radii[k] = _encode(part[i])
+            k += 1
+    encode_contact(contact[0], contact[1], contact[2], contact[3], out_contact)
+    for i in range(occlusion.shape[0]):
+        for j in range(occlusion.shape[1]):
+            out_occlusion[i * occlusion.shape[1] + j] = _encode(occlusion[i, j])
+    for i in range(command.shape[0]):
+        out_command[i] = _encode(command[i])
 
 
 @numba.njit(cache=True)

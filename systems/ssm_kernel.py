@@ -1,5 +1,7 @@
 """The SSM controller's per-period arithmetic, compiled: input checks, eq. (1) per pair, the
-contact floor, the reachable speed, Appendix D contact quantities and the limiting pair.
+contact floor, the reachable speed, Appendix D contact quantities and the limiting pair; the
+strategies' scaled cap and directional separation (systems/ssm_strategies.py); and the whole
+occlusion input (`occlusion_into`: parse, virtual humans, their flags and limiting region).
 
 One call of `assess_into` does what `systems.ssm_geometry` (the plain-numpy reference, and the
 test oracle of this module) does for the tracked-objects and robot-circles vectors, on valid
@@ -15,35 +17,44 @@ import math
 import numba
 import numpy as np
 
-from systems import formats
-from systems.formats import StopReason
-
-# Parameter vector layout (`param_vector`).
-_PARAMS = (
-    "static",
-    "human_speed",
-    "robot_speed",
-    "reaction_time",
-    "deceleration",
-    "human_margin",
-    "robot_margin",
-    "robot_separation_margin",
-    "sensor_uncertainty",
-    "robot_uncertainty",
-    "brake_model",
-    "stopping_time",
-    "programmed_brake",
-    "human_speed_floor",
-    "contact_floor",
-    "robot_acceleration",
-    "speed_cap",
-    "max_future_stamp",
-    "track_timeout",
-    "robot_timeout",
-    "resume_hysteresis",
-    "slow_margin",
+from systems.ssm_kernel_terms import (  # noqa: F401 - NO_FAULT, param_vector: this API
+    _CIRCLE_FIELDS,
+    _CIRCLES,
+    _COUNT,
+    _DIRECTIONAL,
+    _FIELDS,
+    _HEADER,
+    _HEALTHY,
+    _ID,
+    _INVALID,
+    _OVERSPEED,
+    _ROBOT_HEADER,
+    _SCALED,
+    _STALE_ROBOT,
+    _STALE_TRACKS,
+    _STAMP,
+    _STARTUP,
+    _TIME_EPSILON,
+    _UNHEALTHY,
+    _VALID,
+    _VX,
+    _VY,
+    _X,
+    _Y,
+    NO_FAULT,
+    _brake,
+    _closing,
+    _directional,
+    _maximum,
+    param_vector,
+    scaled_cap_into,
 )
-_P = {name: i for i, name in enumerate(_PARAMS)}
+from systems.ssm_occlusion_kernel import (  # noqa: F401 - re-exported with the kernel
+    OCCLUSION_INFO,
+    occlusion_into,
+    region_circle_distances_into,
+    region_owners_into,
+)
 
 PAIR_FIELDS = (
     "margin",
@@ -56,60 +67,6 @@ PAIR_FIELDS = (
     "robot_y",
 )
 """The rows of `assess_into`'s pairs array."""
-
-NO_FAULT = -1
-"""`assess_into`'s fault code when no fault was found."""
-
-_TIME_EPSILON = 1e-9
-_HEADER = len(formats.TRACK_HEADER)
-_STAMP = formats.TRACK_HEADER.index("stamp")
-_HEALTHY = formats.TRACK_HEADER.index("healthy")
-_COUNT = formats.TRACK_HEADER.index("count")
-_FIELDS = formats.NUM_TRACK_FIELDS
-_VALID, _ID, _X, _Y, _VX, _VY, _RADIUS = (
-    formats.TRACK[name] for name in ("valid", "id", "x", "y", "vx", "vy", "radius")
-)
-_ROBOT_HEADER = len(formats.ROBOT_CIRCLES_HEADER)
-_CIRCLES = formats.NUM_ROBOT_CIRCLES
-_CIRCLE_FIELDS = formats.NUM_CIRCLE_FIELDS
-_INVALID = int(StopReason.INVALID_INPUT)
-_STARTUP = int(StopReason.STARTUP)
-_STALE_TRACKS = int(StopReason.STALE_TRACKS)
-_UNHEALTHY = int(StopReason.TRACKER_UNHEALTHY)
-_STALE_ROBOT = int(StopReason.STALE_ROBOT)
-_OVERSPEED = int(StopReason.OVERSPEED)
-
-
-def param_vector(params) -> np.ndarray:
-    """The SsmControllerParams fields `assess_into` reads, as a float vector."""
-    from_params = {
-        "static": float(params.mode == "static"),
-        "robot_separation_margin": (
-            params.robot_margin if params.robot_margin_in_separation else 0.0
-        ),
-        "brake_model": float(params.stopping_model == "brake"),
-        "programmed_brake": float(params.mode == "dynamic" and params.brake_speed == "programmed"),
-        "contact_floor": float(params.contact_floor),
-        "speed_cap": (
-            float(params.robot_speed)
-            if params.mode == "static" or params.max_robot_speed <= 0.0
-            else float(params.max_robot_speed)
-        ),
-    }
-    return np.array(
-        [
-            from_params[name] if name in from_params else float(getattr(params, name))
-            for name in _PARAMS
-        ]
-    )
-
-
-@numba.njit(cache=True)
-def _brake(speed, p):
-    """(T_B, S_s) from `speed` (systems.separation.brake_terms)."""
-    if p[10] > 0.5:
-        return speed / p[4], speed**2 / (2.0 * p[4])
-    return p[11], speed * p[11]
 
 
 @numba.njit(cache=True)
@@ -124,15 +81,18 @@ def _fill_unknown(pairs, radii, limiting):
 
 
 @numba.njit(cache=True)
-def assess_into(t, tracks, robot, K, p, pairs, radii, limiting, flags):
+def assess_into(t, tracks, robot, K, p, recent, lead, pairs, radii, limiting, flags, caps):
     """Checks and per-pair geometry of one period; returns (fault code or NO_FAULT, known).
 
     tracks, robot: float64 vectors of the formats layouts (the caller checks None and
-    shapes). p: `param_vector`. Written completely: pairs (8, K, 4), per human slot x robot
+    shapes). p: `param_vector`. recent: the largest cap sent within the cap window (scaled
+    strategies); lead: the scaled cap is solved at D - lead. Written completely: pairs (8, K, 4), per human slot x robot
     circle, `PAIR_FIELDS`; radii (8 + 2K), the controller's radii port layout; limiting (6),
     the limiting pair.
     flags (3,): [any margin not >= 0, every margin >= resume_hysteresis, any margin <
     slow_margin], written when known. `known` False means the geometry is unknown (all NaN).
+    caps (2,): [the scaled cap of the real humans (-1: not even 0 is safe), the cap K_R
+    covers], written when known; [speed cap, speed cap] without scaling.
     """
     n_t = tracks.shape[0]
     nonzero = False
@@ -200,22 +160,34 @@ def assess_into(t, tracks, robot, K, p, pairs, radii, limiting, flags):
     if not circles_finite:
         _fill_unknown(pairs, radii, limiting)
         return (fault if fault != NO_FAULT else _INVALID), False
-    _geometry(tracks, robot, K, p, pairs, radii, limiting, flags)
+    cap = p[16]
+    caps[0] = cap
+    if p[_SCALED] > 0.5:
+        caps[0] = _solve_real(tracks, robot, K, p, lead)
+        cap = max(max(caps[0], 0.0), recent)
+    caps[1] = cap
+    _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags)
     return fault, True
 
 
 @numba.njit(cache=True)
-def _geometry(tracks, robot, K, p, pairs, radii, limiting, flags):
+def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
     n = _CIRCLES
     static = p[0] > 0.5
     T_R = p[3]
-    # K_R per circle: the reachable speed (dynamic) or robot_speed (static).
+    directional = p[_DIRECTIONAL] > 0.5
+    # K_R per circle: the reachable speed (dynamic) or robot_speed (static; a scaled cap
+    # covers the measured speed too).
     K_R = np.empty(n)
-    if static:
+    if static and p[_SCALED] > 0.5:
+        for j in range(n):
+            c = _ROBOT_HEADER + j * _CIRCLE_FIELDS
+            v = abs(math.sqrt(robot[c + 2] ** 2 + robot[c + 3] ** 2))
+            K_R[j] = _maximum(v, cap)
+    elif static:
         for j in range(n):
             K_R[j] = p[2]
     else:
-        cap = p[16]
         T_B_cap, _ = _brake(cap, p)
         horizon = T_R + T_B_cap
         for j in range(n):
@@ -267,9 +239,13 @@ def _geometry(tracks, robot, K, p, pairs, radii, limiting, flags):
                     human_outer_max = np.nan
                 elif human_outer > human_outer_max:
                     human_outer_max = human_outer
-                separation = robot_outer[j] + human_outer
-                if p[14] > 0.5:
-                    separation = _maximum(separation, floor[j])
+                if directional:
+                    c_h, V_h, c_r = _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R[j], p)
+                    separation = _directional(p, K_R[j], c_h, V_h, c_r)
+                else:
+                    separation = robot_outer[j] + human_outer
+                    if p[14] > 0.5:
+                        separation = _maximum(separation, floor[j])
                 margin = distance - separation
                 pairs[1, k, j] = distance
                 pairs[2, k, j] = separation
@@ -334,80 +310,33 @@ def _geometry(tracks, robot, K, p, pairs, radii, limiting, flags):
 
 
 @numba.njit(cache=True)
-def _maximum(a, b):
-    """np.maximum: NaN if either is NaN."""
-    if math.isnan(a) or math.isnan(b):
-        return np.nan
-    return max(a, b)
-
-
-# ---------------------------------------------------------------------------------------------
-# Virtual humans (systems.virtual_humans: region_circle_distances, region_owners), compiled.
-
-
-@numba.njit(cache=True)
-def region_circle_distances_into(polygons, counts, points, out):
-    """out (R, M) = virtual_humans.region_circle_distances(polygons, counts, points), looking
-    only at the used vertices of the used rows."""
-    for r in range(polygons.shape[0]):
-        count = counts[r]
-        for m in range(points.shape[0]):
-            px, py = points[m, 0], points[m, 1]
-            nearest = np.inf
-            crossings = 0
-            for i in range(count):
-                nxt = i + 1 if i + 1 < count else 0
-                ax, ay = polygons[r, i, 0], polygons[r, i, 1]
-                bx, by = polygons[r, nxt, 0], polygons[r, nxt, 1]
-                abx = bx - ax
-                aby = by - ay
-                apx = px - ax
-                apy = py - ay
-                length2 = abx**2 + aby**2
-                if length2 > 0.0:
-                    s = (apx * abx + apy * aby) / length2
-                else:
-                    s = 0.0
-                if s < 0.0:  # np.clip(s, 0, 1), NaN staying NaN
-                    s = 0.0
-                elif s > 1.0:
-                    s = 1.0
-                dx = apx - s * abx
-                dy = apy - s * aby
-                edge = math.sqrt(dx * dx + dy * dy)
-                if math.isnan(edge) or math.isnan(nearest):  # np.min propagates NaN
-                    nearest = np.nan
-                elif edge < nearest:
-                    nearest = edge
-                if (ay > py) != (by > py):
-                    x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
-                    if px < x_cross:
-                        crossings += 1
-            out[r, m] = 0.0 if (crossings % 2 == 1 and count >= 3) else nearest
-
-
-@numba.njit(cache=True)
-def region_owners_into(kinds, counts, polygons, tracks, K, max_radius, margin, dynamic, owner):
-    """owner (R,) = virtual_humans.region_owners(...) for a tracks vector (not None)."""
-    owner[:] = -1.0
-    for r in range(polygons.shape[0]):
-        if kinds[r] != dynamic or not counts[r] > 0:
+def _solve_real(tracks, robot, K, p, lead):
+    """The scaled cap of the valid human slots x robot circles (checked finite)."""
+    n = _CIRCLES
+    target = np.empty(K * n)
+    kh = np.empty(K * n)
+    ch = np.zeros(K * n)
+    vh = np.zeros(K * n)
+    cr = np.zeros(K * n)
+    kind = np.zeros(K * n)
+    directional = p[_DIRECTIONAL] > 0.5
+    static = p[0] > 0.5
+    m = 0
+    for k in range(K):
+        row = _HEADER + k * _FIELDS
+        if not tracks[row + _VALID] > 0.5:
             continue
-        for k in range(K):
-            row = _HEADER + k * _FIELDS
-            if not tracks[row + _VALID] > 0.5:
-                continue
-            cx, cy = tracks[row + _X], tracks[row + _Y]
-            radius = tracks[row + _RADIUS]
-            radius = np.nan if math.isnan(radius) else min(radius, max_radius)
-            reach = radius + margin
-            holds = True
-            for v in range(counts[r]):
-                dx = polygons[r, v, 0] - cx
-                dy = polygons[r, v, 1] - cy
-                if not math.sqrt(dx**2 + dy**2) <= reach:
-                    holds = False
-                    break
-            if holds:
-                owner[r] = tracks[row + _ID]
-                break
+        x, y = tracks[row + _X], tracks[row + _Y]
+        vx, vy = tracks[row + _VX], tracks[row + _VY]
+        K_H = p[1] if static else max(math.sqrt(vx**2 + vy**2), p[13])
+        for j in range(n):
+            c0 = _ROBOT_HEADER + j * _CIRCLE_FIELDS
+            rx, ry, rvx, rvy = robot[c0], robot[c0 + 1], robot[c0 + 2], robot[c0 + 3]
+            target[m] = math.sqrt((x - rx) ** 2 + (y - ry) ** 2) - lead
+            kh[m] = K_H
+            if directional:
+                # The robot closes at most at the cap: c_r is clipped to v in the solve.
+                ch[m], vh[m], cr[m] = _closing(x, y, vx, vy, rx, ry, rvx, rvy, np.inf, p)
+                kind[m] = 1.0
+            m += 1
+    return scaled_cap_into(p, p[16], target[:m], kh[:m], ch[:m], vh[:m], cr[:m], kind[:m])
