@@ -22,14 +22,11 @@ from ssm_diagram.scenario import Scenario, check_document, check_fields
 
 STRATEGIES: dict[str, str] = {
     # name: the YAML override that selects it (on ssm-campaign's --strategy).
-    "stop_only": "{ssm: {mode: dynamic}}",
-    "stop_only_static": "{ssm: {mode: static}}",
-    "slow_zone": "{ssm: {mode: dynamic, slow_margin: 0.5}}",
-    # With the controller's ssm.strategy tags:
-    #   "stop_only": "{ssm: {mode: dynamic, strategy: !StopOnly {}}}",
-    #   "slow_zone": "{ssm: {mode: dynamic, slow_margin: 0.5, strategy: !SlowZone {}}}",
-    #   "speed_scaling": "{ssm: {mode: dynamic, strategy: !SpeedScaling {}}}",
-    #   "directional": "{ssm: {mode: dynamic, strategy: !Directional {}}}",
+    "stop_only": "{ssm: {mode: dynamic, strategy: !StopOnly {}}}",
+    "stop_only_static": "{ssm: {mode: static, strategy: !StopOnly {}}}",
+    "slow_zone": "{ssm: {mode: dynamic, strategy: !SlowZone {margin: 0.5, speed_limit: 0.25}}}",
+    "speed_scaling": "{ssm: {mode: dynamic, strategy: !SpeedScaling {}}}",
+    "directional": "{ssm: {mode: dynamic, strategy: !Directional {}}}",
 }
 """The campaign's strategies: name -> YAML override of the generated scenario."""
 
