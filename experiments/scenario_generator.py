@@ -22,8 +22,10 @@ strategy the campaign then applies (experiments/campaign_trials.py).
     robot's working line;
   - ``passing_by``: along the rail, from one side of the cell to the other, 0.8 to 3 m in front
     of it;
-  - ``pass_then_turn``: passing by, then a sharp turn (acceleration 3 to 5 m/s²) toward the
-    rail at a random point of its span, a pause there and out;
+  - ``pass_then_turn``: passing by, then a sharp turn (acceleration 3 m/s² up to the design
+    envelope's a_h = 4 m/s², the bound ``!Directional`` assumes; up to 6 m/s² for the
+    outside-envelope person) toward the rail at a random point of its span, a pause there and
+    out;
   - ``stop_and_stand``: in to a point near the rail, standing there 2 to 8 s, and out;
   - ``column_shadow``: from behind column A or B (x = ±2.5 m) along the rail line toward the
     robot, standing, and back: the approach the scanners at the column bases see worst.
@@ -40,6 +42,7 @@ from ssm_diagram.scenario import Scenario, load_scenario
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_interface import BackAndForth, PickAndPlace
+from systems.ssm_strategies import Directional
 
 FAMILIES = (
     "straight_approach",
@@ -52,6 +55,10 @@ FAMILIES = (
 TASKS = ("BackAndForth", "PickAndPlace")
 K_H = 2.0  # m/s, the ISO 13855 walking speed: the design envelope's fastest person
 OUTSIDE_SPEED_MAX = 2.8  # m/s, the fastest person of an outside-envelope trial
+A_H = (
+    Directional().human_acceleration
+)  # m/s², the envelope's sharpest turn (what !Directional assumes)
+OUTSIDE_ACCELERATION_MAX = 6.0  # m/s², the sharpest turn of an outside-envelope person
 OUTSIDE_SHARE = 0.1  # the default share of trials with a person faster than K_H
 ROBOT_SPEEDS = (0.5, 2.0)  # m/s
 COLUMN_X = 2.5  # m, columns A and B carry the rail at x = ∓2.5 m, y = 0
@@ -83,8 +90,11 @@ def _edge_point(rng: np.random.Generator) -> list[float]:
     return [float(radius * np.cos(angle)), float(radius * np.sin(angle))]
 
 
-def _path(rng: np.random.Generator, family: str, rail: float) -> tuple[list, list, float]:
-    """(waypoints, dwells, acceleration) of one person of the family."""
+def _path(
+    rng: np.random.Generator, family: str, rail: float, outside: bool = False
+) -> tuple[list, list, float]:
+    """(waypoints, dwells, acceleration) of one person of the family; outside: the
+    outside-envelope person (turns up to OUTSIDE_ACCELERATION_MAX)."""
     side = 1.0 if rng.random() < 0.5 else -1.0
     acceleration = float(rng.uniform(1.5, 3.0))
     if family == "straight_approach":
@@ -102,7 +112,8 @@ def _path(rng: np.random.Generator, family: str, rail: float) -> tuple[list, lis
         near = [x_turn + side * float(rng.uniform(0.0, 0.5)), float(rng.uniform(0.2, 0.8))]
         waypoints = [[-4.8 * side, y], [x_turn, y], near, [4.8 * side, y]]
         dwells = [0.0, float(rng.uniform(0.0, 1.5)), 0.0]
-        return waypoints, dwells, float(rng.uniform(3.0, 5.0))
+        sharpest = OUTSIDE_ACCELERATION_MAX if outside else A_H
+        return waypoints, dwells, float(rng.uniform(3.0, sharpest))
     if family == "stop_and_stand":
         edge, near = _edge_point(rng), _near_rail_point(rng, rail)
         return [edge, near, edge], [float(rng.uniform(2.0, 8.0)), 0.0], acceleration
@@ -130,7 +141,7 @@ def random_person(
     else:
         speed = float(rng.uniform(MIN_PERSON_SPEED, K_H))
     start = float(rng.uniform(0.3, max(0.31, 0.5 * duration)))
-    waypoints, dwells, acceleration = _path(rng, family, rail)
+    waypoints, dwells, acceleration = _path(rng, family, rail, outside)
     person = PersonConfig(
         id=person_id,
         kind="walker",
