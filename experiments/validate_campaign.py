@@ -1,11 +1,14 @@
 """The ssm-validate campaign: its rows, the run that records, analyses, plots and writes each row,
 and the verdict of each row against the report (NISTIR 7851 §9, Figs. 8-13).
 
-The four main rows are the shipped §9 trials with NIST's error sources switched on
-(experiments.validate_sources): the report's configuration (its T_R = 0.41 s and brake terms at
-0.5 m/s, from the §9 scenarios) in a cell with NIST's latencies, robot and mannequin. The extra
-rows change one thing in the 2.0 m/s row each: one error source off, the brake terms from the
-measured speed, and the safe default SSM configuration.
+The four main rows are the shipped validation scenarios ssm_diagram/scenarios/nist_*.yaml: the
+§9 trials in the validation posture (the gripper nearest the mannequin, Fig. 7), on a motion
+whose S crossings fall where the robot cruises at its programmed speed, with the mannequin
+pushed at a walking pace and NIST's error sources spelled out (experiments.validate_sources:
+mannequin, latency, deceleration), under the report's configuration (T_R = 0.41 s, brake terms
+at 0.5 m/s, C = C_H). ``ssm-trial --scenario nist_2p0`` runs the same trial. The extra rows
+change one thing in nist_2p0 each: one error source off, the mannequin pushed slower, the brake
+terms from the measured speed, and the safe default SSM configuration.
 """
 
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,111 +30,89 @@ from experiments.validate_config import ValidateConfig
 from experiments.validate_plots import closeup_event, plot_validate_trial
 from experiments.validate_recording import record_calibration, record_trial, trial_scenario
 from experiments.validate_report import campaign_markdown, summary_markdown
-from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources
+from experiments.validate_sources import NIST_SOURCES, SOURCES, mean_seconds, remove_sources
 from ssm_diagram.timing import timing_budget
 
-DEFAULT_TRIALS = ("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0")
+DEFAULT_TRIALS = ("nist_static", "nist_0p5", "nist_1p0", "nist_2p0")
 STOP, OVERSHOOT_OUTCOME, RESTART_OUTCOME = (
     "stop before contact",
     "overshoot",
     "restart inside contact",
 )
 REPORT = {  # §9: the outcome NIST's IMS showed for each trial (Figs. 8-13)
-    "static_iso13855": STOP,
-    "dynamic_0p5": STOP,
-    "dynamic_1p0": STOP,
-    "dynamic_2p0": OVERSHOOT_OUTCOME,
+    "nist_static": STOP,
+    "nist_0p5": STOP,
+    "nist_1p0": STOP,
+    "nist_2p0": OVERSHOOT_OUTCOME,
 }
 SAFE_DEFAULT = "{ssm: {robot_margin_in_separation: true, brake_speed: measured}}"
+CRUISE_FRACTION = 0.95  # of the programmed speed: "cruising" at an S crossing
+SLOW_PUSH = 1.0  # m/s: the push of the shipped §9 trials (dynamic_*.yaml)
 
 
 @dc.dataclass
 class Row:
-    """One row of the campaign table: a shipped §9 trial, NIST's error sources switched on for
-    it, and optionally scenario overrides."""
+    """One row of the campaign table: a shipped scenario (a nist_* file carries NIST's error
+    sources), optionally with sources taken off, scenario overrides or a slower push."""
 
     label: str
     trial: str
-    sources: tuple[str, ...] = NIST_SOURCES
+    without: tuple[str, ...] = ()  # error sources removed (experiments.validate_sources)
     overrides: str | None = None
     expected: str = STOP  # the outcome this row must show (the report's, for main rows)
-    change: str = ""  # what this row changes against the NIST-calibrated 2.0 m/s row
+    change: str = ""  # what this row changes against nist_2p0
     mannequin_speed: float | None = None  # m/s, the push toward the robot (None: as shipped)
 
 
-def _short(trial: str) -> str:
-    return {
-        "static_iso13855": "static",
-        "dynamic_0p5": "0p5",
-        "dynamic_1p0": "1p0",
-        "dynamic_2p0": "2p0",
-    }.get(trial, trial)
-
-
-# The report does not give the speed at which the mannequin was pushed. The 2.0 m/s row pushes
-# it at ISO 13855's approach speed, the K_H of the §9 static trial; the others as shipped.
-NIST_PUSH_2P0 = 2.0
-
-
 def default_rows(trials, extras: bool) -> list[Row]:
-    """The NIST-calibrated §9 trials, then (with extras) the single changes of the 2.0 m/s row."""
-    rows = [
-        Row(
-            f"nist_{_short(name)}",
-            name,
-            expected=REPORT.get(name, STOP),
-            mannequin_speed=NIST_PUSH_2P0 if name == "dynamic_2p0" else None,
-        )
-        for name in trials
-    ]
-    if not extras or "dynamic_2p0" not in trials:
+    """The validation scenarios, then (with extras) the single changes of nist_2p0."""
+    rows = [Row(name, name, expected=REPORT.get(name, STOP)) for name in trials]
+    if not extras or "nist_2p0" not in trials:
         return rows
-    push = NIST_PUSH_2P0
     for name in NIST_SOURCES:
         rows.append(
             Row(
                 f"2p0_without_{name}",
-                "dynamic_2p0",
-                tuple(s for s in NIST_SOURCES if s != name),
+                "nist_2p0",
+                (name,),
                 expected="",
                 change=f"without {SOURCES[name][0]}",
-                mannequin_speed=push,
             )
         )
     rows += [
         Row(
             "2p0_push_1p0",
-            "dynamic_2p0",
+            "nist_2p0",
             expected="",
-            change="mannequin pushed at 1.0 m/s (as in the shipped trials)",
+            change=f"mannequin pushed at {SLOW_PUSH:.1f} m/s (as in the shipped §9 trials)",
+            mannequin_speed=SLOW_PUSH,
         ),
         Row(
             "2p0_brake_measured",
-            "dynamic_2p0",
+            "nist_2p0",
             overrides="{ssm: {brake_speed: measured}}",
             expected=STOP,
             change="B and T_B from the measured robot speed (not 0.5 m/s)",
-            mannequin_speed=push,
         ),
         Row(
             "2p0_safe_default",
-            "dynamic_2p0",
+            "nist_2p0",
             overrides=SAFE_DEFAULT,
             expected=STOP,
             change="the safe default SSM (C = C_H + C_R, brake terms at the measured speed), "
             "with all of NIST's error sources",
-            mannequin_speed=push,
         ),
     ]
     return rows
 
 
 def row_scenario(row: Row, events: int | None, overrides: str | None = None):
-    """The scenario of a campaign row, with its error sources applied; and what they set."""
+    """The scenario of a campaign row, with its sources removed; and which sources are on."""
     merged = _merge_overrides(row.overrides, overrides) if overrides else row.overrides
     scenario = trial_scenario(row.trial, merged, events, row.mannequin_speed)
-    applied = apply_sources(scenario, row.sources)
-    return scenario, applied
+    remove_sources(scenario, row.without)
+    nist = row.trial.startswith("nist_")
+    return scenario, {name: nist and name not in row.without for name in NIST_SOURCES}
 
 
 def eq1_terms(
@@ -286,6 +267,8 @@ def judge(results: list[dict], events: int | None) -> list[dict]:
                     ),
                 )
             )
+        if r["row"]["label"] in REPORT:
+            checks.append(cruise_check(r))
         if events is not None:
             n = r["summary"]["n_events"]
             checks.append(
@@ -297,8 +280,26 @@ def judge(results: list[dict], events: int | None) -> list[dict]:
             )
         r["checks"] = [{"name": n, "ok": bool(ok), "detail": d} for n, ok, d in checks]
         r["ok"] = all(c["ok"] for c in r["checks"])
-        r["cause"] = main_cause(r, base)
+    for r in results:
+        r["cause"] = main_cause(r, base, results)
     return results
+
+
+def cruise_check(r: dict) -> tuple[str, bool, str]:
+    """Every S crossing falls where the robot cruises at its programmed speed (IMS and ground
+    truth)."""
+    v = r["programmed_speed_mps"]
+    ims = [e["speed_at_cross"] for e in r["summary"]["events"]]
+    truth = r["ground_truth_check"]["speeds_at_cross_mps"]
+    low = [x for x in ims + truth if x is None or not x >= CRUISE_FRACTION * v]
+    return (
+        "cruise at the S crossings",
+        bool(ims) and not low,
+        (
+            f"TCP speed at the S crossings {', '.join(num(x, 2) for x in ims)} m/s (IMS), "
+            f"{', '.join(num(x, 2) for x in truth)} m/s (ground truth); programmed {v:.1f} m/s"
+        ),
+    )
 
 
 IMS_MAX_ERROR = 0.053  # m, App. C
@@ -344,10 +345,18 @@ def explain_agreement(ims_outcome: str, ims_margin: float, truth: dict) -> dict:
     }
 
 
-def main_cause(r: dict, base: dict | None) -> str:
+def _brake_shortfall(r: dict) -> tuple[float, float]:
+    """(K_H, K_H (T_B,real - T_B)): the fastest IMS-measured mannequin speed at an S crossing
+    and the mannequin's travel during the real stop that eq. (1)'s brake terms leave out."""
+    b = r["timing_budget"]
+    k_h = max([e["mannequin_speed_at_cross"] or 0.0 for e in r["summary"]["events"]] or [0.0])
+    return k_h, k_h * max(0.0, b["T_B_model_s"] - b["T_B_used_s"])
+
+
+def main_cause(r: dict, base: dict | None, results: list[dict] = ()) -> str:
     """The row's main cause, in one line."""
     label = r["row"]["label"]
-    if base is not None and r is not base and r["row"]["trial"] == "dynamic_2p0":
+    if base is not None and r is not base and r["row"]["trial"] == "nist_2p0":
         delta = r["margin_m"] - base["margin_m"]
         removed = base["ims_outcome"] == OVERSHOOT_OUTCOME and r["ims_outcome"] != OVERSHOOT_OUTCOME
         effect = (
@@ -358,20 +367,36 @@ def main_cause(r: dict, base: dict | None) -> str:
             )
         )
         return f"{r['row']['change']}: {effect} ({delta:+.3f} m against nist_2p0)"
-    if label == "nist_2p0" and r["explain"]:
-        cols = list(r["explain"]["columns"].values())
-        short = cols[1]["S"] - cols[0]["S"]
-        return (
-            f"brake terms at 0.5 m/s: T_B {cols[0]['T_B']:.2f} s in eq. (1) against "
-            f"{r['timing_budget']['T_B_model_s']:.2f} s real, so the mannequin's travel "
-            f"during the real stop is under-counted (S short by {short:.2f} m before the "
-            "contact floor, which covers only the robot's own stop); the 0.41 s T_R over "
-            "NIST's t_d + t_r = 0.364 s pays back little"
-        )
     b = r["timing_budget"]
+    mean = mean_seconds([s for s in b["stages"] if s["path"] in ("human", "common")])
+    k_h, short = _brake_shortfall(r)
+    if label == "nist_2p0":
+        removers = [
+            x["row"]["label"]
+            for x in results
+            if x is not r
+            and x["row"]["trial"] == "nist_2p0"
+            and r["ims_outcome"] == OVERSHOOT_OUTCOME
+            and x["ims_outcome"] != OVERSHOOT_OUTCOME
+        ]
+        return (
+            f"brake terms at 0.5 m/s: T_B {b['T_B_used_s']:.2f} s in eq. (1) against "
+            f"{b['T_B_model_s']:.2f} s real leaves {short:.2f} m of the mannequin's travel "
+            f"(K_H = {k_h:.2f} m/s) uncovered, and the contact floor covers only the robot's "
+            f"own stop; on top of that NIST's mean latency ({mean:.3f} s, against T_R = "
+            f"{r['T_R_used_s']:.2f} s) and deceleration"
+            + (f". Single changes that remove it: {', '.join(removers)}" if removers else "")
+        )
+    if r["summary"]["mode"] == "static":
+        return (
+            f"static S = {r['summary']['pause_threshold_static_m']:.2f} m assumes K_H = 2.0 m/s "
+            f"against the {k_h:.2f} m/s push; T_R {r['T_R_used_s']:.2f} s covers NIST's mean "
+            f"latency {mean:.3f} s"
+        )
     return (
-        f"S covers the stop: T_R {r['T_R_used_s']:.2f} s >= modelled {b['T_R_model_s']:.3f}"
-        f" s, brake at {r['programmed_speed_mps']:.1f} m/s as programmed"
+        f"S covers the stop: T_R {r['T_R_used_s']:.2f} s >= NIST's mean latency {mean:.3f} s; "
+        f"the brake terms at 0.5 m/s leave only {short:.2f} m of the mannequin's travel "
+        f"uncovered at {r['programmed_speed_mps']:.1f} m/s"
     )
 
 

@@ -81,26 +81,20 @@ class RecordedTrial:
     wall_seconds: float
 
 
-def validation_posture() -> list[float]:
-    """The arm joints (joint_1..joint_6) of robot_models.VALIDATION_ARM_POSITIONS."""
-    return [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
-
-
 def trial_scenario(
     name: str,
     overrides: str | None = None,
     events: int | None = None,
     mannequin_speed: float | None = None,
 ):
-    """Loads a campaign scenario in the validation posture; optionally sets the number of
-    approach events (the mannequin's repeat count, with the duration fitted to it) and the
-    mannequin's approach speed."""
+    """Loads a campaign scenario as shipped (the nist_* files spell out the validation
+    posture, the motion and NIST's error sources); optionally sets the number of approach
+    events (the mannequin's repeat count, with the duration fitted to it) and the mannequin's
+    approach speed. With the file's own count and push, the file's duration stands."""
     scenario = load_scenario(name, overrides)
-    # The §7 set-up (Fig. 7): the gripper, which carries the IMS target, reaches out towards
-    # the mannequin's approach, so it is the robot point nearest the mannequin.
-    scenario.interface.nominal_arm_positions = validation_posture()
-    if scenario.people and (events is not None or mannequin_speed is not None):
-        person = scenario.people[0]
+    person = scenario.people[0] if scenario.people else None
+    events = None if person is None or events == person.repeat else events
+    if person is not None and (events is not None or mannequin_speed is not None):
         if events is not None:
             person.repeat = int(events)
         if mannequin_speed is not None:

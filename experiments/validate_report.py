@@ -8,10 +8,10 @@ import numpy as np
 from experiments.formatting import num
 
 REPORT_OUTCOMES = {  # §9, by trial
-    "static_iso13855": "stop before contact (Figs. 8-9)",
-    "dynamic_0p5": "stop before contact (Figs. 10-11)",
-    "dynamic_1p0": "stop before contact (Fig. 12)",
-    "dynamic_2p0": "overshoot (Fig. 13)",
+    "nist_static": "stop before contact (Figs. 8-9)",
+    "nist_0p5": "stop before contact (Figs. 10-11)",
+    "nist_1p0": "stop before contact (Fig. 12)",
+    "nist_2p0": "overshoot (Fig. 13)",
 }
 
 
@@ -57,12 +57,14 @@ def campaign_markdown(campaign: dict) -> str:
         "",
         (
             f"{len(campaign['rows'])} trials in {campaign['wall_seconds']:.0f} s wall "
-            f"({campaign.get('jobs', 1)} in parallel). Main rows: the shipped §9 trials with "
-            "NIST's error sources (experiments/validate_sources.py: mannequin position "
-            "uncertainty in the tracker, NIST's latencies t_d = 0.251 s and t_r = 0.113 s, the "
-            "robot's deceleration at Table 2's lower bound) under the report's configuration "
-            "(T_R = 0.41 s, brake terms at 0.5 m/s, C = C_H). Extra rows: one change each to "
-            "nist_2p0."
+            f"({campaign.get('jobs', 1)} in parallel). Main rows: the shipped validation "
+            "scenarios ssm_diagram/scenarios/nist_*.yaml (the §9 trials in the validation "
+            "posture, the mannequin pushed at ISO 13855's walking speed 1.6 m/s, every S "
+            "crossing where the robot cruises) with NIST's error sources spelled out "
+            "(experiments/validate_sources.py: mannequin position uncertainty in the tracker, "
+            "NIST's mean latencies t_d = 0.251 s and t_r = 0.113 s, the robot's deceleration at "
+            "Table 2's lower bound) under the report's configuration (T_R = 0.41 s, brake terms "
+            "at 0.5 m/s, C = C_H). Extra rows: one change each to nist_2p0."
         ),
         "",
         comparison_table(campaign),

@@ -1,6 +1,11 @@
 """NIST's error sources (NISTIR 7851 §9, App. B), each a named, separately switchable change to
 a §9 scenario.
 
+The shipped validation scenarios (ssm_diagram/scenarios/nist_*.yaml) spell out the values these
+sources set, on top of the §9 trials; tests check that stripping the sources off a nist_* file
+(:func:`remove_sources`, back to the simulated cell's embedded defaults) and applying them again
+(:func:`apply_sources`) gives the file back. The campaign's extra rows remove one source each.
+
 The report attributes its 2.0 m/s overshoot to "uncertainties in the mannequin's position" and
 runs eq. (1) with its T_R = 0.41 s and the brake terms at 0.5 m/s (the shipped §9 scenarios).
 What our simulated cell does differently from NIST's is named here, one source at a time:
@@ -14,10 +19,12 @@ What our simulated cell does differently from NIST's is named here, one source a
   and the leg-pair centre is biased: the tracker takes the centre of the visible arcs, not of
   the legs (no ``leg_center_offset``).
 * ``latency``: NIST's measured latencies (App. B, Table 2): detection t_d = 0.251 s and robot
-  reaction t_r = 0.113 s. The pipeline's tracking processing latency is lengthened so that the
-  timing budget's detection part (everything but the interface's poll and respond phase)
-  equals t_d, and the respond phase is set so that poll + respond = t_r. T_R in eq. (1) stays
-  0.41 s, which covers t_d + t_r = 0.364 s.
+  reaction t_r = 0.113 s, fitted to measured stop positions, so mean values. The pipeline's
+  tracking processing latency is lengthened so that the mean of the detection part
+  (everything but the interface's poll and respond phase; a sampling period counts half) is
+  t_d, and the respond phase is set so that the mean of poll + respond is t_r. T_R in eq. (1)
+  stays 0.41 s: it covers the mean t_d + t_r = 0.364 s, not quite the worst case of every
+  sampling period at once (the timing budget says so).
 * ``deceleration``: the robot's measured protective-stop deceleration at the lower end of its
   0.999 confidence interval (Table 2: a = 5000 - 450 mm/s²), against A = 5.0 m/s² in eq. (1).
 
@@ -26,6 +33,7 @@ Each function changes the scenario in place and returns what it set (for the rep
 
 from collections.abc import Callable
 
+from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker
 from ssm_diagram.timing import timing_budget
 
@@ -55,24 +63,45 @@ def apply_mannequin(scenario) -> dict:
     }
 
 
+def mean_seconds(stages) -> float:
+    """The mean latency of timing-budget stages: a sampling period adds between nothing and a
+    whole period, half of it on average."""
+    return sum(s["seconds"] * (0.5 if s["kind"] == "period" else 1.0) for s in stages)
+
+
 def apply_latency(scenario) -> dict:
-    """NIST's t_d and t_r (Table 2) in the simulated pipeline."""
+    """NIST's t_d and t_r (Table 2) in the simulated pipeline, as mean latencies.
+
+    Table 2's t_d and t_r are fitted to measured stop positions (App. B), so they are means;
+    the timing budget counts every sampling period whole (its worst case). The respond phase
+    and the tracking processing latency are set so that the mean of the robot reaction part
+    (the interface's poll and respond phase) is t_r and the mean of the detection part
+    (everything else) is t_d."""
     interface = scenario.interface
-    interface.respond_delay = T_R_NIST - interface.poll_period
+    interface.respond_delay = T_R_NIST - 0.5 * interface.poll_period
     budget = timing_budget(scenario)
-    detection = budget["T_R_model_s"] - (interface.poll_period + interface.respond_delay)
-    extra = max(0.0, T_D_NIST - detection)
+    reaction = {"interface poll", "interface respond phase"}
+    detection = [
+        s
+        for s in budget["stages"]
+        if s["name"] not in reaction and s["path"] in ("human", "common")
+    ]
+    extra = max(0.0, T_D_NIST - mean_seconds(detection))
     if isinstance(scenario.tracker, LaserTracker):
         scenario.tracker.tracker.processing_latency += extra
     else:
         scenario.tracker.latency += extra
     # The controller's staleness limits must cover the slower pipeline.
     scenario.ssm.track_timeout = max(scenario.ssm.track_timeout, T_D_NIST + 0.25)
+    budget = timing_budget(scenario)
     return {
         "t_d_s": T_D_NIST,
         "t_r_s": T_R_NIST,
         "added_latency_s": extra,
-        "T_R_model_s": timing_budget(scenario)["T_R_model_s"],
+        "mean_latency_s": mean_seconds(
+            [s for s in budget["stages"] if s["path"] in ("human", "common")]
+        ),
+        "T_R_model_s": budget["T_R_model_s"],
     }
 
 
@@ -82,26 +111,75 @@ def apply_deceleration(scenario) -> dict:
     return {"stop_deceleration_mps2": A_NIST_LOW, "A_in_eq1_mps2": scenario.ssm.deceleration}
 
 
-SOURCES: dict[str, tuple[str, Callable]] = {
+def remove_mannequin(scenario, cell: Scenario) -> None:
+    """The shipped cell's people and scanners: a walker-like leg spacing, 10 mm range noise and
+    the tracker's leg-centre correction."""
+    default_person = cell.people[0]
+    for person in scenario.people:
+        person.leg_spacing = default_person.leg_spacing
+    if isinstance(scenario.tracker, LaserTracker) and isinstance(cell.tracker, LaserTracker):
+        for name, scanner in scenario.tracker.scanners.items():
+            scanner.range_noise_sigma = cell.tracker.scanners[name].range_noise_sigma
+        scenario.tracker.tracker.leg_center_offset = cell.tracker.tracker.leg_center_offset
+
+
+def remove_latency(scenario, cell: Scenario) -> None:
+    """The shipped cell's pipeline latencies."""
+    scenario.interface.respond_delay = cell.interface.respond_delay
+    if isinstance(scenario.tracker, LaserTracker) and isinstance(cell.tracker, LaserTracker):
+        scenario.tracker.tracker.processing_latency = cell.tracker.tracker.processing_latency
+    elif not isinstance(scenario.tracker, LaserTracker):
+        scenario.tracker.latency = type(scenario.tracker)().latency
+    scenario.ssm.track_timeout = cell.ssm.track_timeout
+
+
+def remove_deceleration(scenario, cell: Scenario) -> None:
+    """The shipped cell's protective-stop deceleration (eq. (1)'s A)."""
+    scenario.interface.stop_deceleration = cell.interface.stop_deceleration
+
+
+SOURCES: dict[str, tuple[str, Callable, Callable]] = {
     "mannequin": (
         (
             "mannequin position uncertainty in the tracker (legs 18 cm apart, no gait, "
             "35 mm range noise, arc-centre bias)"
         ),
         apply_mannequin,
+        remove_mannequin,
     ),
-    "latency": ("NIST's latencies t_d = 0.251 s, t_r = 0.113 s (Table 2)", apply_latency),
-    "deceleration": ("robot deceleration 4.55 m/s² (Table 2's lower bound)", apply_deceleration),
+    "latency": (
+        "NIST's latencies t_d = 0.251 s, t_r = 0.113 s (Table 2, means)",
+        apply_latency,
+        remove_latency,
+    ),
+    "deceleration": (
+        "robot deceleration 4.55 m/s² (Table 2's lower bound)",
+        apply_deceleration,
+        remove_deceleration,
+    ),
 }
 NIST_SOURCES = tuple(SOURCES)
 
 
-def apply_sources(scenario, names) -> dict:
-    """Applies the named sources in order; returns what each set. Validates the result."""
-    applied = {}
+def _check(names) -> None:
     for name in names:
         if name not in SOURCES:
             raise ValueError(f"error source {name!r}: one of {', '.join(SOURCES)}")
-        applied[name] = SOURCES[name][1](scenario)
+
+
+def apply_sources(scenario, names) -> dict:
+    """Applies the named sources in order; returns what each set. Validates the result."""
+    _check(names)
+    applied = {name: SOURCES[name][1](scenario) for name in names}
     scenario.validate()
     return applied
+
+
+def remove_sources(scenario, names) -> None:
+    """Takes the named sources off a scenario: what each sets goes back to the simulated
+    cell's embedded defaults (ssm_diagram.scenario.Scenario). Validates the result."""
+    _check(names)
+    cell = Scenario()
+    for name in names:
+        SOURCES[name][2](scenario, cell)
+    scenario.validate()

@@ -17,7 +17,9 @@ from experiments.validate_analysis import (
     contact_margin,
 )
 from experiments.validate_campaign import (
+    DEFAULT_TRIALS,
     OVERSHOOT_OUTCOME,
+    SLOW_PUSH,
     STOP,
     Row,
     default_rows,
@@ -25,12 +27,13 @@ from experiments.validate_campaign import (
     explain_agreement,
     judge,
     outcome,
+    row_scenario,
 )
 from experiments.validate_config import AnalysisSettings, load_validate_config
 from experiments.validate_plots import closeup_event, plot_validate_trial
 from experiments.validate_recording import record_trial, trial_scenario
 from experiments.validate_report import campaign_markdown, comparison_table, summary_markdown
-from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources
+from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources, remove_sources
 import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
@@ -38,13 +41,12 @@ from ssm_diagram.timing import timing_budget
 from systems.ims import ImsConfig
 from systems.robot_kinematics import RobotKinematics
 
-SECTION9 = (
-    "static_iso13855",
-    "static_iso13855_oracle",
-    "dynamic_0p5",
-    "dynamic_1p0",
-    "dynamic_2p0",
-)
+SECTION9 = {  # the validation scenarios and the §9 trials they are built on
+    "nist_static": "static_iso13855",
+    "nist_0p5": "dynamic_0p5",
+    "nist_1p0": "dynamic_1p0",
+    "nist_2p0": "dynamic_2p0",
+}
 
 EVENT_KEYS = {
     "t_cross",
@@ -61,10 +63,8 @@ EVENT_KEYS = {
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     config = load_validate_config()
-    # The campaign's nist_static row, with two approach events (the first crosses S while the
-    # robot turns at the rail end).
-    scenario = trial_scenario("static_iso13855", events=2)
-    apply_sources(scenario, NIST_SOURCES)
+    # The campaign's nist_static row, with two approach events.
+    scenario = trial_scenario("nist_static", events=2)
     trial = record_trial(scenario, config)
     path = tmp_path_factory.mktemp("validate") / "logs.npz"
     trial.logs.save(path)
@@ -93,7 +93,6 @@ def test_short_trial_produces_the_table(recorded):
     s = analysis["summary"]
     assert s["verdict"] == "pass" and s["n_events"] == 2
     event = closeup_event(s)
-    assert event["index"] == 1
     assert EVENT_KEYS <= set(event)
     assert event["stopped_before_contact"] and event["verdict"] == "pass"
     # §9 static trial: S = 2.15 m, contact 1.15 m. The gripper is the robot point nearest the
@@ -165,6 +164,7 @@ def _row(
         "violations": [],
         "tcp_violations": [],
         "nearest_point": "gripper",
+        "speeds_at_cross_mps": [e["speed_at_cross"] for e in summary["events"]],
         **truth,
     }
     return {
@@ -188,7 +188,7 @@ def _row(
 def test_tables_and_plots(recorded, tmp_path):
     scenario, _, _, analysis, _ = recorded
     s = analysis["summary"]
-    rows = judge([_row("nist_static", "static_iso13855", s, scenario)], events=2)
+    rows = judge([_row("nist_static", "nist_static", s, scenario)], events=2)
     campaign = {"rows": rows, "wall_seconds": 1.0, "jobs": 1}
     table = campaign_markdown(campaign)
     for header in (
@@ -212,11 +212,11 @@ def test_a_row_fails_its_checks_when_the_outcome_or_the_events_differ(recorded):
     scenario, _, _, analysis, _ = recorded
     s = analysis["summary"]
     wrong = judge(
-        [_row("nist_2p0", "dynamic_2p0", s, scenario, expected=OVERSHOOT_OUTCOME)], events=2
+        [_row("nist_2p0", "nist_2p0", s, scenario, expected=OVERSHOOT_OUTCOME)], events=2
     )[0]
     assert not wrong["ok"]
     assert [c["name"] for c in wrong["checks"] if not c["ok"]] == ["outcome"]
-    assert not judge([_row("nist_static", "static_iso13855", s, scenario)], events=4)[0]["ok"]
+    assert not judge([_row("nist_static", "nist_static", s, scenario)], events=4)[0]["ok"]
 
 
 def test_ims_and_ground_truth_disagreements_are_explained_or_flagged():
@@ -255,8 +255,12 @@ def test_section9_posture_puts_the_gripper_nearest_the_approach():
     kinematics = RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
     arm = [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
     for name in SECTION9:
-        assert trial_scenario(name).interface.nominal_arm_positions == arm, name
-    scenario = trial_scenario("static_iso13855")
+        assert load_scenario(name).interface.nominal_arm_positions == arm, name
+    # The shipped §9 trials keep the default posture.
+    default = [robot_models.NOMINAL_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
+    for name in SECTION9.values():
+        assert load_scenario(name).interface.nominal_arm_positions == default, name
+    scenario = load_scenario("nist_static")
     approach = np.array(scenario.people[0].waypoints)
     assert np.ptp(approach[:, 0]) == 0.0  # the mannequin is pushed along y, at x = 0
     for rail in (-1.0, 0.0, 0.7):
@@ -269,14 +273,46 @@ def test_section9_posture_puts_the_gripper_nearest_the_approach():
     assert pose[2] > 0.6 and abs(abs(pose[3]) - math.pi) < 1e-3
 
 
-@pytest.mark.parametrize("name", ["dynamic_0p5", "dynamic_1p0", "dynamic_2p0"])
+@pytest.mark.parametrize("name", ["nist_0p5", "nist_1p0", "nist_2p0"])
 def test_section9_motion_cruises_at_its_programmed_speed(name):
     p = load_scenario(name).interface
     ramp = p.programmed_speed**2 / (2 * p.acceleration)
     cruise = (p.rail_max - p.rail_min) - 2 * ramp
     # At least 1.5 m of each leg at full speed (NIST: back and forth about 2 m); the campaign
-    # reports the speed at every S crossing.
+    # checks and reports the speed at every S crossing.
     assert cruise >= 1.5, (name, cruise)
+    assert p.programmed_speed == load_scenario(SECTION9[name]).interface.programmed_speed
+
+
+@pytest.mark.parametrize("name", list(SECTION9))
+def test_validation_files_are_the_section9_trials_with_nists_sources(name):
+    shipped = load_scenario(name)
+    # Taking the sources off and applying them again gives the file back: the file spells out
+    # exactly what experiments/validate_sources.py sets.
+    again = copy.deepcopy(shipped)
+    remove_sources(again, NIST_SOURCES)
+    stripped = copy.deepcopy(again)
+    apply_sources(again, NIST_SOURCES)
+    assert again == shipped
+    # Without its sources, a file is its §9 trial: the report's SSM configuration unchanged,
+    # the motion as shipped but for the posture, the rail and the mannequin's timing.
+    base = load_scenario(SECTION9[name])
+    assert stripped.ssm == base.ssm
+    for field in ("programmed_speed", "stop_deceleration", "respond_delay", "poll_period"):
+        assert getattr(stripped.interface, field) == getattr(base.interface, field), field
+    assert stripped.tracker == base.tracker
+    person, section9 = stripped.people[0], base.people[0]
+    assert person.waypoints == section9.waypoints and person.repeat == 4
+    assert person.speeds == [1.6, section9.speeds[1]]  # ISO 13855's walking speed
+
+
+@pytest.mark.parametrize("name", list(SECTION9))
+def test_the_campaign_row_is_the_shipped_file(name):
+    # ssm-trial --scenario nist_* runs the campaign's main row: one definition.
+    row = next(r for r in default_rows(DEFAULT_TRIALS, True) if r.label == name)
+    scenario, sources = row_scenario(row, events=4)
+    assert scenario == load_scenario(name)
+    assert all(sources.values())
 
 
 def test_error_sources_are_named_and_switch_on_one_at_a_time():
@@ -294,11 +330,17 @@ def test_error_sources_are_named_and_switch_on_one_at_a_time():
             != plain.interface.stop_deceleration,
         }
         assert [k for k, v in changed.items() if v] == [name]
+        remove_sources(scenario, [name])
+        assert scenario == plain, name
     scenario = load_scenario("dynamic_2p0")
-    apply_sources(scenario, ["latency"])
-    assert timing_budget(scenario)["T_R_model_s"] == pytest.approx(0.251 + 0.113, abs=1e-9)
-    assert scenario.interface.poll_period + scenario.interface.respond_delay == pytest.approx(0.113)
-    # The report's T_R still covers NIST's latencies; eq. (1)'s terms are unchanged.
+    applied = apply_sources(scenario, ["latency"])["latency"]
+    # Table 2's t_d and t_r are means: a sampling period counts half.
+    assert applied["mean_latency_s"] == pytest.approx(0.251 + 0.113, abs=1e-9)
+    interface = scenario.interface
+    assert interface.poll_period / 2 + interface.respond_delay == pytest.approx(0.113)
+    budget = timing_budget(scenario)
+    assert 0.364 < budget["T_R_model_s"] < 0.364 + 0.1  # the worst case of every period
+    # The report's T_R still covers NIST's mean latencies; eq. (1)'s terms are unchanged.
     for field in (
         "reaction_time",
         "deceleration",
@@ -311,22 +353,25 @@ def test_error_sources_are_named_and_switch_on_one_at_a_time():
         assert getattr(scenario.ssm, field) == getattr(plain.ssm, field), field
     with pytest.raises(ValueError, match="error source"):
         apply_sources(load_scenario("dynamic_2p0"), ["gremlins"])
+    with pytest.raises(ValueError, match="error source"):
+        remove_sources(load_scenario("dynamic_2p0"), ["gremlins"])
 
 
 def test_default_rows_are_the_four_trials_and_single_changes():
-    rows = default_rows(("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0"), True)
+    rows = default_rows(DEFAULT_TRIALS, True)
     main = rows[:4]
+    assert [r.label for r in main] == list(SECTION9)
     assert [r.expected for r in main] == [STOP, STOP, STOP, OVERSHOOT_OUTCOME]
-    assert all(r.sources == NIST_SOURCES and r.overrides is None for r in main)
+    assert all(not r.without and r.overrides is None and r.mannequin_speed is None for r in main)
     for r in rows[4:]:
-        assert r.trial == "dynamic_2p0" and r.change
-        dropped = set(NIST_SOURCES) - set(r.sources)
-        changes = len(dropped) + (r.overrides is not None) + (r.mannequin_speed != 2.0)
-        assert changes == 1 or r.label == "2p0_safe_default", r.label
-    assert main[3].mannequin_speed == 2.0
+        assert r.trial == "nist_2p0" and r.change
+        changes = len(r.without) + (r.overrides is not None) + (r.mannequin_speed is not None)
+        assert changes == 1, r.label
+    assert {r.without for r in rows[4:] if r.without} == {(n,) for n in NIST_SOURCES}
+    assert next(r for r in rows if r.label == "2p0_push_1p0").mannequin_speed == SLOW_PUSH
     safe = next(r for r in rows if r.label == "2p0_safe_default")
-    assert safe.sources == NIST_SOURCES and safe.expected == STOP
-    assert len(default_rows(("dynamic_2p0",), False)) == 1
+    assert not safe.without and safe.expected == STOP
+    assert len(default_rows(("nist_2p0",), False)) == 1
 
 
 @pytest.mark.parametrize(
@@ -403,5 +448,7 @@ def test_the_mannequin_source_needs_the_laser_tracker():
     with pytest.raises(ValueError, match="laser tracker"):
         apply_sources(load_scenario("static_iso13855_oracle"), ["mannequin"])
     scenario = load_scenario("static_iso13855_oracle")
-    apply_sources(scenario, ["latency"])
-    assert timing_budget(scenario)["T_R_model_s"] == pytest.approx(0.364, abs=1e-9)
+    applied = apply_sources(scenario, ["latency"])["latency"]
+    assert applied["mean_latency_s"] == pytest.approx(0.364, abs=1e-9)
+    remove_sources(scenario, ["latency"])
+    assert scenario == load_scenario("static_iso13855_oracle")
