@@ -451,3 +451,35 @@ def register_tracks(
     m = resample(ims_t, np.asarray(ims_xyz)[:, :dims], tc, max_gap)
     T = fit_rigid_transform(m, r)
     return T, tc, r, m
+
+
+def bridge_dropouts(ims: np.ndarray, robot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fills the IMS track's dropouts (NaN rows) from the robot's own report of the same point.
+
+    The two differ by the registration residual (a few cm, App. C), so a plain fill would put
+    a step into the track at each end of a gap, which the velocity filter turns into a spurious
+    motion (a robot at rest would seem to move). Each gap is filled with the robot's report
+    plus the IMS-minus-robot offset, interpolated linearly from the last sample before the gap
+    to the first after it (held at an open end). Returns (filled track, mask of filled rows).
+    """
+    out = np.array(ims, float)
+    robot = np.asarray(robot, float)
+    seen = np.all(np.isfinite(out), axis=1)
+    known = np.all(np.isfinite(robot), axis=1)
+    fill = ~seen & known
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], fill.astype(int), [0]])))
+    both = seen & known
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        before = np.flatnonzero(both[:a])
+        after = np.flatnonzero(both[b:])
+        o0 = out[before[-1]] - robot[before[-1]] if before.size else None
+        o1 = out[b + after[0]] - robot[b + after[0]] if after.size else None
+        if o0 is None and o1 is None:
+            offset = np.zeros((b - a, out.shape[1]))
+        elif o0 is None or o1 is None:
+            offset = np.tile(o0 if o1 is None else o1, (b - a, 1))
+        else:
+            w = (np.arange(a, b) - (a - 1)) / (b - a + 1)
+            offset = o0 + w[:, None] * (o1 - o0)
+        out[a:b] = robot[a:b] + offset
+    return out, fill

@@ -3,8 +3,11 @@
 Each trial is simulated with the independent measurement system and the robot's own position
 log in the diagram (experiments.validate_recording), after a short hand-eye calibration session.
 The analysis then works from the logs only, as §9 does (experiments.validate_analysis). The main
-rows run the §9 trials with NIST's error sources (experiments.validate_sources); the extra rows
-change one thing in the 2.0 m/s row each.
+rows run the shipped validation scenarios nist_static, nist_0p5, nist_1p0 and nist_2p0
+(ssm_diagram/scenarios/nist_*.yaml: the §9 trials in the validation posture, timed so that the
+S crossings fall where the robot cruises, with NIST's error sources spelled out,
+experiments.validate_sources); ``ssm-trial --scenario nist_2p0`` runs the same trial without the
+IMS. The extra rows change one thing in nist_2p0 each.
 
 Outputs in --out: campaign.md (the comparison with the report: its outcome, ours, the margin to
 contact in m and the main cause; then the per-row checks, events and violations), campaign.json,
@@ -35,7 +38,7 @@ def _parser() -> Parser:
     parser.add_argument(
         "--trials",
         default=",".join(DEFAULT_TRIALS),
-        help="comma-separated shipped §9 scenario names",
+        help="comma-separated shipped scenario names (default: the four nist_* trials)",
     )
     parser.add_argument("--events", type=int, default=4, help="approach events per trial")
     parser.add_argument(
@@ -52,7 +55,7 @@ def _parser() -> Parser:
         help="YAML scenario overrides applied to every trial",
     )
     parser.add_argument(
-        "--no-extras", action="store_true", help="skip the extra 2.0 m/s rows (one change each)"
+        "--no-extras", action="store_true", help="skip the extra nist_2p0 rows (one change each)"
     )
     parser.add_argument("--jobs", type=int, default=2, help="trials simulated in parallel")
     return parser

@@ -321,8 +321,7 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     # Bridge gripper-target dropouts with the robot's own report of its target.
     bridged = np.zeros(tc.size, bool)
     if settings.bridge_with_robot_log:
-        bridged = ~np.all(np.isfinite(g), axis=1) & np.all(np.isfinite(r_target), axis=1)
-        g[bridged] = r_target[bridged]
+        g, bridged = ia.bridge_dropouts(g, r_target)
 
     # Velocities, distance and thresholds.
     v_g = _derivative(tc, g[:, :2], settings.velocity_window, settings.velocity_polyorder)

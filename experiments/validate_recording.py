@@ -81,6 +81,22 @@ class RecordedTrial:
     wall_seconds: float
 
 
+def events_duration(person) -> float:
+    """Simulated seconds that hold a back-and-forth mannequin's approach events: up to the end
+    of its last dwell near the robot (the last pull back and the last far dwell show nothing
+    more), and one second more."""
+    path = PathTrajectory(person)
+    back = dc.replace(
+        person,
+        start_time=0.0,
+        waypoints=person.waypoints[-2:],
+        speeds=person.speeds[-1:],
+        dwells=[0.0],
+        repeat=1,
+    )
+    return path.end_time - PathTrajectory(back).end_time - person.dwells[-1] + 1.0
+
+
 def trial_scenario(
     name: str,
     overrides: str | None = None,
@@ -89,8 +105,8 @@ def trial_scenario(
 ):
     """Loads a campaign scenario as shipped (the nist_* files spell out the validation
     posture, the motion and NIST's error sources); optionally sets the number of approach
-    events (the mannequin's repeat count, with the duration fitted to it) and the mannequin's
-    approach speed. With the file's own count and push, the file's duration stands."""
+    events (the mannequin's repeat count) and the mannequin's approach speed, with the
+    duration fitted to them (events_duration). The nist_* files' durations are fitted so."""
     scenario = load_scenario(name, overrides)
     person = scenario.people[0] if scenario.people else None
     events = None if person is None or events == person.repeat else events
@@ -99,7 +115,7 @@ def trial_scenario(
             person.repeat = int(events)
         if mannequin_speed is not None:
             person.speeds = [float(mannequin_speed), *person.speeds[1:]]
-        scenario.duration = PathTrajectory(person).end_time + 1.0
+        scenario.duration = events_duration(person)
     scenario.validate()
     return scenario
 

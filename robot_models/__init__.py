@@ -122,8 +122,9 @@ NOMINAL_ARM_POSITIONS = {
 # pointing straight down (joint_2 + joint_3 + joint_5 = 0), so that the gripper, which
 # carries the IMS target, is the robot point nearest a mannequin approaching from +y.
 # At rail = 0 the TCP is at about (0, 1.26, 0.95), the forearm point at y = 1.11 and the
-# elbow point at y = 0.87. ssm-validate runs its §9 trials in it
-# (experiments/validate_recording.py: trial_scenario).
+# elbow point at y = 0.87. The validation scenarios ssm_diagram/scenarios/nist_*.yaml, which
+# ssm-validate runs, spell it out (interface.nominal_arm_positions); the other scenarios keep
+# NOMINAL_ARM_POSITIONS.
 VALIDATION_ARM_POSITIONS = {
     "rail": 0.0,
     "joint_1": 0.0,

@@ -2,6 +2,8 @@
 
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -281,3 +283,52 @@ def test_demo_pipeline(tmp_path):
     # Registered track agrees with the robot to well within the IMS's 5.3 cm maximum error.
     assert res["hand_eye"]["rms"] < 0.01
     assert res["hand_eye"]["max"] < 0.053
+
+
+def test_dropout_bridge_carries_the_registration_offset_across_the_gap():
+    # The robot reports a point at rest; the IMS sees it 4 cm off (its registration residual)
+    # and loses it for 20 samples. A plain fill would step by 4 cm at both ends of the gap,
+    # which a velocity filter reads as motion of a robot at rest.
+    n = 100
+    robot = np.tile([1.0, 2.0, 0.9], (n, 1))
+    offset = np.array([0.04, -0.01, 0.0])
+    seen = robot + offset
+    seen[40:60] = np.nan
+    filled, mask = ims.bridge_dropouts(seen, robot)
+    assert mask.sum() == 20 and mask[40:60].all()
+    np.testing.assert_allclose(filled, robot + offset, atol=1e-12)
+    # Different offsets on the two sides: interpolated, never a step larger than the change
+    # spread over the gap.
+    seen[60:, 0] += 0.02
+    filled, _ = ims.bridge_dropouts(seen, robot)
+    assert np.max(np.abs(np.diff(filled[:, 0]))) <= 0.02 / 21 + 1e-12
+    # Where the robot's report is missing too, nothing is filled.
+    robot[45] = np.nan
+    filled, mask = ims.bridge_dropouts(seen, robot)
+    assert not mask[45] and np.isnan(filled[45]).all()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 30),
+    st.integers(1, 30),
+    st.floats(-0.1, 0.1),
+    st.floats(-0.1, 0.1),
+    st.booleans(),
+)
+def test_dropout_bridge_is_continuous(start, length, before, after, open_end):
+    # A moving point: the filled track never steps by more than the motion per sample plus
+    # the offset change spread over the gap.
+    n = start + length + (0 if open_end else 10)
+    t = np.arange(n) * 0.01
+    robot = np.column_stack([0.5 * t, np.zeros(n), np.ones(n)])
+    seen = robot.copy()
+    seen[:start, 0] += before
+    seen[start + length :, 0] += after
+    seen[start : start + length] = np.nan
+    filled, mask = ims.bridge_dropouts(seen, robot)
+    assert mask.sum() == length and np.all(np.isfinite(filled))
+    step = np.max(np.abs(np.diff(filled[:, 0]) - 0.005))
+    assert step <= abs(after - before) / (length + 1) + 1e-9 or open_end
+    if open_end:
+        np.testing.assert_allclose(filled[start:, 0], robot[start:, 0] + before, atol=1e-12)

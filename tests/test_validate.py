@@ -31,7 +31,7 @@ from experiments.validate_campaign import (
 )
 from experiments.validate_config import AnalysisSettings, load_validate_config
 from experiments.validate_plots import closeup_event, plot_validate_trial
-from experiments.validate_recording import record_trial, trial_scenario
+from experiments.validate_recording import events_duration, record_trial, trial_scenario
 from experiments.validate_report import campaign_markdown, comparison_table, summary_markdown
 from experiments.validate_sources import NIST_SOURCES, SOURCES, apply_sources, remove_sources
 import robot_models
@@ -304,6 +304,7 @@ def test_validation_files_are_the_section9_trials_with_nists_sources(name):
     person, section9 = stripped.people[0], base.people[0]
     assert person.waypoints == section9.waypoints and person.repeat == 4
     assert person.speeds == [1.6, section9.speeds[1]]  # ISO 13855's walking speed
+    assert shipped.duration == pytest.approx(events_duration(person), abs=0.01)
 
 
 @pytest.mark.parametrize("name", list(SECTION9))

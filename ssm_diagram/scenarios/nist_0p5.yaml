@@ -13,7 +13,7 @@
 # ssm-trial --scenario nist_0p5 runs the campaign's nist_0p5 row (without the IMS).
 name: nist_0p5
 description: "NISTIR 7851 §9 dynamic trial, robot at 0.5 m/s, as validated by the IMS (nist_* campaign row)"
-duration: 45.63  # s: the four approach events and one second more
+duration: 39.57  # s: long enough for the four approach events
 ssm:
   robot_margin_in_separation: false  # §9 prints S = 2.15 m, i.e. C = C_H
   mode: dynamic

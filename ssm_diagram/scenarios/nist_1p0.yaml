@@ -13,7 +13,7 @@
 # ssm-trial --scenario nist_1p0 runs the campaign's nist_1p0 row (without the IMS).
 name: nist_1p0
 description: "NISTIR 7851 §9 dynamic trial, robot at 1.0 m/s, as validated by the IMS (nist_* campaign row)"
-duration: 47.63  # s: the four approach events and one second more
+duration: 42.62  # s: long enough for the four approach events
 ssm:
   robot_margin_in_separation: false  # §9 prints S = 2.15 m, i.e. C = C_H
   mode: dynamic
@@ -40,6 +40,6 @@ people:
   start_time: 2.4
   waypoints: [[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]]
   speeds: [1.6, 1.0]
-  dwells: [1.5, 2.3]
+  dwells: [1.5, 2.75]
   acceleration: 1.5
   repeat: 4

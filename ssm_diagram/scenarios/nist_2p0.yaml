@@ -13,7 +13,7 @@
 # ssm-trial --scenario nist_2p0 runs the campaign's nist_2p0 row (without the IMS).
 name: nist_2p0
 description: "NISTIR 7851 §9 dynamic trial, robot at 2.0 m/s, as validated by the IMS (nist_* campaign row)"
-duration: 48.63  # s: the four approach events and one second more
+duration: 41.92  # s: long enough for the four approach events
 ssm:
   robot_margin_in_separation: false  # §9 prints S = 2.15 m, i.e. C = C_H
   mode: dynamic

@@ -13,7 +13,7 @@
 # ssm-trial --scenario nist_static runs the campaign's nist_static row (without the IMS).
 name: nist_static
 description: "NISTIR 7851 §9 static ISO 13855 trial (K_H = 2.0 m/s, S = 2.15 m), as validated by the IMS (nist_* campaign row)"
-duration: 40.83  # s: the four approach events and one second more
+duration: 40.47  # s: long enough for the four approach events
 ssm:
   mode: static
   human_speed: 2.0
@@ -43,6 +43,6 @@ people:
   start_time: 1.6
   waypoints: [[0.0, 5.0], [0.0, 1.6], [0.0, 5.0]]
   speeds: [1.6, 1.0]
-  dwells: [1.5, 0.8]
+  dwells: [1.5, 2.3]
   acceleration: 1.5
   repeat: 4
