@@ -261,9 +261,12 @@ def judge(results: list[dict], events: int | None) -> list[dict]:
                     "Fig. 9 shape",
                     ok,
                     (
-                        f"close-up event: constant {num(event and event['speed_at_cross'], 2)} m/s "
-                        f"for {num(ri)} s, then a ramp at {num(event and event['deceleration'], 2)} "
-                        f"m/s² (want a reaction interval in {FIG9_REACTION[0]}-{FIG9_REACTION[1]} s)"
+                        f"close-up (event {event['index'] + 1 if event else 'n/a'}): constant "
+                        f"{num(event and event['speed_at_cross'], 2)} m/s for {num(ri)} s, then a "
+                        f"ramp at {num(event and event['deceleration'], 2)} m/s² (want a reaction "
+                        f"interval in {FIG9_REACTION[0]}-{FIG9_REACTION[1]} s); all events: "
+                        + ", ".join(num(e["reaction_interval"]) for e in r["summary"]["events"])
+                        + " s"
                     ),
                 )
             )

@@ -23,8 +23,8 @@ VIOLATION_COLOURS = {OVERSHOOT: "red", RESTART: "orange"}
 
 
 def closeup_event(summary: dict) -> dict | None:
-    """The event shown in the close-up: the first overshoot if there is one, else the closest
-    event among those with a stop from speed (else the closest event)."""
+    """The event shown in the close-up: the first overshoot if there is one, else the first
+    event with a stop from speed (the report's Figs. 9 and 11 show event 1), else event 1."""
     events = summary["events"]
     if not events:
         return None
@@ -35,8 +35,8 @@ def closeup_event(summary: dict) -> dict | None:
         e
         for e in events
         if (e["speed_at_cross"] or 0.0) >= MIN_RAMP_SPEED and e["t_rest"] is not None
-    ] or events
-    return min(fast, key=lambda e: e["min_distance"] if e["min_distance"] is not None else math.inf)
+    ]
+    return (fast or events)[0]
 
 
 def _panel(ax, t, series: dict, contact: float, violations: list[dict], window=None):
