@@ -81,9 +81,20 @@ class RecordedTrial:
     wall_seconds: float
 
 
-def validation_posture() -> list[float]:
-    """The arm joints (joint_1..joint_6) of robot_models.VALIDATION_ARM_POSITIONS."""
-    return [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
+def events_duration(person) -> float:
+    """Simulated seconds that hold a back-and-forth mannequin's approach events: up to the end
+    of its last dwell near the robot (the last pull back and the last far dwell show nothing
+    more), and one second more."""
+    path = PathTrajectory(person)
+    back = dc.replace(
+        person,
+        start_time=0.0,
+        waypoints=person.waypoints[-2:],
+        speeds=person.speeds[-1:],
+        dwells=[0.0],
+        repeat=1,
+    )
+    return path.end_time - PathTrajectory(back).end_time - person.dwells[-1] + 1.0
 
 
 def trial_scenario(
@@ -92,20 +103,19 @@ def trial_scenario(
     events: int | None = None,
     mannequin_speed: float | None = None,
 ):
-    """Loads a campaign scenario in the validation posture; optionally sets the number of
-    approach events (the mannequin's repeat count, with the duration fitted to it) and the
-    mannequin's approach speed."""
+    """Loads a campaign scenario as shipped (the nist_* files spell out the validation
+    posture, the motion and NIST's error sources); optionally sets the number of approach
+    events (the mannequin's repeat count) and the mannequin's approach speed, with the
+    duration fitted to them (events_duration). The nist_* files' durations are fitted so."""
     scenario = load_scenario(name, overrides)
-    # The §7 set-up (Fig. 7): the gripper, which carries the IMS target, reaches out towards
-    # the mannequin's approach, so it is the robot point nearest the mannequin.
-    scenario.interface.nominal_arm_positions = validation_posture()
-    if scenario.people and (events is not None or mannequin_speed is not None):
-        person = scenario.people[0]
+    person = scenario.people[0] if scenario.people else None
+    events = None if person is None or events == person.repeat else events
+    if person is not None and (events is not None or mannequin_speed is not None):
         if events is not None:
             person.repeat = int(events)
         if mannequin_speed is not None:
             person.speeds = [float(mannequin_speed), *person.speeds[1:]]
-        scenario.duration = PathTrajectory(person).end_time + 1.0
+        scenario.duration = events_duration(person)
     scenario.validate()
     return scenario
 
