@@ -28,6 +28,7 @@ from ssm_diagram.scenario_devices import (
     check_model_url,
     default_lcm_buses,
 )
+from ssm_diagram.timing import cap_path_seconds
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
@@ -169,6 +170,14 @@ class Scenario:
                 f"{where}.ssm.robot_acceleration: {self.ssm.robot_acceleration:g} m/s^2 is "
                 f"below the robot's acceleration ({where}.interface.acceleration = "
                 f"{self.interface.acceleration:g} m/s^2)"
+            )
+        window = getattr(self.ssm.strategy, "cap_window", None)
+        if window is not None and window < cap_path_seconds(self):
+            # A cap sent within the path may still be in force: the stop test must cover it.
+            raise ValueError(
+                f"{where}.ssm.strategy.cap_window: {window:g} s is shorter than the speed "
+                f"cap's path, {cap_path_seconds(self):.3f} s (command link, interface poll and "
+                "the robot position path; ssm_diagram/timing.py)"
             )
         ids = [p.id for p in self.people]
         if len(set(ids)) != len(ids):

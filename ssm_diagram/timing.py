@@ -80,6 +80,23 @@ def timing_stages(scenario) -> list[TimingStage]:
     return stages
 
 
+CAP_COMMAND_STAGES = ("command link", "delay-line sampling (common path)", "interface poll")
+"""The stages a speed cap passes before the robot interface enforces it (a cap has no respond
+phase: only the pause does)."""
+
+
+def cap_path_seconds(scenario) -> float:
+    """How long a newly sent speed cap can take to be in force and seen in force: the command
+    path to the robot interface (CAP_COMMAND_STAGES) plus the age of the robot's measured speed
+    (the robot path). A scaled strategy's ``cap_window`` must cover it
+    (systems/ssm_strategies.py)."""
+    return sum(
+        s.seconds
+        for s in timing_stages(scenario)
+        if s.name in CAP_COMMAND_STAGES or s.path == "robot"
+    )
+
+
 def tracker_stages(tracker: OracleTracker | LaserTracker) -> list[TimingStage]:
     """The human-path stages for a tracker config."""
     if isinstance(tracker, OracleTracker):

@@ -32,7 +32,8 @@ K_R = reachable_speed(v, cap = max(v_r, caps sent within ``cap_window``)) in dyn
 max(v, that cap) in static mode, where v is the measured circle speed. STOP when any D < S at
 that K_R. ``lead`` keeps the cap ahead of the stop test while the robot slows down;
 ``cap_window`` must cover the command path plus the age of the robot's measured speed
-(command link + interface poll + robot position path of ssm_diagram/timing.py).
+(command link + interface poll + robot position path); the scenario refuses a shorter one
+(ssm_diagram/timing.py: cap_path_seconds).
 
 ``!Directional {human_acceleration, velocity_uncertainty, scaling, min_speed, lead,
 cap_window}`` (dynamic mode only): App. D's closing speeds instead of the full speeds. For a

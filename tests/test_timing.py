@@ -5,7 +5,7 @@ import dataclasses as dc
 import pytest
 
 from ssm_diagram.scenario import LaserTracker, load_scenario
-from ssm_diagram.timing import timing_budget, timing_stages
+from ssm_diagram.timing import cap_path_seconds, timing_budget, timing_stages
 
 
 def _scenario(overrides: str | None = None):
@@ -116,3 +116,34 @@ def test_shipped_scenarios_have_no_t_r_shortfall():
     for name in ("static_iso13855", "dynamic_0p5", "dynamic_1p0", "dynamic_2p0"):
         budget = timing_budget(load_scenario(name))
         assert budget["T_R_margin_s"] > 0, name
+
+
+def test_cap_path_is_the_command_path_to_the_interface_plus_the_robot_path():
+    s = load_scenario(None)
+    robot = (
+        1.0 / s.robot.status_rate_hz
+        + s.robot.status_latency
+        + 1.0 / s.robot_tracking.poll_rate_hz
+        + s.delay_resolution
+    )
+    command = s.command_link_latency + s.delay_resolution + s.interface.poll_period
+    assert cap_path_seconds(s) == pytest.approx(robot + command)
+    # A cap has no respond phase: lengthening the pause's respond phase does not move it.
+    s.interface.respond_delay += 1.0
+    assert cap_path_seconds(s) == pytest.approx(robot + command)
+    s.robot.status_latency += 0.5
+    assert cap_path_seconds(s) == pytest.approx(robot + command + 0.5)
+
+
+@pytest.mark.parametrize("tag", ["SpeedScaling", "Directional"])
+def test_a_cap_window_shorter_than_the_cap_path_is_refused(tag):
+    path = cap_path_seconds(load_scenario(None))
+    ok = f"{{ssm: {{mode: dynamic, strategy: !{tag} {{cap_window: {path + 1e-3}}}}}}}"
+    assert load_scenario(None, ok).ssm.strategy.cap_window > path
+    short = f"{{ssm: {{mode: dynamic, strategy: !{tag} {{cap_window: {path - 1e-3}}}}}}}"
+    with pytest.raises(ValueError, match=r"scenario\.ssm\.strategy\.cap_window: .* shorter"):
+        load_scenario(None, short)
+    # A slower robot position link lengthens the path past the default window.
+    slow = f"{{robot: !SimRobot {{status_latency: 0.2}}, ssm: {{mode: dynamic, strategy: !{tag} {{}}}}}}"
+    with pytest.raises(ValueError, match="cap_window"):
+        load_scenario(None, slow)
