@@ -152,7 +152,7 @@ def merge_legs(
     return legs, weights
 
 
-_EXACT_COMPONENT_SIZE = 12
+EXACT_COMPONENT_SIZE = 12
 
 
 def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]]:
@@ -163,7 +163,7 @@ def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]
     pair weighs more than pairing_distance, so the matching first maximises the
     number of pairs, then minimises their total length. It is solved exactly per
     connected component, or greedily (shortest first) in a component of more
-    than 12 legs.
+    than 12 legs (equal distances in the order of the legs).
     """
     n = legs.shape[0]
     if n == 0:
@@ -189,7 +189,7 @@ def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]
             result.append((seed, -1))
         elif len(members) == 2:
             result.append((members[0], members[1]))
-        elif len(members) <= _EXACT_COMPONENT_SIZE:
+        elif len(members) <= EXACT_COMPONENT_SIZE:
             result.extend(_exact_pairing(members, distance, adjacent, pairing_distance))
         else:
             result.extend(_greedy_pairing(members, distance, adjacent))
@@ -223,7 +223,7 @@ def _greedy_pairing(members, distance, adjacent):
     members = np.asarray(members)
     sub = distance[np.ix_(members, members)]
     ok = adjacent[np.ix_(members, members)]
-    order = np.dstack(np.unravel_index(np.argsort(sub, axis=None), sub.shape))[0]
+    order = np.dstack(np.unravel_index(np.argsort(sub, axis=None, kind="stable"), sub.shape))[0]
     used = np.zeros(members.size, dtype=bool)
     result = []
     for a, b in order:

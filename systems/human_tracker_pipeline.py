@@ -76,17 +76,20 @@ import math
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from systems import formats
+from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
 from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_kernels import detect_group
 from systems.human_tracker_legs import (
     BIG_COST,
+    EXACT_COMPONENT_SIZE,
     ScannerConfig,
     cluster_legs,
     merge_legs,
     pair_legs,
 )
 from systems.human_tracker_params import HumanTrackerParams, in_region
+from systems.human_tracker_track_kernels import kernel_params, track_step
 from systems.human_tracker_tracks import TrackTable, cv_predict, kalman_update, max_eigenvalue_2x2
 
 
@@ -164,6 +167,8 @@ class LaserPersonTracker:
             name: ScannerConfig(name, X_RS, np.asarray(angles, dtype=float).ravel())
             for name, (X_RS, angles) in scanners.items()
         }
+        self._kernel_params = kernel_params(self.params, BIG_COST)
+        self._group_geometry = {}  # names of a group's scanners → (u_R, p_RS, offsets)
         self.memory = self.new_memory()
 
     def new_memory(self) -> TrackerMemory:
@@ -246,6 +251,8 @@ class LaserPersonTracker:
     def detect(self, group, memory: TrackerMemory | None = None) -> Detections:
         """Legs and people of a group of (stamp, name, ranges) scans, in R."""
         memory = self.memory if memory is None else memory
+        if kernel_tools.enabled():
+            return self._detect_compiled(group, memory)
         params = self.params
         points = {}
         leg_sets = []
@@ -268,7 +275,56 @@ class LaserPersonTracker:
         near = in_region(params.monitored_region, people, params.region_margin)
         return Detections(max(item[0] for item in group), points, legs, people[near], pair[near])
 
+    def _detect_compiled(self, group, memory: TrackerMemory) -> Detections:
+        """detect() in one compiled call (systems/human_tracker_kernels.py: detect_group)."""
+        params = self.params
+        names = tuple(item[1] for item in group)
+        geometry = self._group_geometry.get(names)
+        if geometry is None:
+            configs = [self.scanners[name] for name in names]
+            geometry = (
+                np.ascontiguousarray(np.vstack([c.u_R for c in configs])),
+                np.ascontiguousarray(np.vstack([c.p_RS for c in configs])),
+                np.cumsum([0] + [c.num_beams for c in configs]).astype(np.int64),
+                np.asarray(params.monitored_region, dtype=float),
+            )
+            self._group_geometry[names] = geometry
+        u_R, p_RS, offsets, region = geometry
+        if len(group) == 1:
+            ranges = group[0][2]
+            threshold = memory.backgrounds[names[0]].threshold
+        else:
+            ranges = np.concatenate([item[2] for item in group])
+            threshold = np.concatenate([memory.backgrounds[name].threshold for name in names])
+        points, num_points, legs, people, pair = detect_group(
+            ranges,
+            threshold,
+            u_R,
+            p_RS,
+            offsets,
+            float(params.min_range),
+            float(params.max_range),
+            float(params.min_cluster_points),
+            float(params.max_beam_gap),
+            float(params.cluster_jump_distance),
+            float(params.max_leg_width),
+            float(params.leg_center_offset),
+            float(params.leg_merge_distance),
+            BIG_COST,
+            float(params.pairing_distance),
+            EXACT_COMPONENT_SIZE,
+            region,
+            float(params.region_margin),
+        )
+        foreground = {
+            name: points[offsets[s] : offsets[s] + num_points[s]] for s, name in enumerate(names)
+        }
+        return Detections(max(item[0] for item in group), foreground, legs, people, pair)
+
     def _track(self, memory: TrackerMemory, detections: Detections) -> None:
+        if kernel_tools.enabled():
+            self._track_compiled(memory, detections)
+            return
         params = self.params
         table = memory.tracks
         stamp = max(detections.stamp, memory.time)  # never predict backwards
@@ -325,6 +381,47 @@ class LaserPersonTracker:
         )
         if np.any(delete):
             table.keep(~delete)
+
+    def _track_compiled(self, memory: TrackerMemory, detections: Detections) -> None:
+        """_track in one compiled call (systems/human_tracker_track_kernels.py: track_step)."""
+        table = memory.tracks
+        stamp = max(detections.stamp, memory.time)  # never predict backwards
+        predict = math.isfinite(memory.time)
+        dt = stamp - memory.time if predict else 0.0
+        q = self.params.acceleration_variance
+        (
+            table.x,
+            table.P,
+            table.ids,
+            table.hits,
+            table.confirmed,
+            table.last_hit,
+            table.last_hit_xy,
+            table.last_pair,
+            memory.next_id,
+            memory.table_full,
+        ) = track_step(
+            table.x,
+            table.P,
+            table.ids,
+            table.hits,
+            table.confirmed,
+            table.last_hit,
+            table.last_hit_xy,
+            table.last_pair,
+            predict,
+            memory.time if predict else 0.0,
+            dt,
+            q * dt**3 / 3.0,
+            q * dt * dt / 2.0,
+            q * dt,
+            stamp,
+            detections.people,
+            detections.pair,
+            memory.next_id,
+            self._kernel_params,
+        )
+        memory.time = stamp
 
     def _associate(self, table: TrackTable, Z: np.ndarray, variance: np.ndarray):
         params = self.params

@@ -95,6 +95,19 @@ def cv_predict(table: TrackTable, t0: float, t1: float, params: HumanTrackerPara
         P[over, 2:, :2] *= root
 
 
+def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Stacked A @ B (..., r, k) @ (..., k, c), each entry summed in k order.
+
+    Written out rather than numpy's matmul, whose summation (through BLAS, with
+    fused multiply-adds where the CPU has them) depends on the build; this
+    order is the compiled kernel's (systems/human_tracker_track_kernels.py).
+    """
+    out = A[..., :, 0, None] * B[..., None, 0, :]
+    for k in range(1, A.shape[-1]):
+        out = out + A[..., :, k, None] * B[..., None, k, :]
+    return out
+
+
 def kalman_update(table: TrackTable, k: np.ndarray, z: np.ndarray, variance: np.ndarray) -> None:
     """The Kalman measurement update of tracks k with position measurements z
     (J, 2) of the given variances (J,), in Joseph form (P stays symmetric)."""
@@ -108,10 +121,12 @@ def kalman_update(table: TrackTable, k: np.ndarray, z: np.ndarray, variance: np.
     S_inv[:, 1, 1] = S[:, 0, 0] / det
     S_inv[:, 0, 1] = -S[:, 0, 1] / det
     S_inv[:, 1, 0] = -S[:, 1, 0] / det
-    gain = P[:, :, :2] @ S_inv  # (J, 4, 2)
-    x = x + (gain @ (z - x[:, :2])[:, :, None])[:, :, 0]
+    gain = _matmul(P[:, :, :2], S_inv)  # (J, 4, 2)
+    x = x + _matmul(gain, (z - x[:, :2])[:, :, None])[:, :, 0]
     I_KH = np.broadcast_to(np.eye(4), P.shape).copy()
     I_KH[:, :, :2] -= gain
-    P = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + gain @ R @ np.swapaxes(gain, 1, 2)
+    P = _matmul(_matmul(I_KH, P), np.swapaxes(I_KH, 1, 2)) + _matmul(
+        _matmul(gain, R), np.swapaxes(gain, 1, 2)
+    )
     table.x[k] = x
     table.P[k] = 0.5 * (P + np.swapaxes(P, 1, 2))
