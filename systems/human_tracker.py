@@ -119,12 +119,15 @@ class HumanTracker(LeafSystem):
 
     def _update(self, context, state) -> None:
         memory = state.get_mutable_abstract_state(self._memory_index).get_value()
+        # The backgrounds change only while one records (or a recording starts).
+        backgrounds_change = any(bg.recording for bg in memory.backgrounds.values())
         try:
             if self._record_port.HasValue(context):
                 counter = float(self._record_port.Eval(context)[0])
                 if math.isfinite(counter) and counter != memory.record_counter:
                     if counter > memory.record_counter:
                         self._tracker.start_background(memory)
+                        backgrounds_change = True
                     memory.record_counter = counter
             scans = {
                 name: formats.unpack_scan(port.Eval(context))
@@ -139,9 +142,12 @@ class HumanTracker(LeafSystem):
             memory.faulted = True
             memory.fault_count += 1
             state.get_mutable_abstract_state(self._memory_index).set_value(memory)
-        self._write_outputs(memory, state)
+            backgrounds_change = True
+        self._write_outputs(memory, state, backgrounds_change)
 
-    def _write_outputs(self, memory: TrackerMemory, state) -> None:
+    def _write_outputs(self, memory: TrackerMemory, state, backgrounds_change: bool) -> None:
+        """Writes the output states. The state starts as a copy of the context's, so
+        the backgrounds are written only when backgrounds_change says they may differ."""
         tracker = self._tracker
         try:
             tracks = tracker.tracked_objects(memory)
@@ -152,13 +158,14 @@ class HumanTracker(LeafSystem):
             )
         state.get_mutable_discrete_state(self._tracks_index).set_value(tracks)
         try:  # visualisation outputs only
-            for name, index in self._background_index.items():
-                state.get_mutable_discrete_state(index).set_value(memory.backgrounds[name].ranges)
-            state.get_mutable_discrete_state(self._foreground_index).set_value(
-                tracker.foreground_rows(memory).ravel()
-            )
-            state.get_mutable_discrete_state(self._legs_index).set_value(
-                tracker.leg_rows(memory).ravel()
-            )
+            if backgrounds_change:
+                for name, index in self._background_index.items():
+                    state.get_mutable_discrete_state(index).set_value(
+                        memory.backgrounds[name].ranges
+                    )
+            rows = state.get_mutable_discrete_state(self._foreground_index).get_mutable_value()
+            tracker.foreground_rows(memory, out=rows.reshape(-1, 3))
+            rows = state.get_mutable_discrete_state(self._legs_index).get_mutable_value()
+            tracker.leg_rows(memory, out=rows.reshape(-1, 3))
         except Exception:
             _logger.exception("HumanTracker visualisation outputs failed")

@@ -4,7 +4,6 @@ Recorded only on an explicit command and never learnt into, so a person
 standing still stays foreground for ever.
 """
 
-import copy
 import warnings
 
 import numpy as np
@@ -30,6 +29,9 @@ class BackgroundModel:
     ``foreground(ranges)`` is True where range < background − threshold, with
     threshold = margin + min(sigma_gain·σ, sigma_margin_max). NaN (unknown)
     and +inf (no return) are never foreground.
+
+    The model's arrays (``ranges``, ``sigma``, ``threshold``) are read-only and
+    replaced, never changed in place, so copies of the model share them.
     """
 
     def __init__(self, num_beams: int, params: HumanTrackerParams):
@@ -41,9 +43,7 @@ class BackgroundModel:
         self.sigma_gain = float(params.background_sigma_gain)
         self.sigma_margin_max = float(params.background_sigma_margin_max)
         self.max_unknown_fraction = float(params.background_max_unknown_fraction)
-        self.ranges = np.full(self.num_beams, np.inf)
-        self.sigma = np.zeros(self.num_beams)
-        self.threshold = np.full(self.num_beams, np.inf)  # ranges − margin − k·σ
+        self._forget()
         self.unknown_fraction = 0.0
         self.ready = False
         self.failed = False
@@ -53,14 +53,17 @@ class BackgroundModel:
 
     def start(self) -> None:
         """Forgets the model and starts a new recording."""
-        self.ranges = np.full(self.num_beams, np.inf)
-        self.sigma = np.zeros(self.num_beams)
-        self.threshold = np.full(self.num_beams, np.inf)
+        self._forget()
         self.ready = False
         self.failed = False
         self.recording = True
         self._buffer = np.empty((self.frames, self.num_beams))
         self._count = 0
+
+    def _forget(self) -> None:
+        self.ranges = _read_only(np.full(self.num_beams, np.inf))
+        self.sigma = _read_only(np.zeros(self.num_beams))
+        self.threshold = _read_only(np.full(self.num_beams, np.inf))  # ranges − margin − k·σ
 
     def add(self, ranges: np.ndarray) -> bool:
         """Adds one recorded scan; returns True when the model has just been built."""
@@ -91,10 +94,10 @@ class BackgroundModel:
             low = np.nanquantile(values, self.quantile, axis=0, method="nearest")
             median = np.nanmedian(values, axis=0)
             sigma = 1.4826 * np.nanmedian(np.abs(values - median), axis=0)
-        self.ranges = np.where(returns, low, np.inf)
-        self.sigma = np.where(returns, np.nan_to_num(sigma), 0.0)
+        self.ranges = _read_only(np.where(returns, low, np.inf))
+        self.sigma = _read_only(np.where(returns, np.nan_to_num(sigma), 0.0))
         extra = np.minimum(self.sigma_gain * self.sigma, self.sigma_margin_max)
-        self.threshold = self.ranges - self.margin - extra
+        self.threshold = _read_only(self.ranges - self.margin - extra)
         self.unknown_fraction = float(unknown.mean())
         self.failed = self.unknown_fraction > self.max_unknown_fraction
         self.ready = not self.failed
@@ -104,9 +107,12 @@ class BackgroundModel:
         return np.asarray(ranges, dtype=float) < self.threshold
 
     def __deepcopy__(self, memo):
-        other = copy.copy(self)
-        other.ranges = self.ranges.copy()
-        other.sigma = self.sigma.copy()
-        other.threshold = self.threshold.copy()
+        other = BackgroundModel.__new__(BackgroundModel)
+        other.__dict__.update(self.__dict__)  # the read-only arrays are shared
         other._buffer = None if self._buffer is None else self._buffer.copy()
         return other
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array

@@ -55,6 +55,13 @@
       re-recording the background (or ``LaserPersonTracker.clear_tracks``).
       Losing a person near the robot must never fail open (REFERENCES.md §5).
 
+**Compiled path.** By default a group of scans costs two compiled calls:
+``detect_group`` (systems/human_tracker_kernels.py: foreground, clustering,
+merging, pairing) and ``track_step`` (systems/human_tracker_track_kernels.py:
+steps (d)-(f)); ``track_rows`` is compiled too. They reproduce the numpy code
+here bit for bit, which stays the reference (``kernel_tools.reference()``
+runs it; tests/test_tracker_kernels.py compares the two).
+
 **Health** (``healthy = 0`` makes the SSM stop the robot). The tracker is
 unhealthy while any of these holds:
 
@@ -69,7 +76,6 @@ unhealthy while any of these holds:
   next background recording.
 """
 
-import copy
 import dataclasses as dc
 import math
 
@@ -90,7 +96,31 @@ from systems.human_tracker_legs import (
 )
 from systems.human_tracker_params import HumanTrackerParams, in_region
 from systems.human_tracker_track_kernels import kernel_params, track_step
+from systems.human_tracker_track_kernels import track_rows as track_rows_kernel
 from systems.human_tracker_tracks import TrackTable, cv_predict, kalman_update, max_eigenvalue_2x2
+
+# The track_rows kernel's columns (systems/human_tracker_track_kernels.py: track_rows).
+_ROW_FIELDS = np.array(
+    [
+        formats.TRACK[name]
+        for name in (
+            "valid",
+            "id",
+            "x",
+            "y",
+            "vx",
+            "vy",
+            "radius",
+            "stamp",
+            "var_x",
+            "cov_xy",
+            "var_y",
+            "var_vx",
+            "var_vy",
+        )
+    ],
+    dtype=np.int64,
+)
 
 
 @dc.dataclass
@@ -102,6 +132,11 @@ class ScannerStatus:
     valid: bool = False
     dropout_fraction: float = 1.0
     ticks_since_new: int = 0
+
+    def copy(self) -> "ScannerStatus":
+        return ScannerStatus(
+            self.last_stamp, self.received, self.valid, self.dropout_fraction, self.ticks_since_new
+        )
 
 
 class TrackerMemory:
@@ -129,9 +164,9 @@ class TrackerMemory:
     def __deepcopy__(self, memo):
         other = TrackerMemory.__new__(TrackerMemory)
         other.__dict__.update(self.__dict__)
-        other.backgrounds = {k: copy.deepcopy(v) for k, v in self.backgrounds.items()}
-        other.status = {k: dc.replace(v) for k, v in self.status.items()}
-        other.tracks = copy.deepcopy(self.tracks)
+        other.backgrounds = {k: v.__deepcopy__(memo) for k, v in self.backgrounds.items()}
+        other.status = {k: v.copy() for k, v in self.status.items()}
+        other.tracks = self.tracks.__deepcopy__(memo)
         other.foreground = {k: v.copy() for k, v in self.foreground.items()}
         other.legs = self.legs.copy()
         return other
@@ -168,6 +203,10 @@ class LaserPersonTracker:
             for name, (X_RS, angles) in scanners.items()
         }
         self._kernel_params = kernel_params(self.params, BIG_COST)
+        region = self.params.protected_region
+        self._region_centre = np.array(
+            [0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])]
+        )
         self._group_geometry = {}  # names of a group's scanners → (u_R, p_RS, offsets)
         self.memory = self.new_memory()
 
@@ -500,6 +539,24 @@ class LaserPersonTracker:
         memory = self.memory if memory is None else memory
         params = self.params
         table = memory.tracks
+        if kernel_tools.enabled():
+            rows, ok = track_rows_kernel(
+                table.x,
+                table.P,
+                table.ids,
+                table.confirmed,
+                table.last_hit,
+                table.last_pair,
+                float(memory.time),
+                float(params.pair_memory),
+                float(params.person_radius),
+                float(params.single_leg_radius),
+                float(params.coast_after),
+                self._region_centre,
+                _ROW_FIELDS,
+            )
+            if ok:
+                return rows
         index = np.flatnonzero(table.confirmed)
         rows = np.zeros((index.size, formats.NUM_TRACK_FIELDS))
         if index.size == 0:
@@ -525,8 +582,7 @@ class LaserPersonTracker:
         rows[:, T["var_y"]] = P[:, 1, 1]
         rows[:, T["var_vx"]] = P[:, 2, 2]
         rows[:, T["var_vy"]] = P[:, 3, 3]
-        region = params.protected_region
-        centre = np.array([0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])])
+        centre = self._region_centre
         order = np.argsort(np.hypot(x[:, 0] - centre[0], x[:, 1] - centre[1]), kind="stable")
         return rows[order]
 
@@ -545,20 +601,33 @@ class LaserPersonTracker:
         )
         return formats.pack_tracks(stamp, not reasons, rows[:max_objects], max_objects)
 
-    def foreground_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
-        """(sum of beams, 3) rows [valid, x, y] of the latest foreground points."""
+    def foreground_rows(
+        self, memory: TrackerMemory | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(sum of beams, 3) rows [valid, x, y] of the latest foreground points
+        (written into out if given)."""
         memory = self.memory if memory is None else memory
-        capacity = sum(cfg.num_beams for cfg in self.scanners.values())
-        out = np.zeros((capacity, 3))
-        points = np.vstack([memory.foreground[name] for name in self.scanners])
-        out[: points.shape[0], 0] = 1.0
-        out[: points.shape[0], 1:] = points
+        if out is None:
+            out = np.zeros((sum(cfg.num_beams for cfg in self.scanners.values()), 3))
+        else:
+            out[:] = 0.0
+        start = 0
+        for name in self.scanners:
+            points = memory.foreground[name]
+            stop = start + points.shape[0]
+            out[start:stop, 0] = 1.0
+            out[start:stop, 1:] = points
+            start = stop
         return out
 
-    def leg_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
-        """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated)."""
+    def leg_rows(self, memory: TrackerMemory | None = None, out: np.ndarray | None = None):
+        """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated;
+        written into out if given)."""
         memory = self.memory if memory is None else memory
-        out = np.zeros((self.params.max_leg_clusters, 3))
+        if out is None:
+            out = np.zeros((self.params.max_leg_clusters, 3))
+        else:
+            out[:] = 0.0
         legs = memory.legs[: self.params.max_leg_clusters]
         out[: legs.shape[0], 0] = 1.0
         out[: legs.shape[0], 1:] = legs

@@ -14,7 +14,7 @@ import numpy as np
 
 from systems.human_tracker_kernels import linear_sum_assignment
 from systems.human_tracker_params import HumanTrackerParams
-from systems.kernel_tools import jit
+from systems.kernel_tools import argsort_stable, jit
 
 # Layout of the kernel's parameter vector (LaserPersonTracker builds it once).
 (
@@ -335,3 +335,57 @@ def track_step(
         next_id,
         table_full,
     )
+
+
+@jit
+def track_rows(
+    x,
+    P,
+    ids,
+    confirmed,
+    last_hit,
+    last_pair,
+    stamp,
+    pair_memory,
+    person_radius,
+    single_leg_radius,
+    coast_after,
+    centre,
+    fields,
+):
+    """LaserPersonTracker.track_rows: (rows (K, 13), ok). fields holds the columns of
+    formats.TRACK_FIELDS in the order valid, id, x, y, vx, vy, radius, stamp, var_x,
+    cov_xy, var_y, var_vx, var_vy. ok is False (and the rows unsorted) if a distance
+    to the centre is NaN, where the stable sort would differ from numpy's."""
+    num = 0
+    for i in range(confirmed.size):
+        num += confirmed[i]
+    rows = np.zeros((num, fields.size))
+    keys = np.empty(num)
+    ok = True
+    k = 0
+    for i in range(confirmed.size):
+        if not confirmed[i]:
+            continue
+        sigma = np.sqrt(_max_eigenvalue(P[i, 0, 0], P[i, 0, 1], P[i, 1, 1]))
+        radius = person_radius if stamp - last_pair[i] <= pair_memory else single_leg_radius
+        radius = radius + (sigma if stamp - last_hit[i] > coast_after else 0.0)
+        row = rows[k]
+        row[fields[0]] = 1.0
+        row[fields[1]] = ids[i]
+        row[fields[2]], row[fields[3]] = x[i, 0], x[i, 1]
+        row[fields[4]], row[fields[5]] = x[i, 2], x[i, 3]
+        row[fields[6]] = radius
+        row[fields[7]] = stamp
+        row[fields[8]] = P[i, 0, 0]
+        row[fields[9]] = P[i, 0, 1]
+        row[fields[10]] = P[i, 1, 1]
+        row[fields[11]] = P[i, 2, 2]
+        row[fields[12]] = P[i, 3, 3]
+        keys[k] = np.hypot(x[i, 0] - centre[0], x[i, 1] - centre[1])
+        ok = ok and not np.isnan(keys[k])
+        k += 1
+    if not ok:
+        return rows, False
+    order = argsort_stable(keys)
+    return rows[order], True

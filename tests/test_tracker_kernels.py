@@ -10,10 +10,12 @@ import copy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
+from pydrake.systems.analysis import Simulator
 from scipy.optimize import linear_sum_assignment as scipy_assignment
-from test_human_tracker import ANGLES, SCANNERS, Walker, recorded_tracker, scans_at
+from test_human_tracker import ANGLES, SCANNERS, T, Walker, recorded_tracker, scans_at
 
-from systems import kernel_tools
+from systems import formats, kernel_tools
+from systems.human_tracker import HumanTracker
 from systems.human_tracker_kernels import linear_sum_assignment, pair_legs_kernel
 from systems.human_tracker_legs import BIG_COST, EXACT_COMPONENT_SIZE, cluster_legs, pair_legs
 from systems.human_tracker_params import HumanTrackerParams
@@ -214,3 +216,48 @@ def test_compiled_track_step_equals_the_reference():
         seen["capped"] += np.any(np.isclose(lam, params.max_position_std**2))
         seen["deleted"] += np.setdiff1d(memory.tracks.ids, fast.tracks.ids).size > 0
     assert min(seen.values()) >= 10, seen
+
+
+def test_leaf_system_outputs_are_the_pipelines_and_the_references():
+    """Every tick of a HumanTracker run (recording, people, a re-recording with a person
+    standing in the cell, a scanner going silent): each output port holds what the
+    pipeline computes from the context's memory (the backgrounds are written only when
+    they may change), and tracked_objects equals a reference-mode system's."""
+    rng = np.random.default_rng(14)
+    params = HumanTrackerParams(background_frames=4)
+    fast, slow = HumanTracker(SCANNERS, params), HumanTracker(SCANNERS, params)
+    runs = []
+    for system in (fast, slow):
+        context = system.CreateDefaultContext()
+        system.GetInputPort("record_background").FixValue(context, [1.0])
+        runs.append((system, context, Simulator(system, context)))
+    walkers = [Walker((-1.5, 0.5), (0.9, 0.0)), Walker((0.5, -1.0), (0.0, 0.0))]
+    for k in range(80):
+        scans = scans_at(k, walkers if k > 6 else [], rng)
+        for index, (system, context, simulator) in enumerate(runs):
+            if k == 40:
+                system.GetInputPort("record_background").FixValue(context, [2.0])
+            for name, (stamp, valid, ranges) in scans.items():
+                if not (40 < k < 50 and name == "b"):
+                    system.GetInputPort(f"scan_{name}").FixValue(
+                        context, formats.pack_scan(stamp, valid, ranges)
+                    )
+            if index == 0:
+                simulator.AdvanceTo(k * T + 0.5 * T)
+            else:
+                with kernel_tools.reference():
+                    simulator.AdvanceTo(k * T + 0.5 * T)
+        system, context, _ = runs[0]
+        memory, tracker = system.get_memory(context), system.tracker
+
+        def port(name, system=system, context=context):
+            return system.GetOutputPort(name).Eval(context)
+
+        for name in SCANNERS:
+            _assert_same(port(f"background_ranges_{name}"), memory.backgrounds[name].ranges)
+        _assert_same(port("foreground_points"), tracker.foreground_rows(memory).ravel())
+        _assert_same(port("leg_clusters"), tracker.leg_rows(memory).ravel())
+        _assert_same(port("tracked_objects"), tracker.tracked_objects(memory))
+        _assert_same(
+            port("tracked_objects"), slow.GetOutputPort("tracked_objects").Eval(runs[1][1])
+        )
