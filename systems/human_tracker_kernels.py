@@ -444,3 +444,14 @@ def detect_group(
             pair[q] = j >= 0
             q += 1
     return points, num_points, legs, people[:q].copy(), pair[:q].copy()
+
+
+@jit
+def unknown_fraction(ranges, background, ready, min_range):
+    """The fraction of _unknown_beams (LaserPersonTracker) in one scan."""
+    count = 0
+    for i in range(ranges.size):
+        r = ranges[i]
+        lost = ready and (np.isinf(r) or r < min_range) and np.isfinite(background[i])
+        count += np.isnan(r) or lost
+    return count / ranges.size

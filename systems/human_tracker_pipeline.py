@@ -85,7 +85,7 @@ from scipy.optimize import linear_sum_assignment
 from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
 from systems.human_tracker_background import BackgroundModel
-from systems.human_tracker_kernels import detect_group
+from systems.human_tracker_kernels import detect_group, unknown_fraction
 from systems.human_tracker_legs import (
     BIG_COST,
     EXACT_COMPONENT_SIZE,
@@ -260,9 +260,7 @@ class LaserPersonTracker:
             status.received = True
             status.ticks_since_new = 0
             status.valid = bool(valid)
-            status.dropout_fraction = (
-                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0
-            )
+            status.dropout_fraction = self._dropout_fraction(memory, name, ranges) if valid else 1.0
             if valid:
                 fresh.append((float(stamp), name, ranges))
         fresh.sort(key=lambda item: item[0])
@@ -483,6 +481,15 @@ class LaserPersonTracker:
         rows, cols = linear_sum_assignment(cost)
         ok = valid[rows, cols]
         return rows[ok], cols[ok]
+
+    def _dropout_fraction(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> float:
+        """The fraction of _unknown_beams in ranges."""
+        if not kernel_tools.enabled():
+            return float(self._unknown_beams(memory, name, ranges).mean())
+        background = memory.backgrounds[name]
+        return unknown_fraction(
+            ranges, background.ranges, background.ready, float(self.params.min_range)
+        )
 
     def _unknown_beams(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> np.ndarray:
         """Beams that tell nothing: NaN, and, where the background has a return, no return

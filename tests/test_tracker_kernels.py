@@ -261,3 +261,18 @@ def test_leaf_system_outputs_are_the_pipelines_and_the_references():
         _assert_same(
             port("tracked_objects"), slow.GetOutputPort("tracked_objects").Eval(runs[1][1])
         )
+
+
+def test_compiled_dropout_fraction_equals_the_reference():
+    """The dropout fraction of a scan, compiled and reference, with NaN, ±inf, too-near
+    returns, beams whose background is inf, and no background yet."""
+    rng = np.random.default_rng(15)
+    tracker, _ = recorded_tracker(rng=np.random.default_rng(2))
+    memory, fresh = tracker.memory, tracker.new_memory()
+    for _ in range(200):
+        ranges = rng.uniform(0.0, 6.0, ANGLES.size)
+        for value in (np.nan, np.inf, -np.inf, 0.01):
+            ranges[rng.random(ANGLES.size) < rng.uniform(0.0, 0.3)] = value
+        for mem in (memory, fresh):
+            got = tracker._dropout_fraction(mem, "a", ranges)
+            assert got == _reference(tracker._dropout_fraction, mem, "a", ranges)
