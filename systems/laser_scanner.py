@@ -27,7 +27,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems import formats
+from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
 from systems.kernel_tools import jit
 
@@ -287,13 +287,17 @@ class StaticScene:
 
     dx, dy: the beams' directions in W; polygon_ranges: cast_rays() against
     the polygons alone, before max_range (None when the origin is covered by
-    a polygon, so that every beam reads 0).
+    a polygon, so that every beam reads 0). angle0 and resolution: beam i
+    points at angle0 + i·resolution in W (used to skip the beams that cannot
+    reach a circle).
     """
 
     origin: np.ndarray
     dx: np.ndarray
     dy: np.ndarray
     polygon_ranges: np.ndarray | None
+    angle0: float = 0.0
+    resolution: float = 0.0
 
 
 def prepare_static_scene(params: LaserScannerParams, polygons) -> StaticScene:
@@ -305,40 +309,122 @@ def prepare_static_scene(params: LaserScannerParams, polygons) -> StaticScene:
     covered = bool(packed.starts.shape[0]) and _inside_any_polygon(
         origin, packed.starts, packed.edges, packed.owners, packed.closed
     )
-    return StaticScene(origin, np.cos(angles_W), np.sin(angles_W), None if covered else ranges)
+    return StaticScene(
+        origin,
+        np.cos(angles_W),
+        np.sin(angles_W),
+        None if covered else ranges,
+        float(angles_W[0]),
+        math.radians(params.resolution_deg),
+    )
+
+
+# A circle seen under a half-angle wider than asin(this) is tested on every beam.
+_CULL_MAX_SINE = 0.9
 
 
 @jit
-def _circle_ranges(dx, dy, fx, fy, c):
-    """min over circles of cast_rays' circle hit distance, per beam (+inf: no hit)."""
+def _circle_ranges(dx, dy, fx, fy, c, radius, angle0, resolution):
+    """min over circles of cast_rays' circle hit distance, per beam (+inf: no hit).
+
+    Each circle is tested only on the beams within its angular extent seen
+    from the origin, asin(r/d), widened by two beams: the others have
+    disc = r² − d²·sin²φ < 0 with a margin of at least ≈ 4·d·r·resolution,
+    far above rounding, so skipping them changes no range. Circles seen under
+    more than asin(0.9) are tested on every beam.
+    """
     n, m = dx.size, fx.size
     best = np.full(n, np.inf)
-    for i in range(n):
+    two_pi = 2.0 * np.pi
+    for j in range(m):
+        d = np.hypot(fx[j], fy[j])
+        sine = radius[j] / d if d > 0.0 else 1.0
+        if sine > _CULL_MAX_SINE or not resolution > 0.0:
+            windows = ((0, n - 1), (0, -1), (0, -1))
+        else:
+            half = np.arcsin(sine) + 2.0 * resolution + 1e-9
+            delta = (np.arctan2(-fy[j], -fx[j]) - angle0) % two_pi
+            windows = (
+                (
+                    max(0, int(np.ceil((delta - two_pi - half) / resolution))),
+                    min(n - 1, int(np.floor((delta - two_pi + half) / resolution))),
+                ),
+                (
+                    max(0, int(np.ceil((delta - half) / resolution))),
+                    min(n - 1, int(np.floor((delta + half) / resolution))),
+                ),
+                (
+                    max(0, int(np.ceil((delta + two_pi - half) / resolution))),
+                    min(n - 1, int(np.floor((delta + two_pi + half) / resolution))),
+                ),
+            )
+        for lo, hi in windows:
+            for i in range(lo, hi + 1):
+                b = dx[i] * fx[j] + dy[i] * fy[j]
+                disc = b * b - c[j]
+                if disc >= 0.0 and b < 0.0:
+                    t = c[j] / (-b + np.sqrt(disc))
+                    best[i] = min(best[i], t)
+    return best
+
+
+@jit
+def _noisy_ranges(truth, noise, uniforms, sigma, dropout, min_range, max_range, out):
+    """simulate_scan's noise, min/max range and dropouts on the true ranges, into out."""
+    for i in range(truth.size):
+        t = truth[i]
+        r = t
+        if np.isfinite(t):
+            r = max(t + noise[i] * sigma, min_range)
+        if r > max_range:
+            r = np.inf
+        if np.isfinite(t) and t < min_range:
+            r = np.nan
+        if uniforms[i] < dropout:
+            r = np.nan
+        out[i] = r
+
+
+@jit
+def _static_ranges(origin, dx, dy, circles, polygon_ranges, covered, angle0, resolution, max_range):
+    """cast_rays_static's ranges (the numpy expressions of cast_rays, per element)."""
+    n, m = dx.size, circles.shape[0]
+    best = np.full(n, np.inf)
+    if m:
+        fx = np.empty(m)
+        fy = np.empty(m)
+        c = np.empty(m)
         for j in range(m):
-            b = dx[i] * fx[j] + dy[i] * fy[j]
-            disc = b * b - c[j]
-            if disc >= 0.0 and b < 0.0:
-                t = c[j] / (-b + np.sqrt(disc))
-                best[i] = min(best[i], t)
+            fx[j] = origin[0] - circles[j, 0]
+            fy[j] = origin[1] - circles[j, 1]
+            c[j] = fx[j] * fx[j] + fy[j] * fy[j] - circles[j, 2] * circles[j, 2]
+            if c[j] <= 0.0:
+                return np.zeros(n)
+        best = _circle_ranges(dx, dy, fx, fy, c, circles[:, 2], angle0, resolution)
+    if covered:
+        return np.zeros(n)
+    for i in range(n):
+        best[i] = min(best[i], polygon_ranges[i])
+        if best[i] > max_range:
+            best[i] = np.inf
     return best
 
 
 def cast_rays_static(scene: StaticScene, circles, max_range: float) -> np.ndarray:
     """cast_rays() for the scanner of `scene`, its polygons done once: the same ranges."""
     circles = np.asarray(circles, dtype=float).reshape(-1, 3)
-    best = np.full(scene.dx.shape, np.inf)
-    if circles.shape[0]:
-        fx = scene.origin[0] - circles[:, 0]
-        fy = scene.origin[1] - circles[:, 1]
-        c = fx * fx + fy * fy - circles[:, 2] ** 2
-        if np.any(c <= 0.0):
-            return np.zeros(scene.dx.shape)
-        best = _circle_ranges(scene.dx, scene.dy, fx, fy, c)
-    if scene.polygon_ranges is None:
-        return np.zeros(scene.dx.shape)
-    best = np.minimum(best, scene.polygon_ranges)
-    best[best > max_range] = np.inf
-    return best
+    covered = scene.polygon_ranges is None
+    return _static_ranges(
+        scene.origin,
+        scene.dx,
+        scene.dy,
+        circles,
+        scene.dx if covered else scene.polygon_ranges,
+        covered,
+        scene.angle0,
+        scene.resolution,
+        float(max_range),
+    )
 
 
 def simulate_scan(
@@ -362,6 +448,19 @@ def simulate_scan(
     n = params.num_beams()
     if scene is not None:
         truth = cast_rays_static(scene, circles, params.max_range)
+        if kernel_tools.enabled():
+            ranges = np.empty(n)
+            _noisy_ranges(
+                truth,
+                rng.standard_normal(n),
+                rng.random(n),
+                float(params.range_noise_sigma),
+                float(params.dropout_probability),
+                float(params.min_range),
+                float(params.max_range),
+                ranges,
+            )
+            return ranges
     else:
         angles_W = beam_angles(params) + params.mount_yaw
         truth = cast_rays(
@@ -463,13 +562,18 @@ class LaserScanner(LeafSystem):
     def _update_scan(self, context, discrete_state):
         t = context.get_time()
         index = round(t * self._params.rate_hz)
-        circles = np.concatenate((self._static_circles, self._legs(context)))
+        legs = self._legs(context)
+        circles = (
+            np.concatenate((self._static_circles, legs)) if self._static_circles.size else legs
+        )
         ranges = simulate_scan(
             self._params, circles, self._polygons, scan_rng(self._params.seed, index), self._scene
         )
-        discrete_state.get_mutable_vector(self._scan_index).SetFromVector(
-            formats.pack_scan(t, True, ranges)
-        )
+        # Written in place: the formats.pack_scan layout [stamp, valid, ranges...].
+        out = discrete_state.get_mutable_vector(self._scan_index).get_mutable_value()
+        out[0] = t
+        out[1] = 1.0
+        out[len(formats.SCAN_HEADER) :] = ranges
 
 
 def _square(center, side):
@@ -482,7 +586,9 @@ def benchmark_raycast(repeats: int = 200, seed: int = 0) -> dict:
     """Times cast_rays for 361 beams against 10 circles and 10 squares.
 
     Returns figures for ssm-bench: median and 90th-percentile microseconds
-    per scan, and the scene size. Nothing here asserts on the time.
+    per scan, and the scene size; and the median of the simulated scanner's
+    path (cast_rays_static: the squares cast once, the circles compiled).
+    Nothing here asserts on the time.
     """
     rng = np.random.default_rng(seed)
     params = LaserScannerParams()
@@ -509,6 +615,14 @@ def benchmark_raycast(repeats: int = 200, seed: int = 0) -> dict:
 
     median, p90 = timed(polygons)
     median_packed, p90_packed = timed(packed)
+    # The simulated scanner's path: the polygons cast once, the circles compiled.
+    scene = prepare_static_scene(params, packed)
+    cast_rays_static(scene, circles, params.max_range)  # warm up
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        cast_rays_static(scene, circles, params.max_range)
+        samples.append((time.perf_counter() - start) * 1e6)
     return {
         "beams": int(angles.size),
         "circles": 10,
@@ -518,4 +632,5 @@ def benchmark_raycast(repeats: int = 200, seed: int = 0) -> dict:
         "p90_us_per_scan": p90,
         "median_us_per_scan_prepacked": median_packed,
         "p90_us_per_scan_prepacked": p90_packed,
+        "median_us_per_scan_static_scene": float(statistics.median(samples)),
     }

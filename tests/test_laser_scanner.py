@@ -400,3 +400,45 @@ def test_static_scene_scans_are_bit_identical_to_full_ray_casting():
             simulate_scan(params, circles, polygons, scan_rng(1, k), scene),
             simulate_scan(params, circles, polygons, scan_rng(1, k)),
         )
+
+
+def test_culled_circle_casting_is_bit_identical_to_full_ray_casting():
+    """The compiled circle casting skips the beams outside each circle's angular extent:
+    against cast_rays on crowded scenes of tiny, leg-sized, huge (walls) and near circles,
+    grazing circles, 360° and narrow scanners at any yaw (windows across the ±π seam)."""
+    rng = np.random.default_rng(21)
+    for k in range(150):
+        fov, resolution = [(180.0, 0.5), (360.0, 0.5), (360.0, 1.0), (90.0, 0.25)][k % 4]
+        params = LaserScannerParams(
+            fov_deg=fov,
+            resolution_deg=resolution,
+            mount_x=float(rng.uniform(-3, 3)),
+            mount_y=float(rng.uniform(-3, 3)),
+            mount_yaw=float(rng.uniform(-2 * math.pi, 2 * math.pi)),
+        )
+        origin = np.array([params.mount_x, params.mount_y])
+        n = int(rng.integers(1, 40))
+        radius = rng.choice([1e-4, 0.02, 0.06, 0.3, 50.0], n)
+        distance = radius / rng.uniform(0.05, 0.999, n) + rng.choice([0.0, 1e-9, 5.0], n)
+        bearing = rng.uniform(-math.pi, math.pi, n)
+        if k % 3 == 0:  # exactly on beam directions and half-way between them
+            steps = rng.integers(0, params.num_beams(), n) + rng.choice([0.0, 0.5], n)
+            bearing = params.mount_yaw - math.radians(fov) / 2 + math.radians(resolution) * steps
+        circles = np.column_stack(
+            (
+                origin + distance[:, None] * np.column_stack((np.cos(bearing), np.sin(bearing))),
+                radius,
+            )
+        )
+        if k % 5 == 0:  # grazing: the beam passes at exactly the radius
+            beam = math.radians(resolution) * int(rng.integers(params.num_beams()))
+            beam += params.mount_yaw - math.radians(fov) / 2
+            u, v = (
+                np.array([math.cos(beam), math.sin(beam)]),
+                np.array([-math.sin(beam), math.cos(beam)]),
+            )
+            circles[0] = [*(origin + 2.0 * u + 0.06 * v), 0.06]
+        scene = prepare_static_scene(params, [])
+        angles_W = beam_angles(params) + params.mount_yaw
+        expected = cast_rays(origin, angles_W, circles, [], params.max_range)
+        np.testing.assert_array_equal(cast_rays_static(scene, circles, params.max_range), expected)
