@@ -3,7 +3,10 @@
 Drake has no ray-cast query (drake#15260), so the scan plane is modelled
 directly: obstacles are circles (people's legs, poles, tubes) and polygons
 (the workcell's columns and conveyor legs, in the world frame W), and every
-beam is intersected with them in closed form, all beams at once in numpy.
+beam is intersected with them in closed form, all beams at once in numpy
+(``cast_rays``, the reference). The LeafSystem casts its fixed scanner's rays
+against the static polygons once (``prepare_static_scene``) and the circles
+in a compiled kernel (``cast_rays_static``), with the same ranges bit for bit.
 
 Frames: S is the scanner frame (x forward, y to the left, counter-clockwise
 angles positive), W the world frame. X_WS is the mount pose in the scan plane.
