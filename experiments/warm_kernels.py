@@ -12,7 +12,13 @@ import time
 from experiments.bench import benchmark_occlusion, benchmark_tracker
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
-from systems.laser_scanner import LaserScannerParams, cast_rays_static, prepare_static_scene
+from systems.laser_scanner import (
+    LaserScannerParams,
+    cast_rays_static,
+    prepare_static_scene,
+    scan_rng,
+    simulate_scan,
+)
 
 
 def warm() -> float:
@@ -23,6 +29,7 @@ def warm() -> float:
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
     cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
+    simulate_scan(params, [[1.0, 0.0, 0.1]], [], scan_rng(0, 0), scene)
     # The SSM controller's and the robot interface's kernels, in a short laser trial.
     ssm = make_ssm_diagram(load_scenario("static_iso13855", "{duration: 0.5}"))
     ssm.create_simulator().AdvanceTo(0.5)
