@@ -134,9 +134,7 @@ class ScannerStatus:
     ticks_since_new: int = 0
 
     def copy(self) -> "ScannerStatus":
-        return ScannerStatus(
-            self.last_stamp, self.received, self.valid, self.dropout_fraction, self.ticks_since_new
-        )
+        return ScannerStatus(**vars(self))
 
 
 class TrackerMemory:
