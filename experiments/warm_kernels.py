@@ -13,7 +13,13 @@ import time
 from experiments.bench import benchmark_occlusion, benchmark_tracker
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
-from systems.laser_scanner import LaserScannerParams, cast_rays_static, prepare_static_scene
+from systems.laser_scanner import (
+    LaserScannerParams,
+    cast_rays_static,
+    prepare_static_scene,
+    scan_rng,
+    simulate_scan,
+)
 
 
 def warm() -> float:
@@ -25,6 +31,7 @@ def warm() -> float:
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
     cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
+    simulate_scan(params, [[1.0, 0.0, 0.1]], [], scan_rng(0, 0), scene)
     # The SSM controller's and the robot interface's kernels, in a short laser trial;
     # the kinematics', robot circles', people's and oracle tracker's in a short oracle trial.
     for name in ("static_iso13855", "static_iso13855_oracle"):

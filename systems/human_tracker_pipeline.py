@@ -55,6 +55,13 @@
       re-recording the background (or ``LaserPersonTracker.clear_tracks``).
       Losing a person near the robot must never fail open (REFERENCES.md §5).
 
+**Compiled path.** By default a group of scans costs two compiled calls:
+``detect_group`` (systems/human_tracker_kernels.py: foreground, clustering,
+merging, pairing) and ``track_step`` (systems/human_tracker_track_kernels.py:
+steps (d)-(f)); ``track_rows`` is compiled too. They reproduce the numpy code
+here bit for bit, which stays the reference (``kernel_tools.reference()``
+runs it; tests/test_tracker_kernels.py compares the two).
+
 **Health** (``healthy = 0`` makes the SSM stop the robot). The tracker is
 unhealthy while any of these holds:
 
@@ -69,25 +76,51 @@ unhealthy while any of these holds:
   next background recording.
 """
 
-import copy
 import dataclasses as dc
 import math
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from systems import formats
+from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
 from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_kernels import detect_group, unknown_fraction
 from systems.human_tracker_legs import (
     BIG_COST,
+    EXACT_COMPONENT_SIZE,
     ScannerConfig,
     cluster_legs,
     merge_legs,
     pair_legs,
 )
 from systems.human_tracker_params import HumanTrackerParams, in_region
+from systems.human_tracker_track_kernels import kernel_params, track_step
+from systems.human_tracker_track_kernels import track_rows as track_rows_kernel
 from systems.human_tracker_tracks import TrackTable, cv_predict, kalman_update, max_eigenvalue_2x2
+
+# The track_rows kernel's columns (systems/human_tracker_track_kernels.py: track_rows).
+_ROW_FIELDS = np.array(
+    [
+        formats.TRACK[name]
+        for name in (
+            "valid",
+            "id",
+            "x",
+            "y",
+            "vx",
+            "vy",
+            "radius",
+            "stamp",
+            "var_x",
+            "cov_xy",
+            "var_y",
+            "var_vx",
+            "var_vy",
+        )
+    ],
+    dtype=np.int64,
+)
 
 
 @dc.dataclass
@@ -99,6 +132,9 @@ class ScannerStatus:
     valid: bool = False
     dropout_fraction: float = 1.0
     ticks_since_new: int = 0
+
+    def copy(self) -> "ScannerStatus":
+        return ScannerStatus(**vars(self))
 
 
 class TrackerMemory:
@@ -126,9 +162,9 @@ class TrackerMemory:
     def __deepcopy__(self, memo):
         other = TrackerMemory.__new__(TrackerMemory)
         other.__dict__.update(self.__dict__)
-        other.backgrounds = {k: copy.deepcopy(v) for k, v in self.backgrounds.items()}
-        other.status = {k: dc.replace(v) for k, v in self.status.items()}
-        other.tracks = copy.deepcopy(self.tracks)
+        other.backgrounds = {k: v.__deepcopy__(memo) for k, v in self.backgrounds.items()}
+        other.status = {k: v.copy() for k, v in self.status.items()}
+        other.tracks = self.tracks.__deepcopy__(memo)
         other.foreground = {k: v.copy() for k, v in self.foreground.items()}
         other.legs = self.legs.copy()
         return other
@@ -164,6 +200,12 @@ class LaserPersonTracker:
             name: ScannerConfig(name, X_RS, np.asarray(angles, dtype=float).ravel())
             for name, (X_RS, angles) in scanners.items()
         }
+        self._kernel_params = kernel_params(self.params, BIG_COST)
+        region = self.params.protected_region
+        self._region_centre = np.array(
+            [0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])]
+        )
+        self._group_geometry = {}  # names of a group's scanners → (u_R, p_RS, offsets)
         self.memory = self.new_memory()
 
     def new_memory(self) -> TrackerMemory:
@@ -216,9 +258,7 @@ class LaserPersonTracker:
             status.received = True
             status.ticks_since_new = 0
             status.valid = bool(valid)
-            status.dropout_fraction = (
-                float(self._unknown_beams(memory, name, ranges).mean()) if valid else 1.0
-            )
+            status.dropout_fraction = self._dropout_fraction(memory, name, ranges) if valid else 1.0
             if valid:
                 fresh.append((float(stamp), name, ranges))
         fresh.sort(key=lambda item: item[0])
@@ -246,6 +286,8 @@ class LaserPersonTracker:
     def detect(self, group, memory: TrackerMemory | None = None) -> Detections:
         """Legs and people of a group of (stamp, name, ranges) scans, in R."""
         memory = self.memory if memory is None else memory
+        if kernel_tools.enabled():
+            return self._detect_compiled(group, memory)
         params = self.params
         points = {}
         leg_sets = []
@@ -268,7 +310,56 @@ class LaserPersonTracker:
         near = in_region(params.monitored_region, people, params.region_margin)
         return Detections(max(item[0] for item in group), points, legs, people[near], pair[near])
 
+    def _detect_compiled(self, group, memory: TrackerMemory) -> Detections:
+        """detect() in one compiled call (systems/human_tracker_kernels.py: detect_group)."""
+        params = self.params
+        names = tuple(item[1] for item in group)
+        geometry = self._group_geometry.get(names)
+        if geometry is None:
+            configs = [self.scanners[name] for name in names]
+            geometry = (
+                np.ascontiguousarray(np.vstack([c.u_R for c in configs])),
+                np.ascontiguousarray(np.vstack([c.p_RS for c in configs])),
+                np.cumsum([0] + [c.num_beams for c in configs]).astype(np.int64),
+                np.asarray(params.monitored_region, dtype=float),
+            )
+            self._group_geometry[names] = geometry
+        u_R, p_RS, offsets, region = geometry
+        if len(group) == 1:
+            ranges = group[0][2]
+            threshold = memory.backgrounds[names[0]].threshold
+        else:
+            ranges = np.concatenate([item[2] for item in group])
+            threshold = np.concatenate([memory.backgrounds[name].threshold for name in names])
+        points, num_points, legs, people, pair = detect_group(
+            ranges,
+            threshold,
+            u_R,
+            p_RS,
+            offsets,
+            float(params.min_range),
+            float(params.max_range),
+            float(params.min_cluster_points),
+            float(params.max_beam_gap),
+            float(params.cluster_jump_distance),
+            float(params.max_leg_width),
+            float(params.leg_center_offset),
+            float(params.leg_merge_distance),
+            BIG_COST,
+            float(params.pairing_distance),
+            EXACT_COMPONENT_SIZE,
+            region,
+            float(params.region_margin),
+        )
+        foreground = {
+            name: points[offsets[s] : offsets[s] + num_points[s]] for s, name in enumerate(names)
+        }
+        return Detections(max(item[0] for item in group), foreground, legs, people, pair)
+
     def _track(self, memory: TrackerMemory, detections: Detections) -> None:
+        if kernel_tools.enabled():
+            self._track_compiled(memory, detections)
+            return
         params = self.params
         table = memory.tracks
         stamp = max(detections.stamp, memory.time)  # never predict backwards
@@ -326,6 +417,47 @@ class LaserPersonTracker:
         if np.any(delete):
             table.keep(~delete)
 
+    def _track_compiled(self, memory: TrackerMemory, detections: Detections) -> None:
+        """_track in one compiled call (systems/human_tracker_track_kernels.py: track_step)."""
+        table = memory.tracks
+        stamp = max(detections.stamp, memory.time)  # never predict backwards
+        predict = math.isfinite(memory.time)
+        dt = stamp - memory.time if predict else 0.0
+        q = self.params.acceleration_variance
+        (
+            table.x,
+            table.P,
+            table.ids,
+            table.hits,
+            table.confirmed,
+            table.last_hit,
+            table.last_hit_xy,
+            table.last_pair,
+            memory.next_id,
+            memory.table_full,
+        ) = track_step(
+            table.x,
+            table.P,
+            table.ids,
+            table.hits,
+            table.confirmed,
+            table.last_hit,
+            table.last_hit_xy,
+            table.last_pair,
+            predict,
+            memory.time if predict else 0.0,
+            dt,
+            q * dt**3 / 3.0,
+            q * dt * dt / 2.0,
+            q * dt,
+            stamp,
+            detections.people,
+            detections.pair,
+            memory.next_id,
+            self._kernel_params,
+        )
+        memory.time = stamp
+
     def _associate(self, table: TrackTable, Z: np.ndarray, variance: np.ndarray):
         params = self.params
         if len(table) == 0 or Z.shape[0] == 0:
@@ -347,6 +479,15 @@ class LaserPersonTracker:
         rows, cols = linear_sum_assignment(cost)
         ok = valid[rows, cols]
         return rows[ok], cols[ok]
+
+    def _dropout_fraction(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> float:
+        """The fraction of _unknown_beams in ranges."""
+        if not kernel_tools.enabled():
+            return float(self._unknown_beams(memory, name, ranges).mean())
+        background = memory.backgrounds[name]
+        return unknown_fraction(
+            ranges, background.ranges, background.ready, float(self.params.min_range)
+        )
 
     def _unknown_beams(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> np.ndarray:
         """Beams that tell nothing: NaN, and, where the background has a return, no return
@@ -403,6 +544,24 @@ class LaserPersonTracker:
         memory = self.memory if memory is None else memory
         params = self.params
         table = memory.tracks
+        if kernel_tools.enabled():
+            rows, ok = track_rows_kernel(
+                table.x,
+                table.P,
+                table.ids,
+                table.confirmed,
+                table.last_hit,
+                table.last_pair,
+                float(memory.time),
+                float(params.pair_memory),
+                float(params.person_radius),
+                float(params.single_leg_radius),
+                float(params.coast_after),
+                self._region_centre,
+                _ROW_FIELDS,
+            )
+            if ok:
+                return rows
         index = np.flatnonzero(table.confirmed)
         rows = np.zeros((index.size, formats.NUM_TRACK_FIELDS))
         if index.size == 0:
@@ -428,8 +587,7 @@ class LaserPersonTracker:
         rows[:, T["var_y"]] = P[:, 1, 1]
         rows[:, T["var_vx"]] = P[:, 2, 2]
         rows[:, T["var_vy"]] = P[:, 3, 3]
-        region = params.protected_region
-        centre = np.array([0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])])
+        centre = self._region_centre
         order = np.argsort(np.hypot(x[:, 0] - centre[0], x[:, 1] - centre[1]), kind="stable")
         return rows[order]
 
@@ -448,20 +606,33 @@ class LaserPersonTracker:
         )
         return formats.pack_tracks(stamp, not reasons, rows[:max_objects], max_objects)
 
-    def foreground_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
-        """(sum of beams, 3) rows [valid, x, y] of the latest foreground points."""
+    def foreground_rows(
+        self, memory: TrackerMemory | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(sum of beams, 3) rows [valid, x, y] of the latest foreground points
+        (written into out if given)."""
         memory = self.memory if memory is None else memory
-        capacity = sum(cfg.num_beams for cfg in self.scanners.values())
-        out = np.zeros((capacity, 3))
-        points = np.vstack([memory.foreground[name] for name in self.scanners])
-        out[: points.shape[0], 0] = 1.0
-        out[: points.shape[0], 1:] = points
+        if out is None:
+            out = np.zeros((sum(cfg.num_beams for cfg in self.scanners.values()), 3))
+        else:
+            out[:] = 0.0
+        start = 0
+        for name in self.scanners:
+            points = memory.foreground[name]
+            stop = start + points.shape[0]
+            out[start:stop, 0] = 1.0
+            out[start:stop, 1:] = points
+            start = stop
         return out
 
-    def leg_rows(self, memory: TrackerMemory | None = None) -> np.ndarray:
-        """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated)."""
+    def leg_rows(self, memory: TrackerMemory | None = None, out: np.ndarray | None = None):
+        """(max_leg_clusters, 3) rows [valid, x, y] of the latest legs (truncated;
+        written into out if given)."""
         memory = self.memory if memory is None else memory
-        out = np.zeros((self.params.max_leg_clusters, 3))
+        if out is None:
+            out = np.zeros((self.params.max_leg_clusters, 3))
+        else:
+            out[:] = 0.0
         legs = memory.legs[: self.params.max_leg_clusters]
         out[: legs.shape[0], 0] = 1.0
         out[: legs.shape[0], 1:] = legs
