@@ -16,12 +16,20 @@ Commands are authenticated: the scenario's ``robot.key_file`` is generated
 both read it. A scenario with ``authenticate: false`` runs unauthenticated,
 and every process says so.
 
-The cell stays empty until the SSM has recorded its background and released
-the robot; then the launcher writes the scene epoch and the emulated person
+The cell stays empty until the SSM has recorded its background, released
+the robot and kept up with the wall clock for ``--ready-hold`` seconds
+(its status stamps within its receivers' ``max_future`` of the host
+clock); then the launcher writes the scene epoch and the emulated person
 starts walking (the scenario's people, times from the epoch). The launcher
 listens on the bus and prints what happens: the robot pausing when the
-person approaches and resuming when the cell is clear. At the end it stops
-everything (SIGTERM, by process id) and runs ``ssm-replay`` on the log:
+person approaches and resuming when the cell is clear. Once the people's
+paths have ended and ``--settle`` seconds have passed, it waits up to
+``--resume-timeout`` more seconds for the robot to run again (a loaded
+machine may have stopped it for stale input, and it resumes only once the
+SSM side has caught up). It records how far the SSM's status stamps fell
+behind the host clock during the scene (``ssm_lag`` in run.json). At the
+end it stops everything (SIGTERM, by process id) and runs ``ssm-replay``
+on the log:
 ``OUT/replay`` (the replayed SSM) and ``OUT/live`` (the live commands) hold
 trial outputs (summary.json, timeseries.csv, trial.png), ``OUT/run.json``
 the timeline, the processes' counters and the comparison.
@@ -46,7 +54,7 @@ import time
 
 import lcm
 
-from experiments import cli
+from experiments import cli, ssm_side
 from experiments.replay import replay
 from hardware import DEFAULT_LCM_URL, auth, netns
 from hardware.lcmtypes.generated import ssm_lcm
@@ -193,8 +201,12 @@ class Monitor:
         self.lcm.subscribe("IMS_PEOPLE", self._on_people)
         self._paused = None
         self._command = None
+        # How far the SSM's status stamps are behind the host clock (its lag plus
+        # the bus's and this process's delays), during the scene.
+        self.lag = None
+        self.scene_lags: list[float] = []
 
-    def _scene_time(self):
+    def scene_time(self):
         return None if self.epoch is None else round(time.time() - self.epoch, 3)
 
     def _distance(self):
@@ -208,6 +220,9 @@ class Monitor:
             self.status = self.types.ssm_status_t.decode(data)
         except Exception:  # noqa: BLE001
             return
+        self.lag = time.time() - self.status.utime / 1e6
+        if self.epoch is not None:
+            self.scene_lags.append(self.lag)
 
     def _on_command(self, _channel, data):
         # The commands themselves (every controller tick), not the 20 Hz status,
@@ -224,7 +239,7 @@ class Monitor:
             self._command = key
             self.events.append(
                 {
-                    "scene_t": self._scene_time(),
+                    "scene_t": self.scene_time(),
                     "what": "ssm",
                     "command": Command(command.command).name,
                     "reason": StopReason(command.reason).name,
@@ -241,7 +256,7 @@ class Monitor:
             self._paused = self.robot.paused
             self.events.append(
                 {
-                    "scene_t": self._scene_time(),
+                    "scene_t": self.scene_time(),
                     "what": "robot",
                     "state": "PAUSED" if self.robot.paused else "RUNNING",
                     "rail_m": round(self.robot.joint_position[0], 3),
@@ -255,6 +270,18 @@ class Monitor:
         except Exception:  # noqa: BLE001 - garbage on the bus: keep the last good frame
             return
         self.people = people
+
+    def lag_summary(self, limit: float) -> dict:
+        """The SSM's status lag during the scene: max, and the share beyond `limit`."""
+        lags = self.scene_lags
+        return {
+            "statuses": len(lags),
+            "max_s": round(max(lags), 3) if lags else None,
+            "limit_s": limit,
+            "behind_fraction": round(sum(lag > limit for lag in lags) / len(lags), 3)
+            if lags
+            else None,
+        }
 
     def spin(self, seconds: float, until=None) -> bool:
         """Handles messages for up to `seconds`; True as soon as until() holds."""
@@ -365,14 +392,39 @@ def run(args) -> dict:
         )
         processes.start("ssm_hardware", [*py, "experiments.ssm_side", *_common(args)])
         started = time.monotonic()
+        limit = ssm_side.max_lag(scenario)
+        current_since = [None]
 
-        def released():
+        def ready():
+            # Released, healthy, and keeping up with the wall clock for ready_hold.
             processes.check()
             s = monitor.status
-            return s is not None and s.command == Command.RESUME and not s.tracker_unhealthy
+            ok = (
+                s is not None
+                and s.command == Command.RESUME
+                and not s.tracker_unhealthy
+                and monitor.lag <= limit
+            )
+            if not ok:
+                current_since[0] = None
+                return False
+            if current_since[0] is None:
+                current_since[0] = time.monotonic()
+            return time.monotonic() - current_since[0] >= args.ready_hold
 
-        if not monitor.spin(args.startup_timeout, until=released):
-            raise TimeoutError(f"the SSM did not release the robot within {args.startup_timeout} s")
+        if not monitor.spin(args.startup_timeout, until=ready):
+            s = monitor.status
+            raise TimeoutError(
+                f"the SSM did not release the robot and keep up with the wall clock "
+                f"within {args.startup_timeout} s (last status: "
+                + (
+                    "none"
+                    if s is None
+                    else f"{Command(s.command).name} {StopReason(s.reason).name}, "
+                    f"{monitor.lag:.3f} s behind the host clock"
+                )
+                + f"; logs in {logs})"
+            )
         result["ssm_ready_after_s"] = round(time.monotonic() - started, 3)
         monitor.epoch = time.time()
         (out / "epoch.txt").write_text(f"{monitor.epoch:.6f}\n")
@@ -382,11 +434,26 @@ def run(args) -> dict:
             scene + scenario.ssm.resume_dwell + args.settle,
             scenario.duration,
         )
-        result["scene_seconds"] = round(length, 3)
         deadline = time.monotonic() + length
         while time.monotonic() < deadline:
             processes.check()
             monitor.spin(min(0.5, max(0.0, deadline - time.monotonic())))
+        if args.duration is None:
+
+            def running_again():
+                processes.check()
+                s = monitor.status
+                return (
+                    monitor.robot is not None
+                    and not monitor.robot.paused
+                    and s is not None
+                    and s.command == Command.RESUME
+                )
+
+            resumed = monitor.spin(args.resume_timeout, until=running_again)
+            result["resumed_after_scene"] = resumed
+        result["scene_seconds"] = round(monitor.scene_time(), 3)
+        result["ssm_lag"] = monitor.lag_summary(limit)
     finally:
         result["processes"] = processes.stop_all()
     result["timeline"] = monitor.events
@@ -427,6 +494,18 @@ def main(argv=None) -> int:
         help="seconds after the people's paths end (track deletion, resume)",
     )
     parser.add_argument(
+        "--ready-hold",
+        type=float,
+        default=1.0,
+        help="seconds the released SSM must keep up with the wall clock before the scene",
+    )
+    parser.add_argument(
+        "--resume-timeout",
+        type=float,
+        default=30.0,
+        help="seconds after --settle to wait for the robot to run again",
+    )
+    parser.add_argument(
         "--startup-timeout",
         type=float,
         default=60.0,
@@ -447,6 +526,10 @@ def main(argv=None) -> int:
 def _main(parser, args, argv) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         raise cli.UsageError("--lcm-url: must keep ttl=0")
+    for name in ("ready_hold", "resume_timeout", "settle"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise cli.UsageError(f"--{name.replace('_', '-')}: must be >= 0, not {value}")
     # Refused here, before any process starts (and before entering the namespace).
     cli.scenario_arg(args.scenario, args.overrides)
     if not args.host_network and not netns.in_private_netns():

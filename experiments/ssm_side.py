@@ -7,6 +7,18 @@ clock, and advances the diagram paced to the wall clock
 out it publishes one explicit STOP. It prints one JSON line with its
 counters at the end.
 
+Start-up (loading the compiled kernels, the first ticks) can take seconds
+on a busy machine, and a diagram clock mapped before it would stay behind
+the wall clock: every message would then look as if it came from the
+future, be refused, and keep the robot stopped for as long as the lag
+lasts. So until the SSM first releases the robot (it holds it at its
+STARTUP stop until then), a lag beyond the receivers' ``max_future``
+re-maps the host clock onto the diagram clock (``re_anchors`` in the
+counters). Once the SSM has released the robot the mapping is never
+changed again: a process that falls behind then sees its inputs refused
+(stale input: a stop), and releases the robot only once it has caught up
+and the resume conditions hold again.
+
     ssm-hardware --scenario loopback
     ssm-hardware --scenario loopback --set '{lcm_buses: {default: {lcm_url: "udpm://239.255.76.67:7667?ttl=0"}}}'
 """
@@ -22,6 +34,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.lcm import DrakeLcm
 
 from experiments import cli
+from hardware.lcm_clock import clocked_systems
 from hardware.lcm_receivers import HEALTH
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.lcm_devices import command_key
@@ -54,6 +67,18 @@ def final_stop(ssm, context) -> None:
     lcm.Publish(channel=robot.command_channel, buffer=msg.encode())
 
 
+def max_lag(scenario) -> float:
+    """The lag behind the wall clock [s] beyond which the receivers refuse live input."""
+    scans = getattr(scenario.tracker, "scans", None)
+    return min(scenario.robot.max_future, getattr(scans, "max_future", math.inf))
+
+
+def _clock_offset(ssm, context) -> float:
+    """The diagram's clock offset (every codec system holds the same one)."""
+    system = clocked_systems(ssm.diagram)[0]
+    return system.clock_offset(system.GetMyContextFromRoot(context))
+
+
 def run(
     scenario,
     *,
@@ -70,11 +95,29 @@ def run(
     if on_ready is not None:
         on_ready(ssm, simulator)
     start = time.perf_counter()
+    command_port = ssm.port("ssm_controller.command")
+    controller_context = command_port.get_system().GetMyContextFromRoot(context)
+    clock_offset = _clock_offset(ssm, context)
+    limit = max_lag(scenario)
+    released = False
+    re_anchors, max_lag_seen = 0, 0.0
     lag_warned = 0.0
     try:
         while context.get_time() < duration and not stop():
             simulator.AdvanceTo(min(duration, context.get_time() + chunk))
-            lag = (time.perf_counter() - start) - context.get_time()
+            # How far the diagram clock is behind the host clock, as the receivers see it.
+            lag = time.time() + clock_offset - context.get_time()
+            if not released:
+                released = int(command_port.Eval(controller_context)[0]) == Command.RESUME
+            if not released and lag > limit:
+                # Still holding the robot at its start-up stop: map now onto the diagram's now.
+                clock_offset = context.get_time() - time.time()
+                ssm.set_clock_offset(context, clock_offset)
+                simulator.ResetStatistics()
+                re_anchors += 1
+                LOGGER.info("start-up took %.3f s more than real time: host clock re-mapped", lag)
+                continue
+            max_lag_seen = max(max_lag_seen, lag)
             if lag > 0.05 and lag > lag_warned + 0.05:
                 LOGGER.warning("the SSM side is %.3f s behind the wall clock", lag)
                 lag_warned = lag
@@ -84,6 +127,8 @@ def run(
         "sim_seconds": context.get_time(),
         "wall_seconds": time.perf_counter() - start,
         "realtime_rate": simulator.get_actual_realtime_rate(),
+        "re_anchors": re_anchors,
+        "max_lag_s": max_lag_seen,
     }
     names = ["robot_status_receiver"] + [f"scan_receiver_{n}" for n in ssm.scanners]
     for name in names:

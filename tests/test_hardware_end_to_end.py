@@ -10,6 +10,12 @@
 Neither asserts a duration or a timing-dependent figure (a busy machine must
 not fail them): the timeouts are generous, and what is asserted is what the
 system does (pauses, resumes, stops, agrees on the verdict), never how fast.
+On a busy machine the SSM process may fall behind the wall clock: the
+launcher starts the scene only once it has released the robot and keeps up,
+and waits (up to --resume-timeout) for the robot to run again after the
+scene; a lagging SSM side may stop the robot for stale input, never later
+than for the person. Failure messages say how far the SSM's status stamps
+were behind the host clock during the scene.
 
 Both need ``unshare -n`` (root or user namespaces); they are skipped, with the
 reason unshare gave, where it is not permitted.
@@ -30,11 +36,11 @@ from ssm_diagram.scenario import load_scenario
 OK, WHY = netns.unshare_available()
 needs_netns = pytest.mark.skipif(not OK, reason=f"private network namespace unavailable: {WHY}")
 
-# A quick approach: in at 2 m/s to 1.6 m from the rail, 0.5 s there, out again.
+# A quick approach: in at 2 m/s to 1.6 m from the rail, 1.5 s there, out again.
 PERSON = (
     "{people: [{id: 1, kind: mannequin, start_time: 0.5, "
     "waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]], speeds: [2.0, 2.0], "
-    "dwells: [0.5, 0.0], acceleration: 3.0}]}"
+    "dwells: [1.5, 0.0], acceleration: 3.0}]}"
 )
 
 
@@ -67,24 +73,36 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     assert run["private_netns"]
     timeline = run["timeline"]
     kinds = [(e["what"], e.get("state") or e.get("command")) for e in timeline]
+    ssm = run["processes"]["ssm_hardware"]["ssm_hardware"]
+    why = (
+        f"SSM status lag in the scene {run['ssm_lag']}; SSM side max lag "
+        f"{ssm['max_lag_s']:.3f} s, {ssm['re_anchors']} start-up re-anchors; "
+        f"resumed after the scene: {run.get('resumed_after_scene')}; timeline "
+        + "; ".join(
+            f"{e['scene_t']} {e['what']} {e.get('state') or e.get('command')}"
+            f" {e.get('reason', '')} {e['tcp_distance_m']}"
+            for e in timeline
+        )
+    )
     threshold = run_contact_threshold()
     scene = [e for e in timeline if e["scene_t"] is not None]
     robot = [e for e in scene if e["what"] == "robot"]
     # The SSM released the robot into the scene, and stopped it for the person ...
     first_run = next(e["scene_t"] for e in robot if e["state"] == "RUNNING")
-    assert any(e.get("reason") == "SEPARATION" for e in scene), kinds
-    assert any(e["state"] == "PAUSED" and e["scene_t"] > first_run for e in robot), kinds
+    assert any(e.get("reason") == "SEPARATION" for e in scene), why
+    assert any(e["state"] == "PAUSED" and e["scene_t"] > first_run for e in robot), why
     # ... and whenever the robot started running or came to a pause, the person was
     # beyond the contact threshold. (A loaded machine may stop it earlier, for a stale
     # input: never later.)
     for event in robot:
-        assert event["tcp_distance_m"] is None or event["tcp_distance_m"] > threshold, event
+        assert event["tcp_distance_m"] is None or event["tcp_distance_m"] > threshold, (event, why)
     # It runs again once the cell is clear.
     last_pause = max(i for i, k in enumerate(kinds) if k == ("robot", "PAUSED"))
-    assert ("robot", "RUNNING") in kinds[last_pause:] and ("ssm", "RESUME") in kinds[last_pause:]
+    assert ("robot", "RUNNING") in kinds[last_pause:], why
+    assert ("ssm", "RESUME") in kinds[last_pause:], why
     comparison = run["comparison"]
-    assert comparison["same_verdict"] and comparison["replay_verdict"] == "pass"
-    assert comparison["live_stops"] >= 1 and comparison["replay_stops"] >= 1
+    assert comparison["same_verdict"] and comparison["replay_verdict"] == "pass", comparison
+    assert comparison["live_stops"] >= 1 and comparison["replay_stops"] >= 1, comparison
     for name in ("replay", "live"):
         summary = json.loads((out / name / "summary.json").read_text())
         assert summary["verdict"] == "pass" and (out / name / "timeseries.csv").exists()
@@ -95,7 +113,6 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     for reason in ("unauthenticated", "invalid", "undecodable"):
         assert reason not in bridge["rejections"], bridge["rejections"]
     assert bridge["robot_bridge"]["commands_accepted"] > 100
-    ssm = processes["ssm_hardware"]["ssm_hardware"]
     assert ssm["robot_status_receiver"]["invalid"] == 0
     assert ssm["scan_receiver_a"]["accepted"] > 100
 
