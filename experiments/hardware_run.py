@@ -34,6 +34,12 @@ on the log:
 trial outputs (summary.json, timeseries.csv, trial.png), ``OUT/run.json``
 the timeline, the processes' counters and the comparison.
 
+The run's processes are the real-time part of a cell: the launcher starts
+them ``--priority`` nice levels above its own (default 10, where the
+operating system permits it; ``priority`` in run.json says whether it
+did), so that on a busy machine they keep to the wall clock before batch
+work does. The replay afterwards runs at the launcher's own priority.
+
 LCM uses udpm with ttl=0. By default the launcher re-runs itself in a
 private network namespace (``unshare -n``; root or user namespaces needed)
 with only ``lo``, so no datagram can leave; ``--host-network`` runs on the
@@ -89,6 +95,43 @@ def scanner_bridge_args(scenario) -> list[str]:
         "--unit-mm",
         repr(float(device.unit_mm)),
     ]
+
+
+class RealTimePriority:
+    """Raises this process's scheduling priority by `boost` nice levels, and restores it.
+
+    The run's processes (devices, bridges, the SSM side, the logger) are
+    started while it is raised and inherit it: they are the real-time part
+    of a cell, and on a busy machine they get their share of the CPU before
+    batch work at the default priority (a real SSM computer would run them at
+    real-time priority). Where raising it is not permitted they run at the
+    current priority, and ``summary()`` says so.
+    """
+
+    def __init__(self, boost: int):
+        self.boost = int(boost)
+        self.before = os.getpriority(os.PRIO_PROCESS, 0)
+        self.granted = False
+        self.why = None
+
+    def raise_priority(self) -> None:
+        if self.boost > 0:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, max(-20, self.before - self.boost))
+                self.granted = True
+            except OSError as error:
+                self.why = f"{type(error).__name__}: {error.strerror}"
+
+    def restore(self) -> None:
+        if self.granted:
+            os.setpriority(os.PRIO_PROCESS, 0, self.before)
+
+    def summary(self) -> dict:
+        out = {"boost": self.boost, "granted": self.granted}
+        out["nice"] = self.before - self.boost if self.granted else self.before
+        if self.why:
+            out["why_not"] = self.why
+        return out
 
 
 def signal_group(process: subprocess.Popen, signum: int) -> None:
@@ -321,6 +364,9 @@ def run(args) -> dict:
     if logger is None:
         raise RuntimeError("lcm-logger not found (pip install lcm)")
     result = {"scenario": scenario.name, "lcm_url": url, "private_netns": netns.in_private_netns()}
+    priority = RealTimePriority(args.priority)
+    priority.raise_priority()
+    result["priority"] = priority.summary()
     try:
         processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
         processes.start(
@@ -456,6 +502,7 @@ def run(args) -> dict:
         result["ssm_lag"] = monitor.lag_summary(limit)
     finally:
         result["processes"] = processes.stop_all()
+        priority.restore()
     result["timeline"] = monitor.events
     if args.replay:
         replayed = replay(log_path, scenario, out_dir=out, live=True)
@@ -494,6 +541,12 @@ def main(argv=None) -> int:
         help="seconds after the people's paths end (track deletion, resume)",
     )
     parser.add_argument(
+        "--priority",
+        type=int,
+        default=10,
+        help="nice levels above the launcher's for the run's processes (0: none)",
+    )
+    parser.add_argument(
         "--ready-hold",
         type=float,
         default=1.0,
@@ -526,6 +579,8 @@ def main(argv=None) -> int:
 def _main(parser, args, argv) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         raise cli.UsageError("--lcm-url: must keep ttl=0")
+    if not 0 <= args.priority <= 39:
+        raise cli.UsageError(f"--priority: must be in [0, 39], not {args.priority}")
     for name in ("ready_hold", "resume_timeout", "settle"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value >= 0):
@@ -547,7 +602,7 @@ def _main(parser, args, argv) -> int:
     result = run(args)
     print(
         f"hardware run of {result['scenario']} (private netns: {result['private_netns']}); "
-        f"SSM ready after {result.get('ssm_ready_after_s')} s"
+        f"SSM ready after {result.get('ssm_ready_after_s')} s; priority {result['priority']}"
     )
     for event in result["timeline"]:
         if event["what"] == "robot":
@@ -557,6 +612,7 @@ def _main(parser, args, argv) -> int:
             )
         else:
             print(f"  scene t={event['scene_t']}: SSM {event['command']} ({event['reason']})")
+    print(f"  SSM status lag in the scene: {result.get('ssm_lag')}")
     if "comparison" in result:
         print(f"  live vs replay: {json.dumps(result['comparison'])}")
     print(f"outputs in {Path(args.out).resolve()}")

@@ -87,10 +87,14 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     threshold = run_contact_threshold()
     scene = [e for e in timeline if e["scene_t"] is not None]
     robot = [e for e in scene if e["what"] == "robot"]
-    # The SSM released the robot into the scene, and stopped it for the person ...
-    first_run = next(e["scene_t"] for e in robot if e["state"] == "RUNNING")
+    # The SSM released the robot (the scene starts once it has), and stopped it for
+    # the person ...
+    first_run = kinds.index(("robot", "RUNNING"))
     assert any(e.get("reason") == "SEPARATION" for e in scene), why
-    assert any(e["state"] == "PAUSED" and e["scene_t"] > first_run for e in robot), why
+    assert any(
+        e["what"] == "robot" and e["state"] == "PAUSED" and e["scene_t"] is not None
+        for e in timeline[first_run:]
+    ), why
     # ... and whenever the robot started running or came to a pause, the person was
     # beyond the contact threshold. (A loaded machine may stop it earlier, for a stale
     # input: never later.)
