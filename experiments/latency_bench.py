@@ -24,7 +24,10 @@ every 5 ms and confirms a track on its first hit, so each sample takes well
 under a second. Nothing asserts on the figures: measure_latency() returns
 them.
 
-Multi-process LCM runs in a private network namespace (hardware/netns.py).
+Multi-process LCM runs in a private network namespace (hardware/netns.py),
+the bench and its processes ``--priority`` nice levels above the caller
+where permitted (``priority`` in the figures says whether they were), as
+the real-time part of a cell.
 
     python -m experiments.latency_bench --samples 200 --out results/latency.json
 """
@@ -45,7 +48,12 @@ import time
 import numpy as np
 
 from experiments import cli
-from experiments.hardware_run import command_auth_args, scanner_bridge_args, signal_group
+from experiments.hardware_run import (
+    RealTimePriority,
+    command_auth_args,
+    scanner_bridge_args,
+    signal_group,
+)
 from hardware import DEFAULT_LCM_URL, cola_a, netns, robot_protocol
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from ssm_diagram.lcm_devices import command_key
@@ -235,6 +243,7 @@ def _run_inside(
     log_dir: Path,
     startup_timeout: float,
     stop_timeout: float = 1.0,
+    priority: int = 10,
 ) -> dict:
     scenario = load_scenario(scenario_name, overrides)
     bridge_auth = command_auth_args(scenario.robot)
@@ -271,6 +280,10 @@ def _run_inside(
         "ssm_hardware": [*py, "experiments.ssm_side", *common],
     }
     children = {}
+    # The devices (this process) and the pipeline's processes run at a raised
+    # priority where permitted (experiments.hardware_run.RealTimePriority).
+    boost = RealTimePriority(priority)
+    boost.raise_priority()
     try:
         for name, argv in argvs.items():
             out = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
@@ -316,12 +329,14 @@ def _run_inside(
                 signal_group(process, signal.SIGKILL)
                 process.wait(5.0)
             out.close()
+        boost.restore()
     config = {
         "scenario": scenario_name,
         "authenticated": scenario.robot.authenticate,
         "tracker_tick_s": scenario.tracker.tracker.scan_period,
         "controller_period_s": scenario.ssm.period,
         "receiver_poll_s": scenario.tracker.scans.poll_period,
+        "priority": boost.summary(),
     }
     return _summary(latencies, timeouts, mode, config)
 
@@ -336,6 +351,7 @@ def measure_latency(
     startup_timeout: float = 60.0,
     log_dir: str | None = None,
     stop_timeout: float = 1.0,
+    priority: int = 10,
 ) -> dict:
     """Median and p99 (ms) from scan telegram into the scanner bridge to CMD out of the robot bridge.
 
@@ -348,7 +364,15 @@ def measure_latency(
     log_dir.mkdir(parents=True, exist_ok=True)
     if netns.in_private_netns():
         return _run_inside(
-            samples, mode, scenario, overrides, lcm_url, log_dir, startup_timeout, stop_timeout
+            samples,
+            mode,
+            scenario,
+            overrides,
+            lcm_url,
+            log_dir,
+            startup_timeout,
+            stop_timeout,
+            priority,
         )
     ok, why = netns.unshare_available()
     if not ok:
@@ -373,6 +397,8 @@ def measure_latency(
         str(startup_timeout),
         "--stop-timeout",
         str(stop_timeout),
+        "--priority",
+        str(priority),
     ]
     if overrides:
         argv += ["--set", overrides]
@@ -409,12 +435,20 @@ def main(argv=None) -> int:
         default=1.0,
         help="a STOP later than this after its trigger is a timeout [s]",
     )
+    parser.add_argument(
+        "--priority",
+        type=int,
+        default=10,
+        help="nice levels above this process's for the devices and the pipeline (0: none)",
+    )
     return cli.main_of(parser, _main, argv)
 
 
 def _main(args) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         raise cli.UsageError("--lcm-url: must keep ttl=0")
+    if not 0 <= args.priority <= 39:
+        raise cli.UsageError(f"--priority: must be in [0, 39], not {args.priority}")
     if args.samples < 1:
         raise cli.UsageError(f"--samples: must be >= 1, not {args.samples}")
     cli.scenario_arg(args.scenario, args.overrides)  # refused before any process starts
@@ -427,6 +461,7 @@ def _main(args) -> int:
         startup_timeout=args.startup_timeout,
         log_dir=args.log_dir,
         stop_timeout=args.stop_timeout,
+        priority=args.priority,
     )
     text = json.dumps(figures, indent=2)
     if args.out:
