@@ -32,6 +32,7 @@ import time
 
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import EventStatus
 
 from experiments import cli
 from hardware.lcm_clock import clocked_systems
@@ -99,7 +100,16 @@ def run(
     controller_context = command_port.get_system().GetMyContextFromRoot(context)
     clock_offset = _clock_offset(ssm, context)
     limit = max_lag(scenario)
-    released = False
+    released = []
+
+    def watch(root_context):
+        # After every simulator step, until the controller first outputs RESUME.
+        if int(command_port.Eval(controller_context)[0]) == Command.RESUME:
+            released.append(True)
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(watch)
+    watching = True
     re_anchors, max_lag_seen = 0, 0.0
     lag_warned = 0.0
     try:
@@ -107,8 +117,9 @@ def run(
             simulator.AdvanceTo(min(duration, context.get_time() + chunk))
             # How far the diagram clock is behind the host clock, as the receivers see it.
             lag = time.time() + clock_offset - context.get_time()
-            if not released:
-                released = int(command_port.Eval(controller_context)[0]) == Command.RESUME
+            if released and watching:
+                simulator.clear_monitor()
+                watching = False
             if not released and lag > limit:
                 # Still holding the robot at its start-up stop: map now onto the diagram's now.
                 clock_offset = context.get_time() - time.time()
