@@ -16,15 +16,29 @@ Commands are authenticated: the scenario's ``robot.key_file`` is generated
 both read it. A scenario with ``authenticate: false`` runs unauthenticated,
 and every process says so.
 
-The cell stays empty until the SSM has recorded its background and released
-the robot; then the launcher writes the scene epoch and the emulated person
+The cell stays empty until the SSM has recorded its background, released
+the robot and kept up with the wall clock for ``--ready-hold`` seconds
+(its status stamps within its receivers' ``max_future`` of the host
+clock); then the launcher writes the scene epoch and the emulated person
 starts walking (the scenario's people, times from the epoch). The launcher
 listens on the bus and prints what happens: the robot pausing when the
-person approaches and resuming when the cell is clear. At the end it stops
-everything (SIGTERM, by process id) and runs ``ssm-replay`` on the log:
+person approaches and resuming when the cell is clear. Once the people's
+paths have ended and ``--settle`` seconds have passed, it waits up to
+``--resume-timeout`` more seconds for the robot to run again (a loaded
+machine may have stopped it for stale input, and it resumes only once the
+SSM side has caught up). It records how far the SSM's status stamps fell
+behind the host clock during the scene (``ssm_lag`` in run.json). At the
+end it stops everything (SIGTERM, by process id) and runs ``ssm-replay``
+on the log:
 ``OUT/replay`` (the replayed SSM) and ``OUT/live`` (the live commands) hold
 trial outputs (summary.json, timeseries.csv, trial.png), ``OUT/run.json``
 the timeline, the processes' counters and the comparison.
+
+The run's processes are the real-time part of a cell: the launcher starts
+them ``--priority`` nice levels above its own (default 10, where the
+operating system permits it; ``priority`` in run.json says whether it
+did), so that on a busy machine they keep to the wall clock before batch
+work does. The replay afterwards runs at the launcher's own priority.
 
 LCM uses udpm with ttl=0. By default the launcher re-runs itself in a
 private network namespace (``unshare -n``; root or user namespaces needed)
@@ -46,7 +60,7 @@ import time
 
 import lcm
 
-from experiments import cli
+from experiments import cli, ssm_side
 from experiments.replay import replay
 from hardware import DEFAULT_LCM_URL, auth, netns
 from hardware.lcmtypes.generated import ssm_lcm
@@ -81,6 +95,43 @@ def scanner_bridge_args(scenario) -> list[str]:
         "--unit-mm",
         repr(float(device.unit_mm)),
     ]
+
+
+class RealTimePriority:
+    """Raises this process's scheduling priority by `boost` nice levels, and restores it.
+
+    The run's processes (devices, bridges, the SSM side, the logger) are
+    started while it is raised and inherit it: they are the real-time part
+    of a cell, and on a busy machine they get their share of the CPU before
+    batch work at the default priority (a real SSM computer would run them at
+    real-time priority). Where raising it is not permitted they run at the
+    current priority, and ``summary()`` says so.
+    """
+
+    def __init__(self, boost: int):
+        self.boost = int(boost)
+        self.before = os.getpriority(os.PRIO_PROCESS, 0)
+        self.granted = False
+        self.why = None
+
+    def raise_priority(self) -> None:
+        if self.boost > 0:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, max(-20, self.before - self.boost))
+                self.granted = True
+            except OSError as error:
+                self.why = f"{type(error).__name__}: {error.strerror}"
+
+    def restore(self) -> None:
+        if self.granted:
+            os.setpriority(os.PRIO_PROCESS, 0, self.before)
+
+    def summary(self) -> dict:
+        out = {"boost": self.boost, "granted": self.granted}
+        out["nice"] = self.before - self.boost if self.granted else self.before
+        if self.why:
+            out["why_not"] = self.why
+        return out
 
 
 def signal_group(process: subprocess.Popen, signum: int) -> None:
@@ -193,8 +244,12 @@ class Monitor:
         self.lcm.subscribe("IMS_PEOPLE", self._on_people)
         self._paused = None
         self._command = None
+        # How far the SSM's status stamps are behind the host clock (its lag plus
+        # the bus's and this process's delays), during the scene.
+        self.lag = None
+        self.scene_lags: list[float] = []
 
-    def _scene_time(self):
+    def scene_time(self):
         return None if self.epoch is None else round(time.time() - self.epoch, 3)
 
     def _distance(self):
@@ -208,6 +263,9 @@ class Monitor:
             self.status = self.types.ssm_status_t.decode(data)
         except Exception:  # noqa: BLE001
             return
+        self.lag = time.time() - self.status.utime / 1e6
+        if self.epoch is not None:
+            self.scene_lags.append(self.lag)
 
     def _on_command(self, _channel, data):
         # The commands themselves (every controller tick), not the 20 Hz status,
@@ -224,7 +282,7 @@ class Monitor:
             self._command = key
             self.events.append(
                 {
-                    "scene_t": self._scene_time(),
+                    "scene_t": self.scene_time(),
                     "what": "ssm",
                     "command": Command(command.command).name,
                     "reason": StopReason(command.reason).name,
@@ -241,7 +299,7 @@ class Monitor:
             self._paused = self.robot.paused
             self.events.append(
                 {
-                    "scene_t": self._scene_time(),
+                    "scene_t": self.scene_time(),
                     "what": "robot",
                     "state": "PAUSED" if self.robot.paused else "RUNNING",
                     "rail_m": round(self.robot.joint_position[0], 3),
@@ -255,6 +313,18 @@ class Monitor:
         except Exception:  # noqa: BLE001 - garbage on the bus: keep the last good frame
             return
         self.people = people
+
+    def lag_summary(self, limit: float) -> dict:
+        """The SSM's status lag during the scene: max, and the share beyond `limit`."""
+        lags = self.scene_lags
+        return {
+            "statuses": len(lags),
+            "max_s": round(max(lags), 3) if lags else None,
+            "limit_s": limit,
+            "behind_fraction": round(sum(lag > limit for lag in lags) / len(lags), 3)
+            if lags
+            else None,
+        }
 
     def spin(self, seconds: float, until=None) -> bool:
         """Handles messages for up to `seconds`; True as soon as until() holds."""
@@ -294,6 +364,9 @@ def run(args) -> dict:
     if logger is None:
         raise RuntimeError("lcm-logger not found (pip install lcm)")
     result = {"scenario": scenario.name, "lcm_url": url, "private_netns": netns.in_private_netns()}
+    priority = RealTimePriority(args.priority)
+    priority.raise_priority()
+    result["priority"] = priority.summary()
     try:
         processes.start("lcm_logger", [logger, "-q", "-f", "-l", url, str(log_path)])
         processes.start(
@@ -365,14 +438,39 @@ def run(args) -> dict:
         )
         processes.start("ssm_hardware", [*py, "experiments.ssm_side", *_common(args)])
         started = time.monotonic()
+        limit = ssm_side.max_lag(scenario)
+        current_since = [None]
 
-        def released():
+        def ready():
+            # Released, healthy, and keeping up with the wall clock for ready_hold.
             processes.check()
             s = monitor.status
-            return s is not None and s.command == Command.RESUME and not s.tracker_unhealthy
+            ok = (
+                s is not None
+                and s.command == Command.RESUME
+                and not s.tracker_unhealthy
+                and monitor.lag <= limit
+            )
+            if not ok:
+                current_since[0] = None
+                return False
+            if current_since[0] is None:
+                current_since[0] = time.monotonic()
+            return time.monotonic() - current_since[0] >= args.ready_hold
 
-        if not monitor.spin(args.startup_timeout, until=released):
-            raise TimeoutError(f"the SSM did not release the robot within {args.startup_timeout} s")
+        if not monitor.spin(args.startup_timeout, until=ready):
+            s = monitor.status
+            raise TimeoutError(
+                f"the SSM did not release the robot and keep up with the wall clock "
+                f"within {args.startup_timeout} s (last status: "
+                + (
+                    "none"
+                    if s is None
+                    else f"{Command(s.command).name} {StopReason(s.reason).name}, "
+                    f"{monitor.lag:.3f} s behind the host clock"
+                )
+                + f"; logs in {logs})"
+            )
         result["ssm_ready_after_s"] = round(time.monotonic() - started, 3)
         monitor.epoch = time.time()
         (out / "epoch.txt").write_text(f"{monitor.epoch:.6f}\n")
@@ -382,13 +480,29 @@ def run(args) -> dict:
             scene + scenario.ssm.resume_dwell + args.settle,
             scenario.duration,
         )
-        result["scene_seconds"] = round(length, 3)
         deadline = time.monotonic() + length
         while time.monotonic() < deadline:
             processes.check()
             monitor.spin(min(0.5, max(0.0, deadline - time.monotonic())))
+        if args.duration is None:
+
+            def running_again():
+                processes.check()
+                s = monitor.status
+                return (
+                    monitor.robot is not None
+                    and not monitor.robot.paused
+                    and s is not None
+                    and s.command == Command.RESUME
+                )
+
+            resumed = monitor.spin(args.resume_timeout, until=running_again)
+            result["resumed_after_scene"] = resumed
+        result["scene_seconds"] = round(monitor.scene_time(), 3)
+        result["ssm_lag"] = monitor.lag_summary(limit)
     finally:
         result["processes"] = processes.stop_all()
+        priority.restore()
     result["timeline"] = monitor.events
     if args.replay:
         replayed = replay(log_path, scenario, out_dir=out, live=True)
@@ -427,6 +541,24 @@ def main(argv=None) -> int:
         help="seconds after the people's paths end (track deletion, resume)",
     )
     parser.add_argument(
+        "--priority",
+        type=int,
+        default=10,
+        help="nice levels above the launcher's for the run's processes (0: none)",
+    )
+    parser.add_argument(
+        "--ready-hold",
+        type=float,
+        default=1.0,
+        help="seconds the released SSM must keep up with the wall clock before the scene",
+    )
+    parser.add_argument(
+        "--resume-timeout",
+        type=float,
+        default=30.0,
+        help="seconds after --settle to wait for the robot to run again",
+    )
+    parser.add_argument(
         "--startup-timeout",
         type=float,
         default=60.0,
@@ -447,6 +579,12 @@ def main(argv=None) -> int:
 def _main(parser, args, argv) -> int:
     if "ttl=0" not in args.lcm_url and args.lcm_url.startswith("udpm"):
         raise cli.UsageError("--lcm-url: must keep ttl=0")
+    if not 0 <= args.priority <= 39:
+        raise cli.UsageError(f"--priority: must be in [0, 39], not {args.priority}")
+    for name in ("ready_hold", "resume_timeout", "settle"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise cli.UsageError(f"--{name.replace('_', '-')}: must be >= 0, not {value}")
     # Refused here, before any process starts (and before entering the namespace).
     cli.scenario_arg(args.scenario, args.overrides)
     if not args.host_network and not netns.in_private_netns():
@@ -464,7 +602,7 @@ def _main(parser, args, argv) -> int:
     result = run(args)
     print(
         f"hardware run of {result['scenario']} (private netns: {result['private_netns']}); "
-        f"SSM ready after {result.get('ssm_ready_after_s')} s"
+        f"SSM ready after {result.get('ssm_ready_after_s')} s; priority {result['priority']}"
     )
     for event in result["timeline"]:
         if event["what"] == "robot":
@@ -474,6 +612,7 @@ def _main(parser, args, argv) -> int:
             )
         else:
             print(f"  scene t={event['scene_t']}: SSM {event['command']} ({event['reason']})")
+    print(f"  SSM status lag in the scene: {result.get('ssm_lag')}")
     if "comparison" in result:
         print(f"  live vs replay: {json.dumps(result['comparison'])}")
     print(f"outputs in {Path(args.out).resolve()}")
