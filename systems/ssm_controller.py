@@ -51,7 +51,11 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import formats
-from systems.formats import Command, StopReason  # noqa: F401 - re-exported with the controller
+from systems.formats import (  # noqa: F401 - re-exported with the controller
+    LIMITING_PAIR_SIZE,
+    Command,
+    StopReason,
+)
 from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
     ContactQuantities,
     Radii,
@@ -102,6 +106,9 @@ from systems.virtual_humans import (  # noqa: F401 - re-exported with the contro
     region_circle_distances,
     region_owners,
 )
+
+assert formats.COMMAND_FIELDS == ("command", "speed_limit", "sequence", "stamp", "reason")
+_SEQUENCE = formats.COMMAND["sequence"]
 
 
 class SsmController(LeafSystem):
@@ -173,7 +180,8 @@ class SsmController(LeafSystem):
             if occlusion_regions_size
             else None
         )
-        self._core = SsmControllerCore(params, max_objects, layout)
+        # The decision's arrays are encoded into the state at once, so the core may reuse its.
+        self._core = SsmControllerCore(params, max_objects, layout, reuse_buffers=True)
         self._log = RateLimitedLog()
         K = self._core.max_objects
         self._tracks_port = self.DeclareVectorInputPort("tracked_objects", formats.tracks_size(K))
@@ -203,6 +211,10 @@ class SsmController(LeafSystem):
         self.DeclareStateOutputPort("radii", self._radii_index)
         self.DeclareStateOutputPort("contact", self._contact_index)
         self.DeclareStateOutputPort("occlusion_margins", self._occlusion_index)
+        # Preallocated inputs of encode_outputs: the command and limiting-pair vectors.
+        self._command_buffer = np.empty(formats.COMMAND_SIZE)
+        self._limiting_buffer = np.empty(LIMITING_PAIR_SIZE)
+        self._latch_cache = (None, None)  # (state vector as a list, the LatchState it reads as)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._core.params.period, offset_sec=0.0, update=self._update
         )
@@ -245,13 +257,23 @@ class SsmController(LeafSystem):
         """The input's value (a read-only view, valid during this update), or None."""
         return port.EvalBasicVector(context).get_value() if port.HasValue(context) else None
 
+    def _latch(self, vector) -> LatchState:
+        """LatchState.from_vector(vector), reusing the last result while the vector is the same
+        (the core never mutates a latch it is given)."""
+        values = vector.tolist()
+        key, latch = self._latch_cache
+        if values != key:
+            latch = LatchState.from_vector(vector)
+            self._latch_cache = (values, latch)
+        return latch
+
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
         # discrete_state starts as a copy of the context's discrete state.
         state = discrete_state.get_mutable_value
-        sequence = float(state(self._command_index)[formats.COMMAND["sequence"]]) + 1.0
+        sequence = float(state(self._command_index)[_SEQUENCE]) + 1.0
         try:
-            latch = LatchState.from_vector(state(self._latch_index))
+            latch = self._latch(state(self._latch_index))
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
             occlusion = (
@@ -273,15 +295,25 @@ class SsmController(LeafSystem):
         state = discrete_state.get_mutable_value
         state(self._latch_index)[:] = latch.to_vector(self._core.history_slots)
         r = decision.radii
+        command = self._command_buffer
+        command[:] = (
+            int(decision.command),
+            decision.speed_limit,
+            sequence,
+            t,
+            int(decision.reason),
+        )  # formats.COMMAND_FIELDS order
+        limiting = self._limiting_buffer
+        limiting[:] = decision.limiting
         # One compiled call; the command is written last, and if anything fails before it the
         # handler overwrites it with a STOP.
         encode_outputs(
             decision.margins,
-            decision.limiting.to_vector(),
+            limiting,
             (r.robot_inner, r.robot_outer, r.human_inner, r.human_outer),
             tuple(decision.contact),
             decision.occlusion_margins,
-            self._command_array(decision, sequence, t),
+            command,
             state(self._margins_index),
             state(self._limiting_index),
             state(self._radii_index),

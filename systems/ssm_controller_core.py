@@ -110,11 +110,15 @@ class SsmControllerCore:
         max_objects: int,
         occlusion: OcclusionLayout | tuple[int, int] | None = None,
         compiled: bool = True,
+        reuse_buffers: bool = False,
     ):
         """occlusion: (max_regions, max_vertices) of the occlusion_regions input, or None for
         a controller without one. compiled: the checks and eq. (1) geometry run in the
         compiled kernel (systems/ssm_kernel.py); False runs the plain-numpy reference
-        (systems/ssm_geometry.py), which gives the same decisions."""
+        (systems/ssm_geometry.py), which gives the same decisions. reuse_buffers: the compiled
+        path writes every period's per-pair geometry into the same preallocated arrays, so a
+        decision's arrays are valid only until the next evaluate() (for a caller that copies
+        them out at once, like the LeafSystem); False gives every decision its own arrays."""
         self.params = dataclasses.replace(params).validate()
         if isinstance(max_objects, bool) or int(max_objects) != max_objects or max_objects < 1:
             raise ValueError(f"max_objects = {max_objects!r} must be a positive integer")
@@ -154,6 +158,31 @@ class SsmControllerCore:
         self._no_occlusion = self._unknown_occlusion(np.inf)
         for array in self._no_occlusion:
             array.setflags(write=False)  # shared by every decision without virtual humans
+        self._buffers = self._allocate() if reuse_buffers else None
+        self._views = self._geometry_views(self._buffers) if reuse_buffers else None
+
+    def _allocate(self):
+        """The compiled path's per-period output arrays: (pairs, radii, limiting, flags, caps)."""
+        K = self.max_objects
+        return (
+            np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES)),
+            np.empty(radii_size(K)),
+            np.empty(LIMITING_PAIR_SIZE),
+            np.empty(3, dtype=np.bool_),
+            np.empty(2),
+        )
+
+    def _geometry_views(self, buffers):
+        """(margins, distances, separations, radii, contact): views of the kernel's arrays."""
+        pairs, radii = buffers[0], buffers[1]
+        inner, outer, human_inner, human_outer = self._radii_views
+        return (
+            pairs[0],
+            pairs[1],
+            pairs[2],
+            Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
+            ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
+        )
 
     @property
     def max_regions(self) -> int:
@@ -305,11 +334,8 @@ class SsmControllerCore:
             formats.ROBOT_CIRCLES_SIZE,
         ):
             return StopReason.INVALID_INPUT, self._unknown, None, None
-        pairs = np.empty((len(PAIR_FIELDS), K, formats.NUM_ROBOT_CIRCLES))
-        radii = np.empty(radii_size(K))
-        limiting = np.empty(LIMITING_PAIR_SIZE)
-        flags = np.empty(3, dtype=np.bool_)
-        caps = np.empty(2)
+        buffers = self._buffers if self._buffers is not None else self._allocate()
+        pairs, radii, limiting, flags, caps = buffers
         code, known = assess_into(
             t,
             tracks,
@@ -327,21 +353,22 @@ class SsmControllerCore:
         fault = None if code == NO_FAULT else StopReason(code)
         if not known:
             return fault, self._unknown, None, None
-        return fault, self._geometry((pairs, radii, limiting)), flags, (caps[0], caps[1])
+        capped = caps.tolist()
+        return fault, self._geometry(buffers), flags, (capped[0], capped[1])
 
-    def _geometry(self, parts) -> Geometry:
+    def _geometry(self, buffers) -> Geometry:
         """The per-pair geometry: views of the kernel's arrays."""
-        pairs, radii, limiting = parts
-        lim = limiting.tolist()
-        inner, outer, human_inner, human_outer = self._radii_views
+        views = self._views if buffers is self._buffers else self._geometry_views(buffers)
+        margins, distances, separations, radii, contact = views
+        lim = buffers[2].tolist()
         return Geometry(
-            margins=pairs[0],
-            distances=pairs[1],
-            separations=pairs[2],
-            limiting=LimitingPair(int(lim[0]), int(lim[1]), *lim[2:]),
-            radii=Radii(radii[inner], radii[outer], radii[human_inner], radii[human_outer]),
-            contact=ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
-            occlusion=self._no_occlusion if self._ignores_occlusion else None,
+            margins,
+            distances,
+            separations,
+            LimitingPair(int(lim[0]), int(lim[1]), lim[2], lim[3], lim[4], lim[5]),
+            radii,
+            contact,
+            self._no_occlusion if self._ignores_occlusion else None,
         )
 
     # -- occlusion ---------------------------------------------------------------------------
