@@ -293,7 +293,7 @@ class SsmController(LeafSystem):
     ) -> None:
         """Encodes the decision (to_port) straight into the state vectors."""
         state = discrete_state.get_mutable_value
-        state(self._latch_index)[:] = latch.to_vector(self._core.history_slots)
+        state(self._latch_index)[:] = latch.to_list(self._core.history_slots)
         r = decision.radii
         command = self._command_buffer
         command[:] = (

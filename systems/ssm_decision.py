@@ -49,18 +49,22 @@ class LatchState:
     def to_vector(self, slots: int = 0) -> np.ndarray:
         """[latched, clearing, clear_since] with no NaN in it; with slots > 0, then [known,
         (time, cap) x slots], unused slots (0, -1)."""
+        return np.array(self.to_list(slots), dtype=float)
+
+    def to_list(self, slots: int = 0) -> list:
+        """to_vector() as a list of floats (to assign straight into a state vector)."""
         clearing = math.isfinite(self.clear_since)
-        since = self.clear_since if clearing else 0.0
-        head = [float(self.latched), float(clearing), since]
+        since = float(self.clear_since) if clearing else 0.0
+        values = [float(self.latched), float(clearing), since]
         if slots <= 0:
-            return np.array(head)
-        body = np.zeros(1 + 2 * slots)
-        body[2::2] = -1.0
-        if self.caps is not None:
-            body[0] = 1.0
-            for i, (sent, cap) in enumerate(self.caps[-slots:]):
-                body[1 + 2 * i : 3 + 2 * i] = (sent, cap)
-        return np.concatenate([head, body])
+            return values
+        caps = self.caps[-slots:] if self.caps is not None else ()
+        values.append(1.0 if self.caps is not None else 0.0)
+        for sent, cap in caps:
+            values.append(float(sent))
+            values.append(float(cap))
+        values.extend((0.0, -1.0) * (slots - len(caps)))
+        return values
 
     @classmethod
     def from_vector(cls, vector) -> "LatchState":
