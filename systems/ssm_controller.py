@@ -271,9 +271,10 @@ class SsmController(LeafSystem):
         t = context.get_time()
         # discrete_state starts as a copy of the context's discrete state.
         state = discrete_state.get_mutable_value
-        sequence = float(state(self._command_index)[_SEQUENCE]) + 1.0
+        latch_vector, command_vector = state(self._latch_index), state(self._command_index)
+        sequence = float(command_vector[_SEQUENCE]) + 1.0
         try:
-            latch = self._latch(state(self._latch_index))
+            latch = self._latch(latch_vector)
             tracks = self._read(self._tracks_port, context)
             robot = self._read(self._robot_port, context)
             occlusion = (
@@ -282,18 +283,25 @@ class SsmController(LeafSystem):
                 else None
             )
             decision, latch = self._core.evaluate(t, tracks, robot, latch, occlusion)
-            self._write(discrete_state, decision, latch, sequence, t)
+            self._write(state, latch_vector, command_vector, decision, latch, sequence, t)
         except Exception as exc:  # noqa: BLE001 - never fail open
             self._log.error("SsmController update failed at t=%s; commanding STOP", t, exc=exc)
             decision = self._core.fault_decision(StopReason.INTERNAL_ERROR)
-            self._write(discrete_state, decision, LatchState(), sequence, t)
+            self._write(state, latch_vector, command_vector, decision, LatchState(), sequence, t)
 
     def _write(
-        self, discrete_state, decision: SsmDecision, latch: LatchState, sequence: float, t: float
+        self,
+        state,
+        latch_vector,
+        command_vector,
+        decision: SsmDecision,
+        latch: LatchState,
+        sequence: float,
+        t: float,
     ) -> None:
-        """Encodes the decision (to_port) straight into the state vectors."""
-        state = discrete_state.get_mutable_value
-        state(self._latch_index)[:] = latch.to_list(self._core.history_slots)
+        """Encodes the decision (to_port) straight into the state vectors. state: the update's
+        get_mutable_value; latch_vector, command_vector: its latch and command groups."""
+        latch_vector[:] = latch.to_list(self._core.history_slots)
         r = decision.radii
         command = self._command_buffer
         command[:] = (
@@ -319,5 +327,5 @@ class SsmController(LeafSystem):
             state(self._radii_index),
             state(self._contact_index),
             state(self._occlusion_index),
-            state(self._command_index),
+            command_vector,
         )

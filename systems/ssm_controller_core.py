@@ -91,6 +91,11 @@ from systems.virtual_humans import (
     region_owners,
 )
 
+_ROBOT_SHAPE = (formats.ROBOT_CIRCLES_SIZE,)
+
+# The kernels' fault codes, looked up without an enum call.
+_REASON_OF_CODE = {int(reason): reason for reason in StopReason}
+
 # Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
 _TIME_EPSILON = 1e-9
 
@@ -158,6 +163,7 @@ class SsmControllerCore:
         self._no_occlusion = self._unknown_occlusion(np.inf)
         for array in self._no_occlusion:
             array.setflags(write=False)  # shared by every decision without virtual humans
+        self._tracks_shape = (formats.tracks_size(self.max_objects),)
         self._buffers = self._allocate() if reuse_buffers else None
         self._views = self._geometry_views(self._buffers) if reuse_buffers else None
 
@@ -330,9 +336,7 @@ class SsmControllerCore:
         tracks = np.ascontiguousarray(tracks_vector, dtype=float)
         robot = np.ascontiguousarray(robot_vector, dtype=float)
         K = self.max_objects
-        if tracks.shape != (formats.tracks_size(K),) or robot.shape != (
-            formats.ROBOT_CIRCLES_SIZE,
-        ):
+        if tracks.shape != self._tracks_shape or robot.shape != _ROBOT_SHAPE:
             return StopReason.INVALID_INPUT, self._unknown, None, None
         buffers = self._buffers if self._buffers is not None else self._allocate()
         pairs, radii, limiting, flags, caps = buffers
@@ -350,7 +354,7 @@ class SsmControllerCore:
             flags,
             caps,
         )
-        fault = None if code == NO_FAULT else StopReason(code)
+        fault = None if code == NO_FAULT else _REASON_OF_CODE[code]
         if not known:
             return fault, self._unknown, None, None
         capped = caps.tolist()
@@ -465,7 +469,7 @@ class SsmControllerCore:
             owner,
             info,
         )
-        occ_fault = None if code == NO_FAULT else StopReason(code)
+        occ_fault = None if code == NO_FAULT else _REASON_OF_CODE[code]
         fault = fault or occ_fault
         if not parsed:
             return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
