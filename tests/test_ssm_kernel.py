@@ -246,3 +246,29 @@ def test_compiled_strategies_with_virtual_humans_equal_the_numpy_reference(scene
     b, latch_b = reference.evaluate(t, tracks, robot, latch, regions)
     assert_same(a, b)
     np.testing.assert_array_equal(latch_a.to_vector(8), latch_b.to_vector(8))
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+@given(occlusion_scenes(), st.data())
+def test_reused_buffers_give_the_reference_decision_every_period(first, data):
+    """A core that writes every period into the same arrays (the LeafSystem's) decides as the
+    numpy reference does, period after period, with and without an occlusion input."""
+    params, K, *_ = first
+    second = data.draw(occlusion_scenes().filter(lambda scene: scene[1] == K))
+    params, history = _with_strategy(data.draw, params, first[2])
+    layout = (R_SLOTS, V_SLOTS) if data.draw(st.booleans()) else None
+    reused = SsmControllerCore(params, K, layout, reuse_buffers=True)
+    reference = SsmControllerCore(params, K, layout, compiled=False)
+    for _, _, t, tracks, robot, latch, regions in (first, second, first):
+        latch = dataclasses.replace(latch, caps=history)
+        regions = regions if layout is not None else None
+        a, latch_a = reused.evaluate(t, tracks, robot, latch, regions)
+        b, latch_b = reference.evaluate(t, tracks, robot, latch, regions)
+        assert_same(a, b)
+        np.testing.assert_array_equal(latch_a.to_vector(8), latch_b.to_vector(8))
