@@ -28,7 +28,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from experiments.bench_floor import per_system_cost, trial_cost
+from experiments.bench_floor import per_system_cost, trial_cost, warm_up
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
 from systems import formats
@@ -46,6 +46,7 @@ from systems.ssm_strategies import Directional, SpeedScaling, StopOnly
 def realtime_factor(scenario_name: str, overrides: str | None, duration: float) -> dict:
     """Simulated seconds per wall second of a trial (build excluded, no Meshcat)."""
     scenario = load_scenario(scenario_name, overrides)
+    warm_up(scenario)
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
     start = time.perf_counter()

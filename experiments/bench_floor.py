@@ -267,6 +267,19 @@ def _interleaved_cost(simulators: dict, duration: float, chunk: float = 1.0) -> 
     }
 
 
+WARM_UP_S = 0.5
+"""Simulated seconds of an untimed run before each timed one."""
+
+
+def warm_up(scenario) -> None:
+    """Runs a throwaway copy of the scenario's diagram for WARM_UP_S, untimed: compiling (on a
+    cold cache) or loading the compiled kernels is not the trial's CPU."""
+    ssm = make_ssm_diagram(scenario)
+    simulator = ssm.create_simulator()
+    simulator.AdvanceTo(simulator.get_context().get_time() + WARM_UP_S)
+    del simulator, ssm  # the simulator first: it refers to the diagram
+
+
 def trial_cost(scenario_name: str, duration: float, overrides: str | None = None) -> dict:
     """The full diagram's and its skeletons' CPU per simulated second, and their ratios.
 
@@ -276,6 +289,7 @@ def trial_cost(scenario_name: str, duration: float, overrides: str | None = None
     periodic event they declare).
     """
     scenario = load_scenario(scenario_name, overrides)
+    warm_up(scenario)
     timer = CallbackTimer()
     with timing_shim(timer):  # only to read the declared event schedule
         make_ssm_diagram(scenario)
@@ -330,6 +344,7 @@ def per_system_cost(scenario_name: str, duration: float, overrides: str | None =
     """Thread CPU per Python system: per call, per simulated second, and as a share."""
     timer = CallbackTimer()
     scenario = load_scenario(scenario_name, overrides)
+    warm_up(scenario)
     with timing_shim(timer):
         ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator()
