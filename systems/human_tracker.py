@@ -121,6 +121,9 @@ class HumanTracker(LeafSystem):
         memory = state.get_mutable_abstract_state(self._memory_index).get_value()
         # The backgrounds change only while one records (or a recording starts).
         backgrounds_change = any(bg.recording for bg in memory.backgrounds.values())
+        # The foreground points and legs are replaced, never changed in place,
+        # so their identities tell whether their output rows must be rewritten.
+        detections_before = (memory.legs, *memory.foreground.values())
         try:
             if self._record_port.HasValue(context):
                 counter = float(self._record_port.Eval(context)[0])
@@ -143,11 +146,21 @@ class HumanTracker(LeafSystem):
             memory.fault_count += 1
             state.get_mutable_abstract_state(self._memory_index).set_value(memory)
             backgrounds_change = True
-        self._write_outputs(memory, state, backgrounds_change)
+            detections_before = ()
+        detections_change = len(detections_before) != 1 + len(memory.foreground) or any(
+            before is not now
+            for before, now in zip(
+                detections_before, (memory.legs, *memory.foreground.values()), strict=True
+            )
+        )
+        self._write_outputs(memory, state, backgrounds_change, detections_change)
 
-    def _write_outputs(self, memory: TrackerMemory, state, backgrounds_change: bool) -> None:
+    def _write_outputs(
+        self, memory: TrackerMemory, state, backgrounds_change: bool, detections_change: bool
+    ) -> None:
         """Writes the output states. The state starts as a copy of the context's, so
-        the backgrounds are written only when backgrounds_change says they may differ."""
+        the backgrounds are written only when backgrounds_change says they may differ,
+        and the foreground and leg rows only when detections_change does."""
         tracker = self._tracker
         try:
             tracks = tracker.tracked_objects(memory)
@@ -163,9 +176,10 @@ class HumanTracker(LeafSystem):
                     state.get_mutable_discrete_state(index).set_value(
                         memory.backgrounds[name].ranges
                     )
-            rows = state.get_mutable_discrete_state(self._foreground_index).get_mutable_value()
-            tracker.foreground_rows(memory, out=rows.reshape(-1, 3))
-            rows = state.get_mutable_discrete_state(self._legs_index).get_mutable_value()
-            tracker.leg_rows(memory, out=rows.reshape(-1, 3))
+            if detections_change:
+                rows = state.get_mutable_discrete_state(self._foreground_index).get_mutable_value()
+                tracker.foreground_rows(memory, out=rows.reshape(-1, 3))
+                rows = state.get_mutable_discrete_state(self._legs_index).get_mutable_value()
+                tracker.leg_rows(memory, out=rows.reshape(-1, 3))
         except Exception:
             _logger.exception("HumanTracker visualisation outputs failed")

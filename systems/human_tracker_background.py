@@ -61,9 +61,9 @@ class BackgroundModel:
         self._count = 0
 
     def _forget(self) -> None:
-        self.ranges = _read_only(np.full(self.num_beams, np.inf))
-        self.sigma = _read_only(np.zeros(self.num_beams))
-        self.threshold = _read_only(np.full(self.num_beams, np.inf))  # ranges − margin − k·σ
+        self.ranges = read_only(np.full(self.num_beams, np.inf))
+        self.sigma = read_only(np.zeros(self.num_beams))
+        self.threshold = read_only(np.full(self.num_beams, np.inf))  # ranges − margin − k·σ
 
     def add(self, ranges: np.ndarray) -> bool:
         """Adds one recorded scan; returns True when the model has just been built."""
@@ -94,10 +94,10 @@ class BackgroundModel:
             low = np.nanquantile(values, self.quantile, axis=0, method="nearest")
             median = np.nanmedian(values, axis=0)
             sigma = 1.4826 * np.nanmedian(np.abs(values - median), axis=0)
-        self.ranges = _read_only(np.where(returns, low, np.inf))
-        self.sigma = _read_only(np.where(returns, np.nan_to_num(sigma), 0.0))
+        self.ranges = read_only(np.where(returns, low, np.inf))
+        self.sigma = read_only(np.where(returns, np.nan_to_num(sigma), 0.0))
         extra = np.minimum(self.sigma_gain * self.sigma, self.sigma_margin_max)
-        self.threshold = _read_only(self.ranges - self.margin - extra)
+        self.threshold = read_only(self.ranges - self.margin - extra)
         self.unknown_fraction = float(unknown.mean())
         self.failed = self.unknown_fraction > self.max_unknown_fraction
         self.ready = not self.failed
@@ -113,6 +113,6 @@ class BackgroundModel:
         return other
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
+def read_only(array: np.ndarray) -> np.ndarray:
     array.flags.writeable = False
     return array

@@ -84,7 +84,7 @@ from scipy.optimize import linear_sum_assignment
 
 from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
-from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_background import BackgroundModel, read_only
 from systems.human_tracker_kernels import detect_group, unknown_fraction
 from systems.human_tracker_legs import (
     BIG_COST,
@@ -134,7 +134,9 @@ class ScannerStatus:
     ticks_since_new: int = 0
 
     def copy(self) -> "ScannerStatus":
-        return ScannerStatus(**vars(self))
+        other = ScannerStatus.__new__(ScannerStatus)
+        other.__dict__.update(self.__dict__)
+        return other
 
 
 class TrackerMemory:
@@ -156,8 +158,9 @@ class TrackerMemory:
         self.table_full = False
         self.faulted = False
         self.fault_count = 0
-        self.foreground = {name: np.empty((0, 2)) for name in scanners}
-        self.legs = np.empty((0, 2))
+        # Read-only, and replaced rather than changed (copies share them).
+        self.foreground = {name: read_only(np.empty((0, 2))) for name in scanners}
+        self.legs = read_only(np.empty((0, 2)))
 
     def __deepcopy__(self, memo):
         other = TrackerMemory.__new__(TrackerMemory)
@@ -165,8 +168,9 @@ class TrackerMemory:
         other.backgrounds = {k: v.__deepcopy__(memo) for k, v in self.backgrounds.items()}
         other.status = {k: v.copy() for k, v in self.status.items()}
         other.tracks = self.tracks.__deepcopy__(memo)
-        other.foreground = {k: v.copy() for k, v in self.foreground.items()}
-        other.legs = self.legs.copy()
+        # The foreground points and legs are read-only and replaced, never
+        # changed in place, so copies share them.
+        other.foreground = dict(self.foreground)
         return other
 
 
@@ -201,6 +205,21 @@ class LaserPersonTracker:
             for name, (X_RS, angles) in scanners.items()
         }
         self._kernel_params = kernel_params(self.params, BIG_COST)
+        p = self.params
+        # detect_group's scalar arguments, after the per-group arrays (u_R .. offsets).
+        self._detect_scalars = (
+            float(p.min_range),
+            float(p.max_range),
+            float(p.min_cluster_points),
+            float(p.max_beam_gap),
+            float(p.cluster_jump_distance),
+            float(p.max_leg_width),
+            float(p.leg_center_offset),
+            float(p.leg_merge_distance),
+            BIG_COST,
+            float(p.pairing_distance),
+            EXACT_COMPONENT_SIZE,
+        )
         region = self.params.protected_region
         self._region_centre = np.array(
             [0.5 * (region[0] + region[1]), 0.5 * (region[2] + region[3])]
@@ -226,7 +245,7 @@ class LaserPersonTracker:
         memory = self.memory if memory is None else memory
         memory.tracks = TrackTable()
         memory.table_full = False
-        memory.legs = np.empty((0, 2))
+        memory.legs = read_only(np.empty((0, 2)))
 
     # One tick. ----------------------------------------------------------
 
@@ -279,6 +298,9 @@ class LaserPersonTracker:
         if not all(bg.ready for bg in memory.backgrounds.values()):
             return
         detections = self.detect(group, memory)
+        for points in detections.points.values():
+            points.flags.writeable = False
+        detections.legs.flags.writeable = False
         memory.foreground.update(detections.points)
         memory.legs = detections.legs
         self._track(memory, detections)
@@ -337,17 +359,7 @@ class LaserPersonTracker:
             u_R,
             p_RS,
             offsets,
-            float(params.min_range),
-            float(params.max_range),
-            float(params.min_cluster_points),
-            float(params.max_beam_gap),
-            float(params.cluster_jump_distance),
-            float(params.max_leg_width),
-            float(params.leg_center_offset),
-            float(params.leg_merge_distance),
-            BIG_COST,
-            float(params.pairing_distance),
-            EXACT_COMPONENT_SIZE,
+            *self._detect_scalars,
             region,
             float(params.region_margin),
         )

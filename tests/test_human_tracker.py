@@ -819,3 +819,77 @@ def test_a_scanner_that_returns_nothing_or_lags_is_unhealthy():
         lagging += T
         tracker.process({"a": (t, True, room["a"]), "b": (lagging, True, room["b"])})
     assert any("behind" in reason for reason in tracker.health())
+
+
+def _memory_snapshot(memory) -> dict:
+    """Every value of a TrackerMemory, copied (for comparing contexts)."""
+    out = {f"tracks.{k}": np.array(v) for k, v in vars(memory.tracks).items()}
+    out.update({f"fg.{k}": np.array(v) for k, v in memory.foreground.items()})
+    out["legs"] = np.array(memory.legs)
+    for name, status in memory.status.items():
+        out.update({f"status.{name}.{k}": v for k, v in vars(status).items()})
+    for name, background in memory.backgrounds.items():
+        for key in ("ranges", "sigma", "threshold"):
+            out[f"bg.{name}.{key}"] = np.array(getattr(background, key))
+        out[f"bg.{name}.state"] = (background.ready, background.recording, background._count)
+    for key in ("next_id", "time", "record_counter", "table_full", "faulted", "fault_count"):
+        out[key] = getattr(memory, key)
+    return out
+
+
+def _assert_snapshots_equal(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key, value in a.items():
+        np.testing.assert_array_equal(value, b[key], err_msg=key)
+
+
+def test_cloned_context_is_independent_of_the_original():
+    """A clone of a context shares no mutable state with it: advancing either
+    leaves the other exactly as it was, and the clone then evolves as the
+    original did from the same inputs."""
+    rng = np.random.default_rng(21)
+    params = HumanTrackerParams(max_objects=5)
+    system = HumanTracker(SCANNERS, params)
+    context = system.CreateDefaultContext()
+    simulator = Simulator(system, context)
+    system.GetInputPort("record_background").FixValue(context, [1.0])
+    walkers = [
+        Walker(start=(-1.0, -0.6), velocity=(0.8, 0.3), gt_id=1),
+        Walker(start=(1.2, 0.8), velocity=(-0.5, -0.6), gt_id=2),
+    ]
+    inputs = [scans_at(k, walkers, rng) for k in range(params.background_frames + 12)]
+    outputs = [system.get_output_port(i) for i in range(system.num_output_ports())]
+
+    def advance(sim, ctx, k):
+        fix_scans(system, ctx, inputs[k])
+        sim.AdvanceTo(k * T + 0.5 * T)
+        return [port.Eval(ctx).copy() for port in outputs]
+
+    # Clone once while recording the background and once while tracking.
+    for clone_at in (params.background_frames // 2, params.background_frames + 6):
+        for k in range(int(context.get_time() / T + 0.5), clone_at):
+            advance(simulator, context, k)
+        clone = context.Clone()
+        frozen = _memory_snapshot(system.get_memory(clone))
+        frozen_outputs = [port.Eval(clone).copy() for port in outputs]
+        _assert_snapshots_equal(frozen, _memory_snapshot(system.get_memory(context)))
+        expected = [advance(simulator, context, k) for k in range(clone_at, clone_at + 4)]
+        assert not np.array_equal(expected[-1][0], frozen_outputs[0])  # the original moved on
+        _assert_snapshots_equal(frozen, _memory_snapshot(system.get_memory(clone)))
+        for port, value in zip(outputs, frozen_outputs, strict=True):
+            np.testing.assert_array_equal(port.Eval(clone), value)
+        # Advancing the clone from the same inputs reproduces the original's
+        # outputs exactly, and leaves the original untouched.
+        after = _memory_snapshot(system.get_memory(context))
+        clone_simulator = Simulator(system, clone)
+        for k, want in zip(range(clone_at, clone_at + 4), expected, strict=True):
+            got = advance(clone_simulator, clone, k)
+            for a, b in zip(got, want, strict=True):
+                np.testing.assert_array_equal(a, b)
+        _assert_snapshots_equal(after, _memory_snapshot(system.get_memory(context)))
+    memory = system.get_memory(context)
+    assert np.count_nonzero(memory.tracks.confirmed) == 2
+    # The arrays that copies share are read-only.
+    for shared in (memory.legs, *memory.foreground.values()):
+        with pytest.raises(ValueError):
+            shared[...] = 0.0
