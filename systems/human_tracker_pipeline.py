@@ -528,7 +528,10 @@ class LaserPersonTracker:
                 )
             elif not background.ready:
                 reasons.append(f"{name}: no background")
-        for name, status in memory.status.items():
+        statuses = memory.status
+        newest = max([s.last_stamp for s in statuses.values() if s.received], default=-math.inf)
+        timeout = params.scanner_timeout
+        for name, status in statuses.items():
             if not status.received:
                 reasons.append(f"{name}: no scan yet")
                 continue
@@ -536,10 +539,9 @@ class LaserPersonTracker:
                 reasons.append(f"{name}: scan flagged invalid")
             elif status.dropout_fraction > params.max_dropout_fraction:
                 reasons.append(f"{name}: {status.dropout_fraction:.0%} dropouts")
-            if status.ticks_since_new * params.scan_period > params.scanner_timeout:
+            if status.ticks_since_new * params.scan_period > timeout:
                 reasons.append(f"{name}: silent for {status.ticks_since_new} ticks")
-            newest = max(s.last_stamp for s in memory.status.values() if s.received)
-            if newest - status.last_stamp > params.scanner_timeout:
+            if newest - status.last_stamp > timeout:
                 # Its scans still arrive, but late: the tracks' stamp (the newest
                 # scanner's) would hide that this scanner's view is old.
                 reasons.append(f"{name}: {newest - status.last_stamp:.2f} s behind")
