@@ -4,8 +4,6 @@ Recorded only on an explicit command and never learnt into, so a person
 standing still stays foreground for ever.
 """
 
-import warnings
-
 import numpy as np
 
 from systems.human_tracker_params import HumanTrackerParams
@@ -89,11 +87,9 @@ class BackgroundModel:
         unknown = n_known * 2 < frames.shape[0]
         returns = ~unknown & (n_finite > 0) & (n_finite >= self.min_return_fraction * n_known)
         values = np.where(finite, frames, np.nan)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
-            low = np.nanquantile(values, self.quantile, axis=0, method="nearest")
-            median = np.nanmedian(values, axis=0)
-            sigma = 1.4826 * np.nanmedian(np.abs(values - median), axis=0)
+        low = nan_quantile_nearest(values, self.quantile)
+        median = nan_median(values)
+        sigma = 1.4826 * nan_median(np.abs(values - median))
         self.ranges = read_only(np.where(returns, low, np.inf))
         self.sigma = read_only(np.where(returns, np.nan_to_num(sigma), 0.0))
         extra = np.minimum(self.sigma_gain * self.sigma, self.sigma_margin_max)
@@ -111,6 +107,33 @@ class BackgroundModel:
         other.__dict__.update(self.__dict__)  # the read-only arrays are shared
         other._buffer = None if self._buffer is None else self._buffer.copy()
         return other
+
+
+def nan_quantile_nearest(values: np.ndarray, q: float) -> np.ndarray:
+    """np.nanquantile(values, q, axis=0, method="nearest") of every column at once
+    (bit for bit the same: the sorted non-NaN sample at index round(q·(n − 1)));
+    NaN for a column with no sample."""
+    ordered = np.sort(values, axis=0)  # NaN last
+    n = np.count_nonzero(~np.isnan(values), axis=0)
+    index = np.maximum(np.around((n - 1) * q).astype(np.intp), 0)
+    out = np.take_along_axis(ordered, index[None, :], axis=0)[0]
+    out[n == 0] = np.nan
+    return out
+
+
+def nan_median(values: np.ndarray) -> np.ndarray:
+    """np.nanmedian(values, axis=0) of every column at once (bit for bit the same:
+    the mean of the two middle non-NaN samples, which are one sample when their
+    number is odd); NaN for a column with no sample."""
+    ordered = np.sort(values, axis=0)  # NaN last
+    n = np.count_nonzero(~np.isnan(values), axis=0)
+    high = (n // 2)[None, :]
+    low = np.where(n % 2 == 1, high, high - 1).clip(0)
+    out = (
+        np.take_along_axis(ordered, low, axis=0)[0] + np.take_along_axis(ordered, high, axis=0)[0]
+    ) / 2.0
+    out[n == 0] = np.nan
+    return out
 
 
 def read_only(array: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import copy
 import dataclasses as dc
 import logging
 import math
+import warnings
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -24,7 +25,7 @@ from experiments.clear_mot import ClearMot, scans_to_first_confirmed
 from systems import formats
 from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker
-from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_background import BackgroundModel, nan_median, nan_quantile_nearest
 from systems.human_tracker_legs import cluster_legs, pair_legs
 from systems.human_tracker_params import HumanTrackerParams
 from systems.human_tracker_pipeline import Detections, LaserPersonTracker
@@ -893,3 +894,26 @@ def test_cloned_context_is_independent_of_the_original():
     for shared in (memory.legs, *memory.foreground.values()):
         with pytest.raises(ValueError):
             shared[...] = 0.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_background_statistics_match_numpy_bit_for_bit(seed):
+    """The vectorised column statistics of the background build are numpy's
+    nanquantile(method="nearest") and nanmedian exactly, including ties, even
+    and odd sample counts, and columns with no sample."""
+    rng = np.random.default_rng(seed)
+    for case in range(300):
+        frames, beams = int(rng.integers(1, 60)), int(rng.integers(1, 40))
+        values = [
+            rng.normal(3.0, 0.01, (frames, beams)),
+            np.round(rng.normal(3.0, 0.5, (frames, beams)), 2),  # many ties
+            rng.uniform(0.0, 80.0, (frames, beams)),
+        ][case % 3]
+        values[rng.random(values.shape) < rng.choice([0.0, 0.1, 0.5, 0.9, 1.0])] = np.nan
+        q = float(rng.choice([0.0, 0.05, 0.1, 0.5, 0.9, 1.0, rng.random()]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+            want_q = np.nanquantile(values, q, axis=0, method="nearest")
+            want_m = np.nanmedian(values, axis=0)
+        np.testing.assert_array_equal(nan_quantile_nearest(values, q), want_q)
+        np.testing.assert_array_equal(nan_median(values), want_m)
