@@ -13,6 +13,7 @@ import copy
 import dataclasses as dc
 import logging
 import math
+import warnings
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -24,7 +25,7 @@ from experiments.clear_mot import ClearMot, scans_to_first_confirmed
 from systems import formats
 from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker
-from systems.human_tracker_background import BackgroundModel
+from systems.human_tracker_background import BackgroundModel, nan_median, nan_quantile_nearest
 from systems.human_tracker_legs import cluster_legs, pair_legs
 from systems.human_tracker_params import HumanTrackerParams
 from systems.human_tracker_pipeline import Detections, LaserPersonTracker
@@ -819,3 +820,100 @@ def test_a_scanner_that_returns_nothing_or_lags_is_unhealthy():
         lagging += T
         tracker.process({"a": (t, True, room["a"]), "b": (lagging, True, room["b"])})
     assert any("behind" in reason for reason in tracker.health())
+
+
+def _memory_snapshot(memory) -> dict:
+    """Every value of a TrackerMemory, copied (for comparing contexts)."""
+    out = {f"tracks.{k}": np.array(v) for k, v in vars(memory.tracks).items()}
+    out.update({f"fg.{k}": np.array(v) for k, v in memory.foreground.items()})
+    out["legs"] = np.array(memory.legs)
+    for name, status in memory.status.items():
+        out.update({f"status.{name}.{k}": v for k, v in vars(status).items()})
+    for name, background in memory.backgrounds.items():
+        for key in ("ranges", "sigma", "threshold"):
+            out[f"bg.{name}.{key}"] = np.array(getattr(background, key))
+        out[f"bg.{name}.state"] = (background.ready, background.recording, background._count)
+    for key in ("next_id", "time", "record_counter", "table_full", "faulted", "fault_count"):
+        out[key] = getattr(memory, key)
+    return out
+
+
+def _assert_snapshots_equal(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key, value in a.items():
+        np.testing.assert_array_equal(value, b[key], err_msg=key)
+
+
+def test_cloned_context_is_independent_of_the_original():
+    """A clone of a context shares no mutable state with it: advancing either
+    leaves the other exactly as it was, and the clone then evolves as the
+    original did from the same inputs."""
+    rng = np.random.default_rng(21)
+    params = HumanTrackerParams(max_objects=5)
+    system = HumanTracker(SCANNERS, params)
+    context = system.CreateDefaultContext()
+    simulator = Simulator(system, context)
+    system.GetInputPort("record_background").FixValue(context, [1.0])
+    walkers = [
+        Walker(start=(-1.0, -0.6), velocity=(0.8, 0.3), gt_id=1),
+        Walker(start=(1.2, 0.8), velocity=(-0.5, -0.6), gt_id=2),
+    ]
+    inputs = [scans_at(k, walkers, rng) for k in range(params.background_frames + 12)]
+    outputs = [system.get_output_port(i) for i in range(system.num_output_ports())]
+
+    def advance(sim, ctx, k):
+        fix_scans(system, ctx, inputs[k])
+        sim.AdvanceTo(k * T + 0.5 * T)
+        return [port.Eval(ctx).copy() for port in outputs]
+
+    # Clone once while recording the background and once while tracking.
+    for clone_at in (params.background_frames // 2, params.background_frames + 6):
+        for k in range(int(context.get_time() / T + 0.5), clone_at):
+            advance(simulator, context, k)
+        clone = context.Clone()
+        frozen = _memory_snapshot(system.get_memory(clone))
+        frozen_outputs = [port.Eval(clone).copy() for port in outputs]
+        _assert_snapshots_equal(frozen, _memory_snapshot(system.get_memory(context)))
+        expected = [advance(simulator, context, k) for k in range(clone_at, clone_at + 4)]
+        assert not np.array_equal(expected[-1][0], frozen_outputs[0])  # the original moved on
+        _assert_snapshots_equal(frozen, _memory_snapshot(system.get_memory(clone)))
+        for port, value in zip(outputs, frozen_outputs, strict=True):
+            np.testing.assert_array_equal(port.Eval(clone), value)
+        # Advancing the clone from the same inputs reproduces the original's
+        # outputs exactly, and leaves the original untouched.
+        after = _memory_snapshot(system.get_memory(context))
+        clone_simulator = Simulator(system, clone)
+        for k, want in zip(range(clone_at, clone_at + 4), expected, strict=True):
+            got = advance(clone_simulator, clone, k)
+            for a, b in zip(got, want, strict=True):
+                np.testing.assert_array_equal(a, b)
+        _assert_snapshots_equal(after, _memory_snapshot(system.get_memory(context)))
+    memory = system.get_memory(context)
+    assert np.count_nonzero(memory.tracks.confirmed) == 2
+    # The arrays that copies share are read-only.
+    for shared in (memory.legs, *memory.foreground.values()):
+        with pytest.raises(ValueError):
+            shared[...] = 0.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_background_statistics_match_numpy_bit_for_bit(seed):
+    """The vectorised column statistics of the background build are numpy's
+    nanquantile(method="nearest") and nanmedian exactly, including ties, even
+    and odd sample counts, and columns with no sample."""
+    rng = np.random.default_rng(seed)
+    for case in range(300):
+        frames, beams = int(rng.integers(1, 60)), int(rng.integers(1, 40))
+        values = [
+            rng.normal(3.0, 0.01, (frames, beams)),
+            np.round(rng.normal(3.0, 0.5, (frames, beams)), 2),  # many ties
+            rng.uniform(0.0, 80.0, (frames, beams)),
+        ][case % 3]
+        values[rng.random(values.shape) < rng.choice([0.0, 0.1, 0.5, 0.9, 1.0])] = np.nan
+        q = float(rng.choice([0.0, 0.05, 0.1, 0.5, 0.9, 1.0, rng.random()]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+            want_q = np.nanquantile(values, q, axis=0, method="nearest")
+            want_m = np.nanmedian(values, axis=0)
+        np.testing.assert_array_equal(nan_quantile_nearest(values, q), want_q)
+        np.testing.assert_array_equal(nan_median(values), want_m)
