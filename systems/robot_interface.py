@@ -52,7 +52,9 @@ longer in control, so the core logs a warning once, when it is built.
    limit/commanded speed": the commanded speed is the motion task's ``programmed_speed``.
 3. Otherwise RUN, with an override of 1.0.
 
-The override is recomputed at every poll, even while paused, so a release resumes at the speed
+The override is recomputed at every poll. While the pause is latched it can only fall (a STOP
+carries no speed limit, and the respond phase keeps the motion task running: a STOP must never
+lift the limit the robot was held to), and the poll that releases the pause takes the override
 the current slow sources allow.
 
 *Latching.* A STOP pauses the motion task. This is a protective stop and it stays latched. The
@@ -68,7 +70,8 @@ controller whose sequence numbers restart from zero therefore keeps the robot st
 
 *Stop dynamics* (Fig. 2's respond and stop phases, Fig. 9, App. B). Let t_p be the poll at which
 the pause is latched. During the respond phase [t_p, t_p + respond_delay) the motion task keeps
-running as programmed, which at cruise means constant speed. At t_p + respond_delay the speed
+running as programmed, at the override it had (never a higher one), which at cruise means
+constant speed. At t_p + respond_delay the speed
 ramps linearly to zero at ``stop_deceleration`` (the stop phase, T_B = v / stop_deceleration).
 On release the robot accelerates at ``acceleration`` back to programmed_speed x override, in the
 same direction of travel. Reversals at the rail ends use ``acceleration`` on a trapezoidal (or
@@ -561,10 +564,7 @@ class RobotInterfaceCore:
         stop = bool(asserted & STOP_SOURCES)
         self._asserted = int(asserted)
         self._slow_active = bool(limits)
-        if limits:
-            self._override = min(1.0, min(limits) / p.programmed_speed)
-        else:
-            self._override = 1.0
+        polled_override = min(1.0, min(limits) / p.programmed_speed) if limits else 1.0
 
         if stop:
             if not self._paused:
@@ -580,6 +580,9 @@ class RobotInterfaceCore:
             # Stop wins: a release needs no stop for stop_hold, and a RESUME newer than it.
             self._paused = False
             self._stop_issue_time = math.nan
+        # A stop never speeds the robot up: while paused (the respond phase keeps the task
+        # running), the override only falls; a release takes the polled one.
+        self._override = min(polled_override, self._override) if self._paused else polled_override
 
 
 @dataclasses.dataclass(frozen=True)

@@ -223,7 +223,7 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
                     has_limit = True
         stop = (asserted & _STOP_SOURCES) != 0
         slow_active = has_limit
-        override = _min(1.0, limit_min / p[_SPEED]) if has_limit else 1.0
+        polled_override = _min(1.0, limit_min / p[_SPEED]) if has_limit else 1.0
         if stop:
             if not paused:
                 paused = True
@@ -237,6 +237,8 @@ def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
         ):
             paused = False
             stop_issue_time = np.nan
+        # A stop never speeds the robot up: while paused, the override only falls.
+        override = _min(polled_override, override) if paused else polled_override
         next_poll_index = math.floor(t / p[_POLL] + TIME_EPS) + 1.0
 
     velocity = direction * speed

@@ -195,6 +195,22 @@ def test_slow_with_newer_sequence_releases_into_slow():
     assert core.state == ArbitrationState.SLOW
 
 
+@pytest.mark.parametrize("code, limit", [(C.RESUME, 0.1), (C.SLOW, 0.1), (C.RESUME, 0.3)])
+def test_a_stop_never_speeds_up_a_robot_held_to_a_speed_limit(code, limit):
+    # A STOP carries no speed limit; through its respond phase the task keeps running, but at
+    # the limit the robot was held to, never back at the programmed speed.
+    params = RobotInterfaceParams(programmed_speed=2.0, rail_min=-2.0, rail_max=2.0)
+    core = RobotInterfaceCore(params)
+    run(core, 0.0, 1.5, fresh(code, speed_limit=limit, sequence=1))
+    assert abs(core.velocity) == pytest.approx(limit)
+    rows = run(core, 1.5, 2.5, fresh(C.STOP, sequence=2))
+    assert np.max(np.abs(rows[:, 2])) <= limit + 1e-9
+    assert core.velocity == 0.0 and core.paused
+    # Released by a newer RESUME without a limit: back to the programmed speed.
+    run(core, 2.5, 5.0, fresh(C.RESUME, sequence=3))
+    assert not core.paused and abs(core.velocity) > limit
+
+
 def test_resume_sent_while_a_stop_line_is_asserted_does_not_release_later():
     core = RobotInterfaceCore(RobotInterfaceParams())
     run(core, 0.0, 0.3, fresh(sequence=1))
