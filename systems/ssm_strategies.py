@@ -35,6 +35,11 @@ that K_R. ``lead`` keeps the cap ahead of the stop test while the robot slows do
 (command link + interface poll + robot position path); the scenario refuses a shorter one
 (ssm_diagram/timing.py: cap_path_seconds).
 
+Known limitation of ``!SpeedScaling``: in dynamic mode its S uses the measured human speed, so
+a robot kept creeping beside a person who stands still is not covered when that person starts
+toward it within T_R; randomised campaigns (ssm-campaign) show contacts of up to 8 cm. The
+directional strategy's reachable set covers that case.
+
 ``!Directional {human_acceleration, velocity_uncertainty, scaling, min_speed, lead,
 cap_window}`` (dynamic mode only): App. D's closing speeds instead of the full speeds. For a
 human at p_h with velocity v_h and a robot circle at p_r with velocity v_r, u = (p_h - p_r)/D,
