@@ -181,6 +181,7 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
             kwargs={"stop": lambda: time.monotonic() > done_at[0]},
         ),
     ]
+    wall_start = time.time()
     for thread in threads:
         thread.start()
     start = time.monotonic()
@@ -208,8 +209,10 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     assert reports and reports[-1].paused  # silent SSM ⇒ STOP
     assert all(r.num_joints == 7 for r in reports)
     stamps = np.array([r.utime for r in reports])
-    # Stamps are on the host clock (not from 0): within seconds of now, however busy.
-    assert np.all(np.diff(stamps) > 0) and abs(stamps[-1] / 1e6 - time.time()) < 30.0
+    # Stamps are on the host clock (not from 0): inside the run's wall-clock interval.
+    wall_end = time.time()
+    assert np.all(np.diff(stamps) > 0)
+    assert wall_start - 1e-3 <= stamps[0] / 1e6 and stamps[-1] / 1e6 <= wall_end + 1e-3
 
 
 def test_scanner_emulator_and_bridge():
