@@ -37,33 +37,52 @@ def reference():
 
 @jit
 def argsort_stable(keys):
-    """Indices that sort keys (float64), equal keys in index order."""
+    """np.argsort(keys, kind="stable") for float64 keys without NaN.
+
+    Insertion sort on short runs, then bottom-up merges; the keys travel with
+    the indices, and equal keys keep index order.
+    """
     n = keys.size
     idx = np.arange(n)
-    tmp = np.empty(n, np.int64)
-    width = 1
+    k = keys.copy()
+    run = 16
+    for lo in range(0, n, run):
+        hi = min(lo + run, n)
+        for i in range(lo + 1, hi):
+            kv, iv = k[i], idx[i]
+            j = i - 1
+            while j >= lo and kv < k[j]:
+                k[j + 1] = k[j]
+                idx[j + 1] = idx[j]
+                j -= 1
+            k[j + 1] = kv
+            idx[j + 1] = iv
+    tk = np.empty(n)
+    ti = np.empty(n, np.int64)
+    width = run
     while width < n:
         for lo in range(0, n, 2 * width):
             mid = min(lo + width, n)
             hi = min(lo + 2 * width, n)
-            i, j, k = lo, mid, lo
+            i, j, o = lo, mid, lo
             while i < mid and j < hi:
-                if keys[idx[j]] < keys[idx[i]]:
-                    tmp[k] = idx[j]
+                if k[j] < k[i]:
+                    tk[o], ti[o] = k[j], idx[j]
                     j += 1
                 else:
-                    tmp[k] = idx[i]
+                    tk[o], ti[o] = k[i], idx[i]
                     i += 1
-                k += 1
+                o += 1
             while i < mid:
-                tmp[k] = idx[i]
+                tk[o], ti[o] = k[i], idx[i]
                 i += 1
-                k += 1
+                o += 1
             while j < hi:
-                tmp[k] = idx[j]
+                tk[o], ti[o] = k[j], idx[j]
                 j += 1
-                k += 1
-        idx, tmp = tmp, idx
+                o += 1
+        k, tk = tk, k
+        idx, ti = ti, idx
         width *= 2
     return idx
 

@@ -6,6 +6,7 @@ import numpy as np
 from occlusion_oracles import assert_same_result, random_scene
 import pytest
 
+from systems import kernel_tools
 from systems import occlusion_kernels as kernels
 from systems.occlusion_compute import _drop_straight_vertices, compute_occlusion
 from systems.occlusion_port import pack_occlusion_result
@@ -83,3 +84,12 @@ def test_component_labels_and_straight_vertices_match_the_reference():
         with kernels.reference():
             expected = _drop_straight_vertices(ring, eps)
         np.testing.assert_array_equal(_drop_straight_vertices(ring, eps), expected)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_shared_stable_argsort_is_numpys(seed):
+    rng = np.random.default_rng(seed)
+    for n in (0, 1, 15, 16, 17, 100, 1000):
+        keys = rng.integers(0, max(1, n // 4), size=n).astype(np.float64)  # many ties
+        keys[::7] += rng.random(keys[::7].size)
+        assert np.array_equal(kernel_tools.argsort_stable(keys), np.argsort(keys, kind="stable"))
