@@ -29,7 +29,8 @@ and ``!Directional`` (with ``scaling``) also send, every period, the largest cap
 minus a lead, and their stop test covers the speed the robot may really have: its measured
 speed and the reachable speed under the largest cap sent within ``cap_window``, which the
 latch state remembers (`LatchState.caps`). ``!Directional`` computes S from App. D's closing
-speeds and a bounded-acceleration reachable set of the person.
+speeds and a bounded-acceleration reachable set of the person; dynamic ``!SpeedScaling`` uses
+that reachable set with the person heading straight at the robot.
 
 Distances are centre-to-centre distances between a tracked object's centre and a robot circle's
 centre; the circles' `radius` fields are not used (C_H and C_R are the allowances for body size and

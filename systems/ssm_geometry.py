@@ -28,7 +28,9 @@ from systems.ssm_strategies import (
     closing_speeds,
     directional_separation,
     eq1_separation,
+    head_on_closing,
     honest_speeds,
+    reachable,
     scaled_cap,
     scales,
 )
@@ -116,8 +118,8 @@ def real_cap(
     body: np.ndarray, valid: np.ndarray, circles: np.ndarray, params, lead: float
 ) -> float:
     """The scaled cap of the valid human slots x robot circles (ssm_strategies.scaled_cap),
-    solved at D - lead: eq. (1) at the mode's K_H for !SpeedScaling, S_dir for !Directional;
-    -1 when not even v_r = 0 fits."""
+    solved at D - lead: S_ss for !SpeedScaling (eq. (1) at K_H in static mode, the head-on
+    reachable set in dynamic mode), S_dir for !Directional; -1 when not even v_r = 0 fits."""
     p = params
     strategy = p.effective_strategy
     F = formats.TRACK
@@ -128,6 +130,11 @@ def real_cap(
     distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
     if isinstance(strategy, Directional):
         closing = closing_speeds(p_h, v_h, p_r, circles[:, 2:4], np.inf, p, strategy)
+
+        def separation_at(v):
+            return directional_separation(closing, v, p, strategy)
+    elif reachable(strategy, p):
+        closing = head_on_closing(v_h, distances.shape, p, strategy)
 
         def separation_at(v):
             return directional_separation(closing, v, p, strategy)
@@ -173,6 +180,9 @@ def geometry(
     strategy = p.effective_strategy
     if isinstance(strategy, Directional):
         closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, p, strategy)
+        separations = directional_separation(closing, K_R[None, :], p, strategy)
+    elif reachable(strategy, p):
+        closing = head_on_closing(v_h, distances.shape, p, strategy)
         separations = directional_separation(closing, K_R[None, :], p, strategy)
     else:
         separations = apply_contact_floor(

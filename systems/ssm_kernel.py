@@ -1,7 +1,8 @@
 """The SSM controller's per-period arithmetic, compiled: input checks, eq. (1) per pair, the
 contact floor, the reachable speed, Appendix D contact quantities and the limiting pair; the
-strategies' scaled cap and directional separation (systems/ssm_strategies.py); and the whole
-occlusion input (`occlusion_into`: parse, virtual humans, their flags and limiting region).
+strategies' scaled cap, directional separation and head-on reachable set
+(systems/ssm_strategies.py); and the whole occlusion input (`occlusion_into`: parse, virtual
+humans, their flags and limiting region).
 
 One call of `assess_into` does what `systems.ssm_geometry` (the plain-numpy reference, and the
 test oracle of this module) does for the tracked-objects and robot-circles vectors, on valid
@@ -23,6 +24,7 @@ from systems.ssm_kernel_terms import (  # noqa: F401 - NO_FAULT, param_vector: t
     _COUNT,
     _DIRECTIONAL,
     _FIELDS,
+    _HEAD_ON,
     _HEADER,
     _HEALTHY,
     _ID,
@@ -45,6 +47,7 @@ from systems.ssm_kernel_terms import (  # noqa: F401 - NO_FAULT, param_vector: t
     _brake,
     _closing,
     _directional,
+    _head_on,
     _maximum,
     param_vector,
     scaled_cap_into,
@@ -176,6 +179,7 @@ def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
     static = p[0] > 0.5
     T_R = p[3]
     directional = p[_DIRECTIONAL] > 0.5
+    head_on = p[_HEAD_ON] > 0.5
     # K_R per circle: the reachable speed (dynamic) or robot_speed (static; a scaled cap
     # covers the measured speed too).
     K_R = np.empty(n)
@@ -242,6 +246,9 @@ def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
                 if directional:
                     c_h, V_h, c_r = _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R[j], p)
                     separation = _directional(p, K_R[j], c_h, V_h, c_r)
+                elif head_on:
+                    c_h, V_h = _head_on(vx, vy, p)
+                    separation = _directional(p, K_R[j], c_h, V_h, np.inf)
                 else:
                     separation = robot_outer[j] + human_outer
                     if p[14] > 0.5:
@@ -320,6 +327,7 @@ def _solve_real(tracks, robot, K, p, lead):
     cr = np.zeros(K * n)
     kind = np.zeros(K * n)
     directional = p[_DIRECTIONAL] > 0.5
+    head_on = p[_HEAD_ON] > 0.5
     static = p[0] > 0.5
     m = 0
     for k in range(K):
@@ -337,6 +345,10 @@ def _solve_real(tracks, robot, K, p, lead):
             if directional:
                 # The robot closes at most at the cap: c_r is clipped to v in the solve.
                 ch[m], vh[m], cr[m] = _closing(x, y, vx, vy, rx, ry, rvx, rvy, np.inf, p)
+                kind[m] = 1.0
+            elif head_on:
+                ch[m], vh[m] = _head_on(vx, vy, p)
+                cr[m] = np.inf
                 kind[m] = 1.0
             m += 1
     return scaled_cap_into(p, p[16], target[:m], kh[:m], ch[:m], vh[:m], cr[:m], kind[:m])

@@ -12,7 +12,7 @@ import numpy as np
 
 from systems import formats
 from systems.formats import StopReason
-from systems.ssm_strategies import BISECTION_STEPS, Directional, SlowZone, scales
+from systems.ssm_strategies import BISECTION_STEPS, Directional, SlowZone, reachable, scales
 
 # Parameter vector layout (`param_vector`).
 _PARAMS = (
@@ -42,6 +42,7 @@ _PARAMS = (
     "directional",
     "human_acceleration",
     "velocity_uncertainty",
+    "head_on",
 )
 _P = {name: i for i, name in enumerate(_PARAMS)}
 
@@ -66,8 +67,15 @@ _STALE_TRACKS = int(StopReason.STALE_TRACKS)
 _UNHEALTHY = int(StopReason.TRACKER_UNHEALTHY)
 _STALE_ROBOT = int(StopReason.STALE_ROBOT)
 _OVERSPEED = int(StopReason.OVERSPEED)
-_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY = (
-    _P[name] for name in ("scaled", "directional", "human_acceleration", "velocity_uncertainty")
+_SCALED, _DIRECTIONAL, _HUMAN_ACCELERATION, _VELOCITY_UNCERTAINTY, _HEAD_ON = (
+    _P[name]
+    for name in (
+        "scaled",
+        "directional",
+        "human_acceleration",
+        "velocity_uncertainty",
+        "head_on",
+    )
 )
 
 
@@ -75,12 +83,14 @@ def param_vector(params) -> np.ndarray:
     """The SsmControllerParams fields `assess_into` reads, as a float vector."""
     strategy = params.effective_strategy
     directional = isinstance(strategy, Directional)
+    reach = reachable(strategy, params)
     from_params = {
         "slow_margin": strategy.margin if isinstance(strategy, SlowZone) else 0.0,
         "scaled": float(scales(strategy)),
         "directional": float(directional),
-        "human_acceleration": strategy.human_acceleration if directional else 0.0,
-        "velocity_uncertainty": strategy.velocity_uncertainty if directional else 0.0,
+        "human_acceleration": strategy.human_acceleration if reach else 0.0,
+        "velocity_uncertainty": strategy.velocity_uncertainty if reach else 0.0,
+        "head_on": float(reach and not directional),
         "static": float(params.mode == "static"),
         "robot_separation_margin": (
             params.robot_margin if params.robot_margin_in_separation else 0.0
@@ -186,6 +196,13 @@ def _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R, p):
     if distance == 0.0:
         return V_h, V_h, K_R
     return -(vx * dx + vy * dy) / distance + e, V_h, (rvx * dx + rvy * dy) / distance
+
+
+@numba.njit(cache=True)
+def _head_on(vx, vy, p):
+    """ssm_strategies.head_on_closing for one person: (c_h, V_h); c_r is inf."""
+    c_h = max(math.sqrt(vx**2 + vy**2), p[13]) + p[_VELOCITY_UNCERTAINTY]
+    return c_h, _maximum(p[1], c_h)
 
 
 @numba.njit(cache=True)

@@ -14,31 +14,37 @@ would resume and some margin D - S is below ``margin``. S is StopOnly's: the slo
 credit in S, it only slows the robot early. The old spelling ``ssm.slow_margin`` /
 ``ssm.slow_speed_limit`` means the same.
 
-``!SpeedScaling {min_speed, lead, cap_window}`` (ISO/TS 15066 speed reduction): every tick the
-command's speed cap is the largest v_r <= v_max (the StopOnly cap) with
+``!SpeedScaling {min_speed, lead, cap_window, human_acceleration, velocity_uncertainty}``
+(ISO/TS 15066 speed reduction): every tick the command's speed cap is the largest v_r <= v_max
+(the StopOnly cap) with
 
-    S(K_H, v_r) <= D - lead    for every human-circle pair (and every virtual human),
+    S_ss(v_r) <= D - lead    for every human-circle pair (and every virtual human),
 
-where S is eq. (1) with the contact floor at K_R = v_r. S is nondecreasing in v_r (the robot
-terms v_r T_R + S_s(v_r), the brake time in the human term and the floor all are), so the
-largest such v_r is found by bisection, and it solves S(K_H, v_r) = D - lead for the limiting
-pair when it is below v_max. A cap below ``min_speed`` is a STOP (reason SEPARATION): it is
-what happens when even v_r = 0 is not safe, and a RESUME must carry a cap > 0.
+where S_ss is eq. (1) with the contact floor at K_R = v_r, and the human term is the mode's:
+
+* static mode: K_H (T_R + T_B) at K_H = human_speed, eq. (1) as it is;
+* dynamic mode: the reachable set of the person heading straight at the circle,
+  D_h = closure(c_h, a_h, V_h, T_R + T_B) (defined under ``!Directional`` below) with
+  c_h = max(|v_h|, human_speed_floor) + velocity_uncertainty and V_h = max(human_speed,
+  c_h): a person measured standing still can still start toward the robot at a_h within
+  T_R + T_B. The robot heads at the person at K_R (K_R T_R + S_s), as in eq. (1). S_ss is
+  never below eq. (1) at the measured speed (closure(c, ...) >= c H).
+
+S_ss is nondecreasing in v_r (the robot terms v_r T_R + S_s(v_r), the brake time in the human
+term and the floor all are), so the largest such v_r is found by bisection, and it solves
+S_ss(v_r) = D - lead for the limiting pair when it is below v_max. A cap below ``min_speed`` is
+a STOP (reason SEPARATION): it is what happens when even v_r = 0 is not safe, and a RESUME must
+carry a cap > 0.
 
 The cap only sets where the robot is going; the stop test stays honest about where it is. The
 robot reaches a lower cap only after the command latency and a deceleration ramp, and a cap
 sent a moment ago may still be in force, so the stop test (and the release after a stop) uses
 K_R = reachable_speed(v, cap = max(v_r, caps sent within ``cap_window``)) in dynamic mode, and
-max(v, that cap) in static mode, where v is the measured circle speed. STOP when any D < S at
-that K_R. ``lead`` keeps the cap ahead of the stop test while the robot slows down;
+max(v, that cap) in static mode, where v is the measured circle speed. STOP when any D < S_ss
+at that K_R. ``lead`` keeps the cap ahead of the stop test while the robot slows down;
 ``cap_window`` must cover the command path plus the age of the robot's measured speed
 (command link + interface poll + robot position path); the scenario refuses a shorter one
 (ssm_diagram/timing.py: cap_path_seconds).
-
-Known limitation of ``!SpeedScaling``: in dynamic mode its S uses the measured human speed, so
-a robot kept creeping beside a person who stands still is not covered when that person starts
-toward it within T_R; randomised campaigns (ssm-campaign) show contacts of up to 8 cm. The
-directional strategy's reachable set covers that case.
 
 ``!Directional {human_acceleration, velocity_uncertainty, scaling, min_speed, lead,
 cap_window}`` (dynamic mode only): App. D's closing speeds instead of the full speeds. For a
@@ -128,7 +134,7 @@ class SlowZone:
 
 @dataclasses.dataclass
 class SpeedScaling:
-    """Tag !SpeedScaling: the cap is the largest v_r with S(K_H, v_r) <= D - lead."""
+    """Tag !SpeedScaling: the cap is the largest v_r with S_ss(v_r) <= D - lead."""
 
     min_speed: float = 0.02
     """A cap below this (m/s) is a STOP."""
@@ -136,9 +142,13 @@ class SpeedScaling:
     """The cap is solved at D - lead (m), ahead of the honest stop test."""
     cap_window: float = 0.15
     """Caps sent within this (s) may still be in force: the stop test covers the largest."""
+    human_acceleration: float = 4.0
+    """Dynamic mode: a_h (m/s²) of the human reachable set, as !Directional's."""
+    velocity_uncertainty: float = 0.2
+    """Dynamic mode: added to the measured human speed (m/s): tracker noise and lag."""
 
     def validate(self, where: str = "strategy") -> "SpeedScaling":
-        _check_fields(self, where, positive=("min_speed",))
+        _check_fields(self, where, positive=("min_speed", "human_acceleration"))
         return self
 
 
@@ -260,8 +270,33 @@ def closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy: Directional) -> Cl
     return Closing(np.where(coincident, V_h, c_h), np.array(V_h), np.where(coincident, K_R, c_r))
 
 
-def directional_separation(closing: Closing, K_R, params, strategy: Directional) -> np.ndarray:
-    """S_dir per pair (module docstring) at robot speed K_R (broadcasts with the pairs)."""
+def reachable(strategy, params) -> bool:
+    """Whether the strategy's human term is the reachable set (S_dir's D_h): !Directional,
+    and !SpeedScaling in dynamic mode."""
+    return isinstance(strategy, Directional) or (
+        isinstance(strategy, SpeedScaling) and params.mode == "dynamic"
+    )
+
+
+def head_on_closing(v_h, shape, params, strategy: SpeedScaling) -> Closing:
+    """!SpeedScaling's dynamic-mode closing bounds: every person heading straight at every
+    circle (c_h = V_h = max(|v_h|, human_speed_floor) + velocity_uncertainty, V_h at least
+    human_speed) and the robot heading at the person (c_r = inf: clipped to K_R in S_dir).
+
+    v_h: (K, 2); shape: (K, 4), the pairs'. Returns (K, 4) arrays."""
+    speed = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), params.human_speed_floor)
+    c_h = speed + strategy.velocity_uncertainty
+    V_h = np.maximum(params.human_speed, c_h)
+    return Closing(
+        np.array(np.broadcast_to(c_h[:, None], shape)),
+        np.array(np.broadcast_to(V_h[:, None], shape)),
+        np.full(shape, np.inf),
+    )
+
+
+def directional_separation(closing: Closing, K_R, params, strategy) -> np.ndarray:
+    """S_dir per pair (module docstring) at robot speed K_R (broadcasts with the pairs); with
+    `head_on_closing`, !SpeedScaling's dynamic-mode S_ss."""
     p = params
     K_R = np.broadcast_to(np.asarray(K_R, float), closing.human.shape)
     programmed = p.brake_speed == "programmed"

@@ -22,7 +22,13 @@ from experiments import safety_campaign
 from experiments.campaign_report import mean_interval, wilson
 from experiments.campaign_run import CampaignSettings, run_campaign
 from experiments.campaign_store import SCHEMA, CampaignStore
-from experiments.campaign_trials import STRATEGIES, apply_overrides, check_strategy
+from experiments.campaign_trials import (
+    STRATEGIES,
+    TrialSpec,
+    apply_overrides,
+    check_strategy,
+    run_row,
+)
 from experiments.scenario_generator import (
     FAMILIES,
     K_H,
@@ -306,3 +312,14 @@ def test_campaign_cli_refuses_bad_usage(argv, capsys):
     assert safety_campaign.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+@pytest.mark.parametrize("seed", [138, 986])
+def test_speed_scaling_keeps_clear_of_the_campaign_seeds_that_once_made_contact(seed):
+    """Two within-envelope trials where measured-speed scaling went 6-8 cm inside the contact
+    threshold (a person passing by who turns toward a robot creeping beside them): the head-on
+    reachable set keeps them clear."""
+    row = run_row(TrialSpec(seed, "speed_scaling", STRATEGIES["speed_scaling"], 20.0))
+    assert row["family"] == "pass_then_turn" and not row["outside_envelope"]
+    assert row["verdict"] == "pass", row
+    assert row["margin_m"] > 0.0

@@ -208,7 +208,11 @@ def test_compiled_region_distances_equal_the_numpy_reference(R, V, data):
 
 def _with_strategy(draw, params, t):
     """params with a strategy drawn for its mode, and a latch's cap history."""
-    choices = [StopOnly(), SpeedScaling(), SpeedScaling(lead=0.0, min_speed=0.3)]
+    choices = [
+        StopOnly(),
+        SpeedScaling(),
+        SpeedScaling(lead=0.0, min_speed=0.3, human_acceleration=1.5, velocity_uncertainty=0.0),
+    ]
     if params.mode == "dynamic":
         choices += [Directional(), Directional(scaling=False, velocity_uncertainty=0.0)]
     strategy = draw(st.sampled_from(choices)) if params.slow_margin == 0 else StopOnly()

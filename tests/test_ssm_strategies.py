@@ -22,6 +22,7 @@ from systems.ssm_strategies import (
     closure,
     directional_separation,
     eq1_separation,
+    head_on_closing,
     push_cap,
     recent_cap,
     scaled_cap,
@@ -67,37 +68,54 @@ RELEASED = LatchState(False, math.nan, ())  # running, nothing sent within the c
 # Speed scaling, by hand
 
 
+def speed_scaling_separation(params, human_speed, v):
+    """S_ss of one person moving at human_speed (any direction) at robot speed v."""
+    strategy = params.strategy
+    if params.mode == "static":
+        return float(eq1_separation(params.human_speed, v, params))
+    closing = head_on_closing(np.array([[human_speed, 0.0]]), (1, 1), params, strategy)
+    return float(directional_separation(closing, v, params, strategy)[0, 0])
+
+
 def test_speed_scaling_cap_solves_s_equals_d_by_hand():
-    """Dynamic, brake model, C = C_H + C_R: S(K_H, v) = v T_R + v²/2A + C_R + K_H (T_R + v/A) +
-    C_H, so with K_H = 1, T_R = 0.41, A = 5: S = v²/10 + 0.61 v + 1.56. At D - lead = S(0.3)
-    the cap is 0.3 m/s, and the honest stop test (robot at rest, reachable speed 0.3) holds."""
-    params = dynamic(strategy=SpeedScaling(lead=0.1))
-    S_03 = 0.3**2 / 10 + 0.61 * 0.3 + 1.56
+    """Dynamic, brake model, C = C_H + C_R, a person walking past at 1 m/s (no velocity
+    uncertainty, a_h = 4, V_h = K_H = 2). The head-on reachable set closes
+    c t* + a t*²/2 + V (H - t*) with t* = (V - c)/a = 0.25 < H = T_R + v/A, which is
+    2 H - 0.125. So S_ss(v) = v T_R + v²/2A + C_R + C_H + 2 (T_R + v/A) - 0.125
+    = v²/10 + 0.81 v + 1.845 (T_R = 0.41, A = 5), and at D - lead = S_ss(0.3) the cap is
+    0.3 m/s, and the honest stop test (robot at rest, reachable speed 0.3) holds."""
+    params = dynamic(strategy=SpeedScaling(lead=0.1, velocity_uncertainty=0.0))
+    S_03 = 0.3**2 / 10 + 0.81 * 0.3 + 1.845
     distance = S_03 + 0.1
     core = SsmControllerCore(params, 1)
     d, latch = core.evaluate(
         0.0,
-        pack(0.0, [(0.0, distance, 1.0, 0.0)]),  # walking past at 1 m/s: K_H = 1
+        pack(0.0, [(0.0, distance, 1.0, 0.0)]),  # walking past at 1 m/s
         formats.pack_robot_circles(0.0, True, circles_at()),
         RELEASED,
     )
     assert (d.command, d.reason) == (Command.RESUME, StopReason.NONE)
     assert d.speed_limit == pytest.approx(0.3, abs=1e-12)
-    assert float(eq1_separation(1.0, d.speed_limit, params)) <= distance - 0.1
-    assert float(eq1_separation(1.0, d.speed_limit, params)) == pytest.approx(S_03, abs=1e-12)
+    assert speed_scaling_separation(params, 1.0, d.speed_limit) <= distance - 0.1
+    assert speed_scaling_separation(params, 1.0, d.speed_limit) == pytest.approx(S_03, abs=1e-12)
     # The robot at rest can reach the cap within T_R + T_B: S at 0.3 is what the test used.
     np.testing.assert_allclose(d.separations[0], S_03, atol=1e-12)
     assert latch.caps[-1] == (0.0, d.speed_limit)
+    # Never below eq. (1) at the measured speed.
+    for v in (0.0, 0.1, 0.3, 0.5):
+        assert speed_scaling_separation(params, 1.0, v) > float(eq1_separation(1.0, v, params))
 
 
 def test_speed_scaling_full_cap_when_far_and_stop_when_even_zero_is_unsafe():
+    """A person standing still is charged the reachable set: at rest, with the default
+    velocity uncertainty 0.2 m/s, H = T_R = 0.41 < t* = 0.45, so S_ss(0) = C + 0.2 H + 2 H²."""
     params = dynamic(strategy=SpeedScaling())
     core = SsmControllerCore(params, 1)
     robot = formats.pack_robot_circles(0.0, True, circles_at())
     far, _ = core.evaluate(0.0, pack(0.0, [(0.0, 5.0, 0.0, 0.0)]), robot, RELEASED)
     assert (far.command, far.speed_limit) == (Command.RESUME, 0.5)
-    S_0 = float(eq1_separation(0.0, 0.0, params))  # the contact floor at rest: 1.15
-    assert S_0 == pytest.approx(1.15)
+    S_0 = speed_scaling_separation(params, 0.0, 0.0)
+    assert S_0 == pytest.approx(1.15 + 0.2 * 0.41 + 2.0 * 0.41**2)
     near, latch = core.evaluate(
         0.0, pack(0.0, [(0.0, S_0 + 0.1 - 1e-6, 0.0, 0.0)]), robot, RELEASED
     )
@@ -113,7 +131,7 @@ def test_speed_scaling_stop_test_covers_the_speed_the_robot_still_has():
     """A robot at 0.5 m/s when the cap drops to 0.3 is still at 0.5: S at 0.5 must hold."""
     params = dynamic(strategy=SpeedScaling(lead=0.0))
     core = SsmControllerCore(params, 1)
-    S = lambda v: float(eq1_separation(0.0, v, params))
+    S = lambda v: speed_scaling_separation(params, 0.0, v)
     distance = 0.5 * (S(0.3) + S(0.5))  # the cap fits 0.3 < v < 0.5, the robot's 0.5 does not
     d, _ = core.evaluate(
         0.0,
@@ -129,7 +147,7 @@ def test_speed_scaling_covers_the_caps_sent_within_the_window():
     """At rest, with 0.5 m/s sent 0.1 s ago, the robot may be speeding up toward 0.5."""
     params = dynamic(strategy=SpeedScaling(lead=0.0, cap_window=0.15))
     core = SsmControllerCore(params, 1)
-    S = lambda v: float(eq1_separation(0.0, v, params))
+    S = lambda v: speed_scaling_separation(params, 0.0, v)
     distance = 0.5 * (S(0.2) + S(0.5))
     args = (
         pack(1.0, [(0.0, distance, 0.0, 0.0)]),
@@ -144,6 +162,85 @@ def test_speed_scaling_covers_the_caps_sent_within_the_window():
     unknown = LatchState(False, math.nan, None)  # unreadable memory: the full cap
     d, _ = core.evaluate(1.0, *args, unknown)
     assert d.command == Command.STOP
+
+
+def _lunge_closest(d0, v_h, a_h, V_h, K_R, T_R, A, steps=400):
+    """The closest approach, until the robot has stopped, of a person starting at (0, d0)
+    with velocity v_h who accelerates at a_h straight at a robot point that starts at the
+    origin and moves along +y at K_R for T_R, then brakes at A to rest."""
+    T_B = K_R / A
+    H = T_R + T_B
+    dt = H / steps
+    x, y = 0.0, d0
+    vx, vy = v_h
+    closest = d0
+    for k in range(steps):
+        t1 = (k + 1) * dt
+        robot_y = K_R * min(t1, T_R) + (
+            K_R * (t1 - T_R) - 0.5 * A * (t1 - T_R) ** 2 if t1 > T_R else 0.0
+        )
+        ux, uy = -x, robot_y - y
+        norm = math.hypot(ux, uy) or 1.0
+        nvx, nvy = vx + a_h * ux / norm * dt, vy + a_h * uy / norm * dt
+        speed = math.hypot(nvx, nvy)
+        if speed > V_h:
+            nvx, nvy = nvx * V_h / speed, nvy * V_h / speed
+        x, y = x + 0.5 * (vx + nvx) * dt, y + 0.5 * (vy + nvy) * dt
+        vx, vy = nvx, nvy
+        closest = min(closest, math.hypot(x, y - robot_y))
+    return closest
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.floats(0.5, 5.0),
+    st.floats(0.0, 2.0),
+    st.floats(-math.pi, math.pi),
+    st.floats(0.0, 0.5),
+    st.sampled_from([0.0, 0.2]),
+)
+def test_a_speed_scaled_robot_is_never_reached_by_a_person_who_lunges(d0, speed, angle, v, e):
+    """Dynamic speed scaling, by simulation: a person at (0, d0) with any velocity (including
+    standing still) who then accelerates at a_h straight at the robot, and a robot point at
+    speed v heading at them at the cap for T_R and then braking at A: if the controller lets
+    the robot run (RESUME), the pair stays at least C_H + C_R apart until the robot stops."""
+    strategy = SpeedScaling(lead=0.0, velocity_uncertainty=e)
+    params = dynamic(strategy=strategy, brake_speed="measured", max_robot_speed=1.0)
+    v_h = (speed * math.cos(angle), speed * math.sin(angle))
+    core = SsmControllerCore(params, 1)
+    d, _ = core.evaluate(
+        0.0,
+        pack(0.0, [(0.0, d0, *v_h)]),
+        formats.pack_robot_circles(0.0, True, circles_at(vy=v)),
+        LatchState(False, math.nan, ((0.0, v),)),
+    )
+    if d.command != Command.RESUME:
+        return
+    K_R = float(reachable_speed(v, params, max(v, d.speed_limit)))
+    V_h = max(params.human_speed, speed + e)
+    closest = _lunge_closest(
+        d0, v_h, strategy.human_acceleration, V_h, K_R, params.reaction_time, params.deceleration
+    )
+    assert closest >= params.human_margin + params.robot_margin - 1e-6
+
+
+def test_the_old_measured_speed_scaling_let_a_lunging_person_reach_the_robot():
+    """The case the head-on reachable set closes: a person standing 1.2 m beyond the contact
+    floor of a robot at 0.5 m/s. Eq. (1) at the measured speed 0 lets it run; a lunge at
+    a_h = 4 m/s² then reaches the contact threshold before the robot stops."""
+    params = dynamic(strategy=SpeedScaling(lead=0.0), brake_speed="measured")
+    floor = float(eq1_separation(0.0, 0.5, params))
+    d0 = floor + 0.05
+    closest = _lunge_closest(d0, (0.0, 0.0), 4.0, 2.0, 0.5, params.reaction_time, 5.0)
+    assert closest < params.human_margin + params.robot_margin  # eq. (1) at v_h = 0 is not safe
+    core = SsmControllerCore(params, 1)
+    d, _ = core.evaluate(
+        0.0,
+        pack(0.0, [(0.0, d0, 0.0, 0.0)]),
+        formats.pack_robot_circles(0.0, True, circles_at(vy=0.5)),
+        LatchState(False, math.nan, ((0.0, 0.5),)),
+    )
+    assert (d.command, d.reason) == (Command.STOP, StopReason.SEPARATION)
 
 
 def test_cap_history_keeps_the_largest_cap_of_the_window():
@@ -422,15 +519,18 @@ def test_a_scaled_resume_always_holds_the_honest_separation(scene):
 
         def S(v):
             return directional_separation(closing, v, params, strategy)
-    else:
-        K_H = (
-            np.full(K, params.human_speed)
-            if params.mode == "static"
-            else np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2)
-        )
+    elif params.mode == "dynamic":  # speed scaling: the head-on reachable set
+        closing = head_on_closing(v_h, (K, 4), params, strategy)
+        K_H = np.broadcast_to(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2)[:, None], (K, 4))
 
         def S(v):
-            return eq1_separation(np.broadcast_to(K_H[:, None], (K, 4)), v, params)
+            S_ss = directional_separation(closing, v, params, strategy)
+            assert np.all(S_ss >= eq1_separation(K_H, v, params))  # never below eq. (1)
+            return S_ss
+    else:
+
+        def S(v):
+            return eq1_separation(np.full((K, 4), params.human_speed), v, params)
 
     if np.any(S(0.0) > distances - strategy.lead + 1e-12):
         assert d.command == Command.STOP
