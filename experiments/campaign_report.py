@@ -7,8 +7,10 @@ writes, next to it (or into --out):
   at most K_H) and one for those outside it: trials, error rows, contact violations with the
   Wilson 95 % interval of their rate, the lowest margin (min distance while moving minus the
   contact threshold C_H + C_R; negative is a contact), the mean throughput kept and the mean
-  idle fraction, each with its Student-t 95 % interval over the trials. Then the same per
-  strategy and scenario family (within the envelope);
+  idle fraction and the share of the time somebody was within the contact threshold, each
+  with its Student-t 95 % interval over the trials. Then the same per strategy and scenario
+  family (within the envelope), and each strategy's throughput kept minus stop_only's on the
+  same seeds (within the envelope);
 * ``frontier.png``: the safety-productivity frontier, mean throughput kept against the lowest
   margin, one point per strategy and family (within the envelope);
 * ``margins.png``: the distribution of the margins per strategy (within the envelope).
@@ -81,6 +83,7 @@ def group_stats(rows: pd.DataFrame) -> dict:
         "lowest_margin_m": float(m.min()) if m.size else math.nan,
         "throughput_kept": mean_interval(judged["throughput_kept"]),
         "idle_fraction": mean_interval(judged["idle_fraction"], 0.0, 1.0),
+        "within_contact_fraction": mean_interval(judged["within_contact_fraction"], 0.0, 1.0),
         "margins": m,
     }
 
@@ -109,6 +112,7 @@ def _row_cells(s: dict) -> list[str]:
         "n/a" if not math.isfinite(s["lowest_margin_m"]) else f"{s['lowest_margin_m']:.3f}",
         _mean_ci(s["throughput_kept"]),
         _mean_ci(s["idle_fraction"]),
+        _mean_ci(s["within_contact_fraction"]),
     ]
 
 
@@ -119,7 +123,10 @@ HEADER = [
     "lowest margin (m)",
     "throughput kept (95 % CI)",
     "idle fraction (95 % CI)",
+    "within contact (95 % CI)",
 ]
+BASELINE = "stop_only"
+"""The strategy the others are compared with, seed by seed."""
 
 
 def _table(first: list[str], body: list[list[str]]) -> list[str]:
@@ -147,6 +154,29 @@ def family_table(rows: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def paired_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per strategy other than BASELINE: its throughput kept minus BASELINE's on the seeds
+    both judged within the envelope, (mean, low, high) with the Student-t 95 % interval."""
+    within = rows[~rows["outside_envelope"].astype(bool) & (rows["verdict"] != VERDICT_ERROR)]
+    kept = within.pivot_table(
+        index="seed", columns="strategy", values="throughput_kept", aggfunc="first"
+    )
+    if BASELINE not in kept:
+        return pd.DataFrame()
+    out = []
+    for strategy in sorted(c for c in kept.columns if c != BASELINE):
+        both = kept[[strategy, BASELINE]].dropna()
+        difference = both[strategy] - both[BASELINE]
+        out.append(
+            {
+                "strategy": strategy,
+                "seeds": len(both),
+                "difference": mean_interval(difference, -math.inf, math.inf),
+            }
+        )
+    return pd.DataFrame(out)
+
+
 def markdown(rows: pd.DataFrame, source: str) -> str:
     """The report's Markdown text."""
     lines = [
@@ -157,7 +187,10 @@ def markdown(rows: pd.DataFrame, source: str) -> str:
             f"{rows['strategy'].nunique()} strategies. Margin = min distance while moving - "
             "contact threshold (C_H + C_R); a negative margin is a contact. Violations are the "
             "trials in which the robot moved below the contact threshold (or could have, in a "
-            "data gap). Intervals: Wilson for the violation rate, Student-t for the means."
+            "data gap). Intervals: Wilson for the violation rate, Student-t for the means. "
+            "Within contact: the share of the time after the release at which somebody was "
+            "within C_H + C_R of a robot point, when no strategy may move the robot; "
+            "throughput kept is at most about 1 minus it."
         ),
         "",
         "## Per strategy",
@@ -170,6 +203,21 @@ def markdown(rows: pd.DataFrame, source: str) -> str:
     by_family = family_table(rows)
     body = [[r.strategy, r.family, *_row_cells(r._asdict())] for r in _tuples(by_family)]
     lines += _table(["strategy", "family"], body)
+    paired = paired_table(rows)
+    if len(paired):
+        lines += [
+            "",
+            f"## Against {BASELINE} on the same seeds (within the envelope)",
+            "",
+            f"| strategy | seeds | throughput kept minus {BASELINE}'s (95 % CI, points) |",
+            "|---|---|---|",
+        ]
+        for r in _tuples(paired):
+            mean, low, high = r.difference
+            lines.append(
+                f"| {r.strategy} | {r.seeds} | {100 * mean:+.1f} [{100 * low:+.1f}, "
+                f"{100 * high:+.1f}] |"
+            )
     errors = rows[rows["verdict"] == VERDICT_ERROR]
     if len(errors):
         lines += ["", "## Error rows", ""]

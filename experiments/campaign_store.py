@@ -46,6 +46,8 @@ SCHEMA = pa.schema(
         ("no_human_cycle_time_s", pa.float64()),
         ("throughput_kept", pa.float64()),
         ("idle_fraction", pa.float64()),
+        ("people_present_fraction", pa.float64()),
+        ("within_contact_fraction", pa.float64()),
         ("stops", pa.int64()),
         ("sim_seconds", pa.float64()),
         ("wall_seconds", pa.float64()),

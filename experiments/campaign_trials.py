@@ -131,6 +131,8 @@ def summary_columns(generated, summary: dict) -> dict:
         "no_human_cycle_time_s": work.get("no_human_cycle_time_s"),
         "throughput_kept": work.get("throughput_kept"),
         "idle_fraction": work.get("idle_fraction"),
+        "people_present_fraction": work.get("people_present_fraction"),
+        "within_contact_fraction": work.get("within_contact_fraction"),
         "stops": int(summary["stops"]),
         "sim_seconds": float(summary["sim_seconds"]),
         "error": None,

@@ -23,6 +23,15 @@ log sample at which the interface is not paused) and the end of the trial t_e:
 * ``idle_fraction``: the share of the samples after the release at which the robot is at rest
   (no robot point faster than the verdict's moving_speed) other than in a task dwell: the time
   SSM stops and holds it (a reversal at a rail end adds a sample per leg).
+
+How much of the loss no strategy can avoid (:func:`exposure`), over the same samples after the
+release, from the true least distance between any person and any robot point:
+
+* ``people_present_fraction``: the share at which someone is in the cell;
+* ``within_contact_fraction``: the share at which someone is within the contact threshold
+  C_H + C_R of a robot point. The robot may not move then under any strategy (it would be a
+  contact violation), so throughput_kept is at most about 1 minus it, on the path the robot
+  took.
 """
 
 import numpy as np
@@ -85,6 +94,22 @@ def productivity(
     idle = at_rest & ~(np.asarray(dwelling, float)[after] > 0.5)
     out["idle_fraction"] = float(idle.mean()) if idle.size else None
     return out
+
+
+def exposure(
+    t: np.ndarray, paused: np.ndarray, distance: np.ndarray, contact: float, nobody: float
+) -> dict:
+    """The module docstring's exposure figures; None before a release (or with no samples).
+    distance: the least person-robot distance per sample, NaN or >= `nobody` when nobody is
+    in the cell."""
+    released = np.flatnonzero(np.asarray(paused, float) < 0.5)
+    if not released.size or not np.asarray(t).size:
+        return {"people_present_fraction": None, "within_contact_fraction": None}
+    d = np.asarray(distance, float)[released[0] :]
+    return {
+        "people_present_fraction": float((d < nobody).mean()),
+        "within_contact_fraction": float((d < contact).mean()),
+    }
 
 
 def task_name(params: RobotInterfaceParams) -> str:

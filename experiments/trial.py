@@ -23,7 +23,7 @@ from experiments import cli
 from experiments.events import detect_events, trial_verdict
 from experiments.formatting import jsonable, num
 from experiments.plots import plot_trial
-from experiments.productivity import productivity, task_name
+from experiments.productivity import exposure, productivity, task_name
 from experiments.timeseries import write_timeseries
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
 from ssm_diagram.scenario import Scenario
@@ -263,6 +263,13 @@ def productivity_summary(scenario: Scenario, series: dict) -> dict | None:
             series.get("robot_speed", np.abs(series["tcp_velocity"])),
             scenario.verdict.moving_speed,
             no_human_cycle(scenario.interface),
+        ),
+        **exposure(
+            series["t"],
+            series["paused"],
+            series["distance"],
+            contact_threshold(scenario),
+            NO_PERSON_DISTANCE,
         ),
     }
 

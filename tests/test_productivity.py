@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.productivity import arrival_times, productivity
+from experiments.productivity import arrival_times, exposure, productivity
 from experiments.trial import run_trial
 from ssm_diagram.scenario import load_scenario
 from systems.people import PersonConfig
@@ -74,6 +74,17 @@ def test_dwells_are_work_not_idle_and_short_runs_say_nothing():
     assert out["throughput_kept"] is None and out["idle_fraction"] is None
 
 
+def test_exposure_counts_the_samples_after_the_release_by_hand():
+    t = np.arange(10) * 0.1
+    paused = np.array([1, 1, 0, 0, 0, 0, 0, 0, 0, 0], float)
+    nan = np.nan
+    distance = np.array([0.1, 0.1, nan, 1000.0, 2.0, 1.0, 1.1, 1.15, 3.0, nan])
+    out = exposure(t, paused, distance, 1.15, 1000.0)
+    # After the release: 8 samples, 5 with somebody in view, 2 of them closer than 1.15 m.
+    assert out == {"people_present_fraction": 5 / 8, "within_contact_fraction": 2 / 8}
+    assert exposure(t, np.ones(10), distance, 1.15, 1000.0)["within_contact_fraction"] is None
+
+
 def pick_and_place(people, duration=12.0):
     overrides = (
         "{interface: {start_position: 0.0, task: !PickAndPlace "
@@ -98,6 +109,7 @@ def test_a_no_human_pick_and_place_trial_counts_the_hand_computed_cycles():
     assert work["mean_cycle_time_s"] == pytest.approx(7.3, abs=0.03)
     assert work["throughput_kept"] == pytest.approx(1.0, abs=0.01)
     assert work["idle_fraction"] < 0.02
+    assert (work["people_present_fraction"], work["within_contact_fraction"]) == (0.0, 0.0)
     assert summary["verdict"] == "pass" and summary["stops"] == 0
 
 
@@ -118,3 +130,7 @@ def test_a_person_standing_by_the_rail_costs_throughput():
     assert work["arrivals"] <= 2
     assert work["throughput_kept"] < 0.6
     assert work["idle_fraction"] > 0.4
+    # Standing 1.6 m from the rail: in view most of the run, inside the contact threshold
+    # (1.15 m) of the gripper's circle for part of it, and the robot held all that time.
+    assert work["people_present_fraction"] > 0.6
+    assert 0.0 < work["within_contact_fraction"] < work["idle_fraction"]

@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 
 from experiments import safety_campaign
-from experiments.campaign_report import mean_interval, wilson
+from experiments.campaign_report import markdown, mean_interval, paired_table, wilson
 from experiments.campaign_run import CampaignSettings, run_campaign
 from experiments.campaign_store import SCHEMA, CampaignStore
 from experiments.campaign_trials import (
@@ -155,6 +155,52 @@ def test_wilson_and_t_intervals_against_hand_computed_values():
     assert mean_interval([0.1, 0.9, 0.95], 0.0, 1.0)[2] == 1.0  # and the idle fraction at 1
 
 
+def test_the_paired_comparison_uses_the_same_seeds_within_the_envelope():
+    rows = pd.DataFrame(
+        {
+            "seed": [1, 1, 2, 2, 3, 3, 4],
+            "strategy": ["stop_only", "directional"] * 3 + ["directional"],
+            "outside_envelope": [False] * 4 + [True, True, False],
+            "verdict": ["pass"] * 7,
+            "throughput_kept": [0.4, 0.6, 0.5, 0.6, 0.1, 0.9, 0.9],
+        }
+    )
+    (row,) = paired_table(rows).itertuples()
+    # Seeds 1 and 2 only (3 is outside, 4 has no stop_only row): +0.2 and +0.1.
+    assert row.strategy == "directional" and row.seeds == 2
+    assert row.difference[0] == pytest.approx(0.15)
+    half = 12.7062047 * 0.05  # t(0.975, 1) * s / sqrt(n), s = 0.0707, n = 2
+    assert row.difference[1] == pytest.approx(0.15 - half, abs=1e-6)
+    assert paired_table(rows[rows["strategy"] != "stop_only"]).empty
+
+
+def test_the_report_shows_the_exposure_and_the_paired_comparison():
+    base = {
+        "family": "crossing",
+        "outside_envelope": False,
+        "verdict": "pass",
+        "violation": False,
+        "min_distance_while_moving_m": 2.0,
+        "margin_m": 0.85,
+        "idle_fraction": 0.3,
+    }
+    rows = pd.DataFrame(
+        [
+            base | {"seed": s, "strategy": k, "throughput_kept": kept, "within_contact_fraction": w}
+            for s, k, kept, w in (
+                (1, "stop_only", 0.4, 0.2),
+                (2, "stop_only", 0.5, 0.3),
+                (1, "directional", 0.6, 0.2),
+                (2, "directional", 0.6, 0.3),
+            )
+        ]
+    )
+    text = markdown(rows, "test")
+    assert "within contact (95 % CI)" in text
+    assert "| stop_only | within | 2 | 0 | 0 / 2" in text and "25.0 % [" in text
+    assert "| directional | 2 | +15.0 [" in text
+
+
 def test_a_campaign_directory_keeps_its_settings(tmp_path):
     store = CampaignStore(tmp_path)
     settings = {"duration": 3.0, "tracker": "oracle", "outside_share": 0.1, "strategies": TWO}
@@ -237,6 +283,8 @@ def test_campaign_rows_resume_after_an_interruption_and_error_rows(cluster, tmp_
     # Not vacuous: somebody came within S and the robot stopped for them.
     assert judged["stops"].sum() >= 1 and judged["margin_m"].min() < 2.0
     assert judged["idle_fraction"].between(0, 1).all()
+    assert judged["within_contact_fraction"].between(0.0, 1.0).all()
+    assert (judged["people_present_fraction"] >= judged["within_contact_fraction"]).all()
     for row in judged.itertuples():
         draws = json.loads(row.draws)
         assert draws["family"] == row.family and len(draws["people"]) == row.people
