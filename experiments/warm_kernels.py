@@ -1,13 +1,37 @@
 """Compiles the numba kernels into their on-disk cache (run once, by ``make``'s install step).
 
 The first process on a machine that uses a compiled kernel compiles it; this
-runs each kernel through the same code paths as a trial (the occlusion
-computation, the laser tracker, the simulated scanners, the SSM controller,
-the robot interface, the robot kinematics and circles, the people and the oracle
-tracker), so that the first
-``make test`` or ``make demo`` only loads them.
+runs each kernel through the same code paths as a trial, so that the first
+``make test`` or ``make demo`` only loads them. Nearly all of its time is
+numba compiling; the kernels fall into groups that share no kernel, compiled
+in parallel processes (one per core, up to one per group):
+
+- occlusion: the occlusion computation (in one call and step by step) and the
+  simulated scanners;
+- tracker: the laser tracker;
+- controller: a short oracle trial (the SSM controller, the robot interface,
+  the robot kinematics and circles, the people and the oracle tracker).
+
+A short laser trial runs last, once the groups have written their caches: it
+compiles the few kernels only the laser pipeline calls (the SSM controller's
+occlusion terms, the occlusion port) and loads the rest.
+
+Numba writes a kernel's cache index whole, but two processes adding
+*different* specializations of one kernel at the same time could pair one's
+index entry with the other's code; the groups share only
+``kernel_tools.argsort_stable``, which both compile for the same argument
+types. ``--cold`` compiles into a fresh temporary cache (the project's caches
+are left alone) and prints the seconds per group: the install step's figure
+on a fresh clone.
 """
 
+import argparse
+import concurrent.futures
+import multiprocessing
+import os
+import shutil
+import sys
+import tempfile
 import time
 
 from experiments.bench import benchmark_occlusion, benchmark_tracker
@@ -22,26 +46,88 @@ from systems.laser_scanner import (
 )
 
 
-def warm() -> float:
-    """Runs every compiled kernel once; returns the seconds it took."""
-    start = time.perf_counter()
+def _occlusion() -> None:
     benchmark_occlusion(iterations=2)
     benchmark_occlusion(iterations=2, one_call=False)  # the path of the scenes it declines
-    benchmark_tracker(2, num_ticks=4)
     params = LaserScannerParams()
     scene = prepare_static_scene(params, [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]])
     cast_rays_static(scene, [[1.0, 0.0, 0.1]], params.max_range)
     simulate_scan(params, [[1.0, 0.0, 0.1]], [], scan_rng(0, 0), scene)
-    # The SSM controller's and the robot interface's kernels, in a short laser trial;
-    # the kinematics', robot circles', people's and oracle tracker's in a short oracle trial.
-    for name in ("static_iso13855", "static_iso13855_oracle"):
-        ssm = make_ssm_diagram(load_scenario(name, "{duration: 0.5}"))
-        ssm.create_simulator().AdvanceTo(0.5)
-    return time.perf_counter() - start
 
 
-def main() -> int:
-    print(f"compiled kernels ready in {warm():.1f} s")
+def _tracker() -> None:
+    benchmark_tracker(2, num_ticks=4)
+
+
+def _trial(name: str) -> None:
+    ssm = make_ssm_diagram(load_scenario(name, "{duration: 0.5}"))
+    ssm.create_simulator().AdvanceTo(0.5)
+
+
+GROUPS = {
+    "occlusion": _occlusion,
+    "tracker": _tracker,
+    "controller": lambda: _trial("static_iso13855_oracle"),
+}
+LAST = {"laser trial": lambda: _trial("static_iso13855")}
+
+
+def _run(name: str) -> tuple[str, float]:
+    """Runs one group (in a worker process); its name and seconds."""
+    start = time.perf_counter()
+    (GROUPS | LAST)[name]()
+    return name, time.perf_counter() - start
+
+
+def default_workers() -> int:
+    return max(1, min(len(GROUPS), len(os.sched_getaffinity(0))))
+
+
+def warm(workers: int | None = None) -> tuple[float, dict[str, float]]:
+    """Runs every compiled kernel once; the wall seconds and the seconds of each group.
+
+    The groups run in `workers` processes (default: one per core, up to one
+    per group), the laser trial after them.
+    """
+    start = time.perf_counter()
+    seconds = {}
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(workers or default_workers(), context) as pool:
+        # Longest first, so the shorter groups fill the other processes.
+        for name, took in pool.map(_run, GROUPS):
+            seconds[name] = took
+        for name, took in pool.map(_run, LAST):
+            seconds[name] = took
+    return time.perf_counter() - start, seconds
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="warm_kernels", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--workers", type=int, default=None, help="processes (default: one per core, up to 3)"
+    )
+    parser.add_argument(
+        "--cold",
+        action="store_true",
+        help="compile into a fresh temporary cache and report the figures (a benchmark)",
+    )
+    args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        print("error: --workers must be >= 1", file=sys.stderr)
+        return 2
+    workers = args.workers or default_workers()
+    cache = tempfile.mkdtemp(prefix="numba-cold-") if args.cold else None
+    if cache:
+        os.environ["NUMBA_CACHE_DIR"] = cache  # read by the worker processes' numba
+    try:
+        total, seconds = warm(workers)
+    finally:
+        if cache:
+            del os.environ["NUMBA_CACHE_DIR"]
+            shutil.rmtree(cache, ignore_errors=True)
+    groups = ", ".join(f"{name} {took:.1f} s" for name, took in seconds.items())
+    where = "into a fresh cache " if cache else ""
+    print(f"compiled kernels {where}ready in {total:.1f} s ({workers} processes: {groups})")
     return 0
 
 

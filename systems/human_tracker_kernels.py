@@ -232,7 +232,12 @@ def merge_legs_into(legs, weights, m, centres, counts, merge_distance, big_cost)
             any_close = any_close or close[i, j]
     taken = np.zeros(k, np.bool_)
     if any_close:
-        cost = np.where(close, distance, big_cost)
+        # np.where(close, distance, big_cost); numba's np.where broadcasts, and
+        # compiling its shape checks' messages costs seconds.
+        cost = np.empty((m, k))
+        for i in range(m):
+            for j in range(k):
+                cost[i, j] = distance[i, j] if close[i, j] else big_cost
         rows, cols = linear_sum_assignment(cost)
         for a in range(rows.size):
             i, j = rows[a], cols[a]

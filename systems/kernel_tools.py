@@ -1,5 +1,14 @@
 """Shared pieces of the compiled kernels: the switch, the jit decorator and small sorts.
 
+``jit`` is ``numba.njit(cache=True, nogil=True)`` that compiles a kernel once
+per argument types when another kernel calls it. Numba types an integer
+constant in a kernel as a literal (``Literal[int](0)``), and so does type
+propagation for a counter that starts at 0 before the loop has typed it; a
+plain njit callee then compiles, and caches, one more specialization for each
+literal value it is passed. ``jit``'s kernels take their callers' arguments
+as plain values, so each compiles once (the code is the same: the literal
+was only a constant the callee could fold).
+
 ``enabled()`` says whether the numpy reference functions hand their work to
 their compiled kernels (the default); ``reference()`` is a context manager
 that runs the numpy reference instead (tests compare the two).
@@ -12,9 +21,23 @@ a plain bottom-up merge sort, compiled once, with the same result as
 import contextlib
 
 import numba
+from numba.core import types
 import numpy as np
 
-jit = numba.njit(cache=True, nogil=True)
+
+def jit(func):
+    """numba.njit(cache=True, nogil=True), compiled once per argument types, not per literal."""
+    kernel = numba.njit(cache=True, nogil=True)(func)
+    literal_call_template = kernel.get_call_template
+
+    def get_call_template(args, kws):
+        args = tuple(types.unliteral(a) for a in args)
+        kws = {name: types.unliteral(a) for name, a in kws.items()}
+        return literal_call_template(args, kws)
+
+    kernel.get_call_template = get_call_template
+    return kernel
+
 
 _STATE = {"compiled": True}
 
