@@ -352,7 +352,10 @@ class LaserPersonTracker:
             threshold = memory.backgrounds[names[0]].threshold
         else:
             ranges = np.concatenate([item[2] for item in group])
-            threshold = np.concatenate([memory.backgrounds[name].threshold for name in names])
+            # Read-only like one background's threshold: detect_group compiles once.
+            threshold = read_only(
+                np.concatenate([memory.backgrounds[name].threshold for name in names])
+            )
         points, num_points, legs, people, pair = detect_group(
             ranges,
             threshold,
