@@ -29,6 +29,7 @@ import argparse
 import concurrent.futures
 import multiprocessing
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -72,33 +73,37 @@ GROUPS = {
 LAST = {"laser trial": lambda: _trial("static_iso13855")}
 
 
-def _run(name: str) -> tuple[str, float]:
-    """Runs one group (in a worker process); its name and seconds."""
-    start = time.perf_counter()
+def _run(name: str) -> tuple[str, float, float]:
+    """Runs one group (in a worker process); its name, wall and CPU seconds."""
+    start, cpu = time.perf_counter(), time.process_time()
     (GROUPS | LAST)[name]()
-    return name, time.perf_counter() - start
+    return name, time.perf_counter() - start, time.process_time() - cpu
 
 
 def default_workers() -> int:
     return max(1, min(len(GROUPS), len(os.sched_getaffinity(0))))
 
 
-def warm(workers: int | None = None) -> tuple[float, dict[str, float]]:
-    """Runs every compiled kernel once; the wall seconds and the seconds of each group.
+def warm(workers: int | None = None) -> tuple[float, float, dict[str, tuple[float, float]]]:
+    """Runs every compiled kernel once, in `workers` processes (default: one per
+    core, up to one per group), the laser trial after the groups.
 
-    The groups run in `workers` processes (default: one per core, up to one
-    per group), the laser trial after them.
+    Returns the wall seconds, the CPU seconds of the worker processes (their
+    imports included) and each group's (wall, CPU) seconds.
     """
     start = time.perf_counter()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     seconds = {}
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(workers or default_workers(), context) as pool:
         # Longest first, so the shorter groups fill the other processes.
-        for name, took in pool.map(_run, GROUPS):
-            seconds[name] = took
-        for name, took in pool.map(_run, LAST):
-            seconds[name] = took
-    return time.perf_counter() - start, seconds
+        for name, wall, cpu in pool.map(_run, GROUPS):
+            seconds[name] = (wall, cpu)
+        for name, wall, cpu in pool.map(_run, LAST):
+            seconds[name] = (wall, cpu)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - children.ru_utime - children.ru_stime
+    return time.perf_counter() - start, cpu, seconds
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -120,14 +125,16 @@ def main(argv: list[str] | None = None) -> int:
     if cache:
         os.environ["NUMBA_CACHE_DIR"] = cache  # read by the worker processes' numba
     try:
-        total, seconds = warm(workers)
+        total, cpu, seconds = warm(workers)
     finally:
         if cache:
             del os.environ["NUMBA_CACHE_DIR"]
             shutil.rmtree(cache, ignore_errors=True)
-    groups = ", ".join(f"{name} {took:.1f} s" for name, took in seconds.items())
     where = "into a fresh cache " if cache else ""
-    print(f"compiled kernels {where}ready in {total:.1f} s ({workers} processes: {groups})")
+    print(f"compiled kernels {where}ready in {total:.1f} s ({workers} processes, {cpu:.1f} s CPU)")
+    if cache:
+        for name, (wall, group_cpu) in seconds.items():
+            print(f"  {name:12s} {wall:6.1f} s, {group_cpu:6.1f} s CPU")
     return 0
 
 
