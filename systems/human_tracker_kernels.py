@@ -219,8 +219,10 @@ def merge_legs_into(legs, weights, m, centres, counts, merge_distance, big_cost)
     if k == 0:
         return m
     if m == 0:
-        legs[:k] = centres
-        weights[:k] = counts
+        for j in range(k):  # legs[:k] = centres, weights[:k] = counts (see track_step)
+            legs[j, 0] = centres[j, 0]
+            legs[j, 1] = centres[j, 1]
+            weights[j] = counts[j]
         return k
     distance = np.empty((m, k))
     close = np.zeros((m, k), np.bool_)

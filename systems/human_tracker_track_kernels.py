@@ -273,14 +273,20 @@ def track_step(
     olast_hit = np.empty(total)
     olast_hit_xy = np.empty((total, 2))
     olast_pair = np.empty(total)
-    ox[:n] = x
-    oP[:n] = P
-    oids[:n] = ids
-    ohits[:n] = hits
-    oconfirmed[:n] = confirmed
-    olast_hit[:n] = last_hit
-    olast_hit_xy[:n] = last_hit_xy
-    olast_pair[:n] = last_pair
+    # The old rows, element by element: an array-to-slice assignment would compile
+    # numba's formatted shape-mismatch message (seconds of string code).
+    for i in range(n):
+        for a in range(4):
+            ox[i, a] = x[i, a]
+            for b in range(4):
+                oP[i, a, b] = P[i, a, b]
+        oids[i] = ids[i]
+        ohits[i] = hits[i]
+        oconfirmed[i] = confirmed[i]
+        olast_hit[i] = last_hit[i]
+        olast_hit_xy[i, 0] = last_hit_xy[i, 0]
+        olast_hit_xy[i, 1] = last_hit_xy[i, 1]
+        olast_pair[i] = last_pair[i]
     k = n
     for j in range(q):
         if k == total:
