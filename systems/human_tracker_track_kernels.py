@@ -273,8 +273,8 @@ def track_step(
     olast_hit = np.empty(total)
     olast_hit_xy = np.empty((total, 2))
     olast_pair = np.empty(total)
-    # The old rows, element by element: an array-to-slice assignment would compile
-    # numba's formatted shape-mismatch message (seconds of string code).
+    # Rows are copied element by element here and below: an array-to-slice assignment
+    # compiles numba's formatted shape-mismatch message (seconds of string code).
     for i in range(n):
         for a in range(4):
             ox[i, a] = x[i, a]
@@ -320,13 +320,16 @@ def track_step(
         if delete:
             continue
         if keep != i:
-            ox[keep] = ox[i]
-            oP[keep] = oP[i]
+            for a in range(4):
+                ox[keep, a] = ox[i, a]
+                for b in range(4):
+                    oP[keep, a, b] = oP[i, a, b]
             oids[keep] = oids[i]
             ohits[keep] = ohits[i]
             oconfirmed[keep] = oconfirmed[i]
             olast_hit[keep] = olast_hit[i]
-            olast_hit_xy[keep] = olast_hit_xy[i]
+            olast_hit_xy[keep, 0] = olast_hit_xy[i, 0]
+            olast_hit_xy[keep, 1] = olast_hit_xy[i, 1]
             olast_pair[keep] = olast_pair[i]
         keep += 1
     return (
