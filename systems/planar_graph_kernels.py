@@ -315,7 +315,13 @@ def node_graph(p, q, split_seg, split_t, split_xy, eps):
         if q[i, 0] == p[i + 1, 0] and q[i, 1] == p[i + 1, 1]:
             root[num + i] = i + 1
             active[num + i] = False
-    swept = np.flatnonzero(active)
+    swept = np.empty(n, np.int64)  # np.flatnonzero(active), whose compile costs a second
+    m_swept = 0
+    for i in range(n):
+        if active[i]:
+            swept[m_swept] = i
+            m_swept += 1
+    swept = swept[:m_swept]
     order = swept[argsort_stable(ex[swept])]
     m_sweep = order.size
     eps2 = eps * eps
