@@ -3,8 +3,8 @@
 The first process on a machine that uses a compiled kernel compiles it; this
 runs each kernel through the same code paths as a trial, so that the first
 ``make test`` or ``make demo`` only loads them. Nearly all of its time is
-numba compiling; the kernels fall into groups that share no kernel, compiled
-in parallel processes (one per core, up to one per group):
+numba compiling, so the kernels are compiled in three groups, in parallel
+processes (one per core, up to one per group):
 
 - occlusion: the occlusion computation (in one call and step by step) and the
   simulated scanners;
@@ -18,11 +18,13 @@ occlusion terms, the occlusion port) and loads the rest.
 
 Numba writes a kernel's cache index whole, but two processes adding
 *different* specializations of one kernel at the same time could pair one's
-index entry with the other's code; the groups share only
-``kernel_tools.argsort_stable``, which both compile for the same argument
-types. ``--cold`` compiles into a fresh temporary cache (the project's caches
-are left alone) and prints the seconds per group: the install step's figure
-on a fresh clone.
+index entry with the other's code. The groups share one kernel,
+``kernel_tools.argsort_stable``, which the occlusion and tracker groups both
+compile for the same argument types.
+
+``--cold`` compiles into a fresh temporary cache (the project's caches are
+left alone) and prints the seconds per group: the install step's figure on a
+fresh clone. ``--workers 1`` compiles the groups one after the other.
 """
 
 import argparse
