@@ -415,7 +415,8 @@ def _static_ranges(origin, dx, dy, circles, polygon_ranges, covered, angle0, res
 
 def cast_rays_static(scene: StaticScene, circles, max_range: float) -> np.ndarray:
     """cast_rays() for the scanner of `scene`, its polygons done once: the same ranges."""
-    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    # C-ordered, so a strided view of circles does not compile another kernel.
+    circles = np.ascontiguousarray(circles, dtype=float).reshape(-1, 3)
     covered = scene.polygon_ranges is None
     return _static_ranges(
         scene.origin,
