@@ -4,7 +4,7 @@ The first process on a machine that uses a compiled kernel compiles it; this
 runs each kernel through the same code paths as a trial, so that the first
 ``make test`` or ``make demo`` only loads them. Nearly all of its time is
 numba compiling, so the kernels are compiled in three groups, in parallel
-processes (one per core, up to one per group):
+processes (one per idle core, up to one per group):
 
 - occlusion: the occlusion computation (in one call and step by step) and the
   simulated scanners;
@@ -83,12 +83,19 @@ def _run(name: str) -> tuple[str, float, float]:
 
 
 def default_workers() -> int:
-    return max(1, min(len(GROUPS), len(os.sched_getaffinity(0))))
+    """One process per idle core (the cores less the load average), 1 to one per group.
+
+    On busy cores the processes only share them, and each compiles more slowly
+    than one alone: two on a 2-core machine that is already busy take longer
+    than one.
+    """
+    idle = len(os.sched_getaffinity(0)) - round(os.getloadavg()[0])
+    return max(1, min(len(GROUPS), idle))
 
 
 def warm(workers: int | None = None) -> tuple[float, float, dict[str, tuple[float, float]]]:
     """Runs every compiled kernel once, in `workers` processes (default: one per
-    core, up to one per group), the laser trial after the groups.
+    idle core, up to one per group), the laser trial after the groups.
 
     Returns the wall seconds, the CPU seconds of the worker processes (their
     imports included) and each group's (wall, CPU) seconds.
@@ -111,7 +118,7 @@ def warm(workers: int | None = None) -> tuple[float, float, dict[str, tuple[floa
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="warm_kernels", description=__doc__.split("\n")[0])
     parser.add_argument(
-        "--workers", type=int, default=None, help="processes (default: one per core, up to 3)"
+        "--workers", type=int, default=None, help="processes (default: one per idle core, up to 3)"
     )
     parser.add_argument(
         "--cold",
@@ -124,16 +131,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     workers = args.workers or default_workers()
     cache = tempfile.mkdtemp(prefix="numba-cold-") if args.cold else None
+    previous = os.environ.get("NUMBA_CACHE_DIR")
     if cache:
         os.environ["NUMBA_CACHE_DIR"] = cache  # read by the worker processes' numba
     try:
         total, cpu, seconds = warm(workers)
     finally:
         if cache:
-            del os.environ["NUMBA_CACHE_DIR"]
+            if previous is None:
+                del os.environ["NUMBA_CACHE_DIR"]
+            else:
+                os.environ["NUMBA_CACHE_DIR"] = previous
             shutil.rmtree(cache, ignore_errors=True)
     where = "into a fresh cache " if cache else ""
-    print(f"compiled kernels {where}ready in {total:.1f} s ({workers} processes, {cpu:.1f} s CPU)")
+    processes = f"{workers} process" + ("es" if workers > 1 else "")
+    print(f"compiled kernels {where}ready in {total:.1f} s ({processes}, {cpu:.1f} s CPU)")
     if cache:
         for name, (wall, group_cpu) in seconds.items():
             print(f"  {name:12s} {wall:6.1f} s, {group_cpu:6.1f} s CPU")
