@@ -93,18 +93,27 @@ def default_workers() -> int:
     return max(1, min(len(GROUPS), idle))
 
 
-def warm(workers: int | None = None) -> tuple[float, float, dict[str, tuple[float, float]]]:
+def warm(
+    workers: int | None = None, isolate: bool = False
+) -> tuple[float, float, dict[str, tuple[float, float]]]:
     """Runs every compiled kernel once, in `workers` processes (default: one per
-    idle core, up to one per group), the laser trial after the groups.
+    idle core, up to one per group), the laser trial after the groups. One worker
+    runs them in this process unless `isolate` (a worker process, for a
+    NUMBA_CACHE_DIR set after this process imported numba).
 
-    Returns the wall seconds, the CPU seconds of the worker processes (their
+    Returns the wall seconds, the CPU seconds of the compiling processes (their
     imports included) and each group's (wall, CPU) seconds.
     """
+    workers = workers or default_workers()
     start = time.perf_counter()
+    if workers == 1 and not isolate:
+        cpu = time.process_time()
+        seconds = {name: _run(name)[1:] for name in (*GROUPS, *LAST)}
+        return time.perf_counter() - start, time.process_time() - cpu, seconds
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     seconds = {}
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers or default_workers(), context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(workers, context) as pool:
         # Longest first, so the shorter groups fill the other processes.
         for name, wall, cpu in pool.map(_run, GROUPS):
             seconds[name] = (wall, cpu)
@@ -135,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     if cache:
         os.environ["NUMBA_CACHE_DIR"] = cache  # read by the worker processes' numba
     try:
-        total, cpu, seconds = warm(workers)
+        total, cpu, seconds = warm(workers, isolate=cache is not None)
     finally:
         if cache:
             if previous is None:
