@@ -76,7 +76,7 @@ LAST = {"laser trial": lambda: _trial("static_iso13855")}
 
 
 def _run(name: str) -> tuple[str, float, float]:
-    """Runs one group (in a worker process); its name, wall and CPU seconds."""
+    """Runs one group; its name, wall and CPU seconds."""
     start, cpu = time.perf_counter(), time.process_time()
     (GROUPS | LAST)[name]()
     return name, time.perf_counter() - start, time.process_time() - cpu

@@ -7,7 +7,10 @@ propagation for a counter that starts at 0 before the loop has typed it; a
 plain njit callee then compiles, and caches, one more specialization for each
 literal value it is passed. ``jit``'s kernels take their callers' arguments
 as plain values, so each compiles once (the code is the same: the literal
-was only a constant the callee could fold).
+was only a constant the callee could fold). It does so through the
+dispatcher's ``get_call_template``, which a calling kernel's type inference
+asks for the callee's signature: a numba internal, which
+tests/test_kernel_tools.py checks on the numba in use.
 
 ``enabled()`` says whether the numpy reference functions hand their work to
 their compiled kernels (the default); ``reference()`` is a context manager
