@@ -219,8 +219,10 @@ def merge_legs_into(legs, weights, m, centres, counts, merge_distance, big_cost)
     if k == 0:
         return m
     if m == 0:
-        legs[:k] = centres
-        weights[:k] = counts
+        for j in range(k):  # legs[:k] = centres, weights[:k] = counts (see track_step)
+            legs[j, 0] = centres[j, 0]
+            legs[j, 1] = centres[j, 1]
+            weights[j] = counts[j]
         return k
     distance = np.empty((m, k))
     close = np.zeros((m, k), np.bool_)
@@ -232,7 +234,12 @@ def merge_legs_into(legs, weights, m, centres, counts, merge_distance, big_cost)
             any_close = any_close or close[i, j]
     taken = np.zeros(k, np.bool_)
     if any_close:
-        cost = np.where(close, distance, big_cost)
+        # np.where(close, distance, big_cost); numba's np.where broadcasts, and
+        # compiling its shape checks' messages costs seconds.
+        cost = np.empty((m, k))
+        for i in range(m):
+            for j in range(k):
+                cost[i, j] = distance[i, j] if close[i, j] else big_cost
         rows, cols = linear_sum_assignment(cost)
         for a in range(rows.size):
             i, j = rows[a], cols[a]
