@@ -34,7 +34,7 @@ from ssm_diagram.scenario import load_scenario
 from systems import formats
 from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker, HumanTrackerParams, LaserPersonTracker
-from systems.laser_scanner import benchmark_raycast
+from systems.laser_raycast import benchmark_raycast
 from systems.occlusion_compute import compute_occlusion
 from systems.occlusion_rings import OcclusionCache
 from systems.occlusion_types import OcclusionParams, ScannerView

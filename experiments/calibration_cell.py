@@ -16,7 +16,8 @@ from experiments.calibration_scanners import (
     register_scanners,
 )
 from systems.geometry2d import Pose2d
-from systems.laser_scanner import LaserScannerParams, scan_rng, simulate_scan
+from systems.laser_scanner import scan_rng, simulate_scan
+from systems.laser_scanner_params import LaserScannerParams
 
 # ---------------------------------------------------------------------------
 # The built-in synthetic cell (W), NISTIR 7851 §3 / Figure 3.

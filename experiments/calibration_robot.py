@@ -14,7 +14,7 @@ from experiments.calibration_scanners import (
     pose_dict,
 )
 from systems.geometry2d import Pose2d, fit_circle, fit_rigid_2d, scan_to_points
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 
 # ---------------------------------------------------------------------------
 # Tracker-to-robot registration with the tube.

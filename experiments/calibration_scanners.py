@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from systems.geometry2d import Pose2d, fit_circle, fit_rigid_2d, icp_2d, scan_to_points, wrap_angle
-from systems.laser_scanner import LaserScannerParams, beam_angles
+from systems.laser_scanner_params import LaserScannerParams, beam_angles
 
 
 class CalibrationError(ValueError):

@@ -60,7 +60,7 @@ from ssm_diagram.lcm_devices import command_key
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 from systems.people import PersonConfig
 from systems.robot_kinematics import RobotKinematics
 

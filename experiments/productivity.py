@@ -10,7 +10,7 @@ log sample at which the interface is not paused) and the end of the trial t_e:
 * ``mean_cycle_time_s`` = 2 (t_n - t_1) / (n - 1), for n >= 2 (a half cycle is a leg and one
   dwell, the same both ways);
 * ``throughput_kept``: the fraction of the no-human cycle rate kept. The no-human reference is
-  computed, not simulated again: :func:`systems.robot_interface.no_human_cycle` steps the
+  computed, not simulated again: :func:`systems.robot_cycle.no_human_cycle` steps the
   interface's own compiled motion from the same start with nobody in the cell, giving T_1 (the
   release to the first arrival) and T_h (a half cycle). Then
 
@@ -36,11 +36,12 @@ release, from the true least distance between any person and any robot point:
 
 import numpy as np
 
-from systems.robot_interface import BackAndForth, NoHumanCycle, RobotInterfaceParams
+from systems.robot_cycle import NoHumanCycle
+from systems.robot_interface_params import BackAndForth, RobotInterfaceParams
 
 REFERENCE = (
     "computed: the robot interface's compiled motion from the same start with nobody in the "
-    "cell (systems/robot_interface.py: no_human_cycle)"
+    "cell (systems/robot_cycle.py: no_human_cycle)"
 )
 
 

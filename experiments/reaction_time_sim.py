@@ -26,8 +26,8 @@ from ssm_diagram.timing import timing_stages
 from systems.beam_break import BeamBreakConfig, add_beam_break
 from systems.ims import ROBOT_LOG, RobotLogConfig, RobotLogSystem
 from systems.oracle_tracker import OracleTracker
-from systems.robot_interface import STATUS, ArbitrationState
-from systems.robot_interface import timing_budget as interface_budget
+from systems.robot_interface_core import STATUS, ArbitrationState
+from systems.robot_interface_params import timing_budget as interface_budget
 from systems.separation import separation_distance
 
 SIM_SPEEDS_PCT = (5.0, 10.0, 15.0, 20.0, 25.0, 37.5, 50.0, 62.5, 75.0, 87.5, 100.0)
@@ -272,7 +272,7 @@ def run_sim_experiment(
     jobs = [(sensor, pct, rep) for sensor in sensors for pct in speeds_pct for rep in range(reps)]
     runs: list[StopRun] = []
     # The interface warns, rightly, every time the socket is masked; here that is the point.
-    interface_logger = logging.getLogger("systems.robot_interface")
+    interface_logger = logging.getLogger("systems.robot_interface_core")
     level = interface_logger.level
     interface_logger.setLevel(logging.ERROR)
     try:

@@ -41,7 +41,7 @@ import numpy as np
 from ssm_diagram.scenario import Scenario, load_scenario
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
-from systems.robot_interface import BackAndForth, PickAndPlace
+from systems.robot_interface_params import BackAndForth, PickAndPlace
 from systems.ssm_strategies import Directional
 
 FAMILIES = (

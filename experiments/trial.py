@@ -30,7 +30,7 @@ from ssm_diagram.scenario import Scenario
 from ssm_diagram.timing import timing_budget
 from systems.formats import LIMITING_PAIR, ROBOT_INTERFACE_STATUS, Command, StopReason
 from systems.people import PERSON
-from systems.robot_interface import no_human_cycle
+from systems.robot_cycle import no_human_cycle
 from systems.separation import separation_distance
 
 LIMITING_S = LIMITING_PAIR["separation"]  # index of S in the controller's limiting_pair output

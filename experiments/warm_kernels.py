@@ -40,13 +40,9 @@ import time
 from experiments.bench import benchmark_occlusion, benchmark_tracker
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
-from systems.laser_scanner import (
-    LaserScannerParams,
-    cast_rays_static,
-    prepare_static_scene,
-    scan_rng,
-    simulate_scan,
-)
+from systems.laser_raycast import cast_rays_static, prepare_static_scene
+from systems.laser_scanner import scan_rng, simulate_scan
+from systems.laser_scanner_params import LaserScannerParams
 
 
 def _occlusion() -> None:

@@ -10,7 +10,7 @@ No sockets and no clocks here: every function takes the time it should use.
   hold time, and a deadman: no accepted command within min(hold time,
   deadman) of the last one stops the robot.
 * :class:`EmulatedRobot`: NISTIR 7851's robot SSM interface and motion task
-  (``systems.robot_interface.RobotInterfaceCore``: pause/resume latch,
+  (``systems.robot_interface_core.RobotInterfaceCore``: pause/resume latch,
   speed override, lamps, digital inputs with a mask) plus the forward
   kinematics that turn its rail position into a §4 position report.
 * :class:`EmulatedScene`: the scan plane of the workcell
@@ -37,9 +37,10 @@ from hardware.robot_protocol import (
 import robot_models
 from systems import formats
 from systems.formats import Command, StopReason
-from systems.laser_scanner import pack_polygons, scan_rng, simulate_scan
+from systems.laser_raycast import pack_polygons
+from systems.laser_scanner import scan_rng, simulate_scan
 from systems.people import People
-from systems.robot_interface import ArbitrationState, RobotInterfaceCore
+from systems.robot_interface_core import ArbitrationState, RobotInterfaceCore
 
 # The room around the cell: four wall segments (open polylines, so a scanner
 # inside the room is not "inside an obstacle"). Every beam then returns, as in

@@ -39,7 +39,7 @@ from hardware import codecs, cola_a, lms2xx
 from hardware.clocks import host_utime, session_base
 from hardware.emulation import EmulatedScene
 from systems import formats
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 from systems.people import PERSON
 
 LOGGER = logging.getLogger("scanner-emulator")

@@ -32,7 +32,7 @@ from ssm_diagram.timing import cap_path_seconds
 from systems.oracle_tracker import OracleTracker
 from systems.people import PersonConfig
 from systems.robot_circles import RobotTrackingParams
-from systems.robot_interface import RobotInterfaceParams
+from systems.robot_interface_params import RobotInterfaceParams
 from systems.ssm_params import SsmControllerParams
 
 __all__ = [

@@ -22,7 +22,7 @@ from hardware.scanner_devices import ColaADevice, Lms2xxDevice
 import robot_models
 from systems.geometry2d import Pose2d
 from systems.human_tracker_params import HumanTrackerParams
-from systems.laser_scanner import LaserScannerParams
+from systems.laser_scanner_params import LaserScannerParams
 from systems.occlusion_types import OcclusionParams
 from systems.oracle_tracker import OracleTracker
 

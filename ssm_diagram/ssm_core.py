@@ -34,7 +34,7 @@ from ssm_diagram.links import DelayLines
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker
 from systems.human_tracker import HumanTracker
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 from systems.occlusion import OcclusionDetector
 from systems.occlusion_visualizer import add_occlusion_visualizer
 from systems.oracle_tracker import OracleTracker, OracleTrackerSystem

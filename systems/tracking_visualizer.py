@@ -39,7 +39,7 @@ from pydrake.systems.framework import LeafSystem
 
 from systems import formats
 from systems.geometry2d import Pose2d
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 
 ROOT = "/tracking"
 SCAN_GREY = Rgba(0.55, 0.55, 0.55, 1.0)

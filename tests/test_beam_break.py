@@ -7,7 +7,7 @@ import pytest
 from experiments.reaction_time_sim import stop_test_scenario
 from ssm_diagram.builder import make_ssm_diagram
 from systems.beam_break import BeamBreakConfig, BeamBreakSensor, add_beam_break, beam_asserted
-from systems.robot_interface import STATUS, ArbitrationState, Source
+from systems.robot_interface_core import STATUS, ArbitrationState, Source
 
 
 def test_level_logic():

@@ -11,7 +11,7 @@ from experiments.calibration_robot import calibration_yaml, detect_tube, registe
 from experiments.calibration_scanners import CalibrationError, combine_frames, register_scanners
 from ssm_diagram.scenario import load_scenario
 from systems.geometry2d import Pose2d, wrap_angle
-from systems.laser_scanner import LaserScannerParams
+from systems.laser_scanner_params import LaserScannerParams
 
 
 @pytest.mark.parametrize("seed, init_deg", [(0, 10.0), (1, -10.0), (2, 10.0)])

@@ -28,7 +28,7 @@ from ssm_diagram.lcm_devices import scan_metadata
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import LaserTracker, LcmScans, load_scenario
 from systems.formats import Command, StopReason
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 from systems.robot_kinematics import RobotKinematics
 
 KEY = bytes(range(32))

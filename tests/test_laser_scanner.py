@@ -9,18 +9,15 @@ from pydrake.systems.analysis import Simulator
 import pytest
 
 from systems import formats
-from systems.laser_scanner import (
-    LaserScanner,
-    LaserScannerParams,
-    beam_angles,
+from systems.laser_raycast import (
     benchmark_raycast,
     cast_rays,
     cast_rays_static,
     pack_polygons,
     prepare_static_scene,
-    scan_rng,
-    simulate_scan,
 )
+from systems.laser_scanner import LaserScanner, scan_rng, simulate_scan
+from systems.laser_scanner_params import LaserScannerParams, beam_angles
 
 NO_CIRCLES = np.zeros((0, 3))
 

@@ -22,7 +22,9 @@ from ssm_diagram.scenario import CELL_OCCLUSION_BOX, LaserTracker, load_scenario
 from ssm_diagram.timing import timing_budget, tracker_stages
 from systems.formats import DYNAMIC, STATIC, Command, StopReason
 from systems.human_tracker_pipeline import LaserPersonTracker
-from systems.laser_scanner import beam_angles, cast_rays, scan_rng, simulate_scan
+from systems.laser_raycast import cast_rays
+from systems.laser_scanner import scan_rng, simulate_scan
+from systems.laser_scanner_params import beam_angles
 from systems.occlusion_compute import compute_occlusion
 from systems.occlusion_port import pack_occlusion_regions
 from systems.occlusion_types import OcclusionParams, ScannerView

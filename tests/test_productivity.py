@@ -11,7 +11,7 @@ from experiments.productivity import arrival_times, exposure, productivity
 from experiments.trial import run_trial
 from ssm_diagram.scenario import load_scenario
 from systems.people import PersonConfig
-from systems.robot_interface import NoHumanCycle
+from systems.robot_cycle import NoHumanCycle
 
 REF = NoHumanCycle(first_arrival=1.0, half_cycle=2.0, cycle=4.0)
 DT = 0.01

@@ -10,19 +10,18 @@ from pydrake.systems.analysis import Simulator
 import pytest
 
 from systems import formats
-from systems.robot_interface import (
+from systems.robot_interface import RobotInterface
+from systems.robot_interface_core import (
     DESIRED_STATE_SIZE,
     NUM_DIGITAL_INPUTS,
     STATUS,
     STATUS_SIZE,
     ArbitrationState,
-    RobotInterface,
     RobotInterfaceCore,
-    RobotInterfaceParams,
     Source,
     digital_input_mask_bit,
-    timing_budget,
 )
+from systems.robot_interface_params import RobotInterfaceParams, timing_budget
 
 C = formats.Command
 DT = RobotInterfaceParams().update_period
@@ -316,7 +315,7 @@ def test_stop_released_by_line_when_socket_masked():
 
 # ---------------------------------------------------------------------------------- masking
 def test_masking_socket_ignores_it_and_warns_once(caplog):
-    with caplog.at_level(logging.WARNING, logger="systems.robot_interface"):
+    with caplog.at_level(logging.WARNING, logger="systems.robot_interface_core"):
         core = RobotInterfaceCore(RobotInterfaceParams(input_mask=1))
         run(core, 0.0, 1.0, fresh(C.STOP, sequence=1))
         run(core, 1.0, 1.2, lambda t: command(C.STOP, sequence=2, stamp=-5.0))
@@ -328,7 +327,7 @@ def test_masking_socket_ignores_it_and_warns_once(caplog):
 
 
 def test_unmasked_socket_does_not_warn(caplog):
-    with caplog.at_level(logging.WARNING, logger="systems.robot_interface"):
+    with caplog.at_level(logging.WARNING, logger="systems.robot_interface_core"):
         RobotInterfaceCore(RobotInterfaceParams(input_mask=0b1111110))
     assert not caplog.records
 

@@ -8,14 +8,12 @@ import numpy as np
 import pytest
 
 from systems import formats
-from systems.robot_interface import (
+from systems.robot_interface import RobotInterface
+from systems.robot_interface_core import (
     CORE_STATE_SIZE,
     STATUS_SIZE,
     ArbitrationState,
-    PickAndPlace,
-    RobotInterface,
     RobotInterfaceCore,
-    RobotInterfaceParams,
 )
 from systems.robot_interface_kernel import (
     OK,
@@ -24,6 +22,7 @@ from systems.robot_interface_kernel import (
     param_vector,
     step_into,
 )
+from systems.robot_interface_params import PickAndPlace, RobotInterfaceParams
 
 C = formats.Command
 ODD = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -0.0])

@@ -8,14 +8,9 @@ from pydrake.common.yaml import yaml_load_typed
 import pytest
 
 from systems import formats
-from systems.robot_interface import (
-    STATUS,
-    BackAndForth,
-    PickAndPlace,
-    RobotInterfaceCore,
-    RobotInterfaceParams,
-    no_human_cycle,
-)
+from systems.robot_cycle import no_human_cycle
+from systems.robot_interface_core import STATUS, RobotInterfaceCore
+from systems.robot_interface_params import BackAndForth, PickAndPlace, RobotInterfaceParams
 
 C = formats.Command
 DT = RobotInterfaceParams().update_period

@@ -38,7 +38,7 @@ from experiments.scenario_generator import (
     generate,
     trial_class,
 )
-from systems.robot_interface import PickAndPlace
+from systems.robot_interface_params import PickAndPlace
 
 SEEDS = range(1000, 1004)
 INVALID_SEED = 1002

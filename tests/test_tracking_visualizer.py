@@ -14,7 +14,7 @@ from experiments.meshcat_replay import replayed_scene, shown
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import LaserTracker
 from systems import formats
-from systems.laser_scanner import beam_angles
+from systems.laser_scanner_params import beam_angles
 from systems.people import People, PersonConfig
 from systems.tracking_visualizer import ROOT, TrackingVisualizer, add_tracking_visualizer
 from tests.laser_pipeline import add_laser_pipeline
