@@ -5,8 +5,10 @@ A thin Drake system around the plain-numpy pipeline, ``LaserPersonTracker``
 the health rules are described). The pipeline's pieces each have their module:
 the tunables (systems/human_tracker_params.py), the background
 (systems/human_tracker_background.py), legs and people
-(systems/human_tracker_legs.py) and the Kalman track table
-(systems/human_tracker_tracks.py). ``HumanTrackerParams`` and
+(systems/human_tracker_legs.py), the Kalman track table
+(systems/human_tracker_tracks.py), association and track management
+(systems/human_tracker_management.py) and the tracker's state
+(systems/human_tracker_memory.py). ``HumanTrackerParams`` and
 ``LaserPersonTracker`` stay importable from here.
 """
 
@@ -20,8 +22,9 @@ from pydrake.systems.framework import LeafSystem
 
 from systems import formats
 from systems.geometry2d import Pose2d
+from systems.human_tracker_memory import TrackerMemory
 from systems.human_tracker_params import HumanTrackerParams
-from systems.human_tracker_pipeline import LaserPersonTracker, TrackerMemory
+from systems.human_tracker_pipeline import LaserPersonTracker
 
 __all__ = ["HumanTracker", "HumanTrackerParams", "LaserPersonTracker", "TrackerMemory"]
 

@@ -2,7 +2,8 @@
 
 ``LaserPersonTracker`` runs the pipeline of §3; the HumanTracker LeafSystem
 (systems/human_tracker.py) calls it. Its tunables are HumanTrackerParams
-(systems/human_tracker_params.py). The steps:
+(systems/human_tracker_params.py); its state is a TrackerMemory
+(systems/human_tracker_memory.py). The steps:
 
 (a) **Registration.** Each scanner S has a pose X_RS in the robot frame R. Every
     range is turned into a point in R. All outputs are in R.
@@ -25,8 +26,9 @@
     (stamps within ``scan_fusion_window``) are merged in R. Legs are then paired
     into people by an exact maximum-weight matching within ``pairing_distance``.
     A person may have one visible leg.
-(d) **Association.** The Mahalanobis gate uses the innovation covariance S,
-    together with a maximum Euclidean gate. A globally optimal assignment
+(d) **Association** (systems/human_tracker_management.py, as is (f)). The
+    Mahalanobis gate uses the innovation covariance S, together with a maximum
+    Euclidean gate. A globally optimal assignment
     (``scipy.optimize.linear_sum_assignment``) then minimises d² + ln det S.
 (e) **Filtering** (systems/human_tracker_tracks.py). Each track has a
     constant-velocity Kalman filter with state [x, y, vx, vy]. Its process
@@ -76,15 +78,13 @@ unhealthy while any of these holds:
   next background recording.
 """
 
-import dataclasses as dc
 import math
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from systems import formats, kernel_tools
 from systems.geometry2d import Pose2d
-from systems.human_tracker_background import BackgroundModel, read_only
+from systems.human_tracker_background import read_only
 from systems.human_tracker_kernels import detect_group, unknown_fraction
 from systems.human_tracker_legs import (
     BIG_COST,
@@ -94,10 +94,12 @@ from systems.human_tracker_legs import (
     merge_legs,
     pair_legs,
 )
+from systems.human_tracker_management import update_tracks
+from systems.human_tracker_memory import Detections, TrackerMemory
 from systems.human_tracker_params import HumanTrackerParams, in_region
-from systems.human_tracker_track_kernels import kernel_params, track_step
+from systems.human_tracker_track_kernels import kernel_params
 from systems.human_tracker_track_kernels import track_rows as track_rows_kernel
-from systems.human_tracker_tracks import TrackTable, cv_predict, kalman_update, max_eigenvalue_2x2
+from systems.human_tracker_tracks import TrackTable, max_eigenvalue_2x2
 
 # The track_rows kernel's columns (systems/human_tracker_track_kernels.py: track_rows).
 _ROW_FIELDS = np.array(
@@ -121,68 +123,6 @@ _ROW_FIELDS = np.array(
     ],
     dtype=np.int64,
 )
-
-
-@dc.dataclass
-class ScannerStatus:
-    """What the tracker last heard from one scanner."""
-
-    last_stamp: float = -math.inf
-    received: bool = False
-    valid: bool = False
-    dropout_fraction: float = 1.0
-    ticks_since_new: int = 0
-
-    def copy(self) -> "ScannerStatus":
-        other = ScannerStatus.__new__(ScannerStatus)
-        other.__dict__.update(self.__dict__)
-        return other
-
-
-class TrackerMemory:
-    """All mutable tracker state (background, tracks, scanner status).
-
-    Small and cheap to deep-copy, so that it can live in one Drake abstract
-    state and contexts can be cloned meaningfully.
-    """
-
-    def __init__(self, scanners: dict[str, ScannerConfig], params: HumanTrackerParams):
-        self.backgrounds = {
-            name: BackgroundModel(cfg.num_beams, params) for name, cfg in scanners.items()
-        }
-        self.status = {name: ScannerStatus() for name in scanners}
-        self.tracks = TrackTable()
-        self.next_id = 1
-        self.time = -math.inf  # stamp the tracks are predicted to
-        self.record_counter = 0.0  # last value of the record_background input
-        self.table_full = False
-        self.faulted = False
-        self.fault_count = 0
-        # Read-only, and replaced rather than changed (copies share them).
-        self.foreground = {name: read_only(np.empty((0, 2))) for name in scanners}
-        self.legs = read_only(np.empty((0, 2)))
-
-    def __deepcopy__(self, memo):
-        other = TrackerMemory.__new__(TrackerMemory)
-        other.__dict__.update(self.__dict__)
-        other.backgrounds = {k: v.__deepcopy__(memo) for k, v in self.backgrounds.items()}
-        other.status = {k: v.copy() for k, v in self.status.items()}
-        other.tracks = self.tracks.__deepcopy__(memo)
-        # The foreground points and legs are read-only and replaced, never
-        # changed in place, so copies share them.
-        other.foreground = dict(self.foreground)
-        return other
-
-
-@dc.dataclass
-class Detections:
-    """What one fused group of scans yields, all in R."""
-
-    stamp: float
-    points: dict[str, np.ndarray]
-    legs: np.ndarray  # (m, 2)
-    people: np.ndarray  # (p, 2) person measurements
-    pair: np.ndarray  # (p,) True for two-leg people
 
 
 class LaserPersonTracker:
@@ -372,128 +312,7 @@ class LaserPersonTracker:
         return Detections(max(item[0] for item in group), foreground, legs, people, pair)
 
     def _track(self, memory: TrackerMemory, detections: Detections) -> None:
-        if kernel_tools.enabled():
-            self._track_compiled(memory, detections)
-            return
-        params = self.params
-        table = memory.tracks
-        stamp = max(detections.stamp, memory.time)  # never predict backwards
-        if math.isfinite(memory.time):
-            cv_predict(table, memory.time, stamp, params)
-        memory.time = stamp
-        Z = detections.people
-        variance = np.where(
-            detections.pair, params.measurement_std**2, params.single_leg_measurement_std**2
-        )
-        matched_tracks, matched_meas = self._associate(table, Z, variance)
-        if matched_tracks.size:
-            kalman_update(table, matched_tracks, Z[matched_meas], variance[matched_meas])
-            table.hits[matched_tracks] += 1
-            table.last_hit[matched_tracks] = stamp
-            table.last_hit_xy[matched_tracks] = table.x[matched_tracks, :2]
-            table.last_pair[matched_tracks] = np.where(
-                detections.pair[matched_meas], stamp, table.last_pair[matched_tracks]
-            )
-        # New tentative tracks from unmatched measurements inside the cell.
-        new = np.ones(Z.shape[0], dtype=bool)
-        new[matched_meas] = False
-        new &= in_region(params.monitored_region, Z)
-        if np.any(new) and len(table):
-            gap = np.hypot(Z[:, None, 0] - table.x[None, :, 0], Z[:, None, 1] - table.x[None, :, 1])
-            new &= np.all(gap > params.new_track_exclusion, axis=1)
-        new_index = np.flatnonzero(new)
-        memory.table_full = False
-        room = params.max_tracks - len(table)
-        if new_index.size > room:
-            memory.table_full = True
-            new_index = new_index[: max(room, 0)]
-        if new_index.size:
-            n = new_index.size
-            x = np.zeros((n, 4))
-            x[:, :2] = Z[new_index]
-            P = np.zeros((n, 4, 4))
-            P[:, 0, 0] = P[:, 1, 1] = variance[new_index]
-            P[:, 2, 2] = P[:, 3, 3] = params.initial_velocity_std**2
-            ids = np.arange(memory.next_id, memory.next_id + n, dtype=np.int64)
-            memory.next_id += n
-            table.append(x, P, ids, stamp, detections.pair[new_index])
-        # Confirmation and the stop-safe deletion rule (module docstring, (f)).
-        table.confirmed |= table.hits >= params.confirm_hits
-        silent = stamp - table.last_hit
-        held = in_region(params.protected_region, table.last_hit_xy) | in_region(
-            params.protected_region, table.x[:, :2]
-        )
-        left = ~in_region(params.monitored_region, table.x[:, :2])
-        delete = np.where(
-            table.confirmed,
-            ~held & (left | (silent > params.coast_timeout)),
-            silent > params.tentative_timeout,
-        )
-        if np.any(delete):
-            table.keep(~delete)
-
-    def _track_compiled(self, memory: TrackerMemory, detections: Detections) -> None:
-        """_track in one compiled call (systems/human_tracker_track_kernels.py: track_step)."""
-        table = memory.tracks
-        stamp = max(detections.stamp, memory.time)  # never predict backwards
-        predict = math.isfinite(memory.time)
-        dt = stamp - memory.time if predict else 0.0
-        q = self.params.acceleration_variance
-        (
-            table.x,
-            table.P,
-            table.ids,
-            table.hits,
-            table.confirmed,
-            table.last_hit,
-            table.last_hit_xy,
-            table.last_pair,
-            memory.next_id,
-            memory.table_full,
-        ) = track_step(
-            table.x,
-            table.P,
-            table.ids,
-            table.hits,
-            table.confirmed,
-            table.last_hit,
-            table.last_hit_xy,
-            table.last_pair,
-            predict,
-            memory.time if predict else 0.0,
-            dt,
-            q * dt**3 / 3.0,
-            q * dt * dt / 2.0,
-            q * dt,
-            stamp,
-            detections.people,
-            detections.pair,
-            memory.next_id,
-            self._kernel_params,
-        )
-        memory.time = stamp
-
-    def _associate(self, table: TrackTable, Z: np.ndarray, variance: np.ndarray):
-        params = self.params
-        if len(table) == 0 or Z.shape[0] == 0:
-            return np.empty(0, dtype=int), np.empty(0, dtype=int)
-        P = table.P
-        a = P[:, None, 0, 0] + variance[None, :]
-        b = np.broadcast_to(P[:, None, 0, 1], a.shape)
-        c = P[:, None, 1, 1] + variance[None, :]
-        det = a * c - b * b
-        nu_x = Z[None, :, 0] - table.x[:, None, 0]
-        nu_y = Z[None, :, 1] - table.x[:, None, 1]
-        d2 = (c * nu_x * nu_x - 2.0 * b * nu_x * nu_y + a * nu_y * nu_y) / det
-        sigma = np.sqrt(max_eigenvalue_2x2(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]))
-        gate = np.clip(params.gate_sigma * sigma, params.gate_distance, params.reacquire_distance)
-        valid = (d2 <= params.gate_chi2) & (np.hypot(nu_x, nu_y) <= gate[:, None])
-        if not np.any(valid):
-            return np.empty(0, dtype=int), np.empty(0, dtype=int)
-        cost = np.where(valid, d2 + np.log(det), BIG_COST)
-        rows, cols = linear_sum_assignment(cost)
-        ok = valid[rows, cols]
-        return rows[ok], cols[ok]
+        update_tracks(memory, detections, self.params, self._kernel_params)
 
     def _dropout_fraction(self, memory: TrackerMemory, name: str, ranges: np.ndarray) -> float:
         """The fraction of _unknown_beams in ranges."""

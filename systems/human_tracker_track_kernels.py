@@ -1,8 +1,8 @@
 """Compiled kernels of the laser tracker (numba): prediction, association, update.
 
-``track_step`` is one call of ``LaserPersonTracker._track``
-(systems/human_tracker_pipeline.py): the prediction of ``cv_predict``, the
-gated association of ``_associate`` (with the assignment of
+``track_step`` is one call of ``update_tracks``
+(systems/human_tracker_management.py): the prediction of ``cv_predict``, the
+gated association of ``associate`` (with the assignment of
 systems/human_tracker_kernels.py: ``linear_sum_assignment``), the Joseph-form
 update of ``kalman_update`` (systems/human_tracker_tracks.py), new tracks,
 confirmation and the stop-safe deletion rule. It performs the same
@@ -168,7 +168,8 @@ def update(x, P, z, variance):
 
 @jit
 def associate(x, P, Z, variance, kp):
-    """_associate: (track rows, measurement columns) of the gated optimal assignment."""
+    """The reference's associate (systems/human_tracker_management.py): (track rows,
+    measurement columns) of the gated optimal assignment."""
     n, q = x.shape[0], Z.shape[0]
     cost = np.empty((n, q))
     valid = np.zeros((n, q), np.bool_)

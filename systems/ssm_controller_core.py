@@ -1,11 +1,12 @@
 """The SSM controller's decision logic without Drake: `SsmControllerCore`.
 
 systems/ssm_controller.py describes the controller (eq. (1), the strategies, the virtual humans,
-the port conventions) and wraps this core in its LeafSystem. The core's checks and per-pair
-geometry run in compiled calls (systems/ssm_kernel.py, systems/ssm_occlusion_kernel.py);
-``compiled=False`` runs the plain-numpy reference (systems/ssm_geometry.py,
-systems/virtual_humans.py, systems/ssm_strategies.py) instead, which gives the same decisions
-bit for bit.
+the port conventions) and wraps this core in its LeafSystem. The virtual humans of the
+occlusion input are its base class `OcclusionAssessor` (systems/ssm_controller_occlusion.py).
+The core's checks and per-pair geometry run in compiled calls (systems/ssm_kernel.py,
+systems/ssm_occlusion_kernel.py); ``compiled=False`` runs the plain-numpy reference
+(systems/ssm_geometry.py, systems/virtual_humans.py, systems/ssm_strategies.py) instead, which
+gives the same decisions bit for bit.
 """
 
 import dataclasses
@@ -14,93 +15,31 @@ import math
 import numpy as np
 
 from systems import formats
-from systems.formats import (
-    DYNAMIC,
-    LIMITING_PAIR_SIZE,
-    STATIC,
-    Command,
-    StopReason,
-)
-from systems.separation import (  # noqa: F401 - re-exported: the eq. (1) API of the controller
-    ContactQuantities,
-    Radii,
-    apply_contact_floor,
-    brake_terms,
-    circle_radii,
-    contact_floor,
-    contact_quantities,
-    protective_separation,
-    reachable_speed,
-    robot_separation_margin,
-    separation_distance,
-    speed_cap,
-    stopping_distance,
-)
-from systems.ssm_decision import (  # noqa: F401 - re-exported with the controller
-    CONTACT_FIELDS,
+from systems.formats import LIMITING_PAIR_SIZE, Command, StopReason
+from systems.separation import ContactQuantities, Radii, speed_cap
+from systems.ssm_controller_occlusion import REASON_OF_CODE, OcclusionAssessor
+from systems.ssm_decision import (
     NO_LIMITING_PAIR,
-    NUM_CONTACT_FIELDS,
-    SENTINEL,
     Geometry,
     LatchState,
     LimitingPair,
     RateLimitedLog,
     SsmDecision,
-    contact_size,
-    encode_contact,
-    encode_outputs,
-    encode_port,
-    from_port,
-    margins_size,
     radii_size,
-    to_port,
 )
-from systems.ssm_geometry import check, geometry, real_cap, robot_speeds
-from systems.ssm_kernel import (
-    NO_FAULT,
-    OCCLUSION_INFO,
-    PAIR_FIELDS,
-    assess_into,
-    occlusion_into,
-    param_vector,
-    region_circle_distances_into,
-    region_owners_into,
-)
-from systems.ssm_params import (  # noqa: F401 - re-exported with the controller
-    BRAKE_SPEEDS,
-    MODES,
-    STOPPING_MODELS,
-    SsmControllerParams,
-)
-from systems.ssm_strategies import (
-    SlowZone,
-    eq1_separation,
-    history_slots,
-    push_cap,
-    recent_cap,
-    scaled_cap,
-    scales,
-)
-from systems.virtual_humans import (
-    VIRTUAL_DYNAMIC_ID,
-    VIRTUAL_STATIC_ID,
-    OcclusionAssessment,
-    OcclusionLayout,
-    parse_occlusion,
-    region_circle_distances,
-    region_owners,
-)
+from systems.ssm_geometry import check, geometry, real_cap
+from systems.ssm_kernel import NO_FAULT, OCCLUSION_INFO, PAIR_FIELDS, assess_into, param_vector
+from systems.ssm_params import SsmControllerParams
+from systems.ssm_strategies import SlowZone, history_slots, push_cap, recent_cap, scales
+from systems.virtual_humans import OcclusionLayout
 
 _ROBOT_SHAPE = (formats.ROBOT_CIRCLES_SIZE,)
-
-# The kernels' fault codes, looked up without an enum call.
-_REASON_OF_CODE = {int(reason): reason for reason in StopReason}
 
 # Comparisons of accumulated float times (e.g. 50 * 0.02 against 1.0) use this slack.
 _TIME_EPSILON = 1e-9
 
 
-class SsmControllerCore:
+class SsmControllerCore(OcclusionAssessor):
     """The SSM decision logic without Drake.
 
     `evaluate()` is a pure function of (time, inputs, latch state); `step()` wraps it and keeps the
@@ -190,11 +129,6 @@ class SsmControllerCore:
             ContactQuantities(pairs[3], pairs[4], pairs[5], pairs[6:8].transpose(1, 2, 0)),
         )
 
-    @property
-    def max_regions(self) -> int:
-        """R, the number of occlusion region slots (0 without an occlusion input)."""
-        return self.occlusion.max_regions if self.occlusion is not None else 0
-
     # -- latch state -------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the startup state: latched, nothing clear."""
@@ -260,16 +194,6 @@ class SsmControllerCore:
     def fault_decision(self, reason: StopReason) -> SsmDecision:
         """STOP with the given reason and no geometry."""
         return self._make_decision(Command.STOP, reason, self._unknown_geometry())
-
-    def _unknown_occlusion(self, value: float = math.nan) -> OcclusionAssessment:
-        R, n = self.max_regions, formats.NUM_ROBOT_CIRCLES
-        return OcclusionAssessment(
-            margins=np.full((R, n), value),
-            distances=np.full((R, n), np.nan),
-            separations=np.full(n, np.nan),
-            kinds=np.zeros(R),
-            owner=np.full(R, -1.0),
-        )
 
     def _unknown_geometry(self) -> Geometry:
         K, n = self.max_objects, formats.NUM_ROBOT_CIRCLES
@@ -354,7 +278,7 @@ class SsmControllerCore:
             flags,
             caps,
         )
-        fault = None if code == NO_FAULT else _REASON_OF_CODE[code]
+        fault = None if code == NO_FAULT else REASON_OF_CODE[code]
         if not known:
             return fault, self._unknown, None, None
         capped = caps.tolist()
@@ -375,224 +299,7 @@ class SsmControllerCore:
             self._no_occlusion if self._ignores_occlusion else None,
         )
 
-    # -- occlusion ---------------------------------------------------------------------------
-    def _assess_occlusion(
-        self,
-        t,
-        fault,
-        geometry: Geometry,
-        tracks_vector,
-        robot_vector,
-        occlusion_vector,
-        caps,
-        lead: float = 0.0,
-    ) -> tuple[StopReason | None, Geometry, float]:
-        """Adds the virtual humans of the occlusion input to the geometry (module docstring).
-
-        Returns (fault, geometry, cap): the tracks/robot fault comes first, then the occlusion
-        input's own; the limiting pair is re-chosen over real and virtual humans. cap: the
-        scaled cap over real and virtual humans (-1: none is safe; NaN: unknown).
-        """
-        cap = math.nan if caps is None else caps[0]
-        if self._ignores_occlusion:
-            if geometry.occlusion is self._no_occlusion:
-                return fault, geometry, cap
-            return fault, geometry._replace(occlusion=self._no_occlusion), cap
-        circles = None
-        if robot_vector is not None:
-            robot = np.asarray(robot_vector, dtype=float)
-            if robot.shape == (formats.ROBOT_CIRCLES_SIZE,):
-                circles = robot[len(formats.ROBOT_CIRCLES_HEADER) :].reshape(
-                    formats.NUM_ROBOT_CIRCLES, formats.NUM_CIRCLE_FIELDS
-                )
-        if circles is None or not np.all(np.isfinite(circles[:, :4])) or geometry is self._unknown:
-            # Without robot circles nothing can be measured (the fault is already set).
-            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
-        cover = caps[1] if caps is not None else self._speed_cap
-        if self.compiled:
-            return self._compiled_occlusion(
-                t, fault, geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
-            )
-        occ_fault, parsed = parse_occlusion(
-            float(t), occlusion_vector, self.occlusion, self.params.track_timeout
-        )
-        fault = fault or occ_fault
-        if parsed is None:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
-        assessment = self._virtual_humans(parsed, circles, tracks_vector, geometry, cover)
-        if occ_fault is not None:
-            # Stale or untrustworthy: the margins are unknown, whatever the regions say.
-            assessment = assessment._replace(margins=np.full_like(assessment.margins, np.nan))
-            cap = math.nan
-        elif self._scaled and cap >= 0.0:
-            cap = min(cap, self._virtual_cap(assessment, lead))
-        geometry = geometry._replace(occlusion=assessment)
-        return fault, geometry._replace(limiting=self._limiting(geometry)), cap
-
-    def _compiled_occlusion(
-        self, t, fault, geometry: Geometry, tracks_vector, robot, occlusion_vector, cap, cover, lead
-    ) -> tuple[StopReason | None, Geometry, float]:
-        """_assess_occlusion's parse and virtual humans in one compiled call (occlusion_into)."""
-        layout = self.occlusion
-        if occlusion_vector is None:
-            return (
-                fault or StopReason.STARTUP,
-                geometry._replace(occlusion=self._unknown_occlusion()),
-                math.nan,
-            )
-        vector = np.ascontiguousarray(occlusion_vector, dtype=float)
-        if vector.shape != (layout.size,):
-            return (
-                fault or StopReason.INVALID_INPUT,
-                geometry._replace(occlusion=self._unknown_occlusion()),
-                math.nan,
-            )
-        R, n = layout.max_regions, formats.NUM_ROBOT_CIRCLES
-        margins, distances = np.empty((R, n)), np.empty((R, n))
-        separations, kinds, owner = np.empty(n), np.empty(R), np.full(R, -1.0)
-        info = self._occlusion_info
-        code, parsed = occlusion_into(
-            float(t),
-            vector,
-            layout.max_vertices,
-            np.ascontiguousarray(tracks_vector, dtype=float),
-            self.max_objects,
-            np.ascontiguousarray(robot, dtype=float),
-            self._param_vector,
-            float(cover),
-            float(lead),
-            self._occlusion_q,
-            margins,
-            distances,
-            separations,
-            kinds,
-            owner,
-            info,
-        )
-        occ_fault = None if code == NO_FAULT else _REASON_OF_CODE[code]
-        fault = fault or occ_fault
-        if not parsed:
-            return fault, geometry._replace(occlusion=self._unknown_occlusion()), math.nan
-        assessment = OcclusionAssessment(margins, distances, separations, kinds, owner)
-        values = info.tolist()
-        if occ_fault is not None:
-            cap = math.nan
-        elif self._scaled and cap >= 0.0:
-            cap = min(cap, values[0])
-        geometry = geometry._replace(occlusion=assessment)
-        limiting = geometry.limiting
-        if values[1]:
-            region, circle = int(values[2]), int(values[3])
-            limiting = self._choose_limiting(
-                geometry,
-                LimitingPair(
-                    self.max_objects + region,
-                    circle,
-                    float(distances[region, circle]),
-                    float(separations[circle]),
-                    float(margins[region, circle]),
-                    VIRTUAL_STATIC_ID if kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
-                ),
-            )
-        self._virtual_flags = (bool(values[4]), bool(values[5]), bool(values[6]))
-        self._flags_of = assessment.margins
-        return fault, geometry._replace(limiting=limiting), cap
-
-    def _virtual_cap(self, assessment: OcclusionAssessment, lead: float) -> float:
-        """The scaled cap of the virtual humans: eq. (1) at human_speed, nearest points
-        (the reference path; occlusion_into computes it in the compiled one)."""
-        p = self.params
-        counted = np.isfinite(assessment.distances)
-        if not np.any(counted):
-            return self._speed_cap
-        distances = assessment.distances[counted]
-        return scaled_cap(
-            lambda v: eq1_separation(p.human_speed, v, p) * np.ones_like(distances),
-            distances,
-            lead,
-            self._speed_cap,
-        )
-
-    def _virtual_humans(
-        self, parsed, circles: np.ndarray, tracks_vector, geometry: Geometry, cover: float
-    ) -> OcclusionAssessment:
-        """Margins of the virtual humans, regions × circles, with the ownership rule."""
-        p = self.params
-        kinds, counts, polygons = parsed
-        used = kinds > 0
-        tracks = None if geometry is self._unknown else tracks_vector
-        if self.compiled:
-            polygons = np.ascontiguousarray(polygons, dtype=float)
-            counts = np.ascontiguousarray(counts, dtype=np.int64)
-            points = np.ascontiguousarray(circles[:, :2], dtype=float)
-            distances = np.empty((polygons.shape[0], points.shape[0]))
-            region_circle_distances_into(polygons, counts, points, distances)  # (R, 4)
-            owner = np.full(polygons.shape[0], -1.0)
-            if tracks is not None:
-                region_owners_into(
-                    np.ascontiguousarray(kinds, dtype=float),
-                    counts,
-                    polygons,
-                    np.ascontiguousarray(tracks, dtype=float),
-                    self.max_objects,
-                    p.occlusion_owner_max_radius,
-                    p.occlusion_owner_margin,
-                    float(DYNAMIC),
-                    owner,
-                )
-        else:
-            distances = region_circle_distances(polygons, counts, circles[:, :2])  # (R, 4)
-            owner = region_owners(
-                kinds,
-                counts,
-                polygons,
-                tracks,
-                self.max_objects,
-                p.occlusion_owner_max_radius,
-                p.occlusion_owner_margin,
-            )
-        counted = used & (owner < 0)
-        separations = protective_separation(p.human_speed, robot_speeds(circles, p, cover), p)
-        margins = np.where(counted[:, None], distances - separations[None, :], np.inf)
-        distances = np.where(counted[:, None], distances, np.nan)
-        return OcclusionAssessment(
-            margins, distances, np.asarray(separations, dtype=float), kinds.astype(float), owner
-        )
-
-    def _limiting(self, geometry: Geometry) -> LimitingPair:
-        """The limiting pair over real and virtual humans.
-
-        The pair follows the stop cause: with a negative (or unknown) real margin, the real
-        pair; else with a negative virtual margin, the virtual one; else the smaller margin.
-        A virtual pair has human slot max_objects + region slot and a VIRTUAL_*_ID.
-        """
-        real = geometry.limiting
-        occ = geometry.occlusion
-        if occ is None or occ.margins.size == 0 or not np.any(~(occ.margins == np.inf)):
-            return real
-        margins = occ.margins
-        region, circle = np.unravel_index(int(np.argmin(margins)), margins.shape)
-        virtual = LimitingPair(
-            self.max_objects + int(region),
-            int(circle),
-            float(occ.distances[region, circle]),
-            float(occ.separations[circle]),
-            float(margins[region, circle]),
-            VIRTUAL_STATIC_ID if occ.kinds[region] == STATIC else VIRTUAL_DYNAMIC_ID,
-        )
-        return self._choose_limiting(geometry, virtual)
-
-    def _choose_limiting(self, geometry: Geometry, virtual: LimitingPair) -> LimitingPair:
-        """The real or the virtual limiting pair (see _limiting)."""
-        real = geometry.limiting
-        if np.any(~(geometry.margins >= 0.0)):
-            return real
-        if not virtual.margin >= 0.0:  # negative or NaN
-            return virtual
-        if real.human_slot < 0 or virtual.margin < real.margin:
-            return virtual
-        return real
-
+    # -- the decision over real and virtual humans ---------------------------------------------
     def _decide(
         self,
         t: float,

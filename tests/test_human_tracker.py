@@ -27,8 +27,10 @@ from systems.geometry2d import Pose2d
 from systems.human_tracker import HumanTracker
 from systems.human_tracker_background import BackgroundModel, nan_median, nan_quantile_nearest
 from systems.human_tracker_legs import cluster_legs, pair_legs
+from systems.human_tracker_management import associate
+from systems.human_tracker_memory import Detections
 from systems.human_tracker_params import HumanTrackerParams
-from systems.human_tracker_pipeline import Detections, LaserPersonTracker
+from systems.human_tracker_pipeline import LaserPersonTracker
 from systems.human_tracker_tracks import cv_predict
 
 T = 1.0 / 37.5
@@ -418,14 +420,14 @@ def test_association_is_gated_and_globally_optimal():
     # t0-m0 and t1-m1. m2 is 0.5 m from t2 (~4.5 sigma): outside the
     # Mahalanobis gate. m3 is far from everything.
     Z = np.array([[0.3, 0.0], [0.85, 0.0], [3.5, 0.0], [-2.0, 2.0]])
-    rows, cols = tracker._associate(table, Z, variance)
+    rows, cols = associate(table, Z, variance, params)
     assert sorted(zip(rows.tolist(), cols.tolist(), strict=True)) == [(0, 0), (1, 1)]
     # A coasting track with a large covariance passes the Mahalanobis gate but
     # is still bounded by the Euclidean gate.
     table.P[2, :2, :2] = np.eye(2) * 4.0
-    rows, cols = tracker._associate(table, np.array([[4.2, 0.0], [5.0, 0.0]]), variance[:2])
+    rows, cols = associate(table, np.array([[4.2, 0.0], [5.0, 0.0]]), variance[:2], params)
     assert rows.tolist() == [2] and cols.tolist() == [0]
-    assert tracker._associate(table, np.array([[4.6, 0.0]]), variance[:1])[0].size == 0
+    assert associate(table, np.array([[4.6, 0.0]]), variance[:1], params)[0].size == 0
 
 
 def test_kalman_filter_is_consistent():

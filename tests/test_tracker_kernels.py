@@ -18,8 +18,9 @@ from systems import formats, kernel_tools
 from systems.human_tracker import HumanTracker
 from systems.human_tracker_kernels import linear_sum_assignment, pair_legs_kernel
 from systems.human_tracker_legs import BIG_COST, EXACT_COMPONENT_SIZE, cluster_legs, pair_legs
+from systems.human_tracker_memory import Detections
 from systems.human_tracker_params import HumanTrackerParams
-from systems.human_tracker_pipeline import Detections, LaserPersonTracker
+from systems.human_tracker_pipeline import LaserPersonTracker
 from systems.human_tracker_tracks import TrackTable, max_eigenvalue_2x2
 
 
