@@ -227,17 +227,23 @@ def test_scanner_emulator_and_bridge():
         )
     links = [ScannerLink(name, ("127.0.0.1", s.port)) for name, s in emulator.scanners.items()]
     bridge = ScannerBridge(links, bus)
+    # Until 25 scans of each scanner have arrived (about 0.7 s of scanning at 37.5 Hz); the
+    # deadline only bounds a broken bridge, so a busy machine cannot fail the test.
+    done = threading.Event()
     threads = [
-        threading.Thread(target=emulator.run, args=(1.3,)),
-        threading.Thread(target=bridge.run, args=(1.2,)),
+        threading.Thread(target=emulator.run, kwargs={"duration": 60.0, "stop": done.is_set}),
+        threading.Thread(target=bridge.run, kwargs={"duration": 60.0, "stop": done.is_set}),
     ]
     for thread in threads:
         thread.start()
-    deadline = time.monotonic() + 1.5
-    while time.monotonic() < deadline:
-        bus.handle_timeout(20)
-    for thread in threads:
-        thread.join(5.0)
+    deadline = time.monotonic() + 60.0
+    try:
+        while time.monotonic() < deadline and min(map(len, scans.values())) < 25:
+            bus.handle_timeout(20)
+    finally:
+        done.set()
+        for thread in threads:
+            thread.join(5.0)
 
     for name, messages in scans.items():
         assert len(messages) >= 25, name
