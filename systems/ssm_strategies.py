@@ -133,8 +133,9 @@ class SlowZone:
 
 
 @dataclasses.dataclass
-class SpeedScaling:
-    """Tag !SpeedScaling: the cap is the largest v_r with S_ss(v_r) <= D - lead."""
+class _ScaledCap:
+    """The fields the two scaled strategies share: the cap's solve and the human reachable
+    set (module docstring)."""
 
     min_speed: float = 0.02
     """A cap below this (m/s) is a STOP."""
@@ -143,35 +144,28 @@ class SpeedScaling:
     cap_window: float = 0.15
     """Caps sent within this (s) may still be in force: the stop test covers the largest."""
     human_acceleration: float = 4.0
-    """Dynamic mode: a_h (m/s²) of the human reachable set, as !Directional's."""
+    """a_h (m/s²): the fastest a person's velocity changes (turning, starting, stopping)."""
     velocity_uncertainty: float = 0.2
-    """Dynamic mode: added to the measured human speed (m/s): tracker noise and lag."""
+    """Added to the measured human closing speed and speed (m/s): tracker noise and lag."""
 
-    def validate(self, where: str = "strategy") -> "SpeedScaling":
+    def validate(self, where: str = "strategy"):
         _check_fields(self, where, positive=("min_speed", "human_acceleration"))
         return self
 
 
 @dataclasses.dataclass
-class Directional:
-    """Tag !Directional: App. D closing speeds with a bounded-acceleration reachable set."""
+class SpeedScaling(_ScaledCap):
+    """Tag !SpeedScaling: the cap is the largest v_r with S_ss(v_r) <= D - lead (the reachable
+    set in dynamic mode only)."""
 
-    human_acceleration: float = 4.0
-    """a_h (m/s²): the fastest a person's velocity changes (turning, starting, stopping)."""
-    velocity_uncertainty: float = 0.2
-    """Added to the measured human closing speed and speed (m/s): tracker noise and lag."""
+
+@dataclasses.dataclass
+class Directional(_ScaledCap):
+    """Tag !Directional: App. D closing speeds with a bounded-acceleration reachable set; the
+    cap fields apply with ``scaling``."""
+
     scaling: bool = True
     """Combine with speed scaling (cap from S_dir); False: stop/resume with S_dir."""
-    min_speed: float = 0.02
-    """With scaling: a cap below this (m/s) is a STOP."""
-    lead: float = 0.1
-    """With scaling: the cap is solved at D - lead (m)."""
-    cap_window: float = 0.15
-    """With scaling: caps sent within this (s) may still be in force."""
-
-    def validate(self, where: str = "strategy") -> "Directional":
-        _check_fields(self, where, positive=("human_acceleration", "min_speed"))
-        return self
 
 
 Strategy = StopOnly | SlowZone | SpeedScaling | Directional
