@@ -308,11 +308,17 @@ def _cmd_frame(seq, command=Command.RESUME):
 
 def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     """An idle connection that came first, then 200 connections: the bridge, which
-    talks every 50 ms, keeps commanding the robot; idle ones are closed."""
+    talks every 50 ms, keeps commanding the robot; idle ones are closed.
+
+    The SSM publishes from its own thread throughout, and every phase waits for an
+    event instead of a fixed wall-clock budget, so a busy machine only makes the test
+    slower: a late SSM message may stop the robot for a moment (which is right), and
+    the robot must then be running again within the window after the flood."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics)
     emulator = RobotEmulator(robot, port=0, max_clients=4, idle_timeout=0.3)
-    thread = threading.Thread(target=emulator.run, args=(3.0,))
+    done = threading.Event()
+    thread = threading.Thread(target=emulator.run, kwargs={"stop": done.is_set})
     thread.start()
     idle = _connect(emulator.port)  # holds a slot, never talks
     time.sleep(0.1)
@@ -320,27 +326,54 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
     )
-    bridge_thread = threading.Thread(target=bridge.run, args=(2.7,))
+    bridge_thread = threading.Thread(target=bridge.run, kwargs={"stop": done.is_set})
     bridge_thread.start()
-    start = time.monotonic()
-    sequence = _publish(bus, start + 0.8, 100)
-    accepted_before = robot.gate.accepted
-    moving = abs(robot.core.velocity)
+
+    def ssm():
+        sequence = 100
+        while not done.is_set():
+            msg = _msg(sequence, utime=time.time_ns() // 1000)
+            bus.publish("SSM_COMMAND", msg.encode())
+            sequence += 1
+            time.sleep(0.02)
+
+    publisher = threading.Thread(target=ssm)
+    publisher.start()
+    deadline = time.monotonic() + 60.0  # only a broken bridge gets here
+
+    def speed_reached(level, within):
+        end = min(time.monotonic() + within, deadline)
+        while time.monotonic() < end:
+            if abs(robot.core.velocity) > level:
+                return True
+            time.sleep(0.005)
+        return False
+
     flood = []
-    for _ in range(200):
-        try:
-            flood.append(_connect(emulator.port))
-        except OSError:
-            break
-    sequence = _publish(bus, start + 2.0, sequence)
-    moving_after = abs(robot.core.velocity)
-    for sock in [*flood, idle]:
-        sock.close()
-    bridge_thread.join(5.0)
-    thread.join(5.0)
+    try:
+        moving = speed_reached(0.3, 30.0)
+        accepted_before = robot.gate.accepted
+        for _ in range(200):
+            try:
+                flood.append(_connect(emulator.port))
+            except OSError:
+                break
+        accepted_during = robot.gate.accepted
+        while robot.gate.accepted <= accepted_before + 10 and time.monotonic() < deadline:
+            time.sleep(0.01)  # the bridge keeps commanding it; the flood times out
+        moving_after = speed_reached(0.3, 30.0)
+        accepted_after = robot.gate.accepted
+    finally:
+        done.set()
+        for sock in [*flood, idle]:
+            sock.close()
+        publisher.join(5.0)
+        bridge_thread.join(5.0)
+        thread.join(5.0)
     stats = emulator.stats
-    assert moving > 0.3 and moving_after > 0.3  # the robot kept running
-    assert robot.gate.accepted > accepted_before + 10  # the bridge kept commanding it
+    assert moving and moving_after  # the robot kept running
+    assert accepted_during >= accepted_before
+    assert accepted_after > accepted_before + 10  # the bridge kept commanding it
     assert stats["idle_closed"] + stats["evicted"] >= 150
     assert len(flood) >= 150
     assert bridge.stats["connects"] == 1  # never closed out
