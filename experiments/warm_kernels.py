@@ -1,8 +1,12 @@
 """Compiles the numba kernels into their on-disk cache (run once, by ``make``'s install step).
 
-The first process on a machine that uses a compiled kernel compiles it; this
-runs each kernel through the same code paths as a trial, so that the first
-``make test`` or ``make demo`` only loads them. Nearly all of its time is
+The first process on a machine that uses a compiled kernel of a version of the
+``systems`` package compiles it into the machine's kernel cache
+(``systems.kernel_tools``: one directory per version of the package, so a
+fresh clone of code compiled before only loads it); this runs each kernel
+through the same code paths as a trial, so that the first ``make test`` or
+``make demo`` only loads them, and then removes the caches of all but the
+most recently used versions. Nearly all of its time is
 numba compiling, so the kernels are compiled in three groups, in parallel
 processes (one per idle core, up to one per group):
 
@@ -40,6 +44,7 @@ import time
 from experiments.bench import benchmark_occlusion, benchmark_tracker
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
+from systems import kernel_tools
 from systems.laser_raycast import cast_rays_static, prepare_static_scene
 from systems.laser_scanner import scan_rng, simulate_scan
 from systems.laser_scanner_params import LaserScannerParams
@@ -151,6 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     where = "into a fresh cache " if cache else ""
     processes = f"{workers} process" + ("es" if workers > 1 else "")
     print(f"compiled kernels {where}ready in {total:.1f} s ({processes}, {cpu:.1f} s CPU)")
+    if not cache:
+        removed = kernel_tools.prune_cache()
+        print(f"  cache: {kernel_tools.cache_root() / kernel_tools.package_digest()}", end="")
+        print(f" ({len(removed)} older versions removed)" if removed else "")
     if cache:
         for name, (wall, group_cpu) in seconds.items():
             print(f"  {name:12s} {wall:6.1f} s, {group_cpu:6.1f} s CPU")

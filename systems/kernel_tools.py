@@ -19,18 +19,124 @@ that runs the numpy reference instead (tests compare the two).
 Numba's own stable argsort compiles slowly (seconds per key type); this one is
 a plain bottom-up merge sort, compiled once, with the same result as
 ``np.argsort(keys, kind="stable")`` for keys without NaN.
+
+The kernels' cache
+------------------
+Every kernel made by ``jit`` caches its machine code in one place per machine
+and per version of the ``systems`` package: ``<root>/<digest>/systems/``,
+where the digest is a SHA-256 of the contents of every ``.py`` file of the
+package, and the root is numba's ``NUMBA_CACHE_DIR`` when it is set, else
+``$XDG_CACHE_HOME/ssm-testbed/kernels`` (``~/.cache/ssm-testbed/kernels``).
+So a fresh clone of code this machine has compiled before loads its kernels
+instead of compiling them, and a change to any file of the package (a callee
+in another file, or a constant a kernel folded in) never loads machine code
+compiled from the old one: numba's own cache checks only the kernel's own
+file. Where that directory cannot be written, numba's in-tree
+``__pycache__`` is used, as by ``numba.njit(cache=True)``. ``prune_cache``
+keeps the most recently used versions.
 """
 
 import contextlib
+import functools
+import hashlib
+import os
+from pathlib import Path
+import shutil
+import time
 
 import numba
-from numba.core import types
+from numba.core import caching, config, types
 import numpy as np
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@functools.cache
+def package_digest() -> str:
+    """SHA-256 (hex, 16 digits) of the names and contents of the package's .py files."""
+    digest = hashlib.sha256()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def cache_root() -> Path:
+    """Where the kernels of every version of the package are cached on this machine."""
+    if config.CACHE_DIR:
+        return Path(config.CACHE_DIR)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ssm-testbed" / "kernels"
+
+
+class _PackageLocator(caching._CacheLocator):
+    """Locates a kernel of this package in ``cache_root()/<package digest>/systems``."""
+
+    def __init__(self, py_func, py_file):
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = str(cache_root() / package_digest() / _PACKAGE.name)
+
+    def get_cache_path(self):
+        return self._cache_path
+
+    def get_source_stamp(self):
+        return package_digest()
+
+    def get_disambiguator(self):
+        return str(self._lineno)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if Path(py_file).resolve().parent != _PACKAGE:
+            return None
+        locator = cls(py_func, py_file)
+        try:
+            locator.ensure_cache_path()
+        except OSError:
+            return None  # numba's own locators come next
+        return locator
+
+
+class _PackageCacheImpl(caching.CompileResultCacheImpl):
+    _locator_classes = (_PackageLocator, *caching.CompileResultCacheImpl._locator_classes)
+
+
+class _PackageCache(caching.FunctionCache):
+    _impl_class = _PackageCacheImpl
+
+
+def prune_cache(keep: int = 4) -> list[Path]:
+    """Removes all but the ``keep`` most recently used package versions' caches.
+
+    The current version's directory is marked used first, so it is always kept.
+    Returns the removed directories.
+    """
+    root = cache_root()
+    current = root / package_digest()
+    if current.is_dir():
+        now = time.time()
+        os.utime(current, (now, now))
+    versions = sorted(
+        (p for p in root.glob("*") if p.is_dir() and len(p.name) == 16),
+        key=lambda p: p.stat().st_mtime,
+        reverse=True,
+    )
+    removed = [p for p in versions[keep:] if p != current]
+    for path in removed:
+        shutil.rmtree(path, ignore_errors=True)
+    return removed
+
+
+def _compiled(func, **options):
+    kernel = numba.njit(nogil=True, **options)(func)
+    kernel._cache = _PackageCache(func)
+    return kernel
 
 
 def jit(func):
-    """numba.njit(cache=True, nogil=True), compiled once per argument types, not per literal."""
-    kernel = numba.njit(cache=True, nogil=True)(func)
+    """numba.njit(nogil=True) with the package's cache, compiled once per argument types,
+    not per literal."""
+    kernel = _compiled(func)
     literal_call_template = kernel.get_call_template
 
     def get_call_template(args, kws):

@@ -10,9 +10,9 @@ order are the reference's, so the results are equal bit for bit.
 
 import math
 
-import numba
 import numpy as np
 
+from systems.kernel_tools import jit
 from systems.robot_interface_params import RobotInterfaceParams, task_targets
 
 TIME_EPS = 1e-9
@@ -69,19 +69,19 @@ def param_vector(params: RobotInterfaceParams) -> np.ndarray:
     )
 
 
-@numba.njit(cache=True)
+@jit
 def _max(a, b):
     """Python's max(a, b): a unless b > a."""
     return b if b > a else a  # noqa: FURB136 - Python's tie and NaN order, spelled out
 
 
-@numba.njit(cache=True)
+@jit
 def _min(a, b):
     """Python's min(a, b): a unless b < a."""
     return b if b < a else a  # noqa: FURB136 - Python's tie and NaN order, spelled out
 
 
-@numba.njit(cache=True)
+@jit
 def _approach(s, target, rate, dt):
     if s == target:
         return s, s * dt
@@ -90,7 +90,7 @@ def _approach(s, target, rate, dt):
     return s1, 0.5 * (s + s1) * tau + s1 * (dt - tau)
 
 
-@numba.njit(cache=True)
+@jit
 def _braking_cap(s, d, a, dt):
     slack = 2.0 * d - s * dt
     if slack <= 0.0:
@@ -98,7 +98,7 @@ def _braking_cap(s, d, a, dt):
     return a * (math.sqrt(0.25 * dt * dt + slack / a) - 0.5 * dt)
 
 
-@numba.njit(cache=True)
+@jit
 def step_into(x, t, command, lines, p, arm, x_next, desired, lamps, status):
     """One step of the interface to time t; returns OK or an error code (nothing written).
 

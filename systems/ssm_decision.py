@@ -16,11 +16,11 @@ import math
 import time
 import typing
 
-import numba
 import numpy as np
 
 from systems import formats
 from systems.formats import LIMITING_PAIR_SIZE, Command, StopReason
+from systems.kernel_tools import jit
 from systems.separation import ContactQuantities, Radii
 from systems.virtual_humans import OcclusionAssessment
 
@@ -182,7 +182,7 @@ def to_port(values) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@jit
 def encode_port(values, out):
     """out[:] = to_port(values) for a 1-d values, e.g. straight into a state vector."""
     for i in range(values.shape[0]):
@@ -195,7 +195,7 @@ def encode_port(values, out):
             out[i] = v
 
 
-@numba.njit(cache=True)
+@jit
 def _encode(v):
     if math.isnan(v) or v == -np.inf:
         return -SENTINEL
@@ -204,7 +204,7 @@ def _encode(v):
     return v
 
 
-@numba.njit(cache=True)
+@jit
 def encode_outputs(
     margins,
     limiting,
@@ -241,7 +241,7 @@ def encode_outputs(
         out_command[i] = _encode(command[i])
 
 
-@numba.njit(cache=True)
+@jit
 def encode_contact(closing, time_to_contact, distance_to_contact, robot_at, out):
     """out[:] = to_port(the contact array) from a ContactQuantities' (K, 4) and (K, 4, 2)
     arrays, pair-major as SsmDecision.contact_array() lays them out."""

@@ -15,9 +15,9 @@ results are equal to it bit for bit (tests/test_ssm_kernel.py).
 
 import math
 
-import numba
 import numpy as np
 
+from systems.kernel_tools import jit
 from systems.ssm_kernel_terms import (  # noqa: F401 - NO_FAULT, param_vector: this API
     _CIRCLE_FIELDS,
     _CIRCLES,
@@ -72,7 +72,7 @@ PAIR_FIELDS = (
 """The rows of `assess_into`'s pairs array."""
 
 
-@numba.njit(cache=True)
+@jit
 def _fill_unknown(pairs, radii, limiting):
     """Every quantity unknown (NaN), no limiting pair."""
     pairs[:] = np.nan
@@ -83,7 +83,7 @@ def _fill_unknown(pairs, radii, limiting):
     limiting[5] = -1.0
 
 
-@numba.njit(cache=True)
+@jit
 def assess_into(t, tracks, robot, K, p, recent, lead, pairs, radii, limiting, flags, caps):
     """Checks and per-pair geometry of one period; returns (fault code or NO_FAULT, known).
 
@@ -173,7 +173,7 @@ def assess_into(t, tracks, robot, K, p, recent, lead, pairs, radii, limiting, fl
     return fault, True
 
 
-@numba.njit(cache=True)
+@jit
 def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
     n = _CIRCLES
     static = p[0] > 0.5
@@ -316,7 +316,7 @@ def _geometry(tracks, robot, K, p, cap, pairs, radii, limiting, flags):
     flags[2] = slow
 
 
-@numba.njit(cache=True)
+@jit
 def _solve_real(tracks, robot, K, p, lead):
     """The scaled cap of the valid human slots x robot circles (checked finite)."""
     n = _CIRCLES

@@ -7,11 +7,11 @@ for bit, tests/test_ssm_kernel.py).
 
 import math
 
-import numba
 import numpy as np
 
 from systems import formats
 from systems.formats import StopReason
+from systems.kernel_tools import jit
 from systems.ssm_strategies import BISECTION_STEPS, Directional, SlowZone, reachable, scales
 
 # Parameter vector layout (`param_vector`).
@@ -112,7 +112,7 @@ def param_vector(params) -> np.ndarray:
     )
 
 
-@numba.njit(cache=True)
+@jit
 def _brake(speed, p):
     """(T_B, S_s) from `speed` (systems.separation.brake_terms)."""
     if p[10] > 0.5:
@@ -120,7 +120,7 @@ def _brake(speed, p):
     return p[11], speed * p[11]
 
 
-@numba.njit(cache=True)
+@jit
 def _maximum(a, b):
     """np.maximum: NaN if either is NaN."""
     if math.isnan(a) or math.isnan(b):
@@ -128,7 +128,7 @@ def _maximum(a, b):
     return max(a, b)
 
 
-@numba.njit(cache=True)
+@jit
 def _minimum(a, b):
     """np.minimum: NaN if either is NaN."""
     if math.isnan(a) or math.isnan(b):
@@ -140,7 +140,7 @@ def _minimum(a, b):
 # The strategies (systems.ssm_strategies), compiled.
 
 
-@numba.njit(cache=True)
+@jit
 def _floor(separation, K_R, p):
     """separation raised to the contact floor at K_R (when the floor is on)."""
     if p[14] <= 0.5:
@@ -149,7 +149,7 @@ def _floor(separation, K_R, p):
     return _maximum(separation, p[5] + p[6] + p[8] + p[9] + (K_R * p[3] + S_real))
 
 
-@numba.njit(cache=True)
+@jit
 def _closure(c0, a, V, H):
     """ssm_strategies.closure for scalars."""
     c = _minimum(c0, V)
@@ -159,7 +159,7 @@ def _closure(c0, a, V, H):
     return c * t_star + 0.5 * a * t_star * t_star + V * (H - t_star)
 
 
-@numba.njit(cache=True)
+@jit
 def _eq1(p, K_R, K_H):
     """ssm_strategies.eq1_separation for scalars."""
     speed = p[2] if p[12] > 0.5 else K_R
@@ -169,7 +169,7 @@ def _eq1(p, K_R, K_H):
     return _floor(robot_outer + human_outer, K_R, p)
 
 
-@numba.njit(cache=True)
+@jit
 def _directional(p, K_R, c_h, V_h, c_r):
     """ssm_strategies.directional_separation for scalars."""
     speed = p[2] if p[12] > 0.5 else K_R
@@ -185,7 +185,7 @@ def _directional(p, K_R, c_h, V_h, c_r):
     return _floor(robot_part + human_part, K_R, p)
 
 
-@numba.njit(cache=True)
+@jit
 def _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R, p):
     """ssm_strategies.closing_speeds for one pair: (c_h, V_h, c_r)."""
     dx = x - rx
@@ -198,14 +198,14 @@ def _closing(x, y, vx, vy, rx, ry, rvx, rvy, K_R, p):
     return -(vx * dx + vy * dy) / distance + e, V_h, (rvx * dx + rvy * dy) / distance
 
 
-@numba.njit(cache=True)
+@jit
 def _head_on(vx, vy, p):
     """ssm_strategies.head_on_closing for one person: (c_h, V_h); c_r is inf."""
     c_h = max(math.sqrt(vx**2 + vy**2), p[13]) + p[_VELOCITY_UNCERTAINTY]
     return c_h, _maximum(p[1], c_h)
 
 
-@numba.njit(cache=True)
+@jit
 def _fits(p, v, target, kh, ch, vh, cr, kind, n):
     """Whether every constraint i < n holds at robot speed v."""
     for i in range(n):
@@ -218,7 +218,7 @@ def _fits(p, v, target, kh, ch, vh, cr, kind, n):
     return True
 
 
-@numba.njit(cache=True)
+@jit
 def scaled_cap_into(p, v_max, target, kh, ch, vh, cr, kind):
     """ssm_strategies.scaled_cap over constraints (target D - lead, K_H, c_h, V_h, c_r, kind
     0 eq. (1) / 1 directional): the largest v in [0, v_max] that fits them all, -1 if none."""
@@ -254,7 +254,7 @@ def scaled_cap_into(p, v_max, target, kh, ch, vh, cr, kind):
     return lo
 
 
-@numba.njit(cache=True)
+@jit
 def robot_speeds_into(robot, p, cap, out):
     """K_R per robot circle (ssm_geometry.robot_speeds with the cap K_R covers)."""
     static = p[0] > 0.5

@@ -6,11 +6,11 @@ call (the reference is SsmControllerCore's plain-numpy path, tests/test_ssm_kern
 
 import math
 
-import numba
 import numpy as np
 
 from systems import formats
 from systems.formats import StopReason
+from systems.kernel_tools import jit
 from systems.ssm_kernel_terms import (
     _CIRCLE_FIELDS,
     _CIRCLES,
@@ -33,7 +33,7 @@ from systems.ssm_kernel_terms import (
 )
 
 
-@numba.njit(cache=True)
+@jit
 def region_circle_distances_into(polygons, counts, points, out):
     """out (R, M) = virtual_humans.region_circle_distances(polygons, counts, points), looking
     only at the used vertices of the used rows."""
@@ -74,7 +74,7 @@ def region_circle_distances_into(polygons, counts, points, out):
             out[r, m] = 0.0 if (crossings % 2 == 1 and count >= 3) else nearest
 
 
-@numba.njit(cache=True)
+@jit
 def region_owners_into(kinds, counts, polygons, tracks, K, max_radius, margin, dynamic, owner):
     """owner (R,) = virtual_humans.region_owners(...) for a tracks vector (not None)."""
     owner[:] = -1.0
@@ -115,7 +115,7 @@ OCCLUSION_INFO = ("cap", "limiting", "region", "circle", "occluded", "clear", "s
 """The fields of `occlusion_into`'s info array."""
 
 
-@numba.njit(cache=True)
+@jit
 def _round_half_even(x):
     """np.round for a finite scalar."""
     r = math.floor(x)
@@ -127,7 +127,7 @@ def _round_half_even(x):
     return r if r % 2.0 == 0.0 else r + 1.0
 
 
-@numba.njit(cache=True)
+@jit
 def occlusion_into(
     t,
     vector,
