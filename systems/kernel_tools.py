@@ -73,6 +73,7 @@ class _PackageLocator(caching._CacheLocator):
     """Locates a kernel of this package in ``cache_root()/<package digest>/systems``."""
 
     def __init__(self, py_func, py_file):
+        self._py_file = py_file  # numba names it in its "cannot cache" warning
         self._lineno = py_func.__code__.co_firstlineno
         self._cache_path = str(cache_root() / package_digest() / _PACKAGE.name)
 
