@@ -34,11 +34,23 @@ compiled from the old one: numba's own cache checks only the kernel's own
 file. Where that directory cannot be written, numba's in-tree
 ``__pycache__`` is used, as by ``numba.njit(cache=True)``. ``prune_cache``
 keeps the most recently used versions.
+
+Many processes share the cache (the install step's groups, the test workers,
+a campaign's Dask workers). Numba writes each file whole, but adding a
+kernel's specialization reads the kernel's index, takes the first free data
+file number and writes both back: two processes adding different
+specializations of one kernel at once could take the same number, and the
+index would then name one's machine code for the other's argument types.
+Here that step holds an exclusive lock on the cache directory, and the data
+file is written before the index entry that names it, so a process loading
+without the lock never finds an entry whose code is not there yet.
 """
 
 import contextlib
+import fcntl
 import functools
 import hashlib
+import itertools
 import os
 from pathlib import Path
 import shutil
@@ -53,8 +65,9 @@ _PACKAGE = Path(__file__).resolve().parent
 
 @functools.cache
 def package_digest() -> str:
-    """SHA-256 (hex, 16 digits) of the names and contents of the package's .py files."""
-    digest = hashlib.sha256()
+    """SHA-256 (hex, 16 digits) of numba's version and the names and contents of the
+    package's .py files."""
+    digest = hashlib.sha256(f"numba {numba.__version__}\0".encode())
     for path in sorted(_PACKAGE.rglob("*.py")):
         digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
@@ -102,8 +115,36 @@ class _PackageCacheImpl(caching.CompileResultCacheImpl):
     _locator_classes = (_PackageLocator, *caching.CompileResultCacheImpl._locator_classes)
 
 
+class _LockedIndex(caching.IndexDataCacheFile):
+    """numba's index and data files, with entries added under a lock (module docstring)."""
+
+    def save(self, key, data):
+        os.makedirs(self._cache_path, exist_ok=True)
+        fd = os.open(self._cache_path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)  # released when fd is closed
+            overloads = self._load_index()
+            name = overloads.get(key)
+            if name is None:
+                taken = set(overloads.values())
+                name = next(n for n in map(self._data_name, itertools.count(1)) if n not in taken)
+            self._save_data(name, data)
+            overloads[key] = name
+            self._save_index(overloads)
+        finally:
+            os.close(fd)
+
+
 class _PackageCache(caching.FunctionCache):
     _impl_class = _PackageCacheImpl
+
+    def __init__(self, py_func):
+        super().__init__(py_func)
+        self._cache_file = _LockedIndex(
+            cache_path=self._cache_path,
+            filename_base=self._impl.filename_base,
+            source_stamp=self._impl.locator.get_source_stamp(),
+        )
 
 
 def prune_cache(keep: int = 4) -> list[Path]:

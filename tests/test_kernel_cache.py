@@ -11,9 +11,10 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+import threading
 import time
 
-from numba.core import config
+from numba.core import caching, config
 
 from systems import kernel_tools
 
@@ -104,3 +105,61 @@ def test_prune_keeps_the_current_version_and_the_most_recently_used(tmp_path, mo
     assert current.is_dir() and old[0].is_dir() and old[1].is_dir()
     assert not any(p.exists() for p in old[2:])
     assert (tmp_path / "other").is_dir()
+
+
+def _interleaved_saves(index_class, cache_path, wait):
+    """Two writers add different entries to one kernel's index at once: the first has
+    read the index, then waits (up to `wait` s) for the second to finish its save
+    (threads, each with its own file). A lock makes the second wait for the first
+    instead, so the first's wait runs out; without one the second saves in between."""
+    first = index_class(cache_path=str(cache_path), filename_base="k-1.py312", source_stamp="s")
+    second = index_class(cache_path=str(cache_path), filename_base="k-1.py312", source_stamp="s")
+    loaded, finished = threading.Event(), threading.Event()
+    load = first._load_index
+
+    def load_then_wait():
+        overloads = load()
+        loaded.set()
+        finished.wait(wait)
+        return overloads
+
+    first._load_index = load_then_wait
+
+    def second_writer():
+        loaded.wait(30.0)
+        second.save("key-b", "code-b")
+        finished.set()
+
+    thread = threading.Thread(target=second_writer)
+    thread.start()
+    first.save("key-a", "code-a")
+    thread.join(30.0)
+    reader = index_class(cache_path=str(cache_path), filename_base="k-1.py312", source_stamp="s")
+    return reader.load("key-a"), reader.load("key-b")
+
+
+def test_concurrent_saves_keep_each_entry_with_its_own_code(tmp_path):
+    assert _interleaved_saves(kernel_tools._LockedIndex, tmp_path, 1.0) == ("code-a", "code-b")
+
+
+def test_numbas_own_index_loses_an_entry_in_the_same_interleaving(tmp_path):
+    """The race the lock closes (numba's IndexDataCacheFile, unlocked)."""
+    loaded = _interleaved_saves(caching.IndexDataCacheFile, tmp_path, 60.0)
+    assert loaded != ("code-a", "code-b")
+
+
+def test_the_data_file_is_written_before_the_index_names_it(tmp_path, monkeypatch):
+    index = kernel_tools._LockedIndex(
+        cache_path=str(tmp_path), filename_base="k-1.py312", source_stamp="s"
+    )
+    save_index = index._save_index
+    seen = []
+
+    def check(overloads):
+        seen.extend((tmp_path / name).is_file() for name in overloads.values())
+        save_index(overloads)
+
+    monkeypatch.setattr(index, "_save_index", check)
+    index.save("key-a", "code-a")
+    index.save("key-b", "code-b")
+    assert seen == [True, True, True]
