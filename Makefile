@@ -19,8 +19,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/ssm-trial --scenario static_iso13855 --out results/demo
 
+# The suite runs in TEST_WORKERS processes (pytest-xdist), each taking one test file at a time,
+# so a file's module fixtures are built once. TEST_WORKERS=0 runs it in this process.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	DRAKE_ALLOW_NETWORK=meshcat LCM_DEFAULT_URL=memq:// $(BIN)/python -m pytest -q
+	DRAKE_ALLOW_NETWORK=meshcat LCM_DEFAULT_URL=memq:// \
+	  $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

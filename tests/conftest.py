@@ -3,11 +3,25 @@
 The full §9 static trial (50 simulated seconds) is the most expensive thing the
 tests do, so it runs once per session, with its outputs written to a temporary
 directory, and every trial test reads the same result.
+
+`make test` runs the suite in parallel worker processes (pytest-xdist, one test
+file per worker at a time, so a module's or the session's fixtures are built
+once per worker that runs the file's tests). The workers share the numba cache
+next to the sources. Numba writes each cache file whole, but adding a kernel's
+specialization reads the kernel's index, picks the first free data-file number
+and writes both back: two processes adding *different* specializations of one
+kernel at the same moment can pick the same number, and the index then names
+one's compiled code for the other's argument types. `_serialise_numba_cache_saves`
+makes that step exclusive between the pytest processes of a run (an flock on the
+cache directory); a kernel compiled in a subprocess a test starts is not covered.
 """
 
 import dataclasses as dc
+import fcntl
+import os
 from pathlib import Path
 
+from numba.core import caching
 import numpy as np
 import pytest
 
@@ -17,6 +31,28 @@ import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import Scenario, load_scenario
 from systems.robot_kinematics import RobotKinematics
+
+
+def _serialise_numba_cache_saves() -> None:
+    """Makes numba's add-an-entry step (load the index, number the data file, write both)
+    exclusive between processes, with an flock on the cache directory."""
+    save = caching.IndexDataCacheFile.save
+    if getattr(save, "serialised", False):
+        return
+
+    def locked_save(self, key, data):
+        fd = os.open(self._cache_path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)  # released when fd is closed
+            save(self, key, data)
+        finally:
+            os.close(fd)
+
+    locked_save.serialised = True
+    caching.IndexDataCacheFile.save = locked_save
+
+
+_serialise_numba_cache_saves()
 
 
 @pytest.fixture(scope="session")
