@@ -147,7 +147,7 @@ def test_hidden_walker_is_never_seen_and_stays_in_column_b_static_shadow():
         # Each leg inside the protected polygon is inside column B's static region. (The
         # region is exact at beam resolution only: between two beams its edge is a chord, so a
         # sliver of a leg's outline may poke out; a whole leg spans three beams.)
-        inside = points_in_polygon(legs[:, :2], protected)
+        inside = points_in_polygon(np.ascontiguousarray(legs[:, :2]), protected)
         assert np.all(points_in_polygon(legs[inside, :2], column_b)), t
         legs_inside += int(np.count_nonzero(inside))
     assert legs_inside > 400  # the walker does enter the protected area (x < 3.5)

@@ -17,10 +17,12 @@ X_RW = Pose2d(0.5, -1.0, math.pi / 2)  # W is R turned by +90 degrees and shifte
 
 
 def _rows(*people) -> np.ndarray:
-    """People rows [valid, id, x, y, vx, vy] in W, padded with one invalid slot."""
+    """People rows [valid, id, x, y, vx, vy] in W, padded with one invalid slot; read-only, as
+    an input port's value is (so the compiled call is the one a diagram makes)."""
     rows = np.zeros((len(people) + 1, NUM_PERSON_FIELDS))
     for i, (pid, x, y, vx, vy) in enumerate(people):
         rows[i] = [1.0, pid, x, y, vx, vy]
+    rows.setflags(write=False)
     return rows
 
 

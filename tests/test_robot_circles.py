@@ -29,7 +29,10 @@ STATUS_RATE = 53.0  # Hz (App. C)
 
 
 def _status(kinematics, q, stamp):
-    return pack_robot_status(stamp, kinematics.tcp_pose(q), q)
+    """A robot-status report, read-only as the robot_status port's value is."""
+    status = pack_robot_status(stamp, kinematics.tcp_pose(q), q)
+    status.setflags(write=False)
+    return status
 
 
 def _rail(q, position):
@@ -116,8 +119,9 @@ def test_non_finite_positions_are_invalid(kinematics, nominal_q):
     estimator = CircleVelocityEstimator(kinematics, RobotTrackingParams())
     status = _status(kinematics, nominal_q, 1.0)
     _, xy0 = estimator.update(status, -np.inf, np.zeros((4, 2)))
-    bad = _status(kinematics, nominal_q, 1.01)
+    bad = _status(kinematics, nominal_q, 1.01).copy()
     bad[1] = np.nan  # TCP x
+    bad.setflags(write=False)
     _, valid, _ = unpack_robot_circles(estimator.update(bad, 1.0, xy0)[0])
     assert not valid
 
@@ -304,7 +308,9 @@ def test_compiled_kinematics_equal_the_plant(kinematics, nominal_q, q, rail):
     assert kinematics.chain is not None
     for joints in (np.array([rail, *q[1:]]), _rail(nominal_q, rail)):
         points = np.zeros((NUM_ROBOT_CIRCLES, 3))
-        kinematics.point_positions_into(joints, points)
+        status_slice = joints.view()  # the circles read q from the status port: read-only
+        status_slice.setflags(write=False)
+        kinematics.point_positions_into(status_slice, points)
         np.testing.assert_allclose(points, kinematics.point_positions(joints), rtol=0, atol=1e-12)
         pose = np.zeros(6)
         kinematics.tcp_pose_into(joints, pose)

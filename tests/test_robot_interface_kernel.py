@@ -74,6 +74,7 @@ def runs(draw):
             cmd[draw(st.integers(0, 4))] = draw(ODD)
         if draw(st.integers(0, 49)) == 0:
             cmd[:] = 0.0
+        cmd.setflags(write=False)  # as the ssm_command port's value is
         di = np.zeros(6)
         if draw(st.integers(0, 19)) == 0:
             di[draw(st.integers(0, 5))] = draw(st.sampled_from([1.0, np.nan, 0.4]))
@@ -131,7 +132,9 @@ def test_the_randomised_runs_reach_every_state():
     for k in range(500):
         t = k * 0.004
         code = C.STOP if 120 <= k < 200 else C.RESUME
-        steps.append((t, np.array([float(code), 0.0, 1.0 + (k >= 200), t, 0.0]), None))
+        cmd = np.array([float(code), 0.0, 1.0 + (k >= 200), t, 0.0])
+        cmd.setflags(write=False)
+        steps.append((t, cmd, None))
     seen.update(_compare((params, steps)))
     assert {state for _, state, _ in seen} == set(ArbitrationState)
     assert {dwelling for _, _, dwelling in seen} == {False, True}
@@ -144,6 +147,7 @@ def test_compiled_step_refuses_bad_times_like_the_core():
     p, arm = param_vector(params), np.zeros(6)
     out = [np.full(CORE_STATE_SIZE, 7.0), np.empty(14), np.empty(3), np.empty(STATUS_SIZE)]
     cmd, di = np.zeros(5), np.zeros(6)
+    cmd.setflags(write=False)
     assert step_into(core.export_state(), 0.5, cmd, di, p, arm, *out) == TIME_BEFORE_LAST_STEP
     assert step_into(core.export_state(), np.nan, cmd, di, p, arm, *out) == TIME_NOT_FINITE
     np.testing.assert_array_equal(out[0], 7.0)  # nothing written

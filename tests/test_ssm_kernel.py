@@ -20,6 +20,14 @@ from systems.virtual_humans import region_circle_distances
 SPECIALS = st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300])
 
 
+def _read_only(*arrays):
+    """The arrays, read-only as input port values are (so the compiled calls are the ones a
+    diagram makes)."""
+    for array in arrays:
+        array.setflags(write=False)
+    return arrays
+
+
 def _values(draw, n, low, high, special_rate):
     values = np.array(draw(st.lists(st.floats(low, high), min_size=n, max_size=n)))
     for i in range(n):
@@ -85,6 +93,7 @@ def scenes(draw, clean=False):
         robot_speed=draw(st.floats(0.1, 1.0)),
     )
     latch = LatchState(draw(st.booleans()), draw(st.sampled_from([np.nan, t, t - 2.0])))
+    tracks, robot = _read_only(tracks, robot)
     return params, K, t, tracks, robot, latch
 
 
@@ -170,6 +179,7 @@ def occlusion_scenes(draw):
     vector = np.concatenate([header, body.ravel()])
     if draw(st.integers(0, 29)) == 0:
         vector[:] = 0.0
+    (vector,) = _read_only(vector)
     params = dataclasses.replace(
         params,
         occlusion_aware=draw(st.integers(0, 19)) > 0,
