@@ -82,10 +82,15 @@ def runs(draw):
     return params, steps
 
 
-@settings(max_examples=150, deadline=None)
-@given(runs())
-def test_compiled_step_equals_the_reference_core(run):
-    _compare(run)
+def _assert_equal(actual, desired, strict=False):
+    """np.testing.assert_array_equal(actual, desired, strict=strict), answered at once for two
+    numeric arrays of one shape and dtype that are identical bit for bit (which it passes);
+    anything else goes to it."""
+    a, d = np.asarray(actual), np.asarray(desired)
+    same_layout = a.dtype.kind in "biuf" and (a.shape, a.dtype) == (d.shape, d.dtype)
+    if same_layout and a.tobytes() == d.tobytes():
+        return
+    np.testing.assert_array_equal(actual, desired, strict=strict)
 
 
 def _compare(run) -> set:
@@ -106,26 +111,26 @@ def _compare(run) -> set:
             == OK
         )
         core.step(t, cmd, di)
-        np.testing.assert_array_equal(x_next, core.export_state(), strict=True)
-        np.testing.assert_array_equal(desired, core.desired_state())
-        np.testing.assert_array_equal(lamps, core.lamps())
-        np.testing.assert_array_equal(status, core.status())
+        _assert_equal(x_next, core.export_state(), strict=True)
+        _assert_equal(desired, core.desired_state())
+        _assert_equal(lamps, core.lamps())
+        _assert_equal(status, core.status())
         x = x_next.copy()
         states.add((core.paused, core.state, core.dwelling))
     return states
 
 
-def test_the_randomised_runs_reach_every_state():
-    """The runs above move, slow, stop and release the robot, and dwell at stations (so the
-    comparison bites)."""
+def test_compiled_step_equals_the_reference_core():
+    """The kernel and the core agree at every tick of the randomised runs; and those runs move,
+    slow, stop and release the robot, and dwell at stations (so the comparison bites)."""
     seen = set()
 
-    @settings(max_examples=60, deadline=None, database=None)
+    @settings(max_examples=150, deadline=None)
     @given(runs())
-    def collect(run):
+    def compare(run):
         seen.update(_compare(run))
 
-    collect()
+    compare()
     # And a pick-and-place run that certainly arrives, dwells and is stopped while dwelling.
     params = RobotInterfaceParams(task=PickAndPlace(station_a=0.0, station_b=0.05, dwell=0.3))
     steps = []
