@@ -3,6 +3,11 @@
 The full §9 static trial (50 simulated seconds) is the most expensive thing the
 tests do, so it runs once per session, with its outputs written to a temporary
 directory, and every trial test reads the same result.
+
+`make test` runs the suite in parallel worker processes (pytest-xdist, one test
+file per worker at a time, so a module's or the session's fixtures are built
+once per worker that runs the file's tests). The workers share the kernels'
+cache, which adds entries under a lock (systems/kernel_tools.py).
 """
 
 import dataclasses as dc

@@ -74,6 +74,7 @@ def runs(draw):
             cmd[draw(st.integers(0, 4))] = draw(ODD)
         if draw(st.integers(0, 49)) == 0:
             cmd[:] = 0.0
+        cmd.setflags(write=False)  # as the ssm_command port's value is
         di = np.zeros(6)
         if draw(st.integers(0, 19)) == 0:
             di[draw(st.integers(0, 5))] = draw(st.sampled_from([1.0, np.nan, 0.4]))
@@ -81,10 +82,15 @@ def runs(draw):
     return params, steps
 
 
-@settings(max_examples=150, deadline=None)
-@given(runs())
-def test_compiled_step_equals_the_reference_core(run):
-    _compare(run)
+def _assert_equal(actual, desired, strict=False):
+    """np.testing.assert_array_equal(actual, desired, strict=strict), answered at once for two
+    numeric arrays of one shape and dtype that are identical bit for bit (which it passes);
+    anything else goes to it."""
+    a, d = np.asarray(actual), np.asarray(desired)
+    same_layout = a.dtype.kind in "biuf" and (a.shape, a.dtype) == (d.shape, d.dtype)
+    if same_layout and a.tobytes() == d.tobytes():
+        return
+    np.testing.assert_array_equal(actual, desired, strict=strict)
 
 
 def _compare(run) -> set:
@@ -105,33 +111,35 @@ def _compare(run) -> set:
             == OK
         )
         core.step(t, cmd, di)
-        np.testing.assert_array_equal(x_next, core.export_state(), strict=True)
-        np.testing.assert_array_equal(desired, core.desired_state())
-        np.testing.assert_array_equal(lamps, core.lamps())
-        np.testing.assert_array_equal(status, core.status())
+        _assert_equal(x_next, core.export_state(), strict=True)
+        _assert_equal(desired, core.desired_state())
+        _assert_equal(lamps, core.lamps())
+        _assert_equal(status, core.status())
         x = x_next.copy()
         states.add((core.paused, core.state, core.dwelling))
     return states
 
 
-def test_the_randomised_runs_reach_every_state():
-    """The runs above move, slow, stop and release the robot, and dwell at stations (so the
-    comparison bites)."""
+def test_compiled_step_equals_the_reference_core():
+    """The kernel and the core agree at every tick of the randomised runs; and those runs move,
+    slow, stop and release the robot, and dwell at stations (so the comparison bites)."""
     seen = set()
 
-    @settings(max_examples=60, deadline=None, database=None)
+    @settings(max_examples=150, deadline=None)
     @given(runs())
-    def collect(run):
+    def compare(run):
         seen.update(_compare(run))
 
-    collect()
+    compare()
     # And a pick-and-place run that certainly arrives, dwells and is stopped while dwelling.
     params = RobotInterfaceParams(task=PickAndPlace(station_a=0.0, station_b=0.05, dwell=0.3))
     steps = []
     for k in range(500):
         t = k * 0.004
         code = C.STOP if 120 <= k < 200 else C.RESUME
-        steps.append((t, np.array([float(code), 0.0, 1.0 + (k >= 200), t, 0.0]), None))
+        cmd = np.array([float(code), 0.0, 1.0 + (k >= 200), t, 0.0])
+        cmd.setflags(write=False)
+        steps.append((t, cmd, None))
     seen.update(_compare((params, steps)))
     assert {state for _, state, _ in seen} == set(ArbitrationState)
     assert {dwelling for _, _, dwelling in seen} == {False, True}
@@ -144,6 +152,7 @@ def test_compiled_step_refuses_bad_times_like_the_core():
     p, arm = param_vector(params), np.zeros(6)
     out = [np.full(CORE_STATE_SIZE, 7.0), np.empty(14), np.empty(3), np.empty(STATUS_SIZE)]
     cmd, di = np.zeros(5), np.zeros(6)
+    cmd.setflags(write=False)
     assert step_into(core.export_state(), 0.5, cmd, di, p, arm, *out) == TIME_BEFORE_LAST_STEP
     assert step_into(core.export_state(), np.nan, cmd, di, p, arm, *out) == TIME_NOT_FINITE
     np.testing.assert_array_equal(out[0], 7.0)  # nothing written
