@@ -30,6 +30,7 @@ import secrets
 import stat
 import struct
 import sys
+import tempfile
 
 from hardware.lcmtypes.generated import ssm_lcm
 
@@ -121,19 +122,33 @@ def load_key(path: str | os.PathLike) -> bytes:
 
 
 def generate_key(path: str | os.PathLike) -> Path:
-    """Writes a new random key with mode 0600; refuses to overwrite a file."""
+    """Writes a new random key with mode 0600; refuses to overwrite a file
+    (FileExistsError).
+
+    The key is written whole to a private temporary file first and then linked
+    to `path`, which fails if `path` exists: a process reading `path` never
+    sees a partly written key, and of processes generating it at once exactly
+    one succeeds.
+    """
     path = Path(path).expanduser()
     path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w", encoding="ascii") as f:
-        f.write(secrets.token_bytes(KEY_SIZE).hex() + "\n")
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w", encoding="ascii") as f:  # mkstemp's mode is 0600
+            f.write(secrets.token_bytes(KEY_SIZE).hex() + "\n")
+        os.link(temporary, path)
+    finally:
+        os.unlink(temporary)
     return path
 
 
 def ensure_key(path: str | os.PathLike) -> bytes:
-    """load_key(path), generating the file first if it does not exist."""
-    if not Path(path).expanduser().exists():
+    """load_key(path), generating the file first if it does not exist (safe when
+    several processes do it at once: all of them load the one key written)."""
+    try:
         generate_key(path)
+    except FileExistsError:
+        pass
     return load_key(path)
 
 
