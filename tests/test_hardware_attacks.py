@@ -15,6 +15,7 @@ import socket
 import threading
 import time
 
+from device_threads import Loop, Running, every, wait_for
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import lcm
@@ -217,7 +218,9 @@ def test_gate_refuses_a_forged_jump_and_another_connections_resume():
 
 
 # --------------------------------------------------------------------------
-# Over TCP.
+# Over TCP. Every device loop runs in its own thread until the test has seen what it
+# waits for (tests/device_threads.py): a busy machine makes these tests slower, and a
+# late SSM message only stops the robot for a moment (which is right).
 
 
 @pytest.fixture(scope="module")
@@ -226,12 +229,28 @@ def robot_parts():
     return interface, RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
 
 
-def _publish(bus, until, sequence, *, period=0.02, **kw):
-    while time.monotonic() < until:
-        bus.publish("SSM_COMMAND", _msg(sequence, utime=time.time_ns() // 1000, **kw).encode())
-        sequence += 1
-        time.sleep(period)
-    return sequence
+class _Ssm:
+    """The SSM publishing on the bus every `period` from its own thread (an every() Loop).
+
+    ``command`` and ``kw`` may be changed while it runs; ``published`` counts messages."""
+
+    def __init__(self, bus, sequence=100, command=Command.RESUME, period=0.02, **kw):
+        self.bus, self.sequence, self.command, self.kw = bus, sequence, command, kw
+        self.published = 0
+        self.loop = every(period, self.publish, name="ssm")
+
+    def publish(self):
+        reason = StopReason.SEPARATION if self.command == Command.STOP else StopReason.NONE
+        msg = _msg(
+            self.sequence, self.command, utime=time.time_ns() // 1000, reason=reason, **self.kw
+        )
+        self.bus.publish("SSM_COMMAND", msg.encode())
+        self.sequence += 1
+        self.published += 1
+
+
+def _moving(robot):
+    return abs(robot.core.velocity) > 0.3
 
 
 def test_stalled_robot_bounds_the_outbox_and_drops_the_link():
@@ -251,12 +270,14 @@ def test_stalled_robot_bounds_the_outbox_and_drops_the_link():
         send_buffer=4096,
     )
     bridge = RobotBridge(config, bus)
-    thread = threading.Thread(target=bridge.run, args=(2.0,))
-    thread.start()
-    _publish(bus, time.monotonic() + 1.9, 10, period=0.001, limit=0.5)
-    thread.join(5.0)
-    server.close()
-    assert bridge.stats["outbox_overflows"] >= 1
+    ssm = _Ssm(bus, 10, period=0.001, limit=0.5)
+    try:
+        with Running(Loop(bridge.run), ssm.loop):
+            # The robot never reads: the bridge's outbox fills up until it drops the link.
+            overflowed = wait_for(lambda: bridge.stats["outbox_overflows"] >= 1)
+    finally:
+        server.close()
+    assert overflowed and accepted
     assert bridge.stats["max_outbox_bytes"] <= config.max_outbox
     assert bridge.sock is None or bridge.outbox_bytes <= config.max_outbox
 
@@ -266,25 +287,28 @@ def test_bridge_forwards_the_speed_cap_of_a_resume(robot_parts):
     robot = EmulatedRobot(interface, kinematics)
     emulator = RobotEmulator(robot, port=0)
     bus = lcm.LCM("memq://")
-    frames = []
+    frames, resumes_sent = [], []
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY),
         bus,
-        on_cmd_sent=lambda current, frame: frames.append(frame),
+        on_cmd_sent=lambda current, frame: (
+            frames.append(frame),
+            resumes_sent.append(current.command == Command.RESUME),
+        ),
     )
-    threads = [
-        threading.Thread(target=emulator.run, args=(1.5,)),
-        threading.Thread(target=bridge.run, args=(1.4,)),
-    ]
-    for thread in threads:
-        thread.start()
-    _publish(bus, time.monotonic() + 1.0, 100, limit=0.35)
-    for thread in threads:
-        thread.join(5.0)
+
+    def capped():
+        command = robot.gate.command
+        return command is not None and command.command == Command.RESUME and sum(resumes_sent) >= 5
+
+    with Running(Loop(emulator.run), Loop(bridge.run), _Ssm(bus, limit=0.35).loop):
+        reached = wait_for(capped)  # the robot acts on a capped RESUME
+        acted_on = robot.gate.command
     parser = FrameParser()
     commands = [m for f in frames for m in parser.feed(f) if isinstance(m, RobotCommand)]
     resumes = [c for c in commands if c.command == Command.RESUME]
-    assert resumes and all(c.speed_limit == 0.35 for c in resumes)
+    assert reached and acted_on.speed_limit == 0.35
+    assert len(resumes) >= 5 and all(c.speed_limit == 0.35 for c in resumes)
     assert robot.gate.command is None or robot.gate.command.speed_limit in (0.0, 0.35)
 
 
@@ -313,63 +337,36 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     The SSM publishes from its own thread throughout, and every phase waits for an
     event instead of a fixed wall-clock budget, so a busy machine only makes the test
     slower: a late SSM message may stop the robot for a moment (which is right), and
-    the robot must then be running again within the window after the flood."""
+    the robot must then be running again after the flood."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics)
     emulator = RobotEmulator(robot, port=0, max_clients=4, idle_timeout=0.3)
-    done = threading.Event()
-    thread = threading.Thread(target=emulator.run, kwargs={"stop": done.is_set})
-    thread.start()
-    idle = _connect(emulator.port)  # holds a slot, never talks
-    time.sleep(0.1)
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
     )
-    bridge_thread = threading.Thread(target=bridge.run, kwargs={"stop": done.is_set})
-    bridge_thread.start()
-
-    def ssm():
-        sequence = 100
-        while not done.is_set():
-            msg = _msg(sequence, utime=time.time_ns() // 1000)
-            bus.publish("SSM_COMMAND", msg.encode())
-            sequence += 1
-            time.sleep(0.02)
-
-    publisher = threading.Thread(target=ssm)
-    publisher.start()
-    deadline = time.monotonic() + 60.0  # only a broken bridge gets here
-
-    def speed_reached(level, within):
-        end = min(time.monotonic() + within, deadline)
-        while time.monotonic() < end:
-            if abs(robot.core.velocity) > level:
-                return True
-            time.sleep(0.005)
-        return False
-
     flood = []
-    try:
-        moving = speed_reached(0.3, 30.0)
-        accepted_before = robot.gate.accepted
-        for _ in range(200):
-            try:
-                flood.append(_connect(emulator.port))
-            except OSError:
-                break
-        accepted_during = robot.gate.accepted
-        while robot.gate.accepted <= accepted_before + 10 and time.monotonic() < deadline:
-            time.sleep(0.01)  # the bridge keeps commanding it; the flood times out
-        moving_after = speed_reached(0.3, 30.0)
-        accepted_after = robot.gate.accepted
-    finally:
-        done.set()
-        for sock in [*flood, idle]:
-            sock.close()
-        publisher.join(5.0)
-        bridge_thread.join(5.0)
-        thread.join(5.0)
+    with Running(Loop(emulator.run)) as devices:
+        idle = _connect(emulator.port)  # holds a slot, never talks
+        time.sleep(0.1)
+        for loop in (Loop(bridge.run), _Ssm(bus).loop):
+            devices.loops.append(loop.start())
+        try:
+            moving = wait_for(lambda: _moving(robot))
+            accepted_before = robot.gate.accepted
+            for _ in range(200):
+                try:
+                    flood.append(_connect(emulator.port))
+                except OSError:
+                    break
+            accepted_during = robot.gate.accepted
+            # The bridge keeps commanding it; the flood is evicted or times out.
+            wait_for(lambda: robot.gate.accepted > accepted_before + 10)
+            moving_after = wait_for(lambda: _moving(robot))
+            accepted_after = robot.gate.accepted
+        finally:
+            for sock in [*flood, idle]:
+                sock.close()
     stats = emulator.stats
     assert moving and moving_after  # the robot kept running
     assert accepted_during >= accepted_before
@@ -380,40 +377,50 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
 
 
 def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
+    """The robot runs; then the SSM says STOP while another connection sends in-sequence
+    RESUMEs at 50 Hz. Once the robot has paused it never resumes, and the intruder's
+    RESUMEs are refused (HOLD: a STOP of another connection holds).
+
+    The bridge's CMD hold is the protocol's longest (60 s), so that a bridge thread a
+    busy machine delays for more than a hold cannot let the intruder in: the property
+    under test is the robot's cross-connection stop hold, not the bridge's refresh rate."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics)
     emulator = RobotEmulator(robot, port=0)
-    thread = threading.Thread(target=emulator.run, args=(2.0,))
-    thread.start()
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
-        RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
+        RobotBridgeConfig(
+            robot_address=("127.0.0.1", emulator.port),
+            key=KEY,
+            hold_us=60_000_000,
+        ),
+        bus,
     )
-    bridge_thread = threading.Thread(target=bridge.run, args=(1.8,))
-    bridge_thread.start()
-    start = time.monotonic()
-    sequence = _publish(bus, start + 0.6, 100)
-    intruder = _connect(emulator.port)
-    resumed = []
-    end = start + 1.6
-    seq = 0
-    while time.monotonic() < end:  # the SSM stops, the intruder resumes
-        bus.publish(
-            "SSM_COMMAND",
-            _msg(
-                sequence, Command.STOP, utime=time.time_ns() // 1000, reason=StopReason.SEPARATION
-            ).encode(),
-        )
-        sequence += 1
-        intruder.sendall(_cmd_frame(seq))
-        seq += 1
-        time.sleep(0.02)
-        if time.monotonic() > start + 1.0:
+    ssm = _Ssm(bus)
+    resumed, sent = [], [0]
+
+    def intrude():
+        intruder.sendall(_cmd_frame(sent[0]))
+        sent[0] += 1
+        if paused_at:
             resumed.append(not robot.core.paused)
-    intruder.close()
-    bridge_thread.join(5.0)
-    thread.join(5.0)
-    assert resumed and not any(resumed)
+
+    paused_at = []
+    with Running(Loop(emulator.run), Loop(bridge.run), ssm.loop):
+        moving = wait_for(lambda: _moving(robot))
+        ssm.command = Command.STOP  # the SSM stops, the intruder resumes
+        intruder = _connect(emulator.port)
+        with Running(every(0.02, intrude, name="intruder")):
+            paused = wait_for(lambda: robot.core.paused)
+            paused_at.append(sent[0])
+            wait_for(  # a resume fails the test at once
+                lambda: (
+                    any(resumed) or (len(resumed) >= 30 and robot.gate.rejected.get("HOLD", 0) > 10)
+                )
+            )
+        intruder.close()
+    assert moving and paused
+    assert len(resumed) >= 30 and not any(resumed)
     assert robot.gate.rejected.get("HOLD", 0) > 10
 
 
@@ -423,23 +430,17 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics, key=KEY)
     emulator = RobotEmulator(robot, port=0)
-    thread = threading.Thread(target=emulator.run, args=(2.2,))
-    thread.start()
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
     )
-    bridge_thread = threading.Thread(target=bridge.run, args=(0.8,))
-    bridge_thread.start()
-    _publish(bus, time.monotonic() + 0.7, 100)
-    bridge_thread.join(5.0)
-    moving = abs(robot.core.velocity)
-    intruder = _connect(emulator.port)
     forged_key = bytes(32)
-    end, seq, running = time.monotonic() + 1.0, 0, []
-    while time.monotonic() < end:
+    running, seq = [], [0]
+    watching = []
+
+    def intrude():
         unsigned = RobotCommand(
-            sequence=seq,
+            sequence=seq[0],
             sender_utime=0,
             sender_id="ssm",
             command=Command.RESUME,
@@ -448,13 +449,29 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
             hold_us=200_000,
         )
         intruder.sendall(encode(unsigned))
-        intruder.sendall(encode(sign_command(forged_key, dc.replace(unsigned, sequence=seq + 1))))
-        seq += 2
-        time.sleep(0.02)
-        if time.monotonic() > end - 0.5:
+        intruder.sendall(
+            encode(sign_command(forged_key, dc.replace(unsigned, sequence=seq[0] + 1)))
+        )
+        seq[0] += 2
+        if watching:
             running.append(not robot.core.paused)
-    intruder.close()
-    thread.join(5.0)
-    assert moving > 0.3  # the bridge's signed CMDs worked
-    assert running and not any(running)  # nothing released it afterwards
+
+    with Running(Loop(emulator.run)):
+        bridge_loop, ssm = Loop(bridge.run).start(), _Ssm(bus).loop.start()
+        moving = wait_for(lambda: _moving(robot))  # the bridge's signed CMDs work
+        ssm.stop()
+        bridge_loop.stop()
+        intruder = _connect(emulator.port)
+        with Running(every(0.02, intrude, name="intruder")):
+            paused = wait_for(lambda: robot.core.paused)  # nothing releases it afterwards
+            watching.append(True)
+            wait_for(
+                lambda: (
+                    any(running)
+                    or (len(running) >= 25 and robot.gate.rejected.get("AUTH", 0) >= 50)
+                )
+            )
+        intruder.close()
+    assert moving and paused
+    assert len(running) >= 25 and not any(running)
     assert robot.gate.rejected.get("AUTH", 0) >= 50
