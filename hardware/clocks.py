@@ -5,9 +5,13 @@ Every device stamps its data on its own clock with an unknown epoch (NISTIR
 the Unix epoch, the clock lcm-logger stamps its events with) so that every
 message on the bus shares one clock. The mapping is the minimum observed
 (receipt − device) offset over a sliding window: the device time plus the
-smallest link delay seen. A stamp so mapped is never later than its receipt,
-and data delayed beyond the usual shows up as older, which the SSM's
-watchdogs see. A constant link latency cannot be observed without a
+smallest link delay seen. A stamp so mapped is never later than its receipt
+(but see below), and data delayed beyond the usual shows up as older, which
+the SSM's watchdogs see. Stamps of increasing device times increase
+strictly: when reports that arrive together each lower the offset (the
+first report of a session came late, say), each would be stamped with their
+common receipt time, so each after the first is stamped 1 µs after the one
+before instead (k reports together: at most k − 1 µs after their receipt). A constant link latency cannot be observed without a
 synchronised clock; it belongs in the timing budget.
 """
 
@@ -57,14 +61,21 @@ class ClockMapper:
         if window < 1:
             raise ValueError("window must be >= 1")
         self._offsets: collections.deque = collections.deque(maxlen=window)
+        self._last: tuple[int, int] | None = None  # (device µs, host µs) of the last map
 
     def reset(self) -> None:
         self._offsets.clear()
+        self._last = None
 
     def map(self, device_us: int, receipt_host_us: int) -> int:
         """The host time of a device stamp received at receipt_host_us."""
-        self._offsets.append(int(receipt_host_us) - int(device_us))
-        return int(device_us) + min(self._offsets)
+        device_us = int(device_us)
+        self._offsets.append(int(receipt_host_us) - device_us)
+        host_us = device_us + min(self._offsets)
+        if self._last is not None and device_us > self._last[0]:
+            host_us = max(host_us, self._last[1] + 1)  # a later report, a later stamp
+        self._last = (device_us, host_us)
+        return host_us
 
     @property
     def offset_us(self) -> int | None:

@@ -10,6 +10,7 @@ import socket
 import threading
 import time
 
+from device_threads import DEADLINE, JOIN, Loop, Running, every, wait_for
 import lcm
 import numpy as np
 import pytest
@@ -128,6 +129,19 @@ def test_clock_helpers():
     assert mapper.map(300, 1_000_500) == 1_000_310  # a late one shows as late
 
 
+def test_clock_mapper_stamps_reports_read_together_in_order():
+    """The first reports of a link come late and are read in one go (a busy bridge):
+    each lowers the offset, and each still gets a later stamp than the one before."""
+    mapper = ClockMapper()
+    receipt = 5_000_000
+    stamps = [mapper.map(device, receipt) for device in (100, 19_100, 38_100)]
+    assert stamps == [receipt, receipt + 1, receipt + 2]
+    assert mapper.map(57_100, receipt + 19_001) == receipt + 19_000  # on time again
+    assert mapper.map(76_100, receipt + 60_000) == receipt + 38_000  # late: shows as late
+    mapper.reset()
+    assert mapper.map(100, 10) == 10  # a new session: nothing carried over
+
+
 # --------------------------------------------------------------------------
 # Over TCP (127.0.0.1) with an in-process LCM.
 
@@ -144,18 +158,13 @@ def _command(
     return auth.sign(key, msg)
 
 
-def _publish_commands(bus, until, *, sequence=100, period=0.02, **kw):
-    while time.monotonic() < until:
-        bus.publish("SSM_COMMAND", _command(sequence, **kw).encode())
-        sequence += 1
-        time.sleep(period)
-    return sequence
-
-
-RUN_UP = 6.0  # s: the longest the robot may take to run on a busy machine
-
-
 def test_robot_emulator_and_bridge(interface_params, kinematics):
+    """The SSM's RESUMEs run the robot; replayed, forged and stale commands are refused by
+    the bridge and never reach the robot; a silent SSM stops it.
+
+    Behaviour, not timing: the SSM publishes from its own thread, each attack goes on until
+    the bridge has refused enough of it, and the silence until the robot has paused (a
+    deadline bounds only a broken bridge), so a busy machine only makes the test slower."""
     robot = EmulatedRobot(interface_params, kinematics)
     emulator = RobotEmulator(robot, port=0)
     bus = lcm.LCM("memq://")
@@ -166,47 +175,66 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
     )
-    # Behaviour, not timing: the devices run long enough for a busy machine; the SSM's
-    # RESUMEs go on until the robot runs (at most RUN_UP s), then the attacks follow.
-    done_at = [math.inf]  # set once the attacks are sent: then 1 s of SSM silence
-    threads = [
-        threading.Thread(
-            target=emulator.run,
-            args=(RUN_UP + 2.2,),
-            kwargs={"stop": lambda: time.monotonic() > done_at[0] + 0.1},
-        ),
-        threading.Thread(
-            target=bridge.run,
-            args=(RUN_UP + 2.1,),
-            kwargs={"stop": lambda: time.monotonic() > done_at[0]},
-        ),
+    state = {"sequence": 100, "genuine": True, "attack": None, "published": 0}
+
+    def ssm():
+        # The real stream (while "genuine"), each message followed by the attack's, so
+        # a replay meets a live stream: its sequence is remembered for command_timeout
+        # after the last accepted command (captured bytes replayed later fail the age check).
+        messages = [_command(state["sequence"])] if state["genuine"] else []
+        state["sequence"] += 1
+        if state["attack"] is not None:
+            messages.append(state["attack"]())
+        for msg in messages:
+            bus.publish("SSM_COMMAND", msg.encode())
+        state["published"] += len(messages)
+
+    def counter(start):
+        count = [start - 1]
+
+        def next_one():
+            count[0] += 1
+            return count[0]
+
+        return next_one
+
+    replayed, stale = counter(5), counter(10**9)
+    attacks = [
+        ("sequence", 5, lambda: _command(replayed())),  # replayed sequences
+        ("invalid", 10, lambda: _command(state["sequence"], sender="intruder")),
+        ("unauthenticated", 5, lambda: _command(state["sequence"], key=bytes(32))),
     ]
     wall_start = time.time()
-    for thread in threads:
-        thread.start()
-    start = time.monotonic()
-    sequence = 100
-    while time.monotonic() < start + RUN_UP and abs(robot.core.velocity) <= 0.3:
-        sequence = _publish_commands(bus, time.monotonic() + 0.1, sequence=sequence)
-    moving = abs(robot.core.velocity)
-    t = time.monotonic()
-    # Replayed, forged and stale commands: refused by the bridge. (A sequence is
-    # remembered while the stream is live, i.e. for command_timeout after the
-    # last accepted command; captured bytes replayed later fail the age check.)
-    _publish_commands(bus, t + 0.07, sequence=5, period=0.01)
-    _publish_commands(bus, t + 0.3, sequence=sequence, sender="intruder")
-    _publish_commands(bus, t + 0.5, sequence=sequence, key=bytes(32))
-    _publish_commands(bus, t + 0.7, sequence=10**9, utime_offset_us=-500_000)
-    done_at[0] = time.monotonic() + 1.0
-    for thread in threads:
-        thread.join(RUN_UP + 5.0)
-    assert moving > 0.3
+    refused = {}
+    with Running(Loop(emulator.run), Loop(bridge.run), every(0.02, ssm, name="ssm")):
+        moving = wait_for(lambda: abs(robot.core.velocity) > 0.3)
+        for reason, count, attack in attacks:
+            state["attack"] = attack
+            refused[reason] = wait_for(lambda r=reason, n=count: bridge.rejections.get(r, 0) >= n)
+        # Stale commands (0.5 s old) alone: once the bridge has taken every earlier
+        # message, each 'expired' it counts is one of them.
+        state["genuine"], state["attack"] = False, None
+        wait_for(lambda: bridge.filter.stats["received"] == state["published"])
+        expired_before = bridge.rejections.get("expired", 0)
+        state["attack"] = lambda: _command(stale(), utime_offset_us=-500_000)
+        refused["expired"] = wait_for(
+            lambda: bridge.rejections.get("expired", 0) >= expired_before + 5
+        )
+        # Then the SSM falls silent: the bridge sends STOP and the robot pauses.
+        state["attack"] = None
+        silent_from = len(reports)
+        paused = wait_for(lambda: any(r.paused for r in reports[silent_from:]))
+        first = silent_from + next(i for i, r in enumerate(reports[silent_from:]) if r.paused)
+        wait_for(lambda: len(reports) >= first + 10)  # ... and stays paused
+    assert moving
+    assert refused == dict.fromkeys(("sequence", "invalid", "unauthenticated", "expired"), True)
     assert bridge.rejections.get("invalid", 0) >= 10  # wrong sender
     assert bridge.rejections.get("sequence", 0) >= 5  # replayed sequence
-    assert bridge.rejections.get("expired", 0) >= 5  # 0.5 s old
+    assert bridge.rejections.get("expired", 0) >= expired_before + 5  # 0.5 s old
     assert bridge.rejections.get("unauthenticated", 0) >= 5  # signed with another key
     assert emulator.stats["cmd_rejected"] == 0  # nothing bad was forwarded
-    assert reports and reports[-1].paused  # silent SSM ⇒ STOP
+    assert paused and all(r.paused for r in reports[first:])  # silent SSM ⇒ STOP, for good
+    assert len(reports) >= first + 10
     assert all(r.num_joints == 7 for r in reports)
     stamps = np.array([r.utime for r in reports])
     # Stamps are on the host clock (not from 0): inside the run's wall-clock interval.
@@ -274,7 +302,7 @@ def test_scanner_bridge_survives_a_hostile_scanner():
         )
 
     def hostile():
-        server.settimeout(2.0)
+        server.settimeout(DEADLINE)
         client, _ = server.accept()
         client.recv(1024)  # sEN LMDscandata 1
         for data in (
@@ -300,8 +328,12 @@ def test_scanner_bridge_survives_a_hostile_scanner():
     bridge = ScannerBridge([ScannerLink("a", ("127.0.0.1", port))], bus, reconnect=5.0)
     thread = threading.Thread(target=hostile)
     thread.start()
-    bridge.run(0.8)
-    thread.join(5.0)
+    # Until the scanner has sent everything and closed, and the bridge has read it all
+    # (it drops the link at the end of the data); the duration bounds a broken bridge.
+    link = bridge.links["a"]
+    bridge.run(DEADLINE, stop=lambda: not thread.is_alive() and link.sock is None)
+    thread.join(JOIN)
+    assert not thread.is_alive()
     bus.handle_timeout(10)
     while bus.handle_timeout(0) > 0:
         pass
