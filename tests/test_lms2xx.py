@@ -1,9 +1,9 @@
 """SICK LMS2xx binary telegrams (hardware/lms2xx.py), its bridge path and its emulator."""
 
 import math
-import threading
 import time
 
+from device_threads import DEADLINE, Loop, Running
 import lcm
 import numpy as np
 import pytest
@@ -119,17 +119,12 @@ def test_lms2xx_emulator_and_bridge():
         for name, s in emulator.scanners.items()
     ]
     bridge = ScannerBridge(links, bus)
-    threads = [
-        threading.Thread(target=emulator.run, args=(1.3,)),
-        threading.Thread(target=bridge.run, args=(1.2,)),
-    ]
-    for thread in threads:
-        thread.start()
-    deadline = time.monotonic() + 1.5
-    while time.monotonic() < deadline:
-        bus.handle_timeout(20)
-    for thread in threads:
-        thread.join(5.0)
+    # Until 25 scans of each scanner have arrived; the deadline only bounds a broken
+    # bridge, so a busy machine cannot fail the test.
+    deadline = time.monotonic() + DEADLINE
+    with Running(Loop(emulator.run), Loop(bridge.run)):
+        while time.monotonic() < deadline and min(map(len, scans.values())) < 25:
+            bus.handle_timeout(20)
     for name, messages in scans.items():
         assert len(messages) >= 25, name
         metadata = scan_metadata(name, tracker.scanners[name], LcmScans())
