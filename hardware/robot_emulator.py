@@ -207,6 +207,11 @@ class RobotEmulator:
     def _close_idle(self, now: float) -> None:
         for client in list(self.clients.values()):
             if now - client.heard_at > self.idle_timeout:
+                # This loop may be the one that was late (a busy machine): what the
+                # client sent meanwhile counts before it is judged idle.
+                self.receive(client.sock)
+                if client.sock not in self.clients or now - client.heard_at <= self.idle_timeout:
+                    continue
                 self.stats["idle_closed"] += 1
                 LOGGER.info("closing a client idle for %.1f s", now - client.heard_at)
                 self.drop_client(client.sock)

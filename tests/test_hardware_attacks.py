@@ -11,6 +11,7 @@
 
 import dataclasses as dc
 import math
+import select
 import socket
 import threading
 import time
@@ -374,6 +375,30 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     assert stats["idle_closed"] + stats["evicted"] >= 150
     assert len(flood) >= 150
     assert bridge.stats["connects"] == 1  # never closed out
+
+
+def test_a_starved_emulator_reads_a_client_before_closing_it_as_idle(robot_parts):
+    """The emulator's loop is late (a busy machine): a client whose CMD is waiting in the
+    socket is not idle, one that sent nothing is closed."""
+    interface, kinematics = robot_parts
+    now = [0.0]
+    emulator = RobotEmulator(
+        EmulatedRobot(interface, kinematics), port=0, idle_timeout=0.3, clock=lambda: now[0]
+    )
+    talking, silent = _connect(emulator.port), _connect(emulator.port)
+    try:
+        assert wait_for(lambda: emulator.accept() or len(emulator.clients) == 2)
+        talking.sendall(_cmd_frame(0))
+        (server_side,) = [s for s in emulator.clients if s.getpeername() == talking.getsockname()]
+        assert wait_for(lambda: select.select([server_side], [], [], 0)[0])
+        now[0] = 1.0  # more than idle_timeout since the emulator last looked
+        emulator.tick()
+        assert list(emulator.clients) == [server_side]
+        assert emulator.stats["idle_closed"] == 1 and emulator.stats["cmd_accepted"] == 1
+    finally:
+        talking.close()
+        silent.close()
+        emulator.server.close()
 
 
 def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
