@@ -9,7 +9,8 @@
 
 Neither asserts a duration or a timing-dependent figure (a busy machine must
 not fail them): the timeouts are generous, and what is asserted is what the
-system does (pauses, resumes, stops, agrees on the verdict), never how fast.
+system does (pauses, resumes, stops, agrees on the verdict), never how fast. The
+start-up timeout covers an SSM side that compiles its kernels on a busy machine.
 On a busy machine the SSM process may fall behind the wall clock: the
 launcher starts the scene only once it has released the robot and keeps up,
 and waits (up to --resume-timeout) for the robot to run again after the
@@ -42,6 +43,9 @@ PERSON = (
     "waypoints: [[0.0, 3.4], [0.0, 1.6], [0.0, 3.4]], speeds: [2.0, 2.0], "
     "dwells: [1.5, 0.0], acceleration: 3.0}]}"
 )
+# s: for the processes to come up, an SSM side compiling its kernels on a busy machine
+# included (minutes with a cold kernel cache); reached only when something is broken.
+STARTUP_TIMEOUT = 600.0
 
 
 @needs_netns
@@ -60,11 +64,13 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
             "--settle",
             "5.0",
             "--startup-timeout",
-            "150",
+            str(STARTUP_TIMEOUT),
+            "--resume-timeout",
+            "120",
         ],
         capture_output=True,
         text=True,
-        timeout=420,
+        timeout=2 * STARTUP_TIMEOUT + 300,
         env=env,
         check=False,
     )
@@ -134,7 +140,11 @@ def test_latency_bench_returns_figures(tmp_path):
     # The pipeline's behaviour, not its figures: the SSM side ticks at the simulation's
     # rates here (the bench's 5 ms ticks need an idle machine to keep to the wall clock).
     figures = measure_latency(
-        8, log_dir=str(tmp_path), startup_timeout=150.0, stop_timeout=30.0, overrides=SIM_RATES
+        8,
+        log_dir=str(tmp_path),
+        startup_timeout=STARTUP_TIMEOUT,
+        stop_timeout=30.0,
+        overrides=SIM_RATES,
     )
     assert figures["samples"] == 8 and figures["timeouts"] == 0  # every trigger stopped it
     assert figures["authenticated"]
