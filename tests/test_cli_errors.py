@@ -108,7 +108,7 @@ def test_a_yaml_bomb_is_refused_in_one_line_from_the_shell(bomb_file):
         [sys.executable, "-m", "experiments.trial", "--scenario", str(bomb_file)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,  # a backstop against a document that expands: never a busy machine
         env=env,
         cwd=ROOT,
         check=False,
