@@ -176,18 +176,24 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
     )
     state = {"sequence": 100, "genuine": True, "attack": None, "published": 0}
+    lock = threading.Lock()  # the test changes the state between two publications
 
     def ssm():
         # The real stream (while "genuine"), each message followed by the attack's, so
         # a replay meets a live stream: its sequence is remembered for command_timeout
         # after the last accepted command (captured bytes replayed later fail the age check).
-        messages = [_command(state["sequence"])] if state["genuine"] else []
-        state["sequence"] += 1
-        if state["attack"] is not None:
-            messages.append(state["attack"]())
-        for msg in messages:
-            bus.publish("SSM_COMMAND", msg.encode())
-        state["published"] += len(messages)
+        with lock:
+            messages = [_command(state["sequence"])] if state["genuine"] else []
+            state["sequence"] += 1
+            if state["attack"] is not None:
+                messages.append(state["attack"]())
+            for msg in messages:
+                bus.publish("SSM_COMMAND", msg.encode())
+            state["published"] += len(messages)
+
+    def switch(**changes):
+        with lock:
+            state.update(changes)
 
     def counter(start):
         count = [start - 1]
@@ -209,24 +215,25 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
     with Running(Loop(emulator.run), Loop(bridge.run), every(0.02, ssm, name="ssm")):
         moving = wait_for(lambda: abs(robot.core.velocity) > 0.3)
         for reason, count, attack in attacks:
-            state["attack"] = attack
+            switch(attack=attack)
             refused[reason] = wait_for(lambda r=reason, n=count: bridge.rejections.get(r, 0) >= n)
         # Stale commands (0.5 s old) alone: once the bridge has taken every earlier
         # message, each 'expired' it counts is one of them.
-        state["genuine"], state["attack"] = False, None
-        wait_for(lambda: bridge.filter.stats["received"] == state["published"])
+        switch(genuine=False, attack=None)
+        taken = wait_for(lambda: bridge.filter.stats["received"] == state["published"])
         expired_before = bridge.rejections.get("expired", 0)
-        state["attack"] = lambda: _command(stale(), utime_offset_us=-500_000)
+        switch(attack=lambda: _command(stale(), utime_offset_us=-500_000))
         refused["expired"] = wait_for(
             lambda: bridge.rejections.get("expired", 0) >= expired_before + 5
         )
         # Then the SSM falls silent: the bridge sends STOP and the robot pauses.
-        state["attack"] = None
+        switch(attack=None)
         silent_from = len(reports)
         paused = wait_for(lambda: any(r.paused for r in reports[silent_from:]))
-        first = silent_from + next(i for i, r in enumerate(reports[silent_from:]) if r.paused)
+        first = next((i for i in range(silent_from, len(reports)) if reports[i].paused), None)
+        assert paused and first is not None
         wait_for(lambda: len(reports) >= first + 10)  # ... and stays paused
-    assert moving
+    assert moving and taken
     assert refused == dict.fromkeys(("sequence", "invalid", "unauthenticated", "expired"), True)
     assert bridge.rejections.get("invalid", 0) >= 10  # wrong sender
     assert bridge.rejections.get("sequence", 0) >= 5  # replayed sequence
