@@ -264,21 +264,10 @@ def test_scanner_emulator_and_bridge():
     bridge = ScannerBridge(links, bus)
     # Until 25 scans of each scanner have arrived (about 0.7 s of scanning at 37.5 Hz); the
     # deadline only bounds a broken bridge, so a busy machine cannot fail the test.
-    done = threading.Event()
-    threads = [
-        threading.Thread(target=emulator.run, kwargs={"duration": 60.0, "stop": done.is_set}),
-        threading.Thread(target=bridge.run, kwargs={"duration": 60.0, "stop": done.is_set}),
-    ]
-    for thread in threads:
-        thread.start()
-    deadline = time.monotonic() + 60.0
-    try:
+    deadline = time.monotonic() + DEADLINE
+    with Running(Loop(emulator.run), Loop(bridge.run)):
         while time.monotonic() < deadline and min(map(len, scans.values())) < 25:
             bus.handle_timeout(20)
-    finally:
-        done.set()
-        for thread in threads:
-            thread.join(5.0)
 
     for name, messages in scans.items():
         assert len(messages) >= 25, name
