@@ -16,7 +16,7 @@ import socket
 import threading
 import time
 
-from device_threads import Loop, Running, every, wait_for
+from device_threads import DEADLINE, Loop, Running, every, wait_for
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import lcm
@@ -313,8 +313,8 @@ def test_bridge_forwards_the_speed_cap_of_a_resume(robot_parts):
     assert robot.gate.command is None or robot.gate.command.speed_limit in (0.0, 0.35)
 
 
-def _connect(port):
-    return socket.create_connection(("127.0.0.1", port), timeout=1.0)
+def _connect(port, timeout=1.0):
+    return socket.create_connection(("127.0.0.1", port), timeout=timeout)
 
 
 def _cmd_frame(seq, command=Command.RESUME):
@@ -349,7 +349,7 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
     flood = []
     with Running(Loop(emulator.run)) as devices:
         idle = _connect(emulator.port)  # holds a slot, never talks
-        time.sleep(0.1)
+        wait_for(lambda: len(emulator.clients) == 1)
         for loop in (Loop(bridge.run), _Ssm(bus).loop):
             devices.loops.append(loop.start())
         try:
@@ -357,7 +357,8 @@ def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
             accepted_before = robot.gate.accepted
             for _ in range(200):
                 try:
-                    flood.append(_connect(emulator.port))
+                    # A busy emulator accepts late: the connection waits for it.
+                    flood.append(_connect(emulator.port, timeout=DEADLINE / 2))
                 except OSError:
                     break
             accepted_during = robot.gate.accepted
