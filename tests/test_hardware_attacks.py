@@ -332,16 +332,19 @@ def _cmd_frame(seq, command=Command.RESUME):
 
 
 def test_idle_and_flooding_clients_do_not_close_out_the_bridge(robot_parts):
-    """An idle connection that came first, then 200 connections: the bridge, which
-    talks every 50 ms, keeps commanding the robot; idle ones are closed.
+    """An idle connection that came first, then 200 connections at 4 slots: the bridge
+    keeps commanding the robot, and the connections that never sent a CMD are closed
+    to make room for the next.
 
     The SSM publishes from its own thread throughout, and every phase waits for an
     event instead of a fixed wall-clock budget, so a busy machine only makes the test
     slower: a late SSM message may stop the robot for a moment (which is right), and
-    the robot must then be running again after the flood."""
+    the robot must then be running again after the flood. The idle timeout is one only
+    a broken bridge stays silent for (a bridge thread a busy machine delays would be
+    closed after a short one); the starved-emulator test checks the idle timeout."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics)
-    emulator = RobotEmulator(robot, port=0, max_clients=4, idle_timeout=0.3)
+    emulator = RobotEmulator(robot, port=0, max_clients=4, idle_timeout=DEADLINE / 2)
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
@@ -412,7 +415,7 @@ def test_an_intruder_connection_cannot_resume_a_stopped_robot(robot_parts):
     under test is the robot's cross-connection stop hold, not the bridge's refresh rate."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics)
-    emulator = RobotEmulator(robot, port=0)
+    emulator = RobotEmulator(robot, port=0, idle_timeout=DEADLINE / 2)  # the intruder is never idle
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
         RobotBridgeConfig(
@@ -455,7 +458,7 @@ def test_a_keyed_robot_refuses_unsigned_cmds_even_with_no_bridge_connected(robot
     sends well-formed, in-sequence RESUMEs (unsigned, or signed with another key)."""
     interface, kinematics = robot_parts
     robot = EmulatedRobot(interface, kinematics, key=KEY)
-    emulator = RobotEmulator(robot, port=0)
+    emulator = RobotEmulator(robot, port=0, idle_timeout=DEADLINE / 2)  # the intruder is never idle
     bus = lcm.LCM("memq://")
     bridge = RobotBridge(
         RobotBridgeConfig(robot_address=("127.0.0.1", emulator.port), key=KEY), bus
