@@ -3,7 +3,7 @@
 ``cluster_centres`` computes exactly what the numpy reference
 (systems/human_tracker_legs.py: ``cluster_legs``) computes, with the same
 floating-point operations in the same order, so the outputs are
-bit-identical (tests/test_human_tracker.py checks them on random scans).
+bit-identical (tests/test_tracker_kernels.py checks them on random scans).
 """
 
 import numpy as np

@@ -9,10 +9,10 @@ import copy
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from laser_world import ANGLES, SCANNERS, T, Walker, recorded_tracker, scans_at
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from scipy.optimize import linear_sum_assignment as scipy_assignment
-from test_human_tracker import ANGLES, SCANNERS, T, Walker, recorded_tracker, scans_at
 
 from systems import formats, kernel_tools
 from systems.human_tracker import HumanTracker
