@@ -116,7 +116,7 @@ All positions are metres in the robot frame R, angles radians.
 import numpy as np
 
 from systems import occlusion_kernels as kernels
-from systems import occlusion_scan_kernel as scan_kernel
+from systems import occlusion_scan_io as scan_io
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion_rings import OcclusionCache, RingContext, rings_for
 from systems.occlusion_scan import compiled_occlusion
@@ -399,7 +399,7 @@ def compute_occlusion(
         for v, b in zip(views, backgrounds, strict=True):
             if b.angles.shape != v.angles.shape:
                 raise ValueError("a background view must share its scanner's origin and angles")
-            if scan_kernel.same_scanner(b.angles, v.angles, b.origin, v.origin):
+            if scan_io.same_scanner(b.angles, v.angles, b.origin, v.origin):
                 continue
             if not (
                 (np.array_equal(b.angles, v.angles) or np.allclose(b.angles, v.angles))

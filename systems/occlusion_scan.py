@@ -8,7 +8,8 @@ cases the kernel leaves to the step-by-step path (nested graph parts, regions
 with holes, scan-line interior points, failed consistency checks), which then
 runs as before. ``CompiledScans`` is the OcclusionDetector's per-scan call:
 from the stacked current ranges to the occlusion_regions port vector, packed
-in the compiled code too when every region fits the port.
+in the compiled code too when every region fits the port (the input checks
+and the packing are systems/occlusion_scan_io.py's).
 
 All positions are metres in the robot frame R, angles radians.
 """
@@ -16,6 +17,7 @@ All positions are metres in the robot frame R, angles radians.
 import numpy as np
 
 from systems import kernel_tools
+from systems import occlusion_scan_io as scan_io
 from systems import occlusion_scan_kernel as scan_kernel
 from systems.formats import (
     DYNAMIC,
@@ -71,8 +73,8 @@ class ScanSetup:
             and len(views) == len(self.inputs)
             and all(
                 v.max_range == max_range
-                and scan_kernel.same_scanner(v.angles, angles, v.origin, origin)
-                and scan_kernel.same_values(b.ranges, bg)
+                and scan_io.same_scanner(v.angles, angles, v.origin, origin)
+                and scan_io.same_values(b.ranges, bg)
                 for v, b, (angles, origin, max_range, bg) in zip(
                     views, backgrounds, self.inputs, strict=True
                 )
@@ -217,7 +219,7 @@ class CompiledScans:
             return None
         max_regions, max_vertices = self.params.max_regions, self.params.max_vertices
         out = np.empty(occlusion_regions_size(max_regions, max_vertices))
-        if scan_kernel.pack_regions(
+        if scan_io.pack_regions(
             raw[4], raw[5], raw[6], max_regions, max_vertices, FIT_EPS, stamp, PORT_HEADERS, out
         ):
             return out

@@ -6,9 +6,11 @@ rings and their reduction (occlusion_rings.rings_for), the combined planar
 graph (planar_graph.node_segments, planar_faces), the interior points, the
 labels (occlusion_compute._label_faces) and the merged output regions
 (occlusion_compute._dissolve, _ring_output), on the kernels of
-systems/planar_graph_kernels.py and systems/ring_kernels.py. ``pack_regions``
-writes the result into the occlusion_regions port when every region already
-fits it (occlusion_port.fit_regions would return it unchanged).
+systems/planar_graph_kernels.py and systems/ring_kernels.py; its pieces are
+in systems/occlusion_scan_graph.py (the rings and the combined graph) and
+systems/occlusion_scan_faces.py (the face labels and output rings). The
+compiled code around it (the input checks and the port packing) is in
+systems/occlusion_scan_io.py.
 
 The outputs are bit-identical to the numpy reference: the same floating-point
 operations in the same order. arctan2 and mod are numba's, which call the same
@@ -29,21 +31,24 @@ which treats them, and every consistency failure, exactly as before:
 - STATUS_EMPTY: no edges, or a non-finite segment.
 """
 
-import math
-
 import numpy as np
 
 from systems.kernel_tools import jit
+from systems.occlusion_scan_faces import _point_in_polygon, _ring_output, _sees
+from systems.occlusion_scan_graph import (
+    _count_components,
+    _current_ranges,
+    _ring_segments,
+    _store_ring,
+    _walk,
+)
 from systems.planar_graph_kernels import (
-    cycle,
     label_components,
-    next_half_edges,
     node_graph,
     segment_splits,
     unique_segments,
-    walk_cycles,
 )
-from systems.ring_kernels import corner_points, drop_straight_vertices, reduce_current
+from systems.ring_kernels import corner_points, reduce_current
 
 STATUS_OK = 0
 STATUS_GEOMETRY = 1
@@ -58,166 +63,6 @@ FLAG_SMALL_REGIONS_DROPPED = 4
 
 # Face labels (systems/formats.py: STATIC, DYNAMIC; occlusion_compute: visible).
 _VISIBLE = 0
-_TWO_PI = 2 * math.pi
-
-
-@jit
-def _current_ranges(ranges, max_range, r_box, r_bg, tol, eps, r_cur):
-    """rings_for: the effective current ranges relative to the background; unknown count."""
-    unknown = 0
-    for i in range(ranges.size):
-        r = ranges[i]
-        if r == np.inf:
-            r = max_range
-        bad = not np.isfinite(r) or r <= eps
-        r = np.minimum(np.minimum(r, max_range), r_box[i])
-        if bad:
-            r = 0.0
-            unknown += 1
-        r = np.minimum(r, r_bg[i])
-        if r >= r_bg[i] - tol:
-            r = r_bg[i]
-        r_cur[i] = r
-    return unknown
-
-
-@jit
-def _store_ring(theta, r, u, kept, ring_theta, ring_r, ring_q, at):
-    """ScanRing of the kept beams (occlusion_rings._make_ring) at ring_*[at:]; its size."""
-    m = 0
-    for i in range(r.size):
-        if kept[i]:
-            ring_theta[at + m] = theta[i]
-            ring_r[at + m] = r[i]
-            ring_q[at + m, 0] = r[i] * u[i, 0]
-            ring_q[at + m, 1] = r[i] * u[i, 1]
-            m += 1
-    return m
-
-
-@jit
-def _ring_segments(ox, oy, q, a, b, seg, count):
-    """ScanRing.segments of ring q[a:b] appended to seg[count:]; the new count."""
-    m = b - a
-    for j in range(m + 1):
-        if j == 0:
-            vx, vy = ox, oy
-        else:
-            vx, vy = ox + q[a + j - 1, 0], oy + q[a + j - 1, 1]
-        if j == m:
-            wx, wy = ox, oy
-        else:
-            wx, wy = ox + q[a + j, 0], oy + q[a + j, 1]
-        if vx != wx or vy != wy:
-            seg[count, 0], seg[count, 1], seg[count, 2], seg[count, 3] = vx, vy, wx, wy
-            count += 1
-    return count
-
-
-@jit
-def _walk(nodes, edges):
-    """planar_graph.walk_faces: (org, dst, nxt, face, first, area)."""
-    num_edges = edges.shape[0]
-    org = np.empty(2 * num_edges, np.int64)
-    dst = np.empty(2 * num_edges, np.int64)
-    for e in range(num_edges):
-        org[2 * e], org[2 * e + 1] = edges[e, 0], edges[e, 1]
-        dst[2 * e], dst[2 * e + 1] = edges[e, 1], edges[e, 0]
-    # Only the order around nodes of degree 3 or more needs the angles: at a
-    # node of degree 1 or 2 the walk's next half-edge does not depend on it.
-    degree = np.zeros(nodes.shape[0], np.int64)
-    for h in range(2 * num_edges):
-        degree[org[h]] += 1
-    ang = np.zeros(2 * num_edges)
-    for h in range(2 * num_edges):
-        if degree[org[h]] > 2:
-            ang[h] = np.arctan2(
-                nodes[dst[h], 1] - nodes[org[h], 1], nodes[dst[h], 0] - nodes[org[h], 0]
-            )
-    nxt = next_half_edges(org, dst, ang, nodes.shape[0])
-    face, first, area = walk_cycles(nxt, nodes, org, dst)
-    return org, dst, nxt, face, first, area
-
-
-@jit
-def _count_components(face, num_faces):
-    """Connected parts of the graph, via the faces (planar_graph._face_components)."""
-    lab = label_components(num_faces, face[0::2].copy(), face[1::2].copy())
-    count = 0
-    for f in range(num_faces):
-        if lab[f] == f:
-            count += 1
-    return count
-
-
-@jit
-def _sees(px, py, ox, oy, theta, r, q):
-    """ScanRing.sees for one point (ring theta, r, q)."""
-    n = theta.size
-    if n < 2:
-        return False
-    relx, rely = px - ox, py - oy
-    phi = np.arctan2(rely, relx)
-    phi = theta[0] + np.mod(phi - theta[0], _TWO_PI)
-    if not (phi <= theta[n - 1] and np.hypot(relx, rely) > 0):
-        return False
-    lo, hi = 0, n
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if phi < theta[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    k = min(max(lo - 1, 0), n - 2)
-    ax, ay, bx, by = q[k, 0], q[k, 1], q[k + 1, 0], q[k + 1, 1]
-    side = (bx - ax) * (rely - ay) - (by - ay) * (relx - ax)
-    return side > 0 and r[k] > 0 and r[k + 1] > 0
-
-
-@jit
-def _point_in_polygon(x, y, poly):
-    k = poly.shape[0]
-    count = 0
-    for e in range(k):
-        ax, ay = poly[e, 0], poly[e, 1]
-        f = e + 1 if e + 1 < k else 0
-        bx, by = poly[f, 0], poly[f, 1]
-        dy = by - ay
-        xint = ax + (y - ay) * (bx - ax) / (1.0 if dy == 0 else dy)
-        if ((ay > y) != (by > y)) and x < xint:
-            count += 1
-    return count % 2 == 1
-
-
-@jit
-def _ring_output(nodes, org, nxt, h0, eps):
-    """occlusion_compute._ring_output of the face whose first half-edge is h0."""
-    hes = cycle(h0, nxt)
-    n = hes.size
-    ids = np.empty(n, np.int64)
-    low = org[hes[0]]
-    for k in range(n):
-        ids[k] = org[hes[k]]
-        low = min(low, ids[k])
-    s0 = -1
-    for s in range(n):
-        if ids[s] != low:
-            continue
-        if s0 < 0:
-            s0 = s
-            continue
-        # The lexicographically smaller rotation wins (ties keep the first).
-        for k in range(n):
-            a, b = ids[(s + k) % n], ids[(s0 + k) % n]
-            if a != b:
-                if a < b:
-                    s0 = s
-                break
-    ring = np.empty((n, 2))
-    for k in range(n):
-        v = ids[(s0 + k) % n]
-        ring[k, 0], ring[k, 1] = nodes[v, 0], nodes[v, 1]
-    return drop_straight_vertices(ring, eps)
 
 
 @jit
@@ -551,83 +396,3 @@ def scan_regions(
         out_kinds[:num_regions].copy(),
         out_areas[:num_regions].copy(),
     )
-
-
-@jit
-def pack_regions(xy, offsets, kinds, max_regions, max_vertices, eps, stamp, headers, out):
-    """occlusion_port.pack_occlusion_regions when no region needs fitting.
-
-    headers: the lengths of the port's header and of each region's header
-    (systems/formats.py: REGIONS_HEADER, REGION_HEADER).
-
-    Writes the valid port vector into out and returns True when every region
-    would pass occlusion_port.simplify_conservative unchanged (at least three
-    vertices, none repeated consecutively, at most max_vertices, a clearly
-    positive area) and there are at most max_regions; otherwise returns False
-    and leaves the fitting to occlusion_port. The area test has a margin far
-    above the rounding of any summation order, so its outcome is that of
-    polygon2d.polygon_area.
-    """
-    count = kinds.size
-    if count > max_regions:
-        return False
-    for i in range(count):
-        a, b = offsets[i], offsets[i + 1]
-        n = b - a
-        if n < 3 or n > max_vertices:
-            return False
-        twice, scale = 0.0, 0.0
-        for k in range(n):
-            j = a + (k + 1) % n
-            if xy[a + k, 0] == xy[j, 0] and xy[a + k, 1] == xy[j, 1]:
-                return False
-            t1, t2 = xy[a + k, 0] * xy[j, 1], xy[a + k, 1] * xy[j, 0]
-            twice += t1 - t2
-            scale += abs(t1) + abs(t2)
-        if not 0.5 * twice > 1e-12 * scale + 2.0 * eps * eps:
-            return False
-    top, head = headers[0], headers[1]
-    out[:] = 0.0
-    out[0] = stamp  # [stamp, valid, count]
-    out[1] = 1.0
-    out[2] = count
-    stride = head + 2 * max_vertices
-    for i in range(count):
-        row = top + i * stride
-        a, b = offsets[i], offsets[i + 1]
-        out[row] = 1.0  # [valid, kind, n_vertices]
-        out[row + 1] = kinds[i]
-        out[row + 2] = b - a
-        for k in range(b - a):
-            out[row + head + 2 * k] = xy[a + k, 0]
-            out[row + head + 2 * k + 1] = xy[a + k, 1]
-    return True
-
-
-@jit
-def _same(x, y):
-    """x and y are the same number: equal with the same sign of zero (NaN never is)."""
-    return x == y and (x != 0.0 or np.signbit(x) == np.signbit(y))
-
-
-@jit
-def same_scanner(angles_a, angles_b, origin_a, origin_b):
-    """Whether two views have the same beam angles (same size) and origin, bit for bit."""
-    if angles_a.size != angles_b.size:
-        return False
-    for i in range(angles_a.size):
-        if not _same(angles_a[i], angles_b[i]):
-            return False
-    return _same(origin_a[0], origin_b[0]) and _same(origin_a[1], origin_b[1])
-
-
-@jit
-def same_values(a, b):
-    """Whether two 1-D arrays are the same size and the same numbers bit for bit
-    (NaN is never the same)."""
-    if a.size != b.size:
-        return False
-    for i in range(a.size):
-        if not _same(a[i], b[i]):
-            return False
-    return True

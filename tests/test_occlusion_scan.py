@@ -14,7 +14,7 @@ import pytest
 
 from systems import occlusion as occlusion_module
 from systems import occlusion_kernels as kernels
-from systems import occlusion_scan_kernel as scan_kernel
+from systems import occlusion_scan_io as scan_io
 from systems.formats import DYNAMIC, STATIC, occlusion_regions_size, pack_scan
 from systems.occlusion import OcclusionDetector
 from systems.occlusion_compute import compute_occlusion
@@ -111,7 +111,7 @@ def _compiled_pack(regions, max_regions, max_vertices, stamp=1.0):
     offsets = np.cumsum([0] + [len(p) for _, p in regions]).astype(np.int64)
     kinds = np.array([k for k, _ in regions], dtype=np.int64)
     out = np.full(occlusion_regions_size(max_regions, max_vertices), np.nan)
-    ok = scan_kernel.pack_regions(
+    ok = scan_io.pack_regions(
         np.ascontiguousarray(xy, dtype=float),
         offsets,
         kinds,
@@ -238,11 +238,11 @@ def test_detector_takes_the_step_by_step_path_when_the_one_call_declines(monkeyp
 
 def test_reuse_checks_compare_bit_for_bit():
     a = np.array([0.0, 1.0, 2.0])
-    assert scan_kernel.same_values(a, a.copy())
-    assert not scan_kernel.same_values(a, a[:2].copy())
-    assert not scan_kernel.same_values(a, np.array([-0.0, 1.0, 2.0]))
-    assert not scan_kernel.same_values(np.array([np.nan]), np.array([np.nan]))
+    assert scan_io.same_values(a, a.copy())
+    assert not scan_io.same_values(a, a[:2].copy())
+    assert not scan_io.same_values(a, np.array([-0.0, 1.0, 2.0]))
+    assert not scan_io.same_values(np.array([np.nan]), np.array([np.nan]))
     origin = np.array([1.0, -2.0])
-    assert scan_kernel.same_scanner(a, a.copy(), origin, origin.copy())
-    assert not scan_kernel.same_scanner(a, a[:2].copy(), origin, origin)
-    assert not scan_kernel.same_scanner(a, a, origin, np.array([1.0, -2.0 + 1e-15]))
+    assert scan_io.same_scanner(a, a.copy(), origin, origin.copy())
+    assert not scan_io.same_scanner(a, a[:2].copy(), origin, origin)
+    assert not scan_io.same_scanner(a, a, origin, np.array([1.0, -2.0 + 1e-15]))
