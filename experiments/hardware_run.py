@@ -45,6 +45,9 @@ private network namespace (``unshare -n``; root or user namespaces needed)
 with only ``lo``, so no datagram can leave; ``--host-network`` runs on the
 host's network instead (still ttl=0).
 
+The children are started and stopped by experiments/hardware_processes.py,
+and the bus is watched by experiments/hardware_monitor.py.
+
     python -m experiments.hardware_run --scenario loopback --out results/hardware
 """
 
@@ -53,17 +56,14 @@ import math
 import os
 from pathlib import Path
 import shutil
-import signal
-import subprocess
 import sys
 import time
 
-import lcm
-
 from experiments import cli, ssm_side
+from experiments.hardware_monitor import Monitor
+from experiments.hardware_processes import Processes, RealTimePriority, _wait_for_file
 from experiments.replay import replay
 from hardware import DEFAULT_LCM_URL, auth, netns
-from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.scenario import load_scenario as load_hardware_scenario
 from systems.formats import Command, StopReason
 from systems.people import People
@@ -95,245 +95,6 @@ def scanner_bridge_args(scenario) -> list[str]:
         "--unit-mm",
         repr(float(device.unit_mm)),
     ]
-
-
-class RealTimePriority:
-    """Raises this process's scheduling priority by `boost` nice levels, and restores it.
-
-    The run's processes (devices, bridges, the SSM side, the logger) are
-    started while it is raised and inherit it: they are the real-time part
-    of a cell, and on a busy machine they get their share of the CPU before
-    batch work at the default priority (a real SSM computer would run them at
-    real-time priority). Where raising it is not permitted they run at the
-    current priority, and ``summary()`` says so.
-    """
-
-    def __init__(self, boost: int):
-        self.boost = int(boost)
-        self.before = os.getpriority(os.PRIO_PROCESS, 0)
-        self.granted = False
-        self.why = None
-
-    def raise_priority(self) -> None:
-        if self.boost > 0:
-            try:
-                os.setpriority(os.PRIO_PROCESS, 0, max(-20, self.before - self.boost))
-                self.granted = True
-            except OSError as error:
-                self.why = f"{type(error).__name__}: {error.strerror}"
-
-    def restore(self) -> None:
-        if self.granted:
-            os.setpriority(os.PRIO_PROCESS, 0, self.before)
-
-    def summary(self) -> dict:
-        out = {"boost": self.boost, "granted": self.granted}
-        out["nice"] = self.before - self.boost if self.granted else self.before
-        if self.why:
-            out["why_not"] = self.why
-        return out
-
-
-def signal_group(process: subprocess.Popen, signum: int) -> None:
-    """Signals the process group a child of ours leads (by its id)."""
-    try:
-        os.killpg(process.pid, signum)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
-def group_alive(process: subprocess.Popen) -> bool:
-    try:
-        os.killpg(process.pid, 0)
-    except (ProcessLookupError, PermissionError):
-        return False
-    return True
-
-
-class Processes:
-    """The child processes, started and stopped by id (never by name)."""
-
-    def __init__(self, log_dir: Path, env: dict):
-        self.log_dir = log_dir
-        self.env = env
-        self.children: dict[str, subprocess.Popen] = {}
-        self._files = {}
-
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
-        out = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in stop_all
-        self._files[name] = out
-        process = subprocess.Popen(
-            argv, stdout=out, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
-        )
-        self.children[name] = process
-        return process
-
-    def check(self) -> None:
-        for name, process in self.children.items():
-            if process.poll() is not None:
-                raise RuntimeError(
-                    f"{name} exited early with {process.returncode}; see "
-                    f"{self.log_dir / (name + '.log')}"
-                )
-
-    def stop_all(self, timeout: float = 10.0) -> dict:
-        # Each child leads its own process group (start_new_session); signal the
-        # group, because some entry points (the venv's lcm-logger) are wrappers
-        # that run the real program as a child of their own.
-        for process in reversed(list(self.children.values())):
-            signal_group(process, signal.SIGTERM)
-        deadline = time.monotonic() + timeout
-        for process in self.children.values():
-            try:
-                process.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                signal_group(process, signal.SIGKILL)
-                process.wait(5.0)
-        for process in self.children.values():
-            # Let what is left in a group we created finish (the logger flushes).
-            for _ in range(40):
-                if not group_alive(process):
-                    break
-                time.sleep(0.05)
-            signal_group(process, signal.SIGKILL)
-        for out in self._files.values():
-            out.close()
-        results = {}
-        for name in self.children:
-            text = (self.log_dir / f"{name}.log").read_text(errors="replace")
-            for line in reversed(text.splitlines()):
-                if line.startswith("{"):
-                    try:
-                        results[name] = json.loads(line)
-                    except json.JSONDecodeError:
-                        pass
-                    break
-        return results
-
-
-def _wait_for_file(path: Path, processes: Processes, timeout: float) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        processes.check()
-        if path.exists():
-            try:
-                return json.loads(path.read_text())
-            except json.JSONDecodeError:
-                pass
-        time.sleep(0.05)
-    raise TimeoutError(f"{path} did not appear within {timeout} s")
-
-
-class Monitor:
-    """Listens to the bus: SSM status, robot reports and IMS people, for the timeline."""
-
-    def __init__(self, lcm_url: str, scenario):
-
-        self.lcm = lcm.LCM(lcm_url)
-        self.types = ssm_lcm
-        self.status = None
-        self.robot = None
-        self.people = None
-        self.events: list[dict] = []
-        self.epoch = None
-        robot = scenario.robot
-        self._sender = robot.sender_id
-        self.lcm.subscribe(robot.ssm_status_channel, self._on_status)
-        self.lcm.subscribe(robot.command_channel, self._on_command)
-        self.lcm.subscribe(robot.status_channel, self._on_robot)
-        self.lcm.subscribe("IMS_PEOPLE", self._on_people)
-        self._paused = None
-        self._command = None
-        # How far the SSM's status stamps are behind the host clock (its lag plus
-        # the bus's and this process's delays), during the scene.
-        self.lag = None
-        self.scene_lags: list[float] = []
-
-    def scene_time(self):
-        return None if self.epoch is None else round(time.time() - self.epoch, 3)
-
-    def _distance(self):
-        if self.robot is None or self.people is None or not self.people.objects:
-            return None
-        x, y = self.robot.tcp_xyz[0], self.robot.tcp_xyz[1]
-        return round(min(math.hypot(o.x - x, o.y - y) for o in self.people.objects), 3)
-
-    def _on_status(self, _channel, data):
-        try:
-            self.status = self.types.ssm_status_t.decode(data)
-        except Exception:  # noqa: BLE001
-            return
-        self.lag = time.time() - self.status.utime / 1e6
-        if self.epoch is not None:
-            self.scene_lags.append(self.lag)
-
-    def _on_command(self, _channel, data):
-        # The commands themselves (every controller tick), not the 20 Hz status,
-        # so that the timeline orders the SSM's decisions and the robot's reactions.
-        try:
-            command = self.types.ssm_command_t.decode(data)
-        except Exception:  # noqa: BLE001
-            return
-
-        if command.sender_id != self._sender:
-            return
-        key = (command.command, command.reason)
-        if key != self._command:
-            self._command = key
-            self.events.append(
-                {
-                    "scene_t": self.scene_time(),
-                    "what": "ssm",
-                    "command": Command(command.command).name,
-                    "reason": StopReason(command.reason).name,
-                    "tcp_distance_m": self._distance(),
-                }
-            )
-
-    def _on_robot(self, _channel, data):
-        try:
-            self.robot = self.types.robot_status_t.decode(data)
-        except Exception:  # noqa: BLE001
-            return
-        if self.robot.paused != self._paused:
-            self._paused = self.robot.paused
-            self.events.append(
-                {
-                    "scene_t": self.scene_time(),
-                    "what": "robot",
-                    "state": "PAUSED" if self.robot.paused else "RUNNING",
-                    "rail_m": round(self.robot.joint_position[0], 3),
-                    "tcp_distance_m": self._distance(),
-                }
-            )
-
-    def _on_people(self, _channel, data):
-        try:
-            people = self.types.tracked_objects_t.decode(data)
-        except Exception:  # noqa: BLE001 - garbage on the bus: keep the last good frame
-            return
-        self.people = people
-
-    def lag_summary(self, limit: float) -> dict:
-        """The SSM's status lag during the scene: max, and the share beyond `limit`."""
-        lags = self.scene_lags
-        return {
-            "statuses": len(lags),
-            "max_s": round(max(lags), 3) if lags else None,
-            "limit_s": limit,
-            "behind_fraction": round(sum(lag > limit for lag in lags) / len(lags), 3)
-            if lags
-            else None,
-        }
-
-    def spin(self, seconds: float, until=None) -> bool:
-        """Handles messages for up to `seconds`; True as soon as until() holds."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.lcm.handle_timeout(20)
-            if until is not None and until():
-                return True
-        return False
 
 
 def _common(args) -> list[str]:

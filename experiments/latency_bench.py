@@ -48,12 +48,8 @@ import time
 import numpy as np
 
 from experiments import cli
-from experiments.hardware_run import (
-    RealTimePriority,
-    command_auth_args,
-    scanner_bridge_args,
-    signal_group,
-)
+from experiments.hardware_processes import RealTimePriority, signal_group
+from experiments.hardware_run import command_auth_args, scanner_bridge_args
 from hardware import DEFAULT_LCM_URL, cola_a, netns, robot_protocol
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from ssm_diagram.lcm_devices import command_key
@@ -281,7 +277,7 @@ def _run_inside(
     }
     children = {}
     # The devices (this process) and the pipeline's processes run at a raised
-    # priority where permitted (experiments.hardware_run.RealTimePriority).
+    # priority where permitted (experiments.hardware_processes.RealTimePriority).
     boost = RealTimePriority(priority)
     boost.raise_priority()
     try:
