@@ -31,7 +31,6 @@ from systems.ssm_controller import (
 # Occlusion-aware SSM: occluded regions as virtual humans
 
 R_SLOTS, V_SLOTS = 4, 8
-S_PRINTED = 2.15  # static §9 S with C = C_H (robot_margin_in_separation off)
 
 
 def square(cx, cy, half):

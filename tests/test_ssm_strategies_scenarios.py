@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from strategy_inputs import RELEASED, circles_at, dynamic, pack
 
+from experiments import trial
+from ssm_diagram.scenario import load_scenario
 from systems import formats
 from systems.formats import Command, StopReason
 from systems.ssm_controller import SsmControllerCore, SsmControllerParams
@@ -58,7 +60,6 @@ def test_the_old_slow_margin_is_the_slow_zone():
     ],
 )
 def test_strategies_load_from_scenario_overrides(text):
-    from ssm_diagram.scenario import load_scenario
 
     scenario = load_scenario("static_iso13855_oracle", text)
     tag = text.split("!")[1].split(" ")[0]
@@ -66,7 +67,6 @@ def test_strategies_load_from_scenario_overrides(text):
 
 
 def test_bad_strategy_overrides_name_the_field():
-    from ssm_diagram.scenario import load_scenario
 
     with pytest.raises(ValueError, match=r"scenario\.ssm\.strategy\.leed: unknown field"):
         load_scenario(None, "{ssm: {strategy: !SpeedScaling {leed: 0.1}}}")
@@ -119,8 +119,6 @@ people:
     ],
 )
 def test_a_person_walking_straight_at_the_robot_is_never_touched(strategy, tmp_path):
-    from experiments import trial
-    from ssm_diagram.scenario import load_scenario
 
     path = tmp_path / "straight.yaml"
     path.write_text(STRAIGHT_AT_THE_ROBOT % strategy)
