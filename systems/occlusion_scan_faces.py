@@ -3,8 +3,9 @@
 Pieces of systems/occlusion_scan_kernel.py's ``scan_regions``, each the
 compiled twin of the numpy reference named in its docstring, with the same
 floating-point operations in the same order: whether a scan ring sees a
-face's interior point (ScanRing.sees), whether the point is in the protected
-polygon, and a merged region's output ring (occlusion_compute._ring_output).
+face's interior point (ScanRing.sees) and a merged region's output ring
+(occlusion_compute._ring_output). Whether the point is in the protected polygon
+is systems/ring_kernels.py's point_in_polygon.
 """
 
 import math
@@ -40,21 +41,6 @@ def _sees(px, py, ox, oy, theta, r, q):
     ax, ay, bx, by = q[k, 0], q[k, 1], q[k + 1, 0], q[k + 1, 1]
     side = (bx - ax) * (rely - ay) - (by - ay) * (relx - ax)
     return side > 0 and r[k] > 0 and r[k + 1] > 0
-
-
-@jit
-def _point_in_polygon(x, y, poly):
-    k = poly.shape[0]
-    count = 0
-    for e in range(k):
-        ax, ay = poly[e, 0], poly[e, 1]
-        f = e + 1 if e + 1 < k else 0
-        bx, by = poly[f, 0], poly[f, 1]
-        dy = by - ay
-        xint = ax + (y - ay) * (bx - ax) / (1.0 if dy == 0 else dy)
-        if ((ay > y) != (by > y)) and x < xint:
-            count += 1
-    return count % 2 == 1
 
 
 @jit

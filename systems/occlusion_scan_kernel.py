@@ -34,7 +34,7 @@ which treats them, and every consistency failure, exactly as before:
 import numpy as np
 
 from systems.kernel_tools import jit
-from systems.occlusion_scan_faces import _point_in_polygon, _ring_output, _sees
+from systems.occlusion_scan_faces import _ring_output, _sees
 from systems.occlusion_scan_graph import (
     _count_components,
     _current_ranges,
@@ -48,7 +48,7 @@ from systems.planar_graph_kernels import (
     segment_splits,
     unique_segments,
 )
-from systems.ring_kernels import corner_points, reduce_current
+from systems.ring_kernels import corner_points, point_in_polygon, reduce_current
 
 STATUS_OK = 0
 STATUS_GEOMETRY = 1
@@ -214,7 +214,7 @@ def scan_regions(
         if not found[f]:
             continue
         px, py = points[f, 0], points[f, 1]
-        if not _point_in_polygon(px, py, poly):
+        if not point_in_polygon(px, py, poly):
             continue
         vis_bg = False
         for s in range(num_scanners):

@@ -189,7 +189,8 @@ def corner_points(nodes, org, dst, nxt, face, num_faces, todo, min_dist):
 
 
 @jit
-def _point_in_polygon(x, y, poly):
+def point_in_polygon(x, y, poly):
+    """Whether (x, y) is inside poly (even-odd rule; a ring of (k, 2) vertices)."""
     k = poly.shape[0]
     count = 0
     for e in range(k):
@@ -244,9 +245,9 @@ def _locally_removable(theta, r, q, u, origin, poly, eps, tol, max_span, k):
         pbx, pby = origin[0] + q[k, 0], origin[1] + q[k, 1]
         pcx, pcy = origin[0] + q[k + 1, 0], origin[1] + q[k + 1, 1]
         if not (
-            _point_in_polygon(pax, pay, poly)
-            or _point_in_polygon(pbx, pby, poly)
-            or _point_in_polygon(pcx, pcy, poly)
+            point_in_polygon(pax, pay, poly)
+            or point_in_polygon(pbx, pby, poly)
+            or point_in_polygon(pcx, pcy, poly)
         ):
             touch = (
                 _touches_polygon(pax, pay, pbx, pby, poly, eps)
