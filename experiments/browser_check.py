@@ -132,6 +132,7 @@ def check_screenshot(png: Path, *, expect_legs: bool = True) -> PageCheck:
     return PageCheck(str(png), pixels, failures)
 
 
+@cli.releases_meshcat
 def record(out: Path, overrides: str, duration: float) -> Path:
     """Runs the standing-mannequin trial with a recording; returns recording.html."""
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
@@ -195,6 +196,7 @@ def replay_summary(count: int, scene: dict[str, dict]) -> dict:
     }
 
 
+@cli.releases_meshcat
 def check_live(
     chromium: str,
     out: Path,

@@ -15,6 +15,8 @@ every scenario problem into a ``UsageError``) and runs its body through ``run``.
 """
 
 import argparse
+import functools
+import gc
 import sys
 
 from tqdm import tqdm
@@ -92,3 +94,22 @@ def progress(
         dynamic_ncols=True,
         leave=False,
     )
+
+
+def releases_meshcat(function):
+    """Runs `function`, then collects the reference cycles it left, on the calling thread.
+
+    Drake's Meshcat aborts the process (an assertion in its destructor) when it is destroyed
+    on a thread other than the one that made it, and a diagram that holds a Meshcat is freed
+    only by the garbage collector, in whatever thread it next runs. Every function that makes
+    a Meshcat is wrapped in this, so that its Meshcat is destroyed when it returns, on its
+    own thread."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        finally:
+            gc.collect()
+
+    return wrapper

@@ -172,6 +172,7 @@ def main(argv=None) -> int:
     return cli.main_of(build_parser(), _main, argv)
 
 
+@cli.releases_meshcat
 def _main(args) -> int:
     scenario = cli.scenario_arg(args.scenario, args.overrides)
     if not isinstance(scenario.robot, LcmRobot):

@@ -11,6 +11,7 @@ cache, which adds entries under a lock (systems/kernel_tools.py).
 """
 
 import dataclasses as dc
+import gc
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,16 @@ import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import Scenario, load_scenario
 from systems.robot_kinematics import RobotKinematics
+
+
+@pytest.fixture(autouse=True)
+def _meshcat_destroyed_on_its_thread(request):
+    """Drake's Meshcat aborts the process when destroyed on another thread than its own, and
+    a diagram holding one is freed only by the garbage collector: after each test of a module
+    that makes Meshcats, what it left is collected here, on its own thread."""
+    yield
+    if "Meshcat" in vars(request.module):
+        gc.collect()
 
 
 @pytest.fixture(scope="session")
