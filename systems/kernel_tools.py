@@ -24,9 +24,10 @@ The kernels' cache
 ------------------
 Every kernel made by ``jit`` caches its machine code in one place per machine
 and per version of the ``systems`` package: ``<root>/<digest>/systems/``,
-where the digest is a SHA-256 of the contents of every ``.py`` file of the
-package, and the root is numba's ``NUMBA_CACHE_DIR`` when it is set, else
-``$XDG_CACHE_HOME/ssm-testbed/kernels`` (``~/.cache/ssm-testbed/kernels``).
+where the digest is a SHA-256 of numba's version and the names and contents of
+every ``.py`` file of the package, and the root is numba's ``NUMBA_CACHE_DIR``
+when it is set, else ``$XDG_CACHE_HOME/ssm-testbed/kernels``
+(``~/.cache/ssm-testbed/kernels``).
 So a fresh clone of code this machine has compiled before loads its kernels
 instead of compiling them, and a change to any file of the package (a callee
 in another file, or a constant a kernel folded in) never loads machine code
@@ -169,16 +170,11 @@ def prune_cache(keep: int = 4) -> list[Path]:
     return removed
 
 
-def _compiled(func, **options):
-    kernel = numba.njit(nogil=True, **options)(func)
-    kernel._cache = _PackageCache(func)
-    return kernel
-
-
 def jit(func):
     """numba.njit(nogil=True) with the package's cache, compiled once per argument types,
     not per literal."""
-    kernel = _compiled(func)
+    kernel = numba.njit(nogil=True)(func)
+    kernel._cache = _PackageCache(func)
     literal_call_template = kernel.get_call_template
 
     def get_call_template(args, kws):
