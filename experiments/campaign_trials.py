@@ -24,6 +24,9 @@ STRATEGIES: dict[str, str] = {
     # name: the YAML override that selects it (on ssm-campaign's --strategy).
     "stop_only": "{ssm: {mode: dynamic, strategy: !StopOnly {}}}",
     "stop_only_static": "{ssm: {mode: static, strategy: !StopOnly {}}}",
+    # NISTIR 7851's dynamic eq. (1) at the measured human speed: a reference, not a safe
+    # strategy (systems/ssm_strategies.py: StopOnly).
+    "stop_only_nist": "{ssm: {mode: dynamic, strategy: !StopOnly {reachable_set: false}}}",
     "slow_zone": "{ssm: {mode: dynamic, strategy: !SlowZone {margin: 0.5, speed_limit: 0.25}}}",
     "speed_scaling": "{ssm: {mode: dynamic, strategy: !SpeedScaling {}}}",
     "directional": "{ssm: {mode: dynamic, strategy: !Directional {}}}",
@@ -45,6 +48,7 @@ class TrialSpec:
     tracker: str = "oracle"
     outside_share: float = OUTSIDE_SHARE
     invalid: bool = False  # test hook: generate() makes the scenario invalid (an error row)
+    family: str | None = None  # the seed's family (None: drawn; generate()'s family)
 
 
 def apply_overrides(scenario: Scenario, overrides: str) -> Scenario:
@@ -79,6 +83,7 @@ def _finite(value) -> float | None:
 def base_row(spec: TrialSpec) -> dict:
     """The columns known before the trial runs."""
     family, outside = trial_class(spec.seed, spec.outside_share)
+    family = family if spec.family is None else spec.family
     return {
         "seed": int(spec.seed),
         "strategy": spec.strategy,
@@ -98,6 +103,7 @@ def run_row(spec: TrialSpec) -> dict:
             tracker=spec.tracker,
             outside_share=spec.outside_share,
             invalid=spec.invalid,
+            family=spec.family,
         )
         scenario = apply_overrides(generated.scenario, spec.overrides)
         summary = run_trial(scenario).summary

@@ -28,7 +28,12 @@ strategy the campaign then applies (experiments/campaign_trials.py).
     out;
   - ``stop_and_stand``: in to a point near the rail, standing there 2 to 8 s, and out;
   - ``column_shadow``: from behind column A or B (x = ±2.5 m) along the rail line toward the
-    robot, standing, and back: the approach the scanners at the column bases see worst.
+    robot, standing, and back: the approach the scanners at the column bases see worst;
+  - ``stand_then_step``: in to a point 1.3 to 2.6 m in front of the rail (outside the contact
+    threshold, so the robot may work on), standing there 1 to 6 s until the tracker measures
+    them at rest, then a step into the robot's path at an acceleration of 3 m/s² up to the
+    envelope's a_h (the outside-envelope person up to 6 m/s²), a pause and out: the case
+    eq. (1) at the measured speed does not cover (systems/ssm_strategies.py: StopOnly).
 * **The tracker.** The oracle (ground truth with the laser pipeline's latency) with, in half of
   the trials, Gaussian position noise of up to 3 cm (the controller's Z_d is three times it),
   or the laser tracker if the caller asks for it.
@@ -51,6 +56,7 @@ FAMILIES = (
     "pass_then_turn",
     "stop_and_stand",
     "column_shadow",
+    "stand_then_step",
 )
 TASKS = ("BackAndForth", "PickAndPlace")
 K_H = 2.0  # m/s, the ISO 13855 walking speed: the design envelope's fastest person
@@ -124,6 +130,13 @@ def _path(
             float(rng.uniform(0.35, 1.0)),
         ]
         return [hidden, stand, hidden], [float(rng.uniform(0.0, 4.0)), 0.0], acceleration
+    if family == "stand_then_step":
+        edge = _edge_point(rng)
+        stand = [float(rng.uniform(-rail - 0.5, rail + 0.5)), float(rng.uniform(1.3, 2.6))]
+        step = [stand[0] + float(rng.uniform(-0.5, 0.5)), float(rng.uniform(0.2, 0.8))]
+        dwells = [float(rng.uniform(1.0, 6.0)), float(rng.uniform(0.0, 1.5)), 0.0]
+        sharpest = OUTSIDE_ACCELERATION_MAX if outside else A_H
+        return [edge, stand, step, edge], dwells, float(rng.uniform(3.0, sharpest))
     raise ValueError(f"family must be one of {FAMILIES}, not {family!r}")
 
 

@@ -167,5 +167,11 @@ class SsmControllerParams:
     def effective_strategy(self) -> StopOnly | SlowZone | SpeedScaling | Directional:
         """The strategy, with the old slow_margin spelling turned into its !SlowZone."""
         if self.slow_margin > 0 and isinstance(self.strategy, StopOnly):
-            return SlowZone(self.slow_margin, self.slow_speed_limit)
+            return SlowZone(
+                margin=self.slow_margin,
+                speed_limit=self.slow_speed_limit,
+                reachable_set=self.strategy.reachable_set,
+                human_acceleration=self.strategy.human_acceleration,
+                velocity_uncertainty=self.strategy.velocity_uncertainty,
+            )
         return self.strategy

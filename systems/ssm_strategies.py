@@ -5,14 +5,24 @@ systems/ssm_params.py: SsmControllerParams). Every strategy keeps the contact fl
 (systems/separation.py) and the reachable-speed rule, the stop latch and its release
 (margins >= resume_hysteresis for resume_dwell), and "stop always wins".
 
-``!StopOnly {}`` (the default): NIST's stop/resume. S is eq. (1) with the contact floor,
+``!StopOnly {reachable_set, human_acceleration, velocity_uncertainty}`` (the default): NIST's
+stop/resume. S is eq. (1) with the contact floor,
 ``S = max(K_H (T_R + T_B) + K_R T_R + S_s + C + Z_d + Z_r, floor(K_R))``, static or dynamic per
-``ssm.mode``; STOP when some D < S, RESUME at the speed cap otherwise.
+``ssm.mode``; STOP when some D < S, RESUME at the speed cap otherwise. In dynamic mode the human
+term is, by default (``reachable_set: true``), the head-on reachable set that dynamic
+``!SpeedScaling`` uses (below): the person may start or speed up toward the robot at
+``human_acceleration`` within T_R + T_B, so S_dyn = S_ss at K_R. Eq. (1) at the measured speed
+assumes the person keeps that speed through T_R + T_B; a person who stands beside the robot's
+path and then steps into it closes up to a_h H²/2 more than that, and with the robot at
+0.5 m/s the measured-speed eq. (1) lets it move at 1.07 m from such a person, inside the
+1.15 m contact threshold (tests/test_ssm_step_in.py). ``reachable_set: false`` is eq. (1) at
+the measured speed, NISTIR 7851's dynamic mode: for reproducing the report (the shipped
+``nist_*`` scenarios) and for analysis, not for a cell with people in it.
 
-``!SlowZone {margin, speed_limit}``: StopOnly, plus SLOW (with ``speed_limit``) whenever it
-would resume and some margin D - S is below ``margin``. S is StopOnly's: the slow zone earns no
-credit in S, it only slows the robot early. The old spelling ``ssm.slow_margin`` /
-``ssm.slow_speed_limit`` means the same.
+``!SlowZone {margin, speed_limit, reachable_set, ...}``: StopOnly, plus SLOW (with
+``speed_limit``) whenever it would resume and some margin D - S is below ``margin``. S is
+StopOnly's: the slow zone earns no credit in S, it only slows the robot early. The old spelling
+``ssm.slow_margin`` / ``ssm.slow_speed_limit`` means the same.
 
 ``!SpeedScaling {min_speed, lead, cap_window, human_acceleration, velocity_uncertainty}``
 (ISO/TS 15066 speed reduction): every tick the command's speed cap is the largest v_r <= v_max
@@ -111,15 +121,36 @@ def _check_fields(obj, where: str, positive: tuple[str, ...] = ()) -> None:
 
 
 @dataclasses.dataclass
-class StopOnly:
-    """Tag !StopOnly: NIST's stop/resume with eq. (1) (static or dynamic per ssm.mode)."""
+class _HumanReach:
+    """The bounds of the person's reachable set (module docstring), shared by every
+    strategy that uses it."""
 
-    def validate(self, where: str = "strategy") -> "StopOnly":
+    human_acceleration: float = 4.0
+    """a_h (m/s²): the fastest a person's velocity changes (turning, starting, stopping)."""
+    velocity_uncertainty: float = 0.2
+    """Added to the measured human closing speed and speed (m/s): tracker noise and lag."""
+
+    def validate(self, where: str = "strategy"):
+        _check_fields(self, where, positive=("human_acceleration",))
         return self
 
 
 @dataclasses.dataclass
-class SlowZone:
+class _Unscaled(_HumanReach):
+    """The field the two stop/resume strategies share."""
+
+    reachable_set: bool = True
+    """Dynamic mode: the human term is the head-on reachable set (module docstring); False is
+    eq. (1) at the measured speed, as NISTIR 7851 evaluates it (reproduction and analysis)."""
+
+
+@dataclasses.dataclass
+class StopOnly(_Unscaled):
+    """Tag !StopOnly: NIST's stop/resume with eq. (1) (static or dynamic per ssm.mode)."""
+
+
+@dataclasses.dataclass
+class SlowZone(_Unscaled):
     """Tag !SlowZone: stop/resume, and SLOW while some margin D - S is below ``margin``."""
 
     margin: float = 0.5
@@ -128,14 +159,14 @@ class SlowZone:
     """The speed limit SLOW carries (m/s), never above the speed cap."""
 
     def validate(self, where: str = "strategy") -> "SlowZone":
-        _check_fields(self, where, positive=("margin",))
+        _check_fields(self, where, positive=("margin", "human_acceleration"))
         return self
 
 
 @dataclasses.dataclass
-class _ScaledCap:
-    """The fields the two scaled strategies share: the cap's solve and the human reachable
-    set (module docstring)."""
+class _ScaledCap(_HumanReach):
+    """The fields the two scaled strategies share: the cap's solve (and, from _HumanReach,
+    the human reachable set)."""
 
     min_speed: float = 0.02
     """A cap below this (m/s) is a STOP."""
@@ -143,10 +174,6 @@ class _ScaledCap:
     """The cap is solved at D - lead (m), ahead of the honest stop test."""
     cap_window: float = 0.15
     """Caps sent within this (s) may still be in force: the stop test covers the largest."""
-    human_acceleration: float = 4.0
-    """a_h (m/s²): the fastest a person's velocity changes (turning, starting, stopping)."""
-    velocity_uncertainty: float = 0.2
-    """Added to the measured human closing speed and speed (m/s): tracker noise and lag."""
 
     def validate(self, where: str = "strategy"):
         _check_fields(self, where, positive=("min_speed", "human_acceleration"))
@@ -266,14 +293,18 @@ def closing_speeds(p_h, v_h, p_r, v_r, K_R, params, strategy: Directional) -> Cl
 
 def reachable(strategy, params) -> bool:
     """Whether the strategy's human term is the reachable set (S_dir's D_h): !Directional,
-    and !SpeedScaling in dynamic mode."""
-    return isinstance(strategy, Directional) or (
-        isinstance(strategy, SpeedScaling) and params.mode == "dynamic"
-    )
+    !SpeedScaling in dynamic mode, and !StopOnly / !SlowZone in dynamic mode with
+    reachable_set."""
+    if isinstance(strategy, Directional):
+        return True
+    if params.mode != "dynamic":
+        return False
+    return isinstance(strategy, SpeedScaling) or strategy.reachable_set
 
 
-def head_on_closing(v_h, shape, params, strategy: SpeedScaling) -> Closing:
-    """!SpeedScaling's dynamic-mode closing bounds: every person heading straight at every
+def head_on_closing(v_h, shape, params, strategy: _HumanReach) -> Closing:
+    """The dynamic-mode closing bounds of !SpeedScaling and of !StopOnly / !SlowZone with
+    reachable_set: every person heading straight at every
     circle (c_h = V_h = max(|v_h|, human_speed_floor) + velocity_uncertainty, V_h at least
     human_speed) and the robot heading at the person (c_r = inf: clipped to K_R in S_dir).
 

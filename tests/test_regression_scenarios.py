@@ -10,6 +10,7 @@ would have been tried); `ssm-trial --scenario NAME` runs the whole 26 s.
 
 import math
 
+from contact_checks import assert_no_contact_violation
 import numpy as np
 import pytest
 
@@ -27,19 +28,6 @@ ORACLE = "{tracker: !OracleTracker {}}"
 # Long enough for the approach, the stop and several seconds of standing in front of the robot.
 LASER_DURATION = {name: 12.0 for name in STANDING} | {name: 7.0 for name in HEAD_ON}
 ORACLE_DURATION = {name: 14.0 for name in STANDING} | {name: 12.0 for name in HEAD_ON}
-
-
-def assert_no_contact_violation(summary: dict, series: dict) -> None:
-    detail = summary["verdict_detail"]
-    assert summary["verdict"] == "pass", detail
-    assert detail["n_violation_samples"] == 0
-    contact = summary["contact_threshold_m"]
-    # Independently of the verdict code: every robot point at rest below contact.
-    below = series["distance"] < contact
-    assert np.all(series["robot_speed"][below] <= 0.02)
-    assert np.all(np.abs(series["tcp_velocity"][below]) <= 0.02)
-    moving = detail["min_distance_while_moving"]
-    assert moving is None or moving >= contact
 
 
 def test_the_regression_scenarios_are_shipped():
@@ -96,9 +84,13 @@ def assert_stays_stopped_in_front_of_the_standing_person(series):
 
 
 def test_the_floor_is_what_keeps_the_standing_case_safe():
-    """The control case: without the contact floor the §9 arithmetic lets the robot move inside
-    the contact threshold of the person standing in its path (so the test above can fail)."""
-    overrides = "{tracker: !OracleTracker {}, ssm: {contact_floor: false}}"
+    """The control case: without the contact floor, NIST's dynamic eq. (1) with the §9
+    arithmetic lets the robot move inside the contact threshold of the person standing in its
+    path (so the test above can fail)."""
+    overrides = (
+        "{tracker: !OracleTracker {}, "
+        "ssm: {contact_floor: false, strategy: !StopOnly {reachable_set: false}}}"
+    )
     result = run_trial(load_scenario("standing_in_path_0p5", overrides), duration=12.0)
     detail = result.summary["verdict_detail"]
     assert result.summary["verdict"] == "fail"

@@ -106,6 +106,10 @@ def test_each_family_has_its_geometry():
         assert stand.dwells[0] >= 2.0
         shadow = generate(seed, family="column_shadow").scenario.people[0].waypoints
         assert abs(shadow[0][0]) > 4 and abs(shadow[0][1]) < 0.31
+        step = generate(seed, family="stand_then_step").scenario.people[0]
+        stand_point, step_point = step.waypoints[1], step.waypoints[2]
+        assert 1.3 <= stand_point[1] <= 2.6 and step_point[1] <= 0.8  # a step toward the rail
+        assert step.dwells[0] >= 1.0 and step.acceleration >= 3.0
 
 
 def test_forcing_a_family_keeps_every_other_draw():
@@ -365,9 +369,12 @@ def test_campaign_cli_refuses_bad_usage(argv, capsys):
 @pytest.mark.parametrize("seed", [138, 986])
 def test_speed_scaling_keeps_clear_of_the_campaign_seeds_that_once_made_contact(seed):
     """Two within-envelope trials where measured-speed scaling went 6-8 cm inside the contact
-    threshold (a person passing by who turns toward a robot creeping beside them): the head-on
-    reachable set keeps them clear."""
-    row = run_row(TrialSpec(seed, "speed_scaling", STRATEGIES["speed_scaling"], 20.0))
+    threshold (a person passing by who turns toward a robot creeping beside them, drawn when
+    the generator had six families): the head-on reachable set keeps them clear."""
+    spec = TrialSpec(
+        seed, "speed_scaling", STRATEGIES["speed_scaling"], 20.0, family="pass_then_turn"
+    )
+    row = run_row(spec)
     assert row["family"] == "pass_then_turn" and not row["outside_envelope"]
     assert row["verdict"] == "pass", row
     assert row["margin_m"] > 0.0

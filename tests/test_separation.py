@@ -27,6 +27,7 @@ from systems.separation import (
 )
 from systems.ssm_controller import LatchState, SsmControllerCore
 from systems.ssm_params import SsmControllerParams
+from systems.ssm_strategies import StopOnly, directional_separation, head_on_closing, reachable
 
 SECTION9 = SsmControllerParams(robot_margin_in_separation=False)
 
@@ -107,6 +108,7 @@ def valid_params(draw):
         robot_acceleration=draw(st.floats(0.1, 10.0)),
         max_robot_speed=draw(st.floats(0.0, 3.0)),
         resume_hysteresis=draw(st.floats(0.0, 0.3)),
+        strategy=draw(st.sampled_from([StopOnly(), StopOnly(reachable_set=False)])),
     ).validate()
 
 
@@ -233,6 +235,10 @@ def test_no_resume_while_the_reachable_speed_separation_is_violated(
         else np.array([math.hypot(vx, vy) for _, _, vx, vy in humans])
     )
     S = protective_separation(human_speed[:, None], reach[None, :], params)
+    if reachable(params.strategy, params):  # dynamic: the head-on reachable set
+        v_h = np.array([(vx, vy) for _, _, vx, vy in humans])
+        closing = head_on_closing(v_h, (len(humans), 4), params, params.strategy)
+        S = directional_separation(closing, reach[None, :], params, params.strategy)
     circles = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0], [0.9, 0.0]])
     D = np.array([[math.hypot(x - cx, y - cy) for cx, cy in circles] for x, y, _, _ in humans])
     needed = params.resume_hysteresis if latched else 0.0

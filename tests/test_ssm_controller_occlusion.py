@@ -26,6 +26,7 @@ from systems.ssm_controller import (
     region_circle_distances,
     separation_distance,
 )
+from systems.ssm_strategies import StopOnly
 
 # ---------------------------------------------------------------------------------------------
 # Occlusion-aware SSM: occluded regions as virtual humans
@@ -97,7 +98,8 @@ def test_circle_centre_inside_a_region_is_at_distance_zero():
 def test_virtual_human_separation_uses_the_static_human_speed_and_the_mode_robot_speed():
     circles = np.zeros((4, 5))
     circles[0, 2] = 1.0  # tcp at 1 m/s, the rest at rest
-    params = SsmControllerParams(mode="dynamic")
+    # NIST's dynamic eq. (1): the real human's S at its measured (zero) speed.
+    params = SsmControllerParams(mode="dynamic", strategy=StopOnly(reachable_set=False))
     core = SsmControllerCore(params, 3, (R_SLOTS, V_SLOTS))
     # A real human at rest 10 m away: its S uses its measured (zero) speed.
     d = core.step(

@@ -22,6 +22,10 @@ from systems.ssm_controller import (
     contact_quantities,
     separation_distance,
 )
+from systems.ssm_strategies import StopOnly, closure
+
+NIST_DYNAMIC = StopOnly(reachable_set=False)
+"""Dynamic eq. (1) at the measured human speed, as NISTIR 7851 evaluates it."""
 
 # ---------------------------------------------------------------------------------------------
 # Equations
@@ -93,7 +97,7 @@ def dynamic_margins(params, humans, circles):
 
 
 def test_dynamic_mode_uses_reachable_speeds_per_circle():
-    params = SsmControllerParams(mode="dynamic")
+    params = SsmControllerParams(mode="dynamic", strategy=NIST_DYNAMIC)
     circles = np.zeros((4, 5))
     circles[:, 0] = [0.0, 0.0, 0.0, 0.0]
     circles[0, 2:4] = [0.6, 0.8]  # tcp at 1 m/s
@@ -117,12 +121,33 @@ def test_dynamic_mode_uses_reachable_speeds_per_circle():
 
 
 def test_dynamic_mode_human_speed_floor():
-    params = SsmControllerParams(mode="dynamic", human_speed_floor=0.3)
+    params = SsmControllerParams(mode="dynamic", human_speed_floor=0.3, strategy=NIST_DYNAMIC)
     decision = dynamic_margins(params, [(1.0, 4.0, 0.0, 0.0, 0.0)], None)
     # The robot is at rest, and can reach 0.5 m/s within T_R + T_B.
     np.testing.assert_allclose(decision.separations[0], 0.3 * 0.51 + 0.23 + 1.15)
     decision = dynamic_margins(params, [(1.0, 4.0, 0.0, 1.2, 1.6)], None)
     np.testing.assert_allclose(decision.separations[0], 2.0 * 0.51 + 0.23 + 1.15)
+
+
+def test_dynamic_stop_only_covers_a_standing_person_who_starts_toward_the_robot():
+    # The default dynamic StopOnly: a person measured standing still can start toward the
+    # robot at a_h = 4 m/s² (plus the 0.2 m/s velocity uncertainty), up to K_H = 2 m/s, within
+    # H = T_R + T_B = 0.51 s. Hand-computed: 2 m/s is reached after (2 - 0.2) / 4 = 0.45 s,
+    # covering 0.2 * 0.45 + 2 * 0.45² = 0.495 m, then 2 * 0.06 = 0.12 m: 0.615 m. The robot at
+    # rest can reach 0.5 m/s: 0.5 * 0.41 + 0.025 = 0.23 m. C = C_H + C_R = 1.15 m.
+    params = SsmControllerParams(mode="dynamic")
+    decision = dynamic_margins(params, [(1.0, 4.0, 0.0, 0.0, 0.0)], None)
+    np.testing.assert_allclose(decision.separations[0], 0.615 + 0.23 + 1.15)
+    assert closure(0.2, 4.0, 2.0, 0.51) == pytest.approx(0.615)
+    # The same person under NIST's dynamic eq. (1): the measured speed 0, so S is the floor,
+    # 0.615 m less.
+    nist = dynamic_margins(
+        dataclasses.replace(params, strategy=NIST_DYNAMIC), [(1.0, 4.0, 0.0, 0.0, 0.0)], None
+    )
+    np.testing.assert_allclose(nist.separations[0], 0.23 + 1.15)
+    # A person walking at 1.2 m/s: 1.4 m/s bound, 2 m/s after 0.15 s: 0.255 + 0.72 m.
+    walking = dynamic_margins(params, [(1.0, 4.0, 0.0, 1.2, 0.0)], None)
+    np.testing.assert_allclose(walking.separations[0], 1.4 * 0.15 + 2.0 * 0.15**2 + 0.72 + 1.38)
 
 
 def test_static_mode_ignores_measured_speeds():
@@ -206,6 +231,7 @@ def test_contact_floor_keeps_the_robot_stopped_inside_the_contact_threshold():
     # is C_H + C_R + K_R T_R + B = 1.38 m.
     params = SsmControllerParams(
         mode="dynamic",
+        strategy=NIST_DYNAMIC,
         robot_margin_in_separation=False,
         brake_speed="programmed",
         resume_dwell=0.0,
@@ -288,6 +314,7 @@ def test_a_robot_at_rest_does_not_resume_toward_a_person_inside_its_reachable_sp
     at 1.62 m/s (2 m/s² from rest, cap 2.0 m/s). S must cover that speed."""
     params = SsmControllerParams(
         mode="dynamic",
+        strategy=NIST_DYNAMIC,
         robot_margin_in_separation=False,
         brake_speed="programmed",
         max_robot_speed=2.0,

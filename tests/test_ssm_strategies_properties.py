@@ -14,7 +14,9 @@ from systems.separation import reachable_speed
 from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
 from systems.ssm_strategies import (
     Directional,
+    SlowZone,
     SpeedScaling,
+    StopOnly,
     closing_speeds,
     closure,
     directional_separation,
@@ -233,3 +235,39 @@ def test_a_scaled_resume_always_holds_the_honest_separation(scene):
         )
         assert np.all(d.separations[valid] >= S(K_R) - 1e-12)
     assert next_latch.caps[-1] == (t, d.speed_limit)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    strategy_scenes(), st.sampled_from([StopOnly(), SlowZone(), StopOnly(human_acceleration=1.0)])
+)
+def test_dynamic_stop_resume_covers_the_reachable_set_and_never_undercuts_eq1(scene, strategy):
+    """Dynamic !StopOnly / !SlowZone (reachable_set, the default): every pair's S is the
+    head-on reachable set's at the circle's reachable speed, never below NIST's eq. (1) at the
+    measured speed; a RESUME or SLOW only when every distance holds it."""
+    params, t, tracks, robot, latch = scene
+    params = SsmControllerParams(
+        mode="dynamic",
+        strategy=strategy,
+        brake_speed=params.brake_speed,
+        stopping_model=params.stopping_model,
+        stopping_time=params.stopping_time,
+        max_robot_speed=params.max_robot_speed,
+        resume_dwell=0.0,
+    )
+    core = SsmControllerCore(params, (tracks.size - 3) // formats.NUM_TRACK_FIELDS)
+    d, _ = core.evaluate(t, tracks, robot, latch)
+    valid = np.isfinite(d.distances[:, 0])
+    K = valid.sum()
+    body = tracks[3:].reshape(-1, formats.NUM_TRACK_FIELDS)[valid]
+    v_h = body[:, [F["vx"], F["vy"]]]
+    circles = robot[2:].reshape(4, 5)
+    K_R = reachable_speed(np.hypot(circles[:, 2], circles[:, 3]), params)
+    closing = head_on_closing(v_h, (K, 4), params, strategy)
+    S = directional_separation(closing, K_R[None, :], params, strategy)
+    np.testing.assert_allclose(d.separations[valid], S, rtol=1e-12, atol=1e-12)
+    speed = np.broadcast_to(np.hypot(v_h[:, 0], v_h[:, 1])[:, None], (K, 4))
+    nist = eq1_separation(speed, np.broadcast_to(K_R[None, :], (K, 4)), params)
+    assert np.all(d.separations[valid] >= nist - 1e-12)
+    if d.command in (Command.RESUME, Command.SLOW):
+        assert np.all(d.distances[valid] >= S - 1e-12)
