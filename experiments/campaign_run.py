@@ -25,6 +25,7 @@ import pandas as pd
 from experiments import cli
 from experiments.campaign_store import CampaignStore
 from experiments.campaign_trials import TrialSpec, base_row, error_columns, run_row
+from experiments.scenario_generator import FAMILIES
 
 RETRIES = 2  # the task's retries, on top of the scheduler's rescheduling of lost workers
 FLUSH_EVERY = 8  # rows per part file
@@ -38,6 +39,9 @@ class CampaignSettings:
     tracker: str
     outside_share: float
     strategies: dict[str, str]
+    families: list[str] = dc.field(default_factory=lambda: list(FAMILIES))
+    """The generator's families, in the order a seed draws from: another list maps the same
+    seeds to other cells."""
 
     def as_dict(self) -> dict:
         return dc.asdict(self)

@@ -22,12 +22,15 @@ from ssm_diagram.scenario import Scenario, check_document, check_fields
 
 STRATEGIES: dict[str, str] = {
     # name: the YAML override that selects it (on ssm-campaign's --strategy).
-    "stop_only": "{ssm: {mode: dynamic, strategy: !StopOnly {}}}",
+    "stop_only": "{ssm: {mode: dynamic, strategy: !StopOnly {reachable_set: true}}}",
     "stop_only_static": "{ssm: {mode: static, strategy: !StopOnly {}}}",
     # NISTIR 7851's dynamic eq. (1) at the measured human speed: a reference, not a safe
     # strategy (systems/ssm_strategies.py: StopOnly).
     "stop_only_nist": "{ssm: {mode: dynamic, strategy: !StopOnly {reachable_set: false}}}",
-    "slow_zone": "{ssm: {mode: dynamic, strategy: !SlowZone {margin: 0.5, speed_limit: 0.25}}}",
+    "slow_zone": (
+        "{ssm: {mode: dynamic, "
+        "strategy: !SlowZone {margin: 0.5, speed_limit: 0.25, reachable_set: true}}}"
+    ),
     "speed_scaling": "{ssm: {mode: dynamic, strategy: !SpeedScaling {}}}",
     "directional": "{ssm: {mode: dynamic, strategy: !Directional {}}}",
 }

@@ -294,7 +294,7 @@ def separation_summary(scenario: Scenario, series: dict) -> dict:
             "min": float(known.min()) if known.size else None,
             "max": float(known.max()) if known.size else None,
             "what": "the controller's S(t), the limiting pair's S (eq. (1) with the contact "
-            "floor, at the reachable robot speed in dynamic mode)",
+            "floor for the scenario's strategy, at the reachable robot speed in dynamic mode)",
         },
     }
 

@@ -35,6 +35,7 @@ from experiments.events import detect_events, trial_verdict
 from experiments.validate_config import AnalysisSettings
 from systems.ims import GRIPPER, IMS, MANNEQUIN, ROBOT_LOG
 from systems.separation import protective_separation, reachable_speed, separation_distance
+from systems.ssm_geometry import pair_separations
 
 MIN_RAMP_SPEED = 0.2  # m/s: below this at the S crossing, no deceleration is reported
 OVERSHOOT = "not stopped before contact"
@@ -331,14 +332,27 @@ def analyse_trial(logs: TrialLogs, scenario, settings: AnalysisSettings) -> dict
     human_speed = np.maximum(np.linalg.norm(v_m, axis=1), ssm.human_speed_floor)
     distance = np.linalg.norm(g[:, :2] - m[:, :2], axis=1)
     contact = ssm.human_margin + ssm.robot_margin
-    # The pause threshold as the controller computes it (eq. (1) with the contact floor; in
-    # dynamic mode at the IMS-measured speeds, K_R the speed the robot can reach).
+    # The pause threshold as the controller computes it for its strategy, at the IMS-measured
+    # positions and velocities (in dynamic mode K_R is the speed the robot can reach).
     if ssm.mode == "static":
         pause = np.full(
             tc.size, float(protective_separation(ssm.human_speed, ssm.robot_speed, ssm))
         )
     else:
-        pause = protective_separation(human_speed, reachable_speed(robot_speed, ssm), ssm)
+        K_R = reachable_speed(robot_speed, ssm)
+        pause = np.array(
+            [
+                pair_separations(
+                    m[i : i + 1, :2],
+                    v_m[i : i + 1],
+                    g[i : i + 1, :2],
+                    v_g[i : i + 1],
+                    K_R[i : i + 1],
+                    ssm,
+                )[0, 0]
+                for i in range(tc.size)
+            ]
+        )
     noise = _velocity_noise(g_raw[:, 0], tc, settings.velocity_window, settings.velocity_polyorder)
     moving = max(verdict_cfg.moving_speed, settings.noise_factor * noise["velocity_noise_mps"])
     finite_speed = robot_speed[np.isfinite(robot_speed)]

@@ -45,7 +45,10 @@ REPORT = {  # §9: the outcome NIST's IMS showed for each trial (Figs. 8-13)
     "nist_1p0": STOP,
     "nist_2p0": OVERSHOOT_OUTCOME,
 }
-SAFE_DEFAULT = "{ssm: {robot_margin_in_separation: true, brake_speed: measured}}"
+SAFE_DEFAULT = (
+    "{ssm: {robot_margin_in_separation: true, brake_speed: measured, "
+    "strategy: !StopOnly {reachable_set: true}}}"
+)
 CRUISE_FRACTION = 0.95  # of the programmed speed: "cruising" at an S crossing
 SLOW_PUSH = 1.0  # m/s: the push of the shipped §9 trials (dynamic_*.yaml)
 
@@ -99,7 +102,8 @@ def default_rows(trials, extras: bool) -> list[Row]:
             "nist_2p0",
             overrides=SAFE_DEFAULT,
             expected=STOP,
-            change="the safe default SSM (C = C_H + C_R, brake terms at the measured speed), "
+            change="the safe default SSM (C = C_H + C_R, brake terms at the measured speed, the "
+            "reachable set of dynamic StopOnly), "
             "with all of NIST's error sources",
         ),
     ]

@@ -167,7 +167,9 @@ def reachable_speed(speed, params: SeparationParams, cap: float | None = None) -
 
 
 def protective_separation(K_H, K_R, params: SeparationParams) -> np.ndarray:
-    """S as the controller uses it: eq. (1) at (K_H, K_R) with the contact floor at K_R.
+    """Eq. (1) at (K_H, K_R) with the contact floor at K_R: the controller's S in static mode
+    and in dynamic mode with a measured-speed human term (``reachable_set: false``); the other
+    strategies' S is systems.ssm_geometry.pair_separations.
 
     K_R is the speed S must cover: the reachable speed in dynamic mode (reachable_speed)."""
     K_H, K_R = np.broadcast_arrays(np.asarray(K_H, float), np.asarray(K_R, float))

@@ -14,8 +14,10 @@ The core's input checks and per-pair geometry run in one compiled call (systems/
 on valid slots only); ``compiled=False`` runs the plain-numpy reference
 (systems/ssm_geometry.py) instead, which gives the same decisions bit for bit.
 
-Every separation the core uses is `protective_separation(K_H, K_R)`: eq. (1) with the contact
-floor, where K_R is the robot speed S must cover. In static mode that is robot_speed. In dynamic
+Every separation the core uses is eq. (1) with the contact floor at K_R, the robot speed S must
+cover (`systems.ssm_geometry.pair_separations` per strategy; the human term is K_H (T_R + T_B)
+in static mode and, in dynamic mode by default, the reachable set of a person heading at the
+robot, systems/ssm_strategies.py). In static mode K_R is robot_speed. In dynamic
 mode it is the speed each robot circle can reach within T_R + T_B from its measured speed, under
 the speed cap every RESUME carries (`speed_cap`, enforced by the robot interface). The stop
 test, the release test after a stop (margins >= resume_hysteresis for resume_dwell) and the slow
@@ -24,7 +26,9 @@ rail-end reversal, a release from SLOW), is only possible while the separation h
 speed the robot can reach before a stop would take effect.
 
 The strategy (``params.strategy``, systems/ssm_strategies.py, chosen by YAML tag) decides what
-the margins lead to. ``!StopOnly`` (the default) and ``!SlowZone`` are as above. ``!SpeedScaling``
+the margins lead to. ``!StopOnly`` (the default) and ``!SlowZone`` are as above (with
+``reachable_set: false``, dynamic mode is eq. (1) at the measured human speed, NISTIR 7851's
+dynamic equation). ``!SpeedScaling``
 and ``!Directional`` (with ``scaling``) also send, every period, the largest cap whose S fits D
 minus a lead, and their stop test covers the speed the robot may really have: its measured
 speed and the reachable speed under the largest cap sent within ``cap_window``, which the

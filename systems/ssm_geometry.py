@@ -151,6 +151,38 @@ def real_cap(
     return scaled_cap(separation_at, distances, lead, speed_cap(p))
 
 
+def human_speeds(v_h: np.ndarray, params: SsmControllerParams) -> np.ndarray:
+    """K_H of eq. (1) per person (K,): human_speed in static mode, else the measured speed
+    (at least human_speed_floor). v_h: (K, 2)."""
+    if params.mode == "static":
+        return np.full(v_h.shape[0], params.human_speed)
+    return np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), params.human_speed_floor)
+
+
+def pair_separations(
+    p_h: np.ndarray,
+    v_h: np.ndarray,
+    p_r: np.ndarray,
+    v_r: np.ndarray,
+    K_R: np.ndarray,
+    params: SsmControllerParams,
+) -> np.ndarray:
+    """S per person x robot circle (K, C) as the stop test computes it for the strategy at
+    robot speeds K_R (C,): S_dir for !Directional, the head-on reachable set where the
+    strategy uses it (ssm_strategies.reachable), else eq. (1) with the contact floor at
+    `human_speeds`. p_h, v_h: (K, 2); p_r, v_r: (C, 2)."""
+    p = params
+    strategy = p.effective_strategy
+    if isinstance(strategy, Directional):
+        closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, p, strategy)
+        return directional_separation(closing, K_R[None, :], p, strategy)
+    if reachable(strategy, p):
+        closing = head_on_closing(v_h, (p_h.shape[0], p_r.shape[0]), p, strategy)
+        return directional_separation(closing, K_R[None, :], p, strategy)
+    pair_radii = circle_radii(human_speeds(v_h, p)[:, None], K_R[None, :], p)
+    return apply_contact_floor(pair_radii.robot_outer + pair_radii.human_outer, K_R[None, :], p)
+
+
 def geometry(
     body: np.ndarray,
     valid: np.ndarray,
@@ -169,25 +201,10 @@ def geometry(
     p_r = circles[:, 0:2]  # (4, 2)
     v_r = circles[:, 2:4]
     K_R = robot_speeds(circles, p, cap)
-    if p.mode == "static":
-        K_H = np.full(max_objects, p.human_speed)
-    else:
-        K_H = np.maximum(np.sqrt(v_h[:, 0] ** 2 + v_h[:, 1] ** 2), p.human_speed_floor)
-
     delta = p_h[:, None, :] - p_r[None, :, :]
     distances = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)  # (K, 4)
-    pair_radii = circle_radii(K_H[:, None], K_R[None, :], p)
-    strategy = p.effective_strategy
-    if isinstance(strategy, Directional):
-        closing = closing_speeds(p_h, v_h, p_r, v_r, K_R, p, strategy)
-        separations = directional_separation(closing, K_R[None, :], p, strategy)
-    elif reachable(strategy, p):
-        closing = head_on_closing(v_h, distances.shape, p, strategy)
-        separations = directional_separation(closing, K_R[None, :], p, strategy)
-    else:
-        separations = apply_contact_floor(
-            pair_radii.robot_outer + pair_radii.human_outer, K_R[None, :], p
-        )
+    pair_radii = circle_radii(human_speeds(v_h, p)[:, None], K_R[None, :], p)
+    separations = pair_separations(p_h, v_h, p_r, v_r, K_R, p)
     margins = distances - separations
     margins[~valid] = np.inf
     distances[~valid] = np.nan

@@ -83,9 +83,10 @@ class SsmControllerParams:
     contact_floor: bool = True
     """Never take S below the contact floor C_H + C_R + Z_d + Z_r + K_R T_R + S_s(K_R): the
     contact threshold plus the robot's own stopping distance (systems/separation.py). Without
-    it, dynamic S of a person standing still is K_R T_R + B + C_H (1.13 m at 0.5 m/s with the
-    §9 arithmetic), below the 1.15 m contact threshold, and the robot moves inside it. False
-    reproduces that behaviour (for analysis only)."""
+    it, NIST's dynamic eq. (1) (``!StopOnly {reachable_set: false}``) gives a person standing
+    still S = K_R T_R + B + C_H (1.13 m at 0.5 m/s with the §9 arithmetic), below the 1.15 m
+    contact threshold, and the robot moves inside it. False reproduces that behaviour (for
+    analysis only)."""
     robot_acceleration: float = 2.0
     """a: the fastest the robot speeds up (resume, rail-end reversal, override increase), at
     least the robot interface's ``acceleration``. Dynamic mode covers the speed the robot can

@@ -146,7 +146,8 @@ class _Unscaled(_HumanReach):
 
 @dataclasses.dataclass
 class StopOnly(_Unscaled):
-    """Tag !StopOnly: NIST's stop/resume with eq. (1) (static or dynamic per ssm.mode)."""
+    """Tag !StopOnly: NIST's stop/resume with eq. (1) (static or dynamic per ssm.mode; in
+    dynamic mode the human term is the head-on reachable set unless reachable_set is false)."""
 
 
 @dataclasses.dataclass

@@ -220,6 +220,21 @@ def test_a_campaign_directory_keeps_its_settings(tmp_path):
         store.check_settings(settings | {"strategies": {"slow_zone": "{ssm: {slow_margin: 1}}"}})
 
 
+def test_a_campaign_of_other_families_is_not_resumed(tmp_path):
+    """The seeds map to cells through the family list: a directory written with another list
+    (or none) is refused."""
+    settings = CampaignSettings(duration=3.0, tracker="oracle", outside_share=0.1, strategies=TWO)
+    assert settings.as_dict()["families"] == list(FAMILIES)
+    store = CampaignStore(tmp_path)
+    store.check_settings(settings.as_dict())
+    with pytest.raises(ValueError, match="families"):
+        store.check_settings(settings.as_dict() | {"families": list(FAMILIES[:-1])})
+    older = {k: v for k, v in settings.as_dict().items() if k != "families"}
+    (tmp_path / "campaign.json").write_text(json.dumps(older))
+    with pytest.raises(ValueError, match="families"):
+        store.check_settings(settings.as_dict())
+
+
 # ------------------------------------------------------------------------------ campaign
 @pytest.fixture(scope="module")
 def cluster():
@@ -368,9 +383,9 @@ def test_campaign_cli_refuses_bad_usage(argv, capsys):
 
 @pytest.mark.parametrize("seed", [138, 986])
 def test_speed_scaling_keeps_clear_of_the_campaign_seeds_that_once_made_contact(seed):
-    """Two within-envelope trials where measured-speed scaling went 6-8 cm inside the contact
-    threshold (a person passing by who turns toward a robot creeping beside them, drawn when
-    the generator had six families): the head-on reachable set keeps them clear."""
+    """Two within-envelope pass-then-turn cells where measured-speed scaling went 6-8 cm inside
+    the contact threshold (a person passing by who turns toward a robot creeping beside them):
+    the head-on reachable set keeps them clear."""
     spec = TrialSpec(
         seed, "speed_scaling", STRATEGIES["speed_scaling"], 20.0, family="pass_then_turn"
     )

@@ -14,7 +14,7 @@ from systems.occlusion import DYNAMIC, REGION_HEADER, STATIC
 from systems.ssm_controller import LatchState, SsmControllerCore, SsmControllerParams
 from systems.ssm_decision import encode_port, to_port
 from systems.ssm_kernel import region_circle_distances_into
-from systems.ssm_strategies import Directional, SpeedScaling, StopOnly
+from systems.ssm_strategies import Directional, SlowZone, SpeedScaling, StopOnly
 from systems.virtual_humans import region_circle_distances
 
 SPECIALS = st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300])
@@ -220,12 +220,20 @@ def _with_strategy(draw, params, t):
     """params with a strategy drawn for its mode, and a latch's cap history."""
     choices = [
         StopOnly(),
+        StopOnly(reachable_set=False),
+        StopOnly(human_acceleration=1.0, velocity_uncertainty=0.0),
+        SlowZone(margin=0.3, speed_limit=0.2),
+        SlowZone(reachable_set=False),
         SpeedScaling(),
         SpeedScaling(lead=0.0, min_speed=0.3, human_acceleration=1.5, velocity_uncertainty=0.0),
     ]
     if params.mode == "dynamic":
         choices += [Directional(), Directional(scaling=False, velocity_uncertainty=0.0)]
-    strategy = draw(st.sampled_from(choices)) if params.slow_margin == 0 else StopOnly()
+    strategy = (
+        draw(st.sampled_from(choices))
+        if params.slow_margin == 0
+        else draw(st.sampled_from([StopOnly(), StopOnly(reachable_set=False)]))
+    )
     history = draw(st.sampled_from([None, (), ((t - 0.1, 0.4),), ((t - 1.0, 2.0), (t, 0.05))]))
     return dataclasses.replace(params, strategy=strategy), history
 

@@ -22,9 +22,12 @@ STRATEGIES = {
 }
 
 
+DURATION = 9.0  # s: the approach, the 1.5 s at rest, the step and the stop it causes
+
+
 def run(ssm: str, tracker: str = ORACLE):
     overrides = "{" + ", ".join(filter(None, [tracker, f"ssm: {{{ssm}}}"])) + "}"
-    return run_trial(load_scenario("step_in_0p5", overrides))
+    return run_trial(load_scenario("step_in_0p5", overrides), duration=DURATION)
 
 
 @pytest.mark.parametrize("name", list(STRATEGIES))

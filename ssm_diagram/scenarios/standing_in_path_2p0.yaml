@@ -1,7 +1,8 @@
 # Regression (dynamic mode, robot at 2.0 m/s): a person walks along the rail axis into the
 # robot's path, stands in it for 15 s and walks out again. The robot must come to rest
 # outside the contact threshold C_H + C_R and must not resume toward the standing person:
-# the contact floor holds S at C_H + C_R + the robot's stopping distance.
+# S is at least the contact floor, C_H + C_R + the robot's stopping distance, and the
+# reachable set of the person charges them for starting toward the robot.
 name: standing_in_path_2p0
 description: "Regression: a person stands in the robot's path for 15 s (dynamic, 2.0 m/s)"
 duration: 26.0
