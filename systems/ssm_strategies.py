@@ -130,8 +130,11 @@ class _HumanReach:
     velocity_uncertainty: float = 0.2
     """Added to the measured human closing speed and speed (m/s): tracker noise and lag."""
 
+    POSITIVE: typing.ClassVar[tuple[str, ...]] = ("human_acceleration",)
+    """The fields that must be > 0 (the others >= 0)."""
+
     def validate(self, where: str = "strategy"):
-        _check_fields(self, where, positive=("human_acceleration",))
+        _check_fields(self, where, positive=self.POSITIVE)
         return self
 
 
@@ -159,9 +162,7 @@ class SlowZone(_Unscaled):
     speed_limit: float = 0.25
     """The speed limit SLOW carries (m/s), never above the speed cap."""
 
-    def validate(self, where: str = "strategy") -> "SlowZone":
-        _check_fields(self, where, positive=("margin", "human_acceleration"))
-        return self
+    POSITIVE: typing.ClassVar[tuple[str, ...]] = ("margin", "human_acceleration")
 
 
 @dataclasses.dataclass
@@ -176,9 +177,7 @@ class _ScaledCap(_HumanReach):
     cap_window: float = 0.15
     """Caps sent within this (s) may still be in force: the stop test covers the largest."""
 
-    def validate(self, where: str = "strategy"):
-        _check_fields(self, where, positive=("min_speed", "human_acceleration"))
-        return self
+    POSITIVE: typing.ClassVar[tuple[str, ...]] = ("min_speed", "human_acceleration")
 
 
 @dataclasses.dataclass
