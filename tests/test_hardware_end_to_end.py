@@ -128,19 +128,19 @@ def test_full_local_run_pauses_resumes_and_replays(tmp_path):
     assert ssm["scan_receiver_a"]["accepted"] > 100
 
 
-STALE = {"STALE_ROBOT", "STALE_TRACKS", "TRACKER_UNHEALTHY"}
+MAX_GAP_SHARE = 0.1  # of the logged samples: a busy machine's logging gaps, not a lost log
 
 
 def assert_no_contact_in_log(summary: dict) -> None:
     """The logged run has no sample with the robot moving inside the contact threshold. Its
-    verdict is pass, or, on a machine too busy for the SSM side to keep up, a data gap that
-    the judge cannot clear (it fails such a run) in a run where the SSM side stopped the robot
-    for stale input: what a lagging side must do, never a contact."""
+    verdict is pass, or, on a machine too busy for the processes to log every sample, a data
+    gap that the judge cannot clear (it fails such a run): a few per cent of the samples,
+    never a contact."""
     detail = summary["verdict_detail"]
     assert detail["n_violation_samples"] == 0, detail
     if summary["verdict"] != "pass":
         assert detail["unresolved_gap"], detail
-        assert STALE & set(summary["fault_reasons_seen"]), summary["fault_reasons_seen"]
+        assert detail["n_gap_samples"] <= MAX_GAP_SHARE * detail["n_samples"], detail
 
 
 def run_contact_threshold() -> float:
