@@ -83,6 +83,10 @@ MIN_GREY_PIXELS = 30  # disc pixels over the floor needed to tell the discs' col
 # Deadlines (wall s) on a loaded machine; none of them is a measured figure.
 READY_TIMEOUT = 180.0  # for the page to load / to receive the scene
 SETTLE = 30.0  # for a received scene to be drawn (meshes load asynchronously)
+# A failing page whose element pixels have not changed over this many checks in a row, and at
+# least MIN_SETTLE s after the scene arrived, is drawn as it will stay: its check is final.
+STABLE_CHECKS = 2
+MIN_SETTLE = 8.0
 LIVE_RUN = 300.0  # simulated s the live trial may run on while the page is checked
 LOADED = "document.readyState === 'complete' && typeof viewer !== 'undefined'"
 # Drake's page shows or hides its realtime-rate plot (#stats-plot) on the message the server
@@ -278,13 +282,18 @@ def check_page(page: Page, png: Path, *, scanners=()) -> PageCheck:
 
 
 def watch(page: Page, png: Path, *, scanners=(), settle: float = SETTLE) -> tuple[PageCheck, float]:
-    """Checks the open page until the check passes or `settle` s have passed; the last check
-    and the seconds it took."""
+    """Checks the open page until the check passes, or `settle` s have passed, or the page has
+    drawn the same pixels for STABLE_CHECKS checks in a row after MIN_SETTLE s (a scene that
+    lacks an element then stays without it); the last check and the seconds it took."""
     start = time.monotonic()
+    previous, stable = None, 0
     while True:
         check = check_page(page, png, scanners=scanners)
         waited = time.monotonic() - start
-        if check.ok or waited > settle:
+        stable = stable + 1 if check.pixels == previous else 1
+        previous = check.pixels
+        if check.ok or waited > settle or (stable >= STABLE_CHECKS and waited >= MIN_SETTLE):
+            check.notes["stable_checks"] = stable
             return check, waited
         time.sleep(0.5)
 

@@ -1,7 +1,7 @@
 """The Meshcat page in a real browser (experiments.browser.check): headless Chromium, driven by
 Playwright, draws the robot, the SSM circles in the command's colour, the legs at their size
 and the legend, in a trial's recording.html and on a live page opened mid-run, and each
-scanner of a laser-tracker trial with three scanners.
+scanner of a laser-tracker trial with three scanners (test_browser_three_scanners).
 
 The browser tests are skipped, with the reason, when no Chromium binary is installed
 (`apt-get install chromium`; .ci/run installs it when it can). The tests of what the Meshcat
@@ -9,35 +9,16 @@ server sends a page that connects mid-run need no browser: they read it with the
 websocket client.
 """
 
-import json
-
 from pydrake.geometry import Meshcat, MeshcatParams
 import pytest
 
 from experiments.browser import check as browser_check
-from experiments.browser.check import find_chromium
 from experiments.browser.meshcat_replay import replayed_scene
 from ssm_diagram.builder import make_ssm_diagram
 from systems.display.ssm import LEG_HEIGHT
+from tests.helpers.browser import needs_chromium, report
 
-CHROMIUM = find_chromium()
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None, reason="no Chromium binary (apt-get install chromium, or set $CHROMIUM)"
-)
 ROBOT_CIRCLES = [f"robot/{i}" for i in range(4)]
-# The laser tracker with a third scanner, c, at the far side of the cell facing the robot, and a
-# mannequin outside S (3.3 m from the TCP): the robot leaves its start-up stop, so the last
-# frame of the recording shows the circles green (resume).
-THREE_SCANNERS = (
-    "{tracker: !LaserTracker {scanners: {c: {name: c, mount_x: -0.5, mount_y: 4.0, "
-    "mount_z: 0.4, mount_yaw: -1.5707963, seed: 3}}, registration: {c: {x: -0.5, y: 4.0, "
-    "yaw: -1.5707963}}}, people: [{id: 1, kind: mannequin, start_time: 0.4, "
-    "waypoints: [[1.5, 3.6], [1.5, 3.6]], speeds: [0.5], dwells: [0.0]}]}"
-)
-
-
-def report(out) -> dict:
-    return json.loads((out / "browser_check.json").read_text())
 
 
 @needs_chromium
@@ -75,36 +56,6 @@ def test_the_check_fails_when_the_legs_are_not_drawn(tmp_path, capsys):
         assert check["pixels"]["legs"] == 0
 
 
-@needs_chromium
-def test_a_three_scanner_recording_that_ends_in_resume(tmp_path, capsys):
-    """The recording's last frame has the robot moving: the circles are drawn green and count
-    as circles; each of the three scanners is drawn. The same recording checked with --at at
-    its start (the start-up stop, before the mannequin enters) shows the stop, and no legs."""
-    args = ["--out", str(tmp_path), "--scenario", "static_iso13855", "--set", THREE_SCANNERS]
-    assert browser_check.main([*args, "--duration", "2.5", "--quiet"]) == 0, capsys.readouterr()
-    check = report(tmp_path)["recording"]
-    assert check["notes"]["commands_shown"] == ["resume"]
-    assert check["notes"]["circles_colour"] == "resume"
-    for scanner in "abc":
-        assert check["pixels"][f"scanner {scanner}"] >= browser_check.MIN_PIXELS["scanner"]
-    recording = str(tmp_path / "recording.html")
-    at_start = tmp_path / "at_start"
-    assert (
-        browser_check.main(["--out", str(at_start), "--recording", recording, "--at", "0.2"]) == 1
-    )
-    start = report(at_start)["recording"]
-    assert [f.split(":")[0] for f in start["failures"]] == ["legs"], start
-    assert start["notes"]["commands_shown"] == ["stop"] and start["notes"]["frame_s"] == 0.2
-    # Only the robot's circles then, whose small outer discs lie on the inner ones: their
-    # colour is not judged.
-    assert start["notes"]["circles_colour"] is None
-    assert sorted(k for k in start["pixels"] if k.startswith("scanner")) == [
-        "scanner a",
-        "scanner b",
-        "scanner c",
-    ]
-
-
 def replay_at(overrides: str | None, t: float, *, nobody: bool = False) -> dict:
     """What a page connecting at simulated time t of the check's trial is sent."""
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
@@ -139,15 +90,3 @@ def test_a_page_opened_later_is_sent_the_changed_state():
     assert replay["legs"] == {} and replay["human_circles"] == {}
     held = replay_at(None, 2.0, nobody=True)
     assert held["robot_circles"] == dict.fromkeys(ROBOT_CIRCLES, "stop") and held["legs"] == {}
-
-
-def test_the_checked_trial_puts_the_mannequin_after_the_background():
-    oracle = browser_check.check_scenario("static_iso13855_oracle")
-    assert [(p.start_time, p.waypoints[0]) for p in oracle.people] == [(0.0, [0.0, 2.5])]
-    laser = browser_check.check_scenario("static_iso13855")
-    params = laser.tracker.tracker
-    assert laser.people[0].start_time > (params.background_frames + 2) * params.scan_period
-    # --set people replace the check's.
-    assert browser_check.check_scenario("static_iso13855", THREE_SCANNERS).people[0].waypoints[
-        0
-    ] == [1.5, 3.6]
