@@ -27,6 +27,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 
 from hardware.lcm_clock import set_clock_offsets
 from ssm_diagram.bag_devices import add_bag_scanners
+from ssm_diagram.coverage import OcclusionCoverage, occlusion_coverage
 from ssm_diagram.lcm_devices import (
     LcmBuses,
     add_lcm_outputs,
@@ -46,7 +47,7 @@ from ssm_diagram.sim_devices import (
     add_sim_scanners,
 )
 from ssm_diagram.ssm_core import CoreInputs, SsmCore, add_displays, add_loggers, add_ssm_core
-from ssm_diagram.timing import coverage_warnings, timing_budget
+from ssm_diagram.timing import timing_budget
 from systems.robot.kinematics import RobotKinematics
 
 EXPORTED_PORTS = {
@@ -101,6 +102,8 @@ class SsmDiagram:
     lcm_buses: object = None
     scanners: list = dc.field(default_factory=list)
     sequence_base: int = 0
+    # Where occlusion matters, its blind part and the detector's protected polygon.
+    coverage: OcclusionCoverage | None = None
     # Systems that reference plants outside the diagram (the servo's inverse
     # dynamics) need those plants kept alive as long as the diagram.
     keep_alive: tuple = ()
@@ -143,9 +146,8 @@ class SsmDiagram:
 
     def warnings(self) -> list[str]:
         """Timing and coverage warnings for this diagram's scenario."""
-        return timing_budget(self.scenario)["warnings"] + coverage_warnings(
-            self.scenario, self.robot_extent()
-        )
+        coverage = self.coverage.warnings(self.scenario) if self.coverage is not None else []
+        return timing_budget(self.scenario)["warnings"] + coverage
 
     def create_simulator(
         self,
@@ -233,6 +235,7 @@ def make_ssm_diagram(
     builder = DiagramBuilder()
     links = DelayLines(builder, scenario.delay_resolution)
     kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+    coverage = occlusion_coverage(scenario, kinematics)
     buses = LcmBuses(builder, scenario, lcm) if uses_lcm(scenario) else None
     sequence_base = 0
 
@@ -270,6 +273,7 @@ def make_ssm_diagram(
             people=people.GetOutputPort("people") if people is not None else None,
             max_people=people.max_people if people is not None else 1,
             simulated_sensing=not lcm_scans,
+            protected_polygon=coverage.protected_polygon,
         ),
         links,
     )
@@ -389,5 +393,6 @@ def make_ssm_diagram(
         lcm_buses=buses.applied if buses is not None else None,
         scanners=list(scan_health),
         sequence_base=sequence_base,
+        coverage=coverage,
         keep_alive=robot.keep_alive if isinstance(robot, SimRobotDevice) else (),
     )

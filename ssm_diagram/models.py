@@ -1,6 +1,7 @@
 """Loading the testbed models into plants, and checking that a robot model has what the
 testbed drives."""
 
+import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 
@@ -66,3 +67,9 @@ def make_robot_plant(url: str = robot_models.ROBOT_URL) -> MultibodyPlant:
     add_robot(plant, url)
     plant.Finalize()
     return plant
+
+
+def obstacle_polygons() -> list[np.ndarray]:
+    """The cell's obstacles in the scan plane as polygons in R, as the simulated scanners
+    ray-cast them and as the coverage check fills them (robot_models.WORKCELL_OBSTACLES_2D)."""
+    return [np.asarray(o.vertices, dtype=float) for o in robot_models.WORKCELL_OBSTACLES_2D]

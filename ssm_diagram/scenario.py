@@ -33,6 +33,7 @@ from systems.config_checks import (
     non_negative,
     positive,
 )
+from systems.occlusion.floor import Floor
 from systems.robot.circles import RobotTrackingParams
 from systems.robot.interface_params import RobotInterfaceParams
 from systems.ssm.params import SsmControllerParams
@@ -160,6 +161,9 @@ class Scenario:
     # The human tracker, by YAML tag: !LaserTracker (the scanners and the tracker of §3) or
     # !OracleTracker (ground truth).
     tracker: OracleTracker | LaserTracker = dc.field(default_factory=LaserTracker)
+    # The floor people can reach: its polygon, and which edges are walls, fences or entrances
+    # (systems.occlusion.floor; docs/occluded_space.md).
+    floor: Floor = dc.field(default_factory=Floor)
     # The people in the cell and their paths (systems.world.people).
     people: list[PersonConfig] = dc.field(default_factory=_static_trial_people)
     # How the trial is judged.
@@ -182,6 +186,7 @@ class Scenario:
             "interface",
             "ssm",
             "tracker",
+            "floor",
             "verdict",
             "visualization",
         )
@@ -220,6 +225,16 @@ class Scenario:
                 value=person.id,
             )
             seen.add(person.id)
+            if v.ok("floor"):
+                crossing = self.floor.crossing_segments(person.waypoints)
+                v.require(
+                    not crossing,
+                    f"people[{index}].waypoints",
+                    "a path that crosses no wall or fence of the floor",
+                    value=[person.waypoints[i : i + 2] for i in crossing],
+                    why="nobody comes into the cell but through an entrance "
+                    "(docs/occluded_space.md)",
+                )
         v.finish()
 
 

@@ -452,9 +452,8 @@ def _default_registration() -> dict[str, Pose2d]:
 
 
 def _cell_tracker_params() -> HumanTrackerParams:
-    # The monitored region must reach at least S beyond everything the robot
-    # can reach, or a person is first seen already inside S (see
-    # ssm_diagram.timing.coverage_warnings). The robot's circles span about
+    # The monitored region must contain the floor within S of everything the robot
+    # can reach, or a person is first seen already inside S (ssm_diagram.coverage). The robot's circles span about
     # x in [-1.0, 1.0] (rail travel of the §9 trials) and y in [0, 1.0]; with
     # S = 2.15 m that is x in [-3.2, 3.2], y in [-2.2, 3.2].
     return HumanTrackerParams(
@@ -462,16 +461,9 @@ def _cell_tracker_params() -> HumanTrackerParams:
     )
 
 
-# The cell's protected polygon for occlusion detection, x_min, x_max, y_min, y_max in R.
-CELL_OCCLUSION_BOX = (-2.25, 2.25, -1.25, 3.5)
-
-
-def _box(x_min, x_max, y_min, y_max) -> list[list[float]]:
-    return [[x_min, y_min], [x_max, y_min], [x_max, y_max], [x_min, y_max]]
-
-
 def _cell_occlusion_params() -> OcclusionParams:
-    return OcclusionParams(protected_polygon=_box(*CELL_OCCLUSION_BOX))
+    # The protected polygon is derived from the cell (ssm_diagram.coverage).
+    return OcclusionParams(protected_polygon=[])
 
 
 @dc.dataclass
@@ -501,7 +493,8 @@ class LaserTracker:
     scans: SimScans | LcmScans | BagScans = dc.field(default_factory=SimScans)
     # The occluded-region detector of Appendix A, the same with simulated and with real
     # scanners; ``enabled: false`` leaves it out of the diagram and the SSM controller without
-    # an occlusion input. Its default protected polygon is CELL_OCCLUSION_BOX.
+    # an occlusion input. Its protected polygon, when empty (the default), is derived from the
+    # floor and the robot's reach (ssm_diagram.coverage); a given one must contain that.
     occlusion: OcclusionParams = dc.field(default_factory=_cell_occlusion_params)
     # Extra latency of the occlusion output beyond the tracker's processing latency (s); 0: the
     # detector runs beside the tracker and finishes within it (ssm-bench gives its compute
@@ -559,7 +552,7 @@ class LaserTracker:
                 )
         v.include("tracker")
         v.include("scans")
-        v.include("occlusion")
+        v.collect("occlusion", lambda where: self.occlusion.validate(where, derived_ok=True))
         v.finish()
 
     def scanner_names(self) -> tuple[str, ...]:

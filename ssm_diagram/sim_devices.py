@@ -32,7 +32,7 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 import robot_models
 from ssm_diagram.links import DelayLines
-from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
+from ssm_diagram.models import add_robot, add_workcell, make_robot_plant, obstacle_polygons
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker, SimRobot
 from systems.formats import NUM_LEG_FIELDS
@@ -252,7 +252,7 @@ def add_sim_scanners(
 ) -> dict[str, OutputPort]:
     """One simulated LMS per scanner, seeing the legs and the workcell; returns the scans
     as they reach the tracker (after each scanner's transmission latency)."""
-    polygons = [np.asarray(o.vertices, float) for o in robot_models.WORKCELL_OBSTACLES_2D]
+    polygons = obstacle_polygons()
     max_legs = legs.size() // NUM_LEG_FIELDS
     scans = {}
     for name, params in config.scanners.items():

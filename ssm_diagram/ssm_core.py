@@ -38,6 +38,7 @@ from systems.display.occlusion import add_occlusion_visualizer
 from systems.display.ssm import SsmVisualizer
 from systems.display.tracking import add_tracking_visualizer
 from systems.occlusion.detector import OcclusionDetector
+from systems.occlusion.floor import Floor
 from systems.robot.circles import RobotCircles
 from systems.robot.kinematics import RobotKinematics
 from systems.ssm.controller import SsmController
@@ -80,6 +81,8 @@ class CoreInputs:
     people: OutputPort | None = None
     max_people: int = 1
     simulated_sensing: bool = True
+    # The occlusion detector's protected polygon (ssm_diagram.coverage); None: the scenario's.
+    protected_polygon: list | None = None
 
 
 @dc.dataclass
@@ -115,8 +118,15 @@ def add_laser_tracker(
     *,
     simulated_sensing: bool = True,
     beams: dict[str, tuple] | None = None,
+    floor: Floor | None = None,
+    person_speed: float | None = None,
+    protected_polygon: list | None = None,
 ) -> tuple[LeafSystem, LeafSystem | None, dict[str, OutputPort]]:
     """The laser tracker, its background recording and the occlusion detector on `scans`.
+
+    With a `floor` (and K_H = `person_speed`), the detector reasons over time about where an
+    unseen person could be (systems.occlusion.hidden). `protected_polygon` replaces the
+    occlusion parameters' (ssm_diagram.coverage derives it when the scenario gives none).
 
     Returns (tracker, detector or None, ports) with ports "tracked_objects"
     and, with occlusion enabled, "occlusion_regions", each after the
@@ -146,13 +156,18 @@ def add_laser_tracker(
         )
     }
     detector = None
-    if config.occlusion.enabled:
+    occlusion = config.occlusion
+    if protected_polygon is not None:
+        occlusion = dc.replace(occlusion, protected_polygon=[list(p) for p in protected_polygon])
+    if occlusion.enabled:
         detector = builder.AddNamedSystem(
             "occlusion_detector",
             OcclusionDetector(
                 {name: (config.X_RS(name), *beams[name]) for name in names},
-                config.occlusion,
+                occlusion,
                 period=config.occlusion_tick(),
+                floor=floor,
+                person_speed=person_speed,
             ),
         )
         for name in names:
@@ -187,6 +202,9 @@ def add_ssm_core(
             links,
             simulated_sensing=inputs.simulated_sensing,
             beams=inputs.beams,
+            floor=scenario.floor,
+            person_speed=scenario.ssm.human_speed,
+            protected_polygon=inputs.protected_polygon,
         )
     elif isinstance(config, OracleTracker):
         if inputs.people is None:

@@ -18,7 +18,7 @@ describe the ramp only. We therefore book the respond phase under T_R.
 import dataclasses as dc
 
 from ssm_diagram.scenario_devices import LaserTracker
-from systems.ssm.separation import protective_separation, speed_cap
+from systems.ssm.separation import speed_cap
 from systems.tracking.oracle import OracleTracker
 
 
@@ -177,41 +177,3 @@ def timing_budget(scenario) -> dict:
         "T_B_used_s": t_b_used,
         "warnings": warnings,
     }
-
-
-def coverage_warnings(scenario, robot_extent: tuple[float, float, float, float]) -> list[str]:
-    """Warnings when the tracker's regions do not reach S beyond the robot.
-
-    robot_extent is (x_min, x_max, y_min, y_max) of every robot circle centre
-    over the motion task, in R. A person must be tracked, and its track held,
-    from at least S (static eq. (1), plus the robot circle's own C_R share
-    already in S) away from every robot circle; a tracker that only starts
-    tracking inside S reacts late by construction.
-    """
-    if not isinstance(scenario.tracker, LaserTracker):
-        return []
-    tracker = scenario.tracker.tracker
-    ssm = scenario.ssm
-    reach = float(
-        protective_separation(
-            ssm.human_speed, max(ssm.robot_speed, scenario.interface.programmed_speed), ssm
-        )
-    )
-    x0, x1, y0, y1 = robot_extent
-    needed = [x0 - reach, x1 + reach, y0 - reach, y1 + reach]
-    warnings = []
-    for name in ("monitored_region", "protected_region"):
-        region = getattr(tracker, name)
-        short = [
-            needed[0] < region[0],
-            needed[1] > region[1],
-            needed[2] < region[2],
-            needed[3] > region[3],
-        ]
-        if any(short):
-            warnings.append(
-                f"tracker {name} {region} does not reach S = {reach:.2f} m beyond the robot "
-                f"(needs at least [{needed[0]:.2f}, {needed[1]:.2f}, {needed[2]:.2f}, "
-                f"{needed[3]:.2f}])"
-            )
-    return warnings

@@ -391,11 +391,24 @@ def run_trial(
     wall = time.perf_counter() - start
     series = analyse(scenario, ssm, log_arrays(ssm, simulator.get_context()))
     summary = summarise(scenario, series, wall)
+    summary.update(coverage_summary(ssm))
     summary["warnings"] = warnings
     result = TrialResult(summary=summary, series=series, out_dir=out_dir)
     if out_dir is not None:
         write_outputs(result, scenario, ssm)
     return result
+
+
+def coverage_summary(ssm: SsmDiagram) -> dict:
+    """The occlusion coverage of the trial's cell (ssm_diagram.coverage)."""
+    coverage = ssm.coverage
+    cells = coverage.cells if coverage is not None else None
+    return {
+        "occlusion_reach_m": None if coverage is None else coverage.reach,
+        "occlusion_region_m2": None if cells is None else cells.region_area_m2,
+        "blind_area_m2": None if cells is None else cells.blind_area_m2,
+        "blind_parts": "" if cells is None else cells.blind_summary(),
+    }
 
 
 def write_outputs(result: TrialResult, scenario: Scenario, ssm: SsmDiagram) -> None:
@@ -458,6 +471,13 @@ def summary_lines(s: dict) -> list[str]:
                 event["min_distance_while_moving_m"], event["min_distance_m"], contact
             )
             + f": {event['verdict']}{note}"
+        )
+    if s.get("occlusion_region_m2") is not None:
+        blind = s["blind_area_m2"]
+        lines.append(
+            f"  occlusion matters on {s['occlusion_region_m2']:.2f} m² of floor (within S = "
+            f"{s['occlusion_reach_m']:.2f} m of the robot's travel); seen by no scanner: "
+            f"{blind:.2f} m²" + (f" ({s['blind_parts']})" if blind else "")
         )
     for warning in s.get("warnings", []):
         lines.append(f"  WARNING: {warning}")

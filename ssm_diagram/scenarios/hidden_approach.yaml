@@ -14,10 +14,12 @@
 #
 # The rail runs to rail_max = 2.0 m (joint limit 2.1 m), where the base
 # circle (2.0, 0) is 0.85 m from the hidden person, inside the 1.15 m contact
-# threshold. The occlusion detector's protected polygon is extended to
-# x in [-3.5, 3.5] so that the columns and their shadows are inside it: they
-# are static occluded regions, each a virtual human at K_H = 2.0 m/s. The
-# tracker's regions are extended so that they reach S beyond the robot.
+# threshold. The occlusion detector's protected polygon is derived from the floor
+# (ssm_diagram.coverage): the floor within S of the rail's travel, which takes in
+# the columns' shadows. The floor is the NIST cell's, open on every edge, so the
+# shadows reach its edge and the hidden set (docs/occluded_space.md) always
+# holds them: each is a virtual human at K_H = 2.0 m/s. The tracker's regions
+# are extended so that they reach S beyond the robot.
 #
 # SSM mode: static (§9's ISO 13855 parameters, S = 2.15 m). A virtual human
 # moves at the static K_H in either mode, and in static mode its S does not
@@ -42,8 +44,8 @@ tracker: !LaserTracker
   tracker:
     monitored_region: [-4.5, 5.5, -4.0, 4.5]
     protected_region: [-3.5, 4.5, -3.0, 3.5]
-  occlusion:
-    protected_polygon: [[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]]
+floor:
+  blind_area_reason: "the open cell's wedges behind the rail columns: the scenario's subject"
 people:
   - id: 2
     kind: walker

@@ -13,8 +13,8 @@ tracker: !LaserTracker
   tracker:
     monitored_region: [-4.5, 5.5, -4.0, 4.5]
     protected_region: [-3.5, 4.5, -3.0, 3.5]
-  occlusion:
-    protected_polygon: [[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]]
+floor:
+  blind_area_reason: "the open cell's wedges behind the rail columns: the scenario's subject"
 people:
   - id: 2
     kind: walker

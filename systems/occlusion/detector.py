@@ -14,7 +14,11 @@ The computation is plain numpy, in layers that each do one thing:
   scan, which the detector makes; the rare cases it does not handle go the
   step-by-step way (``compute_occlusion``), with the same result;
 - systems.occlusion.types: ``OcclusionParams``, ``ScannerView``,
-  ``OcclusionResult``.
+  ``OcclusionResult``;
+- systems.occlusion.hidden: ``HiddenSpace``, where an unseen person could be
+  (given the scenario's floor, systems.occlusion.floor), which drops the regions
+  nobody can be in and clips the others to where somebody can
+  (docs/occluded_space.md).
 
 The ``occlusion_regions`` vector layout is in systems.formats. The names of
 the layout and of the computation's public interface stay importable from here.
@@ -29,9 +33,12 @@ from pydrake.systems.framework import LeafSystem
 
 from systems.formats import (
     scan_size,
+    unpack_occlusion_regions,
     unpack_scan,
 )
 from systems.occlusion.compute import compute_occlusion
+from systems.occlusion.floor import Floor
+from systems.occlusion.hidden import HiddenSpace
 from systems.occlusion.port import pack_occlusion_regions, pack_occlusion_result
 from systems.occlusion.rings import OcclusionCache
 from systems.occlusion.scan.compiled import CompiledScans
@@ -57,14 +64,30 @@ class OcclusionDetector(LeafSystem):
     output, updated at the given period, in the occlusion_regions layout of
     systems.formats.
     Its stamp is the newest scan stamp.
+
+    With a `floor` and ``params.over_time``, the detector also keeps the
+    `HiddenSpace` of the floor (its state lives in the system, like the
+    background cache: a context is one run), cleared when the background is
+    recorded, and reports only the part of each region where an unseen person
+    could be.
     """
 
-    def __init__(self, scanners: dict, params: OcclusionParams, period: float):
+    def __init__(
+        self,
+        scanners: dict,
+        params: OcclusionParams,
+        period: float,
+        floor: Floor | None = None,
+        person_speed: float | None = None,
+    ):
         """Args:
         scanners: name -> (X_RS as (x, y, yaw) in R or a Pose2d, beam angles
             in S (N,), max_range).
         params: the OcclusionParams (validated here).
         period: the update period (s).
+        floor: the floor people can reach; None reports every occluded region.
+        person_speed: K_H, the speed at which the hidden space grows (m/s);
+            needed with a floor.
         """
         super().__init__()
         self._params = params.validate()
@@ -92,6 +115,16 @@ class OcclusionDetector(LeafSystem):
         self._ranges = np.empty(sum(t.angles.size for t in templates))
         self._background_ranges = None
         self._background_views = None
+        self._period = float(period)
+        self._hidden = None
+        if floor is not None and self._params.over_time:
+            if person_speed is None:
+                raise ValueError("a floor needs the person_speed its hidden space grows at")
+            views = [(t.origin, t.angles, t.max_range) for t in templates]
+            self._hidden = HiddenSpace(
+                floor.validate(), views, person_speed, self._params.hidden_cell
+            )
+        self._hidden_background = None
         initial = pack_occlusion_regions(0.0, False, [], params.max_regions, params.max_vertices)
         self._state_index = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -101,6 +134,10 @@ class OcclusionDetector(LeafSystem):
 
     def params(self) -> OcclusionParams:
         return self._params
+
+    def hidden_space(self) -> HiddenSpace | None:
+        """The floor's HiddenSpace (None without a floor or with over_time off)."""
+        return self._hidden
 
     def _update(self, context, discrete_state):
         scans, backgrounds, stamp = [], [], -math.inf
@@ -135,7 +172,33 @@ class OcclusionDetector(LeafSystem):
                 views, self._background(backgrounds), self._params, cache=self._cache
             )
             vector = pack_occlusion_result(stamp, result, self._params)
+        if self._hidden is not None:
+            vector = self._restrict(vector, backgrounds)
         discrete_state.get_mutable_vector(int(self._state_index)).SetFromVector(vector)
+
+    def _restrict(self, vector, backgrounds):
+        """Updates the hidden space with this tick's scans and keeps only the part of each
+        region where somebody could be; a fallback result (valid = 0) is kept whole."""
+        hidden = self._hidden
+        views = self._background(backgrounds)
+        if views is not self._hidden_background:
+            self._hidden_background = views
+            if any(np.isfinite(v.ranges).any() for v in views):
+                hidden.clear()  # the background is recorded with the cell clear
+            else:
+                hidden.reset()
+        at, scans = 0, []
+        for _, angles, _, _, _ in self._scanners:
+            scans.append(self._ranges[at : at + angles.size])
+            at += angles.size
+        hidden.update(scans, self._period)
+        stamp, valid, regions = unpack_occlusion_regions(vector, self._params.max_vertices)
+        if not valid:
+            return vector
+        kept = hidden.restrict(regions)
+        return pack_occlusion_regions(
+            stamp, True, kept, self._params.max_regions, self._params.max_vertices
+        )
 
     def _background(self, backgrounds):
         """The background ScannerViews, the same list while the background ranges stay the same."""

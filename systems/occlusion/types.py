@@ -16,12 +16,10 @@ from systems.config_checks import (
     Checks,
     Validation,
     boolean,
-    finite,
     in_range,
     integer,
     non_negative,
     positive,
-    shape,
 )
 from systems.formats import DYNAMIC, STATIC
 from systems.occlusion.planar.polygon import is_simple_polygon, polygon_area
@@ -41,7 +39,7 @@ class OcclusionParams:
     # When false, nothing is computed and the port reads valid = 0.
     enabled: bool = True
     # The protected area, a simple polygon in R, as a list of [x, y] vertices (m), in either
-    # orientation.
+    # orientation. In a scenario, empty means derived from the cell (ssm_diagram.coverage).
     protected_polygon: list[list[float]] = dc.field(default_factory=_default_polygon)
     # How much shorter a merged edge may make the visible region at any beam, and how close to
     # its background range a current range must be to count as background (m).
@@ -58,22 +56,38 @@ class OcclusionParams:
     box_margin: float = 0.5
     # The widest beam sector one merged edge may span (degrees).
     max_merge_span_deg: float = 45.0
+    # With the scenario's floor: report only the part of each region where an unseen person
+    # could be, reasoned over time (systems.occlusion.hidden; docs/occluded_space.md).
+    over_time: bool = True
+    # The cell size of that reasoning's grid (m).
+    hidden_cell: float = 0.05
 
     CHECKS: typing.ClassVar[Checks] = (
-        boolean("enabled"),
-        shape("protected_polygon", dims=(None, 2), min_rows=3),
-        finite("protected_polygon"),
-        positive("epsilon", "box_margin"),
+        boolean("enabled", "over_time"),
+        positive("epsilon", "box_margin", "hidden_cell"),
         non_negative("range_merge_tolerance", "min_region_area"),
         integer("max_regions", low=1),
         integer("max_vertices", low=4),
         in_range("max_merge_span_deg", low=0.0, high=90.0, bounds="(]"),
     )
 
-    def validate(self, where: str = "occlusion") -> "OcclusionParams":
-        """Raises ValueError naming every bad field under `where`; returns self."""
+    def validate(self, where: str = "occlusion", derived_ok: bool = False) -> "OcclusionParams":
+        """Raises ValueError naming every bad field under `where`; returns self. With
+        `derived_ok`, an empty protected polygon (to be derived) is accepted."""
         v = Validation(self, where)
-        if v.ok("protected_polygon", "epsilon"):
+        polygon = self.protected_polygon
+        if (not derived_ok or polygon) and v.ok("protected_polygon"):
+            rows = np.asarray(polygon, dtype=float)
+            v.require(
+                rows.ndim == 2
+                and rows.shape[0] >= 3
+                and rows.shape[1] == 2
+                and bool(np.all(np.isfinite(rows))),
+                "protected_polygon",
+                "at least 3 finite [x, y] vertices"
+                + (" (or empty: derived)" if derived_ok else ""),
+            )
+        if polygon and v.ok("protected_polygon", "epsilon"):
             poly = np.asarray(self.protected_polygon, dtype=float)
             area = abs(polygon_area(poly)) > 100 * self.epsilon**2
             if v.require(area, "protected_polygon", "a polygon with an area"):

@@ -36,8 +36,10 @@ class HumanTrackerParams:
     min_range: float = 0.05
     # Farther returns are treated as no return (m).
     max_range: float = 30.0
-    # A scanner without a new scan for this long is unhealthy (s).
-    scanner_timeout: float = 0.2
+    # A scanner without a new scan for this long is unhealthy (s): six scan periods, so that
+    # the first STOP after a scanner falls silent (this, plus a tracker tick and a controller
+    # tick, less the age of the last scan) comes within 0.2 s.
+    scanner_timeout: float = 0.16
     # A scan with more than this fraction of NaN beams makes its scanner unhealthy.
     max_dropout_fraction: float = 0.2
     # A scan that loses more than this fraction of its scanner's reference beams (the

@@ -119,3 +119,32 @@ def convex_hull(points) -> np.ndarray:
     rows = [tuple(p) for p in pts]
     lower, upper = half(rows), half(rows[::-1])
     return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def clip_by_convex(polygon, convex) -> np.ndarray:
+    """The part of `polygon` (K, 2) inside the counter-clockwise convex polygon `convex`
+    (Sutherland-Hodgman). A polygon that the clip cuts into pieces comes out as one ring whose
+    pieces are joined along the clip's boundary, so it contains the exact intersection. An
+    empty intersection is a (0, 2) array."""
+    out = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    clip = np.asarray(convex, dtype=float).reshape(-1, 2)
+    m = clip.shape[0]
+    for k in range(m):
+        if out.shape[0] == 0:
+            break
+        a, b = clip[k], clip[(k + 1) % m]
+        edge = b - a
+        side = cross2(edge[0], edge[1], out[:, 0] - a[0], out[:, 1] - a[1])
+        inside = side >= 0.0
+        prev = np.roll(out, 1, axis=0)
+        prev_side = np.roll(side, 1)
+        prev_inside = np.roll(inside, 1)
+        ring = []
+        for i in range(out.shape[0]):
+            if inside[i] != prev_inside[i]:
+                t = prev_side[i] / (prev_side[i] - side[i])
+                ring.append(prev[i] + t * (out[i] - prev[i]))
+            if inside[i]:
+                ring.append(out[i])
+        out = np.array(ring, dtype=float).reshape(-1, 2)
+    return out

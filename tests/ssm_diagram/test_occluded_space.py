@@ -1,0 +1,84 @@
+"""Occluded space with the laser tracker in the loop (docs/occluded_space.md): the protected
+polygon is derived from the floor and cannot be configured short of it; a person standing in a
+column's laser shadow, or dashing out of it, never has the robot move within the contact
+threshold; a shadow closed by walls costs nothing; and the blind area is reported."""
+
+import numpy as np
+import pytest
+
+from experiments.trial import command as trial
+from hardware.command_line import BuildError
+from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.scenario import load_scenario
+from systems.formats import Command, StopReason
+
+# The old default protected polygon: it stopped 10 cm short of the columns' faces.
+OLD_BOX = "[[-2.25, -1.25], [2.25, -1.25], [2.25, 3.5], [-2.25, 3.5]]"
+
+
+def run(name: str, overrides: str | None = None):
+    scenario = load_scenario(name, overrides)
+    result = trial.run_trial(scenario)
+    return scenario, result.summary, result.series
+
+
+@pytest.fixture(scope="module")
+def trials():
+    return {name: run(name) for name in ("closed_cell", "closed_cell_shadow_stand", "shadow_dash")}
+
+
+def test_a_protected_polygon_short_of_the_derived_region_is_refused():
+    scenario = load_scenario(
+        "hidden_approach", f"{{tracker: {{occlusion: {{protected_polygon: {OLD_BOX}}}}}}}"
+    )
+    with pytest.raises(BuildError, match=r"protected_polygon must contain .* not leave \d"):
+        make_ssm_diagram(scenario)
+    narrow = load_scenario(
+        "hidden_approach", "{tracker: {tracker: {monitored_region: [-2.0, 2.0, -1.0, 3.0]}}}"
+    )
+    with pytest.raises(BuildError, match=r"monitored_region must contain"):
+        make_ssm_diagram(narrow)
+
+
+def test_the_derived_polygon_takes_in_the_column_shadows_and_the_blind_area_is_reported():
+    ssm = make_ssm_diagram(load_scenario("static_iso13855"))
+    coverage = ssm.coverage
+    assert coverage.derived
+    polygon = np.asarray(coverage.protected_polygon)
+    assert polygon[:, 0].max() > 2.85 and polygon[:, 0].min() < -2.85
+    # The wedges behind the columns are the blind area: 0.39 m² within S = 2.15 m of +-1 m.
+    assert coverage.blind_area_m2 == pytest.approx(0.39, abs=0.05)
+    blind = coverage.cells.blind_points()
+    assert np.all(np.abs(blind[:, 0]) > 2.6) and np.all(np.abs(blind[:, 1]) < 0.3)
+    assert any("seen by no scanner" in w for w in ssm.warnings())
+
+
+def test_walls_behind_the_columns_close_their_shadows_and_cost_nothing(trials):
+    scenario, summary, series = trials["closed_cell"]
+    assert summary["blind_area_m2"] > 0.05  # the wedges between the columns and the walls
+    reasons = summary["stop_reasons"]
+    assert "OCCLUSION" not in reasons, reasons
+    work = summary["productivity"]
+    assert work["cycles_completed"] >= 1 and work["throughput_kept"] > 0.9
+    rail = series["tcp_x"] if "tcp_x" in series else None
+    if rail is not None:
+        assert rail.max() > 1.9 and rail.min() < -1.9
+
+
+def test_a_person_standing_in_a_closed_wedge_is_held_and_never_approached(trials):
+    scenario, summary, series = trials["closed_cell_shadow_stand"]
+    assert summary["verdict"] != "fail", summary["verdict_reasons"]
+    assert summary["verdict_detail"]["n_violation_samples"] == 0
+    reason = series["reason"][series["command"] == Command.STOP]
+    assert np.any(reason == StopReason.OCCLUSION)
+    assert summary["min_distance_while_moving_m"] is None or (
+        summary["min_distance_while_moving_m"] > summary["contact_threshold_m"]
+    )
+
+
+def test_a_person_dashing_out_of_an_open_wedge_is_never_reached(trials):
+    scenario, summary, series = trials["shadow_dash"]
+    assert summary["verdict"] != "fail", summary["verdict_reasons"]
+    assert summary["verdict_detail"]["n_violation_samples"] == 0
+    moving = summary["min_distance_while_moving_m"]
+    assert moving is None or moving > summary["contact_threshold_m"]
