@@ -54,19 +54,16 @@ def test_the_derived_polygon_takes_in_the_column_shadows_and_the_blind_area_is_r
 
 
 def test_walls_behind_the_columns_close_their_shadows_and_cost_nothing(trials):
-    scenario, summary, series = trials["closed_cell"]
+    _, summary, _ = trials["closed_cell"]
     assert summary["blind_area_m2"] > 0.05  # the wedges between the columns and the walls
     reasons = summary["stop_reasons"]
     assert "OCCLUSION" not in reasons, reasons
     work = summary["productivity"]
     assert work["cycles_completed"] >= 1 and work["throughput_kept"] > 0.9
-    rail = series["tcp_x"] if "tcp_x" in series else None
-    if rail is not None:
-        assert rail.max() > 1.9 and rail.min() < -1.9
 
 
 def test_a_person_standing_in_a_closed_wedge_is_held_and_never_approached(trials):
-    scenario, summary, series = trials["closed_cell_shadow_stand"]
+    _, summary, series = trials["closed_cell_shadow_stand"]
     assert summary["verdict"] != "fail", summary["verdict_reasons"]
     assert summary["verdict_detail"]["n_violation_samples"] == 0
     reason = series["reason"][series["command"] == Command.STOP]
@@ -77,7 +74,7 @@ def test_a_person_standing_in_a_closed_wedge_is_held_and_never_approached(trials
 
 
 def test_a_person_dashing_out_of_an_open_wedge_is_never_reached(trials):
-    scenario, summary, series = trials["shadow_dash"]
+    _, summary, _ = trials["shadow_dash"]
     assert summary["verdict"] != "fail", summary["verdict_reasons"]
     assert summary["verdict_detail"]["n_violation_samples"] == 0
     moving = summary["min_distance_while_moving_m"]

@@ -22,7 +22,10 @@ COLUMN = (2.0, 0.0, 0.2)
 LEG = 0.06
 
 
-def space(edges, scanners=((np.zeros(2), 0.0),), box=BOX, speed=SPEED):
+ORIGIN_SCANNER = ((np.zeros(2), 0.0),)
+
+
+def space(edges, scanners=ORIGIN_SCANNER, box=BOX, speed=SPEED):
     floor = Floor(vertices=box, edges=edges).validate()
     views = [(origin, yaw + BEAMS, 20.0) for origin, yaw in scanners]
     return HiddenSpace(floor, views, speed)
