@@ -1,4 +1,4 @@
-"""Compiled kernels of the laser tracker (numba): leg clustering.
+"""Compiled kernels of the laser tracker (numba): leg clustering, merging and pairing.
 
 ``cluster_centres`` computes exactly what the numpy reference
 (systems.tracking.legs: ``cluster_legs``) computes, with the same
@@ -280,7 +280,24 @@ def merge_legs_into(legs, weights, m, centres, counts, merge_distance, big_cost)
 
 
 @jit
-def pair_legs_kernel(legs, pairing_distance, exact_component_size):
+def leg_owners_kernel(legs, tracks, gate):
+    """leg_owners (systems.tracking.legs)."""
+    n = legs.shape[0]
+    owner = np.full(n, -1, np.int64)
+    for i in range(n):
+        best = np.inf
+        for k in range(tracks.shape[0]):
+            d = np.hypot(legs[i, 0] - tracks[k, 0], legs[i, 1] - tracks[k, 1])
+            if d < best:
+                best = d
+                owner[i] = k
+        if not best <= gate:
+            owner[i] = -1
+    return owner
+
+
+@jit
+def pair_legs_kernel(legs, pairing_distance, exact_component_size, tracks, gate, separation):
     """pair_legs (systems.tracking.legs) as (p, 2) rows (i, j), j = −1 alone."""
     n = legs.shape[0]
     out = np.empty((n, 2), np.int64)
@@ -292,6 +309,19 @@ def pair_legs_kernel(legs, pairing_distance, exact_component_size):
         for j in range(n):
             distance[i, j] = np.hypot(legs[i, 0] - legs[j, 0], legs[i, 1] - legs[j, 1])
             adjacent[i, j] = i != j and distance[i, j] <= pairing_distance
+    if separation > 0 and tracks.shape[0] > 1:
+        # Track-guided: legs of two tracks at least `separation` apart never pair.
+        owner = leg_owners_kernel(legs, tracks, gate)
+        for i in range(n):
+            for j in range(n):
+                a, b = owner[i], owner[j]
+                if (
+                    a >= 0
+                    and b >= 0
+                    and np.hypot(tracks[a, 0] - tracks[b, 0], tracks[a, 1] - tracks[b, 1])
+                    >= separation
+                ):
+                    adjacent[i, j] = False
     weight_base = 2.0 * pairing_distance
     component = np.full(n, -1, np.int64)
     members = np.empty(n, np.int64)
@@ -402,6 +432,9 @@ def detect_group(
     exact_component_size,
     region,
     region_margin,
+    tracks,
+    pairing_gate,
+    pairing_separation,
 ):
     """LaserPersonTracker.detect for one group of scans, concatenated.
 
@@ -410,7 +443,8 @@ def detect_group(
     offsets[s]:offsets[s + 1], with its origin p_RS[s] and beam spacing
     resolutions[s]. Returns (foreground
     points (B, 2), their number per scanner, legs (m, 2), people (p, 2),
-    two-leg flags (p,)), as the numpy reference computes them.
+    two-leg flags (p,)), as the numpy reference computes them. tracks,
+    pairing_gate and pairing_separation guide the pairing (pair_legs_kernel).
     """
     num = p_RS.shape[0]
     total = ranges.size
@@ -457,7 +491,9 @@ def detect_group(
         )
         m = merge_legs_into(legs, weights, m, centres, counts, leg_merge_distance, big_cost)
     legs = legs[:m].copy()
-    pairs = pair_legs_kernel(legs, pairing_distance, exact_component_size)
+    pairs = pair_legs_kernel(
+        legs, pairing_distance, exact_component_size, tracks, pairing_gate, pairing_separation
+    )
     people = np.empty((pairs.shape[0], 2))
     pair = np.zeros(pairs.shape[0], np.bool_)
     q = 0

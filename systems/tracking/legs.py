@@ -194,7 +194,32 @@ def merge_legs(
 EXACT_COMPONENT_SIZE = 12
 
 
-def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]]:
+NO_TRACKS = np.empty((0, 2))
+"""No track positions: pair_legs pairs the legs by their distances alone."""
+
+
+def leg_owners(legs: np.ndarray, tracks: np.ndarray, gate: float) -> np.ndarray:
+    """Per leg, the index of the nearest of the track positions `tracks` (K, 2) within
+    `gate`, or −1 (ties: the lowest index)."""
+    owner = np.full(legs.shape[0], -1, dtype=np.int64)
+    if legs.shape[0] == 0 or tracks.shape[0] == 0:
+        return owner
+    distance = np.hypot(
+        legs[:, None, 0] - tracks[None, :, 0], legs[:, None, 1] - tracks[None, :, 1]
+    )
+    nearest = np.argmin(distance, axis=1)
+    near = distance[np.arange(legs.shape[0]), nearest] <= gate
+    owner[near] = nearest[near]
+    return owner
+
+
+def pair_legs(
+    legs: np.ndarray,
+    pairing_distance: float,
+    tracks: np.ndarray = NO_TRACKS,
+    gate: float = 0.0,
+    separation: float = 0.0,
+) -> list[tuple[int, int]]:
     """Groups legs into people: a list of (i, j), with j = −1 for a one-leg person.
 
     The pairing is a maximum-weight matching on the graph of legs within
@@ -203,6 +228,13 @@ def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]
     number of pairs, then minimises their total length. It is solved exactly per
     connected component, or greedily (shortest first) in a component of more
     than 12 legs (equal distances in the order of the legs).
+
+    Track-guided (separation > 0): `tracks` (K, 2) are the people being tracked,
+    predicted to the scan. A leg within `gate` of a track belongs to the nearest one
+    (leg_owners), and two legs belonging to tracks at least `separation` apart are
+    never paired: they are the legs of two people walking close, and their midpoint
+    is nobody. Tracks nearer each other than that may be one person twice, whose legs
+    still pair.
     """
     n = legs.shape[0]
     if n == 0:
@@ -210,6 +242,12 @@ def pair_legs(legs: np.ndarray, pairing_distance: float) -> list[tuple[int, int]
     distance = np.hypot(legs[:, None, 0] - legs[None, :, 0], legs[:, None, 1] - legs[None, :, 1])
     adjacent = distance <= pairing_distance
     np.fill_diagonal(adjacent, False)
+    if separation > 0 and tracks.shape[0] > 1:
+        owner = leg_owners(legs, tracks, gate)
+        owned = owner >= 0
+        a, b = tracks[owner][:, None, :], tracks[owner][None, :, :]
+        apart = np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]) >= separation
+        adjacent &= ~(owned[:, None] & owned[None, :] & apart)
     component = -np.ones(n, dtype=int)
     result = []
     for seed in range(n):

@@ -95,6 +95,11 @@ class HumanTrackerParams:
     single_leg_radius: float = 0.66
     # How long a two-leg hit keeps person_radius (s).
     pair_memory: float = 0.5
+    # Track-guided pairing: a leg within person_radius of a tracked person's prediction
+    # belongs to the nearest one, and legs of two tracked people at least this far apart
+    # are never paired, however near the legs (two people walking close); 0 pairs by the
+    # legs' distances alone (m).
+    pairing_track_separation: float = 0.3
 
     # Kalman filter (e).
     # The spectral density of the white acceleration process noise (m²/s³).
@@ -211,6 +216,7 @@ class HumanTrackerParams:
             "new_track_exclusion",
             "coast_cv_time",
             "pair_memory",
+            "pairing_track_separation",
             "region_margin",
             "processing_latency",
             "background_edge_band",

@@ -10,7 +10,8 @@
     than the recorded background by a margin; the background is recorded only on command and
     nothing learns into it;
 (c) legs and people (systems.tracking.legs): clusters of foreground beams become legs, and
-    legs within ``pairing_distance`` are paired into people;
+    legs within ``pairing_distance`` are paired into people; the tracks guide the pairing,
+    so that legs of two people walking close are never paired (``pairing_tracks``);
 (d) association (systems.tracking.management): Mahalanobis and Euclidean gates, then one
     globally optimal assignment;
 (e) filtering (systems.tracking.tracks): a constant-velocity Kalman filter per track;
@@ -63,6 +64,7 @@ from systems.tracking.kernels import detect_group, unknown_fraction
 from systems.tracking.legs import (
     BIG_COST,
     EXACT_COMPONENT_SIZE,
+    NO_TRACKS,
     ScannerConfig,
     cluster_legs,
     merge_legs,
@@ -287,7 +289,13 @@ class LaserPersonTracker:
             points[name], centres, counts = cluster_legs(config, ranges, foreground, params)
             leg_sets.append((centres, counts))
         legs, _ = merge_legs(leg_sets, params.leg_merge_distance)
-        pairs = pair_legs(legs, params.pairing_distance)
+        pairs = pair_legs(
+            legs,
+            params.pairing_distance,
+            self.pairing_tracks(memory, max(item[0] for item in group)),
+            params.person_radius,
+            params.pairing_track_separation,
+        )
         people = np.empty((len(pairs), 2))
         pair = np.zeros(len(pairs), dtype=bool)
         for k, (i, j) in enumerate(pairs):
@@ -334,11 +342,28 @@ class LaserPersonTracker:
             *self._detect_scalars,
             region,
             float(params.region_margin),
+            self.pairing_tracks(memory, max(item[0] for item in group)),
+            float(params.person_radius),
+            float(params.pairing_track_separation),
         )
         foreground = {
             name: points[offsets[s] : offsets[s] + num_points[s]] for s, name in enumerate(names)
         }
         return Detections(max(item[0] for item in group), foreground, legs, people, pair)
+
+    def pairing_tracks(self, memory: TrackerMemory, stamp: float) -> np.ndarray:
+        """The people that guide the leg pairing of a group stamped `stamp` (K, 2): the
+        confirmed tracks hit within coast_after, predicted to the stamp at constant
+        velocity. A coasting track does not guide: where it is is no longer known."""
+        table = memory.tracks
+        if len(table) < 2 or not math.isfinite(memory.time):
+            return NO_TRACKS
+        seen = table.confirmed & (stamp - table.last_hit <= self.params.coast_after)
+        if np.count_nonzero(seen) < 2:
+            return NO_TRACKS
+        dt = max(stamp - memory.time, 0.0)
+        x = table.x[seen]
+        return np.ascontiguousarray(x[:, :2] + dt * x[:, 2:4])
 
     def _track(self, memory: TrackerMemory, detections: Detections) -> None:
         update_tracks(memory, detections, self.params, self._kernel_params)
@@ -412,7 +437,10 @@ class LaserPersonTracker:
                 reasons.append(f"{name}: {newest - status.last_stamp:.2f} s behind")
         confirmed = int(np.count_nonzero(memory.tracks.confirmed))
         if confirmed > params.max_objects:
-            reasons.append(f"{confirmed} people exceed max_objects={params.max_objects}")
+            reasons.append(
+                f"{confirmed} confirmed tracks exceed max_objects={params.max_objects} "
+                f"(the tracked_objects capacity; only the {params.max_objects} nearest are output)"
+            )
         if memory.table_full:
             reasons.append(f"track table full (max_tracks={params.max_tracks})")
         return reasons

@@ -19,8 +19,15 @@ import pytest
 from scipy.optimize import linear_sum_assignment as scipy_assignment
 
 from systems import formats, kernel_tools
-from systems.tracking.kernels import linear_sum_assignment, pair_legs_kernel
-from systems.tracking.legs import BIG_COST, EXACT_COMPONENT_SIZE, cluster_legs, pair_legs
+from systems.tracking.kernels import leg_owners_kernel, linear_sum_assignment, pair_legs_kernel
+from systems.tracking.legs import (
+    BIG_COST,
+    EXACT_COMPONENT_SIZE,
+    NO_TRACKS,
+    cluster_legs,
+    leg_owners,
+    pair_legs,
+)
 from systems.tracking.memory import Detections
 from systems.tracking.params import HumanTrackerParams
 from systems.tracking.pipeline import LaserPersonTracker
@@ -189,10 +196,30 @@ def test_pairing_kernel_equals_the_reference():
         legs = _random_legs(rng, int(rng.integers(0, 30)))
         distance = float(rng.choice([0.3, 0.6, 1.0]))
         expected = pair_legs(legs, distance)
-        got = pair_legs_kernel(legs, distance, EXACT_COMPONENT_SIZE)
+        got = pair_legs_kernel(legs, distance, EXACT_COMPONENT_SIZE, NO_TRACKS, 0.0, 0.0)
         assert [tuple(map(int, row)) for row in got] == expected
         greedy += legs.shape[0] > EXACT_COMPONENT_SIZE and len(expected) < legs.shape[0]
     assert greedy > 20  # the greedy branch ran
+
+
+def test_track_guided_pairing_kernel_equals_the_reference():
+    """pair_legs_kernel against pair_legs with tracks guiding the pairing (leg_owners):
+    random legs and tracks, on a grid too (tied owners), several gates and separations;
+    the guide forbids some pair in many of the cases."""
+    rng = np.random.default_rng(13)
+    guided = 0
+    for _ in range(400):
+        legs = _random_legs(rng, int(rng.integers(0, 30)))
+        tracks = np.ascontiguousarray(_random_legs(rng, int(rng.integers(0, 12))))
+        distance = float(rng.choice([0.3, 0.6, 1.0]))
+        gate = float(rng.choice([0.0, 0.36, 1.0]))
+        separation = float(rng.choice([0.0, 0.3, 0.45]))
+        expected = pair_legs(legs, distance, tracks, gate, separation)
+        got = pair_legs_kernel(legs, distance, EXACT_COMPONENT_SIZE, tracks, gate, separation)
+        assert [tuple(map(int, row)) for row in got] == expected
+        assert np.array_equal(leg_owners_kernel(legs, tracks, gate), leg_owners(legs, tracks, gate))
+        guided += expected != pair_legs(legs, distance)
+    assert guided > 20  # the guide changed the pairing
 
 
 def _reference(function, *args):
