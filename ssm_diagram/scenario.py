@@ -220,6 +220,17 @@ class Scenario:
                 value=person.id,
             )
             seen.add(person.id)
+        if v.ok("tracker"):
+            # More confirmed people than the tracked_objects port holds make the tracker
+            # unhealthy, and the robot would stay stopped with all of them in the cell.
+            laser = isinstance(self.tracker, LaserTracker)
+            v.require(
+                self.tracker.max_objects >= len(self.people),
+                "tracker.tracker.max_objects" if laser else "tracker.max_objects",
+                f">= the number of people ({len(self.people)})",
+                value=self.tracker.max_objects,
+                why="a tracker with more people than max_objects is unhealthy: the robot stops",
+            )
         v.finish()
 
 

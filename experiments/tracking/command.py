@@ -57,6 +57,7 @@ ALL_SCENARIOS = (
     "track_mannequin",
     "track_standing",
     "track_column_occlusion",
+    "track_crowd",
 )
 
 TARGETS = {
@@ -260,6 +261,7 @@ def evaluate(
     frames = []
     healthy_seen = False
     unhealthy = 0
+    reasons = {}  # why the tracker was unhealthy (digits as #) -> frames
     last_stamp = -math.inf
     skipped = 0
     k = 0
@@ -281,6 +283,10 @@ def evaluate(
             healthy_seen = True
         if not healthy:
             unhealthy += 1
+            for reason in tracker.tracker.health(tracker.get_memory(tracker_context)):
+                # Counts and names vary; the reason's kind is its text without digits.
+                kind = "".join("#" if c.isdigit() else c for c in reason)
+                reasons[kind] = reasons.get(kind, 0) + 1
         if rows.shape[0]:
             stamp = float(rows[:, formats.TRACK["stamp"]].max())
         if not stamp > last_stamp:
@@ -312,6 +318,7 @@ def evaluate(
         "frames_evaluated": summary.pop("frames"),
         "frames_without_new_scan": skipped,
         "unhealthy_frames": unhealthy,
+        "unhealthy_reasons": reasons,
         "healthy_from_start": healthy_seen,
         **summary,
         "wall_seconds": wall,

@@ -136,6 +136,12 @@ def test_unknown_keys_in_a_file_are_named(tmp_path):
     assert "scenario.interface.programmed_sped: unknown field" in _error(None, str(path))
 
 
+TOO_MANY_PEOPLE = (
+    "must be >= the number of people (2), not 1 "
+    "(a tracker with more people than max_objects is unhealthy: the robot stops)"
+)
+
+
 @pytest.mark.parametrize(
     ("overrides", "expected"),
     [
@@ -180,6 +186,14 @@ def test_unknown_keys_in_a_file_are_named(tmp_path):
         (
             "{people: [{id: 1}, {id: 1}]}",
             "scenario.people[1].id must be unique among the people, not 1",
+        ),
+        (
+            "{tracker: !LaserTracker {tracker: {max_objects: 1}}, people: [{id: 1}, {id: 2}]}",
+            f"scenario.tracker.tracker.max_objects {TOO_MANY_PEOPLE}",
+        ),
+        (
+            "{tracker: !OracleTracker {max_objects: 1}, people: [{id: 1}, {id: 2}]}",
+            f"scenario.tracker.max_objects {TOO_MANY_PEOPLE}",
         ),
         (
             "{ssm: {mode: dynamic, strategy: !SpeedScaling {min_speed: 0}}}",

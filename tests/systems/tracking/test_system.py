@@ -97,7 +97,7 @@ def test_unhealthy_on_overflow_and_never_drops_people():
     assert vector.size == formats.tracks_size(2)
     _, ok, rows = formats.unpack_tracks(vector)
     assert not ok and rows.shape[0] == 2
-    assert any("exceed max_objects" in r for r in tracker.health())
+    assert any(r.startswith("3 confirmed tracks exceed max_objects=2") for r in tracker.health())
 
 
 def test_scans_are_processed_in_stamp_order(monkeypatch):
