@@ -178,3 +178,51 @@ def test_markdown_table_lists_every_scenario():
     ]
     table = track_eval.markdown_table(rows)
     assert "| s1 | 1.000 | 0.010 |" in table and "missed: motp" in table
+
+
+# track_crowd: ten walkers in lanes 0.6 m apart pass each other shoulder to shoulder.
+CROWD_OLD_PAIRING = "{tracker: !LaserTracker {tracker: {pairing_track_separation: 0}}}"
+
+
+def _crowd_bounds_met(result) -> bool:
+    """The crowd's figures: every frame healthy, so never more confirmed tracks than
+    max_objects = 10 = the people; MOTA >= 0.95; false positives below 1 % of the
+    ground-truth objects; at most one identity switch."""
+    return (
+        result["unhealthy_frames"] == 0
+        and result["mota"] >= 0.95
+        and result["false_positives"] <= 0.01 * result["num_gt"]
+        and result["id_switches"] <= 1
+    )
+
+
+@pytest.fixture(scope="module")
+def crowd():
+    scenario = load_scenario("track_crowd")
+    assert len(scenario.people) == 10 == scenario.tracker.max_objects
+    return evaluate(scenario, keep_frames=True)
+
+
+def test_a_crowd_of_ten_gives_ten_tracks_and_stays_healthy(crowd):
+    result = dict(crowd)
+    frames = result.pop("_frames")
+    assert result["healthy_from_start"] and result["unhealthy_reasons"] == {}, result
+    assert _crowd_bounds_met(result), result
+    # All ten inside the monitored region: ten tracks, one per person, in nearly every frame
+    # (a walker may be missed for a scan while a neighbour hides its legs).
+    all_in = [f for f in frames if sum(1 for g in f.gt if g[-1] != -2) == 10]
+    assert len(all_in) > 150
+    counts = np.array([len(f.hyps) for f in all_in])
+    assert counts.max() <= 10
+    assert np.mean(counts == 10) >= 0.95
+    assert not any(h[-1] == "fp" for f in all_in for h in f.hyps)
+
+
+def test_a_crowd_paired_by_leg_distance_alone_makes_phantoms_and_says_why():
+    """Without the tracks guiding the leg pairing, legs of neighbours pair into phantom
+    people between them: more confirmed tracks than max_objects, the tracker unhealthy,
+    and the trial output says why."""
+    result = evaluate(load_scenario("track_crowd", CROWD_OLD_PAIRING))
+    assert not _crowd_bounds_met(result), result
+    assert result["unhealthy_frames"] > 0
+    assert any("exceed max_objects=##" in reason for reason in result["unhealthy_reasons"])
