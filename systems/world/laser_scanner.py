@@ -41,6 +41,7 @@ from systems.world.laser_raycast import (
     prepare_static_scene,
 )
 from systems.world.laser_scanner_params import LaserScannerParams, beam_angles
+from systems.world.scan_noise import ScanNoise
 
 
 @jit
@@ -133,7 +134,8 @@ class LaserScanner(LeafSystem):
     [stamp, valid, ranges...] with stamp the time the scan was taken. Before
     the first update it reads valid = 0 with NaN ranges. The noise of scan k
     (k = round(t * rate_hz)) comes from scan_rng(seed, k), so scans are
-    reproducible and independent of the simulation's history.
+    reproducible and independent of the simulation's history (with the compiled
+    kernels, a ScanNoise generator in the same state, systems.world.scan_noise).
     transmission_latency is not applied here.
     """
 
@@ -161,6 +163,7 @@ class LaserScanner(LeafSystem):
             else np.asarray(static_circles, float).reshape(-1, 3).copy()
         )
         self._num_beams = params.num_beams()
+        self._noise = ScanNoise(params.seed)
         self._legs_port = self.DeclareVectorInputPort(
             "legs", BasicVector(self._max_legs * formats.NUM_LEG_FIELDS)
         )
@@ -199,9 +202,10 @@ class LaserScanner(LeafSystem):
         circles = (
             np.concatenate((self._static_circles, legs)) if self._static_circles.size else legs
         )
-        ranges = simulate_scan(
-            self._params, circles, self._polygons, scan_rng(self._params.seed, index), self._scene
+        rng = (
+            self._noise.rng(index) if kernel_tools.enabled() else scan_rng(self._params.seed, index)
         )
+        ranges = simulate_scan(self._params, circles, self._polygons, rng, self._scene)
         # Written in place: the formats.pack_scan layout [stamp, valid, ranges...].
         out = discrete_state.get_mutable_vector(self._scan_index).get_mutable_value()
         out[0] = t
