@@ -8,6 +8,8 @@
   parameters (systems.tracking.scanner_models) against its 40 ms period;
   the scanner ray casting per scan;
 - the occlusion computation per scan (2 scanners x 361 beams, 3 people);
+- a campaign trial's CPU with the laser tracker against the oracle's, their
+  ratio (experiments.bench.campaign_trial), 20 s trials (10 s with --quick);
 - the floor (experiments.bench.floor): for the oracle and the laser
   trial, the CPU seconds per simulated second of the full diagram and of its
   all-C++ skeleton (same plant, servo, delay lines and loggers, constant
@@ -29,6 +31,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from experiments import cli
+from experiments.bench.campaign_trial import campaign_trial_cost
 from experiments.bench.floor import per_system_cost, trial_cost, warm_up
 from hardware import command_line
 from ssm_diagram.builder import make_ssm_diagram
@@ -379,6 +382,7 @@ TRIALS = ("static_iso13855_oracle", "static_iso13855")
 REAL_TIME_SCANNER = "ust10lx_25hz"
 """The scanner whose real time the tracker figure checks: 768 beams over 270 deg at 25 Hz."""
 SECTIONS = (
+    "campaign_trial",
     "floor",
     "per_system_cpu",
     "realtime_factor",
@@ -406,9 +410,14 @@ def run(quick: bool = False, sections=SECTIONS) -> dict:
             "tracker_median_ms_10_people": 0.3,
             "tracker_p99_ms": 5.0,
             "occlusion_median_ms": 0.5,
+            # 40 laser trials/min on 2 workers where the oracle's make about 80.
+            "campaign_laser_to_oracle": 2.0,
         },
     }
     figures = {
+        "campaign_trial": lambda: campaign_trial_cost(
+            seeds=range(1, 4) if quick else range(1, 7), duration=10.0 if quick else 20.0
+        ),
         "floor": lambda: [trial_cost(name, duration) for name in TRIALS],
         "per_system_cpu": lambda: [per_system_cost(name, duration) for name in TRIALS],
         "realtime_factor": lambda: [realtime_factor(name, None, duration) for name in TRIALS],
@@ -437,6 +446,14 @@ def run(quick: bool = False, sections=SECTIONS) -> dict:
 def summary(report: dict) -> list[str]:
     """A short table of the headline figures (ratios to the skeleton floor first)."""
     lines = []
+    if "campaign_trial" in report:
+        row = report["campaign_trial"]
+        lines.append(
+            f"campaign trial ({row['sim_seconds']:g} s, {row['strategy']}): laser "
+            f"{row['laser_cpu_s_mean']:.3f} CPU s, oracle {row['oracle_cpu_s_mean']:.3f} CPU s, "
+            f"ratio {row['laser_to_oracle']:.2f}; laser on 2 idle workers "
+            f"~{row['projected_trials_per_minute_2_workers']:.0f} trials/min"
+        )
     for row in report.get("floor", []):
         lines.append(
             f"{row['scenario']:<24} CPU/sim-s {row['cpu_per_sim_s']:.4f}  "
