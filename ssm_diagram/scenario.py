@@ -33,7 +33,7 @@ from systems.config_checks import (
     non_negative,
     positive,
 )
-from systems.occlusion.floor import Floor
+from systems.occlusion.floor import ENTRANCE, WALL, Floor
 from systems.robot.circles import RobotTrackingParams
 from systems.robot.interface_params import RobotInterfaceParams
 from systems.ssm.params import SsmControllerParams
@@ -72,6 +72,32 @@ def _static_trial_people() -> list[PersonConfig]:
 def _nominal_interface() -> RobotInterfaceParams:
     arm = [robot_models.NOMINAL_ARM_POSITIONS[name] for name in robot_models.JOINT_NAMES[1:]]
     return RobotInterfaceParams(nominal_arm_positions=arm)
+
+
+def _guarded_floor() -> Floor:
+    # The NIST cell's floor (Floor()'s, open on every edge) with the strip behind each rail
+    # column walled off from 0.4 m behind the column (x = +-3.05 m) to the floor's edge, for
+    # |y| <= 0.5 m: the wedge that each column hides from the scanner across the cell is then
+    # closed (docs/occluded_space.md). Every other edge is an entrance.
+    e, w = ENTRANCE, WALL
+    return Floor(
+        vertices=[
+            [-4.5, -1.25],
+            [4.5, -1.25],
+            [4.5, -0.5],
+            [3.05, -0.5],
+            [3.05, 0.5],
+            [4.5, 0.5],
+            [4.5, 4.5],
+            [-4.5, 4.5],
+            [-4.5, 0.5],
+            [-3.05, 0.5],
+            [-3.05, -0.5],
+            [-4.5, -0.5],
+        ],
+        edges=[e, e, w, w, w, e, e, e, w, w, w, e],
+        blind_area_reason="the wedges behind the rail columns, closed by the walls behind them",
+    )
 
 
 def _section9_ssm() -> SsmControllerParams:
@@ -162,8 +188,9 @@ class Scenario:
     # !OracleTracker (ground truth).
     tracker: OracleTracker | LaserTracker = dc.field(default_factory=LaserTracker)
     # The floor people can reach: its polygon, and which edges are walls, fences or entrances
-    # (systems.occlusion.floor; docs/occluded_space.md).
-    floor: Floor = dc.field(default_factory=Floor)
+    # (systems.occlusion.floor; docs/occluded_space.md). The §9 cell's is walled behind the
+    # rail columns; ``floor: {edges: []}`` makes every edge an entrance (the open cell).
+    floor: Floor = dc.field(default_factory=_guarded_floor)
     # The people in the cell and their paths (systems.world.people).
     people: list[PersonConfig] = dc.field(default_factory=_static_trial_people)
     # How the trial is judged.

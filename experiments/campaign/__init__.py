@@ -3,5 +3,6 @@ productivity, and their report.
 """
 
 from experiments.campaign.command import main
+from experiments.campaign.trials import STRATEGIES, TrialSpec, run_row
 
-__all__ = ["main"]
+__all__ = ["STRATEGIES", "TrialSpec", "main", "run_row"]

@@ -1,5 +1,5 @@
 # The closed cell (closed_cell.yaml) with a person who walks in at the north entrance, down
-# between column B and the east wall, and stands in the wedge that column B hides from scanner
+# between column B and the wall behind it, and stands in the wedge that column B hides from scanner
 # A (scanner B sees nothing east of x = 2.5 m), at (2.9, -0.03). The tracker loses them as they
 # step in; the hidden set holds the wedge from then on, so the wedge's nearest point is a
 # virtual human, and the occlusion-aware SSM keeps the robot S away from it: the base circle
@@ -8,14 +8,12 @@
 name: closed_cell_shadow_stand
 description: "Closed NIST cell; a person walks into column B's laser shadow and stands there"
 duration: 12.0
+ssm:
+  robot_speed: 1.5  # static K_R: the programmed speed
 interface:
   rail_min: -2.0
   rail_max: 2.0
   programmed_speed: 1.5
-floor:
-  vertices: [[-3.05, -1.25], [3.05, -1.25], [3.05, 4.5], [-3.05, 4.5]]
-  edges: [entrance, wall, entrance, wall]
-  blind_area_reason: "the wedges behind the rail columns, closed by the walls behind them"
 people:
   - id: 1
     kind: walker

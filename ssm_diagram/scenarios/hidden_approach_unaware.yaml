@@ -14,6 +14,7 @@ tracker: !LaserTracker
     monitored_region: [-4.5, 5.5, -4.0, 4.5]
     protected_region: [-3.5, 4.5, -3.0, 3.5]
 floor:
+  edges: []  # every edge an entrance: the open cell
   blind_area_reason: "the open cell's wedges behind the rail columns: the scenario's subject"
 people:
   - id: 2

@@ -7,11 +7,14 @@
 name: shadow_dash
 description: "Open NIST cell; a person hidden in column B's shadow dashes out at 2 m/s"
 duration: 12.0
+ssm:
+  robot_speed: 2.0  # static K_R: the programmed speed
 interface:
   rail_min: -2.0
   rail_max: 2.0
   programmed_speed: 2.0
 floor:
+  edges: []  # every edge an entrance: the open cell
   blind_area_reason: "the open cell's wedges behind the rail columns: the scenario's subject"
 people:
   - id: 1

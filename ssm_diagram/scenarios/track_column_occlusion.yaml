@@ -13,6 +13,12 @@ duration: 8.5
 # monitored region leaves a coasting track: false positives for up to 1 s).
 tracker: !LaserTracker
   tracker: {monitored_region: [-3.0, 3.0, -3.0, 3.0], protected_region: [-2.0, 2.0, -2.0, 2.0]}
+# The floor is that square too, open on every edge (people come and go at |x| = 3.5 m);
+# its blind area is the columns' shadows, which the tracker's evaluation does not mind.
+floor:
+  vertices: [[-3.0, -1.25], [3.0, -1.25], [3.0, 3.0], [-3.0, 3.0]]
+  edges: []
+  blind_area_reason: "a tracking evaluation: the robot is not its subject"
 people:
   - id: 1
     kind: walker

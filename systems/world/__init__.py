@@ -4,6 +4,7 @@ with their ray casting.
 
 from systems.world.laser_raycast import (
     benchmark_raycast,
+    cast_rays,
     cast_rays_static,
     pack_polygons,
     prepare_static_scene,
@@ -20,6 +21,7 @@ __all__ = [
     "PersonConfig",
     "beam_angles",
     "benchmark_raycast",
+    "cast_rays",
     "cast_rays_static",
     "pack_polygons",
     "prepare_static_scene",

@@ -34,7 +34,9 @@ def test_a_protected_polygon_short_of_the_derived_region_is_refused():
     with pytest.raises(BuildError, match=r"protected_polygon must contain .* not leave \d"):
         make_ssm_diagram(scenario)
     narrow = load_scenario(
-        "hidden_approach", "{tracker: {tracker: {monitored_region: [-2.0, 2.0, -1.0, 3.0]}}}"
+        "hidden_approach",
+        "{tracker: {tracker: {monitored_region: [-2.0, 2.0, -1.0, 3.0], "
+        "protected_region: [-1.5, 1.5, -0.5, 2.5]}}}",
     )
     with pytest.raises(BuildError, match=r"monitored_region must contain"):
         make_ssm_diagram(narrow)
@@ -46,8 +48,11 @@ def test_the_derived_polygon_takes_in_the_column_shadows_and_the_blind_area_is_r
     assert coverage.derived
     polygon = np.asarray(coverage.protected_polygon)
     assert polygon[:, 0].max() > 2.85 and polygon[:, 0].min() < -2.85
-    # The wedges behind the columns are the blind area: 0.39 m² within S = 2.15 m of +-1 m.
-    assert coverage.blind_area_m2 == pytest.approx(0.39, abs=0.05)
+    # The wedges behind the columns, up to the walls behind them, are the blind area: 0.31 m²
+    # within S = 2.15 m of +-1 m of rail; in the open cell they reach farther.
+    assert coverage.blind_area_m2 == pytest.approx(0.31, abs=0.03)
+    opened = make_ssm_diagram(load_scenario("static_iso13855", "{floor: {edges: []}}")).coverage
+    assert opened.blind_area_m2 == pytest.approx(coverage.blind_area_m2)  # S ends at 3.15 m
     blind = coverage.cells.blind_points()
     assert np.all(np.abs(blind[:, 0]) > 2.6) and np.all(np.abs(blind[:, 1]) < 0.3)
     assert any("seen by no scanner" in w for w in ssm.warnings())
