@@ -9,8 +9,9 @@ strategy the campaign then applies (experiments.campaign.trials).
 * the controller's C: C = C_H + C_R or C = C_H (the §9 arithmetic); the mode and the strategy
   are the campaign's;
 * 1 to 3 people of one path family (``straight_approach``, ``crossing``, ``passing_by``,
-  ``pass_then_turn``, ``stop_and_stand``, ``column_shadow``, ``stand_then_step``), at speeds up
-  to K_H = 2.0 m/s, except in a share ``outside_share`` of the trials, whose first person is
+  ``pass_then_turn``, ``stop_and_stand``, ``column_shadow``, ``stand_then_step``, and the
+  shadow families of experiments.campaign.shadow_families, which use the laser shadows the
+  cell's scanners and obstacles leave), at speeds up to K_H = 2.0 m/s, except in a share ``outside_share`` of the trials, whose first person is
   faster (up to 2.8 m/s) and which are flagged ``outside_envelope``;
 * the tracker: the oracle, with Gaussian position noise of up to 3 cm in half of the trials,
   or the laser tracker if the caller asks for it.
@@ -22,7 +23,10 @@ import dataclasses as dc
 
 import numpy as np
 
+from experiments.campaign import shadow_families
+from experiments.campaign.shadow_families import SHADOW_FAMILIES
 from ssm_diagram.scenario import Scenario, load_scenario
+from ssm_diagram.scenario_devices import LaserTracker
 from systems.robot.interface_params import BackAndForth, PickAndPlace
 from systems.ssm.strategies import Directional
 from systems.tracking.oracle import OracleTracker
@@ -36,6 +40,7 @@ FAMILIES = (
     "stop_and_stand",
     "column_shadow",
     "stand_then_step",
+    *SHADOW_FAMILIES,
 )
 TASKS = ("BackAndForth", "PickAndPlace")
 K_H = 2.0  # m/s, the ISO 13855 walking speed: the design envelope's fastest person
@@ -50,6 +55,9 @@ COLUMN_X = 2.5  # m, columns A and B carry the rail at x = ∓2.5 m, y = 0
 MIN_PERSON_SPEED = 0.3  # m/s
 MAX_TRACKER_NOISE = 0.03  # m, standard deviation of the oracle's position noise
 NOISE_TO_Z_D = 3.0  # the controller's Z_d is this many noise standard deviations
+LASER_MONITORED_REGION = (-5.5, 5.5, -4.0, 5.5)  # m, the laser tracker's, out to the cell edge
+LASER_PROTECTED_REGION = (-5.0, 5.0, -3.0, 5.0)  # m, and the floor the people walk on
+BACKGROUND_SLACK = 0.05  # s, between the background's last frame and the first person
 
 
 @dc.dataclass
@@ -153,6 +161,33 @@ def random_person(
     }
 
 
+def background_recorded(tracker: LaserTracker) -> float:
+    """When a ``!LaserTracker``'s background has been recorded (s): its frames and two more
+    scan periods after record_background_at, and BACKGROUND_SLACK."""
+    params = tracker.tracker
+    frames = (params.background_frames + 2) * params.scan_period
+    return tracker.record_background_at + frames + BACKGROUND_SLACK
+
+
+def shadow_context(
+    tracker: LaserTracker, rail: float, robot_speed: float, duration: float
+) -> shadow_families.Context:
+    """What the shadow families draw from: the shadows of the cell of `tracker` on the laser
+    tracker's floor, the robot's rail and speed, and the design envelope."""
+    return shadow_families.Context(
+        cell=shadow_families.shadow_cell(tracker, LASER_PROTECTED_REGION),
+        rail=rail,
+        robot_speed=robot_speed,
+        duration=float(duration),
+        earliest_start=background_recorded(tracker),
+        monitored=LASER_MONITORED_REGION,
+        speed_max=K_H,
+        acceleration_max=A_H,
+        outside_speed_max=OUTSIDE_SPEED_MAX,
+        outside_acceleration_max=OUTSIDE_ACCELERATION_MAX,
+    )
+
+
 def _task(rng: np.random.Generator, rail: float) -> tuple[BackAndForth | PickAndPlace, dict]:
     if rng.random() < 0.5:
         return BackAndForth(), {"task": "BackAndForth"}
@@ -207,6 +242,7 @@ def generate(
     task, task_draws = _task(rng, rail)
     noise = float(rng.uniform(0.0, MAX_TRACKER_NOISE)) if rng.random() < 0.5 else 0.0
     scenario = load_scenario(None)
+    cell_tracker = scenario.tracker  # the cell's scanners, whatever tracker the trial uses
     ssm = scenario.ssm
     ssm.robot_margin_in_separation = margin_in_s
     ssm.robot_speed = speed
@@ -223,12 +259,19 @@ def generate(
         ssm.sensor_uncertainty = NOISE_TO_Z_D * noise
     else:
         noise = 0.0
-        scenario.tracker.tracker.monitored_region = [-5.5, 5.5, -4.0, 5.5]
-        scenario.tracker.tracker.protected_region = [-5.0, 5.0, -3.0, 5.0]
+        scenario.tracker.tracker.monitored_region = list(LASER_MONITORED_REGION)
+        scenario.tracker.tracker.protected_region = list(LASER_PROTECTED_REGION)
     count = int(rng.integers(1, 4))
     people, person_draws = [], []
-    for k in range(count):
-        person, draws = random_person(rng, k + 1, family, rail, duration, outside and k == 0)
+    if family in SHADOW_FAMILIES:
+        context = shadow_context(cell_tracker, rail, speed, duration)
+        drawn = shadow_families.shadow_people(rng, family, count, context, outside)
+    else:
+        drawn = [
+            random_person(rng, k + 1, family, rail, duration, outside and k == 0)
+            for k in range(count)
+        ]
+    for person, draws in drawn:
         people.append(person)
         person_draws.append(draws)
     if invalid:
