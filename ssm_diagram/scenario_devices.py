@@ -589,6 +589,14 @@ class LaserTracker:
         )
         return 1.0 / slowest.rate_hz, slowest.transmission_latency
 
+    def background_recorded_at(self) -> float:
+        """When the tracker's background has been recorded (s): record_background_at plus
+        (background_frames + 2) scan periods, the background's frames and two scans more. The
+        cell must be empty until then (the campaign's people and the browser check's mannequin
+        enter later)."""
+        params = self.tracker
+        return self.record_background_at + (params.background_frames + 2) * params.scan_period
+
     def occlusion_tick(self) -> float:
         """The occlusion detector's update period (s)."""
         return self.occlusion_period or self.tracker.scan_period

@@ -308,9 +308,7 @@ def check_scenario(name: str, overrides: str | None = None, *, nobody: bool = Fa
     if "people" not in given:
         start = 0.0
         if isinstance(scenario.tracker, LaserTracker):
-            params = scenario.tracker.tracker
-            recorded = (params.background_frames + 2) * params.scan_period
-            start = round(scenario.tracker.record_background_at + recorded + 0.05, 2)
+            start = round(scenario.tracker.background_recorded_at() + 0.05, 2)
         x, y = MANNEQUIN_AT
         mannequin = PersonConfig(
             id=1, start_time=start, waypoints=[[x, y], [x, y]], speeds=[0.5], dwells=[0.0]
