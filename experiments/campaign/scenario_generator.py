@@ -11,8 +11,10 @@ strategy the campaign then applies (experiments.campaign.trials).
 * 1 to 3 people of one path family (``straight_approach``, ``crossing``, ``passing_by``,
   ``pass_then_turn``, ``stop_and_stand``, ``column_shadow``, ``stand_then_step``, and the
   shadow families of experiments.campaign.shadow_families, which use the laser shadows the
-  cell's scanners and obstacles leave), at speeds up to K_H = 2.0 m/s, except in a share ``outside_share`` of the trials, whose first person is
-  faster (up to 2.8 m/s) and which are flagged ``outside_envelope``;
+  cell's scanners and obstacles leave), at speeds up to K_H = 2.0 m/s, except in a share
+  ``outside_share`` of the trials, whose first person is faster (up to 2.8 m/s) and which are
+  flagged ``outside_envelope``; everyone enters once the laser tracker's background has been
+  recorded, and nobody's path crosses a wall or fence of the scenario's floor;
 * the tracker: the oracle, with Gaussian position noise of up to 3 cm in half of the trials,
   or the laser tracker if the caller asks for it.
 
@@ -24,9 +26,10 @@ import dataclasses as dc
 import numpy as np
 
 from experiments.campaign import shadow_families
-from experiments.campaign.shadow_families import SHADOW_FAMILIES
+from experiments.campaign.shadow_families import SHADOW_FAMILIES, FloorMismatchError
 from ssm_diagram.scenario import Scenario, load_scenario
 from ssm_diagram.scenario_devices import LaserTracker
+from systems.occlusion.floor import Floor
 from systems.robot.interface_params import BackAndForth, PickAndPlace
 from systems.ssm.strategies import Directional
 from systems.tracking.oracle import OracleTracker
@@ -58,6 +61,7 @@ NOISE_TO_Z_D = 3.0  # the controller's Z_d is this many noise standard deviation
 LASER_MONITORED_REGION = (-5.5, 5.5, -4.0, 5.5)  # m, the laser tracker's, out to the cell edge
 LASER_PROTECTED_REGION = (-5.0, 5.0, -3.0, 5.0)  # m, and the floor the people walk on
 BACKGROUND_SLACK = 0.05  # s, between the background's last frame and the first person
+MAX_FLOOR_DRAWS = 50  # draws of a person whose path crosses a wall before the family gives up
 
 
 @dc.dataclass
@@ -134,13 +138,15 @@ def random_person(
     rail: float,
     duration: float,
     outside: bool = False,
+    earliest_start: float = 0.0,
 ) -> tuple[PersonConfig, dict]:
-    """One person of the family; returns (config, draws). outside: faster than K_H."""
+    """One person of the family; returns (config, draws). outside: faster than K_H;
+    earliest_start: when the person may enter at the earliest (s)."""
     if outside:
         speed = float(rng.uniform(np.nextafter(K_H, np.inf), OUTSIDE_SPEED_MAX))
     else:
         speed = float(rng.uniform(MIN_PERSON_SPEED, K_H))
-    start = float(rng.uniform(0.3, max(0.31, 0.5 * duration)))
+    start = float(rng.uniform(earliest_start, max(earliest_start + 0.01, 0.5 * duration)))
     waypoints, dwells, acceleration = _path(rng, family, rail, outside)
     person = PersonConfig(
         id=person_id,
@@ -161,25 +167,47 @@ def random_person(
     }
 
 
+def floor_person(
+    rng: np.random.Generator,
+    person_id: int,
+    family: str,
+    rail: float,
+    duration: float,
+    floor: Floor,
+    outside: bool = False,
+    earliest_start: float = 0.0,
+) -> tuple[PersonConfig, dict]:
+    """random_person, drawn again (up to MAX_FLOOR_DRAWS times) while its path crosses a wall
+    or fence of `floor`; raises FloorMismatchError when no draw keeps off them. On a floor
+    without walls the first draw is the person."""
+    for _ in range(MAX_FLOOR_DRAWS):
+        person, draws = random_person(
+            rng, person_id, family, rail, duration, outside, earliest_start
+        )
+        if not floor.crossing_segments(person.waypoints):
+            return person, draws
+    raise FloorMismatchError(f"{family}: no path of {MAX_FLOOR_DRAWS} draws keeps off the walls")
+
+
 def background_recorded(tracker: LaserTracker) -> float:
-    """When a ``!LaserTracker``'s background has been recorded (s): its frames and two more
-    scan periods after record_background_at, and BACKGROUND_SLACK."""
-    params = tracker.tracker
-    frames = (params.background_frames + 2) * params.scan_period
-    return tracker.record_background_at + frames + BACKGROUND_SLACK
+    """When the first person may enter (s): once the ``!LaserTracker``'s background has been
+    recorded (LaserTracker.background_recorded_at), and BACKGROUND_SLACK."""
+    return tracker.background_recorded_at() + BACKGROUND_SLACK
 
 
 def shadow_context(
-    tracker: LaserTracker, rail: float, robot_speed: float, duration: float
+    tracker: LaserTracker, rail: float, robot_speed: float, duration: float, floor: Floor
 ) -> shadow_families.Context:
     """What the shadow families draw from: the shadows of the cell of `tracker` on the laser
-    tracker's floor, the robot's rail and speed, and the design envelope."""
+    tracker's floor (within the scenario's `floor`'s walls), the robot's rail and speed, and
+    the design envelope."""
     return shadow_families.Context(
-        cell=shadow_families.shadow_cell(tracker, LASER_PROTECTED_REGION),
+        cell=shadow_families.shadow_cell(tracker, LASER_PROTECTED_REGION, floor),
         rail=rail,
         robot_speed=robot_speed,
         duration=float(duration),
         earliest_start=background_recorded(tracker),
+        floor=floor,
         monitored=LASER_MONITORED_REGION,
         speed_max=K_H,
         acceleration_max=A_H,
@@ -216,6 +244,7 @@ def generate(
     outside_share: float = OUTSIDE_SHARE,
     family: str | None = None,
     invalid: bool = False,
+    floor: Floor | None = None,
 ) -> GeneratedScenario:
     """The scenario of one seed (module docstring; docs/campaign.md).
 
@@ -223,6 +252,9 @@ def generate(
     laser pipeline, with tracker regions widened to the cell's 5 m edge). family: the family
     to draw from (default: drawn too). invalid: a test hook of the campaign's error path; the
     first person gets a negative speed, so the scenario's own validation refuses it here.
+    floor: the scenario's floor (default the embedded one, open on every side); no person's
+    path crosses its walls or fences, and a family that cannot keep off them raises
+    FloorMismatchError (a ValueError).
     """
     if tracker not in ("oracle", "laser"):
         raise ValueError(f"tracker must be 'oracle' or 'laser', not {tracker!r}")
@@ -243,6 +275,9 @@ def generate(
     noise = float(rng.uniform(0.0, MAX_TRACKER_NOISE)) if rng.random() < 0.5 else 0.0
     scenario = load_scenario(None)
     cell_tracker = scenario.tracker  # the cell's scanners, whatever tracker the trial uses
+    if floor is not None:
+        scenario.floor = floor
+    earliest = background_recorded(cell_tracker)  # the same people with either tracker
     ssm = scenario.ssm
     ssm.robot_margin_in_separation = margin_in_s
     ssm.robot_speed = speed
@@ -264,11 +299,13 @@ def generate(
     count = int(rng.integers(1, 4))
     people, person_draws = [], []
     if family in SHADOW_FAMILIES:
-        context = shadow_context(cell_tracker, rail, speed, duration)
+        context = shadow_context(cell_tracker, rail, speed, duration, scenario.floor)
         drawn = shadow_families.shadow_people(rng, family, count, context, outside)
     else:
         drawn = [
-            random_person(rng, k + 1, family, rail, duration, outside and k == 0)
+            floor_person(
+                rng, k + 1, family, rail, duration, scenario.floor, outside and k == 0, earliest
+            )
             for k in range(count)
         ]
     for person, draws in drawn:

@@ -1,8 +1,9 @@
 """The campaign's shadow families: people who use the cell's static laser shadows.
 
-The shadows come from the scenario's own geometry (experiments.campaign.shadows: the
-``!LaserTracker``'s scanners and the obstacles in the scan plane), found once per geometry and
-kept. A person is hidden when both of their legs, as the simulated people place them
+The shadows come from the scenario's own geometry (experiments.campaign.shadows on the
+``!LaserTracker``'s simulated scanners' backgrounds against the cell's obstacles, within the
+walls of the scenario's floor), found once per geometry and kept. No path that crosses a wall
+or fence of the floor is kept (FloorMismatchError when no draw keeps off them). A person is hidden when both of their legs, as the simulated people place them
 (systems.world.people), are hidden from every scanner. Each family draws a path around one
 shadow cast by an obstacle and keeps the first draw that hides the person where the family
 says (at most MAX_ATTEMPTS draws, then the best one); the times at which the person is hidden
@@ -24,12 +25,14 @@ Design: docs/campaign.md (the shadow families).
 """
 
 import dataclasses as dc
-import functools
 import math
 
 import numpy as np
 
 from experiments.campaign import shadows as sh
+from ssm_diagram.coverage import scanner_backgrounds
+from ssm_diagram.models import obstacle_polygons
+from systems.occlusion.floor import Floor
 from systems.world.people import PathTrajectory, PersonConfig, leg_positions
 
 SHADOW_FAMILIES = (
@@ -65,25 +68,25 @@ class ShadowRegion:
 class ShadowCell:
     """The shadows of one cell geometry that can hide a person's legs."""
 
-    scanners: tuple[sh.Scanner2D, ...]
-    obstacles: tuple[sh.Obstacle, ...]
-    floor: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max (m, in R)
+    views: tuple  # the scanners: (origin, increasing bearings, background ranges, max range)
+    obstacles: tuple[np.ndarray, ...]  # the obstacles' polygons (K, 2) in the scan plane
+    region: tuple[float, float, float, float]  # x_min, x_max, y_min, y_max (m, in R)
     leg_radius: float  # m
     regions: tuple[ShadowRegion, ...]  # cast by an obstacle, at least MIN_SHADOW_AREA
 
 
 def _legs_hidden(cell_parts, points: np.ndarray, offsets) -> np.ndarray:
     """(N,) whether legs at points ± each offset are all hidden."""
-    scanners, obstacles, radius = cell_parts
+    views, obstacles, radius = cell_parts
     legs = np.concatenate([points + sign * o for o in offsets for sign in (1.0, -1.0)])
-    ok = sh.hidden_discs(legs, radius, scanners, obstacles)
+    ok = sh.hidden_discs(legs, radius, views, obstacles)
     return np.all(ok.reshape(-1, len(points)), axis=0)
 
 
 def _region(shadow: sh.Shadow, obstacles, cell_parts) -> ShadowRegion:
     points = shadow.points
     _, _, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    source = next(o for o in obstacles if o.name == shadow.obstacle).as_array().mean(axis=0)
+    source = obstacles[shadow.obstacle].mean(axis=0)
     axis = vt[0] if vt[0] @ (points.mean(axis=0) - source) >= 0 else -vt[0]
     normal = _perpendicular(axis)
     person = PersonConfig()
@@ -105,6 +108,7 @@ class Context:
     robot_speed: float  # m/s
     duration: float  # s
     earliest_start: float  # s, when the background has been recorded
+    floor: Floor  # the scenario's: no path crosses its walls or fences
     monitored: tuple[float, float, float, float]  # the tracker's monitored region
     speed_max: float  # m/s, the envelope's fastest person (K_H)
     acceleration_max: float  # m/s², the envelope's sharpest change of speed (a_h)
@@ -112,22 +116,67 @@ class Context:
     outside_acceleration_max: float  # m/s², and sharpest
 
 
-@functools.lru_cache(maxsize=8)
-def _cell(scanners, obstacles, floor, leg_radius) -> ShadowCell:
-    found = sh.find_shadows(scanners, obstacles, floor, SPACING, clearance=leg_radius)
+class FloorMismatchError(ValueError):
+    """A family's people cannot be drawn on the scenario's floor (their paths would cross a
+    wall or a fence)."""
+
+
+_CELLS: dict[bytes, ShadowCell] = {}  # the cells found so far, by their geometry
+MAX_CELLS = 8
+
+
+def _key(*arrays) -> bytes:
+    return b"|".join(np.asarray(a, float).tobytes() + repr(np.shape(a)).encode() for a in arrays)
+
+
+def _cell(views, obstacles, region, floor_polygon, leg_radius: float) -> ShadowCell:
+    found = sh.find_shadows(
+        views, obstacles, region, SPACING, clearance=leg_radius, floor=floor_polygon
+    )
     usable = [s for s in found if s.obstacle is not None and s.area >= MIN_SHADOW_AREA]
-    parts = (scanners, obstacles, float(leg_radius))
+    parts = (views, obstacles, float(leg_radius))
     regions = tuple(_region(s, obstacles, parts) for s in usable)
-    return ShadowCell(scanners, obstacles, tuple(floor), float(leg_radius), regions)
+    return ShadowCell(views, obstacles, region, float(leg_radius), regions)
 
 
-def shadow_cell(tracker, floor, obstacles=None, leg_radius: float | None = None) -> ShadowCell:
-    """The person-sized shadows of the cell of a ``!LaserTracker`` within floor (x_min, x_max,
-    y_min, y_max); obstacles: the scan plane's (default experiments.campaign.shadows.
-    cell_obstacles); leg_radius: the people's (default PersonConfig's)."""
-    obstacles = sh.cell_obstacles() if obstacles is None else tuple(obstacles)
+def shadow_cell(
+    tracker, region, floor: Floor | None = None, leg_radius: float | None = None
+) -> ShadowCell:
+    """The person-sized shadows of the cell of a ``!LaserTracker`` with simulated scans within
+    region (x_min, x_max, y_min, y_max): its scanners' backgrounds against the cell's obstacles
+    (ssm_diagram.coverage.scanner_backgrounds, ssm_diagram.models.obstacle_polygons).
+    floor: the scenario's; with walls or fences, only floor inside them (and region within its
+    bounds) holds shadows, since nobody reaches the far side of a wall. leg_radius: the
+    people's (default PersonConfig's)."""
+    views = scanner_backgrounds(tracker)
+    if views is None:
+        raise ValueError("the shadow families need a !LaserTracker with !SimScans")
+    views = tuple(views)
+    obstacles = tuple(obstacle_polygons())
     radius = PersonConfig().leg_radius if leg_radius is None else float(leg_radius)
-    return _cell(sh.tracker_scanners(tracker), obstacles, tuple(map(float, floor)), radius)
+    region = tuple(map(float, region))
+    polygon = None
+    if floor is not None and floor.barriers():
+        polygon = floor.polygon()
+        lo, hi = polygon.min(axis=0), polygon.max(axis=0)
+        region = (
+            max(region[0], float(lo[0])),
+            min(region[1], float(hi[0])),
+            max(region[2], float(lo[1])),
+            min(region[3], float(hi[1])),
+        )
+    key = _key(
+        *(part for view in views for part in (view[0], view[1], view[2], [view[3]])),
+        *obstacles,
+        region,
+        [] if polygon is None else polygon,
+        [radius],
+    )
+    if key not in _CELLS:
+        if len(_CELLS) >= MAX_CELLS:
+            _CELLS.pop(next(iter(_CELLS)))
+        _CELLS[key] = _cell(views, obstacles, region, polygon, radius)
+    return _CELLS[key]
 
 
 def hidden_mask(config: PersonConfig, cell: ShadowCell, times) -> np.ndarray:
@@ -140,7 +189,7 @@ def hidden_mask(config: PersonConfig, cell: ShadowCell, times) -> np.ndarray:
         legs.append(leg_positions(config, p, distance, heading))
         present.append(t >= config.start_time and not (config.leave_at_end and t > path.end_time))
     hidden = sh.hidden_discs(
-        np.concatenate(legs), config.leg_radius, cell.scanners, cell.obstacles
+        np.concatenate(legs), config.leg_radius, cell.views, cell.obstacles
     ).reshape(-1, 2)
     return np.all(hidden, axis=1) & np.array(present)
 
@@ -264,8 +313,8 @@ def _draw(rng, family: str, ctx: Context, speed: float, outside: bool):
     cycle = 4.0 * ctx.rail / ctx.robot_speed + 1.0  # s, one round trip of the rail
     if family == "shadow_stand":
         spot = _one(rng, _near_rail(spots, ctx.rail, 0.1))
-        edge = _edge_point(rng, spot, cell.floor)
-        side, _ = _side_point(rng, spot, normal, cell.floor, toward=edge)
+        edge = _edge_point(rng, spot, cell.region)
+        side, _ = _side_point(rng, spot, normal, cell.region, toward=edge)
         edge = _snap_to_stride(side, edge)
         acceleration, _ = _motion(rng, ctx, outside, fast=False)
         waypoints = [edge, side, [float(v) for v in spot], side, edge]
@@ -276,7 +325,7 @@ def _draw(rng, family: str, ctx: Context, speed: float, outside: bool):
         facing = normal if rng.random() < 0.5 else -normal
         first = [float(v) for v in spot - FACE_STEP * facing]
         target = _robot_target(rng, ctx.rail, spot)
-        edge = _edge_point(rng, spot, cell.floor)
+        edge = _edge_point(rng, spot, cell.region)
         acceleration, dash = _motion(rng, ctx, outside, fast=True)
         wait = float(rng.uniform(0.5, max(0.6, 0.4 * ctx.duration)))
         waypoints = [first, [float(v) for v in spot], target, edge]
@@ -288,9 +337,9 @@ def _draw(rng, family: str, ctx: Context, speed: float, outside: bool):
         angle *= 1.0 if rng.random() < 0.5 else -1.0
         direction = math.cos(angle) * axis + math.sin(angle) * normal
         reach = float(rng.uniform(1.0, 2.5))
-        a = _clip(spot - reach * direction, cell.floor)
-        b = _clip(spot + reach * direction, cell.floor)
-        edge = _edge_point(rng, b, cell.floor)
+        a = _clip(spot - reach * direction, cell.region)
+        b = _clip(spot + reach * direction, cell.region)
+        edge = _edge_point(rng, b, cell.region)
         acceleration, _ = _motion(rng, ctx, outside, fast=False)
         return [a, b, edge], [speed] * 2, [0.0, 0.0], acceleration, ("any", MIN_WALK_HIDDEN)
     if family == "shadow_from_outside":
@@ -303,7 +352,7 @@ def _draw(rng, family: str, ctx: Context, speed: float, outside: bool):
         target = _robot_target(rng, ctx.rail, spot)
         acceleration, dash = _motion(rng, ctx, outside, fast=True)
         dwells = [float(rng.uniform(1.0, 5.0)), float(rng.uniform(0.0, 1.0)), 0.0]
-        waypoints = [entry, stand, target, _edge_point(rng, spot, cell.floor)]
+        waypoints = [entry, stand, target, _edge_point(rng, spot, cell.region)]
         return waypoints, [speed, dash, speed], dwells, acceleration, ("until_dwell_end", 0)
     raise ValueError(f"family must be one of {SHADOW_FAMILIES}, not {family!r}")
 
@@ -339,7 +388,9 @@ def _evaluate(person_id: int, start: float, path, requirement, ctx: Context, att
     mask = hidden_mask(config, ctx.cell, times)
     required = _required(config, requirement, times)
     late = LATEST_HIDING * ctx.duration
-    if requirement[0] == "any":
+    if ctx.floor.crossing_segments(waypoints):  # through a wall: never kept
+        score = -math.inf
+    elif requirement[0] == "any":
         score = float(np.sum(mask & (times <= ctx.duration)) * HIDDEN_DT) - requirement[1]
     elif required.any() and times[required][0] <= late:
         score = -float(np.sum(required & ~mask)) * HIDDEN_DT
@@ -370,6 +421,8 @@ def _person(rng, person_id: int, family: str, ctx: Context, speed: float, outsid
             best = candidate
         if candidate[2] >= 0:
             break
+    if best[2] == -math.inf:
+        raise FloorMismatchError(f"{family}: no path of {MAX_ATTEMPTS} draws keeps off the walls")
     return best
 
 
@@ -410,20 +463,20 @@ def _swap_draw(rng, ctx: Context, speeds, start: float):
     far = spots[order[len(order) - 1 - int(rng.integers(max(1, len(order) // 3)))]]
     facing = normal if rng.random() < 0.5 else -normal
     wait = float(rng.uniform(0.5, max(0.6, 0.3 * ctx.duration)))
-    around, _ = _side_point(rng, 0.5 * (near + far), normal, cell.floor)
+    around, _ = _side_point(rng, 0.5 * (near + far), normal, cell.region)
     stay = float(rng.uniform(0.5, 3.0))
     first = [
         [float(v) for v in near - FACE_STEP * facing],
         [float(v) for v in near],
         [float(v) for v in far],
-        _edge_point(rng, far, cell.floor),
+        _edge_point(rng, far, cell.region),
     ]
     second = [
         [float(v) for v in far - FACE_STEP * facing],
         [float(v) for v in far],
         around,
         [float(v) for v in near],
-        _edge_point(rng, near, cell.floor),
+        _edge_point(rng, near, cell.region),
     ]
     acceleration = float(rng.uniform(1.5, 3.0))
     return (
@@ -450,4 +503,8 @@ def _swap(rng, ctx: Context, outside: bool) -> list[tuple[PersonConfig, dict]]:
             best = (score, pair)
         if score >= 0:
             break
+    if best[0] == -math.inf:
+        raise FloorMismatchError(
+            f"shadow_swap: no pair of {MAX_ATTEMPTS} draws keeps off the walls"
+        )
     return [(config, draws) for config, draws, _ in best[1]]

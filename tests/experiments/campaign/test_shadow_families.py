@@ -1,7 +1,9 @@
 """Tests of the laser-shadow finder (experiments.campaign.shadows) and the campaign's shadow
-families (experiments.campaign.shadow_families): the finder against the simulated scanners'
-own ray caster (systems.world.laser_raycast), and each family's people hidden, leg by leg as
-the simulated people place them, where the family says.
+families (experiments.campaign.shadow_families): the finder's coverage test
+(systems.occlusion.coverage.visible_points on ray-cast backgrounds) against the simulated
+scanners' own ray caster (systems.world.laser_raycast), each family's people hidden, leg by leg
+as the simulated people place them, where the family says, and every family on a floor with
+walls.
 """
 
 import math
@@ -26,43 +28,84 @@ from experiments.campaign.shadow_families import (
     LATEST_HIDING,
     MIN_WALK_HIDDEN,
     SHADOW_FAMILIES,
+    FloorMismatchError,
 )
+from ssm_diagram.coverage import scanner_backgrounds
+from ssm_diagram.models import obstacle_polygons
 from ssm_diagram.scenario import load_scenario
+from systems.occlusion.floor import Floor
 from systems.world.laser_raycast import cast_rays
 from systems.world.people import People
 
 SEEDS = range(4)
 DURATION = 20.0
 CELL = load_scenario(None).tracker
-SCANNERS = sh.tracker_scanners(CELL)
-OBSTACLES = sh.cell_obstacles()
-POLYGONS = [o.as_array() for o in OBSTACLES]
+VIEWS = scanner_backgrounds(CELL)
+POLYGONS = obstacle_polygons()
+BEAM_STEP = math.radians(0.5)  # rad, the random scenes' beam spacing
+# A floor walled east and west, just beyond the columns: open toward the conveyor and the far
+# side. The families whose people come in from the east or west cannot keep off its walls.
+WALLED = Floor(
+    vertices=[[-3.05, -1.25], [3.05, -1.25], [3.05, 4.5], [-3.05, 4.5]],
+    edges=["entrance", "wall", "entrance", "wall"],
+)
+WALLED_UNFIT = {"passing_by", "pass_then_turn", "column_shadow", "shadow_from_outside"}
 
 
-def _bearing_in_view(point, scanner: sh.Scanner2D) -> float:
-    """The point's bearing in the scanner frame, wrapped to (-pi, pi]."""
-    d = np.asarray(point) - (scanner.x, scanner.y)
-    return math.remainder(math.atan2(d[1], d[0]) - scanner.yaw, 2 * math.pi)
+def _column(sign: float) -> int:
+    """The index of column B (sign +1, at x = 2.5 m) or A (-1) among the cell's obstacles."""
+    return next(k for k, p in enumerate(POLYGONS) if np.allclose(p.mean(axis=0), [sign * 2.5, 0.0]))
 
 
-def _seen_by_ray(point, scanner: sh.Scanner2D, polygons) -> bool | None:
-    """Whether the simulated scanners' ray caster sees the point from the scanner along the
-    exact ray to it; None where the answer sits on a boundary (a grazing ray, the edge of the
-    field of view)."""
-    d = np.asarray(point, float) - (scanner.x, scanner.y)
+def _seen_by_ray(point, scanner, polygons) -> bool | None:
+    """Whether the simulated scanners' ray caster sees the point from the scanner (x, y, yaw,
+    field of view, range) along the exact ray to it; None where the answer sits on a boundary
+    (a grazing ray, the edge of the field of view or of the range)."""
+    x, y, yaw, fov, reach = scanner
+    d = np.asarray(point, float) - (x, y)
     distance = float(np.hypot(*d))
-    bearing = _bearing_in_view(point, scanner)
-    edges = (scanner.angle_min - bearing, bearing - scanner.angle_max)
-    if min(abs(e) for e in edges) < 1e-6 or abs(distance - scanner.max_range) < 1e-6:
+    bearing = math.remainder(math.atan2(d[1], d[0]) - yaw, 2 * math.pi)
+    if distance < 1e-6 or abs(distance - reach) < 1e-6:
         return None
-    if distance < 1e-6:  # at the scanner itself
-        return None
-    if max(edges) > 0 or distance > scanner.max_range:
+    if fov >= 2 * math.pi:
+        # A full circle's first and last beams face each other across bearing pi, a beam
+        # apart: the coverage test takes that gap for the edge of the field of view.
+        if bearing > math.pi - BEAM_STEP - 1e-6 or bearing < -math.pi + 1e-6:
+            return None
+    else:
+        if abs(abs(bearing) - fov / 2) < 1e-6:
+            return None
+        if abs(bearing) > fov / 2:
+            return False
+    if distance > reach:
         return False
-    hit = cast_rays([scanner.x, scanner.y], [math.atan2(d[1], d[0])], [], polygons, 1e6)[0]
+    hit = cast_rays([x, y], [math.atan2(d[1], d[0])], [], polygons, 1e6)[0]
     if abs(hit - distance) < 1e-6:
         return None
     return bool(hit > distance)
+
+
+def _seen_clearly(point, scanner, polygons) -> bool | None:
+    """_seen_by_ray's answer where it is the same for the point turned about the scanner by
+    up to 1.5 beams either way (away from a shadow's edge, which a scan resolves only to a
+    beam); None elsewhere."""
+    x, y = scanner[:2]
+    d = np.asarray(point, float) - (x, y)
+    answers = set()
+    for turn in (-1.5 * BEAM_STEP, 0.0, 1.5 * BEAM_STEP):
+        c, s = math.cos(turn), math.sin(turn)
+        turned = (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1])
+        answers.add(_seen_by_ray(turned, scanner, polygons))
+    return answers.pop() if len(answers) == 1 else None
+
+
+def _view(scanner, polygons):
+    """The scanner's (origin, increasing bearings, background ranges, max range), its beams
+    BEAM_STEP apart ray-cast by the simulated scanners' ray caster."""
+    x, y, yaw, fov, reach = scanner
+    count = round(fov / BEAM_STEP) + (0 if fov >= 2 * math.pi else 1)
+    angles = yaw - fov / 2 + BEAM_STEP * np.arange(count)
+    return np.array([x, y]), angles, cast_rays([x, y], angles, [], polygons, reach), reach
 
 
 def _legs_unseen(people: People, t: float) -> bool:
@@ -87,32 +130,40 @@ def _times(intervals) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ the finder
 def test_the_cell_has_a_wedge_behind_each_column():
-    shadows = sh.find_shadows(SCANNERS, OBSTACLES, LASER_PROTECTED_REGION)
+    shadows = sh.find_shadows(VIEWS, POLYGONS, LASER_PROTECTED_REGION)
     by_obstacle = {}
     for shadow in shadows:  # largest first: each obstacle's main shadow
         by_obstacle.setdefault(shadow.obstacle, shadow)
-    for name, sign in (("column_b", 1.0), ("column_a", -1.0)):
-        wedge = by_obstacle[name]
+    for sign in (1.0, -1.0):
+        wedge = by_obstacle[_column(sign)]
         assert wedge.reaches_edge and wedge.area > 0.5
         # Behind the column, away from the scanner that faces it; the spot the trials found.
         assert np.all(sign * wedge.points[:, 0] > 2.35)
         spot = np.array([[sign * 2.85, -0.03]])
-        assert sh.hidden(spot, SCANNERS, OBSTACLES)[0]
+        assert sh.hidden(spot, VIEWS)[0]
         assert np.min(np.hypot(*(wedge.points - spot).T)) < wedge.spacing
         assert set(map(tuple, wedge.boundary)) <= set(map(tuple, wedge.points))
     # Every sample of every shadow is hidden; out in the open the scanners see.
     for shadow in shadows:
-        assert sh.hidden(shadow.points, SCANNERS, OBSTACLES).all()
-    assert not sh.hidden([[0.0, 1.0], [2.85, 0.6], [-2.85, 0.6]], SCANNERS, OBSTACLES).any()
+        assert sh.hidden(shadow.points, VIEWS).all()
+    assert not sh.hidden([[0.0, 1.0], [2.85, 0.6], [-2.85, 0.6]], VIEWS).any()
 
 
 def test_clearance_keeps_discs_that_fit():
-    thin = sh.find_shadows(SCANNERS, OBSTACLES, LASER_PROTECTED_REGION, clearance=0.06)
+    thin = sh.find_shadows(VIEWS, POLYGONS, LASER_PROTECTED_REGION, clearance=0.06)
     for shadow in thin:
-        assert sh.hidden_discs(shadow.points, 0.06, SCANNERS, OBSTACLES).all()
+        assert sh.hidden_discs(shadow.points, 0.06, VIEWS, POLYGONS).all()
     assert sum(s.area for s in thin) < sum(
-        s.area for s in sh.find_shadows(SCANNERS, OBSTACLES, LASER_PROTECTED_REGION)
+        s.area for s in sh.find_shadows(VIEWS, POLYGONS, LASER_PROTECTED_REGION)
     )
+
+
+def test_a_floor_keeps_the_shadows_inside_it():
+    inside = sh.find_shadows(VIEWS, POLYGONS, LASER_PROTECTED_REGION, floor=WALLED.polygon())
+    assert inside
+    for shadow in inside:
+        assert np.all(np.abs(shadow.points[:, 0]) <= 3.05 + 1e-9)
+        assert np.all(shadow.points[:, 1] >= -1.25 - 1e-9)
 
 
 boxes = st.lists(
@@ -139,34 +190,29 @@ scanners = st.lists(
 
 
 def _scene(box_draws, scanner_draws):
-    obstacles = tuple(
-        sh.Obstacle(
-            f"box_{k}",
-            ((x - w, y - h), (x + w, y - h), (x + w, y + h), (x - w, y + h)),
-        )
-        for k, (x, y, w, h) in enumerate(box_draws)
-    )
-    scanners_2d = tuple(
-        sh.Scanner2D(f"s{k}", x, y, yaw, -math.radians(fov) / 2, math.radians(fov) / 2, reach)
-        for k, (x, y, yaw, fov, reach) in enumerate(scanner_draws)
-    )
+    """(obstacle polygons, scanners (x, y, yaw, field of view, range), their views)."""
+    polygons = [
+        np.array([(x - w, y - h), (x + w, y - h), (x + w, y + h), (x - w, y + h)])
+        for x, y, w, h in box_draws
+    ]
+    placed = [(x, y, yaw, math.radians(fov), reach) for x, y, yaw, fov, reach in scanner_draws]
     # A scanner inside an obstacle sees nothing at all: keep them outside.
-    points = np.array([[s.x, s.y] for s in scanners_2d])
-    inside = sh.inside_obstacles(points, obstacles)
-    return obstacles, tuple(s for s, i in zip(scanners_2d, inside, strict=True) if not i)
+    points = np.array([s[:2] for s in placed])
+    inside = sh.inside_obstacles(points, polygons)
+    placed = [s for s, i in zip(placed, inside, strict=True) if not i]
+    return polygons, placed, [_view(s, polygons) for s in placed]
 
 
 @settings(max_examples=60, deadline=None)
 @given(boxes, scanners, st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), max_size=40))
 def test_hidden_agrees_with_the_scanners_ray_caster(box_draws, scanner_draws, points):
-    obstacles, scanners_2d = _scene(box_draws, scanner_draws)
-    polygons = [o.as_array() for o in obstacles]
+    polygons, placed, views = _scene(box_draws, scanner_draws)
     points = np.array(points, float).reshape(-1, 2)
-    hidden = sh.hidden(points, scanners_2d, obstacles)
+    hidden = sh.hidden(points, views)
     for point, claimed in zip(points, hidden, strict=True):
-        seen = [_seen_by_ray(point, s, polygons) for s in scanners_2d]
+        seen = [_seen_clearly(point, s, polygons) for s in placed]
         if claimed:
-            assert not any(seen), (point, seen)
+            assert True not in seen, (point, seen)
         elif None not in seen:
             assert any(seen), (point, seen)
 
@@ -174,21 +220,20 @@ def test_hidden_agrees_with_the_scanners_ray_caster(box_draws, scanner_draws, po
 @settings(max_examples=25, deadline=None)
 @given(boxes, scanners)
 def test_shadow_points_are_hidden_and_the_rest_is_seen(box_draws, scanner_draws):
-    obstacles, scanners_2d = _scene(box_draws, scanner_draws)
-    polygons = [o.as_array() for o in obstacles]
+    polygons, placed, views = _scene(box_draws, scanner_draws)
     region = (-3.0, 3.0, -3.0, 3.0)
-    found = sh.find_shadows(scanners_2d, obstacles, region, spacing=0.25)
+    found = sh.find_shadows(views, polygons, region, spacing=0.25)
     inside = np.concatenate([s.points for s in found] or [np.zeros((0, 2))])
     for point in inside:
-        assert not any(_seen_by_ray(point, s, polygons) for s in scanners_2d), point
+        assert True not in [_seen_clearly(point, s, polygons) for s in placed], point
     xs = np.arange(-3.0, 3.0 + 0.125, 0.25)
     grid = np.stack(np.meshgrid(xs, xs, indexing="ij"), axis=-1).reshape(-1, 2)
     in_shadow = {tuple(np.round(p, 9)) for p in inside}
-    free = ~sh.inside_obstacles(grid, obstacles)
+    free = ~sh.inside_obstacles(grid, polygons)
     for point in grid[free]:
         if tuple(np.round(point, 9)) in in_shadow:
             continue
-        seen = [_seen_by_ray(point, s, polygons) for s in scanners_2d]
+        seen = [_seen_clearly(point, s, polygons) for s in placed]
         assert None in seen or any(seen), point
 
 
@@ -256,3 +301,31 @@ def test_shadow_family_people_are_hidden_where_the_family_says(family):
             for person in people:
                 dash_to = np.array(person.waypoints[2])
                 assert abs(dash_to[0]) <= generated.draws["rail_half_length_m"] + 1e-9
+
+
+# ------------------------------------------------------------------------------ the floor
+@pytest.mark.parametrize("family", FAMILIES)
+def test_every_family_keeps_off_the_walls_of_the_floor(family):
+    """On a floor walled east and west every family's people cross no wall and enter after the
+    background; the families that come in from the east or west cannot, and say so."""
+    for seed in range(3):
+        if family in WALLED_UNFIT:
+            with pytest.raises(FloorMismatchError, match=family):
+                generate(seed, family=family, tracker="laser", floor=WALLED)
+            continue
+        generated = generate(seed, family=family, tracker="laser", floor=WALLED)
+        scenario = generated.scenario
+        assert scenario.floor == WALLED
+        scenario.validate()
+        for person in scenario.people:
+            assert not WALLED.crossing_segments(person.waypoints), (seed, person.waypoints)
+            assert person.start_time >= background_recorded(scenario.tracker)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_everyone_enters_after_the_background_is_recorded(family):
+    for seed in range(3):
+        for tracker in ("oracle", "laser"):
+            people = generate(seed, family=family, tracker=tracker).scenario.people
+            recorded = background_recorded(load_scenario(None).tracker)
+            assert all(p.start_time >= recorded for p in people), (seed, tracker)
