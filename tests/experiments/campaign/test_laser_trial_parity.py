@@ -19,12 +19,13 @@ from ssm_diagram.builder import make_ssm_diagram
 from systems import kernel_tools
 from tests.helpers.parity import assert_identical
 
-SEED = 3  # column_shadow: one person walks in from behind a column and is tracked
+SEED = 3
+FAMILY = "column_shadow"  # one person walks in from behind a column and is tracked
 DURATION = 4.5
 
 
 def _laser_trial() -> tuple[dict, dict]:
-    scenario = generate(SEED, duration=DURATION, tracker="laser").scenario
+    scenario = generate(SEED, duration=DURATION, tracker="laser", family=FAMILY).scenario
     scenario = apply_overrides(scenario, STRATEGIES["stop_only"])
     ssm = make_ssm_diagram(scenario)
     simulator = ssm.create_simulator(record=True)
