@@ -236,6 +236,14 @@ def trial_class(seed: int, outside_share: float = OUTSIDE_SHARE) -> tuple[str, b
     return _class_draws(np.random.default_rng(seed), outside_share)
 
 
+OPEN_CELL_REASON = "the campaign's open cell: its column shadows are part of what it tests"
+
+
+def open_cell(floor: Floor) -> Floor:
+    """`floor` with every edge an entrance (docs/occluded_space.md: open and closed cells)."""
+    return dc.replace(floor, edges=[], blind_area_reason=OPEN_CELL_REASON)
+
+
 def generate(
     seed: int,
     duration: float = 12.0,
@@ -252,7 +260,8 @@ def generate(
     laser pipeline, with tracker regions widened to the cell's 5 m edge). family: the family
     to draw from (default: drawn too). invalid: a test hook of the campaign's error path; the
     first person gets a negative speed, so the scenario's own validation refuses it here.
-    floor: the scenario's floor (default the embedded one, open on every side); no person's
+    floor: the scenario's floor (default the embedded cell's, with every edge an entrance: the
+    open cell, whose column shadows reach its edge, OPEN_CELL_REASON); no person's
     path crosses its walls or fences, and a family that cannot keep off them raises
     FloorMismatchError (a ValueError).
     """
@@ -275,8 +284,7 @@ def generate(
     noise = float(rng.uniform(0.0, MAX_TRACKER_NOISE)) if rng.random() < 0.5 else 0.0
     scenario = load_scenario(None)
     cell_tracker = scenario.tracker  # the cell's scanners, whatever tracker the trial uses
-    if floor is not None:
-        scenario.floor = floor
+    scenario.floor = floor if floor is not None else open_cell(scenario.floor)
     earliest = background_recorded(cell_tracker)  # the same people with either tracker
     ssm = scenario.ssm
     ssm.robot_margin_in_separation = margin_in_s
