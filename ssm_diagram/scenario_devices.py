@@ -14,6 +14,7 @@ A device is chosen per device by YAML tag, as in Drake's hardware_sim:
 
 import dataclasses as dc
 import functools
+import math
 from pathlib import Path
 import typing
 
@@ -35,6 +36,7 @@ from systems.config_checks import (
     non_negative,
     one_of,
     positive,
+    shape,
 )
 from systems.geometry2d import Pose2d
 from systems.occlusion.types import OcclusionParams
@@ -502,6 +504,11 @@ class LaserTracker:
     occlusion_latency: float = 0.0
     # The detector's tick (s); 0 means the tracker's tick.
     occlusion_period: float = 0.0
+    # With simulated scans, how far a scanner's registration (X_RT * X_TS) may be from its
+    # mount pose (m, and rad of yaw) before it is refused ("error") or only warned about
+    # ("warn"): the occluded-space reasoning trusts the registration (docs/occluded_space.md).
+    registration_tolerance: list[float] = dc.field(default_factory=lambda: [0.05, 0.035])
+    registration_check: str = "error"
 
     @property
     def max_objects(self) -> int:
@@ -510,6 +517,9 @@ class LaserTracker:
 
     CHECKS: typing.ClassVar[Checks] = (
         non_negative("record_background_at", "occlusion_latency", "occlusion_period"),
+        shape("registration_tolerance", dims=(2,)),
+        non_negative("registration_tolerance"),
+        one_of("registration_check", choices=("error", "warn")),
     )
 
     def validate(self, where: str = "tracker") -> None:
@@ -549,6 +559,14 @@ class LaserTracker:
                     "keyed by the names of scanners",
                     value=sorted(self.scans.expect),
                     why=f"no scanner {name!r}",
+                )
+        if isinstance(self.scans, SimScans) and self.registration_check == "error":
+            for name, off in self.registration_errors().items():
+                v.fail(
+                    f"registration.{name}",
+                    f"within {self.registration_tolerance} (m, rad) of the scanner's mount pose",
+                    value=[round(off[0], 3), round(off[1], 3)],
+                    why="off by (m, rad); set registration_check: warn to run anyway",
                 )
         v.include("tracker")
         v.include("scans")
@@ -604,6 +622,20 @@ class LaserTracker:
     def X_RS(self, name: str) -> Pose2d:
         """Where the tracker believes scanner `name` is, in the robot frame."""
         return self.tracker_to_robot.compose(self.registration[name])
+
+    def registration_errors(self) -> dict[str, tuple[float, float]]:
+        """name -> (distance (m), yaw difference (rad)) of each scanner whose registration is
+        farther from its mount pose than registration_tolerance."""
+        out = {}
+        for name in self.scanner_names():
+            if name not in self.scanners or name not in self.registration:
+                continue
+            mount, belief = self.scanners[name], self.X_RS(name)
+            distance = math.hypot(belief.x - mount.mount_x, belief.y - mount.mount_y)
+            yaw = abs(math.remainder(belief.yaw - mount.mount_yaw, 2 * math.pi))
+            if distance > self.registration_tolerance[0] or yaw > self.registration_tolerance[1]:
+                out[name] = (distance, yaw)
+        return out
 
 
 Tracker = OracleTracker | LaserTracker

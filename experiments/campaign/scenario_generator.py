@@ -237,6 +237,9 @@ def trial_class(seed: int, outside_share: float = OUTSIDE_SHARE) -> tuple[str, b
 
 
 OPEN_CELL_REASON = "the campaign's open cell: its column shadows are part of what it tests"
+# The families whose people reach the columns' shadows from beyond the columns: they run in the
+# open cell, where those shadows reach the floor's edge (docs/campaign.md).
+OPEN_CELL_FAMILIES = ("column_shadow", *SHADOW_FAMILIES)
 
 
 def open_cell(floor: Floor) -> Floor:
@@ -260,8 +263,9 @@ def generate(
     laser pipeline, with tracker regions widened to the cell's 5 m edge). family: the family
     to draw from (default: drawn too). invalid: a test hook of the campaign's error path; the
     first person gets a negative speed, so the scenario's own validation refuses it here.
-    floor: the scenario's floor (default the embedded cell's, with every edge an entrance: the
-    open cell, whose column shadows reach its edge, OPEN_CELL_REASON); no person's
+    floor: the scenario's floor (default the embedded cell's, walled behind the columns, or
+    for OPEN_CELL_FAMILIES, whose people come into the columns' shadows from beyond them, that
+    floor with every edge an entrance, `open_cell`); no person's
     path crosses its walls or fences, and a family that cannot keep off them raises
     FloorMismatchError (a ValueError).
     """
@@ -284,7 +288,10 @@ def generate(
     noise = float(rng.uniform(0.0, MAX_TRACKER_NOISE)) if rng.random() < 0.5 else 0.0
     scenario = load_scenario(None)
     cell_tracker = scenario.tracker  # the cell's scanners, whatever tracker the trial uses
-    scenario.floor = floor if floor is not None else open_cell(scenario.floor)
+    if floor is not None:
+        scenario.floor = floor
+    elif family in OPEN_CELL_FAMILIES:
+        scenario.floor = open_cell(scenario.floor)
     earliest = background_recorded(cell_tracker)  # the same people with either tracker
     ssm = scenario.ssm
     ssm.robot_margin_in_separation = margin_in_s

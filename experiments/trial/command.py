@@ -457,6 +457,13 @@ def summary_lines(s: dict) -> list[str]:
             f"{'n/a' if kept is None else f'{kept:.1%}'}, idle "
             f"{'n/a' if idle is None else f'{idle:.1%}'}"
         )
+    if s.get("occlusion_region_m2") is not None:
+        blind = s["blind_area_m2"]
+        lines.append(
+            f"  occlusion matters on {s['occlusion_region_m2']:.2f} m² of floor (within S = "
+            f"{s['occlusion_reach_m']:.2f} m of the robot's travel); seen by no scanner: "
+            f"{blind:.2f} m²" + (f" ({s['blind_parts']})" if blind else "")
+        )
     for event in s["events"]:
         if event["stop_held_over"]:
             stop = f"stop held over since {_fmt(event['t_stop_held_since_s'])} s"
@@ -471,13 +478,6 @@ def summary_lines(s: dict) -> list[str]:
                 event["min_distance_while_moving_m"], event["min_distance_m"], contact
             )
             + f": {event['verdict']}{note}"
-        )
-    if s.get("occlusion_region_m2") is not None:
-        blind = s["blind_area_m2"]
-        lines.append(
-            f"  occlusion matters on {s['occlusion_region_m2']:.2f} m² of floor (within S = "
-            f"{s['occlusion_reach_m']:.2f} m of the robot's travel); seen by no scanner: "
-            f"{blind:.2f} m²" + (f" ({s['blind_parts']})" if blind else "")
         )
     for warning in s.get("warnings", []):
         lines.append(f"  WARNING: {warning}")

@@ -9,7 +9,7 @@ from systems.occlusion.coverage import CellCoverage, cell_coverage, derived_poly
 from systems.occlusion.detector import OcclusionDetector
 from systems.occlusion.floor import EDGE_KINDS, ENTRANCE, FENCE, WALL, Floor, FloorGrid
 from systems.occlusion.hidden import HiddenSpace
-from systems.occlusion.planar.polygon import cross2
+from systems.occlusion.planar.polygon import cross2, point_segment_distance, points_in_polygon
 from systems.occlusion.rings import OcclusionCache
 from systems.occlusion.types import OcclusionParams, ScannerView
 
@@ -30,5 +30,7 @@ __all__ = [
     "compute_occlusion",
     "cross2",
     "derived_polygon",
+    "point_segment_distance",
+    "points_in_polygon",
     "visible_points",
 ]

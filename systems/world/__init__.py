@@ -11,7 +11,7 @@ from systems.world.laser_raycast import (
 )
 from systems.world.laser_scanner import LaserScanner, scan_rng, simulate_scan
 from systems.world.laser_scanner_params import LaserScannerParams, beam_angles
-from systems.world.people import PathTrajectory, People, PersonConfig
+from systems.world.people import PathTrajectory, People, PersonConfig, leg_positions
 
 __all__ = [
     "LaserScanner",
@@ -23,6 +23,7 @@ __all__ = [
     "benchmark_raycast",
     "cast_rays",
     "cast_rays_static",
+    "leg_positions",
     "pack_polygons",
     "prepare_static_scene",
     "scan_rng",

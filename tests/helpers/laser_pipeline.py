@@ -3,6 +3,7 @@
 from ssm_diagram.links import DelayLines
 from ssm_diagram.sim_devices import add_sim_scanners
 from ssm_diagram.ssm_core import add_laser_tracker
+from systems.occlusion.floor import Floor
 
 
 def add_laser_pipeline(builder, config, legs, resolution: float = 0.004):
@@ -14,7 +15,11 @@ def add_laser_pipeline(builder, config, legs, resolution: float = 0.004):
     """
     links = DelayLines(builder, resolution)
     scans = add_sim_scanners(builder, config, legs, links)
-    tracker, detector, ports = add_laser_tracker(builder, config, scans, links)
+    # Without a robot there is no derived protected polygon: the whole open floor stands in.
+    polygon = config.occlusion.protected_polygon or Floor().polygon().tolist()
+    tracker, detector, ports = add_laser_tracker(
+        builder, config, scans, links, protected_polygon=polygon
+    )
     laser = {"tracker": tracker, "scans": scans, **ports}
     if detector is not None:
         laser["occlusion_detector"] = detector

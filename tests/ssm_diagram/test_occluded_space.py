@@ -54,7 +54,7 @@ def test_the_derived_polygon_takes_in_the_column_shadows_and_the_blind_area_is_r
     opened = make_ssm_diagram(load_scenario("static_iso13855", "{floor: {edges: []}}")).coverage
     assert opened.blind_area_m2 == pytest.approx(coverage.blind_area_m2)  # S ends at 3.15 m
     blind = coverage.cells.blind_points()
-    assert np.all(np.abs(blind[:, 0]) > 2.6) and np.all(np.abs(blind[:, 1]) < 0.3)
+    assert np.all(np.abs(blind[:, 0]) > 2.45) and np.all(np.abs(blind[:, 1]) < 0.3)
     assert any("seen by no scanner" in w for w in ssm.warnings())
 
 

@@ -19,8 +19,8 @@ from ssm_diagram.builder import make_ssm_diagram
 from systems import kernel_tools
 from tests.helpers.parity import assert_identical
 
-SEED = 3
-FAMILY = "column_shadow"  # one person walks in from behind a column and is tracked
+SEED = 0
+FAMILY = "crossing"  # a person crosses the cell in view; the robot stops and resumes
 DURATION = 4.5
 
 

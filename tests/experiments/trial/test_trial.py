@@ -250,7 +250,8 @@ def test_the_console_and_the_plot_lead_with_the_min_distance_while_moving(laser_
         f"  min distance while moving {moving:.3f} m vs contact threshold 1.150 m; "
         f"overall min distance (robot at rest) {overall:.3f} m"
     )
-    for event, line in zip(summary["events"], lines[-4:], strict=True):
+    events = [line for line in lines if line.startswith("  event ")]
+    for event, line in zip(summary["events"], events, strict=True):
         assert line.startswith(f"  event {event['number']}: crossed S at ")
         assert (
             f"min distance while moving {event['min_distance_while_moving_m']:.3f} m vs contact "
@@ -281,28 +282,22 @@ def test_overall_min_distance_is_not_called_at_rest_when_it_was_reached_moving()
 MOVED_SCANNER = "{tracker: !LaserTracker {scanners: {a: {mount_x: -1.5}}}}"
 
 
-def test_a_scanner_moved_without_its_registration_is_inconclusive(tmp_path, capsys):
+def test_a_scanner_moved_without_its_registration_is_refused(tmp_path, capsys):
+    """The occluded-space reasoning trusts the registration: a simulated scanner 1 m from where
+    the tracker believes it is, is a configuration error; with registration_check: warn the
+    trial runs, and the robot never moves within the contact threshold."""
+    code = trial.main(["--no-recording", "--duration", "8", "--out", str(tmp_path), "--set",
+                       MOVED_SCANNER])  # fmt: skip
+    assert code == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "registration.a must be within" in error[0], error
+    warned = MOVED_SCANNER.replace("{scanners:", "{registration_check: warn, scanners:")
     code = trial.main(
-        ["--no-recording", "--duration", "8", "--out", str(tmp_path), "--set", MOVED_SCANNER]
+        ["--no-recording", "--duration", "8", "--out", str(tmp_path), "--set", warned]
     )
-    assert code == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["verdict"] == "inconclusive"
-    assert summary["stop_issued_fraction"] == 1.0
-    assert summary["verdict_reasons"] == [
-        "the robot never moved while a person was within S",
-        "a stop was issued in 100.0% of the samples (more than max_stop_issued_fraction 90%)",
-        "the robot completed no task cycle",
-    ]
-    assert summary["min_distance_while_moving_m"] is None
-    assert summary["productivity"]["throughput_kept"] is None
-    assert summary["productivity"]["mean_cycle_time_s"] is None
-    assert {"OCCLUSION", "SEPARATION"} <= set(summary["stop_reasons"])
+    assert summary["verdict"] in ("pass", "inconclusive")
     assert summary["verdict_detail"]["n_violation_samples"] == 0
-    printed = capsys.readouterr().out.splitlines()
-    assert "verdict INCONCLUSIVE" in printed[0]
-    for reason in summary["verdict_reasons"]:
-        assert f"  inconclusive: {reason}" in printed
 
 
 OUTPUTS_DOC = Path(__file__).resolve().parents[3] / "docs" / "outputs.md"

@@ -102,16 +102,18 @@ def test_short_simulation_publishes(meshcat):
 
 def test_a_page_opened_mid_run_is_sent_the_tracking_display():
     """A page that connects mid-run is sent the laser display as it is then: the leg clusters
-    and the track circle of a mannequin that entered after the background was recorded, at its
-    place, and the occlusion regions (read with the browser check's websocket client)."""
+    and the track circle of a mannequin carried in through the north entrance after the
+    background was recorded, at its place, and the occlusion regions: its own shadow, which
+    the hidden set holds because it came in (read with the browser check's websocket
+    client)."""
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
     mannequin = (
         "{people: [{id: 1, kind: mannequin, start_time: 0.5, "
-        "waypoints: [[0.0, 2.5], [0.0, 2.5]], speeds: [0.5], dwells: [0.0]}]}"
+        "waypoints: [[0.0, 4.6], [0.0, 2.5]], speeds: [1.5], dwells: [0.0]}]}"
     )
     ssm = make_ssm_diagram(cli.scenario_arg("static_iso13855", mannequin), meshcat)
     simulator = ssm.create_simulator(record=True)
-    simulator.AdvanceTo(2.0)
+    simulator.AdvanceTo(3.0)
     meshcat.Flush()
     _, scene = replayed_scene(meshcat.web_url())
     legs = [p for p in scene if re.fullmatch(f"{ROOT}/legs/[0-9]+", p) and shown(scene, p)]

@@ -1,7 +1,6 @@
 """Occlusion detection (Appendix A) wired into the SSM diagram, end to end.
 
-The cell's default protected polygon has no static blind spot; the
-hidden_approach geometry really hides the walker (ray casting); the laser
+The hidden_approach geometry really hides the walker (ray casting); the laser
 pipeline feeds the detector; the occlusion-aware SSM stops the robot before
 the hidden walker is within the contact threshold and the unaware one does
 not; and the Meshcat display draws Fig. 4's regions. Trials here are 8
@@ -19,7 +18,7 @@ from experiments.trial import command as trial
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import load_scenario
-from ssm_diagram.scenario_devices import CELL_OCCLUSION_BOX, LaserTracker
+from ssm_diagram.scenario_devices import LaserTracker
 from ssm_diagram.timing import timing_budget, tracker_stages
 from systems.display.occlusion import (
     ROOT,
@@ -78,49 +77,6 @@ def recorded_background(config: LaserTracker, first_scan: int) -> dict:
     return {name: memory.backgrounds[name].ranges.copy() for name in config.scanners}
 
 
-# --- The cell's protected polygon -----------------------------------------------------------
-
-
-def test_default_cell_polygon_has_no_static_blind_spot():
-    config = LaserTracker()
-    assert config.occlusion.enabled
-    poly = config.occlusion.polygon()
-    x0, x1, y0, y1 = CELL_OCCLUSION_BOX
-    assert (poly.min(axis=0) == [x0, y0]).all() and (poly.max(axis=0) == [x1, y1]).all()
-    exact = views(config, exact_ranges(config))
-    result = compute_occlusion(exact, exact, config.occlusion)
-    assert result.ok and result.static == [] and result.dynamic == []
-    # The same with recorded, noisy backgrounds, and noisy current scans against them.
-    for first in (0, 100, 200):
-        background = views(config, recorded_background(config, first))
-        result = compute_occlusion(background, background, config.occlusion)
-        assert result.ok and result.static == [], first
-        for k in range(first + 50, first + 60):
-            current = views(
-                config,
-                {
-                    n: simulate_scan(p, NO_CIRCLES, OBSTACLES, scan_rng(p.seed, k))
-                    for n, p in config.scanners.items()
-                },
-            )
-            result = compute_occlusion(current, background, config.occlusion)
-            assert result.ok and result.static == [] and result.dynamic == [], k
-    # Why the polygon stops short of the column faces (x = ±2.35): there, a recorded
-    # background leaves small static slivers in front of each face.
-    at_faces = OcclusionParams(
-        protected_polygon=[[-2.35, -1.25], [2.35, -1.25], [2.35, 3.5], [-2.35, 3.5]]
-    )
-    background = views(config, recorded_background(config, 0))
-    slivers = compute_occlusion(background, background, at_faces).static
-    assert len(slivers) == 2
-    for sliver in slivers:
-        assert np.all(np.abs(sliver[:, 0]) > 2.3) and abs(polygon_area(sliver)) < 0.005
-    # The check can fail: extended beyond the columns, their shadows are static blind spots.
-    wide = OcclusionParams(protected_polygon=[[-3.5, -1.25], [3.5, -1.25], [3.5, 3.5], [-3.5, 3.5]])
-    result = compute_occlusion(exact, exact, wide)
-    assert len(result.static) == 2 and result.dynamic == []
-
-
 # --- The hidden_approach geometry -----------------------------------------------------------
 
 
@@ -129,12 +85,14 @@ def test_hidden_walker_is_never_seen_and_stays_in_column_b_static_shadow():
     config = scenario.tracker
     (walker,) = scenario.people
     people = People([walker])
+    ssm = make_ssm_diagram(scenario)
+    occlusion = OcclusionParams(protected_polygon=ssm.coverage.protected_polygon)
     exact = views(config, exact_ranges(config))
-    shadows = compute_occlusion(exact, exact, config.occlusion).static
+    shadows = compute_occlusion(exact, exact, occlusion).static
     assert len(shadows) == 2
     column_b = next(s for s in shadows if s[:, 0].mean() > 0)
     empty = exact_ranges(config)
-    protected = config.occlusion.polygon()
+    protected = occlusion.polygon()
     legs_inside = 0
     times = np.arange(walker.start_time, walker.start_time + 4.0, 0.01)
     for t in times:
@@ -151,14 +109,14 @@ def test_hidden_walker_is_never_seen_and_stays_in_column_b_static_shadow():
         inside = points_in_polygon(np.ascontiguousarray(legs[:, :2]), protected)
         assert np.all(points_in_polygon(legs[inside, :2], column_b)), t
         legs_inside += int(np.count_nonzero(inside))
-    assert legs_inside > 400  # the walker does enter the protected area (x < 3.5)
+    assert legs_inside > 300  # the walker does enter the protected area (the floor, x < 3.05)
     # It ends within the contact threshold of the base circle at rail_max.
     end = people.people_at(times[-1])[0, 2:4]
     contact = scenario.ssm.human_margin + scenario.ssm.robot_margin
     assert np.hypot(*(end - [scenario.interface.rail_max, 0.0])) < contact
-    # And the extended regions leave the coverage and timing budget without warnings.
-    ssm = make_ssm_diagram(scenario)
-    assert ssm.warnings() == []
+    # The blind area (the columns' open shadows) is the one warning, and the scenario says why.
+    (warning,) = ssm.warnings()
+    assert "seen by no scanner" in warning and "(accepted: " in warning
 
 
 # --- The diagram ----------------------------------------------------------------------------
