@@ -120,6 +120,12 @@ def occlusion_coverage(scenario: Scenario, kinematics: RobotKinematics) -> Occlu
     else:
         polygon = derived_polygon(scenario.floor, swept, reach).tolist()
     notes = []
+    if isinstance(config, LaserTracker) and isinstance(config.scans, SimScans):
+        for name, (distance, yaw) in config.registration_errors().items():
+            notes.append(
+                f"scanner {name}'s registration is {distance:.3f} m and {yaw:.3f} rad from its "
+                "mount pose: the occluded-space reasoning trusts the registration"
+            )
     if isinstance(config, LaserTracker):
         problems = []
         if given and config.occlusion.enabled:

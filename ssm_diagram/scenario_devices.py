@@ -560,7 +560,8 @@ class LaserTracker:
                     value=sorted(self.scans.expect),
                     why=f"no scanner {name!r}",
                 )
-        if isinstance(self.scans, SimScans) and self.registration_check == "error":
+        checkable = v.ok("registration_tolerance", "registration_check", "registration")
+        if checkable and isinstance(self.scans, SimScans) and self.registration_check == "error":
             for name, off in self.registration_errors().items():
                 v.fail(
                     f"registration.{name}",

@@ -164,11 +164,16 @@ def test_synthetic_tube_calibration_end_to_end():
     assert len(result.residuals) == 4 and max(result.residuals) < 0.01
 
 
+# Appended to a calibration snippet (indented under its tracker: key).
+WARN_ONLY = "  registration_check: warn\n"
+
+
 def test_yaml_snippet_round_trips_through_the_scenario_loader():
     X_TA, X_TB = Pose2d(-2.5, 0.35, 0.0), Pose2d(2.5, 0.3, 3.1)
     X_RT = Pose2d(0.1, -0.2, 4.0)
     text = calibration_yaml(scanners={"a": X_TA, "b": X_TB}, tracker_to_robot=X_RT)
-    scenario = load_scenario("static_iso13855", text)
+    # These poses are made up, far from the simulated mounts: the check only warns.
+    scenario = load_scenario("static_iso13855", text + WARN_ONLY)
     tracker = scenario.tracker
     for name, X in (("a", X_TA), ("b", X_TB)):
         got = tracker.registration[name]
@@ -180,7 +185,9 @@ def test_yaml_snippet_round_trips_through_the_scenario_loader():
     default = load_scenario("static_iso13855").tracker
     assert tracker.scanners == default.scanners and tracker.tracker == default.tracker
     # The robot calibration alone leaves the scanner registration as it was.
-    only_robot = load_scenario("static_iso13855", calibration_yaml(tracker_to_robot=X_RT))
+    only_robot = load_scenario(
+        "static_iso13855", calibration_yaml(tracker_to_robot=X_RT) + WARN_ONLY
+    )
     assert only_robot.tracker.registration == default.registration
 
 
@@ -188,7 +195,8 @@ def test_yaml_snippet_round_trips_through_the_scenario_loader():
 def test_main_writes_yaml_and_json(tmp_path, capsys, command):
     assert calibrate.main([command, "--out", str(tmp_path), "--frames", "20"]) == 0
     stem = f"calibration_{command}"
-    scenario = load_scenario("static_iso13855", (tmp_path / f"{stem}.yaml").read_text())
+    # The calibration's built-in cell is not static_iso13855's: its poses only warn there.
+    scenario = load_scenario("static_iso13855", (tmp_path / f"{stem}.yaml").read_text() + WARN_ONLY)
     report = json.loads((tmp_path / f"{stem}.json").read_text())
     assert set(scenario.tracker.registration) == {"a", "b"}
     assert "error" in report

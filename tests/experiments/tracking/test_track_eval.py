@@ -149,7 +149,8 @@ def test_json_has_the_keys(short_run):
 def test_a_miscalibrated_tracker_scores_badly():
     # The tracker believes R is 0.3 m off W: every estimate is 0.3 m off the truth.
     scenario = load_scenario(
-        "track_walker_crossing", "{tracker: !LaserTracker {tracker_to_robot: {x: 0.3}}}"
+        "track_walker_crossing",
+        "{tracker: !LaserTracker {tracker_to_robot: {x: 0.3}, registration_check: warn}}",
     )
     result = evaluate(scenario, duration=3.0)
     assert result["motp"] == pytest.approx(0.3, abs=0.03)
