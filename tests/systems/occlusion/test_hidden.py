@@ -13,6 +13,7 @@ import pytest
 from systems.occlusion.floor import ENTRANCE, WALL, Floor, FloorGrid
 from systems.occlusion.hidden import HiddenSpace, ScannerCells, dilation_footprint
 from systems.occlusion.planar.polygon import clip_by_convex, polygon_area
+from systems.world.laser_raycast import cast_rays
 from tests.helpers.occlusion_views import BEAMS, cast
 
 DT = 1.0 / 37.5
@@ -31,8 +32,10 @@ def space(edges, scanners=ORIGIN_SCANNER, box=BOX, speed=SPEED):
     return HiddenSpace(floor, views, speed)
 
 
-def scans(hidden, scanners, circles):
-    return [cast(origin, yaw + BEAMS, circles, max_range=20.0) for origin, yaw in scanners]
+def scans(scanners, circles):
+    """The scans of a scene of circles, by the simulated scanners' ray caster."""
+    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    return [cast_rays(origin, yaw + BEAMS, circles, [], 20.0) for origin, yaw in scanners]
 
 
 def test_footprint_covers_every_motion_of_the_reach_from_anywhere_in_a_cell():
@@ -166,7 +169,7 @@ walk = st.tuples(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     people=st.lists(walk, min_size=1, max_size=3),
     columns=st.lists(
@@ -210,8 +213,8 @@ def test_hidden_set_always_holds_every_person_of_a_random_scene(people, columns,
                 leg = state[k] + side * np.array([-math.sin(heading[k]), math.cos(heading[k])])
                 legs.append(leg)
                 circles.append((leg[0], leg[1], LEG))
-        occupied = hidden.update(scans(hidden, scanners, circles), DT)
-        empty.update(scans(empty, scanners, columns), DT)
+        occupied = hidden.update(scans(scanners, circles), DT)
+        empty.update(scans(scanners, columns), DT)
         for leg in legs:
             i, j = hidden.grid.index_of(leg[None])
             if hidden.grid.floor[i, j].all():
