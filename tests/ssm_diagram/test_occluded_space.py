@@ -9,8 +9,12 @@ import pytest
 from experiments.trial import command as trial
 from hardware.command_line import BuildError
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.scenario import load_scenario
+from ssm_diagram.coverage import occlusion_coverage
+from ssm_diagram.models import make_robot_plant
+from ssm_diagram.scenario import load_scenario, shipped_scenarios
+from ssm_diagram.scenario_devices import LaserTracker
 from systems.formats import Command, StopReason
+from systems.robot.kinematics import RobotKinematics
 
 # The old default protected polygon: it stopped 10 cm short of the columns' faces.
 OLD_BOX = "[[-2.25, -1.25], [2.25, -1.25], [2.25, 3.5], [-2.25, 3.5]]"
@@ -84,3 +88,17 @@ def test_a_person_dashing_out_of_an_open_wedge_is_never_reached(trials):
     assert summary["verdict_detail"]["n_violation_samples"] == 0
     moving = summary["min_distance_while_moving_m"]
     assert moving is None or moving > summary["contact_threshold_m"]
+
+
+def test_no_shipped_scenario_has_an_unexplained_blind_area():
+    kinematics = RobotKinematics(make_robot_plant())
+    blind = {}
+    for name in shipped_scenarios():
+        scenario = load_scenario(name)
+        if not isinstance(scenario.tracker, LaserTracker):
+            continue
+        coverage = occlusion_coverage(scenario, kinematics)
+        if coverage.blind_area_m2:
+            blind[name] = coverage.blind_area_m2
+            assert scenario.floor.blind_area_reason, name
+    assert blind  # the check has something to check: the columns' shadows
