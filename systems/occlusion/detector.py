@@ -196,6 +196,9 @@ class OcclusionDetector(LeafSystem):
         if not valid:
             return vector
         kept = hidden.restrict(regions)
+        whole = len(kept) == len(regions)
+        if whole and all(a[1] is b[1] for a, b in zip(kept, regions, strict=True)):
+            return vector  # every region may hold somebody whole: the vector stands
         return pack_occlusion_regions(
             stamp, True, kept, self._params.max_regions, self._params.max_vertices
         )

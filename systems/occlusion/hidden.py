@@ -39,7 +39,6 @@ remains. Design: docs/occluded_space.md. All positions are metres in R, angles r
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from systems.occlusion.floor import Floor, FloorGrid
 from systems.occlusion.planar.polygon import (
@@ -48,6 +47,25 @@ from systems.occlusion.planar.polygon import (
     points_in_polygon,
     polygon_area,
 )
+
+
+def dilate(mask: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """The binary dilation of `mask` by the odd square `footprint` (centred), as the union of
+    the mask shifted by each of the footprint's offsets (cells beyond the edge are empty)."""
+    out = mask.copy()
+    rows, columns = mask.shape
+    n = footprint.shape[0] // 2
+    for di, dj in np.argwhere(footprint) - n:
+        if di == 0 and dj == 0:
+            continue
+        r0, r1 = max(di, 0), rows + min(di, 0)
+        c0, c1 = max(dj, 0), columns + min(dj, 0)
+        if r1 > r0 and c1 > c0:
+            out[r0:r1, c0:c1] |= mask[r0 - di : r1 - di, c0 - dj : c1 - dj]
+    return out
+
+
+SQUARE = np.ones((3, 3), dtype=bool)
 
 
 def dilation_footprint(reach: float, cell: float) -> np.ndarray:
@@ -101,10 +119,11 @@ class ScannerCells:
         self.levels = int(np.floor(np.log2(max(self.n, 1)))) + 1
         self._table = np.empty((self.levels, self.n))
 
-    def seen_empty(self, ranges) -> np.ndarray:
+    def seen_empty(self, ranges, cells=None) -> np.ndarray:
         """(cells,) whether the scan with these ranges (in the beam order given) sees through
-        each cell whole. +inf is no return within max range; NaN, -inf, zero and negative
-        ranges are unknown (nothing behind them is seen)."""
+        each cell whole (or each of the flat cell indices `cells`). +inf is no return within
+        max range; NaN, -inf, zero and negative ranges are unknown (nothing behind them is
+        seen)."""
         r = np.asarray(ranges, dtype=float).reshape(-1)
         if r.size != self.n:
             raise ValueError(f"{r.size} ranges for {self.n} beams")
@@ -122,8 +141,14 @@ class ScannerCells:
             )
             cur[self.n - 2 * width + 1 :] = 0.0
             width *= 2
-        nearest = np.minimum(table[self.level, self.first], table[self.level, self.second])
-        return self.seeable & (self.far < nearest * self.chord_factor)
+        if cells is None:
+            level, first, second = self.level, self.first, self.second
+            return self.seeable & (
+                self.far < np.minimum(table[level, first], table[level, second]) * self.chord_factor
+            )
+        level, first, second = self.level[cells], self.first[cells], self.second[cells]
+        nearest = np.minimum(table[level, first], table[level, second])
+        return self.seeable[cells] & (self.far[cells] < nearest * self.chord_factor)
 
 
 class HiddenSpace:
@@ -147,6 +172,8 @@ class HiddenSpace:
         self.views = [ScannerCells(self.grid, o, a, m) for o, a, m in scanners]
         self._centres = self.grid.centres()
         self._footprints: dict[int, np.ndarray] = {}
+        self._band_grown: dict[int, np.ndarray] = {}
+        self._cells: dict[bytes, tuple] = {}
         self.occupied = self.allowed.copy()
         self.cleared = False
 
@@ -167,23 +194,44 @@ class HiddenSpace:
             seen |= view.seen_empty(ranges)
         return seen.reshape(self.grid.shape)
 
-    def _footprint(self, dt: float) -> np.ndarray:
+    def _footprint(self, dt: float) -> tuple[int, np.ndarray]:
         reach = self.speed * dt
         key = math.ceil(reach / self.grid.cell * 64.0)
         footprint = self._footprints.get(key)
         if footprint is None:
             footprint = dilation_footprint(key * self.grid.cell / 64.0, self.grid.cell)
             self._footprints[key] = footprint
-        return footprint
+            self._band_grown[key] = dilate(self.band, footprint)
+        return key, footprint
+
+    def _dilate(self, dt: float) -> np.ndarray:
+        """dilate(H) over the allowed cells: the band's dilation is fixed (cached per
+        footprint), the rest is dilated in the window around it."""
+        key, footprint = self._footprint(dt)
+        grown = self._band_grown[key].copy()
+        inner = self.occupied & ~self.band
+        rows, columns = np.nonzero(inner.any(axis=1))[0], np.nonzero(inner.any(axis=0))[0]
+        if rows.size:
+            pad = footprint.shape[0] // 2
+            r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, inner.shape[0])
+            c0, c1 = max(columns[0] - pad, 0), min(columns[-1] + pad + 1, inner.shape[1])
+            window = (slice(r0, r1), slice(c0, c1))
+            grown[window] |= dilate(inner[window], footprint)
+        grown &= self.allowed
+        return grown
 
     def update(self, scans, dt: float) -> np.ndarray:
         """Advances H by dt (s) with one scan per scanner (ranges in increasing-bearing
         order); returns H (rows, columns)."""
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be >= 0, not {dt}")
-        grown = ndimage.binary_dilation(self.occupied, structure=self._footprint(dt))
-        grown &= self.allowed
-        grown &= ~self.seen_empty(scans)
+        grown = self._dilate(dt)
+        flat = grown.reshape(-1)
+        cells = np.flatnonzero(flat)
+        seen = np.zeros(cells.size, dtype=bool)
+        for view, ranges in zip(self.views, scans, strict=True):
+            seen |= view.seen_empty(ranges, cells)
+        flat[cells[seen]] = False
         grown |= self.band
         self.occupied = grown
         return grown
@@ -191,7 +239,18 @@ class HiddenSpace:
     def cells_of(self, polygon) -> tuple[slice, slice, np.ndarray, np.ndarray]:
         """The cells of `polygon`: (row slice, column slice, the window's cells whose centre
         lies inside it, the window's cells any part of which may lie in it)."""
-        poly = np.asarray(polygon, dtype=float).reshape(-1, 2)
+        poly = np.ascontiguousarray(polygon, dtype=float).reshape(-1, 2)
+        key = poly.tobytes()
+        cached = self._cells.get(key)
+        if cached is not None:
+            return cached
+        if len(self._cells) > 256:
+            self._cells.clear()
+        cells = self._cells_of(poly)
+        self._cells[key] = cells
+        return cells
+
+    def _cells_of(self, poly: np.ndarray) -> tuple[slice, slice, np.ndarray, np.ndarray]:
         g = self.grid
         rows, columns = g.shape
         lo = np.floor((poly.min(axis=0) - g.origin) / g.cell).astype(int) - 1
@@ -209,13 +268,14 @@ class HiddenSpace:
         ends = np.roll(poly, -1, axis=0)
         steps = np.maximum(np.ceil(np.hypot(*(ends - poly).T) / (0.5 * g.cell)), 1).astype(int)
         edge = np.repeat(np.arange(poly.shape[0]), steps + 1)
-        t = np.concatenate([np.linspace(0.0, 1.0, n + 1) for n in steps])[:, None]
+        start = np.repeat(np.cumsum(steps + 1) - (steps + 1), steps + 1)
+        t = ((np.arange(edge.size) - start) / steps[edge])[:, None]
         points = poly[edge] + t * (ends[edge] - poly[edge])
         i, j = g.index_of(points)
         keep = (i >= r0) & (i < r1) & (j >= c0) & (j < c1)
         touched = inside.copy()
         touched[i[keep] - r0, j[keep] - c0] = True
-        touched = ndimage.binary_dilation(touched, structure=np.ones((3, 3), dtype=bool))
+        touched = dilate(touched, SQUARE)
         return (*window, inside, touched)
 
     def restrict(self, regions):

@@ -9,9 +9,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from systems.occlusion.floor import ENTRANCE, WALL, Floor, FloorGrid
-from systems.occlusion.hidden import HiddenSpace, ScannerCells, dilation_footprint
+from systems.occlusion.hidden import HiddenSpace, ScannerCells, dilate, dilation_footprint
 from systems.occlusion.planar.polygon import clip_by_convex, polygon_area
 from systems.world.laser_raycast import cast_rays
 from tests.helpers.occlusion_views import BEAMS, cast
@@ -36,6 +37,14 @@ def scans(scanners, circles):
     """The scans of a scene of circles, by the simulated scanners' ray caster."""
     circles = np.asarray(circles, dtype=float).reshape(-1, 3)
     return [cast_rays(origin, yaw + BEAMS, circles, [], 20.0) for origin, yaw in scanners]
+
+
+def test_dilate_is_scipys_binary_dilation():
+    rng = np.random.default_rng(4)
+    for reach in (0.0, 0.04, 0.12):
+        footprint = dilation_footprint(reach, 0.05)
+        mask = rng.random((37, 23)) < 0.05
+        assert np.array_equal(dilate(mask, footprint), ndimage.binary_dilation(mask, footprint))
 
 
 def test_footprint_covers_every_motion_of_the_reach_from_anywhere_in_a_cell():
