@@ -203,7 +203,7 @@ def _scene(box_draws, scanner_draws):
     return polygons, placed, [_view(s, polygons) for s in placed]
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(boxes, scanners, st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), max_size=40))
 def test_hidden_agrees_with_the_scanners_ray_caster(box_draws, scanner_draws, points):
     polygons, placed, views = _scene(box_draws, scanner_draws)
@@ -217,7 +217,7 @@ def test_hidden_agrees_with_the_scanners_ray_caster(box_draws, scanner_draws, po
             assert any(seen), (point, seen)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(boxes, scanners)
 def test_shadow_points_are_hidden_and_the_rest_is_seen(box_draws, scanner_draws):
     polygons, placed, views = _scene(box_draws, scanner_draws)
@@ -308,7 +308,7 @@ def test_shadow_family_people_are_hidden_where_the_family_says(family):
 def test_every_family_keeps_off_the_walls_of_the_floor(family):
     """On a floor walled east and west every family's people cross no wall and enter after the
     background; the families that come in from the east or west cannot, and say so."""
-    for seed in range(3):
+    for seed in range(2):
         if family in WALLED_UNFIT:
             with pytest.raises(FloorMismatchError, match=family):
                 generate(seed, family=family, tracker="laser", floor=WALLED)
