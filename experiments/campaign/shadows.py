@@ -60,9 +60,19 @@ def inside_obstacles(points, obstacles) -> np.ndarray:
     inside = np.zeros(len(points), bool)
     for polygon in obstacles:
         polygon = np.asarray(polygon, float)
+        # Only a point within the polygon's bounding box (grown by ON_SURFACE) can be in or on it.
+        near = np.flatnonzero(
+            np.all(points >= polygon.min(axis=0) - ON_SURFACE, axis=1)
+            & np.all(points <= polygon.max(axis=0) + ON_SURFACE, axis=1)
+        )
+        if near.size == 0:
+            continue
+        candidates = points[near]
         ends = np.roll(polygon, -1, axis=0)
-        surface = point_segment_distance(points[:, None, :], polygon[None], ends[None])
-        inside |= points_in_polygon(points, polygon) | np.any(surface <= ON_SURFACE, axis=1)
+        surface = point_segment_distance(candidates[:, None, :], polygon[None], ends[None])
+        inside[near] |= points_in_polygon(candidates, polygon) | np.any(
+            surface <= ON_SURFACE, axis=1
+        )
     return inside
 
 
@@ -89,7 +99,8 @@ def hidden_discs(centres, radius: float, views, obstacles) -> np.ndarray:
     """(N,) whether no view sees any point of each disc (and none lies in an obstacle)."""
     samples = disc_samples(centres, radius)
     flat = samples.reshape(-1, 2)
-    ok = hidden(flat, views) & ~inside_obstacles(flat, obstacles)
+    ok = hidden(flat, views)
+    ok[ok] = ~inside_obstacles(flat[ok], obstacles)
     return np.all(ok.reshape(samples.shape[:2]), axis=1)
 
 

@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from systems import kernel_tools
+from systems.occlusion import hidden_kernel
 from systems.occlusion.floor import Floor, FloorGrid
 from systems.occlusion.planar.polygon import (
     clip_by_convex,
@@ -172,10 +174,29 @@ class HiddenSpace:
         self.views = [ScannerCells(self.grid, o, a, m) for o, a, m in scanners]
         self._centres = self.grid.centres()
         self._footprints: dict[int, np.ndarray] = {}
+        self._offsets: dict[int, np.ndarray] = {}
         self._band_grown: dict[int, np.ndarray] = {}
         self._cells: dict[bytes, tuple] = {}
+        self._stack_views()
         self.occupied = self.allowed.copy()
         self.cleared = False
+
+    def _stack_views(self) -> None:
+        """The scanners' per-cell arrays stacked for the compiled update, and its scratch."""
+        views = self.views
+        count = len(views)
+        beams = max((v.n for v in views), default=1)
+        self._beams = np.array([v.n for v in views], dtype=np.intp)
+        self._levels = np.array([v.levels for v in views], dtype=np.intp)
+        self._max_ranges = np.array([v.max_range for v in views], dtype=float)
+        self._chord = np.array([v.chord_factor for v in views], dtype=float)
+        self._seeable = np.array([v.seeable for v in views], dtype=bool).reshape(count, -1)
+        self._far = np.array([v.far for v in views], dtype=float).reshape(count, -1)
+        self._level = np.array([v.level for v in views], dtype=np.intp).reshape(count, -1)
+        self._first = np.array([v.first for v in views], dtype=np.intp).reshape(count, -1)
+        self._second = np.array([v.second for v in views], dtype=np.intp).reshape(count, -1)
+        self._ranges = np.zeros((count, beams))
+        self._tables = np.zeros((count, int(self._levels.max(initial=1)), beams))
 
     def clear(self) -> None:
         """The cell is clear (the background is being recorded): only the band is occupied."""
@@ -201,6 +222,7 @@ class HiddenSpace:
         if footprint is None:
             footprint = dilation_footprint(key * self.grid.cell / 64.0, self.grid.cell)
             self._footprints[key] = footprint
+            self._offsets[key] = (np.argwhere(footprint) - footprint.shape[0] // 2).astype(np.intp)
             self._band_grown[key] = dilate(self.band, footprint)
         return key, footprint
 
@@ -225,6 +247,8 @@ class HiddenSpace:
         order); returns H (rows, columns)."""
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be >= 0, not {dt}")
+        if kernel_tools.enabled():
+            return self._advance_compiled(scans, dt)
         grown = self._dilate(dt)
         flat = grown.reshape(-1)
         cells = np.flatnonzero(flat)
@@ -235,6 +259,40 @@ class HiddenSpace:
         grown |= self.band
         self.occupied = grown
         return grown
+
+    def _advance_compiled(self, scans, dt: float) -> np.ndarray:
+        """update's compiled path (systems.occlusion.hidden_kernel.advance)."""
+        key, _ = self._footprint(dt)
+        scans = list(scans)
+        if len(scans) != len(self.views):
+            raise ValueError(f"{len(scans)} scans for {len(self.views)} scanners")
+        for s, (view, ranges) in enumerate(zip(self.views, scans, strict=True)):
+            r = np.asarray(ranges, dtype=float).reshape(-1)
+            if r.size != view.n:
+                raise ValueError(f"{r.size} ranges for {view.n} beams")
+            self._ranges[s, : view.n] = r
+        out = np.empty_like(self.occupied)
+        hidden_kernel.advance(
+            self.occupied,
+            self.band,
+            self._band_grown[key],
+            self.allowed,
+            self._offsets[key],
+            self._ranges,
+            self._beams,
+            self._max_ranges,
+            self._levels,
+            self._seeable,
+            self._far,
+            self._level,
+            self._first,
+            self._second,
+            self._chord,
+            self._tables,
+            out,
+        )
+        self.occupied = out
+        return out
 
     def cells_of(self, polygon) -> tuple[slice, slice, np.ndarray, np.ndarray]:
         """The cells of `polygon`: (row slice, column slice, the window's cells whose centre
@@ -262,6 +320,13 @@ class HiddenSpace:
             empty = np.zeros((r1 - r0, c1 - c0), dtype=bool)
             return (*window, empty, empty)
         centres = self._centres[window]
+        if kernel_tools.enabled():
+            inside = np.empty((r1 - r0, c1 - c0), dtype=bool)
+            touched = np.empty_like(inside)
+            hidden_kernel.window_cells(
+                poly, centres, g.origin, g.cell, rows, columns, r0, c0, inside, touched
+            )
+            return (*window, inside, touched)
         inside = points_in_polygon(centres.reshape(-1, 2), poly).reshape(centres.shape[:2])
         # The cells of points along every edge, every half cell: a sliver thinner than a
         # cell holds no centre but crosses the cells of its edges.
