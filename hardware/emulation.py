@@ -15,8 +15,8 @@ No sockets and no clocks here: every function takes the time it should use.
   (``systems.robot.interface_core.RobotInterfaceCore``: pause/resume latch,
   speed override, lamps, digital inputs with a mask) plus the forward
   kinematics that turn its rail position into a §4 position report.
-* :class:`EmulatedScene`: the scan plane of the workcell
-  (``robot_models.WORKCELL_OBSTACLES_2D``, the walls of the room) and the
+* :class:`EmulatedScene`: the scan plane of the workcell (the cell's solids that
+  each scanner's plane cuts, ``systems.world.cell_obstacles``; the walls of the room) and the
   emulated people's legs (``systems.world.people``); the robot is above the scan
   plane and is not in it. :meth:`EmulatedScene.scan` is one noisy scan of a
   configured scanner (``systems.world.laser_scanner.simulate_scan``).
@@ -38,10 +38,10 @@ from hardware.robot_protocol import (
     command_authentic,
     new_session,
 )
-import robot_models
 from systems import formats
 from systems.formats import Command, StopReason
 from systems.robot.interface_core import ArbitrationState, RobotInterfaceCore
+from systems.world.cell_obstacles import scanner_polygons
 from systems.world.laser_raycast import pack_polygons
 from systems.world.laser_scanner import scan_rng, simulate_scan
 from systems.world.people import People
@@ -353,14 +353,27 @@ class EmulatedRobot:
 
 
 class EmulatedScene:
-    """Static obstacles, walls and emulated people, in the world frame W = R."""
+    """The cell's solids, walls and emulated people, in the world frame W = R.
 
-    def __init__(self, people=(), *, room=DEFAULT_ROOM, obstacles=None):
-        if obstacles is None:
-            obstacles = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]
-        walls = room_walls(room) if room is not None else []
-        self._polygons = pack_polygons(list(obstacles) + walls)
+    solids: the cell's static solids (systems.world.cell_obstacles.Solid, as
+    ssm_diagram.models.cell_solids reads them from the scenario's models); each scanner sees
+    those its plane cuts. room: (x_min, x_max, y_min, y_max) of the room's walls, or None.
+    """
+
+    def __init__(self, people=(), *, solids, room=DEFAULT_ROOM):
+        self._solids = tuple(solids)
+        self._walls = room_walls(room) if room is not None else []
+        self._planes: dict[tuple, tuple] = {}
         self._people = People(list(people), max_people=max(1, len(people)))
+
+    def polygons(self, params) -> tuple:
+        """The packed polygons (systems.world.laser_raycast.pack_polygons) that scanner
+        `params` ray-casts: the solids its plane cuts, and the walls."""
+        key = (params.mount_x, params.mount_y, params.mount_z)
+        if key not in self._planes:
+            cut = scanner_polygons(self._solids, params)
+            self._planes[key] = pack_polygons(cut + list(self._walls))
+        return self._planes[key]
 
     @property
     def max_people(self) -> int:
@@ -378,4 +391,5 @@ class EmulatedScene:
 
     def scan(self, params, t: float, index: int) -> np.ndarray:
         """Scan number `index` of scanner `params` at scene time t (N ranges in S)."""
-        return simulate_scan(params, self.legs_at(t), self._polygons, scan_rng(params.seed, index))
+        polygons = self.polygons(params)
+        return simulate_scan(params, self.legs_at(t), polygons, scan_rng(params.seed, index))

@@ -11,20 +11,19 @@ Two models, both primitive geometry only, loadable with no network:
   to the world at the same pose as ``rail_base``).
 
 This module also carries the pure-Python facts other code needs without a
-plant: the workcell's footprints in the scan plane, the scanner poses, the
-nominal arm posture and the names of the four robot points of §4. All values
+plant: the scanner poses, the nominal arm posture and the names of the four
+robot points of §4. The obstacles the scanners see are read from the models'
+collision geometry (ssm_diagram.models.cell_solids), never listed here. All values
 are SI (metres, radians) in R; tests.robot_models.test_robot_models checks them against
 the model files.
 """
 
 import contextlib
-import dataclasses
 import math
 import os
 from pathlib import Path
 from typing import NamedTuple
 
-import numpy as np
 from pydrake.multibody.parsing import Parser
 
 PACKAGE_NAME = "ssm_models"
@@ -165,64 +164,6 @@ SCANNER_MOUNTS = {
     "scanner_b_mount": MountPose(2.5, 0.35, 0.42, math.pi),
 }
 
-# Static obstacles listed below are those whose collision geometry spans at
-# least this height band (m), i.e. everything a scanner at 0.38-0.42 m can see.
-SCAN_BAND = (0.35, 0.45)
-
-
-@dataclasses.dataclass(frozen=True)
-class Obstacle2D:
-    """The XY footprint of a static obstacle that crosses the scan band.
-
-    ``name`` is the name of the collision geometry in workcell.sdf;
-    ``vertices`` is a convex polygon, counter-clockwise, metres in R.
-    ``z_min``/``z_max`` give the height the obstacle occupies.
-    """
-
-    name: str
-    vertices: tuple[tuple[float, float], ...]
-    z_min: float
-    z_max: float
-
-    def as_array(self) -> np.ndarray:
-        """The vertices as an (N, 2) float array."""
-        return np.array(self.vertices, dtype=float)
-
-
-def _box_footprint(
-    name: str, cx: float, cy: float, sx: float, sy: float, z_min: float, z_max: float
-) -> Obstacle2D:
-    hx, hy = sx / 2, sy / 2
-    vertices = (
-        (cx - hx, cy - hy),
-        (cx + hx, cy - hy),
-        (cx + hx, cy + hy),
-        (cx - hx, cy + hy),
-    )
-    return Obstacle2D(name, tuple((round(x, 12), round(y, 12)) for x, y in vertices), z_min, z_max)
-
-
-_CONVEYOR_Y = -1.6
-_LEG_SIZE = 0.08
-_LEG_HEIGHT = 0.75
-
-WORKCELL_OBSTACLES_2D = [
-    _box_footprint("column_a", -2.5, 0.0, 0.3, 0.3, 0.0, 3.2),
-    _box_footprint("column_b", 2.5, 0.0, 0.3, 0.3, 0.0, 3.2),
-    _box_footprint(
-        "conveyor_leg_1", -1.44, _CONVEYOR_Y - 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
-    ),
-    _box_footprint(
-        "conveyor_leg_2", 1.44, _CONVEYOR_Y - 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
-    ),
-    _box_footprint(
-        "conveyor_leg_3", 1.44, _CONVEYOR_Y + 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
-    ),
-    _box_footprint(
-        "conveyor_leg_4", -1.44, _CONVEYOR_Y + 0.26, _LEG_SIZE, _LEG_SIZE, 0.0, _LEG_HEIGHT
-    ),
-]
-
 __all__ = [
     "JOINT_NAMES",
     "NOMINAL_ARM_POSITIONS",
@@ -234,14 +175,11 @@ __all__ = [
     "ROBOT_ROOT_LINK",
     "ROBOT_URL",
     "SCANNER_MOUNTS",
-    "SCAN_BAND",
     "VALIDATION_ARM_POSITIONS",
     "WORKCELL_MODEL_NAME",
-    "WORKCELL_OBSTACLES_2D",
     "WORKCELL_ROOT_LINK",
     "WORKCELL_URL",
     "MountPose",
-    "Obstacle2D",
     "add_ssm_models",
     "make_parser",
     "package_map_declarations_allowed",

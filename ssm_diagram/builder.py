@@ -18,6 +18,7 @@ them.
 """
 
 import dataclasses as dc
+import logging
 import time
 
 import numpy as np
@@ -36,7 +37,7 @@ from ssm_diagram.lcm_devices import (
     sequence_base_of,
 )
 from ssm_diagram.links import DelayLines
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import BagScans, LaserTracker, LcmScans, SimRobot, uses_lcm
 from ssm_diagram.sim_devices import (
@@ -49,6 +50,8 @@ from ssm_diagram.sim_devices import (
 from ssm_diagram.ssm_core import CoreInputs, SsmCore, add_displays, add_loggers, add_ssm_core
 from ssm_diagram.timing import timing_budget
 from systems.robot.kinematics import RobotKinematics
+
+LOGGER = logging.getLogger("ssm_diagram")
 
 EXPORTED_PORTS = {
     # Core, on both sides.
@@ -235,7 +238,13 @@ def make_ssm_diagram(
     builder = DiagramBuilder()
     links = DelayLines(builder, scenario.delay_resolution)
     kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
-    coverage = occlusion_coverage(scenario, kinematics)
+    solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+    coverage = occlusion_coverage(scenario, kinematics, solids)
+    if coverage.unscanned:
+        LOGGER.info(
+            "cell objects that no scan plane cuts (no scanner sees them): %s",
+            ", ".join(coverage.unscanned),
+        )
     buses = LcmBuses(builder, scenario, lcm) if uses_lcm(scenario) else None
     sequence_base = 0
 
@@ -258,7 +267,7 @@ def make_ssm_diagram(
     elif isinstance(tracker, LaserTracker) and isinstance(tracker.scans, BagScans):
         scans = add_bag_scanners(builder, tracker)
     elif isinstance(tracker, LaserTracker):
-        scans = add_sim_scanners(builder, tracker, people.GetOutputPort("legs"), links)
+        scans = add_sim_scanners(builder, tracker, people.GetOutputPort("legs"), links, solids)
 
     # The SSM core, once, and its command into the robot.
     core: SsmCore = add_ssm_core(
@@ -339,6 +348,7 @@ def make_ssm_diagram(
             legs=named.get("people.legs"),
             lamps=robot.lamps,
             max_people=people.max_people if people is not None else 1,
+            solids=solids,
         )
 
     systems = {

@@ -6,7 +6,9 @@ over the robot's whole range of motion (systems.occlusion.coverage). Here that m
 rail's travel, [interface.rail_min, interface.rail_max], with the arm at its nominal
 configuration, sampled every `SWEEP_STEP` metres: the robot circles of §4 follow the rail and
 their reach beyond the swept centres is already part of S. The blind part is computed for
-simulated scanners from the cell's obstacles, ray-cast at each scanner's registered pose.
+simulated scanners from the cell's solids (ssm_diagram.models.cell_solids) cut by each
+scanner's plane, ray-cast at its registered pose; the cell objects that no scan plane cuts are
+listed (``OcclusionCoverage.unscanned``).
 
 The detector's protected polygon defaults to a polygon that contains the region (the floor
 clipped to the region's box); a scenario may give a larger one, never a smaller one: a
@@ -14,18 +16,19 @@ protected polygon, or a tracker region, that leaves part of the region out is a 
 naming the shortfall.
 """
 
+from collections.abc import Sequence
 import dataclasses as dc
 import math
 
 import numpy as np
 
 from hardware.command_line import BuildError
-from ssm_diagram.models import obstacle_polygons
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker, SimScans
 from systems.occlusion.coverage import CellCoverage, cell_coverage, derived_polygon
 from systems.robot.kinematics import RobotKinematics
 from systems.ssm.separation import protective_separation
+from systems.world.cell_obstacles import Solid, footprints, missed, scanner_polygons
 from systems.world.laser_raycast import cast_rays
 
 SWEEP_STEP = 0.02  # m of rail between swept poses
@@ -51,15 +54,16 @@ def swept_points(scenario: Scenario, kinematics: RobotKinematics) -> np.ndarray:
     return np.vstack(points)
 
 
-def scanner_backgrounds(config: LaserTracker) -> list[tuple] | None:
+def scanner_backgrounds(config: LaserTracker, solids: Sequence[Solid]) -> list[tuple] | None:
     """[(origin, increasing bearings, background ranges, max range)] in R of simulated
-    scanners, or None when the scans are not simulated (the background is then the recorded
-    one, known only at run time)."""
+    scanners, each ray-cast against the cell's solids cut by its plane
+    (ssm_diagram.models.cell_solids), or None when the scans are not simulated (the background
+    is then the recorded one, known only at run time)."""
     if not isinstance(config.scans, SimScans):
         return None
-    polygons = obstacle_polygons()
     views = []
     for name in config.scanner_names():
+        polygons = scanner_polygons(solids, config.scanners[name])
         angles_S, max_range = config.beams(name)
         X_RS = config.X_RS(name)
         angles = X_RS.yaw + np.asarray(angles_S, dtype=float)
@@ -85,6 +89,9 @@ class OcclusionCoverage:
     derived: bool
     # Warnings found while checking (the tracker's protected region).
     notes: list[str] = dc.field(default_factory=list)
+    # The cell objects that no scanner's plane cuts (above or below every scan plane): no
+    # scanner can see them, and they shadow nothing.
+    unscanned: list[str] = dc.field(default_factory=list)
 
     @property
     def blind_area_m2(self) -> float | None:
@@ -105,15 +112,22 @@ class OcclusionCoverage:
         return [*self.notes, f"{text}; the floor's blind_area_reason does not say why"]
 
 
-def occlusion_coverage(scenario: Scenario, kinematics: RobotKinematics) -> OcclusionCoverage:
-    """The scenario's coverage; raises BuildError when the protected polygon or a tracker
-    region leaves part of the derived region out."""
+def occlusion_coverage(
+    scenario: Scenario, kinematics: RobotKinematics, solids: Sequence[Solid]
+) -> OcclusionCoverage:
+    """The scenario's coverage in the cell of `solids` (ssm_diagram.models.cell_solids); raises
+    BuildError when the protected polygon or a tracker region leaves part of the derived
+    region out."""
     config = scenario.tracker
     reach = occlusion_reach(scenario)
     swept = swept_points(scenario, kinematics)
-    backgrounds = scanner_backgrounds(config) if isinstance(config, LaserTracker) else None
+    laser = isinstance(config, LaserTracker)
+    backgrounds = scanner_backgrounds(config, solids) if laser else None
     scanners = [] if backgrounds is None else backgrounds
-    cells = cell_coverage(scenario.floor, swept, reach, scanners, obstacle_polygons())
+    params = list(config.scanners.values()) if laser else []
+    obstacles = [polygon for _, polygon in footprints(solids, params)]
+    cells = cell_coverage(scenario.floor, swept, reach, scanners, obstacles)
+    unscanned = [s.name for s in missed(solids, [p.mount_z for p in params])] if laser else []
     given = isinstance(config, LaserTracker) and bool(config.occlusion.protected_polygon)
     if given:
         polygon = config.occlusion.protected_polygon
@@ -153,5 +167,5 @@ def occlusion_coverage(scenario: Scenario, kinematics: RobotKinematics) -> Occlu
                 "vanishes there is not held (the occluded-space reasoning still holds the place)"
             )
     return OcclusionCoverage(
-        reach, cells if backgrounds is not None else None, polygon, not given, notes
+        reach, cells if backgrounds is not None else None, polygon, not given, notes, unscanned
     )

@@ -1,13 +1,16 @@
-"""Loading the testbed models into plants, and checking that a robot model has what the
-testbed drives."""
+"""Loading the testbed models into plants, checking that a robot model has what the testbed
+drives, and the cell's static solids as the simulated scanners see them."""
 
-import numpy as np
+import functools
+
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
 
 from hardware.command_line import BuildError
 import robot_models
 from systems.formats import NUM_ROBOT_JOINTS
+from systems.world.cell_obstacles import Solid, static_solids
 
 
 def check_robot_model(plant: MultibodyPlant, robot, url: str) -> None:
@@ -69,7 +72,20 @@ def make_robot_plant(url: str = robot_models.ROBOT_URL) -> MultibodyPlant:
     return plant
 
 
-def obstacle_polygons() -> list[np.ndarray]:
-    """The cell's obstacles in the scan plane as polygons in R, as the simulated scanners
-    ray-cast them and as the coverage check fills them (robot_models.WORKCELL_OBSTACLES_2D)."""
-    return [np.asarray(o.vertices, dtype=float) for o in robot_models.WORKCELL_OBSTACLES_2D]
+@functools.cache
+def cell_solids(
+    workcell_url: str = robot_models.WORKCELL_URL, robot_url: str = robot_models.ROBOT_URL
+) -> tuple[Solid, ...]:
+    """The cell's static solids (systems.world.cell_obstacles): every collision geometry of the
+    bodies welded to the world once the workcell and the robot are loaded as the diagram loads
+    them, in W = R. Raises BuildError for geometry no scan plane can cut."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    add_robot(plant, robot_url)
+    add_workcell(plant, workcell_url)
+    plant.Finalize()
+    try:
+        solids = static_solids(plant, scene_graph.model_inspector(), plant.CreateDefaultContext())
+    except ValueError as error:
+        raise BuildError(f"scenario.workcell_url: {error}") from None
+    return tuple(solids)

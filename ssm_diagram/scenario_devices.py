@@ -445,14 +445,6 @@ def _default_scanners() -> dict[str, LaserScannerParams]:
     return scanners
 
 
-def _default_registration() -> dict[str, Pose2d]:
-    # A perfect calibration: the tracker frame is the robot frame and each
-    # scanner is where the workcell model puts it.
-    return {
-        name: Pose2d(p.mount_x, p.mount_y, p.mount_yaw) for name, p in _default_scanners().items()
-    }
-
-
 def _cell_tracker_params() -> HumanTrackerParams:
     # The monitored region must contain the floor within S of everything the robot
     # can reach, or a person is first seen already inside S (ssm_diagram.coverage). The robot's circles span about
@@ -483,8 +475,10 @@ class LaserTracker:
     tracker: HumanTrackerParams = dc.field(default_factory=_cell_tracker_params)
     # The scanners by name (systems.world.laser_scanner_params): their true mounts and beams.
     scanners: dict[str, LaserScannerParams] = dc.field(default_factory=_default_scanners)
-    # X_TS per scanner (tracker frame T), e.g. from ``ssm-calibrate scanners``.
-    registration: dict[str, Pose2d] = dc.field(default_factory=_default_registration)
+    # X_TS per scanner (tracker frame T), e.g. from ``ssm-calibrate scanners``. A scanner left
+    # out is registered at its mount pose (a perfect calibration, as in simulation; with real
+    # scanners, calibrate them and give their poses here).
+    registration: dict[str, Pose2d] = dc.field(default_factory=dict)
     # X_RT, from ``ssm-calibrate robot``.
     tracker_to_robot: Pose2d = dc.field(default_factory=Pose2d)
     # When the background is recorded (s); the cell must be empty then, people enter later.
@@ -530,13 +524,6 @@ class LaserTracker:
             v.include(f"scanners.{name}", params)
         registered = sorted(self.registration)
         for name in self.scanner_names():
-            if name not in self.registration:
-                v.fail(
-                    "registration",
-                    "a pose per scanner",
-                    value=registered,
-                    why=f"scanner {name!r} has none",
-                )
             if name not in self.scanners:
                 v.fail(
                     "scanners",
@@ -620,16 +607,23 @@ class LaserTracker:
         """The occlusion detector's update period (s)."""
         return self.occlusion_period or self.tracker.scan_period
 
+    def X_TS(self, name: str) -> Pose2d:
+        """Scanner `name`'s registration: the scenario's, or its mount pose."""
+        if name in self.registration:
+            return self.registration[name]
+        mount = self.scanners[name]
+        return Pose2d(mount.mount_x, mount.mount_y, mount.mount_yaw)
+
     def X_RS(self, name: str) -> Pose2d:
-        """Where the tracker believes scanner `name` is, in the robot frame."""
-        return self.tracker_to_robot.compose(self.registration[name])
+        """Where the tracker believes scanner `name` is, in the robot frame: X_RT * X_TS."""
+        return self.tracker_to_robot.compose(self.X_TS(name))
 
     def registration_errors(self) -> dict[str, tuple[float, float]]:
         """name -> (distance (m), yaw difference (rad)) of each scanner whose registration is
         farther from its mount pose than registration_tolerance."""
         out = {}
         for name in self.scanner_names():
-            if name not in self.scanners or name not in self.registration:
+            if name not in self.scanners:
                 continue
             mount, belief = self.scanners[name], self.X_RS(name)
             distance = math.hypot(belief.x - mount.mount_x, belief.y - mount.mount_y)

@@ -8,13 +8,14 @@
 * ``add_people``: the mannequin and walkers (``people``), whenever the human
   sensing is simulated (the oracle tracker, or the laser tracker with
   ``!SimScans``).
-* ``add_sim_scanners`` (``scans: !SimScans``): one ``LaserScanner`` per scanner
-  and its transmission link.
+* ``add_sim_scanners`` (``scans: !SimScans``): one ``LaserScanner`` per scanner,
+  ray-casting the cell's solids cut by its plane, and its transmission link.
 
 Each returns the same named ports as its LCM counterpart
 (ssm_diagram.lcm_devices); see ``RobotDevice``.
 """
 
+from collections.abc import Sequence
 import dataclasses as dc
 
 import numpy as np
@@ -32,13 +33,14 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 import robot_models
 from ssm_diagram.links import DelayLines
-from ssm_diagram.models import add_robot, add_workcell, make_robot_plant, obstacle_polygons
+from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker, SimRobot
 from systems.formats import NUM_LEG_FIELDS
 from systems.robot.interface import RobotInterface
 from systems.robot.kinematics import RobotKinematics
 from systems.robot.status import RobotStatusReporter
+from systems.world.cell_obstacles import Solid, scanner_polygons
 from systems.world.laser_scanner import LaserScanner
 from systems.world.people import People
 
@@ -248,14 +250,19 @@ def add_people(builder: DiagramBuilder, scenario: Scenario) -> People:
 
 
 def add_sim_scanners(
-    builder: DiagramBuilder, config: LaserTracker, legs: OutputPort, links: DelayLines
+    builder: DiagramBuilder,
+    config: LaserTracker,
+    legs: OutputPort,
+    links: DelayLines,
+    solids: Sequence[Solid],
 ) -> dict[str, OutputPort]:
-    """One simulated LMS per scanner, seeing the legs and the workcell; returns the scans
-    as they reach the tracker (after each scanner's transmission latency)."""
-    polygons = obstacle_polygons()
+    """One simulated LMS per scanner, seeing the legs and the cell's solids where its plane
+    cuts them (ssm_diagram.models.cell_solids); returns the scans as they reach the tracker
+    (after each scanner's transmission latency)."""
     max_legs = legs.size() // NUM_LEG_FIELDS
     scans = {}
     for name, params in config.scanners.items():
+        polygons = scanner_polygons(solids, params)
         scanner = builder.AddNamedSystem(
             f"laser_scanner_{name}", LaserScanner(params, max_legs, polygons)
         )

@@ -17,6 +17,7 @@ where they are real, that latency is the real computation's and no line is
 added. Loggers and displays of core signals are added here too.
 """
 
+from collections.abc import Sequence
 import dataclasses as dc
 
 import numpy as np
@@ -30,7 +31,6 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-import robot_models
 from ssm_diagram.links import DelayLines
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker
@@ -44,6 +44,7 @@ from systems.robot.kinematics import RobotKinematics
 from systems.ssm.controller import SsmController
 from systems.tracking.oracle import OracleTracker, OracleTrackerSystem
 from systems.tracking.tracker import HumanTracker
+from systems.world.cell_obstacles import Solid
 
 CORE_SYSTEMS = (
     "tracker",
@@ -273,16 +274,20 @@ def add_loggers(
     return loggers
 
 
-def view_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The (lower, upper) corners (m, in R) of what Meshcat's camera frames: the workcell (its
-    footprints in the scan plane, its columns' height), the scenario's scanners and the people's
-    waypoints with their inner circles (C_H)."""
-    points = [
-        (x, y, z)
-        for obstacle in robot_models.WORKCELL_OBSTACLES_2D
-        for x, y in obstacle.vertices
-        for z in (0.0, obstacle.z_max)
-    ]
+# A solid whose top is at most this high is the floor, not something standing on it (m).
+FLOOR_LEVEL = 1e-6
+
+
+def view_box(scenario: Scenario, solids: Sequence[Solid]) -> tuple[np.ndarray, np.ndarray]:
+    """The (lower, upper) corners (m, in R) of what Meshcat's camera frames: the cell's solids
+    that stand above the floor (ssm_diagram.models.cell_solids; from the floor up), the
+    scenario's scanners and the people's waypoints with their inner circles (C_H)."""
+    points = []
+    for solid in solids:
+        if solid.z_max <= FLOOR_LEVEL:
+            continue
+        lower, upper = solid.bounds()
+        points += [(*lower[:2], max(lower[2], 0.0)), tuple(upper)]
     if isinstance(scenario.tracker, LaserTracker):
         points += [(p.mount_x, p.mount_y, p.mount_z) for p in scenario.tracker.scanners.values()]
     margin = scenario.ssm.human_margin
@@ -302,13 +307,14 @@ def add_displays(
     legs: OutputPort | None,
     lamps: OutputPort,
     max_people: int,
+    solids: Sequence[Solid],
 ) -> SsmVisualizer:
     """The §5 circles, lamps and legs display with its legend, the camera framed on
-    view_box(scenario), and for the laser tracker its scanners, scans and regions."""
+    view_box(scenario, solids), and for the laser tracker its scanners, scans and regions."""
     visualizer = builder.AddNamedSystem(
         "ssm_visualizer",
         SsmVisualizer(
-            meshcat, scenario, scenario.tracker.max_objects, max_people, view_box(scenario)
+            meshcat, scenario, scenario.tracker.max_objects, max_people, view_box(scenario, solids)
         ),
     )
     if legs is None:

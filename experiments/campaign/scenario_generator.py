@@ -27,6 +27,7 @@ import numpy as np
 
 from experiments.campaign import shadow_families
 from experiments.campaign.shadow_families import SHADOW_FAMILIES, FloorMismatchError
+from ssm_diagram.models import cell_solids
 from ssm_diagram.scenario import Scenario, load_scenario
 from ssm_diagram.scenario_devices import LaserTracker
 from systems.occlusion.floor import Floor
@@ -196,13 +197,19 @@ def background_recorded(tracker: LaserTracker) -> float:
 
 
 def shadow_context(
-    tracker: LaserTracker, rail: float, robot_speed: float, duration: float, floor: Floor
+    tracker: LaserTracker,
+    solids,
+    rail: float,
+    robot_speed: float,
+    duration: float,
+    floor: Floor,
 ) -> shadow_families.Context:
-    """What the shadow families draw from: the shadows of the cell of `tracker` on the laser
+    """What the shadow families draw from: the shadows that the scanners of `tracker` see
+    behind the cell's `solids` (ssm_diagram.models.cell_solids) on the laser
     tracker's floor (within the scenario's `floor`'s walls), the robot's rail and speed, and
     the design envelope."""
     return shadow_families.Context(
-        cell=shadow_families.shadow_cell(tracker, LASER_PROTECTED_REGION, floor),
+        cell=shadow_families.shadow_cell(tracker, solids, LASER_PROTECTED_REGION, floor),
         rail=rail,
         robot_speed=robot_speed,
         duration=float(duration),
@@ -314,7 +321,8 @@ def generate(
     count = int(rng.integers(1, 4))
     people, person_draws = [], []
     if family in SHADOW_FAMILIES:
-        context = shadow_context(cell_tracker, rail, speed, duration, scenario.floor)
+        solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+        context = shadow_context(cell_tracker, solids, rail, speed, duration, scenario.floor)
         drawn = shadow_families.shadow_people(rng, family, count, context, outside)
     else:
         drawn = [

@@ -31,8 +31,8 @@ import numpy as np
 
 from experiments.campaign import shadows as sh
 from ssm_diagram.coverage import scanner_backgrounds
-from ssm_diagram.models import obstacle_polygons
 from systems.occlusion.floor import Floor
+from systems.world.cell_obstacles import footprints
 from systems.world.people import PathTrajectory, PersonConfig, leg_positions
 
 SHADOW_FAMILIES = (
@@ -140,19 +140,20 @@ def _cell(views, obstacles, region, floor_polygon, leg_radius: float) -> ShadowC
 
 
 def shadow_cell(
-    tracker, region, floor: Floor | None = None, leg_radius: float | None = None
+    tracker, solids, region, floor: Floor | None = None, leg_radius: float | None = None
 ) -> ShadowCell:
     """The person-sized shadows of the cell of a ``!LaserTracker`` with simulated scans within
     region (x_min, x_max, y_min, y_max): its scanners' backgrounds against the cell's obstacles
-    (ssm_diagram.coverage.scanner_backgrounds, ssm_diagram.models.obstacle_polygons).
+    (ssm_diagram.coverage.scanner_backgrounds) against the cell's `solids`
+    (ssm_diagram.models.cell_solids), whose footprints in the scan planes are the obstacles.
     floor: the scenario's; with walls or fences, only floor inside them (and region within its
     bounds) holds shadows, since nobody reaches the far side of a wall. leg_radius: the
     people's (default PersonConfig's)."""
-    views = scanner_backgrounds(tracker)
+    views = scanner_backgrounds(tracker, solids)
     if views is None:
         raise ValueError("the shadow families need a !LaserTracker with !SimScans")
     views = tuple(views)
-    obstacles = tuple(obstacle_polygons())
+    obstacles = tuple(polygon for _, polygon in footprints(solids, tracker.scanners.values()))
     radius = PersonConfig().leg_radius if leg_radius is None else float(leg_radius)
     region = tuple(map(float, region))
     polygon = None

@@ -3,7 +3,7 @@
 Scan plane only, on the library's coverage test: the scanners are *views*, each (origin,
 increasing bearings in R, background ranges, max range) as ssm_diagram.coverage.
 scanner_backgrounds gives them for simulated scanners (their beams ray-cast against the cell's
-obstacles, ssm_diagram.models.obstacle_polygons); a point is *seen* by a view when
+solids cut by their planes, ssm_diagram.models.cell_solids); a point is *seen* by a view when
 systems.occlusion.coverage.visible_points says so (in its field of view and nearer than the
 returns of the two beams around its bearing), and *hidden* when no view sees it.
 :func:`find_shadows` samples a floor region on a grid, keeps the hidden samples outside the

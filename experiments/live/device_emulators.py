@@ -27,7 +27,7 @@ from hardware import DEFAULT_LCM_URL, auth, command_line
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.robot_emulator import LOCALHOST, RobotEmulator, parse_di_schedule
 from hardware.scanner_emulator import ScannerEmulator
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant
 from systems.robot.kinematics import RobotKinematics
 
 LOGGER = logging.getLogger("device-emulators")
@@ -83,7 +83,11 @@ def run_scanner(args, scenario) -> int:
     for item in args.port:
         name, _, port = item.partition("=")
         ports[name] = int(port)
-    scene = EmulatedScene(scenario.people, room=None if args.no_walls else (-4.0, 4.0, -4.0, 4.0))
+    scene = EmulatedScene(
+        scenario.people,
+        solids=cell_solids(scenario.workcell_url, scenario.robot.model_url),
+        room=None if args.no_walls else (-4.0, 4.0, -4.0, 4.0),
+    )
     ims = (args.ims_channel, lcm.LCM(args.lcm_url)) if args.ims_channel else None
     emulator = ScannerEmulator(
         scene,

@@ -57,7 +57,7 @@ from experiments.live.run import joint_limit_args, robot_bridge_auth_args, scann
 from hardware import DEFAULT_LCM_URL, cola_a, command_line, netns, robot_protocol
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from ssm_diagram.lcm_devices import command_key
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
 from systems.robot.kinematics import RobotKinematics
@@ -91,9 +91,10 @@ class Bench:
         self.mode = mode
         self.rng = random.Random(seed)
         self.start = time.monotonic()
-        empty_scene = EmulatedScene([])
+        solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+        empty_scene = EmulatedScene([], solids=solids)
         person_scene = EmulatedScene(
-            [PersonConfig(id=1, waypoints=[list(PERSON_XY)], speeds=[], dwells=[])]
+            [PersonConfig(id=1, waypoints=[list(PERSON_XY)], speeds=[], dwells=[])], solids=solids
         )
         self.scanners = {}
         for name, params in scenario.tracker.scanners.items():

@@ -408,6 +408,7 @@ def coverage_summary(ssm: SsmDiagram) -> dict:
         "occlusion_region_m2": None if cells is None else cells.region_area_m2,
         "blind_area_m2": None if cells is None else cells.blind_area_m2,
         "blind_parts": "" if cells is None else cells.blind_summary(),
+        "unscanned_objects": [] if coverage is None else list(coverage.unscanned),
     }
 
 

@@ -9,7 +9,13 @@ from systems.occlusion.coverage import CellCoverage, cell_coverage, derived_poly
 from systems.occlusion.detector import OcclusionDetector
 from systems.occlusion.floor import EDGE_KINDS, ENTRANCE, FENCE, WALL, Floor, FloorGrid
 from systems.occlusion.hidden import HiddenSpace
-from systems.occlusion.planar.polygon import cross2, point_segment_distance, points_in_polygon
+from systems.occlusion.planar.polygon import (
+    convex_hull,
+    cross2,
+    point_segment_distance,
+    points_in_polygon,
+    polygon_area,
+)
 from systems.occlusion.rings import OcclusionCache
 from systems.occlusion.types import OcclusionParams, ScannerView
 
@@ -28,9 +34,11 @@ __all__ = [
     "ScannerView",
     "cell_coverage",
     "compute_occlusion",
+    "convex_hull",
     "cross2",
     "derived_polygon",
     "point_segment_distance",
     "points_in_polygon",
+    "polygon_area",
     "visible_points",
 ]

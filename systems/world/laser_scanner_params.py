@@ -54,8 +54,8 @@ class LaserScannerParams:
     mount_x: float = 0.0
     # X_WS: y (m).
     mount_y: float = 0.0
-    # The scan-plane height (m), carried for the configuration and the display (only legs are
-    # simulated, and they cross every plane below about 0.8 m).
+    # The scan-plane height (m): which of the cell's solids the scanner sees, and their sections
+    # (systems.world.cell_obstacles); legs cross every plane below about 0.8 m.
     mount_z: float = 0.4
     # X_WS: yaw (rad).
     mount_yaw: float = 0.0

@@ -26,7 +26,7 @@ from hardware.scanner_bridge import ScannerBridge, ScannerLink
 from hardware.scanner_emulator import ScannerEmulator
 import robot_models
 from ssm_diagram.lcm_devices import scan_metadata
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from ssm_diagram.scenario_devices import LaserTracker, LcmScans
 from systems.formats import Command, StopReason
@@ -324,7 +324,9 @@ def test_robot_emulator_and_bridge(interface_params, kinematics):
 
 def test_scanner_emulator_and_bridge():
     tracker = LaserTracker()
-    emulator = ScannerEmulator(EmulatedScene([]), tracker.scanners, epoch=time.time())
+    emulator = ScannerEmulator(
+        EmulatedScene([], solids=cell_solids()), tracker.scanners, epoch=time.time()
+    )
     bus = lcm.LCM("memq://")
     scans = {name: [] for name in tracker.scanners}
     for name in tracker.scanners:
@@ -356,7 +358,7 @@ def test_scanner_bridge_survives_a_hostile_scanner():
     params = LaserTracker().scanners["a"]
     server = socket.create_server(("127.0.0.1", 0))
     port = server.getsockname()[1]
-    ranges = EmulatedScene([]).scan(params, 0.0, 0)
+    ranges = EmulatedScene([], solids=cell_solids()).scan(params, 0.0, 0)
 
     def telegram(counter, **kw):
         return cola_a.encode_scan(

@@ -13,6 +13,7 @@ from hardware.lcmtypes.generated import ssm_lcm
 from hardware.scanner_bridge import ScannerBridge, ScannerLink
 from hardware.scanner_emulator import ScannerEmulator
 from ssm_diagram.lcm_devices import scan_metadata
+from ssm_diagram.models import cell_solids
 from ssm_diagram.scenario_devices import LaserTracker, LcmScans
 from tests.helpers.device_threads import DEADLINE, Loop, Running
 
@@ -88,7 +89,7 @@ def _bridge(unit_mm=10.0):
 def test_bridge_checks_the_unit_and_the_value_count():
     bridge, link = _bridge(unit_mm=10.0)
     params = LaserTracker().scanners["a"]
-    ranges = EmulatedScene([]).scan(params, 0.0, 0)
+    ranges = EmulatedScene([], solids=cell_solids()).scan(params, 0.0, 0)
     ok = lms2xx.decode(lms2xx.encode_scan(lms2xx.scan_from_ranges(ranges, unit_mm=10.0)))
     msg = bridge.message(link, ok, 1_000_000)
     metadata = scan_metadata("a", params, LcmScans())
@@ -105,7 +106,10 @@ def test_bridge_checks_the_unit_and_the_value_count():
 def test_lms2xx_emulator_and_bridge():
     tracker = LaserTracker()
     emulator = ScannerEmulator(
-        EmulatedScene([]), tracker.scanners, epoch=time.time(), protocol="lms2xx"
+        EmulatedScene([], solids=cell_solids()),
+        tracker.scanners,
+        epoch=time.time(),
+        protocol="lms2xx",
     )
     bus = lcm.LCM("memq://")
     scans = {name: [] for name in tracker.scanners}

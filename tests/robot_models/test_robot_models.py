@@ -17,9 +17,10 @@ from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 import pytest
-from scipy.spatial import ConvexHull
 
 import robot_models as rm
+from ssm_diagram.models import cell_solids
+from systems.world.cell_obstacles import missed, sections
 
 SCAN_PLANE_CLEARANCE = 0.6  # m; no robot geometry may come lower in normal operation
 
@@ -99,22 +100,6 @@ def _z_extent(shape, X_WG: RigidTransform) -> tuple[float, float]:
     else:
         raise TypeError(f"non-primitive collision shape {shape}")
     return float(center[2] - reach), float(center[2] + reach)
-
-
-def _box_xy_footprint(box: Box, X_WG: RigidTransform) -> np.ndarray:
-    """The counter-clockwise convex hull of a box's corners projected on XY."""
-    half = np.array([box.width(), box.depth(), box.height()]) / 2
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    corners = np.array([X_WG @ (s * half) for s in signs])[:, :2]
-    hull = ConvexHull(corners)
-    return corners[hull.vertices]  # scipy orders 2-D hull vertices counter-clockwise
-
-
-def _canonical(polygon: np.ndarray) -> np.ndarray:
-    """Rotates a vertex cycle to start at its lexicographically smallest vertex."""
-    polygon = np.round(np.asarray(polygon, dtype=float), 9)
-    start = min(range(len(polygon)), key=lambda i: tuple(polygon[i]))
-    return np.roll(polygon, -start, axis=0)
 
 
 @pytest.fixture(scope="module")
@@ -371,41 +356,34 @@ def test_workcell_layout(station):
     assert center[0] + belt.width() / 2 == pytest.approx(1.5)
 
 
-def test_obstacles_2d_are_ccw_convex_polygons():
-    assert len({o.name for o in rm.WORKCELL_OBSTACLES_2D}) == len(rm.WORKCELL_OBSTACLES_2D)
-    for obstacle in rm.WORKCELL_OBSTACLES_2D:
-        vertices = obstacle.as_array()
-        assert vertices.shape[0] >= 3 and vertices.shape[1] == 2
-        edges = np.roll(vertices, -1, axis=0) - vertices
-        turns = (
-            edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1]
-            - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
-        )
-        assert (turns > 0).all(), f"{obstacle.name} is not strictly convex and CCW"
-        assert obstacle.z_min <= rm.SCAN_BAND[0] and obstacle.z_max >= rm.SCAN_BAND[1]
+def _scan_plane_sections():
+    """{name: (K, 2) polygon} of the cell's solids at each scanner's height."""
+    solids = cell_solids()
+    return {
+        name: {n.removeprefix(f"{rm.WORKCELL_MODEL_NAME}::"): p for n, p in sections(solids, m.z)}
+        for name, m in rm.SCANNER_MOUNTS.items()
+    }
 
 
-def test_obstacles_2d_match_the_sdf_collision_geometry(station):
-    """Every collision geometry crossing the scan band is listed, and nothing else."""
-    from_sdf = {}
-    for _, geometry_id, X_WG in station.collision_geometries(station.workcell):
-        shape = station.inspector.GetShape(geometry_id)
-        z_min, z_max = _z_extent(shape, X_WG)
-        if z_min <= rm.SCAN_BAND[0] and z_max >= rm.SCAN_BAND[1]:
-            assert isinstance(shape, Box)
-            name = station.inspector.GetName(geometry_id).removeprefix(
-                f"{rm.WORKCELL_MODEL_NAME}::"
+def test_the_scan_planes_cut_the_columns_and_the_conveyor_legs_and_nothing_else():
+    """What the simulated scanners see is read from the workcell's collision geometry."""
+    for name, cut in _scan_plane_sections().items():
+        assert set(cut) == {"column_a", "column_b"} | {f"conveyor_leg_{k}" for k in range(1, 5)}
+        for obstacle, vertices in cut.items():
+            edges = np.roll(vertices, -1, axis=0) - vertices
+            turns = (
+                edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1]
+                - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
             )
-            from_sdf[name] = (_box_xy_footprint(shape, X_WG), z_min, z_max)
-    listed = {o.name: o for o in rm.WORKCELL_OBSTACLES_2D}
-    assert set(from_sdf) == set(listed)
-    assert len(listed) == 6  # two columns, four conveyor legs
-    for name, (footprint, z_min, z_max) in from_sdf.items():
-        np.testing.assert_allclose(
-            _canonical(listed[name].as_array()), _canonical(footprint), atol=1e-9, err_msg=name
-        )
-        assert listed[name].z_min == pytest.approx(z_min, abs=1e-9)
-        assert listed[name].z_max == pytest.approx(z_max, abs=1e-9)
+            assert (turns > 0).all(), f"{name}: {obstacle} is not strictly convex and CCW"
+        for column, x in (("column_a", -2.5), ("column_b", 2.5)):
+            lo, hi = cut[column].min(axis=0), cut[column].max(axis=0)
+            np.testing.assert_allclose([*lo, *hi], [x - 0.15, -0.15, x + 0.15, 0.15], atol=1e-12)
+    heights = [m.z for m in rm.SCANNER_MOUNTS.values()]
+    unseen = {
+        s.name.removeprefix(f"{rm.WORKCELL_MODEL_NAME}::") for s in missed(cell_solids(), heights)
+    }
+    assert unseen == {"floor", "rail_beam", "conveyor_belt"}
 
 
 def test_scanner_mounts_match_the_sdf_frames(station):
@@ -426,7 +404,7 @@ def test_scanners_face_each_other_5_m_apart_at_offset_heights():
     a, b = rm.SCANNER_MOUNTS["scanner_a_mount"], rm.SCANNER_MOUNTS["scanner_b_mount"]
     assert 4.8 <= math.hypot(b.x - a.x, b.y - a.y) <= 5.2
     for mount in (a, b):
-        assert rm.SCAN_BAND[0] <= mount.z <= rm.SCAN_BAND[1]
+        assert 0.35 <= mount.z <= 0.45  # about 0.4 m above the floor (§3)
     assert 0.02 <= abs(a.z - b.z) <= 0.1
     assert a.x < -2.0 and math.cos(a.yaw) == pytest.approx(1.0)  # -x column, looking +x
     assert b.x > 2.0 and math.cos(b.yaw) == pytest.approx(-1.0)  # +x column, looking -x
@@ -435,13 +413,13 @@ def test_scanners_face_each_other_5_m_apart_at_offset_heights():
 def test_no_obstacle_contains_a_scanner_or_blocks_the_line_between_them():
     a, b = rm.SCANNER_MOUNTS["scanner_a_mount"], rm.SCANNER_MOUNTS["scanner_b_mount"]
     samples = np.linspace([a.x, a.y], [b.x, b.y], 501)
-    for obstacle in rm.WORKCELL_OBSTACLES_2D:
-        vertices = obstacle.as_array()
+    cut = _scan_plane_sections()
+    for obstacle, vertices in {**cut["scanner_a_mount"], **cut["scanner_b_mount"]}.items():
         edges = np.roll(vertices, -1, axis=0) - vertices
         # A point is inside a CCW convex polygon iff it is left of every edge.
         rel = samples[:, None, :] - vertices[None, :, :]
         cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
-        assert not (cross > 0).all(axis=1).any(), obstacle.name
+        assert not (cross > 0).all(axis=1).any(), obstacle
 
 
 # --- Dynamics -----------------------------------------------------------------

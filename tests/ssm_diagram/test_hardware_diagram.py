@@ -24,6 +24,7 @@ from hardware.emulation import EmulatedScene
 from hardware.lcm_receivers import HEALTH
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.builder import SsmDiagram, make_ssm_diagram
+from ssm_diagram.models import cell_solids
 from ssm_diagram.scenario import load_scenario
 from ssm_diagram.scenario_devices import LaserTracker, LcmRobot, uses_lcm
 from systems.formats import Command, StopReason
@@ -418,7 +419,7 @@ def _forger(kind, forge, key):
 
 
 def _empty_room(params):
-    scene = EmulatedScene([])
+    scene = EmulatedScene([], solids=cell_solids())
 
     def forge(msg, t):
         msg.ranges = scene.scan(params, t, 0).astype(np.float32).tolist()

@@ -31,17 +31,19 @@ from experiments.campaign.shadow_families import (
     FloorMismatchError,
 )
 from ssm_diagram.coverage import scanner_backgrounds
-from ssm_diagram.models import obstacle_polygons
+from ssm_diagram.models import cell_solids
 from ssm_diagram.scenario import load_scenario
 from systems.occlusion.floor import Floor
+from systems.world.cell_obstacles import footprints
 from systems.world.laser_raycast import cast_rays
 from systems.world.people import People
 
 SEEDS = range(4)
 DURATION = 20.0
 CELL = load_scenario(None).tracker
-VIEWS = scanner_backgrounds(CELL)
-POLYGONS = obstacle_polygons()
+SOLIDS = cell_solids()
+VIEWS = scanner_backgrounds(CELL, SOLIDS)
+POLYGONS = [polygon for _, polygon in footprints(SOLIDS, CELL.scanners.values())]
 BEAM_STEP = math.radians(0.5)  # rad, the random scenes' beam spacing
 # A floor walled east and west, just beyond the columns: open toward the conveyor and the far
 # side. The families whose people come in from the east or west cannot keep off its walls.

@@ -277,9 +277,12 @@ def test_overall_min_distance_is_not_called_at_rest_when_it_was_reached_moving()
     assert "(robot at rest) 0.60 m" in distance_phrase(None, 0.6, 1.15, nd=2)
 
 
-# A scanner moved 1 m toward the robot with its registration left as it was: the tracker maps
-# its points 1 m off, the background no longer matches and the robot is held all along.
-MOVED_SCANNER = "{tracker: !LaserTracker {scanners: {a: {mount_x: -1.5}}}}"
+# A scanner moved 1 m toward the robot with its registration left where it was: the tracker
+# maps its points 1 m off, the background no longer matches and the robot is held all along.
+MOVED_SCANNER = (
+    "{tracker: !LaserTracker {registration: {a: {x: -2.5, y: 0.35, yaw: 0.0}}, "
+    "scanners: {a: {mount_x: -1.5}}}}"
+)
 
 
 def test_a_scanner_moved_without_its_registration_is_refused(tmp_path, capsys):
@@ -291,7 +294,7 @@ def test_a_scanner_moved_without_its_registration_is_refused(tmp_path, capsys):
     assert code == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "registration.a must be within" in error[0], error
-    warned = MOVED_SCANNER.replace("{scanners:", "{registration_check: warn, scanners:")
+    warned = MOVED_SCANNER.replace("{registration:", "{registration_check: warn, registration:")
     code = trial.main(
         ["--no-recording", "--duration", "8", "--out", str(tmp_path), "--set", warned]
     )

@@ -15,8 +15,8 @@ from pydrake.systems.primitives import LogVectorOutput
 import pytest
 
 from experiments.trial import command as trial
-import robot_models
 from ssm_diagram.builder import make_ssm_diagram
+from ssm_diagram.models import cell_solids
 from ssm_diagram.scenario import load_scenario
 from ssm_diagram.scenario_devices import LaserTracker
 from ssm_diagram.timing import timing_budget, tracker_stages
@@ -33,13 +33,14 @@ from systems.occlusion.port import pack_occlusion_regions
 from systems.occlusion.types import OcclusionParams, ScannerView
 from systems.ssm.virtual_humans import VIRTUAL_STATIC_ID
 from systems.tracking.pipeline import LaserPersonTracker
+from systems.world.cell_obstacles import scanner_polygons
 from systems.world.laser_raycast import cast_rays
 from systems.world.laser_scanner import scan_rng, simulate_scan
 from systems.world.laser_scanner_params import beam_angles
 from systems.world.people import People
 from tests.helpers.laser_pipeline import add_laser_pipeline
 
-OBSTACLES = [o.as_array() for o in robot_models.WORKCELL_OBSTACLES_2D]
+SOLIDS = cell_solids()
 NO_CIRCLES = np.zeros((0, 3))
 
 
@@ -53,7 +54,11 @@ def views(config: LaserTracker, ranges: dict) -> list:
 def exact_ranges(config: LaserTracker, circles=NO_CIRCLES) -> dict:
     return {
         name: cast_rays(
-            [p.mount_x, p.mount_y], beam_angles(p) + p.mount_yaw, circles, OBSTACLES, p.max_range
+            [p.mount_x, p.mount_y],
+            beam_angles(p) + p.mount_yaw,
+            circles,
+            scanner_polygons(SOLIDS, p),
+            p.max_range,
         )
         for name, p in config.scanners.items()
     }
@@ -69,7 +74,11 @@ def recorded_background(config: LaserTracker, first_scan: int) -> dict:
     for k in range(first_scan, first_scan + config.tracker.background_frames + 2):
         tracker.process(
             {
-                n: (k / 37.5, True, simulate_scan(p, NO_CIRCLES, OBSTACLES, scan_rng(p.seed, k)))
+                n: (
+                    k / 37.5,
+                    True,
+                    simulate_scan(p, NO_CIRCLES, scanner_polygons(SOLIDS, p), scan_rng(p.seed, k)),
+                )
                 for n, p in config.scanners.items()
             },
             memory,
