@@ -9,6 +9,8 @@ Two models, both primitive geometry only, loadable with no network:
 - ``package://ssm_models/workcell.sdf``: floor, rail columns and beam, a
   conveyor and the two laser scanners (§3). Root link ``workcell_base`` (weld it
   to the world at the same pose as ``rail_base``).
+- ``nist_cell.dmd.yaml``: the two, welded to the world, as Drake model
+  directives: the cell a scenario's ``directives:`` defaults to.
 
 This module also carries the pure-Python facts other code needs without a
 plant: the scanner poses, the nominal arm posture and the names of the four
@@ -24,7 +26,7 @@ import os
 from pathlib import Path
 from typing import NamedTuple
 
-from pydrake.multibody.parsing import Parser
+from pydrake.multibody.parsing import LoadModelDirectives, Parser
 
 PACKAGE_NAME = "ssm_models"
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -32,10 +34,17 @@ PACKAGE_XML = str(PACKAGE_DIR / "package.xml")
 
 ROBOT_URL = f"package://{PACKAGE_NAME}/testbed_robot.urdf"
 WORKCELL_URL = f"package://{PACKAGE_NAME}/workcell.sdf"
+# The NIST cell as Drake model directives (the robot and the workcell, welded to the world).
+CELL_DIRECTIVES = str(PACKAGE_DIR / "nist_cell.dmd.yaml")
 ROBOT_MODEL_NAME = "testbed_robot"
 WORKCELL_MODEL_NAME = "workcell"
 ROBOT_ROOT_LINK = "rail_base"
 WORKCELL_ROOT_LINK = "workcell_base"
+
+
+def nist_cell_directives() -> list:
+    """The NIST cell's model directives (pydrake ModelDirective), read from CELL_DIRECTIVES."""
+    return list(LoadModelDirectives(CELL_DIRECTIVES).directives)
 
 
 def add_ssm_models(parser) -> None:
@@ -165,6 +174,7 @@ SCANNER_MOUNTS = {
 }
 
 __all__ = [
+    "CELL_DIRECTIVES",
     "JOINT_NAMES",
     "NOMINAL_ARM_POSITIONS",
     "PACKAGE_DIR",
@@ -182,5 +192,6 @@ __all__ = [
     "MountPose",
     "add_ssm_models",
     "make_parser",
+    "nist_cell_directives",
     "package_map_declarations_allowed",
 ]

@@ -37,7 +37,7 @@ from ssm_diagram.lcm_devices import (
     sequence_base_of,
 )
 from ssm_diagram.links import DelayLines
-from ssm_diagram.models import cell_solids, make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant, scenario_models
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import BagScans, LaserTracker, LcmScans, SimRobot, uses_lcm
 from ssm_diagram.sim_devices import (
@@ -237,8 +237,9 @@ def make_ssm_diagram(
     scenario.validate()
     builder = DiagramBuilder()
     links = DelayLines(builder, scenario.delay_resolution)
-    kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
-    solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+    models = scenario_models(scenario)
+    kinematics = RobotKinematics(make_robot_plant(models, scenario.robot.model))
+    solids = cell_solids(models)
     coverage = occlusion_coverage(scenario, kinematics, solids)
     if coverage.unscanned:
         LOGGER.info(

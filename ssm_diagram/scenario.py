@@ -13,6 +13,7 @@ import types
 import typing
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_data, yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective, ModelDirectives
 import yaml
 
 import robot_models
@@ -22,6 +23,7 @@ from ssm_diagram.scenario_devices import (
     LcmRobot,
     SimRobot,
     check_model_url,
+    check_package_xml,
     default_lcm_buses,
 )
 from ssm_diagram.timing import cap_path_seconds
@@ -154,6 +156,10 @@ class Visualization:
         Validation(self, where).finish()
 
 
+def _directives_text(directives) -> str:
+    return yaml_dump_typed(ModelDirectives(directives=list(directives)))
+
+
 @dc.dataclass
 class Scenario:
     """Everything one SSM run needs. Defaults: the §9 static ISO 13855 trial."""
@@ -164,8 +170,14 @@ class Scenario:
     description: str = "NISTIR 7851 §9 static ISO 13855 trial (K_H = 2.0 m/s, S = 2.15 m)"
     # How long the run is simulated (s).
     duration: float = 50.0
-    # The workcell model: a package://ssm_models/ URL or a local file (nothing is downloaded).
-    workcell_url: str = robot_models.WORKCELL_URL
+    # The cell as Drake model directives (add_model, add_weld, add_frame, ...; Drake's
+    # examples/hardware_sim format): the robot, the workcell and every other model, welded
+    # where they stand. Default: the NIST cell (robot_models/nist_cell.dmd.yaml). Model files
+    # are package://ssm_models/ URLs, package:// URLs of package_xml's packages, or local
+    # files (file://...); nothing is downloaded.
+    directives: list[ModelDirective] = dc.field(default_factory=robot_models.nist_cell_directives)
+    # The package.xml files of the packages the directives name besides ssm_models.
+    package_xml: list[str] = dc.field(default_factory=list)
     # The MultibodyPlant's discrete time step (s).
     plant_time_step: float = 0.004
     # Transport delays are realised as discrete delay lines at this resolution (s).
@@ -198,6 +210,16 @@ class Scenario:
     # The Meshcat display's settings.
     visualization: Visualization = dc.field(default_factory=Visualization)
 
+    def __eq__(self, other) -> bool:
+        # Drake's ModelDirective has no ==: the directives compare as the YAML they dump to.
+        if type(other) is not type(self):
+            return NotImplemented
+        return _directives_text(self.directives) == _directives_text(other.directives) and all(
+            getattr(self, f.name) == getattr(other, f.name)
+            for f in dc.fields(self)
+            if f.name != "directives"
+        )
+
     CHECKS: typing.ClassVar[Checks] = (
         non_negative("duration", "command_link_latency"),
         positive("plant_time_step", "delay_resolution", "log_rate_hz"),
@@ -206,7 +228,22 @@ class Scenario:
     def validate(self, where: str = "scenario") -> None:
         """Raises ValueError naming the offending field (e.g. ``scenario.ssm.reaction_time``)."""
         v = Validation(self, where)
-        v.collect("workcell_url", lambda path: check_model_url(self.workcell_url, path))
+        v.collect("package_xml", lambda path: check_package_xml(self.package_xml, path))
+        for k, directive in enumerate(self.directives):
+            if directive.add_model is not None:
+                v.collect(
+                    f"directives[{k}].add_model.file",
+                    lambda path, file=directive.add_model.file: check_model_url(
+                        file, path, self.package_xml
+                    ),
+                )
+        names = [d.add_model.name for d in self.directives if d.add_model is not None]
+        if self.robot.model not in names:
+            v.fail(
+                "robot.model",
+                f"the name of a model the directives add (one of {names})",
+                value=self.robot.model,
+            )
         parts = (
             "robot",
             "robot_tracking",

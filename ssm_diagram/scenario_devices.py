@@ -20,6 +20,7 @@ import typing
 
 import numpy as np
 from pydrake.lcm import DrakeLcmParams
+from pydrake.multibody.parsing import PackageMap
 
 from hardware import DEFAULT_LCM_URL
 from hardware.recorded_scanner import ReplaySchedule
@@ -47,24 +48,48 @@ from systems.world.laser_scanner_params import LaserScannerParams, beam_angles
 DEFAULT_BUS = "default"
 
 
-def check_model_url(url: str, where: str) -> Path:
+def check_package_xml(paths, where: str) -> None:
+    """Raises ValueError naming the field if a package.xml file does not exist."""
+    for k, path in enumerate(paths):
+        if not Path(path).is_file():
+            fail(f"{where}[{k}]", "an existing package.xml file", path)
+
+
+def _package_dirs(package_xml) -> dict[str, Path]:
+    """name -> directory of our own package and of the package.xml files' packages."""
+    dirs = {robot_models.PACKAGE_NAME: robot_models.PACKAGE_DIR}
+    package_map = PackageMap.MakeEmpty()
+    for path in package_xml:
+        if Path(path).is_file():
+            package_map.AddPackageXml(str(path))
+    for name in package_map.GetPackageNames():
+        dirs[name] = Path(package_map.GetPath(name))
+    return dirs
+
+
+def check_model_url(url: str, where: str, package_xml=()) -> Path:
     """The file a model URL names; raises ValueError naming the field if it does not exist.
 
-    Only our own package and plain files are accepted: drake_models would be
-    downloaded from the internet at run time.
+    Only local models are accepted: package:// URLs of ssm_models and of the packages of
+    `package_xml`, file:// URLs and plain paths. drake_models would be downloaded from the
+    internet at run time.
     """
-    prefix = f"package://{robot_models.PACKAGE_NAME}/"
-    if url.startswith(prefix):
-        path = robot_models.PACKAGE_DIR / url[len(prefix) :]
+    if url.startswith("package://"):
+        package, _, rest = url[len("package://") :].partition("/")
+        dirs = _package_dirs(package_xml)
+        if package not in dirs:
+            fail(
+                where,
+                f"in package {' or '.join(sorted(dirs))}",
+                url,
+                why="only local models are allowed, nothing is downloaded; a package of your own "
+                "needs its package.xml in scenario.package_xml",
+            )
+        path = dirs[package] / rest
     elif url.startswith("file://"):
         path = Path(url[len("file://") :])
     elif "://" in url:
-        fail(
-            where,
-            f"in package {robot_models.PACKAGE_NAME}",
-            url,
-            why="only local models are allowed; nothing is downloaded",
-        )
+        fail(where, "a package:// or file:// URL or a path", url, why="nothing is downloaded")
     else:
         path = Path(url)
     if not path.is_file():
@@ -127,8 +152,8 @@ class SimRobot:
     The joint servo is computed-torque PD (inverse dynamics of the robot) on every joint.
     """
 
-    # The robot model: a package://ssm_models/ URL or a local file.
-    model_url: str = robot_models.ROBOT_URL
+    # The model the scenario's directives add that is the robot (its add_model name).
+    model: str = robot_models.ROBOT_MODEL_NAME
     # The rate of §4's position reports (Hz); 53 Hz in App. C.
     status_rate_hz: float = 53.0
     # The latency of the position reports' TCP/IP link (s).
@@ -146,7 +171,7 @@ class SimRobot:
     def validate(self, where: str = "robot") -> None:
         """Raises ValueError naming the offending field."""
         v = Validation(self, where)
-        v.collect("model_url", lambda path: check_model_url(self.model_url, path))
+        v.require(bool(self.model), "model", "the name of the robot's model")
         v.finish()
 
 
@@ -154,9 +179,9 @@ class SimRobot:
 class LcmRobot:
     """Scenario tag !LcmRobot: the robot is on the LCM bus (via hardware.robot_bridge)."""
 
-    # The robot model (for the kinematics and the display): a package://ssm_models/ URL or a
-    # local file.
-    model_url: str = robot_models.ROBOT_URL
+    # The model the scenario's directives add that is the robot (its add_model name), for the
+    # kinematics and the display.
+    model: str = robot_models.ROBOT_MODEL_NAME
     # The name of the bus in ``scenario.lcm_buses`` that the robot and the SSM's outputs use.
     lcm_bus: str = DEFAULT_BUS
     # The channel of the robot's robot_status_t reports.
@@ -216,7 +241,7 @@ class LcmRobot:
     def validate(self, where: str = "robot") -> None:
         """Raises ValueError naming the offending field."""
         v = Validation(self, where)
-        v.collect("model_url", lambda path: check_model_url(self.model_url, path))
+        v.require(bool(self.model), "model", "the name of the robot's model")
         if v.ok("authenticate") and self.authenticate:
             v.require(
                 bool(self.key_file),

@@ -33,7 +33,7 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 import robot_models
 from ssm_diagram.links import DelayLines
-from ssm_diagram.models import add_robot, add_workcell, make_robot_plant
+from ssm_diagram.models import add_cell, make_robot_plant, robot_instance, scenario_models
 from ssm_diagram.scenario import Scenario
 from ssm_diagram.scenario_devices import LaserTracker, SimRobot
 from systems.formats import NUM_LEG_FIELDS
@@ -89,18 +89,18 @@ def _exclude_all_collisions(plant: MultibodyPlant, scene_graph: SceneGraph) -> N
     )
 
 
-def _undraw_model_scanners(
-    plant: MultibodyPlant, scene_graph: SceneGraph, workcell: ModelInstanceIndex
-) -> None:
-    """Takes the workcell model's scanners (the bodies that carry the mount frames of
+def _undraw_model_scanners(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+    """Takes the cell models' scanners (the bodies that carry the mount frames of
     robot_models.SCANNER_MOUNTS) out of the illustration: the Meshcat display draws each
     scanner of the scenario where the scenario mounts it (systems.display.tracking), and a
     scenario without scanners (the oracle tracker) has none to draw."""
-    for frame in robot_models.SCANNER_MOUNTS:
-        if plant.HasFrameNamed(frame, workcell):
-            body = plant.GetFrameByName(frame, workcell).body()
-            for geometry in plant.GetVisualGeometriesForBody(body):
-                scene_graph.RemoveRole(plant.get_source_id(), geometry, Role.kIllustration)
+    for k in range(plant.num_model_instances()):
+        instance = ModelInstanceIndex(k)
+        for frame in robot_models.SCANNER_MOUNTS:
+            if plant.HasFrameNamed(frame, instance):
+                body = plant.GetFrameByName(frame, instance).body()
+                for geometry in plant.GetVisualGeometriesForBody(body):
+                    scene_graph.RemoveRole(plant.get_source_id(), geometry, Role.kIllustration)
 
 
 def add_servo(
@@ -174,13 +174,14 @@ def add_sim_plant(
         plant = builder.AddNamedSystem("plant", MultibodyPlant(scenario.plant_time_step))
         ApplyMultibodyPlantConfig(plant_config, plant)
         scene_graph = None
-    robot = add_robot(plant, config.model_url)
-    workcell = add_workcell(plant, scenario.workcell_url)
+    models = scenario_models(scenario)
+    add_cell(plant, models)
+    robot = robot_instance(plant, models, config.model)
     plant.Finalize()
     if scene_graph is not None:
         _exclude_all_collisions(plant, scene_graph)
-        _undraw_model_scanners(plant, scene_graph, workcell)
-    controller_plant = make_robot_plant(config.model_url)
+        _undraw_model_scanners(plant, scene_graph)
+    controller_plant = make_robot_plant(models, config.model)
     robot_state = plant.get_state_output_port(robot)
     desired_state = add_servo(
         builder,

@@ -27,7 +27,7 @@ import numpy as np
 
 from experiments.campaign import shadow_families
 from experiments.campaign.shadow_families import SHADOW_FAMILIES, FloorMismatchError
-from ssm_diagram.models import cell_solids
+from ssm_diagram.models import cell_solids, scenario_models
 from ssm_diagram.scenario import Scenario, load_scenario
 from ssm_diagram.scenario_devices import LaserTracker
 from systems.occlusion.floor import Floor
@@ -321,7 +321,7 @@ def generate(
     count = int(rng.integers(1, 4))
     people, person_draws = [], []
     if family in SHADOW_FAMILIES:
-        solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+        solids = cell_solids(scenario_models(scenario))
         context = shadow_context(cell_tracker, solids, rail, speed, duration, scenario.floor)
         drawn = shadow_families.shadow_people(rng, family, count, context, outside)
     else:

@@ -27,7 +27,7 @@ from hardware import DEFAULT_LCM_URL, auth, command_line
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from hardware.robot_emulator import LOCALHOST, RobotEmulator, parse_di_schedule
 from hardware.scanner_emulator import ScannerEmulator
-from ssm_diagram.models import cell_solids, make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant, scenario_models
 from systems.robot.kinematics import RobotKinematics
 
 LOGGER = logging.getLogger("device-emulators")
@@ -42,7 +42,7 @@ def _stop_flag() -> list:
 
 def run_robot(args, scenario) -> int:
     sender = args.sender_id or getattr(scenario.robot, "sender_id", "ssm")
-    kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+    kinematics = RobotKinematics(make_robot_plant(scenario_models(scenario), scenario.robot.model))
     if args.no_auth:
         key = None
         LOGGER.warning("the robot accepts CMD frames WITHOUT authentication (--no-auth)")
@@ -85,7 +85,7 @@ def run_scanner(args, scenario) -> int:
         ports[name] = int(port)
     scene = EmulatedScene(
         scenario.people,
-        solids=cell_solids(scenario.workcell_url, scenario.robot.model_url),
+        solids=cell_solids(scenario_models(scenario)),
         room=None if args.no_walls else (-4.0, 4.0, -4.0, 4.0),
     )
     ims = (args.ims_channel, lcm.LCM(args.lcm_url)) if args.ims_channel else None

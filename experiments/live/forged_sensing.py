@@ -44,7 +44,7 @@ from hardware import DEFAULT_LCM_URL, auth, codecs, command_line, netns
 from hardware.emulation import EmulatedScene
 from hardware.lcmtypes.generated import ssm_lcm
 from ssm_diagram.lcm_devices import scan_metadata
-from ssm_diagram.models import cell_solids
+from ssm_diagram.models import cell_solids, scenario_models
 from ssm_diagram.scenario import load_scenario
 from systems import formats
 from systems.formats import Command, StopReason
@@ -62,9 +62,7 @@ class Attacker:
         self.scenario = scenario
         robot = scenario.robot
         tracker = scenario.tracker
-        self.scene = EmulatedScene(
-            [], solids=cell_solids(scenario.workcell_url, scenario.robot.model_url)
-        )
+        self.scene = EmulatedScene([], solids=cell_solids(scenario_models(scenario)))
         self.params = {name: tracker.scanners[name] for name in tracker.scanners}
         self.channels = {name: tracker.scans.channel(name) for name in tracker.scanners}
         self.metadata = {

@@ -57,7 +57,7 @@ from experiments.live.run import joint_limit_args, robot_bridge_auth_args, scann
 from hardware import DEFAULT_LCM_URL, cola_a, command_line, netns, robot_protocol
 from hardware.emulation import EmulatedRobot, EmulatedScene
 from ssm_diagram.lcm_devices import command_key
-from ssm_diagram.models import cell_solids, make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant, scenario_models
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
 from systems.robot.kinematics import RobotKinematics
@@ -91,7 +91,7 @@ class Bench:
         self.mode = mode
         self.rng = random.Random(seed)
         self.start = time.monotonic()
-        solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+        solids = cell_solids(scenario_models(scenario))
         empty_scene = EmulatedScene([], solids=solids)
         person_scene = EmulatedScene(
             [PersonConfig(id=1, waypoints=[list(PERSON_XY)], speeds=[], dwells=[])], solids=solids
@@ -101,7 +101,9 @@ class Bench:
             self.scanners[name] = _Scanner(
                 name, params, empty_scene.scan(params, 0.0, 0), person_scene.scan(params, 0.0, 0)
             )
-        kinematics = RobotKinematics(make_robot_plant(scenario.robot.model_url))
+        kinematics = RobotKinematics(
+            make_robot_plant(scenario_models(scenario), scenario.robot.model)
+        )
         self.robot = EmulatedRobot(
             scenario.interface,
             kinematics,
@@ -278,7 +280,7 @@ def _run_inside(
             "--sender-id",
             scenario.robot.sender_id,
             *bridge_auth,
-            *joint_limit_args(scenario.robot),
+            *joint_limit_args(scenario),
         ],
         "ssm_hardware": [*py, "experiments.live.hardware", *common],
     }

@@ -31,7 +31,7 @@ from hardware.lcm_receivers import LcmTap
 from hardware.lcmtypes.generated import ssm_lcm
 from hardware.robot_protocol import RobotCommand, report_to_status_msg, sign_command
 from ssm_diagram.lcm_devices import command_key, scan_key, scan_metadata, status_key
-from ssm_diagram.models import cell_solids
+from ssm_diagram.models import cell_solids, scenario_models
 from systems import formats
 from systems.formats import PERSON, Command
 
@@ -104,7 +104,7 @@ class Loopback:
         self._session = self.robot.open_session(None, 0.0).session
         self.scene = scene or EmulatedScene(
             scenario.people if people is None else people,
-            solids=cell_solids(scenario.workcell_url, scenario.robot.model_url),
+            solids=cell_solids(scenario_models(scenario)),
         )
         self.command_hold_us = round(command_hold * 1e6)
         rate = robot_rate_hz or self.robot_config.status_rate_hz

@@ -69,7 +69,7 @@ from experiments.live.processes import Processes, RealTimePriority, _wait_for_fi
 from experiments.live.replay import replay
 from hardware import DEFAULT_LCM_URL, auth, command_line, netns
 from hardware.robot_protocol import MAX_ABS_JOINT
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import make_robot_plant, scenario_models
 from ssm_diagram.scenario import load_scenario as load_hardware_scenario
 from systems.formats import Command, StopReason
 from systems.world.people import People
@@ -95,10 +95,10 @@ def command_auth_args(robot) -> list[str]:
     return ["--key-file", str(robot.key_file)]
 
 
-def joint_limit_args(robot) -> list[str]:
+def joint_limit_args(scenario) -> list[str]:
     """The robot bridge's --joint-limits for a scenario's !LcmRobot: its model's position
     limits, rail first (an unlimited joint gets the protocol's bound)."""
-    plant = make_robot_plant(robot.model_url)
+    plant = make_robot_plant(scenario_models(scenario), scenario.robot.model)
     pairs = zip(plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits(), strict=True)
     limits = ",".join(
         f"{max(float(lo), -MAX_ABS_JOINT)!r}:{min(float(hi), MAX_ABS_JOINT)!r}" for lo, hi in pairs
@@ -223,7 +223,7 @@ def run(args, on_ready=None) -> dict:
                 "--sender-id",
                 robot.sender_id,
                 *bridge_auth,
-                *joint_limit_args(robot),
+                *joint_limit_args(scenario),
             ],
         )
         source = scenario.tracker.scans

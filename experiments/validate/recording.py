@@ -24,20 +24,24 @@ from experiments.validate.analysis import (
     contact_margin,
 )
 from experiments.validate.config import ValidateConfig
-import robot_models
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.models import make_robot_plant
+from ssm_diagram.models import make_robot_plant, scenario_models
 from ssm_diagram.scenario import load_scenario
 from systems.instruments.ims import add_ims, ims_callback
 from systems.robot.kinematics import RobotKinematics
 from systems.world.people import PathTrajectory
 
 
-def record_calibration(config: ValidateConfig, model_url: str | None = None):
-    """Simulates the calibration session: the robot visits the poses (a kinematic trajectory)
-    in front of the IMS. Returns (IMS rows, robot-log rows)."""
+def record_calibration(config: ValidateConfig, scenario=None):
+    """Simulates the calibration session: the robot of `scenario` (None: the NIST cell's)
+    visits the poses (a kinematic trajectory) in front of the IMS. Returns (IMS rows,
+    robot-log rows)."""
     cal = config.calibration
-    kinematics = RobotKinematics(make_robot_plant(model_url or robot_models.ROBOT_URL))
+    if scenario is None:
+        plant = make_robot_plant()
+    else:
+        plant = make_robot_plant(scenario_models(scenario), scenario.robot.model)
+    kinematics = RobotKinematics(plant)
     times, knots = [], []
     t = 0.0
     for pose in cal.poses:
@@ -158,7 +162,7 @@ def record_trial(
 ) -> RecordedTrial:
     """Simulates one trial with the IMS and the robot log in the diagram."""
     if calibration is None:
-        calibration = record_calibration(config, scenario.robot.model_url)
+        calibration = record_calibration(config, scenario)
     ssm = make_ssm_diagram(scenario, prebuild_callback=ims_callback(config.ims, config.robot_log))
     simulator = ssm.create_simulator()
     start = time.perf_counter()

@@ -24,6 +24,7 @@ from experiments.tracking import command as track_eval
 from experiments.trial import command as trial
 from hardware import auth, robot_bridge, scanner_bridge
 import robot_models
+from tests.helpers.cell import directives_override
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -244,7 +245,7 @@ def test_a_robot_model_that_lacks_frames_is_one_line_naming_all_of_them(tmp_path
     code = trial.main(
         [
             "--set",
-            f"{{robot: {{model_url: 'file://{bad}'}}}}",
+            directives_override({"testbed_robot": f"file://{bad}"}),
             "--duration",
             "0.1",
             "--no-recording",
@@ -255,7 +256,7 @@ def test_a_robot_model_that_lacks_frames_is_one_line_naming_all_of_them(tmp_path
     )
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == 2, lines
-    assert len(lines) == 1 and lines[0].startswith("error: scenario.robot.model_url:"), lines
+    assert len(lines) == 1 and lines[0].startswith("error: scenario.robot.model:"), lines
     assert "'tool'" in lines[0] and "'elbow_point'" in lines[0]
     assert "internal error" not in lines[0]
 

@@ -35,7 +35,6 @@ from hardware.robot_protocol import (
     new_session,
     sign_command,
 )
-import robot_models
 from ssm_diagram.models import make_robot_plant
 from ssm_diagram.scenario import load_scenario
 from systems.formats import Command, StopReason
@@ -239,7 +238,7 @@ def test_gate_refuses_a_forged_jump_and_another_connections_resume():
 @pytest.fixture(scope="module")
 def robot_parts():
     interface = load_scenario("static_iso13855").interface
-    return interface, RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
+    return interface, RobotKinematics(make_robot_plant())
 
 
 class _Ssm:

@@ -24,7 +24,6 @@ from hardware.robot_emulator import RobotEmulator, parse_di_schedule
 from hardware.robot_protocol import AckReason, RobotCommand, new_session
 from hardware.scanner_bridge import ScannerBridge, ScannerLink
 from hardware.scanner_emulator import ScannerEmulator
-import robot_models
 from ssm_diagram.lcm_devices import scan_metadata
 from ssm_diagram.models import cell_solids, make_robot_plant
 from ssm_diagram.scenario import load_scenario
@@ -46,7 +45,7 @@ def interface_params():
 
 @pytest.fixture(scope="module")
 def kinematics():
-    return RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
+    return RobotKinematics(make_robot_plant())
 
 
 def _cmd(

@@ -1,4 +1,4 @@
-"""The cell's obstacles come from its model files: a pillar added to the workcell model is
+"""The cell's obstacles come from its model files: a pillar added to the cell's directives is
 seen by the simulated scanners, the scanner emulators and the coverage check, and an object
 above every scan plane is reported, not silently ignored (ssm_diagram.models.cell_solids)."""
 
@@ -9,45 +9,53 @@ from pydrake.systems.analysis import Simulator
 import pytest
 
 from hardware.emulation import EmulatedScene
-import robot_models
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.models import cell_solids
+from ssm_diagram.models import cell_solids, scenario_models
 from ssm_diagram.scenario import load_scenario
 from systems import formats
 from systems.world.laser_scanner_params import beam_angles
+from tests.helpers.cell import directives_override
 
 PILLAR_XY = (0.0, 2.0)
 PILLAR_RADIUS = 0.15
-EXTRA = f"""
+EXTRAS = f"""<?xml version="1.0"?>
+<sdf version="1.9">
+  <model name="extras">
+    <link name="base"/>
     <link name="pillar">
       <pose>{PILLAR_XY[0]} {PILLAR_XY[1]} 1.0 0 0 0</pose>
       <collision name="pillar">
         <geometry><cylinder><radius>{PILLAR_RADIUS}</radius><length>2.0</length></cylinder></geometry>
       </collision>
     </link>
-    <joint name="pillar_weld" type="fixed"><parent>workcell_base</parent><child>pillar</child></joint>
+    <joint name="pillar_weld" type="fixed"><parent>base</parent><child>pillar</child></joint>
     <link name="shelf">
       <pose>-1.0 2.5 1.5 0 0 0</pose>
       <collision name="shelf">
         <geometry><box><size>0.6 0.4 0.02</size></box></geometry>
       </collision>
     </link>
-    <joint name="shelf_weld" type="fixed"><parent>workcell_base</parent><child>shelf</child></joint>
+    <joint name="shelf_weld" type="fixed"><parent>base</parent><child>shelf</child></joint>
+  </model>
+</sdf>
 """
 
 
 @pytest.fixture(scope="module")
 def pillar_cell(tmp_path_factory) -> str:
-    text = (robot_models.PACKAGE_DIR / "workcell.sdf").read_text()
-    head, tail = text.rsplit("</model>", 1)
-    path = tmp_path_factory.mktemp("cell") / "workcell_with_pillar.sdf"
-    path.write_text(head + EXTRA + "</model>" + tail)
-    return f"file://{path}"
+    """An override that adds a model of a pillar and a shelf to the NIST cell's directives."""
+    path = tmp_path_factory.mktemp("cell") / "extras.sdf"
+    path.write_text(EXTRAS)
+    return directives_override(
+        extra=[
+            {"add_model": {"name": "extras", "file": f"file://{path}"}},
+            {"add_weld": {"parent": "world", "child": "extras::base"}},
+        ]
+    )
 
 
-def _scenario(workcell_url: str):
-    scenario = load_scenario("track_column_occlusion")
-    scenario.workcell_url = workcell_url
+def _scenario(overrides: str = ""):
+    scenario = load_scenario("track_column_occlusion", overrides or None)
     scenario.people = []
     return scenario
 
@@ -83,7 +91,7 @@ def _scans(scenario) -> dict[str, np.ndarray]:
 def test_a_pillar_added_to_the_workcell_model_is_seen_by_the_simulated_scanners(pillar_cell):
     scenario = _scenario(pillar_cell)
     with_pillar, ssm = _scans(scenario)
-    without, default = _scans(_scenario(robot_models.WORKCELL_URL))
+    without, default = _scans(_scenario())
     for name, params in scenario.tracker.scanners.items():
         index, expected = _pillar_beam(params)
         assert with_pillar[name][index] == pytest.approx(expected, abs=0.05), name
@@ -91,14 +99,14 @@ def test_a_pillar_added_to_the_workcell_model_is_seen_by_the_simulated_scanners(
     # It shadows floor the shipped cell's scanners see, and the shelf above both planes is
     # reported (it is neither seen nor a shadow's cause).
     assert ssm.coverage.blind_area_m2 > default.coverage.blind_area_m2
-    assert "workcell::shelf" in ssm.coverage.unscanned
-    assert "workcell::pillar" not in ssm.coverage.unscanned
-    assert "workcell::shelf" not in default.coverage.unscanned
+    assert "extras::shelf" in ssm.coverage.unscanned
+    assert "extras::pillar" not in ssm.coverage.unscanned
+    assert "extras::shelf" not in default.coverage.unscanned
 
 
 def test_the_scanner_emulator_sees_the_same_pillar(pillar_cell):
     scenario = _scenario(pillar_cell)
-    scene = EmulatedScene([], solids=cell_solids(pillar_cell, scenario.robot.model_url), room=None)
+    scene = EmulatedScene([], solids=cell_solids(scenario_models(scenario)), room=None)
     for params in scenario.tracker.scanners.values():
         index, expected = _pillar_beam(params)
         assert scene.scan(params, 0.0, 0)[index] == pytest.approx(expected, abs=0.05)

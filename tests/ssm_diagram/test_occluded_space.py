@@ -10,7 +10,7 @@ from experiments.trial import command as trial
 from hardware.command_line import BuildError
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.coverage import occlusion_coverage
-from ssm_diagram.models import cell_solids, make_robot_plant
+from ssm_diagram.models import cell_solids, make_robot_plant, scenario_models
 from ssm_diagram.scenario import load_scenario, shipped_scenarios
 from ssm_diagram.scenario_devices import LaserTracker
 from systems.formats import Command, StopReason
@@ -97,7 +97,7 @@ def test_no_shipped_scenario_has_an_unexplained_blind_area():
         scenario = load_scenario(name)
         if not isinstance(scenario.tracker, LaserTracker):
             continue
-        solids = cell_solids(scenario.workcell_url, scenario.robot.model_url)
+        solids = cell_solids(scenario_models(scenario))
         coverage = occlusion_coverage(scenario, kinematics, solids)
         if coverage.blind_area_m2:
             blind[name] = coverage.blind_area_m2

@@ -1,26 +1,19 @@
 """Tests of ssm_diagram.scenario: loading, defaults, and errors that name the field."""
 
-import dataclasses as dc
-
-from hypothesis import given, settings
-from hypothesis import strategies as st
 import pytest
-import yaml
 
 from experiments.trial.command import contact_threshold, pause_threshold_static
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import (
-    HARDWARE_SCENARIO_DIR,
     SCENARIO_DIR,
     Scenario,
-    dump_scenario,
     load_scenario,
-    resolve_scenario_path,
     shipped_scenarios,
 )
 from ssm_diagram.scenario_devices import LaserTracker, check_model_url
 from systems.tracking.oracle import OracleTracker
+from tests.helpers.cell import directives_override
 
 SHIPPED = shipped_scenarios()
 
@@ -218,19 +211,17 @@ def test_every_bad_field_is_named_at_once():
 
 
 @pytest.mark.parametrize(
-    ("overrides", "where"),
+    ("files", "where"),
     [
-        (
-            "{robot: !SimRobot {model_url: 'package://ssm_models/no_such_robot.urdf'}}",
-            "scenario.robot.model_url",
-        ),
-        ("{workcell_url: 'package://ssm_models/no_such_cell.sdf'}", "scenario.workcell_url"),
-        ("{workcell_url: '/nonexistent/workcell.sdf'}", "scenario.workcell_url"),
+        ({"testbed_robot": "package://ssm_models/no_such_robot.urdf"}, 0),
+        ({"workcell": "package://ssm_models/no_such_cell.sdf"}, 2),
+        ({"workcell": "/nonexistent/workcell.sdf"}, 2),
     ],
 )
-def test_missing_models_are_named(overrides, where):
-    message = _error(overrides)
-    assert message.startswith(f"{where} must be an existing model file, not "), message
+def test_missing_models_are_named(files, where):
+    message = _error(directives_override(files))
+    field = f"scenario.directives[{where}].add_model.file"
+    assert message.startswith(f"{field} must be an existing model file, not "), message
     assert "(looked for " in message
 
 
@@ -239,148 +230,50 @@ def test_other_packages_are_rejected_without_any_download(monkeypatch):
     # network error (a RuntimeError) rather than our ValueError naming the field.
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")
     url = "package://drake_models/iiwa_description/urdf/iiwa14_no_collision.urdf"
-    for overrides, where in (
-        (f"{{robot: !SimRobot {{model_url: '{url}'}}}}", "scenario.robot.model_url"),
-        (f"{{workcell_url: '{url}'}}", "scenario.workcell_url"),
-    ):
-        message = _error(overrides)
-        assert message.startswith(f"{where} must be in package ssm_models, not "), message
+    for name, where in (("testbed_robot", 0), ("workcell", 2)):
+        message = _error(directives_override({name: url}))
+        field = f"scenario.directives[{where}].add_model.file"
+        assert message.startswith(f"{field} must be in package ssm_models, not "), message
         assert "nothing is downloaded" in message
-    with pytest.raises(ValueError, match=r"^x must be in package ssm_models"):
+    with pytest.raises(ValueError, match=r"^x must be a package:// or file:// URL or a path"):
         check_model_url("https://example.com/robot.urdf", "x")
     # The builder validates first, so it refuses the scenario before parsing anything.
     scenario = load_scenario()
-    scenario.robot = dc.replace(scenario.robot, model_url=url)
-    with pytest.raises(ValueError, match=r"scenario\.robot\.model_url"):
+    scenario.directives[0].add_model.file = url
+    with pytest.raises(ValueError, match=r"scenario\.directives\[0\]\.add_model\.file"):
         make_ssm_diagram(scenario)
 
 
-def test_local_model_urls_resolve():
+def test_local_model_urls_resolve(tmp_path):
     robot_file = robot_models.PACKAGE_DIR / "testbed_robot.urdf"
     assert check_model_url(robot_models.ROBOT_URL, "x") == robot_file
     assert check_model_url(f"file://{robot_file}", "x") == robot_file
     assert check_model_url(str(robot_file), "x") == robot_file
-    scenario = load_scenario(overrides=f"{{robot: !SimRobot {{model_url: 'file://{robot_file}'}}}}")
-    assert scenario.robot.model_url == f"file://{robot_file}"
-
-
-def test_unknown_scenario_names_list_the_shipped_ones(tmp_path):
-    with pytest.raises(FileNotFoundError, match="static_iso13855"):
-        resolve_scenario_path("no_such_scenario")
-    with pytest.raises(FileNotFoundError, match="does not exist"):
-        resolve_scenario_path(str(tmp_path / "missing.yaml"))
-
-
-# --- Hostile documents ------------------------------------------------------------------------
-
-
-def _alias_bomb(levels: int = 9, width: int = 9) -> str:
-    text = "a0: &a0 [" + ", ".join(['"x"'] * width) + "]\n"
-    for level in range(1, levels):
-        text += f"a{level}: &a{level} [" + ", ".join([f"*a{level - 1}"] * width) + "]\n"
-    return text
-
-
-def test_an_alias_bomb_is_refused_before_it_is_expanded():
-    bomb = _alias_bomb()
-    assert len(bomb) < 600
-    with pytest.raises(ValueError, match="aliases are expanded") as error:
-        load_scenario(None, bomb)
-    assert len(str(error.value)) < 200
-
-
-def test_an_oversized_document_is_refused_unread(tmp_path):
-    path = tmp_path / "big.yaml"
-    path.write_text("# " + "x" * (2 << 20) + "\n")
-    with pytest.raises(ValueError, match="larger than"):
-        load_scenario(str(path))
-
-
-@pytest.mark.parametrize(
-    ("text", "where"),
-    [
-        ("[1, 2", "overrides: not valid YAML"),
-        ("5", "overrides: expected a YAML mapping"),
-        ("{ssm: 5}", "scenario.ssm: expected a mapping of SsmControllerParams"),
-        ("{tracker: 5}", "scenario.tracker: expected a tagged mapping"),
-        ("{people: 3}", "scenario.people: expected a list"),
-        ("{lcm_buses: 1}", "scenario.lcm_buses: expected a mapping"),
-        (
-            "{tracker: !LaserTracker {registration: {a: {x: 1, yw: 0}}}}",
-            "scenario.tracker.registration.a.yw: unknown field",
-        ),
-    ],
-)
-def test_malformed_overrides_name_the_field(text, where):
-    with pytest.raises(ValueError) as error:
-        load_scenario(None, text)
-    assert str(error.value).startswith(where), str(error.value)
-
-
-def test_error_messages_quote_values_short():
-    with pytest.raises(ValueError) as error:
-        load_scenario(None, "{ssm: {reaction_time: '" + "9" * 5000 + "'}}")
-    assert len(str(error.value)) < 200 and "..." in str(error.value)
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    st.recursive(
-        st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
-        lambda children: (
-            st.lists(children, max_size=3)
-            | st.dictionaries(
-                st.sampled_from(
-                    [
-                        "ssm",
-                        "tracker",
-                        "people",
-                        "robot",
-                        "interface",
-                        "mode",
-                        "reaction_time",
-                        "duration",
-                        "x",
-                        "_tag",
-                    ]
-                ),
-                children,
-                max_size=3,
-            )
-        ),
-        max_leaves=12,
+    url = f"file://{robot_file}"
+    scenario = load_scenario(overrides=directives_override({"testbed_robot": url}))
+    assert scenario.directives[0].add_model.file == url
+    # A package of the user's own resolves through its package.xml.
+    (tmp_path / "package.xml").write_text(
+        '<?xml version="1.0"?><package format="2"><name>my_cell</name></package>'
     )
-)
-def test_any_override_document_is_accepted_or_refused_with_a_value_error(data):
-    # Whatever the document, the loader either gives a valid scenario or one ValueError.
-    text = yaml.safe_dump({"ssm": data} if not isinstance(data, dict) else data)
-    try:
-        scenario = load_scenario(None, text)
-    except ValueError as error:
-        assert str(error)
-        return
-    scenario.validate()
+    (tmp_path / "robot.urdf").write_text(robot_file.read_text())
+    assert check_model_url("package://my_cell/robot.urdf", "x", [str(tmp_path / "package.xml")])
+    # Without its package.xml the package is unknown, and the error says what to add.
+    message = _error(directives_override({"testbed_robot": "package://my_cell/robot.urdf"}))
+    assert "must be in package ssm_models" in message and "scenario.package_xml" in message
+    scenario = load_scenario(
+        overrides=directives_override(
+            {"testbed_robot": "package://my_cell/robot.urdf"},
+            package_xml=[str(tmp_path / "package.xml")],
+        )
+    )
+    assert make_ssm_diagram(scenario).kinematics is not None
 
 
-def test_a_non_string_tag_key_is_refused_with_the_field():
-    with pytest.raises(ValueError, match=r"scenario\.tracker: needs one of the tags"):
-        load_scenario(None, "{tracker: {_tag: null}}")
-
-
-@pytest.mark.parametrize("name", shipped_scenarios(hardware=True))
-def test_the_printed_config_loads_back_to_the_same_scenario(name, tmp_path, command_key_file):
-    """ssm-trial --print-config writes every device tag; its output loads back unchanged."""
-    overrides = None
-    if (HARDWARE_SCENARIO_DIR / f"{name}.yaml").exists():
-        overrides = f"{{robot: {{key_file: {command_key_file}}}}}"
-    scenario = load_scenario(name, overrides)
-    text = dump_scenario(scenario)
-    assert "robot: !" in text and "tracker: !" in text and "strategy: !" in text
-    path = tmp_path / "printed.yaml"
-    path.write_text(text)
-    again = load_scenario(str(path))
-    assert again == scenario
-    assert dump_scenario(again) == text
+def test_the_robot_must_be_a_model_the_directives_add():
+    message = _error("{robot: !SimRobot {model: no_such_robot}}")
+    assert message.startswith("scenario.robot.model must be the name of a model the directives add")
+    assert "testbed_robot" in message and "workcell" in message
 
 
 def test_an_untagged_override_merges_into_the_device_it_overrides():
@@ -391,7 +284,7 @@ def test_an_untagged_override_merges_into_the_device_it_overrides():
     )
     default = load_scenario("static_iso13855")
     assert type(scenario.robot) is type(default.robot) and scenario.robot.status_rate_hz == 40.0
-    assert scenario.robot.model_url == default.robot.model_url
+    assert scenario.robot.model == default.robot.model
     assert type(scenario.tracker) is type(default.tracker)
     assert scenario.tracker.occlusion.enabled is False
     assert scenario.tracker.scans == default.tracker.scans

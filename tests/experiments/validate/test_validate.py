@@ -260,7 +260,7 @@ def test_contact_margin_and_outcome():
 
 
 def test_section9_posture_puts_the_gripper_nearest_the_approach():
-    kinematics = RobotKinematics(make_robot_plant(robot_models.ROBOT_URL))
+    kinematics = RobotKinematics(make_robot_plant())
     arm = [robot_models.VALIDATION_ARM_POSITIONS[n] for n in robot_models.JOINT_NAMES[1:]]
     for name in SECTION9:
         assert load_scenario(name).interface.nominal_arm_positions == arm, name

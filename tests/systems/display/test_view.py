@@ -11,7 +11,7 @@ import pytest
 from experiments import cli
 from experiments.browser.meshcat_replay import replayed_scene, shown
 from ssm_diagram.builder import make_ssm_diagram
-from ssm_diagram.models import cell_solids
+from ssm_diagram.models import cell_solids, scenario_models
 from ssm_diagram.ssm_core import view_box
 from systems.display.ssm import CELL_BOX
 from systems.display.tracking import ROOT as TRACKING_ROOT
@@ -106,7 +106,7 @@ def test_each_scanner_is_drawn_once_where_the_scenario_mounts_it(laser_scene):
 def test_the_page_has_the_legend_and_frames_the_scenario(laser_scene):
     scenario, scene = laser_scene
     assert shown(scene, LEGEND_PATH)
-    lower, upper = view_box(scenario, cell_solids(scenario.workcell_url, scenario.robot.model_url))
+    lower, upper = view_box(scenario, cell_solids(scenario_models(scenario)))
     # The box holds the columns, every scanner and the mannequin's approach with C_H.
     assert upper[2] == pytest.approx(3.2) and lower[2] == 0.0
     for params in scenario.tracker.scanners.values():
