@@ -34,6 +34,7 @@ from experiments.campaign.scenario_generator import OUTSIDE_SHARE
 from experiments.campaign.store import read_results
 from experiments.campaign.trials import STRATEGIES, VERDICT_ERROR, check_strategy
 from hardware import command_line
+from ssm_diagram.scenario import load_scenario
 
 
 def build_parser() -> command_line.Parser:
@@ -58,6 +59,13 @@ def build_parser() -> command_line.Parser:
         choices=("oracle", "laser"),
         default="oracle",
         help="ground-truth people, or the laser pipeline",
+    )
+    parser.add_argument(
+        "--scenario",
+        default="",
+        metavar="NAME|FILE",
+        help="the scenario each trial starts from: its cell (directives, scanners, floor) and "
+        "whatever the generator does not draw (default: the embedded NIST cell)",
     )
     parser.add_argument(
         "--outside-share",
@@ -115,11 +123,19 @@ def _main(args) -> int:
         raise command_line.UsageError(f"--workers: must be >= 1, not {args.workers}")
     if args.out.exists() and not args.out.is_dir():
         raise command_line.UsageError(f"--out: {args.out} exists and is not a directory")
+    base = args.scenario
+    if base and Path(base).is_file():
+        base = str(Path(base).resolve())  # the workers may run elsewhere
+    if base:
+        try:
+            load_scenario(base)
+        except (OSError, ValueError) as error:
+            raise command_line.UsageError(f"--scenario: {error}") from error
     names = args.strategy or list(STRATEGIES)
     strategies = {name: STRATEGIES[name] for name in dict.fromkeys(names)}
     for name, overrides in strategies.items():
         try:
-            check_strategy(name, overrides)
+            check_strategy(name, overrides, base)
         except ValueError as error:
             raise command_line.UsageError(str(error)) from error
     settings = CampaignSettings(
@@ -127,6 +143,7 @@ def _main(args) -> int:
         tracker=args.tracker,
         outside_share=args.outside_share,
         strategies=strategies,
+        scenario=base,
     )
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
     seeds = range(args.seed, args.seed + args.count)

@@ -46,9 +46,15 @@ class CampaignSettings:
     families: list[str] = dc.field(default_factory=lambda: list(FAMILIES))
     """The generator's families, in the order a seed draws from: another list maps the same
     seeds to other cells."""
+    scenario: str = ""
+    """The scenario the generator starts each trial from (a shipped name or a file; empty:
+    the embedded defaults, the NIST cell)."""
 
     def as_dict(self) -> dict:
-        return dc.asdict(self)
+        out = dc.asdict(self)
+        if not self.scenario:
+            del out["scenario"]  # as the directories written before it was a setting
+        return out
 
 
 @dc.dataclass
@@ -73,6 +79,7 @@ def trial_specs(seeds, settings: CampaignSettings, invalid_seeds=frozenset()) ->
             tracker=settings.tracker,
             outside_share=settings.outside_share,
             invalid=int(seed) in invalid_seeds,
+            scenario=settings.scenario,
         )
         for seed in seeds
         for name, overrides in settings.strategies.items()

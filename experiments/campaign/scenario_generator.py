@@ -263,6 +263,7 @@ def generate(
     family: str | None = None,
     invalid: bool = False,
     floor: Floor | None = None,
+    base: str | None = None,
 ) -> GeneratedScenario:
     """The scenario of one seed (module docstring; docs/campaign.md).
 
@@ -274,7 +275,9 @@ def generate(
     for OPEN_CELL_FAMILIES, whose people come into the columns' shadows from beyond them, that
     floor with every edge an entrance, `open_cell`); no person's
     path crosses its walls or fences, and a family that cannot keep off them raises
-    FloorMismatchError (a ValueError).
+    FloorMismatchError (a ValueError). base: the scenario each trial starts from, a shipped
+    name or a file (default: the embedded defaults, the NIST cell): its cell (directives,
+    scanners, floor) and everything the draws do not set.
     """
     if tracker not in ("oracle", "laser"):
         raise ValueError(f"tracker must be 'oracle' or 'laser', not {tracker!r}")
@@ -293,7 +296,7 @@ def generate(
     margin_in_s = bool(rng.random() < 0.5)
     task, task_draws = _task(rng, rail)
     noise = float(rng.uniform(0.0, MAX_TRACKER_NOISE)) if rng.random() < 0.5 else 0.0
-    scenario = load_scenario(None)
+    scenario = load_scenario(base)
     cell_tracker = scenario.tracker  # the cell's scanners, whatever tracker the trial uses
     if floor is not None:
         scenario.floor = floor

@@ -84,7 +84,8 @@ class CampaignStore:
         merged = dict(settings)
         if path.exists():
             old = json.loads(path.read_text())
-            changed = sorted(k for k in settings if k != "strategies" and old.get(k) != settings[k])
+            keys = (set(settings) | set(old)) - {"strategies"}
+            changed = sorted(k for k in keys if old.get(k) != settings.get(k))
             strategies = dict(old.get("strategies", {}))
             changed += sorted(
                 f"strategy {name}"

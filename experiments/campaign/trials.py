@@ -53,6 +53,7 @@ class TrialSpec:
     outside_share: float = OUTSIDE_SHARE
     invalid: bool = False  # test hook: generate() makes the scenario invalid (an error row)
     family: str | None = None  # the seed's family (None: drawn; generate()'s family)
+    scenario: str = ""  # the base scenario, a shipped name or a file ("": the embedded one)
 
 
 def apply_overrides(scenario: Scenario, overrides: str) -> Scenario:
@@ -71,10 +72,11 @@ def apply_overrides(scenario: Scenario, overrides: str) -> Scenario:
     return out
 
 
-def check_strategy(name: str, overrides: str) -> None:
-    """Raises ValueError naming the strategy if its override does not apply."""
+def check_strategy(name: str, overrides: str, scenario: str = "") -> None:
+    """Raises ValueError naming the strategy if its override does not apply to the trials of
+    base `scenario`."""
     try:
-        apply_overrides(generate(0, duration=1.0).scenario, overrides)
+        apply_overrides(generate(0, duration=1.0, base=scenario or None).scenario, overrides)
     except (RuntimeError, TypeError, ValueError) as error:
         first = (str(error).splitlines() or [type(error).__name__])[0]
         raise ValueError(f"strategy {name}: {first[:300]}") from None
@@ -108,6 +110,7 @@ def run_row(spec: TrialSpec) -> dict:
             outside_share=spec.outside_share,
             invalid=spec.invalid,
             family=spec.family,
+            base=spec.scenario or None,
         )
         scenario = apply_overrides(generated.scenario, spec.overrides)
         summary = run_trial(scenario).summary

@@ -44,7 +44,7 @@ def _parser() -> Parser:
         "--trials",
         default=None,
         metavar="NAME",
-        help="shipped scenario names (default: the four nist_* trials)",
+        help="shipped scenario names or scenario files (default: the four nist_* trials)",
     )
     parser.add_argument("--events", type=int, default=4, help="approach events per trial")
     parser.add_argument(
@@ -74,8 +74,8 @@ def _body(args) -> int:
     trials = list(args.trials or DEFAULT_TRIALS)
     known = set(shipped_scenarios())
     for name in trials:
-        if name not in known:
-            raise UsageError(f"--trials: unknown scenario {name!r}")
+        if name not in known and not Path(name).is_file():
+            raise UsageError(f"--trials: {name!r} is neither a shipped scenario nor a file")
     if not trials:
         raise UsageError("--trials: no trial given")
     try:

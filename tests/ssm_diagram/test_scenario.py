@@ -1,14 +1,20 @@
 """Tests of ssm_diagram.scenario: loading, defaults, and errors that name the field."""
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
+import yaml
 
 from experiments.trial.command import contact_threshold, pause_threshold_static
 import robot_models
 from ssm_diagram.builder import make_ssm_diagram
 from ssm_diagram.scenario import (
+    HARDWARE_SCENARIO_DIR,
     SCENARIO_DIR,
     Scenario,
+    dump_scenario,
     load_scenario,
+    resolve_scenario_path,
     shipped_scenarios,
 )
 from ssm_diagram.scenario_devices import LaserTracker, check_model_url
@@ -274,6 +280,125 @@ def test_the_robot_must_be_a_model_the_directives_add():
     message = _error("{robot: !SimRobot {model: no_such_robot}}")
     assert message.startswith("scenario.robot.model must be the name of a model the directives add")
     assert "testbed_robot" in message and "workcell" in message
+
+
+def test_unknown_scenario_names_list_the_shipped_ones(tmp_path):
+    with pytest.raises(FileNotFoundError, match="static_iso13855"):
+        resolve_scenario_path("no_such_scenario")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        resolve_scenario_path(str(tmp_path / "missing.yaml"))
+
+
+# --- Hostile documents ------------------------------------------------------------------------
+
+
+def _alias_bomb(levels: int = 9, width: int = 9) -> str:
+    text = "a0: &a0 [" + ", ".join(['"x"'] * width) + "]\n"
+    for level in range(1, levels):
+        text += f"a{level}: &a{level} [" + ", ".join([f"*a{level - 1}"] * width) + "]\n"
+    return text
+
+
+def test_an_alias_bomb_is_refused_before_it_is_expanded():
+    bomb = _alias_bomb()
+    assert len(bomb) < 600
+    with pytest.raises(ValueError, match="aliases are expanded") as error:
+        load_scenario(None, bomb)
+    assert len(str(error.value)) < 200
+
+
+def test_an_oversized_document_is_refused_unread(tmp_path):
+    path = tmp_path / "big.yaml"
+    path.write_text("# " + "x" * (2 << 20) + "\n")
+    with pytest.raises(ValueError, match="larger than"):
+        load_scenario(str(path))
+
+
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        ("[1, 2", "overrides: not valid YAML"),
+        ("5", "overrides: expected a YAML mapping"),
+        ("{ssm: 5}", "scenario.ssm: expected a mapping of SsmControllerParams"),
+        ("{tracker: 5}", "scenario.tracker: expected a tagged mapping"),
+        ("{people: 3}", "scenario.people: expected a list"),
+        ("{lcm_buses: 1}", "scenario.lcm_buses: expected a mapping"),
+        (
+            "{tracker: !LaserTracker {registration: {a: {x: 1, yw: 0}}}}",
+            "scenario.tracker.registration.a.yw: unknown field",
+        ),
+    ],
+)
+def test_malformed_overrides_name_the_field(text, where):
+    with pytest.raises(ValueError) as error:
+        load_scenario(None, text)
+    assert str(error.value).startswith(where), str(error.value)
+
+
+def test_error_messages_quote_values_short():
+    with pytest.raises(ValueError) as error:
+        load_scenario(None, "{ssm: {reaction_time: '" + "9" * 5000 + "'}}")
+    assert len(str(error.value)) < 200 and "..." in str(error.value)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
+        lambda children: (
+            st.lists(children, max_size=3)
+            | st.dictionaries(
+                st.sampled_from(
+                    [
+                        "ssm",
+                        "tracker",
+                        "people",
+                        "robot",
+                        "interface",
+                        "mode",
+                        "reaction_time",
+                        "duration",
+                        "x",
+                        "_tag",
+                    ]
+                ),
+                children,
+                max_size=3,
+            )
+        ),
+        max_leaves=12,
+    )
+)
+def test_any_override_document_is_accepted_or_refused_with_a_value_error(data):
+    # Whatever the document, the loader either gives a valid scenario or one ValueError.
+    text = yaml.safe_dump({"ssm": data} if not isinstance(data, dict) else data)
+    try:
+        scenario = load_scenario(None, text)
+    except ValueError as error:
+        assert str(error)
+        return
+    scenario.validate()
+
+
+def test_a_non_string_tag_key_is_refused_with_the_field():
+    with pytest.raises(ValueError, match=r"scenario\.tracker: needs one of the tags"):
+        load_scenario(None, "{tracker: {_tag: null}}")
+
+
+@pytest.mark.parametrize("name", shipped_scenarios(hardware=True))
+def test_the_printed_config_loads_back_to_the_same_scenario(name, tmp_path, command_key_file):
+    """ssm-trial --print-config writes every device tag; its output loads back unchanged."""
+    overrides = None
+    if (HARDWARE_SCENARIO_DIR / f"{name}.yaml").exists():
+        overrides = f"{{robot: {{key_file: {command_key_file}}}}}"
+    scenario = load_scenario(name, overrides)
+    text = dump_scenario(scenario)
+    assert "robot: !" in text and "tracker: !" in text and "strategy: !" in text
+    path = tmp_path / "printed.yaml"
+    path.write_text(text)
+    again = load_scenario(str(path))
+    assert again == scenario
+    assert dump_scenario(again) == text
 
 
 def test_an_untagged_override_merges_into_the_device_it_overrides():

@@ -421,6 +421,33 @@ def test_campaign_cli_passes_a_clean_campaign(cluster, tmp_path, capsys):
     assert len(pd.read_parquet(tmp_path / "trials.parquet")) == 1
 
 
+THIRD_SCANNER = """tracker: !LaserTracker
+  scanners:
+    c: {name: c, mount_x: 3.2, mount_y: -0.05, mount_z: 0.40, mount_yaw: 3.1416, seed: 3}
+"""
+
+
+def test_a_campaign_starts_its_trials_from_the_scenario_it_is_given(cluster, tmp_path, capsys):
+    """--scenario FILE: every trial inherits the file's cell (here a third scanner), the
+    directory records it, and resuming it with another base scenario is refused."""
+    cell = tmp_path / "three_scanners.yaml"
+    cell.write_text(THIRD_SCANNER)
+    assert sorted(generate(7, base=str(cell), tracker="laser").scenario.tracker.scanners) == [
+        "a",
+        "b",
+        "c",
+    ]
+    argv = ["--seed", "1000", "--count", "1", "--duration", str(DURATION), "--quiet"]
+    argv += ["--strategy", "stop_only", "--scheduler", cluster.scheduler_address]
+    argv += ["--tracker", "laser", "--out", str(tmp_path / "run")]
+    assert safety_campaign.main([*argv, "--scenario", str(cell)]) == 0
+    settings = json.loads((tmp_path / "run" / "campaign.json").read_text())
+    assert settings["scenario"] == str(cell.resolve())
+    capsys.readouterr()
+    assert safety_campaign.main(argv) == 2  # the embedded cell is another campaign
+    assert "other settings (scenario)" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "argv",
     [
@@ -429,6 +456,7 @@ def test_campaign_cli_passes_a_clean_campaign(cluster, tmp_path, capsys):
         ["--workers", "0"],
         ["--outside-share", "2"],
         ["--strategy", "teleport"],
+        ["--scenario", "/nonexistent/cell.yaml"],
         ["report", "/nonexistent/campaign"],
     ],
 )

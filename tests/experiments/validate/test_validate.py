@@ -36,7 +36,7 @@ from experiments.validate.report import campaign_markdown, comparison_table, sum
 from experiments.validate.sources import NIST_SOURCES, SOURCES, apply_sources, remove_sources
 import robot_models
 from ssm_diagram.models import make_robot_plant
-from ssm_diagram.scenario import load_scenario
+from ssm_diagram.scenario import SCENARIO_DIR, load_scenario
 from ssm_diagram.timing import timing_budget
 from systems.instruments.ims import ImsConfig
 from systems.robot.kinematics import RobotKinematics
@@ -461,3 +461,17 @@ def test_the_mannequin_source_needs_the_laser_tracker():
     assert applied["mean_latency_s"] == pytest.approx(0.364, abs=1e-9)
     remove_sources(scenario, ["latency"])
     assert scenario == load_scenario("static_iso13855_oracle")
+
+
+def test_cli_takes_scenario_files_as_trials(capsys, tmp_path):
+    """A scenario file is a trial as a shipped name is: its rows are built from it (here a
+    bad --set is refused for it, before anything runs)."""
+    path = tmp_path / "my_cell.yaml"
+    path.write_text((SCENARIO_DIR / "nist_static.yaml").read_text())
+    argv = ["--trials", str(path), "--no-extras", "--set", "{ssm: {reaction_tme: 1}}"]
+    assert validate.main([*argv, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "reaction_tme" in err[0], err
+    missing = str(tmp_path / "none.yaml")
+    assert validate.main(["--trials", missing, "--out", str(tmp_path), "--quiet"]) == 2
+    assert "neither a shipped scenario nor a file" in capsys.readouterr().err
