@@ -24,7 +24,10 @@ config format (the LaserTracker's ``registration.<name>`` = X_TS and
 ``tracker_to_robot`` = X_RT, {x, y, yaw} in m and rad) plus a JSON report.
 
 ``main`` runs both on a built-in synthetic cell simulated by
-systems.world.laser_scanner with a known truth.
+systems.world.laser_scanner with a known truth, or with ``--scenario`` in that
+scenario's own cell: its scanners, each standing a few cm and mrad off its
+configured mount, seeing the cell's solids; every scanner is registered to the
+first.
 """
 
 import json
@@ -34,6 +37,7 @@ import pathlib
 from experiments.calibration.cell import (
     run_synthetic_robot,
     run_synthetic_scanners,
+    scenario_calibration_cell,
 )
 from experiments.calibration.robot import (
     calibration_yaml,
@@ -42,6 +46,8 @@ from experiments.calibration.scanners import (
     pose_dict,
 )
 from hardware import command_line
+from ssm_diagram.scenario import load_scenario
+from ssm_diagram.scenario_devices import LaserTracker
 from systems.geometry2d import Pose2d, wrap_angle
 
 
@@ -89,6 +95,13 @@ def build_parser() -> command_line.Parser:
     for cmd in (scan_cmd, robot_cmd):
         cmd.add_argument("--seed", type=int, default=0, help="random seed of the synthetic scans")
         cmd.add_argument(
+            "--scenario",
+            default=None,
+            metavar="NAME|FILE",
+            help="calibrate the scanners of this scenario's laser tracker in its own cell "
+            "(default: the built-in synthetic cell)",
+        )
+        cmd.add_argument(
             "--out",
             type=pathlib.Path,
             default=None,
@@ -112,6 +125,18 @@ def _main(args) -> int:
             )
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise command_line.UsageError(f"--out: {args.out} exists and is not a directory")
+    cell = None
+    if args.scenario is not None:
+        try:
+            scenario = load_scenario(args.scenario)
+        except (OSError, ValueError) as error:
+            raise command_line.UsageError(f"--scenario: {error}") from error
+        if not isinstance(scenario.tracker, LaserTracker):
+            raise command_line.UsageError("--scenario: its tracker has no scanners")
+        try:
+            cell = scenario_calibration_cell(scenario, args.noise)
+        except ValueError as error:
+            raise command_line.UsageError(f"--scenario: {error}") from error
     if args.command == "scanners":
         run = run_synthetic_scanners(
             frames=args.frames,
@@ -120,6 +145,7 @@ def _main(args) -> int:
             init_error_m=args.init_error_m,
             init_error_deg=args.init_error_deg,
             seed=args.seed,
+            cell=cell,
         )
         result = run["result"]
         text = calibration_yaml(scanners=run["registrations"])
@@ -130,18 +156,35 @@ def _main(args) -> int:
             "error": run["error"],
             "initial_error": run["initial_error"],
         }
-        print(f"initial  X_AB: {_fmt(run['initial'])}")
-        print(f"truth    X_AB: {_fmt(run['truth'])}")
-        print(f"estimate X_AB: {_fmt(result.X)}  ({result.method})")
-        print(
-            f"estimate minus truth: {run['error']['translation_m'] * 1000:.2f} mm, "
-            f"{run['error']['yaw_deg']:.3f} deg; rms residual "
-            f"{result.rms_residual * 1000:.2f} mm; inlier fraction {result.inlier_fraction:.2f}"
-        )
+        reference = run["cell"].reference
+        for name, pair in run["pairs"].items():
+            tag = "X_AB" if len(run["pairs"]) == 1 else f"X_{reference}{name}"
+            found = pair["result"]
+            print(f"initial  {tag}: {_fmt(pair['initial'])}")
+            print(f"truth    {tag}: {_fmt(pair['truth'])}")
+            print(f"estimate {tag}: {_fmt(found.X)}  ({found.method})")
+            print(
+                f"estimate minus truth: {pair['error']['translation_m'] * 1000:.2f} mm, "
+                f"{pair['error']['yaw_deg']:.3f} deg; rms residual "
+                f"{found.rms_residual * 1000:.2f} mm; inlier fraction "
+                f"{found.inlier_fraction:.2f}"
+            )
+        report["pairs"] = {
+            name: {
+                "X": pair["result"].to_dict(),
+                "truth": pose_dict(pair["truth"]),
+                "error": pair["error"],
+            }
+            for name, pair in run["pairs"].items()
+        }
         stem = "calibration_scanners"
     else:
         run = run_synthetic_robot(
-            frames=args.frames, noise=args.noise, robot_noise=args.robot_noise, seed=args.seed
+            frames=args.frames,
+            noise=args.noise,
+            robot_noise=args.robot_noise,
+            seed=args.seed,
+            cell=cell,
         )
         result = run["result"]
         text = calibration_yaml(
@@ -162,7 +205,10 @@ def _main(args) -> int:
             f"{run['error']['yaw_deg']:.3f} deg"
         )
         stem = "calibration_robot"
-    for warning in result.warnings:
+    warnings = list(result.warnings)
+    if args.command == "scanners":
+        warnings = [w for pair in run["pairs"].values() for w in pair["result"].warnings]
+    for warning in dict.fromkeys(warnings):
         print(f"warning: {warning}")
     print(text, end="")
     _write(args.out, stem, text, report)

@@ -206,3 +206,46 @@ def test_main_writes_yaml_and_json(tmp_path, capsys, command):
         loaded = scenario.tracker.tracker_to_robot
         assert {"x": loaded.x, "y": loaded.y, "yaw": loaded.yaw} == pytest.approx(X_RT["X"])
     assert "truth" in capsys.readouterr().out
+
+
+THIRD_SCANNER = (
+    "tracker: !LaserTracker\n  scanners:\n"
+    "    c: {name: c, mount_x: 3.2, mount_y: -0.05, mount_z: 0.40, mount_yaw: 3.1416, seed: 3}\n"
+)
+
+
+def test_a_scenarios_own_scanners_are_calibrated_in_its_own_cell(tmp_path, capsys):
+    """--scenario: the scenario's three scanners, each standing off its mount, seeing the
+    cell's solids; b and c are registered to a within a centimetre and half a degree, and the
+    written registration loads back into that scenario. (Scanner a stands 12 mrad off its
+    mount, so T is turned against W and c's registration lies 6 cm from c's mount in W until
+    the robot calibration's X_RT puts it right: the check only warns.)"""
+    path = tmp_path / "three_scanners.yaml"
+    path.write_text(THIRD_SCANNER)
+    out = tmp_path / "out"
+    assert calibrate.main(["scanners", "--scenario", str(path), "--out", str(out)]) == 0
+    report = json.loads((out / "calibration_scanners.json").read_text())
+    assert set(report["pairs"]) == {"b", "c"}
+    for pair in report["pairs"].values():
+        assert pair["error"]["translation_m"] < 0.01 and pair["error"]["yaw_deg"] < 0.5
+    written = (out / "calibration_scanners.yaml").read_text() + WARN_ONLY
+    scenario = load_scenario(str(path), written)
+    assert set(scenario.tracker.registration) == {"a", "b", "c"}
+    assert "X_ac" in capsys.readouterr().out
+    cell = calibration_cell.scenario_calibration_cell(scenario)
+    # The scanners see the cell's own solids: the columns and the conveyor legs.
+    assert all(len(polygons) == 6 for polygons in cell.polygons.values())
+
+
+def test_the_robot_calibration_runs_in_a_scenarios_cell(tmp_path):
+    run = calibration_cell.run_synthetic_robot(
+        cell=calibration_cell.scenario_calibration_cell(load_scenario("static_iso13855"))
+    )
+    assert run["error"]["translation_m"] < 0.01 and run["error"]["yaw_deg"] < 0.5
+
+
+@pytest.mark.parametrize("scenario", ["/nonexistent/cell.yaml", "static_iso13855_oracle"])
+def test_a_scenario_without_scanners_is_one_error_line(scenario, capsys):
+    assert calibrate.main(["scanners", "--scenario", scenario]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --scenario:"), err
