@@ -13,20 +13,23 @@ Two models, both primitive geometry only, loadable with no network:
   directives: the cell a scenario's ``directives:`` defaults to.
 
 This module also carries the pure-Python facts other code needs without a
-plant: the scanner poses, the nominal arm posture and the names of the four
-robot points of §4. The obstacles the scanners see are read from the models'
+plant: the nominal arm posture, the names of the four robot points of §4 and of
+the scanners' mount frames (whose poses ``scanner_mounts`` reads from the
+workcell model). The obstacles the scanners see are read from the models'
 collision geometry (ssm_diagram.models.cell_solids), never listed here. All values
 are SI (metres, radians) in R; tests.robot_models.test_robot_models checks them against
 the model files.
 """
 
 import contextlib
+import functools
 import math
 import os
 from pathlib import Path
 from typing import NamedTuple
 
 from pydrake.multibody.parsing import LoadModelDirectives, Parser
+from pydrake.multibody.plant import MultibodyPlant
 
 PACKAGE_NAME = "ssm_models"
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -165,13 +168,28 @@ class MountPose(NamedTuple):
     yaw: float
 
 
-# Frame name in workcell.sdf -> laser centre. Scanner A sits at the -x column
-# facing +x, scanner B at the +x column facing -x; 5.0 m apart, at heights
-# 0.38 m and 0.42 m so that the two lasers do not interfere (§3).
-SCANNER_MOUNTS = {
-    "scanner_a_mount": MountPose(-2.5, 0.35, 0.38, 0.0),
-    "scanner_b_mount": MountPose(2.5, 0.35, 0.42, math.pi),
-}
+# The frames of workcell.sdf at the scanners' laser centres: scanner A at the -x column
+# facing +x, scanner B at the +x column facing -x, 5.0 m apart, at different heights so that
+# the two lasers do not interfere (§3).
+SCANNER_MOUNT_FRAMES = ("scanner_a_mount", "scanner_b_mount")
+
+
+@functools.cache
+def scanner_mounts() -> dict[str, MountPose]:
+    """Frame name -> laser centre and heading in R of each of SCANNER_MOUNT_FRAMES, read from
+    workcell.sdf welded at R = W (as nist_cell.dmd.yaml welds it)."""
+    plant = MultibodyPlant(time_step=0.0)
+    (workcell,) = make_parser(plant).AddModels(url=WORKCELL_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(WORKCELL_ROOT_LINK, workcell))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    mounts = {}
+    for name in SCANNER_MOUNT_FRAMES:
+        X_WS = plant.GetFrameByName(name, workcell).CalcPoseInWorld(context)
+        x_axis = X_WS.rotation().matrix()[:, 0]
+        mounts[name] = MountPose(*map(float, X_WS.translation()), math.atan2(x_axis[1], x_axis[0]))
+    return mounts
+
 
 __all__ = [
     "CELL_DIRECTIVES",
@@ -184,7 +202,7 @@ __all__ = [
     "ROBOT_MODEL_NAME",
     "ROBOT_ROOT_LINK",
     "ROBOT_URL",
-    "SCANNER_MOUNTS",
+    "SCANNER_MOUNT_FRAMES",
     "VALIDATION_ARM_POSITIONS",
     "WORKCELL_MODEL_NAME",
     "WORKCELL_ROOT_LINK",
@@ -194,4 +212,5 @@ __all__ = [
     "make_parser",
     "nist_cell_directives",
     "package_map_declarations_allowed",
+    "scanner_mounts",
 ]

@@ -458,7 +458,7 @@ class BagScans:
 def _default_scanners() -> dict[str, LaserScannerParams]:
     scanners = {}
     for name, frame in (("a", "scanner_a_mount"), ("b", "scanner_b_mount")):
-        mount = robot_models.SCANNER_MOUNTS[frame]
+        mount = robot_models.scanner_mounts()[frame]
         scanners[name] = LaserScannerParams(
             name=name,
             mount_x=mount.x,

@@ -91,12 +91,12 @@ def _exclude_all_collisions(plant: MultibodyPlant, scene_graph: SceneGraph) -> N
 
 def _undraw_model_scanners(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
     """Takes the cell models' scanners (the bodies that carry the mount frames of
-    robot_models.SCANNER_MOUNTS) out of the illustration: the Meshcat display draws each
+    robot_models.SCANNER_MOUNT_FRAMES) out of the illustration: the Meshcat display draws each
     scanner of the scenario where the scenario mounts it (systems.display.tracking), and a
     scenario without scanners (the oracle tracker) has none to draw."""
     for k in range(plant.num_model_instances()):
         instance = ModelInstanceIndex(k)
-        for frame in robot_models.SCANNER_MOUNTS:
+        for frame in robot_models.SCANNER_MOUNT_FRAMES:
             if plant.HasFrameNamed(frame, instance):
                 body = plant.GetFrameByName(frame, instance).body()
                 for geometry in plant.GetVisualGeometriesForBody(body):

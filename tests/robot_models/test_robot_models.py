@@ -303,7 +303,7 @@ def test_hanging_arm_can_lower_the_calibration_tube_into_the_scan_plane(robot_on
         tube
     )
     z_min, z_max = _z_extent(robot_only.inspector.GetShape(tube), X_WG)
-    heights = [mount.z for mount in rm.SCANNER_MOUNTS.values()]
+    heights = [mount.z for mount in rm.scanner_mounts().values()]
     assert z_min < min(heights) and z_max > max(heights)
     assert robot_only.inspector.GetShape(tube).radius() == pytest.approx(0.05)
 
@@ -361,7 +361,7 @@ def _scan_plane_sections():
     solids = cell_solids()
     return {
         name: {n.removeprefix(f"{rm.WORKCELL_MODEL_NAME}::"): p for n, p in sections(solids, m.z)}
-        for name, m in rm.SCANNER_MOUNTS.items()
+        for name, m in rm.scanner_mounts().items()
     }
 
 
@@ -379,7 +379,7 @@ def test_the_scan_planes_cut_the_columns_and_the_conveyor_legs_and_nothing_else(
         for column, x in (("column_a", -2.5), ("column_b", 2.5)):
             lo, hi = cut[column].min(axis=0), cut[column].max(axis=0)
             np.testing.assert_allclose([*lo, *hi], [x - 0.15, -0.15, x + 0.15, 0.15], atol=1e-12)
-    heights = [m.z for m in rm.SCANNER_MOUNTS.values()]
+    heights = [m.z for m in rm.scanner_mounts().values()]
     unseen = {
         s.name.removeprefix(f"{rm.WORKCELL_MODEL_NAME}::") for s in missed(cell_solids(), heights)
     }
@@ -387,8 +387,8 @@ def test_the_scan_planes_cut_the_columns_and_the_conveyor_legs_and_nothing_else(
 
 
 def test_scanner_mounts_match_the_sdf_frames(station):
-    assert set(rm.SCANNER_MOUNTS) == {"scanner_a_mount", "scanner_b_mount"}
-    for name, mount in rm.SCANNER_MOUNTS.items():
+    assert set(rm.scanner_mounts()) == set(rm.SCANNER_MOUNT_FRAMES)
+    for name, mount in rm.scanner_mounts().items():
         X_WS = station.plant.GetFrameByName(name, station.workcell).CalcPoseInWorld(
             station.plant_context
         )
@@ -401,7 +401,7 @@ def test_scanner_mounts_match_the_sdf_frames(station):
 
 
 def test_scanners_face_each_other_5_m_apart_at_offset_heights():
-    a, b = rm.SCANNER_MOUNTS["scanner_a_mount"], rm.SCANNER_MOUNTS["scanner_b_mount"]
+    a, b = rm.scanner_mounts()["scanner_a_mount"], rm.scanner_mounts()["scanner_b_mount"]
     assert 4.8 <= math.hypot(b.x - a.x, b.y - a.y) <= 5.2
     for mount in (a, b):
         assert 0.35 <= mount.z <= 0.45  # about 0.4 m above the floor (§3)
@@ -411,7 +411,7 @@ def test_scanners_face_each_other_5_m_apart_at_offset_heights():
 
 
 def test_no_obstacle_contains_a_scanner_or_blocks_the_line_between_them():
-    a, b = rm.SCANNER_MOUNTS["scanner_a_mount"], rm.SCANNER_MOUNTS["scanner_b_mount"]
+    a, b = rm.scanner_mounts()["scanner_a_mount"], rm.scanner_mounts()["scanner_b_mount"]
     samples = np.linspace([a.x, a.y], [b.x, b.y], 501)
     cut = _scan_plane_sections()
     for obstacle, vertices in {**cut["scanner_a_mount"], **cut["scanner_b_mount"]}.items():
