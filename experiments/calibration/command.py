@@ -34,6 +34,7 @@ import json
 import math
 import pathlib
 
+from experiments import cli
 from experiments.calibration.cell import (
     run_synthetic_robot,
     run_synthetic_scanners,
@@ -101,6 +102,7 @@ def build_parser() -> command_line.Parser:
             help="calibrate the scanners of this scenario's laser tracker in its own cell "
             "(default: the built-in synthetic cell)",
         )
+        cli.add_list_scenarios(cmd)
         cmd.add_argument(
             "--out",
             type=pathlib.Path,

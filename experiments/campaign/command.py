@@ -67,6 +67,7 @@ def build_parser() -> command_line.Parser:
         help="the scenario each trial starts from: its cell (directives, scanners, floor) and "
         "whatever the generator does not draw (default: the embedded NIST cell)",
     )
+    cli.add_list_scenarios(parser)
     parser.add_argument(
         "--outside-share",
         type=float,
