@@ -7,6 +7,7 @@ missing key file or table, a bad address, a bad count). The calls are in-process
 as a user would run it.
 """
 
+import json
 import os
 from pathlib import Path
 import subprocess
@@ -24,7 +25,7 @@ from experiments.tracking import command as track_eval
 from experiments.trial import command as trial
 from hardware import auth, robot_bridge, scanner_bridge
 import robot_models
-from tests.helpers.cell import directives_override
+from tests.helpers.cell import directives_override, nist_directives
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -287,3 +288,27 @@ def test_a_missing_key_file_is_a_usage_error(tmp_path, capsys):
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == 2, lines
     assert len(lines) == 1 and lines[0].startswith("error: scenario.robot.key_file:"), lines
+
+
+BAD_WELD = {"add_weld": {"parent": "world", "child": "testbed_robot::x"}}
+NO_FRAME = "error: scenario.directives: GetFrameByName(): There is no Frame named 'x'"
+NOT_WELDED = (
+    "error: scenario.directives must weld the robot model 'testbed_robot' to the cell by one "
+    "add_weld, not 0"
+)
+
+
+@pytest.mark.parametrize(
+    ("directives", "says"),
+    [
+        ([nist_directives()[0], BAD_WELD, *nist_directives()[2:]], NO_FRAME),
+        ([nist_directives()[0], *nist_directives()[2:]], NOT_WELDED),
+    ],
+)
+def test_directives_the_parser_cannot_process_are_one_line(directives, says, tmp_path, capsys):
+    """A weld to a frame that does not exist, or a robot welded nowhere: exit 2, one line."""
+    argv = ["--set", json.dumps({"directives": directives}), "--duration", "0.1"]
+    argv += ["--no-recording", "--quiet", "--out", str(tmp_path)]
+    assert trial.main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(says), lines
