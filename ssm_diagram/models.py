@@ -143,8 +143,8 @@ def make_robot_plant(
         )
     cell = cell_plant(models)
     child = welds[0].child.split("::", 1)[1]
-    X_WC = cell.plant.GetFrameByName(child, cell.plant.GetModelInstanceByName(robot))
-    X_WC = X_WC.CalcPoseInWorld(cell.context)
+    welded = cell.plant.GetFrameByName(child, cell.plant.GetModelInstanceByName(robot))
+    X_WC = welded.CalcPoseInWorld(cell.context)
     plant = MultibodyPlant(time_step=0.0)
     parser = make_cell_parser(plant, models.package_xml)
     ProcessModelDirectives(
