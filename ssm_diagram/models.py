@@ -31,13 +31,6 @@ class CellModels:
     package_xml: list[str] = dc.field(default_factory=list)
 
 
-def cell_models(directives=None, package_xml=()) -> CellModels:
-    """A CellModels; None directives: the NIST cell's."""
-    if directives is None:
-        return CellModels(package_xml=list(package_xml))
-    return CellModels(list(directives), list(package_xml))
-
-
 def scenario_models(scenario) -> CellModels:
     """The models of a scenario's cell (its ``directives`` and ``package_xml``)."""
     return CellModels(list(scenario.directives), list(scenario.package_xml))
@@ -129,7 +122,7 @@ def make_robot_plant(
     """A finalized continuous plant holding only the robot (for kinematics and control),
     welded to the world where the cell welds it. models: the cell's (None: the NIST cell's);
     robot: the name its directives give the robot model."""
-    models = cell_models() if models is None else models
+    models = CellModels() if models is None else models
     add_model = _robot_directive(models, robot)
     welds = [
         d.add_weld
@@ -160,7 +153,7 @@ def cell_solids(models: CellModels | None = None) -> tuple[Solid, ...]:
     """The cell's static solids (systems.world.cell_obstacles): every collision geometry of the
     bodies welded to the world, in W = R. Raises BuildError for geometry no scan plane can
     cut."""
-    models = cell_models() if models is None else models
+    models = CellModels() if models is None else models
     key = yaml_dump_typed(models)
     if key not in _SOLIDS:
         cell = cell_plant(models)

@@ -57,14 +57,11 @@ def check_package_xml(paths, where: str) -> None:
 
 def _package_dirs(package_xml) -> dict[str, Path]:
     """name -> directory of our own package and of the package.xml files' packages."""
-    dirs = {robot_models.PACKAGE_NAME: robot_models.PACKAGE_DIR}
     package_map = PackageMap.MakeEmpty()
-    for path in package_xml:
+    for path in [robot_models.PACKAGE_XML, *package_xml]:
         if Path(path).is_file():
             package_map.AddPackageXml(str(path))
-    for name in package_map.GetPackageNames():
-        dirs[name] = Path(package_map.GetPath(name))
-    return dirs
+    return {name: Path(package_map.GetPath(name)) for name in package_map.GetPackageNames()}
 
 
 def check_model_url(url: str, where: str, package_xml=()) -> Path:
